@@ -1,0 +1,280 @@
+//! Gaussian beliefs `N(mean, cov)` and covariance checks and repairs.
+
+use nalgebra::{SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+use crate::CovarianceError;
+
+/// A multivariate normal distribution with mean and covariance.
+///
+/// Construction validates: finite entries, symmetry (to `1e-9` relative), positive
+/// semidefiniteness. Serializes to JSON as `{"mean": [...], "cov": [...]}` (column-major).
+///
+/// # Example
+/// ```
+/// use nalgebra::{SMatrix, SVector};
+/// use steer_framework::Gaussian;
+/// let g = Gaussian::new(SVector::from([1.0, 2.0]), SMatrix::<f64, 2, 2>::from_diagonal_element(4.0))?;
+/// assert_eq!(g.std_dev()[1], 2.0);
+/// // log density at the mean: -ln(2π · sqrt(det Σ)) = -ln(2π · 4)
+/// let lp = g.log_pdf(&SVector::from([1.0, 2.0]))?;
+/// assert!((lp + (2.0 * std::f64::consts::PI * 4.0).ln()).abs() < 1e-12);
+/// # Ok::<(), steer_framework::CovarianceError>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Gaussian<const N: usize> {
+    /// Mean.
+    pub mean: SVector<f64, N>,
+    /// Covariance (symmetric positive semidefinite).
+    pub cov: SMatrix<f64, N, N>,
+}
+
+/// What [`make_symmetric_psd`] changed, so that a repair is never silent.
+///
+/// # Example
+/// See [`make_symmetric_psd`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CovarianceRepair {
+    /// Largest `|P − Pᵀ|` entry before symmetrization.
+    pub asymmetry: f64,
+    /// Smallest eigenvalue before clipping.
+    pub min_eigenvalue: f64,
+    /// Number of eigenvalues raised to the floor.
+    pub clipped: usize,
+}
+
+impl CovarianceRepair {
+    /// Whether anything beyond round-off was changed (eigenvalues clipped).
+    ///
+    /// # Example
+    /// ```
+    /// use steer_framework::CovarianceRepair;
+    /// assert!(!CovarianceRepair { asymmetry: 1e-18, min_eigenvalue: 1.0, clipped: 0 }.changed());
+    /// ```
+    pub fn changed(&self) -> bool {
+        self.clipped > 0
+    }
+}
+
+/// Eigen-decomposition of a symmetric matrix (through a dynamic matrix: nalgebra's static
+/// `symmetric_eigen` needs a `DimSub` bound that const-generic code cannot name). Off the hot path.
+fn symmetric_eigen<const N: usize>(
+    m: &SMatrix<f64, N, N>,
+) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+    let eig = nalgebra::DMatrix::from_column_slice(N, N, m.as_slice()).symmetric_eigen();
+    (
+        SVector::<f64, N>::from_column_slice(eig.eigenvalues.as_slice()),
+        SMatrix::<f64, N, N>::from_column_slice(eig.eigenvectors.as_slice()),
+    )
+}
+
+/// The smallest eigenvalue of a symmetric matrix (`+∞` for `N = 0`).
+///
+/// # Example
+/// ```
+/// use nalgebra::SMatrix;
+/// use steer_framework::gaussian::min_eigenvalue;
+/// assert!((min_eigenvalue(&SMatrix::<f64, 2, 2>::new(2.0, 1.0, 1.0, 2.0)) - 1.0).abs() < 1e-12);
+/// ```
+pub fn min_eigenvalue<const N: usize>(m: &SMatrix<f64, N, N>) -> f64 {
+    symmetric_eigen(m)
+        .0
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn check_finite<const R: usize, const C: usize>(
+    m: &SMatrix<f64, R, C>,
+    which: &'static str,
+) -> Result<(), CovarianceError> {
+    for j in 0..C {
+        for i in 0..R {
+            if !m[(i, j)].is_finite() {
+                return Err(CovarianceError::NonFinite {
+                    which,
+                    row: i,
+                    col: j,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Checks that `p` is a finite, symmetric (to `1e-9` relative) positive semidefinite matrix.
+///
+/// # Errors
+/// [`CovarianceError`] naming the problem and the matrix (`which`).
+///
+/// # Example
+/// ```
+/// use nalgebra::SMatrix;
+/// use steer_framework::gaussian::validate_covariance;
+/// let p = SMatrix::<f64, 2, 2>::new(1.0, 2.0, 2.0, 1.0); // eigenvalues 3, -1
+/// assert!(validate_covariance(&p, "P0").is_err());
+/// ```
+pub fn validate_covariance<const N: usize>(
+    p: &SMatrix<f64, N, N>,
+    which: &'static str,
+) -> Result<(), CovarianceError> {
+    check_finite(p, which)?;
+    let scale = p.abs().max().max(f64::MIN_POSITIVE);
+    let mut worst = (0.0, 0, 0);
+    for i in 0..N {
+        for j in (i + 1)..N {
+            let d = (p[(i, j)] - p[(j, i)]).abs();
+            if d > worst.0 {
+                worst = (d, i, j);
+            }
+        }
+    }
+    if worst.0 > 1e-9 * scale {
+        return Err(CovarianceError::NotSymmetric {
+            which,
+            row: worst.1,
+            col: worst.2,
+            diff: worst.0,
+        });
+    }
+    let sym = (p + p.transpose()) * 0.5;
+    let min = min_eigenvalue(&sym);
+    if min < -1e-12 * scale {
+        return Err(CovarianceError::NotPositiveDefinite {
+            which,
+            min_eigenvalue: min,
+        });
+    }
+    Ok(())
+}
+
+/// Symmetrizes `p` and raises eigenvalues below `floor` to `floor`, reporting what changed.
+///
+/// # Errors
+/// [`CovarianceError::NonFinite`] if `p` has a NaN or infinite entry (nothing to repair).
+///
+/// # Example
+/// ```
+/// use nalgebra::SMatrix;
+/// use steer_framework::gaussian::make_symmetric_psd;
+/// let mut p = SMatrix::<f64, 2, 2>::new(1.0, 2.0, 2.0, 1.0);
+/// let repair = make_symmetric_psd(&mut p, 0.0)?;
+/// assert_eq!(repair.clipped, 1);
+/// assert!((repair.min_eigenvalue + 1.0).abs() < 1e-12);
+/// assert!(steer_framework::gaussian::min_eigenvalue(&p) > -1e-12);
+/// # Ok::<(), steer_framework::CovarianceError>(())
+/// ```
+pub fn make_symmetric_psd<const N: usize>(
+    p: &mut SMatrix<f64, N, N>,
+    floor: f64,
+) -> Result<CovarianceRepair, CovarianceError> {
+    check_finite(p, "covariance")?;
+    let asymmetry = (*p - p.transpose()).abs().max();
+    let sym = (*p + p.transpose()) * 0.5;
+    let (eigenvalues, v) = symmetric_eigen(&sym);
+    let min_eigenvalue = eigenvalues.iter().copied().fold(f64::INFINITY, f64::min);
+    let clipped = eigenvalues.iter().filter(|&&l| l < floor).count();
+    if clipped == 0 {
+        *p = sym;
+    } else {
+        let lambda = eigenvalues.map(|l| l.max(floor));
+        let repaired = v * SMatrix::<f64, N, N>::from_diagonal(&lambda) * v.transpose();
+        *p = (repaired + repaired.transpose()) * 0.5;
+    }
+    Ok(CovarianceRepair {
+        asymmetry,
+        min_eigenvalue,
+        clipped,
+    })
+}
+
+impl<const N: usize> Gaussian<N> {
+    /// A validated Gaussian.
+    ///
+    /// # Errors
+    /// [`CovarianceError`] for a non-finite mean or an invalid covariance.
+    ///
+    /// # Example
+    /// See [`Gaussian`].
+    pub fn new(mean: SVector<f64, N>, cov: SMatrix<f64, N, N>) -> Result<Self, CovarianceError> {
+        check_finite(&mean, "mean")?;
+        validate_covariance(&cov, "covariance")?;
+        Ok(Self { mean, cov })
+    }
+
+    /// A Gaussian with independent components of the given standard deviations.
+    ///
+    /// # Errors
+    /// [`CovarianceError`] for non-finite entries.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::SVector;
+    /// use steer_framework::Gaussian;
+    /// let g = Gaussian::from_std_devs(SVector::from([0.0, 0.0]), SVector::from([1.0, 3.0]))?;
+    /// assert_eq!(g.cov[(1, 1)], 9.0);
+    /// # Ok::<(), steer_framework::CovarianceError>(())
+    /// ```
+    pub fn from_std_devs(
+        mean: SVector<f64, N>,
+        std: SVector<f64, N>,
+    ) -> Result<Self, CovarianceError> {
+        Self::new(mean, SMatrix::from_diagonal(&std.component_mul(&std)))
+    }
+
+    /// Standard deviations (square roots of the diagonal).
+    ///
+    /// # Example
+    /// See [`Gaussian`].
+    pub fn std_dev(&self) -> SVector<f64, N> {
+        self.cov.diagonal().map(|v| v.max(0.0).sqrt())
+    }
+
+    /// Natural-log density at `x`.
+    ///
+    /// # Errors
+    /// [`CovarianceError::NotPositiveDefinite`] when the covariance is singular.
+    ///
+    /// # Example
+    /// See [`Gaussian`].
+    pub fn log_pdf(&self, x: &SVector<f64, N>) -> Result<f64, CovarianceError> {
+        let chol = self
+            .cov
+            .cholesky()
+            .ok_or(CovarianceError::NotPositiveDefinite {
+                which: "covariance",
+                min_eigenvalue: min_eigenvalue(&self.cov),
+            })?;
+        let r = x - self.mean;
+        let z = chol
+            .l()
+            .solve_lower_triangular(&r)
+            .unwrap_or_else(SVector::zeros);
+        let log_det: f64 = chol.l().diagonal().iter().map(|d| 2.0 * d.ln()).sum();
+        Ok(-0.5 * (z.dot(&z) + log_det + N as f64 * (2.0 * std::f64::consts::PI).ln()))
+    }
+
+    /// Maps standard-normal draws `z` to a sample `mean + L z` (`L Lᵀ = cov`, Cholesky, or the
+    /// eigen square root when the covariance is only semidefinite). Bring your own seeded RNG.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::{SMatrix, SVector};
+    /// use steer_framework::Gaussian;
+    /// let g = Gaussian::new(SVector::from([1.0, 0.0]), SMatrix::<f64, 2, 2>::from_diagonal_element(4.0))?;
+    /// let s = g.sample_from_standard_normal(&SVector::from([1.0, -1.0]));
+    /// assert!((s[0] - 3.0).abs() < 1e-12 && (s[1] + 2.0).abs() < 1e-12);
+    /// # Ok::<(), steer_framework::CovarianceError>(())
+    /// ```
+    pub fn sample_from_standard_normal(&self, z: &SVector<f64, N>) -> SVector<f64, N> {
+        match self.cov.cholesky() {
+            Some(chol) => self.mean + chol.l() * z,
+            None => {
+                let (values, vectors) = symmetric_eigen(&self.cov);
+                let root = vectors
+                    * SMatrix::<f64, N, N>::from_diagonal(&values.map(|l| l.max(0.0).sqrt()));
+                self.mean + root * z
+            }
+        }
+    }
+}

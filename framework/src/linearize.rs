@@ -1,0 +1,468 @@
+//! Jacobians of discrete transitions and measurements, by automatic differentiation (exact) or
+//! central finite differences (fallback and check), and [`check_jacobians`] for plant authors.
+//!
+//! The AD path seeds one scalar [`Dual64`] per column (NX + NU + NP passes through the step). For
+//! the small models here this is several times faster than one wide `DualSVec64` pass
+//! (`../shared/spec/crates.md` §2), and it stays allocation-free.
+
+use nalgebra::{SMatrix, SVector};
+use num_dual::Dual64;
+use serde::Serialize;
+
+use crate::{DiscretePlant, Measurement, ModelError, Signal};
+
+/// A discrete transition and its Jacobians at one point: `x⁺ ≈ next + A δx + B δu + Dp δp`.
+///
+/// # Example
+/// ```
+/// use nalgebra::SVector;
+/// use steer_framework::{linearize, Discretized, Euler};
+/// # use steer_framework::{ModelError, Plant, Scalar, Signal};
+/// # struct Decay;
+/// # impl Plant<1, 1, 1> for Decay {
+/// #     fn states(&self) -> [Signal; 1] { [Signal::new("y", "")] }
+/// #     fn inputs(&self) -> [Signal; 1] { [Signal::new("u", "")] }
+/// #     fn derivative<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, p: &SVector<D, 1>, _t: f64)
+/// #         -> Result<SVector<D, 1>, ModelError> { Ok(SVector::from([-p[0] * x[0] + u[0]])) }
+/// # }
+/// // Euler on y' = -k y + u: y⁺ = y + dt(-k y + u), so A = 1 - k dt, B = dt, Dp = -y dt
+/// let lin = linearize(&Discretized::new(Decay, Euler), &SVector::from([2.0]), &SVector::from([0.0]),
+///     &SVector::from([3.0]), 0.0, 0.1)?;
+/// assert!((lin.a[(0, 0)] - 0.7).abs() < 1e-15);
+/// assert!((lin.b[(0, 0)] - 0.1).abs() < 1e-15);
+/// assert!((lin.dp[(0, 0)] + 0.2).abs() < 1e-15);
+/// # Ok::<(), ModelError>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Linearization<const NX: usize, const NU: usize, const NP: usize> {
+    /// The transition's value `F(x, u, p, t, dt)`.
+    pub next: SVector<f64, NX>,
+    /// `∂F/∂x`.
+    pub a: SMatrix<f64, NX, NX>,
+    /// `∂F/∂u`.
+    pub b: SMatrix<f64, NX, NU>,
+    /// `∂F/∂p`.
+    pub dp: SMatrix<f64, NX, NP>,
+}
+
+/// A measurement and its Jacobians at one point: `y ≈ y0 + H δx + Hu δu + Hp δp`.
+///
+/// # Example
+/// See [`linearize_measurement`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MeasurementLinearization<
+    const NX: usize,
+    const NU: usize,
+    const NP: usize,
+    const NY: usize,
+> {
+    /// The predicted measurement `h(x, u, p, t)`.
+    pub y: SVector<f64, NY>,
+    /// `∂h/∂x`.
+    pub h: SMatrix<f64, NY, NX>,
+    /// `∂h/∂u`.
+    pub hu: SMatrix<f64, NY, NU>,
+    /// `∂h/∂p`.
+    pub hp: SMatrix<f64, NY, NP>,
+}
+
+fn lift<const N: usize>(v: &SVector<f64, N>) -> SVector<Dual64, N> {
+    v.map(Dual64::from_re)
+}
+
+fn seeded<const N: usize>(v: &SVector<f64, N>, j: usize) -> SVector<Dual64, N> {
+    let mut d = lift(v);
+    d[j].eps = 1.0;
+    d
+}
+
+/// Linearizes a discrete transition by forward-mode AD (exact to round-off).
+///
+/// # Errors
+/// Whatever the model or integrator returns ([`ModelError`]).
+///
+/// # Example
+/// See [`Linearization`].
+pub fn linearize<F, const NX: usize, const NU: usize, const NP: usize>(
+    model: &F,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    p: &SVector<f64, NP>,
+    t: f64,
+    dt: f64,
+) -> Result<Linearization<NX, NU, NP>, ModelError>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    let (xd, ud, pd) = (lift(x), lift(u), lift(p));
+    let mut lin = Linearization {
+        next: model.transition(x, u, p, t, dt)?,
+        a: SMatrix::zeros(),
+        b: SMatrix::zeros(),
+        dp: SMatrix::zeros(),
+    };
+    for j in 0..NX {
+        let out = model.transition(&seeded(x, j), &ud, &pd, t, dt)?;
+        lin.a.set_column(j, &out.map(|d| d.eps));
+    }
+    for j in 0..NU {
+        let out = model.transition(&xd, &seeded(u, j), &pd, t, dt)?;
+        lin.b.set_column(j, &out.map(|d| d.eps));
+    }
+    for j in 0..NP {
+        let out = model.transition(&xd, &ud, &seeded(p, j), t, dt)?;
+        lin.dp.set_column(j, &out.map(|d| d.eps));
+    }
+    Ok(lin)
+}
+
+/// Linearizes a measurement model by forward-mode AD.
+///
+/// # Errors
+/// Whatever the measurement model returns.
+///
+/// # Example
+/// ```
+/// use nalgebra::SVector;
+/// use steer_framework::linearize_measurement;
+/// # use steer_framework::{Measurement, ModelError, Scalar, Signal};
+/// # struct Range;
+/// # impl Measurement<2, 0, 0, 1> for Range {
+/// #     fn outputs(&self) -> [Signal; 1] { [Signal::new("r", "m")] }
+/// #     fn observe<D: Scalar>(&self, x: &SVector<D, 2>, _u: &SVector<D, 0>, _p: &SVector<D, 0>, _t: f64)
+/// #         -> Result<SVector<D, 1>, ModelError> { Ok(SVector::from([(x[0] * x[0] + x[1] * x[1]).sqrt()])) }
+/// # }
+/// let lin = linearize_measurement(&Range, &SVector::from([3.0, 4.0]), &SVector::zeros(), &SVector::zeros(), 0.0)?;
+/// assert!((lin.y[0] - 5.0).abs() < 1e-15);
+/// assert!((lin.h[(0, 0)] - 0.6).abs() < 1e-15 && (lin.h[(0, 1)] - 0.8).abs() < 1e-15);
+/// # Ok::<(), ModelError>(())
+/// ```
+pub fn linearize_measurement<
+    M,
+    const NX: usize,
+    const NU: usize,
+    const NP: usize,
+    const NY: usize,
+>(
+    sensor: &M,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    p: &SVector<f64, NP>,
+    t: f64,
+) -> Result<MeasurementLinearization<NX, NU, NP, NY>, ModelError>
+where
+    M: Measurement<NX, NU, NP, NY>,
+{
+    let (xd, ud, pd) = (lift(x), lift(u), lift(p));
+    let mut lin = MeasurementLinearization {
+        y: sensor.observe(x, u, p, t)?,
+        h: SMatrix::zeros(),
+        hu: SMatrix::zeros(),
+        hp: SMatrix::zeros(),
+    };
+    for j in 0..NX {
+        let out = sensor.observe(&seeded(x, j), &ud, &pd, t)?;
+        lin.h.set_column(j, &out.map(|d| d.eps));
+    }
+    for j in 0..NU {
+        let out = sensor.observe(&xd, &seeded(u, j), &pd, t)?;
+        lin.hu.set_column(j, &out.map(|d| d.eps));
+    }
+    for j in 0..NP {
+        let out = sensor.observe(&xd, &ud, &seeded(p, j), t)?;
+        lin.hp.set_column(j, &out.map(|d| d.eps));
+    }
+    Ok(lin)
+}
+
+/// Relative central-difference step for a component of size `v`: `ε^(1/3) · max(1, |v|)`.
+fn fd_step(v: f64) -> f64 {
+    f64::EPSILON.cbrt() * v.abs().max(1.0)
+}
+
+/// Central-difference column `(g(v + h e_j) − g(v − h e_j)) / 2h`.
+fn central<const N: usize, const M: usize>(
+    v: &SVector<f64, N>,
+    j: usize,
+    mut g: impl FnMut(&SVector<f64, N>) -> Result<SVector<f64, M>, ModelError>,
+) -> Result<SVector<f64, M>, ModelError> {
+    let h = fd_step(v[j]);
+    let (mut plus, mut minus) = (*v, *v);
+    plus[j] += h;
+    minus[j] -= h;
+    let (gp, gm) = (g(&plus)?, g(&minus)?);
+    Ok((gp - gm) / (plus[j] - minus[j]))
+}
+
+/// Linearizes a discrete transition by central finite differences (`ε^(1/3)`-relative steps).
+///
+/// Use for models that cannot run on dual numbers, or to check the AD path.
+///
+/// # Errors
+/// Whatever the model returns at any perturbed point.
+///
+/// # Example
+/// ```
+/// use nalgebra::SVector;
+/// use steer_framework::{linearize, linearize_fd, Discretized, Rk4};
+/// # use steer_framework::{ModelError, Plant, Scalar, Signal};
+/// # struct Pendulum;
+/// # impl Plant<2, 1> for Pendulum {
+/// #     fn states(&self) -> [Signal; 2] { [Signal::new("q", "rad"), Signal::new("w", "rad/s")] }
+/// #     fn inputs(&self) -> [Signal; 1] { [Signal::new("tau", "1/s^2")] }
+/// #     fn derivative<D: Scalar>(&self, x: &SVector<D, 2>, u: &SVector<D, 1>, _p: &SVector<D, 0>, _t: f64)
+/// #         -> Result<SVector<D, 2>, ModelError> { Ok(SVector::from([x[1], -x[0].sin() + u[0]])) }
+/// # }
+/// let m = Discretized::new(Pendulum, Rk4);
+/// let (x, u, p) = (SVector::from([0.3, -0.2]), SVector::from([0.1]), SVector::zeros());
+/// let ad = linearize(&m, &x, &u, &p, 0.0, 0.05)?;
+/// let fd = linearize_fd(&m, &x, &u, &p, 0.0, 0.05)?;
+/// assert!((ad.a - fd.a).abs().max() < 1e-9);
+/// # Ok::<(), ModelError>(())
+/// ```
+pub fn linearize_fd<F, const NX: usize, const NU: usize, const NP: usize>(
+    model: &F,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    p: &SVector<f64, NP>,
+    t: f64,
+    dt: f64,
+) -> Result<Linearization<NX, NU, NP>, ModelError>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    let mut lin = Linearization {
+        next: model.transition(x, u, p, t, dt)?,
+        a: SMatrix::zeros(),
+        b: SMatrix::zeros(),
+        dp: SMatrix::zeros(),
+    };
+    for j in 0..NX {
+        let col = central(x, j, |xp| model.transition(xp, u, p, t, dt))?;
+        lin.a.set_column(j, &col);
+    }
+    for j in 0..NU {
+        let col = central(u, j, |up| model.transition(x, up, p, t, dt))?;
+        lin.b.set_column(j, &col);
+    }
+    for j in 0..NP {
+        let col = central(p, j, |pp| model.transition(x, u, pp, t, dt))?;
+        lin.dp.set_column(j, &col);
+    }
+    Ok(lin)
+}
+
+/// Linearizes a measurement model by central finite differences.
+///
+/// # Errors
+/// Whatever the model returns at any perturbed point.
+///
+/// # Example
+/// See [`check_measurement_jacobians`], which compares this against [`linearize_measurement`].
+pub fn linearize_measurement_fd<
+    M,
+    const NX: usize,
+    const NU: usize,
+    const NP: usize,
+    const NY: usize,
+>(
+    sensor: &M,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    p: &SVector<f64, NP>,
+    t: f64,
+) -> Result<MeasurementLinearization<NX, NU, NP, NY>, ModelError>
+where
+    M: Measurement<NX, NU, NP, NY>,
+{
+    let mut lin = MeasurementLinearization {
+        y: sensor.observe(x, u, p, t)?,
+        h: SMatrix::zeros(),
+        hu: SMatrix::zeros(),
+        hp: SMatrix::zeros(),
+    };
+    for j in 0..NX {
+        lin.h
+            .set_column(j, &central(x, j, |xp| sensor.observe(xp, u, p, t))?);
+    }
+    for j in 0..NU {
+        lin.hu
+            .set_column(j, &central(u, j, |up| sensor.observe(x, up, p, t))?);
+    }
+    for j in 0..NP {
+        lin.hp
+            .set_column(j, &central(p, j, |pp| sensor.observe(x, u, pp, t))?);
+    }
+    Ok(lin)
+}
+
+/// The worst disagreement between AD and finite-difference Jacobians.
+///
+/// The error measure per entry is `|AD − FD| / max(1, |AD|)` (absolute for small entries,
+/// relative for large ones).
+///
+/// # Example
+/// See [`check_jacobians`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct JacobianCheck {
+    /// Largest scaled error over all entries.
+    pub max_error: f64,
+    /// Where it occurred, e.g. `d(hx)/d(kappa)`.
+    pub worst_entry: String,
+    /// The AD value there.
+    pub ad_value: f64,
+    /// The finite-difference value there.
+    pub fd_value: f64,
+}
+
+impl JacobianCheck {
+    /// Whether the worst error is within `tol`.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_framework::JacobianCheck;
+    /// let c = JacobianCheck { max_error: 1e-9, worst_entry: "d(x)/d(x)".into(), ad_value: 1.0, fd_value: 1.0 };
+    /// assert!(c.passes(1e-6) && !c.passes(1e-12));
+    /// ```
+    pub fn passes(&self, tol: f64) -> bool {
+        self.max_error <= tol
+    }
+
+    fn none() -> Self {
+        Self {
+            max_error: 0.0,
+            worst_entry: String::from("(no entries)"),
+            ad_value: 0.0,
+            fd_value: 0.0,
+        }
+    }
+
+    fn compare<const R: usize, const C: usize>(
+        &mut self,
+        ad: &SMatrix<f64, R, C>,
+        fd: &SMatrix<f64, R, C>,
+        rows: &[Signal; R],
+        cols: &[Signal; C],
+    ) {
+        for i in 0..R {
+            for j in 0..C {
+                let (a, f) = (ad[(i, j)], fd[(i, j)]);
+                let err = if a.is_finite() && f.is_finite() {
+                    (a - f).abs() / a.abs().max(1.0)
+                } else {
+                    f64::INFINITY
+                };
+                if err > self.max_error || (err.is_infinite() && self.max_error.is_finite()) {
+                    self.max_error = err;
+                    self.worst_entry = format!("d({})/d({})", rows[i].name, cols[j].name);
+                    self.ad_value = a;
+                    self.fd_value = f;
+                }
+            }
+        }
+    }
+}
+
+/// Compares the AD Jacobians of a discrete transition with central finite differences.
+///
+/// Call it in every plant's tests (at a few random states); a failing entry is named by its
+/// signals, e.g. `d(hx)/d(kappa)`.
+///
+/// # Errors
+/// Whatever the model returns.
+///
+/// # Example
+/// ```
+/// use nalgebra::SVector;
+/// use steer_framework::{check_jacobians, Discretized, Rk4};
+/// # use steer_framework::{ModelError, Plant, Scalar, Signal};
+/// # struct Pendulum;
+/// # impl Plant<2, 1, 1> for Pendulum {
+/// #     fn states(&self) -> [Signal; 2] { [Signal::new("q", "rad"), Signal::new("w", "rad/s")] }
+/// #     fn inputs(&self) -> [Signal; 1] { [Signal::new("tau", "1/s^2")] }
+/// #     fn parameters(&self) -> [Signal; 1] { [Signal::new("g_over_l", "1/s^2")] }
+/// #     fn derivative<D: Scalar>(&self, x: &SVector<D, 2>, u: &SVector<D, 1>, p: &SVector<D, 1>, _t: f64)
+/// #         -> Result<SVector<D, 2>, ModelError> { Ok(SVector::from([x[1], -p[0] * x[0].sin() + u[0]])) }
+/// # }
+/// let check = check_jacobians(&Discretized::new(Pendulum, Rk4), &SVector::from([0.3, -0.2]),
+///     &SVector::from([0.1]), &SVector::from([9.81]), 0.0, 0.05)?;
+/// assert!(check.passes(1e-7), "{check:?}");
+/// # Ok::<(), ModelError>(())
+/// ```
+pub fn check_jacobians<F, const NX: usize, const NU: usize, const NP: usize>(
+    model: &F,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    p: &SVector<f64, NP>,
+    t: f64,
+    dt: f64,
+) -> Result<JacobianCheck, ModelError>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    let ad = linearize(model, x, u, p, t, dt)?;
+    let fd = linearize_fd(model, x, u, p, t, dt)?;
+    let (xs, us, ps) = (model.states(), model.inputs(), model.parameters());
+    let mut check = JacobianCheck::none();
+    check.compare(&ad.a, &fd.a, &xs, &xs);
+    check.compare(&ad.b, &fd.b, &xs, &us);
+    check.compare(&ad.dp, &fd.dp, &xs, &ps);
+    Ok(check)
+}
+
+/// Compares the AD Jacobians of a measurement model with central finite differences.
+///
+/// `states`, `inputs` and `parameters` name the columns (take them from the plant).
+///
+/// # Errors
+/// Whatever the model returns.
+///
+/// # Example
+/// ```
+/// use nalgebra::SVector;
+/// use steer_framework::{check_measurement_jacobians, Signal};
+/// # use steer_framework::{Measurement, ModelError, Scalar};
+/// # struct Range;
+/// # impl Measurement<2, 0, 0, 1> for Range {
+/// #     fn outputs(&self) -> [Signal; 1] { [Signal::new("r", "m")] }
+/// #     fn observe<D: Scalar>(&self, x: &SVector<D, 2>, _u: &SVector<D, 0>, _p: &SVector<D, 0>, _t: f64)
+/// #         -> Result<SVector<D, 1>, ModelError> { Ok(SVector::from([(x[0] * x[0] + x[1] * x[1]).sqrt()])) }
+/// # }
+/// let names = [Signal::new("x", "m"), Signal::new("y", "m")];
+/// let c = check_measurement_jacobians(&Range, &SVector::from([3.0, 4.0]), &SVector::zeros(),
+///     &SVector::zeros(), 0.0, &names, &[], &[])?;
+/// assert!(c.passes(1e-8));
+/// # Ok::<(), ModelError>(())
+/// ```
+#[expect(
+    clippy::too_many_arguments,
+    reason = "point plus the three name arrays"
+)]
+pub fn check_measurement_jacobians<
+    M,
+    const NX: usize,
+    const NU: usize,
+    const NP: usize,
+    const NY: usize,
+>(
+    sensor: &M,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    p: &SVector<f64, NP>,
+    t: f64,
+    states: &[Signal; NX],
+    inputs: &[Signal; NU],
+    parameters: &[Signal; NP],
+) -> Result<JacobianCheck, ModelError>
+where
+    M: Measurement<NX, NU, NP, NY>,
+{
+    let ad = linearize_measurement(sensor, x, u, p, t)?;
+    let fd = linearize_measurement_fd(sensor, x, u, p, t)?;
+    let ys = sensor.outputs();
+    let mut check = JacobianCheck::none();
+    check.compare(&ad.h, &fd.h, &ys, states);
+    check.compare(&ad.hu, &fd.hu, &ys, inputs);
+    check.compare(&ad.hp, &fd.hp, &ys, parameters);
+    Ok(check)
+}

@@ -1,0 +1,173 @@
+//! Input schedules under zero-order hold.
+
+use std::io::{Read, Write};
+use std::path::Path;
+
+use nalgebra::SVector;
+use serde::{Deserialize, Serialize};
+
+use crate::csvio::{self, Table};
+use crate::trajectory::check_header;
+use crate::{DataError, Signal};
+
+/// Piecewise-constant inputs: `u(t) = values[k]` for `times[k] ≤ t < times[k+1]`; the last value
+/// holds from `times[last]` on. Times are seconds, strictly increasing.
+///
+/// # Example
+/// ```
+/// use nalgebra::SVector;
+/// use steer_framework::InputSchedule;
+/// let mut s = InputSchedule::<1>::new();
+/// s.push(0.0, SVector::from([1.0]))?;
+/// s.push(2.0, SVector::from([5.0]))?;
+/// assert_eq!(s.at(1.999)?[0], 1.0);
+/// assert_eq!(s.at(2.0)?[0], 5.0);
+/// assert!(s.at(-0.1).is_err()); // before the schedule starts: an error, not a guess
+/// # Ok::<(), steer_framework::DataError>(())
+/// ```
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct InputSchedule<const NU: usize> {
+    /// Switching times in seconds.
+    pub times: Vec<f64>,
+    /// The input held from each switching time.
+    pub values: Vec<SVector<f64, NU>>,
+}
+
+impl<const NU: usize> InputSchedule<NU> {
+    /// An empty schedule.
+    ///
+    /// # Example
+    /// ```
+    /// assert!(steer_framework::InputSchedule::<2>::new().times.is_empty());
+    /// ```
+    pub fn new() -> Self {
+        Self {
+            times: Vec::new(),
+            values: Vec::new(),
+        }
+    }
+
+    /// Appends a switching time and the value held from it.
+    ///
+    /// # Errors
+    /// [`DataError::Invalid`] when `t` does not increase or a value is not finite.
+    ///
+    /// # Example
+    /// See [`InputSchedule`].
+    pub fn push(&mut self, t: f64, u: SVector<f64, NU>) -> Result<(), DataError> {
+        let k = self.times.len();
+        if !t.is_finite() {
+            return Err(DataError::Invalid(format!(
+                "input {k}: time {t} is not finite"
+            )));
+        }
+        if let Some(&last) = self.times.last()
+            && t <= last
+        {
+            return Err(DataError::Invalid(format!(
+                "input {k}: time {t} s does not follow {last} s"
+            )));
+        }
+        if let Some(i) = u.iter().position(|v| !v.is_finite()) {
+            return Err(DataError::Invalid(format!(
+                "input {k} (t = {t} s): component {i} is not finite"
+            )));
+        }
+        self.times.push(t);
+        self.values.push(u);
+        Ok(())
+    }
+
+    /// The index of the interval holding `t`.
+    ///
+    /// # Errors
+    /// [`DataError::Invalid`] when the schedule is empty, `t` is not finite or precedes it.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::SVector;
+    /// let mut s = steer_framework::InputSchedule::<1>::new();
+    /// s.push(0.0, SVector::from([0.0]))?;
+    /// s.push(1.0, SVector::from([1.0]))?;
+    /// assert_eq!(s.index_at(0.5)?, 0);
+    /// assert_eq!(s.index_at(7.0)?, 1);
+    /// # Ok::<(), steer_framework::DataError>(())
+    /// ```
+    pub fn index_at(&self, t: f64) -> Result<usize, DataError> {
+        let first = *self
+            .times
+            .first()
+            .ok_or_else(|| DataError::Invalid(String::from("the input schedule is empty")))?;
+        if !t.is_finite() || t < first {
+            return Err(DataError::Invalid(format!(
+                "no input at t = {t} s: the schedule starts at {first} s"
+            )));
+        }
+        Ok(self.times.partition_point(|&tk| tk <= t) - 1)
+    }
+
+    /// The input at time `t` (zero-order hold).
+    ///
+    /// # Errors
+    /// As [`InputSchedule::index_at`].
+    ///
+    /// # Example
+    /// See [`InputSchedule`].
+    pub fn at(&self, t: f64) -> Result<SVector<f64, NU>, DataError> {
+        Ok(self.values[self.index_at(t)?])
+    }
+
+    /// Writes CSV: `t [s]` then one column per input.
+    ///
+    /// # Errors
+    /// [`DataError::Io`] when writing fails.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::SVector;
+    /// use steer_framework::{InputSchedule, Signal};
+    /// let names = [Signal::new("v", "m/s")];
+    /// let mut s = InputSchedule::<1>::new();
+    /// s.push(0.0, SVector::from([0.002]))?;
+    /// let mut buf = Vec::new();
+    /// s.write_csv(&mut buf, &names)?;
+    /// assert_eq!(InputSchedule::<1>::read_csv(buf.as_slice(), &names)?, s);
+    /// # Ok::<(), steer_framework::DataError>(())
+    /// ```
+    pub fn write_csv<W: Write>(&self, writer: W, names: &[Signal; NU]) -> Result<(), DataError> {
+        let mut header = vec![String::from("t [s]")];
+        header.extend(names.iter().map(Signal::header));
+        let rows = self.times.iter().zip(&self.values).map(|(t, u)| {
+            let mut row = vec![Some(*t)];
+            row.extend(u.iter().map(|v| Some(*v)));
+            row
+        });
+        csvio::write_rows(writer, Path::new("<memory>"), &header, rows)
+    }
+
+    /// Reads CSV written by [`InputSchedule::write_csv`].
+    ///
+    /// # Errors
+    /// [`DataError::Parse`] with line and column.
+    ///
+    /// # Example
+    /// See [`InputSchedule::write_csv`].
+    pub fn read_csv<R: Read>(reader: R, names: &[Signal; NU]) -> Result<Self, DataError> {
+        let table = Table::read(reader, csvio::source_name(None))?;
+        let expected: Vec<Signal> = std::iter::once(Signal::new("t", "s"))
+            .chain(names.iter().copied())
+            .collect();
+        check_header(&table, &expected)?;
+        let mut out = Self::new();
+        for (line, row) in &table.rows {
+            let t = table.number(*line, 0, &row[0])?;
+            let mut u = SVector::<f64, NU>::zeros();
+            for i in 0..NU {
+                u[i] = table.number(*line, i + 1, &row[i + 1])?;
+            }
+            out.push(t, u)
+                .map_err(|e| table.error(*line, 0, e.to_string()))?;
+        }
+        Ok(out)
+    }
+}
