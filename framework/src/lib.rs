@@ -40,6 +40,7 @@ pub mod error;
 pub mod gaussian;
 pub mod hardware;
 pub mod integrate;
+pub mod json;
 pub mod linearize;
 pub mod measurement;
 pub mod measurements;

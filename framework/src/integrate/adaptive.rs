@@ -405,7 +405,8 @@ where
     let sk = x.map(|v| s.atol + s.rtol * v.abs());
     let dnf = (f0.component_div(&sk).norm_squared() / n).sqrt();
     let dny = (x.component_div(&sk).norm_squared() / n).sqrt();
-    let mut h = if dnf <= 1e-10 || dny <= 1e-10 {
+    // Hairer compares the squared norms with 1e-10
+    let mut h = if dnf <= 1e-5 || dny <= 1e-5 {
         1e-6
     } else {
         0.01 * dny / dnf
@@ -517,7 +518,7 @@ where
         if last {
             h = remaining;
         }
-        if h < settings.h_min || h <= round_off * t.abs().max(1.0) {
+        if !last && (h < settings.h_min || h <= round_off * t.abs().max(1.0)) {
             return Err(IntegrationError::StepSizeTooSmall { t, h });
         }
         let step = trial(method, plant, &x, &f, u, p, t, h, settings)?;
