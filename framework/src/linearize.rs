@@ -194,6 +194,59 @@ fn central<const N: usize, const M: usize>(
     Ok((gp - gm) / (plus[j] - minus[j]))
 }
 
+/// Ridders' extrapolation of central differences (Numerical Recipes `dfridr`), one column: starts
+/// at a large step (2 % of the variable, at least 0.02) and shrinks it by 1.4 per stage (24 stages) while a Richardson tableau cancels the
+/// truncation error, keeping the estimate whose successive extrapolations agree best. Robust to
+/// badly scaled variables (e.g. an insertion speed of 2e-3 m/s under κ = 1000 1/m), where a single
+/// `ε^(1/3)` step is either too coarse or too noisy. Points where the model fails (a singularity
+/// within the first, large steps) are skipped by shrinking the step.
+fn ridders<const N: usize, const M: usize>(
+    v: &SVector<f64, N>,
+    j: usize,
+    mut g: impl FnMut(&SVector<f64, N>) -> Result<SVector<f64, M>, ModelError>,
+) -> Result<SVector<f64, M>, ModelError> {
+    const SHRINK: f64 = 1.4;
+    const STAGES: usize = 24;
+    let mut h = 0.02 * v[j].abs().max(1.0);
+    let mut diff = |h: f64| -> Result<SVector<f64, M>, ModelError> {
+        let (mut plus, mut minus) = (*v, *v);
+        plus[j] += h;
+        minus[j] -= h;
+        Ok((g(&plus)? - g(&minus)?) / (plus[j] - minus[j]))
+    };
+    // first stage: shrink until the model evaluates at ±h
+    let mut first = diff(h);
+    let mut tries = 0;
+    while first.is_err() && tries < 30 {
+        h /= SHRINK * SHRINK;
+        first = diff(h);
+        tries += 1;
+    }
+    let mut previous: Vec<SVector<f64, M>> = vec![first?];
+    let mut best = previous[0];
+    let mut best_err = f64::INFINITY;
+    for _ in 1..STAGES {
+        h /= SHRINK;
+        let Ok(column) = diff(h) else { break };
+        let mut current = vec![column];
+        let mut factor = SHRINK * SHRINK;
+        for k in 1..=previous.len() {
+            let next = (current[k - 1] * factor - previous[k - 1]) / (factor - 1.0);
+            factor *= SHRINK * SHRINK;
+            let err = (next - current[k - 1])
+                .amax()
+                .max((next - previous[k - 1]).amax());
+            if err <= best_err {
+                best_err = err;
+                best = next;
+            }
+            current.push(next);
+        }
+        previous = current;
+    }
+    Ok(best)
+}
+
 /// Linearizes a discrete transition by central finite differences (`ε^(1/3)`-relative steps).
 ///
 /// Use for models that cannot run on dual numbers, or to check the AD path.
@@ -258,7 +311,22 @@ where
 /// Whatever the model returns at any perturbed point.
 ///
 /// # Example
-/// See [`check_measurement_jacobians`], which compares this against [`linearize_measurement`].
+/// ```
+/// use nalgebra::SVector;
+/// use steer_framework::{linearize_measurement, linearize_measurement_fd};
+/// # use steer_framework::{Measurement, ModelError, Scalar, Signal};
+/// # struct Range;
+/// # impl Measurement<2, 0, 0, 1> for Range {
+/// #     fn outputs(&self) -> [Signal; 1] { [Signal::new("r", "m")] }
+/// #     fn observe<D: Scalar>(&self, x: &SVector<D, 2>, _u: &SVector<D, 0>, _p: &SVector<D, 0>, _t: f64)
+/// #         -> Result<SVector<D, 1>, ModelError> { Ok(SVector::from([(x[0] * x[0] + x[1] * x[1]).sqrt()])) }
+/// # }
+/// let x = SVector::from([3.0, 4.0]);
+/// let fd = linearize_measurement_fd(&Range, &x, &SVector::zeros(), &SVector::zeros(), 0.0)?;
+/// let ad = linearize_measurement(&Range, &x, &SVector::zeros(), &SVector::zeros(), 0.0)?;
+/// assert!((fd.h - ad.h).amax() < 1e-9);
+/// # Ok::<(), ModelError>(())
+/// ```
 pub fn linearize_measurement_fd<
     M,
     const NX: usize,
@@ -363,7 +431,8 @@ impl JacobianCheck {
     }
 }
 
-/// Compares the AD Jacobians of a discrete transition with central finite differences.
+/// Compares the AD Jacobians of a discrete transition with finite differences (Ridders'
+/// extrapolation of central differences, accurate to ~1e-10 on smooth models).
 ///
 /// Call it in every plant's tests (at a few random states); a failing entry is named by its
 /// signals, e.g. `d(hx)/d(kappa)`.
@@ -401,16 +470,29 @@ where
     F: DiscretePlant<NX, NU, NP>,
 {
     let ad = linearize(model, x, u, p, t, dt)?;
-    let fd = linearize_fd(model, x, u, p, t, dt)?;
+    let (mut fa, mut fb, mut fp) = (
+        SMatrix::<f64, NX, NX>::zeros(),
+        SMatrix::<f64, NX, NU>::zeros(),
+        SMatrix::<f64, NX, NP>::zeros(),
+    );
+    for j in 0..NX {
+        fa.set_column(j, &ridders(x, j, |xp| model.transition(xp, u, p, t, dt))?);
+    }
+    for j in 0..NU {
+        fb.set_column(j, &ridders(u, j, |up| model.transition(x, up, p, t, dt))?);
+    }
+    for j in 0..NP {
+        fp.set_column(j, &ridders(p, j, |pp| model.transition(x, u, pp, t, dt))?);
+    }
     let (xs, us, ps) = (model.states(), model.inputs(), model.parameters());
     let mut check = JacobianCheck::none();
-    check.compare(&ad.a, &fd.a, &xs, &xs);
-    check.compare(&ad.b, &fd.b, &xs, &us);
-    check.compare(&ad.dp, &fd.dp, &xs, &ps);
+    check.compare(&ad.a, &fa, &xs, &xs);
+    check.compare(&ad.b, &fb, &xs, &us);
+    check.compare(&ad.dp, &fp, &xs, &ps);
     Ok(check)
 }
 
-/// Compares the AD Jacobians of a measurement model with central finite differences.
+/// Compares the AD Jacobians of a measurement model with finite differences (Ridders).
 ///
 /// `states`, `inputs` and `parameters` name the columns (take them from the plant).
 ///
@@ -458,11 +540,24 @@ where
     M: Measurement<NX, NU, NP, NY>,
 {
     let ad = linearize_measurement(sensor, x, u, p, t)?;
-    let fd = linearize_measurement_fd(sensor, x, u, p, t)?;
+    let (mut fh, mut fu, mut fp) = (
+        SMatrix::<f64, NY, NX>::zeros(),
+        SMatrix::<f64, NY, NU>::zeros(),
+        SMatrix::<f64, NY, NP>::zeros(),
+    );
+    for j in 0..NX {
+        fh.set_column(j, &ridders(x, j, |xp| sensor.observe(xp, u, p, t))?);
+    }
+    for j in 0..NU {
+        fu.set_column(j, &ridders(u, j, |up| sensor.observe(x, up, p, t))?);
+    }
+    for j in 0..NP {
+        fp.set_column(j, &ridders(p, j, |pp| sensor.observe(x, u, pp, t))?);
+    }
     let ys = sensor.outputs();
     let mut check = JacobianCheck::none();
-    check.compare(&ad.h, &fd.h, &ys, states);
-    check.compare(&ad.hu, &fd.hu, &ys, inputs);
-    check.compare(&ad.hp, &fd.hp, &ys, parameters);
+    check.compare(&ad.h, &fh, &ys, states);
+    check.compare(&ad.hu, &fu, &ys, inputs);
+    check.compare(&ad.hp, &fp, &ys, parameters);
     Ok(check)
 }

@@ -17,7 +17,7 @@
 //! use steer_framework::{DiscretePlant, Discretized, Rk4};
 //! use steer_plants::MagneticNeedle;
 //! let model = Discretized::new(MagneticNeedle::default(), Rk4);
-//! let x0 = SVector::from([0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, -1.0, 0.0]);
+//! let x0 = SVector::<f64, 9>::from([0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, -1.0, 0.0]);
 //! let x1 = model.transition(&x0, &SVector::from([0.002, 0.0, 0.0, 0.0]), &SVector::from([10.0]), 0.0, 1.0)?;
 //! assert!((x1[1] + 0.002).abs() < 1e-15 && x1[0].abs() < 1e-15);
 //! # Ok::<(), steer_framework::ModelError>(())

@@ -28,7 +28,7 @@ use crate::vectors::{get3, normalization, perpendicular_part, set3};
 /// use nalgebra::SVector;
 /// use steer_framework::Plant;
 /// use steer_plants::MagneticNeedle;
-/// let x = SVector::from([0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0]);
+/// let x = SVector::<f64, 9>::from([0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0]);
 /// let u = SVector::from([0.002, 0.0, 0.0, 0.0]); // 2 mm/s, field fixed
 /// let dx = MagneticNeedle::default().derivative(&x, &u, &SVector::from([10.0]), 0.0)?;
 /// let curvature = (dx[3].powi(2) + dx[4].powi(2) + dx[5].powi(2)).sqrt() / 0.002;

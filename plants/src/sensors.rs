@@ -163,7 +163,7 @@ impl<const NX: usize, const NU: usize, const NP: usize> Measurement<NX, NU, NP, 
 /// use steer_framework::Measurement;
 /// use steer_plants::OpacityDepth;
 /// let sensor = OpacityDepth { offset_grey: 100.0, ..OpacityDepth::default() };
-/// let x = SVector::from([0.0, 0.0, 2e-3, 0.0, 1.0, 0.0]); // 2 mm deep
+/// let x = SVector::<f64, 6>::from([0.0, 0.0, 2e-3, 0.0, 1.0, 0.0]); // 2 mm deep
 /// let y = Measurement::<6, 4, 1, 1>::observe(&sensor, &x, &SVector::zeros(), &SVector::zeros(), 0.0)?;
 /// assert!((y[0] - 109.0).abs() < 1e-12);
 /// assert!((sensor.depth_from_grey(109.0) - 2e-3).abs() < 1e-15);
