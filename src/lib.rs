@@ -1,1 +1,31 @@
-//! steer
+//! # steer
+//!
+//! Nonlinear estimation and control of magnetically steered continuum devices, with plug-in
+//! plants. This umbrella crate re-exports the member crates and holds the `needle` and
+//! `catheter` applications:
+//! - [`framework`]: scalar abstraction (f64 and dual numbers), model traits, integrators, AD
+//!   linearization, data types, hardware traits;
+//! - [`plants`]: magnetic, bicycle and tip-heading needle models and their sensors;
+//! - [`observers`], [`controllers`], [`adapters`]: estimation, control and the hardware edge.
+//!
+//! # Example
+//! ```
+//! use steer::framework::{nalgebra::SVector, Discretized, DiscretePlant, Rk4};
+//! use steer::plants::TipNeedle;
+//! let model = Discretized::new(TipNeedle::default(), Rk4);
+//! let x0 = SVector::<f64, 6>::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+//! let x1 = model.transition(&x0, &SVector::from([1e-3, 0.0, 0.0, 0.0]), &SVector::from([455.0]), 0.0, 1.0)?;
+//! assert!((x1[2] - 1e-3).abs() < 1e-15); // 1 mm/s straight down for 1 s
+//! # Ok::<(), steer::framework::ModelError>(())
+//! ```
+
+pub use steer_adapters as adapters;
+pub use steer_controllers as controllers;
+pub use steer_framework as framework;
+pub use steer_observers as observers;
+pub use steer_plants as plants;
+
+/// The README's code blocks, compiled and run as doctests so they cannot rot.
+#[doc = include_str!("../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeDoctests;

@@ -5,8 +5,8 @@
 //! - [`Plant`] (continuous `ẋ = f(x, u, p, t)`), [`DiscretePlant`] (`x⁺ = F(x, u, p, t, dt)`),
 //!   [`Measurement`] (`y = h(x, u, p, t)`), with named, unit-carrying [`Signal`]s.
 //! - Integrators written here: [`Euler`], [`Rk4`], [`Dopri5`], [`Dop853`] at a fixed step, generic
-//!   over the scalar, and adaptive DOPRI5/DOP853 ([`integrate_adaptive`], [`simulate`]) on `f64`.
-//! - Linearization by AD through the integrator ([`linearize`], [`linearize_measurement`]), a
+//!   over the scalar, and adaptive DOPRI5/DOP853 ([`integrate_adaptive`], [`simulate()`]) on `f64`.
+//! - Linearization by AD through the integrator ([`linearize()`], [`linearize_measurement`]), a
 //!   finite-difference fallback, and [`check_jacobians`] for plant authors.
 //! - Data: [`Gaussian`], [`Trajectory`], [`InputSchedule`] (zero-order hold),
 //!   [`MeasurementLog`] (several sensors at their own rates), with CSV and JSON I/O.

@@ -516,10 +516,6 @@ where
 /// assert!(c.passes(1e-8));
 /// # Ok::<(), ModelError>(())
 /// ```
-#[expect(
-    clippy::too_many_arguments,
-    reason = "point plus the three name arrays"
-)]
 pub fn check_measurement_jacobians<
     M,
     const NX: usize,

@@ -37,10 +37,6 @@ use crate::{
 /// assert!((traj.states[2][0] + 1.0).abs() < 1e-12);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
-#[expect(
-    clippy::too_many_arguments,
-    reason = "method, plant, initial state, inputs, parameters, samples, settings"
-)]
 pub fn simulate<P, const NX: usize, const NU: usize, const NP: usize>(
     method: AdaptiveMethod,
     plant: &P,
@@ -66,7 +62,7 @@ where
     let mut x = *x0;
     let mut t = t_start;
     for &ts in &sample_times[1..] {
-        if !(ts > t) {
+        if ts.partial_cmp(&t) != Some(std::cmp::Ordering::Greater) {
             return Err(IntegrationError::Schedule(format!(
                 "sample time {ts} s does not follow {t} s"
             )));

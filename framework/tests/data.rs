@@ -1,5 +1,10 @@
 //! Data types: CSV and JSON round trips, malformed input with file/line/column, Gaussians,
 //! truth simulation through a zero-order-hold schedule.
+#![expect(
+    clippy::float_cmp,
+    reason = "zero-order hold returns stored values exactly"
+)]
+#![expect(clippy::panic, reason = "test helper reports an unexpected error kind")]
 
 mod common;
 

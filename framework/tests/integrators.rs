@@ -1,5 +1,9 @@
 //! Integrator tests: tableau consistency and order conditions, measured convergence order, closed
 //! forms, cross-check against the `differential-equations` crate, AD through a step, errors.
+#![expect(
+    clippy::unwrap_used,
+    reason = "test helpers outside #[test] functions unwrap freely"
+)]
 
 mod common;
 
@@ -73,8 +77,8 @@ fn stage_weights<const S: usize>(tab: &Tableau<S>, t: &Tree) -> [f64; S] {
     let mut g = [1.0; S];
     for child in &t.0 {
         let gc = stage_weights(tab, child);
-        for i in 0..S {
-            g[i] *= (0..S).map(|j| tab.a[i][j] * gc[j]).sum::<f64>();
+        for (gi, row) in g.iter_mut().zip(tab.a.iter()) {
+            *gi *= row.iter().zip(gc.iter()).map(|(a, c)| a * c).sum::<f64>();
         }
     }
     g

@@ -1,1 +1,125 @@
-fn main() {}
+//! Per plant: derivative in f64 vs dual numbers, and linearization of one RK4 step by AD vs
+//! finite differences. Target (issue 2): one RK4 step of the magnetic needle with its full
+//! 9×(9+4+1) Jacobian ≤ 2 µs.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::SVector;
+use num_dual::{Dual64, DualSVec64};
+use std::hint::black_box;
+use steer_framework::{DiscretePlant, Discretized, Plant, Rk4, linearize, linearize_fd};
+use steer_plants::{BicycleNeedle, MagneticNeedle, TipNeedle};
+
+fn x9() -> SVector<f64, 9> {
+    let h = SVector::<f64, 3>::from([0.3, -0.9, 0.1]).normalize();
+    let b = SVector::<f64, 3>::from([0.6, -0.7, 0.2]).normalize();
+    SVector::from([1e-3, -2e-2, 5e-4, h[0], h[1], h[2], b[0], b[1], b[2]])
+}
+
+fn bench_plant9<P: Plant<9, 4, 1> + Copy>(c: &mut Criterion, name: &str, plant: P, param: f64) {
+    let (x, u, p) = (
+        x9(),
+        SVector::from([0.002, 0.0, 0.0, 0.1]),
+        SVector::from([param]),
+    );
+    let mut g = c.benchmark_group(name);
+    g.bench_function("derivative_f64", |b| {
+        b.iter(|| plant.derivative(black_box(&x), black_box(&u), black_box(&p), 0.0))
+    });
+    let (xd, ud, pd) = (
+        x.map(Dual64::from_re),
+        u.map(Dual64::from_re),
+        p.map(Dual64::from_re),
+    );
+    g.bench_function("derivative_dual64", |b| {
+        b.iter(|| plant.derivative(black_box(&xd), black_box(&ud), black_box(&pd), 0.0))
+    });
+    let (xw, uw, pw) = (
+        x.map(DualSVec64::<14>::from_re),
+        u.map(DualSVec64::<14>::from_re),
+        p.map(DualSVec64::<14>::from_re),
+    );
+    g.bench_function("derivative_dualsvec14", |b| {
+        b.iter(|| plant.derivative(black_box(&xw), black_box(&uw), black_box(&pw), 0.0))
+    });
+    let model = Discretized::new(plant, Rk4);
+    g.bench_function("rk4_step_f64", |b| {
+        b.iter(|| model.transition(black_box(&x), black_box(&u), black_box(&p), 0.0, 0.27))
+    });
+    g.bench_function("rk4_step_with_jacobian_ad", |b| {
+        b.iter(|| {
+            linearize(
+                &model,
+                black_box(&x),
+                black_box(&u),
+                black_box(&p),
+                0.0,
+                0.27,
+            )
+        })
+    });
+    g.bench_function("rk4_step_with_jacobian_fd", |b| {
+        b.iter(|| {
+            linearize_fd(
+                &model,
+                black_box(&x),
+                black_box(&u),
+                black_box(&p),
+                0.0,
+                0.27,
+            )
+        })
+    });
+    g.finish();
+}
+
+fn bench_needles(c: &mut Criterion) {
+    bench_plant9(c, "magnetic_needle", MagneticNeedle::default(), 10.0);
+    bench_plant9(c, "bicycle_needle", BicycleNeedle::default(), 5.0);
+    let plant = TipNeedle::default();
+    let x = SVector::from([1e-3, -2e-2, 5e-4, 0.0, 0.0, 1.0]);
+    let (u, p) = (
+        SVector::from([0.001, 0.02, 0.0, 0.0]),
+        SVector::from([455.0]),
+    );
+    let mut g = c.benchmark_group("tip_needle");
+    g.bench_function("derivative_f64", |b| {
+        b.iter(|| plant.derivative(black_box(&x), black_box(&u), black_box(&p), 0.0))
+    });
+    let (xd, ud, pd) = (
+        x.map(Dual64::from_re),
+        u.map(Dual64::from_re),
+        p.map(Dual64::from_re),
+    );
+    g.bench_function("derivative_dual64", |b| {
+        b.iter(|| plant.derivative(black_box(&xd), black_box(&ud), black_box(&pd), 0.0))
+    });
+    let model = Discretized::new(plant, Rk4);
+    g.bench_function("rk4_step_with_jacobian_ad", |b| {
+        b.iter(|| {
+            linearize(
+                &model,
+                black_box(&x),
+                black_box(&u),
+                black_box(&p),
+                0.0,
+                0.2,
+            )
+        })
+    });
+    g.bench_function("rk4_step_with_jacobian_fd", |b| {
+        b.iter(|| {
+            linearize_fd(
+                &model,
+                black_box(&x),
+                black_box(&u),
+                black_box(&p),
+                0.0,
+                0.2,
+            )
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench_needles);
+criterion_main!(benches);

@@ -76,7 +76,7 @@ impl Plant<9, 4, 1> for BicycleNeedle {
         let b = get3(x, FIELD);
         let cos_phi = b.dot(&h);
         let value = cos_phi.re();
-        if !(value.abs() >= self.singularity_tolerance) {
+        if value.is_nan() || value.abs() < self.singularity_tolerance {
             return Err(ModelError::Singular {
                 what: "B·h_t",
                 value: value.abs(),

@@ -241,10 +241,6 @@ struct Trial<const NX: usize> {
     f_next: SVector<f64, NX>,
 }
 
-#[expect(
-    clippy::too_many_arguments,
-    reason = "private kernel mirrors the step's inputs"
-)]
 fn stages<P, const S: usize, const NX: usize, const NU: usize, const NP: usize>(
     tab: &Tableau<S>,
     plant: &P,
@@ -455,10 +451,6 @@ where
 /// assert!(stats.accepted > 0);
 /// # Ok::<(), steer_framework::IntegrationError>(())
 /// ```
-#[expect(
-    clippy::too_many_arguments,
-    reason = "plant, state, input, parameters, span, method, settings"
-)]
 pub fn integrate_adaptive<P, const NX: usize, const NU: usize, const NP: usize>(
     method: AdaptiveMethod,
     plant: &P,

@@ -1,0 +1,54 @@
+//! `needle`: simulate, identify and steer magnetic needles.
+//!
+//! Every command prints a short human summary on stderr and writes machine-readable JSON
+//! (`--json FILE`, or `-` for stdout) so that it composes with scripts.
+
+mod demo;
+mod plot;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Magnetic needle steering: simulation, identification and control.
+#[derive(Debug, Parser)]
+#[command(name = "needle", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Simulate a magnetic-needle insertion along an S-turn; write CSV, PNG and a JSON summary.
+    Demo(demo::DemoArgs),
+}
+
+/// Writes `value` as pretty JSON to `target` (`-` = stdout).
+pub(crate) fn write_json(target: &PathBuf, value: &serde_json::Value) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(value)?;
+    if target.as_os_str() == "-" {
+        println!("{text}");
+    } else {
+        if let Some(dir) = target.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)?;
+        }
+        std::fs::write(target, text + "\n")?;
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Demo(args) => demo::run(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("needle: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,121 @@
+//! PNG plots of needle runs (plotters, bundled DejaVu Sans font).
+
+use std::path::Path;
+
+use anyhow::anyhow;
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+use steer::framework::Trajectory;
+
+static FONT: &[u8] = include_bytes!("../../../assets/DejaVuSans.ttf");
+
+fn register_font() -> anyhow::Result<()> {
+    plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
+        .map_err(|_| anyhow!("the bundled font could not be loaded"))
+}
+
+fn bounds(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
+    let pad = ((hi - lo) * 0.08).max(0.5);
+    (lo - pad, hi + pad)
+}
+
+/// The S-turn demo: needle path in the insertion plane, and heading/field angles against time.
+pub(crate) fn s_turn(path: &Path, traj: &Trajectory<9>, kappa: f64) -> anyhow::Result<()> {
+    register_font()?;
+    let root = BitMapBackend::new(path, (1200, 560)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (left, right) = root.split_horizontally(520);
+
+    // path, equal axes (mm)
+    let xs: Vec<(f64, f64)> = traj
+        .states
+        .iter()
+        .map(|s| (s[0] * 1e3, s[1] * 1e3))
+        .collect();
+    let (y_lo, y_hi) = bounds(xs.iter().map(|p| p.1));
+    let max_x = xs.iter().map(|p| p.0.abs()).fold(0.0, f64::max);
+    let half = (1.5 * max_x).max(10.0);
+    let mut chart = ChartBuilder::on(&left)
+        .caption(format!("Needle path (κ = {kappa} 1/m)"), ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(55)
+        .build_cartesian_2d(-half..half, y_lo..y_hi)?;
+    chart
+        .configure_mesh()
+        .x_desc("x [mm]")
+        .y_desc("y [mm]")
+        .x_label_formatter(&|v| format!("{v:.1}"))
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .draw()?;
+    chart
+        .draw_series(LineSeries::new(xs.iter().copied(), BLUE.stroke_width(2)))?
+        .label("ball joint p")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+    // field direction every ~3 s, as short red segments
+    let every = (traj.len() / 9).max(1);
+    let arrow_mm = (y_hi - y_lo) * 0.06;
+    chart
+        .draw_series(traj.states.iter().step_by(every).map(|s| {
+            let (x, y) = (s[0] * 1e3, s[1] * 1e3);
+            PathElement::new(
+                vec![(x, y), (x + s[6] * arrow_mm, y + s[7] * arrow_mm)],
+                RED.stroke_width(2),
+            )
+        }))?
+        .label("field direction B")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+    chart
+        .configure_series_labels()
+        .border_style(BLACK)
+        .background_style(WHITE.mix(0.9))
+        .draw()?;
+
+    // angles against time (degrees from −y)
+    let deg = |x: f64, y: f64| x.atan2(-y).to_degrees();
+    let heading: Vec<(f64, f64)> = traj
+        .times
+        .iter()
+        .zip(&traj.states)
+        .map(|(t, s)| (*t, deg(s[3], s[4])))
+        .collect();
+    let field: Vec<(f64, f64)> = traj
+        .times
+        .iter()
+        .zip(&traj.states)
+        .map(|(t, s)| (*t, deg(s[6], s[7])))
+        .collect();
+    let (a_lo, a_hi) = bounds(heading.iter().chain(&field).map(|p| p.1));
+    let t_end = traj.times.last().copied().unwrap_or(1.0);
+    let mut chart = ChartBuilder::on(&right)
+        .caption("Heading and field angle", ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0.0..t_end, a_lo..a_hi)?;
+    chart
+        .configure_mesh()
+        .x_desc("time [s]")
+        .y_desc("angle from -y [deg]")
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .draw()?;
+    chart
+        .draw_series(LineSeries::new(heading, BLUE.stroke_width(2)))?
+        .label("wire heading h_w")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+    chart
+        .draw_series(LineSeries::new(field, RED.stroke_width(2)))?
+        .label("field B")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .border_style(BLACK)
+        .background_style(WHITE.mix(0.9))
+        .draw()?;
+    root.present()?;
+    Ok(())
+}

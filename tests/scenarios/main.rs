@@ -1,0 +1,7 @@
+//! Integration scenarios of the `steer` package (one test binary; one module per scenario).
+#![expect(
+    clippy::unwrap_used,
+    reason = "test helpers outside #[test] functions unwrap freely"
+)]
+
+mod needle_cli;
