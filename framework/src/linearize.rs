@@ -1,12 +1,12 @@
 //! Jacobians of discrete transitions and measurements, by automatic differentiation (exact) or
 //! central finite differences (fallback and check), and [`check_jacobians`] for plant authors.
 //!
-//! The AD path seeds one scalar [`Dual64`] per column (NX + NU + NP passes through the step). For
-//! the small models here this is several times faster than one wide `DualSVec64` pass
-//! (`../shared/spec/crates.md` §2), and it stays allocation-free.
+//! The AD path propagates up to 16 Jacobian columns per evaluation with `DualSVec64` duals
+//! (docs/decisions/0003: one 16-wide pass through the magnetic needle's RK4 step costs ~1.3 µs,
+//! 15 scalar `Dual64` passes ~4.3 µs), and it stays allocation-free.
 
 use nalgebra::{SMatrix, SVector};
-use num_dual::Dual64;
+use num_dual::DualSVec64;
 use serde::Serialize;
 
 use crate::{DiscretePlant, Measurement, ModelError, Signal};
@@ -66,17 +66,52 @@ pub struct MeasurementLinearization<
     pub hp: SMatrix<f64, NY, NP>,
 }
 
-fn lift<const N: usize>(v: &SVector<f64, N>) -> SVector<Dual64, N> {
-    v.map(Dual64::from_re)
+/// Width of the dual numbers used per pass (columns of the Jacobian per evaluation).
+const WIDE: usize = 16;
+/// Width used when all columns fit in it.
+const NARROW: usize = 8;
+
+type Wide<const W: usize> = DualSVec64<W>;
+
+/// Seeds `v`, whose columns start at `offset` in the stacked `[x; u; p]` ordering, for the pass
+/// covering columns `first .. first + W`.
+fn seed<const N: usize, const W: usize>(
+    v: &SVector<f64, N>,
+    offset: usize,
+    first: usize,
+) -> SVector<Wide<W>, N> {
+    v.map_with_location(|i, _, value| {
+        let column = offset + i;
+        let d = Wide::<W>::from_re(value);
+        if column >= first && column < first + W {
+            d.derivative(column - first)
+        } else {
+            d
+        }
+    })
 }
 
-fn seeded<const N: usize>(v: &SVector<f64, N>, j: usize) -> SVector<Dual64, N> {
-    let mut d = lift(v);
-    d[j].eps = 1.0;
-    d
+/// Copies the derivative parts of `out` into the Jacobian columns `first .. first + W`.
+fn scatter<const R: usize, const W: usize>(
+    out: &SVector<Wide<W>, R>,
+    first: usize,
+    total: usize,
+    mut put: impl FnMut(usize, usize, f64),
+) {
+    for (i, d) in out.iter().enumerate() {
+        if let Some(eps) = d.eps.0.as_ref() {
+            for k in 0..W.min(total - first) {
+                put(i, first + k, eps[k]);
+            }
+        }
+    }
 }
 
 /// Linearizes a discrete transition by forward-mode AD (exact to round-off).
+///
+/// All `NX + NU + NP` Jacobian columns are propagated together through the step with wide dual
+/// numbers (`DualSVec64`, 8 or 16 columns per pass), so the step is evaluated once for models up
+/// to 16 columns (e.g. the magnetic needle's 9 + 4 + 1).
 ///
 /// # Errors
 /// Whatever the model or integrator returns ([`ModelError`]).
@@ -94,26 +129,100 @@ pub fn linearize<F, const NX: usize, const NU: usize, const NP: usize>(
 where
     F: DiscretePlant<NX, NU, NP>,
 {
-    let (xd, ud, pd) = (lift(x), lift(u), lift(p));
+    let total = NX + NU + NP;
     let mut lin = Linearization {
-        next: model.transition(x, u, p, t, dt)?,
+        next: SVector::zeros(),
         a: SMatrix::zeros(),
         b: SMatrix::zeros(),
         dp: SMatrix::zeros(),
     };
-    for j in 0..NX {
-        let out = model.transition(&seeded(x, j), &ud, &pd, t, dt)?;
-        lin.a.set_column(j, &out.map(|d| d.eps));
+    if total <= NARROW {
+        lin.next = transition_pass::<F, NARROW, NX, NU, NP>(model, x, u, p, t, dt, 0, &mut lin)?;
+        return Ok(lin);
     }
-    for j in 0..NU {
-        let out = model.transition(&xd, &seeded(u, j), &pd, t, dt)?;
-        lin.b.set_column(j, &out.map(|d| d.eps));
-    }
-    for j in 0..NP {
-        let out = model.transition(&xd, &ud, &seeded(p, j), t, dt)?;
-        lin.dp.set_column(j, &out.map(|d| d.eps));
+    let mut first = 0;
+    while first < total {
+        let next = transition_pass::<F, WIDE, NX, NU, NP>(model, x, u, p, t, dt, first, &mut lin)?;
+        if first == 0 {
+            lin.next = next;
+        }
+        first += WIDE;
     }
     Ok(lin)
+}
+
+#[expect(
+    clippy::too_many_arguments,
+    reason = "one AD pass over the step's full argument list"
+)]
+fn transition_pass<F, const W: usize, const NX: usize, const NU: usize, const NP: usize>(
+    model: &F,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    p: &SVector<f64, NP>,
+    t: f64,
+    dt: f64,
+    first: usize,
+    lin: &mut Linearization<NX, NU, NP>,
+) -> Result<SVector<f64, NX>, ModelError>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    let total = NX + NU + NP;
+    let (xs, us, ps) = (
+        seed::<NX, W>(x, 0, first),
+        seed::<NU, W>(u, NX, first),
+        seed::<NP, W>(p, NX + NU, first),
+    );
+    let out = model.transition(&xs, &us, &ps, t, dt)?;
+    scatter(&out, first, total, |i, col, v| {
+        if col < NX {
+            lin.a[(i, col)] = v;
+        } else if col < NX + NU {
+            lin.b[(i, col - NX)] = v;
+        } else {
+            lin.dp[(i, col - NX - NU)] = v;
+        }
+    });
+    Ok(out.map(|d| d.re))
+}
+
+fn measurement_pass<
+    M,
+    const W: usize,
+    const NX: usize,
+    const NU: usize,
+    const NP: usize,
+    const NY: usize,
+>(
+    sensor: &M,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    p: &SVector<f64, NP>,
+    t: f64,
+    first: usize,
+    lin: &mut MeasurementLinearization<NX, NU, NP, NY>,
+) -> Result<SVector<f64, NY>, ModelError>
+where
+    M: Measurement<NX, NU, NP, NY>,
+{
+    let total = NX + NU + NP;
+    let (xs, us, ps) = (
+        seed::<NX, W>(x, 0, first),
+        seed::<NU, W>(u, NX, first),
+        seed::<NP, W>(p, NX + NU, first),
+    );
+    let out = sensor.observe(&xs, &us, &ps, t)?;
+    scatter(&out, first, total, |i, col, v| {
+        if col < NX {
+            lin.h[(i, col)] = v;
+        } else if col < NX + NU {
+            lin.hu[(i, col - NX)] = v;
+        } else {
+            lin.hp[(i, col - NX - NU)] = v;
+        }
+    });
+    Ok(out.map(|d| d.re))
 }
 
 /// Linearizes a measurement model by forward-mode AD.
@@ -153,24 +262,24 @@ pub fn linearize_measurement<
 where
     M: Measurement<NX, NU, NP, NY>,
 {
-    let (xd, ud, pd) = (lift(x), lift(u), lift(p));
+    let total = NX + NU + NP;
     let mut lin = MeasurementLinearization {
-        y: sensor.observe(x, u, p, t)?,
+        y: SVector::zeros(),
         h: SMatrix::zeros(),
         hu: SMatrix::zeros(),
         hp: SMatrix::zeros(),
     };
-    for j in 0..NX {
-        let out = sensor.observe(&seeded(x, j), &ud, &pd, t)?;
-        lin.h.set_column(j, &out.map(|d| d.eps));
+    if total <= NARROW {
+        lin.y = measurement_pass::<M, NARROW, NX, NU, NP, NY>(sensor, x, u, p, t, 0, &mut lin)?;
+        return Ok(lin);
     }
-    for j in 0..NU {
-        let out = sensor.observe(&xd, &seeded(u, j), &pd, t)?;
-        lin.hu.set_column(j, &out.map(|d| d.eps));
-    }
-    for j in 0..NP {
-        let out = sensor.observe(&xd, &ud, &seeded(p, j), t)?;
-        lin.hp.set_column(j, &out.map(|d| d.eps));
+    let mut first = 0;
+    while first < total {
+        let y = measurement_pass::<M, WIDE, NX, NU, NP, NY>(sensor, x, u, p, t, first, &mut lin)?;
+        if first == 0 {
+            lin.y = y;
+        }
+        first += WIDE;
     }
     Ok(lin)
 }

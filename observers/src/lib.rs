@@ -1,7 +1,28 @@
 //! # steer-observers
 //!
-//! State and parameter estimation for any plant written against `steer_framework`: the EKF with
-//! asynchronous multi-rate sensors, the extended RTS smoother, iterated smoothers and EM
-//! identification. These arrive with the estimation work (see `docs/architecture.md`); this
-//! release holds the crate's place in the workspace and its dependency rule (it depends on
-//! `steer-framework` only).
+//! State and parameter estimation for any plant written against `steer_framework` traits:
+//! - [`filter`] / [`Ekf`]: the extended Kalman filter with asynchronous multi-rate sensors
+//!   (sequential Joseph-form updates, NIS gating, innovations and log-likelihood per update);
+//! - [`smooth`]: the extended RTS smoother with lag-one cross-covariances;
+//!
+//! A model is a [`StateSpaceModel`]: a `DiscretePlant` (e.g. a plant discretized by RK4), its
+//! parameters, process noise ([`ProcessNoise`], per second as in the thesis) and named sensors
+//! with their noise covariances. Measurements come as a `MeasurementLog` (several sensors at
+//! their own rates) and inputs as an `InputSchedule` (zero-order hold).
+//!
+//! # Example
+//! See [`filter`] and [`smooth`].
+
+mod ekf;
+mod error;
+mod grid;
+mod model;
+mod rts;
+mod sensor;
+
+pub use ekf::{Ekf, EkfSettings, FilterPass, FilterStep, RepairRecord, UpdateRecord, filter};
+pub use error::EstimationError;
+pub use grid::{TIME_MERGE_TOLERANCE, TimeGrid};
+pub use model::{ProcessNoise, SensorSpec, StateSpaceModel};
+pub use rts::{Smoothed, smooth};
+pub use sensor::{ObservationLinearization, ObservationModel, SensorModel};

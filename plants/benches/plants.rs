@@ -42,6 +42,17 @@ fn bench_plant9<P: Plant<9, 4, 1> + Copy>(c: &mut Criterion, name: &str, plant: 
         b.iter(|| plant.derivative(black_box(&xw), black_box(&uw), black_box(&pw), 0.0))
     });
     let model = Discretized::new(plant, Rk4);
+    g.bench_function("rk4_step_dual64", |b| {
+        b.iter(|| model.transition(black_box(&xd), black_box(&ud), black_box(&pd), 0.0, 0.27))
+    });
+    g.bench_function("rk4_step_dualsvec14_full_jacobian", |b| {
+        b.iter(|| {
+            let xs = x.map_with_location(|i, _, v| DualSVec64::<14>::from_re(v).derivative(i));
+            let us = u.map_with_location(|i, _, v| DualSVec64::<14>::from_re(v).derivative(9 + i));
+            let ps = p.map_with_location(|i, _, v| DualSVec64::<14>::from_re(v).derivative(13 + i));
+            model.transition(black_box(&xs), black_box(&us), black_box(&ps), 0.0, 0.27)
+        })
+    });
     g.bench_function("rk4_step_f64", |b| {
         b.iter(|| model.transition(black_box(&x), black_box(&u), black_box(&p), 0.0, 0.27))
     });

@@ -92,7 +92,8 @@ where
         for (j, kj) in k.iter().enumerate().take(i) {
             let a = tab.a[i][j];
             if a != 0.0 {
-                xi += kj * D::from(a * dt);
+                let w = a * dt;
+                xi.zip_apply(kj, |xv, kv| *xv += kv * w); // dual × f64: cheaper than dual × dual
             }
         }
         k[i] = plant.derivative(&xi, u, p, t + tab.c[i] * dt)?;
@@ -100,7 +101,8 @@ where
     let mut next = *x;
     for (kb, &b) in k.iter().zip(tab.b.iter()) {
         if b != 0.0 {
-            next += kb * D::from(b * dt);
+            let w = b * dt;
+            next.zip_apply(kb, |xv, kv| *xv += kv * w);
         }
     }
     if next.iter().any(|v| !v.re().is_finite()) {

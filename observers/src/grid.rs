@@ -1,0 +1,129 @@
+//! The time grid of a filter pass: the start, every measurement time and every input switch,
+//! optionally subdivided so that no model step exceeds a maximum.
+
+use steer_framework::{DiscretePlant, InputSchedule, MeasurementLog};
+
+use crate::{EstimationError, StateSpaceModel};
+
+/// Times closer than this (seconds) are one grid point.
+pub const TIME_MERGE_TOLERANCE: f64 = 1e-9;
+
+/// Grid points and, for each, the measurements applied there (sensor index in the model,
+/// record index in the log), in log order.
+///
+/// # Example
+/// ```
+/// use nalgebra::{DMatrix, SMatrix, SVector};
+/// use steer_framework::{Discretized, InputSchedule, Rk4, Signal};
+/// use steer_framework::measurements::{MeasurementLog, SensorChannel};
+/// use steer_observers::{ProcessNoise, SensorModel, StateSpaceModel, TimeGrid};
+/// use steer_plants::{MagneticNeedle, PositionCameraXY};
+/// let model = StateSpaceModel::new(Discretized::new(MagneticNeedle::default(), Rk4), SVector::from([10.0]),
+///     ProcessNoise::PerSecond(SMatrix::<f64, 9, 9>::identity() * 1e-7))?
+///     .with_sensor(SensorModel::<_, 2>::new("camera", PositionCameraXY), DMatrix::identity(2, 2) * 3e-9)?;
+/// let mut u = InputSchedule::new();
+/// u.push(0.0, SVector::from([0.002, 0.0, 0.0, 0.0]))?;
+/// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera", &[Signal::new("px", "m"), Signal::new("py", "m")])]);
+/// log.push(0.5, 0, vec![0.0, -0.001])?;
+/// let grid = TimeGrid::build(&model, &u, &log, 0.0, Some(0.2), None)?;
+/// assert_eq!(grid.times.len(), 4); // 0, 0.2, 0.4, 0.5
+/// assert_eq!(grid.updates[3], vec![(0, 0)]);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct TimeGrid {
+    /// Grid times, strictly increasing, seconds.
+    pub times: Vec<f64>,
+    /// Measurements at each grid time: `(sensor index in the model, record index in the log)`.
+    pub updates: Vec<Vec<(usize, usize)>>,
+}
+
+impl TimeGrid {
+    /// Builds the grid from `t0` to the last measurement (or `t_end` if later).
+    ///
+    /// # Errors
+    /// [`EstimationError::Data`]/[`EstimationError::Settings`] for a measurement before `t0`, a
+    /// sensor the model does not have, a size mismatch, or an invalid `max_step`.
+    ///
+    /// # Example
+    /// See [`TimeGrid`].
+    pub fn build<F, const NX: usize, const NU: usize, const NP: usize>(
+        model: &StateSpaceModel<F, NX, NU, NP>,
+        inputs: &InputSchedule<NU>,
+        log: &MeasurementLog,
+        t0: f64,
+        max_step: Option<f64>,
+        t_end: Option<f64>,
+    ) -> Result<Self, EstimationError>
+    where
+        F: DiscretePlant<NX, NU, NP>,
+    {
+        if let Some(h) = max_step
+            && !(h.is_finite() && h > 0.0)
+        {
+            return Err(EstimationError::Settings {
+                name: "max_step",
+                why: format!("must be finite and > 0, got {h}"),
+            });
+        }
+        inputs.index_at(t0)?;
+        // map the log's sensors onto the model's
+        let mut channel_to_sensor = Vec::with_capacity(log.channels.len());
+        for c in &log.channels {
+            let j = model.sensor_index(&c.name)?;
+            let ny = model.sensors[j].model.dimension();
+            if ny != c.dimension() {
+                return Err(EstimationError::Settings {
+                    name: "measurements",
+                    why: format!(
+                        "sensor `{}` has {ny} outputs in the model, {} in the data",
+                        c.name,
+                        c.dimension()
+                    ),
+                });
+            }
+            channel_to_sensor.push(j);
+        }
+        let last_meas = log.records.last().map_or(t0, |r| r.t);
+        let end = t_end.map_or(last_meas, |t| t.max(last_meas));
+        let mut candidates: Vec<f64> = vec![t0];
+        candidates.extend(log.records.iter().map(|r| r.t));
+        candidates.extend(inputs.times.iter().copied().filter(|&t| t > t0 && t < end));
+        candidates.push(end);
+        candidates.sort_by(f64::total_cmp);
+        let mut times: Vec<f64> = Vec::with_capacity(candidates.len());
+        for t in candidates {
+            match times.last() {
+                Some(&last) if t - last <= TIME_MERGE_TOLERANCE => {}
+                Some(&last) => {
+                    if let Some(h) = max_step {
+                        let pieces = ((t - last) / h).ceil() as usize;
+                        for k in 1..pieces {
+                            times.push(last + (t - last) * k as f64 / pieces as f64);
+                        }
+                    }
+                    times.push(t);
+                }
+                None => times.push(t),
+            }
+        }
+        let mut updates = vec![Vec::new(); times.len()];
+        let mut g = 0;
+        for (k, r) in log.records.iter().enumerate() {
+            if r.t < t0 - TIME_MERGE_TOLERANCE {
+                return Err(EstimationError::Settings {
+                    name: "measurements",
+                    why: format!(
+                        "{} measurement at t = {} s precedes the start t0 = {t0} s",
+                        log.channels[r.sensor].name, r.t
+                    ),
+                });
+            }
+            while g + 1 < times.len() && times[g] < r.t - TIME_MERGE_TOLERANCE {
+                g += 1;
+            }
+            updates[g].push((channel_to_sensor[r.sensor], k));
+        }
+        Ok(Self { times, updates })
+    }
+}
