@@ -151,10 +151,6 @@ where
     Ok(lin)
 }
 
-#[expect(
-    clippy::too_many_arguments,
-    reason = "one AD pass over the step's full argument list"
-)]
 fn transition_pass<F, const W: usize, const NX: usize, const NU: usize, const NP: usize>(
     model: &F,
     x: &SVector<f64, NX>,

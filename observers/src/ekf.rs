@@ -21,21 +21,12 @@ use crate::{EstimationError, SensorSpec, StateSpaceModel, TimeGrid};
 /// assert!(EkfSettings::default().with_nis_gate(-1.0).is_err());
 /// # Ok::<(), steer_observers::EstimationError>(())
 /// ```
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct EkfSettings {
     /// Reject an update whose normalized innovation squared exceeds this (default: no gating).
     pub nis_gate: Option<f64>,
     /// Largest model step, s; longer intervals between grid points are subdivided (default none).
     pub max_step: Option<f64>,
-}
-
-impl Default for EkfSettings {
-    fn default() -> Self {
-        Self {
-            nis_gate: None,
-            max_step: None,
-        }
-    }
 }
 
 impl EkfSettings {
@@ -152,10 +143,10 @@ pub(crate) enum Linearization<'a, const NX: usize> {
     /// At the current estimate (the EKF).
     AtEstimate,
     /// About a nominal trajectory (Gauss–Newton iterated smoothing), with an optional
-    /// Levenberg–Marquardt pseudo-measurement `x = x̄` of covariance `I/λ`.
+    /// Levenberg–Marquardt pseudo-measurement `x = x̄` of covariance `diag(scale)/λ`.
     About {
         nominal: &'a [SVector<f64, NX>],
-        damping: Option<f64>,
+        damping: Option<(f64, &'a SVector<f64, NX>)>,
     },
 }
 
@@ -163,7 +154,14 @@ fn model_error(step: usize, t: f64) -> impl Fn(ModelError) -> EstimationError {
     move |source| EstimationError::Model { step, t, source }
 }
 
-/// Propagates mean and covariance over one interval: returns `(mean, cov, A)`.
+/// Mean, covariance and Jacobian after one prediction.
+pub(crate) struct Propagated<const NX: usize> {
+    pub mean: SVector<f64, NX>,
+    pub cov: SMatrix<f64, NX, NX>,
+    pub jacobian: SMatrix<f64, NX, NX>,
+}
+
+/// Propagates mean and covariance over one interval.
 #[expect(
     clippy::too_many_arguments,
     reason = "model, belief, input, interval, nominal point, step index"
@@ -177,7 +175,7 @@ pub(crate) fn predict_step<F, const NX: usize, const NU: usize, const NP: usize>
     dt: f64,
     nominal: Option<&SVector<f64, NX>>,
     step: usize,
-) -> Result<(SVector<f64, NX>, SMatrix<f64, NX, NX>, SMatrix<f64, NX, NX>), EstimationError>
+) -> Result<Propagated<NX>, EstimationError>
 where
     F: DiscretePlant<NX, NU, NP>,
 {
@@ -189,7 +187,11 @@ where
         None => lin.next,
     };
     let p = lin.a * cov * lin.a.transpose() + model.process_noise.discrete(dt);
-    Ok((next, (p + p.transpose()) * 0.5, lin.a))
+    Ok(Propagated {
+        mean: next,
+        cov: (p + p.transpose()) * 0.5,
+        jacobian: lin.a,
+    })
 }
 
 /// Applies one measurement (Joseph form). Returns the record; on rejection the belief is unchanged.
@@ -377,7 +379,7 @@ where
                 Linearization::AtEstimate => None,
                 Linearization::About { nominal, .. } => nominal.get(n - 1),
             };
-            let (m, c, a) = predict_step(
+            let next = predict_step(
                 model,
                 &mean,
                 &cov,
@@ -387,9 +389,9 @@ where
                 nominal_prev,
                 n,
             )?;
-            mean = m;
-            cov = c;
-            jacobian_in = a;
+            mean = next.mean;
+            cov = next.cov;
+            jacobian_in = next.jacobian;
             guard_covariance(&mut cov, n, t, &mut repairs)?;
         }
         let (predicted_mean, predicted_cov) = (mean, cov);
@@ -419,15 +421,19 @@ where
         }
         if let (
             Linearization::About {
-                damping: Some(lambda),
+                damping: Some((lambda, scale)),
                 ..
             },
             Some(xbar),
         ) = (how, nominal)
         {
-            // Levenberg–Marquardt: pseudo-measurement x = x̄ with covariance I/λ
-            let h = OMatrix::<f64, Dyn, nalgebra::Const<NX>>::identity(NX);
-            let r = DMatrix::<f64>::identity(NX, NX) / lambda;
+            // Levenberg–Marquardt: pseudo-measurement x = x̄ with covariance diag(scale)/λ
+            let h = OMatrix::<f64, Dyn, nalgebra::Const<NX>>::identity_generic(
+                Dyn(NX),
+                nalgebra::Const::<NX>,
+            );
+            let r = DMatrix::<f64>::from_diagonal(&DVector::from_column_slice(scale.as_slice()))
+                / lambda;
             let innovation = DVector::from_column_slice((xbar - mean).as_slice());
             apply_update(
                 &h,
@@ -619,7 +625,7 @@ where
         let mut total = SMatrix::<f64, NX, NX>::identity();
         for _ in 0..pieces {
             self.step += 1;
-            let (m, c, a) = predict_step(
+            let next = predict_step(
                 self.model,
                 &self.belief.mean,
                 &self.belief.cov,
@@ -629,11 +635,11 @@ where
                 None,
                 self.step,
             )?;
-            self.belief.mean = m;
-            self.belief.cov = c;
+            self.belief.mean = next.mean;
+            self.belief.cov = next.cov;
             self.t += h;
             guard_covariance(&mut self.belief.cov, self.step, self.t, &mut self.repairs)?;
-            total = a * total;
+            total = next.jacobian * total;
         }
         Ok(total)
     }

@@ -4,6 +4,8 @@
 //! - [`filter`] / [`Ekf`]: the extended Kalman filter with asynchronous multi-rate sensors
 //!   (sequential Joseph-form updates, NIS gating, innovations and log-likelihood per update);
 //! - [`smooth`]: the extended RTS smoother with lag-one cross-covariances;
+//! - [`smooth_initial_condition`] (the thesis's IEKS) and [`smooth_gauss_newton`] (Gauss–Newton
+//!   IEKS with Levenberg–Marquardt or line-search damping);
 //!
 //! A model is a [`StateSpaceModel`]: a `DiscretePlant` (e.g. a plant discretized by RK4), its
 //! parameters, process noise ([`ProcessNoise`], per second as in the thesis) and named sensors
@@ -16,6 +18,7 @@
 mod ekf;
 mod error;
 mod grid;
+mod iterated;
 mod model;
 mod rts;
 mod sensor;
@@ -23,6 +26,10 @@ mod sensor;
 pub use ekf::{Ekf, EkfSettings, FilterPass, FilterStep, RepairRecord, UpdateRecord, filter};
 pub use error::EstimationError;
 pub use grid::{TIME_MERGE_TOLERANCE, TimeGrid};
+pub use iterated::{
+    Damping, GaussNewtonResult, GaussNewtonSettings, InitialConditionResult,
+    InitialConditionSettings, smooth_data, smooth_gauss_newton, smooth_initial_condition,
+};
 pub use model::{ProcessNoise, SensorSpec, StateSpaceModel};
 pub use rts::{Smoothed, smooth};
 pub use sensor::{ObservationLinearization, ObservationModel, SensorModel};

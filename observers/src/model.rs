@@ -1,5 +1,7 @@
 //! The estimation model: a discrete transition, its parameters, process noise and sensors.
 
+use std::sync::Arc;
+
 use nalgebra::{DMatrix, SMatrix, SVector};
 use steer_framework::gaussian::validate_covariance;
 use steer_framework::{CovarianceError, DiscretePlant};
@@ -55,7 +57,7 @@ impl<const NX: usize> ProcessNoise<NX> {
 /// update, in the squared units of its outputs).
 pub struct SensorSpec<const NX: usize, const NU: usize, const NP: usize> {
     /// The measurement model.
-    pub model: Box<dyn ObservationModel<NX, NU, NP>>,
+    pub model: Arc<dyn ObservationModel<NX, NU, NP>>,
     /// Measurement noise covariance (NY × NY).
     pub noise: DMatrix<f64>,
 }
@@ -164,7 +166,7 @@ where
             });
         }
         self.sensors.push(SensorSpec {
-            model: Box::new(model),
+            model: Arc::new(model),
             noise,
         });
         Ok(self)
