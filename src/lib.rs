@@ -25,6 +25,8 @@ pub use steer_framework as framework;
 pub use steer_observers as observers;
 pub use steer_plants as plants;
 
+pub mod studies;
+
 /// The README's code blocks, compiled and run as doctests so they cannot rot.
 #[doc = include_str!("../README.md")]
 #[cfg(doctest)]

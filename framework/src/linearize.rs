@@ -66,24 +66,24 @@ pub struct MeasurementLinearization<
     pub hp: SMatrix<f64, NY, NP>,
 }
 
-/// Width of the dual numbers used per pass (columns of the Jacobian per evaluation).
+/// Dual widths available for a pass: the narrowest that holds the requested columns is used,
+/// and models with more than 16 columns take several 16-wide passes.
 const WIDE: usize = 16;
-/// Width used when all columns fit in it.
-const NARROW: usize = 8;
 
 type Wide<const W: usize> = DualSVec64<W>;
 
 /// Seeds `v`, whose columns start at `offset` in the stacked `[x; u; p]` ordering, for the pass
-/// covering columns `first .. first + W`.
+/// covering columns `first .. min(first + W, end)`.
 fn seed<const N: usize, const W: usize>(
     v: &SVector<f64, N>,
     offset: usize,
     first: usize,
+    end: usize,
 ) -> SVector<Wide<W>, N> {
     v.map_with_location(|i, _, value| {
         let column = offset + i;
         let d = Wide::<W>::from_re(value);
-        if column >= first && column < first + W {
+        if column >= first && column < (first + W).min(end) {
             d.derivative(column - first)
         } else {
             d
@@ -91,18 +91,65 @@ fn seed<const N: usize, const W: usize>(
     })
 }
 
-/// Copies the derivative parts of `out` into the Jacobian columns `first .. first + W`.
+/// Copies the derivative parts of `out` into the Jacobian columns `first .. min(first + W, end)`.
 fn scatter<const R: usize, const W: usize>(
     out: &SVector<Wide<W>, R>,
     first: usize,
-    total: usize,
+    end: usize,
     mut put: impl FnMut(usize, usize, f64),
 ) {
     for (i, d) in out.iter().enumerate() {
         if let Some(eps) = d.eps.0.as_ref() {
-            for k in 0..W.min(total - first) {
+            for k in 0..W.min(end - first) {
                 put(i, first + k, eps[k]);
             }
+        }
+    }
+}
+
+/// Runs the AD passes over columns `0 .. end` of `[x; u; p]` (end = NX for the state Jacobian
+/// only), choosing the dual width by the number of columns.
+fn transition_jacobian<F, const NX: usize, const NU: usize, const NP: usize>(
+    model: &F,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    p: &SVector<f64, NP>,
+    t: f64,
+    dt: f64,
+    end: usize,
+) -> Result<Linearization<NX, NU, NP>, ModelError>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    let mut lin = Linearization {
+        next: SVector::zeros(),
+        a: SMatrix::zeros(),
+        b: SMatrix::zeros(),
+        dp: SMatrix::zeros(),
+    };
+    let mut first = 0;
+    loop {
+        let remaining = end - first;
+        let next = match remaining {
+            0..=4 => {
+                transition_pass::<F, 4, NX, NU, NP>(model, x, u, p, t, dt, first, end, &mut lin)?
+            }
+            5..=8 => {
+                transition_pass::<F, 8, NX, NU, NP>(model, x, u, p, t, dt, first, end, &mut lin)?
+            }
+            9..=12 => {
+                transition_pass::<F, 12, NX, NU, NP>(model, x, u, p, t, dt, first, end, &mut lin)?
+            }
+            _ => {
+                transition_pass::<F, WIDE, NX, NU, NP>(model, x, u, p, t, dt, first, end, &mut lin)?
+            }
+        };
+        if first == 0 {
+            lin.next = next;
+        }
+        first += WIDE;
+        if first >= end {
+            return Ok(lin);
         }
     }
 }
@@ -110,7 +157,7 @@ fn scatter<const R: usize, const W: usize>(
 /// Linearizes a discrete transition by forward-mode AD (exact to round-off).
 ///
 /// All `NX + NU + NP` Jacobian columns are propagated together through the step with wide dual
-/// numbers (`DualSVec64`, 8 or 16 columns per pass), so the step is evaluated once for models up
+/// numbers (`DualSVec64`, 4 to 16 columns per pass), so the step is evaluated once for models up
 /// to 16 columns (e.g. the magnetic needle's 9 + 4 + 1).
 ///
 /// # Errors
@@ -129,28 +176,52 @@ pub fn linearize<F, const NX: usize, const NU: usize, const NP: usize>(
 where
     F: DiscretePlant<NX, NU, NP>,
 {
-    let total = NX + NU + NP;
-    let mut lin = Linearization {
-        next: SVector::zeros(),
-        a: SMatrix::zeros(),
-        b: SMatrix::zeros(),
-        dp: SMatrix::zeros(),
-    };
-    if total <= NARROW {
-        lin.next = transition_pass::<F, NARROW, NX, NU, NP>(model, x, u, p, t, dt, 0, &mut lin)?;
-        return Ok(lin);
-    }
-    let mut first = 0;
-    while first < total {
-        let next = transition_pass::<F, WIDE, NX, NU, NP>(model, x, u, p, t, dt, first, &mut lin)?;
-        if first == 0 {
-            lin.next = next;
-        }
-        first += WIDE;
-    }
-    Ok(lin)
+    transition_jacobian(model, x, u, p, t, dt, NX + NU + NP)
 }
 
+/// The transition and its state Jacobian `∂F/∂x` only (what a filter's prediction needs): fewer
+/// AD columns than [`linearize`]; `b` and `dp` of the result are zero.
+///
+/// # Errors
+/// Whatever the model or integrator returns ([`ModelError`]).
+///
+/// # Example
+/// ```
+/// use nalgebra::SVector;
+/// use steer_framework::{linearize, linearize_state, Discretized, Rk4};
+/// # use steer_framework::{ModelError, Plant, Scalar, Signal};
+/// # struct Pendulum;
+/// # impl Plant<2, 1> for Pendulum {
+/// #     fn states(&self) -> [Signal; 2] { [Signal::new("q", "rad"), Signal::new("w", "rad/s")] }
+/// #     fn inputs(&self) -> [Signal; 1] { [Signal::new("tau", "1/s^2")] }
+/// #     fn derivative<D: Scalar>(&self, x: &SVector<D, 2>, u: &SVector<D, 1>, _p: &SVector<D, 0>, _t: f64)
+/// #         -> Result<SVector<D, 2>, ModelError> { Ok(SVector::from([x[1], -x[0].sin() + u[0]])) }
+/// # }
+/// let m = Discretized::new(Pendulum, Rk4);
+/// let (x, u) = (SVector::from([0.3, -0.2]), SVector::from([0.1]));
+/// let full = linearize(&m, &x, &u, &SVector::zeros(), 0.0, 0.05)?;
+/// let state = linearize_state(&m, &x, &u, &SVector::zeros(), 0.0, 0.05)?;
+/// assert!((full.a - state.a).amax() < 1e-16 && state.b.amax() == 0.0);
+/// # Ok::<(), ModelError>(())
+/// ```
+pub fn linearize_state<F, const NX: usize, const NU: usize, const NP: usize>(
+    model: &F,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    p: &SVector<f64, NP>,
+    t: f64,
+    dt: f64,
+) -> Result<Linearization<NX, NU, NP>, ModelError>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    transition_jacobian(model, x, u, p, t, dt, NX)
+}
+
+#[expect(
+    clippy::too_many_arguments,
+    reason = "one AD pass over the step's full argument list"
+)]
 fn transition_pass<F, const W: usize, const NX: usize, const NU: usize, const NP: usize>(
     model: &F,
     x: &SVector<f64, NX>,
@@ -159,16 +230,16 @@ fn transition_pass<F, const W: usize, const NX: usize, const NU: usize, const NP
     t: f64,
     dt: f64,
     first: usize,
+    total: usize,
     lin: &mut Linearization<NX, NU, NP>,
 ) -> Result<SVector<f64, NX>, ModelError>
 where
     F: DiscretePlant<NX, NU, NP>,
 {
-    let total = NX + NU + NP;
     let (xs, us, ps) = (
-        seed::<NX, W>(x, 0, first),
-        seed::<NU, W>(u, NX, first),
-        seed::<NP, W>(p, NX + NU, first),
+        seed::<NX, W>(x, 0, first, total),
+        seed::<NU, W>(u, NX, first, total),
+        seed::<NP, W>(p, NX + NU, first, total),
     );
     let out = model.transition(&xs, &us, &ps, t, dt)?;
     scatter(&out, first, total, |i, col, v| {
@@ -204,9 +275,9 @@ where
 {
     let total = NX + NU + NP;
     let (xs, us, ps) = (
-        seed::<NX, W>(x, 0, first),
-        seed::<NU, W>(u, NX, first),
-        seed::<NP, W>(p, NX + NU, first),
+        seed::<NX, W>(x, 0, first, total),
+        seed::<NU, W>(u, NX, first, total),
+        seed::<NP, W>(p, NX + NU, first, total),
     );
     let out = sensor.observe(&xs, &us, &ps, t)?;
     scatter(&out, first, total, |i, col, v| {
@@ -265,8 +336,8 @@ where
         hu: SMatrix::zeros(),
         hp: SMatrix::zeros(),
     };
-    if total <= NARROW {
-        lin.y = measurement_pass::<M, NARROW, NX, NU, NP, NY>(sensor, x, u, p, t, 0, &mut lin)?;
+    if total <= 8 {
+        lin.y = measurement_pass::<M, 8, NX, NU, NP, NY>(sensor, x, u, p, t, 0, &mut lin)?;
         return Ok(lin);
     }
     let mut first = 0;

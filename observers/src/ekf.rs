@@ -6,7 +6,7 @@ use nalgebra::{DMatrix, DVector, Dyn, OMatrix, SMatrix, SVector};
 use serde::Serialize;
 use steer_framework::gaussian::make_symmetric_psd;
 use steer_framework::{
-    DiscretePlant, Gaussian, InputSchedule, MeasurementLog, ModelError, linearize,
+    DiscretePlant, Gaussian, InputSchedule, MeasurementLog, ModelError, linearize_state,
 };
 
 use crate::{EstimationError, SensorSpec, StateSpaceModel, TimeGrid};
@@ -162,10 +162,6 @@ pub(crate) struct Propagated<const NX: usize> {
 }
 
 /// Propagates mean and covariance over one interval.
-#[expect(
-    clippy::too_many_arguments,
-    reason = "model, belief, input, interval, nominal point, step index"
-)]
 pub(crate) fn predict_step<F, const NX: usize, const NU: usize, const NP: usize>(
     model: &StateSpaceModel<F, NX, NU, NP>,
     mean: &SVector<f64, NX>,
@@ -180,8 +176,8 @@ where
     F: DiscretePlant<NX, NU, NP>,
 {
     let at = nominal.unwrap_or(mean);
-    let lin =
-        linearize(&model.transition, at, u, &model.params, t, dt).map_err(model_error(step, t))?;
+    let lin = linearize_state(&model.transition, at, u, &model.params, t, dt)
+        .map_err(model_error(step, t))?;
     let next = match nominal {
         Some(xbar) => lin.next + lin.a * (mean - xbar),
         None => lin.next,

@@ -65,3 +65,12 @@ pub enum EstimationError {
         why: String,
     },
 }
+
+impl From<CovarianceError> for EstimationError {
+    fn from(source: CovarianceError) -> Self {
+        Self::Covariance {
+            what: "covariance",
+            source,
+        }
+    }
+}

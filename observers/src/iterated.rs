@@ -257,7 +257,6 @@ impl<const NX: usize> MapCost<NX> {
         })
     }
 
-    #[expect(clippy::too_many_arguments, reason = "model, data and trajectory")]
     pub(crate) fn evaluate<F, const NU: usize, const NP: usize>(
         &self,
         model: &StateSpaceModel<F, NX, NU, NP>,

@@ -6,6 +6,8 @@
 //! - [`smooth`]: the extended RTS smoother with lag-one cross-covariances;
 //! - [`smooth_initial_condition`] (the thesis's IEKS) and [`smooth_gauss_newton`] (Gauss–Newton
 //!   IEKS with Levenberg–Marquardt or line-search damping);
+//! - [`identify`]: EM identification of `Q`, each sensor's `R` and the model parameters
+//!   (state augmentation, structure options, floors, status and history).
 //!
 //! A model is a [`StateSpaceModel`]: a `DiscretePlant` (e.g. a plant discretized by RK4), its
 //! parameters, process noise ([`ProcessNoise`], per second as in the thesis) and named sensors
@@ -15,7 +17,9 @@
 //! # Example
 //! See [`filter`] and [`smooth`].
 
+mod augment;
 mod ekf;
+mod em;
 mod error;
 mod grid;
 mod iterated;
@@ -23,7 +27,9 @@ mod model;
 mod rts;
 mod sensor;
 
+pub use augment::Augmented;
 pub use ekf::{Ekf, EkfSettings, FilterPass, FilterStep, RepairRecord, UpdateRecord, filter};
+pub use em::{EmIteration, EmResult, EmSettings, EmStatus, Structure, identify};
 pub use error::EstimationError;
 pub use grid::{TIME_MERGE_TOLERANCE, TimeGrid};
 pub use iterated::{

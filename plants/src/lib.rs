@@ -31,5 +31,7 @@ mod vectors;
 
 pub use bicycle_needle::BicycleNeedle;
 pub use magnetic_needle::MagneticNeedle;
-pub use sensors::{FieldSensor, OpacityDepth, PositionCamera, PositionCameraXY, TipCamera};
+pub use sensors::{
+    FieldSensor, FullState, OpacityDepth, PositionCamera, PositionCameraXY, TipCamera,
+};
 pub use tip_needle::TipNeedle;

@@ -215,3 +215,51 @@ impl<const NX: usize, const NU: usize, const NP: usize> Measurement<NX, NU, NP, 
         ]))
     }
 }
+
+/// The whole state as the measurement, `y = x` (the thesis's simulation study, §2.5); the
+/// outputs carry the plant's state names.
+///
+/// # Example
+/// ```
+/// use nalgebra::SVector;
+/// use steer_framework::{Measurement, Plant};
+/// use steer_plants::{FullState, MagneticNeedle};
+/// let sensor = FullState::new(MagneticNeedle::default().states());
+/// let x = SVector::<f64, 9>::from_fn(|i, _| i as f64);
+/// let y = Measurement::<9, 4, 1, 9>::observe(&sensor, &x, &SVector::zeros(), &SVector::zeros(), 0.0)?;
+/// assert_eq!(y, x);
+/// assert_eq!(Measurement::<9, 4, 1, 9>::outputs(&sensor)[3].name, "hx");
+/// # Ok::<(), steer_framework::ModelError>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FullState<const N: usize> {
+    /// Output names (the plant's state signals).
+    pub names: [Signal; N],
+}
+
+impl<const N: usize> FullState<N> {
+    /// A full-state sensor whose outputs are named after `states`.
+    ///
+    /// # Example
+    /// See [`FullState`].
+    pub const fn new(states: [Signal; N]) -> Self {
+        Self { names: states }
+    }
+}
+
+impl<const NX: usize, const NU: usize, const NP: usize> Measurement<NX, NU, NP, NX>
+    for FullState<NX>
+{
+    fn outputs(&self) -> [Signal; NX] {
+        self.names
+    }
+    fn observe<D: Scalar>(
+        &self,
+        x: &SVector<D, NX>,
+        _u: &SVector<D, NU>,
+        _p: &SVector<D, NP>,
+        _t: f64,
+    ) -> Result<SVector<D, NX>, ModelError> {
+        Ok(*x)
+    }
+}

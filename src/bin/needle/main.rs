@@ -4,7 +4,9 @@
 //! (`--json FILE`, or `-` for stdout) so that it composes with scripts.
 
 mod demo;
+mod identify;
 mod plot;
+mod recorded;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -23,6 +25,9 @@ struct Cli {
 enum Command {
     /// Simulate a magnetic-needle insertion along an S-turn; write CSV, PNG and a JSON summary.
     Demo(demo::DemoArgs),
+    /// EM identification of κ (or 1/ℓ), Q and R: the thesis's Table 2.1 study (--simulate) or
+    /// recorded data (--data FILE.csv).
+    Identify(identify::IdentifyArgs),
 }
 
 /// Writes `value` as pretty JSON to `target` (`-` = stdout).
@@ -43,6 +48,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Demo(args) => demo::run(&args),
+        Command::Identify(args) => identify::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

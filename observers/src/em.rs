@@ -1,0 +1,565 @@
+//! Expectation–maximization identification of process noise, measurement noise and model
+//! parameters (thesis Algorithm 1; Shumway–Stoffer M-step for time-varying linearizations).
+//!
+//! Each iteration: E-step = the thesis's IEKS on the initial condition
+//! ([`crate::smooth_initial_condition`]) with the current `Q`, `R_j`; M-step =
+//! ```text
+//! Q   = 1/N Σ_n (1/Δt_n) [ (x̂(n+1|N) − F(x̂(n|N)))(·)ᵀ + P(n+1|N) − C_n A_nᵀ − A_n C_nᵀ + A_n P(n|N) A_nᵀ ]
+//! R_j = 1/M_j Σ_m [ (y_j,m − h_j(x̂(m|N)))(·)ᵀ + H P(m|N) Hᵀ ]
+//! ```
+//! with `C_n = P(n+1, n | N)`, `A_n`, `H` re-linearized at the smoothed states, `1/Δt_n` when `Q`
+//! is per second. Model parameters are identified by augmenting the state with them (zero process
+//! noise): the plant's author writes nothing for it.
+
+use std::sync::Arc;
+
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use serde::Serialize;
+use steer_framework::gaussian::make_symmetric_psd;
+use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog, linearize_state};
+
+use crate::augment::{Augmented, AugmentedSensor};
+use crate::{
+    EkfSettings, EstimationError, InitialConditionSettings, ProcessNoise, StateSpaceModel,
+    TimeGrid, smooth_initial_condition,
+};
+
+/// The structure imposed on an estimated covariance after each M-step.
+///
+/// # Example
+/// ```
+/// use nalgebra::DMatrix;
+/// use steer_observers::Structure;
+/// let m = DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.5, 3.0]);
+/// assert_eq!(Structure::Scalar.apply(&m, &m)[(1, 1)], 2.0);
+/// assert_eq!(Structure::Diagonal.apply(&m, &m)[(0, 1)], 0.0);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Structure {
+    /// Any symmetric PSD matrix.
+    Full,
+    /// Diagonal.
+    Diagonal,
+    /// A scalar times the identity (trace / n).
+    Scalar,
+    /// One scalar per diagonal block of this size (e.g. 3 for the needle's p, h, B blocks).
+    BlockScalar(usize),
+    /// Not estimated: kept at its initial value.
+    Fixed,
+}
+
+impl Structure {
+    /// Projects an unstructured estimate onto the structure (`previous` is returned for `Fixed`).
+    ///
+    /// # Example
+    /// See [`Structure`].
+    pub fn apply(&self, estimate: &DMatrix<f64>, previous: &DMatrix<f64>) -> DMatrix<f64> {
+        let n = estimate.nrows();
+        match self {
+            Self::Full => (estimate + estimate.transpose()) * 0.5,
+            Self::Diagonal => DMatrix::from_diagonal(&estimate.diagonal()),
+            Self::Scalar => DMatrix::identity(n, n) * (estimate.trace() / n.max(1) as f64),
+            Self::BlockScalar(b) => {
+                let b = (*b).max(1);
+                let mut out = DMatrix::zeros(n, n);
+                let mut start = 0;
+                while start < n {
+                    let len = b.min(n - start);
+                    let mean =
+                        (start..start + len).map(|i| estimate[(i, i)]).sum::<f64>() / len as f64;
+                    for i in start..start + len {
+                        out[(i, i)] = mean;
+                    }
+                    start += len;
+                }
+                out
+            }
+            Self::Fixed => previous.clone(),
+        }
+    }
+}
+
+/// Settings of [`identify`].
+///
+/// # Example
+/// ```
+/// use steer_observers::{EmSettings, Structure};
+/// let s = EmSettings::default().with_r_floor("camera", 2.5e-9).with_r_structure("camera", Structure::Diagonal);
+/// assert_eq!(s.max_iterations, 100);
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EmSettings {
+    /// Iteration limit (default 100, as in the thesis's experiments).
+    pub max_iterations: usize,
+    /// Converged when the largest relative change of the parameters, `Q` and every `R_j` (Frobenius)
+    /// between iterations is below this (default 1e-4).
+    pub tolerance: f64,
+    /// Structure of `Q` over the plant's states (default full; parameters always get 0).
+    pub q_structure: Structure,
+    /// Structure of every `R_j` unless overridden (default full).
+    pub r_structure: Structure,
+    /// Per-sensor structures.
+    pub r_structure_overrides: Vec<(String, Structure)>,
+    /// Per-sensor floors on the diagonal of `R_j` (e.g. the thesis's `R_p ≥ 2.5e-9 m²`).
+    pub r_floors: Vec<(String, f64)>,
+    /// The E-step's IEKS settings.
+    pub initial_condition: InitialConditionSettings,
+    /// EKF settings.
+    pub ekf: EkfSettings,
+}
+
+impl Default for EmSettings {
+    fn default() -> Self {
+        Self {
+            max_iterations: 100,
+            tolerance: 1e-4,
+            q_structure: Structure::Full,
+            r_structure: Structure::Full,
+            r_structure_overrides: Vec::new(),
+            r_floors: Vec::new(),
+            initial_condition: InitialConditionSettings {
+                tolerance: 1e-2,
+                max_passes: 20,
+            },
+            ekf: EkfSettings::default(),
+        }
+    }
+}
+
+impl EmSettings {
+    /// Adds a floor on the diagonal of sensor `name`'s `R`.
+    ///
+    /// # Example
+    /// See [`EmSettings`].
+    #[must_use]
+    pub fn with_r_floor(mut self, name: &str, floor: f64) -> Self {
+        self.r_floors.push((name.to_string(), floor));
+        self
+    }
+
+    /// Sets the structure of sensor `name`'s `R`.
+    ///
+    /// # Example
+    /// See [`EmSettings`].
+    #[must_use]
+    pub fn with_r_structure(mut self, name: &str, structure: Structure) -> Self {
+        self.r_structure_overrides
+            .push((name.to_string(), structure));
+        self
+    }
+}
+
+/// How an EM run ended.
+///
+/// # Example
+/// ```
+/// use steer_observers::EmStatus;
+/// let s = EmStatus::Diverged { reason: "singular model".into(), singular_model: true, step: Some(42), t: Some(11.3) };
+/// assert!(!s.is_converged());
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+pub enum EmStatus {
+    /// The tolerance was met.
+    Converged,
+    /// The iteration limit was reached first.
+    IterationLimit,
+    /// An iteration failed; the result holds the last good estimates.
+    Diverged {
+        /// What failed.
+        reason: String,
+        /// Whether the model reported a singularity (e.g. the bicycle model at Bᵀh = 0).
+        singular_model: bool,
+        /// Grid index of the failure, when known.
+        step: Option<usize>,
+        /// Time of the failure, s, when known.
+        t: Option<f64>,
+    },
+}
+
+impl EmStatus {
+    /// Whether the run converged.
+    ///
+    /// # Example
+    /// See [`EmStatus`].
+    pub fn is_converged(&self) -> bool {
+        matches!(self, Self::Converged)
+    }
+}
+
+/// One EM iteration's record.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EmIteration {
+    /// Log-likelihood of the data under the model used in this iteration's E-step.
+    pub log_likelihood: f64,
+    /// Parameters after the M-step.
+    pub params: Vec<f64>,
+    /// `trace(Q)/n` per block of 3 plant states (or one value when the state is not a multiple of 3).
+    pub q_block_traces: Vec<f64>,
+    /// `trace(R_j)/n_j` per sensor.
+    pub r_traces: Vec<f64>,
+    /// EKS passes in the E-step.
+    pub ieks_passes: usize,
+}
+
+/// Result of [`identify`].
+#[derive(Debug, Clone, Serialize)]
+pub struct EmResult<const NX: usize, const NP: usize> {
+    /// Identified parameters.
+    pub params: SVector<f64, NP>,
+    /// Identified process noise over the plant's states (per second or per step, as given).
+    pub q: SMatrix<f64, NX, NX>,
+    /// Identified measurement noise per sensor (name, matrix).
+    pub r: Vec<(String, DMatrix<f64>)>,
+    /// The identified initial state (the last E-step's `x̂(0|N)`).
+    pub initial_state: SVector<f64, NX>,
+    /// Every iteration.
+    pub history: Vec<EmIteration>,
+    /// How the run ended.
+    pub status: EmStatus,
+    /// Times of the smoothed trajectory, s.
+    pub smoothed_times: Vec<f64>,
+    /// Smoothed plant states of the last E-step.
+    pub smoothed_states: Vec<SVector<f64, NX>>,
+    /// How often an `R` floor was applied.
+    pub floors_applied: usize,
+    /// How often an M-step estimate had to be repaired to be PSD.
+    pub psd_repairs: usize,
+}
+
+fn divergence(e: &EstimationError) -> EmStatus {
+    let (step, t, singular) = match e {
+        EstimationError::Model { step, t, source } => (
+            Some(*step),
+            Some(*t),
+            matches!(source, steer_framework::ModelError::Singular { .. }),
+        ),
+        EstimationError::NotPositiveDefinite { step, t, .. }
+        | EstimationError::NonFinite { step, t, .. } => (Some(*step), Some(*t), false),
+        _ => (None, None, false),
+    };
+    EmStatus::Diverged {
+        reason: e.to_string(),
+        singular_model: singular,
+        step,
+        t,
+    }
+}
+
+fn block_traces(q: &DMatrix<f64>, n: usize) -> Vec<f64> {
+    if n.is_multiple_of(3) && n > 0 {
+        (0..n / 3)
+            .map(|b| (0..3).map(|i| q[(3 * b + i, 3 * b + i)]).sum::<f64>() / 3.0)
+            .collect()
+    } else {
+        vec![q.trace() / n.max(1) as f64]
+    }
+}
+
+fn relative_change(new: &DMatrix<f64>, old: &DMatrix<f64>) -> f64 {
+    (new - old).norm() / old.norm().max(new.norm()).max(f64::MIN_POSITIVE)
+}
+
+/// Identifies `Q`, every sensor's `R` and the model parameters by EM from data.
+///
+/// `prior` is the belief about the initial plant state, `parameter_cov` the prior covariance of
+/// the parameter guess `model.params`; both the initial state and the parameters are re-estimated.
+/// `NA` must be `NX + NP` (checked at compile time).
+///
+/// # Errors
+/// Invalid settings or data (unknown sensor, measurement before `t0`). Failures during the
+/// iterations are not errors: they end the run with [`EmStatus::Diverged`] and the last good
+/// estimates (never NaN).
+///
+/// # Example
+/// See `observers/tests/em.rs` and `needle identify`.
+pub fn identify<F, const NX: usize, const NU: usize, const NP: usize, const NA: usize>(
+    model: &StateSpaceModel<F, NX, NU, NP>,
+    prior: &Gaussian<NX>,
+    parameter_cov: &SMatrix<f64, NP, NP>,
+    t0: f64,
+    inputs: &InputSchedule<NU>,
+    log: &MeasurementLog,
+    settings: &EmSettings,
+) -> Result<EmResult<NX, NP>, EstimationError>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    if settings.max_iterations == 0 || !(settings.tolerance.is_finite() && settings.tolerance > 0.0)
+    {
+        return Err(EstimationError::Settings {
+            name: "EM",
+            why: format!(
+                "need max_iterations ≥ 1 and a positive tolerance, got {} and {}",
+                settings.max_iterations, settings.tolerance
+            ),
+        });
+    }
+    let sensor_names: Vec<String> = model
+        .sensors
+        .iter()
+        .map(|s| s.model.name().to_string())
+        .collect();
+    let named = settings
+        .r_floors
+        .iter()
+        .map(|(n, _)| n)
+        .chain(settings.r_structure_overrides.iter().map(|(n, _)| n));
+    for name in named {
+        if !sensor_names.contains(name) {
+            return Err(EstimationError::Settings {
+                name: "EM sensor settings",
+                why: format!(
+                    "no sensor `{name}` (the model has: {})",
+                    sensor_names.join(", ")
+                ),
+            });
+        }
+    }
+    let transition = Augmented::<F, NX, NU, NP, NA>::new(&model.transition);
+    let wrap = |q: &SMatrix<f64, NX, NX>| -> SMatrix<f64, NA, NA> {
+        SMatrix::from_fn(|i, j| if i < NX && j < NX { q[(i, j)] } else { 0.0 })
+    };
+    let per_second = matches!(model.process_noise, ProcessNoise::PerSecond(_));
+    let mut q = *model.process_noise.matrix();
+    let mut r: Vec<DMatrix<f64>> = model.sensors.iter().map(|s| s.noise.clone()).collect();
+    let mut prior_a = Gaussian {
+        mean: SVector::<f64, NA>::from_fn(|i, _| {
+            if i < NX {
+                prior.mean[i]
+            } else {
+                model.params[i - NX]
+            }
+        }),
+        cov: SMatrix::<f64, NA, NA>::from_fn(|i, j| {
+            if i < NX && j < NX {
+                prior.cov[(i, j)]
+            } else if i >= NX && j >= NX {
+                parameter_cov[(i - NX, j - NX)]
+            } else {
+                0.0
+            }
+        }),
+    };
+    let structure_of = |name: &str| {
+        settings
+            .r_structure_overrides
+            .iter()
+            .rev()
+            .find(|(n, _)| n == name)
+            .map_or(settings.r_structure, |(_, s)| *s)
+    };
+    let mut result = EmResult {
+        params: model.params,
+        q,
+        r: sensor_names
+            .iter()
+            .cloned()
+            .zip(r.iter().cloned())
+            .collect(),
+        initial_state: prior.mean,
+        history: Vec::new(),
+        status: EmStatus::IterationLimit,
+        smoothed_times: Vec::new(),
+        smoothed_states: Vec::new(),
+        floors_applied: 0,
+        psd_repairs: 0,
+    };
+    for _iteration in 0..settings.max_iterations {
+        let process_noise = if per_second {
+            ProcessNoise::PerSecond(wrap(&q))
+        } else {
+            ProcessNoise::PerStep(wrap(&q))
+        };
+        let mut aug = StateSpaceModel::new(transition, SVector::<f64, 0>::zeros(), process_noise)?;
+        for (s, rj) in model.sensors.iter().zip(&r) {
+            aug = aug.with_sensor(
+                AugmentedSensor::<NX, NU, NP, NA> {
+                    inner: Arc::clone(&s.model),
+                },
+                rj.clone(),
+            )?;
+        }
+        let grid = TimeGrid::build(&aug, inputs, log, t0, settings.ekf.max_step, None)?;
+        // E-step
+        let e = match smooth_initial_condition(
+            &aug,
+            &prior_a,
+            t0,
+            inputs,
+            log,
+            &settings.ekf,
+            &settings.initial_condition,
+        ) {
+            Ok(e) => e,
+            Err(err) => {
+                result.status = divergence(&err);
+                return Ok(result);
+            }
+        };
+        let ll = e.pass.log_likelihood;
+        let sm = &e.smoothed;
+        if !ll.is_finite() {
+            result.status = EmStatus::Diverged {
+                reason: "log-likelihood is not finite".into(),
+                singular_model: false,
+                step: None,
+                t: None,
+            };
+            return Ok(result);
+        }
+        // M-step: Q over the plant states
+        let mut q_sum = SMatrix::<f64, NA, NA>::zeros();
+        let intervals = sm.means.len().saturating_sub(1);
+        for n in 0..intervals {
+            let t = sm.times[n];
+            let dt = sm.times[n + 1] - t;
+            let u = inputs.at(t)?;
+            let lin = match linearize_state(
+                &transition,
+                &sm.means[n],
+                &u,
+                &SVector::<f64, 0>::zeros(),
+                t,
+                dt,
+            ) {
+                Ok(l) => l,
+                Err(source) => {
+                    result.status = divergence(&EstimationError::Model { step: n, t, source });
+                    return Ok(result);
+                }
+            };
+            let res = sm.means[n + 1] - lin.next;
+            let c = sm.cross_covs[n];
+            let a = lin.a;
+            let term =
+                res * res.transpose() + sm.covs[n + 1] - c * a.transpose() - a * c.transpose()
+                    + a * sm.covs[n] * a.transpose();
+            q_sum += if per_second { term / dt } else { term };
+        }
+        let q_est = DMatrix::from_fn(NX, NX, |i, j| q_sum[(i, j)] / intervals.max(1) as f64);
+        let q_old = DMatrix::from_column_slice(NX, NX, q.as_slice());
+        let mut q_new = SMatrix::<f64, NX, NX>::from_column_slice(
+            settings.q_structure.apply(&q_est, &q_old).as_slice(),
+        );
+        if let Ok(rep) = make_symmetric_psd(&mut q_new, 0.0)
+            && rep.changed()
+        {
+            result.psd_repairs += 1;
+        }
+        // M-step: every R_j
+        let mut r_sum: Vec<DMatrix<f64>> = r
+            .iter()
+            .map(|m| DMatrix::zeros(m.nrows(), m.ncols()))
+            .collect();
+        let mut counts = vec![0usize; r.len()];
+        for (n, ups) in grid.updates.iter().enumerate() {
+            let t = grid.times[n];
+            let u = inputs.at(t)?;
+            for &(j, k) in ups {
+                let lin = match aug.sensors[j].model.linearize(
+                    &sm.means[n],
+                    &u,
+                    &SVector::<f64, 0>::zeros(),
+                    t,
+                ) {
+                    Ok(l) => l,
+                    Err(source) => {
+                        result.status = divergence(&EstimationError::Model { step: n, t, source });
+                        return Ok(result);
+                    }
+                };
+                let nu = DVector::from_column_slice(&log.records[k].value) - &lin.y;
+                let pd = DMatrix::from_column_slice(NA, NA, sm.covs[n].as_slice());
+                r_sum[j] += &nu * nu.transpose() + &lin.h * pd * lin.h.transpose();
+                counts[j] += 1;
+            }
+        }
+        let mut r_new = Vec::with_capacity(r.len());
+        for (j, name) in sensor_names.iter().enumerate() {
+            if counts[j] == 0 {
+                r_new.push(r[j].clone());
+                continue;
+            }
+            let est = &r_sum[j] / counts[j] as f64;
+            let mut m = structure_of(name).apply(&est, &r[j]);
+            for (_, floor) in settings.r_floors.iter().filter(|(n, _)| n == name) {
+                for i in 0..m.nrows() {
+                    if m[(i, i)] < *floor {
+                        m[(i, i)] = *floor;
+                        result.floors_applied += 1;
+                    }
+                }
+            }
+            let eig_min = m.clone().symmetric_eigenvalues().min();
+            if eig_min <= 0.0 {
+                // keep R invertible: raise its spectrum to a tiny positive floor (reported)
+                let floor = 1e-12 * m.amax().max(f64::MIN_POSITIVE);
+                let e = m.clone().symmetric_eigen();
+                let lambda = e.eigenvalues.map(|l| l.max(floor));
+                m = &e.eigenvectors * DMatrix::from_diagonal(&lambda) * e.eigenvectors.transpose();
+                m = (&m + m.transpose()) * 0.5;
+                result.psd_repairs += 1;
+            }
+            r_new.push(m);
+        }
+        // parameters and initial state from the E-step's smoothed x̂(0|N)
+        let x0a = sm.means.first().copied().unwrap_or(e.prior.mean);
+        let params_new = SVector::<f64, NP>::from_fn(|i, _| x0a[NX + i]);
+        if params_new.iter().any(|v| !v.is_finite()) || q_new.iter().any(|v| !v.is_finite()) {
+            result.status = EmStatus::Diverged {
+                reason: "an estimate became non-finite".into(),
+                singular_model: false,
+                step: None,
+                t: None,
+            };
+            return Ok(result);
+        }
+        let change_p = (0..NP)
+            .map(|i| (params_new[i] - result.params[i]).abs() / result.params[i].abs().max(1e-12))
+            .fold(0.0, f64::max);
+        let change_q = relative_change(
+            &DMatrix::from_column_slice(NX, NX, q_new.as_slice()),
+            &q_old,
+        );
+        let change_r = r_new
+            .iter()
+            .zip(&r)
+            .map(|(a, b)| relative_change(a, b))
+            .fold(0.0, f64::max);
+        // record
+        result.history.push(EmIteration {
+            log_likelihood: ll,
+            params: params_new.iter().copied().collect(),
+            q_block_traces: block_traces(&DMatrix::from_column_slice(NX, NX, q_new.as_slice()), NX),
+            r_traces: r_new
+                .iter()
+                .map(|m| m.trace() / m.nrows().max(1) as f64)
+                .collect(),
+            ieks_passes: e.passes,
+        });
+        q = q_new;
+        r = r_new;
+        prior_a.mean = x0a;
+        result.params = params_new;
+        result.q = q;
+        result.r = sensor_names
+            .iter()
+            .cloned()
+            .zip(r.iter().cloned())
+            .collect();
+        result.initial_state = SVector::from_fn(|i, _| x0a[i]);
+        result.smoothed_times = sm.times.clone();
+        result.smoothed_states = sm
+            .means
+            .iter()
+            .map(|m| SVector::from_fn(|i, _| m[i]))
+            .collect();
+        if change_p.max(change_q).max(change_r) < settings.tolerance {
+            result.status = EmStatus::Converged;
+            return Ok(result);
+        }
+    }
+    result.status = EmStatus::IterationLimit;
+    Ok(result)
+}

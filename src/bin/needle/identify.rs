@@ -1,0 +1,104 @@
+//! `needle identify`: EM identification of the needle model's parameter, Q and R.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+use serde_json::json;
+use steer::studies::{NeedleModelKind, Table21Config, run_table21};
+
+/// Options of `needle identify`.
+#[derive(Debug, Args)]
+pub(crate) struct IdentifyArgs {
+    /// Simulate the thesis's Table 2.1 study (identity measurement of all 9 states).
+    #[arg(long, conflicts_with = "data")]
+    simulate: bool,
+    /// Identify from a recorded CSV file (schema in README: `t [s]`, `input.*`, sensor columns).
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Model to fit.
+    #[arg(long, value_enum, default_value = "mnm")]
+    model: NeedleModelKind,
+    /// True κ of the simulation, 1/m.
+    #[arg(long, default_value_t = 10.0)]
+    kappa_true: f64,
+    /// Initial guess of the parameter (κ or 1/ℓ), 1/m.
+    #[arg(long, default_value_t = 15.0)]
+    kappa_guess: f64,
+    /// True Q (per second) and R of the simulation (the thesis sets R = Q).
+    #[arg(long, default_value_t = 5e-7)]
+    q_true: f64,
+    /// Q guess as a multiple of Q_true.
+    #[arg(long, default_value_t = 0.1)]
+    q_guess_factor: f64,
+    /// R guess as a multiple of R_true.
+    #[arg(long, default_value_t = 10.0)]
+    r_guess_factor: f64,
+    /// Number of samples N over the 27 s insertion.
+    #[arg(long, default_value_t = 100)]
+    n: usize,
+    /// Random seed of the simulated data.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// EM iteration limit.
+    #[arg(long, default_value_t = 100)]
+    max_iterations: usize,
+    /// EM tolerance: largest relative change of the parameter, Q and R between iterations.
+    #[arg(long, default_value_t = 1e-4)]
+    tolerance: f64,
+    /// Write the JSON report here (`-` = stdout).
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+pub(crate) fn run(args: &IdentifyArgs) -> anyhow::Result<()> {
+    if let Some(path) = &args.data {
+        return crate::recorded::identify(
+            path,
+            args.model,
+            args.kappa_guess,
+            args.max_iterations,
+            args.json.as_ref(),
+        );
+    }
+    anyhow::ensure!(args.simulate, "give --simulate or --data FILE.csv");
+    let cfg = Table21Config {
+        kappa_true: args.kappa_true,
+        kappa_guess: args.kappa_guess,
+        q_true: args.q_true,
+        r_true: args.q_true,
+        q_guess_factor: args.q_guess_factor,
+        r_guess_factor: args.r_guess_factor,
+        samples: args.n,
+        seed: args.seed,
+        max_iterations: args.max_iterations,
+        tolerance: args.tolerance,
+        ..Table21Config::default()
+    };
+    let report = run_table21(&cfg, args.model).context("identification study")?;
+    eprintln!(
+        "needle identify: {:?} fit, {} = {:.4} 1/m (true {}, error {:.3} %), Q = {:.3e} ({:.1} %), R = {:.3e} ({:.1} %)\n  \
+         RMS position error {:.3} mm (raw measurements {:.3} mm), {} iterations, status {:?}, EM {:.1} ms",
+        args.model,
+        args.model.parameter_name(),
+        report.parameter,
+        cfg.kappa_true,
+        report.parameter_error_percent,
+        report.q,
+        report.q_error_percent,
+        report.r,
+        report.r_error_percent,
+        report.rms_position_error_mm,
+        report.rms_measurement_error_mm,
+        report.iterations,
+        report.status,
+        report.em_wall_seconds * 1e3
+    );
+    if let Some(target) = &args.json {
+        let mut value = serde_json::to_value(&report)?;
+        value["rms_position_error_mm"] = json!(report.rms_position_error_mm);
+        value["wall_seconds"] = json!(report.em_wall_seconds);
+        crate::write_json(target, &value)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,46 @@
+//! Reproducible studies of the thesis (shared by the `needle` binary, the integration tests and
+//! the benches): data generation for the needle models and the EM identification studies.
+//!
+//! This is application wiring, not algorithms: every estimator used here lives in
+//! `steer_observers`, every model in `steer_plants`.
+
+mod compare;
+mod data;
+mod inputs;
+mod table21;
+
+pub use compare::{CompareConfig, CompareReport, CompareTrajectory, ModelFit, run_compare};
+pub use data::{NeedleData, SensorPlan, simulate_needle_data};
+pub use inputs::{constant_turn, s_turn};
+pub use table21::{NeedleModelKind, Table21Config, Table21Report, run_table21};
+
+use steer_framework::{DataError, IntegrationError, ModelError};
+use steer_observers::EstimationError;
+
+/// A failure of a study.
+///
+/// # Example
+/// ```
+/// use steer::studies::StudyError;
+/// let e = StudyError::Config("N must be at least 2".into());
+/// assert!(e.to_string().contains("N must"));
+/// ```
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum StudyError {
+    /// Invalid study configuration.
+    #[error("invalid study configuration: {0}")]
+    Config(String),
+    /// Truth simulation failed.
+    #[error("truth simulation: {0}")]
+    Integration(#[from] IntegrationError),
+    /// A model evaluation failed.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// Data handling failed.
+    #[error(transparent)]
+    Data(#[from] DataError),
+    /// An estimator failed outright (EM failures are a status, not this error).
+    #[error(transparent)]
+    Estimation(#[from] EstimationError),
+}
