@@ -4,7 +4,9 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{SMatrix, SVector};
 use std::hint::black_box;
-use steer::studies::{NeedleModelKind, SensorPlan, Table21Config, run_table21, s_turn, simulate_needle_data};
+use steer::studies::{
+    NeedleModelKind, SensorPlan, Table21Config, run_table21, s_turn, simulate_needle_data,
+};
 
 fn bench_table21(c: &mut Criterion) {
     let cfg = Table21Config::default();
@@ -16,12 +18,25 @@ fn bench_table21(c: &mut Criterion) {
             let u = s_turn(cfg.speed, cfg.duration, dt, cfg.omega_peak);
             let x0 = SVector::from([0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, -1.0, 0.0]);
             u.map(|u| {
-                simulate_needle_data(&x0, cfg.kappa_true, &u, dt, cfg.samples, &(SMatrix::<f64, 9, 9>::identity() * cfg.q_true),
-                    &[SensorPlan::FullState { every: 1, variance: cfg.r_true }], black_box(1))
+                simulate_needle_data(
+                    &x0,
+                    cfg.kappa_true,
+                    &u,
+                    dt,
+                    cfg.samples,
+                    &(SMatrix::<f64, 9, 9>::identity() * cfg.q_true),
+                    &[SensorPlan::FullState {
+                        every: 1,
+                        variance: cfg.r_true,
+                    }],
+                    black_box(1),
+                )
             })
         })
     });
-    g.bench_function("simulate_and_em_mnm_n100", |b| b.iter(|| run_table21(black_box(&cfg), NeedleModelKind::Mnm)));
+    g.bench_function("simulate_and_em_mnm_n100", |b| {
+        b.iter(|| run_table21(black_box(&cfg), NeedleModelKind::Mnm))
+    });
     g.finish();
 }
 

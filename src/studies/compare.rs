@@ -25,9 +25,10 @@ use super::{
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum CompareTrajectory {
-    /// Constant turn: the field rotates at 0.014 rad/s, the steering angle settles at ≈45°.
+    /// Constant turn: the field rotates at 0.05 rad/s; the steering angle grows from 0 to ≈65°
+    /// over the 27 s insertion while the needle turns ever faster.
     T2,
-    /// The field rotates faster (0.06 rad/s) than the needle can follow: hᵀB crosses 0.
+    /// The field rotates at 0.1 rad/s, faster than the needle can follow: hᵀB crosses 0.
     T2Naive,
 }
 
@@ -38,8 +39,8 @@ impl CompareTrajectory {
     /// See [`CompareTrajectory`].
     pub fn field_rate(self) -> f64 {
         match self {
-            Self::T2 => 0.014,
-            Self::T2Naive => 0.06,
+            Self::T2 => 0.05,
+            Self::T2Naive => 0.1,
         }
     }
 }
@@ -203,7 +204,7 @@ where
     P: Plant<9, 4, 1> + Copy + Send + Sync + 'static,
 {
     let q_guess = SMatrix::<f64, 9, 9>::from_diagonal(&SVector::from([
-        1e-6, 1e-6, 1e-6, 1e-4, 1e-4, 1e-4, 1e-7, 1e-7, 1e-7,
+        1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-7, 1e-7, 1e-7,
     ]));
     let model = StateSpaceModel::new(
         Discretized::new(plant, Rk4),

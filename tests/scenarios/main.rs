@@ -4,4 +4,5 @@
     reason = "test helpers outside #[test] functions unwrap freely"
 )]
 
+mod identification;
 mod needle_cli;

@@ -3,10 +3,12 @@
 //! Every command prints a short human summary on stderr and writes machine-readable JSON
 //! (`--json FILE`, or `-` for stdout) so that it composes with scripts.
 
+mod compare;
 mod demo;
 mod identify;
 mod plot;
 mod recorded;
+mod sweep;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -28,6 +30,12 @@ enum Command {
     /// EM identification of κ (or 1/ℓ), Q and R: the thesis's Table 2.1 study (--simulate) or
     /// recorded data (--data FILE.csv).
     Identify(identify::IdentifyArgs),
+    /// Table 2.1 sweeps (κ_true, N, Q_true, guesses): CSV, JSON and a plot per sweep.
+    Sweep(sweep::SweepArgs),
+    /// Fit the magnetic and the bicycle needle models to the same data (thesis §2.8.2).
+    Compare(compare::CompareArgs),
+    /// Simulate a needle insertion and write inputs + measurements in the CSV schema `identify --data` reads.
+    Simulate(recorded::SimulateArgs),
 }
 
 /// Writes `value` as pretty JSON to `target` (`-` = stdout).
@@ -49,6 +57,9 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Demo(args) => demo::run(&args),
         Command::Identify(args) => identify::run(&args),
+        Command::Sweep(args) => sweep::run(&args),
+        Command::Compare(args) => compare::run(&args),
+        Command::Simulate(args) => recorded::simulate(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

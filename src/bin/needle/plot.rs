@@ -119,3 +119,70 @@ pub(crate) fn s_turn(path: &Path, traj: &Trajectory<9>, kappa: f64) -> anyhow::R
     root.present()?;
     Ok(())
 }
+
+/// A sweep: κ error (%) and RMS position error (mm) per sweep point.
+pub(crate) fn sweep(
+    path: &Path,
+    name: &str,
+    reports: &[(String, steer::studies::Table21Report)],
+) -> anyhow::Result<()> {
+    register_font()?;
+    let root = BitMapBackend::new(path, (1100, 450)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (left, right) = root.split_horizontally(550);
+    let n = reports.len();
+    let series = [
+        (
+            "κ error [%] (thesis ≤ 0.62)",
+            reports
+                .iter()
+                .map(|(_, r)| r.parameter_error_percent)
+                .collect::<Vec<_>>(),
+            &left,
+            BLUE,
+        ),
+        (
+            "RMS position error [mm]",
+            reports
+                .iter()
+                .map(|(_, r)| r.rms_position_error_mm)
+                .collect::<Vec<_>>(),
+            &right,
+            RED,
+        ),
+    ];
+    for (title, values, area, color) in series {
+        let top = values.iter().copied().fold(0.0, f64::max).max(1e-6) * 1.15;
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("sweep {name}: {title}"), ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(60)
+            .y_label_area_size(60)
+            .build_cartesian_2d((0..n).into_segmented(), 0.0..top)?;
+        let labels: Vec<String> = reports.iter().map(|(l, _)| l.clone()).collect();
+        chart
+            .configure_mesh()
+            .x_desc(name)
+            .x_label_formatter(&|v| match v {
+                SegmentValue::CenterOf(i) | SegmentValue::Exact(i) => {
+                    labels.get(*i).cloned().unwrap_or_default()
+                }
+                SegmentValue::Last => String::new(),
+            })
+            .y_label_formatter(&|v| format!("{v:.3}"))
+            .draw()?;
+        chart.draw_series(values.iter().enumerate().map(|(i, v)| {
+            let mut bar = Rectangle::new(
+                [
+                    (SegmentValue::Exact(i), 0.0),
+                    (SegmentValue::Exact(i + 1), *v),
+                ],
+                color.filled(),
+            );
+            bar.set_margin(0, 0, 8, 8);
+            bar
+        }))?;
+    }
+    root.present()?;
+    Ok(())
+}

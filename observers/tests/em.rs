@@ -1,0 +1,262 @@
+//! EM identification: monotone log-likelihood and recovery of Q and R on a linear-Gaussian model,
+//! floors and structures, and a typed divergence status at the bicycle model's singularity.
+#![expect(
+    clippy::unwrap_used,
+    reason = "test helpers outside #[test] functions unwrap freely"
+)]
+
+use nalgebra::{DMatrix, SMatrix, SVector};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use rand_distr::{Distribution, StandardNormal};
+use steer_framework::measurements::{MeasurementLog, SensorChannel};
+use steer_framework::{
+    DiscretePlant, Discretized, Gaussian, InputSchedule, Measurement, ModelError, Rk4, Scalar,
+    Signal,
+};
+use steer_observers::{
+    EmSettings, EmStatus, ProcessNoise, SensorModel, StateSpaceModel, Structure, identify,
+};
+
+/// x⁺ = A x + B u, A = [[1, dt], [0, 0.95]], B = [0, dt].
+struct Damped;
+impl DiscretePlant<2, 1> for Damped {
+    fn states(&self) -> [Signal; 2] {
+        [Signal::new("pos", "m"), Signal::new("vel", "m/s")]
+    }
+    fn inputs(&self) -> [Signal; 1] {
+        [Signal::new("acc", "m/s^2")]
+    }
+    fn transition<D: Scalar>(
+        &self,
+        x: &SVector<D, 2>,
+        u: &SVector<D, 1>,
+        _p: &SVector<D, 0>,
+        _t: f64,
+        dt: f64,
+    ) -> Result<SVector<D, 2>, ModelError> {
+        Ok(SVector::from([x[0] + x[1] * dt, x[1] * 0.95 + u[0] * dt]))
+    }
+}
+
+struct Position;
+impl Measurement<2, 1, 0, 1> for Position {
+    fn outputs(&self) -> [Signal; 1] {
+        [Signal::new("pos", "m")]
+    }
+    fn observe<D: Scalar>(
+        &self,
+        x: &SVector<D, 2>,
+        _u: &SVector<D, 1>,
+        _p: &SVector<D, 0>,
+        _t: f64,
+    ) -> Result<SVector<D, 1>, ModelError> {
+        Ok(SVector::from([x[0]]))
+    }
+}
+
+const Q_TRUE: [f64; 2] = [4e-3, 1e-3];
+const R_TRUE: f64 = 0.01;
+
+fn data(n: usize, seed: u64) -> (InputSchedule<1>, MeasurementLog) {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut inputs = InputSchedule::new();
+    let mut log = MeasurementLog::new(vec![SensorChannel::new("gps", &[Signal::new("pos", "m")])]);
+    let mut x = SVector::from([0.0, 0.5]);
+    for k in 0..n {
+        let t = k as f64;
+        let u = (0.1 * t).sin();
+        inputs.push(t, SVector::from([u])).unwrap();
+        let v: f64 = StandardNormal.sample(&mut rng);
+        log.push(t, 0, vec![x[0] + R_TRUE.sqrt() * v]).unwrap();
+        let w: [f64; 2] = [
+            StandardNormal.sample(&mut rng),
+            StandardNormal.sample(&mut rng),
+        ];
+        x = Damped
+            .transition(&x, &SVector::from([u]), &SVector::zeros(), t, 1.0)
+            .unwrap()
+            + SVector::from([Q_TRUE[0].sqrt() * w[0], Q_TRUE[1].sqrt() * w[1]]);
+    }
+    (inputs, log)
+}
+
+fn model(q: f64, r: f64) -> StateSpaceModel<Damped, 2, 1, 0> {
+    StateSpaceModel::new(
+        Damped,
+        SVector::zeros(),
+        ProcessNoise::PerStep(SMatrix::<f64, 2, 2>::identity() * q),
+    )
+    .unwrap()
+    .with_sensor(
+        SensorModel::<_, 1>::new("gps", Position),
+        DMatrix::from_element(1, 1, r),
+    )
+    .unwrap()
+}
+
+#[test]
+fn linear_gaussian_em_log_likelihood_never_decreases_and_recovers_q_and_r() {
+    let (inputs, log) = data(1500, 21);
+    let prior = Gaussian::new(SVector::from([0.0, 0.0]), SMatrix::identity()).unwrap();
+    let settings = EmSettings {
+        q_structure: Structure::Diagonal,
+        max_iterations: 300,
+        tolerance: 1e-6,
+        ..EmSettings::default()
+    };
+    let fit = identify::<_, 2, 1, 0, 2>(
+        &model(1e-1, 1.0),
+        &prior,
+        &SMatrix::zeros(),
+        0.0,
+        &inputs,
+        &log,
+        &settings,
+    )
+    .unwrap();
+    let ll: Vec<f64> = fit.history.iter().map(|h| h.log_likelihood).collect();
+    for w in ll.windows(2) {
+        // EM (and the ECM step on x₀) cannot lower the likelihood of a linear-Gaussian model
+        assert!(
+            w[1] >= w[0] - 1e-9 * w[0].abs(),
+            "log-likelihood fell: {} -> {}",
+            w[0],
+            w[1]
+        );
+    }
+    assert!(
+        ll.last().unwrap() > &(ll[0] + 100.0),
+        "EM made no progress: {ll:?}"
+    );
+    // 1500 samples: sampling error of a variance ~ sqrt(2/1500) ≈ 4 %; allow 25 %
+    let r = fit.r[0].1[(0, 0)];
+    assert!((r - R_TRUE).abs() < 0.25 * R_TRUE, "R = {r}");
+    assert!(
+        (fit.q[(0, 0)] - Q_TRUE[0]).abs() < 0.35 * Q_TRUE[0],
+        "Q = {}",
+        fit.q
+    );
+    assert!(
+        (fit.q[(1, 1)] - Q_TRUE[1]).abs() < 0.35 * Q_TRUE[1],
+        "Q = {}",
+        fit.q
+    );
+    assert!(matches!(
+        fit.status,
+        EmStatus::Converged | EmStatus::IterationLimit
+    ));
+}
+
+#[test]
+fn floors_and_structures_are_applied_and_reported() {
+    let (inputs, log) = data(300, 4);
+    let prior = Gaussian::new(SVector::from([0.0, 0.0]), SMatrix::identity()).unwrap();
+    let settings = EmSettings {
+        q_structure: Structure::Scalar,
+        max_iterations: 5,
+        ..EmSettings::default()
+    }
+    .with_r_floor("gps", 0.05);
+    let fit = identify::<_, 2, 1, 0, 2>(
+        &model(1e-2, 1e-2),
+        &prior,
+        &SMatrix::zeros(),
+        0.0,
+        &inputs,
+        &log,
+        &settings,
+    )
+    .unwrap();
+    assert!(fit.floors_applied > 0);
+    assert!((fit.r[0].1[(0, 0)] - 0.05).abs() < 1e-15); // truth 0.01 lies below the floor
+    assert!((fit.q[(0, 0)] - fit.q[(1, 1)]).abs() < 1e-18 && fit.q[(0, 1)].abs() < 1e-300);
+    assert_eq!(fit.status, EmStatus::IterationLimit);
+    assert_eq!(fit.history.len(), 5);
+    // unknown sensor names in the settings are rejected up front
+    let bad = EmSettings::default().with_r_floor("camera", 1.0);
+    assert!(
+        identify::<_, 2, 1, 0, 2>(
+            &model(1e-2, 1e-2),
+            &prior,
+            &SMatrix::zeros(),
+            0.0,
+            &inputs,
+            &log,
+            &bad
+        )
+        .is_err()
+    );
+}
+
+#[test]
+fn bicycle_model_at_its_singularity_ends_with_a_typed_status_not_nan() {
+    use steer_plants::{BicycleNeedle, FieldSensor, PositionCameraXY};
+    // field rotating at 0.5 rad/s away from a needle that cannot follow: Bᵀh crosses 0 within 4 s
+    let mut inputs = InputSchedule::new();
+    let mut log = MeasurementLog::new(vec![
+        SensorChannel::new("camera", &[Signal::new("px", "m"), Signal::new("py", "m")]),
+        SensorChannel::new(
+            "field",
+            &[
+                Signal::new("Bx", ""),
+                Signal::new("By", ""),
+                Signal::new("Bz", ""),
+            ],
+        ),
+    ]);
+    for k in 0..60 {
+        let t = k as f64 * 0.1;
+        inputs
+            .push(t, SVector::from([0.002, 0.0, 0.0, 0.5]))
+            .unwrap();
+        let angle: f64 = 0.5 * t; // the field direction, measured exactly
+        log.push(t, 0, vec![0.0, -0.002 * t]).unwrap();
+        log.push(t, 1, vec![angle.sin(), -angle.cos(), 0.0])
+            .unwrap();
+    }
+    let model = StateSpaceModel::new(
+        Discretized::new(BicycleNeedle::default(), Rk4),
+        SVector::from([5.0]),
+        ProcessNoise::PerSecond(SMatrix::<f64, 9, 9>::identity() * 1e-8),
+    )
+    .unwrap()
+    .with_sensor(
+        SensorModel::<_, 2>::new("camera", PositionCameraXY),
+        DMatrix::identity(2, 2) * 2.7e-9,
+    )
+    .unwrap()
+    .with_sensor(
+        SensorModel::<_, 3>::new("field", FieldSensor),
+        DMatrix::identity(3, 3) * 1e-10,
+    )
+    .unwrap();
+    let prior = Gaussian::new(
+        SVector::from([0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, -1.0, 0.0]),
+        SMatrix::identity() * 1e-6,
+    )
+    .unwrap();
+    let fit = identify::<_, 9, 4, 1, 10>(
+        &model,
+        &prior,
+        &SMatrix::<f64, 1, 1>::new(25.0),
+        0.0,
+        &inputs,
+        &log,
+        &EmSettings::default(),
+    )
+    .unwrap();
+    match &fit.status {
+        EmStatus::Diverged {
+            singular_model,
+            t,
+            reason,
+            ..
+        } => {
+            assert!(*singular_model, "{reason}");
+            assert!(t.is_some_and(|t| t > 1.0 && t < 6.0), "{reason}");
+        }
+        other => panic!("expected a singular-model divergence, got {other:?}"),
+    }
+    assert!(fit.params[0].is_finite() && fit.q.iter().all(|v| v.is_finite()));
+}

@@ -1,0 +1,120 @@
+//! EM identification scenarios (thesis §2.5 and §2.8.2), through the library and the CLI.
+
+use std::process::Command;
+
+use steer::observers::EmStatus;
+use steer::studies::{
+    CompareConfig, CompareTrajectory, NeedleModelKind, Table21Config, run_compare, run_table21,
+};
+
+#[test]
+fn table21_default_run_reaches_the_thesis_accuracy() {
+    // Thesis §2.5 (Table 2.1 defaults, N = 100): κ within 0.62 % of κ_true = 10 and RMS position
+    // error ≈ 0.81 mm. The reference is the simulation's own truth (κ_true, the true states).
+    let r = run_table21(&Table21Config::default(), NeedleModelKind::Mnm).unwrap();
+    assert!(
+        r.parameter_error_percent < 0.62,
+        "κ = {} ({} %)",
+        r.parameter,
+        r.parameter_error_percent
+    );
+    assert!(
+        r.rms_position_error_mm < 0.81,
+        "RMS {} mm",
+        r.rms_position_error_mm
+    );
+    // the smoother must beat the raw measurements it was given
+    assert!(r.rms_position_error_mm < r.rms_measurement_error_mm);
+    assert!(r.status.is_converged(), "{:?}", r.status);
+    // Q and R recovered from 10× and 0.1× wrong guesses (thesis: total error 157 % → 26 % with N)
+    assert!(
+        r.total_qr_error_percent < 30.0,
+        "{} %",
+        r.total_qr_error_percent
+    );
+}
+
+#[test]
+fn bicycle_model_reports_its_singularity_on_t2_naive() {
+    let r = run_compare(&CompareConfig {
+        trajectory: CompareTrajectory::T2Naive,
+        ..CompareConfig::default()
+    })
+    .unwrap();
+    assert!(
+        r.min_abs_h_dot_b < 0.01,
+        "the truth must cross hᵀB = 0 ({})",
+        r.min_abs_h_dot_b
+    );
+    assert!(
+        matches!(
+            r.binm.status,
+            EmStatus::Diverged {
+                singular_model: true,
+                ..
+            }
+        ),
+        "{:?}",
+        r.binm.status
+    );
+    assert!(
+        !matches!(r.mnm.status, EmStatus::Diverged { .. }),
+        "{:?}",
+        r.mnm.status
+    );
+    assert!(r.binm.parameter.is_finite() && r.binm.q_block_traces.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn simulate_then_identify_from_the_csv_file() {
+    let dir = std::env::temp_dir().join(format!("steer_identify_{}", std::process::id()));
+    let data = dir.join("needle.csv");
+    let sim = Command::new(env!("CARGO_BIN_EXE_needle"))
+        .args(["simulate", "--trajectory", "t2", "--out"])
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(
+        sim.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_needle"))
+        .args([
+            "identify",
+            "--model",
+            "mnm",
+            "--max-iterations",
+            "3",
+            "--json",
+            "-",
+            "--data",
+        ])
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["iterations"], 3);
+    assert!(v["parameter"].as_f64().unwrap().is_finite());
+    assert_eq!(v["r"].as_array().unwrap().len(), 2); // camera and field
+    assert_eq!(v["status"]["status"], "iteration_limit");
+    // a malformed file is reported with its line
+    std::fs::write(dir.join("bad.csv"), "t [s],input.v [m/s]\n0,oops\n").unwrap();
+    let bad = Command::new(env!("CARGO_BIN_EXE_needle"))
+        .args(["identify", "--data"])
+        .arg(dir.join("bad.csv"))
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("bad.csv:2:2"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
