@@ -77,6 +77,10 @@ pub struct Table21Config {
     pub max_iterations: usize,
     /// EM tolerance (relative change of κ, Q, R).
     pub tolerance: f64,
+    /// E-step IEKS: stop when x₀ moves less than this many prior standard deviations.
+    pub ieks_tolerance: f64,
+    /// E-step IEKS: at most this many EKS passes per EM iteration (1 = plain EM).
+    pub ieks_max_passes: usize,
 }
 
 impl Default for Table21Config {
@@ -95,6 +99,8 @@ impl Default for Table21Config {
             seed: 1,
             max_iterations: 100,
             tolerance: 1e-4,
+            ieks_tolerance: 1e-2,
+            ieks_max_passes: 20,
         }
     }
 }
@@ -285,6 +291,10 @@ where
         tolerance: cfg.tolerance,
         q_structure: Structure::Scalar,
         r_structure: Structure::Scalar,
+        initial_condition: steer_observers::InitialConditionSettings {
+            tolerance: cfg.ieks_tolerance,
+            max_passes: cfg.ieks_max_passes.max(1),
+        },
         ..EmSettings::default()
     };
     Ok(identify::<_, 9, 4, 1, 10>(

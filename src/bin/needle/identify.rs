@@ -46,6 +46,12 @@ pub(crate) struct IdentifyArgs {
     /// EM tolerance: largest relative change of the parameter, Q and R between iterations.
     #[arg(long, default_value_t = 1e-4)]
     tolerance: f64,
+    /// E-step: stop the IEKS when x₀ moves less than this many prior standard deviations.
+    #[arg(long, default_value_t = 1e-2)]
+    ieks_tolerance: f64,
+    /// E-step: at most this many EKS passes per EM iteration (1 = plain EM).
+    #[arg(long, default_value_t = 20)]
+    ieks_passes: usize,
     /// Write the JSON report here (`-` = stdout).
     #[arg(long)]
     json: Option<PathBuf>,
@@ -73,6 +79,8 @@ pub(crate) fn run(args: &IdentifyArgs) -> anyhow::Result<()> {
         seed: args.seed,
         max_iterations: args.max_iterations,
         tolerance: args.tolerance,
+        ieks_tolerance: args.ieks_tolerance,
+        ieks_max_passes: args.ieks_passes,
         ..Table21Config::default()
     };
     let report = run_table21(&cfg, args.model).context("identification study")?;
