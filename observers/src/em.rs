@@ -92,7 +92,7 @@ pub struct EmSettings {
     /// Iteration limit (default 100, as in the thesis's experiments).
     pub max_iterations: usize,
     /// Converged when the largest relative change of the parameters, `Q` and every `R_j` (Frobenius)
-    /// between iterations is below this (default 1e-4).
+    /// between iterations is below this (default 1e-3, the value thesis-math §1.8 suggests).
     pub tolerance: f64,
     /// Structure of `Q` over the plant's states (default full; parameters always get 0).
     pub q_structure: Structure,
@@ -112,7 +112,7 @@ impl Default for EmSettings {
     fn default() -> Self {
         Self {
             max_iterations: 100,
-            tolerance: 1e-4,
+            tolerance: 1e-3,
             q_structure: Structure::Full,
             r_structure: Structure::Full,
             r_structure_overrides: Vec::new(),

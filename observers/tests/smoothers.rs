@@ -399,3 +399,41 @@ fn gauss_newton_beats_one_eks_pass_on_a_nonlinear_model() {
     );
     let _ = rng.random_range(0.0..1.0);
 }
+
+#[test]
+fn nis_gate_rejects_an_outlier_and_reports_it() {
+    let mut p = problem(9);
+    // corrupt one measurement by 50 σ
+    let k = 10;
+    p.log.records[k].value[0] += 50.0 * R.sqrt();
+    let gated = filter(
+        &p.model,
+        &p.prior,
+        0.0,
+        &p.inputs,
+        &p.log,
+        &EkfSettings::default().with_nis_gate(25.0).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(gated.rejected, 1);
+    let rejected: Vec<_> = gated
+        .steps
+        .iter()
+        .flat_map(|s| &s.updates)
+        .filter(|u| !u.accepted)
+        .collect();
+    assert_eq!(rejected.len(), 1);
+    assert!(rejected[0].nis > 25.0);
+    // without the gate the outlier is applied and the log-likelihood is much lower
+    let plain = filter(
+        &p.model,
+        &p.prior,
+        0.0,
+        &p.inputs,
+        &p.log,
+        &EkfSettings::default(),
+    )
+    .unwrap();
+    assert_eq!(plain.rejected, 0);
+    assert!(plain.log_likelihood < gated.log_likelihood - 100.0);
+}

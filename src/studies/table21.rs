@@ -98,7 +98,7 @@ impl Default for Table21Config {
             omega_peak: 0.25,
             seed: 1,
             max_iterations: 100,
-            tolerance: 1e-4,
+            tolerance: 1e-3,
             ieks_tolerance: 1e-2,
             ieks_max_passes: 20,
         }
@@ -116,9 +116,17 @@ pub struct Table21Report {
     pub parameter: f64,
     /// `|κ̂ − κ| / κ` in percent (against κ_true, for either model).
     pub parameter_error_percent: f64,
-    /// Identified scalar Q (per second).
+    /// Identified Q (per second), 9×9, rows.
+    pub q_matrix: Vec<Vec<f64>>,
+    /// `tr(Q)/3` of the p, h and B blocks.
+    pub q_block_traces: Vec<f64>,
+    /// Identified R, 9×9, rows.
+    pub r_matrix: Vec<Vec<f64>>,
+    /// `tr(R)/3` of the p, h and B blocks.
+    pub r_block_traces: Vec<f64>,
+    /// Identified scalar Q (per second): tr(Q)/9.
     pub q: f64,
-    /// Identified scalar R.
+    /// Identified scalar R: tr(R)/9.
     pub r: f64,
     /// `|Q̂ − Q| / Q` in percent.
     pub q_error_percent: f64,
@@ -231,8 +239,36 @@ pub fn run_table21(
         100.0 * (q_hat - cfg.q_true).abs() / cfg.q_true,
         100.0 * (r_hat - cfg.r_true).abs() / cfg.r_true,
     );
+    let q_rows: Vec<Vec<f64>> = (0..9)
+        .map(|i| (0..9).map(|j| fitted.q[(i, j)]).collect())
+        .collect();
+    let r_mat = fitted
+        .r
+        .first()
+        .map(|(_, m)| m.clone())
+        .unwrap_or_else(|| DMatrix::zeros(9, 9));
+    let r_rows: Vec<Vec<f64>> = (0..r_mat.nrows())
+        .map(|i| (0..r_mat.ncols()).map(|j| r_mat[(i, j)]).collect())
+        .collect();
+    let blocks = |d: &dyn Fn(usize) -> f64| {
+        (0..3)
+            .map(|b| (0..3).map(|i| d(3 * b + i)).sum::<f64>() / 3.0)
+            .collect::<Vec<f64>>()
+    };
+    let q_block_traces = blocks(&|i| fitted.q[(i, i)]);
+    let r_block_traces = blocks(&|i| {
+        if i < r_mat.nrows() {
+            r_mat[(i, i)]
+        } else {
+            f64::NAN
+        }
+    });
     Ok(Table21Report {
         config: *cfg,
+        q_matrix: q_rows,
+        q_block_traces,
+        r_matrix: r_rows,
+        r_block_traces,
         model,
         parameter: fitted.params[0],
         parameter_error_percent: 100.0 * (fitted.params[0] - cfg.kappa_true).abs() / cfg.kappa_true,

@@ -44,7 +44,7 @@ pub(crate) struct IdentifyArgs {
     #[arg(long, default_value_t = 100)]
     max_iterations: usize,
     /// EM tolerance: largest relative change of the parameter, Q and R between iterations.
-    #[arg(long, default_value_t = 1e-4)]
+    #[arg(long, default_value_t = 1e-3)]
     tolerance: f64,
     /// E-step: stop the IEKS when x₀ moves less than this many prior standard deviations.
     #[arg(long, default_value_t = 1e-2)]
