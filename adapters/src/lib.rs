@@ -1,6 +1,13 @@
 //! # steer-adapters
 //!
-//! The edge of the world: implementations of `steer_framework::Actuator` and
-//! `steer_framework::Sensor` for simulated and real devices, and the closed-loop runner. These
-//! arrive with the closed-loop work (see `docs/architecture.md`); this release holds the crate's
-//! place in the workspace.
+//! The edge of the world: [`SimulatedPlant`] implements `steer_framework::Actuator` and
+//! `steer_framework::Sensor` for any plant (truth by adaptive DOP853 under zero-order hold,
+//! optional process and sensor noise, command limits), and [`run_closed_loop`] drives a sensor,
+//! an estimator and a controller against an actuator, calling `safe_stop` on every error and
+//! writing its log incrementally.
+
+mod runner;
+mod sim;
+
+pub use runner::{ClosedLoop, LoopRecord, RunError, RunSettings, run_closed_loop};
+pub use sim::{CommandLimits, SimulatedPlant};

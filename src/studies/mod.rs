@@ -7,12 +7,16 @@
 mod compare;
 mod data;
 mod inputs;
+mod montecarlo;
 mod table21;
+mod tracking;
 
 pub use compare::{CompareConfig, CompareReport, CompareTrajectory, ModelFit, run_compare};
 pub use data::{NeedleData, SensorPlan, simulate_needle_data};
 pub use inputs::{constant_turn, s_turn};
+pub use montecarlo::{MonteCarloSummary, run_montecarlo};
 pub use table21::{NeedleModelKind, Table21Config, Table21Report, run_table21};
+pub use tracking::{TrackConfig, TrackReport, TrackSample, TrackTrajectory, run_track};
 
 use steer_framework::{DataError, IntegrationError, ModelError};
 use steer_observers::EstimationError;

@@ -6,3 +6,4 @@
 
 mod identification;
 mod needle_cli;
+mod tracking;

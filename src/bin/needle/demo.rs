@@ -198,6 +198,48 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
             format!(", {}", png.display())
         },
     );
+    // closed loop: Lyapunov steering of the tip needle along the cube, EKF in the loop
+    let mut summary = summary;
+    let mut cube_runs = Vec::new();
+    for (noise, saturate) in [(false, false), (true, true)] {
+        let cfg = steer::studies::TrackConfig {
+            noise,
+            saturate,
+            ..steer::studies::TrackConfig::new(steer::studies::TrackTrajectory::Cube)
+        };
+        let r = steer::studies::run_track(&cfg).context("closed-loop cube")?;
+        let name = if noise {
+            "cube_noise_saturation"
+        } else {
+            "cube_ideal"
+        };
+        let png = args.out.join(format!("{name}.png"));
+        if !args.no_plot {
+            crate::plot::track(&png, &r)?;
+        }
+        eprintln!(
+            "  closed loop, cube ({}): average error {:.3} mm, converged average {} mm, final {:.3} mm",
+            if noise {
+                "noise + saturation"
+            } else {
+                "no noise, no saturation"
+            },
+            r.avg_error_mm,
+            r.converged_avg_error_mm
+                .map_or_else(|| "-".into(), |v| format!("{v:.3}")),
+            r.final_error_mm
+        );
+        cube_runs.push(json!({
+            "name": name,
+            "avg_error_mm": r.avg_error_mm,
+            "converged_avg_error_mm": r.converged_avg_error_mm,
+            "final_error_mm": r.final_error_mm,
+            "max_error_mm": r.max_error_mm,
+            "case_counts": r.case_counts,
+            "plot_png": if args.no_plot { serde_json::Value::Null } else { json!(png) },
+        }));
+    }
+    summary["closed_loop_cube"] = json!(cube_runs);
     crate::write_json(&args.out.join("summary.json"), &summary)?;
     if let Some(target) = &args.json {
         crate::write_json(target, &summary)?;

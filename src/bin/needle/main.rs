@@ -6,9 +6,11 @@
 mod compare;
 mod demo;
 mod identify;
+mod montecarlo;
 mod plot;
 mod recorded;
 mod sweep;
+mod track;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -36,6 +38,12 @@ enum Command {
     Compare(compare::CompareArgs),
     /// Simulate a needle insertion and write inputs + measurements in the CSV schema `identify --data` reads.
     Simulate(recorded::SimulateArgs),
+    /// Closed-loop Lyapunov steering of the tip needle on the thesis's scenarios.
+    Track(track::TrackArgs),
+    /// Monte Carlo study of the Lyapunov law (random paths, no noise, no saturation).
+    Montecarlo(montecarlo::MonteCarloArgs),
+    /// Merge Monte Carlo shard summaries.
+    Merge(montecarlo::MergeArgs),
 }
 
 /// Writes `value` as pretty JSON to `target` (`-` = stdout).
@@ -60,6 +68,9 @@ fn main() -> ExitCode {
         Command::Sweep(args) => sweep::run(&args),
         Command::Compare(args) => compare::run(&args),
         Command::Simulate(args) => recorded::simulate(&args),
+        Command::Track(args) => track::run(&args),
+        Command::Montecarlo(args) => montecarlo::run(&args),
+        Command::Merge(args) => montecarlo::merge(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

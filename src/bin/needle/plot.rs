@@ -186,3 +186,73 @@ pub(crate) fn sweep(
     root.present()?;
     Ok(())
 }
+
+/// A tracking run: target against actual path (x–z projection) and error against time.
+pub(crate) fn track(path: &Path, report: &steer::studies::TrackReport) -> anyhow::Result<()> {
+    register_font()?;
+    let root = BitMapBackend::new(path, (1200, 560)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (left, right) = root.split_horizontally(560);
+    let target: Vec<(f64, f64)> = report
+        .samples
+        .iter()
+        .map(|s| (s.target[0] * 1e3, s.target[2] * 1e3))
+        .collect();
+    let actual: Vec<(f64, f64)> = report
+        .samples
+        .iter()
+        .map(|s| (s.actual[0] * 1e3, s.actual[2] * 1e3))
+        .collect();
+    let (x_lo, x_hi) = bounds(target.iter().chain(&actual).map(|p| p.0));
+    let (z_lo, z_hi) = bounds(target.iter().chain(&actual).map(|p| p.1));
+    let mut chart = ChartBuilder::on(&left)
+        .caption(
+            format!(
+                "{}: target vs actual (x-z)",
+                report.config.trajectory.name()
+            ),
+            ("sans-serif", 20),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(55)
+        .build_cartesian_2d(x_lo..x_hi, z_lo..z_hi)?;
+    chart
+        .configure_mesh()
+        .x_desc("x [mm]")
+        .y_desc("z [mm]")
+        .draw()?;
+    chart
+        .draw_series(LineSeries::new(target, BLACK.mix(0.5).stroke_width(2)))?
+        .label("target")
+        .legend(|(x, y)| {
+            PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.5).stroke_width(2))
+        });
+    chart
+        .draw_series(LineSeries::new(actual, BLUE.stroke_width(1)))?
+        .label("needle tip")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+    chart
+        .configure_series_labels()
+        .border_style(BLACK)
+        .background_style(WHITE.mix(0.9))
+        .draw()?;
+    let err: Vec<(f64, f64)> = report.samples.iter().map(|s| (s.t, s.error_mm)).collect();
+    let top = err.iter().map(|e| e.1).fold(0.0, f64::max).max(0.01) * 1.1;
+    let t_end = report.duration_s.max(1.0);
+    let mut chart = ChartBuilder::on(&right)
+        .caption("position error", ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0.0..t_end, 0.0..top)?;
+    chart
+        .configure_mesh()
+        .x_desc("time [s]")
+        .y_desc("|p - p_d| [mm]")
+        .y_label_formatter(&|v| format!("{v:.2}"))
+        .draw()?;
+    chart.draw_series(LineSeries::new(err, RED.stroke_width(2)))?;
+    root.present()?;
+    Ok(())
+}

@@ -1,0 +1,30 @@
+//! Errors of the controllers.
+
+/// A failure of a control law: invalid settings or an input it cannot act on.
+///
+/// # Example
+/// ```
+/// use steer_controllers::ControlError;
+/// let e = ControlError::Settings { name: "alpha", why: "must be > 1".into() };
+/// assert!(e.to_string().contains("alpha"));
+/// ```
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ControlError {
+    /// A setting is invalid.
+    #[error("invalid controller setting {name}: {why}")]
+    Settings {
+        /// Setting name.
+        name: &'static str,
+        /// Why.
+        why: String,
+    },
+    /// An input (state estimate, reference, parameter) is not finite or out of range.
+    #[error("invalid controller input {what}: {why}")]
+    Input {
+        /// What.
+        what: &'static str,
+        /// Why.
+        why: String,
+    },
+}

@@ -1,0 +1,69 @@
+//! Reference paths against closed forms: arc length, unit tangents, curvature.
+
+use nalgebra::Vector3;
+use steer_controllers::paths::{Circle, Path, Spline, rounded_cube};
+
+#[test]
+fn spline_through_points_on_a_circle_recovers_its_radius_and_length() {
+    // 49 points on a half circle of radius 50 mm: the spline's length is π R to 1e-5 relative and
+    // its curvature 1/R to 1e-3 away from the free ends (natural end conditions).
+    let r = 0.05;
+    let pts: Vec<Vector3<f64>> = (0..49)
+        .map(|k| {
+            let th = std::f64::consts::PI * k as f64 / 48.0;
+            Vector3::new(r * th.cos(), r * th.sin(), 0.0)
+        })
+        .collect();
+    let s = Spline::through(&pts).unwrap();
+    assert!(
+        (s.length() - std::f64::consts::PI * r).abs() < 1e-5 * std::f64::consts::PI * r,
+        "{}",
+        s.length()
+    );
+    for k in 5..45 {
+        let sigma = s.length() * k as f64 / 50.0;
+        let pt = s.at(sigma);
+        assert!((pt.h.norm() - 1.0).abs() < 1e-12);
+        assert!(pt.h.dot(&pt.curvature).abs() < 1e-9);
+        assert!(
+            (pt.curvature.norm() * r - 1.0).abs() < 1e-3,
+            "curvature {} at σ = {sigma}",
+            pt.curvature.norm()
+        );
+        // arc-length parametrization: the point lies at angle σ/R
+        let th = sigma / r;
+        assert!((pt.p - Vector3::new(r * th.cos(), r * th.sin(), 0.0)).norm() < 1e-6);
+    }
+}
+
+#[test]
+fn reference_follows_the_path_at_the_desired_speed() {
+    let c = Circle::new(Vector3::zeros(), 0.05, Vector3::x(), Vector3::y(), 1.0).unwrap();
+    let a = c.reference(10.0, 1e-3);
+    let b = c.reference(10.001, 1e-3);
+    // ṗ_d = v_d h_d and ḣ_d = v_d c″ (forward differences over 1 ms)
+    assert!(((b.p - a.p) / 1e-3 - a.h * 1e-3).norm() < 2e-8); // forward difference: ½ v² κ Δt = 1e-8
+    assert!(((b.h - a.h) / 1e-3 - a.h_rate).norm() < 5e-7); // ½ v² κ² Δt = 2e-7
+    // after the end the target stops
+    let end = c.reference(1e6, 1e-3);
+    assert!(end.v == 0.0 && (end.p - c.at(c.length()).p).norm() < 1e-15);
+}
+
+#[test]
+fn rounded_cube_is_continuous_with_bounded_curvature() {
+    let c = rounded_cube(Vector3::zeros(), 0.12, 0.055).unwrap();
+    let n = 20_000;
+    let mut prev = c.at(0.0);
+    for k in 1..=n {
+        let pt = c.at(c.length() * k as f64 / n as f64);
+        let ds = c.length() / n as f64;
+        assert!((pt.p - prev.p).norm() <= ds * (1.0 + 1e-9), "jump at {k}");
+        assert!(
+            (pt.h - prev.h).norm() <= ds / 0.055 * 1.01 + 1e-12,
+            "heading jump at {k}"
+        );
+        assert!(pt.curvature.norm() <= 1.0 / 0.055 + 1e-9);
+        prev = pt;
+    }
+    assert!((c.at(c.length()).p).norm() < 1e-12); // the tour closes at the origin
+}

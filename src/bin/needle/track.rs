@@ -1,0 +1,96 @@
+//! `needle track`: closed-loop Lyapunov steering on the thesis's scenarios.
+
+use std::path::PathBuf;
+
+use clap::{Args, ValueEnum};
+use steer::controllers::LyapunovLaw;
+use steer::studies::{TrackConfig, TrackTrajectory, run_track};
+
+/// Control law names on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub(crate) enum LawArg {
+    /// Thesis-literal Cases 1–4.
+    Literal,
+    /// Blended Cases 1/2 (default).
+    Blended,
+}
+
+/// Options of `needle track`.
+#[derive(Debug, Args)]
+pub(crate) struct TrackArgs {
+    /// Scenario.
+    #[arg(long, value_enum, default_value = "cube")]
+    trajectory: TrackTrajectory,
+    /// Add process noise (thesis Table 2.2) and camera noise (0.052 mm).
+    #[arg(long)]
+    noise: bool,
+    /// Saturate v to [0, 5.6] mm/s and each field axis to ±43 mT.
+    #[arg(long)]
+    saturate: bool,
+    /// Control law.
+    #[arg(long, value_enum, default_value = "blended")]
+    law: LawArg,
+    /// Seed of the noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Length scale ℓ of the gains, m.
+    #[arg(long, default_value_t = 0.03)]
+    length_scale: f64,
+    /// const_v of the gains (γ_v = const_v ℓ²/T).
+    #[arg(long, default_value_t = 5.0)]
+    const_v: f64,
+    /// const_B of the gains (γ_B = const_B/T).
+    #[arg(long, default_value_t = 300.0)]
+    const_b: f64,
+    /// Write the JSON report here (`-` = stdout; the per-step samples are included).
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Write a PNG plot (target vs actual path, error vs time).
+    #[arg(long)]
+    plot: Option<PathBuf>,
+}
+
+pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
+    let cfg = TrackConfig {
+        noise: args.noise,
+        saturate: args.saturate,
+        law: match args.law {
+            LawArg::Literal => LyapunovLaw::Literal,
+            LawArg::Blended => LyapunovLaw::Blended,
+        },
+        seed: args.seed,
+        length_scale: args.length_scale,
+        const_v: args.const_v,
+        const_b: args.const_b,
+        ..TrackConfig::new(args.trajectory)
+    };
+    let r = run_track(&cfg)?;
+    let opt = |v: Option<f64>| v.map_or_else(|| "never".to_string(), |v| format!("{v:.3}"));
+    eprintln!(
+        "needle track {} (noise {}, saturation {}, {:?}): T = {:.0} s over {:.1} mm\n  \
+         average error {:.3} mm, converged average {} mm, final {:.3} mm, max after convergence {} mm (converged at {} s)\n  \
+         cases {:?}, {} control steps, {} clipped commands, {:.2} s wall",
+        cfg.trajectory.name(),
+        cfg.noise,
+        cfg.saturate,
+        cfg.law,
+        r.duration_s,
+        r.path_length_m * 1e3,
+        r.avg_error_mm,
+        opt(r.converged_avg_error_mm),
+        r.final_error_mm,
+        opt(r.max_error_mm),
+        opt(r.converged_at_s),
+        r.case_counts,
+        r.control_steps,
+        r.clipped_commands,
+        r.wall_seconds
+    );
+    if let Some(path) = &args.plot {
+        crate::plot::track(path, &r)?;
+    }
+    if let Some(target) = &args.json {
+        crate::write_json(target, &serde_json::to_value(&r)?)?;
+    }
+    Ok(())
+}

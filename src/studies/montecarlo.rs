@@ -1,0 +1,309 @@
+//! The thesis's Monte Carlo study of the Lyapunov law (§3.5.4, Table 3.1): random splined paths,
+//! random initial errors, no noise, no saturation; parallel (rayon), deterministic for a seed
+//! whatever the thread count, shardable, mergeable.
+
+use nalgebra::{SVector, UnitQuaternion, Vector3};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use steer_controllers::paths::{Path, Spline};
+use steer_controllers::{LyapunovController, LyapunovLaw, LyapunovSettings, Reference};
+use steer_framework::{Integrator, Rk4, Substeps};
+use steer_plants::{TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};
+
+use super::StudyError;
+
+/// Summary of (a shard of) a Monte Carlo run; shards merge by adding counts.
+///
+/// # Example
+/// ```
+/// use steer::studies::MonteCarloSummary;
+/// let a = MonteCarloSummary { trajectories: 1, points: 10, points_within_1mm_count: 9, ..Default::default() };
+/// let m = MonteCarloSummary::merge(&[a.clone(), a])?;
+/// assert_eq!(m.points, 20);
+/// assert!((m.points_within_1mm - 0.9).abs() < 1e-12);
+/// # Ok::<(), steer::studies::StudyError>(())
+/// ```
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MonteCarloSummary {
+    /// Seed of the run.
+    pub seed: u64,
+    /// Trajectories simulated.
+    pub trajectories: u64,
+    /// Control points over all trajectories.
+    pub points: u64,
+    /// Points with position error ≤ 1 mm.
+    pub points_within_1mm_count: u64,
+    /// Points with position error ≤ 5.2 mm.
+    pub points_within_5_2mm_count: u64,
+    /// Trajectories whose final error is ≤ 1 mm.
+    pub final_within_1mm_count: u64,
+    /// Fraction of points ≤ 1 mm (thesis 95.62 %).
+    pub points_within_1mm: f64,
+    /// Fraction of final errors ≤ 1 mm (thesis 99.92 %).
+    pub final_within_1mm: f64,
+    /// Fraction of points ≤ 5.2 mm (thesis 99.999 %).
+    pub points_within_5_2mm: f64,
+    /// Control steps per case 1–4 (thesis: Case 1 99.75 %).
+    pub case_counts: [u64; 4],
+    /// Trajectories whose simulation failed (counted, not dropped silently).
+    pub failures: u64,
+    /// The first failures (index and reason), at most 10.
+    pub failure_examples: Vec<String>,
+    /// Wall time of this run or the sum over shards, s.
+    pub wall_seconds: f64,
+    /// Which trajectories: `shard`/`shards` of `total`.
+    pub shard: Option<(u64, u64)>,
+}
+
+impl MonteCarloSummary {
+    fn finish(mut self) -> Self {
+        let p = self.points.max(1) as f64;
+        self.points_within_1mm = self.points_within_1mm_count as f64 / p;
+        self.points_within_5_2mm = self.points_within_5_2mm_count as f64 / p;
+        self.final_within_1mm =
+            self.final_within_1mm_count as f64 / self.trajectories.max(1) as f64;
+        self
+    }
+
+    /// Adds shards of the same run (same seed) into one summary.
+    ///
+    /// # Errors
+    /// [`StudyError::Config`] for no shards or mixed seeds.
+    ///
+    /// # Example
+    /// See [`MonteCarloSummary`].
+    pub fn merge(parts: &[Self]) -> Result<Self, StudyError> {
+        let first = parts
+            .first()
+            .ok_or_else(|| StudyError::Config("nothing to merge".into()))?;
+        if parts.iter().any(|p| p.seed != first.seed) {
+            return Err(StudyError::Config(
+                "shards of different seeds cannot be merged".into(),
+            ));
+        }
+        let mut m = Self {
+            seed: first.seed,
+            ..Self::default()
+        };
+        for p in parts {
+            m.trajectories += p.trajectories;
+            m.points += p.points;
+            m.points_within_1mm_count += p.points_within_1mm_count;
+            m.points_within_5_2mm_count += p.points_within_5_2mm_count;
+            m.final_within_1mm_count += p.final_within_1mm_count;
+            m.failures += p.failures;
+            for e in &p.failure_examples {
+                if m.failure_examples.len() < 10 {
+                    m.failure_examples.push(e.clone());
+                }
+            }
+            m.wall_seconds += p.wall_seconds;
+            for k in 0..4 {
+                m.case_counts[k] += p.case_counts[k];
+            }
+        }
+        Ok(m.finish())
+    }
+}
+
+/// One trajectory's counts.
+#[derive(Debug, Clone, Default)]
+struct Outcome {
+    points: u64,
+    within_1: u64,
+    within_5: u64,
+    final_ok: bool,
+    cases: [u64; 4],
+    failed: bool,
+    reason: Option<String>,
+}
+
+fn failed(reason: String) -> Outcome {
+    Outcome {
+        failed: true,
+        reason: Some(reason),
+        ..Outcome::default()
+    }
+}
+
+/// Speed along the random paths, m/s.
+const SPEED: f64 = 1e-3;
+
+fn trajectory(seed: u64, index: u64) -> Outcome {
+    // per-trajectory stream: independent of threads and shards
+    let mut rng = StdRng::seed_from_u64(seed ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let n_points = rng.random_range(4..=10);
+    let points: Vec<Vector3<f64>> = (0..n_points)
+        .map(|_| {
+            Vector3::new(
+                rng.random_range(0.0..0.2),
+                rng.random_range(0.0..0.2),
+                rng.random_range(0.0..0.2),
+            )
+        })
+        .collect();
+    let path = match Spline::through(&points) {
+        Ok(p) => p,
+        Err(e) => return failed(format!("#{index}: path: {e}")),
+    };
+    let resolution = rng.random_range(500..=5000usize);
+    let duration = path.length() / SPEED;
+    let dt = duration / resolution as f64;
+    let start = path.at(0.0);
+    // initial errors: position within a 5.2 mm ball, heading within 45°
+    let offset = loop {
+        let v = Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        if v.norm() <= 1.0 {
+            break v * 5.2e-3;
+        }
+    };
+    let axis = loop {
+        let v = Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        let a = v - start.h * start.h.dot(&v);
+        if a.norm() > 0.1 {
+            break a.normalize();
+        }
+    };
+    let angle = rng.random_range(0.0..45f64.to_radians());
+    let h0 = UnitQuaternion::from_scaled_axis(axis * angle) * start.h;
+    let p0 = start.p + offset;
+    let controller = match LyapunovController::new(LyapunovSettings {
+        law: LyapunovLaw::Blended,
+        saturation: None,
+        length_scale: 0.03,
+        const_v: 5.0,
+        const_b: 300.0,
+        ..LyapunovSettings::for_duration(duration)
+    }) {
+        Ok(c) => c,
+        Err(e) => return failed(format!("#{index}: controller: {e}")),
+    };
+    let plant = TipNeedle::default();
+    let kappa = SVector::from([DEFAULT_KAPPA_PER_TESLA]);
+    let mut x = SVector::<f64, 6>::from([p0[0], p0[1], p0[2], h0[0], h0[1], h0[2]]);
+    let mut out = Outcome::default();
+    let mut last_error = f64::INFINITY;
+    for k in 0..=resolution {
+        let t = k as f64 * dt;
+        let r: Reference = path.reference(t, SPEED);
+        let (p, h) = (
+            Vector3::new(x[0], x[1], x[2]),
+            Vector3::new(x[3], x[4], x[5]),
+        );
+        let err = (p - r.p).norm();
+        out.points += 1;
+        if err <= 1e-3 {
+            out.within_1 += 1;
+        }
+        if err <= 5.2e-3 {
+            out.within_5 += 1;
+        }
+        last_error = err;
+        if k == resolution {
+            break;
+        }
+        let c = match controller.control(&p, &h, &r, DEFAULT_KAPPA_PER_TESLA, dt) {
+            Ok(c) => c,
+            Err(e) => {
+                out.failed = true;
+                out.reason = Some(format!("#{index}: control at step {k}, t = {t:.1} s: {e}"));
+                break;
+            }
+        };
+        out.cases[c.case.index() - 1] += 1;
+        let u = SVector::from([c.v, c.field[0], c.field[1], c.field[2]]);
+        // RK4 sub-steps that turn the heading by at most 0.05 rad each (the truth of a
+        // zero-order-hold period; a fixed count diverges when the law commands a fast turn)
+        let turn_rate = DEFAULT_KAPPA_PER_TESLA * c.v.abs() * c.field.norm();
+        let substeps = ((turn_rate * dt / 0.05).ceil() as usize).clamp(4, 100_000);
+        let stepper = match Substeps::new(Rk4, substeps) {
+            Ok(s) => s,
+            Err(e) => {
+                out.failed = true;
+                out.reason = Some(format!("#{index}: integrator: {e}"));
+                break;
+            }
+        };
+        match stepper.step(&plant, &x, &u, &kappa, t, dt) {
+            Ok(next) => x = next,
+            Err(e) => {
+                out.failed = true;
+                out.reason = Some(format!("#{index}: plant at step {k}, t = {t:.1} s: {e}"));
+                break;
+            }
+        }
+    }
+    out.final_ok = !out.failed && last_error <= 1e-3;
+    out
+}
+
+/// Runs trajectories `shard, shard + shards, …` below `total` (all of them for `shard = 0`,
+/// `shards = 1`) in parallel, calling `progress` as trajectories finish.
+///
+/// # Errors
+/// [`StudyError::Config`] for an invalid shard.
+///
+/// # Example
+/// ```
+/// let s = steer::studies::run_montecarlo(4, 7, 0, 1, &|| {})?;
+/// assert_eq!(s.trajectories, 4);
+/// let again = steer::studies::run_montecarlo(4, 7, 0, 1, &|| {})?;
+/// assert_eq!(s.points_within_1mm_count, again.points_within_1mm_count); // deterministic
+/// # Ok::<(), steer::studies::StudyError>(())
+/// ```
+pub fn run_montecarlo(
+    total: u64,
+    seed: u64,
+    shard: u64,
+    shards: u64,
+    progress: &(dyn Fn() + Sync),
+) -> Result<MonteCarloSummary, StudyError> {
+    if shards == 0 || shard >= shards {
+        return Err(StudyError::Config(format!(
+            "shard {shard}/{shards} is invalid (need 0 ≤ K < N)"
+        )));
+    }
+    let start = std::time::Instant::now();
+    let indices: Vec<u64> = (shard..total).step_by(shards as usize).collect();
+    let outcomes: Vec<Outcome> = indices
+        .par_iter()
+        .map(|&i| {
+            let o = trajectory(seed, i);
+            progress();
+            o
+        })
+        .collect();
+    let mut s = MonteCarloSummary {
+        seed,
+        shard: (shards > 1).then_some((shard, shards)),
+        ..Default::default()
+    };
+    for o in &outcomes {
+        s.trajectories += 1;
+        s.points += o.points;
+        s.points_within_1mm_count += o.within_1;
+        s.points_within_5_2mm_count += o.within_5;
+        s.final_within_1mm_count += u64::from(o.final_ok);
+        s.failures += u64::from(o.failed);
+        if let Some(r) = &o.reason
+            && s.failure_examples.len() < 10
+        {
+            s.failure_examples.push(r.clone());
+        }
+        for k in 0..4 {
+            s.case_counts[k] += o.cases[k];
+        }
+    }
+    s.wall_seconds = start.elapsed().as_secs_f64();
+    Ok(s.finish())
+}

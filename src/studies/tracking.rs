@@ -1,0 +1,420 @@
+//! Closed-loop needle tracking with the Lyapunov law (thesis §3.5.7 and Table 3.2): the
+//! simulated tip needle (truth by DOP853, camera at 30 Hz), an EKF in the loop, control at 5 Hz.
+
+use std::time::Instant;
+
+use nalgebra::{DMatrix, SMatrix, SVector, Vector3};
+use serde::Serialize;
+use steer_adapters::{
+    ClosedLoop, CommandLimits, LoopRecord, RunSettings, SimulatedPlant, run_closed_loop,
+};
+use steer_controllers::paths::{Circle, Line, Path, Spline, rounded_cube};
+use steer_controllers::{LyapunovController, LyapunovLaw, LyapunovSettings, Saturation};
+use steer_framework::Plant;
+use steer_framework::{Discretized, Gaussian, Rk4, Stamped};
+use steer_observers::{Ekf, EkfSettings, ProcessNoise, SensorModel, StateSpaceModel};
+use steer_plants::{FullState, TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};
+
+use super::StudyError;
+
+/// The thesis's tracking scenarios.
+///
+/// # Example
+/// ```
+/// use steer::studies::TrackTrajectory;
+/// assert_eq!(TrackTrajectory::Cube.name(), "cube");
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrackTrajectory {
+    /// Edges of a 100 mm cube with corners rounded at 40 mm radius, 4 mm initial offset.
+    Cube,
+    /// Half circle at the maximum curvature κ·B_max (radius 51 mm).
+    Circle,
+    /// S-turn in the xz plane over 80 mm.
+    STurn,
+    /// Straight line of 60 mm with a 4 mm initial offset.
+    StraightOffset,
+}
+
+impl TrackTrajectory {
+    /// Name.
+    ///
+    /// # Example
+    /// See [`TrackTrajectory`].
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Cube => "cube",
+            Self::Circle => "circle",
+            Self::STurn => "s-turn",
+            Self::StraightOffset => "straight-offset",
+        }
+    }
+
+    fn path(self) -> Result<Box<dyn Path>, StudyError> {
+        let err = |e: steer_controllers::ControlError| StudyError::Config(e.to_string());
+        Ok(match self {
+            // 100 mm edges, corners rounded at 40 mm ≥ 1/(κ·B_max) = 51 mm·(1/√2 per axis pair)
+            Self::Cube => Box::new(rounded_cube(Vector3::zeros(), 0.12, 0.055).map_err(err)?),
+            Self::Circle => {
+                let radius = 1.0 / (DEFAULT_KAPPA_PER_TESLA * 0.043);
+                Box::new(
+                    Circle::new(
+                        Vector3::new(-radius, 0.0, 0.0),
+                        radius,
+                        Vector3::x(),
+                        Vector3::z(),
+                        std::f64::consts::PI,
+                    )
+                    .map_err(err)?,
+                )
+            }
+            Self::STurn => Box::new(
+                Spline::through(&[
+                    Vector3::new(0.0, 0.0, 0.0),
+                    Vector3::new(0.0, 0.0, 0.01),
+                    Vector3::new(0.008, 0.0, 0.03),
+                    Vector3::new(-0.008, 0.0, 0.05),
+                    Vector3::new(0.0, 0.0, 0.07),
+                    Vector3::new(0.0, 0.0, 0.08),
+                ])
+                .map_err(err)?,
+            ),
+            Self::StraightOffset => {
+                Box::new(Line::new(Vector3::zeros(), Vector3::z(), 0.06).map_err(err)?)
+            }
+        })
+    }
+
+    fn initial_offset(self) -> f64 {
+        match self {
+            Self::Cube | Self::StraightOffset => 4e-3,
+            Self::Circle | Self::STurn => 1e-3,
+        }
+    }
+}
+
+/// Configuration of a tracking run.
+///
+/// # Example
+/// ```
+/// let c = steer::studies::TrackConfig::new(steer::studies::TrackTrajectory::Cube);
+/// assert_eq!((c.speed, c.control_period, c.camera_hz), (1e-3, 0.2, 30.0));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrackConfig {
+    /// Scenario.
+    pub trajectory: TrackTrajectory,
+    /// Process noise (thesis Table 2.2) and camera noise (σ = 0.052 mm).
+    pub noise: bool,
+    /// Hardware limits v ∈ [0, 5.6] mm/s, |B_i| ≤ 43 mT.
+    pub saturate: bool,
+    /// Control law.
+    pub law: LyapunovLaw,
+    /// Seed.
+    pub seed: u64,
+    /// Desired speed v_d, m/s (thesis 1 mm/s).
+    pub speed: f64,
+    /// Control period, s (thesis ≈ 5 Hz).
+    pub control_period: f64,
+    /// Camera rate, Hz (thesis 30).
+    pub camera_hz: f64,
+    /// Length scale ℓ of the gains, m.
+    pub length_scale: f64,
+    /// const_v of the gains (thesis 0.5).
+    pub const_v: f64,
+    /// const_B of the gains (thesis simulation 1.0).
+    pub const_b: f64,
+    /// Noise of the camera's tip-axis measurement (rad) when `noise` is on: the Chapter 3 camera
+    /// sees the tip's axis; 0.1 mm pixels over the 7 mm magnet give ≈ 0.014 rad.
+    pub heading_std: f64,
+}
+
+impl TrackConfig {
+    /// Defaults for a scenario: no noise, no saturation, blended law, and the gains tuned in
+    /// docs/decisions/0007 (ℓ = 30 mm, const_v = 5, const_B = 300).
+    ///
+    /// # Example
+    /// See [`TrackConfig`].
+    pub fn new(trajectory: TrackTrajectory) -> Self {
+        Self {
+            trajectory,
+            noise: false,
+            saturate: false,
+            law: LyapunovLaw::Blended,
+            seed: 1,
+            speed: 1e-3,
+            control_period: 0.2,
+            camera_hz: 30.0,
+            length_scale: 0.03,
+            const_v: 5.0,
+            const_b: 300.0,
+            heading_std: 0.014,
+        }
+    }
+}
+
+/// One logged control step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrackSample {
+    /// Time, s.
+    pub t: f64,
+    /// Target position, m.
+    pub target: [f64; 3],
+    /// True tip position, m.
+    pub actual: [f64; 3],
+    /// |actual − target|, mm.
+    pub error_mm: f64,
+    /// Commanded speed, m/s.
+    pub v: f64,
+    /// Commanded field magnitude, T.
+    pub field_t: f64,
+    /// Case 1–4.
+    pub case: usize,
+}
+
+/// Outcome of a tracking run (errors are true tip position against the target, per control step).
+#[derive(Debug, Clone, Serialize)]
+pub struct TrackReport {
+    /// Configuration.
+    pub config: TrackConfig,
+    /// Path length, m, and duration T, s.
+    pub path_length_m: f64,
+    /// T = length / v_d, s.
+    pub duration_s: f64,
+    /// Mean error over the whole run, mm.
+    pub avg_error_mm: f64,
+    /// Mean error after convergence (error first below 1 mm), mm; `None` if never converged.
+    pub converged_avg_error_mm: Option<f64>,
+    /// Error at the end, mm.
+    pub final_error_mm: f64,
+    /// Largest error after convergence, mm.
+    pub max_error_mm: Option<f64>,
+    /// Time of convergence, s.
+    pub converged_at_s: Option<f64>,
+    /// Control steps per case 1–4.
+    pub case_counts: [usize; 4],
+    /// Control steps.
+    pub control_steps: usize,
+    /// Commands clipped by the actuator limits.
+    pub clipped_commands: usize,
+    /// Wall time, s.
+    pub wall_seconds: f64,
+    /// Every control step.
+    pub samples: Vec<TrackSample>,
+}
+
+/// Thesis Table 2.2 noise (per second; the heading block is the MNM's tr(Q_h)/3) and R_p.
+const Q_P: f64 = 1.1e-7;
+const Q_H: f64 = 6.65e-4;
+const R_P: f64 = 2.7e-9;
+
+struct Tracker<'m> {
+    ekf: Ekf<'m, Discretized<TipNeedle, Rk4>, 6, 4, 1>,
+    controller: LyapunovController,
+    path: &'m dyn Path,
+    speed: f64,
+    period: f64,
+    kappa: f64,
+    u: SVector<f64, 4>,
+    last_case: usize,
+}
+
+impl ClosedLoop<4, 6> for Tracker<'_> {
+    fn measure(
+        &mut self,
+        reading: &Stamped<SVector<f64, 6>>,
+    ) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+        let dt = reading.t - self.ekf.time();
+        if dt > 0.0 {
+            self.ekf.predict(&self.u, dt)?;
+        }
+        self.ekf.update(0, reading.value.as_slice(), &self.u)?;
+        Ok(())
+    }
+
+    fn control(
+        &mut self,
+        t: f64,
+    ) -> Result<(SVector<f64, 4>, LoopRecord), Box<dyn std::error::Error + Send + Sync>> {
+        let x = self.ekf.belief().mean;
+        let (p, h) = (
+            Vector3::new(x[0], x[1], x[2]),
+            Vector3::new(x[3], x[4], x[5]),
+        );
+        let r = self.path.reference(t, self.speed);
+        let out = self
+            .controller
+            .control(&p, &h, &r, self.kappa, self.period)?;
+        self.u = SVector::from([out.v, out.field[0], out.field[1], out.field[2]]);
+        self.last_case = out.case.index();
+        let record = LoopRecord {
+            t,
+            values: vec![
+                r.p[0],
+                r.p[1],
+                r.p[2],
+                out.v,
+                out.field.norm(),
+                out.case.index() as f64,
+            ],
+        };
+        Ok((self.u, record))
+    }
+}
+
+/// Runs a tracking scenario.
+///
+/// # Errors
+/// [`StudyError`] for invalid settings or a failed run (the device is stopped first).
+///
+/// # Example
+/// ```no_run
+/// use steer::studies::{run_track, TrackConfig, TrackTrajectory};
+/// let r = run_track(&TrackConfig::new(TrackTrajectory::StraightOffset))?;
+/// assert!(r.final_error_mm < 1.0);
+/// # Ok::<(), steer::studies::StudyError>(())
+/// ```
+pub fn run_track(cfg: &TrackConfig) -> Result<TrackReport, StudyError> {
+    let path = cfg.trajectory.path()?;
+    let duration = path.length() / cfg.speed;
+    let start = path.at(0.0);
+    // initial offset perpendicular to the initial heading
+    let side = if start.h.cross(&Vector3::y()).norm() > 0.5 {
+        start.h.cross(&Vector3::y()).normalize()
+    } else {
+        start.h.cross(&Vector3::x()).normalize()
+    };
+    let p0 = start.p + side * cfg.trajectory.initial_offset();
+    let x0 = SVector::from([p0[0], p0[1], p0[2], start.h[0], start.h[1], start.h[2]]);
+    let kappa = DEFAULT_KAPPA_PER_TESLA;
+    let plant = TipNeedle::default();
+    // the camera sees the tip position and axis (thesis Chapter 3)
+    let camera = FullState::new(plant.states());
+    let mut device = SimulatedPlant::<_, _, 6, 4, 1, 6>::new(
+        plant,
+        camera,
+        x0,
+        SVector::from([kappa]),
+        cfg.camera_hz,
+        cfg.seed,
+    )
+    .map_err(|e| StudyError::Config(e.to_string()))?;
+    let (q, r) = if cfg.noise {
+        device = device
+            .with_process_noise(SMatrix::from_diagonal(&SVector::from([
+                Q_P, Q_P, Q_P, Q_H, Q_H, Q_H,
+            ])))
+            .with_sensor_noise(SVector::from([
+                R_P.sqrt(),
+                R_P.sqrt(),
+                R_P.sqrt(),
+                cfg.heading_std,
+                cfg.heading_std,
+                cfg.heading_std,
+            ]));
+        let rh = cfg.heading_std * cfg.heading_std;
+        (
+            SVector::from([Q_P, Q_P, Q_P, Q_H, Q_H, Q_H]),
+            SVector::from([R_P, R_P, R_P, rh, rh, rh]),
+        )
+    } else {
+        (SVector::repeat(1e-12), SVector::repeat(1e-12))
+    };
+    let saturation = if cfg.saturate {
+        let s = Saturation::thesis();
+        device = device.with_limits(CommandLimits {
+            lower: SVector::from([0.0, -s.b_max, -s.b_max, -s.b_max]),
+            upper: SVector::from([s.v_max, s.b_max, s.b_max, s.b_max]),
+        });
+        Some(s)
+    } else {
+        None
+    };
+    let model = StateSpaceModel::new(
+        Discretized::new(plant, Rk4),
+        SVector::from([kappa]),
+        ProcessNoise::PerSecond(SMatrix::from_diagonal(&q)),
+    )?
+    .with_sensor(
+        SensorModel::<_, 6>::new("camera", camera),
+        DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(r.as_slice())),
+    )?;
+    let prior = Gaussian::new(x0, SMatrix::<f64, 6, 6>::identity() * 1e-10)
+        .map_err(steer_observers::EstimationError::from)?;
+    let settings = LyapunovSettings {
+        law: cfg.law,
+        saturation,
+        length_scale: cfg.length_scale,
+        const_v: cfg.const_v,
+        const_b: cfg.const_b,
+        ..LyapunovSettings::for_duration(duration)
+    };
+    let controller =
+        LyapunovController::new(settings).map_err(|e| StudyError::Config(e.to_string()))?;
+    let mut app = Tracker {
+        ekf: Ekf::new(&model, prior, 0.0, EkfSettings::default()),
+        controller,
+        path: path.as_ref(),
+        speed: cfg.speed,
+        period: cfg.control_period,
+        kappa,
+        u: SVector::zeros(),
+        last_case: 1,
+    };
+    let mut samples = Vec::new();
+    let wall = Instant::now();
+    let steps = run_closed_loop(
+        &mut device,
+        &mut app,
+        &RunSettings {
+            control_period: cfg.control_period,
+            duration,
+        },
+        &mut |rec, dev| {
+            let x = dev.state();
+            let target = [rec.values[0], rec.values[1], rec.values[2]];
+            let err = ((x[0] - target[0]).powi(2)
+                + (x[1] - target[1]).powi(2)
+                + (x[2] - target[2]).powi(2))
+            .sqrt();
+            samples.push(TrackSample {
+                t: rec.t,
+                target,
+                actual: [x[0], x[1], x[2]],
+                error_mm: err * 1e3,
+                v: rec.values[3],
+                field_t: rec.values[4],
+                case: rec.values[5] as usize,
+            });
+            Ok(())
+        },
+    )
+    .map_err(|e| StudyError::Config(format!("closed loop: {e}")))?;
+    let wall_seconds = wall.elapsed().as_secs_f64();
+    let errors: Vec<f64> = samples.iter().map(|s| s.error_mm).collect();
+    let n = errors.len().max(1) as f64;
+    let converged = samples.iter().position(|s| s.error_mm < 1.0);
+    let after = converged.map(|k| &errors[k..]);
+    let mut case_counts = [0usize; 4];
+    for s in &samples {
+        if (1..=4).contains(&s.case) {
+            case_counts[s.case - 1] += 1;
+        }
+    }
+    Ok(TrackReport {
+        config: *cfg,
+        path_length_m: path.length(),
+        duration_s: duration,
+        avg_error_mm: errors.iter().sum::<f64>() / n,
+        converged_avg_error_mm: after.map(|a| a.iter().sum::<f64>() / a.len().max(1) as f64),
+        final_error_mm: errors.last().copied().unwrap_or(f64::NAN),
+        max_error_mm: after.map(|a| a.iter().copied().fold(0.0, f64::max)),
+        converged_at_s: converged.map(|k| samples[k].t),
+        case_counts,
+        control_steps: steps,
+        clipped_commands: device.clipped_commands(),
+        wall_seconds,
+        samples,
+    })
+}

@@ -1,0 +1,107 @@
+//! Closed-loop Lyapunov steering (thesis §3.5): the cube scenario, the runner's safe stop, and the
+//! Monte Carlo study's determinism across shards.
+
+use nalgebra::SVector;
+use steer::adapters::{
+    ClosedLoop, LoopRecord, RunError, RunSettings, SimulatedPlant, run_closed_loop,
+};
+use steer::framework::Stamped;
+use steer::plants::{PositionCamera, TipNeedle};
+use steer::studies::{MonteCarloSummary, TrackConfig, TrackTrajectory, run_montecarlo, run_track};
+
+#[test]
+fn cube_without_noise_or_saturation_tracks_within_the_thesis_average() {
+    // Thesis §3.5.7: average error 0.05 mm without noise or saturation (4 mm initial offset).
+    let r = run_track(&TrackConfig::new(TrackTrajectory::Cube)).unwrap();
+    assert!(r.avg_error_mm <= 0.05, "average {} mm", r.avg_error_mm);
+    assert!(r.final_error_mm < 0.05, "final {} mm", r.final_error_mm);
+    assert!(r.converged_at_s.is_some_and(|t| t < 30.0));
+}
+
+#[test]
+fn cube_with_saturation_stays_within_the_limits_and_converges() {
+    let r = run_track(&TrackConfig {
+        saturate: true,
+        ..TrackConfig::new(TrackTrajectory::Cube)
+    })
+    .unwrap();
+    assert!(r.avg_error_mm <= 0.1, "average {} mm", r.avg_error_mm);
+    assert!(
+        r.samples
+            .iter()
+            .all(|s| s.v >= 0.0 && s.v <= 5.6e-3 + 1e-15)
+    );
+}
+
+struct FailingController {
+    calls: usize,
+}
+
+impl ClosedLoop<4, 3> for FailingController {
+    fn measure(
+        &mut self,
+        _r: &Stamped<SVector<f64, 3>>,
+    ) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+        Ok(())
+    }
+    fn control(
+        &mut self,
+        t: f64,
+    ) -> Result<(SVector<f64, 4>, LoopRecord), Box<dyn std::error::Error + Send + Sync>> {
+        self.calls += 1;
+        if self.calls > 3 {
+            return Err("controller diverged".into());
+        }
+        Ok((
+            SVector::from([1e-3, 0.0, 0.0, 0.0]),
+            LoopRecord { t, values: vec![t] },
+        ))
+    }
+}
+
+#[test]
+fn runner_stops_the_device_safely_and_keeps_the_log_on_an_error() {
+    let mut device = SimulatedPlant::<_, _, 6, 4, 1, 3>::new(
+        TipNeedle::default(),
+        PositionCamera,
+        SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]),
+        SVector::from([455.0]),
+        30.0,
+        0,
+    )
+    .unwrap();
+    let mut app = FailingController { calls: 0 };
+    let mut logged = Vec::new();
+    let err = run_closed_loop(
+        &mut device,
+        &mut app,
+        &RunSettings {
+            control_period: 0.2,
+            duration: 10.0,
+        },
+        &mut |rec, _| {
+            logged.push(rec.t);
+            Ok(())
+        },
+    )
+    .unwrap_err();
+    assert!(matches!(err, RunError::Controller { .. }), "{err}");
+    assert!(device.is_stopped());
+    assert_eq!(logged.len(), 3); // every step before the failure was logged
+}
+
+#[test]
+fn monte_carlo_is_deterministic_across_shards() {
+    let all = run_montecarlo(12, 5, 0, 1, &|| {}).unwrap();
+    let a = run_montecarlo(12, 5, 0, 3, &|| {}).unwrap();
+    let b = run_montecarlo(12, 5, 1, 3, &|| {}).unwrap();
+    let c = run_montecarlo(12, 5, 2, 3, &|| {}).unwrap();
+    let merged = MonteCarloSummary::merge(&[a, b, c]).unwrap();
+    assert_eq!(merged.trajectories, 12);
+    assert_eq!(merged.points, all.points);
+    assert_eq!(merged.points_within_1mm_count, all.points_within_1mm_count);
+    assert_eq!(merged.case_counts, all.case_counts);
+    assert_eq!(all.failures, 0);
+    // a small sample already lands near the thesis's Table 3.1 (final ≤ 1 mm: 99.92 %)
+    assert!(all.final_within_1mm >= 0.9, "{}", all.final_within_1mm);
+}
