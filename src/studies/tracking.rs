@@ -128,6 +128,8 @@ pub struct TrackConfig {
     /// Noise of the camera's tip-axis measurement (rad) when `noise` is on: the Chapter 3 camera
     /// sees the tip's axis; 0.1 mm pixels over the 7 mm magnet give ≈ 0.014 rad.
     pub heading_std: f64,
+    /// Multiplies the Table 2.2 process noise (truth and filter) when `noise` is on (default 1).
+    pub process_noise_scale: f64,
 }
 
 impl TrackConfig {
@@ -150,6 +152,7 @@ impl TrackConfig {
             const_v: 5.0,
             const_b: 300.0,
             heading_std: 0.014,
+            process_noise_scale: 1.0,
         }
     }
 }
@@ -302,9 +305,9 @@ pub fn run_track(cfg: &TrackConfig) -> Result<TrackReport, StudyError> {
     .map_err(|e| StudyError::Config(e.to_string()))?;
     let (q, r) = if cfg.noise {
         device = device
-            .with_process_noise(SMatrix::from_diagonal(&SVector::from([
-                Q_P, Q_P, Q_P, Q_H, Q_H, Q_H,
-            ])))
+            .with_process_noise(SMatrix::from_diagonal(
+                &(SVector::from([Q_P, Q_P, Q_P, Q_H, Q_H, Q_H]) * cfg.process_noise_scale),
+            ))
             .with_sensor_noise(SVector::from([
                 R_P.sqrt(),
                 R_P.sqrt(),
@@ -315,7 +318,7 @@ pub fn run_track(cfg: &TrackConfig) -> Result<TrackReport, StudyError> {
             ]));
         let rh = cfg.heading_std * cfg.heading_std;
         (
-            SVector::from([Q_P, Q_P, Q_P, Q_H, Q_H, Q_H]),
+            SVector::from([Q_P, Q_P, Q_P, Q_H, Q_H, Q_H]) * cfg.process_noise_scale,
             SVector::from([R_P, R_P, R_P, rh, rh, rh]),
         )
     } else {

@@ -42,6 +42,9 @@ pub(crate) struct TrackArgs {
     /// const_B of the gains (γ_B = const_B/T).
     #[arg(long, default_value_t = 300.0)]
     const_b: f64,
+    /// Scale of the Table 2.2 process noise used with --noise (truth and filter).
+    #[arg(long, default_value_t = 1.0)]
+    process_noise_scale: f64,
     /// Write the JSON report here (`-` = stdout; the per-step samples are included).
     #[arg(long)]
     json: Option<PathBuf>,
@@ -62,6 +65,7 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
         length_scale: args.length_scale,
         const_v: args.const_v,
         const_b: args.const_b,
+        process_noise_scale: args.process_noise_scale,
         ..TrackConfig::new(args.trajectory)
     };
     let r = run_track(&cfg)?;
