@@ -24,6 +24,7 @@
 //! ```
 
 pub mod bicycle_needle;
+pub mod catheter;
 pub mod magnetic_needle;
 pub mod sensors;
 pub mod tip_needle;

@@ -1,0 +1,210 @@
+//! Rod parameters and the integration of the static rod equations.
+
+use nalgebra::{Matrix3, Rotation3, Vector3};
+use serde::Serialize;
+
+/// Kirchhoff (inextensible, unshearable; default) or full Cosserat.
+///
+/// # Example
+/// ```
+/// assert_eq!(steer_plants::catheter::RodModel::default(), steer_plants::catheter::RodModel::Kirchhoff);
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub enum RodModel {
+    /// `v ≡ e3`.
+    #[default]
+    Kirchhoff,
+    /// `v = e3 + K_se⁻¹ Rᵀ n`.
+    Cosserat,
+}
+
+/// Physical parameters of the catheter (SI units throughout).
+///
+/// # Example
+/// ```
+/// let p = steer_plants::catheter::CatheterParams::default_catheter();
+/// assert!((p.ei - 2.8033e-6).abs() < 1e-10 && (p.dipole.z - 3.7312e-3).abs() < 1e-7);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CatheterParams {
+    /// Bending stiffness EI, N·m².
+    pub ei: f64,
+    /// Torsional stiffness GJ, N·m².
+    pub gj: f64,
+    /// Shear stiffness GA, N (Cosserat only).
+    pub ga: f64,
+    /// Axial stiffness EA, N (Cosserat only).
+    pub ea: f64,
+    /// Weight per length `λ g`, N/m (world frame).
+    pub weight_per_length: Vector3<f64>,
+    /// Magnet dipole in the tip's body frame, A·m².
+    pub dipole: Vector3<f64>,
+    /// Magnet weight `M_mag g`, N (world frame).
+    pub magnet_weight: Vector3<f64>,
+    /// Magnet length ℓ_m, m (0: point magnet).
+    pub magnet_length: f64,
+    /// Base position, m.
+    pub base_position: Vector3<f64>,
+    /// Base orientation (its third column is the insertion direction).
+    pub base_rotation: Rotation3<f64>,
+    /// Rod model.
+    pub model: RodModel,
+    /// RK4 steps over the free length.
+    pub steps: usize,
+}
+
+impl CatheterParams {
+    /// The default catheter of cosserat.md §3.2 (EI ≈ 2.8033e-6 N·m², μ ≈ 3.7312e-3 A·m², derived
+    /// here from the tube and magnet geometry), horizontal base (insertion along +x), gravity along
+    /// −z, point magnet, Kirchhoff, N = 50.
+    ///
+    /// # Example
+    /// See [`CatheterParams`].
+    pub fn default_catheter() -> Self {
+        use std::f64::consts::PI;
+        let g = Vector3::new(0.0, 0.0, -9.81);
+        // tube: E = 21 MPa, ν = 0.45, r_o = 0.665 mm, r_i = 0.400 mm, ρ = 1100 kg/m³
+        let (e, nu, ro, ri, rho): (f64, f64, f64, f64, f64) =
+            (21e6, 0.45, 0.665e-3, 0.400e-3, 1100.0);
+        let area = PI * (ro * ro - ri * ri);
+        let inertia = PI / 4.0 * (ro.powi(4) - ri.powi(4));
+        let shear_modulus = e / (2.0 * (1.0 + nu));
+        // magnet: ring 1.33 / 0.86 mm, 4 mm long, B_r = 1.45 T, ρ = 7500 kg/m³
+        let volume = PI / 4.0 * (1.33e-3f64.powi(2) - 0.86e-3f64.powi(2)) * 4e-3;
+        let mu = 1.45 * volume / (4.0 * PI * 1e-7);
+        Self {
+            ei: e * inertia,
+            gj: shear_modulus * 2.0 * inertia,
+            ga: shear_modulus * area,
+            ea: e * area,
+            weight_per_length: g * (rho * area),
+            dipole: Vector3::new(0.0, 0.0, mu),
+            magnet_weight: g * (7500.0 * volume),
+            magnet_length: 0.0,
+            base_position: Vector3::zeros(),
+            base_rotation: Rotation3::from_axis_angle(
+                &Vector3::y_axis(),
+                std::f64::consts::FRAC_PI_2,
+            ),
+            model: RodModel::Kirchhoff,
+            steps: 50,
+        }
+    }
+
+    /// A unit test rod: EI = GJ = 1, no gravity, point magnet with dipole e3, base at 0 along +z,
+    /// Kirchhoff, N = 100 (cosserat.md §7.7).
+    ///
+    /// # Example
+    /// ```
+    /// assert_eq!(steer_plants::catheter::CatheterParams::unit_rod().steps, 100);
+    /// ```
+    pub fn unit_rod() -> Self {
+        Self {
+            ei: 1.0,
+            gj: 1.0,
+            ga: 1e6,
+            ea: 1e6,
+            weight_per_length: Vector3::zeros(),
+            dipole: Vector3::z(),
+            magnet_weight: Vector3::zeros(),
+            magnet_length: 0.0,
+            base_position: Vector3::zeros(),
+            base_rotation: Rotation3::identity(),
+            model: RodModel::Kirchhoff,
+            steps: 100,
+        }
+    }
+}
+
+/// The rod state at an arc length: position, orientation, internal force and moment (world).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RodState {
+    /// Position, m.
+    pub p: Vector3<f64>,
+    /// Orientation (columns: body axes in the world).
+    pub r: Matrix3<f64>,
+    /// Internal force, N.
+    pub n: Vector3<f64>,
+    /// Internal moment, N·m.
+    pub m: Vector3<f64>,
+}
+
+fn hat(u: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -u[2], u[1], u[2], 0.0, -u[0], -u[1], u[0], 0.0)
+}
+
+impl CatheterParams {
+    fn derivative(&self, y: &RodState) -> RodState {
+        let rt = y.r.transpose();
+        let m_body = rt * y.m;
+        let u = Vector3::new(
+            m_body[0] / self.ei,
+            m_body[1] / self.ei,
+            m_body[2] / self.gj,
+        );
+        let v = match self.model {
+            RodModel::Kirchhoff => Vector3::z(),
+            RodModel::Cosserat => {
+                let n_body = rt * y.n;
+                Vector3::new(
+                    n_body[0] / self.ga,
+                    n_body[1] / self.ga,
+                    1.0 + n_body[2] / self.ea,
+                )
+            }
+        };
+        let pdot = y.r * v;
+        RodState {
+            p: pdot,
+            r: y.r * hat(&u),
+            n: -self.weight_per_length,
+            m: -pdot.cross(&y.n),
+        }
+    }
+
+    /// Integrates from the base with base force `n0` and moment `m0` over length `length`,
+    /// optionally recording the positions at every step.
+    pub(crate) fn integrate(
+        &self,
+        n0: &Vector3<f64>,
+        m0: &Vector3<f64>,
+        length: f64,
+        mut shape: Option<&mut Vec<Vector3<f64>>>,
+    ) -> RodState {
+        let steps = self.steps.max(1);
+        let h = length / steps as f64;
+        let mut y = RodState {
+            p: self.base_position,
+            r: *self.base_rotation.matrix(),
+            n: *n0,
+            m: *m0,
+        };
+        if let Some(s) = shape.as_deref_mut() {
+            s.push(y.p);
+        }
+        let add = |a: &RodState, k: &RodState, w: f64| RodState {
+            p: a.p + k.p * w,
+            r: a.r + k.r * w,
+            n: a.n + k.n * w,
+            m: a.m + k.m * w,
+        };
+        for _ in 0..steps {
+            let k1 = self.derivative(&y);
+            let k2 = self.derivative(&add(&y, &k1, h / 2.0));
+            let k3 = self.derivative(&add(&y, &k2, h / 2.0));
+            let k4 = self.derivative(&add(&y, &k3, h));
+            y = RodState {
+                p: y.p + (k1.p + k2.p * 2.0 + k3.p * 2.0 + k4.p) * (h / 6.0),
+                r: y.r + (k1.r + k2.r * 2.0 + k3.r * 2.0 + k4.r) * (h / 6.0),
+                n: y.n + (k1.n + k2.n * 2.0 + k3.n * 2.0 + k4.n) * (h / 6.0),
+                m: y.m + (k1.m + k2.m * 2.0 + k3.m * 2.0 + k4.m) * (h / 6.0),
+            };
+            if let Some(s) = shape.as_deref_mut() {
+                s.push(y.p);
+            }
+        }
+        // re-orthonormalise R(L)
+        y.r = Rotation3::from_matrix(&y.r).into_inner();
+        y
+    }
+}

@@ -1,0 +1,380 @@
+//! Shooting solver: damped Newton on the base wrench, continuation for large loads.
+
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use serde::Serialize;
+
+use super::rod::{CatheterParams, RodState};
+
+/// Controls and external loads of one solve (SI units, world frame).
+///
+/// # Example
+/// ```
+/// use nalgebra::Vector3;
+/// let i = steer_plants::catheter::CatheterInput::new(0.05, Vector3::new(0.0, 0.01, 0.0));
+/// assert_eq!(i.tip_force, Vector3::zeros());
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CatheterInput {
+    /// Free length L, m.
+    pub length: f64,
+    /// Uniform field B, T.
+    pub field: Vector3<f64>,
+    /// External tip force, N.
+    pub tip_force: Vector3<f64>,
+    /// External tip moment, N·m.
+    pub tip_moment: Vector3<f64>,
+}
+
+impl CatheterInput {
+    /// Length and field, no external tip wrench.
+    ///
+    /// # Example
+    /// See [`CatheterInput`].
+    pub fn new(length: f64, field: Vector3<f64>) -> Self {
+        Self {
+            length,
+            field,
+            tip_force: Vector3::zeros(),
+            tip_moment: Vector3::zeros(),
+        }
+    }
+
+    fn scaled(&self, s: f64) -> Self {
+        Self {
+            length: self.length,
+            field: self.field * s,
+            tip_force: self.tip_force * s,
+            tip_moment: self.tip_moment * s,
+        }
+    }
+}
+
+/// Solver settings.
+///
+/// # Example
+/// ```
+/// let s = steer_plants::catheter::SolveSettings::default();
+/// assert_eq!((s.max_iterations, s.full_wrench), (50, false));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SolveSettings {
+    /// Scaled residual tolerance (default 1e-10).
+    pub tolerance: f64,
+    /// Newton iteration limit (default 50).
+    pub max_iterations: usize,
+    /// Shoot on the full base wrench (6 unknowns) even when the base force is known (default off).
+    pub full_wrench: bool,
+}
+
+impl Default for SolveSettings {
+    fn default() -> Self {
+        Self {
+            tolerance: 1e-10,
+            max_iterations: 50,
+            full_wrench: false,
+        }
+    }
+}
+
+/// A failed solve.
+///
+/// # Example
+/// ```
+/// let e = steer_plants::catheter::CatheterError::InvalidInput("L must be > 0".into());
+/// assert!(e.to_string().contains("L must"));
+/// ```
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CatheterError {
+    /// Invalid input (L ≤ 0, non-finite values).
+    #[error("invalid catheter input: {0}")]
+    InvalidInput(String),
+    /// Newton did not converge.
+    #[error("no convergence after {iterations} iterations (scaled residual {residual:e})")]
+    NoConvergence {
+        /// Iterations run.
+        iterations: usize,
+        /// Last scaled residual.
+        residual: f64,
+    },
+}
+
+/// A converged equilibrium.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CatheterSolution {
+    /// Base force n(0), N.
+    pub base_force: Vector3<f64>,
+    /// Base moment m(0), N·m.
+    pub base_moment: Vector3<f64>,
+    /// p(L), m.
+    pub end_position: Vector3<f64>,
+    /// R(L).
+    pub end_rotation: Matrix3<f64>,
+    /// The magnet's far end `p(L) + ℓ_m R(L) e3`, m.
+    pub tip_position: Vector3<f64>,
+    /// Tip heading `R(L) e3`.
+    pub tip_heading: Vector3<f64>,
+    /// Positions at every integration node, m.
+    pub shape: Vec<Vector3<f64>>,
+    /// Newton iterations of the last solve.
+    pub iterations: usize,
+    /// Scaled residual.
+    pub residual: f64,
+}
+
+fn tip_wrench(
+    params: &CatheterParams,
+    input: &CatheterInput,
+    end: &RodState,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let m_w = end.r * params.dipole;
+    let a = end.r * Vector3::z() * (params.magnet_length / 2.0);
+    let force = params.magnet_weight + input.tip_force;
+    let moment = m_w.cross(&input.field) + a.cross(&params.magnet_weight) + input.tip_moment;
+    (force, moment)
+}
+
+/// Known base force on the fast path: `n(0) = F_tip + λ g L`.
+fn base_force(params: &CatheterParams, input: &CatheterInput) -> Vector3<f64> {
+    params.magnet_weight + input.tip_force + params.weight_per_length * input.length
+}
+
+struct Scales {
+    force: f64,
+    moment: f64,
+}
+
+fn scales(params: &CatheterParams, input: &CatheterInput) -> Scales {
+    Scales {
+        force: params.ei / (input.length * input.length),
+        moment: params.ei / input.length,
+    }
+}
+
+fn residual(
+    params: &CatheterParams,
+    input: &CatheterInput,
+    x: &DVector<f64>,
+    full: bool,
+    sc: &Scales,
+) -> (DVector<f64>, RodState) {
+    let (n0, m0) = unknowns(params, input, x, full, sc);
+    let end = params.integrate(&n0, &m0, input.length, None);
+    let (f, mt) = tip_wrench(params, input, &end);
+    let rm = (end.m - mt) / sc.moment;
+    let r = if full {
+        let rf = (end.n - f) / sc.force;
+        DVector::from_column_slice(&[rf[0], rf[1], rf[2], rm[0], rm[1], rm[2]])
+    } else {
+        DVector::from_column_slice(rm.as_slice())
+    };
+    (r, end)
+}
+
+fn unknowns(
+    params: &CatheterParams,
+    input: &CatheterInput,
+    x: &DVector<f64>,
+    full: bool,
+    sc: &Scales,
+) -> (Vector3<f64>, Vector3<f64>) {
+    if full {
+        (
+            Vector3::new(x[0], x[1], x[2]) * sc.force,
+            Vector3::new(x[3], x[4], x[5]) * sc.moment,
+        )
+    } else {
+        (
+            base_force(params, input),
+            Vector3::new(x[0], x[1], x[2]) * sc.moment,
+        )
+    }
+}
+
+fn validate(params: &CatheterParams, input: &CatheterInput) -> Result<(), CatheterError> {
+    if !(input.length.is_finite() && input.length > 0.0) {
+        return Err(CatheterError::InvalidInput(format!(
+            "free length L = {} m must be finite and > 0",
+            input.length
+        )));
+    }
+    let finite = input
+        .field
+        .iter()
+        .chain(input.tip_force.iter())
+        .chain(input.tip_moment.iter())
+        .all(|v| v.is_finite());
+    if !finite {
+        return Err(CatheterError::InvalidInput(
+            "field and tip loads must be finite".into(),
+        ));
+    }
+    if !(params.ei > 0.0
+        && params.gj > 0.0
+        && params.ga > 0.0
+        && params.ea > 0.0
+        && params.steps > 0)
+    {
+        return Err(CatheterError::InvalidInput(
+            "stiffnesses must be positive and steps ≥ 1".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// Solves the equilibrium by damped Newton from `guess` (a previous solution: warm start) or from
+/// the rigid-rod estimate of the base moment.
+///
+/// # Errors
+/// [`CatheterError::InvalidInput`] for L ≤ 0 or non-finite inputs; [`CatheterError::NoConvergence`].
+///
+/// # Example
+/// A pure tip moment bends the unit rod into an arc: p(L) = (1 − cos 1, 0, sin 1).
+/// ```
+/// use nalgebra::Vector3;
+/// use steer_plants::catheter::{solve, CatheterInput, CatheterParams, SolveSettings};
+/// let input = CatheterInput { tip_moment: Vector3::new(0.0, 1.0, 0.0), ..CatheterInput::new(1.0, Vector3::zeros()) };
+/// let s = solve(&CatheterParams::unit_rod(), &input, None, &SolveSettings::default())?;
+/// assert!((s.end_position - Vector3::new(1.0 - 1f64.cos(), 0.0, 1f64.sin())).norm() < 1e-8);
+/// # Ok::<(), steer_plants::catheter::CatheterError>(())
+/// ```
+pub fn solve(
+    params: &CatheterParams,
+    input: &CatheterInput,
+    guess: Option<&CatheterSolution>,
+    settings: &SolveSettings,
+) -> Result<CatheterSolution, CatheterError> {
+    validate(params, input)?;
+    let full = settings.full_wrench;
+    let sc = scales(params, input);
+    let mut x = match guess {
+        Some(g) if full => DVector::from_column_slice(&[
+            g.base_force[0] / sc.force,
+            g.base_force[1] / sc.force,
+            g.base_force[2] / sc.force,
+            g.base_moment[0] / sc.moment,
+            g.base_moment[1] / sc.moment,
+            g.base_moment[2] / sc.moment,
+        ]),
+        Some(g) => DVector::from_column_slice((g.base_moment / sc.moment).as_slice()),
+        None => {
+            // rigid straight rod: m0 = τ_tip(R0) + L e × F_tip + L²/2 e × λg
+            let e = params.base_rotation * Vector3::z();
+            let straight = RodState {
+                p: params.base_position + e * input.length,
+                r: *params.base_rotation.matrix(),
+                n: Vector3::zeros(),
+                m: Vector3::zeros(),
+            };
+            let (f, mt) = tip_wrench(params, input, &straight);
+            let m0 = mt
+                + e.cross(&f) * input.length
+                + e.cross(&params.weight_per_length) * (input.length * input.length / 2.0);
+            if full {
+                let n0 = base_force(params, input);
+                DVector::from_column_slice(&[
+                    n0[0] / sc.force,
+                    n0[1] / sc.force,
+                    n0[2] / sc.force,
+                    m0[0] / sc.moment,
+                    m0[1] / sc.moment,
+                    m0[2] / sc.moment,
+                ])
+            } else {
+                DVector::from_column_slice((m0 / sc.moment).as_slice())
+            }
+        }
+    };
+    let dim = x.len();
+    let (mut r, mut end) = residual(params, input, &x, full, &sc);
+    let mut norm = r.norm();
+    let mut iterations = 0;
+    while norm > settings.tolerance {
+        if iterations >= settings.max_iterations || !norm.is_finite() {
+            return Err(CatheterError::NoConvergence {
+                iterations,
+                residual: norm,
+            });
+        }
+        iterations += 1;
+        // forward-difference Jacobian of the scaled residual
+        let mut jac = DMatrix::zeros(dim, dim);
+        for j in 0..dim {
+            let h = 1e-7 * x[j].abs().max(1.0);
+            let mut xp = x.clone();
+            xp[j] += h;
+            let (rp, _) = residual(params, input, &xp, full, &sc);
+            jac.set_column(j, &((rp - &r) / h));
+        }
+        let step = jac.lu().solve(&r).ok_or(CatheterError::NoConvergence {
+            iterations,
+            residual: norm,
+        })?;
+        let mut alpha = 1.0;
+        loop {
+            let trial = &x - &step * alpha;
+            let (rt, et) = residual(params, input, &trial, full, &sc);
+            let nt = rt.norm();
+            if nt < norm || alpha < 1e-4 {
+                x = trial;
+                r = rt;
+                end = et;
+                norm = nt;
+                break;
+            }
+            alpha *= 0.5;
+        }
+    }
+    let (n0, m0) = unknowns(params, input, &x, full, &sc);
+    let mut shape = Vec::with_capacity(params.steps + 1);
+    let end_state = params.integrate(&n0, &m0, input.length, Some(&mut shape));
+    let _ = end;
+    let heading = end_state.r * Vector3::z();
+    Ok(CatheterSolution {
+        base_force: n0,
+        base_moment: m0,
+        end_position: end_state.p,
+        end_rotation: end_state.r,
+        tip_position: end_state.p + heading * params.magnet_length,
+        tip_heading: heading,
+        shape,
+        iterations,
+        residual: norm,
+    })
+}
+
+/// Ramps the field and the external tip loads from zero in `ramp_steps` solves, each warm-started
+/// from the previous one (for cold starts and large loads).
+///
+/// # Errors
+/// As [`solve`], at the first ramp step that fails.
+///
+/// # Example
+/// ```
+/// use nalgebra::Vector3;
+/// use steer_plants::catheter::{solve_with_continuation, CatheterInput, CatheterParams, SolveSettings};
+/// // tip magnet in B = 3 at 170° from the rod: the stable branch, θ = 2.1622 (cosserat.md §7.7 test 3)
+/// let psi = 170f64.to_radians();
+/// let input = CatheterInput::new(1.0, Vector3::new(psi.sin(), 0.0, psi.cos()) * 3.0);
+/// let s = solve_with_continuation(&CatheterParams::unit_rod(), &input, 20, &SolveSettings::default())?;
+/// assert!((s.end_position - Vector3::new(0.720343563, 0.0, 0.383941744)).norm() < 1e-6);
+/// # Ok::<(), steer_plants::catheter::CatheterError>(())
+/// ```
+pub fn solve_with_continuation(
+    params: &CatheterParams,
+    input: &CatheterInput,
+    ramp_steps: usize,
+    settings: &SolveSettings,
+) -> Result<CatheterSolution, CatheterError> {
+    let n = ramp_steps.max(1);
+    let mut previous: Option<CatheterSolution> = None;
+    for k in 1..=n {
+        let s = k as f64 / n as f64;
+        let sol = solve(params, &input.scaled(s), previous.as_ref(), settings)?;
+        previous = Some(sol);
+    }
+    previous.ok_or(CatheterError::NoConvergence {
+        iterations: 0,
+        residual: f64::NAN,
+    })
+}

@@ -1,0 +1,345 @@
+//! The quasi-static catheter against cosserat.md §7.7: analytic arcs, magnetic buckling (reference
+//! computed here by bisection), linear limits, regression values of the default catheter, the
+//! fast and full shooting paths, and failures.
+
+use nalgebra::{Rotation3, Vector3};
+use steer_plants::catheter::{
+    CatheterError, CatheterInput, CatheterParams, RodModel, SolveSettings, solve,
+    solve_with_continuation,
+};
+
+fn unit() -> CatheterParams {
+    CatheterParams::unit_rod()
+}
+
+fn tight() -> SolveSettings {
+    SolveSettings {
+        tolerance: 1e-12,
+        ..SolveSettings::default()
+    }
+}
+
+#[test]
+fn unloaded_rod_is_straight() {
+    let s = solve(
+        &unit(),
+        &CatheterInput::new(1.0, Vector3::zeros()),
+        None,
+        &tight(),
+    )
+    .unwrap();
+    assert!((s.end_position - Vector3::z()).norm() < 1e-12);
+    assert!(s.base_moment.norm() < 1e-12);
+    // field parallel to the dipole: no torque
+    let s = solve(
+        &unit(),
+        &CatheterInput::new(1.0, Vector3::z() * 2.0),
+        None,
+        &tight(),
+    )
+    .unwrap();
+    assert!((s.end_position - Vector3::z()).norm() < 1e-12);
+}
+
+#[test]
+fn pure_tip_moment_gives_exact_arcs_for_both_rod_models() {
+    for model in [RodModel::Kirchhoff, RodModel::Cosserat] {
+        let params = CatheterParams { model, ..unit() };
+        for m in [1.0, std::f64::consts::PI] {
+            let input = CatheterInput {
+                tip_moment: Vector3::new(0.0, m, 0.0),
+                ..CatheterInput::new(1.0, Vector3::zeros())
+            };
+            let s = solve_with_continuation(&params, &input, 4, &tight()).unwrap();
+            // circle of curvature M/EI: p = ((1 − cos M)/M, 0, sin M / M)
+            let expected = Vector3::new((1.0 - m.cos()) / m, 0.0, m.sin() / m);
+            assert!(
+                (s.end_position - expected).norm() < 1e-8,
+                "{model:?} M = {m}: {}",
+                s.end_position
+            );
+        }
+    }
+}
+
+/// θ solving θ = β sin(ψ − θ) by bisection on [lo, hi] (an independent reference).
+fn arc_angle(beta: f64, psi: f64, mut lo: f64, mut hi: f64) -> f64 {
+    let f = |t: f64| t - beta * (psi - t).sin();
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if f(lo) * f(mid) <= 0.0 {
+            hi = mid
+        } else {
+            lo = mid
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+#[test]
+fn tip_magnet_in_a_uniform_field_bends_into_the_exact_arc() {
+    for (beta, psi_deg, ramp) in [(1.0, 90.0, 1), (3.0, 170.0, 20), (0.5, 45.0, 1)] {
+        let psi: f64 = f64::to_radians(psi_deg);
+        let input = CatheterInput::new(1.0, Vector3::new(psi.sin(), 0.0, psi.cos()) * beta);
+        let s = solve_with_continuation(&unit(), &input, ramp, &tight()).unwrap();
+        let theta = arc_angle(beta, psi, 0.0, psi);
+        let expected = Vector3::new((1.0 - theta.cos()) / theta, 0.0, theta.sin() / theta);
+        assert!(
+            (s.end_position - expected).norm() < 1e-8,
+            "β = {beta}, ψ = {psi_deg}: {} vs {expected}",
+            s.end_position
+        );
+    }
+    // the spec's listed value for β = 1, ψ = 90°
+    let s = solve(
+        &unit(),
+        &CatheterInput::new(1.0, Vector3::x()),
+        None,
+        &tight(),
+    )
+    .unwrap();
+    assert!((s.end_position - Vector3::new(0.353024104, 0.0, 0.911413312)).norm() < 1e-8);
+}
+
+#[test]
+fn magnetic_buckling_branches_match_theta_equals_beta_sin_theta() {
+    for beta in [1.2f64, 1.5, 2.0] {
+        // continuation: tilt to 179°, then rotate the field to 180°
+        let tilted = 179f64.to_radians();
+        let mut sol = solve_with_continuation(
+            &unit(),
+            &CatheterInput::new(1.0, Vector3::new(tilted.sin(), 0.0, tilted.cos()) * beta),
+            20,
+            &tight(),
+        )
+        .unwrap();
+        for k in 1..=10 {
+            let psi = (179.0 + k as f64 / 10.0).to_radians();
+            sol = solve(
+                &unit(),
+                &CatheterInput::new(1.0, Vector3::new(psi.sin(), 0.0, psi.cos()) * beta),
+                Some(&sol),
+                &tight(),
+            )
+            .unwrap();
+        }
+        let theta = arc_angle(
+            beta,
+            std::f64::consts::PI,
+            1e-9,
+            std::f64::consts::PI - 1e-9,
+        );
+        let expected = Vector3::new((1.0 - theta.cos()) / theta, 0.0, 1.0 / beta);
+        assert!(
+            (sol.end_position - expected).norm() < 1e-8,
+            "β = {beta}: {} vs {expected}",
+            sol.end_position
+        );
+    }
+}
+
+#[test]
+fn linear_limits_match_beam_formulas() {
+    let input = |f: Vector3<f64>, m: Vector3<f64>| CatheterInput {
+        tip_force: f,
+        tip_moment: m,
+        ..CatheterInput::new(1.0, Vector3::zeros())
+    };
+    // tip force: δ = F L³ / 3EI
+    let s = solve(
+        &unit(),
+        &input(Vector3::new(1e-4, 0.0, 0.0), Vector3::zeros()),
+        None,
+        &tight(),
+    )
+    .unwrap();
+    assert!((s.end_position[0] / (1e-4 / 3.0) - 1.0).abs() < 1e-4);
+    // tip moment: δ = M L² / 2EI
+    let s = solve(
+        &unit(),
+        &input(Vector3::zeros(), Vector3::new(0.0, 1e-4, 0.0)),
+        None,
+        &tight(),
+    )
+    .unwrap();
+    assert!((s.end_position[0] / (1e-4 / 2.0) - 1.0).abs() < 1e-4);
+    // uniform load: δ = w L⁴ / 8EI
+    let loaded = CatheterParams {
+        weight_per_length: Vector3::new(1e-4, 0.0, 0.0),
+        ..unit()
+    };
+    let s = solve(
+        &loaded,
+        &CatheterInput::new(1.0, Vector3::zeros()),
+        None,
+        &tight(),
+    )
+    .unwrap();
+    assert!((s.end_position[0] / (1e-4 / 8.0) - 1.0).abs() < 1e-4);
+    // Cosserat shear: F L³/3EI + F L/GA with GA = 100
+    let shear = CatheterParams {
+        model: RodModel::Cosserat,
+        ga: 100.0,
+        ..unit()
+    };
+    let s = solve(
+        &shear,
+        &input(Vector3::new(1e-4, 0.0, 0.0), Vector3::zeros()),
+        None,
+        &tight(),
+    )
+    .unwrap();
+    assert!((s.end_position[0] / (1e-4 / 3.0 + 1e-4 / 100.0) - 1.0).abs() < 1e-4);
+    // Cosserat axial: FL/EA with EA = 100, F = 1e-2
+    let axial = CatheterParams {
+        model: RodModel::Cosserat,
+        ea: 100.0,
+        ..unit()
+    };
+    let s = solve(
+        &axial,
+        &input(Vector3::new(0.0, 0.0, 1e-2), Vector3::zeros()),
+        None,
+        &tight(),
+    )
+    .unwrap();
+    assert!(((s.end_position[2] - 1.0) / (1e-2 / 100.0) - 1.0).abs() < 1e-4);
+}
+
+fn default_catheter(hanging: bool) -> CatheterParams {
+    let mut p = CatheterParams::default_catheter();
+    if hanging {
+        p.base_rotation = Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+    }
+    p
+}
+
+#[test]
+fn default_catheter_matches_the_regression_table() {
+    // cosserat.md §3.3 (regression values of an independent implementation, N = 50), mm
+    let cases: [(bool, f64, [f64; 3], [f64; 3]); 8] = [
+        (true, 30.0, [20.0, 0.0, 0.0], [9.0190, 0.0, -28.1004]),
+        (true, 50.0, [10.0, 10.0, 0.0], [11.0878, 11.0878, -46.5012]),
+        (false, 30.0, [0.0, 0.0, 0.0], [29.9758, 0.0, -1.1080]),
+        (false, 50.0, [0.0, 0.0, 0.0], [49.5587, 0.0, -6.1180]),
+        (false, 50.0, [0.0, 20.0, 0.0], [43.7799, 20.1473, -4.7926]),
+        (false, 50.0, [0.0, 0.0, 20.0], [45.5959, 0.0, 17.0936]),
+        (false, 50.0, [0.0, 10.0, 10.0], [46.8471, 12.7913, 7.3423]),
+        (false, 80.0, [0.0, 0.0, 20.0], [73.2921, 0.0, 24.3035]),
+    ];
+    for (hanging, l_mm, b_mt, p_mm) in cases {
+        let input = CatheterInput::new(l_mm * 1e-3, Vector3::from(b_mt) * 1e-3);
+        let s = solve_with_continuation(&default_catheter(hanging), &input, 20, &tight()).unwrap();
+        let got = s.end_position * 1e3;
+        // the table has 4 decimals (rounding 5e-5 mm); measured agreement ≤ 4.7e-5 mm
+        assert!(
+            (got - Vector3::from(p_mm)).amax() < 1e-4,
+            "{hanging} L = {l_mm}, B = {b_mt:?}: {got}"
+        );
+    }
+    // base wrench, horizontal, L = 50 mm, B = 0: n₀ = g(M_mag + λL) exactly
+    let p = default_catheter(false);
+    let s = solve(
+        &p,
+        &CatheterInput::new(0.05, Vector3::zeros()),
+        None,
+        &tight(),
+    )
+    .unwrap();
+    let n0 = p.magnet_weight + p.weight_per_length * 0.05;
+    assert!((s.base_force - n0).norm() < 1e-18);
+    assert!((s.base_force[2] + 7.163e-4).abs() < 1e-7); // the spec's rounded value
+    assert!(
+        (s.base_moment[1] - 2.368e-5).abs() < 1e-8,
+        "{}",
+        s.base_moment
+    );
+}
+
+#[test]
+fn fast_path_equals_full_wrench_shooting() {
+    let p = default_catheter(false);
+    let input = CatheterInput::new(0.05, Vector3::new(0.0, 0.01, 0.01));
+    let fast = solve_with_continuation(&p, &input, 10, &tight()).unwrap();
+    let full = solve_with_continuation(
+        &p,
+        &input,
+        10,
+        &SolveSettings {
+            full_wrench: true,
+            ..tight()
+        },
+    )
+    .unwrap();
+    assert!((fast.end_position - full.end_position).norm() < 1e-10);
+    assert!((fast.base_force - full.base_force).norm() < 1e-12);
+}
+
+#[test]
+fn rk4_converges_at_fourth_order() {
+    let input = CatheterInput::new(0.05, Vector3::new(0.0, 0.01, 0.01));
+    let reference = solve_with_continuation(
+        &CatheterParams {
+            steps: 400,
+            ..default_catheter(false)
+        },
+        &input,
+        10,
+        &tight(),
+    )
+    .unwrap();
+    let err = |n: usize| {
+        let s = solve_with_continuation(
+            &CatheterParams {
+                steps: n,
+                ..default_catheter(false)
+            },
+            &input,
+            10,
+            &tight(),
+        )
+        .unwrap();
+        (s.end_position - reference.end_position).norm()
+    };
+    let (e10, e20) = (err(10), err(20));
+    let ratio = e10 / e20;
+    assert!(
+        ratio > 12.0 && ratio < 20.0,
+        "error ratio {ratio} ({e10:e} → {e20:e})"
+    );
+}
+
+#[test]
+fn invalid_inputs_are_typed_errors() {
+    let p = unit();
+    for l in [0.0, -1.0, f64::NAN] {
+        assert!(matches!(
+            solve(&p, &CatheterInput::new(l, Vector3::zeros()), None, &tight()),
+            Err(CatheterError::InvalidInput(_))
+        ));
+    }
+    assert!(matches!(
+        solve(
+            &p,
+            &CatheterInput::new(1.0, Vector3::new(f64::INFINITY, 0.0, 0.0)),
+            None,
+            &tight()
+        ),
+        Err(CatheterError::InvalidInput(_))
+    ));
+    // an absurd load with 1 iteration allowed: reported, never a silently wrong pose
+    let hard = CatheterInput::new(1.0, Vector3::new(0.0, 0.0, -50.0) + Vector3::x() * 10.0);
+    let r = solve(
+        &p,
+        &hard,
+        None,
+        &SolveSettings {
+            max_iterations: 1,
+            ..tight()
+        },
+    );
+    assert!(
+        matches!(r, Err(CatheterError::NoConvergence { .. })),
+        "{r:?}"
+    );
+}
