@@ -343,3 +343,72 @@ fn invalid_inputs_are_typed_errors() {
         "{r:?}"
     );
 }
+
+#[test]
+fn ift_jacobian_matches_the_spec_and_complete_re_solves() {
+    use steer_plants::catheter::tip_jacobian;
+    // test 7: unit rod, B = (1, 0, 0)
+    let (p, input) = (unit(), CatheterInput::new(1.0, Vector3::x()));
+    let s = solve(&p, &input, None, &tight()).unwrap();
+    let j = tip_jacobian(&p, &input, &s, &tight()).unwrap();
+    let expected = [
+        (0, Vector3::new(0.191554506, 0.0, -0.102967818)),
+        (1, Vector3::new(0.0, 0.353024104, 0.0)),
+        (2, Vector3::new(-0.174585327, 0.0, 0.093846240)),
+        (3, Vector3::new(0.544578610, 0.0, 0.808445494)),
+    ];
+    for (col, e) in expected {
+        assert!(
+            (j.position.column(col) - e).norm() < 1e-5,
+            "column {col}: {}",
+            j.position.column(col)
+        );
+    }
+    // tip angle θ = atan2(h_x, h_z): dθ/dL = dθ/dB_x = 0.441610792, dθ/dB_z = −0.402489954
+    let h = s.tip_heading;
+    let dtheta = |col: usize| {
+        (h[2] * j.heading[(0, col)] - h[0] * j.heading[(2, col)]) / (h[0] * h[0] + h[2] * h[2])
+    };
+    assert!((dtheta(3) - 0.441610792).abs() < 1e-5 && (dtheta(0) - 0.441610792).abs() < 1e-5);
+    assert!((dtheta(2) + 0.402489954).abs() < 1e-5);
+
+    // test 8: default catheter, horizontal, L = 50 mm, B = (0, 10, 10) mT
+    let p = default_catheter(false);
+    let input = CatheterInput::new(0.05, Vector3::new(0.0, 0.01, 0.01));
+    let s = solve_with_continuation(&p, &input, 10, &tight()).unwrap();
+    let j = tip_jacobian(&p, &input, &s, &tight()).unwrap();
+    let table = [
+        [0.26077, -0.30458, -0.16799, 0.87855],
+        [-0.49310, 0.96455, -0.22235, 0.43596],
+        [-0.33372, -0.24577, 1.09813, 0.07530],
+    ];
+    for (row, values) in table.iter().enumerate() {
+        for (col, v) in values.iter().enumerate() {
+            assert!(
+                (j.position[(row, col)] - v).abs() < 2e-4 * v.abs().max(0.1),
+                "({row}, {col}): {} vs {v}",
+                j.position[(row, col)]
+            );
+        }
+    }
+    // against central differences of complete re-solves (δB = 1e-6 T, δL = 1e-6 m, δF = 1e-6 N)
+    for col in 0..7 {
+        let h = 1e-6;
+        let shift = |sign: f64| {
+            let mut i = input;
+            match col {
+                0..=2 => i.field[col] += sign * h,
+                3 => i.length += sign * h,
+                _ => i.tip_force[col - 4] += sign * h,
+            }
+            solve(&p, &i, Some(&s), &tight()).unwrap().tip_position
+        };
+        let fd = (shift(1.0) - shift(-1.0)) / (2.0 * h);
+        let scale = fd.norm().max(1e-3);
+        assert!(
+            (j.position.column(col) - fd).norm() < 1e-4 * scale,
+            "column {col}: IFT {} vs FD {fd}",
+            j.position.column(col)
+        );
+    }
+}

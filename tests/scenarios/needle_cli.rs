@@ -66,11 +66,36 @@ fn demo_rejects_bad_arguments_with_a_message() {
 }
 
 #[test]
-fn catheter_says_it_has_no_commands_yet() {
+fn catheter_shape_reports_the_default_catheter() {
+    // cosserat.md §3.3: horizontal base, L = 50 mm, B = (0, 10, 10) mT → p(L) = (46.8471, 12.7913, 7.3423) mm
     let output = Command::new(env!("CARGO_BIN_EXE_catheter"))
-        .arg("shape")
+        .args([
+            "shape", "--length", "50", "--field", "0,10,10", "--json", "-",
+        ])
         .output()
         .unwrap();
-    assert_eq!(output.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&output.stderr).contains("not in this release"));
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let tip: Vec<f64> = v["tip_position_mm"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    for (got, want) in tip.iter().zip([46.8471, 12.7913, 7.3423]) {
+        assert!((got - want).abs() < 1e-4, "{tip:?}");
+    }
+    assert_eq!(v["status"], "converged");
+    assert_eq!(v["shape_mm"].as_array().unwrap().len(), 51);
+    // bad input is an error with a message, never a pose
+    let bad = Command::new(env!("CARGO_BIN_EXE_catheter"))
+        .args(["shape", "--length=-5"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("free length"));
 }

@@ -12,9 +12,11 @@
 //! (only `m(0)` when the base force is known in closed form) with damped Newton and
 //! continuation. Integration: fixed-step RK4 with `N` steps.
 
+mod jacobian;
 mod rod;
 mod solve;
 
+pub use jacobian::{TipJacobian, tip_jacobian};
 pub use rod::{CatheterParams, RodModel, RodState};
 pub use solve::{
     CatheterError, CatheterInput, CatheterSolution, SolveSettings, solve, solve_with_continuation,

@@ -134,12 +134,46 @@ fn tip_wrench(
     (force, moment)
 }
 
+/// The scaled unknowns of a converged solution and their scales.
+pub(crate) fn unknowns_of(
+    params: &CatheterParams,
+    input: &CatheterInput,
+    s: &CatheterSolution,
+    full: bool,
+) -> (DVector<f64>, Scales) {
+    let sc = scales(params, input);
+    let x = if full {
+        DVector::from_column_slice(&[
+            s.base_force[0] / sc.force,
+            s.base_force[1] / sc.force,
+            s.base_force[2] / sc.force,
+            s.base_moment[0] / sc.moment,
+            s.base_moment[1] / sc.moment,
+            s.base_moment[2] / sc.moment,
+        ])
+    } else {
+        DVector::from_column_slice((s.base_moment / sc.moment).as_slice())
+    };
+    (x, sc)
+}
+
+/// Residual and end state for scaled unknowns `x` (scales fixed by the caller).
+pub(crate) fn end_state_at(
+    params: &CatheterParams,
+    input: &CatheterInput,
+    x: &DVector<f64>,
+    full: bool,
+    sc: &Scales,
+) -> (DVector<f64>, RodState) {
+    residual(params, input, x, full, sc)
+}
+
 /// Known base force on the fast path: `n(0) = F_tip + λ g L`.
 fn base_force(params: &CatheterParams, input: &CatheterInput) -> Vector3<f64> {
     params.magnet_weight + input.tip_force + params.weight_per_length * input.length
 }
 
-struct Scales {
+pub(crate) struct Scales {
     force: f64,
     moment: f64,
 }

@@ -1,26 +1,245 @@
-//! `catheter`: shape, estimation and observed control of a magnetic catheter.
-//!
-//! The Cosserat-rod catheter model and its commands arrive with the catheter work; this binary
-//! already parses its command line so that scripts get a clear message instead of a missing file.
+//! `catheter`: the quasi-static magnetic catheter (Cosserat rod with a tip magnet).
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::Parser;
+use anyhow::{Context, bail};
+use clap::{Parser, Subcommand, ValueEnum};
+use nalgebra::{Rotation3, Vector3};
+use plotters::prelude::*;
+use serde_json::json;
+use steer::plants::catheter::{
+    CatheterInput, CatheterParams, RodModel, SolveSettings, solve_with_continuation, tip_jacobian,
+};
 
-/// Magnetic catheter: quasi-static Cosserat-rod model and observed control.
+static FONT: &[u8] = include_bytes!("../../../assets/DejaVuSans.ttf");
+
+/// Magnetic catheter: quasi-static Cosserat-rod model with a tip magnet in a uniform field.
 #[derive(Debug, Parser)]
 #[command(name = "catheter", version, about, long_about = None)]
 struct Cli {
-    /// Command (none is available yet in this release).
-    command: Option<String>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Equilibrium shape for a free length and a field; JSON (and an SVG plot) out.
+    Shape(ShapeArgs),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ModelArg {
+    Kirchhoff,
+    Cosserat,
+}
+
+/// Options of `catheter shape` (defaults: the default catheter of cosserat.md §3.2).
+#[derive(Debug, clap::Args)]
+struct ShapeArgs {
+    /// Free length, mm.
+    #[arg(long, default_value_t = 50.0)]
+    length: f64,
+    /// Uniform field BX,BY,BZ in mT.
+    #[arg(long, default_value = "0,10,10", allow_hyphen_values = true)]
+    field: String,
+    /// External tip force FX,FY,FZ in N.
+    #[arg(long, default_value = "0,0,0", allow_hyphen_values = true)]
+    tip_force: String,
+    /// External tip moment MX,MY,MZ in N·m.
+    #[arg(long, default_value = "0,0,0", allow_hyphen_values = true)]
+    tip_moment: String,
+    /// Bending stiffness EI, N·m² (default 2.8033e-6).
+    #[arg(long)]
+    ei: Option<f64>,
+    /// Magnet dipole, A·m² (default 3.7312e-3, along the tip).
+    #[arg(long)]
+    dipole: Option<f64>,
+    /// Rigid magnet length, mm (default 0: point magnet).
+    #[arg(long, default_value_t = 0.0)]
+    magnet_length: f64,
+    /// Switch gravity off.
+    #[arg(long)]
+    no_gravity: bool,
+    /// Rod model.
+    #[arg(long, value_enum, default_value = "kirchhoff")]
+    model: ModelArg,
+    /// Insertion direction at the base X,Y,Z (default +x, horizontal).
+    #[arg(long, default_value = "1,0,0", allow_hyphen_values = true)]
+    base_dir: String,
+    /// Write the JSON report here (`-` = stdout).
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Write an SVG plot of the shape (x-z and x-y projections).
+    #[arg(long)]
+    plot: Option<PathBuf>,
+}
+
+fn triple(name: &str, s: &str) -> anyhow::Result<Vector3<f64>> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        bail!("--{name} {s}: expected three comma-separated numbers");
+    }
+    let mut v = Vector3::zeros();
+    for (i, p) in parts.iter().enumerate() {
+        v[i] = p
+            .parse::<f64>()
+            .with_context(|| format!("--{name}: `{p}` is not a number"))?;
+        anyhow::ensure!(v[i].is_finite(), "--{name}: `{p}` is not finite");
+    }
+    Ok(v)
+}
+
+fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
+    let mut params = CatheterParams::default_catheter();
+    if let Some(ei) = args.ei {
+        anyhow::ensure!(ei > 0.0, "--ei must be > 0");
+        params.gj *= ei / params.ei;
+        params.ei = ei;
+    }
+    if let Some(mu) = args.dipole {
+        params.dipole = Vector3::z() * mu;
+    }
+    params.magnet_length = args.magnet_length * 1e-3;
+    if args.no_gravity {
+        params.weight_per_length = Vector3::zeros();
+        params.magnet_weight = Vector3::zeros();
+    }
+    params.model = match args.model {
+        ModelArg::Kirchhoff => RodModel::Kirchhoff,
+        ModelArg::Cosserat => RodModel::Cosserat,
+    };
+    let dir = triple("base-dir", &args.base_dir)?;
+    anyhow::ensure!(dir.norm() > 0.0, "--base-dir must be nonzero");
+    params.base_rotation = Rotation3::rotation_between(&Vector3::z(), &dir.normalize())
+        .unwrap_or_else(|| Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+    let input = CatheterInput {
+        length: args.length * 1e-3,
+        field: triple("field", &args.field)? * 1e-3,
+        tip_force: triple("tip-force", &args.tip_force)?,
+        tip_moment: triple("tip-moment", &args.tip_moment)?,
+    };
+    let settings = SolveSettings::default();
+    let start = std::time::Instant::now();
+    let result = solve_with_continuation(&params, &input, 20, &settings);
+    let wall = start.elapsed().as_secs_f64();
+    let s = match result {
+        Ok(s) => s,
+        Err(e) => {
+            let report = json!({"status": "failed", "reason": e.to_string()});
+            if let Some(t) = &args.json {
+                write_json(t, &report)?;
+            }
+            bail!("{e}");
+        }
+    };
+    let jac = tip_jacobian(&params, &input, &s, &settings).ok();
+    let mm = |v: &Vector3<f64>| [v[0] * 1e3, v[1] * 1e3, v[2] * 1e3];
+    let report = json!({
+        "status": "converged",
+        "stable": serde_json::Value::Null,
+        "stability_note": "not checked in this release",
+        "tip_position_mm": mm(&s.tip_position),
+        "tip_heading": [s.tip_heading[0], s.tip_heading[1], s.tip_heading[2]],
+        "base_force_n": [s.base_force[0], s.base_force[1], s.base_force[2]],
+        "base_moment_nm": [s.base_moment[0], s.base_moment[1], s.base_moment[2]],
+        "iterations": s.iterations,
+        "residual": s.residual,
+        "shape_mm": s.shape.iter().map(mm).collect::<Vec<_>>(),
+        "jacobian_tip_m_per_t": jac.map(|j| (0..3).map(|r| (0..3).map(|c| j.position[(r, c)]).collect::<Vec<_>>()).collect::<Vec<_>>()),
+        "jacobian_tip_per_length": jac.map(|j| [j.position[(0, 3)], j.position[(1, 3)], j.position[(2, 3)]]),
+        "wall_seconds": wall,
+    });
+    eprintln!(
+        "catheter shape: L = {} mm, B = {:?} mT: tip at ({:.4}, {:.4}, {:.4}) mm, heading ({:.4}, {:.4}, {:.4}), {} Newton iterations (last ramp step)",
+        args.length,
+        [
+            input.field[0] * 1e3,
+            input.field[1] * 1e3,
+            input.field[2] * 1e3
+        ],
+        s.tip_position[0] * 1e3,
+        s.tip_position[1] * 1e3,
+        s.tip_position[2] * 1e3,
+        s.tip_heading[0],
+        s.tip_heading[1],
+        s.tip_heading[2],
+        s.iterations
+    );
+    if let Some(path) = &args.plot {
+        plot(path, &s.shape)?;
+    }
+    if let Some(t) = &args.json {
+        write_json(t, &report)?;
+    }
+    Ok(())
+}
+
+fn write_json(target: &PathBuf, value: &serde_json::Value) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(value)?;
+    if target.as_os_str() == "-" {
+        println!("{text}");
+    } else {
+        if let Some(dir) = target.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)?;
+        }
+        std::fs::write(target, text + "\n")?;
+    }
+    Ok(())
+}
+
+fn plot(path: &PathBuf, shape: &[Vector3<f64>]) -> anyhow::Result<()> {
+    plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, FONT)
+        .map_err(|_| anyhow::anyhow!("the bundled font could not be loaded"))?;
+    let root = SVGBackend::new(path, (1000, 450)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (left, right) = root.split_horizontally(500);
+    let pts: Vec<[f64; 3]> = shape
+        .iter()
+        .map(|p| [p[0] * 1e3, p[1] * 1e3, p[2] * 1e3])
+        .collect();
+    let span = |i: usize| {
+        let (lo, hi) = pts
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                (a.min(p[i]), b.max(p[i]))
+            });
+        (lo - 2.0, hi + 2.0)
+    };
+    for (area, (a, b), title) in [(&left, (0usize, 2usize), "x-z"), (&right, (0, 1), "x-y")] {
+        let (xl, xh) = span(a);
+        let (yl, yh) = span(b);
+        let names = ["x [mm]", "y [mm]", "z [mm]"];
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("catheter shape ({title})"), ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(45)
+            .build_cartesian_2d(xl..xh, yl..yh)?;
+        chart
+            .configure_mesh()
+            .x_desc(names[a])
+            .y_desc(names[b])
+            .draw()?;
+        chart.draw_series(LineSeries::new(
+            pts.iter().map(|p| (p[a], p[b])),
+            BLUE.stroke_width(3),
+        ))?;
+    }
+    root.present()?;
+    Ok(())
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    eprintln!(
-        "catheter: {}: the catheter commands (shape, track, demo) are not in this release; \
-         see README.md for what is available",
-        cli.command.as_deref().unwrap_or("no command given")
-    );
-    ExitCode::from(2)
+    let result = match cli.command {
+        Command::Shape(args) => shape(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("catheter: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
 }
