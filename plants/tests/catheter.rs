@@ -412,3 +412,79 @@ fn ift_jacobian_matches_the_spec_and_complete_re_solves() {
         );
     }
 }
+
+#[test]
+fn invariants_frame_mirror_and_moment_balance() {
+    let p = default_catheter(false);
+    let input = CatheterInput::new(0.05, Vector3::new(0.0, 0.01, 0.01));
+    let s = solve_with_continuation(&p, &input, 10, &tight()).unwrap();
+    // frame invariance: rotate base, field and gravity together
+    let q = Rotation3::from_euler_angles(0.3, -0.7, 1.1);
+    let rotated = CatheterParams {
+        base_rotation: q * p.base_rotation,
+        weight_per_length: q * p.weight_per_length,
+        magnet_weight: q * p.magnet_weight,
+        ..p
+    };
+    let rin = CatheterInput {
+        field: q * input.field,
+        ..input
+    };
+    let sr = solve_with_continuation(&rotated, &rin, 10, &tight()).unwrap();
+    assert!(
+        (sr.end_position - q * s.end_position).norm() < 1e-12,
+        "{}",
+        (sr.end_position - q * s.end_position).norm()
+    );
+    // mirror symmetry: field and gravity in the x–z plane keep the rod in it
+    let planar = solve_with_continuation(
+        &p,
+        &CatheterInput::new(0.05, Vector3::new(0.005, 0.0, 0.015)),
+        10,
+        &tight(),
+    )
+    .unwrap();
+    assert!(planar.shape.iter().all(|x| x[1].abs() < 1e-15));
+    // global moment balance about the base: m₀ = τ_tip + (p(L) − p₀) × F_tip + ∫ (p − p₀) × λg ds
+    let m_w = s.end_rotation * p.dipole;
+    let tau = m_w.cross(&input.field);
+    let f_tip = p.magnet_weight;
+    let h = input.length / p.steps as f64;
+    let mut integral = Vector3::zeros();
+    for w in s.shape.windows(2) {
+        integral +=
+            (w[0].cross(&p.weight_per_length) + w[1].cross(&p.weight_per_length)) * (h / 2.0);
+    }
+    let balance = tau + s.end_position.cross(&f_tip) + integral;
+    // the trapezoid rule on 50 nodes is accurate to O(h²)
+    assert!(
+        (s.base_moment - balance).norm() < 1e-3 * s.base_moment.norm(),
+        "{} vs {}",
+        s.base_moment,
+        balance
+    );
+}
+
+#[test]
+fn stability_indicator_separates_buckled_from_straight_branches() {
+    use steer_plants::catheter::is_stable;
+    let p = unit();
+    for (beta, straight_stable) in [(0.5, true), (0.9, true), (1.2, false), (2.0, false)] {
+        let input = CatheterInput::new(1.0, Vector3::new(0.0, 0.0, -beta));
+        let straight = solve(&p, &input, None, &tight()).unwrap();
+        assert!(straight.end_position.x.abs() < 1e-12);
+        assert_eq!(
+            is_stable(&p, &input, &straight).unwrap(),
+            straight_stable,
+            "straight at β = {beta}"
+        );
+    }
+    // the bent branch reached by continuation above the buckling load is stable
+    let tilted = 179f64.to_radians();
+    let input = CatheterInput::new(1.0, Vector3::new(tilted.sin(), 0.0, tilted.cos()) * 1.5);
+    let bent = solve_with_continuation(&p, &input, 20, &tight()).unwrap();
+    assert!(bent.end_position.x > 0.1 && is_stable(&p, &input, &bent).unwrap());
+    // and so are ordinary magnet arcs and the default catheter
+    let arc = CatheterInput::new(1.0, Vector3::x());
+    assert!(is_stable(&p, &arc, &solve(&p, &arc, None, &tight()).unwrap()).unwrap());
+}

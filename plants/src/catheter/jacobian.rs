@@ -139,3 +139,48 @@ pub fn tip_jacobian(
     }
     Ok(jac)
 }
+
+/// A stability indicator of a converged equilibrium: the eigenvalues of the shooting Jacobian
+/// `∂(m(L) − τ_tip)/∂m(0)` (base force fixed) start at `I` for the unloaded rod and one of them
+/// crosses zero where a branch bifurcates; the equilibrium is reported stable while every
+/// eigenvalue keeps a positive real part. This is a heuristic (the index of the equilibrium), not
+/// the full conjugate-point test: it flags the straight rod against a field above the buckling load
+/// and accepts the bent branches reached by continuation (tested in `plants/tests/catheter.rs`).
+///
+/// # Errors
+/// None in practice; returns `Err` only if the Jacobian is not finite.
+///
+/// # Example
+/// ```
+/// use nalgebra::Vector3;
+/// use steer_plants::catheter::{is_stable, solve, CatheterInput, CatheterParams, SolveSettings};
+/// // straight rod, field antiparallel to the dipole with β = 1.5 > 1: an unstable equilibrium
+/// let (p, input) = (CatheterParams::unit_rod(), CatheterInput::new(1.0, Vector3::new(0.0, 0.0, -1.5)));
+/// let s = solve(&p, &input, None, &SolveSettings::default())?;
+/// assert!(s.end_position.x.abs() < 1e-12 && !is_stable(&p, &input, &s)?);
+/// # Ok::<(), steer_plants::catheter::CatheterError>(())
+/// ```
+pub fn is_stable(
+    params: &CatheterParams,
+    input: &CatheterInput,
+    solution: &CatheterSolution,
+) -> Result<bool, CatheterError> {
+    let (x, sc) = unknowns_of(params, input, solution, false);
+    let (r0, _) = end_state_at(params, input, &x, false, &sc);
+    let mut jr = nalgebra::Matrix3::zeros();
+    for i in 0..3 {
+        let h = 1e-7 * x[i].abs().max(1.0);
+        let mut xp = x.clone();
+        xp[i] += h;
+        let (r, _) = end_state_at(params, input, &xp, false, &sc);
+        let col = (r - &r0) / h;
+        jr.set_column(i, &Vector3::new(col[0], col[1], col[2]));
+    }
+    if jr.iter().any(|v| !v.is_finite()) {
+        return Err(CatheterError::InvalidInput(
+            "non-finite shooting Jacobian".into(),
+        ));
+    }
+    let eig = jr.complex_eigenvalues();
+    Ok(eig.iter().all(|l| l.re > 0.0))
+}

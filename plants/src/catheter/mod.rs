@@ -16,7 +16,7 @@ mod jacobian;
 mod rod;
 mod solve;
 
-pub use jacobian::{TipJacobian, tip_jacobian};
+pub use jacobian::{TipJacobian, is_stable, tip_jacobian};
 pub use rod::{CatheterParams, RodModel, RodState};
 pub use solve::{
     CatheterError, CatheterInput, CatheterSolution, SolveSettings, solve, solve_with_continuation,

@@ -9,7 +9,8 @@ use nalgebra::{Rotation3, Vector3};
 use plotters::prelude::*;
 use serde_json::json;
 use steer::plants::catheter::{
-    CatheterInput, CatheterParams, RodModel, SolveSettings, solve_with_continuation, tip_jacobian,
+    CatheterInput, CatheterParams, RodModel, SolveSettings, is_stable, solve_with_continuation,
+    tip_jacobian,
 };
 
 static FONT: &[u8] = include_bytes!("../../../assets/DejaVuSans.ttf");
@@ -137,8 +138,7 @@ fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
     let mm = |v: &Vector3<f64>| [v[0] * 1e3, v[1] * 1e3, v[2] * 1e3];
     let report = json!({
         "status": "converged",
-        "stable": serde_json::Value::Null,
-        "stability_note": "not checked in this release",
+        "stable": is_stable(&params, &input, &s).ok(),
         "tip_position_mm": mm(&s.tip_position),
         "tip_heading": [s.tip_heading[0], s.tip_heading[1], s.tip_heading[2]],
         "base_force_n": [s.base_force[0], s.base_force[1], s.base_force[2]],
