@@ -9,7 +9,7 @@ use nalgebra::{SMatrix, SVector};
 use num_dual::DualSVec64;
 use serde::Serialize;
 
-use crate::{DiscretePlant, Measurement, ModelError, Signal};
+use crate::{DiscretePlant, Measurement, ModelError, Scalar, Signal};
 
 /// A discrete transition and its Jacobians at one point: `x⁺ ≈ next + A δx + B δu + Dp δp`.
 ///
@@ -107,49 +107,204 @@ fn scatter<const R: usize, const W: usize>(
     }
 }
 
-/// Runs the AD passes over columns `0 .. end` of `[x; u; p]` (end = NX for the state Jacobian
-/// only), choosing the dual width by the number of columns.
-fn transition_jacobian<F, const NX: usize, const NU: usize, const NP: usize>(
-    model: &F,
-    x: &SVector<f64, NX>,
-    u: &SVector<f64, NU>,
-    p: &SVector<f64, NP>,
+/// A function of `(x, u, p)` that can be evaluated on any [`Scalar`]: the one thing the AD
+/// passes and the difference rules need from a transition or a measurement.
+trait Evaluate<const NX: usize, const NU: usize, const NP: usize, const R: usize> {
+    fn eval<D: Scalar>(
+        &self,
+        x: &SVector<D, NX>,
+        u: &SVector<D, NU>,
+        p: &SVector<D, NP>,
+    ) -> Result<SVector<D, R>, ModelError>;
+}
+
+/// One step `F(x, u, p, t, dt)` of a discrete transition.
+struct StepOf<'a, F> {
+    model: &'a F,
     t: f64,
     dt: f64,
-    end: usize,
-) -> Result<Linearization<NX, NU, NP>, ModelError>
+}
+
+impl<F, const NX: usize, const NU: usize, const NP: usize> Evaluate<NX, NU, NP, NX>
+    for StepOf<'_, F>
 where
     F: DiscretePlant<NX, NU, NP>,
 {
-    let mut lin = Linearization {
-        next: SVector::zeros(),
-        a: SMatrix::zeros(),
-        b: SMatrix::zeros(),
-        dp: SMatrix::zeros(),
-    };
+    fn eval<D: Scalar>(
+        &self,
+        x: &SVector<D, NX>,
+        u: &SVector<D, NU>,
+        p: &SVector<D, NP>,
+    ) -> Result<SVector<D, NX>, ModelError> {
+        self.model.transition(x, u, p, self.t, self.dt)
+    }
+}
+
+/// A measurement `h(x, u, p, t)`.
+struct ObserveOf<'a, M> {
+    sensor: &'a M,
+    t: f64,
+}
+
+impl<M, const NX: usize, const NU: usize, const NP: usize, const NY: usize> Evaluate<NX, NU, NP, NY>
+    for ObserveOf<'_, M>
+where
+    M: Measurement<NX, NU, NP, NY>,
+{
+    fn eval<D: Scalar>(
+        &self,
+        x: &SVector<D, NX>,
+        u: &SVector<D, NU>,
+        p: &SVector<D, NP>,
+    ) -> Result<SVector<D, NY>, ModelError> {
+        self.sensor.observe(x, u, p, self.t)
+    }
+}
+
+/// The value of a function of `(x, u, p)` and its three Jacobian blocks.
+struct Blocks<const R: usize, const NX: usize, const NU: usize, const NP: usize> {
+    value: SVector<f64, R>,
+    x: SMatrix<f64, R, NX>,
+    u: SMatrix<f64, R, NU>,
+    p: SMatrix<f64, R, NP>,
+}
+
+impl<const R: usize, const NX: usize, const NU: usize, const NP: usize> Blocks<R, NX, NU, NP> {
+    fn zeros(value: SVector<f64, R>) -> Self {
+        Self {
+            value,
+            x: SMatrix::zeros(),
+            u: SMatrix::zeros(),
+            p: SMatrix::zeros(),
+        }
+    }
+
+    /// Writes column `col` of the stacked `[x; u; p]` Jacobian.
+    fn set(&mut self, row: usize, col: usize, v: f64) {
+        if col < NX {
+            self.x[(row, col)] = v;
+        } else if col < NX + NU {
+            self.u[(row, col - NX)] = v;
+        } else {
+            self.p[(row, col - NX - NU)] = v;
+        }
+    }
+}
+
+/// One AD pass with `W`-wide duals over the columns `first .. min(first + W, end)`.
+fn ad_pass<E, const W: usize, const NX: usize, const NU: usize, const NP: usize, const R: usize>(
+    e: &E,
+    (x, u, p): (&SVector<f64, NX>, &SVector<f64, NU>, &SVector<f64, NP>),
+    first: usize,
+    end: usize,
+    blocks: &mut Blocks<R, NX, NU, NP>,
+) -> Result<(), ModelError>
+where
+    E: Evaluate<NX, NU, NP, R>,
+{
+    let out = e.eval(
+        &seed::<NX, W>(x, 0, first, end),
+        &seed::<NU, W>(u, NX, first, end),
+        &seed::<NP, W>(p, NX + NU, first, end),
+    )?;
+    scatter(&out, first, end, |i, col, v| blocks.set(i, col, v));
+    if first == 0 {
+        blocks.value = out.map(|d| d.re);
+    }
+    Ok(())
+}
+
+/// The AD Jacobian over the columns `0 .. end` of `[x; u; p]` (`end = NX` for the state block
+/// only), each pass using the narrowest dual width (4, 8, 12 or 16) that holds its columns.
+fn ad_blocks<E, const NX: usize, const NU: usize, const NP: usize, const R: usize>(
+    e: &E,
+    args: (&SVector<f64, NX>, &SVector<f64, NU>, &SVector<f64, NP>),
+    end: usize,
+) -> Result<Blocks<R, NX, NU, NP>, ModelError>
+where
+    E: Evaluate<NX, NU, NP, R>,
+{
+    let mut blocks = Blocks::zeros(SVector::zeros());
     let mut first = 0;
     loop {
-        let remaining = end - first;
-        let next = match remaining {
-            0..=4 => {
-                transition_pass::<F, 4, NX, NU, NP>(model, x, u, p, t, dt, first, end, &mut lin)?
-            }
-            5..=8 => {
-                transition_pass::<F, 8, NX, NU, NP>(model, x, u, p, t, dt, first, end, &mut lin)?
-            }
-            9..=12 => {
-                transition_pass::<F, 12, NX, NU, NP>(model, x, u, p, t, dt, first, end, &mut lin)?
-            }
-            _ => {
-                transition_pass::<F, WIDE, NX, NU, NP>(model, x, u, p, t, dt, first, end, &mut lin)?
-            }
-        };
-        if first == 0 {
-            lin.next = next;
+        match end - first {
+            0..=4 => ad_pass::<E, 4, NX, NU, NP, R>(e, args, first, end, &mut blocks)?,
+            5..=8 => ad_pass::<E, 8, NX, NU, NP, R>(e, args, first, end, &mut blocks)?,
+            9..=12 => ad_pass::<E, 12, NX, NU, NP, R>(e, args, first, end, &mut blocks)?,
+            _ => ad_pass::<E, WIDE, NX, NU, NP, R>(e, args, first, end, &mut blocks)?,
         }
         first += WIDE;
         if first >= end {
-            return Ok(lin);
+            return Ok(blocks);
+        }
+    }
+}
+
+/// Which finite-difference rule builds a column.
+#[derive(Clone, Copy)]
+enum Rule {
+    /// One central difference with an `ε^(1/3)` step (fast fallback).
+    Central,
+    /// Ridders' extrapolation (accurate check).
+    Ridders,
+}
+
+fn column<const N: usize, const M: usize>(
+    rule: Rule,
+    v: &SVector<f64, N>,
+    j: usize,
+    g: impl FnMut(&SVector<f64, N>) -> Result<SVector<f64, M>, ModelError>,
+) -> Result<SVector<f64, M>, ModelError> {
+    match rule {
+        Rule::Central => central(v, j, g),
+        Rule::Ridders => ridders(v, j, g),
+    }
+}
+
+/// The finite-difference Jacobian blocks of `e` at `(x, u, p)`.
+fn difference_blocks<E, const NX: usize, const NU: usize, const NP: usize, const R: usize>(
+    e: &E,
+    (x, u, p): (&SVector<f64, NX>, &SVector<f64, NU>, &SVector<f64, NP>),
+    rule: Rule,
+) -> Result<Blocks<R, NX, NU, NP>, ModelError>
+where
+    E: Evaluate<NX, NU, NP, R>,
+{
+    let mut b = Blocks::zeros(e.eval(x, u, p)?);
+    for j in 0..NX {
+        b.x.set_column(j, &column(rule, x, j, |xp| e.eval(xp, u, p))?);
+    }
+    for j in 0..NU {
+        b.u.set_column(j, &column(rule, u, j, |up| e.eval(x, up, p))?);
+    }
+    for j in 0..NP {
+        b.p.set_column(j, &column(rule, p, j, |pp| e.eval(x, u, pp))?);
+    }
+    Ok(b)
+}
+
+impl<const NX: usize, const NU: usize, const NP: usize> From<Blocks<NX, NX, NU, NP>>
+    for Linearization<NX, NU, NP>
+{
+    fn from(b: Blocks<NX, NX, NU, NP>) -> Self {
+        Self {
+            next: b.value,
+            a: b.x,
+            b: b.u,
+            dp: b.p,
+        }
+    }
+}
+
+impl<const NX: usize, const NU: usize, const NP: usize, const NY: usize>
+    From<Blocks<NY, NX, NU, NP>> for MeasurementLinearization<NX, NU, NP, NY>
+{
+    fn from(b: Blocks<NY, NX, NU, NP>) -> Self {
+        Self {
+            y: b.value,
+            h: b.x,
+            hu: b.u,
+            hp: b.p,
         }
     }
 }
@@ -176,7 +331,8 @@ pub fn linearize<F, const NX: usize, const NU: usize, const NP: usize>(
 where
     F: DiscretePlant<NX, NU, NP>,
 {
-    transition_jacobian(model, x, u, p, t, dt, NX + NU + NP)
+    let step = StepOf { model, t, dt };
+    Ok(ad_blocks(&step, (x, u, p), NX + NU + NP)?.into())
 }
 
 /// The transition and its state Jacobian `∂F/∂x` only (what a filter's prediction needs): fewer
@@ -215,81 +371,8 @@ pub fn linearize_state<F, const NX: usize, const NU: usize, const NP: usize>(
 where
     F: DiscretePlant<NX, NU, NP>,
 {
-    transition_jacobian(model, x, u, p, t, dt, NX)
-}
-
-#[expect(
-    clippy::too_many_arguments,
-    reason = "one AD pass over the step's full argument list"
-)]
-fn transition_pass<F, const W: usize, const NX: usize, const NU: usize, const NP: usize>(
-    model: &F,
-    x: &SVector<f64, NX>,
-    u: &SVector<f64, NU>,
-    p: &SVector<f64, NP>,
-    t: f64,
-    dt: f64,
-    first: usize,
-    total: usize,
-    lin: &mut Linearization<NX, NU, NP>,
-) -> Result<SVector<f64, NX>, ModelError>
-where
-    F: DiscretePlant<NX, NU, NP>,
-{
-    let (xs, us, ps) = (
-        seed::<NX, W>(x, 0, first, total),
-        seed::<NU, W>(u, NX, first, total),
-        seed::<NP, W>(p, NX + NU, first, total),
-    );
-    let out = model.transition(&xs, &us, &ps, t, dt)?;
-    scatter(&out, first, total, |i, col, v| {
-        if col < NX {
-            lin.a[(i, col)] = v;
-        } else if col < NX + NU {
-            lin.b[(i, col - NX)] = v;
-        } else {
-            lin.dp[(i, col - NX - NU)] = v;
-        }
-    });
-    Ok(out.map(|d| d.re))
-}
-
-fn measurement_pass<
-    M,
-    const W: usize,
-    const NX: usize,
-    const NU: usize,
-    const NP: usize,
-    const NY: usize,
->(
-    sensor: &M,
-    x: &SVector<f64, NX>,
-    u: &SVector<f64, NU>,
-    p: &SVector<f64, NP>,
-    t: f64,
-    first: usize,
-    lin: &mut MeasurementLinearization<NX, NU, NP, NY>,
-) -> Result<SVector<f64, NY>, ModelError>
-where
-    M: Measurement<NX, NU, NP, NY>,
-{
-    let total = NX + NU + NP;
-    let (xs, us, ps) = (
-        seed::<NX, W>(x, 0, first, total),
-        seed::<NU, W>(u, NX, first, total),
-        seed::<NP, W>(p, NX + NU, first, total),
-    );
-    let out = sensor.observe(&xs, &us, &ps, t)?;
-    scatter(&out, first, total, |i, col, v| {
-        if col < NX {
-            lin.h[(i, col)] = v;
-        } else if col < NX + NU {
-            lin.hu[(i, col - NX)] = v;
-        } else {
-            lin.hp[(i, col - NX - NU)] = v;
-        }
-    });
-    Ok(out.map(|d| d.re))
+    let step = StepOf { model, t, dt };
+    Ok(ad_blocks(&step, (x, u, p), NX)?.into())
 }
 
 /// Linearizes a measurement model by forward-mode AD.
@@ -329,26 +412,8 @@ pub fn linearize_measurement<
 where
     M: Measurement<NX, NU, NP, NY>,
 {
-    let total = NX + NU + NP;
-    let mut lin = MeasurementLinearization {
-        y: SVector::zeros(),
-        h: SMatrix::zeros(),
-        hu: SMatrix::zeros(),
-        hp: SMatrix::zeros(),
-    };
-    if total <= 8 {
-        lin.y = measurement_pass::<M, 8, NX, NU, NP, NY>(sensor, x, u, p, t, 0, &mut lin)?;
-        return Ok(lin);
-    }
-    let mut first = 0;
-    while first < total {
-        let y = measurement_pass::<M, WIDE, NX, NU, NP, NY>(sensor, x, u, p, t, first, &mut lin)?;
-        if first == 0 {
-            lin.y = y;
-        }
-        first += WIDE;
-    }
-    Ok(lin)
+    let observe = ObserveOf { sensor, t };
+    Ok(ad_blocks(&observe, (x, u, p), NX + NU + NP)?.into())
 }
 
 /// Relative central-difference step for a component of size `v`: `ε^(1/3) · max(1, |v|)`.
@@ -460,25 +525,8 @@ pub fn linearize_fd<F, const NX: usize, const NU: usize, const NP: usize>(
 where
     F: DiscretePlant<NX, NU, NP>,
 {
-    let mut lin = Linearization {
-        next: model.transition(x, u, p, t, dt)?,
-        a: SMatrix::zeros(),
-        b: SMatrix::zeros(),
-        dp: SMatrix::zeros(),
-    };
-    for j in 0..NX {
-        let col = central(x, j, |xp| model.transition(xp, u, p, t, dt))?;
-        lin.a.set_column(j, &col);
-    }
-    for j in 0..NU {
-        let col = central(u, j, |up| model.transition(x, up, p, t, dt))?;
-        lin.b.set_column(j, &col);
-    }
-    for j in 0..NP {
-        let col = central(p, j, |pp| model.transition(x, u, pp, t, dt))?;
-        lin.dp.set_column(j, &col);
-    }
-    Ok(lin)
+    let step = StepOf { model, t, dt };
+    Ok(difference_blocks(&step, (x, u, p), Rule::Central)?.into())
 }
 
 /// Linearizes a measurement model by central finite differences.
@@ -519,25 +567,8 @@ pub fn linearize_measurement_fd<
 where
     M: Measurement<NX, NU, NP, NY>,
 {
-    let mut lin = MeasurementLinearization {
-        y: sensor.observe(x, u, p, t)?,
-        h: SMatrix::zeros(),
-        hu: SMatrix::zeros(),
-        hp: SMatrix::zeros(),
-    };
-    for j in 0..NX {
-        lin.h
-            .set_column(j, &central(x, j, |xp| sensor.observe(xp, u, p, t))?);
-    }
-    for j in 0..NU {
-        lin.hu
-            .set_column(j, &central(u, j, |up| sensor.observe(x, up, p, t))?);
-    }
-    for j in 0..NP {
-        lin.hp
-            .set_column(j, &central(p, j, |pp| sensor.observe(x, u, pp, t))?);
-    }
-    Ok(lin)
+    let observe = ObserveOf { sensor, t };
+    Ok(difference_blocks(&observe, (x, u, p), Rule::Central)?.into())
 }
 
 /// The worst disagreement between AD and finite-difference Jacobians.
@@ -570,6 +601,20 @@ impl JacobianCheck {
     /// ```
     pub fn passes(&self, tol: f64) -> bool {
         self.max_error <= tol
+    }
+
+    /// Compares all three blocks of an AD and a finite-difference Jacobian.
+    fn between<const R: usize, const NX: usize, const NU: usize, const NP: usize>(
+        ad: &Blocks<R, NX, NU, NP>,
+        fd: &Blocks<R, NX, NU, NP>,
+        rows: &[Signal; R],
+        (xs, us, ps): (&[Signal; NX], &[Signal; NU], &[Signal; NP]),
+    ) -> Self {
+        let mut check = Self::none();
+        check.compare(&ad.x, &fd.x, rows, xs);
+        check.compare(&ad.u, &fd.u, rows, us);
+        check.compare(&ad.p, &fd.p, rows, ps);
+        check
     }
 
     fn none() -> Self {
@@ -645,27 +690,11 @@ pub fn check_jacobians<F, const NX: usize, const NU: usize, const NP: usize>(
 where
     F: DiscretePlant<NX, NU, NP>,
 {
-    let ad = linearize(model, x, u, p, t, dt)?;
-    let (mut fa, mut fb, mut fp) = (
-        SMatrix::<f64, NX, NX>::zeros(),
-        SMatrix::<f64, NX, NU>::zeros(),
-        SMatrix::<f64, NX, NP>::zeros(),
-    );
-    for j in 0..NX {
-        fa.set_column(j, &ridders(x, j, |xp| model.transition(xp, u, p, t, dt))?);
-    }
-    for j in 0..NU {
-        fb.set_column(j, &ridders(u, j, |up| model.transition(x, up, p, t, dt))?);
-    }
-    for j in 0..NP {
-        fp.set_column(j, &ridders(p, j, |pp| model.transition(x, u, pp, t, dt))?);
-    }
+    let step = StepOf { model, t, dt };
+    let ad = ad_blocks(&step, (x, u, p), NX + NU + NP)?;
+    let fd = difference_blocks(&step, (x, u, p), Rule::Ridders)?;
     let (xs, us, ps) = (model.states(), model.inputs(), model.parameters());
-    let mut check = JacobianCheck::none();
-    check.compare(&ad.a, &fa, &xs, &xs);
-    check.compare(&ad.b, &fb, &xs, &us);
-    check.compare(&ad.dp, &fp, &xs, &ps);
-    Ok(check)
+    Ok(JacobianCheck::between(&ad, &fd, &xs, (&xs, &us, &ps)))
 }
 
 /// Compares the AD Jacobians of a measurement model with finite differences (Ridders).
@@ -711,25 +740,13 @@ pub fn check_measurement_jacobians<
 where
     M: Measurement<NX, NU, NP, NY>,
 {
-    let ad = linearize_measurement(sensor, x, u, p, t)?;
-    let (mut fh, mut fu, mut fp) = (
-        SMatrix::<f64, NY, NX>::zeros(),
-        SMatrix::<f64, NY, NU>::zeros(),
-        SMatrix::<f64, NY, NP>::zeros(),
-    );
-    for j in 0..NX {
-        fh.set_column(j, &ridders(x, j, |xp| sensor.observe(xp, u, p, t))?);
-    }
-    for j in 0..NU {
-        fu.set_column(j, &ridders(u, j, |up| sensor.observe(x, up, p, t))?);
-    }
-    for j in 0..NP {
-        fp.set_column(j, &ridders(p, j, |pp| sensor.observe(x, u, pp, t))?);
-    }
-    let ys = sensor.outputs();
-    let mut check = JacobianCheck::none();
-    check.compare(&ad.h, &fh, &ys, states);
-    check.compare(&ad.hu, &fu, &ys, inputs);
-    check.compare(&ad.hp, &fp, &ys, parameters);
-    Ok(check)
+    let observe = ObserveOf { sensor, t };
+    let ad = ad_blocks(&observe, (x, u, p), NX + NU + NP)?;
+    let fd = difference_blocks(&observe, (x, u, p), Rule::Ridders)?;
+    Ok(JacobianCheck::between(
+        &ad,
+        &fd,
+        &sensor.outputs(),
+        (states, inputs, parameters),
+    ))
 }
