@@ -1,6 +1,6 @@
 //! Gaussian beliefs `N(mean, cov)` and covariance checks and repairs.
 
-use nalgebra::{SMatrix, SVector};
+use nalgebra::{DMatrix, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::CovarianceError;
@@ -84,12 +84,12 @@ pub fn min_eigenvalue<const N: usize>(m: &SMatrix<f64, N, N>) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-fn check_finite<const R: usize, const C: usize>(
-    m: &SMatrix<f64, R, C>,
+fn check_finite<R: nalgebra::Dim, C: nalgebra::Dim, S: nalgebra::RawStorage<f64, R, C>>(
+    m: &nalgebra::Matrix<f64, R, C, S>,
     which: &'static str,
 ) -> Result<(), CovarianceError> {
-    for j in 0..C {
-        for i in 0..R {
+    for j in 0..m.ncols() {
+        for i in 0..m.nrows() {
             if !m[(i, j)].is_finite() {
                 return Err(CovarianceError::NonFinite {
                     which,
@@ -100,6 +100,10 @@ fn check_finite<const R: usize, const C: usize>(
         }
     }
     Ok(())
+}
+
+fn to_dynamic<const N: usize>(m: &SMatrix<f64, N, N>) -> DMatrix<f64> {
+    DMatrix::from_column_slice(N, N, m.as_slice())
 }
 
 /// Checks that `p` is a finite, symmetric (to `1e-9` relative) positive semidefinite matrix.
@@ -119,10 +123,31 @@ pub fn validate_covariance<const N: usize>(
     which: &'static str,
 ) -> Result<(), CovarianceError> {
     check_finite(p, which)?;
-    let scale = p.abs().max().max(f64::MIN_POSITIVE);
+    validate_dynamic_covariance(&to_dynamic(p), which)
+}
+
+/// [`validate_covariance`] for a square matrix of run-time size (e.g. a sensor's `R`).
+///
+/// # Errors
+/// [`CovarianceError`] naming the problem and the matrix (`which`).
+///
+/// # Example
+/// ```
+/// use nalgebra::DMatrix;
+/// use steer_framework::gaussian::validate_dynamic_covariance;
+/// assert!(validate_dynamic_covariance(&DMatrix::identity(3, 3), "R").is_ok());
+/// assert!(validate_dynamic_covariance(&DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.4, 1.0]), "R").is_err());
+/// ```
+pub fn validate_dynamic_covariance(
+    p: &DMatrix<f64>,
+    which: &'static str,
+) -> Result<(), CovarianceError> {
+    check_finite(p, which)?;
+    let n = p.nrows().min(p.ncols());
+    let scale = p.amax().max(f64::MIN_POSITIVE);
     let mut worst = (0.0, 0, 0);
-    for i in 0..N {
-        for j in (i + 1)..N {
+    for i in 0..n {
+        for j in (i + 1)..n {
             let d = (p[(i, j)] - p[(j, i)]).abs();
             if d > worst.0 {
                 worst = (d, i, j);
@@ -137,8 +162,10 @@ pub fn validate_covariance<const N: usize>(
             diff: worst.0,
         });
     }
-    let sym = (p + p.transpose()) * 0.5;
-    let min = min_eigenvalue(&sym);
+    if n == 0 {
+        return Ok(());
+    }
+    let min = ((p + p.transpose()) * 0.5).symmetric_eigenvalues().min();
     if min < -1e-12 * scale {
         return Err(CovarianceError::NotPositiveDefinite {
             which,
@@ -168,18 +195,47 @@ pub fn make_symmetric_psd<const N: usize>(
     p: &mut SMatrix<f64, N, N>,
     floor: f64,
 ) -> Result<CovarianceRepair, CovarianceError> {
+    let mut d = to_dynamic(p);
+    let repair = make_dynamic_symmetric_psd(&mut d, floor)?;
+    *p = SMatrix::from_column_slice(d.as_slice());
+    Ok(repair)
+}
+
+/// [`make_symmetric_psd`] for a square matrix of run-time size.
+///
+/// # Errors
+/// [`CovarianceError::NonFinite`] if `p` has a NaN or infinite entry.
+///
+/// # Example
+/// ```
+/// use nalgebra::DMatrix;
+/// use steer_framework::gaussian::make_dynamic_symmetric_psd;
+/// let mut r = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
+/// assert_eq!(make_dynamic_symmetric_psd(&mut r, 1e-6)?.clipped, 1);
+/// assert!(r.symmetric_eigenvalues().min() > 0.0);
+/// # Ok::<(), steer_framework::CovarianceError>(())
+/// ```
+pub fn make_dynamic_symmetric_psd(
+    p: &mut DMatrix<f64>,
+    floor: f64,
+) -> Result<CovarianceRepair, CovarianceError> {
     check_finite(p, "covariance")?;
-    let asymmetry = (*p - p.transpose()).abs().max();
-    let sym = (*p + p.transpose()) * 0.5;
-    let (eigenvalues, v) = symmetric_eigen(&sym);
-    let min_eigenvalue = eigenvalues.iter().copied().fold(f64::INFINITY, f64::min);
-    let clipped = eigenvalues.iter().filter(|&&l| l < floor).count();
+    let asymmetry = (&*p - p.transpose()).amax();
+    let sym = (&*p + p.transpose()) * 0.5;
+    let eig = sym.clone().symmetric_eigen();
+    let min_eigenvalue = eig
+        .eigenvalues
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
+    let clipped = eig.eigenvalues.iter().filter(|&&l| l < floor).count();
     if clipped == 0 {
         *p = sym;
     } else {
-        let lambda = eigenvalues.map(|l| l.max(floor));
-        let repaired = v * SMatrix::<f64, N, N>::from_diagonal(&lambda) * v.transpose();
-        *p = (repaired + repaired.transpose()) * 0.5;
+        let lambda = eig.eigenvalues.map(|l| l.max(floor));
+        let v = &eig.eigenvectors;
+        let repaired = v * DMatrix::from_diagonal(&lambda) * v.transpose();
+        *p = (&repaired + repaired.transpose()) * 0.5;
     }
     Ok(CovarianceRepair {
         asymmetry,

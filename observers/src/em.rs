@@ -15,7 +15,7 @@ use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use serde::Serialize;
-use steer_framework::gaussian::make_symmetric_psd;
+use steer_framework::gaussian::{make_dynamic_symmetric_psd, make_symmetric_psd};
 use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog, linearize_state};
 
 use crate::augment::{Augmented, AugmentedSensor};
@@ -491,14 +491,11 @@ where
                     }
                 }
             }
-            let eig_min = m.clone().symmetric_eigenvalues().min();
-            if eig_min <= 0.0 {
-                // keep R invertible: raise its spectrum to a tiny positive floor (reported)
-                let floor = 1e-12 * m.amax().max(f64::MIN_POSITIVE);
-                let e = m.clone().symmetric_eigen();
-                let lambda = e.eigenvalues.map(|l| l.max(floor));
-                m = &e.eigenvectors * DMatrix::from_diagonal(&lambda) * e.eigenvectors.transpose();
-                m = (&m + m.transpose()) * 0.5;
+            // keep R invertible: raise its spectrum to a tiny positive floor (reported)
+            let floor = 1e-12 * m.amax().max(f64::MIN_POSITIVE);
+            if let Ok(rep) = make_dynamic_symmetric_psd(&mut m, floor)
+                && rep.changed()
+            {
                 result.psd_repairs += 1;
             }
             r_new.push(m);

@@ -3,7 +3,7 @@
 use std::sync::Arc;
 
 use nalgebra::{DMatrix, SMatrix, SVector};
-use steer_framework::gaussian::validate_covariance;
+use steer_framework::gaussian::{validate_covariance, validate_dynamic_covariance};
 use steer_framework::{CovarianceError, DiscretePlant};
 
 use crate::{EstimationError, ObservationModel};
@@ -158,7 +158,7 @@ where
                 ),
             });
         }
-        check_dynamic_covariance(&noise).map_err(|e| covariance_error("R", e))?;
+        validate_dynamic_covariance(&noise, "R").map_err(|e| covariance_error("R", e))?;
         if self.sensors.iter().any(|s| s.model.name() == model.name()) {
             return Err(EstimationError::Settings {
                 name: "sensor",
@@ -195,43 +195,4 @@ where
                 ),
             })
     }
-}
-
-/// Checks a dynamic covariance: finite, symmetric (1e-9 relative) and PSD.
-pub(crate) fn check_dynamic_covariance(m: &DMatrix<f64>) -> Result<(), CovarianceError> {
-    for j in 0..m.ncols() {
-        for i in 0..m.nrows() {
-            if !m[(i, j)].is_finite() {
-                return Err(CovarianceError::NonFinite {
-                    which: "R",
-                    row: i,
-                    col: j,
-                });
-            }
-        }
-    }
-    let scale = m.amax().max(f64::MIN_POSITIVE);
-    for i in 0..m.nrows() {
-        for j in (i + 1)..m.ncols() {
-            let d = (m[(i, j)] - m[(j, i)]).abs();
-            if d > 1e-9 * scale {
-                return Err(CovarianceError::NotSymmetric {
-                    which: "R",
-                    row: i,
-                    col: j,
-                    diff: d,
-                });
-            }
-        }
-    }
-    if m.nrows() > 0 {
-        let min = m.clone().symmetric_eigenvalues().min();
-        if min < -1e-12 * scale {
-            return Err(CovarianceError::NotPositiveDefinite {
-                which: "R",
-                min_eigenvalue: min,
-            });
-        }
-    }
-    Ok(())
 }
