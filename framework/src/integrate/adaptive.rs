@@ -7,7 +7,8 @@
 use nalgebra::SVector;
 use serde::Serialize;
 
-use super::tableau::{self, Tableau};
+use super::rk_stages;
+use super::tableau;
 use crate::{IntegrationError, ModelError, Plant, plant::ensure_finite};
 
 /// Which embedded pair [`integrate_adaptive`] uses.
@@ -241,34 +242,6 @@ struct Trial<const NX: usize> {
     f_next: SVector<f64, NX>,
 }
 
-fn stages<P, const S: usize, const NX: usize, const NU: usize, const NP: usize>(
-    tab: &Tableau<S>,
-    plant: &P,
-    x: &SVector<f64, NX>,
-    f0: &SVector<f64, NX>,
-    u: &SVector<f64, NU>,
-    p: &SVector<f64, NP>,
-    t: f64,
-    h: f64,
-) -> Result<[SVector<f64, NX>; S], ModelError>
-where
-    P: Plant<NX, NU, NP>,
-{
-    let mut k = [SVector::<f64, NX>::zeros(); S];
-    k[0] = *f0;
-    for i in 1..S {
-        let mut xi = *x;
-        for (j, kj) in k.iter().enumerate().take(i) {
-            let a = tab.a[i][j];
-            if a != 0.0 {
-                xi += kj * (a * h);
-            }
-        }
-        k[i] = plant.derivative(&xi, u, p, t + tab.c[i] * h)?;
-    }
-    Ok(k)
-}
-
 fn weighted_sum<const S: usize, const NX: usize>(
     k: &[SVector<f64, NX>; S],
     w: &[f64; S],
@@ -311,26 +284,14 @@ where
     let n = NX.max(1) as f64;
     match method {
         AdaptiveMethod::Dopri5 => {
-            // stage 7 is f(t + h, next): computed below as the FSAL value
+            // stages 1–6; stage 7 is f(t + h, next), the FSAL value (its weight in b is 0)
             let tab = &tableau::DOPRI5;
-            let k6 = stages::<P, 6, NX, NU, NP>(&first_six(tab), plant, x, f0, u, p, t, h)?;
-            let mut incr = SVector::<f64, NX>::zeros();
-            for (ki, &bi) in k6.iter().zip(tab.b.iter()) {
-                if bi != 0.0 {
-                    incr += ki * bi;
-                }
-            }
-            let next = x + incr * h;
+            let mut k = rk_stages(tab, plant, x, Some(*f0), 6, u, p, t, h)?;
+            let next = x + weighted_sum(&k, &tab.b) * h;
             let f_next = plant.derivative(&next, u, p, t + h)?;
-            let mut err = SVector::<f64, NX>::zeros();
-            for (ki, &ei) in k6.iter().zip(tableau::DOPRI5_ERROR.iter()) {
-                if ei != 0.0 {
-                    err += ki * ei;
-                }
-            }
-            err += f_next * tableau::DOPRI5_ERROR[6];
+            k[6] = f_next;
             let sk = scale(x, &next, settings);
-            let e = (err * h).component_div(&sk);
+            let e = (weighted_sum(&k, &tableau::DOPRI5_ERROR) * h).component_div(&sk);
             Ok(Trial {
                 next,
                 error: (e.dot(&e) / n).sqrt(),
@@ -339,7 +300,7 @@ where
         }
         AdaptiveMethod::Dop853 => {
             let tab = &tableau::DOP853;
-            let k = stages(tab, plant, x, f0, u, p, t, h)?;
+            let k = rk_stages(tab, plant, x, Some(*f0), 12, u, p, t, h)?;
             let incr = weighted_sum(&k, &tab.b);
             let next = x + incr * h;
             let f_next = plant.derivative(&next, u, p, t + h)?;
@@ -357,24 +318,6 @@ where
                 f_next,
             })
         }
-    }
-}
-
-/// The 6 non-FSAL stages of DOPRI5 as their own tableau.
-fn first_six(tab: &Tableau<7>) -> Tableau<6> {
-    let mut a = [[0.0; 6]; 6];
-    for (i, row) in a.iter_mut().enumerate() {
-        row.copy_from_slice(&tab.a[i][..6]);
-    }
-    let mut b = [0.0; 6];
-    b.copy_from_slice(&tab.b[..6]);
-    let mut c = [0.0; 6];
-    c.copy_from_slice(&tab.c[..6]);
-    Tableau {
-        a,
-        b,
-        c,
-        order: tab.order,
     }
 }
 

@@ -71,6 +71,49 @@ pub(crate) fn check_step(dt: f64) -> Result<(), ModelError> {
     }
 }
 
+/// The first `count` stage derivatives `k_i = f(x + dt Σ_j a_ij k_j, u, p, t + c_i dt)` of an
+/// explicit RK step (the rest stay zero); `first` is a known `k_0` (first-same-as-last methods).
+/// Shared by the fixed-step methods (any scalar) and the adaptive pairs (`f64`).
+#[expect(
+    clippy::too_many_arguments,
+    reason = "tableau, plant, state, known stage, count, input, parameters, time, step"
+)]
+pub(crate) fn rk_stages<P, D, const S: usize, const NX: usize, const NU: usize, const NP: usize>(
+    tab: &Tableau<S>,
+    plant: &P,
+    x: &SVector<D, NX>,
+    first: Option<SVector<D, NX>>,
+    count: usize,
+    u: &SVector<D, NU>,
+    p: &SVector<D, NP>,
+    t: f64,
+    dt: f64,
+) -> Result<[SVector<D, NX>; S], ModelError>
+where
+    P: Plant<NX, NU, NP>,
+    D: Scalar,
+{
+    let mut k = [SVector::<D, NX>::zeros(); S];
+    for i in 0..count.min(S) {
+        if i == 0
+            && let Some(k0) = first
+        {
+            k[0] = k0;
+            continue;
+        }
+        let mut xi = *x;
+        for (j, kj) in k.iter().enumerate().take(i) {
+            let a = tab.a[i][j];
+            if a != 0.0 {
+                let w = a * dt;
+                xi.zip_apply(kj, |xv, kv| *xv += kv * w); // dual × f64: cheaper than dual × dual
+            }
+        }
+        k[i] = plant.derivative(&xi, u, p, t + tab.c[i] * dt)?;
+    }
+    Ok(k)
+}
+
 /// One explicit RK step with tableau `tab` (shared by every fixed-step method).
 fn explicit_rk_step<P, D, const S: usize, const NX: usize, const NU: usize, const NP: usize>(
     tab: &Tableau<S>,
@@ -86,18 +129,7 @@ where
     D: Scalar,
 {
     check_step(dt)?;
-    let mut k = [SVector::<D, NX>::zeros(); S];
-    for i in 0..S {
-        let mut xi = *x;
-        for (j, kj) in k.iter().enumerate().take(i) {
-            let a = tab.a[i][j];
-            if a != 0.0 {
-                let w = a * dt;
-                xi.zip_apply(kj, |xv, kv| *xv += kv * w); // dual × f64: cheaper than dual × dual
-            }
-        }
-        k[i] = plant.derivative(&xi, u, p, t + tab.c[i] * dt)?;
-    }
+    let k = rk_stages(tab, plant, x, None, S, u, p, t, dt)?;
     let mut next = *x;
     for (kb, &b) in k.iter().zip(tab.b.iter()) {
         if b != 0.0 {
