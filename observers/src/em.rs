@@ -21,7 +21,7 @@ use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog, li
 use crate::augment::{Augmented, AugmentedSensor};
 use crate::{
     EkfSettings, EstimationError, InitialConditionSettings, ProcessNoise, StateSpaceModel,
-    TimeGrid, smooth_initial_condition,
+    TimeGrid, iterated::initial_condition_on_grid,
 };
 
 /// The structure imposed on an estimated covariance after each M-step.
@@ -365,29 +365,36 @@ where
         floors_applied: 0,
         psd_repairs: 0,
     };
-    for _iteration in 0..settings.max_iterations {
-        let process_noise = if per_second {
-            ProcessNoise::PerSecond(wrap(&q))
+    let noise_of = |q: &SMatrix<f64, NX, NX>| {
+        if per_second {
+            ProcessNoise::PerSecond(wrap(q))
         } else {
-            ProcessNoise::PerStep(wrap(&q))
-        };
-        let mut aug = StateSpaceModel::new(transition, SVector::<f64, 0>::zeros(), process_noise)?;
-        for (s, rj) in model.sensors.iter().zip(&r) {
-            aug = aug.with_sensor(
-                AugmentedSensor::<NX, NU, NP, NA> {
-                    inner: Arc::clone(&s.model),
-                },
-                rj.clone(),
-            )?;
+            ProcessNoise::PerStep(wrap(q))
         }
-        let grid = TimeGrid::build(&aug, inputs, log, t0, settings.ekf.max_step, None)?;
+    };
+    // the augmented model and the grid are built once; each iteration only replaces Q and R_j
+    let mut aug = StateSpaceModel::new(transition, SVector::<f64, 0>::zeros(), noise_of(&q))?;
+    for (s, rj) in model.sensors.iter().zip(&r) {
+        aug = aug.with_sensor(
+            AugmentedSensor::<NX, NU, NP, NA> {
+                inner: Arc::clone(&s.model),
+            },
+            rj.clone(),
+        )?;
+    }
+    let grid = TimeGrid::build(&aug, inputs, log, t0, settings.ekf.max_step, None)?;
+    for _iteration in 0..settings.max_iterations {
+        aug.process_noise = noise_of(&q);
+        for (spec, rj) in aug.sensors.iter_mut().zip(&r) {
+            spec.noise.clone_from(rj);
+        }
         // E-step
-        let e = match smooth_initial_condition(
+        let e = match initial_condition_on_grid(
             &aug,
             &prior_a,
-            t0,
             inputs,
             log,
+            &grid,
             &settings.ekf,
             &settings.initial_condition,
         ) {

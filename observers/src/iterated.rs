@@ -12,7 +12,7 @@ use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog};
 
 use crate::ekf::{Linearization, forward_pass};
 use crate::{
-    EkfSettings, EstimationError, FilterPass, Smoothed, StateSpaceModel, TimeGrid, smooth,
+    EkfSettings, EstimationError, FilterPass, Smoothed, StateSpaceModel, TimeGrid, filter, smooth,
 };
 
 /// Runs one extended Kalman smoother pass (EKF forward, RTS backward) over recorded data.
@@ -33,16 +33,7 @@ pub fn smooth_data<F, const NX: usize, const NU: usize, const NP: usize>(
 where
     F: DiscretePlant<NX, NU, NP>,
 {
-    let grid = TimeGrid::build(model, inputs, log, t0, settings.max_step, None)?;
-    let pass = forward_pass(
-        model,
-        prior,
-        inputs,
-        log,
-        &grid,
-        settings,
-        Linearization::AtEstimate,
-    )?;
+    let pass = filter(model, prior, t0, inputs, log, settings)?;
     let smoothed = smooth(&pass)?;
     Ok((pass, smoothed))
 }
@@ -121,6 +112,23 @@ where
     F: DiscretePlant<NX, NU, NP>,
 {
     let grid = TimeGrid::build(model, inputs, log, t0, ekf.max_step, None)?;
+    initial_condition_on_grid(model, prior, inputs, log, &grid, ekf, settings)
+}
+
+/// [`smooth_initial_condition`] on a grid the caller has built (EM reuses one grid for all its
+/// iterations).
+pub(crate) fn initial_condition_on_grid<F, const NX: usize, const NU: usize, const NP: usize>(
+    model: &StateSpaceModel<F, NX, NU, NP>,
+    prior: &Gaussian<NX>,
+    inputs: &InputSchedule<NU>,
+    log: &MeasurementLog,
+    grid: &TimeGrid,
+    ekf: &EkfSettings,
+    settings: &InitialConditionSettings,
+) -> Result<InitialConditionResult<NX>, EstimationError>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
     let mut current = *prior;
     let mut moves = Vec::new();
     let mut passes = 0;
@@ -130,7 +138,7 @@ where
             &current,
             inputs,
             log,
-            &grid,
+            grid,
             ekf,
             Linearization::AtEstimate,
         )?;
