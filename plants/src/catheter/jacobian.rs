@@ -8,7 +8,8 @@ use serde::Serialize;
 
 use super::CatheterParams;
 use super::solve::{
-    CatheterError, CatheterInput, CatheterSolution, SolveSettings, end_state_at, unknowns_of,
+    CatheterError, CatheterInput, CatheterSolution, SolveSettings, residual, residual_columns,
+    unknowns_of,
 };
 
 /// Tip sensitivities: columns are `(B_x, B_y, B_z, L, F_x, F_y, F_z)` (T, m, N); rows are the
@@ -87,7 +88,7 @@ pub fn tip_jacobian(
     let full = settings.full_wrench;
     let (x, sc) = unknowns_of(params, input, solution, full);
     let dim = x.len();
-    let eval = |x: &DVector<f64>, inp: &CatheterInput| end_state_at(params, inp, x, full, &sc);
+    let eval = |x: &DVector<f64>, inp: &CatheterInput| residual(params, inp, x, full, &sc);
     let (r0, y0) = eval(&x, input);
     let out = |y: &super::RodState| {
         let h = y.r * Vector3::z();
@@ -95,15 +96,10 @@ pub fn tip_jacobian(
     };
     let (p0, h0) = out(&y0);
     // ∂r/∂x and ∂y/∂x
-    let mut jr = DMatrix::zeros(dim, dim);
+    let (jr, ends) = residual_columns(params, input, &x, &r0, full, &sc);
     let mut dp_dx = DMatrix::zeros(3, dim);
     let mut dh_dx = DMatrix::zeros(3, dim);
-    for i in 0..dim {
-        let h = 1e-7 * x[i].abs().max(1.0);
-        let mut xp = x.clone();
-        xp[i] += h;
-        let (r, y) = eval(&xp, input);
-        jr.set_column(i, &((r - &r0) / h));
+    for (i, &(y, h)) in ends.iter().enumerate() {
         let (p, hd) = out(&y);
         dp_dx.set_column(i, &DVector::from_column_slice(((p - p0) / h).as_slice()));
         dh_dx.set_column(i, &DVector::from_column_slice(((hd - h0) / h).as_slice()));
@@ -166,16 +162,9 @@ pub fn is_stable(
     solution: &CatheterSolution,
 ) -> Result<bool, CatheterError> {
     let (x, sc) = unknowns_of(params, input, solution, false);
-    let (r0, _) = end_state_at(params, input, &x, false, &sc);
-    let mut jr = nalgebra::Matrix3::zeros();
-    for i in 0..3 {
-        let h = 1e-7 * x[i].abs().max(1.0);
-        let mut xp = x.clone();
-        xp[i] += h;
-        let (r, _) = end_state_at(params, input, &xp, false, &sc);
-        let col = (r - &r0) / h;
-        jr.set_column(i, &Vector3::new(col[0], col[1], col[2]));
-    }
+    let (r0, _) = residual(params, input, &x, false, &sc);
+    let (jr, _) = residual_columns(params, input, &x, &r0, false, &sc);
+    let jr = nalgebra::Matrix3::from_fn(|i, j| jr[(i, j)]);
     if jr.iter().any(|v| !v.is_finite()) {
         return Err(CatheterError::InvalidInput(
             "non-finite shooting Jacobian".into(),

@@ -142,30 +142,46 @@ pub(crate) fn unknowns_of(
     full: bool,
 ) -> (DVector<f64>, Scales) {
     let sc = scales(params, input);
-    let x = if full {
-        DVector::from_column_slice(&[
-            s.base_force[0] / sc.force,
-            s.base_force[1] / sc.force,
-            s.base_force[2] / sc.force,
-            s.base_moment[0] / sc.moment,
-            s.base_moment[1] / sc.moment,
-            s.base_moment[2] / sc.moment,
-        ])
-    } else {
-        DVector::from_column_slice((s.base_moment / sc.moment).as_slice())
-    };
-    (x, sc)
+    (
+        scaled_unknowns(&s.base_force, &s.base_moment, full, &sc),
+        sc,
+    )
 }
 
-/// Residual and end state for scaled unknowns `x` (scales fixed by the caller).
-pub(crate) fn end_state_at(
+/// The shooting unknowns for a base wrench: `(n₀, m₀)` scaled, or `m₀` alone on the fast path
+/// (the inverse of `unknowns`).
+fn scaled_unknowns(n0: &Vector3<f64>, m0: &Vector3<f64>, full: bool, sc: &Scales) -> DVector<f64> {
+    let m = m0 / sc.moment;
+    if full {
+        let n = n0 / sc.force;
+        DVector::from_column_slice(&[n[0], n[1], n[2], m[0], m[1], m[2]])
+    } else {
+        DVector::from_column_slice(m.as_slice())
+    }
+}
+
+/// Forward-difference columns `∂r/∂x_j` of the scaled residual at `x`, with the end state and
+/// step of each perturbed integration (Newton, the IFT Jacobians and the stability indicator all
+/// start from these).
+pub(crate) fn residual_columns(
     params: &CatheterParams,
     input: &CatheterInput,
     x: &DVector<f64>,
+    r0: &DVector<f64>,
     full: bool,
     sc: &Scales,
-) -> (DVector<f64>, RodState) {
-    residual(params, input, x, full, sc)
+) -> (DMatrix<f64>, Vec<(RodState, f64)>) {
+    let mut jac = DMatrix::zeros(r0.len(), x.len());
+    let mut ends = Vec::with_capacity(x.len());
+    for j in 0..x.len() {
+        let h = 1e-7 * x[j].abs().max(1.0);
+        let mut xp = x.clone();
+        xp[j] += h;
+        let (rp, end) = residual(params, input, &xp, full, sc);
+        jac.set_column(j, &((rp - r0) / h));
+        ends.push((end, h));
+    }
+    (jac, ends)
 }
 
 /// Known base force on the fast path: `n(0) = F_tip + λ g L`.
@@ -185,7 +201,7 @@ fn scales(params: &CatheterParams, input: &CatheterInput) -> Scales {
     }
 }
 
-fn residual(
+pub(crate) fn residual(
     params: &CatheterParams,
     input: &CatheterInput,
     x: &DVector<f64>,
@@ -282,15 +298,7 @@ pub fn solve(
     let full = settings.full_wrench;
     let sc = scales(params, input);
     let mut x = match guess {
-        Some(g) if full => DVector::from_column_slice(&[
-            g.base_force[0] / sc.force,
-            g.base_force[1] / sc.force,
-            g.base_force[2] / sc.force,
-            g.base_moment[0] / sc.moment,
-            g.base_moment[1] / sc.moment,
-            g.base_moment[2] / sc.moment,
-        ]),
-        Some(g) => DVector::from_column_slice((g.base_moment / sc.moment).as_slice()),
+        Some(g) => scaled_unknowns(&g.base_force, &g.base_moment, full, &sc),
         None => {
             // rigid straight rod: m0 = τ_tip(R0) + L e × F_tip + L²/2 e × λg
             let e = params.base_rotation * Vector3::z();
@@ -304,23 +312,10 @@ pub fn solve(
             let m0 = mt
                 + e.cross(&f) * input.length
                 + e.cross(&params.weight_per_length) * (input.length * input.length / 2.0);
-            if full {
-                let n0 = base_force(params, input);
-                DVector::from_column_slice(&[
-                    n0[0] / sc.force,
-                    n0[1] / sc.force,
-                    n0[2] / sc.force,
-                    m0[0] / sc.moment,
-                    m0[1] / sc.moment,
-                    m0[2] / sc.moment,
-                ])
-            } else {
-                DVector::from_column_slice((m0 / sc.moment).as_slice())
-            }
+            scaled_unknowns(&base_force(params, input), &m0, full, &sc)
         }
     };
-    let dim = x.len();
-    let (mut r, mut end) = residual(params, input, &x, full, &sc);
+    let (mut r, _) = residual(params, input, &x, full, &sc);
     let mut norm = r.norm();
     let mut iterations = 0;
     while norm > settings.tolerance {
@@ -331,15 +326,7 @@ pub fn solve(
             });
         }
         iterations += 1;
-        // forward-difference Jacobian of the scaled residual
-        let mut jac = DMatrix::zeros(dim, dim);
-        for j in 0..dim {
-            let h = 1e-7 * x[j].abs().max(1.0);
-            let mut xp = x.clone();
-            xp[j] += h;
-            let (rp, _) = residual(params, input, &xp, full, &sc);
-            jac.set_column(j, &((rp - &r) / h));
-        }
+        let (jac, _) = residual_columns(params, input, &x, &r, full, &sc);
         let step = jac.lu().solve(&r).ok_or(CatheterError::NoConvergence {
             iterations,
             residual: norm,
@@ -347,12 +334,11 @@ pub fn solve(
         let mut alpha = 1.0;
         loop {
             let trial = &x - &step * alpha;
-            let (rt, et) = residual(params, input, &trial, full, &sc);
+            let (rt, _) = residual(params, input, &trial, full, &sc);
             let nt = rt.norm();
             if nt < norm || alpha < 1e-4 {
                 x = trial;
                 r = rt;
-                end = et;
                 norm = nt;
                 break;
             }
@@ -362,7 +348,6 @@ pub fn solve(
     let (n0, m0) = unknowns(params, input, &x, full, &sc);
     let mut shape = Vec::with_capacity(params.steps + 1);
     let end_state = params.integrate(&n0, &m0, input.length, Some(&mut shape));
-    let _ = end;
     let heading = end_state.r * Vector3::z();
     Ok(CatheterSolution {
         base_force: n0,
