@@ -54,7 +54,8 @@ pub struct SimulatedPlant<P, M, const NX: usize, const NU: usize, const NP: usiz
     command: SVector<f64, NU>,
     t: f64,
     period: f64,
-    process_noise: Option<SMatrix<f64, NX, NX>>,
+    /// Square root of the per-period process noise `Q·Δt` (computed once).
+    process_noise_root: Option<SMatrix<f64, NX, NX>>,
     sensor_std: SVector<f64, NY>,
     limits: Option<CommandLimits<NU>>,
     clipped: usize,
@@ -106,7 +107,7 @@ where
             command: SVector::zeros(),
             t: 0.0,
             period: 1.0 / rate_hz,
-            process_noise: None,
+            process_noise_root: None,
             sensor_std: SVector::zeros(),
             limits: None,
             clipped: 0,
@@ -123,7 +124,12 @@ where
     /// See the closed-loop tests.
     #[must_use]
     pub fn with_process_noise(mut self, q_per_second: SMatrix<f64, NX, NX>) -> Self {
-        self.process_noise = Some(q_per_second);
+        let cov = q_per_second * self.period;
+        let root = cov
+            .cholesky()
+            .map(|c| c.l())
+            .unwrap_or_else(|| cov.map(|v| v.max(0.0).sqrt()));
+        self.process_noise_root = Some(root);
         self
     }
 
@@ -238,12 +244,7 @@ where
         )
         .map_err(|e| device_error(format!("truth integration at t = {} s: {e}", self.t)))?;
         self.state = next;
-        if let Some(q) = &self.process_noise {
-            let cov = q * self.period;
-            let root = cov
-                .cholesky()
-                .map(|c| c.l())
-                .unwrap_or_else(|| cov.map(|v| v.max(0.0).sqrt()));
+        if let Some(root) = self.process_noise_root {
             let z = SVector::<f64, NX>::from_fn(|_, _| StandardNormal.sample(&mut self.rng));
             self.state += root * z;
         }

@@ -220,7 +220,6 @@ struct Tracker<'m> {
     period: f64,
     kappa: f64,
     u: SVector<f64, 4>,
-    last_case: usize,
 }
 
 impl ClosedLoop<4, 6> for Tracker<'_> {
@@ -250,7 +249,6 @@ impl ClosedLoop<4, 6> for Tracker<'_> {
             .controller
             .control(&p, &h, &r, self.kappa, self.period)?;
         self.u = SVector::from([out.v, out.field[0], out.field[1], out.field[2]]);
-        self.last_case = out.case.index();
         let record = LoopRecord {
             t,
             values: vec![
@@ -363,7 +361,6 @@ pub fn run_track(cfg: &TrackConfig) -> Result<TrackReport, StudyError> {
         period: cfg.control_period,
         kappa,
         u: SVector::zeros(),
-        last_case: 1,
     };
     let mut samples = Vec::new();
     let wall = Instant::now();
