@@ -7,7 +7,7 @@ use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
 use crate::csvio::{self, Table};
-use crate::trajectory::check_header;
+use crate::trajectory::{check_next_sample, read_series, write_series};
 use crate::{DataError, Signal};
 
 /// Piecewise-constant inputs: `u(t) = values[k]` for `times[k] ≤ t < times[k+1]`; the last value
@@ -55,24 +55,7 @@ impl<const NU: usize> InputSchedule<NU> {
     /// # Example
     /// See [`InputSchedule`].
     pub fn push(&mut self, t: f64, u: SVector<f64, NU>) -> Result<(), DataError> {
-        let k = self.times.len();
-        if !t.is_finite() {
-            return Err(DataError::Invalid(format!(
-                "input {k}: time {t} is not finite"
-            )));
-        }
-        if let Some(&last) = self.times.last()
-            && t <= last
-        {
-            return Err(DataError::Invalid(format!(
-                "input {k}: time {t} s does not follow {last} s"
-            )));
-        }
-        if let Some(i) = u.iter().position(|v| !v.is_finite()) {
-            return Err(DataError::Invalid(format!(
-                "input {k} (t = {t} s): component {i} is not finite"
-            )));
-        }
+        check_next_sample(("input", "component"), &self.times, t, &u)?;
         self.times.push(t);
         self.values.push(u);
         Ok(())
@@ -135,14 +118,13 @@ impl<const NU: usize> InputSchedule<NU> {
     /// # Ok::<(), steer_framework::DataError>(())
     /// ```
     pub fn write_csv<W: Write>(&self, writer: W, names: &[Signal; NU]) -> Result<(), DataError> {
-        let mut header = vec![String::from("t [s]")];
-        header.extend(names.iter().map(Signal::header));
-        let rows = self.times.iter().zip(&self.values).map(|(t, u)| {
-            let mut row = vec![Some(*t)];
-            row.extend(u.iter().map(|v| Some(*v)));
-            row
-        });
-        csvio::write_rows(writer, Path::new("<memory>"), &header, rows)
+        write_series(
+            writer,
+            Path::new("<memory>"),
+            names,
+            &self.times,
+            &self.values,
+        )
     }
 
     /// Reads CSV written by [`InputSchedule::write_csv`].
@@ -154,20 +136,8 @@ impl<const NU: usize> InputSchedule<NU> {
     /// See [`InputSchedule::write_csv`].
     pub fn read_csv<R: Read>(reader: R, names: &[Signal; NU]) -> Result<Self, DataError> {
         let table = Table::read(reader, csvio::source_name(None))?;
-        let expected: Vec<Signal> = std::iter::once(Signal::new("t", "s"))
-            .chain(names.iter().copied())
-            .collect();
-        check_header(&table, &expected)?;
         let mut out = Self::new();
-        for (line, row) in &table.rows {
-            let t = table.number(*line, 0, &row[0])?;
-            let mut u = SVector::<f64, NU>::zeros();
-            for i in 0..NU {
-                u[i] = table.number(*line, i + 1, &row[i + 1])?;
-            }
-            out.push(t, u)
-                .map_err(|e| table.error(*line, 0, e.to_string()))?;
-        }
+        read_series(&table, names, |t, u| out.push(t, u))?;
         Ok(out)
     }
 }

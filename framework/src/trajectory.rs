@@ -80,24 +80,7 @@ impl<const NX: usize> Trajectory<NX> {
     /// # Ok::<(), steer_framework::DataError>(())
     /// ```
     pub fn push(&mut self, t: f64, x: SVector<f64, NX>) -> Result<(), DataError> {
-        let k = self.times.len();
-        if !t.is_finite() {
-            return Err(DataError::Invalid(format!(
-                "sample {k}: time {t} is not finite"
-            )));
-        }
-        if let Some(&last) = self.times.last()
-            && t <= last
-        {
-            return Err(DataError::Invalid(format!(
-                "sample {k}: time {t} s does not follow {last} s"
-            )));
-        }
-        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
-            return Err(DataError::Invalid(format!(
-                "sample {k} (t = {t} s): state component {i} is not finite"
-            )));
-        }
+        check_next_sample(("sample", "state component"), &self.times, t, &x)?;
         self.times.push(t);
         self.states.push(x);
         Ok(())
@@ -138,14 +121,7 @@ impl<const NX: usize> Trajectory<NX> {
         names: &[Signal; NX],
         file: &Path,
     ) -> Result<(), DataError> {
-        let mut header = vec![String::from("t [s]")];
-        header.extend(names.iter().map(Signal::header));
-        let rows = self.times.iter().zip(&self.states).map(|(t, x)| {
-            let mut row = vec![Some(*t)];
-            row.extend(x.iter().map(|v| Some(*v)));
-            row
-        });
-        csvio::write_rows(writer, file, &header, rows)
+        write_series(writer, file, names, &self.times, &self.states)
     }
 
     /// Writes CSV to a file (creating parent folders).
@@ -198,22 +174,79 @@ impl<const NX: usize> Trajectory<NX> {
     }
 
     fn parse(table: Table, names: &[Signal; NX]) -> Result<Self, DataError> {
-        let expected: Vec<Signal> = std::iter::once(Signal::new("t", "s"))
-            .chain(names.iter().copied())
-            .collect();
-        check_header(&table, &expected)?;
         let mut out = Self::new();
-        for (line, row) in &table.rows {
-            let t = table.number(*line, 0, &row[0])?;
-            let mut x = SVector::<f64, NX>::zeros();
-            for i in 0..NX {
-                x[i] = table.number(*line, i + 1, &row[i + 1])?;
-            }
-            out.push(t, x)
-                .map_err(|e| table.error(*line, 0, e.to_string()))?;
-        }
+        read_series(&table, names, |t, x| out.push(t, x))?;
         Ok(out)
     }
+}
+
+/// Validates the next sample of a time series: a finite time after the last one, finite values.
+/// `(sample, component)` name them in the messages (e.g. `("input", "component")`).
+pub(crate) fn check_next_sample<const N: usize>(
+    (sample, component): (&str, &str),
+    times: &[f64],
+    t: f64,
+    values: &SVector<f64, N>,
+) -> Result<(), DataError> {
+    let k = times.len();
+    if !t.is_finite() {
+        return Err(DataError::Invalid(format!(
+            "{sample} {k}: time {t} is not finite"
+        )));
+    }
+    if let Some(&last) = times.last()
+        && t <= last
+    {
+        return Err(DataError::Invalid(format!(
+            "{sample} {k}: time {t} s does not follow {last} s"
+        )));
+    }
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        return Err(DataError::Invalid(format!(
+            "{sample} {k} (t = {t} s): {component} {i} is not finite"
+        )));
+    }
+    Ok(())
+}
+
+/// Writes a time series as CSV: `t [s]`, then one `name [unit]` column per component.
+pub(crate) fn write_series<W: Write, const N: usize>(
+    writer: W,
+    file: &Path,
+    names: &[Signal; N],
+    times: &[f64],
+    values: &[SVector<f64, N>],
+) -> Result<(), DataError> {
+    let mut header = vec![String::from("t [s]")];
+    header.extend(names.iter().map(Signal::header));
+    let rows = times.iter().zip(values).map(|(t, v)| {
+        let mut row = vec![Some(*t)];
+        row.extend(v.iter().map(|c| Some(*c)));
+        row
+    });
+    csvio::write_rows(writer, file, &header, rows)
+}
+
+/// Reads a time series written by [`write_series`], handing each row to `push`; a rejected row is
+/// reported at its line.
+pub(crate) fn read_series<const N: usize>(
+    table: &Table,
+    names: &[Signal; N],
+    mut push: impl FnMut(f64, SVector<f64, N>) -> Result<(), DataError>,
+) -> Result<(), DataError> {
+    let expected: Vec<Signal> = std::iter::once(Signal::new("t", "s"))
+        .chain(names.iter().copied())
+        .collect();
+    check_header(table, &expected)?;
+    for (line, row) in &table.rows {
+        let t = table.number(*line, 0, &row[0])?;
+        let mut v = SVector::<f64, N>::zeros();
+        for i in 0..N {
+            v[i] = table.number(*line, i + 1, &row[i + 1])?;
+        }
+        push(t, v).map_err(|e| table.error(*line, 0, e.to_string()))?;
+    }
+    Ok(())
 }
 
 /// Checks that the header matches `expected` names (and units, where the file gives one).
