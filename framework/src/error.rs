@@ -63,6 +63,17 @@ pub enum ModelError {
         /// Actual length.
         got: usize,
     },
+    /// An implicit model (one that solves an equilibrium, e.g. the quasi-static catheter) failed
+    /// to solve at this point.
+    #[error("{model} could not be evaluated (t = {t} s): {reason}")]
+    Solver {
+        /// The model.
+        model: &'static str,
+        /// The solver's own error, in words.
+        reason: String,
+        /// Time of the evaluation, in seconds.
+        t: f64,
+    },
     /// A model parameter is invalid (e.g. a negative stiffness).
     #[error("invalid model parameter {name} = {value}: {why}")]
     InvalidParameter {

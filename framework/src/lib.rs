@@ -65,7 +65,7 @@ pub use linearize::{
 };
 pub use measurement::Measurement;
 pub use measurements::MeasurementLog;
-pub use plant::{DiscretePlant, Discretized, Plant};
+pub use plant::{DiscretePlant, Discretized, Plant, RandomWalk};
 pub use scalar::Scalar;
 pub use schedule::InputSchedule;
 pub use signal::Signal;

@@ -191,3 +191,58 @@ pub fn ensure_finite<D: Scalar, const N: usize>(
     }
     Ok(())
 }
+
+/// Constant states driven only by process noise: `x_{k+1} = x_k` (a random walk once the
+/// estimator adds its `Q`). The model of slowly varying disturbances and biases, and of the
+/// controls in observed control.
+///
+/// # Example
+/// ```
+/// use nalgebra::SVector;
+/// use steer_framework::{DiscretePlant, RandomWalk, Signal};
+/// let walk = RandomWalk::<2, 1>::new([Signal::new("dx", "m"), Signal::new("dy", "m")], [Signal::new("u", "")]);
+/// let x = SVector::from([1.0, 2.0]);
+/// assert_eq!(walk.transition(&x, &SVector::zeros(), &SVector::<f64, 0>::zeros(), 0.0, 0.1)?, x);
+/// # Ok::<(), steer_framework::ModelError>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RandomWalk<const NX: usize, const NU: usize> {
+    states: [Signal; NX],
+    inputs: [Signal; NU],
+}
+
+impl<const NX: usize, const NU: usize> RandomWalk<NX, NU> {
+    /// A random walk with named states and (ignored) inputs.
+    ///
+    /// # Example
+    /// See [`RandomWalk`].
+    pub fn new(states: [Signal; NX], inputs: [Signal; NU]) -> Self {
+        Self { states, inputs }
+    }
+}
+
+impl<const NX: usize, const NU: usize, const NP: usize> DiscretePlant<NX, NU, NP>
+    for RandomWalk<NX, NU>
+{
+    fn states(&self) -> [Signal; NX] {
+        self.states
+    }
+
+    fn inputs(&self) -> [Signal; NU] {
+        self.inputs
+    }
+
+    fn transition<D: Scalar>(
+        &self,
+        x: &SVector<D, NX>,
+        _u: &SVector<D, NU>,
+        _p: &SVector<D, NP>,
+        _t: f64,
+        dt: f64,
+    ) -> Result<SVector<D, NX>, ModelError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(ModelError::InvalidStep { dt });
+        }
+        Ok(*x)
+    }
+}

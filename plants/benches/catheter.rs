@@ -5,7 +5,8 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Vector3;
 use std::hint::black_box;
 use steer_plants::catheter::{
-    CatheterInput, CatheterParams, SolveSettings, solve, solve_with_continuation, tip_jacobian,
+    CatheterInput, CatheterParams, SolveSettings, control_jacobian, solve, solve_with_continuation,
+    tip_jacobian,
 };
 
 fn bench_catheter(c: &mut Criterion) {
@@ -34,8 +35,21 @@ fn bench_catheter(c: &mut Criterion) {
     c.bench_function("full_solve_warm_n50", |b| {
         b.iter(|| solve(&p50, black_box(&nearby), Some(&base50), &full))
     });
+    // the Jacobians at a warm-started solution, as a control loop would use them
+    let Ok(warm20) = solve(&p20, &nearby, Some(&base20), &settings) else {
+        return;
+    };
+    let Ok(warm50) = solve(&p50, &nearby, Some(&base50), &full) else {
+        return;
+    };
     c.bench_function("tip_jacobian_n20", |b| {
-        b.iter(|| tip_jacobian(&p20, black_box(&input), &base20, &settings))
+        b.iter(|| tip_jacobian(&p20, black_box(&nearby), &warm20))
+    });
+    c.bench_function("control_jacobian_n20", |b| {
+        b.iter(|| control_jacobian(&p20, black_box(&nearby), &warm20))
+    });
+    c.bench_function("tip_jacobian_full_n50", |b| {
+        b.iter(|| tip_jacobian(&p50, black_box(&nearby), &warm50))
     });
 }
 

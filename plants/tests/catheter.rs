@@ -350,7 +350,7 @@ fn ift_jacobian_matches_the_spec_and_complete_re_solves() {
     // test 7: unit rod, B = (1, 0, 0)
     let (p, input) = (unit(), CatheterInput::new(1.0, Vector3::x()));
     let s = solve(&p, &input, None, &tight()).unwrap();
-    let j = tip_jacobian(&p, &input, &s, &tight()).unwrap();
+    let j = tip_jacobian(&p, &input, &s).unwrap();
     let expected = [
         (0, Vector3::new(0.191554506, 0.0, -0.102967818)),
         (1, Vector3::new(0.0, 0.353024104, 0.0)),
@@ -376,7 +376,7 @@ fn ift_jacobian_matches_the_spec_and_complete_re_solves() {
     let p = default_catheter(false);
     let input = CatheterInput::new(0.05, Vector3::new(0.0, 0.01, 0.01));
     let s = solve_with_continuation(&p, &input, 10, &tight()).unwrap();
-    let j = tip_jacobian(&p, &input, &s, &tight()).unwrap();
+    let j = tip_jacobian(&p, &input, &s).unwrap();
     let table = [
         [0.26077, -0.30458, -0.16799, 0.87855],
         [-0.49310, 0.96455, -0.22235, 0.43596],
@@ -487,4 +487,251 @@ fn stability_indicator_separates_buckled_from_straight_branches() {
     // and so are ordinary magnet arcs and the default catheter
     let arc = CatheterInput::new(1.0, Vector3::x());
     assert!(is_stable(&p, &arc, &solve(&p, &arc, None, &tight()).unwrap()).unwrap());
+}
+
+/// Adaptive Simpson quadrature of a smooth integrand on [a, b] to an absolute tolerance (an
+/// independent reference for the Bisshopp–Drucker elastica).
+fn simpson(f: &dyn Fn(f64) -> f64, a: f64, b: f64, tol: f64) -> f64 {
+    // each end is (abscissa, value); `whole` is the Simpson estimate on [a, b]
+    type End = (f64, f64);
+    fn step(
+        f: &dyn Fn(f64) -> f64,
+        (a, fa): End,
+        fm: f64,
+        (b, fb): End,
+        whole: f64,
+        tol: f64,
+        depth: u32,
+    ) -> f64 {
+        let m = 0.5 * (a + b);
+        let (lm, rm) = (0.5 * (a + m), 0.5 * (m + b));
+        let (flm, frm) = (f(lm), f(rm));
+        let left = (m - a) / 6.0 * (fa + 4.0 * flm + fm);
+        let right = (b - m) / 6.0 * (fm + 4.0 * frm + fb);
+        let delta = left + right - whole;
+        if depth == 0 || delta.abs() <= 15.0 * tol {
+            left + right + delta / 15.0
+        } else {
+            step(f, (a, fa), flm, (m, fm), left, tol / 2.0, depth - 1)
+                + step(f, (m, fm), frm, (b, fb), right, tol / 2.0, depth - 1)
+        }
+    }
+    let (fa, fm, fb) = (f(a), f(0.5 * (a + b)), f(b));
+    let whole = (b - a) / 6.0 * (fa + 4.0 * fm + fb);
+    step(f, (a, fa), fm, (b, fb), whole, tol, 50)
+}
+
+/// Bisshopp–Drucker (cosserat.md §2.4) by quadrature: the tip slope θ₀ and (x_tip, y_tip)/L for
+/// α = F L²/EI. With θ = θ₀ − t², `sin θ₀ − sin θ = 2 cos(θ₀ − t²/2) sin(t²/2)`, so both
+/// integrands are smooth at t = 0.
+fn bisshopp_drucker(alpha: f64) -> (f64, f64, f64) {
+    let root = |t0: f64, t: f64| {
+        let half = 0.5 * t * t;
+        let sinc = if half == 0.0 { 1.0 } else { half.sin() / half };
+        // 2t / √(2 cos(θ₀ − t²/2) sin(t²/2)) = 2 / √(cos(θ₀ − t²/2) · sinc(t²/2))
+        2.0 / ((t0 - half).cos() * sinc).sqrt()
+    };
+    let first = |t0: f64| simpson(&|t| root(t0, t), 0.0, t0.sqrt(), 1e-13);
+    let target = (2.0 * alpha).sqrt();
+    let (mut lo, mut hi) = (1e-9, std::f64::consts::FRAC_PI_2 - 1e-12);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if first(mid) < target {
+            lo = mid
+        } else {
+            hi = mid
+        }
+    }
+    let t0 = 0.5 * (lo + hi);
+    let second = simpson(&|t| root(t0, t) * (t0 - t * t).sin(), 0.0, t0.sqrt(), 1e-13);
+    (t0, (2.0 * t0.sin() / alpha).sqrt(), second / target)
+}
+
+#[test]
+fn bisshopp_drucker_cantilever_matches_the_elastica_quadrature() {
+    // sanity of the reference itself (cosserat.md §2.4 step 3): linear limits for small α
+    let (t0, _, y) = bisshopp_drucker(1e-3);
+    assert!((t0 / 5e-4 - 1.0).abs() < 1e-5 && (y / (1e-3 / 3.0) - 1.0).abs() < 1e-5);
+    for alpha in [1.0, 2.0, 5.0, 10.0] {
+        let (theta0, x_tip, y_tip) = bisshopp_drucker(alpha);
+        eprintln!("α = {alpha}: θ₀ = {theta0:.10}, x/L = {x_tip:.10}, y/L = {y_tip:.10}");
+        assert!(y_tip < alpha / 3.0 && theta0 < std::f64::consts::FRAC_PI_2);
+        let input = CatheterInput {
+            tip_force: Vector3::new(alpha, 0.0, 0.0),
+            ..CatheterInput::new(1.0, Vector3::zeros())
+        };
+        let s = solve_with_continuation(&unit(), &input, 20, &tight()).unwrap();
+        let expected = Vector3::new(y_tip, 0.0, x_tip);
+        assert!(
+            (s.end_position - expected).norm() < 1e-6,
+            "α = {alpha}: {} vs {expected}",
+            s.end_position
+        );
+        let slope = s.tip_heading.x.atan2(s.tip_heading.z);
+        assert!(
+            (slope - theta0).abs() < 1e-6,
+            "α = {alpha}: θ₀ {slope} vs {theta0}"
+        );
+    }
+}
+
+#[test]
+fn rigid_tip_magnet_extends_the_arc_and_carries_its_weight() {
+    // no gravity: the moment m × B is uniform, so the rod is the point-magnet arc and the magnet
+    // continues along the tip tangent: p_tip = p(L) + ℓ_m (sin θ, 0, cos θ)
+    let lm = 0.2;
+    let p = CatheterParams {
+        magnet_length: lm,
+        ..unit()
+    };
+    let input = CatheterInput::new(1.0, Vector3::x());
+    let s = solve(&p, &input, None, &tight()).unwrap();
+    let theta = arc_angle(
+        1.0,
+        std::f64::consts::FRAC_PI_2,
+        0.0,
+        std::f64::consts::FRAC_PI_2,
+    );
+    let arc_end = Vector3::new((1.0 - theta.cos()) / theta, 0.0, theta.sin() / theta);
+    let tip = arc_end + Vector3::new(theta.sin(), 0.0, theta.cos()) * lm;
+    assert!((s.end_position - arc_end).norm() < 1e-8 && (s.tip_position - tip).norm() < 1e-8);
+    // small magnet weight W across the rod, no field: the beam carries W and the moment W ℓ_m/2
+    // at its end, so δ(L) = W L³/3EI + (W ℓ_m/2) L²/2EI, θ(L) = W L²/2EI + (W ℓ_m/2) L/EI, and the
+    // magnet's far end moves δ(L) + ℓ_m θ(L) (linear beam theory, ratio 1 ± 1e-4)
+    let w = 1e-4;
+    let heavy = CatheterParams {
+        magnet_weight: Vector3::new(w, 0.0, 0.0),
+        ..p
+    };
+    let s = solve(
+        &heavy,
+        &CatheterInput::new(1.0, Vector3::zeros()),
+        None,
+        &tight(),
+    )
+    .unwrap();
+    let delta = w / 3.0 + (w * lm / 2.0) / 2.0;
+    let slope = w / 2.0 + w * lm / 2.0;
+    assert!(
+        (s.end_position.x / delta - 1.0).abs() < 1e-4,
+        "{}",
+        s.end_position.x
+    );
+    assert!((s.tip_position.x / (delta + lm * slope) - 1.0).abs() < 1e-4);
+}
+
+#[test]
+fn jacobians_agree_on_both_paths_and_with_a_field_gradient() {
+    use nalgebra::Matrix3;
+    use steer_plants::catheter::{control_jacobian, tip_jacobian};
+    let p = default_catheter(false);
+    let input = CatheterInput::new(0.05, Vector3::new(0.0, 0.01, 0.01));
+    let fast = solve_with_continuation(&p, &input, 10, &tight()).unwrap();
+    let full_settings = SolveSettings {
+        full_wrench: true,
+        ..tight()
+    };
+    let full = solve_with_continuation(&p, &input, 10, &full_settings).unwrap();
+    assert!(!fast.full_wrench && full.full_wrench);
+    let (jf, jw) = (
+        tip_jacobian(&p, &input, &fast).unwrap(),
+        tip_jacobian(&p, &input, &full).unwrap(),
+    );
+    let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(0.05);
+    for (a, b) in jf.position.iter().zip(jw.position.iter()) {
+        assert!(rel(*a, *b) < 1e-4, "fast {a} vs full {b}");
+    }
+    // the control Jacobian is the (L, B) columns of the full one
+    let jc = control_jacobian(&p, &input, &fast).unwrap();
+    for i in 0..3 {
+        // the L column: one difference along λg against a combination of three (FD error)
+        assert!(rel(jc.position[(i, 0)], jf.position[(i, 3)]) < 1e-6);
+        for k in 0..3 {
+            assert!(rel(jc.position[(i, k + 1)], jf.position[(i, k)]) < 1e-9);
+            assert!(rel(jc.heading[(i, k + 1)], jf.heading[(i, k)]) < 1e-9);
+        }
+    }
+    // a field gradient forces the full wrench; its Jacobian (and heading rows) still match
+    // central differences of complete re-solves
+    let grad = Matrix3::new(0.2, 0.05, 0.0, 0.05, -0.1, 0.0, 0.0, 0.0, -0.1);
+    let gin = CatheterInput {
+        field_gradient: grad,
+        ..input
+    };
+    let s = solve_with_continuation(&p, &gin, 10, &tight()).unwrap();
+    assert!(s.full_wrench);
+    let j = tip_jacobian(&p, &gin, &s).unwrap();
+    for col in 0..7 {
+        let h = 1e-6;
+        let shift = |sign: f64| {
+            let mut i = gin;
+            match col {
+                0..=2 => i.field[col] += sign * h,
+                3 => i.length += sign * h,
+                _ => i.tip_force[col - 4] += sign * h,
+            }
+            let r = solve(&p, &i, Some(&s), &tight()).unwrap();
+            (r.tip_position, r.tip_heading)
+        };
+        let ((pp, hp), (pm, hm)) = (shift(1.0), shift(-1.0));
+        let (fp, fh) = ((pp - pm) / (2.0 * h), (hp - hm) / (2.0 * h));
+        assert!(
+            (j.position.column(col) - fp).norm() < 1e-4 * fp.norm().max(1e-3),
+            "gradient, column {col}: IFT {} vs FD {fp}",
+            j.position.column(col)
+        );
+        assert!(
+            (j.heading.column(col) - fh).norm() < 1e-4 * fh.norm().max(1e-2),
+            "gradient heading, column {col}: IFT {} vs FD {fh}",
+            j.heading.column(col)
+        );
+    }
+    // the gradient pulls the magnet: the tip differs from the uniform-field one
+    assert!((s.tip_position - fast.tip_position).norm() > 1e-5);
+}
+
+#[test]
+fn catheter_tip_measurement_jacobians_match_finite_differences() {
+    use nalgebra::SVector;
+    use steer_framework::{linearize_measurement, linearize_measurement_fd};
+    use steer_plants::catheter::{CatheterTip, Disturbance};
+    let u = SVector::from([0.05, 0.0, 0.01, 0.01]);
+    for form in [
+        Disturbance::TipOffset,
+        Disturbance::FieldBias,
+        Disturbance::TipForce,
+    ] {
+        let tip = CatheterTip::new(default_catheter(false), form);
+        let d = match form {
+            Disturbance::TipOffset => Vector3::new(1e-3, 0.0, -1e-3),
+            Disturbance::FieldBias => Vector3::new(0.0, 1e-3, 0.0),
+            Disturbance::TipForce => Vector3::new(0.0, 0.0, -1e-4),
+        };
+        let ad =
+            linearize_measurement::<_, 3, 4, 0, 3>(&tip, &d, &u, &SVector::zeros(), 0.0).unwrap();
+        let fd = linearize_measurement_fd::<_, 3, 4, 0, 3>(&tip, &d, &u, &SVector::zeros(), 0.0)
+            .unwrap();
+        assert!((ad.y - fd.y).norm() < 1e-12);
+        for (a, f) in
+            ad.h.iter()
+                .chain(ad.hu.iter())
+                .zip(fd.h.iter().chain(fd.hu.iter()))
+        {
+            assert!(
+                (a - f).abs() < 1e-4 * f.abs().max(1e-2),
+                "{form:?}: AD {a} vs FD {f}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_diverging_solve_is_an_error_not_a_hang() {
+    // a field of 1e200 T overflows the integration: the solver must report it, in bounded time
+    let input = CatheterInput::new(1.0, Vector3::new(1e200, 0.0, 0.0));
+    let r = solve(&unit(), &input, None, &tight());
+    assert!(
+        matches!(r, Err(CatheterError::NoConvergence { .. })),
+        "{r:?}"
+    );
 }

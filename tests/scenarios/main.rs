@@ -4,6 +4,7 @@
     reason = "test helpers outside #[test] functions unwrap freely"
 )]
 
+mod catheter_observer;
 mod identification;
 mod needle_cli;
 mod tracking;

@@ -1,16 +1,21 @@
 //! Jacobians of the tip pose with respect to the controls (B, L) and a tip-force disturbance, by
-//! the implicit function theorem at a converged solve (cosserat.md §7.5): with `r(x, θ) = 0`,
-//! `dx/dθ = −J_r⁻¹ ∂r/∂θ` and `dy/dθ = ∂y/∂x dx/dθ + ∂y/∂θ`. The partial derivatives are forward
-//! differences of single integrations at the converged base wrench (no re-solves).
+//! the implicit function theorem at a converged solve (cosserat.md §7.5). With `r(x, θ) = 0`,
+//! ```text
+//! dx/dθ = −J_r⁻¹ (G_y δy_θ + ∂r/∂θ|_y),    dy/dθ = Φ dx/dθ + δy_θ
+//! ```
+//! where `J_r` and `Φ = ∂(p_tip, h_tip)/∂x` come with the solution (its last Newton iteration,
+//! secant-updated), `G_y` is the closed-form tip residual's derivative and `δy_θ = ∂y(L)/∂θ|_x`:
+//! zero for `B`; `F_ode(y(L))` (plus `Φ_n₀ λg` on the fast path) for `L`; `Φ_n₀` for the tip force
+//! on the fast path. Only the `Φ_n₀` directions cost an integration each.
 
 use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, Vector3};
 use serde::Serialize;
 
-use super::CatheterParams;
 use super::solve::{
-    CatheterError, CatheterInput, CatheterSolution, SolveSettings, residual, residual_columns,
-    unknowns_of,
+    CatheterError, CatheterInput, CatheterSolution, Scales, residual, residual_columns,
+    tip_outputs, tip_residual, unknowns_of,
 };
+use super::{CatheterParams, RodState};
 
 /// Tip sensitivities: columns are `(B_x, B_y, B_z, L, F_x, F_y, F_z)` (T, m, N); rows are the
 /// tip position (m) and the tip heading `R(L)e3`.
@@ -51,17 +56,200 @@ impl TipJacobian {
     }
 }
 
-fn perturbed(input: &CatheterInput, j: usize, h: f64) -> CatheterInput {
-    let mut i = *input;
-    match j {
-        0..=2 => i.field[j] += h,
-        3 => i.length += h,
-        _ => i.tip_force[j - 4] += h,
-    }
-    i
+/// Tip sensitivities to the controls only: columns `(L, B_x, B_y, B_z)` (m, T), the order of the
+/// control vector `u = [L, B]`; rows as in [`TipJacobian`].
+///
+/// # Example
+/// ```
+/// use nalgebra::Vector3;
+/// use steer_plants::catheter::{control_jacobian, solve, CatheterInput, CatheterParams, SolveSettings};
+/// let (p, input) = (CatheterParams::unit_rod(), CatheterInput::new(1.0, Vector3::x()));
+/// let s = solve(&p, &input, None, &SolveSettings::default())?;
+/// let j = control_jacobian(&p, &input, &s)?;
+/// // cosserat.md §7.7 test 7: ∂p/∂L = (0.544578610, 0, 0.808445494)
+/// assert!((j.position.column(0) - Vector3::new(0.544578610, 0.0, 0.808445494)).norm() < 1e-5);
+/// # Ok::<(), steer_plants::catheter::CatheterError>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ControlJacobian {
+    /// `∂p_tip/∂(L, B)`, 3 × 4.
+    pub position: SMatrix<f64, 3, 4>,
+    /// `∂h_tip/∂(L, B)`, 3 × 4.
+    pub heading: SMatrix<f64, 3, 4>,
 }
 
-/// The tip Jacobian at a converged `solution` of `input`.
+fn singular() -> CatheterError {
+    CatheterError::InvalidInput(
+        "singular shooting Jacobian: unstable or degenerate equilibrium".into(),
+    )
+}
+
+/// `y + t h` for an end state and a tangent.
+fn along(y: &RodState, t: &RodState, h: f64) -> RodState {
+    RodState {
+        p: y.p + t.p * h,
+        r: y.r + t.r * h,
+        n: y.n + t.n * h,
+        m: y.m + t.m * h,
+    }
+}
+
+const ZERO: RodState = RodState {
+    p: Vector3::new(0.0, 0.0, 0.0),
+    r: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    n: Vector3::new(0.0, 0.0, 0.0),
+    m: Vector3::new(0.0, 0.0, 0.0),
+};
+
+fn scaled(t: &RodState, w: f64) -> RodState {
+    along(&ZERO, t, w)
+}
+
+/// The converged end state and the stacked sensitivities, recomputed if the solution carries none
+/// (a solve that needed no Newton iteration).
+struct Converged {
+    x: DVector<f64>,
+    sc: Scales,
+    end: RodState,
+    r0: DVector<f64>,
+    lu: nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
+    phi: DMatrix<f64>,
+}
+
+fn converged(
+    params: &CatheterParams,
+    input: &CatheterInput,
+    solution: &CatheterSolution,
+) -> Result<Converged, CatheterError> {
+    let full = solution.full_wrench;
+    let (x, sc) = unknowns_of(params, input, solution);
+    let end = RodState {
+        p: solution.end_position,
+        r: solution.end_rotation,
+        n: solution.end_force,
+        m: solution.end_moment,
+    };
+    let r0 = tip_residual(params, input, &end, full, &sc);
+    let (jr, phi) = match &solution.sensitivity {
+        Some(s) => (s.jr.clone(), s.phi.clone()),
+        None => {
+            let (jr, ends) = residual_columns(params, input, &x, &r0, full, &sc);
+            let y0 = tip_outputs(params, &end);
+            let phi = DMatrix::from_fn(6, ends.len(), |i, j| {
+                let (e, h) = &ends[j];
+                (tip_outputs(params, e)[i] - y0[i]) / h
+            });
+            (jr, phi)
+        }
+    };
+    if jr.iter().chain(phi.iter()).any(|v| !v.is_finite()) {
+        return Err(singular());
+    }
+    Ok(Converged {
+        lu: jr.lu(),
+        x,
+        sc,
+        end,
+        r0,
+        phi,
+    })
+}
+
+/// The tangents `∂y(L)/∂n₀ · d` of the end state along base-force directions `d` (fast path
+/// only: one integration each).
+fn base_force_tangents<const K: usize>(
+    params: &CatheterParams,
+    input: &CatheterInput,
+    c: &Converged,
+    directions: [Vector3<f64>; K],
+) -> [RodState; K] {
+    let h = 1e-7 * c.sc.force;
+    directions.map(|d| {
+        // the base force is not an unknown on the fast path: shift it through the tip force
+        let mut shifted = *input;
+        shifted.tip_force += d * h;
+        let (_, e) = residual(params, &shifted, &c.x, false, &c.sc);
+        scaled(&along(&e, &c.end, -1.0), 1.0 / h)
+    })
+}
+
+/// One IFT column: the parameter change `dinput` with the end-state tangent `dy` (both per unit of
+/// the parameter) gives `∂(p_tip, h_tip)/∂θ`.
+fn ift_column(
+    params: &CatheterParams,
+    input: &CatheterInput,
+    c: &Converged,
+    full: bool,
+    dinput: impl Fn(&mut CatheterInput, f64),
+    dy: &RodState,
+) -> Result<[f64; 6], CatheterError> {
+    // the tip residual and the outputs are closed forms of (y(L), θ): difference them directly
+    let h = 1e-7;
+    let mut shifted = *input;
+    dinput(&mut shifted, h);
+    let moved = along(&c.end, dy, h);
+    let dr = (tip_residual(params, &shifted, &moved, full, &c.sc) - &c.r0) / h;
+    let dx = c.lu.solve(&(-dr)).ok_or_else(singular)?;
+    let (y0, y1) = (tip_outputs(params, &c.end), tip_outputs(params, &moved));
+    let through_x = &c.phi * dx;
+    Ok(std::array::from_fn(|i| through_x[i] + (y1[i] - y0[i]) / h))
+}
+
+fn columns(
+    params: &CatheterParams,
+    input: &CatheterInput,
+    solution: &CatheterSolution,
+    with_force: bool,
+) -> Result<SMatrix<f64, 6, 7>, CatheterError> {
+    let c = converged(params, input, solution)?;
+    let full = solution.full_wrench;
+    let zero = ZERO;
+    let mut out = SMatrix::<f64, 6, 7>::zeros();
+    let set = |out: &mut SMatrix<f64, 6, 7>, j: usize, col: [f64; 6]| {
+        out.set_column(j, &nalgebra::Vector6::from_column_slice(&col));
+    };
+    for j in 0..3 {
+        let col = ift_column(params, input, &c, full, |i, h| i.field[j] += h, &zero)?;
+        set(&mut out, j, col);
+    }
+    // ∂y(L)/∂L at a fixed base wrench is F_ode(y(L)) (the equations do not depend on s); on the
+    // fast path the base force also grows by λg per unit length
+    let mut dy_length = params.derivative(&c.end);
+    let lambda_g = params.weight_per_length;
+    // fast path: the tangents along the world axes serve the tip force and λg; without the force
+    // columns, one integration along λg is enough
+    let axes = (!full && with_force).then(|| {
+        base_force_tangents(
+            params,
+            input,
+            &c,
+            [Vector3::x(), Vector3::y(), Vector3::z()],
+        )
+    });
+    if !full && lambda_g.norm() > 0.0 {
+        let t = match &axes {
+            Some(ts) => ts
+                .iter()
+                .enumerate()
+                .fold(zero, |acc, (i, ti)| along(&acc, ti, lambda_g[i])),
+            None => base_force_tangents(params, input, &c, [lambda_g])[0],
+        };
+        dy_length = along(&dy_length, &t, 1.0);
+    }
+    let col = ift_column(params, input, &c, full, |i, h| i.length += h, &dy_length)?;
+    set(&mut out, 3, col);
+    if with_force {
+        for j in 0..3 {
+            let dy = axes.as_ref().map_or(zero, |ts| ts[j]);
+            let col = ift_column(params, input, &c, full, |i, h| i.tip_force[j] += h, &dy)?;
+            set(&mut out, 4 + j, col);
+        }
+    }
+    Ok(out)
+}
+
+/// The tip Jacobian at a converged `solution` of `input`: with respect to `B`, `L` and the tip
+/// force. No re-solve; the tip-force columns cost one integration per axis on the fast path.
 ///
 /// # Errors
 /// [`CatheterError::InvalidInput`] for a singular shooting Jacobian (an unstable or degenerate
@@ -74,7 +262,7 @@ fn perturbed(input: &CatheterInput, j: usize, h: f64) -> CatheterInput {
 /// use steer_plants::catheter::{solve, tip_jacobian, CatheterInput, CatheterParams, SolveSettings};
 /// let (p, input) = (CatheterParams::unit_rod(), CatheterInput::new(1.0, Vector3::x()));
 /// let s = solve(&p, &input, None, &SolveSettings::default())?;
-/// let j = tip_jacobian(&p, &input, &s, &SolveSettings::default())?;
+/// let j = tip_jacobian(&p, &input, &s)?;
 /// assert!((j.position_wrt_field().column(0) - Vector3::new(0.191554506, 0.0, -0.102967818)).norm() < 1e-5);
 /// assert!((j.position_wrt_length() - Vector3::new(0.544578610, 0.0, 0.808445494)).norm() < 1e-5);
 /// # Ok::<(), steer_plants::catheter::CatheterError>(())
@@ -83,57 +271,35 @@ pub fn tip_jacobian(
     params: &CatheterParams,
     input: &CatheterInput,
     solution: &CatheterSolution,
-    settings: &SolveSettings,
 ) -> Result<TipJacobian, CatheterError> {
-    let full = settings.full_wrench;
-    let (x, sc) = unknowns_of(params, input, solution, full);
-    let dim = x.len();
-    let eval = |x: &DVector<f64>, inp: &CatheterInput| residual(params, inp, x, full, &sc);
-    let (r0, y0) = eval(&x, input);
-    let out = |y: &super::RodState| {
-        let h = y.r * Vector3::z();
-        (y.p + h * params.magnet_length, h)
+    let all = columns(params, input, solution, true)?;
+    Ok(TipJacobian {
+        position: all.fixed_rows::<3>(0).into_owned(),
+        heading: all.fixed_rows::<3>(3).into_owned(),
+    })
+}
+
+/// The tip Jacobian with respect to the controls `u = [L, B]` only (see [`ControlJacobian`]): no
+/// integration without gravity or on the full path, one with gravity on the fast path.
+///
+/// # Errors
+/// As [`tip_jacobian`].
+///
+/// # Example
+/// See [`ControlJacobian`].
+pub fn control_jacobian(
+    params: &CatheterParams,
+    input: &CatheterInput,
+    solution: &CatheterSolution,
+) -> Result<ControlJacobian, CatheterError> {
+    let all = columns(params, input, solution, false)?;
+    let pick = |rows: usize| {
+        SMatrix::<f64, 3, 4>::from_fn(|i, j| all[(rows + i, if j == 0 { 3 } else { j - 1 })])
     };
-    let (p0, h0) = out(&y0);
-    // ∂r/∂x and ∂y/∂x
-    let (jr, ends) = residual_columns(params, input, &x, &r0, full, &sc);
-    let mut dp_dx = DMatrix::zeros(3, dim);
-    let mut dh_dx = DMatrix::zeros(3, dim);
-    for (i, &(y, h)) in ends.iter().enumerate() {
-        let (p, hd) = out(&y);
-        dp_dx.set_column(i, &DVector::from_column_slice(((p - p0) / h).as_slice()));
-        dh_dx.set_column(i, &DVector::from_column_slice(((hd - h0) / h).as_slice()));
-    }
-    let lu = jr.lu();
-    let mut jac = TipJacobian {
-        position: SMatrix::zeros(),
-        heading: SMatrix::zeros(),
-    };
-    // perturbation sizes: field ~ the torque scale EI/(L μ), length ~ L, force ~ EI/L²
-    let field_scale = params.ei / (input.length * params.dipole.norm().max(f64::MIN_POSITIVE));
-    let force_scale = params.ei / (input.length * input.length);
-    for j in 0..7 {
-        let h = 1e-7
-            * match j {
-                0..=2 => field_scale.max(input.field.amax()),
-                3 => input.length,
-                _ => force_scale.max(input.tip_force.amax()),
-            };
-        let pert = perturbed(input, j, h);
-        let (r, y) = eval(&x, &pert);
-        let dr = (r - &r0) / h;
-        let dx = lu.solve(&(-dr)).ok_or_else(|| {
-            CatheterError::InvalidInput(
-                "singular shooting Jacobian: unstable or degenerate equilibrium".into(),
-            )
-        })?;
-        let (p, hd) = out(&y);
-        let dp = (p - p0) / h + Vector3::from_column_slice((&dp_dx * &dx).as_slice());
-        let dhd = (hd - h0) / h + Vector3::from_column_slice((&dh_dx * &dx).as_slice());
-        jac.position.set_column(j, &dp);
-        jac.heading.set_column(j, &dhd);
-    }
-    Ok(jac)
+    Ok(ControlJacobian {
+        position: pick(0),
+        heading: pick(3),
+    })
 }
 
 /// A stability indicator of a converged equilibrium: the eigenvalues of the shooting Jacobian
@@ -161,10 +327,13 @@ pub fn is_stable(
     input: &CatheterInput,
     solution: &CatheterSolution,
 ) -> Result<bool, CatheterError> {
-    let (x, sc) = unknowns_of(params, input, solution, false);
-    let (r0, _) = residual(params, input, &x, false, &sc);
-    let (jr, _) = residual_columns(params, input, &x, &r0, false, &sc);
-    let jr = nalgebra::Matrix3::from_fn(|i, j| jr[(i, j)]);
+    let (x, sc) = unknowns_of(params, input, solution);
+    let full = solution.full_wrench;
+    let (r0, _) = residual(params, input, &x, full, &sc);
+    let (jr, _) = residual_columns(params, input, &x, &r0, full, &sc);
+    // the moment block ∂(m(L) − τ_tip)/∂m(0) at a fixed base force
+    let off = if full { 3 } else { 0 };
+    let jr = nalgebra::Matrix3::from_fn(|i, j| jr[(off + i, off + j)]);
     if jr.iter().any(|v| !v.is_finite()) {
         return Err(CatheterError::InvalidInput(
             "non-finite shooting Jacobian".into(),

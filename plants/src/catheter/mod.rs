@@ -13,10 +13,12 @@
 //! continuation. Integration: fixed-step RK4 with `N` steps.
 
 mod jacobian;
+mod measurement;
 mod rod;
 mod solve;
 
-pub use jacobian::{TipJacobian, is_stable, tip_jacobian};
+pub use jacobian::{ControlJacobian, TipJacobian, control_jacobian, is_stable, tip_jacobian};
+pub use measurement::{CatheterTip, Disturbance, TipLinearization};
 pub use rod::{CatheterParams, RodModel, RodState};
 pub use solve::{
     CatheterError, CatheterInput, CatheterSolution, SolveSettings, solve, solve_with_continuation,

@@ -134,9 +134,8 @@ fn hat(u: &Vector3<f64>) -> Matrix3<f64> {
 }
 
 impl CatheterParams {
-    fn derivative(&self, y: &RodState) -> RodState {
-        let rt = y.r.transpose();
-        let m_body = rt * y.m;
+    pub(crate) fn derivative(&self, y: &RodState) -> RodState {
+        let m_body = y.r.tr_mul(&y.m);
         let u = Vector3::new(
             m_body[0] / self.ei,
             m_body[1] / self.ei,
@@ -145,7 +144,7 @@ impl CatheterParams {
         let v = match self.model {
             RodModel::Kirchhoff => Vector3::z(),
             RodModel::Cosserat => {
-                let n_body = rt * y.n;
+                let n_body = y.r.tr_mul(&y.n);
                 Vector3::new(
                     n_body[0] / self.ga,
                     n_body[1] / self.ga,
@@ -203,8 +202,13 @@ impl CatheterParams {
                 s.push(y.p);
             }
         }
-        // re-orthonormalise R(L)
-        y.r = Rotation3::from_matrix(&y.r).into_inner();
+        // re-orthonormalise R(L) to its polar factor (the nearest rotation) by three Newton–Schulz
+        // steps R ← R (3I − RᵀR)/2, quadratically convergent from the nearly orthonormal RK4
+        // result; a bounded loop, so a non-finite state comes back as is and surfaces as a
+        // non-finite residual (nalgebra's `from_matrix` never stops on NaN)
+        for _ in 0..3 {
+            y.r = y.r * (Matrix3::identity() * 3.0 - y.r.tr_mul(&y.r)) * 0.5;
+        }
         y
     }
 }

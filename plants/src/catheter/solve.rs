@@ -23,6 +23,10 @@ pub struct CatheterInput {
     pub tip_force: Vector3<f64>,
     /// External tip moment, N·m.
     pub tip_moment: Vector3<f64>,
+    /// Field gradient `∂B/∂p` (T/m; `G[(i, j)] = ∂B_i/∂p_j`, symmetric and traceless for a
+    /// source-free field). It adds the force `Gᵀ (R m_b)` at the magnet; a nonzero gradient makes
+    /// the base force depend on the tip orientation, so the solver shoots on the full wrench.
+    pub field_gradient: Matrix3<f64>,
 }
 
 impl CatheterInput {
@@ -36,7 +40,23 @@ impl CatheterInput {
             field,
             tip_force: Vector3::zeros(),
             tip_moment: Vector3::zeros(),
+            field_gradient: Matrix3::zeros(),
         }
+    }
+
+    /// Whether the base force is known in closed form (no field gradient), so shooting on the
+    /// base moment alone is exact.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::{Matrix3, Vector3};
+    /// let mut i = steer_plants::catheter::CatheterInput::new(0.05, Vector3::zeros());
+    /// assert!(i.fast_path_applies());
+    /// i.field_gradient = Matrix3::from_diagonal(&Vector3::new(0.1, 0.1, -0.2));
+    /// assert!(!i.fast_path_applies());
+    /// ```
+    pub fn fast_path_applies(&self) -> bool {
+        self.field_gradient.iter().all(|g| *g == 0.0)
     }
 
     fn scaled(&self, s: f64) -> Self {
@@ -45,6 +65,7 @@ impl CatheterInput {
             field: self.field * s,
             tip_force: self.tip_force * s,
             tip_moment: self.tip_moment * s,
+            field_gradient: self.field_gradient * s,
         }
     }
 }
@@ -62,7 +83,8 @@ pub struct SolveSettings {
     pub tolerance: f64,
     /// Newton iteration limit (default 50).
     pub max_iterations: usize,
-    /// Shoot on the full base wrench (6 unknowns) even when the base force is known (default off).
+    /// Shoot on the full base wrench (6 unknowns) even when the base force is known (default off;
+    /// a field gradient always uses the full wrench).
     pub full_wrench: bool,
 }
 
@@ -99,6 +121,17 @@ pub enum CatheterError {
     },
 }
 
+/// Sensitivities of the converged shooting map `x ↦ (r, p_tip, h_tip)` (scaled unknowns), kept
+/// from the last Newton iteration and brought to the converged point by a secant (Broyden) update,
+/// so the implicit-function Jacobians need no re-integration in `x` (cosserat.md §7.4–7.5).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Sensitivity {
+    /// `∂r/∂x`.
+    pub(crate) jr: DMatrix<f64>,
+    /// `∂(p_tip, h_tip)/∂x`, 6 × dim.
+    pub(crate) phi: DMatrix<f64>,
+}
+
 /// A converged equilibrium.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CatheterSolution {
@@ -116,10 +149,18 @@ pub struct CatheterSolution {
     pub tip_heading: Vector3<f64>,
     /// Positions at every integration node, m.
     pub shape: Vec<Vector3<f64>>,
+    /// Internal force n(L) at the end of the rod, N.
+    pub end_force: Vector3<f64>,
+    /// Internal moment m(L) at the end of the rod, N·m.
+    pub end_moment: Vector3<f64>,
     /// Newton iterations of the last solve.
     pub iterations: usize,
     /// Scaled residual.
     pub residual: f64,
+    /// Whether the solve shot on the full base wrench (6 unknowns) rather than the base moment.
+    pub full_wrench: bool,
+    #[serde(skip)]
+    pub(crate) sensitivity: Option<Sensitivity>,
 }
 
 fn tip_wrench(
@@ -129,8 +170,9 @@ fn tip_wrench(
 ) -> (Vector3<f64>, Vector3<f64>) {
     let m_w = end.r * params.dipole;
     let a = end.r * Vector3::z() * (params.magnet_length / 2.0);
-    let force = params.magnet_weight + input.tip_force;
-    let moment = m_w.cross(&input.field) + a.cross(&params.magnet_weight) + input.tip_moment;
+    let magnet_force = params.magnet_weight + input.field_gradient.transpose() * m_w;
+    let force = magnet_force + input.tip_force;
+    let moment = m_w.cross(&input.field) + a.cross(&magnet_force) + input.tip_moment;
     (force, moment)
 }
 
@@ -139,11 +181,10 @@ pub(crate) fn unknowns_of(
     params: &CatheterParams,
     input: &CatheterInput,
     s: &CatheterSolution,
-    full: bool,
 ) -> (DVector<f64>, Scales) {
     let sc = scales(params, input);
     (
-        scaled_unknowns(&s.base_force, &s.base_moment, full, &sc),
+        scaled_unknowns(&s.base_force, &s.base_moment, s.full_wrench, &sc),
         sc,
     )
 }
@@ -185,13 +226,13 @@ pub(crate) fn residual_columns(
 }
 
 /// Known base force on the fast path: `n(0) = F_tip + λ g L`.
-fn base_force(params: &CatheterParams, input: &CatheterInput) -> Vector3<f64> {
+pub(crate) fn base_force(params: &CatheterParams, input: &CatheterInput) -> Vector3<f64> {
     params.magnet_weight + input.tip_force + params.weight_per_length * input.length
 }
 
 pub(crate) struct Scales {
-    force: f64,
-    moment: f64,
+    pub(crate) force: f64,
+    pub(crate) moment: f64,
 }
 
 fn scales(params: &CatheterParams, input: &CatheterInput) -> Scales {
@@ -210,15 +251,48 @@ pub(crate) fn residual(
 ) -> (DVector<f64>, RodState) {
     let (n0, m0) = unknowns(params, input, x, full, sc);
     let end = params.integrate(&n0, &m0, input.length, None);
-    let (f, mt) = tip_wrench(params, input, &end);
+    (tip_residual(params, input, &end, full, sc), end)
+}
+
+/// The scaled tip residual `(n(L) − F_tip, m(L) − τ_tip)` (or its moment half on the fast path)
+/// of an end state: closed form, no integration.
+pub(crate) fn tip_residual(
+    params: &CatheterParams,
+    input: &CatheterInput,
+    end: &RodState,
+    full: bool,
+    sc: &Scales,
+) -> DVector<f64> {
+    let (f, mt) = tip_wrench(params, input, end);
     let rm = (end.m - mt) / sc.moment;
-    let r = if full {
+    if full {
         let rf = (end.n - f) / sc.force;
         DVector::from_column_slice(&[rf[0], rf[1], rf[2], rm[0], rm[1], rm[2]])
     } else {
         DVector::from_column_slice(rm.as_slice())
-    };
-    (r, end)
+    }
+}
+
+/// The outputs `(p_tip, h_tip)` of an end state, stacked (m, unit vector).
+pub(crate) fn tip_outputs(params: &CatheterParams, end: &RodState) -> [f64; 6] {
+    let h = end.r * Vector3::z();
+    let p = end.p + h * params.magnet_length;
+    [p[0], p[1], p[2], h[0], h[1], h[2]]
+}
+
+/// `[∂r/∂x; ∂(p_tip, h_tip)/∂x]` by forward differences at `x`, from the residual columns.
+fn stacked_jacobian(
+    params: &CatheterParams,
+    jr: DMatrix<f64>,
+    ends: &[(RodState, f64)],
+    end: &RodState,
+) -> Sensitivity {
+    let y0 = tip_outputs(params, end);
+    let phi = DMatrix::from_fn(6, ends.len(), |i, j| {
+        let (e, h) = &ends[j];
+        (tip_outputs(params, e)[i] - y0[i]) / h
+    });
+    Sensitivity { jr, phi }
 }
 
 fn unknowns(
@@ -253,10 +327,11 @@ fn validate(params: &CatheterParams, input: &CatheterInput) -> Result<(), Cathet
         .iter()
         .chain(input.tip_force.iter())
         .chain(input.tip_moment.iter())
+        .chain(input.field_gradient.iter())
         .all(|v| v.is_finite());
     if !finite {
         return Err(CatheterError::InvalidInput(
-            "field and tip loads must be finite".into(),
+            "field, field gradient and tip loads must be finite".into(),
         ));
     }
     if !(params.ei > 0.0
@@ -295,7 +370,7 @@ pub fn solve(
     settings: &SolveSettings,
 ) -> Result<CatheterSolution, CatheterError> {
     validate(params, input)?;
-    let full = settings.full_wrench;
+    let full = settings.full_wrench || !input.fast_path_applies();
     let sc = scales(params, input);
     let mut x = match guess {
         Some(g) => scaled_unknowns(&g.base_force, &g.base_moment, full, &sc),
@@ -312,13 +387,20 @@ pub fn solve(
             let m0 = mt
                 + e.cross(&f) * input.length
                 + e.cross(&params.weight_per_length) * (input.length * input.length / 2.0);
-            scaled_unknowns(&base_force(params, input), &m0, full, &sc)
+            let n0 = if full {
+                f + params.weight_per_length * input.length
+            } else {
+                base_force(params, input)
+            };
+            scaled_unknowns(&n0, &m0, full, &sc)
         }
     };
-    let (mut r, _) = residual(params, input, &x, full, &sc);
+    let (mut r, mut end) = residual(params, input, &x, full, &sc);
     let mut norm = r.norm();
     let mut iterations = 0;
-    while norm > settings.tolerance {
+    let mut sensitivity: Option<Sensitivity> = None;
+    // written so that a NaN residual enters the loop and is reported
+    while norm.is_nan() || norm > settings.tolerance {
         if iterations >= settings.max_iterations || !norm.is_finite() {
             return Err(CatheterError::NoConvergence {
                 iterations,
@@ -326,24 +408,33 @@ pub fn solve(
             });
         }
         iterations += 1;
-        let (jac, _) = residual_columns(params, input, &x, &r, full, &sc);
-        let step = jac.lu().solve(&r).ok_or(CatheterError::NoConvergence {
-            iterations,
-            residual: norm,
-        })?;
+        let (jac, ends) = residual_columns(params, input, &x, &r, full, &sc);
+        let mut sens = stacked_jacobian(params, jac, &ends, &end);
+        let step = sens
+            .jr
+            .clone()
+            .lu()
+            .solve(&r)
+            .ok_or(CatheterError::NoConvergence {
+                iterations,
+                residual: norm,
+            })?;
         let mut alpha = 1.0;
         loop {
             let trial = &x - &step * alpha;
-            let (rt, _) = residual(params, input, &trial, full, &sc);
+            let (rt, et) = residual(params, input, &trial, full, &sc);
             let nt = rt.norm();
             if nt < norm || alpha < 1e-4 {
+                broyden_update(params, &mut sens, &(&trial - &x), &(&rt - &r), &end, &et);
                 x = trial;
                 r = rt;
+                end = et;
                 norm = nt;
                 break;
             }
             alpha *= 0.5;
         }
+        sensitivity = Some(sens);
     }
     let (n0, m0) = unknowns(params, input, &x, full, &sc);
     let mut shape = Vec::with_capacity(params.steps + 1);
@@ -357,9 +448,35 @@ pub fn solve(
         tip_position: end_state.p + heading * params.magnet_length,
         tip_heading: heading,
         shape,
+        end_force: end_state.n,
+        end_moment: end_state.m,
         iterations,
         residual: norm,
+        full_wrench: full,
+        sensitivity,
     })
+}
+
+/// The secant (Broyden) update of the stacked Jacobian along the accepted Newton step `dx`,
+/// which moves it from the iterate where it was differenced to the new one.
+fn broyden_update(
+    params: &CatheterParams,
+    sens: &mut Sensitivity,
+    dx: &DVector<f64>,
+    dr: &DVector<f64>,
+    from: &RodState,
+    to: &RodState,
+) {
+    let dd = dx.norm_squared();
+    if dd == 0.0 || !dd.is_finite() {
+        return;
+    }
+    let (y0, y1) = (tip_outputs(params, from), tip_outputs(params, to));
+    let dy = DVector::from_fn(6, |i, _| y1[i] - y0[i]);
+    let er = dr - &sens.jr * dx;
+    let ey = dy - &sens.phi * dx;
+    sens.jr += &er * dx.transpose() / dd;
+    sens.phi += &ey * dx.transpose() / dd;
 }
 
 /// Ramps the field and the external tip loads from zero in `ramp_steps` solves, each warm-started

@@ -115,10 +115,9 @@ fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
     params.base_rotation = Rotation3::rotation_between(&Vector3::z(), &dir.normalize())
         .unwrap_or_else(|| Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
     let input = CatheterInput {
-        length: args.length * 1e-3,
-        field: triple("field", &args.field)? * 1e-3,
         tip_force: triple("tip-force", &args.tip_force)?,
         tip_moment: triple("tip-moment", &args.tip_moment)?,
+        ..CatheterInput::new(args.length * 1e-3, triple("field", &args.field)? * 1e-3)
     };
     let settings = SolveSettings::default();
     let start = std::time::Instant::now();
@@ -134,7 +133,7 @@ fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
             bail!("{e}");
         }
     };
-    let jac = tip_jacobian(&params, &input, &s, &settings).ok();
+    let jac = tip_jacobian(&params, &input, &s).ok();
     let mm = |v: &Vector3<f64>| [v[0] * 1e3, v[1] * 1e3, v[2] * 1e3];
     let report = json!({
         "status": "converged",
