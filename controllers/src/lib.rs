@@ -9,6 +9,7 @@
 
 mod error;
 mod lyapunov;
+pub mod observed;
 pub mod paths;
 
 pub use error::ControlError;

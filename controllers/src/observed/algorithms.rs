@@ -1,0 +1,551 @@
+//! Algorithms 1–3 of observed control, with EKF and UKF backends and ρ/τ early termination.
+
+use nalgebra::{DMatrix, DVector, SVector};
+use serde::Serialize;
+use steer_framework::DiscretePlant;
+
+use super::linalg::{finite, psd_pseudo_inverse, psd_sqrt, spd_inverse};
+use super::{ControlProblem, Objective, ObservedControlError};
+
+/// Which observed-control algorithm runs the horizon.
+///
+/// # Example
+/// ```
+/// assert_eq!(steer_controllers::observed::Algorithm::default(), steer_controllers::observed::Algorithm::Efficient);
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub enum Algorithm {
+    /// Algorithm 1: filter forward, RTS smoother back (the whole smoothed plan; no early stop).
+    Naive,
+    /// Algorithm 2: one forward pass with the smoother-gain accumulator Γ (EKF or UKF backend).
+    ForwardOnly,
+    /// Algorithm 3: one forward pass with the inverse-free G and S (one SPD inverse per step;
+    /// EKF backend). The default: the fastest and the best conditioned.
+    #[default]
+    Efficient,
+}
+
+/// How the filter propagates the augmented state.
+///
+/// # Example
+/// ```
+/// use steer_controllers::observed::Backend;
+/// assert_eq!(Backend::default(), Backend::Ekf);
+/// let ukf = Backend::unscented();
+/// assert!(matches!(ukf, Backend::Ukf { alpha, .. } if alpha == 1.0));
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub enum Backend {
+    /// Extended Kalman filter: `Φ = [[∂F/∂x, ∂F/∂u], [0, I]]` by automatic differentiation.
+    #[default]
+    Ekf,
+    /// Unscented (sigma-point) prediction with the usual `(α, β, κ)`; the smoother gain is the
+    /// sigma-point cross-covariance times `P⁻†` (Algorithms 1 and 2).
+    Ukf {
+        /// Spread α.
+        alpha: f64,
+        /// Prior-distribution parameter β (2 for Gaussians).
+        beta: f64,
+        /// Secondary scaling κ.
+        kappa: f64,
+    },
+}
+
+impl Backend {
+    /// The UKF with `α = 1, β = 2, κ = 0` (sigma points at `±√η` standard deviations).
+    ///
+    /// # Example
+    /// See [`Backend`].
+    pub fn unscented() -> Self {
+        Self::Ukf {
+            alpha: 1.0,
+            beta: 2.0,
+            kappa: 0.0,
+        }
+    }
+}
+
+/// The horizon: its maximum length and the early-termination thresholds (eqs 45–47, 59–60).
+///
+/// # Example
+/// ```
+/// let h = steer_controllers::observed::HorizonSettings::fixed(20);
+/// assert_eq!((h.max_steps, h.tau_tolerance), (20, 0.0));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct HorizonSettings {
+    /// Maximum horizon N (steps after the current one).
+    pub max_steps: usize,
+    /// Minimum horizon before early termination is considered.
+    pub min_steps: usize,
+    /// δ₁ on `ρ_k` (the influence of step k on u₀); `f64::INFINITY` ignores ρ.
+    pub rho_tolerance: f64,
+    /// δ₂ on `τ_k` (the normalized change of the control covariance); 0 disables early stops.
+    pub tau_tolerance: f64,
+}
+
+impl Default for HorizonSettings {
+    /// Adaptive: up to 200 steps, stop once `τ ≤ 1e-7` (the paper recommends 1e-6 … 1e-8) and
+    /// `ρ` is ignored.
+    fn default() -> Self {
+        Self {
+            max_steps: 200,
+            min_steps: 1,
+            rho_tolerance: f64::INFINITY,
+            tau_tolerance: 1e-7,
+        }
+    }
+}
+
+impl HorizonSettings {
+    /// A fixed horizon of `n` steps (no early termination).
+    ///
+    /// # Example
+    /// See [`HorizonSettings`].
+    pub fn fixed(n: usize) -> Self {
+        Self {
+            max_steps: n,
+            min_steps: n,
+            rho_tolerance: 0.0,
+            tau_tolerance: 0.0,
+        }
+    }
+}
+
+/// The result of one horizon solve.
+///
+/// # Example
+/// See [`solve`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Solution<const NU: usize> {
+    /// The first control `u₀[s]`.
+    pub u: SVector<f64, NU>,
+    /// Horizon steps used (N).
+    pub steps: usize,
+    /// Whether ρ and τ stopped the pass before `max_steps`.
+    pub terminated_early: bool,
+    /// The last `ρ_k` (NaN for Algorithm 1).
+    pub rho: f64,
+    /// The last `τ_k` (NaN for Algorithm 1).
+    pub tau: f64,
+    /// `tr P_uu,0[s]`, the remaining uncertainty of the first control (NaN for Algorithm 1).
+    pub control_variance: f64,
+    /// The planned controls `u_0 … u_N`: smoothed (Algorithm 1) or filtered (2, 3); the next
+    /// solve's warm start.
+    pub plan: Vec<SVector<f64, NU>>,
+}
+
+/// Solves the horizon from the current state `x0` and the last applied control `u_last` at time
+/// `t0`. `drift[k − 1]` is added to the control's random walk from step k − 1 to k (the warm
+/// start: the previous plan's increments; empty for none).
+///
+/// # Errors
+/// [`ObservedControlError`] for model failures, singular innovation covariances, non-finite
+/// values, or Algorithm 3 with the UKF backend.
+///
+/// # Example
+/// A scalar integrator `x⁺ = x + Δt u` driven toward x = 1:
+/// ```
+/// use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+/// use steer_controllers::observed::{solve, Algorithm, Backend, ControlProblem, HorizonSettings, QuadraticTracking};
+/// use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+/// struct Integrator;
+/// impl DiscretePlant<1, 1> for Integrator {
+///     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+///     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+///     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+///         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+/// }
+/// let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.1])),
+///     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
+/// let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+/// let s = solve(&problem, &SVector::zeros(), &SVector::zeros(), 0.0, &[], &HorizonSettings::default(),
+///     Algorithm::Efficient, Backend::Ekf)?;
+/// assert!(s.u[0] > 0.0 && s.terminated_early);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the paper's inputs: problem, state, last control, time, warm start, horizon, algorithm, backend"
+)]
+pub fn solve<P, O, const NX: usize, const NU: usize, const NP: usize>(
+    problem: &ControlProblem<P, O, NX, NU, NP>,
+    x0: &SVector<f64, NX>,
+    u_last: &SVector<f64, NU>,
+    t0: f64,
+    drift: &[SVector<f64, NU>],
+    horizon: &HorizonSettings,
+    algorithm: Algorithm,
+    backend: Backend,
+) -> Result<Solution<NU>, ObservedControlError>
+where
+    P: DiscretePlant<NX, NU, NP>,
+    O: Objective<NX, NU>,
+{
+    if algorithm == Algorithm::Efficient && backend != Backend::Ekf {
+        return Err(ObservedControlError::Settings {
+            name: "backend",
+            why: "Algorithm 3 (Efficient) needs the EKF's Φ; use ForwardOnly or Naive with the UKF"
+                .into(),
+        });
+    }
+    if x0.iter().chain(u_last.iter()).any(|v| !v.is_finite()) {
+        return Err(ObservedControlError::NonFinite {
+            step: 0,
+            what: "current state or last control",
+        });
+    }
+    let eta = NX + NU;
+    let q = problem.process();
+    let pass = Pass::new(problem, backend, drift, t0);
+    // k = 0: the current state, known exactly, and the last control with covariance R̃⁻¹
+    let chi0 = DVector::from_iterator(eta, x0.iter().chain(u_last.iter()).copied());
+    let mut step = pass.update(chi0, q.clone(), None, 0)?;
+    let select_u = {
+        let mut s = DMatrix::zeros(NU, eta);
+        s.view_mut((0, NX), (NU, NU)).fill_with_identity();
+        s
+    };
+    let mut acc = match algorithm {
+        Algorithm::Efficient => Accumulator::efficient(&select_u, q),
+        Algorithm::ForwardOnly => Accumulator::forward_only(&select_u, q),
+        Algorithm::Naive => Accumulator::Naive(Vec::new()),
+    };
+    let mut u0 = *u_last;
+    acc.absorb(&mut u0, &step, None)?;
+    let mut plan = vec![split_u::<NX, NU>(&step.post)];
+    let mut terminated = false;
+    let mut k = 0;
+    while k < horizon.max_steps {
+        k += 1;
+        let next = pass.advance(&step, k)?;
+        acc.absorb(&mut u0, &next, Some(&step))?;
+        plan.push(split_u::<NX, NU>(&next.post));
+        step = next;
+        let (rho, tau) = acc.metrics();
+        if k >= horizon.min_steps && rho <= horizon.rho_tolerance && tau <= horizon.tau_tolerance {
+            terminated = k < horizon.max_steps;
+            break;
+        }
+    }
+    if let Accumulator::Naive(steps) = &mut acc {
+        steps.push(step);
+        let smoothed = rts(steps)?;
+        u0 = split_u::<NX, NU>(&smoothed[0]);
+        plan = smoothed.iter().map(split_u::<NX, NU>).collect();
+    }
+    if u0.iter().any(|v| !v.is_finite()) {
+        return Err(ObservedControlError::NonFinite {
+            step: k,
+            what: "first control",
+        });
+    }
+    let (rho, tau) = acc.metrics();
+    Ok(Solution {
+        u: u0,
+        steps: k,
+        terminated_early: terminated,
+        rho,
+        tau,
+        control_variance: acc.control_variance(),
+        plan,
+    })
+}
+
+fn split_u<const NX: usize, const NU: usize>(chi: &DVector<f64>) -> SVector<f64, NU> {
+    SVector::from_fn(|i, _| chi[NX + i])
+}
+
+/// One filtered horizon step.
+#[derive(Debug, Clone)]
+struct Step {
+    prior: DVector<f64>,
+    prior_cov: DMatrix<f64>,
+    post: DVector<f64>,
+    post_cov: DMatrix<f64>,
+    /// `K` (η × µ), `H` (µ × η), `S = Hᵀ(HPHᵀ + R̀)⁻¹` (η × µ), the residual.
+    gain: DMatrix<f64>,
+    h: DMatrix<f64>,
+    s: DMatrix<f64>,
+    residual: DVector<f64>,
+    /// `Φ_{k−1}` (EKF) of the prediction into this step.
+    phi: Option<DMatrix<f64>>,
+    /// The smoother gain `L_{k−1}` of the prediction into this step.
+    smoother_gain: Option<DMatrix<f64>>,
+}
+
+struct Pass<'a, P, O, const NX: usize, const NU: usize, const NP: usize> {
+    problem: &'a ControlProblem<P, O, NX, NU, NP>,
+    backend: Backend,
+    drift: &'a [SVector<f64, NU>],
+    t0: f64,
+}
+
+impl<'a, P, O, const NX: usize, const NU: usize, const NP: usize> Pass<'a, P, O, NX, NU, NP>
+where
+    P: DiscretePlant<NX, NU, NP>,
+    O: Objective<NX, NU>,
+{
+    fn new(
+        problem: &'a ControlProblem<P, O, NX, NU, NP>,
+        backend: Backend,
+        drift: &'a [SVector<f64, NU>],
+        t0: f64,
+    ) -> Self {
+        Self {
+            problem,
+            backend,
+            drift,
+            t0,
+        }
+    }
+
+    fn time(&self, k: usize) -> f64 {
+        self.t0 + k as f64 * self.problem.dt()
+    }
+
+    /// Predicts from `prev` into step `k`, then updates with the objective.
+    fn advance(&self, prev: &Step, k: usize) -> Result<Step, ObservedControlError> {
+        let drift = self
+            .drift
+            .get(k - 1)
+            .copied()
+            .unwrap_or_else(SVector::zeros);
+        let t = self.time(k - 1);
+        let q = self.problem.process();
+        let (prior, prior_cov, phi, cross) = match self.backend {
+            Backend::Ekf => {
+                let (prior, phi) = self.problem.predict(&prev.post, &drift, t, k)?;
+                let cross = &prev.post_cov * phi.transpose();
+                let cov = &phi * &cross + q;
+                (prior, cov, Some(phi), cross)
+            }
+            Backend::Ukf { alpha, beta, kappa } => {
+                let n = NX + NU;
+                let lambda = alpha * alpha * (n as f64 + kappa) - n as f64;
+                let spread = (n as f64 + lambda).sqrt();
+                let root = psd_sqrt(&prev.post_cov) * spread;
+                let wm0 = lambda / (n as f64 + lambda);
+                let wc0 = wm0 + 1.0 - alpha * alpha + beta;
+                let wi = 0.5 / (n as f64 + lambda);
+                let mut points = Vec::with_capacity(2 * n + 1);
+                points.push(prev.post.clone());
+                for j in 0..n {
+                    points.push(&prev.post + root.column(j));
+                    points.push(&prev.post - root.column(j));
+                }
+                let images = points
+                    .iter()
+                    .map(|p| self.problem.transition(p, &drift, t, k))
+                    .collect::<Result<Vec<_>, _>>()?;
+                let mut mean = &images[0] * wm0;
+                for y in &images[1..] {
+                    mean += y * wi;
+                }
+                let mut cov = q.clone();
+                let mut cross = DMatrix::zeros(n, n);
+                for (i, (p, y)) in points.iter().zip(&images).enumerate() {
+                    let w = if i == 0 { wc0 } else { wi };
+                    let dy = y - &mean;
+                    cov += &dy * dy.transpose() * w;
+                    cross += (p - &prev.post) * dy.transpose() * w;
+                }
+                (mean, cov, None, cross)
+            }
+        };
+        if !finite(&prior_cov) || prior.iter().any(|v| !v.is_finite()) {
+            return Err(ObservedControlError::NonFinite {
+                step: k,
+                what: "prediction",
+            });
+        }
+        let smoother_gain = cross * psd_pseudo_inverse(&prior_cov);
+        let mut step = self.update(prior, prior_cov, phi, k)?;
+        step.smoother_gain = Some(smoother_gain);
+        Ok(step)
+    }
+
+    /// The measurement update of step `k` at the prior `(χ⁻, P⁻)`.
+    fn update(
+        &self,
+        prior: DVector<f64>,
+        prior_cov: DMatrix<f64>,
+        phi: Option<DMatrix<f64>>,
+        k: usize,
+    ) -> Result<Step, ObservedControlError> {
+        let m = self.problem.measure(&prior, k, self.time(k))?;
+        let ph = &prior_cov * m.sensitivity.transpose();
+        let innovation = &m.sensitivity * &ph + &m.covariance;
+        let inv = spd_inverse(&innovation, k, "innovation covariance H P Hᵀ + R̀")?;
+        let s = m.sensitivity.transpose() * inv;
+        let gain = &prior_cov * &s;
+        let post = &prior + &gain * &m.residual;
+        let eye = DMatrix::<f64>::identity(prior.len(), prior.len());
+        let post_cov = (&eye - &gain * &m.sensitivity) * &prior_cov;
+        let post_cov = (&post_cov + post_cov.transpose()) * 0.5;
+        if !finite(&post_cov) || post.iter().any(|v| !v.is_finite()) {
+            return Err(ObservedControlError::NonFinite {
+                step: k,
+                what: "update",
+            });
+        }
+        Ok(Step {
+            prior,
+            prior_cov,
+            post,
+            post_cov,
+            gain,
+            h: m.sensitivity,
+            s,
+            residual: m.residual,
+            phi,
+            smoother_gain: None,
+        })
+    }
+}
+
+enum Accumulator {
+    /// Algorithm 3: `G`, `tr P₀[s]`, and the last metrics.
+    Efficient {
+        g: DMatrix<f64>,
+        trace: f64,
+        rho: f64,
+        tau: f64,
+    },
+    /// Algorithm 2: `Γ`, `P_uu,0[s]`, and the last metrics.
+    ForwardOnly {
+        gamma: DMatrix<f64>,
+        puu: DMatrix<f64>,
+        rho: f64,
+        tau: f64,
+    },
+    /// Algorithm 1: every step, for the backward pass.
+    Naive(Vec<Step>),
+}
+
+fn spectral_norm(m: &DMatrix<f64>) -> f64 {
+    m.singular_values().iter().fold(0.0_f64, |a, b| a.max(*b))
+}
+
+impl Accumulator {
+    fn efficient(select_u: &DMatrix<f64>, q: &DMatrix<f64>) -> Self {
+        let g = select_u * q;
+        Self::Efficient {
+            trace: (select_u * q * select_u.transpose()).trace(),
+            g,
+            rho: f64::NAN,
+            tau: f64::NAN,
+        }
+    }
+
+    fn forward_only(select_u: &DMatrix<f64>, q: &DMatrix<f64>) -> Self {
+        Self::ForwardOnly {
+            gamma: select_u.clone(),
+            puu: select_u * q * select_u.transpose(),
+            rho: f64::NAN,
+            tau: f64::NAN,
+        }
+    }
+
+    /// Folds step `k` (after `prev`, none at k = 0) into `u₀[s]`.
+    fn absorb<const NU: usize>(
+        &mut self,
+        u0: &mut SVector<f64, NU>,
+        step: &Step,
+        prev: Option<&Step>,
+    ) -> Result<(), ObservedControlError> {
+        match self {
+            Self::Efficient { g, trace, rho, tau } => {
+                // Φ_{k−1} (identity at k = 0)
+                let term = match &step.phi {
+                    Some(phi) => &*g * phi.transpose() * &step.s,
+                    None if prev.is_none() => &*g * &step.s,
+                    None => {
+                        return Err(ObservedControlError::Settings {
+                            name: "backend",
+                            why: "Algorithm 3 needs Φ".into(),
+                        });
+                    }
+                };
+                let du = &term * &step.residual;
+                for i in 0..NU {
+                    u0[i] += du[i];
+                }
+                let phi_g = match &step.phi {
+                    Some(phi) => phi * g.transpose(),
+                    None => g.transpose(),
+                };
+                let psi = &term * &step.h * &phi_g;
+                *trace -= psi.trace();
+                *rho = spectral_norm(&term);
+                *tau = psi.trace() / *trace;
+                let eye = DMatrix::<f64>::identity(step.gain.nrows(), step.gain.nrows());
+                let ikh_t = (&eye - &step.gain * &step.h).transpose();
+                *g = match &step.phi {
+                    Some(phi) => &*g * phi.transpose() * ikh_t,
+                    None => &*g * ikh_t,
+                };
+            }
+            Self::ForwardOnly {
+                gamma,
+                puu,
+                rho,
+                tau,
+            } => {
+                if let Some(l) = &step.smoother_gain {
+                    *gamma = &*gamma * l;
+                }
+                let du = &*gamma * (&step.post - &step.prior);
+                for i in 0..NU {
+                    u0[i] += du[i];
+                }
+                let dp = &*gamma * (&step.prior_cov - &step.post_cov) * gamma.transpose();
+                *puu -= &dp;
+                *rho = spectral_norm(&(&*gamma * &step.gain));
+                *tau = dp.trace() / puu.trace();
+            }
+            Self::Naive(steps) => {
+                if let Some(p) = prev {
+                    steps.push(p.clone());
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn metrics(&self) -> (f64, f64) {
+        match self {
+            Self::Efficient { rho, tau, .. } | Self::ForwardOnly { rho, tau, .. } => (*rho, *tau),
+            Self::Naive(_) => (f64::NAN, f64::NAN),
+        }
+    }
+
+    fn control_variance(&self) -> f64 {
+        match self {
+            Self::Efficient { trace, .. } => *trace,
+            Self::ForwardOnly { puu, .. } => puu.trace(),
+            Self::Naive(_) => f64::NAN,
+        }
+    }
+}
+
+/// The RTS backward pass over the filtered steps (Algorithm 1): the smoothed means.
+fn rts(steps: &[Step]) -> Result<Vec<DVector<f64>>, ObservedControlError> {
+    let n = steps.len();
+    let mut smoothed = vec![DVector::zeros(0); n];
+    if let Some(last) = steps.last() {
+        smoothed[n - 1] = last.post.clone();
+    }
+    for k in (0..n.saturating_sub(1)).rev() {
+        let next = &steps[k + 1];
+        let l = next
+            .smoother_gain
+            .as_ref()
+            .ok_or(ObservedControlError::Singular {
+                step: k,
+                what: "smoother gain",
+            })?;
+        smoothed[k] = &steps[k].post + l * (&smoothed[k + 1] - &next.prior);
+    }
+    Ok(smoothed)
+}

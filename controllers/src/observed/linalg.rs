@@ -1,0 +1,50 @@
+//! Small dense helpers on run-time-sized matrices.
+
+use nalgebra::{DMatrix, DVector};
+
+use super::ObservedControlError;
+
+/// The inverse of a symmetric positive-definite matrix (Cholesky).
+pub(crate) fn spd_inverse(
+    m: &DMatrix<f64>,
+    step: usize,
+    what: &'static str,
+) -> Result<DMatrix<f64>, ObservedControlError> {
+    let sym = (m + m.transpose()) * 0.5;
+    sym.cholesky()
+        .map(|c| c.inverse())
+        .ok_or(ObservedControlError::Singular { step, what })
+}
+
+/// The Moore–Penrose pseudo-inverse of a symmetric positive-semidefinite matrix, by its
+/// eigen-decomposition; eigenvalues below `1e-12 · λ_max` count as zero (the prior covariances of
+/// observed control are singular by construction: the current state is known exactly).
+pub(crate) fn psd_pseudo_inverse(m: &DMatrix<f64>) -> DMatrix<f64> {
+    let sym = (m + m.transpose()) * 0.5;
+    let eig = sym.symmetric_eigen();
+    let max = eig.eigenvalues.iter().fold(0.0_f64, |a, b| a.max(b.abs()));
+    let tol = 1e-12 * max;
+    let inv = DVector::from_iterator(
+        eig.eigenvalues.len(),
+        eig.eigenvalues
+            .iter()
+            .map(|&l| if l > tol { 1.0 / l } else { 0.0 }),
+    );
+    &eig.eigenvectors * DMatrix::from_diagonal(&inv) * eig.eigenvectors.transpose()
+}
+
+/// A square root `S Sᵀ = M` of a symmetric positive-semidefinite matrix (negative rounding
+/// eigenvalues count as zero), for sigma points.
+pub(crate) fn psd_sqrt(m: &DMatrix<f64>) -> DMatrix<f64> {
+    let sym = (m + m.transpose()) * 0.5;
+    let eig = sym.symmetric_eigen();
+    let root = DVector::from_iterator(
+        eig.eigenvalues.len(),
+        eig.eigenvalues.iter().map(|&l| l.max(0.0).sqrt()),
+    );
+    &eig.eigenvectors * DMatrix::from_diagonal(&root)
+}
+
+pub(crate) fn finite(m: &DMatrix<f64>) -> bool {
+    m.iter().all(|v| v.is_finite())
+}

@@ -1,0 +1,212 @@
+//! The augmented model of observed control: plant, objective, control-rate weight.
+
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use steer_framework::{DiscretePlant, linearize};
+
+use super::linalg::spd_inverse;
+use super::{Objective, ObservedControlError};
+
+/// A predictive-control problem: a discrete plant `x⁺ = F(x, u, p, t, Δt)`, an [`Objective`], the
+/// step `Δt`, and the control-rate weight `R̃` (the paper's `R̃[lqr]`: the cost `‖u_k − u_{k−1}‖²_R̃`,
+/// i.e. the controls' random-walk covariance `Q̀_u = R̃⁻¹` per step).
+///
+/// # Example
+/// ```
+/// use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+/// use steer_controllers::observed::{ControlProblem, QuadraticTracking};
+/// use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+/// struct Integrator; // x⁺ = x + Δt u
+/// impl DiscretePlant<1, 1> for Integrator {
+///     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+///     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+///     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+///         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+/// }
+/// let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.1])),
+///     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
+/// let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+/// assert_eq!(problem.dt(), 0.1);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct ControlProblem<P, O, const NX: usize, const NU: usize, const NP: usize> {
+    plant: P,
+    params: SVector<f64, NP>,
+    dt: f64,
+    objective: O,
+    /// `Q̀` (η × η): `diag(state_noise · I, R̃⁻¹)`.
+    process: DMatrix<f64>,
+}
+
+impl<P, O, const NX: usize, const NU: usize, const NP: usize> ControlProblem<P, O, NX, NU, NP>
+where
+    P: DiscretePlant<NX, NU, NP>,
+    O: Objective<NX, NU>,
+{
+    /// A problem with the dynamics enforced exactly (no state process noise).
+    ///
+    /// # Errors
+    /// [`ObservedControlError::Settings`] for `Δt ≤ 0`, non-finite parameters, or an `R̃` that is
+    /// not symmetric positive definite (the paper's remark: it cannot be zero, but may be orders
+    /// of magnitude below the other weights).
+    ///
+    /// # Example
+    /// See [`ControlProblem`].
+    pub fn new(
+        plant: P,
+        params: SVector<f64, NP>,
+        dt: f64,
+        objective: O,
+        rate_weight: SMatrix<f64, NU, NU>,
+    ) -> Result<Self, ObservedControlError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(ObservedControlError::Settings {
+                name: "dt",
+                why: format!("the step must be finite and > 0, got {dt}"),
+            });
+        }
+        if params.iter().any(|v| !v.is_finite()) {
+            return Err(ObservedControlError::Settings {
+                name: "params",
+                why: "parameters must be finite".into(),
+            });
+        }
+        let rw = DMatrix::from_column_slice(NU, NU, rate_weight.as_slice());
+        let qu =
+            spd_inverse(&rw, 0, "rate weight R̃").map_err(|_| ObservedControlError::Settings {
+                name: "rate_weight",
+                why: "the control-rate weight R̃ must be symmetric positive definite".into(),
+            })?;
+        let mut process = DMatrix::zeros(NX + NU, NX + NU);
+        process.view_mut((NX, NX), (NU, NU)).copy_from(&qu);
+        Ok(Self {
+            plant,
+            params,
+            dt,
+            objective,
+            process,
+        })
+    }
+
+    /// Adds a state process noise `β⁻¹ I` (the paper's finite-β relaxation of the dynamics; the
+    /// default 0 enforces them exactly).
+    ///
+    /// # Example
+    /// See [`ControlProblem`]; `problem.with_state_noise(1e-9)`.
+    pub fn with_state_noise(mut self, variance: f64) -> Self {
+        for i in 0..NX {
+            self.process[(i, i)] = variance.max(0.0);
+        }
+        self
+    }
+
+    /// `Q̀` (η × η).
+    pub(crate) fn process(&self) -> &DMatrix<f64> {
+        &self.process
+    }
+
+    /// The step Δt, s.
+    ///
+    /// # Example
+    /// See [`ControlProblem`].
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// The objective.
+    ///
+    /// # Example
+    /// See [`ControlProblem`].
+    pub fn objective(&self) -> &O {
+        &self.objective
+    }
+
+    /// The plant.
+    ///
+    /// # Example
+    /// See [`ControlProblem`].
+    pub fn plant(&self) -> &P {
+        &self.plant
+    }
+
+    /// Splits `χ` into `(x, u)`.
+    pub(crate) fn split(chi: &DVector<f64>) -> (SVector<f64, NX>, SVector<f64, NU>) {
+        (
+            SVector::from_fn(|i, _| chi[i]),
+            SVector::from_fn(|i, _| chi[NX + i]),
+        )
+    }
+
+    /// The augmented prediction from step `k − 1` (time `t`): `χ⁻ = [F(x, u); u + drift]` and
+    /// `Φ = [[A, B], [0, I]]`.
+    pub(crate) fn predict(
+        &self,
+        chi: &DVector<f64>,
+        drift: &SVector<f64, NU>,
+        t: f64,
+        step: usize,
+    ) -> Result<(DVector<f64>, DMatrix<f64>), ObservedControlError> {
+        let (x, u) = Self::split(chi);
+        let lin = linearize(&self.plant, &x, &u, &self.params, t, self.dt)
+            .map_err(|source| ObservedControlError::Model { step, source })?;
+        let mut phi = DMatrix::identity(NX + NU, NX + NU);
+        phi.view_mut((0, 0), (NX, NX)).copy_from(&lin.a);
+        phi.view_mut((0, NX), (NX, NU)).copy_from(&lin.b);
+        let next = DVector::from_iterator(
+            NX + NU,
+            lin.next.iter().copied().chain((u + drift).iter().copied()),
+        );
+        Ok((next, phi))
+    }
+
+    /// The augmented transition without Jacobians (sigma points).
+    pub(crate) fn transition(
+        &self,
+        chi: &DVector<f64>,
+        drift: &SVector<f64, NU>,
+        t: f64,
+        step: usize,
+    ) -> Result<DVector<f64>, ObservedControlError> {
+        let (x, u) = Self::split(chi);
+        let next = self
+            .plant
+            .transition(&x, &u, &self.params, t, self.dt)
+            .map_err(|source| ObservedControlError::Model { step, source })?;
+        Ok(DVector::from_iterator(
+            NX + NU,
+            next.iter().copied().chain((u + drift).iter().copied()),
+        ))
+    }
+
+    /// The objective's pseudo-measurement at step `k`.
+    pub(crate) fn measure(
+        &self,
+        chi: &DVector<f64>,
+        k: usize,
+        t: f64,
+    ) -> Result<super::PseudoMeasurement, ObservedControlError> {
+        let (x, u) = Self::split(chi);
+        let m = self
+            .objective
+            .measure(k, t, &x, &u)
+            .map_err(|source| ObservedControlError::Model { step: k, source })?;
+        let (mu, eta) = (m.residual.len(), NX + NU);
+        if m.sensitivity.nrows() != mu
+            || m.sensitivity.ncols() != eta
+            || m.covariance.nrows() != mu
+            || m.covariance.ncols() != mu
+        {
+            return Err(ObservedControlError::Settings {
+                name: "objective",
+                why: format!(
+                    "pseudo-measurement sizes at step {k}: r {mu}, H {}×{} (want {mu}×{eta}), R̀ {}×{}",
+                    m.sensitivity.nrows(),
+                    m.sensitivity.ncols(),
+                    m.covariance.nrows(),
+                    m.covariance.ncols()
+                ),
+            });
+        }
+        Ok(m)
+    }
+}

@@ -1,0 +1,268 @@
+//! The receding-horizon loop: warm start from the previous plan, bounds and rate limits.
+
+use nalgebra::SVector;
+use serde::Serialize;
+use steer_framework::DiscretePlant;
+
+use super::{
+    Algorithm, Backend, ControlProblem, HorizonSettings, Objective, ObservedControlError, Solution,
+    solve,
+};
+
+/// Box bounds and a rate limit on the applied control (decision 0009: enforced by projection of
+/// the solved control; for a box with a diagonal metric the QP projection is the clamp).
+///
+/// # Example
+/// ```
+/// use nalgebra::SVector;
+/// let b = steer_controllers::observed::ControlBounds::symmetric(SVector::<f64, 1>::from([5.0]));
+/// assert_eq!(b.project(&SVector::from([7.0]), &SVector::zeros(), 0.1).0[0], 5.0);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ControlBounds<const NU: usize> {
+    /// Lower bound per component.
+    pub lower: SVector<f64, NU>,
+    /// Upper bound per component.
+    pub upper: SVector<f64, NU>,
+    /// Maximum rate |du/dt| per component (per second); infinite for none.
+    pub rate: SVector<f64, NU>,
+}
+
+impl<const NU: usize> ControlBounds<NU> {
+    /// No bounds.
+    ///
+    /// # Example
+    /// ```
+    /// let b = steer_controllers::observed::ControlBounds::<2>::none();
+    /// assert!(b.upper[0].is_infinite());
+    /// ```
+    pub fn none() -> Self {
+        Self {
+            lower: SVector::repeat(f64::NEG_INFINITY),
+            upper: SVector::repeat(f64::INFINITY),
+            rate: SVector::repeat(f64::INFINITY),
+        }
+    }
+
+    /// `|u_i| ≤ limit_i`, no rate limit.
+    ///
+    /// # Example
+    /// See [`ControlBounds`].
+    pub fn symmetric(limit: SVector<f64, NU>) -> Self {
+        Self {
+            lower: -limit,
+            upper: limit,
+            rate: SVector::repeat(f64::INFINITY),
+        }
+    }
+
+    /// Projects `u` onto the bounds and onto `|u − u_last| ≤ rate Δt`; returns the projection and
+    /// whether it moved `u`.
+    ///
+    /// # Example
+    /// See [`ControlBounds`].
+    pub fn project(
+        &self,
+        u: &SVector<f64, NU>,
+        u_last: &SVector<f64, NU>,
+        dt: f64,
+    ) -> (SVector<f64, NU>, bool) {
+        let mut out = *u;
+        for i in 0..NU {
+            let step = self.rate[i] * dt;
+            let (lo, hi) = (
+                self.lower[i].max(u_last[i] - step),
+                self.upper[i].min(u_last[i] + step),
+            );
+            // an infeasible intersection (u_last outside the box) keeps the box
+            let (lo, hi) = if lo <= hi {
+                (lo, hi)
+            } else {
+                (self.lower[i], self.upper[i])
+            };
+            out[i] = u[i].clamp(lo, hi);
+        }
+        (out, out != *u)
+    }
+}
+
+/// One receding-horizon update.
+///
+/// # Example
+/// See [`ObservedController`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ControlUpdate<const NU: usize> {
+    /// The control to apply (projected).
+    pub u: SVector<f64, NU>,
+    /// The solver's unprojected first control.
+    pub unconstrained: SVector<f64, NU>,
+    /// Whether the bounds or the rate limit moved it.
+    pub limited: bool,
+    /// The horizon solve.
+    pub solution: Solution<NU>,
+}
+
+/// Receding-horizon observed control: solve, apply the first control, shift the plan.
+///
+/// # Example
+/// ```
+/// use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+/// use steer_controllers::observed::{ControlBounds, ControlProblem, ObservedController, QuadraticTracking};
+/// use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+/// struct Integrator;
+/// impl DiscretePlant<1, 1> for Integrator {
+///     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+///     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+///     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+///         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+/// }
+/// let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.01])),
+///     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
+/// let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+/// let mut ctl = ObservedController::new(problem, SVector::zeros())
+///     .with_bounds(ControlBounds::symmetric(SVector::from([0.5])));
+/// let mut x = SVector::<f64, 1>::zeros();
+/// for k in 0..100 {
+///     let up = ctl.update(&x, k as f64 * 0.1)?;
+///     assert!(up.u[0].abs() <= 0.5);
+///     x += up.u * 0.1;
+/// }
+/// assert!((x[0] - 1.0).abs() < 0.05);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct ObservedController<P, O, const NX: usize, const NU: usize, const NP: usize> {
+    problem: ControlProblem<P, O, NX, NU, NP>,
+    horizon: HorizonSettings,
+    algorithm: Algorithm,
+    backend: Backend,
+    bounds: ControlBounds<NU>,
+    warm_start: bool,
+    u_last: SVector<f64, NU>,
+    plan: Vec<SVector<f64, NU>>,
+}
+
+impl<P, O, const NX: usize, const NU: usize, const NP: usize> ObservedController<P, O, NX, NU, NP>
+where
+    P: DiscretePlant<NX, NU, NP>,
+    O: Objective<NX, NU>,
+{
+    /// A controller with the default horizon, Algorithm 3, the EKF, no bounds, and warm starts.
+    ///
+    /// # Example
+    /// See [`ObservedController`].
+    pub fn new(problem: ControlProblem<P, O, NX, NU, NP>, u_initial: SVector<f64, NU>) -> Self {
+        Self {
+            problem,
+            horizon: HorizonSettings::default(),
+            algorithm: Algorithm::default(),
+            backend: Backend::default(),
+            bounds: ControlBounds::none(),
+            warm_start: true,
+            u_last: u_initial,
+            plan: Vec::new(),
+        }
+    }
+
+    /// Sets the horizon.
+    ///
+    /// # Example
+    /// See [`ObservedController`].
+    pub fn with_horizon(mut self, horizon: HorizonSettings) -> Self {
+        self.horizon = horizon;
+        self
+    }
+
+    /// Sets the algorithm and backend.
+    ///
+    /// # Example
+    /// See [`ObservedController`].
+    pub fn with_algorithm(mut self, algorithm: Algorithm, backend: Backend) -> Self {
+        self.algorithm = algorithm;
+        self.backend = backend;
+        self
+    }
+
+    /// Sets the bounds.
+    ///
+    /// # Example
+    /// See [`ObservedController`].
+    pub fn with_bounds(mut self, bounds: ControlBounds<NU>) -> Self {
+        self.bounds = bounds;
+        self
+    }
+
+    /// Turns the warm start (the previous plan's increments as the controls' drift) on or off.
+    ///
+    /// # Example
+    /// See [`ObservedController`].
+    pub fn with_warm_start(mut self, on: bool) -> Self {
+        self.warm_start = on;
+        self
+    }
+
+    /// The problem.
+    ///
+    /// # Example
+    /// See [`ObservedController`].
+    pub fn problem(&self) -> &ControlProblem<P, O, NX, NU, NP> {
+        &self.problem
+    }
+
+    /// Mutable access to the problem (e.g. to move a reference or a disturbance estimate).
+    ///
+    /// # Example
+    /// See [`ObservedController`].
+    pub fn problem_mut(&mut self) -> &mut ControlProblem<P, O, NX, NU, NP> {
+        &mut self.problem
+    }
+
+    /// The last applied control.
+    ///
+    /// # Example
+    /// See [`ObservedController`].
+    pub fn last_control(&self) -> &SVector<f64, NU> {
+        &self.u_last
+    }
+
+    /// Solves from the estimated state `x` at time `t` and returns the control to apply now.
+    ///
+    /// # Errors
+    /// [`ObservedControlError`] from the solve; the controller's state is unchanged then.
+    ///
+    /// # Example
+    /// See [`ObservedController`].
+    pub fn update(
+        &mut self,
+        x: &SVector<f64, NX>,
+        t: f64,
+    ) -> Result<ControlUpdate<NU>, ObservedControlError> {
+        // the previous plan shifted by one step: its increments from the new first control
+        let drift: Vec<SVector<f64, NU>> = if self.warm_start && self.plan.len() > 2 {
+            self.plan[1..].windows(2).map(|w| w[1] - w[0]).collect()
+        } else {
+            Vec::new()
+        };
+        let solution = solve(
+            &self.problem,
+            x,
+            &self.u_last,
+            t,
+            &drift,
+            &self.horizon,
+            self.algorithm,
+            self.backend,
+        )?;
+        let (u, limited) = self
+            .bounds
+            .project(&solution.u, &self.u_last, self.problem.dt());
+        self.u_last = u;
+        self.plan = solution.plan.clone();
+        Ok(ControlUpdate {
+            u,
+            unconstrained: solution.u,
+            limited,
+            solution,
+        })
+    }
+}
