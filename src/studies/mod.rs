@@ -8,6 +8,7 @@ mod compare;
 mod data;
 mod inputs;
 mod montecarlo;
+mod observed;
 mod table21;
 mod tracking;
 
@@ -15,6 +16,10 @@ pub use compare::{CompareConfig, CompareReport, CompareTrajectory, ModelFit, run
 pub use data::{NeedleData, SensorPlan, simulate_needle_data};
 pub use inputs::{constant_turn, s_turn};
 pub use montecarlo::{MonteCarloSummary, run_montecarlo};
+pub use observed::{
+    CartPole, CartPoleConfig, CartPoleCost, CartPoleModel, CartPoleReport, CartPoleSample,
+    run_cartpole,
+};
 pub use table21::{NeedleModelKind, Table21Config, Table21Report, run_table21};
 pub use tracking::{TrackConfig, TrackReport, TrackSample, TrackTrajectory, run_track};
 

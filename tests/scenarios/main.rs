@@ -7,4 +7,5 @@
 mod catheter_observer;
 mod identification;
 mod needle_cli;
+mod observed;
 mod tracking;

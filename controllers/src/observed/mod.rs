@@ -34,4 +34,4 @@ pub use objective::{
     StageCost,
 };
 pub use problem::ControlProblem;
-pub use receding::{ControlBounds, ControlUpdate, ObservedController};
+pub use receding::{ControlBounds, ControlUpdate, ObservedController, SmoothBounds};

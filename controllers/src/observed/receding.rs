@@ -147,7 +147,8 @@ where
     P: DiscretePlant<NX, NU, NP>,
     O: Objective<NX, NU>,
 {
-    /// A controller with the default horizon, Algorithm 3, the EKF, no bounds, and warm starts.
+    /// A controller with the default horizon, Algorithm 3, the EKF, no bounds, and no warm start
+    /// (decision 0009: the shifted plan as the controls' drift destabilized the cart-pole).
     ///
     /// # Example
     /// See [`ObservedController`].
@@ -158,7 +159,7 @@ where
             algorithm: Algorithm::default(),
             backend: Backend::default(),
             bounds: ControlBounds::none(),
-            warm_start: true,
+            warm_start: false,
             u_last: u_initial,
             plan: Vec::new(),
         }
@@ -192,7 +193,8 @@ where
         self
     }
 
-    /// Turns the warm start (the previous plan's increments as the controls' drift) on or off.
+    /// Turns the warm start (the previous plan's increments as the controls' drift) on or off
+    /// (default off).
     ///
     /// # Example
     /// See [`ObservedController`].
@@ -264,5 +266,81 @@ where
             limited,
             solution,
         })
+    }
+}
+
+/// Bounds by reparametrization: the plant sees `u = ū ⊙ tanh(v ⊘ ū)` of the controller's
+/// unbounded variable `v`, so every control in the horizon — not only the applied one — stays
+/// inside `|u_i| < ū_i`, and the Jacobians stay smooth (decision 0009). Apply
+/// [`SmoothBounds::applied`] to the controller's output.
+///
+/// # Example
+/// ```
+/// use nalgebra::SVector;
+/// use steer_controllers::observed::SmoothBounds;
+/// let b = SmoothBounds { plant: (), limit: SVector::<f64, 1>::from([5.0]) };
+/// assert!((b.applied(&SVector::from([1e3]))[0] - 5.0).abs() < 1e-12);
+/// assert!((b.applied(&SVector::from([0.01]))[0] - 0.01).abs() < 1e-6);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SmoothBounds<P, const NU: usize> {
+    /// The plant.
+    pub plant: P,
+    /// The bound ū per component (> 0).
+    pub limit: SVector<f64, NU>,
+}
+
+impl<P, const NU: usize> SmoothBounds<P, NU> {
+    /// The physical control for the controller's variable `v`.
+    ///
+    /// # Example
+    /// See [`SmoothBounds`].
+    pub fn applied(&self, v: &SVector<f64, NU>) -> SVector<f64, NU> {
+        v.zip_map(&self.limit, |v, l| l * (v / l).tanh())
+    }
+}
+
+impl<P, const NX: usize, const NU: usize, const NP: usize> DiscretePlant<NX, NU, NP>
+    for SmoothBounds<P, NU>
+where
+    P: DiscretePlant<NX, NU, NP>,
+{
+    fn states(&self) -> [steer_framework::Signal; NX] {
+        self.plant.states()
+    }
+
+    fn inputs(&self) -> [steer_framework::Signal; NU] {
+        self.plant.inputs()
+    }
+
+    fn parameters(&self) -> [steer_framework::Signal; NP] {
+        self.plant.parameters()
+    }
+
+    fn transition<D: steer_framework::Scalar>(
+        &self,
+        x: &SVector<D, NX>,
+        u: &SVector<D, NU>,
+        p: &SVector<D, NP>,
+        t: f64,
+        dt: f64,
+    ) -> Result<SVector<D, NX>, steer_framework::ModelError> {
+        if self.limit.iter().any(|l| !(l.is_finite() && *l > 0.0)) {
+            return Err(steer_framework::ModelError::InvalidParameter {
+                name: "limit",
+                value: self.limit.min(),
+                why: "smooth bounds must be finite and > 0",
+            });
+        }
+        // tanh(z) = sign(z) (1 − e^{−2|z|}) / (1 + e^{−2|z|}): finite with its derivative for any
+        // |z| (the dual-number sinh/cosh form overflows to NaN past |z| ≈ 355)
+        let bounded = SVector::<D, NU>::from_fn(|i, _| {
+            let l = self.limit[i];
+            let z = u[i] / l;
+            let sign = if z.re() < 0.0 { -1.0 } else { 1.0 };
+            let e = (z * (-2.0 * sign)).exp();
+            (D::one() - e) / (D::one() + e) * (sign * l)
+        });
+        self.plant.transition(x, &bounded, p, t, dt)
     }
 }

@@ -1,0 +1,63 @@
+//! Observed control on the paper's cart-pole (§IV-D): the model conserves energy, and the
+//! swing-up from hanging at rest reaches and holds the upright within the force bound.
+
+use nalgebra::SVector;
+use steer::studies::{CartPole, CartPoleConfig, run_cartpole};
+use steer_controllers::observed::Backend;
+use steer_framework::{DiscretePlant, Discretized, Rk4, Substeps};
+
+#[test]
+fn undamped_cart_pole_conserves_its_lagrangian_energy() {
+    // an independent check of the hand-derived equations of motion: with d_v = d_ω = 0 and
+    // F = 0 the energy of the Lagrangian is constant (RK4 at 0.1 ms, 2 s)
+    let plant = CartPole {
+        cart_damping: 0.0,
+        joint_damping: 0.0,
+        ..CartPole::default()
+    };
+    let step = Discretized::new(plant, Substeps::new(Rk4, 100).unwrap());
+    let mut s = SVector::from([0.0, 0.3, 2.0, -1.0]);
+    let e0 = plant.energy(&s);
+    for k in 0..200 {
+        s = step
+            .transition(
+                &s,
+                &SVector::zeros(),
+                &SVector::zeros(),
+                k as f64 * 0.01,
+                0.01,
+            )
+            .unwrap();
+    }
+    assert!(
+        (plant.energy(&s) - e0).abs() < 1e-9 * e0.abs(),
+        "{} vs {e0}",
+        plant.energy(&s)
+    );
+}
+
+#[test]
+fn cart_pole_swings_up_and_balances_within_the_force_bound() {
+    // (the UKF's sigma points spread the gradient pseudo-measurements: it swings up later)
+    for (backend, within) in [(Backend::Ekf, 3.0), (Backend::unscented(), 6.0)] {
+        let config = CartPoleConfig {
+            duration: 8.0,
+            backend,
+            ..CartPoleConfig::default()
+        };
+        let r = run_cartpole(&config).unwrap();
+        let up = r.upright_after_s.unwrap_or(f64::INFINITY);
+        assert!(up < within, "{backend:?}: upright after {up} s");
+        assert!(
+            r.final_max_angle_rad < 1e-2 && r.final_max_position_m < 1e-2,
+            "{backend:?}: last 2 s |θ| ≤ {} rad, |x| ≤ {} m",
+            r.final_max_angle_rad,
+            r.final_max_position_m
+        );
+        assert!(r.samples.iter().all(|s| s.force.abs() <= config.max_force));
+        eprintln!(
+            "cart-pole ({backend:?}): upright after {up:.2} s, final |θ| ≤ {:.1e} rad, max |F| {:.2} N, mean horizon {:.1}, {:.3} ms/update",
+            r.final_max_angle_rad, r.max_force_n, r.mean_horizon, r.mean_update_ms
+        );
+    }
+}
