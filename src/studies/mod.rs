@@ -4,6 +4,7 @@
 //! This is application wiring, not algorithms: every estimator used here lives in
 //! `steer_observers`, every model in `steer_plants`.
 
+mod catheter_track;
 mod compare;
 mod data;
 mod inputs;
@@ -12,6 +13,9 @@ mod observed;
 mod table21;
 mod tracking;
 
+pub use catheter_track::{
+    CatheterTrackConfig, CatheterTrackReport, CatheterTrackSample, cube_target, run_catheter_track,
+};
 pub use compare::{CompareConfig, CompareReport, CompareTrajectory, ModelFit, run_compare};
 pub use data::{NeedleData, SensorPlan, simulate_needle_data};
 pub use inputs::{constant_turn, s_turn};

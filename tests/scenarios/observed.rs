@@ -61,3 +61,31 @@ fn cart_pole_swings_up_and_balances_within_the_force_bound() {
         );
     }
 }
+
+#[test]
+fn catheter_cube_closed_loop_beats_the_thesis_and_respects_the_limits() {
+    use steer::studies::{CatheterTrackConfig, run_catheter_track};
+    let mut means = Vec::new();
+    for closed in [false, true] {
+        let config = CatheterTrackConfig {
+            closed_loop: closed,
+            ..CatheterTrackConfig::default()
+        };
+        let r = run_catheter_track(&config).unwrap();
+        for s in &r.samples {
+            let [l, bx, by, bz] = s.controls;
+            assert!(l >= config.length_limits[0] && l <= config.length_limits[1]);
+            assert!([bx, by, bz].iter().all(|b| b.abs() <= config.field_limit));
+        }
+        // the rate limits between consecutive frames (ZOH: a change happens at a control tick)
+        for w in r.samples.windows(2) {
+            let dl = (w[1].controls[0] - w[0].controls[0]).abs();
+            assert!(dl <= config.length_rate * config.control_dt * (1.0 + 1e-9));
+        }
+        means.push(r.mean_error_mm);
+    }
+    // thesis: 3.3 mm open loop, 0.33 mm closed loop (its truth mismatch is unpublished; ours is
+    // EI +20 %, μ −10 %, gravity in the truth only)
+    assert!(means[0] > 2.0, "open loop {} mm", means[0]);
+    assert!(means[1] < 0.33, "closed loop {} mm", means[1]);
+}

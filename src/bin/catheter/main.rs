@@ -1,5 +1,7 @@
 //! `catheter`: the quasi-static magnetic catheter (Cosserat rod with a tip magnet).
 
+mod track;
+
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -27,6 +29,10 @@ struct Cli {
 enum Command {
     /// Equilibrium shape for a free length and a field; JSON (and an SVG plot) out.
     Shape(ShapeArgs),
+    /// Observed control of the tip along a reference (open or closed loop); JSON and PNG out.
+    Track(track::TrackArgs),
+    /// The cube open and closed loop, with plots, in one command.
+    Demo(track::DemoArgs),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -174,6 +180,11 @@ fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn register_font() -> anyhow::Result<()> {
+    plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, FONT)
+        .map_err(|_| anyhow::anyhow!("the bundled font could not be loaded"))
+}
+
 fn write_json(target: &PathBuf, value: &serde_json::Value) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(value)?;
     if target.as_os_str() == "-" {
@@ -188,8 +199,7 @@ fn write_json(target: &PathBuf, value: &serde_json::Value) -> anyhow::Result<()>
 }
 
 fn plot(path: &PathBuf, shape: &[Vector3<f64>]) -> anyhow::Result<()> {
-    plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, FONT)
-        .map_err(|_| anyhow::anyhow!("the bundled font could not be loaded"))?;
+    register_font()?;
     let root = SVGBackend::new(path, (1000, 450)).into_drawing_area();
     root.fill(&WHITE)?;
     let (left, right) = root.split_horizontally(500);
@@ -233,6 +243,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Shape(args) => shape(&args),
+        Command::Track(args) => track::track(&args),
+        Command::Demo(args) => track::demo(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,254 @@
+//! `catheter track` and `catheter demo`: observed control of the catheter along the cube.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use plotters::prelude::*;
+use serde_json::json;
+use steer::studies::{CatheterTrackConfig, CatheterTrackReport, run_catheter_track};
+
+use crate::write_json;
+
+/// The reference trajectory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TrajectoryArg {
+    /// A 10 mm cube (every edge, three retraced) at 2 mm/s.
+    Cube,
+}
+
+/// Options of `catheter track`.
+#[derive(Debug, clap::Args)]
+pub struct TrackArgs {
+    /// Reference trajectory.
+    #[arg(long, value_enum, default_value = "cube")]
+    trajectory: TrajectoryArg,
+    /// Open loop: no disturbance observer (the controller trusts its model).
+    #[arg(long)]
+    open_loop: bool,
+    /// Camera-noise seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Where to write the JSON report (`-` for stdout).
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Where to write a PNG: target against tip (two projections) and error against time.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+}
+
+/// Options of `catheter demo`.
+#[derive(Debug, clap::Args)]
+pub struct DemoArgs {
+    /// Output folder.
+    #[arg(long, default_value = "out/catheter_demo")]
+    out: PathBuf,
+}
+
+fn report_json(r: &CatheterTrackReport) -> serde_json::Value {
+    json!({
+        "trajectory": "cube",
+        "closed_loop": r.config.closed_loop,
+        "mean_error_mm": r.mean_error_mm,
+        "max_error_mm": r.max_error_mm,
+        "final_error_mm": r.final_error_mm,
+        "mean_update_ms": r.mean_update_ms,
+        "mean_horizon": r.mean_horizon,
+        "limited_updates": r.limited_updates,
+        "frames": r.samples.len(),
+        "config": r.config,
+        "units": {"t": "s", "target": "m", "tip": "m", "controls": "[L m, Bx T, By T, Bz T]", "disturbance": "m"},
+        "samples": r.samples,
+    })
+}
+
+fn run(config: &CatheterTrackConfig) -> anyhow::Result<CatheterTrackReport> {
+    let bar = indicatif::ProgressBar::new_spinner();
+    bar.set_message(format!(
+        "catheter cube, {} loop",
+        if config.closed_loop { "closed" } else { "open" }
+    ));
+    bar.enable_steady_tick(std::time::Duration::from_millis(120));
+    let r = run_catheter_track(config);
+    bar.finish_and_clear();
+    Ok(r?)
+}
+
+/// `catheter track`.
+pub fn track(args: &TrackArgs) -> anyhow::Result<()> {
+    let TrajectoryArg::Cube = args.trajectory;
+    let config = CatheterTrackConfig {
+        closed_loop: !args.open_loop,
+        seed: args.seed,
+        ..CatheterTrackConfig::default()
+    };
+    let r = run(&config)?;
+    eprintln!(
+        "catheter track (cube, {} loop): mean {:.3} mm, max {:.3} mm, final {:.3} mm; {:.3} ms per control update (thesis: 3.3 mm open loop, 0.33 mm closed loop)",
+        if config.closed_loop { "closed" } else { "open" },
+        r.mean_error_mm,
+        r.max_error_mm,
+        r.final_error_mm,
+        r.mean_update_ms
+    );
+    if let Some(path) = &args.plot {
+        plot(path, &[&r])?;
+    }
+    match &args.json {
+        Some(t) => write_json(t, &report_json(&r))?,
+        None => println!(
+            "{}",
+            json!({"mean_error_mm": r.mean_error_mm, "max_error_mm": r.max_error_mm,
+                   "final_error_mm": r.final_error_mm, "mean_update_ms": r.mean_update_ms})
+        ),
+    }
+    Ok(())
+}
+
+/// `catheter demo`: the cube open and closed loop, JSON and PNG for each, one summary line.
+pub fn demo(args: &DemoArgs) -> anyhow::Result<()> {
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let mut reports = Vec::new();
+    for closed in [false, true] {
+        let config = CatheterTrackConfig {
+            closed_loop: closed,
+            ..CatheterTrackConfig::default()
+        };
+        let r = run(&config)?;
+        let name = if closed { "closed_loop" } else { "open_loop" };
+        write_json(&args.out.join(format!("{name}.json")), &report_json(&r))?;
+        eprintln!(
+            "{name:>11}: mean {:.3} mm, max {:.3} mm, final {:.3} mm, {:.3} ms/update",
+            r.mean_error_mm, r.max_error_mm, r.final_error_mm, r.mean_update_ms
+        );
+        reports.push(r);
+    }
+    let refs: Vec<&CatheterTrackReport> = reports.iter().collect();
+    let png = args.out.join("cube.png");
+    plot(&png, &refs)?;
+    eprintln!(
+        "wrote {} (thesis: 3.3 mm open loop, 0.33 mm closed loop)",
+        png.display()
+    );
+    println!(
+        "{}",
+        json!({
+            "open_loop_mean_error_mm": reports[0].mean_error_mm,
+            "closed_loop_mean_error_mm": reports[1].mean_error_mm,
+            "closed_loop_max_error_mm": reports[1].max_error_mm,
+            "mean_update_ms": reports[1].mean_update_ms,
+            "out": args.out,
+        })
+    );
+    Ok(())
+}
+
+fn plot(path: &Path, reports: &[&CatheterTrackReport]) -> anyhow::Result<()> {
+    crate::register_font()?;
+    let root = BitMapBackend::new(path, (1500, 480)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let panels = root.split_evenly((1, 3));
+    let colors = [RED, BLUE];
+    let label = |r: &CatheterTrackReport| {
+        if r.config.closed_loop {
+            "closed loop"
+        } else {
+            "open loop"
+        }
+    };
+    for (area, (a, b), title) in [
+        (&panels[0], (1usize, 2usize), "y-z (across the insertion)"),
+        (&panels[1], (0, 2), "x-z"),
+    ] {
+        let all = reports
+            .iter()
+            .flat_map(|r| r.samples.iter().flat_map(|s| [s.target, s.tip]));
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for p in all {
+            for (k, i) in [a, b].into_iter().enumerate() {
+                lo[k] = lo[k].min(p[i] * 1e3);
+                hi[k] = hi[k].max(p[i] * 1e3);
+            }
+        }
+        let names = ["x [mm]", "y [mm]", "z [mm]"];
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("tip and target, {title}"), ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(45)
+            .build_cartesian_2d(lo[0] - 1.0..hi[0] + 1.0, lo[1] - 1.0..hi[1] + 1.0)?;
+        chart
+            .configure_mesh()
+            .x_desc(names[a])
+            .y_desc(names[b])
+            .draw()?;
+        if let Some(first) = reports.first() {
+            chart
+                .draw_series(LineSeries::new(
+                    first
+                        .samples
+                        .iter()
+                        .map(|s| (s.target[a] * 1e3, s.target[b] * 1e3)),
+                    BLACK.stroke_width(2),
+                ))?
+                .label("target")
+                .legend(|(x, y)| PathElement::new([(x, y), (x + 15, y)], BLACK));
+        }
+        for (r, color) in reports.iter().zip(colors) {
+            chart
+                .draw_series(LineSeries::new(
+                    r.samples.iter().map(|s| (s.tip[a] * 1e3, s.tip[b] * 1e3)),
+                    color.stroke_width(1),
+                ))?
+                .label(label(r))
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 15, y)], color));
+        }
+        chart
+            .configure_series_labels()
+            .border_style(BLACK)
+            .background_style(WHITE)
+            .draw()?;
+    }
+    let t_end = reports
+        .iter()
+        .filter_map(|r| r.samples.last().map(|s| s.t))
+        .fold(1.0, f64::max);
+    let err = |s: &steer::studies::CatheterTrackSample| {
+        ((0..3)
+            .map(|i| (s.tip[i] - s.target[i]).powi(2))
+            .sum::<f64>())
+        .sqrt()
+            * 1e3
+    };
+    let e_max = reports
+        .iter()
+        .flat_map(|r| r.samples.iter().map(err))
+        .fold(0.1, f64::max);
+    let mut chart = ChartBuilder::on(&panels[2])
+        .caption("tip error", ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(45)
+        .build_cartesian_2d(0.0..t_end, 0.0..e_max * 1.05)?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc("|tip − target| [mm]")
+        .draw()?;
+    for (r, color) in reports.iter().zip(colors) {
+        chart
+            .draw_series(LineSeries::new(
+                r.samples.iter().map(|s| (s.t, err(s))),
+                color.stroke_width(1),
+            ))?
+            .label(label(r))
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 15, y)], color));
+    }
+    chart
+        .configure_series_labels()
+        .border_style(BLACK)
+        .background_style(WHITE)
+        .draw()?;
+    root.present()?;
+    Ok(())
+}

@@ -1,0 +1,356 @@
+//! Observed control of the quasi-static catheter along a 3D cube (thesis §4 as reconstructed in
+//! thesis-math §3.5): controls `u = [L, B]`, tip targets as pseudo-measurements, a truth with
+//! model mismatch (stiffness, dipole, gravity) and a 30 Hz camera, open loop or closed through a
+//! disturbance observer (an EKF on a random-walk tip offset).
+
+use nalgebra::{DMatrix, Matrix3, SMatrix, SVector, Vector3};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::Serialize;
+use steer_controllers::observed::{
+    ControlBounds, ControlProblem, HorizonSettings, ObservedController, OutputTracking,
+};
+use steer_framework::{Gaussian, RandomWalk, Signal};
+use steer_observers::{Ekf, EkfSettings, ProcessNoise, SensorModel, StateSpaceModel};
+use steer_plants::catheter::{CatheterParams, CatheterTip, Disturbance};
+
+use super::StudyError;
+
+/// Settings of the catheter cube run (SI units).
+///
+/// # Example
+/// ```
+/// let c = steer::studies::CatheterTrackConfig::default();
+/// assert_eq!((c.cube_side, c.camera_rate), (0.01, 30.0));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CatheterTrackConfig {
+    /// Cube centre, m (insertion along +x from the origin).
+    pub cube_center: [f64; 3],
+    /// Cube side, m.
+    pub cube_side: f64,
+    /// Tip speed along the edges, m/s.
+    pub speed: f64,
+    /// Control period, s.
+    pub control_dt: f64,
+    /// Camera rate, Hz.
+    pub camera_rate: f64,
+    /// Camera noise σ per axis, m.
+    pub camera_sigma: f64,
+    /// Truth stiffness over the model's (1.2: +20 %).
+    pub stiffness_ratio: f64,
+    /// Truth dipole over the model's (0.9: −10 %).
+    pub dipole_ratio: f64,
+    /// Gravity in the truth only.
+    pub truth_gravity: bool,
+    /// Close the loop through the disturbance observer.
+    pub closed_loop: bool,
+    /// Disturbance random walk σ_d, m/√s.
+    pub disturbance_sigma: f64,
+    /// Target pseudo-measurement σ, m (weight 1/σ²).
+    pub target_sigma: f64,
+    /// Control random walk per control step: σ_L (m) and σ_B (T).
+    pub rate_sigma: [f64; 2],
+    /// Horizon.
+    pub horizon: HorizonSettings,
+    /// Free-length limits, m.
+    pub length_limits: [f64; 2],
+    /// Insertion rate limit, m/s.
+    pub length_rate: f64,
+    /// Field limit per axis, T.
+    pub field_limit: f64,
+    /// Field rate limit per axis, T/s.
+    pub field_rate: f64,
+    /// Noise seed.
+    pub seed: u64,
+}
+
+impl Default for CatheterTrackConfig {
+    fn default() -> Self {
+        Self {
+            cube_center: [0.046, 0.0, 0.0],
+            cube_side: 0.01,
+            speed: 2e-3,
+            control_dt: 0.1,
+            camera_rate: 30.0,
+            camera_sigma: 0.05e-3,
+            stiffness_ratio: 1.2,
+            dipole_ratio: 0.9,
+            truth_gravity: true,
+            closed_loop: true,
+            disturbance_sigma: 1e-3,
+            target_sigma: 0.1e-3,
+            rate_sigma: [1e-3, 2e-3],
+            horizon: HorizonSettings {
+                max_steps: 10,
+                min_steps: 2,
+                rho_tolerance: f64::INFINITY,
+                tau_tolerance: 1e-6,
+            },
+            length_limits: [0.02, 0.1],
+            length_rate: 5.6e-3,
+            field_limit: 0.043,
+            field_rate: 0.05,
+            seed: 1,
+        }
+    }
+}
+
+/// One camera frame of the run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CatheterTrackSample {
+    /// Time, s.
+    pub t: f64,
+    /// Target, m.
+    pub target: [f64; 3],
+    /// True tip, m.
+    pub tip: [f64; 3],
+    /// Controls `[L (m), B (T)]` held at this frame.
+    pub controls: [f64; 4],
+    /// Estimated disturbance (tip offset), m.
+    pub disturbance: [f64; 3],
+}
+
+/// The result of a cube run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CatheterTrackReport {
+    /// Settings.
+    pub config: CatheterTrackConfig,
+    /// Mean |tip − target| over all frames, mm.
+    pub mean_error_mm: f64,
+    /// Largest error, mm.
+    pub max_error_mm: f64,
+    /// Error at the last frame, mm.
+    pub final_error_mm: f64,
+    /// Mean control-update time (observed control only), ms.
+    pub mean_update_ms: f64,
+    /// Mean horizon length.
+    pub mean_horizon: f64,
+    /// Control updates whose bounds or rate limits moved the control.
+    pub limited_updates: usize,
+    /// Every frame.
+    pub samples: Vec<CatheterTrackSample>,
+}
+
+/// The cube's vertex sequence: every edge once, three retraced (15 segments).
+const CUBE_PATH: [[f64; 3]; 16] = [
+    [-1.0, -1.0, -1.0],
+    [1.0, -1.0, -1.0],
+    [1.0, 1.0, -1.0],
+    [-1.0, 1.0, -1.0],
+    [-1.0, -1.0, -1.0],
+    [-1.0, -1.0, 1.0],
+    [1.0, -1.0, 1.0],
+    [1.0, -1.0, -1.0],
+    [1.0, -1.0, 1.0],
+    [1.0, 1.0, 1.0],
+    [1.0, 1.0, -1.0],
+    [1.0, 1.0, 1.0],
+    [-1.0, 1.0, 1.0],
+    [-1.0, 1.0, -1.0],
+    [-1.0, 1.0, 1.0],
+    [-1.0, -1.0, 1.0],
+];
+
+/// The cube target at time `t` (constant speed along the path; holds the last vertex).
+///
+/// # Example
+/// ```
+/// let c = steer::studies::CatheterTrackConfig::default();
+/// let p = steer::studies::cube_target(&c, 0.0);
+/// assert!((p.x - 0.041).abs() < 1e-12 && (p.y + 0.005).abs() < 1e-12);
+/// ```
+pub fn cube_target(config: &CatheterTrackConfig, t: f64) -> Vector3<f64> {
+    let c = Vector3::from(config.cube_center);
+    let vertex = |i: usize| c + Vector3::from(CUBE_PATH[i]) * (config.cube_side / 2.0);
+    let mut remaining = (t * config.speed).max(0.0);
+    for i in 0..CUBE_PATH.len() - 1 {
+        let (a, b) = (vertex(i), vertex(i + 1));
+        let len = (b - a).norm();
+        if remaining <= len {
+            return a + (b - a) * (remaining / len);
+        }
+        remaining -= len;
+    }
+    vertex(CUBE_PATH.len() - 1)
+}
+
+fn path_duration(config: &CatheterTrackConfig) -> f64 {
+    // 15 edges of one side each
+    (CUBE_PATH.len() - 1) as f64 * config.cube_side / config.speed
+}
+
+fn disturbance_walk() -> RandomWalk<3, 4> {
+    RandomWalk::new(
+        [
+            Signal::new("dx", "m"),
+            Signal::new("dy", "m"),
+            Signal::new("dz", "m"),
+        ],
+        [
+            Signal::new("L", "m"),
+            Signal::new("Bx", "T"),
+            Signal::new("By", "T"),
+            Signal::new("Bz", "T"),
+        ],
+    )
+}
+
+/// Runs the cube, open or closed loop.
+///
+/// # Errors
+/// [`StudyError`] for a failed solve, control update or estimator step.
+///
+/// # Example
+/// ```no_run
+/// let r = steer::studies::run_catheter_track(&steer::studies::CatheterTrackConfig::default())?;
+/// assert!(r.mean_error_mm < 1.0);
+/// # Ok::<(), steer::studies::StudyError>(())
+/// ```
+pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackReport, StudyError> {
+    let fail = |what: &str, e: &dyn std::fmt::Display| StudyError::Config(format!("{what}: {e}"));
+    // the controller's model: the default catheter without gravity; the truth differs
+    let mut model_params = CatheterParams::default_catheter();
+    model_params.weight_per_length = Vector3::zeros();
+    model_params.magnet_weight = Vector3::zeros();
+    model_params.steps = 20;
+    let mut truth_params = CatheterParams::default_catheter();
+    truth_params.ei *= config.stiffness_ratio;
+    truth_params.gj *= config.stiffness_ratio;
+    truth_params.dipole *= config.dipole_ratio;
+    if !config.truth_gravity {
+        truth_params.weight_per_length = Vector3::zeros();
+        truth_params.magnet_weight = Vector3::zeros();
+    }
+    let truth = CatheterTip::new(truth_params, Disturbance::TipOffset);
+    let cfg = *config;
+    let tracking = OutputTracking::new(
+        CatheterTip::new(model_params, Disturbance::TipOffset),
+        SMatrix::<f64, 3, 3>::identity() / (config.target_sigma * config.target_sigma),
+        move |_, t| cube_target(&cfg, t),
+    )
+    .map_err(|e| fail("objective", &e))?;
+    let [sl, sb] = config.rate_sigma;
+    let rate_weight = SMatrix::<f64, 4, 4>::from_diagonal(&SVector::from([
+        1.0 / (sl * sl),
+        1.0 / (sb * sb),
+        1.0 / (sb * sb),
+        1.0 / (sb * sb),
+    ]));
+    let problem = ControlProblem::new(
+        disturbance_walk(),
+        SVector::<f64, 0>::zeros(),
+        config.control_dt,
+        tracking,
+        rate_weight,
+    )
+    .map_err(|e| fail("problem", &e))?;
+    let bounds = ControlBounds {
+        lower: SVector::from([
+            config.length_limits[0],
+            -config.field_limit,
+            -config.field_limit,
+            -config.field_limit,
+        ]),
+        upper: SVector::from([
+            config.length_limits[1],
+            config.field_limit,
+            config.field_limit,
+            config.field_limit,
+        ]),
+        rate: SVector::from([
+            config.length_rate,
+            config.field_rate,
+            config.field_rate,
+            config.field_rate,
+        ]),
+    };
+    // start on the first target with the model's own inverse: a straight rod at the right length
+    let start = cube_target(config, 0.0);
+    let u0 = SVector::from([start.x, 0.0, 0.0, 0.0]);
+    let mut controller = ObservedController::new(problem, u0)
+        .with_horizon(config.horizon)
+        .with_bounds(bounds);
+    // the disturbance observer
+    let observer_model = StateSpaceModel::new(
+        disturbance_walk(),
+        SVector::<f64, 0>::zeros(),
+        ProcessNoise::PerSecond(Matrix3::identity() * config.disturbance_sigma.powi(2)),
+    )?
+    .with_sensor(
+        SensorModel::<_, 3>::new(
+            "camera",
+            CatheterTip::new(model_params, Disturbance::TipOffset),
+        ),
+        DMatrix::identity(3, 3) * config.camera_sigma.powi(2),
+    )?;
+    let prior = Gaussian::new(Vector3::zeros(), Matrix3::identity() * 1e-4)
+        .map_err(|e| fail("prior", &e))?;
+    let mut observer = Ekf::new(&observer_model, prior, 0.0, EkfSettings::default());
+    let mut rng = StdRng::seed_from_u64(config.seed);
+    let frame = 1.0 / config.camera_rate;
+    let duration = path_duration(config);
+    let frames = (duration / frame).ceil() as usize;
+    let mut samples = Vec::with_capacity(frames + 1);
+    let (mut next_control, mut u) = (0.0, u0);
+    let (mut update_time, mut updates, mut horizon_sum, mut limited) =
+        (0.0, 0usize, 0usize, 0usize);
+    for f in 0..=frames {
+        let t = f as f64 * frame;
+        if t + 1e-12 >= next_control {
+            let d_hat = if config.closed_loop {
+                observer.belief().mean
+            } else {
+                Vector3::zeros()
+            };
+            let clock = std::time::Instant::now();
+            let up = controller
+                .update(&d_hat, t)
+                .map_err(|e| fail(&format!("control update at t = {t:.2} s"), &e))?;
+            update_time += clock.elapsed().as_secs_f64();
+            updates += 1;
+            horizon_sum += up.solution.steps;
+            limited += usize::from(up.limited);
+            u = up.u;
+            next_control += config.control_dt;
+        }
+        let tip = truth
+            .solve_at(&Vector3::zeros(), &u, t)
+            .map_err(|e| fail(&format!("truth at t = {t:.2} s"), &e))?
+            .tip_position;
+        let target = cube_target(config, t);
+        let noise = Vector3::from_fn(|_, _| {
+            let z: f64 = StandardNormal.sample(&mut rng);
+            config.camera_sigma * z
+        });
+        if config.closed_loop {
+            if f > 0 {
+                observer.predict(&u, frame)?;
+            }
+            observer.update(0, (tip + noise).as_slice(), &u)?;
+        }
+        let d = observer.belief().mean;
+        samples.push(CatheterTrackSample {
+            t,
+            target: target.into(),
+            tip: tip.into(),
+            controls: u.into(),
+            disturbance: d.into(),
+        });
+    }
+    let errors: Vec<f64> = samples
+        .iter()
+        .map(|s| (Vector3::from(s.tip) - Vector3::from(s.target)).norm() * 1e3)
+        .collect();
+    Ok(CatheterTrackReport {
+        config: *config,
+        mean_error_mm: errors.iter().sum::<f64>() / errors.len().max(1) as f64,
+        max_error_mm: errors.iter().fold(0.0, |m, e| m.max(*e)),
+        final_error_mm: errors.last().copied().unwrap_or(f64::NAN),
+        mean_update_ms: update_time * 1e3 / updates.max(1) as f64,
+        mean_horizon: horizon_sum as f64 / updates.max(1) as f64,
+        limited_updates: limited,
+        samples,
+    })
+}
