@@ -22,7 +22,7 @@ pub use inputs::{constant_turn, s_turn};
 pub use montecarlo::{MonteCarloSummary, run_montecarlo};
 pub use observed::{
     CartPole, CartPoleConfig, CartPoleCost, CartPoleModel, CartPoleReport, CartPoleSample,
-    run_cartpole,
+    NeedleObservedConfig, NeedleObservedReport, run_cartpole, run_needle_observed,
 };
 pub use table21::{NeedleModelKind, Table21Config, Table21Report, run_table21};
 pub use tracking::{TrackConfig, TrackReport, TrackSample, TrackTrajectory, run_track};

@@ -329,3 +329,159 @@ pub fn run_cartpole(config: &CartPoleConfig) -> Result<CartPoleReport, StudyErro
         samples,
     })
 }
+
+/// Settings of the needle tracked by observed control (the Chapter 3 tip model, full-state
+/// feedback, no noise).
+///
+/// # Example
+/// ```
+/// let c = steer::studies::NeedleObservedConfig::default();
+/// assert_eq!(c.control_period, 0.2);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct NeedleObservedConfig {
+    /// Scenario (the helix by default).
+    pub trajectory: super::TrackTrajectory,
+    /// Desired speed, m/s.
+    pub speed: f64,
+    /// Control period, s.
+    pub control_period: f64,
+    /// Horizon.
+    pub horizon: HorizonSettings,
+    /// Target σ, m.
+    pub target_sigma: f64,
+    /// Control random walk per step: σ_v (m/s), σ_B (T).
+    pub rate_sigma: [f64; 2],
+    /// Apply the hardware limits v ∈ [0, 5.6] mm/s, |B_i| ≤ 43 mT (projection).
+    pub saturate: bool,
+}
+
+impl Default for NeedleObservedConfig {
+    fn default() -> Self {
+        Self {
+            trajectory: super::TrackTrajectory::Helix,
+            speed: 1e-3,
+            control_period: 0.2,
+            horizon: HorizonSettings {
+                max_steps: 50,
+                min_steps: 5,
+                rho_tolerance: f64::INFINITY,
+                tau_tolerance: 1e-6,
+            },
+            target_sigma: 0.1e-3,
+            rate_sigma: [0.5e-3, 5e-3],
+            saturate: true,
+        }
+    }
+}
+
+/// Outcome of the needle run (errors are the true tip against the target, per control step).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct NeedleObservedReport {
+    /// Settings.
+    pub config: NeedleObservedConfig,
+    /// Mean error, mm.
+    pub avg_error_mm: f64,
+    /// Mean error after it first falls below 1 mm, mm.
+    pub converged_avg_error_mm: Option<f64>,
+    /// Final error, mm.
+    pub final_error_mm: f64,
+    /// Largest error after convergence, mm.
+    pub max_error_mm: Option<f64>,
+    /// Mean control-update time, ms.
+    pub mean_update_ms: f64,
+    /// Mean horizon.
+    pub mean_horizon: f64,
+    /// Errors per control step, mm.
+    pub errors_mm: Vec<f64>,
+}
+
+/// Tracks the scenario's path with observed control on `TipNeedle` (output tracking of the tip
+/// position, Algorithm 3, EKF backend), from the same offset start as `needle track`.
+///
+/// # Errors
+/// [`StudyError`] for a failed update or simulation.
+///
+/// # Example
+/// ```no_run
+/// let r = steer::studies::run_needle_observed(&steer::studies::NeedleObservedConfig::default())?;
+/// assert!(r.final_error_mm < 1.0);
+/// # Ok::<(), steer::studies::StudyError>(())
+/// ```
+pub fn run_needle_observed(
+    config: &NeedleObservedConfig,
+) -> Result<NeedleObservedReport, StudyError> {
+    use nalgebra::Vector3;
+    use steer_controllers::observed::OutputTracking;
+    use steer_plants::{PositionCamera, TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};
+    let path: std::sync::Arc<dyn steer_controllers::paths::Path> = config.trajectory.path()?.into();
+    let duration = path.length() / config.speed;
+    let start = path.at(0.0);
+    let side = if start.h.cross(&Vector3::y()).norm() > 0.5 {
+        start.h.cross(&Vector3::y()).normalize()
+    } else {
+        start.h.cross(&Vector3::x()).normalize()
+    };
+    let p0 = start.p + side * config.trajectory.initial_offset();
+    let mut x = SVector::<f64, 6>::from([p0[0], p0[1], p0[2], start.h[0], start.h[1], start.h[2]]);
+    let kappa = SVector::from([DEFAULT_KAPPA_PER_TESLA]);
+    let model = Discretized::new(TipNeedle::default(), Substeps::new(Rk4, 4)?);
+    let speed = config.speed;
+    let reference = std::sync::Arc::clone(&path);
+    let tracking = OutputTracking::new(
+        PositionCamera,
+        SMatrix::<f64, 3, 3>::identity() / config.target_sigma.powi(2),
+        move |_, t| reference.reference(t, speed).p,
+    )?;
+    let [sv, sb] = config.rate_sigma;
+    let rate = SMatrix::<f64, 4, 4>::from_diagonal(&SVector::from([
+        1.0 / (sv * sv),
+        1.0 / (sb * sb),
+        1.0 / (sb * sb),
+        1.0 / (sb * sb),
+    ]));
+    let problem = ControlProblem::new(model, kappa, config.control_period, tracking, rate)
+        .map_err(|e| StudyError::Config(e.to_string()))?;
+    let mut controller = ObservedController::new(problem, SVector::from([speed, 0.0, 0.0, 0.0]))
+        .with_horizon(config.horizon);
+    if config.saturate {
+        controller = controller.with_bounds(ControlBounds {
+            lower: SVector::from([0.0, -0.043, -0.043, -0.043]),
+            upper: SVector::from([5.6e-3, 0.043, 0.043, 0.043]),
+            rate: SVector::repeat(f64::INFINITY),
+        });
+    }
+    let truth = Discretized::new(TipNeedle::default(), Substeps::new(Rk4, 40)?);
+    let steps = (duration / config.control_period).ceil() as usize;
+    let (mut errors, mut elapsed, mut horizon) = (Vec::with_capacity(steps), 0.0, 0usize);
+    for k in 0..=steps {
+        let t = k as f64 * config.control_period;
+        let target = path.reference(t, speed).p;
+        errors.push((Vector3::new(x[0], x[1], x[2]) - target).norm() * 1e3);
+        let clock = std::time::Instant::now();
+        let up = controller
+            .update(&x, t)
+            .map_err(|e| StudyError::Config(format!("control update at t = {t:.1} s: {e}")))?;
+        elapsed += clock.elapsed().as_secs_f64();
+        horizon += up.solution.steps;
+        x = truth.transition(&x, &up.u, &kappa, t, config.control_period)?;
+        // keep the heading a unit vector, as the truth of `needle track` does
+        let h = Vector3::new(x[3], x[4], x[5]).normalize();
+        x[3] = h[0];
+        x[4] = h[1];
+        x[5] = h[2];
+    }
+    let converged = errors.iter().position(|e| *e < 1.0);
+    let tail = converged.map(|i| &errors[i..]);
+    let n = errors.len().max(1) as f64;
+    Ok(NeedleObservedReport {
+        config: *config,
+        avg_error_mm: errors.iter().sum::<f64>() / n,
+        converged_avg_error_mm: tail.map(|t| t.iter().sum::<f64>() / t.len() as f64),
+        final_error_mm: errors.last().copied().unwrap_or(f64::NAN),
+        max_error_mm: tail.map(|t| t.iter().fold(0.0_f64, |m, e| m.max(*e))),
+        mean_update_ms: elapsed * 1e3 / n,
+        mean_horizon: horizon as f64 / n,
+        errors_mm: errors,
+    })
+}

@@ -35,6 +35,9 @@ pub enum TrackTrajectory {
     STurn,
     /// Straight line of 60 mm with a 4 mm initial offset.
     StraightOffset,
+    /// Half a turn of a helix (radius 60 mm, pitch 2π·30 mm, curvature 13.3 1/m), 1 mm offset:
+    /// the observed-control comparison of issue 6.
+    Helix,
 }
 
 impl TrackTrajectory {
@@ -48,10 +51,11 @@ impl TrackTrajectory {
             Self::Circle => "circle",
             Self::STurn => "s-turn",
             Self::StraightOffset => "straight-offset",
+            Self::Helix => "helix",
         }
     }
 
-    fn path(self) -> Result<Box<dyn Path>, StudyError> {
+    pub(crate) fn path(self) -> Result<Box<dyn Path>, StudyError> {
         let err = |e: steer_controllers::ControlError| StudyError::Config(e.to_string());
         Ok(match self {
             // 100 mm edges, corners rounded at 40 mm ≥ 1/(κ·B_max) = 51 mm·(1/√2 per axis pair)
@@ -83,13 +87,24 @@ impl TrackTrajectory {
             Self::StraightOffset => {
                 Box::new(Line::new(Vector3::zeros(), Vector3::z(), 0.06).map_err(err)?)
             }
+            Self::Helix => {
+                // axis along z, starting at the origin; points every 10° over half a turn
+                let (r, c) = (0.06, 0.03);
+                let points: Vec<Vector3<f64>> = (0..=18)
+                    .map(|i| {
+                        let phi = std::f64::consts::PI * f64::from(i) / 18.0;
+                        Vector3::new(r * (1.0 - phi.cos()), r * phi.sin(), c * phi)
+                    })
+                    .collect();
+                Box::new(Spline::through(&points).map_err(err)?)
+            }
         })
     }
 
-    fn initial_offset(self) -> f64 {
+    pub(crate) fn initial_offset(self) -> f64 {
         match self {
             Self::Cube | Self::StraightOffset => 4e-3,
-            Self::Circle | Self::STurn => 1e-3,
+            Self::Circle | Self::STurn | Self::Helix => 1e-3,
         }
     }
 }
