@@ -24,9 +24,13 @@ fn bench_cartpole(c: &mut Criterion) {
         cost: CartPoleCost::default(),
         alpha: 1e3,
     };
-    let Ok(problem) =
-        ControlProblem::new(model, SVector::zeros(), 0.05, objective, SMatrix::from([[20.0]]))
-    else {
+    let Ok(problem) = ControlProblem::new(
+        model,
+        SVector::zeros(),
+        0.05,
+        objective,
+        SMatrix::from([[20.0]]),
+    ) else {
         return;
     };
     // a state on the way up
@@ -84,8 +88,17 @@ fn bench_catheter(c: &mut Criterion) {
         return;
     };
     let walk = RandomWalk::<3, 4>::new(
-        [Signal::new("dx", "m"), Signal::new("dy", "m"), Signal::new("dz", "m")],
-        [Signal::new("L", "m"), Signal::new("Bx", "T"), Signal::new("By", "T"), Signal::new("Bz", "T")],
+        [
+            Signal::new("dx", "m"),
+            Signal::new("dy", "m"),
+            Signal::new("dz", "m"),
+        ],
+        [
+            Signal::new("L", "m"),
+            Signal::new("Bx", "T"),
+            Signal::new("By", "T"),
+            Signal::new("Bz", "T"),
+        ],
     );
     let rate = SMatrix::<f64, 4, 4>::from_diagonal(&SVector::from([1e6, 2.5e5, 2.5e5, 2.5e5]));
     let Ok(problem) = ControlProblem::new(walk, SVector::<f64, 0>::zeros(), 0.1, tracking, rate)

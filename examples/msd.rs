@@ -66,9 +66,12 @@ fn problem(
     )?)
 }
 
-fn simulate(
-    control: &mut dyn FnMut(&SVector<f64, 2>, f64, f64) -> Result<f64, Box<dyn std::error::Error>>,
-) -> Result<f64, Box<dyn std::error::Error>> {
+type Failure = Box<dyn std::error::Error>;
+
+/// A control law `u(x, u_last, t)`.
+type Law<'a> = dyn FnMut(&SVector<f64, 2>, f64, f64) -> Result<f64, Failure> + 'a;
+
+fn simulate(control: &mut Law<'_>) -> Result<f64, Failure> {
     let plant = Discretized::new(Msd, Substeps::new(Rk4, 10)?);
     let (mut x, mut u_last, mut cost) = (SVector::<f64, 2>::zeros(), 0.0, 0.0);
     for k in 0..STEPS {

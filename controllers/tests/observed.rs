@@ -2,6 +2,10 @@
 //! b = 1, k = 2, Q = diag(10, 1), R = 0.1, R̃ = 0.1, Δt = 0.1), against independent references:
 //! the dense least-squares MPC of the same finite horizon, and the discrete LQR (Theorem 1)
 //! from a value-iterated Riccati equation.
+#![expect(
+    clippy::unwrap_used,
+    reason = "test helpers outside #[test] functions unwrap freely"
+)]
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use steer_controllers::observed::{

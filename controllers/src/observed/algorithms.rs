@@ -164,10 +164,6 @@ pub struct Solution<const NU: usize> {
 /// assert!(s.u[0] > 0.0 && s.terminated_early);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
-#[expect(
-    clippy::too_many_arguments,
-    reason = "the paper's inputs: problem, state, last control, time, warm start, horizon, algorithm, backend"
-)]
 pub fn solve<P, O, const NX: usize, const NU: usize, const NP: usize>(
     problem: &ControlProblem<P, O, NX, NU, NP>,
     x0: &SVector<f64, NX>,
