@@ -355,3 +355,91 @@ fn any_time_control_is_the_reactive_lqr_at_n_zero_and_the_mpc_at_long_horizons()
         "N = 400: {u} vs {mpc}"
     );
 }
+
+/// The LQR stage cost as a `StageCost` (‖[x; u] − z‖²_W / 2 with z = [x_r; 0], W = diag(10, 1, 0.1)).
+struct LqrStage(fn(usize) -> [f64; 2]);
+
+impl steer_controllers::observed::StageCost<2, 1> for LqrStage {
+    fn cost<D: Scalar>(
+        &self,
+        k: usize,
+        _t: f64,
+        x: &SVector<D, 2>,
+        u: &SVector<D, 1>,
+    ) -> Result<D, ModelError> {
+        let r = (self.0)(k);
+        let (e0, e1) = (x[0] - r[0], x[1] - r[1]);
+        Ok((e0 * e0 * 10.0 + e1 * e1 + u[0] * u[0] * 0.1) * 0.5)
+    }
+}
+
+#[test]
+fn sqp_mode_on_a_quadratic_cost_equals_the_quadratic_mode() {
+    use steer_controllers::observed::Sqp;
+    let x0 = SVector::from([0.3, -0.2]);
+    let quadratic = first_control(
+        &problem(1.0, step_reference),
+        &x0,
+        0.25,
+        30,
+        Algorithm::Efficient,
+        Backend::Ekf,
+    );
+    let sqp = ControlProblem::new(
+        msd(),
+        SVector::zeros(),
+        DT,
+        Sqp(LqrStage(step_reference)),
+        SMatrix::from([[0.1]]),
+    )
+    .unwrap();
+    for alg in [
+        Algorithm::Efficient,
+        Algorithm::ForwardOnly,
+        Algorithm::Naive,
+    ] {
+        let u = solve(
+            &sqp,
+            &x0,
+            &SVector::from([0.25]),
+            0.0,
+            &[],
+            &HorizonSettings::fixed(30),
+            alg,
+            Backend::Ekf,
+        )
+        .unwrap()
+        .u[0];
+        assert!(
+            (u - quadratic).abs() < 1e-9 * quadratic.abs(),
+            "{alg:?}: SQP {u} vs quadratic {quadratic}"
+        );
+    }
+}
+
+#[test]
+fn receding_horizon_with_and_without_warm_start_reaches_the_reference() {
+    use steer_controllers::observed::{ControlBounds, ObservedController};
+    for warm in [false, true] {
+        let mut ctl = ObservedController::new(problem(1.0, |_| [1.0, 0.0]), SVector::zeros())
+            .with_horizon(HorizonSettings::fixed(30))
+            .with_warm_start(warm)
+            .with_bounds(ControlBounds::symmetric(SVector::from([3.0])));
+        let sys = msd();
+        let mut x = SVector::<f64, 2>::zeros();
+        for k in 0..150 {
+            let up = ctl.update(&x, k as f64 * DT).unwrap();
+            assert!(up.u[0].abs() <= 3.0);
+            x = sys.a * x + sys.b * up.u;
+        }
+        // the LQR cost penalizes u itself, so the steady state sits below the reference: compare
+        // with the fixed point of x = A x + B u under the same controller (no drift left)
+        let up = ctl.update(&x, 15.0).unwrap();
+        let next = sys.a * x + sys.b * up.u;
+        assert!(
+            (next - x).norm() < 1e-6,
+            "warm start {warm}: not at rest, {x} → {next}"
+        );
+        assert!(x[0] > 0.5 && x[0] < 1.0, "warm start {warm}: x = {}", x[0]);
+    }
+}

@@ -46,7 +46,11 @@ pub struct CatheterTrackConfig {
     pub truth_gravity: bool,
     /// Close the loop through the disturbance observer.
     pub closed_loop: bool,
-    /// Disturbance random walk σ_d, m/√s.
+    /// Where the observer's disturbance enters (tip offset by default, or a tip force; thesis-math
+    /// §3.4).
+    #[serde(skip)]
+    pub disturbance: Disturbance,
+    /// Disturbance random walk σ_d per √s, in the form's unit (m for the offset, N for the force).
     pub disturbance_sigma: f64,
     /// Target pseudo-measurement σ, m (weight 1/σ²).
     pub target_sigma: f64,
@@ -79,6 +83,7 @@ impl Default for CatheterTrackConfig {
             dipole_ratio: 0.9,
             truth_gravity: true,
             closed_loop: true,
+            disturbance: Disturbance::TipOffset,
             disturbance_sigma: 1e-3,
             target_sigma: 0.1e-3,
             rate_sigma: [1e-3, 2e-3],
@@ -108,7 +113,7 @@ pub struct CatheterTrackSample {
     pub tip: [f64; 3],
     /// Controls `[L (m), B (T)]` held at this frame.
     pub controls: [f64; 4],
-    /// Estimated disturbance (tip offset), m.
+    /// Estimated disturbance (m for the offset, N for the force).
     pub disturbance: [f64; 3],
 }
 
@@ -226,7 +231,7 @@ pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackR
     let truth = CatheterTip::new(truth_params, Disturbance::TipOffset);
     let cfg = *config;
     let tracking = OutputTracking::new(
-        CatheterTip::new(model_params, Disturbance::TipOffset),
+        CatheterTip::new(model_params, config.disturbance),
         SMatrix::<f64, 3, 3>::identity() / (config.target_sigma * config.target_sigma),
         move |_, t| cube_target(&cfg, t),
     )
@@ -285,7 +290,12 @@ pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackR
         ),
         DMatrix::identity(3, 3) * config.camera_sigma.powi(2),
     )?;
-    let prior = Gaussian::new(Vector3::zeros(), Matrix3::identity() * 1e-4)
+    // prior: ±10 mm of offset, or ±0.3 mN of force (≈ 5 mm of tip deflection here)
+    let prior_sd = match config.disturbance {
+        Disturbance::TipForce => 3e-4,
+        _ => 1e-2,
+    };
+    let prior = Gaussian::new(Vector3::zeros(), Matrix3::identity() * prior_sd * prior_sd)
         .map_err(|e| fail("prior", &e))?;
     let mut observer = Ekf::new(&observer_model, prior, 0.0, EkfSettings::default());
     let mut rng = StdRng::seed_from_u64(config.seed);

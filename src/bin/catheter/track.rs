@@ -16,6 +16,15 @@ pub enum TrajectoryArg {
     Cube,
 }
 
+/// The disturbance form (thesis-math §3.4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DisturbanceArg {
+    /// A tip-position offset (σ_d = 1 mm/√s).
+    Offset,
+    /// A tip force (σ_d = 1 mN/√s).
+    Force,
+}
+
 /// Options of `catheter track`.
 #[derive(Debug, clap::Args)]
 pub struct TrackArgs {
@@ -28,6 +37,9 @@ pub struct TrackArgs {
     /// Camera-noise seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// The disturbance observer's model: a tip-position offset, or a tip force.
+    #[arg(long, value_enum, default_value = "offset")]
+    disturbance: DisturbanceArg,
     /// Where to write the JSON report (`-` for stdout).
     #[arg(long)]
     json: Option<PathBuf>,
@@ -48,6 +60,7 @@ fn report_json(r: &CatheterTrackReport) -> serde_json::Value {
     json!({
         "trajectory": "cube",
         "closed_loop": r.config.closed_loop,
+        "disturbance": format!("{:?}", r.config.disturbance),
         "mean_error_mm": r.mean_error_mm,
         "max_error_mm": r.max_error_mm,
         "final_error_mm": r.final_error_mm,
@@ -79,6 +92,10 @@ pub fn track(args: &TrackArgs) -> anyhow::Result<()> {
     let config = CatheterTrackConfig {
         closed_loop: !args.open_loop,
         seed: args.seed,
+        disturbance: match args.disturbance {
+            DisturbanceArg::Offset => steer::plants::catheter::Disturbance::TipOffset,
+            DisturbanceArg::Force => steer::plants::catheter::Disturbance::TipForce,
+        },
         ..CatheterTrackConfig::default()
     };
     let r = run(&config)?;
