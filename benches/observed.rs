@@ -9,7 +9,7 @@ use steer_controllers::observed::{
     Algorithm, Backend, ControlProblem, GradientDescent, HorizonSettings, OutputTracking,
     SmoothBounds, solve,
 };
-use steer_framework::{Discretized, RandomWalk, Rk4, Signal, Substeps};
+use steer_framework::{Discretized, Rk4, Substeps};
 use steer_plants::catheter::{CatheterParams, CatheterTip, Disturbance};
 
 fn bench_cartpole(c: &mut Criterion) {
@@ -87,19 +87,7 @@ fn bench_catheter(c: &mut Criterion) {
     ) else {
         return;
     };
-    let walk = RandomWalk::<3, 4>::new(
-        [
-            Signal::new("dx", "m"),
-            Signal::new("dy", "m"),
-            Signal::new("dz", "m"),
-        ],
-        [
-            Signal::new("L", "m"),
-            Signal::new("Bx", "T"),
-            Signal::new("By", "T"),
-            Signal::new("Bz", "T"),
-        ],
-    );
+    let walk = steer::studies::catheter_disturbance_walk();
     let rate = SMatrix::<f64, 4, 4>::from_diagonal(&SVector::from([1e6, 2.5e5, 2.5e5, 2.5e5]));
     let Ok(problem) = ControlProblem::new(walk, SVector::<f64, 0>::zeros(), 0.1, tracking, rate)
     else {

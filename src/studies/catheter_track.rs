@@ -186,7 +186,16 @@ fn path_duration(config: &CatheterTrackConfig) -> f64 {
     (CUBE_PATH.len() - 1) as f64 * config.cube_side / config.speed
 }
 
-fn disturbance_walk() -> RandomWalk<3, 4> {
+/// The catheter's disturbance as a random walk: three states (named for the tip offset, m) and
+/// the inputs `[L, B]`.
+///
+/// # Example
+/// ```
+/// use steer_framework::DiscretePlant;
+/// let w = steer::studies::catheter_disturbance_walk();
+/// assert_eq!(DiscretePlant::<3, 4>::inputs(&w)[0].name, "L");
+/// ```
+pub fn catheter_disturbance_walk() -> RandomWalk<3, 4> {
     RandomWalk::new(
         [
             Signal::new("dx", "m"),
@@ -244,7 +253,7 @@ pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackR
         1.0 / (sb * sb),
     ]));
     let problem = ControlProblem::new(
-        disturbance_walk(),
+        catheter_disturbance_walk(),
         SVector::<f64, 0>::zeros(),
         config.control_dt,
         tracking,
@@ -279,7 +288,7 @@ pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackR
         .with_bounds(bounds);
     // the disturbance observer
     let observer_model = StateSpaceModel::new(
-        disturbance_walk(),
+        catheter_disturbance_walk(),
         SVector::<f64, 0>::zeros(),
         ProcessNoise::PerSecond(Matrix3::identity() * config.disturbance_sigma.powi(2)),
     )?

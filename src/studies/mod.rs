@@ -14,7 +14,8 @@ mod table21;
 mod tracking;
 
 pub use catheter_track::{
-    CatheterTrackConfig, CatheterTrackReport, CatheterTrackSample, cube_target, run_catheter_track,
+    CatheterTrackConfig, CatheterTrackReport, CatheterTrackSample, catheter_disturbance_walk,
+    cube_target, run_catheter_track,
 };
 pub use compare::{CompareConfig, CompareReport, CompareTrajectory, ModelFit, run_compare};
 pub use data::{NeedleData, SensorPlan, simulate_needle_data};

@@ -416,14 +416,7 @@ pub fn run_needle_observed(
     use steer_plants::{PositionCamera, TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};
     let path: std::sync::Arc<dyn steer_controllers::paths::Path> = config.trajectory.path()?.into();
     let duration = path.length() / config.speed;
-    let start = path.at(0.0);
-    let side = if start.h.cross(&Vector3::y()).norm() > 0.5 {
-        start.h.cross(&Vector3::y()).normalize()
-    } else {
-        start.h.cross(&Vector3::x()).normalize()
-    };
-    let p0 = start.p + side * config.trajectory.initial_offset();
-    let mut x = SVector::<f64, 6>::from([p0[0], p0[1], p0[2], start.h[0], start.h[1], start.h[2]]);
+    let mut x = config.trajectory.start_state(path.as_ref());
     let kappa = SVector::from([DEFAULT_KAPPA_PER_TESLA]);
     let model = Discretized::new(TipNeedle::default(), Substeps::new(Rk4, 4)?);
     let speed = config.speed;

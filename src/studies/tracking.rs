@@ -101,7 +101,20 @@ impl TrackTrajectory {
         })
     }
 
-    pub(crate) fn initial_offset(self) -> f64 {
+    /// The needle's start `[p; h]` on `path`: its first point moved by the initial offset
+    /// perpendicular to the first heading, heading along the path.
+    pub(crate) fn start_state(self, path: &dyn Path) -> SVector<f64, 6> {
+        let start = path.at(0.0);
+        let side = if start.h.cross(&Vector3::y()).norm() > 0.5 {
+            start.h.cross(&Vector3::y()).normalize()
+        } else {
+            start.h.cross(&Vector3::x()).normalize()
+        };
+        let p0 = start.p + side * self.initial_offset();
+        SVector::from([p0[0], p0[1], p0[2], start.h[0], start.h[1], start.h[2]])
+    }
+
+    fn initial_offset(self) -> f64 {
         match self {
             Self::Cube | Self::StraightOffset => 4e-3,
             Self::Circle | Self::STurn | Self::Helix => 1e-3,
@@ -294,15 +307,7 @@ impl ClosedLoop<4, 6> for Tracker<'_> {
 pub fn run_track(cfg: &TrackConfig) -> Result<TrackReport, StudyError> {
     let path = cfg.trajectory.path()?;
     let duration = path.length() / cfg.speed;
-    let start = path.at(0.0);
-    // initial offset perpendicular to the initial heading
-    let side = if start.h.cross(&Vector3::y()).norm() > 0.5 {
-        start.h.cross(&Vector3::y()).normalize()
-    } else {
-        start.h.cross(&Vector3::x()).normalize()
-    };
-    let p0 = start.p + side * cfg.trajectory.initial_offset();
-    let x0 = SVector::from([p0[0], p0[1], p0[2], start.h[0], start.h[1], start.h[2]]);
+    let x0 = cfg.trajectory.start_state(path.as_ref());
     let kappa = DEFAULT_KAPPA_PER_TESLA;
     let plant = TipNeedle::default();
     // the camera sees the tip position and axis (thesis Chapter 3)

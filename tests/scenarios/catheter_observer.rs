@@ -9,7 +9,7 @@ use nalgebra::{DMatrix, Matrix3, SMatrix, SVector, Vector3};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
-use steer::framework::{Gaussian, RandomWalk, Signal};
+use steer::framework::Gaussian;
 use steer::observers::{Ekf, EkfSettings, ProcessNoise, SensorModel, StateSpaceModel};
 use steer::plants::catheter::{CatheterParams, CatheterTip, Disturbance};
 
@@ -40,19 +40,8 @@ fn field_bias_observer_converges_and_closes_the_tracking_gap() {
     let params = CatheterParams::default_catheter();
     let truth = CatheterTip::new(params, Disturbance::FieldBias);
     let d_true = Vector3::new(0.0, 1e-3, 0.0);
-    let walk = RandomWalk::<3, 4>::new(
-        [
-            Signal::new("dBx", "T"),
-            Signal::new("dBy", "T"),
-            Signal::new("dBz", "T"),
-        ],
-        [
-            Signal::new("L", "m"),
-            Signal::new("Bx", "T"),
-            Signal::new("By", "T"),
-            Signal::new("Bz", "T"),
-        ],
-    );
+    // (the walk's states are named for an offset; here they carry the field bias, T)
+    let walk = steer::studies::catheter_disturbance_walk();
     // σ_d = 1e-5 T/√s: slow against the 30 Hz camera (cosserat.md §7.6 suggests ≈ 1 mT/√s for a
     // drifting field; a constant bias wants less)
     let model = StateSpaceModel::new(

@@ -4,7 +4,7 @@ use nalgebra::{DMatrix, DVector, SVector};
 use serde::Serialize;
 use steer_framework::DiscretePlant;
 
-use super::linalg::{finite, psd_pseudo_inverse, psd_sqrt, spd_inverse};
+use super::linalg::{finite, innovation_gains, psd_pseudo_inverse, psd_sqrt};
 use super::{ControlProblem, Objective, ObservedControlError};
 
 /// Which observed-control algorithm runs the horizon.
@@ -370,11 +370,7 @@ where
         k: usize,
     ) -> Result<Step, ObservedControlError> {
         let m = self.problem.measure(&prior, k, self.time(k))?;
-        let ph = &prior_cov * m.sensitivity.transpose();
-        let innovation = &m.sensitivity * &ph + &m.covariance;
-        let inv = spd_inverse(&innovation, k, "innovation covariance H P Hᵀ + R̀")?;
-        let s = m.sensitivity.transpose() * inv;
-        let gain = &prior_cov * &s;
+        let (s, gain) = innovation_gains(&prior_cov, &m, k)?;
         let post = &prior + &gain * &m.residual;
         let eye = DMatrix::<f64>::identity(prior.len(), prior.len());
         let post_cov = (&eye - &gain * &m.sensitivity) * &prior_cov;

@@ -6,7 +6,7 @@
 use nalgebra::{DMatrix, DVector, SVector};
 use steer_framework::DiscretePlant;
 
-use super::linalg::spd_inverse;
+use super::linalg::innovation_gains;
 use super::{ControlProblem, Objective, ObservedControlError};
 
 /// The reactive gain and the linear model of Algorithm 4.
@@ -78,13 +78,7 @@ impl<const NX: usize, const NU: usize> AnyTimeController<NX, NU> {
                 p = &phi * &p * phi.transpose() + q;
             }
             let m = problem.measure(&zero, k, 0.0)?;
-            let inv = spd_inverse(
-                &(&m.sensitivity * &p * m.sensitivity.transpose() + &m.covariance),
-                k,
-                "innovation covariance",
-            )?;
-            let s = m.sensitivity.transpose() * inv;
-            let gain = &p * &s;
+            let (s, gain) = innovation_gains(&p, &m, k)?;
             let term = if k > 0 {
                 &g * phi.transpose() * &s
             } else {
@@ -179,13 +173,7 @@ impl<const NX: usize, const NU: usize> AnyTimeController<NX, NU> {
                 p = &self.phi * &p * self.phi.transpose() + q;
             }
             let m = problem.measure(&chi, k, t0 + k as f64 * problem.dt())?;
-            let inv = spd_inverse(
-                &(&m.sensitivity * &p * m.sensitivity.transpose() + &m.covariance),
-                k,
-                "innovation covariance",
-            )?;
-            let s = m.sensitivity.transpose() * inv;
-            let gain = &p * &s;
+            let (s, gain) = innovation_gains(&p, &m, k)?;
             let term = if k > 0 {
                 &g * self.phi.transpose() * &s
             } else {

@@ -2,7 +2,22 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::ObservedControlError;
+use super::{ObservedControlError, PseudoMeasurement};
+
+/// `S = Hᵀ (H P Hᵀ + R̀)⁻¹` and the Kalman gain `K = P S` of one pseudo-measurement (the one
+/// inverse of a step).
+pub(crate) fn innovation_gains(
+    p: &DMatrix<f64>,
+    m: &PseudoMeasurement,
+    step: usize,
+) -> Result<(DMatrix<f64>, DMatrix<f64>), ObservedControlError> {
+    let ph = p * m.sensitivity.transpose();
+    let innovation = &m.sensitivity * &ph + &m.covariance;
+    let inv = spd_inverse(&innovation, step, "innovation covariance H P Hᵀ + R̀")?;
+    let s = m.sensitivity.transpose() * inv;
+    let gain = p * &s;
+    Ok((s, gain))
+}
 
 /// The inverse of a symmetric positive-definite matrix (Cholesky).
 pub(crate) fn spd_inverse(
