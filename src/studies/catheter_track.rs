@@ -58,6 +58,8 @@ pub struct CatheterTrackConfig {
     pub rate_sigma: [f64; 2],
     /// Horizon.
     pub horizon: HorizonSettings,
+    /// Warm-start each horizon from the previous plan (decision 0009: on here, measured).
+    pub warm_start: bool,
     /// Free-length limits, m.
     pub length_limits: [f64; 2],
     /// Insertion rate limit, m/s.
@@ -93,6 +95,7 @@ impl Default for CatheterTrackConfig {
                 rho_tolerance: f64::INFINITY,
                 tau_tolerance: 1e-6,
             },
+            warm_start: true,
             length_limits: [0.02, 0.1],
             length_rate: 5.6e-3,
             field_limit: 0.043,
@@ -285,7 +288,8 @@ pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackR
     let u0 = SVector::from([start.x, 0.0, 0.0, 0.0]);
     let mut controller = ObservedController::new(problem, u0)
         .with_horizon(config.horizon)
-        .with_bounds(bounds);
+        .with_bounds(bounds)
+        .with_warm_start(config.warm_start);
     // the disturbance observer
     let observer_model = StateSpaceModel::new(
         catheter_disturbance_walk(),
