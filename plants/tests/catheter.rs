@@ -735,3 +735,54 @@ fn a_diverging_solve_is_an_error_not_a_hang() {
         "{r:?}"
     );
 }
+
+#[test]
+fn conjugate_points_locate_the_critical_length_and_classify_both_arc_branches() {
+    use steer_plants::catheter::stability;
+    let p = unit();
+    // straight rod against the field: the Jacobi field of a tip tilt vanishes where the rod beyond
+    // it reaches the critical length EI/(μ|B|) = L/β, i.e. at s = L (1 − 1/β) from the base
+    for beta in [1.2, 1.5, 2.0] {
+        let input = CatheterInput::new(1.0, Vector3::new(0.0, 0.0, -beta));
+        let s = solve(&p, &input, None, &tight()).unwrap();
+        let st = stability(&p, &input, &s).unwrap();
+        let expected = 1.0 - 1.0 / beta;
+        let at = st.conjugate_point.unwrap_or(f64::NAN);
+        assert!(
+            !st.stable && (at - expected).abs() <= 0.0101,
+            "β = {beta}: conjugate at {at}, expected {expected}"
+        );
+    }
+    // cosserat.md §7.7 test 3, β = 3, ψ = 170°: two arcs solve θ = β sin(ψ − θ). The one reached by
+    // ramping |B| (θ = 2.1622) is stable; the one that continues the straight rod from ψ = 180°
+    // (θ ≈ −0.262) is not.
+    let field = |psi_deg: f64| {
+        let psi = psi_deg.to_radians();
+        CatheterInput::new(1.0, Vector3::new(psi.sin(), 0.0, psi.cos()) * 3.0)
+    };
+    let stable_arc = solve_with_continuation(&p, &field(170.0), 20, &tight()).unwrap();
+    assert!(stability(&p, &field(170.0), &stable_arc).unwrap().stable);
+    let mut s = solve(&p, &field(180.0), None, &tight()).unwrap();
+    for k in 1..=20 {
+        s = solve(&p, &field(180.0 - 0.5 * f64::from(k)), Some(&s), &tight()).unwrap();
+    }
+    let theta = s.tip_heading.x.atan2(s.tip_heading.z);
+    let reference = arc_angle(3.0, 170f64.to_radians(), -1.0, 0.0);
+    assert!(
+        (theta - reference).abs() < 1e-6,
+        "θ = {theta} vs {reference}"
+    );
+    assert!(!stability(&p, &field(170.0), &s).unwrap().stable);
+    // large deflections under a dead force are stable, and so is the default catheter in 3D
+    let bd = CatheterInput {
+        tip_force: Vector3::new(10.0, 0.0, 0.0),
+        ..CatheterInput::new(1.0, Vector3::zeros())
+    };
+    let s = solve_with_continuation(&p, &bd, 20, &tight()).unwrap();
+    assert!(stability(&p, &bd, &s).unwrap().stable);
+    let d = default_catheter(false);
+    let input = CatheterInput::new(0.05, Vector3::new(0.0, 0.01, 0.01));
+    let s = solve_with_continuation(&d, &input, 10, &tight()).unwrap();
+    let st = stability(&d, &input, &s).unwrap();
+    assert!(st.stable && st.margin > 0.0, "{st:?}");
+}

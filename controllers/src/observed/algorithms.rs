@@ -320,7 +320,7 @@ where
                 let n = NX + NU;
                 let lambda = alpha * alpha * (n as f64 + kappa) - n as f64;
                 let spread = (n as f64 + lambda).sqrt();
-                let root = psd_sqrt(&prev.post_cov) * spread;
+                let root = psd_sqrt(&prev.post_cov, k)? * spread;
                 let wm0 = lambda / (n as f64 + lambda);
                 let wc0 = wm0 + 1.0 - alpha * alpha + beta;
                 let wi = 0.5 / (n as f64 + lambda);
@@ -355,7 +355,7 @@ where
                 what: "prediction",
             });
         }
-        let smoother_gain = cross * psd_pseudo_inverse(&prior_cov);
+        let smoother_gain = cross * psd_pseudo_inverse(&prior_cov, k)?;
         let mut step = self.update(prior, prior_cov, phi, k)?;
         step.smoother_gain = Some(smoother_gain);
         Ok(step)

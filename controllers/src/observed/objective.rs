@@ -397,7 +397,12 @@ where
         u: &SVector<f64, NU>,
     ) -> Result<PseudoMeasurement, ModelError> {
         let (g, h) = gradient_hessian(&self.0, k, t, x, u)?;
-        let eig = h.symmetric_eigen();
+        let eig = nalgebra::SymmetricEigen::try_new(h, f64::EPSILON, 10_000).ok_or(
+            ModelError::Domain {
+                what: "the stage cost's Hessian eigen-decomposition did not converge",
+                t,
+            },
+        )?;
         let max = eig.eigenvalues.iter().fold(0.0_f64, |a, b| a.max(b.abs()));
         if eig.eigenvalues.iter().any(|&l| l < -1e-12 * max) {
             return Err(ModelError::Domain {

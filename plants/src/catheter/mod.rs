@@ -16,10 +16,12 @@ mod jacobian;
 mod measurement;
 mod rod;
 mod solve;
+mod stability;
 
-pub use jacobian::{ControlJacobian, TipJacobian, control_jacobian, is_stable, tip_jacobian};
+pub use jacobian::{ControlJacobian, TipJacobian, control_jacobian, tip_jacobian};
 pub use measurement::{CatheterTip, Disturbance, TipLinearization};
 pub use rod::{CatheterParams, RodModel, RodState};
 pub use solve::{
     CatheterError, CatheterInput, CatheterSolution, SolveSettings, solve, solve_with_continuation,
 };
+pub use stability::{Stability, is_stable, stability};

@@ -170,17 +170,32 @@ impl CatheterParams {
         length: f64,
         mut shape: Option<&mut Vec<Vector3<f64>>>,
     ) -> RodState {
-        let steps = self.steps.max(1);
-        let h = length / steps as f64;
-        let mut y = RodState {
+        let base = RodState {
             p: self.base_position,
             r: *self.base_rotation.matrix(),
             n: *n0,
             m: *m0,
         };
-        if let Some(s) = shape.as_deref_mut() {
-            s.push(y.p);
-        }
+        self.integrate_from(base, length, |y| {
+            if let Some(s) = shape.as_deref_mut() {
+                s.push(y.p);
+            }
+        })
+    }
+
+    /// RK4 from `start` over the signed arc length `span` (negative: from the tip toward the
+    /// base) in `steps` steps, calling `visit` at every node (the start included); the end
+    /// rotation is re-orthonormalised.
+    pub(crate) fn integrate_from(
+        &self,
+        start: RodState,
+        span: f64,
+        mut visit: impl FnMut(&RodState),
+    ) -> RodState {
+        let steps = self.steps.max(1);
+        let h = span / steps as f64;
+        let mut y = start;
+        visit(&y);
         let add = |a: &RodState, k: &RodState, w: f64| RodState {
             p: a.p + k.p * w,
             r: a.r + k.r * w,
@@ -198,9 +213,7 @@ impl CatheterParams {
                 n: y.n + (k1.n + k2.n * 2.0 + k3.n * 2.0 + k4.n) * (h / 6.0),
                 m: y.m + (k1.m + k2.m * 2.0 + k3.m * 2.0 + k4.m) * (h / 6.0),
             };
-            if let Some(s) = shape.as_deref_mut() {
-                s.push(y.p);
-            }
+            visit(&y);
         }
         // re-orthonormalise R(L) to its polar factor (the nearest rotation) by three Newton–Schulz
         // steps R ← R (3I − RᵀR)/2, quadratically convergent from the nearly orthonormal RK4

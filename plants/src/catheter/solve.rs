@@ -163,7 +163,7 @@ pub struct CatheterSolution {
     pub(crate) sensitivity: Option<Sensitivity>,
 }
 
-fn tip_wrench(
+pub(crate) fn tip_wrench(
     params: &CatheterParams,
     input: &CatheterInput,
     end: &RodState,

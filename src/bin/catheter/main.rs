@@ -11,7 +11,7 @@ use nalgebra::{Rotation3, Vector3};
 use plotters::prelude::*;
 use serde_json::json;
 use steer::plants::catheter::{
-    CatheterInput, CatheterParams, RodModel, SolveSettings, is_stable, solve_with_continuation,
+    CatheterInput, CatheterParams, RodModel, SolveSettings, solve_with_continuation, stability,
     tip_jacobian,
 };
 
@@ -143,7 +143,8 @@ fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
     let mm = |v: &Vector3<f64>| [v[0] * 1e3, v[1] * 1e3, v[2] * 1e3];
     let report = json!({
         "status": "converged",
-        "stable": is_stable(&params, &input, &s).ok(),
+        "stable": stability(&params, &input, &s).ok().map(|st| st.stable),
+        "conjugate_point_mm": stability(&params, &input, &s).ok().and_then(|st| st.conjugate_point).map(|c| c * 1e3),
         "tip_position_mm": mm(&s.tip_position),
         "tip_heading": [s.tip_heading[0], s.tip_heading[1], s.tip_heading[2]],
         "base_force_n": [s.base_force[0], s.base_force[1], s.base_force[2]],
