@@ -1,5 +1,7 @@
 //! `catheter`: the quasi-static magnetic catheter (Cosserat rod with a tip magnet).
 
+#[path = "../common/mod.rs"]
+mod common;
 mod track;
 
 use std::path::PathBuf;
@@ -7,6 +9,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand, ValueEnum};
+use common::{register_font, write_json};
 use nalgebra::{Rotation3, Vector3};
 use plotters::prelude::*;
 use serde_json::json;
@@ -14,8 +17,6 @@ use steer::plants::catheter::{
     CatheterInput, CatheterParams, RodModel, SolveSettings, solve_with_continuation, stability,
     tip_jacobian,
 };
-
-static FONT: &[u8] = include_bytes!("../../../assets/DejaVuSans.ttf");
 
 /// Magnetic catheter: quasi-static Cosserat-rod model with a tip magnet in a uniform field.
 #[derive(Debug, Parser)]
@@ -177,24 +178,6 @@ fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
     }
     if let Some(t) = &args.json {
         write_json(t, &report)?;
-    }
-    Ok(())
-}
-
-fn register_font() -> anyhow::Result<()> {
-    plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, FONT)
-        .map_err(|_| anyhow::anyhow!("the bundled font could not be loaded"))
-}
-
-fn write_json(target: &PathBuf, value: &serde_json::Value) -> anyhow::Result<()> {
-    let text = serde_json::to_string_pretty(value)?;
-    if target.as_os_str() == "-" {
-        println!("{text}");
-    } else {
-        if let Some(dir) = target.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)?;
-        }
-        std::fs::write(target, text + "\n")?;
     }
     Ok(())
 }

@@ -7,7 +7,7 @@ use plotters::prelude::*;
 use serde_json::json;
 use steer::studies::{CatheterTrackConfig, CatheterTrackReport, run_catheter_track};
 
-use crate::write_json;
+use crate::common::{register_font, write_json};
 
 /// The reference trajectory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -161,7 +161,7 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<()> {
 }
 
 fn plot(path: &Path, reports: &[&CatheterTrackReport]) -> anyhow::Result<()> {
-    crate::register_font()?;
+    register_font()?;
     let root = BitMapBackend::new(path, (1500, 480)).into_drawing_area();
     root.fill(&WHITE)?;
     let panels = root.split_evenly((1, 3));

@@ -3,6 +3,8 @@
 //! Every command prints a short human summary on stderr and writes machine-readable JSON
 //! (`--json FILE`, or `-` for stdout) so that it composes with scripts.
 
+#[path = "../common/mod.rs"]
+mod common;
 mod compare;
 mod demo;
 mod identify;
@@ -12,10 +14,10 @@ mod recorded;
 mod sweep;
 mod track;
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+pub(crate) use common::write_json;
 
 /// Magnetic needle steering: simulation, identification and control.
 #[derive(Debug, Parser)]
@@ -44,20 +46,6 @@ enum Command {
     Montecarlo(montecarlo::MonteCarloArgs),
     /// Merge Monte Carlo shard summaries.
     Merge(montecarlo::MergeArgs),
-}
-
-/// Writes `value` as pretty JSON to `target` (`-` = stdout).
-pub(crate) fn write_json(target: &PathBuf, value: &serde_json::Value) -> anyhow::Result<()> {
-    let text = serde_json::to_string_pretty(value)?;
-    if target.as_os_str() == "-" {
-        println!("{text}");
-    } else {
-        if let Some(dir) = target.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)?;
-        }
-        std::fs::write(target, text + "\n")?;
-    }
-    Ok(())
 }
 
 fn main() -> ExitCode {

@@ -2,17 +2,10 @@
 
 use std::path::Path;
 
-use anyhow::anyhow;
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 use steer::framework::Trajectory;
 
-static FONT: &[u8] = include_bytes!("../../../assets/DejaVuSans.ttf");
-
-fn register_font() -> anyhow::Result<()> {
-    plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
-        .map_err(|_| anyhow!("the bundled font could not be loaded"))
-}
+use crate::common::register_font;
 
 fn bounds(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
