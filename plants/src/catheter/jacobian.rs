@@ -12,8 +12,8 @@ use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, Vector3};
 use serde::Serialize;
 
 use super::solve::{
-    CatheterError, CatheterInput, CatheterSolution, Scales, residual, residual_columns,
-    tip_outputs, tip_residual, unknowns_of,
+    CatheterError, CatheterInput, CatheterSolution, Scales, residual, sensitivity_at, tip_outputs,
+    tip_residual, unknowns_of,
 };
 use super::{CatheterParams, RodState};
 
@@ -84,26 +84,12 @@ fn singular() -> CatheterError {
     )
 }
 
-/// `y + t h` for an end state and a tangent.
-fn along(y: &RodState, t: &RodState, h: f64) -> RodState {
-    RodState {
-        p: y.p + t.p * h,
-        r: y.r + t.r * h,
-        n: y.n + t.n * h,
-        m: y.m + t.m * h,
-    }
-}
-
 const ZERO: RodState = RodState {
     p: Vector3::new(0.0, 0.0, 0.0),
     r: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
     n: Vector3::new(0.0, 0.0, 0.0),
     m: Vector3::new(0.0, 0.0, 0.0),
 };
-
-fn scaled(t: &RodState, w: f64) -> RodState {
-    along(&ZERO, t, w)
-}
 
 /// The converged end state and the stacked sensitivities, recomputed if the solution carries none
 /// (a solve that needed no Newton iteration).
@@ -123,25 +109,13 @@ fn converged(
 ) -> Result<Converged, CatheterError> {
     let full = solution.full_wrench;
     let (x, sc) = unknowns_of(params, input, solution);
-    let end = RodState {
-        p: solution.end_position,
-        r: solution.end_rotation,
-        n: solution.end_force,
-        m: solution.end_moment,
-    };
+    let end = solution.end_state();
     let r0 = tip_residual(params, input, &end, full, &sc);
-    let (jr, phi) = match &solution.sensitivity {
-        Some(s) => (s.jr.clone(), s.phi.clone()),
-        None => {
-            let (jr, ends) = residual_columns(params, input, &x, &r0, full, &sc);
-            let y0 = tip_outputs(params, &end);
-            let phi = DMatrix::from_fn(6, ends.len(), |i, j| {
-                let (e, h) = &ends[j];
-                (tip_outputs(params, e)[i] - y0[i]) / h
-            });
-            (jr, phi)
-        }
+    let sens = match &solution.sensitivity {
+        Some(s) => s.clone(),
+        None => sensitivity_at(params, input, &x, &r0, &end, full, &sc),
     };
+    let (jr, phi) = (sens.jr, sens.phi);
     if jr.iter().chain(phi.iter()).any(|v| !v.is_finite()) {
         return Err(singular());
     }
@@ -169,7 +143,7 @@ fn base_force_tangents<const K: usize>(
         let mut shifted = *input;
         shifted.tip_force += d * h;
         let (_, e) = residual(params, &shifted, &c.x, false, &c.sc);
-        scaled(&along(&e, &c.end, -1.0), 1.0 / h)
+        ZERO.plus(&e.plus(&c.end, -1.0), 1.0 / h)
     })
 }
 
@@ -187,7 +161,7 @@ fn ift_column(
     let h = 1e-7;
     let mut shifted = *input;
     dinput(&mut shifted, h);
-    let moved = along(&c.end, dy, h);
+    let moved = c.end.plus(dy, h);
     let dr = (tip_residual(params, &shifted, &moved, full, &c.sc) - &c.r0) / h;
     let dx = c.lu.solve(&(-dr)).ok_or_else(singular)?;
     let (y0, y1) = (tip_outputs(params, &c.end), tip_outputs(params, &moved));
@@ -231,10 +205,10 @@ fn columns(
             Some(ts) => ts
                 .iter()
                 .enumerate()
-                .fold(zero, |acc, (i, ti)| along(&acc, ti, lambda_g[i])),
+                .fold(zero, |acc, (i, ti)| acc.plus(ti, lambda_g[i])),
             None => base_force_tangents(params, input, &c, [lambda_g])[0],
         };
-        dy_length = along(&dy_length, &t, 1.0);
+        dy_length = dy_length.plus(&t, 1.0);
     }
     let col = ift_column(params, input, &c, full, |i, h| i.length += h, &dy_length)?;
     set(&mut out, 3, col);

@@ -178,7 +178,11 @@ impl CatheterTip {
         t: f64,
     ) -> Result<CatheterSolution, ModelError> {
         let input = self.input(d, u);
-        let warm = self.last_solution();
+        // one lock for the whole warm-started solve: the warm start is read in place, not copied
+        let mut warm = match self.warm.lock() {
+            Ok(g) => g,
+            Err(poisoned) => poisoned.into_inner(),
+        };
         let solved = match warm
             .as_ref()
             .map(|w| solve(&self.params, &input, Some(w), &self.settings))
@@ -187,10 +191,7 @@ impl CatheterTip {
             _ => solve_with_continuation(&self.params, &input, self.ramp_steps, &self.settings),
         }
         .map_err(|e| solver_error(e, t))?;
-        match self.warm.lock() {
-            Ok(mut g) => *g = Some(solved.clone()),
-            Err(poisoned) => *poisoned.into_inner() = Some(solved.clone()),
-        }
+        *warm = Some(solved.clone());
         Ok(solved)
     }
 

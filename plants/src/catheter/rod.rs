@@ -129,6 +129,18 @@ pub struct RodState {
     pub m: Vector3<f64>,
 }
 
+impl RodState {
+    /// `self + w t`, component by component (RK stages, tangents).
+    pub(crate) fn plus(&self, t: &RodState, w: f64) -> RodState {
+        RodState {
+            p: self.p + t.p * w,
+            r: self.r + t.r * w,
+            n: self.n + t.n * w,
+            m: self.m + t.m * w,
+        }
+    }
+}
+
 fn hat(u: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -u[2], u[1], u[2], 0.0, -u[0], -u[1], u[0], 0.0)
 }
@@ -196,17 +208,11 @@ impl CatheterParams {
         let h = span / steps as f64;
         let mut y = start;
         visit(&y);
-        let add = |a: &RodState, k: &RodState, w: f64| RodState {
-            p: a.p + k.p * w,
-            r: a.r + k.r * w,
-            n: a.n + k.n * w,
-            m: a.m + k.m * w,
-        };
         for _ in 0..steps {
             let k1 = self.derivative(&y);
-            let k2 = self.derivative(&add(&y, &k1, h / 2.0));
-            let k3 = self.derivative(&add(&y, &k2, h / 2.0));
-            let k4 = self.derivative(&add(&y, &k3, h));
+            let k2 = self.derivative(&y.plus(&k1, h / 2.0));
+            let k3 = self.derivative(&y.plus(&k2, h / 2.0));
+            let k4 = self.derivative(&y.plus(&k3, h));
             y = RodState {
                 p: y.p + (k1.p + k2.p * 2.0 + k3.p * 2.0 + k4.p) * (h / 6.0),
                 r: y.r + (k1.r + k2.r * 2.0 + k3.r * 2.0 + k4.r) * (h / 6.0),

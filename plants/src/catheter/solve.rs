@@ -176,6 +176,18 @@ pub(crate) fn tip_wrench(
     (force, moment)
 }
 
+impl CatheterSolution {
+    /// The state `(p, R, n, m)` at the end of the rod.
+    pub(crate) fn end_state(&self) -> RodState {
+        RodState {
+            p: self.end_position,
+            r: self.end_rotation,
+            n: self.end_force,
+            m: self.end_moment,
+        }
+    }
+}
+
 /// The scaled unknowns of a converged solution and their scales.
 pub(crate) fn unknowns_of(
     params: &CatheterParams,
@@ -204,7 +216,7 @@ fn scaled_unknowns(n0: &Vector3<f64>, m0: &Vector3<f64>, full: bool, sc: &Scales
 /// Forward-difference columns `∂r/∂x_j` of the scaled residual at `x`, with the end state and
 /// step of each perturbed integration (Newton, the IFT Jacobians and the stability indicator all
 /// start from these).
-pub(crate) fn residual_columns(
+fn residual_columns(
     params: &CatheterParams,
     input: &CatheterInput,
     x: &DVector<f64>,
@@ -280,13 +292,18 @@ pub(crate) fn tip_outputs(params: &CatheterParams, end: &RodState) -> [f64; 6] {
     [p[0], p[1], p[2], h[0], h[1], h[2]]
 }
 
-/// `[∂r/∂x; ∂(p_tip, h_tip)/∂x]` by forward differences at `x`, from the residual columns.
-fn stacked_jacobian(
+/// `[∂r/∂x; ∂(p_tip, h_tip)/∂x]` by forward differences at `x` (residual `r`, end state `end`):
+/// one integration per unknown.
+pub(crate) fn sensitivity_at(
     params: &CatheterParams,
-    jr: DMatrix<f64>,
-    ends: &[(RodState, f64)],
+    input: &CatheterInput,
+    x: &DVector<f64>,
+    r: &DVector<f64>,
     end: &RodState,
+    full: bool,
+    sc: &Scales,
 ) -> Sensitivity {
+    let (jr, ends) = residual_columns(params, input, x, r, full, sc);
     let y0 = tip_outputs(params, end);
     let phi = DMatrix::from_fn(6, ends.len(), |i, j| {
         let (e, h) = &ends[j];
@@ -408,8 +425,7 @@ pub fn solve(
             });
         }
         iterations += 1;
-        let (jac, ends) = residual_columns(params, input, &x, &r, full, &sc);
-        let mut sens = stacked_jacobian(params, jac, &ends, &end);
+        let mut sens = sensitivity_at(params, input, &x, &r, &end, full, &sc);
         let step = sens
             .jr
             .clone()

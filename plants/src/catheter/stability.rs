@@ -59,10 +59,8 @@ pub fn stability(
 ) -> Result<Stability, CatheterError> {
     let tip = |r: Matrix3<f64>| {
         let mut y = RodState {
-            p: solution.end_position,
             r,
-            n: Vector3::zeros(),
-            m: Vector3::zeros(),
+            ..solution.end_state()
         };
         let (n, m) = tip_wrench(params, input, &y);
         y.n = n;
