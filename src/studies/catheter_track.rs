@@ -316,7 +316,7 @@ pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackR
     let duration = path_duration(config);
     let frames = (duration / frame).ceil() as usize;
     let mut samples = Vec::with_capacity(frames + 1);
-    let (mut next_control, mut u) = (0.0, u0);
+    let (mut next_control, mut u, mut tip) = (0.0, u0, Vector3::zeros());
     let (mut update_time, mut updates, mut horizon_sum, mut limited) =
         (0.0, 0usize, 0usize, 0usize);
     for f in 0..=frames {
@@ -337,11 +337,12 @@ pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackR
             limited += usize::from(up.limited);
             u = up.u;
             next_control += config.control_dt;
+            // quasi-static: the truth moves only when the held control does (frame 0 is a tick)
+            tip = truth
+                .solve_at(&Vector3::zeros(), &u, t)
+                .map_err(|e| fail(&format!("truth at t = {t:.2} s"), &e))?
+                .tip_position;
         }
-        let tip = truth
-            .solve_at(&Vector3::zeros(), &u, t)
-            .map_err(|e| fail(&format!("truth at t = {t:.2} s"), &e))?
-            .tip_position;
         let target = cube_target(config, t);
         let noise = Vector3::from_fn(|_, _| {
             let z: f64 = StandardNormal.sample(&mut rng);
