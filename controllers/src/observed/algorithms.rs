@@ -396,10 +396,54 @@ where
     }
 }
 
+/// Algorithm 3's inverse-free gain accumulator `G` (NU × η), eqs 54b–54d: `G₋₁ = [0 I] Q̀`,
+/// `G_k = G_{k−1} Φ_{k−1}ᵀ (I − K_k H_k)ᵀ` with `Φ₋₁ = I`.
+#[derive(Debug, Clone)]
+pub(crate) struct InverseFreeGain {
+    g: DMatrix<f64>,
+}
+
+/// One step folded into [`InverseFreeGain`]: `term = G_{k−1} Φ_{k−1}ᵀ S_k` (u₀ gains `term r_k`,
+/// eq 53) and `psi = term H_k Φ_{k−1} G_{k−1}ᵀ` (the decrease of `P₀[s]`, eq 58).
+pub(crate) struct GainStep {
+    pub(crate) term: DMatrix<f64>,
+    pub(crate) psi: DMatrix<f64>,
+}
+
+impl InverseFreeGain {
+    /// `G₋₁ = [0 I] Q̀`: the control rows of the augmented process noise (NX states first).
+    pub(crate) fn new(q: &DMatrix<f64>, nx: usize) -> Self {
+        Self {
+            g: q.rows(nx, q.nrows() - nx).into_owned(),
+        }
+    }
+
+    /// Folds step k with its `Φ_{k−1}` (`None` at k = 0: the identity), `S_k`, `K_k` and `H_k`,
+    /// and advances `G` to `G_k`.
+    pub(crate) fn advance(
+        &mut self,
+        phi: Option<&DMatrix<f64>>,
+        s: &DMatrix<f64>,
+        gain: &DMatrix<f64>,
+        h: &DMatrix<f64>,
+    ) -> GainStep {
+        let g_phi = match phi {
+            Some(phi) => &self.g * phi.transpose(),
+            None => self.g.clone(),
+        };
+        let term = &g_phi * s;
+        let psi = &term * h * g_phi.transpose();
+        let eta = gain.nrows();
+        let ikh_t = (DMatrix::<f64>::identity(eta, eta) - gain * h).transpose();
+        self.g = g_phi * ikh_t;
+        GainStep { term, psi }
+    }
+}
+
 enum Accumulator {
     /// Algorithm 3: `G`, `tr P₀[s]`, and the last metrics.
     Efficient {
-        g: DMatrix<f64>,
+        g: InverseFreeGain,
         trace: f64,
         rho: f64,
         tau: f64,
@@ -421,10 +465,9 @@ fn spectral_norm(m: &DMatrix<f64>) -> f64 {
 
 impl Accumulator {
     fn efficient(select_u: &DMatrix<f64>, q: &DMatrix<f64>) -> Self {
-        let g = select_u * q;
         Self::Efficient {
             trace: (select_u * q * select_u.transpose()).trace(),
-            g,
+            g: InverseFreeGain::new(q, select_u.ncols() - select_u.nrows()),
             rho: f64::NAN,
             tau: f64::NAN,
         }
@@ -448,35 +491,21 @@ impl Accumulator {
     ) -> Result<(), ObservedControlError> {
         match self {
             Self::Efficient { g, trace, rho, tau } => {
-                // Φ_{k−1} (identity at k = 0)
-                let term = match &step.phi {
-                    Some(phi) => &*g * phi.transpose() * &step.s,
-                    None if prev.is_none() => &*g * &step.s,
-                    None => {
-                        return Err(ObservedControlError::Settings {
-                            name: "backend",
-                            why: "Algorithm 3 needs Φ".into(),
-                        });
-                    }
-                };
+                if step.phi.is_none() && prev.is_some() {
+                    return Err(ObservedControlError::Settings {
+                        name: "backend",
+                        why: "Algorithm 3 needs Φ".into(),
+                    });
+                }
+                let GainStep { term, psi } =
+                    g.advance(step.phi.as_ref(), &step.s, &step.gain, &step.h);
                 let du = &term * &step.residual;
                 for i in 0..NU {
                     u0[i] += du[i];
                 }
-                let phi_g = match &step.phi {
-                    Some(phi) => phi * g.transpose(),
-                    None => g.transpose(),
-                };
-                let psi = &term * &step.h * &phi_g;
                 *trace -= psi.trace();
                 *rho = spectral_norm(&term);
                 *tau = psi.trace() / *trace;
-                let eye = DMatrix::<f64>::identity(step.gain.nrows(), step.gain.nrows());
-                let ikh_t = (&eye - &step.gain * &step.h).transpose();
-                *g = match &step.phi {
-                    Some(phi) => &*g * phi.transpose() * ikh_t,
-                    None => &*g * ikh_t,
-                };
             }
             Self::ForwardOnly {
                 gamma,

@@ -6,8 +6,11 @@
 use nalgebra::{DMatrix, DVector, SVector};
 use steer_framework::DiscretePlant;
 
+use super::algorithms::InverseFreeGain;
 use super::linalg::innovation_gains;
-use super::{ControlProblem, Objective, ObservedControlError};
+use super::{
+    Algorithm, Backend, ControlProblem, HorizonSettings, Objective, ObservedControlError, solve,
+};
 
 /// The reactive gain and the linear model of Algorithm 4.
 ///
@@ -35,8 +38,6 @@ use super::{ControlProblem, Objective, ObservedControlError};
 pub struct AnyTimeController<const NX: usize, const NU: usize> {
     /// `∂u₀[s]/∂χ₀` of the infinite-horizon problem (NU × η).
     reactive: DMatrix<f64>,
-    /// The constant augmented transition Φ.
-    phi: DMatrix<f64>,
     /// Steps the reactive recursion took to converge.
     converged_after: usize,
 }
@@ -65,9 +66,7 @@ impl<const NX: usize, const NU: usize> AnyTimeController<NX, NU> {
         let zero = DVector::zeros(eta);
         let (_, phi) = problem.predict(&zero, &SVector::zeros(), 0.0, 0)?;
         let q = problem.process();
-        let mut g = DMatrix::zeros(NU, eta);
-        g.view_mut((0, NX), (NU, NU))
-            .copy_from(&q.view((NX, NX), (NU, NU)));
+        let mut g = InverseFreeGain::new(q, NX);
         let mut p = q.clone();
         let mut sens = DMatrix::<f64>::identity(eta, eta);
         let mut reactive = DMatrix::zeros(NU, eta);
@@ -79,26 +78,18 @@ impl<const NX: usize, const NU: usize> AnyTimeController<NX, NU> {
             }
             let m = problem.measure(&zero, k, 0.0)?;
             let (s, gain) = innovation_gains(&p, &m, k)?;
-            let term = if k > 0 {
-                &g * phi.transpose() * &s
-            } else {
-                &g * &s
-            };
+            let term = g
+                .advance((k > 0).then_some(&phi), &s, &gain, &m.sensitivity)
+                .term;
             // r_k = z − H χ_k⁻ with ∂χ_k⁻/∂χ₀ = sens
             let contribution = -(&term * &m.sensitivity * &sens);
             reactive += &contribution;
             let ikh = &eye - &gain * &m.sensitivity;
-            g = if k > 0 {
-                &g * phi.transpose() * ikh.transpose()
-            } else {
-                &g * ikh.transpose()
-            };
             sens = &phi * &ikh * &sens;
             p = &ikh * &p;
             if k > 0 && contribution.norm() < 1e-14 * reactive.norm().max(1.0) {
                 return Ok(Self {
                     reactive,
-                    phi,
                     converged_after: k,
                 });
             }
@@ -159,38 +150,22 @@ impl<const NX: usize, const NU: usize> AnyTimeController<NX, NU> {
                 why: "Algorithm 4 needs H₀ = I (every state and control referenced)".into(),
             });
         }
-        // anticipatory pass from χ₀⁻ = z₀ (Algorithm 4's loop, u_a accumulated from 0)
-        let q = problem.process();
-        let eye = DMatrix::<f64>::identity(eta, eta);
-        let mut g = DMatrix::zeros(NU, eta);
-        g.view_mut((0, NX), (NU, NU))
-            .copy_from(&q.view((NX, NX), (NU, NU)));
-        let (mut chi, mut p) = (z0.clone(), q.clone());
-        let mut ua = DVector::zeros(NU);
-        for k in 0..=steps {
-            if k > 0 {
-                chi = &self.phi * &chi;
-                p = &self.phi * &p * self.phi.transpose() + q;
-            }
-            let m = problem.measure(&chi, k, t0 + k as f64 * problem.dt())?;
-            let (s, gain) = innovation_gains(&p, &m, k)?;
-            let term = if k > 0 {
-                &g * self.phi.transpose() * &s
-            } else {
-                &g * &s
-            };
-            ua += &term * &m.residual;
-            chi += &gain * &m.residual;
-            let ikh = &eye - &gain * &m.sensitivity;
-            g = if k > 0 {
-                &g * self.phi.transpose() * ikh.transpose()
-            } else {
-                &g * ikh.transpose()
-            };
-            p = &ikh * &p;
-        }
+        // the anticipatory pass is Algorithm 3 from χ₀⁻ = z₀ (Algorithm 4's loop): it returns
+        // z₀,u + u_a
+        let (zx, zu) = ControlProblem::<P, O, NX, NU, NP>::split(&z0);
+        let anticipatory = solve(
+            problem,
+            &zx,
+            &zu,
+            t0,
+            &[],
+            &HorizonSettings::fixed(steps),
+            Algorithm::Efficient,
+            Backend::Ekf,
+        )?
+        .u;
         // u₀ = z₀,u + u_a + (∂u₀/∂χ₀)(χ₀ − z₀)
         let react = &self.reactive * (&chi0 - &z0);
-        Ok(SVector::from_fn(|i, _| z0[NX + i] + ua[i] + react[i]))
+        Ok(SVector::from_fn(|i, _| anticipatory[i] + react[i]))
     }
 }
