@@ -5,6 +5,7 @@ use serde::Serialize;
 use steer_framework::DiscretePlant;
 
 use super::linalg::{finite, innovation_gains, psd_pseudo_inverse, psd_sqrt};
+use super::objective::stack;
 use super::{ControlProblem, Objective, ObservedControlError};
 
 /// Which observed-control algorithm runs the horizon.
@@ -195,7 +196,7 @@ where
     let q = problem.process();
     let pass = Pass::new(problem, backend, drift, t0);
     // k = 0: the current state, known exactly, and the last control with covariance R̃⁻¹
-    let chi0 = DVector::from_iterator(eta, x0.iter().chain(u_last.iter()).copied());
+    let chi0 = stack(x0, u_last);
     let mut step = pass.update(chi0, q.clone(), None, 0)?;
     let select_u = {
         let mut s = DMatrix::zeros(NU, eta);

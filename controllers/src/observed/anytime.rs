@@ -8,6 +8,7 @@ use steer_framework::DiscretePlant;
 
 use super::algorithms::InverseFreeGain;
 use super::linalg::innovation_gains;
+use super::objective::stack;
 use super::{
     Algorithm, Backend, ControlProblem, HorizonSettings, Objective, ObservedControlError, solve,
 };
@@ -140,7 +141,7 @@ impl<const NX: usize, const NU: usize> AnyTimeController<NX, NU> {
         O: Objective<NX, NU>,
     {
         let eta = NX + NU;
-        let chi0 = DVector::from_iterator(eta, x0.iter().chain(u_last.iter()).copied());
+        let chi0 = stack(x0, u_last);
         // z₀ as an augmented state: the residual at χ = 0 is z₀ (H₀ = I)
         let zero = DVector::zeros(eta);
         let z0 = problem.measure(&zero, 0, t0)?.residual;

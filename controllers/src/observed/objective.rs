@@ -155,7 +155,8 @@ fn wrap(a: f64) -> f64 {
     }
 }
 
-fn stack<const NX: usize, const NU: usize>(
+/// The augmented state `χ = [x; u]` (the inverse of `ControlProblem::split`).
+pub(crate) fn stack<const NX: usize, const NU: usize>(
     x: &SVector<f64, NX>,
     u: &SVector<f64, NU>,
 ) -> DVector<f64> {

@@ -4,6 +4,7 @@ use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use steer_framework::{DiscretePlant, linearize};
 
 use super::linalg::spd_inverse;
+use super::objective::stack;
 use super::{Objective, ObservedControlError};
 
 /// A predictive-control problem: a discrete plant `x⁺ = F(x, u, p, t, Δt)`, an [`Objective`], the
@@ -152,11 +153,7 @@ where
         let mut phi = DMatrix::identity(NX + NU, NX + NU);
         phi.view_mut((0, 0), (NX, NX)).copy_from(&lin.a);
         phi.view_mut((0, NX), (NX, NU)).copy_from(&lin.b);
-        let next = DVector::from_iterator(
-            NX + NU,
-            lin.next.iter().copied().chain((u + drift).iter().copied()),
-        );
-        Ok((next, phi))
+        Ok((stack(&lin.next, &(u + drift)), phi))
     }
 
     /// The augmented transition without Jacobians (sigma points).
@@ -172,10 +169,7 @@ where
             .plant
             .transition(&x, &u, &self.params, t, self.dt)
             .map_err(|source| ObservedControlError::Model { step, source })?;
-        Ok(DVector::from_iterator(
-            NX + NU,
-            next.iter().copied().chain((u + drift).iter().copied()),
-        ))
+        Ok(stack(&next, &(u + drift)))
     }
 
     /// The objective's pseudo-measurement at step `k`.
