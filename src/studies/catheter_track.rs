@@ -248,13 +248,7 @@ pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackR
         move |_, t| cube_target(&cfg, t),
     )
     .map_err(|e| fail("objective", &e))?;
-    let [sl, sb] = config.rate_sigma;
-    let rate_weight = SMatrix::<f64, 4, 4>::from_diagonal(&SVector::from([
-        1.0 / (sl * sl),
-        1.0 / (sb * sb),
-        1.0 / (sb * sb),
-        1.0 / (sb * sb),
-    ]));
+    let rate_weight = super::observed::first_and_field_rate_weight(config.rate_sigma);
     let problem = ControlProblem::new(
         catheter_disturbance_walk(),
         SVector::<f64, 0>::zeros(),

@@ -375,6 +375,13 @@ impl Default for NeedleObservedConfig {
     }
 }
 
+/// The control-rate weight `R̃ = diag(1/σ₀², 1/σ_B², 1/σ_B², 1/σ_B²)` of a control `[u₀, B]`
+/// from its per-step random-walk σ's `[σ₀, σ_B]` (speed or length, then the field).
+pub(crate) fn first_and_field_rate_weight([first, field]: [f64; 2]) -> SMatrix<f64, 4, 4> {
+    let (a, b) = (1.0 / (first * first), 1.0 / (field * field));
+    SMatrix::from_diagonal(&SVector::from([a, b, b, b]))
+}
+
 /// Outcome of the needle run (errors are the true tip against the target, per control step).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct NeedleObservedReport {
@@ -426,13 +433,7 @@ pub fn run_needle_observed(
         SMatrix::<f64, 3, 3>::identity() / config.target_sigma.powi(2),
         move |_, t| reference.reference(t, speed).p,
     )?;
-    let [sv, sb] = config.rate_sigma;
-    let rate = SMatrix::<f64, 4, 4>::from_diagonal(&SVector::from([
-        1.0 / (sv * sv),
-        1.0 / (sb * sb),
-        1.0 / (sb * sb),
-        1.0 / (sb * sb),
-    ]));
+    let rate = first_and_field_rate_weight(config.rate_sigma);
     let problem = ControlProblem::new(model, kappa, config.control_period, tracking, rate)
         .map_err(|e| StudyError::Config(e.to_string()))?;
     let mut controller = ObservedController::new(problem, SVector::from([speed, 0.0, 0.0, 0.0]))
@@ -464,15 +465,14 @@ pub fn run_needle_observed(
         x[4] = h[1];
         x[5] = h[2];
     }
-    let converged = errors.iter().position(|e| *e < 1.0);
-    let tail = converged.map(|i| &errors[i..]);
+    let stats = super::tracking::ErrorStats::of(&errors);
     let n = errors.len().max(1) as f64;
     Ok(NeedleObservedReport {
         config: *config,
-        avg_error_mm: errors.iter().sum::<f64>() / n,
-        converged_avg_error_mm: tail.map(|t| t.iter().sum::<f64>() / t.len() as f64),
-        final_error_mm: errors.last().copied().unwrap_or(f64::NAN),
-        max_error_mm: tail.map(|t| t.iter().fold(0.0_f64, |m, e| m.max(*e))),
+        avg_error_mm: stats.avg,
+        converged_avg_error_mm: stats.converged_avg,
+        final_error_mm: stats.final_error,
+        max_error_mm: stats.converged_max,
         mean_update_ms: elapsed * 1e3 / n,
         mean_horizon: horizon as f64 / n,
         errors_mm: errors,

@@ -235,6 +235,34 @@ pub struct TrackReport {
     pub samples: Vec<TrackSample>,
 }
 
+/// Tracking-error statistics of a run, mm: convergence is the first error below 1 mm.
+pub(crate) struct ErrorStats {
+    /// Mean over the run.
+    pub(crate) avg: f64,
+    /// Mean from convergence on.
+    pub(crate) converged_avg: Option<f64>,
+    /// Largest from convergence on.
+    pub(crate) converged_max: Option<f64>,
+    /// The last error.
+    pub(crate) final_error: f64,
+    /// Index of convergence.
+    pub(crate) converged_at: Option<usize>,
+}
+
+impl ErrorStats {
+    pub(crate) fn of(errors: &[f64]) -> Self {
+        let converged_at = errors.iter().position(|e| *e < 1.0);
+        let after = converged_at.map(|k| &errors[k..]);
+        Self {
+            avg: errors.iter().sum::<f64>() / errors.len().max(1) as f64,
+            converged_avg: after.map(|a| a.iter().sum::<f64>() / a.len().max(1) as f64),
+            converged_max: after.map(|a| a.iter().copied().fold(0.0, f64::max)),
+            final_error: errors.last().copied().unwrap_or(f64::NAN),
+            converged_at,
+        }
+    }
+}
+
 /// Thesis Table 2.2 noise (per second; the heading block is the MNM's tr(Q_h)/3) and R_p.
 const Q_P: f64 = 1.1e-7;
 const Q_H: f64 = 6.65e-4;
@@ -413,9 +441,7 @@ pub fn run_track(cfg: &TrackConfig) -> Result<TrackReport, StudyError> {
     .map_err(|e| StudyError::Config(format!("closed loop: {e}")))?;
     let wall_seconds = wall.elapsed().as_secs_f64();
     let errors: Vec<f64> = samples.iter().map(|s| s.error_mm).collect();
-    let n = errors.len().max(1) as f64;
-    let converged = samples.iter().position(|s| s.error_mm < 1.0);
-    let after = converged.map(|k| &errors[k..]);
+    let stats = ErrorStats::of(&errors);
     let mut case_counts = [0usize; 4];
     for s in &samples {
         if (1..=4).contains(&s.case) {
@@ -426,11 +452,11 @@ pub fn run_track(cfg: &TrackConfig) -> Result<TrackReport, StudyError> {
         config: *cfg,
         path_length_m: path.length(),
         duration_s: duration,
-        avg_error_mm: errors.iter().sum::<f64>() / n,
-        converged_avg_error_mm: after.map(|a| a.iter().sum::<f64>() / a.len().max(1) as f64),
-        final_error_mm: errors.last().copied().unwrap_or(f64::NAN),
-        max_error_mm: after.map(|a| a.iter().copied().fold(0.0, f64::max)),
-        converged_at_s: converged.map(|k| samples[k].t),
+        avg_error_mm: stats.avg,
+        converged_avg_error_mm: stats.converged_avg,
+        final_error_mm: stats.final_error,
+        max_error_mm: stats.converged_max,
+        converged_at_s: stats.converged_at.map(|k| samples[k].t),
         case_counts,
         control_steps: steps,
         clipped_commands: device.clipped_commands(),
