@@ -209,16 +209,20 @@ where
         Algorithm::Naive => Accumulator::Naive(Vec::new()),
     };
     let mut u0 = *u_last;
-    acc.absorb(&mut u0, &step, None)?;
+    acc.absorb(&mut u0, &step, true)?;
     let mut plan = vec![split_u::<NX, NU>(&step.post)];
     let mut terminated = false;
     let mut k = 0;
     while k < horizon.max_steps {
         k += 1;
         let next = pass.advance(&step, k)?;
-        acc.absorb(&mut u0, &next, Some(&step))?;
+        acc.absorb(&mut u0, &next, false)?;
         plan.push(split_u::<NX, NU>(&next.post));
-        step = next;
+        let done = std::mem::replace(&mut step, next);
+        if let Accumulator::Naive(steps) = &mut acc {
+            // the backward pass needs every filtered step: keep it (moved, not copied)
+            steps.push(done);
+        }
         let (rho, tau) = acc.metrics();
         if k >= horizon.min_steps && rho <= horizon.rho_tolerance && tau <= horizon.tau_tolerance {
             terminated = k < horizon.max_steps;
@@ -483,16 +487,16 @@ impl Accumulator {
         }
     }
 
-    /// Folds step `k` (after `prev`, none at k = 0) into `u₀[s]`.
+    /// Folds step `k` (`first`: k = 0) into `u₀[s]` (Algorithm 1 keeps its steps in `solve`).
     fn absorb<const NU: usize>(
         &mut self,
         u0: &mut SVector<f64, NU>,
         step: &Step,
-        prev: Option<&Step>,
+        first: bool,
     ) -> Result<(), ObservedControlError> {
         match self {
             Self::Efficient { g, trace, rho, tau } => {
-                if step.phi.is_none() && prev.is_some() {
+                if step.phi.is_none() && !first {
                     return Err(ObservedControlError::Settings {
                         name: "backend",
                         why: "Algorithm 3 needs Φ".into(),
@@ -526,11 +530,7 @@ impl Accumulator {
                 *rho = spectral_norm(&(&*gamma * &step.gain));
                 *tau = dp.trace() / puu.trace();
             }
-            Self::Naive(steps) => {
-                if let Some(p) = prev {
-                    steps.push(p.clone());
-                }
-            }
+            Self::Naive(_) => {}
         }
         Ok(())
     }
