@@ -131,6 +131,7 @@ pub struct RodState {
 
 impl RodState {
     /// `self + w t`, component by component (RK stages, tangents).
+    #[inline]
     pub(crate) fn plus(&self, t: &RodState, w: f64) -> RodState {
         RodState {
             p: self.p + t.p * w,
