@@ -7,7 +7,7 @@ use std::hint::black_box;
 use steer::controllers::paths::{Path, rounded_cube};
 use steer::controllers::{LyapunovController, LyapunovSettings, Reference};
 use steer::framework::{Discretized, Gaussian, Rk4};
-use steer::observers::{Ekf, EkfSettings, ProcessNoise, SensorModel, StateSpaceModel};
+use steer::observers::{Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, StateSpaceModel};
 use steer::plants::{PositionCamera, TipNeedle};
 use steer::studies::run_montecarlo;
 
@@ -64,7 +64,7 @@ fn bench_control(c: &mut Criterion) {
             let u = SVector::from([1e-3, 0.0, 0.01, 0.0]);
             for k in 1..=6 {
                 let _ = ekf.predict(&u, 1.0 / 30.0);
-                let _ = ekf.update(0, &[0.0, 0.0, 1e-3 * k as f64 / 30.0], &u);
+                let _ = ekf.correct(0, &[0.0, 0.0, 1e-3 * k as f64 / 30.0], &u);
             }
             let x = ekf.belief().mean;
             let r = path.reference(ekf.time(), 1e-3);

@@ -7,7 +7,7 @@ use std::hint::black_box;
 use steer_framework::measurements::{MeasurementLog, SensorChannel};
 use steer_framework::{Discretized, Gaussian, InputSchedule, Plant, Rk4};
 use steer_observers::{
-    Ekf, EkfSettings, ProcessNoise, SensorModel, StateSpaceModel, filter, smooth,
+    Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, StateSpaceModel, filter, smooth,
 };
 use steer_plants::{FieldSensor, FullState, MagneticNeedle, PositionCameraXY};
 
@@ -42,14 +42,14 @@ fn bench_ekf(c: &mut Criterion) {
         b.iter(|| {
             let mut ekf = Ekf::new(&model, prior, 0.0, EkfSettings::default());
             let _ = ekf.predict(black_box(&u), 1.0 / 18.0);
-            ekf.update(1, black_box(&[0.0, -1.0, 0.0]), &u)
+            ekf.correct(1, black_box(&[0.0, -1.0, 0.0]), &u)
         })
     });
     c.bench_function("ekf_needle_predict_plus_camera_update", |b| {
         b.iter(|| {
             let mut ekf = Ekf::new(&model, prior, 0.0, EkfSettings::default());
             let _ = ekf.predict(black_box(&u), 1.0 / 18.0);
-            ekf.update(0, black_box(&[0.0, -1e-4]), &u)
+            ekf.correct(0, black_box(&[0.0, -1e-4]), &u)
         })
     });
 }

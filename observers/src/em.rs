@@ -235,7 +235,8 @@ fn divergence(e: &EstimationError) -> EmStatus {
             matches!(source, steer_framework::ModelError::Singular { .. }),
         ),
         EstimationError::NotPositiveDefinite { step, t, .. }
-        | EstimationError::NonFinite { step, t, .. } => (Some(*step), Some(*t), false),
+        | EstimationError::NonFinite { step, t, .. }
+        | EstimationError::Inference { step, t, .. } => (Some(*step), Some(*t), false),
         _ => (None, None, false),
     };
     EmStatus::Diverged {
@@ -449,10 +450,16 @@ where
         let mut q_new = SMatrix::<f64, NX, NX>::from_column_slice(
             settings.q_structure.apply(&q_est, &q_old).as_slice(),
         );
-        if let Ok(rep) = make_symmetric_psd(&mut q_new, 0.0)
-            && rep.changed()
-        {
-            result.psd_repairs += 1;
+        match make_symmetric_psd(&mut q_new, 0.0) {
+            Ok(rep) if rep.changed() => result.psd_repairs += 1,
+            Ok(_) => {}
+            Err(e) => {
+                result.status = divergence(&EstimationError::Covariance {
+                    what: "M-step estimate of Q",
+                    source: e,
+                });
+                return Ok(result);
+            }
         }
         // M-step: every R_j
         let mut r_sum: Vec<DMatrix<f64>> = r
@@ -500,10 +507,16 @@ where
             }
             // keep R invertible: raise its spectrum to a tiny positive floor (reported)
             let floor = 1e-12 * m.amax().max(f64::MIN_POSITIVE);
-            if let Ok(rep) = make_dynamic_symmetric_psd(&mut m, floor)
-                && rep.changed()
-            {
-                result.psd_repairs += 1;
+            match make_dynamic_symmetric_psd(&mut m, floor) {
+                Ok(rep) if rep.changed() => result.psd_repairs += 1,
+                Ok(_) => {}
+                Err(e) => {
+                    result.status = divergence(&EstimationError::Covariance {
+                        what: "M-step estimate of R",
+                        source: e,
+                    });
+                    return Ok(result);
+                }
             }
             r_new.push(m);
         }

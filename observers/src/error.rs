@@ -2,6 +2,8 @@
 
 use steer_framework::{CovarianceError, DataError, ModelError};
 
+use crate::inference::InferenceError;
+
 /// A failure of an estimator, with the time index and the sensor or matrix involved.
 ///
 /// # Example
@@ -31,6 +33,19 @@ pub enum EstimationError {
         /// Sensor name, or `-` for none.
         sensor: String,
         /// Grid index.
+        step: usize,
+        /// Time, s.
+        t: f64,
+    },
+    /// A Gaussian operation of the inference core failed (a covariance that lost its
+    /// definiteness, an innovation covariance that is not positive definite, …).
+    #[error("{source} (sensor `{}`, step {step}, t = {t} s)", sensor.as_deref().unwrap_or("-"))]
+    Inference {
+        /// What failed.
+        source: InferenceError,
+        /// The sensor, for a correction.
+        sensor: Option<String>,
+        /// Grid index (or prediction count of an online filter).
         step: usize,
         /// Time, s.
         t: f64,

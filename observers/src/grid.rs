@@ -8,6 +8,27 @@ use crate::{EstimationError, StateSpaceModel};
 /// Times closer than this (seconds) are one grid point.
 pub const TIME_MERGE_TOLERANCE: f64 = 1e-9;
 
+/// The number of equal pieces an interval of `dt` seconds is split into so that none exceeds
+/// `max_step`. An interval within a relative 1e-9 of a whole multiple of `max_step` is that
+/// multiple: round-off in `dt` never adds a piece (0.3 s at a 0.1 s maximum is 3 steps of 0.1 s).
+///
+/// # Example
+/// ```
+/// use steer_observers::substeps;
+/// assert_eq!(substeps(3.0 * 0.1, 0.1), 3); // 0.30000000000000004 / 0.1
+/// assert_eq!(substeps(0.25, 0.1), 3);
+/// assert_eq!(substeps(0.05, 0.1), 1);
+/// ```
+pub fn substeps(dt: f64, max_step: f64) -> usize {
+    let ratio = dt / max_step;
+    let whole = ratio.round();
+    if whole >= 1.0 && (ratio - whole).abs() <= 1e-9 * whole {
+        whole as usize
+    } else {
+        ratio.ceil().max(1.0) as usize
+    }
+}
+
 /// Grid points and, for each, the measurements applied there (sensor index in the model,
 /// record index in the log), in log order.
 ///
@@ -97,7 +118,7 @@ impl TimeGrid {
                 Some(&last) if t - last <= TIME_MERGE_TOLERANCE => {}
                 Some(&last) => {
                     if let Some(h) = max_step {
-                        let pieces = ((t - last) / h).ceil() as usize;
+                        let pieces = substeps(t - last, h);
                         for k in 1..pieces {
                             times.push(last + (t - last) * k as f64 / pieces as f64);
                         }

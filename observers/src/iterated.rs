@@ -10,9 +10,10 @@ use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use serde::Serialize;
 use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog};
 
-use crate::ekf::{Linearization, forward_pass};
+use crate::pass::{Relinearized, run_pass};
 use crate::{
-    EkfSettings, EstimationError, FilterPass, Smoothed, StateSpaceModel, TimeGrid, filter, smooth,
+    Ekf, EkfSettings, EstimationError, FilterPass, Smoothed, StateSpaceModel, TimeGrid, filter,
+    smooth,
 };
 
 /// Runs one extended Kalman smoother pass (EKF forward, RTS backward) over recorded data.
@@ -80,14 +81,22 @@ pub struct InitialConditionResult<const NX: usize> {
     pub moves: Vec<f64>,
 }
 
-fn mahalanobis<const NX: usize>(d: &SVector<f64, NX>, cov: &SMatrix<f64, NX, NX>) -> f64 {
-    match cov.cholesky() {
-        Some(c) => {
-            let z = c.l().solve_lower_triangular(d).unwrap_or(*d);
-            z.norm()
-        }
-        None => d.norm(),
-    }
+/// `√(dᵀ P⁻¹ d)`; a prior covariance that is not positive definite is an error (the move of
+/// the initial state cannot be measured in its standard deviations).
+fn mahalanobis<const NX: usize>(
+    d: &SVector<f64, NX>,
+    cov: &SMatrix<f64, NX, NX>,
+    t: f64,
+) -> Result<f64, EstimationError> {
+    let not_pd = || EstimationError::NotPositiveDefinite {
+        which: "prior covariance (the IEKS measures the move of x₀ in its standard deviations)",
+        sensor: "-".into(),
+        step: 0,
+        t,
+    };
+    let chol = cov.cholesky().ok_or_else(not_pd)?;
+    let z = chol.l().solve_lower_triangular(d).ok_or_else(not_pd)?;
+    Ok(z.norm())
 }
 
 /// The thesis's IEKS on the initial condition: run the EKS, set `x₀ ← x̂(0|N)` (the prior
@@ -133,19 +142,12 @@ where
     let mut moves = Vec::new();
     let mut passes = 0;
     loop {
-        let pass = forward_pass(
-            model,
-            &current,
-            inputs,
-            log,
-            grid,
-            ekf,
-            Linearization::AtEstimate,
-        )?;
+        let t0 = grid.times.first().copied().unwrap_or_default();
+        let pass = run_pass(&mut Ekf::new(model, current, t0, *ekf), inputs, log, grid)?;
         let smoothed = smooth(&pass)?;
         passes += 1;
         let x0 = smoothed.means.first().copied().unwrap_or(current.mean);
-        let step = mahalanobis(&(x0 - current.mean), &prior.cov);
+        let step = mahalanobis(&(x0 - current.mean), &prior.cov, t0)?;
         moves.push(step);
         let converged = step < settings.tolerance;
         if converged || passes >= settings.max_passes {
@@ -367,15 +369,7 @@ where
     let cost_of = |states: &[SVector<f64, NX>]| {
         cost_fn.evaluate(model, prior, inputs, log, &grid, states, &prior_inv)
     };
-    let first = forward_pass(
-        model,
-        prior,
-        inputs,
-        log,
-        &grid,
-        ekf,
-        Linearization::AtEstimate,
-    )?;
+    let first = run_pass(&mut Ekf::new(model, *prior, t0, *ekf), inputs, log, &grid)?;
     let mut best = smooth(&first)?;
     let mut cost = cost_of(&best.means)?;
     let mut costs = vec![cost];
@@ -392,11 +386,12 @@ where
             Damping::LevenbergMarquardt { .. } => Some((lambda, &scale)),
             _ => None,
         };
-        let how = Linearization::About {
+        let mut relinearized = Relinearized {
+            ekf: Ekf::new(model, *prior, t0, *ekf),
             nominal: &best.means,
             damping,
         };
-        let pass = forward_pass(model, prior, inputs, log, &grid, ekf, how)?;
+        let pass = run_pass(&mut relinearized, inputs, log, &grid)?;
         let candidate = smooth(&pass)?;
         let mut new_cost = cost_of(&candidate.means)?;
         let mut accepted = candidate;

@@ -1,9 +1,12 @@
 //! # steer-observers
 //!
-//! State and parameter estimation for any plant written against `steer_framework` traits:
-//! - [`filter`] / [`Ekf`]: the extended Kalman filter with asynchronous multi-rate sensors
-//!   (sequential Joseph-form updates, NIS gating, innovations and log-likelihood per update);
-//! - [`smooth`]: the extended RTS smoother with lag-one cross-covariances;
+//! State and parameter estimation for any plant written against `steer_framework` traits, all on
+//! one Gaussian-inference core ([`inference`], shared with observed control):
+//! - the [`Filter`] trait and its online filters [`Ekf`], [`Ukf`] and [`SquareRootEkf`], with
+//!   asynchronous multi-rate sensors (sequential Joseph-form or square-root updates, NIS gating,
+//!   innovations and log-likelihood per update); [`filter`], [`filter_unscented`] and
+//!   [`filter_square_root`] run them over recorded data;
+//! - [`smooth`]: the RTS smoother (extended or unscented) with lag-one cross-covariances;
 //! - [`smooth_initial_condition`] (the thesis's IEKS) and [`smooth_gauss_newton`] (Gauss–Newton
 //!   IEKS with Levenberg–Marquardt or line-search damping);
 //! - [`identify`]: EM identification of `Q`, each sensor's `R` and the model parameters
@@ -21,21 +24,30 @@ mod augment;
 mod ekf;
 mod em;
 mod error;
+mod filter;
 mod grid;
+pub mod inference;
 mod iterated;
 mod model;
+mod pass;
 mod rts;
 mod sensor;
+mod square_root_ekf;
+mod ukf;
 
 pub use augment::Augmented;
-pub use ekf::{Ekf, EkfSettings, FilterPass, FilterStep, RepairRecord, UpdateRecord, filter};
+pub use ekf::{Ekf, EkfSettings};
 pub use em::{EmIteration, EmResult, EmSettings, EmStatus, Structure, identify};
 pub use error::EstimationError;
-pub use grid::{TIME_MERGE_TOLERANCE, TimeGrid};
+pub use filter::{Filter, Prediction, UpdateRecord};
+pub use grid::{TIME_MERGE_TOLERANCE, TimeGrid, substeps};
 pub use iterated::{
     Damping, GaussNewtonResult, GaussNewtonSettings, InitialConditionResult,
     InitialConditionSettings, smooth_data, smooth_gauss_newton, smooth_initial_condition,
 };
 pub use model::{ProcessNoise, SensorSpec, StateSpaceModel};
+pub use pass::{FilterPass, FilterStep, filter, filter_square_root, filter_unscented};
 pub use rts::{Smoothed, smooth};
 pub use sensor::{ObservationLinearization, ObservationModel, SensorModel};
+pub use square_root_ekf::SquareRootEkf;
+pub use ukf::Ukf;

@@ -2,6 +2,7 @@
 
 use nalgebra::{SMatrix, SVector};
 
+use crate::inference::{GainInverse, Moments, rts_step};
 use crate::{EstimationError, FilterPass};
 
 /// Smoothed means and covariances `x̂(n|N)`, `P(n|N)` at every grid point, and the lag-one
@@ -18,31 +19,19 @@ pub struct Smoothed<const NX: usize> {
     pub cross_covs: Vec<SMatrix<f64, NX, NX>>,
     /// Log-likelihood of the data under the model (from the forward pass).
     pub log_likelihood: f64,
+    /// Steps whose predicted covariance was singular, so the gain used its pseudo-inverse.
+    pub pseudo_inverse_steps: usize,
 }
 
-/// Solves `X P = B` for `X` with `P` symmetric positive definite (Cholesky, then LU).
-fn right_solve<const NX: usize>(
-    b: &SMatrix<f64, NX, NX>,
-    p: &SMatrix<f64, NX, NX>,
-) -> Option<SMatrix<f64, NX, NX>> {
-    // X P = B  ⇔  P Xᵀ = Bᵀ (P symmetric)
-    if let Some(chol) = p.cholesky() {
-        return Some(chol.solve(&b.transpose()).transpose());
-    }
-    // (static LU needs a dimension bound const-generic code cannot name: go through Dyn)
-    let pd = nalgebra::DMatrix::from_column_slice(NX, NX, p.as_slice());
-    let bt = nalgebra::DMatrix::from_column_slice(NX, NX, b.transpose().as_slice());
-    pd.lu()
-        .solve(&bt)
-        .map(|x| SMatrix::<f64, NX, NX>::from_column_slice(x.as_slice()).transpose())
-}
-
-/// Smooths a forward pass: `J(n) = P(n|n) A(n)ᵀ P(n+1|n)⁻¹`,
+/// Smooths a forward pass of any filter of this crate by the core's [`rts_step`] (the extended
+/// RTS smoother for the EKF, the unscented RTS smoother for the UKF):
+/// `J(n) = C(n) P(n+1|n)⁻¹` with `C(n) = Cov(x(n), x(n+1) | n)` (`P(n|n) A(n)ᵀ` for the EKF),
 /// `x̂(n|N) = x̂(n|n) + J(n)(x̂(n+1|N) − x̂(n+1|n))`,
 /// `P(n|N) = P(n|n) + J(n)(P(n+1|N) − P(n+1|n))J(n)ᵀ`, `P(n+1,n|N) = P(n+1|N) J(n)ᵀ`.
 ///
 /// # Errors
-/// [`EstimationError::NotPositiveDefinite`] when a predicted covariance is singular.
+/// [`EstimationError::Inference`] when a predicted covariance is not positive semidefinite or a
+/// smoothed value is not finite.
 ///
 /// # Example
 /// ```
@@ -79,33 +68,42 @@ pub fn smooth<const NX: usize>(pass: &FilterPass<NX>) -> Result<Smoothed<NX>, Es
             covs,
             cross_covs,
             log_likelihood: pass.log_likelihood,
+            pseudo_inverse_steps: 0,
         });
     };
     means[n - 1] = last.filtered_mean;
     covs[n - 1] = last.filtered_cov;
+    let mut pseudo_inverse_steps = 0;
     for k in (0..n - 1).rev() {
         let now = &pass.steps[k];
         let next = &pass.steps[k + 1];
-        let pa = now.filtered_cov * next.jacobian_in.transpose();
-        let gain = right_solve(&pa, &next.predicted_cov).ok_or_else(|| {
-            EstimationError::NotPositiveDefinite {
-                which: "predicted covariance in the smoother",
-                sensor: "-".into(),
-                step: k + 1,
-                t: next.t,
-            }
+        let step = rts_step(
+            Moments {
+                mean: &now.filtered_mean,
+                cov: &now.filtered_cov,
+            },
+            Moments {
+                mean: &next.predicted_mean,
+                cov: &next.predicted_cov,
+            },
+            &next.cross_in,
+            Moments {
+                mean: &means[k + 1],
+                cov: &covs[k + 1],
+            },
+        )
+        .map_err(|source| EstimationError::Inference {
+            source,
+            sensor: None,
+            step: k,
+            t: now.t,
         })?;
-        means[k] = now.filtered_mean + gain * (means[k + 1] - next.predicted_mean);
-        let p = now.filtered_cov + gain * (covs[k + 1] - next.predicted_cov) * gain.transpose();
-        covs[k] = (p + p.transpose()) * 0.5;
-        cross_covs[k] = covs[k + 1] * gain.transpose();
-        if means[k].iter().any(|v| !v.is_finite()) {
-            return Err(EstimationError::NonFinite {
-                what: "smoothed state",
-                step: k,
-                t: now.t,
-            });
+        if step.inverse == GainInverse::PseudoInverse {
+            pseudo_inverse_steps += 1;
         }
+        means[k] = step.mean;
+        covs[k] = step.cov;
+        cross_covs[k] = step.cross;
     }
     Ok(Smoothed {
         times: pass.steps.iter().map(|s| s.t).collect(),
@@ -113,5 +111,6 @@ pub fn smooth<const NX: usize>(pass: &FilterPass<NX>) -> Result<Smoothed<NX>, Es
         covs,
         cross_covs,
         log_likelihood: pass.log_likelihood,
+        pseudo_inverse_steps,
     })
 }

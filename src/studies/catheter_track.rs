@@ -12,7 +12,7 @@ use steer_controllers::observed::{
     ControlBounds, ControlProblem, HorizonSettings, ObservedController, OutputTracking,
 };
 use steer_framework::{Gaussian, RandomWalk, Signal};
-use steer_observers::{Ekf, EkfSettings, ProcessNoise, SensorModel, StateSpaceModel};
+use steer_observers::{Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, StateSpaceModel};
 use steer_plants::catheter::{CatheterParams, CatheterTip, Disturbance};
 
 use super::StudyError;
@@ -346,7 +346,7 @@ pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackR
             if f > 0 {
                 observer.predict(&u, frame)?;
             }
-            observer.update(0, (tip + noise).as_slice(), &u)?;
+            observer.correct(0, (tip + noise).as_slice(), &u)?;
         }
         let d = observer.belief().mean;
         samples.push(CatheterTrackSample {

@@ -12,7 +12,7 @@ use steer_controllers::paths::{Circle, Line, Path, Spline, rounded_cube};
 use steer_controllers::{LyapunovController, LyapunovLaw, LyapunovSettings, Saturation};
 use steer_framework::Plant;
 use steer_framework::{Discretized, Gaussian, Rk4, Stamped};
-use steer_observers::{Ekf, EkfSettings, ProcessNoise, SensorModel, StateSpaceModel};
+use steer_observers::{Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, StateSpaceModel};
 use steer_plants::{FullState, TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};
 
 use super::StudyError;
@@ -287,7 +287,7 @@ impl ClosedLoop<4, 6> for Tracker<'_> {
         if dt > 0.0 {
             self.ekf.predict(&self.u, dt)?;
         }
-        self.ekf.update(0, reading.value.as_slice(), &self.u)?;
+        self.ekf.correct(0, reading.value.as_slice(), &self.u)?;
         Ok(())
     }
 

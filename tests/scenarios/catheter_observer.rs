@@ -10,7 +10,7 @@ use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
 use steer::framework::Gaussian;
-use steer::observers::{Ekf, EkfSettings, ProcessNoise, SensorModel, StateSpaceModel};
+use steer::observers::{Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, StateSpaceModel};
 use steer::plants::catheter::{CatheterParams, CatheterTip, Disturbance};
 
 const SIGMA: f64 = 0.2e-3;
@@ -75,7 +75,7 @@ fn field_bias_observer_converges_and_closes_the_tracking_gap() {
         });
         ekf.predict(&u, dt).unwrap();
         let y = tip + noise;
-        ekf.update(0, y.as_slice(), &u).unwrap();
+        ekf.correct(0, y.as_slice(), &u).unwrap();
     }
     // the estimate: within 3σ of its own covariance, per axis
     let b = ekf.belief();

@@ -38,8 +38,8 @@ fn undamped_cart_pole_conserves_its_lagrangian_energy() {
 
 #[test]
 fn cart_pole_swings_up_and_balances_within_the_force_bound() {
-    // (the UKF's sigma points spread the gradient pseudo-measurements: it swings up later)
-    for (backend, within) in [(Backend::Ekf, 3.0), (Backend::unscented(), 6.0)] {
+    // measured: EKF upright after 1.65 s, UKF after 2.05 s (docs/decisions/0010)
+    for (backend, within) in [(Backend::Ekf, 3.0), (Backend::unscented(), 3.0)] {
         let config = CartPoleConfig {
             duration: 8.0,
             backend,
@@ -54,7 +54,14 @@ fn cart_pole_swings_up_and_balances_within_the_force_bound() {
             r.final_max_angle_rad,
             r.final_max_position_m
         );
-        assert!(r.samples.iter().all(|s| s.force.abs() <= config.max_force));
+        // the bound shapes the swing-up: the force comes close to it (|F| ≤ max holds by
+        // construction of the tanh reparametrization, so that alone could not fail)
+        assert!(
+            r.max_force_n > 0.6 * config.max_force,
+            "{backend:?}: max |F| {} N never approaches the {} N bound",
+            r.max_force_n,
+            config.max_force
+        );
         eprintln!(
             "cart-pole ({backend:?}): upright after {up:.2} s, final |θ| ≤ {:.1e} rad, max |F| {:.2} N, mean horizon {:.1}, {:.3} ms/update",
             r.final_max_angle_rad, r.max_force_n, r.mean_horizon, r.mean_update_ms

@@ -4,7 +4,12 @@ use nalgebra::{DMatrix, DVector, SVector};
 use serde::Serialize;
 use steer_framework::DiscretePlant;
 
-use super::linalg::{finite, innovation_gains, psd_pseudo_inverse, psd_sqrt};
+use steer_observers::inference::{
+    Factor, Moments, SigmaPoints, SigmaRule, check_definiteness, correct, principal_square_root,
+    rts_step, smoother_gain,
+};
+
+use super::linalg::finite;
 use super::objective::stack;
 use super::{ControlProblem, Objective, ObservedControlError};
 
@@ -53,6 +58,14 @@ pub enum Backend {
 }
 
 impl Backend {
+    /// The core's sigma rule of the UKF backend (`None` for the EKF).
+    pub(crate) fn sigma_rule(&self) -> Option<SigmaRule> {
+        match *self {
+            Self::Ekf => None,
+            Self::Ukf { alpha, beta, kappa } => Some(SigmaRule::Unscented { alpha, beta, kappa }),
+        }
+    }
+
     /// The UKF with `α = 1, β = 2, κ = 0` (sigma points at `±√η` standard deviations).
     ///
     /// # Example
@@ -209,14 +222,14 @@ where
         Algorithm::Naive => Accumulator::Naive(Vec::new()),
     };
     let mut u0 = *u_last;
-    acc.absorb(&mut u0, &step, true)?;
+    acc.absorb(&mut u0, &step, true, 0)?;
     let mut plan = vec![split_u::<NX, NU>(&step.post)];
     let mut terminated = false;
     let mut k = 0;
     while k < horizon.max_steps {
         k += 1;
         let next = pass.advance(&step, k)?;
-        acc.absorb(&mut u0, &next, false)?;
+        acc.absorb(&mut u0, &next, false, k)?;
         plan.push(split_u::<NX, NU>(&next.post));
         let done = std::mem::replace(&mut step, next);
         if let Accumulator::Naive(steps) = &mut acc {
@@ -271,8 +284,8 @@ struct Step {
     residual: DVector<f64>,
     /// `Φ_{k−1}` (EKF) of the prediction into this step.
     phi: Option<DMatrix<f64>>,
-    /// The smoother gain `L_{k−1}` of the prediction into this step.
-    smoother_gain: Option<DMatrix<f64>>,
+    /// `Cov(χ_{k−1}, χ_k⁻)` of the prediction into this step (the smoother gain's numerator).
+    cross: Option<DMatrix<f64>>,
 }
 
 struct Pass<'a, P, O, const NX: usize, const NU: usize, const NP: usize> {
@@ -314,44 +327,28 @@ where
             .unwrap_or_else(SVector::zeros);
         let t = self.time(k - 1);
         let q = self.problem.process();
-        let (prior, prior_cov, phi, cross) = match self.backend {
-            Backend::Ekf => {
+        let (prior, prior_cov, phi, cross) = match self.backend.sigma_rule() {
+            None => {
                 let (prior, phi) = self.problem.predict(&prev.post, &drift, t, k)?;
                 let cross = &prev.post_cov * phi.transpose();
                 let cov = &phi * &cross + q;
                 (prior, cov, Some(phi), cross)
             }
-            Backend::Ukf { alpha, beta, kappa } => {
-                let n = NX + NU;
-                let lambda = alpha * alpha * (n as f64 + kappa) - n as f64;
-                let spread = (n as f64 + lambda).sqrt();
-                let root = psd_sqrt(&prev.post_cov, k)? * spread;
-                let wm0 = lambda / (n as f64 + lambda);
-                let wc0 = wm0 + 1.0 - alpha * alpha + beta;
-                let wi = 0.5 / (n as f64 + lambda);
-                let mut points = Vec::with_capacity(2 * n + 1);
-                points.push(prev.post.clone());
-                for j in 0..n {
-                    points.push(&prev.post + root.column(j));
-                    points.push(&prev.post - root.column(j));
-                }
+            Some(rule) => {
+                let core = |source| ObservedControlError::Inference { step: k, source };
+                // the principal square root: sigma points independent of the state order
+                // (docs/decisions/0010 measures the cart-pole with both)
+                let root =
+                    principal_square_root(&prev.post_cov, "horizon covariance").map_err(core)?;
+                let points =
+                    SigmaPoints::from_square_root(&prev.post, &root, rule).map_err(core)?;
                 let images = points
+                    .points
                     .iter()
                     .map(|p| self.problem.transition(p, &drift, t, k))
                     .collect::<Result<Vec<_>, _>>()?;
-                let mut mean = &images[0] * wm0;
-                for y in &images[1..] {
-                    mean += y * wi;
-                }
-                let mut cov = q.clone();
-                let mut cross = DMatrix::zeros(n, n);
-                for (i, (p, y)) in points.iter().zip(&images).enumerate() {
-                    let w = if i == 0 { wc0 } else { wi };
-                    let dy = y - &mean;
-                    cov += &dy * dy.transpose() * w;
-                    cross += (p - &prev.post) * dy.transpose() * w;
-                }
-                (mean, cov, None, cross)
+                let moments = points.transform(&images).map_err(core)?;
+                (moments.mean, moments.cov + q, None, moments.cross)
             }
         };
         if !finite(&prior_cov) || prior.iter().any(|v| !v.is_finite()) {
@@ -360,9 +357,10 @@ where
                 what: "prediction",
             });
         }
-        let smoother_gain = cross * psd_pseudo_inverse(&prior_cov, k)?;
+        check_definiteness(&prior_cov, "predicted covariance")
+            .map_err(|source| ObservedControlError::Inference { step: k, source })?;
         let mut step = self.update(prior, prior_cov, phi, k)?;
-        step.smoother_gain = Some(smoother_gain);
+        step.cross = Some(cross);
         Ok(step)
     }
 
@@ -375,28 +373,27 @@ where
         k: usize,
     ) -> Result<Step, ObservedControlError> {
         let m = self.problem.measure(&prior, k, self.time(k))?;
-        let (s, gain) = innovation_gains(&prior_cov, &m, k)?;
-        let post = &prior + &gain * &m.residual;
-        let eye = DMatrix::<f64>::identity(prior.len(), prior.len());
-        let post_cov = (&eye - &gain * &m.sensitivity) * &prior_cov;
-        let post_cov = (&post_cov + post_cov.transpose()) * 0.5;
-        if !finite(&post_cov) || post.iter().any(|v| !v.is_finite()) {
-            return Err(ObservedControlError::NonFinite {
-                step: k,
-                what: "update",
-            });
-        }
+        let factor = Factor {
+            residual: m.residual,
+            jacobian: m.sensitivity,
+            noise: m.covariance,
+        };
+        let (mut post, mut post_cov) = (prior.clone(), prior_cov.clone());
+        let c = correct(&mut post, &mut post_cov, &factor, None)
+            .map_err(|source| ObservedControlError::Inference { step: k, source })?;
+        // S = Hᵀ (H P Hᵀ + R̀)⁻¹
+        let s = c.innovation.solve(&factor.jacobian).transpose();
         Ok(Step {
             prior,
             prior_cov,
             post,
             post_cov,
-            gain,
-            h: m.sensitivity,
+            gain: c.gain,
+            h: factor.jacobian,
             s,
-            residual: m.residual,
+            residual: factor.residual,
             phi,
-            smoother_gain: None,
+            cross: None,
         })
     }
 }
@@ -493,6 +490,7 @@ impl Accumulator {
         u0: &mut SVector<f64, NU>,
         step: &Step,
         first: bool,
+        k: usize,
     ) -> Result<(), ObservedControlError> {
         match self {
             Self::Efficient { g, trace, rho, tau } => {
@@ -518,7 +516,9 @@ impl Accumulator {
                 rho,
                 tau,
             } => {
-                if let Some(l) = &step.smoother_gain {
+                if let Some(cross) = &step.cross {
+                    let (l, _) = smoother_gain(cross, &step.prior_cov)
+                        .map_err(|source| ObservedControlError::Inference { step: k, source })?;
                     *gamma = &*gamma * l;
                 }
                 let du = &*gamma * (&step.post - &step.prior);
@@ -551,23 +551,40 @@ impl Accumulator {
     }
 }
 
-/// The RTS backward pass over the filtered steps (Algorithm 1): the smoothed means.
+/// The RTS backward pass over the filtered steps (Algorithm 1): the smoothed means, by the
+/// core's RTS step.
 fn rts(steps: &[Step]) -> Result<Vec<DVector<f64>>, ObservedControlError> {
     let n = steps.len();
-    let mut smoothed = vec![DVector::zeros(0); n];
-    if let Some(last) = steps.last() {
-        smoothed[n - 1] = last.post.clone();
-    }
-    for k in (0..n.saturating_sub(1)).rev() {
+    let Some(last) = steps.last() else {
+        return Ok(Vec::new());
+    };
+    let mut means = vec![DVector::zeros(0); n];
+    let mut cov = last.post_cov.clone();
+    means[n - 1] = last.post.clone();
+    for k in (0..n - 1).rev() {
         let next = &steps[k + 1];
-        let l = next
-            .smoother_gain
-            .as_ref()
-            .ok_or(ObservedControlError::Singular {
-                step: k,
-                what: "smoother gain",
-            })?;
-        smoothed[k] = &steps[k].post + l * (&smoothed[k + 1] - &next.prior);
+        let cross = next.cross.as_ref().ok_or(ObservedControlError::Singular {
+            step: k,
+            what: "smoother gain",
+        })?;
+        let step = rts_step(
+            Moments {
+                mean: &steps[k].post,
+                cov: &steps[k].post_cov,
+            },
+            Moments {
+                mean: &next.prior,
+                cov: &next.prior_cov,
+            },
+            cross,
+            Moments {
+                mean: &means[k + 1],
+                cov: &cov,
+            },
+        )
+        .map_err(|source| ObservedControlError::Inference { step: k, source })?;
+        means[k] = step.mean;
+        cov = step.cov;
     }
-    Ok(smoothed)
+    Ok(means)
 }

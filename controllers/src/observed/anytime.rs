@@ -6,8 +6,9 @@
 use nalgebra::{DMatrix, DVector, SVector};
 use steer_framework::DiscretePlant;
 
+use steer_observers::inference::{Factor, correct};
+
 use super::algorithms::InverseFreeGain;
-use super::linalg::innovation_gains;
 use super::objective::stack;
 use super::{
     Algorithm, Backend, ControlProblem, HorizonSettings, Objective, ObservedControlError, solve,
@@ -78,16 +79,23 @@ impl<const NX: usize, const NU: usize> AnyTimeController<NX, NU> {
                 p = &phi * &p * phi.transpose() + q;
             }
             let m = problem.measure(&zero, k, 0.0)?;
-            let (s, gain) = innovation_gains(&p, &m, k)?;
-            let term = g
-                .advance((k > 0).then_some(&phi), &s, &gain, &m.sensitivity)
-                .term;
+            let factor = Factor {
+                residual: m.residual,
+                jacobian: m.sensitivity,
+                noise: m.covariance,
+            };
+            // the covariance recursion is data-independent: the mean is not needed
+            let mut mean = zero.clone();
+            let c = correct(&mut mean, &mut p, &factor, None)
+                .map_err(|source| ObservedControlError::Inference { step: k, source })?;
+            let s = c.innovation.solve(&factor.jacobian).transpose();
+            let h = &factor.jacobian;
+            let term = g.advance((k > 0).then_some(&phi), &s, &c.gain, h).term;
             // r_k = z − H χ_k⁻ with ∂χ_k⁻/∂χ₀ = sens
-            let contribution = -(&term * &m.sensitivity * &sens);
+            let contribution = -(&term * h * &sens);
             reactive += &contribution;
-            let ikh = &eye - &gain * &m.sensitivity;
+            let ikh = &eye - &c.gain * h;
             sens = &phi * &ikh * &sens;
-            p = &ikh * &p;
             if k > 0 && contribution.norm() < 1e-14 * reactive.norm().max(1.0) {
                 return Ok(Self {
                     reactive,

@@ -1,6 +1,7 @@
 //! Errors of observed control.
 
 use steer_framework::ModelError;
+use steer_observers::inference::InferenceError;
 
 /// A failed observed-control update.
 ///
@@ -28,6 +29,14 @@ pub enum ObservedControlError {
         step: usize,
         /// Which matrix.
         what: &'static str,
+    },
+    /// A Gaussian operation of the inference core failed at a horizon step.
+    #[error("{source} at horizon step {step}")]
+    Inference {
+        /// Horizon step.
+        step: usize,
+        /// What failed.
+        source: InferenceError,
     },
     /// A non-finite value appeared (a diverging prediction or a bad objective).
     #[error("non-finite {what} at horizon step {step}")]

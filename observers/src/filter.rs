@@ -1,0 +1,179 @@
+//! The [`Filter`] trait: what every online Gaussian filter offers (the EKF, the UKF and the
+//! square-root EKF), and the records a prediction and a correction return.
+
+use nalgebra::{Const, DVector, Dyn, OMatrix, SMatrix, SVector};
+use serde::Serialize;
+use steer_framework::Gaussian;
+
+use crate::inference::{Factor, InferenceError};
+use crate::{EstimationError, SensorSpec, StateSpaceModel};
+
+/// An online Gaussian filter over a [`StateSpaceModel`]: predict over any interval, correct with
+/// any sensor as its readings arrive. The batch passes ([`crate::filter`],
+/// [`crate::filter_unscented`], [`crate::filter_square_root`]) are loops over these.
+///
+/// # Example
+/// ```
+/// use nalgebra::{DMatrix, SMatrix, SVector};
+/// use steer_framework::{Discretized, Gaussian, Rk4};
+/// use steer_observers::{Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, StateSpaceModel, Ukf};
+/// use steer_plants::{PositionCamera, TipNeedle};
+/// let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+///     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?
+///     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
+/// let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
+/// fn step(f: &mut impl Filter<6, 4>) -> Result<f64, steer_observers::EstimationError> {
+///     let u = SVector::from([1e-3, 0.0, 0.0, 0.0]);
+///     f.predict(&u, 1.0)?;
+///     let rec = f.correct(0, &[0.0, 0.0, 1e-3], &u)?;
+///     assert!(rec.accepted && rec.nis < 1e-6);
+///     Ok(f.belief().mean[2])
+/// }
+/// let z_ekf = step(&mut Ekf::new(&model, prior, 0.0, EkfSettings::default()))?;
+/// let z_ukf = step(&mut Ukf::new(&model, prior, 0.0, EkfSettings::default()))?;
+/// assert!((z_ekf - 1e-3).abs() < 1e-9 && (z_ukf - 1e-3).abs() < 1e-9);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub trait Filter<const NX: usize, const NU: usize> {
+    /// The current belief.
+    fn belief(&self) -> Gaussian<NX>;
+    /// The current time, s.
+    fn time(&self) -> f64;
+    /// Predicts `dt` seconds ahead under input `u` (subdivided to the settings' `max_step`).
+    ///
+    /// # Errors
+    /// A non-positive `dt`, model failures, non-finite values, or a predicted covariance that
+    /// lost its definiteness.
+    fn predict(&mut self, u: &SVector<f64, NU>, dt: f64)
+    -> Result<Prediction<NX>, EstimationError>;
+    /// Corrects with one reading `y` of sensor `sensor` (its index in the model) at the current
+    /// time.
+    ///
+    /// # Errors
+    /// An unknown sensor, a reading of the wrong size or not finite, model failures, an
+    /// innovation covariance that is not positive definite, or an updated covariance that lost
+    /// its definiteness.
+    fn correct(
+        &mut self,
+        sensor: usize,
+        y: &[f64],
+        u: &SVector<f64, NU>,
+    ) -> Result<UpdateRecord, EstimationError>;
+}
+
+/// What a prediction over one interval produced.
+///
+/// # Example
+/// See [`Filter`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prediction<const NX: usize> {
+    /// The Jacobian of the interval's transition (EKF), or its statistical linearization
+    /// `Cᵀ P⁻¹` (UKF).
+    pub jacobian: SMatrix<f64, NX, NX>,
+    /// `Cov(x_before, x_after | data so far)`: what the smoother gain needs.
+    pub cross: SMatrix<f64, NX, NX>,
+}
+
+/// One sensor correction.
+///
+/// # Example
+/// See [`Filter`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct UpdateRecord {
+    /// Sensor index in the model.
+    pub sensor: usize,
+    /// Innovation `y − ŷ`.
+    pub innovation: Vec<f64>,
+    /// Normalized innovation squared `νᵀ S⁻¹ ν`.
+    pub nis: f64,
+    /// Gaussian log-likelihood of the innovation, `−½(νᵀS⁻¹ν + ln det S + m ln 2π)`.
+    pub log_likelihood: f64,
+    /// False when the NIS gate rejected it (the state was not changed).
+    pub accepted: bool,
+}
+
+/// The context of a core failure.
+pub(crate) fn core_error(
+    sensor: Option<&str>,
+    step: usize,
+    t: f64,
+) -> impl Fn(InferenceError) -> EstimationError + '_ {
+    move |source| EstimationError::Inference {
+        source,
+        sensor: sensor.map(str::to_string),
+        step,
+        t,
+    }
+}
+
+/// Checks a prediction interval.
+pub(crate) fn check_interval(dt: f64) -> Result<(), EstimationError> {
+    if dt.is_finite() && dt > 0.0 {
+        Ok(())
+    } else {
+        Err(EstimationError::Settings {
+            name: "dt",
+            why: format!("prediction interval must be finite and > 0, got {dt}"),
+        })
+    }
+}
+
+/// The sensor of a reading, with the reading's size and values checked.
+pub(crate) fn sensor_for<'m, F, const NX: usize, const NU: usize, const NP: usize>(
+    model: &'m StateSpaceModel<F, NX, NU, NP>,
+    sensor: usize,
+    y: &[f64],
+) -> Result<&'m SensorSpec<NX, NU, NP>, EstimationError> {
+    let spec = model
+        .sensors
+        .get(sensor)
+        .ok_or_else(|| EstimationError::Settings {
+            name: "sensor",
+            why: format!(
+                "index {sensor} out of range ({} sensors)",
+                model.sensors.len()
+            ),
+        })?;
+    if y.len() != spec.model.dimension() || y.iter().any(|v| !v.is_finite()) {
+        return Err(EstimationError::Settings {
+            name: "measurement",
+            why: format!(
+                "sensor `{}` expects {} finite values, got {y:?}",
+                spec.model.name(),
+                spec.model.dimension()
+            ),
+        });
+    }
+    Ok(spec)
+}
+
+/// A run-time-sized sensor factor on a fixed-size state.
+pub(crate) type SensorFactor<const NX: usize> = Factor<Const<NX>, Dyn>;
+
+/// `(NY × NX)` fixed-column view of a sensor Jacobian.
+pub(crate) fn sensor_jacobian<const NX: usize>(
+    h: &nalgebra::DMatrix<f64>,
+) -> OMatrix<f64, Dyn, Const<NX>> {
+    OMatrix::<f64, Dyn, Const<NX>>::from_column_slice_generic(
+        Dyn(h.nrows()),
+        Const::<NX>,
+        h.as_slice(),
+    )
+}
+
+/// The update record of a correction.
+pub(crate) fn record(
+    sensor: usize,
+    innovation: &DVector<f64>,
+    nis: f64,
+    log_likelihood: f64,
+    accepted: bool,
+) -> UpdateRecord {
+    UpdateRecord {
+        sensor,
+        innovation: innovation.as_slice().to_vec(),
+        nis,
+        log_likelihood,
+        accepted,
+    }
+}

@@ -1,0 +1,47 @@
+//! The Gaussian-inference core: the one implementation of every Kalman operation in steer, used
+//! by the estimators of this crate (EKF, UKF, square-root EKF, RTS and unscented RTS smoothers,
+//! iterated smoothers, EM) and by observed control in `steer-controllers`
+//! (docs/decisions/0010).
+//!
+//! - [`Factor`]: residual, Jacobian and noise: what a sensor's linearization and an
+//!   observed-control objective both produce;
+//! - [`correct`] (Joseph form) and [`correct_square_root`] (Potter, on `P = S Sᵀ`);
+//! - [`predict_covariance`] (`A P Aᵀ + Q`) and [`predict_square_root`] (LQ of `[A S | L_Q]`);
+//! - [`SigmaPoints`] and [`UnscentedTransform`] ([`SigmaRule`]: scaled unscented or cubature);
+//! - [`smoother_gain`] and [`rts_step`], with the lag-one cross-covariance;
+//! - [`check_definiteness`], which every covariance-producing operation ends with, so a
+//!   covariance never silently leaves the positive semidefinite cone.
+//!
+//! Everything is generic over nalgebra dimensions: fixed sizes (`Const<N>`, allocation-free) for
+//! the estimators, run-time sizes (`Dyn`) for observed control's augmented state.
+//!
+//! # Example
+//! A linear Kalman filter step written with the core:
+//! ```
+//! use nalgebra::{Matrix1, Matrix1x2, Matrix2, Vector1, Vector2};
+//! use steer_observers::inference::{correct, predict_covariance, Factor};
+//! let a = Matrix2::new(1.0, 1.0, 0.0, 1.0); // constant velocity, Δt = 1
+//! let (mut x, mut p) = (Vector2::new(0.0, 1.0), Matrix2::identity());
+//! x = a * x;
+//! p = predict_covariance(&p, &a, &(Matrix2::identity() * 0.01))?;
+//! let h = Matrix1x2::new(1.0, 0.0);
+//! let factor = Factor::new(Vector1::new(1.2) - h * x, h, Matrix1::new(0.1))?;
+//! let c = correct(&mut x, &mut p, &factor, None)?;
+//! assert!(c.accepted && x[0] > 1.0 && x[0] < 1.2);
+//! # Ok::<(), steer_observers::inference::InferenceError>(())
+//! ```
+
+mod error;
+mod factor;
+mod psd;
+mod smoother;
+mod square_root;
+mod unscented;
+
+pub use error::InferenceError;
+pub use factor::{Correction, Factor, correct, predict_covariance};
+pub use psd::{DEFINITENESS_TOLERANCE, check_definiteness, principal_square_root, psd_square_root};
+pub(crate) use psd::{right_solve_psd, symmetrize};
+pub use smoother::{GainInverse, Moments, RtsStep, rts_step, smoother_gain};
+pub use square_root::{SquareRootCorrection, correct_square_root, predict_square_root};
+pub use unscented::{SigmaPoints, SigmaRule, UnscentedTransform};

@@ -1,0 +1,264 @@
+//! The unscented transform: sigma points of a Gaussian, and the mean, covariance and
+//! cross-covariance of their images under any function.
+
+use nalgebra::allocator::Allocator;
+use nalgebra::{DefaultAllocator, Dim, OMatrix, OVector};
+use serde::Serialize;
+
+use super::InferenceError;
+use super::psd::{psd_square_root, symmetrize};
+
+/// How sigma points are placed.
+///
+/// # Example
+/// ```
+/// use steer_observers::inference::SigmaRule;
+/// let rule = SigmaRule::unscented(1.0, 2.0, 0.0)?;
+/// assert_eq!(rule, SigmaRule::default());
+/// assert!(SigmaRule::unscented(0.0, 2.0, 0.0).is_err());
+/// # Ok::<(), steer_observers::inference::InferenceError>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub enum SigmaRule {
+    /// The scaled unscented transform (Julier; Wan & van der Merwe): `2n + 1` points at
+    /// `m ± √(n + λ)` columns of `√P`, `λ = α²(n + κ) − n`, weights `W₀ᵐ = λ/(n + λ)`,
+    /// `W₀ᶜ = W₀ᵐ + 1 − α² + β`, `Wᵢ = 1/(2(n + λ))`.
+    Unscented {
+        /// Spread α > 0.
+        alpha: f64,
+        /// Prior-knowledge parameter β (2 is optimal for Gaussians).
+        beta: f64,
+        /// Secondary scaling κ (`n + κ > 0`).
+        kappa: f64,
+    },
+    /// The third-degree spherical–radial cubature rule (Arasaratnam & Haykin): `2n` points at
+    /// `m ± √n` columns of `√P`, equal weights `1/(2n)`; no tuning, never a negative weight.
+    Cubature,
+}
+
+impl Default for SigmaRule {
+    /// `α = 1, β = 2, κ = 0`: points at `±√n` standard deviations, the centre weighted 2.
+    fn default() -> Self {
+        Self::Unscented {
+            alpha: 1.0,
+            beta: 2.0,
+            kappa: 0.0,
+        }
+    }
+}
+
+impl SigmaRule {
+    /// The scaled unscented rule, validated.
+    ///
+    /// # Errors
+    /// [`InferenceError::Settings`] unless α > 0 and α, β, κ are finite.
+    ///
+    /// # Example
+    /// See [`SigmaRule`].
+    pub fn unscented(alpha: f64, beta: f64, kappa: f64) -> Result<Self, InferenceError> {
+        if !(alpha.is_finite() && alpha > 0.0 && beta.is_finite() && kappa.is_finite()) {
+            return Err(InferenceError::Settings {
+                name: "sigma rule",
+                why: format!(
+                    "need finite α > 0, β and κ, got α = {alpha}, β = {beta}, κ = {kappa}"
+                ),
+            });
+        }
+        Ok(Self::Unscented { alpha, beta, kappa })
+    }
+
+    /// `(spread, centre mean weight, centre covariance weight, other weight, has centre)` for a
+    /// state of size `n`.
+    fn weights(&self, n: usize) -> Result<(f64, f64, f64, f64, bool), InferenceError> {
+        let nf = n as f64;
+        match *self {
+            Self::Unscented { alpha, beta, kappa } => {
+                let lambda = alpha * alpha * (nf + kappa) - nf;
+                let c = nf + lambda;
+                if c.is_nan() || c <= 0.0 {
+                    return Err(InferenceError::Settings {
+                        name: "sigma rule",
+                        why: format!("n + λ = α²(n + κ) must be > 0, got {c} for n = {n}"),
+                    });
+                }
+                let wm0 = lambda / c;
+                Ok((
+                    c.sqrt(),
+                    wm0,
+                    wm0 + 1.0 - alpha * alpha + beta,
+                    0.5 / c,
+                    true,
+                ))
+            }
+            Self::Cubature => {
+                if n == 0 {
+                    return Err(InferenceError::Settings {
+                        name: "sigma rule",
+                        why: "the cubature rule needs a state of size ≥ 1".into(),
+                    });
+                }
+                Ok((nf.sqrt(), 0.0, 0.0, 0.5 / nf, false))
+            }
+        }
+    }
+}
+
+/// Sigma points of a Gaussian and their weights.
+///
+/// # Example
+/// ```
+/// use nalgebra::{Matrix2, Vector2};
+/// use steer_observers::inference::{SigmaPoints, SigmaRule};
+/// let sp = SigmaPoints::new(&Vector2::new(1.0, 0.0), &Matrix2::identity(), SigmaRule::default())?;
+/// assert_eq!(sp.points.len(), 5);
+/// // the transform of the identity returns the moments
+/// let t = sp.transform(&sp.points)?;
+/// assert!((t.mean[0] - 1.0).abs() < 1e-15 && (t.cov - Matrix2::identity()).amax() < 1e-14);
+/// # Ok::<(), steer_observers::inference::InferenceError>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct SigmaPoints<D: Dim>
+where
+    DefaultAllocator: Allocator<D>,
+{
+    /// The points: the mean first (unscented rule), then `m + c·√P eᵢ` and `m − c·√P eᵢ` in turn.
+    pub points: Vec<OVector<f64, D>>,
+    /// The mean weight of each point.
+    pub mean_weights: Vec<f64>,
+    /// The covariance weight of each point.
+    pub cov_weights: Vec<f64>,
+    /// The Gaussian's mean.
+    pub mean: OVector<f64, D>,
+}
+
+/// The unscented estimate of `y = f(x)`: mean, covariance (without any added noise) and the
+/// cross-covariance `Cov(x, y)`.
+///
+/// # Example
+/// See [`SigmaPoints`].
+#[derive(Debug, Clone)]
+pub struct UnscentedTransform<D: Dim, E: Dim>
+where
+    DefaultAllocator: Allocator<E> + Allocator<E, E> + Allocator<D, E>,
+{
+    /// Mean of `y`.
+    pub mean: OVector<f64, E>,
+    /// Covariance of `y`.
+    pub cov: OMatrix<f64, E, E>,
+    /// `Cov(x, y)` (D × E).
+    pub cross: OMatrix<f64, D, E>,
+}
+
+impl<D: Dim> SigmaPoints<D>
+where
+    DefaultAllocator: Allocator<D> + Allocator<D, D>,
+{
+    /// The sigma points of `N(mean, cov)`; `cov` may be singular (its square root then comes
+    /// from the eigen-decomposition) but not indefinite.
+    ///
+    /// # Errors
+    /// Invalid rule for this size, or a covariance that is not positive semidefinite.
+    ///
+    /// # Example
+    /// See [`SigmaPoints`].
+    pub fn new(
+        mean: &OVector<f64, D>,
+        cov: &OMatrix<f64, D, D>,
+        rule: SigmaRule,
+    ) -> Result<Self, InferenceError> {
+        let root = psd_square_root(cov, "covariance of the sigma points")?;
+        Self::from_square_root(mean, &root, rule)
+    }
+
+    /// The sigma points from a square root `L` (`L Lᵀ = P`) the caller already has (the
+    /// square-root filters).
+    ///
+    /// # Errors
+    /// Invalid rule for this size.
+    ///
+    /// # Example
+    /// See [`SigmaPoints`].
+    pub fn from_square_root(
+        mean: &OVector<f64, D>,
+        root: &OMatrix<f64, D, D>,
+        rule: SigmaRule,
+    ) -> Result<Self, InferenceError> {
+        let n = mean.len();
+        let (spread, wm0, wc0, wi, centre) = rule.weights(n)?;
+        let count = 2 * n + usize::from(centre);
+        let (mut points, mut mean_weights, mut cov_weights) = (
+            Vec::with_capacity(count),
+            Vec::with_capacity(count),
+            Vec::with_capacity(count),
+        );
+        if centre {
+            points.push(mean.clone());
+            mean_weights.push(wm0);
+            cov_weights.push(wc0);
+        }
+        for j in 0..n {
+            let c = root.column(j) * spread;
+            points.push(mean + &c);
+            points.push(mean - &c);
+            mean_weights.extend([wi, wi]);
+            cov_weights.extend([wi, wi]);
+        }
+        Ok(Self {
+            points,
+            mean_weights,
+            cov_weights,
+            mean: mean.clone(),
+        })
+    }
+
+    /// Combines the images `f(points[i])` into the transformed moments.
+    ///
+    /// # Errors
+    /// [`InferenceError::SizeMismatch`] for a wrong number of images, or non-finite images.
+    ///
+    /// # Example
+    /// See [`SigmaPoints`].
+    pub fn transform<E: Dim>(
+        &self,
+        images: &[OVector<f64, E>],
+    ) -> Result<UnscentedTransform<D, E>, InferenceError>
+    where
+        DefaultAllocator: Allocator<E> + Allocator<E, E> + Allocator<D, E>,
+    {
+        let Some(first) = images.first() else {
+            return Err(InferenceError::SizeMismatch {
+                what: "sigma-point images",
+                expected: format!("{}", self.points.len()),
+                got: "0".into(),
+            });
+        };
+        if images.len() != self.points.len() || images.iter().any(|y| y.len() != first.len()) {
+            return Err(InferenceError::SizeMismatch {
+                what: "sigma-point images",
+                expected: format!("{} of size {}", self.points.len(), first.len()),
+                got: format!("{}", images.len()),
+            });
+        }
+        if images.iter().any(|y| y.iter().any(|v| !v.is_finite())) {
+            return Err(InferenceError::NonFinite {
+                what: "sigma-point image",
+            });
+        }
+        let (e, _) = first.shape_generic();
+        let (d, _) = self.mean.shape_generic();
+        let mut mean = OVector::<f64, E>::zeros_generic(e, nalgebra::Const::<1>);
+        for (y, w) in images.iter().zip(&self.mean_weights) {
+            mean.axpy(*w, y, 1.0);
+        }
+        let mut cov = OMatrix::<f64, E, E>::zeros_generic(e, e);
+        let mut cross = OMatrix::<f64, D, E>::zeros_generic(d, e);
+        for ((x, y), w) in self.points.iter().zip(images).zip(&self.cov_weights) {
+            let dy = y - &mean;
+            let dx = x - &self.mean;
+            cov.ger(*w, &dy, &dy, 1.0);
+            cross.ger(*w, &dx, &dy, 1.0);
+        }
+        symmetrize(&mut cov);
+        Ok(UnscentedTransform { mean, cov, cross })
+    }
+}

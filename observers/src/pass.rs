@@ -1,0 +1,319 @@
+//! Batch passes: every filter of this crate run over the [`TimeGrid`] of recorded data, keeping
+//! what the smoothers and EM need at each grid point.
+
+use nalgebra::{DMatrix, DVector, Dyn, OMatrix, SMatrix, SVector};
+use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog};
+
+use crate::filter::SensorFactor;
+use crate::inference::{Factor, SigmaRule};
+use crate::{
+    Ekf, EkfSettings, EstimationError, Filter, Prediction, SquareRootEkf, StateSpaceModel,
+    TimeGrid, Ukf, UpdateRecord,
+};
+
+/// The filter's state at one grid point.
+///
+/// # Example
+/// See [`crate::filter`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FilterStep<const NX: usize> {
+    /// Time, s.
+    pub t: f64,
+    /// Predicted mean `x̂(n|n−1)` (the prior at `n = 0`).
+    pub predicted_mean: SVector<f64, NX>,
+    /// Predicted covariance `P(n|n−1)`.
+    pub predicted_cov: SMatrix<f64, NX, NX>,
+    /// Filtered mean `x̂(n|n)`.
+    pub filtered_mean: SVector<f64, NX>,
+    /// Filtered covariance `P(n|n)`.
+    pub filtered_cov: SMatrix<f64, NX, NX>,
+    /// Jacobian `A(n−1)` of the step into this point, or its statistical linearization for the
+    /// UKF (identity at `n = 0`).
+    pub jacobian_in: SMatrix<f64, NX, NX>,
+    /// `Cov(x(n−1), x(n) | data to n−1)` of the step into this point (zero at `n = 0`): the
+    /// smoother gain is `cross_in P(n|n−1)⁻¹`.
+    pub cross_in: SMatrix<f64, NX, NX>,
+    /// The updates applied here.
+    pub updates: Vec<UpdateRecord>,
+}
+
+/// A forward pass over a grid.
+///
+/// # Example
+/// See [`crate::filter`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FilterPass<const NX: usize> {
+    /// One entry per grid point.
+    pub steps: Vec<FilterStep<NX>>,
+    /// Sum of the accepted updates' log-likelihoods.
+    pub log_likelihood: f64,
+    /// Updates rejected by the NIS gate.
+    pub rejected: usize,
+}
+
+/// A filter as a batch pass drives it: grid point by grid point.
+pub(crate) trait GridFilter<const NX: usize, const NU: usize> {
+    fn belief(&self) -> Gaussian<NX>;
+    /// Predicts from grid point `n − 1` to `n`.
+    fn predict_grid(
+        &mut self,
+        u: &SVector<f64, NU>,
+        dt: f64,
+        n: usize,
+    ) -> Result<Prediction<NX>, EstimationError>;
+    /// Applies one measurement at grid point `n`.
+    fn correct_grid(
+        &mut self,
+        sensor: usize,
+        y: &[f64],
+        u: &SVector<f64, NU>,
+        n: usize,
+    ) -> Result<UpdateRecord, EstimationError>;
+    /// Called after the measurements of grid point `n`.
+    fn finish_grid_point(&mut self, _n: usize) -> Result<(), EstimationError> {
+        Ok(())
+    }
+}
+
+impl<T, const NX: usize, const NU: usize> GridFilter<NX, NU> for T
+where
+    T: Filter<NX, NU>,
+{
+    fn belief(&self) -> Gaussian<NX> {
+        Filter::belief(self)
+    }
+    fn predict_grid(
+        &mut self,
+        u: &SVector<f64, NU>,
+        dt: f64,
+        _n: usize,
+    ) -> Result<Prediction<NX>, EstimationError> {
+        self.predict(u, dt)
+    }
+    fn correct_grid(
+        &mut self,
+        sensor: usize,
+        y: &[f64],
+        u: &SVector<f64, NU>,
+        _n: usize,
+    ) -> Result<UpdateRecord, EstimationError> {
+        self.correct(sensor, y, u)
+    }
+}
+
+/// The Gauss–Newton strategy: the EKF linearized about a nominal trajectory, with an optional
+/// Levenberg–Marquardt pseudo-measurement `x = x̄` of covariance `diag(scale)/λ` at every point.
+pub(crate) struct Relinearized<'m, 'a, F, const NX: usize, const NU: usize, const NP: usize> {
+    pub ekf: Ekf<'m, F, NX, NU, NP>,
+    pub nominal: &'a [SVector<f64, NX>],
+    pub damping: Option<(f64, &'a SVector<f64, NX>)>,
+}
+
+impl<F, const NX: usize, const NU: usize, const NP: usize> GridFilter<NX, NU>
+    for Relinearized<'_, '_, F, NX, NU, NP>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    fn belief(&self) -> Gaussian<NX> {
+        Filter::belief(&self.ekf)
+    }
+    fn predict_grid(
+        &mut self,
+        u: &SVector<f64, NU>,
+        dt: f64,
+        n: usize,
+    ) -> Result<Prediction<NX>, EstimationError> {
+        let at = nominal_at(self.nominal, n - 1)?;
+        self.ekf.predict_step(u, dt, Some(at))
+    }
+    fn correct_grid(
+        &mut self,
+        sensor: usize,
+        y: &[f64],
+        u: &SVector<f64, NU>,
+        n: usize,
+    ) -> Result<UpdateRecord, EstimationError> {
+        let at = nominal_at(self.nominal, n)?;
+        self.ekf.correct_at(sensor, y, u, Some(at))
+    }
+    fn finish_grid_point(&mut self, n: usize) -> Result<(), EstimationError> {
+        let Some((lambda, scale)) = self.damping else {
+            return Ok(());
+        };
+        let xbar = nominal_at(self.nominal, n)?;
+        let mean = Filter::belief(&self.ekf).mean;
+        let factor: SensorFactor<NX> = Factor {
+            residual: DVector::from_column_slice((xbar - mean).as_slice()),
+            jacobian: OMatrix::<f64, Dyn, nalgebra::Const<NX>>::identity_generic(
+                Dyn(NX),
+                nalgebra::Const::<NX>,
+            ),
+            noise: DMatrix::from_diagonal(&DVector::from_column_slice(scale.as_slice())) / lambda,
+        };
+        self.ekf
+            .correct_factor(&factor, "Levenberg–Marquardt damping")
+    }
+}
+
+fn nominal_at<const NX: usize>(
+    nominal: &[SVector<f64, NX>],
+    n: usize,
+) -> Result<&SVector<f64, NX>, EstimationError> {
+    nominal.get(n).ok_or_else(|| EstimationError::Settings {
+        name: "nominal trajectory",
+        why: format!("has {} points, grid point {n} was asked for", nominal.len()),
+    })
+}
+
+/// Runs `filter` over `grid`: predict into every grid point, apply its measurements in log
+/// order, record the moments.
+///
+/// # Errors
+/// The filter's errors, with the step and time.
+pub(crate) fn run_pass<G, const NX: usize, const NU: usize>(
+    filter: &mut G,
+    inputs: &InputSchedule<NU>,
+    log: &MeasurementLog,
+    grid: &TimeGrid,
+) -> Result<FilterPass<NX>, EstimationError>
+where
+    G: GridFilter<NX, NU>,
+{
+    let mut steps: Vec<FilterStep<NX>> = Vec::with_capacity(grid.times.len());
+    let (mut log_likelihood, mut rejected) = (0.0, 0);
+    for (n, &t) in grid.times.iter().enumerate() {
+        let u = inputs.at(t)?;
+        let prediction = if n > 0 {
+            let t_prev = grid.times[n - 1];
+            Some(filter.predict_grid(&inputs.at(t_prev)?, t - t_prev, n)?)
+        } else {
+            None
+        };
+        let predicted = filter.belief();
+        let mut updates = Vec::with_capacity(grid.updates[n].len());
+        for &(j, k) in &grid.updates[n] {
+            let rec = filter.correct_grid(j, &log.records[k].value, &u, n)?;
+            if rec.accepted {
+                log_likelihood += rec.log_likelihood;
+            } else {
+                rejected += 1;
+            }
+            updates.push(rec);
+        }
+        filter.finish_grid_point(n)?;
+        let filtered = filter.belief();
+        steps.push(FilterStep {
+            t,
+            predicted_mean: predicted.mean,
+            predicted_cov: predicted.cov,
+            filtered_mean: filtered.mean,
+            filtered_cov: filtered.cov,
+            jacobian_in: prediction.map_or_else(SMatrix::identity, |p| p.jacobian),
+            cross_in: prediction.map_or_else(SMatrix::zeros, |p| p.cross),
+            updates,
+        });
+    }
+    Ok(FilterPass {
+        steps,
+        log_likelihood,
+        rejected,
+    })
+}
+
+/// Runs the EKF over recorded data: builds the grid (start, every measurement and input switch,
+/// subdivided to `settings.max_step`) and filters forward from `prior` at `t0`. The same numbers
+/// as the online [`Ekf`] fed the same readings: this is a loop over it.
+///
+/// # Errors
+/// As [`TimeGrid::build`], plus model failures and non-positive-definite innovation covariances
+/// with the step, time and sensor.
+///
+/// # Example
+/// ```
+/// use nalgebra::{DMatrix, SMatrix, SVector};
+/// use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
+/// use steer_framework::measurements::{MeasurementLog, SensorChannel};
+/// use steer_observers::{filter, EkfSettings, ProcessNoise, SensorModel, StateSpaceModel};
+/// use steer_plants::{MagneticNeedle, PositionCameraXY};
+/// let model = StateSpaceModel::new(Discretized::new(MagneticNeedle::default(), Rk4), SVector::from([10.0]),
+///     ProcessNoise::PerSecond(SMatrix::<f64, 9, 9>::identity() * 1e-8))?
+///     .with_sensor(SensorModel::<_, 2>::new("camera", PositionCameraXY), DMatrix::identity(2, 2) * 2.5e-9)?;
+/// let mut u = InputSchedule::new();
+/// u.push(0.0, SVector::from([0.002, 0.0, 0.0, 0.0]))?;
+/// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera", &[Signal::new("px", "m"), Signal::new("py", "m")])]);
+/// for k in 1..=6 { log.push(k as f64 / 6.0, 0, vec![0.0, -0.002 * k as f64 / 6.0])?; }
+/// let x0 = SVector::from([0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, -1.0, 0.0]);
+/// let prior = Gaussian::new(x0, SMatrix::identity() * 1e-6)?;
+/// let pass = filter(&model, &prior, 0.0, &u, &log, &EkfSettings::default())?;
+/// let last = pass.steps.last().unwrap();
+/// assert!((last.filtered_mean[1] + 0.002).abs() < 1e-6); // 1 s at 2 mm/s
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub fn filter<F, const NX: usize, const NU: usize, const NP: usize>(
+    model: &StateSpaceModel<F, NX, NU, NP>,
+    prior: &Gaussian<NX>,
+    t0: f64,
+    inputs: &InputSchedule<NU>,
+    log: &MeasurementLog,
+    settings: &EkfSettings,
+) -> Result<FilterPass<NX>, EstimationError>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    let grid = TimeGrid::build(model, inputs, log, t0, settings.max_step, None)?;
+    run_pass(
+        &mut Ekf::new(model, *prior, t0, *settings),
+        inputs,
+        log,
+        &grid,
+    )
+}
+
+/// Runs the UKF ([`Ukf`], sigma points placed by `rule`) over recorded data; [`crate::smooth`]
+/// of its pass is the unscented RTS smoother.
+///
+/// # Errors
+/// As [`filter`].
+///
+/// # Example
+/// See `observers/tests/unscented.rs` (equal to the Kalman filter and RTS smoother on linear
+/// models).
+pub fn filter_unscented<F, const NX: usize, const NU: usize, const NP: usize>(
+    model: &StateSpaceModel<F, NX, NU, NP>,
+    prior: &Gaussian<NX>,
+    t0: f64,
+    inputs: &InputSchedule<NU>,
+    log: &MeasurementLog,
+    settings: &EkfSettings,
+    rule: SigmaRule,
+) -> Result<FilterPass<NX>, EstimationError>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    let grid = TimeGrid::build(model, inputs, log, t0, settings.max_step, None)?;
+    let mut ukf = Ukf::new(model, *prior, t0, *settings).with_rule(rule);
+    run_pass(&mut ukf, inputs, log, &grid)
+}
+
+/// Runs the square-root EKF ([`SquareRootEkf`]) over recorded data.
+///
+/// # Errors
+/// As [`filter`]; a prior or noise covariance that is not positive semidefinite.
+///
+/// # Example
+/// See `observers/tests/unscented.rs` (equal to the EKF on well-conditioned models).
+pub fn filter_square_root<F, const NX: usize, const NU: usize, const NP: usize>(
+    model: &StateSpaceModel<F, NX, NU, NP>,
+    prior: &Gaussian<NX>,
+    t0: f64,
+    inputs: &InputSchedule<NU>,
+    log: &MeasurementLog,
+    settings: &EkfSettings,
+) -> Result<FilterPass<NX>, EstimationError>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    let grid = TimeGrid::build(model, inputs, log, t0, settings.max_step, None)?;
+    let mut srf = SquareRootEkf::new(model, *prior, t0, *settings)?;
+    run_pass(&mut srf, inputs, log, &grid)
+}

@@ -1,0 +1,201 @@
+//! The square-root EKF: the EKF with its covariance carried as a factor `P = S Sᵀ`
+//! (docs/decisions/0010), so it stays symmetric positive semidefinite whatever the conditioning
+//! of `R` and `Q`.
+
+use nalgebra::{DVector, SMatrix, SVector};
+use steer_framework::{DiscretePlant, Gaussian, ModelError, linearize_state};
+
+use crate::filter::{
+    SensorFactor, check_interval, core_error, record, sensor_for, sensor_jacobian,
+};
+use crate::inference::{Factor, correct_square_root, predict_square_root, psd_square_root};
+use crate::{
+    EkfSettings, EstimationError, Filter, Prediction, ProcessNoise, StateSpaceModel, UpdateRecord,
+    substeps,
+};
+
+fn model_error(step: usize, t: f64) -> impl Fn(ModelError) -> EstimationError {
+    move |source| EstimationError::Model { step, t, source }
+}
+
+/// An online square-root EKF: the same model, Jacobians and settings as [`crate::Ekf`];
+/// predictions by an LQ factorization, corrections by Potter's update after whitening by `R`.
+///
+/// # Example
+/// ```
+/// use nalgebra::{DMatrix, SMatrix, SVector};
+/// use steer_framework::{Discretized, Gaussian, Rk4};
+/// use steer_observers::{Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, SquareRootEkf, StateSpaceModel};
+/// use steer_plants::{PositionCamera, TipNeedle};
+/// let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+///     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?
+///     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
+/// let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
+/// let (mut a, mut b) = (Ekf::new(&model, prior, 0.0, EkfSettings::default()),
+///     SquareRootEkf::new(&model, prior, 0.0, EkfSettings::default())?);
+/// let u = SVector::from([1e-3, 0.0, 0.0, 0.0]);
+/// a.predict(&u, 1.0)?; b.predict(&u, 1.0)?;
+/// a.correct(0, &[0.0, 0.0, 1.1e-3], &u)?; b.correct(0, &[0.0, 0.0, 1.1e-3], &u)?;
+/// assert!((a.belief().cov - b.belief().cov).amax() < 1e-18);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug)]
+pub struct SquareRootEkf<'m, F, const NX: usize, const NU: usize, const NP: usize> {
+    model: &'m StateSpaceModel<F, NX, NU, NP>,
+    mean: SVector<f64, NX>,
+    sqrt_cov: SMatrix<f64, NX, NX>,
+    /// `√Q` of the model's matrix as given (per second or per step).
+    sqrt_q: SMatrix<f64, NX, NX>,
+    t: f64,
+    step: usize,
+    settings: EkfSettings,
+}
+
+impl<'m, F, const NX: usize, const NU: usize, const NP: usize> SquareRootEkf<'m, F, NX, NU, NP>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    /// A filter starting from `prior` at time `t0`.
+    ///
+    /// # Errors
+    /// A prior or process-noise covariance that is not positive semidefinite.
+    ///
+    /// # Example
+    /// See [`SquareRootEkf`].
+    pub fn new(
+        model: &'m StateSpaceModel<F, NX, NU, NP>,
+        prior: Gaussian<NX>,
+        t0: f64,
+        settings: EkfSettings,
+    ) -> Result<Self, EstimationError> {
+        let sqrt_cov =
+            psd_square_root(&prior.cov, "prior covariance").map_err(core_error(None, 0, t0))?;
+        let sqrt_q = psd_square_root(model.process_noise.matrix(), "process noise Q")
+            .map_err(core_error(None, 0, t0))?;
+        Ok(Self {
+            model,
+            mean: prior.mean,
+            sqrt_cov,
+            sqrt_q,
+            t: t0,
+            step: 0,
+            settings,
+        })
+    }
+
+    /// The covariance factor `S` (`P = S Sᵀ`).
+    ///
+    /// # Example
+    /// See [`SquareRootEkf`]; `b.sqrt_cov()`.
+    pub fn sqrt_cov(&self) -> &SMatrix<f64, NX, NX> {
+        &self.sqrt_cov
+    }
+
+    fn predict_step(
+        &mut self,
+        u: &SVector<f64, NU>,
+        h: f64,
+    ) -> Result<Prediction<NX>, EstimationError> {
+        self.step += 1;
+        let (step, t) = (self.step, self.t);
+        let lin = linearize_state(
+            &self.model.transition,
+            &self.mean,
+            u,
+            &self.model.params,
+            t,
+            h,
+        )
+        .map_err(model_error(step, t))?;
+        let sqrt_noise = match self.model.process_noise {
+            ProcessNoise::PerSecond(_) => self.sqrt_q * h.sqrt(),
+            ProcessNoise::PerStep(_) => self.sqrt_q,
+        };
+        let sqrt_cov = predict_square_root(&self.sqrt_cov, &lin.a, &sqrt_noise)
+            .map_err(core_error(None, step, t + h))?;
+        if lin.next.iter().any(|v| !v.is_finite()) {
+            return Err(EstimationError::NonFinite {
+                what: "predicted state",
+                step,
+                t: t + h,
+            });
+        }
+        let cross = self.sqrt_cov * (self.sqrt_cov.transpose() * lin.a.transpose());
+        self.mean = lin.next;
+        self.sqrt_cov = sqrt_cov;
+        self.t += h;
+        Ok(Prediction {
+            jacobian: lin.a,
+            cross,
+        })
+    }
+}
+
+impl<F, const NX: usize, const NU: usize, const NP: usize> Filter<NX, NU>
+    for SquareRootEkf<'_, F, NX, NU, NP>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    fn belief(&self) -> Gaussian<NX> {
+        Gaussian {
+            mean: self.mean,
+            cov: self.sqrt_cov * self.sqrt_cov.transpose(),
+        }
+    }
+
+    fn time(&self) -> f64 {
+        self.t
+    }
+
+    fn predict(
+        &mut self,
+        u: &SVector<f64, NU>,
+        dt: f64,
+    ) -> Result<Prediction<NX>, EstimationError> {
+        check_interval(dt)?;
+        let pieces = self.settings.max_step.map_or(1, |h| substeps(dt, h));
+        let h = dt / pieces as f64;
+        let start = self.sqrt_cov * self.sqrt_cov.transpose();
+        let mut jacobian = SMatrix::<f64, NX, NX>::identity();
+        for _ in 0..pieces {
+            jacobian = self.predict_step(u, h)?.jacobian * jacobian;
+        }
+        Ok(Prediction {
+            jacobian,
+            cross: start * jacobian.transpose(),
+        })
+    }
+
+    fn correct(
+        &mut self,
+        sensor: usize,
+        y: &[f64],
+        u: &SVector<f64, NU>,
+    ) -> Result<UpdateRecord, EstimationError> {
+        let spec = sensor_for(self.model, sensor, y)?;
+        let (step, t) = (self.step, self.t);
+        let lin = spec
+            .model
+            .linearize(&self.mean, u, &self.model.params, t)
+            .map_err(model_error(step, t))?;
+        let factor: SensorFactor<NX> = Factor {
+            residual: DVector::from_column_slice(y) - lin.y,
+            jacobian: sensor_jacobian::<NX>(&lin.h),
+            noise: spec.noise.clone(),
+        };
+        let c = correct_square_root(
+            &mut self.mean,
+            &mut self.sqrt_cov,
+            &factor,
+            self.settings.nis_gate,
+        )
+        .map_err(core_error(Some(spec.model.name()), step, t))?;
+        Ok(record(
+            sensor,
+            &factor.residual,
+            c.nis,
+            c.log_likelihood,
+            c.accepted,
+        ))
+    }
+}

@@ -1,0 +1,213 @@
+//! The unscented Kalman filter: sigma points through the transition and the sensors; its
+//! corrections are the core's Joseph update on the statistically linearized factor
+//! (`H = Cᵀ P⁻¹`, `R + P_yy − H P Hᵀ`), so the UKF shares every line of the update with the EKF.
+
+use nalgebra::{DVector, SMatrix, SVector};
+use steer_framework::{DiscretePlant, Gaussian, ModelError};
+
+use crate::filter::{SensorFactor, check_interval, core_error, record, sensor_for};
+use crate::inference::{
+    Factor, SigmaPoints, SigmaRule, check_definiteness, correct, right_solve_psd, symmetrize,
+};
+use crate::{
+    EkfSettings, EstimationError, Filter, Prediction, StateSpaceModel, UpdateRecord, substeps,
+};
+
+fn model_error(step: usize, t: f64) -> impl Fn(ModelError) -> EstimationError {
+    move |source| EstimationError::Model { step, t, source }
+}
+
+/// An online unscented Kalman filter (scaled unscented transform or cubature rule, see
+/// [`SigmaRule`]); NIS gating and `max_step` as in [`EkfSettings`].
+///
+/// # Example
+/// See [`Filter`].
+#[derive(Debug)]
+pub struct Ukf<'m, F, const NX: usize, const NU: usize, const NP: usize> {
+    model: &'m StateSpaceModel<F, NX, NU, NP>,
+    mean: SVector<f64, NX>,
+    cov: SMatrix<f64, NX, NX>,
+    t: f64,
+    step: usize,
+    settings: EkfSettings,
+    rule: SigmaRule,
+}
+
+impl<'m, F, const NX: usize, const NU: usize, const NP: usize> Ukf<'m, F, NX, NU, NP>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    /// A filter starting from `prior` at time `t0`, with the default sigma rule
+    /// (`α = 1, β = 2, κ = 0`).
+    ///
+    /// # Example
+    /// See [`Filter`].
+    pub fn new(
+        model: &'m StateSpaceModel<F, NX, NU, NP>,
+        prior: Gaussian<NX>,
+        t0: f64,
+        settings: EkfSettings,
+    ) -> Self {
+        Self {
+            model,
+            mean: prior.mean,
+            cov: prior.cov,
+            t: t0,
+            step: 0,
+            settings,
+            rule: SigmaRule::default(),
+        }
+    }
+
+    /// Places the sigma points by `rule` (validated when it was built).
+    ///
+    /// # Example
+    /// ```
+    /// # use nalgebra::{DMatrix, SMatrix, SVector};
+    /// # use steer_framework::{Discretized, Gaussian, Rk4};
+    /// # use steer_observers::{EkfSettings, ProcessNoise, StateSpaceModel, Ukf};
+    /// # use steer_plants::TipNeedle;
+    /// use steer_observers::inference::SigmaRule;
+    /// # let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+    /// #     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?;
+    /// # let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
+    /// let ukf = Ukf::new(&model, prior, 0.0, EkfSettings::default()).with_rule(SigmaRule::Cubature);
+    /// assert_eq!(ukf.rule(), SigmaRule::Cubature);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    #[must_use]
+    pub fn with_rule(mut self, rule: SigmaRule) -> Self {
+        self.rule = rule;
+        self
+    }
+
+    /// The sigma rule.
+    ///
+    /// # Example
+    /// See [`Ukf::with_rule`].
+    pub fn rule(&self) -> SigmaRule {
+        self.rule
+    }
+
+    fn predict_step(
+        &mut self,
+        u: &SVector<f64, NU>,
+        h: f64,
+    ) -> Result<Prediction<NX>, EstimationError> {
+        self.step += 1;
+        let (step, t) = (self.step, self.t);
+        let points = SigmaPoints::new(&self.mean, &self.cov, self.rule)
+            .map_err(core_error(None, step, t))?;
+        let images = points
+            .points
+            .iter()
+            .map(|x| {
+                self.model
+                    .transition
+                    .transition(x, u, &self.model.params, t, h)
+                    .map_err(model_error(step, t))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let moments = points
+            .transform(&images)
+            .map_err(core_error(None, step, t + h))?;
+        let mut cov = moments.cov + self.model.process_noise.discrete(h);
+        symmetrize(&mut cov);
+        check_definiteness(&cov, "predicted covariance").map_err(core_error(None, step, t + h))?;
+        let (jacobian, _) = right_solve_psd(&moments.cross.transpose(), &self.cov, "covariance")
+            .map_err(core_error(None, step, t))?;
+        let cross = moments.cross;
+        self.mean = moments.mean;
+        self.cov = cov;
+        self.t += h;
+        Ok(Prediction { jacobian, cross })
+    }
+}
+
+impl<F, const NX: usize, const NU: usize, const NP: usize> Filter<NX, NU> for Ukf<'_, F, NX, NU, NP>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    fn belief(&self) -> Gaussian<NX> {
+        Gaussian {
+            mean: self.mean,
+            cov: self.cov,
+        }
+    }
+
+    fn time(&self) -> f64 {
+        self.t
+    }
+
+    fn predict(
+        &mut self,
+        u: &SVector<f64, NU>,
+        dt: f64,
+    ) -> Result<Prediction<NX>, EstimationError> {
+        check_interval(dt)?;
+        let pieces = self.settings.max_step.map_or(1, |h| substeps(dt, h));
+        let h = dt / pieces as f64;
+        let start = self.cov;
+        let mut jacobian = SMatrix::<f64, NX, NX>::identity();
+        let mut cross = SMatrix::<f64, NX, NX>::zeros();
+        for _ in 0..pieces {
+            let p = self.predict_step(u, h)?;
+            jacobian = p.jacobian * jacobian;
+            cross = p.cross;
+        }
+        if pieces > 1 {
+            // over several pieces, Cov(x_start, x_end) through the statistical linearizations
+            cross = start * jacobian.transpose();
+        }
+        Ok(Prediction { jacobian, cross })
+    }
+
+    fn correct(
+        &mut self,
+        sensor: usize,
+        y: &[f64],
+        u: &SVector<f64, NU>,
+    ) -> Result<UpdateRecord, EstimationError> {
+        let spec = sensor_for(self.model, sensor, y)?;
+        let (step, t) = (self.step, self.t);
+        let name = Some(spec.model.name());
+        let points = SigmaPoints::new(&self.mean, &self.cov, self.rule)
+            .map_err(core_error(name, step, t))?;
+        let images = points
+            .points
+            .iter()
+            .map(|x| {
+                spec.model
+                    .observe(x, u, &self.model.params, t)
+                    .map_err(model_error(step, t))
+            })
+            .collect::<Result<Vec<DVector<f64>>, _>>()?;
+        let moments = points
+            .transform(&images)
+            .map_err(core_error(name, step, t))?;
+        // statistical linearization: H = Cᵀ P⁻¹, and the linearization error joins the noise
+        let (jacobian, _) = right_solve_psd(&moments.cross.transpose(), &self.cov, "covariance")
+            .map_err(core_error(name, step, t))?;
+        let mut noise = &spec.noise + &moments.cov - &jacobian * self.cov * jacobian.transpose();
+        symmetrize(&mut noise);
+        let factor: SensorFactor<NX> = Factor {
+            residual: DVector::from_column_slice(y) - &moments.mean,
+            jacobian,
+            noise,
+        };
+        let c = correct(
+            &mut self.mean,
+            &mut self.cov,
+            &factor,
+            self.settings.nis_gate,
+        )
+        .map_err(core_error(name, step, t))?;
+        Ok(record(
+            sensor,
+            &factor.residual,
+            c.nis,
+            c.log_likelihood,
+            c.accepted,
+        ))
+    }
+}
