@@ -19,6 +19,17 @@ pub enum ControlError {
         /// Why.
         why: String,
     },
+    /// The law produced a non-finite command (a degenerate geometry the law's cases do not
+    /// cover); the caller decides what to apply (the closed-loop runner stops safely).
+    #[error("the control law produced a non-finite command ({case}): v = {v}, B = {field:?}")]
+    NonFinite {
+        /// The case of the law that produced it.
+        case: &'static str,
+        /// The insertion speed.
+        v: f64,
+        /// The field.
+        field: [f64; 3],
+    },
     /// An input (state estimate, reference, parameter) is not finite or out of range.
     #[error("invalid controller input {what}: {why}")]
     Input {

@@ -328,6 +328,20 @@ impl LyapunovController {
         (self.beta, self.gamma_v, self.gamma_b)
     }
 
+    /// The position weight `β = β̃ / ℓ` (1/m) of the Lyapunov function.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_controllers::{LyapunovController, LyapunovSettings};
+    /// let s = LyapunovSettings::for_duration(100.0);
+    /// let c = LyapunovController::new(s)?;
+    /// assert!((c.beta() * s.length_scale - s.beta_tilde).abs() < 1e-12);
+    /// # Ok::<(), steer_controllers::ControlError>(())
+    /// ```
+    pub fn beta(&self) -> f64 {
+        self.beta
+    }
+
     /// `V(e_p, e_h)`.
     ///
     /// # Example
@@ -348,7 +362,9 @@ impl LyapunovController {
     /// the reference, the model's κ (1/(m·T)) and the control period `dt` (for the Eq 3.4 guard).
     ///
     /// # Errors
-    /// [`ControlError::Input`] for non-finite inputs, a zero heading, or κ ≤ 0.
+    /// [`ControlError::Input`] for non-finite inputs, a zero heading, or κ ≤ 0;
+    /// [`ControlError::NonFinite`] when the law itself produces a non-finite command (never
+    /// replaced silently by another command).
     ///
     /// # Example
     /// See [`LyapunovController`].
@@ -476,8 +492,16 @@ impl LyapunovController {
             }
         }
         if !(v.is_finite() && field.iter().all(|x| x.is_finite())) {
-            field = Vector3::zeros();
-            v = v0;
+            return Err(ControlError::NonFinite {
+                case: match case {
+                    LyapunovCase::Case1 => "case 1",
+                    LyapunovCase::Case2 => "case 2",
+                    LyapunovCase::Case3 => "case 3",
+                    LyapunovCase::Case4 => "case 4",
+                },
+                v,
+                field: [field[0], field[1], field[2]],
+            });
         }
         Ok(ControlOutput {
             v,

@@ -157,12 +157,22 @@ fn lyapunov_function_is_positive_definite_exactly_when_alpha_above_1_and_beta_no
         })
         .is_ok();
         assert_eq!(pd, accepted, "α = {alpha}, β̃ = {beta}");
-        // indefinite case: e_h = −β e_p gives V = ½β²‖e_p‖²(α − 1)
-        if beta != 0.0 {
-            let ctl_ok = LyapunovController::new(LyapunovSettings::for_duration(10.0)).unwrap();
-            let _ = ctl_ok;
-            let v_formula = 0.5 * beta * beta * (alpha - 1.0);
-            assert_eq!(v_formula > 0.0, alpha > 1.0);
+        // along e_h = −β̃ e_p the form is V = ½β̃²‖e_p‖²(α − 1): the controller's V must match
+        // it wherever the settings are accepted (β = β̃/ℓ with the length scale ℓ)
+        if let Ok(ctl) = LyapunovController::new(LyapunovSettings {
+            alpha,
+            beta_tilde: beta,
+            ..LyapunovSettings::for_duration(10.0)
+        }) {
+            let e_p = Vector3::new(1e-3, -2e-3, 0.5e-3);
+            let b = ctl.beta();
+            let e_h = -e_p * b;
+            let expected = 0.5 * b * b * e_p.norm_squared() * (alpha - 1.0);
+            let v = ctl.lyapunov(&e_p, &e_h);
+            assert!(
+                (v - expected).abs() <= 1e-12 * expected.abs(),
+                "α = {alpha}, β̃ = {beta}: V = {v}, formula {expected}"
+            );
         }
     }
     // and V > 0 at random nonzero errors for the defaults

@@ -26,6 +26,17 @@ fn cube_with_saturation_stays_within_the_limits_and_converges() {
     })
     .unwrap();
     assert!(r.avg_error_mm <= 0.1, "average {} mm", r.avg_error_mm);
+    // converges: the error falls below 1 mm (measured at 20.0 s), stays below it (max after
+    // convergence measured 0.98 mm) and ends near zero (measured 2.3e-8 mm)
+    let at = r.converged_at_s.unwrap_or(f64::INFINITY);
+    assert!(at <= 25.0, "error below 1 mm only after {at} s");
+    let max = r.max_error_mm.unwrap_or(f64::INFINITY);
+    assert!(max < 1.0, "max error after convergence {max} mm");
+    assert!(
+        r.final_error_mm < 1e-3,
+        "final error {} mm",
+        r.final_error_mm
+    );
     assert!(
         r.samples
             .iter()

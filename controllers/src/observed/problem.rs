@@ -92,13 +92,22 @@ where
     /// Adds a state process noise `β⁻¹ I` (the paper's finite-β relaxation of the dynamics; the
     /// default 0 enforces them exactly).
     ///
+    /// # Errors
+    /// [`ObservedControlError::Settings`] unless `variance` is finite and ≥ 0.
+    ///
     /// # Example
-    /// See [`ControlProblem`]; `problem.with_state_noise(1e-9)`.
-    pub fn with_state_noise(mut self, variance: f64) -> Self {
-        for i in 0..NX {
-            self.process[(i, i)] = variance.max(0.0);
+    /// See [`ControlProblem`]; `problem.with_state_noise(1e-9)?`.
+    pub fn with_state_noise(mut self, variance: f64) -> Result<Self, ObservedControlError> {
+        if !(variance.is_finite() && variance >= 0.0) {
+            return Err(ObservedControlError::Settings {
+                name: "state_noise",
+                why: format!("the state process noise must be finite and ≥ 0, got {variance}"),
+            });
         }
-        self
+        for i in 0..NX {
+            self.process[(i, i)] = variance;
+        }
+        Ok(self)
     }
 
     /// `Q̀` (η × η).
