@@ -317,11 +317,11 @@ fn early_termination_stops_within_tolerance_of_the_long_horizon() {
         )
         .unwrap();
         assert!(
-            s.terminated_early && s.steps < 200,
+            s.outcome.is_converged() && s.steps < 200,
             "{alg:?}: {} steps",
             s.steps
         );
-        assert!(s.rho <= 1e-6 && s.tau <= 1e-8);
+        assert!(s.rho.is_some_and(|r| r <= 1e-6) && s.tau.is_some_and(|t| t <= 1e-8));
         assert!(
             (s.u[0] - long).abs() < 1e-4 * long.abs(),
             "{alg:?}: {} vs {long}",

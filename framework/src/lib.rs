@@ -44,6 +44,7 @@ pub mod json;
 pub mod linearize;
 pub mod measurement;
 pub mod measurements;
+pub mod outcome;
 pub mod plant;
 pub mod scalar;
 pub mod schedule;
@@ -65,6 +66,7 @@ pub use linearize::{
 };
 pub use measurement::Measurement;
 pub use measurements::MeasurementLog;
+pub use outcome::{Outcome, Reason};
 pub use plant::{DiscretePlant, Discretized, Plant, RandomWalk};
 pub use scalar::Scalar;
 pub use schedule::InputSchedule;

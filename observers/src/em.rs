@@ -16,7 +16,9 @@ use std::sync::Arc;
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use serde::Serialize;
 use steer_framework::gaussian::{make_dynamic_symmetric_psd, make_symmetric_psd};
-use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog, linearize_state};
+use steer_framework::{
+    DiscretePlant, Gaussian, InputSchedule, MeasurementLog, Outcome, Reason, linearize_state,
+};
 
 use crate::augment::{Augmented, AugmentedSensor};
 use crate::{
@@ -102,6 +104,16 @@ pub struct EmSettings {
     pub r_structure_overrides: Vec<(String, Structure)>,
     /// Per-sensor floors on the diagonal of `R_j` (e.g. the thesis's `R_p ≥ 2.5e-9 m²`).
     pub r_floors: Vec<(String, f64)>,
+    /// Converged also when the parameters changed less than `tolerance` and the log-likelihood
+    /// by less than this, relative (default 1e-7): a fit whose parameters and likelihood have
+    /// settled stops even while a noise estimate still creeps.
+    pub log_likelihood_tolerance: f64,
+    /// A noise covariance whose trace falls below this fraction of its starting value has
+    /// collapsed (a degenerate maximum of the likelihood): the run ends with
+    /// [`Reason::CollapsedNoise`] naming it and the iteration, keeping the estimates before the
+    /// collapse (default 1e-6; 0 disables the check; floors are the explicit way to bound a
+    /// variance, `r_floors`).
+    pub collapse_ratio: f64,
     /// The E-step's IEKS settings.
     pub initial_condition: InitialConditionSettings,
     /// EKF settings.
@@ -117,10 +129,9 @@ impl Default for EmSettings {
             r_structure: Structure::Full,
             r_structure_overrides: Vec::new(),
             r_floors: Vec::new(),
-            initial_condition: InitialConditionSettings {
-                tolerance: 1e-2,
-                max_passes: 20,
-            },
+            log_likelihood_tolerance: 1e-7,
+            collapse_ratio: 1e-6,
+            initial_condition: InitialConditionSettings::default(),
             ekf: EkfSettings::default(),
         }
     }
@@ -149,44 +160,6 @@ impl EmSettings {
     }
 }
 
-/// How an EM run ended.
-///
-/// # Example
-/// ```
-/// use steer_observers::EmStatus;
-/// let s = EmStatus::Diverged { reason: "singular model".into(), singular_model: true, step: Some(42), t: Some(11.3) };
-/// assert!(!s.is_converged());
-/// ```
-#[derive(Debug, Clone, PartialEq, Serialize)]
-#[serde(tag = "status", rename_all = "snake_case")]
-pub enum EmStatus {
-    /// The tolerance was met.
-    Converged,
-    /// The iteration limit was reached first.
-    IterationLimit,
-    /// An iteration failed; the result holds the last good estimates.
-    Diverged {
-        /// What failed.
-        reason: String,
-        /// Whether the model reported a singularity (e.g. the bicycle model at Bᵀh = 0).
-        singular_model: bool,
-        /// Grid index of the failure, when known.
-        step: Option<usize>,
-        /// Time of the failure, s, when known.
-        t: Option<f64>,
-    },
-}
-
-impl EmStatus {
-    /// Whether the run converged.
-    ///
-    /// # Example
-    /// See [`EmStatus`].
-    pub fn is_converged(&self) -> bool {
-        matches!(self, Self::Converged)
-    }
-}
-
 /// One EM iteration's record.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EmIteration {
@@ -194,10 +167,10 @@ pub struct EmIteration {
     pub log_likelihood: f64,
     /// Parameters after the M-step.
     pub params: Vec<f64>,
-    /// `trace(Q)/n` per block of 3 plant states (or one value when the state is not a multiple of 3).
-    pub q_block_traces: Vec<f64>,
-    /// `trace(R_j)/n_j` per sensor.
-    pub r_traces: Vec<f64>,
+    /// `Q` after the M-step (plant states, per second or per step as given).
+    pub q: DMatrix<f64>,
+    /// Every `R_j` after the M-step, in the model's sensor order.
+    pub r: Vec<DMatrix<f64>>,
     /// EKS passes in the E-step.
     pub ieks_passes: usize,
 }
@@ -216,7 +189,7 @@ pub struct EmResult<const NX: usize, const NP: usize> {
     /// Every iteration.
     pub history: Vec<EmIteration>,
     /// How the run ended.
-    pub status: EmStatus,
+    pub status: Outcome,
     /// Times of the smoothed trajectory, s.
     pub smoothed_times: Vec<f64>,
     /// Smoothed plant states of the last E-step.
@@ -227,34 +200,83 @@ pub struct EmResult<const NX: usize, const NP: usize> {
     pub psd_repairs: usize,
 }
 
-fn divergence(e: &EstimationError) -> EmStatus {
-    let (step, t, singular) = match e {
+/// The outcome of a failed iteration.
+pub(crate) fn divergence(e: &EstimationError) -> Outcome {
+    use crate::inference::InferenceError as I;
+    let (step, t, reason) = match e {
         EstimationError::Model { step, t, source } => (
             Some(*step),
             Some(*t),
-            matches!(source, steer_framework::ModelError::Singular { .. }),
+            if matches!(source, steer_framework::ModelError::Singular { .. }) {
+                Reason::SingularModel
+            } else {
+                Reason::ModelFailure
+            },
         ),
-        EstimationError::NotPositiveDefinite { step, t, .. }
-        | EstimationError::NonFinite { step, t, .. }
-        | EstimationError::Inference { step, t, .. } => (Some(*step), Some(*t), false),
-        _ => (None, None, false),
+        EstimationError::NotPositiveDefinite { step, t, .. } => {
+            (Some(*step), Some(*t), Reason::NotPositiveDefinite)
+        }
+        EstimationError::NonFinite { step, t, .. } => (Some(*step), Some(*t), Reason::NonFinite),
+        EstimationError::Inference {
+            step, t, source, ..
+        } => (
+            Some(*step),
+            Some(*t),
+            match source {
+                I::NotPositiveDefinite { .. } => Reason::NotPositiveDefinite,
+                I::LostDefiniteness { .. } => Reason::LostDefiniteness,
+                I::NonFinite { .. } => Reason::NonFinite,
+                I::NoConvergence { .. } => Reason::NoProgress,
+                _ => Reason::ModelFailure,
+            },
+        ),
+        EstimationError::Covariance { .. } => (None, None, Reason::NotPositiveDefinite),
+        _ => (None, None, Reason::ModelFailure),
     };
-    EmStatus::Diverged {
-        reason: e.to_string(),
-        singular_model: singular,
-        step,
-        t,
-    }
+    Outcome::diverged(reason, e.to_string(), step, t)
 }
 
-fn block_traces(q: &DMatrix<f64>, n: usize) -> Vec<f64> {
-    if n.is_multiple_of(3) && n > 0 {
-        (0..n / 3)
-            .map(|b| (0..3).map(|i| q[(3 * b + i, 3 * b + i)]).sum::<f64>() / 3.0)
-            .collect()
-    } else {
-        vec![q.trace() / n.max(1) as f64]
+/// The collapse of a noise estimate (trace below `ratio` of its start): which and when.
+fn collapse<const NX: usize, const NU: usize, const NP: usize>(
+    ratio: f64,
+    (q, q_start): (&SMatrix<f64, NX, NX>, &SMatrix<f64, NX, NX>),
+    r: &[DMatrix<f64>],
+    sensors: &[crate::SensorSpec<NX, NU, NP>],
+    iteration: usize,
+) -> Option<Outcome> {
+    if ratio == 0.0 {
+        return None;
     }
+    let collapsed = |now: f64, start: f64| start > 0.0 && now < ratio * start;
+    let message = |what: String, now: f64, start: f64| {
+        format!(
+            "{what} collapsed at iteration {iteration}: trace {now:.3e}, below {ratio:e} of its start {start:.3e} \
+             (a degenerate maximum of the likelihood; bound it with a floor or hold it fixed)"
+        )
+    };
+    if collapsed(q.trace(), q_start.trace()) {
+        return Some(Outcome::diverged(
+            Reason::CollapsedNoise,
+            message("process noise Q".into(), q.trace(), q_start.trace()),
+            Some(iteration),
+            None,
+        ));
+    }
+    for (rj, spec) in r.iter().zip(sensors) {
+        if collapsed(rj.trace(), spec.noise.trace()) {
+            return Some(Outcome::diverged(
+                Reason::CollapsedNoise,
+                message(
+                    format!("measurement noise R of sensor `{}`", spec.model.name()),
+                    rj.trace(),
+                    spec.noise.trace(),
+                ),
+                Some(iteration),
+                None,
+            ));
+        }
+    }
+    None
 }
 
 fn relative_change(new: &DMatrix<f64>, old: &DMatrix<f64>) -> f64 {
@@ -269,7 +291,7 @@ fn relative_change(new: &DMatrix<f64>, old: &DMatrix<f64>) -> f64 {
 ///
 /// # Errors
 /// Invalid settings or data (unknown sensor, measurement before `t0`). Failures during the
-/// iterations are not errors: they end the run with [`EmStatus::Diverged`] and the last good
+/// iterations are not errors: they end the run with [`Outcome::Diverged`] and the last good
 /// estimates (never NaN).
 ///
 /// # Example
@@ -286,6 +308,19 @@ pub fn identify<F, const NX: usize, const NU: usize, const NP: usize, const NA: 
 where
     F: DiscretePlant<NX, NU, NP>,
 {
+    let fraction = |v: f64| v.is_finite() && (0.0..1.0).contains(&v);
+    if !(fraction(settings.collapse_ratio)
+        && settings.log_likelihood_tolerance.is_finite()
+        && settings.log_likelihood_tolerance >= 0.0)
+    {
+        return Err(EstimationError::Settings {
+            name: "EM",
+            why: format!(
+                "need 0 ≤ collapse_ratio < 1 and a finite log_likelihood_tolerance ≥ 0, got {} and {}",
+                settings.collapse_ratio, settings.log_likelihood_tolerance
+            ),
+        });
+    }
     if settings.max_iterations == 0 || !(settings.tolerance.is_finite() && settings.tolerance > 0.0)
     {
         return Err(EstimationError::Settings {
@@ -360,7 +395,7 @@ where
             .collect(),
         initial_state: prior.mean,
         history: Vec::new(),
-        status: EmStatus::IterationLimit,
+        status: Outcome::IterationLimit,
         smoothed_times: Vec::new(),
         smoothed_states: Vec::new(),
         floors_applied: 0,
@@ -408,12 +443,12 @@ where
         let ll = e.pass.log_likelihood;
         let sm = &e.smoothed;
         if !ll.is_finite() {
-            result.status = EmStatus::Diverged {
-                reason: "log-likelihood is not finite".into(),
-                singular_model: false,
-                step: None,
-                t: None,
-            };
+            result.status = Outcome::diverged(
+                Reason::NonFinite,
+                "log-likelihood is not finite",
+                None,
+                None,
+            );
             return Ok(result);
         }
         // M-step: Q over the plant states
@@ -524,14 +559,27 @@ where
         let x0a = sm.means.first().copied().unwrap_or(e.prior.mean);
         let params_new = SVector::<f64, NP>::from_fn(|i, _| x0a[NX + i]);
         if params_new.iter().any(|v| !v.is_finite()) || q_new.iter().any(|v| !v.is_finite()) {
-            result.status = EmStatus::Diverged {
-                reason: "an estimate became non-finite".into(),
-                singular_model: false,
-                step: None,
-                t: None,
-            };
+            result.status = Outcome::diverged(
+                Reason::NonFinite,
+                "an estimate became non-finite",
+                None,
+                None,
+            );
             return Ok(result);
         }
+        if let Some(outcome) = collapse(
+            settings.collapse_ratio,
+            (&q_new, model.process_noise.matrix()),
+            &r_new,
+            &model.sensors,
+            result.history.len() + 1,
+        ) {
+            result.status = outcome;
+            return Ok(result);
+        }
+        let change_ll = result.history.last().map_or(f64::INFINITY, |h| {
+            (ll - h.log_likelihood).abs() / ll.abs().max(1.0)
+        });
         let change_p = (0..NP)
             .map(|i| (params_new[i] - result.params[i]).abs() / result.params[i].abs().max(1e-12))
             .fold(0.0, f64::max);
@@ -548,11 +596,8 @@ where
         result.history.push(EmIteration {
             log_likelihood: ll,
             params: params_new.iter().copied().collect(),
-            q_block_traces: block_traces(&DMatrix::from_column_slice(NX, NX, q_new.as_slice()), NX),
-            r_traces: r_new
-                .iter()
-                .map(|m| m.trace() / m.nrows().max(1) as f64)
-                .collect(),
+            q: DMatrix::from_column_slice(NX, NX, q_new.as_slice()),
+            r: r_new.clone(),
             ieks_passes: e.passes,
         });
         q = q_new;
@@ -572,11 +617,13 @@ where
             .iter()
             .map(|m| SVector::from_fn(|i, _| m[i]))
             .collect();
-        if change_p.max(change_q).max(change_r) < settings.tolerance {
-            result.status = EmStatus::Converged;
+        let settled =
+            change_p < settings.tolerance && change_ll < settings.log_likelihood_tolerance;
+        if change_p.max(change_q).max(change_r) < settings.tolerance || settled {
+            result.status = Outcome::Converged;
             return Ok(result);
         }
     }
-    result.status = EmStatus::IterationLimit;
+    result.status = Outcome::IterationLimit;
     Ok(result)
 }

@@ -8,7 +8,7 @@
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use serde::Serialize;
-use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog};
+use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog, Outcome, Reason};
 
 use crate::pass::{Relinearized, run_pass};
 use crate::{
@@ -44,22 +44,23 @@ where
 /// # Example
 /// ```
 /// let s = steer_observers::InitialConditionSettings::default();
-/// assert_eq!(s.max_passes, 50);
+/// assert_eq!((s.tolerance, s.max_passes), (1e-2, 20));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct InitialConditionSettings {
     /// Stop when the prior mean moves less than this, measured in prior standard deviations
-    /// (`sqrt(Δx₀ᵀ P₀⁻¹ Δx₀)`; default 1e-6).
+    /// (`sqrt(Δx₀ᵀ P₀⁻¹ Δx₀)`; default 1e-2: tighter values cost time without changing EM's
+    /// answer, docs/decisions/0005).
     pub tolerance: f64,
-    /// Largest number of EKS passes (default 50).
+    /// Largest number of EKS passes (default 20).
     pub max_passes: usize,
 }
 
 impl Default for InitialConditionSettings {
     fn default() -> Self {
         Self {
-            tolerance: 1e-6,
-            max_passes: 50,
+            tolerance: 1e-2,
+            max_passes: 20,
         }
     }
 }
@@ -75,8 +76,8 @@ pub struct InitialConditionResult<const NX: usize> {
     pub prior: Gaussian<NX>,
     /// EKS passes run.
     pub passes: usize,
-    /// Whether the tolerance was met within `max_passes`.
-    pub converged: bool,
+    /// [`Outcome::Converged`] when the tolerance was met, else [`Outcome::IterationLimit`].
+    pub outcome: Outcome,
     /// The move of the prior mean at each pass, in prior standard deviations.
     pub moves: Vec<f64>,
 }
@@ -156,7 +157,11 @@ where
                 smoothed,
                 prior: current,
                 passes,
-                converged,
+                outcome: if converged {
+                    Outcome::Converged
+                } else {
+                    Outcome::IterationLimit
+                },
                 moves,
             });
         }
@@ -222,8 +227,9 @@ pub struct GaussNewtonResult<const NX: usize> {
     pub costs: Vec<f64>,
     /// Iterations run.
     pub iterations: usize,
-    /// Whether the tolerance was met.
-    pub converged: bool,
+    /// Converged (relative cost decrease below the tolerance), iteration limit, or stalled
+    /// (the line search found no decrease larger than round-off).
+    pub outcome: Outcome,
 }
 
 /// The negative log posterior (up to a constant) of a state trajectory on a grid:
@@ -378,7 +384,7 @@ where
         Damping::LevenbergMarquardt { initial } => initial,
         _ => 0.0,
     };
-    let mut converged = false;
+    let mut outcome = Outcome::IterationLimit;
     let mut iterations = 0;
     while iterations < settings.max_iterations {
         iterations += 1;
@@ -425,7 +431,18 @@ where
         }
         if decrease < 0.0 && !matches!(settings.damping, Damping::None) {
             costs.push(cost);
-            converged = true; // no descent direction left at round-off level
+            let relative = -decrease / cost.abs().max(f64::MIN_POSITIVE);
+            outcome = if relative < settings.tolerance {
+                // the best step changes the cost by round-off only: nothing left to gain
+                Outcome::Converged
+            } else {
+                Outcome::stalled(
+                    Reason::LineSearchFailed,
+                    format!(
+                        "no decrease along the Gauss–Newton step after 20 halvings (cost {cost:.6e}, best trial {new_cost:.6e}) at iteration {iterations}"
+                    ),
+                )
+            };
             break;
         }
         best = accepted;
@@ -433,7 +450,7 @@ where
         let relative = decrease.abs() / cost.abs().max(f64::MIN_POSITIVE);
         cost = new_cost;
         if relative < settings.tolerance {
-            converged = true;
+            outcome = Outcome::Converged;
             break;
         }
     }
@@ -441,6 +458,6 @@ where
         smoothed: best,
         costs,
         iterations,
-        converged,
+        outcome,
     })
 }

@@ -37,7 +37,7 @@ mod ukf;
 
 pub use augment::Augmented;
 pub use ekf::{Ekf, EkfSettings};
-pub use em::{EmIteration, EmResult, EmSettings, EmStatus, Structure, identify};
+pub use em::{EmIteration, EmResult, EmSettings, Structure, identify};
 pub use error::EstimationError;
 pub use filter::{Filter, Prediction, UpdateRecord};
 pub use grid::{TIME_MERGE_TOLERANCE, TimeGrid, substeps};

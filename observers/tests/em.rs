@@ -11,11 +11,11 @@ use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
 use steer_framework::measurements::{MeasurementLog, SensorChannel};
 use steer_framework::{
-    DiscretePlant, Discretized, Gaussian, InputSchedule, Measurement, ModelError, Rk4, Scalar,
-    Signal,
+    DiscretePlant, Discretized, Gaussian, InputSchedule, Measurement, ModelError, Outcome, Reason,
+    Rk4, Scalar, Signal,
 };
 use steer_observers::{
-    EmSettings, EmStatus, ProcessNoise, SensorModel, StateSpaceModel, Structure, identify,
+    EmSettings, ProcessNoise, SensorModel, StateSpaceModel, Structure, identify,
 };
 
 /// x⁺ = A x + B u, A = [[1, dt], [0, 0.95]], B = [0, dt].
@@ -142,10 +142,9 @@ fn linear_gaussian_em_log_likelihood_never_decreases_and_recovers_q_and_r() {
         "Q = {}",
         fit.q
     );
-    assert!(matches!(
-        fit.status,
-        EmStatus::Converged | EmStatus::IterationLimit
-    ));
+    // the parameters and likelihood settle well before 300 iterations
+    assert_eq!(fit.status, Outcome::Converged, "{:?}", fit.status);
+    assert!(fit.history.len() < 300);
 }
 
 #[test]
@@ -171,7 +170,7 @@ fn floors_and_structures_are_applied_and_reported() {
     assert!(fit.floors_applied > 0);
     assert!((fit.r[0].1[(0, 0)] - 0.05).abs() < 1e-15); // truth 0.01 lies below the floor
     assert!((fit.q[(0, 0)] - fit.q[(1, 1)]).abs() < 1e-18 && fit.q[(0, 1)].abs() < 1e-300);
-    assert_eq!(fit.status, EmStatus::IterationLimit);
+    assert_eq!(fit.status, Outcome::IterationLimit);
     assert_eq!(fit.history.len(), 5);
     // unknown sensor names in the settings are rejected up front
     let bad = EmSettings::default().with_r_floor("camera", 1.0);
@@ -247,14 +246,11 @@ fn bicycle_model_at_its_singularity_ends_with_a_typed_status_not_nan() {
     )
     .unwrap();
     match &fit.status {
-        EmStatus::Diverged {
-            singular_model,
-            t,
-            reason,
-            ..
+        Outcome::Diverged {
+            reason, t, message, ..
         } => {
-            assert!(*singular_model, "{reason}");
-            assert!(t.is_some_and(|t| t > 1.0 && t < 6.0), "{reason}");
+            assert_eq!(*reason, Reason::SingularModel, "{message}");
+            assert!(t.is_some_and(|t| t > 1.0 && t < 6.0), "{message}");
         }
         other => panic!("expected a singular-model divergence, got {other:?}"),
     }

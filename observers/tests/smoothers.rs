@@ -283,7 +283,12 @@ fn gauss_newton_ieks_equals_rts_and_batch_on_a_linear_model() {
                 "{damping:?} step {k}"
             );
         }
-        assert!(gn.converged, "{damping:?}: {:?}", gn.costs);
+        assert!(
+            gn.outcome.is_converged(),
+            "{damping:?}: {:?} {:?}",
+            gn.outcome,
+            gn.costs
+        );
         // the cost is already minimal after the first EKS pass
         assert!(rel(*gn.costs.last().unwrap(), gn.costs[0]) < 1e-9);
     }
@@ -308,7 +313,7 @@ fn initial_condition_ieks_converges_to_the_prior_free_batch_solution() {
     )
     .unwrap();
     assert!(
-        res.converged,
+        res.outcome.is_converged(),
         "moves {:?}",
         &res.moves[res.moves.len().saturating_sub(3)..]
     );

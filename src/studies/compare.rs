@@ -5,9 +5,9 @@ use std::time::Instant;
 
 use nalgebra::{DMatrix, SMatrix, SVector};
 use serde::Serialize;
-use steer_framework::{Discretized, Gaussian, Plant, Rk4};
+use steer_framework::{Discretized, Gaussian, Outcome, Plant, Rk4};
 use steer_observers::{
-    EmSettings, EmStatus, ProcessNoise, SensorModel, StateSpaceModel, Structure, identify,
+    EmSettings, ProcessNoise, SensorModel, StateSpaceModel, Structure, identify,
 };
 use steer_plants::{BicycleNeedle, FieldSensor, MagneticNeedle, PositionCameraXY};
 
@@ -89,7 +89,7 @@ pub struct ModelFit {
     /// `tr(R)/n` per sensor (camera, field).
     pub r_traces: Vec<f64>,
     /// EM status.
-    pub status: EmStatus,
+    pub status: Outcome,
     /// Iterations.
     pub iterations: usize,
     /// Final log-likelihood.

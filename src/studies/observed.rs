@@ -283,6 +283,7 @@ pub fn run_cartpole(config: &CartPoleConfig) -> Result<CartPoleReport, StudyErro
     let mut controller = ObservedController::new(problem, SVector::zeros())
         .with_horizon(config.horizon)
         .with_algorithm(config.algorithm, config.backend)
+        .map_err(|e| StudyError::Config(e.to_string()))?
         // anti-windup: the smooth bound's variable v stays where tanh still has slope
         .with_bounds(ControlBounds::symmetric(SVector::from([
             config.max_force * config.windup_limit,

@@ -5,9 +5,9 @@ use std::time::Instant;
 
 use nalgebra::{DMatrix, SMatrix, SVector};
 use serde::Serialize;
-use steer_framework::{Discretized, Gaussian, Plant, Rk4};
+use steer_framework::{Discretized, Gaussian, Outcome, Plant, Rk4};
 use steer_observers::{
-    EmSettings, EmStatus, ProcessNoise, SensorModel, StateSpaceModel, Structure, identify,
+    EmSettings, ProcessNoise, SensorModel, StateSpaceModel, Structure, identify,
 };
 use steer_plants::{BicycleNeedle, FullState, MagneticNeedle};
 
@@ -139,7 +139,7 @@ pub struct Table21Report {
     /// The same for the raw position measurements, mm (for scale).
     pub rms_measurement_error_mm: f64,
     /// EM status.
-    pub status: EmStatus,
+    pub status: Outcome,
     /// EM iterations run.
     pub iterations: usize,
     /// Log-likelihood per iteration.

@@ -2,7 +2,7 @@
 
 use std::process::Command;
 
-use steer::observers::EmStatus;
+use steer::framework::{Outcome, Reason};
 use steer::studies::{
     CompareConfig, CompareTrajectory, NeedleModelKind, Table21Config, run_compare, run_table21,
 };
@@ -46,19 +46,14 @@ fn bicycle_model_reports_its_singularity_on_t2_naive() {
         "the truth must cross hᵀB = 0 ({})",
         r.min_abs_h_dot_b
     );
-    assert!(
-        matches!(
-            r.binm.status,
-            EmStatus::Diverged {
-                singular_model: true,
-                ..
-            }
-        ),
+    assert_eq!(
+        r.binm.status.reason(),
+        Some(Reason::SingularModel),
         "{:?}",
         r.binm.status
     );
     assert!(
-        !matches!(r.mnm.status, EmStatus::Diverged { .. }),
+        !matches!(r.mnm.status, Outcome::Diverged { .. }),
         "{:?}",
         r.mnm.status
     );

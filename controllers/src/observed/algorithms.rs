@@ -2,7 +2,7 @@
 
 use nalgebra::{DMatrix, DVector, SVector};
 use serde::Serialize;
-use steer_framework::DiscretePlant;
+use steer_framework::{DiscretePlant, Outcome};
 
 use steer_observers::inference::{
     Factor, Moments, SigmaPoints, SigmaRule, check_definiteness, correct, principal_square_root,
@@ -136,14 +136,15 @@ pub struct Solution<const NU: usize> {
     pub u: SVector<f64, NU>,
     /// Horizon steps used (N).
     pub steps: usize,
-    /// Whether ρ and τ stopped the pass before `max_steps`.
-    pub terminated_early: bool,
-    /// The last `ρ_k` (NaN for Algorithm 1).
-    pub rho: f64,
-    /// The last `τ_k` (NaN for Algorithm 1).
-    pub tau: f64,
-    /// `tr P_uu,0[s]`, the remaining uncertainty of the first control (NaN for Algorithm 1).
-    pub control_variance: f64,
+    /// [`Outcome::Converged`] when ρ and τ stopped the pass before `max_steps` (the adaptive
+    /// horizon found its length), [`Outcome::IterationLimit`] when it ran to `max_steps`.
+    pub outcome: Outcome,
+    /// The last `ρ_k` (none for Algorithm 1, which has no accumulator).
+    pub rho: Option<f64>,
+    /// The last `τ_k` (none for Algorithm 1).
+    pub tau: Option<f64>,
+    /// `tr P_uu,0[s]`, the remaining uncertainty of the first control (none for Algorithm 1).
+    pub control_variance: Option<f64>,
     /// The planned controls `u_0 … u_N`: smoothed (Algorithm 1) or filtered (2, 3); the next
     /// solve's warm start.
     pub plan: Vec<SVector<f64, NU>>,
@@ -175,7 +176,7 @@ pub struct Solution<const NU: usize> {
 /// let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
 /// let s = solve(&problem, &SVector::zeros(), &SVector::zeros(), 0.0, &[], &HorizonSettings::default(),
 ///     Algorithm::Efficient, Backend::Ekf)?;
-/// assert!(s.u[0] > 0.0 && s.terminated_early);
+/// assert!(s.u[0] > 0.0 && s.outcome.is_converged());
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 pub fn solve<P, O, const NX: usize, const NU: usize, const NP: usize>(
@@ -192,13 +193,7 @@ where
     P: DiscretePlant<NX, NU, NP>,
     O: Objective<NX, NU>,
 {
-    if algorithm == Algorithm::Efficient && backend != Backend::Ekf {
-        return Err(ObservedControlError::Settings {
-            name: "backend",
-            why: "Algorithm 3 (Efficient) needs the EKF's Φ; use ForwardOnly or Naive with the UKF"
-                .into(),
-        });
-    }
+    check_pair(algorithm, backend)?;
     if x0.iter().chain(u_last.iter()).any(|v| !v.is_finite()) {
         return Err(ObservedControlError::NonFinite {
             step: 0,
@@ -236,8 +231,11 @@ where
             // the backward pass needs every filtered step: keep it (moved, not copied)
             steps.push(done);
         }
-        let (rho, tau) = acc.metrics();
-        if k >= horizon.min_steps && rho <= horizon.rho_tolerance && tau <= horizon.tau_tolerance {
+        if let Some((rho, tau)) = acc.metrics()
+            && k >= horizon.min_steps
+            && rho <= horizon.rho_tolerance
+            && tau <= horizon.tau_tolerance
+        {
             terminated = k < horizon.max_steps;
             break;
         }
@@ -254,16 +252,50 @@ where
             what: "first control",
         });
     }
-    let (rho, tau) = acc.metrics();
+    let metrics = acc.metrics();
     Ok(Solution {
         u: u0,
         steps: k,
-        terminated_early: terminated,
-        rho,
-        tau,
+        outcome: if terminated {
+            Outcome::Converged
+        } else {
+            Outcome::IterationLimit
+        },
+        rho: metrics.map(|m| m.0),
+        tau: metrics.map(|m| m.1),
         control_variance: acc.control_variance(),
         plan,
     })
+}
+
+/// Rejects an algorithm × backend pair that cannot run (Algorithm 3 needs the EKF's Φ) and an
+/// invalid sigma-point spread; [`crate::observed::ObservedController::with_algorithm`] calls it
+/// when the controller is built, so no bad pair reaches the first update.
+///
+/// # Errors
+/// [`ObservedControlError::Settings`] naming the problem.
+///
+/// # Example
+/// ```
+/// use steer_controllers::observed::{check_pair, Algorithm, Backend};
+/// assert!(check_pair(Algorithm::Efficient, Backend::unscented()).is_err());
+/// assert!(check_pair(Algorithm::ForwardOnly, Backend::unscented()).is_ok());
+/// ```
+pub fn check_pair(algorithm: Algorithm, backend: Backend) -> Result<(), ObservedControlError> {
+    if algorithm == Algorithm::Efficient && backend != Backend::Ekf {
+        return Err(ObservedControlError::Settings {
+            name: "backend",
+            why: "Algorithm 3 (Efficient) needs the EKF's Φ; use ForwardOnly or Naive with the UKF"
+                .into(),
+        });
+    }
+    if let Backend::Ukf { alpha, beta, kappa } = backend {
+        SigmaRule::unscented(alpha, beta, kappa).map_err(|e| ObservedControlError::Settings {
+            name: "backend",
+            why: e.to_string(),
+        })?;
+    }
+    Ok(())
 }
 
 fn split_u<const NX: usize, const NU: usize>(chi: &DVector<f64>) -> SVector<f64, NU> {
@@ -535,18 +567,20 @@ impl Accumulator {
         Ok(())
     }
 
-    fn metrics(&self) -> (f64, f64) {
+    fn metrics(&self) -> Option<(f64, f64)> {
         match self {
-            Self::Efficient { rho, tau, .. } | Self::ForwardOnly { rho, tau, .. } => (*rho, *tau),
-            Self::Naive(_) => (f64::NAN, f64::NAN),
+            Self::Efficient { rho, tau, .. } | Self::ForwardOnly { rho, tau, .. } => {
+                Some((*rho, *tau))
+            }
+            Self::Naive(_) => None,
         }
     }
 
-    fn control_variance(&self) -> f64 {
+    fn control_variance(&self) -> Option<f64> {
         match self {
-            Self::Efficient { trace, .. } => *trace,
-            Self::ForwardOnly { puu, .. } => puu.trace(),
-            Self::Naive(_) => f64::NAN,
+            Self::Efficient { trace, .. } => Some(*trace),
+            Self::ForwardOnly { puu, .. } => Some(puu.trace()),
+            Self::Naive(_) => None,
         }
     }
 }

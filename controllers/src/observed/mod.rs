@@ -26,7 +26,7 @@ mod objective;
 mod problem;
 mod receding;
 
-pub use algorithms::{Algorithm, Backend, HorizonSettings, Solution, solve};
+pub use algorithms::{Algorithm, Backend, HorizonSettings, Solution, check_pair, solve};
 pub use anytime::AnyTimeController;
 pub use error::ObservedControlError;
 pub use objective::{

@@ -174,14 +174,23 @@ where
         self
     }
 
-    /// Sets the algorithm and backend.
+    /// Sets the algorithm and backend, checked as a pair ([`super::check_pair`]).
+    ///
+    /// # Errors
+    /// [`ObservedControlError::Settings`] for a pair that cannot run (Algorithm 3 with the UKF)
+    /// or an invalid sigma-point spread.
     ///
     /// # Example
     /// See [`ObservedController`].
-    pub fn with_algorithm(mut self, algorithm: Algorithm, backend: Backend) -> Self {
+    pub fn with_algorithm(
+        mut self,
+        algorithm: Algorithm,
+        backend: Backend,
+    ) -> Result<Self, ObservedControlError> {
+        super::check_pair(algorithm, backend)?;
         self.algorithm = algorithm;
         self.backend = backend;
-        self
+        Ok(self)
     }
 
     /// Sets the bounds.

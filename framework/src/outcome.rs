@@ -1,0 +1,126 @@
+//! How an iterative method ended: one shape for EM, the iterated smoothers, observed control's
+//! horizon solve and the catheter's shooting solve (docs/decisions/0010).
+
+use serde::Serialize;
+
+/// The outcome of an iterative method. Serialized with a `status` tag (`converged`,
+/// `iteration_limit`, `stalled`, `diverged`), a typed `reason` and a human-readable `message`.
+///
+/// # Example
+/// ```
+/// use steer_framework::{Outcome, Reason};
+/// let o = Outcome::diverged(Reason::SingularModel, "Bᵀh = 0", Some(42), Some(11.3));
+/// assert!(!o.is_converged() && o.reason() == Some(Reason::SingularModel));
+/// let json = serde_json::to_string(&o).unwrap();
+/// assert!(json.contains(r#""status":"diverged","reason":"singular_model""#));
+/// assert_eq!(serde_json::to_string(&Outcome::Converged).unwrap(), r#"{"status":"converged"}"#);
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum Outcome {
+    /// The stopping test was met.
+    Converged,
+    /// The iteration budget ran out first; the last iterate is returned.
+    IterationLimit,
+    /// No further progress was possible (e.g. the line search found no decrease); the last
+    /// accepted iterate is returned.
+    Stalled {
+        /// Why.
+        reason: Reason,
+        /// Details for a person.
+        message: String,
+    },
+    /// An iteration failed or produced a degenerate estimate; the last good iterate is returned.
+    Diverged {
+        /// Why.
+        reason: Reason,
+        /// Details for a person.
+        message: String,
+        /// Grid index or iteration of the failure, when known.
+        step: Option<usize>,
+        /// Time of the failure, s, when known.
+        t: Option<f64>,
+    },
+}
+
+/// Why an iterative method stalled or diverged.
+///
+/// # Example
+/// See [`Outcome`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum Reason {
+    /// The line search found no decrease of the cost along the step.
+    LineSearchFailed,
+    /// The cost rose with no damping left to try.
+    NoDescent,
+    /// The model reported a singularity (e.g. the bicycle needle model at Bᵀh = 0).
+    SingularModel,
+    /// Another model failure (invalid state, failed inner solve).
+    ModelFailure,
+    /// A matrix that must be positive definite was not.
+    NotPositiveDefinite,
+    /// A covariance lost its positive semidefiniteness.
+    LostDefiniteness,
+    /// A value became NaN or infinite.
+    NonFinite,
+    /// A noise covariance collapsed towards zero (a degenerate maximum of the likelihood).
+    CollapsedNoise,
+    /// The iteration's residual stopped decreasing before the tolerance.
+    NoProgress,
+}
+
+impl Outcome {
+    /// A divergence.
+    ///
+    /// # Example
+    /// See [`Outcome`].
+    pub fn diverged(
+        reason: Reason,
+        message: impl Into<String>,
+        step: Option<usize>,
+        t: Option<f64>,
+    ) -> Self {
+        Self::Diverged {
+            reason,
+            message: message.into(),
+            step,
+            t,
+        }
+    }
+
+    /// A stall.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_framework::{Outcome, Reason};
+    /// assert_eq!(Outcome::stalled(Reason::LineSearchFailed, "20 halvings").reason(), Some(Reason::LineSearchFailed));
+    /// ```
+    pub fn stalled(reason: Reason, message: impl Into<String>) -> Self {
+        Self::Stalled {
+            reason,
+            message: message.into(),
+        }
+    }
+
+    /// Whether the stopping test was met.
+    ///
+    /// # Example
+    /// See [`Outcome`].
+    pub fn is_converged(&self) -> bool {
+        matches!(self, Self::Converged)
+    }
+
+    /// The reason of a stall or divergence.
+    ///
+    /// # Example
+    /// See [`Outcome`].
+    pub fn reason(&self) -> Option<Reason> {
+        match self {
+            Self::Stalled { reason, .. } | Self::Diverged { reason, .. } => Some(*reason),
+            _ => None,
+        }
+    }
+}
