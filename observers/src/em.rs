@@ -81,6 +81,42 @@ impl Structure {
     }
 }
 
+/// Which quantities EM estimates, each on or off (pykalman's `em_vars`). A quantity that is off
+/// keeps its starting value.
+///
+/// # Example
+/// ```
+/// use steer_observers::EmVariables;
+/// let noise_only = EmVariables { initial_mean: false, parameters: false, ..EmVariables::default() };
+/// assert!(noise_only.process_noise && noise_only.measurement_noise && !noise_only.initial_covariance);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct EmVariables {
+    /// `Q` (default on; its structure is `EmSettings::q_structure`).
+    pub process_noise: bool,
+    /// Every `R_j` (default on; per-sensor structures, `Structure::Fixed` holds one sensor's).
+    pub measurement_noise: bool,
+    /// The model parameters, by state augmentation (default on).
+    pub parameters: bool,
+    /// The initial state mean: `x̂(0|N)` (default on).
+    pub initial_mean: bool,
+    /// The initial state covariance: `P(0|N) + (x̂(0|N) − m₀)(·)ᵀ` with `m₀` the (new) initial
+    /// mean, pykalman's M-step (default off: the thesis keeps `P₀`).
+    pub initial_covariance: bool,
+}
+
+impl Default for EmVariables {
+    fn default() -> Self {
+        Self {
+            process_noise: true,
+            measurement_noise: true,
+            parameters: true,
+            initial_mean: true,
+            initial_covariance: false,
+        }
+    }
+}
+
 /// Settings of [`identify`].
 ///
 /// # Example
@@ -114,7 +150,10 @@ pub struct EmSettings {
     /// collapse (default 1e-6; 0 disables the check; floors are the explicit way to bound a
     /// variance, `r_floors`).
     pub collapse_ratio: f64,
-    /// The E-step's IEKS settings.
+    /// Which quantities are estimated (default: `Q`, every `R_j`, the parameters and the
+    /// initial mean).
+    pub estimate: EmVariables,
+    /// The E-step's IEKS settings (`max_passes = 1`: a single smoothing pass, plain EM).
     pub initial_condition: InitialConditionSettings,
     /// EKF settings.
     pub ekf: EkfSettings,
@@ -131,6 +170,7 @@ impl Default for EmSettings {
             r_floors: Vec::new(),
             log_likelihood_tolerance: 1e-7,
             collapse_ratio: 1e-6,
+            estimate: EmVariables::default(),
             initial_condition: InitialConditionSettings::default(),
             ekf: EkfSettings::default(),
         }
@@ -186,6 +226,9 @@ pub struct EmResult<const NX: usize, const NP: usize> {
     pub r: Vec<(String, DMatrix<f64>)>,
     /// The identified initial state (the last E-step's `x̂(0|N)`).
     pub initial_state: SVector<f64, NX>,
+    /// The initial covariance after the last M-step (the prior's unless
+    /// [`EmVariables::initial_covariance`] is on).
+    pub initial_cov: SMatrix<f64, NX, NX>,
     /// Every iteration.
     pub history: Vec<EmIteration>,
     /// How the run ended.
@@ -370,7 +413,7 @@ where
         cov: SMatrix::<f64, NA, NA>::from_fn(|i, j| {
             if i < NX && j < NX {
                 prior.cov[(i, j)]
-            } else if i >= NX && j >= NX {
+            } else if i >= NX && j >= NX && settings.estimate.parameters {
                 parameter_cov[(i - NX, j - NX)]
             } else {
                 0.0
@@ -378,6 +421,9 @@ where
         }),
     };
     let structure_of = |name: &str| {
+        if !settings.estimate.measurement_noise {
+            return Structure::Fixed;
+        }
         settings
             .r_structure_overrides
             .iter()
@@ -394,6 +440,7 @@ where
             .zip(r.iter().cloned())
             .collect(),
         initial_state: prior.mean,
+        initial_cov: prior.cov,
         history: Vec::new(),
         status: Outcome::IterationLimit,
         smoothed_times: Vec::new(),
@@ -483,7 +530,13 @@ where
         let q_est = DMatrix::from_fn(NX, NX, |i, j| q_sum[(i, j)] / intervals.max(1) as f64);
         let q_old = DMatrix::from_column_slice(NX, NX, q.as_slice());
         let mut q_new = SMatrix::<f64, NX, NX>::from_column_slice(
-            settings.q_structure.apply(&q_est, &q_old).as_slice(),
+            if settings.estimate.process_noise {
+                settings.q_structure
+            } else {
+                Structure::Fixed
+            }
+            .apply(&q_est, &q_old)
+            .as_slice(),
         );
         match make_symmetric_psd(&mut q_new, 0.0) {
             Ok(rep) if rep.changed() => result.psd_repairs += 1,
@@ -602,7 +655,17 @@ where
         });
         q = q_new;
         r = r_new;
-        prior_a.mean = x0a;
+        let mut next_mean = x0a;
+        if !settings.estimate.initial_mean {
+            next_mean.fixed_rows_mut::<NX>(0).copy_from(&prior.mean);
+        }
+        if settings.estimate.initial_covariance {
+            // pykalman's M-step: E[x₀x₀ᵀ] − m₀E[x₀]ᵀ − E[x₀]m₀ᵀ + m₀m₀ᵀ over the plant states
+            let d = (x0a - next_mean).fixed_rows::<NX>(0).into_owned();
+            let p0 = sm.covs[0].fixed_view::<NX, NX>(0, 0) + d * d.transpose();
+            prior_a.cov.fixed_view_mut::<NX, NX>(0, 0).copy_from(&p0);
+        }
+        prior_a.mean = next_mean;
         result.params = params_new;
         result.q = q;
         result.r = sensor_names
@@ -611,6 +674,7 @@ where
             .zip(r.iter().cloned())
             .collect();
         result.initial_state = SVector::from_fn(|i, _| x0a[i]);
+        result.initial_cov = prior_a.cov.fixed_view::<NX, NX>(0, 0).into_owned();
         result.smoothed_times = sm.times.clone();
         result.smoothed_states = sm
             .means

@@ -28,6 +28,7 @@ mod filter;
 mod grid;
 pub mod inference;
 mod iterated;
+mod linear;
 mod model;
 mod pass;
 mod rts;
@@ -37,7 +38,7 @@ mod ukf;
 
 pub use augment::Augmented;
 pub use ekf::{Ekf, EkfSettings};
-pub use em::{EmIteration, EmResult, EmSettings, Structure, identify};
+pub use em::{EmIteration, EmResult, EmSettings, EmVariables, Structure, identify};
 pub use error::EstimationError;
 pub use filter::{Filter, Prediction, UpdateRecord};
 pub use grid::{TIME_MERGE_TOLERANCE, TimeGrid, substeps};
@@ -45,6 +46,7 @@ pub use iterated::{
     Damping, GaussNewtonResult, GaussNewtonSettings, InitialConditionResult,
     InitialConditionSettings, smooth_data, smooth_gauss_newton, smooth_initial_condition,
 };
+pub use linear::{LinearFit, LinearGaussian};
 pub use model::{ProcessNoise, SensorSpec, StateSpaceModel};
 pub use pass::{FilterPass, FilterStep, filter, filter_square_root, filter_unscented};
 pub use rts::{Smoothed, smooth};
