@@ -1,4 +1,4 @@
-//! Lyapunov control (issue 4 targets: one control-law evaluation ≤ 1 µs; one 5 Hz control period
+//! Lyapunov control (targets, docs/decisions/0007: one control-law evaluation ≤ 1 µs; one 5 Hz control period
 //! with its six 30 Hz EKF updates ≤ 20 µs) and Monte Carlo throughput.
 
 use criterion::{Criterion, criterion_group, criterion_main};

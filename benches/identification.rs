@@ -1,4 +1,4 @@
-//! The whole Table 2.1 EM run (issue 3 target ≤ 100 ms on one thread), and the data simulation
+//! The whole Table 2.1 EM run (target in docs/decisions/0010, earlier 0005), and the data simulation
 //! it includes (subtract it to get the EM time; `needle identify` also prints the EM time alone).
 
 use criterion::{Criterion, criterion_group, criterion_main};

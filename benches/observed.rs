@@ -1,4 +1,4 @@
-//! Observed control (issue 6 targets: cart-pole update with the EKF backend ≤ 1 ms at N = 100 on
+//! Observed control (targets, docs/decisions/0009 and 0010: cart-pole update with the EKF backend ≤ 1 ms at N = 100 on
 //! one thread, linear in N; the catheter update fast enough for ≥ 50 Hz, i.e. ≤ 20 ms).
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};

@@ -62,7 +62,7 @@ pub use integrate::{
 pub use linearize::{
     JacobianCheck, Linearization, MeasurementLinearization, check_jacobians,
     check_measurement_jacobians, linearize, linearize_fd, linearize_measurement,
-    linearize_measurement_fd, linearize_state,
+    linearize_measurement_fd, linearize_measurement_state, linearize_state,
 };
 pub use measurement::Measurement;
 pub use measurements::MeasurementLog;

@@ -416,6 +416,49 @@ where
     Ok(ad_blocks(&observe, (x, u, p), NX + NU + NP)?.into())
 }
 
+/// A measurement and its state Jacobian `∂h/∂x` only (what a filter's correction needs): fewer
+/// AD columns than [`linearize_measurement`]; `hu` and `hp` of the result are zero.
+///
+/// # Errors
+/// Whatever the measurement model returns.
+///
+/// # Example
+/// ```
+/// use nalgebra::SVector;
+/// use steer_framework::{linearize_measurement, linearize_measurement_state};
+/// # use steer_framework::{Measurement, ModelError, Scalar, Signal};
+/// # struct Range;
+/// # impl Measurement<2, 1, 0, 1> for Range {
+/// #     fn outputs(&self) -> [Signal; 1] { [Signal::new("r", "m")] }
+/// #     fn observe<D: Scalar>(&self, x: &SVector<D, 2>, u: &SVector<D, 1>, _p: &SVector<D, 0>, _t: f64)
+/// #         -> Result<SVector<D, 1>, ModelError> { Ok(SVector::from([(x[0] * x[0] + x[1] * x[1]).sqrt() + u[0]])) }
+/// # }
+/// let (x, u) = (SVector::from([3.0, 4.0]), SVector::from([0.5]));
+/// let full = linearize_measurement(&Range, &x, &u, &SVector::zeros(), 0.0)?;
+/// let state = linearize_measurement_state(&Range, &x, &u, &SVector::zeros(), 0.0)?;
+/// assert!((full.h - state.h).amax() < 1e-16 && state.hu[(0, 0)] == 0.0 && full.hu[(0, 0)] == 1.0);
+/// # Ok::<(), ModelError>(())
+/// ```
+pub fn linearize_measurement_state<
+    M,
+    const NX: usize,
+    const NU: usize,
+    const NP: usize,
+    const NY: usize,
+>(
+    sensor: &M,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    p: &SVector<f64, NP>,
+    t: f64,
+) -> Result<MeasurementLinearization<NX, NU, NP, NY>, ModelError>
+where
+    M: Measurement<NX, NU, NP, NY>,
+{
+    let observe = ObserveOf { sensor, t };
+    Ok(ad_blocks(&observe, (x, u, p), NX)?.into())
+}
+
 /// Relative central-difference step for a component of size `v`: `ε^(1/3) · max(1, |v|)`.
 fn fd_step(v: f64) -> f64 {
     f64::EPSILON.cbrt() * v.abs().max(1.0)

@@ -1,4 +1,4 @@
-//! EKF step and EKS pass for the magnetic needle (targets, issue 3: EKF predict + update ≤ 5 µs;
+//! EKF step and EKS pass for the magnetic needle (targets, docs/decisions/0005: EKF predict + update ≤ 5 µs;
 //! one EKS pass at N = 100 ≤ 1 ms).
 
 use criterion::{Criterion, criterion_group, criterion_main};

@@ -2,15 +2,18 @@
 //! Joseph-form corrections from any number of sensors at their own times, both by the
 //! inference core ([`crate::inference`]).
 
-use nalgebra::{DVector, SMatrix, SVector};
+use nalgebra::{SMatrix, SVector};
 use serde::Serialize;
 use steer_framework::{DiscretePlant, Gaussian, ModelError, linearize_state};
 
 use crate::filter::{
-    SensorFactor, check_interval, core_error, record, sensor_for, sensor_jacobian,
+    SensorFactor, check_interval, core_error, correction_error, record_of, sensor_for,
 };
-use crate::inference::{Factor, correct, predict_covariance};
-use crate::{EstimationError, Filter, Prediction, StateSpaceModel, UpdateRecord, substeps};
+use crate::inference::{correct, predict_covariance};
+use crate::{
+    BeliefMut, EstimationError, Filter, Prediction, Reading, SensorLinearization, StateSpaceModel,
+    UpdateRecord, substeps,
+};
 
 /// Settings of the EKF.
 ///
@@ -171,35 +174,24 @@ where
     ) -> Result<UpdateRecord, EstimationError> {
         let spec = sensor_for(self.model, sensor, y)?;
         let (step, t) = (self.step, self.t);
-        let at = nominal.unwrap_or(&self.mean);
-        let lin = spec
-            .model
-            .linearize(at, u, &self.model.params, t)
-            .map_err(model_error(step, t))?;
-        let jacobian = sensor_jacobian::<NX>(&lin.h);
-        let mut predicted = lin.y;
-        if let Some(xbar) = nominal {
-            predicted += &jacobian * (self.mean - xbar);
-        }
-        let factor: SensorFactor<NX> = Factor {
-            residual: DVector::from_column_slice(y) - predicted,
-            jacobian,
-            noise: spec.noise.clone(),
+        let reading = Reading {
+            y,
+            noise: &spec.noise,
+            u,
+            p: &self.model.params,
+            t,
+            gate: self.settings.nis_gate,
         };
-        let c = correct(
-            &mut self.mean,
-            &mut self.cov,
-            &factor,
-            self.settings.nis_gate,
-        )
-        .map_err(core_error(Some(spec.model.name()), step, t))?;
-        Ok(record(
-            sensor,
-            &factor.residual,
-            c.nis,
-            c.log_likelihood,
-            c.accepted,
-        ))
+        let how = nominal.map_or(SensorLinearization::AtMean, SensorLinearization::About);
+        let belief = BeliefMut::Covariance {
+            mean: &mut self.mean,
+            cov: &mut self.cov,
+        };
+        let c = spec
+            .model
+            .correct(belief, &reading, how)
+            .map_err(correction_error(spec.model.name(), step, t))?;
+        Ok(record_of(sensor, c))
     }
 
     /// Applies a factor that is not a sensor (the Levenberg–Marquardt damping of the

@@ -1,7 +1,7 @@
 //! The [`Filter`] trait: what every online Gaussian filter offers (the EKF, the UKF and the
 //! square-root EKF), and the records a prediction and a correction return.
 
-use nalgebra::{Const, DVector, Dyn, OMatrix, SMatrix, SVector};
+use nalgebra::{Const, Dyn, SMatrix, SVector};
 use serde::Serialize;
 use steer_framework::Gaussian;
 
@@ -106,6 +106,34 @@ pub(crate) fn core_error(
     }
 }
 
+/// The context of a failed sensor correction.
+pub(crate) fn correction_error(
+    sensor: &str,
+    step: usize,
+    t: f64,
+) -> impl Fn(crate::CorrectionError) -> EstimationError + '_ {
+    move |e| match e {
+        crate::CorrectionError::Model(source) => EstimationError::Model { step, t, source },
+        crate::CorrectionError::Inference(source) => EstimationError::Inference {
+            source,
+            sensor: Some(sensor.to_string()),
+            step,
+            t,
+        },
+    }
+}
+
+/// The update record of a sensor correction.
+pub(crate) fn record_of(sensor: usize, c: crate::SensorCorrection) -> UpdateRecord {
+    UpdateRecord {
+        sensor,
+        innovation: c.innovation,
+        nis: c.nis,
+        log_likelihood: c.log_likelihood,
+        accepted: c.accepted,
+    }
+}
+
 /// Checks a prediction interval.
 pub(crate) fn check_interval(dt: f64) -> Result<(), EstimationError> {
     if dt.is_finite() && dt > 0.0 {
@@ -149,31 +177,3 @@ pub(crate) fn sensor_for<'m, F, const NX: usize, const NU: usize, const NP: usiz
 
 /// A run-time-sized sensor factor on a fixed-size state.
 pub(crate) type SensorFactor<const NX: usize> = Factor<Const<NX>, Dyn>;
-
-/// `(NY × NX)` fixed-column view of a sensor Jacobian.
-pub(crate) fn sensor_jacobian<const NX: usize>(
-    h: &nalgebra::DMatrix<f64>,
-) -> OMatrix<f64, Dyn, Const<NX>> {
-    OMatrix::<f64, Dyn, Const<NX>>::from_column_slice_generic(
-        Dyn(h.nrows()),
-        Const::<NX>,
-        h.as_slice(),
-    )
-}
-
-/// The update record of a correction.
-pub(crate) fn record(
-    sensor: usize,
-    innovation: &DVector<f64>,
-    nis: f64,
-    log_likelihood: f64,
-    accepted: bool,
-) -> UpdateRecord {
-    UpdateRecord {
-        sensor,
-        innovation: innovation.as_slice().to_vec(),
-        nis,
-        log_likelihood,
-        accepted,
-    }
-}

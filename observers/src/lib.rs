@@ -50,6 +50,9 @@ pub use linear::{LinearFit, LinearGaussian};
 pub use model::{ProcessNoise, SensorSpec, StateSpaceModel};
 pub use pass::{FilterPass, FilterStep, filter, filter_square_root, filter_unscented};
 pub use rts::{Smoothed, smooth};
-pub use sensor::{ObservationLinearization, ObservationModel, SensorModel};
+pub use sensor::{
+    BeliefMut, CorrectionError, ObservationLinearization, ObservationModel, Reading,
+    SensorCorrection, SensorLinearization, SensorModel,
+};
 pub use square_root_ekf::SquareRootEkf;
 pub use ukf::Ukf;

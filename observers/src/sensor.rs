@@ -1,8 +1,111 @@
 //! Sensors as the estimators see them: a named, object-safe view of a
 //! [`steer_framework::Measurement`] with its noise covariance.
 
-use nalgebra::{DMatrix, DVector, SVector};
-use steer_framework::{Measurement, ModelError, Signal, linearize_measurement};
+use nalgebra::allocator::Allocator;
+use nalgebra::{
+    Const, DMatrix, DVector, DefaultAllocator, Dim, Dyn, OMatrix, OVector, SMatrix, SVector,
+};
+use steer_framework::{
+    Measurement, ModelError, Signal, linearize_measurement, linearize_measurement_state,
+};
+
+use crate::inference::{
+    Factor, InferenceError, SigmaPoints, SigmaRule, correct, correct_square_root, right_solve_psd,
+    symmetrize,
+};
+
+/// The belief a correction updates in place.
+///
+/// # Example
+/// See [`ObservationModel::correct`].
+#[derive(Debug)]
+pub enum BeliefMut<'a, const NX: usize> {
+    /// Mean and covariance (Joseph-form update).
+    Covariance {
+        /// Mean.
+        mean: &'a mut SVector<f64, NX>,
+        /// Covariance.
+        cov: &'a mut SMatrix<f64, NX, NX>,
+    },
+    /// Mean and covariance factor `P = S Sᵀ` (square-root update).
+    SquareRoot {
+        /// Mean.
+        mean: &'a mut SVector<f64, NX>,
+        /// Factor `S`.
+        sqrt_cov: &'a mut SMatrix<f64, NX, NX>,
+    },
+}
+
+/// How a sensor is linearized for a correction.
+///
+/// # Example
+/// See [`ObservationModel::correct`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SensorLinearization<'a, const NX: usize> {
+    /// At the current mean (the EKF): `ŷ = h(x̂)`, `H = ∂h/∂x` by AD.
+    AtMean,
+    /// About a nominal state (Gauss–Newton iterated smoothing): `ŷ = h(x̄) + H (x̂ − x̄)`.
+    About(&'a SVector<f64, NX>),
+    /// By sigma points (the UKF): the statistically linearized factor `H = Cᵀ P⁻¹`,
+    /// noise `R + P_yy − H P Hᵀ`.
+    Unscented(SigmaRule),
+}
+
+/// One reading with what its model needs.
+///
+/// # Example
+/// See [`ObservationModel::correct`].
+#[derive(Debug, Clone, Copy)]
+pub struct Reading<'a, const NU: usize, const NP: usize> {
+    /// The measured values.
+    pub y: &'a [f64],
+    /// Its noise covariance `R`.
+    pub noise: &'a DMatrix<f64>,
+    /// Input.
+    pub u: &'a SVector<f64, NU>,
+    /// Parameters.
+    pub p: &'a SVector<f64, NP>,
+    /// Time, s.
+    pub t: f64,
+    /// NIS gate.
+    pub gate: Option<f64>,
+}
+
+/// What a correction reports.
+///
+/// # Example
+/// See [`ObservationModel::correct`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SensorCorrection {
+    /// Innovation `y − ŷ`.
+    pub innovation: Vec<f64>,
+    /// Normalized innovation squared.
+    pub nis: f64,
+    /// Gaussian log-likelihood of the innovation.
+    pub log_likelihood: f64,
+    /// False when the gate rejected it.
+    pub accepted: bool,
+}
+
+/// Why a correction failed.
+///
+/// # Example
+/// ```
+/// use steer_observers::CorrectionError;
+/// use steer_observers::inference::InferenceError;
+/// let e = CorrectionError::from(InferenceError::NonFinite { what: "innovation" });
+/// assert!(e.to_string().contains("innovation"));
+/// ```
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CorrectionError {
+    /// The measurement model failed.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// The Gaussian update failed.
+    #[error(transparent)]
+    Inference(#[from] InferenceError),
+}
 
 /// A predicted measurement with its Jacobians `H = ∂h/∂x` and `Hp = ∂h/∂p`.
 ///
@@ -63,6 +166,150 @@ pub trait ObservationModel<const NX: usize, const NU: usize, const NP: usize>: S
         p: &SVector<f64, NP>,
         t: f64,
     ) -> Result<ObservationLinearization, ModelError>;
+
+    /// Corrects `belief` with one reading: builds the factor by `how` and applies the inference
+    /// core's update ([`crate::inference::correct`] or [`crate::inference::correct_square_root`]).
+    /// [`SensorModel`] does it with its sizes known at compile time (no allocation but the
+    /// innovation's); the default goes through run-time-sized matrices.
+    ///
+    /// # Errors
+    /// Model failures and failed updates; on error the belief is unchanged.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::{DMatrix, SMatrix, SVector};
+    /// use steer_observers::{BeliefMut, ObservationModel, Reading, SensorLinearization, SensorModel};
+    /// use steer_plants::PositionCameraXY;
+    /// let cam = SensorModel::<_, 2>::new("camera", PositionCameraXY);
+    /// let (mut mean, mut cov) = (SVector::<f64, 9>::zeros(), SMatrix::<f64, 9, 9>::identity());
+    /// let reading = Reading { y: &[1.0, 0.0], noise: &DMatrix::identity(2, 2), u: &SVector::<f64, 4>::zeros(),
+    ///     p: &SVector::<f64, 1>::zeros(), t: 0.0, gate: None };
+    /// let c = ObservationModel::<9, 4, 1>::correct(&cam, BeliefMut::Covariance { mean: &mut mean, cov: &mut cov },
+    ///     &reading, SensorLinearization::AtMean)?;
+    /// assert!((mean[0] - 0.5).abs() < 1e-15 && (c.nis - 0.5).abs() < 1e-15);
+    /// # Ok::<(), steer_observers::CorrectionError>(())
+    /// ```
+    fn correct(
+        &self,
+        belief: BeliefMut<'_, NX>,
+        reading: &Reading<'_, NU, NP>,
+        how: SensorLinearization<'_, NX>,
+    ) -> Result<SensorCorrection, CorrectionError> {
+        let factor = match how {
+            SensorLinearization::Unscented(rule) => {
+                let points = sigma_points(&belief, rule)?;
+                let images = points
+                    .points
+                    .iter()
+                    .map(|x| self.observe(x, reading.u, reading.p, reading.t))
+                    .collect::<Result<Vec<_>, _>>()?;
+                unscented_factor(&points, &images, reading.y, reading.noise.clone())?
+            }
+            SensorLinearization::AtMean | SensorLinearization::About(_) => {
+                let at = match how {
+                    SensorLinearization::About(xbar) => *xbar,
+                    _ => *belief_mean(&belief),
+                };
+                let lin = self.linearize(&at, reading.u, reading.p, reading.t)?;
+                let h = OMatrix::<f64, Dyn, Const<NX>>::from_column_slice_generic(
+                    Dyn(lin.h.nrows()),
+                    Const::<NX>,
+                    lin.h.as_slice(),
+                );
+                let mut predicted = lin.y;
+                if let SensorLinearization::About(xbar) = how {
+                    predicted += &h * (belief_mean(&belief) - xbar);
+                }
+                Factor {
+                    residual: DVector::from_column_slice(reading.y) - predicted,
+                    jacobian: h,
+                    noise: reading.noise.clone(),
+                }
+            }
+        };
+        apply(belief, &factor, reading.gate)
+    }
+}
+
+fn belief_mean<'b, const NX: usize>(belief: &'b BeliefMut<'_, NX>) -> &'b SVector<f64, NX> {
+    match belief {
+        BeliefMut::Covariance { mean, .. } | BeliefMut::SquareRoot { mean, .. } => mean,
+    }
+}
+
+/// The sigma points of a belief (the square-root form's factor is its square root).
+fn sigma_points<const NX: usize>(
+    belief: &BeliefMut<'_, NX>,
+    rule: SigmaRule,
+) -> Result<SigmaPoints<Const<NX>>, InferenceError> {
+    match belief {
+        BeliefMut::Covariance { mean, cov } => SigmaPoints::new(mean, cov, rule),
+        BeliefMut::SquareRoot { mean, sqrt_cov } => {
+            SigmaPoints::from_square_root(mean, sqrt_cov, rule)
+        }
+    }
+}
+
+/// The statistically linearized factor of sigma-point images: `H = Cᵀ P⁻¹`,
+/// `R + P_yy − H P Hᵀ`, residual `y − ŷ`.
+fn unscented_factor<const NX: usize, M: Dim>(
+    points: &SigmaPoints<Const<NX>>,
+    images: &[OVector<f64, M>],
+    y: &[f64],
+    noise: OMatrix<f64, M, M>,
+) -> Result<Factor<Const<NX>, M>, InferenceError>
+where
+    DefaultAllocator:
+        Allocator<M> + Allocator<M, M> + Allocator<M, Const<NX>> + Allocator<Const<NX>, M>,
+{
+    let moments = points.transform(images)?;
+    let mut cov = SMatrix::<f64, NX, NX>::zeros();
+    for (x, w) in points.points.iter().zip(&points.cov_weights) {
+        let d = x - points.mean;
+        cov.ger(*w, &d, &d, 1.0);
+    }
+    symmetrize::<Const<NX>>(&mut cov);
+    let cross_t: OMatrix<f64, M, Const<NX>> = moments.cross.transpose();
+    let (jacobian, _) = right_solve_psd::<M, Const<NX>>(&cross_t, &cov, "covariance")?;
+    let hp: OMatrix<f64, M, Const<NX>> = &jacobian * cov;
+    let hph: OMatrix<f64, M, M> = hp * jacobian.transpose();
+    let mut noise = noise + &moments.cov - hph;
+    symmetrize::<M>(&mut noise);
+    let (m, _) = moments.mean.shape_generic();
+    let measured = OVector::<f64, M>::from_iterator_generic(m, Const::<1>, y.iter().copied());
+    Ok(Factor {
+        residual: measured - moments.mean,
+        jacobian,
+        noise,
+    })
+}
+
+/// Applies a factor to a belief by the core's update for its form.
+fn apply<const NX: usize, M: Dim>(
+    belief: BeliefMut<'_, NX>,
+    factor: &Factor<Const<NX>, M>,
+    gate: Option<f64>,
+) -> Result<SensorCorrection, CorrectionError>
+where
+    DefaultAllocator:
+        Allocator<M> + Allocator<M, M> + Allocator<M, Const<NX>> + Allocator<Const<NX>, M>,
+{
+    let (nis, log_likelihood, accepted) = match belief {
+        BeliefMut::Covariance { mean, cov } => {
+            let c = correct::<Const<NX>, M>(mean, cov, factor, gate)?;
+            (c.nis, c.log_likelihood, c.accepted)
+        }
+        BeliefMut::SquareRoot { mean, sqrt_cov } => {
+            let c = correct_square_root::<Const<NX>, M>(mean, sqrt_cov, factor, gate)?;
+            (c.nis, c.log_likelihood, c.accepted)
+        }
+    };
+    Ok(SensorCorrection {
+        innovation: factor.residual.iter().copied().collect(),
+        nis,
+        log_likelihood,
+        accepted,
+    })
 }
 
 /// A named [`Measurement`] with `NY` outputs.
@@ -125,5 +372,56 @@ where
             h: DMatrix::from_column_slice(NY, NX, lin.h.as_slice()),
             hp: DMatrix::from_column_slice(NY, NP, lin.hp.as_slice()),
         })
+    }
+    fn correct(
+        &self,
+        belief: BeliefMut<'_, NX>,
+        reading: &Reading<'_, NU, NP>,
+        how: SensorLinearization<'_, NX>,
+    ) -> Result<SensorCorrection, CorrectionError> {
+        if reading.y.len() != NY || reading.noise.shape() != (NY, NY) {
+            return Err(InferenceError::SizeMismatch {
+                what: "reading",
+                expected: format!("{NY} values and a {NY}×{NY} R"),
+                got: format!(
+                    "{} values, R {}×{}",
+                    reading.y.len(),
+                    reading.noise.nrows(),
+                    reading.noise.ncols()
+                ),
+            }
+            .into());
+        }
+        let noise = SMatrix::<f64, NY, NY>::from_column_slice(reading.noise.as_slice());
+        let y = SVector::<f64, NY>::from_column_slice(reading.y);
+        let factor = match how {
+            SensorLinearization::Unscented(rule) => {
+                let points = sigma_points(&belief, rule)?;
+                let images = points
+                    .points
+                    .iter()
+                    .map(|x| self.model.observe(x, reading.u, reading.p, reading.t))
+                    .collect::<Result<Vec<_>, _>>()?;
+                unscented_factor(&points, &images, reading.y, noise)?
+            }
+            SensorLinearization::AtMean | SensorLinearization::About(_) => {
+                let at = match how {
+                    SensorLinearization::About(xbar) => *xbar,
+                    _ => *belief_mean(&belief),
+                };
+                let lin =
+                    linearize_measurement_state(&self.model, &at, reading.u, reading.p, reading.t)?;
+                let mut predicted = lin.y;
+                if let SensorLinearization::About(xbar) = how {
+                    predicted += lin.h * (belief_mean(&belief) - xbar);
+                }
+                Factor {
+                    residual: y - predicted,
+                    jacobian: lin.h,
+                    noise,
+                }
+            }
+        };
+        apply(belief, &factor, reading.gate)
     }
 }

@@ -2,16 +2,14 @@
 //! (docs/decisions/0010), so it stays symmetric positive semidefinite whatever the conditioning
 //! of `R` and `Q`.
 
-use nalgebra::{DVector, SMatrix, SVector};
+use nalgebra::{SMatrix, SVector};
 use steer_framework::{DiscretePlant, Gaussian, ModelError, linearize_state};
 
-use crate::filter::{
-    SensorFactor, check_interval, core_error, record, sensor_for, sensor_jacobian,
-};
-use crate::inference::{Factor, correct_square_root, predict_square_root, psd_square_root};
+use crate::filter::{check_interval, core_error, correction_error, record_of, sensor_for};
+use crate::inference::{predict_square_root, psd_square_root};
 use crate::{
-    EkfSettings, EstimationError, Filter, Prediction, ProcessNoise, StateSpaceModel, UpdateRecord,
-    substeps,
+    BeliefMut, EkfSettings, EstimationError, Filter, Prediction, ProcessNoise, Reading,
+    SensorLinearization, StateSpaceModel, UpdateRecord, substeps,
 };
 
 fn model_error(step: usize, t: f64) -> impl Fn(ModelError) -> EstimationError {
@@ -173,29 +171,22 @@ where
         u: &SVector<f64, NU>,
     ) -> Result<UpdateRecord, EstimationError> {
         let spec = sensor_for(self.model, sensor, y)?;
-        let (step, t) = (self.step, self.t);
-        let lin = spec
-            .model
-            .linearize(&self.mean, u, &self.model.params, t)
-            .map_err(model_error(step, t))?;
-        let factor: SensorFactor<NX> = Factor {
-            residual: DVector::from_column_slice(y) - lin.y,
-            jacobian: sensor_jacobian::<NX>(&lin.h),
-            noise: spec.noise.clone(),
+        let reading = Reading {
+            y,
+            noise: &spec.noise,
+            u,
+            p: &self.model.params,
+            t: self.t,
+            gate: self.settings.nis_gate,
         };
-        let c = correct_square_root(
-            &mut self.mean,
-            &mut self.sqrt_cov,
-            &factor,
-            self.settings.nis_gate,
-        )
-        .map_err(core_error(Some(spec.model.name()), step, t))?;
-        Ok(record(
-            sensor,
-            &factor.residual,
-            c.nis,
-            c.log_likelihood,
-            c.accepted,
-        ))
+        let belief = BeliefMut::SquareRoot {
+            mean: &mut self.mean,
+            sqrt_cov: &mut self.sqrt_cov,
+        };
+        let c = spec
+            .model
+            .correct(belief, &reading, SensorLinearization::AtMean)
+            .map_err(correction_error(spec.model.name(), self.step, self.t))?;
+        Ok(record_of(sensor, c))
     }
 }

@@ -2,15 +2,14 @@
 //! corrections are the core's Joseph update on the statistically linearized factor
 //! (`H = Cᵀ P⁻¹`, `R + P_yy − H P Hᵀ`), so the UKF shares every line of the update with the EKF.
 
-use nalgebra::{DVector, SMatrix, SVector};
+use nalgebra::{SMatrix, SVector};
 use steer_framework::{DiscretePlant, Gaussian, ModelError};
 
-use crate::filter::{SensorFactor, check_interval, core_error, record, sensor_for};
-use crate::inference::{
-    Factor, SigmaPoints, SigmaRule, check_definiteness, correct, right_solve_psd, symmetrize,
-};
+use crate::filter::{check_interval, core_error, correction_error, record_of, sensor_for};
+use crate::inference::{SigmaPoints, SigmaRule, check_definiteness, right_solve_psd, symmetrize};
 use crate::{
-    EkfSettings, EstimationError, Filter, Prediction, StateSpaceModel, UpdateRecord, substeps,
+    BeliefMut, EkfSettings, EstimationError, Filter, Prediction, Reading, SensorLinearization,
+    StateSpaceModel, UpdateRecord, substeps,
 };
 
 fn model_error(step: usize, t: f64) -> impl Fn(ModelError) -> EstimationError {
@@ -169,45 +168,22 @@ where
         u: &SVector<f64, NU>,
     ) -> Result<UpdateRecord, EstimationError> {
         let spec = sensor_for(self.model, sensor, y)?;
-        let (step, t) = (self.step, self.t);
-        let name = Some(spec.model.name());
-        let points = SigmaPoints::new(&self.mean, &self.cov, self.rule)
-            .map_err(core_error(name, step, t))?;
-        let images = points
-            .points
-            .iter()
-            .map(|x| {
-                spec.model
-                    .observe(x, u, &self.model.params, t)
-                    .map_err(model_error(step, t))
-            })
-            .collect::<Result<Vec<DVector<f64>>, _>>()?;
-        let moments = points
-            .transform(&images)
-            .map_err(core_error(name, step, t))?;
-        // statistical linearization: H = Cᵀ P⁻¹, and the linearization error joins the noise
-        let (jacobian, _) = right_solve_psd(&moments.cross.transpose(), &self.cov, "covariance")
-            .map_err(core_error(name, step, t))?;
-        let mut noise = &spec.noise + &moments.cov - &jacobian * self.cov * jacobian.transpose();
-        symmetrize(&mut noise);
-        let factor: SensorFactor<NX> = Factor {
-            residual: DVector::from_column_slice(y) - &moments.mean,
-            jacobian,
-            noise,
+        let reading = Reading {
+            y,
+            noise: &spec.noise,
+            u,
+            p: &self.model.params,
+            t: self.t,
+            gate: self.settings.nis_gate,
         };
-        let c = correct(
-            &mut self.mean,
-            &mut self.cov,
-            &factor,
-            self.settings.nis_gate,
-        )
-        .map_err(core_error(name, step, t))?;
-        Ok(record(
-            sensor,
-            &factor.residual,
-            c.nis,
-            c.log_likelihood,
-            c.accepted,
-        ))
+        let belief = BeliefMut::Covariance {
+            mean: &mut self.mean,
+            cov: &mut self.cov,
+        };
+        let c = spec
+            .model
+            .correct(belief, &reading, SensorLinearization::Unscented(self.rule))
+            .map_err(correction_error(spec.model.name(), self.step, self.t))?;
+        Ok(record_of(sensor, c))
     }
 }

@@ -1,4 +1,4 @@
-//! Catheter solves (issue 5 targets: warm-started reduced solve ≤ 50 µs at N = 20; full 6-unknown
+//! Catheter solves (targets, docs/decisions/0008: warm-started reduced solve ≤ 50 µs at N = 20; full 6-unknown
 //! solve ≤ 150 µs at N = 50; the Jacobian adds ≤ 10 µs).
 
 use criterion::{Criterion, criterion_group, criterion_main};

@@ -1,5 +1,5 @@
 //! Per plant: derivative in f64 vs dual numbers, and linearization of one RK4 step by AD vs
-//! finite differences. Target (issue 2): one RK4 step of the magnetic needle with its full
+//! finite differences. Target (docs/decisions/0003): one RK4 step of the magnetic needle with its full
 //! 9×(9+4+1) Jacobian ≤ 2 µs.
 
 use criterion::{Criterion, criterion_group, criterion_main};

@@ -36,7 +36,7 @@ pub enum TrackTrajectory {
     /// Straight line of 60 mm with a 4 mm initial offset.
     StraightOffset,
     /// Half a turn of a helix (radius 60 mm, pitch 2π·30 mm, curvature 13.3 1/m), 1 mm offset:
-    /// the observed-control comparison of issue 6.
+    /// the observed-control comparison (docs/decisions/0009).
     Helix,
 }
 

@@ -171,8 +171,10 @@ where
     let accepted = gate.is_none_or(|g| nis <= g);
     if accepted {
         let new_mean = &*mean + &pht * &white;
-        let (d, _) = mean.shape_generic();
-        let i_kh = OMatrix::<f64, D, D>::identity_generic(d, d) - &gain * h;
+        let mut i_kh: OMatrix<f64, D, D> = -(&gain * h);
+        for i in 0..mean.len() {
+            i_kh[(i, i)] += 1.0;
+        }
         let mut joseph =
             &i_kh * &*cov * i_kh.transpose() + &gain * &factor.noise * gain.transpose();
         symmetrize(&mut joseph);

@@ -47,18 +47,14 @@ pub fn check_definiteness<D: Dim>(
 where
     DefaultAllocator: Allocator<D, D>,
 {
-    if cov.iter().any(|v| !v.is_finite()) {
-        return Err(InferenceError::NonFinite { what: which });
+    let mut scale = 0.0_f64;
+    for v in cov.iter() {
+        if !v.is_finite() {
+            return Err(InferenceError::NonFinite { what: which });
+        }
+        scale = scale.max(v.abs());
     }
-    let scale = cov.amax();
-    if scale == 0.0 {
-        return Ok(());
-    }
-    let mut shifted = cov.clone();
-    for i in 0..cov.nrows() {
-        shifted[(i, i)] += DEFINITENESS_TOLERANCE * scale;
-    }
-    if Cholesky::new(shifted).is_some() {
+    if scale == 0.0 || shifted_cholesky_succeeds(cov, DEFINITENESS_TOLERANCE * scale) {
         return Ok(());
     }
     let eig = symmetric_eigen(&to_dynamic(cov), which)?;
@@ -76,6 +72,37 @@ where
         min_eigenvalue,
         scale,
     })
+}
+
+/// Whether `m + shift·I` is positive definite (read from its lower triangle): an `LDLᵀ`
+/// factorization without square roots, allocation-free, the test behind
+/// [`check_definiteness`].
+fn shifted_cholesky_succeeds<D: Dim>(m: &OMatrix<f64, D, D>, shift: f64) -> bool
+where
+    DefaultAllocator: Allocator<D, D>,
+{
+    let n = m.nrows();
+    // l holds L below the diagonal and D on it
+    let mut l = m.clone();
+    for j in 0..n {
+        let mut d = l[(j, j)] + shift;
+        for k in 0..j {
+            d -= l[(j, k)] * l[(j, k)] * l[(k, k)];
+        }
+        if d.is_nan() || d <= 0.0 {
+            return false;
+        }
+        l[(j, j)] = d;
+        let inv = 1.0 / d;
+        for i in (j + 1)..n {
+            let mut v = l[(i, j)];
+            for k in 0..j {
+                v -= l[(i, k)] * l[(j, k)] * l[(k, k)];
+            }
+            l[(i, j)] = v * inv;
+        }
+    }
+    true
 }
 
 /// The symmetric eigen-decomposition with a bounded iteration count (nalgebra's default

@@ -1,0 +1,155 @@
+//! The inference core's hot paths against the targets of docs/decisions/0010: one predict +
+//! correct of the EKF and of the UKF on a 4-state constant-velocity model in the plane with a
+//! position sensor, the square-root EKF on the same, and 10 EM iterations (Q and R) on a 2-state
+//! constant-velocity model over T = 10⁴ steps.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::{DMatrix, Matrix2, SMatrix, SVector, Vector2, Vector4};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use rand_distr::StandardNormal;
+use std::hint::black_box;
+use steer_framework::{DiscretePlant, Gaussian, Measurement, ModelError, Scalar, Signal};
+use steer_observers::{
+    Ekf, EkfSettings, EmVariables, Filter, LinearGaussian, ProcessNoise, SensorModel,
+    SquareRootEkf, StateSpaceModel, Ukf,
+};
+
+/// x = [px, py, vx, vy], constant velocity.
+struct ConstantVelocity;
+impl DiscretePlant<4, 0> for ConstantVelocity {
+    fn states(&self) -> [Signal; 4] {
+        [
+            Signal::new("px", "m"),
+            Signal::new("py", "m"),
+            Signal::new("vx", "m/s"),
+            Signal::new("vy", "m/s"),
+        ]
+    }
+    fn inputs(&self) -> [Signal; 0] {
+        []
+    }
+    fn transition<D: Scalar>(
+        &self,
+        x: &SVector<D, 4>,
+        _u: &SVector<D, 0>,
+        _p: &SVector<D, 0>,
+        _t: f64,
+        dt: f64,
+    ) -> Result<SVector<D, 4>, ModelError> {
+        Ok(SVector::from([
+            x[0] + x[2] * dt,
+            x[1] + x[3] * dt,
+            x[2],
+            x[3],
+        ]))
+    }
+}
+
+struct Position;
+impl Measurement<4, 0, 0, 2> for Position {
+    fn outputs(&self) -> [Signal; 2] {
+        [Signal::new("px", "m"), Signal::new("py", "m")]
+    }
+    fn observe<D: Scalar>(
+        &self,
+        x: &SVector<D, 4>,
+        _u: &SVector<D, 0>,
+        _p: &SVector<D, 0>,
+        _t: f64,
+    ) -> Result<SVector<D, 2>, ModelError> {
+        Ok(SVector::from([x[0], x[1]]))
+    }
+}
+
+fn bench_step(c: &mut Criterion) {
+    let Ok(model) = StateSpaceModel::new(
+        ConstantVelocity,
+        SVector::zeros(),
+        ProcessNoise::PerSecond(SMatrix::<f64, 4, 4>::identity() * 0.1),
+    )
+    .and_then(|m| {
+        m.with_sensor(
+            SensorModel::<_, 2>::new("position", Position),
+            DMatrix::identity(2, 2) * 0.01,
+        )
+    }) else {
+        return;
+    };
+    let Ok(prior) = Gaussian::new(
+        Vector4::new(0.0, 0.0, 1.0, 0.5),
+        SMatrix::<f64, 4, 4>::identity(),
+    ) else {
+        return;
+    };
+    let u = SVector::<f64, 0>::zeros();
+    let y = [0.1, 0.05];
+    let mut group = c.benchmark_group("cv4_predict_correct");
+    group.bench_function("ekf", |b| {
+        let mut f = Ekf::new(&model, prior, 0.0, EkfSettings::default());
+        b.iter(|| {
+            let _ = f.predict(&u, black_box(0.1));
+            f.correct(0, black_box(&y), &u)
+        })
+    });
+    group.bench_function("ukf", |b| {
+        let mut f = Ukf::new(&model, prior, 0.0, EkfSettings::default());
+        b.iter(|| {
+            let _ = f.predict(&u, black_box(0.1));
+            f.correct(0, black_box(&y), &u)
+        })
+    });
+    if let Ok(mut f) = SquareRootEkf::new(&model, prior, 0.0, EkfSettings::default()) {
+        group.bench_function("square_root_ekf", |b| {
+            b.iter(|| {
+                let _ = f.predict(&u, black_box(0.1));
+                f.correct(0, black_box(&y), &u)
+            })
+        });
+    }
+    group.finish();
+}
+
+fn bench_em(c: &mut Criterion) {
+    let a = Matrix2::new(1.0, 1.0, 0.0, 1.0);
+    let h = SMatrix::<f64, 1, 2>::new(1.0, 0.0);
+    let Ok(prior) = Gaussian::new(Vector2::zeros(), Matrix2::identity()) else {
+        return;
+    };
+    let truth: Result<LinearGaussian<2, 1>, _> = LinearGaussian::new(
+        a,
+        h,
+        Matrix2::new(0.02, 0.005, 0.005, 0.01),
+        SMatrix::<f64, 1, 1>::new(0.3),
+        prior,
+    );
+    let start: Result<LinearGaussian<2, 1>, _> = LinearGaussian::new(
+        a,
+        h,
+        Matrix2::identity() * 0.1,
+        SMatrix::<f64, 1, 1>::new(1.5),
+        prior,
+    );
+    let (Ok(truth), Ok(start)) = (truth, start) else {
+        return;
+    };
+    let mut rng = StdRng::seed_from_u64(1);
+    let Ok((_, ys)) = truth.sample(10_000, &[], || rng.sample::<f64, _>(StandardNormal)) else {
+        return;
+    };
+    let ys: Vec<Option<SVector<f64, 1>>> = ys.into_iter().map(Some).collect();
+    let vars = EmVariables {
+        parameters: false,
+        initial_mean: false,
+        ..EmVariables::default()
+    };
+    let mut group = c.benchmark_group("em_cv2");
+    group.sample_size(10);
+    group.bench_function("q_r_10_iterations_t10000", |b| {
+        b.iter(|| start.em(black_box(&ys), &[], vars, 10))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_step, bench_em);
+criterion_main!(benches);
