@@ -5,10 +5,14 @@
 
 use std::sync::Arc;
 
-use nalgebra::{DMatrix, DVector, SVector};
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 
-use crate::{ObservationLinearization, ObservationModel};
+use crate::sensor::correct_dynamic;
+use crate::{
+    BeliefMut, CorrectionError, ObservationLinearization, ObservationModel, Reading,
+    SensorCorrection, SensorLinearization,
+};
 
 /// Checks `NA == NX + NP` at compile time.
 struct SizeCheck<const NX: usize, const NP: usize, const NA: usize>;
@@ -156,5 +160,70 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize> Observa
             h,
             hp: DMatrix::zeros(ny, 0),
         })
+    }
+
+    /// Without parameters (`NP = 0`) the augmented state is the plant's: the inner sensor's own
+    /// correction runs on copies of the belief (its sizes known at compile time, no
+    /// allocation); with parameters `H = [∂h/∂x, ∂h/∂p]` goes the run-time-sized way.
+    fn correct(
+        &self,
+        belief: BeliefMut<'_, NA>,
+        reading: &Reading<'_, NU, 0>,
+        how: SensorLinearization<'_, NA>,
+    ) -> Result<SensorCorrection, CorrectionError> {
+        if NP != 0 {
+            return correct_dynamic(self, belief, reading, how);
+        }
+        let x_of = |v: &SVector<f64, NA>| SVector::<f64, NX>::from_fn(|i, _| v[i]);
+        let p = SVector::<f64, NP>::zeros();
+        let inner = Reading {
+            y: reading.y,
+            noise: reading.noise,
+            u: reading.u,
+            p: &p,
+            t: reading.t,
+            gate: reading.gate,
+        };
+        let nominal;
+        let how = match how {
+            SensorLinearization::AtMean => SensorLinearization::AtMean,
+            SensorLinearization::About(xbar) => {
+                nominal = x_of(xbar);
+                SensorLinearization::About(&nominal)
+            }
+            SensorLinearization::Unscented(rule) => SensorLinearization::Unscented(rule),
+        };
+        let (mean, matrix, square_root) = match belief {
+            BeliefMut::Covariance { mean, cov } => (mean, cov, false),
+            BeliefMut::SquareRoot { mean, sqrt_cov } => (mean, sqrt_cov, true),
+        };
+        let mut m = x_of(mean);
+        let mut c = SMatrix::<f64, NX, NX>::from_fn(|i, j| matrix[(i, j)]);
+        let out = if square_root {
+            self.inner.correct(
+                BeliefMut::SquareRoot {
+                    mean: &mut m,
+                    sqrt_cov: &mut c,
+                },
+                &inner,
+                how,
+            )?
+        } else {
+            self.inner.correct(
+                BeliefMut::Covariance {
+                    mean: &mut m,
+                    cov: &mut c,
+                },
+                &inner,
+                how,
+            )?
+        };
+        for i in 0..NX {
+            mean[i] = m[i];
+            for j in 0..NX {
+                matrix[(i, j)] = c[(i, j)];
+            }
+        }
+        Ok(out)
     }
 }

@@ -504,7 +504,7 @@ where
         for n in 0..intervals {
             let t = sm.times[n];
             let dt = sm.times[n + 1] - t;
-            let u = inputs.at(t)?;
+            let u = grid.input(inputs, n)?;
             let lin = match linearize_state(
                 &transition,
                 &sm.means[n],
@@ -557,7 +557,7 @@ where
         let mut counts = vec![0usize; r.len()];
         for (n, ups) in grid.updates.iter().enumerate() {
             let t = grid.times[n];
-            let u = inputs.at(t)?;
+            let u = grid.input(inputs, n)?;
             for &(j, k) in ups {
                 let lin = match aug.sensors[j].model.linearize(
                     &sm.means[n],

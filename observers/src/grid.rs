@@ -1,6 +1,7 @@
 //! The time grid of a filter pass: the start, every measurement time and every input switch,
 //! optionally subdivided so that no model step exceeds a maximum.
 
+use nalgebra::SVector;
 use steer_framework::{DiscretePlant, InputSchedule, MeasurementLog};
 
 use crate::{EstimationError, StateSpaceModel};
@@ -57,6 +58,36 @@ pub struct TimeGrid {
     pub times: Vec<f64>,
     /// Measurements at each grid time: `(sensor index in the model, record index in the log)`.
     pub updates: Vec<Vec<(usize, usize)>>,
+    /// The index of the input schedule's value in force at each grid time (found once, so a
+    /// pass does not search the schedule at every point).
+    pub input_index: Vec<usize>,
+}
+
+impl TimeGrid {
+    /// The input in force at grid point `n`, from the schedule the grid was built with.
+    ///
+    /// # Errors
+    /// [`EstimationError::Settings`] when `n` or the schedule does not match the grid.
+    ///
+    /// # Example
+    /// See [`TimeGrid`]; `grid.input(&u, 3)?`.
+    pub fn input<const NU: usize>(
+        &self,
+        schedule: &InputSchedule<NU>,
+        n: usize,
+    ) -> Result<SVector<f64, NU>, EstimationError> {
+        self.input_index
+            .get(n)
+            .and_then(|&k| schedule.values.get(k))
+            .copied()
+            .ok_or_else(|| EstimationError::Settings {
+                name: "input schedule",
+                why: format!(
+                    "grid point {n} has no input in a schedule of {}",
+                    schedule.values.len()
+                ),
+            })
+    }
 }
 
 impl TimeGrid {
@@ -145,6 +176,18 @@ impl TimeGrid {
             }
             updates[g].push((channel_to_sensor[r.sensor], k));
         }
-        Ok(Self { times, updates })
+        let mut input_index = Vec::with_capacity(times.len());
+        let mut k = inputs.index_at(t0)?;
+        for &t in &times {
+            while k + 1 < inputs.times.len() && inputs.times[k + 1] <= t {
+                k += 1;
+            }
+            input_index.push(k);
+        }
+        Ok(Self {
+            times,
+            updates,
+            input_index,
+        })
     }
 }

@@ -290,7 +290,7 @@ impl<const NX: usize> MapCost<NX> {
         let mut cost = 0.5 * (d0.transpose() * prior_inv * d0)[(0, 0)];
         for n in 0..states.len() {
             let t = grid.times[n];
-            let u = inputs.at(t)?;
+            let u = grid.input(inputs, n)?;
             if n + 1 < states.len() {
                 let dt = grid.times[n + 1] - t;
                 let next = model

@@ -303,6 +303,8 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
             });
         }
         let mut schedule = InputSchedule::new();
+        // one entry per step, also without inputs: every step (a missing observation's too) is a
+        // grid point, since A is the map of one step whatever the time between points
         for k in 0..observations.len() {
             let u = inputs.get(k).copied().unwrap_or_else(SVector::zeros);
             schedule.push(k as f64, u)?;

@@ -182,10 +182,10 @@ where
     let mut steps: Vec<FilterStep<NX>> = Vec::with_capacity(grid.times.len());
     let (mut log_likelihood, mut rejected) = (0.0, 0);
     for (n, &t) in grid.times.iter().enumerate() {
-        let u = inputs.at(t)?;
+        let u = grid.input(inputs, n)?;
         let prediction = if n > 0 {
             let t_prev = grid.times[n - 1];
-            Some(filter.predict_grid(&inputs.at(t_prev)?, t - t_prev, n)?)
+            Some(filter.predict_grid(&grid.input(inputs, n - 1)?, t - t_prev, n)?)
         } else {
             None
         };

@@ -195,40 +195,57 @@ pub trait ObservationModel<const NX: usize, const NU: usize, const NP: usize>: S
         reading: &Reading<'_, NU, NP>,
         how: SensorLinearization<'_, NX>,
     ) -> Result<SensorCorrection, CorrectionError> {
-        let factor = match how {
-            SensorLinearization::Unscented(rule) => {
-                let points = sigma_points(&belief, rule)?;
-                let images = points
-                    .points
-                    .iter()
-                    .map(|x| self.observe(x, reading.u, reading.p, reading.t))
-                    .collect::<Result<Vec<_>, _>>()?;
-                unscented_factor(&points, &images, reading.y, reading.noise.clone())?
-            }
-            SensorLinearization::AtMean | SensorLinearization::About(_) => {
-                let at = match how {
-                    SensorLinearization::About(xbar) => *xbar,
-                    _ => *belief_mean(&belief),
-                };
-                let lin = self.linearize(&at, reading.u, reading.p, reading.t)?;
-                let h = OMatrix::<f64, Dyn, Const<NX>>::from_column_slice_generic(
-                    Dyn(lin.h.nrows()),
-                    Const::<NX>,
-                    lin.h.as_slice(),
-                );
-                let mut predicted = lin.y;
-                if let SensorLinearization::About(xbar) = how {
-                    predicted += &h * (belief_mean(&belief) - xbar);
-                }
-                Factor {
-                    residual: DVector::from_column_slice(reading.y) - predicted,
-                    jacobian: h,
-                    noise: reading.noise.clone(),
-                }
-            }
-        };
-        apply(belief, &factor, reading.gate)
+        correct_dynamic(self, belief, reading, how)
     }
+}
+
+/// [`ObservationModel::correct`] through run-time-sized matrices: the default for models that
+/// do not know their output size at compile time.
+///
+/// # Errors
+/// As [`ObservationModel::correct`].
+pub(crate) fn correct_dynamic<O, const NX: usize, const NU: usize, const NP: usize>(
+    model: &O,
+    belief: BeliefMut<'_, NX>,
+    reading: &Reading<'_, NU, NP>,
+    how: SensorLinearization<'_, NX>,
+) -> Result<SensorCorrection, CorrectionError>
+where
+    O: ObservationModel<NX, NU, NP> + ?Sized,
+{
+    let factor = match how {
+        SensorLinearization::Unscented(rule) => {
+            let points = sigma_points(&belief, rule)?;
+            let images = points
+                .points
+                .iter()
+                .map(|x| model.observe(x, reading.u, reading.p, reading.t))
+                .collect::<Result<Vec<_>, _>>()?;
+            unscented_factor(&points, &images, reading.y, reading.noise.clone())?
+        }
+        SensorLinearization::AtMean | SensorLinearization::About(_) => {
+            let at = match how {
+                SensorLinearization::About(xbar) => *xbar,
+                _ => *belief_mean(&belief),
+            };
+            let lin = model.linearize(&at, reading.u, reading.p, reading.t)?;
+            let h = OMatrix::<f64, Dyn, Const<NX>>::from_column_slice_generic(
+                Dyn(lin.h.nrows()),
+                Const::<NX>,
+                lin.h.as_slice(),
+            );
+            let mut predicted = lin.y;
+            if let SensorLinearization::About(xbar) = how {
+                predicted += &h * (belief_mean(&belief) - xbar);
+            }
+            Factor {
+                residual: DVector::from_column_slice(reading.y) - predicted,
+                jacobian: h,
+                noise: reading.noise.clone(),
+            }
+        }
+    };
+    apply(belief, &factor, reading.gate)
 }
 
 fn belief_mean<'b, const NX: usize>(belief: &'b BeliefMut<'_, NX>) -> &'b SVector<f64, NX> {
