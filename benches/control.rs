@@ -60,7 +60,7 @@ fn bench_control(c: &mut Criterion) {
     };
     c.bench_function("control_period_5hz_with_six_ekf_updates", |b| {
         b.iter(|| {
-            let mut ekf = Ekf::new(&model, prior, 0.0, EkfSettings::default());
+            let mut ekf = Ekf::new(&model, prior, 0.0, EkfSettings::default()).ok()?;
             let u = SVector::from([1e-3, 0.0, 0.01, 0.0]);
             for k in 1..=6 {
                 let _ = ekf.predict(&u, 1.0 / 30.0);
@@ -75,6 +75,7 @@ fn bench_control(c: &mut Criterion) {
                 455.0,
                 0.2,
             )
+            .ok()
         })
     });
     let mut g = c.benchmark_group("montecarlo");

@@ -423,6 +423,7 @@ fn receding_horizon_with_and_without_warm_start_reaches_the_reference() {
     for warm in [false, true] {
         let mut ctl = ObservedController::new(problem(1.0, |_| [1.0, 0.0]), SVector::zeros())
             .with_horizon(HorizonSettings::fixed(30))
+            .unwrap()
             .with_warm_start(warm)
             .with_bounds(ControlBounds::symmetric(SVector::from([3.0])));
         let sys = msd();

@@ -40,16 +40,16 @@ fn bench_ekf(c: &mut Criterion) {
     let u = SVector::from([0.002, 0.0, 0.0, 0.05]);
     c.bench_function("ekf_needle_predict_18hz_plus_field_update", |b| {
         b.iter(|| {
-            let mut ekf = Ekf::new(&model, prior, 0.0, EkfSettings::default());
+            let mut ekf = Ekf::new(&model, prior, 0.0, EkfSettings::default()).ok()?;
             let _ = ekf.predict(black_box(&u), 1.0 / 18.0);
-            ekf.correct(1, black_box(&[0.0, -1.0, 0.0]), &u)
+            ekf.correct(1, black_box(&[0.0, -1.0, 0.0]), &u).ok()
         })
     });
     c.bench_function("ekf_needle_predict_plus_camera_update", |b| {
         b.iter(|| {
-            let mut ekf = Ekf::new(&model, prior, 0.0, EkfSettings::default());
+            let mut ekf = Ekf::new(&model, prior, 0.0, EkfSettings::default()).ok()?;
             let _ = ekf.predict(black_box(&u), 1.0 / 18.0);
-            ekf.correct(0, black_box(&[0.0, -1e-4]), &u)
+            ekf.correct(0, black_box(&[0.0, -1e-4]), &u).ok()
         })
     });
 }

@@ -86,14 +86,18 @@ fn bench_step(c: &mut Criterion) {
     let y = [0.1, 0.05];
     let mut group = c.benchmark_group("cv4_predict_correct");
     group.bench_function("ekf", |b| {
-        let mut f = Ekf::new(&model, prior, 0.0, EkfSettings::default());
+        let Ok(mut f) = Ekf::new(&model, prior, 0.0, EkfSettings::default()) else {
+            return;
+        };
         b.iter(|| {
             let _ = f.predict(&u, black_box(0.1));
             f.correct(0, black_box(&y), &u)
         })
     });
     group.bench_function("ukf", |b| {
-        let mut f = Ukf::new(&model, prior, 0.0, EkfSettings::default());
+        let Ok(mut f) = Ukf::new(&model, prior, 0.0, EkfSettings::default()) else {
+            return;
+        };
         b.iter(|| {
             let _ = f.predict(&u, black_box(0.1));
             f.correct(0, black_box(&y), &u)

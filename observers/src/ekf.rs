@@ -7,7 +7,7 @@ use serde::Serialize;
 use steer_framework::{DiscretePlant, Gaussian, ModelError, linearize_state};
 
 use crate::filter::{
-    SensorFactor, check_interval, core_error, correction_error, record_of, sensor_for,
+    SensorFactor, check_interval, check_start, core_error, correction_error, record_of, sensor_for,
 };
 use crate::inference::{correct, predict_covariance};
 use crate::{
@@ -52,6 +52,30 @@ impl EkfSettings {
         Ok(self)
     }
 
+    /// Checks both settings (for values set on the public fields directly); every filter calls
+    /// it when it is built, so a bad setting never surfaces mid-run.
+    ///
+    /// # Errors
+    /// [`EstimationError::Settings`] naming the setting.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_observers::EkfSettings;
+    /// assert!(EkfSettings { nis_gate: None, max_step: Some(0.0) }.validate().is_err());
+    /// assert!(EkfSettings::default().validate().is_ok());
+    /// ```
+    pub fn validate(&self) -> Result<(), EstimationError> {
+        let check = |name: &'static str, v: Option<f64>| match v {
+            Some(v) if !(v.is_finite() && v > 0.0) => Err(EstimationError::Settings {
+                name,
+                why: format!("must be finite and > 0, got {v}"),
+            }),
+            _ => Ok(()),
+        };
+        check("nis_gate", self.nis_gate)?;
+        check("max_step", self.max_step)
+    }
+
     /// Subdivides prediction intervals longer than `h` seconds.
     ///
     /// # Errors
@@ -87,7 +111,7 @@ fn model_error(step: usize, t: f64) -> impl Fn(ModelError) -> EstimationError {
 ///     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?
 ///     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
 /// let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
-/// let mut ekf = Ekf::new(&model, prior, 0.0, EkfSettings::default());
+/// let mut ekf = Ekf::new(&model, prior, 0.0, EkfSettings::default())?;
 /// ekf.predict(&SVector::from([1e-3, 0.0, 0.0, 0.0]), 1.0)?;
 /// let rec = ekf.correct(0, &[0.0, 0.0, 1e-3], &SVector::from([1e-3, 0.0, 0.0, 0.0]))?;
 /// assert!(rec.accepted && rec.nis < 1e-9);
@@ -110,6 +134,10 @@ where
 {
     /// A filter starting from `prior` at time `t0`.
     ///
+    /// # Errors
+    /// Invalid settings, a non-finite `t0`, or a prior that is not finite and positive
+    /// semidefinite.
+    ///
     /// # Example
     /// See [`Ekf`].
     pub fn new(
@@ -117,15 +145,16 @@ where
         prior: Gaussian<NX>,
         t0: f64,
         settings: EkfSettings,
-    ) -> Self {
-        Self {
+    ) -> Result<Self, EstimationError> {
+        check_start(&prior, t0, &settings)?;
+        Ok(Self {
             model,
             mean: prior.mean,
             cov: prior.cov,
             t: t0,
             step: 0,
             settings,
-        }
+        })
     }
 
     /// Predicts one model step of `h` seconds, linearized at `nominal` (Gauss–Newton iterated

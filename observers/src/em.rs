@@ -351,6 +351,8 @@ pub fn identify<F, const NX: usize, const NU: usize, const NP: usize, const NA: 
 where
     F: DiscretePlant<NX, NU, NP>,
 {
+    settings.initial_condition.validate()?;
+    settings.ekf.validate()?;
     let fraction = |v: f64| v.is_finite() && (0.0..1.0).contains(&v);
     if !(fraction(settings.collapse_ratio)
         && settings.log_likelihood_tolerance.is_finite()

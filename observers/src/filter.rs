@@ -29,8 +29,8 @@ use crate::{EstimationError, SensorSpec, StateSpaceModel};
 ///     assert!(rec.accepted && rec.nis < 1e-6);
 ///     Ok(f.belief().mean[2])
 /// }
-/// let z_ekf = step(&mut Ekf::new(&model, prior, 0.0, EkfSettings::default()))?;
-/// let z_ukf = step(&mut Ukf::new(&model, prior, 0.0, EkfSettings::default()))?;
+/// let z_ekf = step(&mut Ekf::new(&model, prior, 0.0, EkfSettings::default())?)?;
+/// let z_ukf = step(&mut Ukf::new(&model, prior, 0.0, EkfSettings::default())?)?;
 /// assert!((z_ekf - 1e-3).abs() < 1e-9 && (z_ukf - 1e-3).abs() < 1e-9);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
@@ -132,6 +132,24 @@ pub(crate) fn record_of(sensor: usize, c: crate::SensorCorrection) -> UpdateReco
         log_likelihood: c.log_likelihood,
         accepted: c.accepted,
     }
+}
+
+/// Checks what a filter starts from: its settings, a finite start time, a finite positive
+/// semidefinite prior.
+pub(crate) fn check_start<const NX: usize>(
+    prior: &Gaussian<NX>,
+    t0: f64,
+    settings: &crate::EkfSettings,
+) -> Result<(), EstimationError> {
+    settings.validate()?;
+    if !t0.is_finite() || prior.mean.iter().any(|v| !v.is_finite()) {
+        return Err(EstimationError::Settings {
+            name: "prior",
+            why: format!("the start time and prior mean must be finite, got t0 = {t0}"),
+        });
+    }
+    crate::inference::check_definiteness(&prior.cov, "prior covariance")
+        .map_err(core_error(None, 0, t0))
 }
 
 /// Checks a prediction interval.

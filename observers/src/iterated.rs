@@ -56,6 +56,31 @@ pub struct InitialConditionSettings {
     pub max_passes: usize,
 }
 
+impl InitialConditionSettings {
+    /// Checks the settings (called before any pass runs).
+    ///
+    /// # Errors
+    /// [`EstimationError::Settings`] unless the tolerance is finite and > 0 and `max_passes ≥ 1`.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_observers::InitialConditionSettings;
+    /// assert!(InitialConditionSettings { tolerance: 1e-2, max_passes: 0 }.validate().is_err());
+    /// ```
+    pub fn validate(&self) -> Result<(), EstimationError> {
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0) || self.max_passes == 0 {
+            return Err(EstimationError::Settings {
+                name: "initial-condition IEKS",
+                why: format!(
+                    "need a finite tolerance > 0 and max_passes ≥ 1, got {} and {}",
+                    self.tolerance, self.max_passes
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
 impl Default for InitialConditionSettings {
     fn default() -> Self {
         Self {
@@ -121,6 +146,7 @@ pub fn smooth_initial_condition<F, const NX: usize, const NU: usize, const NP: u
 where
     F: DiscretePlant<NX, NU, NP>,
 {
+    settings.validate()?;
     let grid = TimeGrid::build(model, inputs, log, t0, ekf.max_step, None)?;
     initial_condition_on_grid(model, prior, inputs, log, &grid, ekf, settings)
 }
@@ -144,7 +170,7 @@ where
     let mut passes = 0;
     loop {
         let t0 = grid.times.first().copied().unwrap_or_default();
-        let pass = run_pass(&mut Ekf::new(model, current, t0, *ekf), inputs, log, grid)?;
+        let pass = run_pass(&mut Ekf::new(model, current, t0, *ekf)?, inputs, log, grid)?;
         let smoothed = smooth(&pass)?;
         passes += 1;
         let x0 = smoothed.means.first().copied().unwrap_or(current.mean);
@@ -206,6 +232,39 @@ pub struct GaussNewtonSettings {
     pub tolerance: f64,
     /// Damping (default line search).
     pub damping: Damping,
+}
+
+impl GaussNewtonSettings {
+    /// Checks the settings (called before any iteration runs).
+    ///
+    /// # Errors
+    /// [`EstimationError::Settings`] unless `max_iterations ≥ 1`, the tolerance is finite and
+    /// ≥ 0, and a Levenberg–Marquardt λ is finite and > 0.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_observers::{Damping, GaussNewtonSettings};
+    /// let bad = GaussNewtonSettings { damping: Damping::LevenbergMarquardt { initial: 0.0 }, ..Default::default() };
+    /// assert!(bad.validate().is_err() && GaussNewtonSettings::default().validate().is_ok());
+    /// ```
+    pub fn validate(&self) -> Result<(), EstimationError> {
+        let lambda_ok = match self.damping {
+            Damping::LevenbergMarquardt { initial } => initial.is_finite() && initial > 0.0,
+            _ => true,
+        };
+        if self.max_iterations == 0
+            || !(self.tolerance.is_finite() && self.tolerance >= 0.0)
+            || !lambda_ok
+        {
+            return Err(EstimationError::Settings {
+                name: "Gauss–Newton",
+                why: format!(
+                    "need max_iterations ≥ 1, a finite tolerance ≥ 0 and a finite λ > 0, got {self:?}"
+                ),
+            });
+        }
+        Ok(())
+    }
 }
 
 impl Default for GaussNewtonSettings {
@@ -360,6 +419,7 @@ pub fn smooth_gauss_newton<F, const NX: usize, const NU: usize, const NP: usize>
 where
     F: DiscretePlant<NX, NU, NP>,
 {
+    settings.validate()?;
     let grid = TimeGrid::build(model, inputs, log, t0, ekf.max_step, None)?;
     let prior_inv =
         prior
@@ -375,7 +435,7 @@ where
     let cost_of = |states: &[SVector<f64, NX>]| {
         cost_fn.evaluate(model, prior, inputs, log, &grid, states, &prior_inv)
     };
-    let first = run_pass(&mut Ekf::new(model, *prior, t0, *ekf), inputs, log, &grid)?;
+    let first = run_pass(&mut Ekf::new(model, *prior, t0, *ekf)?, inputs, log, &grid)?;
     let mut best = smooth(&first)?;
     let mut cost = cost_of(&best.means)?;
     let mut costs = vec![cost];
@@ -393,7 +453,7 @@ where
             _ => None,
         };
         let mut relinearized = Relinearized {
-            ekf: Ekf::new(model, *prior, t0, *ekf),
+            ekf: Ekf::new(model, *prior, t0, *ekf)?,
             nominal: &best.means,
             damping,
         };

@@ -336,7 +336,7 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
         let (schedule, log) = Self::data(observations, inputs)?;
         let end = (observations.len() - 1) as f64;
         let grid = crate::TimeGrid::build(&model, &schedule, &log, 0.0, None, Some(end))?;
-        let mut ekf = crate::Ekf::new(&model, self.initial, 0.0, EkfSettings::default());
+        let mut ekf = crate::Ekf::new(&model, self.initial, 0.0, EkfSettings::default())?;
         crate::pass::run_pass(&mut ekf, &schedule, &log, &grid)
     }
 

@@ -262,7 +262,7 @@ where
 {
     let grid = TimeGrid::build(model, inputs, log, t0, settings.max_step, None)?;
     run_pass(
-        &mut Ekf::new(model, *prior, t0, *settings),
+        &mut Ekf::new(model, *prior, t0, *settings)?,
         inputs,
         log,
         &grid,
@@ -291,7 +291,7 @@ where
     F: DiscretePlant<NX, NU, NP>,
 {
     let grid = TimeGrid::build(model, inputs, log, t0, settings.max_step, None)?;
-    let mut ukf = Ukf::new(model, *prior, t0, *settings).with_rule(rule);
+    let mut ukf = Ukf::new(model, *prior, t0, *settings)?.with_rule(rule);
     run_pass(&mut ukf, inputs, log, &grid)
 }
 

@@ -5,7 +5,9 @@
 use nalgebra::{SMatrix, SVector};
 use steer_framework::{DiscretePlant, Gaussian, ModelError, linearize_state};
 
-use crate::filter::{check_interval, core_error, correction_error, record_of, sensor_for};
+use crate::filter::{
+    check_interval, check_start, core_error, correction_error, record_of, sensor_for,
+};
 use crate::inference::{predict_square_root, psd_square_root};
 use crate::{
     BeliefMut, EkfSettings, EstimationError, Filter, Prediction, ProcessNoise, Reading,
@@ -29,7 +31,7 @@ fn model_error(step: usize, t: f64) -> impl Fn(ModelError) -> EstimationError {
 ///     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?
 ///     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
 /// let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
-/// let (mut a, mut b) = (Ekf::new(&model, prior, 0.0, EkfSettings::default()),
+/// let (mut a, mut b) = (Ekf::new(&model, prior, 0.0, EkfSettings::default())?,
 ///     SquareRootEkf::new(&model, prior, 0.0, EkfSettings::default())?);
 /// let u = SVector::from([1e-3, 0.0, 0.0, 0.0]);
 /// a.predict(&u, 1.0)?; b.predict(&u, 1.0)?;
@@ -56,7 +58,7 @@ where
     /// A filter starting from `prior` at time `t0`.
     ///
     /// # Errors
-    /// A prior or process-noise covariance that is not positive semidefinite.
+    /// As [`crate::Ekf::new`]; a process-noise covariance that is not positive semidefinite.
     ///
     /// # Example
     /// See [`SquareRootEkf`].
@@ -66,6 +68,7 @@ where
         t0: f64,
         settings: EkfSettings,
     ) -> Result<Self, EstimationError> {
+        check_start(&prior, t0, &settings)?;
         let sqrt_cov =
             psd_square_root(&prior.cov, "prior covariance").map_err(core_error(None, 0, t0))?;
         let sqrt_q = psd_square_root(model.process_noise.matrix(), "process noise Q")

@@ -5,7 +5,9 @@
 use nalgebra::{SMatrix, SVector};
 use steer_framework::{DiscretePlant, Gaussian, ModelError};
 
-use crate::filter::{check_interval, core_error, correction_error, record_of, sensor_for};
+use crate::filter::{
+    check_interval, check_start, core_error, correction_error, record_of, sensor_for,
+};
 use crate::inference::{SigmaPoints, SigmaRule, check_definiteness, right_solve_psd, symmetrize};
 use crate::{
     BeliefMut, EkfSettings, EstimationError, Filter, Prediction, Reading, SensorLinearization,
@@ -39,6 +41,9 @@ where
     /// A filter starting from `prior` at time `t0`, with the default sigma rule
     /// (`α = 1, β = 2, κ = 0`).
     ///
+    /// # Errors
+    /// As [`crate::Ekf::new`].
+    ///
     /// # Example
     /// See [`Filter`].
     pub fn new(
@@ -46,8 +51,9 @@ where
         prior: Gaussian<NX>,
         t0: f64,
         settings: EkfSettings,
-    ) -> Self {
-        Self {
+    ) -> Result<Self, EstimationError> {
+        check_start(&prior, t0, &settings)?;
+        Ok(Self {
             model,
             mean: prior.mean,
             cov: prior.cov,
@@ -55,7 +61,7 @@ where
             step: 0,
             settings,
             rule: SigmaRule::default(),
-        }
+        })
     }
 
     /// Places the sigma points by `rule` (validated when it was built).
@@ -70,7 +76,7 @@ where
     /// # let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
     /// #     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?;
     /// # let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
-    /// let ukf = Ukf::new(&model, prior, 0.0, EkfSettings::default()).with_rule(SigmaRule::Cubature);
+    /// let ukf = Ukf::new(&model, prior, 0.0, EkfSettings::default())?.with_rule(SigmaRule::Cubature);
     /// assert_eq!(ukf.rule(), SigmaRule::Cubature);
     /// # Ok::<(), Box<dyn std::error::Error>>(())
     /// ```

@@ -305,7 +305,7 @@ fn online_ekf_and_batch_filter_give_identical_numbers() {
     let settings = EkfSettings::default();
     let pass = filter(&c.model, &c.prior, 0.0, &c.inputs, &c.log, &settings).unwrap();
     let grid = TimeGrid::build(&c.model, &c.inputs, &c.log, 0.0, None, None).unwrap();
-    let mut ekf = Ekf::new(&c.model, c.prior, 0.0, settings);
+    let mut ekf = Ekf::new(&c.model, c.prior, 0.0, settings).unwrap();
     let mut log_likelihood = 0.0;
     for (n, &t) in grid.times.iter().enumerate() {
         if n > 0 {
@@ -388,9 +388,9 @@ fn max_step_does_not_split_intervals_by_round_off() {
     assert_eq!(grid.times.len(), 401);
     let settings = EkfSettings::default().with_max_step(0.1).unwrap();
     let u = Vector2::new(0.3, -0.2);
-    let mut whole = Ekf::new(&c.model, c.prior, 0.0, settings);
+    let mut whole = Ekf::new(&c.model, c.prior, 0.0, settings).unwrap();
     whole.predict(&u, 3.0 * 0.1).unwrap();
-    let mut pieces = Ekf::new(&c.model, c.prior, 0.0, EkfSettings::default());
+    let mut pieces = Ekf::new(&c.model, c.prior, 0.0, EkfSettings::default()).unwrap();
     for _ in 0..3 {
         pieces.predict(&u, 0.1).unwrap();
     }
@@ -458,8 +458,10 @@ fn growth_rms(rule: SigmaRule) -> (f64, f64) {
     for seed in 0..100 {
         let mut rng = StdRng::seed_from_u64(seed);
         let mut x = 0.1 + 2f64.sqrt() * rng.sample::<f64, _>(StandardNormal);
-        let mut ekf = Ekf::new(&model, prior, 0.0, EkfSettings::default());
-        let mut ukf = Ukf::new(&model, prior, 0.0, EkfSettings::default()).with_rule(rule);
+        let mut ekf = Ekf::new(&model, prior, 0.0, EkfSettings::default()).unwrap();
+        let mut ukf = Ukf::new(&model, prior, 0.0, EkfSettings::default())
+            .unwrap()
+            .with_rule(rule);
         for k in 1..=50 {
             let u = SVector::from([(k - 1) as f64]);
             x = 0.5 * x
@@ -499,7 +501,7 @@ fn the_ukf_beats_the_ekf_on_a_strongly_nonlinear_model() {
 #[test]
 fn square_root_ekf_tracks_the_ekf_online() {
     let c = case(5);
-    let mut ekf = Ekf::new(&c.model, c.prior, 0.0, EkfSettings::default());
+    let mut ekf = Ekf::new(&c.model, c.prior, 0.0, EkfSettings::default()).unwrap();
     let mut srf = SquareRootEkf::new(&c.model, c.prior, 0.0, EkfSettings::default()).unwrap();
     for n in 0..STEPS {
         if n > 0 {

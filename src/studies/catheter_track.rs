@@ -282,6 +282,7 @@ pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackR
     let u0 = SVector::from([start.x, 0.0, 0.0, 0.0]);
     let mut controller = ObservedController::new(problem, u0)
         .with_horizon(config.horizon)
+        .map_err(|e| StudyError::Config(e.to_string()))?
         .with_bounds(bounds)
         .with_warm_start(config.warm_start);
     // the disturbance observer
@@ -304,7 +305,8 @@ pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackR
     };
     let prior = Gaussian::new(Vector3::zeros(), Matrix3::identity() * prior_sd * prior_sd)
         .map_err(|e| fail("prior", &e))?;
-    let mut observer = Ekf::new(&observer_model, prior, 0.0, EkfSettings::default());
+    let mut observer = Ekf::new(&observer_model, prior, 0.0, EkfSettings::default())
+        .map_err(|e| fail("disturbance observer", &e))?;
     let mut rng = StdRng::seed_from_u64(config.seed);
     let frame = 1.0 / config.camera_rate;
     let duration = path_duration(config);

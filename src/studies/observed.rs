@@ -282,6 +282,7 @@ pub fn run_cartpole(config: &CartPoleConfig) -> Result<CartPoleReport, StudyErro
     .map_err(|e| StudyError::Config(e.to_string()))?;
     let mut controller = ObservedController::new(problem, SVector::zeros())
         .with_horizon(config.horizon)
+        .map_err(|e| StudyError::Config(e.to_string()))?
         .with_algorithm(config.algorithm, config.backend)
         .map_err(|e| StudyError::Config(e.to_string()))?
         // anti-windup: the smooth bound's variable v stays where tanh still has slope
@@ -438,7 +439,8 @@ pub fn run_needle_observed(
     let problem = ControlProblem::new(model, kappa, config.control_period, tracking, rate)
         .map_err(|e| StudyError::Config(e.to_string()))?;
     let mut controller = ObservedController::new(problem, SVector::from([speed, 0.0, 0.0, 0.0]))
-        .with_horizon(config.horizon);
+        .with_horizon(config.horizon)
+        .map_err(|e| StudyError::Config(e.to_string()))?;
     if config.saturate {
         controller = controller.with_bounds(ControlBounds {
             lower: SVector::from([0.0, -0.043, -0.043, -0.043]),

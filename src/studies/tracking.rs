@@ -402,7 +402,7 @@ pub fn run_track(cfg: &TrackConfig) -> Result<TrackReport, StudyError> {
     let controller =
         LyapunovController::new(settings).map_err(|e| StudyError::Config(e.to_string()))?;
     let mut app = Tracker {
-        ekf: Ekf::new(&model, prior, 0.0, EkfSettings::default()),
+        ekf: Ekf::new(&model, prior, 0.0, EkfSettings::default())?,
         controller,
         path: path.as_ref(),
         speed: cfg.speed,

@@ -56,7 +56,7 @@ fn field_bias_observer_converges_and_closes_the_tracking_gap() {
     )
     .unwrap();
     let prior = Gaussian::new(Vector3::zeros(), Matrix3::identity() * 4e-6).unwrap();
-    let mut ekf = Ekf::new(&model, prior, 0.0, EkfSettings::default());
+    let mut ekf = Ekf::new(&model, prior, 0.0, EkfSettings::default()).unwrap();
     let mut rng = StdRng::seed_from_u64(14);
     let target = Vector3::new(46.8e-3, 12.0e-3, 8.0e-3);
     let mut u = SVector::from([0.05, 0.0, 0.01, 0.01]);

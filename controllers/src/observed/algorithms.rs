@@ -112,6 +112,34 @@ impl Default for HorizonSettings {
 }
 
 impl HorizonSettings {
+    /// Checks the settings (the receding-horizon controller calls it when it is built, `solve`
+    /// before it runs).
+    ///
+    /// # Errors
+    /// [`ObservedControlError::Settings`] unless `min_steps ≤ max_steps`, δ₁ is not NaN and
+    /// δ₂ is finite and ≥ 0.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_controllers::observed::HorizonSettings;
+    /// assert!(HorizonSettings { min_steps: 5, ..HorizonSettings::fixed(3) }.validate().is_err());
+    /// assert!(HorizonSettings::default().validate().is_ok());
+    /// ```
+    pub fn validate(&self) -> Result<(), ObservedControlError> {
+        if self.min_steps > self.max_steps
+            || self.rho_tolerance.is_nan()
+            || !(self.tau_tolerance.is_finite() && self.tau_tolerance >= 0.0)
+        {
+            return Err(ObservedControlError::Settings {
+                name: "horizon",
+                why: format!(
+                    "need min_steps ≤ max_steps, a δ₁ that is not NaN and a finite δ₂ ≥ 0, got {self:?}"
+                ),
+            });
+        }
+        Ok(())
+    }
+
     /// A fixed horizon of `n` steps (no early termination).
     ///
     /// # Example
@@ -194,6 +222,7 @@ where
     O: Objective<NX, NU>,
 {
     check_pair(algorithm, backend)?;
+    horizon.validate()?;
     if x0.iter().chain(u_last.iter()).any(|v| !v.is_finite()) {
         return Err(ObservedControlError::NonFinite {
             step: 0,

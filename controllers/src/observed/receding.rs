@@ -165,13 +165,17 @@ where
         }
     }
 
-    /// Sets the horizon.
+    /// Sets the horizon, validated ([`HorizonSettings::validate`]).
+    ///
+    /// # Errors
+    /// [`ObservedControlError::Settings`] for an invalid horizon.
     ///
     /// # Example
     /// See [`ObservedController`].
-    pub fn with_horizon(mut self, horizon: HorizonSettings) -> Self {
+    pub fn with_horizon(mut self, horizon: HorizonSettings) -> Result<Self, ObservedControlError> {
+        horizon.validate()?;
         self.horizon = horizon;
-        self
+        Ok(self)
     }
 
     /// Sets the algorithm and backend, checked as a pair ([`super::check_pair`]).

@@ -1,0 +1,76 @@
+//! EM on the Table 2.1 study from random bad starting guesses, as a new user would try it: κ
+//! from 1 to 100 1/m, Q and R from 10⁻³ to 10³ of the truth (log-uniform, seeded). Counts how the
+//! runs end, and whether any reports `converged` with a noise estimate collapsed below 10⁻³ of
+//! the truth (docs/decisions/0010). Prints a JSON summary as its last line.
+//!
+//! `cargo run --release --example em_bad_guesses [-- RUNS]` (default 1000 runs).
+
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use rayon::prelude::*;
+use steer::framework::Outcome;
+use steer::studies::{NeedleModelKind, Table21Config, run_table21};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let runs: usize = std::env::args().nth(1).map_or(Ok(1000), |s| s.parse())?;
+    let mut rng = StdRng::seed_from_u64(2026);
+    let mut log_uniform = |lo: f64, hi: f64| 10f64.powf(rng.random_range(lo.log10()..=hi.log10()));
+    let configs: Vec<Table21Config> = (0..runs)
+        .map(|_| Table21Config {
+            kappa_guess: log_uniform(1.0, 100.0),
+            q_guess_factor: log_uniform(1e-3, 1e3),
+            r_guess_factor: log_uniform(1e-3, 1e3),
+            ..Table21Config::default()
+        })
+        .collect();
+    let reports: Vec<_> = configs
+        .par_iter()
+        .map(|c| run_table21(c, NeedleModelKind::Mnm))
+        .collect();
+    let (mut converged, mut limit, mut stalled, mut diverged, mut collapsed, mut errors) =
+        (0, 0, 0, 0, 0, 0);
+    let (mut converged_collapsed, mut non_finite) = (0, 0);
+    let mut reasons = std::collections::BTreeMap::<String, usize>::new();
+    for r in &reports {
+        let Ok(r) = r else {
+            errors += 1;
+            continue;
+        };
+        if !(r.parameter.is_finite() && r.q.is_finite() && r.r.is_finite()) {
+            non_finite += 1;
+        }
+        let degenerate = r.r < 1e-3 * r.config.r_true || r.q < 1e-3 * r.config.q_true;
+        match &r.status {
+            Outcome::Converged => {
+                converged += 1;
+                if degenerate {
+                    converged_collapsed += 1;
+                }
+            }
+            Outcome::IterationLimit => limit += 1,
+            Outcome::Stalled { .. } => stalled += 1,
+            Outcome::Diverged { reason, .. } => {
+                diverged += 1;
+                if *reason == steer::framework::Reason::CollapsedNoise {
+                    collapsed += 1;
+                }
+                *reasons.entry(format!("{reason:?}")).or_default() += 1;
+            }
+            _ => {}
+        }
+    }
+    let summary = serde_json::json!({
+        "runs": runs,
+        "converged": converged,
+        "iteration_limit": limit,
+        "stalled": stalled,
+        "diverged": diverged,
+        "diverged_reasons": reasons,
+        "collapsed_noise_reported": collapsed,
+        "converged_with_noise_below_1e-3_of_truth": converged_collapsed,
+        "non_finite_estimates": non_finite,
+        "errors": errors,
+    });
+    println!("{summary}");
+    Ok(())
+}
