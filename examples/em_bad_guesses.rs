@@ -29,7 +29,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let (mut converged, mut limit, mut stalled, mut diverged, mut collapsed, mut errors) =
         (0, 0, 0, 0, 0, 0);
-    let (mut converged_collapsed, mut non_finite) = (0, 0);
+    let (mut converged_collapsed, mut non_finite, mut degenerate_any) = (0, 0, 0);
+    let mut worst_r_ratio = f64::INFINITY;
     let mut reasons = std::collections::BTreeMap::<String, usize>::new();
     for r in &reports {
         let Ok(r) = r else {
@@ -40,6 +41,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             non_finite += 1;
         }
         let degenerate = r.r < 1e-3 * r.config.r_true || r.q < 1e-3 * r.config.q_true;
+        if degenerate {
+            degenerate_any += 1;
+        }
+        worst_r_ratio = worst_r_ratio.min(r.r / r.config.r_true);
         match &r.status {
             Outcome::Converged => {
                 converged += 1;
@@ -68,6 +73,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "diverged_reasons": reasons,
         "collapsed_noise_reported": collapsed,
         "converged_with_noise_below_1e-3_of_truth": converged_collapsed,
+        "any_status_with_noise_below_1e-3_of_truth": degenerate_any,
+        "smallest_r_over_truth": worst_r_ratio,
         "non_finite_estimates": non_finite,
         "errors": errors,
     });

@@ -342,6 +342,11 @@ fn invalid_inputs_are_typed_errors() {
         matches!(r, Err(CatheterError::NoConvergence { .. })),
         "{r:?}"
     );
+    // the one outcome shape: a finite residual at the limit is the iteration limit
+    assert_eq!(
+        r.err().map(|e| e.outcome()),
+        Some(steer_framework::Outcome::IterationLimit)
+    );
 }
 
 #[test]
@@ -733,6 +738,10 @@ fn a_diverging_solve_is_an_error_not_a_hang() {
     assert!(
         matches!(r, Err(CatheterError::NoConvergence { .. })),
         "{r:?}"
+    );
+    assert_eq!(
+        r.err().and_then(|e| e.outcome().reason()),
+        Some(steer_framework::Reason::NonFinite)
     );
 }
 

@@ -2,6 +2,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use serde::Serialize;
+use steer_framework::{Outcome, Reason};
 
 use super::rod::{CatheterParams, RodState};
 
@@ -119,6 +120,47 @@ pub enum CatheterError {
         /// Last scaled residual.
         residual: f64,
     },
+    /// The Newton Jacobian of the shooting map was singular.
+    #[error("singular shooting Jacobian at iteration {iterations} (scaled residual {residual:e})")]
+    SingularJacobian {
+        /// Iteration.
+        iterations: usize,
+        /// Scaled residual there.
+        residual: f64,
+    },
+}
+
+impl CatheterError {
+    /// The failure as the [`Outcome`] every iterative method of steer reports: an invalid input
+    /// or a singular Jacobian diverged, a non-finite residual diverged, a finite one ran into the
+    /// iteration limit.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_framework::{Outcome, Reason};
+    /// use steer_plants::catheter::CatheterError;
+    /// let e = CatheterError::NoConvergence { iterations: 50, residual: 1e-3 };
+    /// assert_eq!(e.outcome(), Outcome::IterationLimit);
+    /// let e = CatheterError::NoConvergence { iterations: 3, residual: f64::NAN };
+    /// assert_eq!(e.outcome().reason(), Some(Reason::NonFinite));
+    /// ```
+    pub fn outcome(&self) -> Outcome {
+        match self {
+            Self::NoConvergence { residual, .. } if residual.is_finite() => Outcome::IterationLimit,
+            Self::NoConvergence { iterations, .. } => {
+                Outcome::diverged(Reason::NonFinite, self.to_string(), Some(*iterations), None)
+            }
+            Self::SingularJacobian { iterations, .. } => Outcome::diverged(
+                Reason::NotPositiveDefinite,
+                self.to_string(),
+                Some(*iterations),
+                None,
+            ),
+            Self::InvalidInput(_) => {
+                Outcome::diverged(Reason::ModelFailure, self.to_string(), None, None)
+            }
+        }
+    }
 }
 
 /// Sensitivities of the converged shooting map `x ↦ (r, p_tip, h_tip)` (scaled unknowns), kept
@@ -431,7 +473,7 @@ pub fn solve(
             .clone()
             .lu()
             .solve(&r)
-            .ok_or(CatheterError::NoConvergence {
+            .ok_or(CatheterError::SingularJacobian {
                 iterations,
                 residual: norm,
             })?;

@@ -133,7 +133,7 @@ fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
     let s = match result {
         Ok(s) => s,
         Err(e) => {
-            let report = json!({"status": "failed", "reason": e.to_string()});
+            let report = serde_json::to_value(e.outcome())?;
             if let Some(t) = &args.json {
                 write_json(t, &report)?;
             }
