@@ -256,3 +256,72 @@ fn bicycle_model_at_its_singularity_ends_with_a_typed_status_not_nan() {
     }
     assert!(fit.params[0].is_finite() && fit.q.iter().all(|v| v.is_finite()));
 }
+
+/// The collapse report: R starts 100× too high, so its estimate falls by two orders of
+/// magnitude; with the collapse threshold at 0.05 of the start that fall is reported as a
+/// collapse naming the sensor and the iteration, and the estimates kept are those of the
+/// iteration before (checked against the history of an unchecked run).
+#[test]
+fn a_collapsing_noise_estimate_is_reported_with_the_sensor_and_iteration() {
+    let (inputs, log) = data(300, 8);
+    let prior = Gaussian::new(SVector::from([0.0, 0.0]), SMatrix::identity()).unwrap();
+    let run = |collapse_ratio: f64| {
+        identify::<_, 2, 1, 0, 2>(
+            &model(1e-2, 100.0 * R_TRUE),
+            &prior,
+            &SMatrix::zeros(),
+            0.0,
+            &inputs,
+            &log,
+            &EmSettings {
+                max_iterations: 60,
+                collapse_ratio,
+                ..EmSettings::default()
+            },
+        )
+        .unwrap()
+    };
+    let free = run(0.0);
+    let r_start = 100.0 * R_TRUE;
+    let first_below = free
+        .history
+        .iter()
+        .position(|h| h.r[0][(0, 0)] < 0.05 * r_start)
+        .expect("R falls below 5 % of its start");
+    let checked = run(0.05);
+    match &checked.status {
+        Outcome::Diverged {
+            reason,
+            message,
+            step,
+            ..
+        } => {
+            assert_eq!(*reason, Reason::CollapsedNoise, "{message}");
+            assert!(message.contains("`gps`"), "{message}");
+            assert_eq!(*step, Some(first_below + 1), "{message}");
+        }
+        other => panic!("expected a reported collapse, got {other:?}"),
+    }
+    // the result keeps the last estimate before the collapse
+    assert_eq!(checked.history.len(), first_below);
+    if first_below > 0 {
+        assert_eq!(checked.r[0].1, free.history[first_below - 1].r[0]);
+    }
+    // and invalid thresholds are rejected before anything runs
+    let bad = EmSettings {
+        collapse_ratio: 1.5,
+        ..EmSettings::default()
+    };
+    assert!(
+        identify::<_, 2, 1, 0, 2>(
+            &model(1e-2, 1.0),
+            &prior,
+            &SMatrix::zeros(),
+            0.0,
+            &inputs,
+            &log,
+            &bad
+        )
+        .is_err()
+    );
+}

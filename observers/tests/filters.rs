@@ -519,3 +519,28 @@ fn square_root_ekf_tracks_the_ekf_online() {
         assert!((srf.sqrt_cov() * srf.sqrt_cov().transpose() - b.cov).amax() < 1e-15);
     }
 }
+
+/// Bad settings and priors are rejected when a filter is built, not at the first step (a
+/// `max_step` of 0 would otherwise split every interval forever).
+#[test]
+fn filters_reject_bad_settings_and_priors_when_built() {
+    let c = case(2);
+    let zero_step = EkfSettings {
+        nis_gate: None,
+        max_step: Some(0.0),
+    };
+    assert!(Ekf::new(&c.model, c.prior, 0.0, zero_step).is_err());
+    assert!(Ukf::new(&c.model, c.prior, 0.0, zero_step).is_err());
+    assert!(SquareRootEkf::new(&c.model, c.prior, 0.0, zero_step).is_err());
+    let gate = EkfSettings {
+        nis_gate: Some(f64::NAN),
+        max_step: None,
+    };
+    assert!(Ekf::new(&c.model, c.prior, 0.0, gate).is_err());
+    let indefinite = Gaussian {
+        mean: c.prior.mean,
+        cov: Matrix4::from_diagonal(&Vector4::new(1.0, -1.0, 1.0, 1.0)),
+    };
+    assert!(Ekf::new(&c.model, indefinite, 0.0, EkfSettings::default()).is_err());
+    assert!(Ekf::new(&c.model, c.prior, f64::NAN, EkfSettings::default()).is_err());
+}
