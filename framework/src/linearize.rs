@@ -412,8 +412,7 @@ pub fn linearize_measurement<
 where
     M: Measurement<NX, NU, NP, NY>,
 {
-    let observe = ObserveOf { sensor, t };
-    Ok(ad_blocks(&observe, (x, u, p), NX + NU + NP)?.into())
+    measurement_blocks(sensor, (x, u, p), t, NX + NU + NP)
 }
 
 /// A measurement and its state Jacobian `∂h/∂x` only (what a filter's correction needs): fewer
@@ -455,8 +454,20 @@ pub fn linearize_measurement_state<
 where
     M: Measurement<NX, NU, NP, NY>,
 {
-    let observe = ObserveOf { sensor, t };
-    Ok(ad_blocks(&observe, (x, u, p), NX)?.into())
+    measurement_blocks(sensor, (x, u, p), t, NX)
+}
+
+/// The measurement's AD blocks, seeding the first `columns` of `(x, u, p)`.
+fn measurement_blocks<M, const NX: usize, const NU: usize, const NP: usize, const NY: usize>(
+    sensor: &M,
+    args: (&SVector<f64, NX>, &SVector<f64, NU>, &SVector<f64, NP>),
+    t: f64,
+    columns: usize,
+) -> Result<MeasurementLinearization<NX, NU, NP, NY>, ModelError>
+where
+    M: Measurement<NX, NU, NP, NY>,
+{
+    Ok(ad_blocks(&ObserveOf { sensor, t }, args, columns)?.into())
 }
 
 /// Relative central-difference step for a component of size `v`: `ε^(1/3) · max(1, |v|)`.

@@ -4,15 +4,15 @@
 
 use nalgebra::{SMatrix, SVector};
 use serde::Serialize;
-use steer_framework::{DiscretePlant, Gaussian, ModelError, linearize_state};
+use steer_framework::{DiscretePlant, Gaussian, linearize_state};
 
 use crate::filter::{
-    SensorFactor, check_interval, check_start, core_error, correction_error, record_of, sensor_for,
+    SensorFactor, check_start, core_error, correct_sensor, model_error, predict_in_pieces,
 };
 use crate::inference::{correct, predict_covariance};
 use crate::{
-    BeliefMut, EstimationError, Filter, Prediction, Reading, SensorLinearization, StateSpaceModel,
-    UpdateRecord, substeps,
+    BeliefMut, EstimationError, Filter, Prediction, SensorLinearization, StateSpaceModel,
+    UpdateRecord,
 };
 
 /// Settings of the EKF.
@@ -93,10 +93,6 @@ impl EkfSettings {
         self.max_step = Some(h);
         Ok(self)
     }
-}
-
-fn model_error(step: usize, t: f64) -> impl Fn(ModelError) -> EstimationError {
-    move |source| EstimationError::Model { step, t, source }
 }
 
 /// An online EKF: predict over any interval, correct with any sensor as readings arrive.
@@ -201,26 +197,21 @@ where
         u: &SVector<f64, NU>,
         nominal: Option<&SVector<f64, NX>>,
     ) -> Result<UpdateRecord, EstimationError> {
-        let spec = sensor_for(self.model, sensor, y)?;
-        let (step, t) = (self.step, self.t);
-        let reading = Reading {
-            y,
-            noise: &spec.noise,
-            u,
-            p: &self.model.params,
-            t,
-            gate: self.settings.nis_gate,
-        };
         let how = nominal.map_or(SensorLinearization::AtMean, SensorLinearization::About);
         let belief = BeliefMut::Covariance {
             mean: &mut self.mean,
             cov: &mut self.cov,
         };
-        let c = spec
-            .model
-            .correct(belief, &reading, how)
-            .map_err(correction_error(spec.model.name(), step, t))?;
-        Ok(record_of(sensor, c))
+        correct_sensor(
+            self.model,
+            sensor,
+            y,
+            u,
+            (self.step, self.t),
+            self.settings.nis_gate,
+            belief,
+            how,
+        )
     }
 
     /// Applies a factor that is not a sensor (the Levenberg–Marquardt damping of the
@@ -259,18 +250,8 @@ where
         u: &SVector<f64, NU>,
         dt: f64,
     ) -> Result<Prediction<NX>, EstimationError> {
-        check_interval(dt)?;
-        let pieces = self.settings.max_step.map_or(1, |h| substeps(dt, h));
-        let h = dt / pieces as f64;
-        let start = self.cov;
-        let mut jacobian = SMatrix::<f64, NX, NX>::identity();
-        for _ in 0..pieces {
-            jacobian = self.predict_step(u, h, None)?.jacobian * jacobian;
-        }
-        Ok(Prediction {
-            jacobian,
-            cross: start * jacobian.transpose(),
-        })
+        let settings = self.settings;
+        predict_in_pieces(&settings, dt, self.cov, |h| self.predict_step(u, h, None))
     }
 
     fn correct(

@@ -152,6 +152,65 @@ pub(crate) fn check_start<const NX: usize>(
         .map_err(core_error(None, 0, t0))
 }
 
+/// The context of a model failure.
+pub(crate) fn model_error(
+    step: usize,
+    t: f64,
+) -> impl Fn(steer_framework::ModelError) -> EstimationError {
+    move |source| EstimationError::Model { step, t, source }
+}
+
+/// A prediction of `dt` seconds in pieces of at most `max_step` ([`crate::substeps`]): the
+/// pieces' Jacobians compose, and over several pieces `Cov(x_start, x_end)` is `P_start Jᵀ`.
+pub(crate) fn predict_in_pieces<const NX: usize>(
+    settings: &crate::EkfSettings,
+    dt: f64,
+    start_cov: SMatrix<f64, NX, NX>,
+    mut piece: impl FnMut(f64) -> Result<Prediction<NX>, EstimationError>,
+) -> Result<Prediction<NX>, EstimationError> {
+    check_interval(dt)?;
+    let pieces = settings.max_step.map_or(1, |h| crate::substeps(dt, h));
+    let h = dt / pieces as f64;
+    let mut jacobian = SMatrix::<f64, NX, NX>::identity();
+    let mut cross = SMatrix::<f64, NX, NX>::zeros();
+    for _ in 0..pieces {
+        let p = piece(h)?;
+        jacobian = p.jacobian * jacobian;
+        cross = p.cross;
+    }
+    if pieces > 1 {
+        cross = start_cov * jacobian.transpose();
+    }
+    Ok(Prediction { jacobian, cross })
+}
+
+/// One reading of sensor `sensor` applied to `belief` by the sensor's own correction.
+pub(crate) fn correct_sensor<F, const NX: usize, const NU: usize, const NP: usize>(
+    model: &StateSpaceModel<F, NX, NU, NP>,
+    sensor: usize,
+    y: &[f64],
+    u: &SVector<f64, NU>,
+    (step, t): (usize, f64),
+    gate: Option<f64>,
+    belief: crate::BeliefMut<'_, NX>,
+    how: crate::SensorLinearization<'_, NX>,
+) -> Result<UpdateRecord, EstimationError> {
+    let spec = sensor_for(model, sensor, y)?;
+    let reading = crate::Reading {
+        y,
+        noise: &spec.noise,
+        u,
+        p: &model.params,
+        t,
+        gate,
+    };
+    let c = spec
+        .model
+        .correct(belief, &reading, how)
+        .map_err(correction_error(spec.model.name(), step, t))?;
+    Ok(record_of(sensor, c))
+}
+
 /// Checks a prediction interval.
 pub(crate) fn check_interval(dt: f64) -> Result<(), EstimationError> {
     if dt.is_finite() && dt > 0.0 {

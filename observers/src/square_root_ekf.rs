@@ -3,20 +3,14 @@
 //! of `R` and `Q`.
 
 use nalgebra::{SMatrix, SVector};
-use steer_framework::{DiscretePlant, Gaussian, ModelError, linearize_state};
+use steer_framework::{DiscretePlant, Gaussian, linearize_state};
 
-use crate::filter::{
-    check_interval, check_start, core_error, correction_error, record_of, sensor_for,
-};
+use crate::filter::{check_start, core_error, correct_sensor, model_error, predict_in_pieces};
 use crate::inference::{predict_square_root, psd_square_root};
 use crate::{
-    BeliefMut, EkfSettings, EstimationError, Filter, Prediction, ProcessNoise, Reading,
-    SensorLinearization, StateSpaceModel, UpdateRecord, substeps,
+    BeliefMut, EkfSettings, EstimationError, Filter, Prediction, ProcessNoise, SensorLinearization,
+    StateSpaceModel, UpdateRecord,
 };
-
-fn model_error(step: usize, t: f64) -> impl Fn(ModelError) -> EstimationError {
-    move |source| EstimationError::Model { step, t, source }
-}
 
 /// An online square-root EKF: the same model, Jacobians and settings as [`crate::Ekf`];
 /// predictions by an LQ factorization, corrections by Potter's update after whitening by `R`.
@@ -153,18 +147,8 @@ where
         u: &SVector<f64, NU>,
         dt: f64,
     ) -> Result<Prediction<NX>, EstimationError> {
-        check_interval(dt)?;
-        let pieces = self.settings.max_step.map_or(1, |h| substeps(dt, h));
-        let h = dt / pieces as f64;
-        let start = self.sqrt_cov * self.sqrt_cov.transpose();
-        let mut jacobian = SMatrix::<f64, NX, NX>::identity();
-        for _ in 0..pieces {
-            jacobian = self.predict_step(u, h)?.jacobian * jacobian;
-        }
-        Ok(Prediction {
-            jacobian,
-            cross: start * jacobian.transpose(),
-        })
+        let (settings, start) = (self.settings, self.sqrt_cov * self.sqrt_cov.transpose());
+        predict_in_pieces(&settings, dt, start, |h| self.predict_step(u, h))
     }
 
     fn correct(
@@ -173,23 +157,19 @@ where
         y: &[f64],
         u: &SVector<f64, NU>,
     ) -> Result<UpdateRecord, EstimationError> {
-        let spec = sensor_for(self.model, sensor, y)?;
-        let reading = Reading {
-            y,
-            noise: &spec.noise,
-            u,
-            p: &self.model.params,
-            t: self.t,
-            gate: self.settings.nis_gate,
-        };
         let belief = BeliefMut::SquareRoot {
             mean: &mut self.mean,
             sqrt_cov: &mut self.sqrt_cov,
         };
-        let c = spec
-            .model
-            .correct(belief, &reading, SensorLinearization::AtMean)
-            .map_err(correction_error(spec.model.name(), self.step, self.t))?;
-        Ok(record_of(sensor, c))
+        correct_sensor(
+            self.model,
+            sensor,
+            y,
+            u,
+            (self.step, self.t),
+            self.settings.nis_gate,
+            belief,
+            SensorLinearization::AtMean,
+        )
     }
 }

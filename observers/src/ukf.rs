@@ -3,20 +3,14 @@
 //! (`H = Cᵀ P⁻¹`, `R + P_yy − H P Hᵀ`), so the UKF shares every line of the update with the EKF.
 
 use nalgebra::{SMatrix, SVector};
-use steer_framework::{DiscretePlant, Gaussian, ModelError};
+use steer_framework::{DiscretePlant, Gaussian};
 
-use crate::filter::{
-    check_interval, check_start, core_error, correction_error, record_of, sensor_for,
-};
+use crate::filter::{check_start, core_error, correct_sensor, model_error, predict_in_pieces};
 use crate::inference::{SigmaPoints, SigmaRule, check_definiteness, right_solve_psd, symmetrize};
 use crate::{
-    BeliefMut, EkfSettings, EstimationError, Filter, Prediction, Reading, SensorLinearization,
-    StateSpaceModel, UpdateRecord, substeps,
+    BeliefMut, EkfSettings, EstimationError, Filter, Prediction, SensorLinearization,
+    StateSpaceModel, UpdateRecord,
 };
-
-fn model_error(step: usize, t: f64) -> impl Fn(ModelError) -> EstimationError {
-    move |source| EstimationError::Model { step, t, source }
-}
 
 /// An online unscented Kalman filter (scaled unscented transform or cubature rule, see
 /// [`SigmaRule`]); NIS gating and `max_step` as in [`EkfSettings`].
@@ -149,22 +143,8 @@ where
         u: &SVector<f64, NU>,
         dt: f64,
     ) -> Result<Prediction<NX>, EstimationError> {
-        check_interval(dt)?;
-        let pieces = self.settings.max_step.map_or(1, |h| substeps(dt, h));
-        let h = dt / pieces as f64;
-        let start = self.cov;
-        let mut jacobian = SMatrix::<f64, NX, NX>::identity();
-        let mut cross = SMatrix::<f64, NX, NX>::zeros();
-        for _ in 0..pieces {
-            let p = self.predict_step(u, h)?;
-            jacobian = p.jacobian * jacobian;
-            cross = p.cross;
-        }
-        if pieces > 1 {
-            // over several pieces, Cov(x_start, x_end) through the statistical linearizations
-            cross = start * jacobian.transpose();
-        }
-        Ok(Prediction { jacobian, cross })
+        let (settings, start) = (self.settings, self.cov);
+        predict_in_pieces(&settings, dt, start, |h| self.predict_step(u, h))
     }
 
     fn correct(
@@ -173,23 +153,19 @@ where
         y: &[f64],
         u: &SVector<f64, NU>,
     ) -> Result<UpdateRecord, EstimationError> {
-        let spec = sensor_for(self.model, sensor, y)?;
-        let reading = Reading {
-            y,
-            noise: &spec.noise,
-            u,
-            p: &self.model.params,
-            t: self.t,
-            gate: self.settings.nis_gate,
-        };
         let belief = BeliefMut::Covariance {
             mean: &mut self.mean,
             cov: &mut self.cov,
         };
-        let c = spec
-            .model
-            .correct(belief, &reading, SensorLinearization::Unscented(self.rule))
-            .map_err(correction_error(spec.model.name(), self.step, self.t))?;
-        Ok(record_of(sensor, c))
+        correct_sensor(
+            self.model,
+            sensor,
+            y,
+            u,
+            (self.step, self.t),
+            self.settings.nis_gate,
+            belief,
+            SensorLinearization::Unscented(self.rule),
+        )
     }
 }

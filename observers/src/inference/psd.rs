@@ -198,30 +198,42 @@ where
     Ok(root)
 }
 
+/// `V f(Λ)` and, with `symmetric`, `V f(Λ) Vᵀ` of the symmetric part of `m` (run-time sized:
+/// generic callers' allocator bounds hide nalgebra's `Dyn` implementations).
+fn eigen_map(
+    m: &DMatrix<f64>,
+    which: &'static str,
+    f: impl Fn(f64, f64) -> f64,
+    symmetric: bool,
+) -> Result<DMatrix<f64>, InferenceError> {
+    let eig = symmetric_eigen(m, which)?;
+    let max = eig.eigenvalues.iter().fold(0.0_f64, |a, l| a.max(l.abs()));
+    let mapped = DVector::from_iterator(
+        eig.eigenvalues.len(),
+        eig.eigenvalues.iter().map(|&l| f(l, max)),
+    );
+    let vf = &eig.eigenvectors * DMatrix::from_diagonal(&mapped);
+    Ok(if symmetric {
+        vf * eig.eigenvectors.transpose()
+    } else {
+        vf
+    })
+}
+
+/// `V √Λ Vᵀ` (negative round-off eigenvalues count as zero).
 fn eigen_principal_root(
     m: &DMatrix<f64>,
     which: &'static str,
 ) -> Result<DMatrix<f64>, InferenceError> {
-    let eig = symmetric_eigen(m, which)?;
-    let root = DVector::from_iterator(
-        eig.eigenvalues.len(),
-        eig.eigenvalues.iter().map(|&l| l.max(0.0).sqrt()),
-    );
-    Ok(&eig.eigenvectors * DMatrix::from_diagonal(&root) * eig.eigenvectors.transpose())
+    eigen_map(m, which, |l, _| l.max(0.0).sqrt(), true)
 }
 
-/// `V √max(Λ, 0)` (run-time sized: generic callers' allocator bounds hide nalgebra's `Dyn`
-/// implementations).
+/// `V √Λ`.
 fn eigen_square_root(
     m: &DMatrix<f64>,
     which: &'static str,
 ) -> Result<DMatrix<f64>, InferenceError> {
-    let eig = symmetric_eigen(m, which)?;
-    let root = DVector::from_iterator(
-        eig.eigenvalues.len(),
-        eig.eigenvalues.iter().map(|&l| l.max(0.0).sqrt()),
-    );
-    Ok(&eig.eigenvectors * DMatrix::from_diagonal(&root))
+    eigen_map(m, which, |l, _| l.max(0.0).sqrt(), false)
 }
 
 /// The Moore–Penrose pseudo-inverse of a symmetric PSD matrix; eigenvalues below
@@ -230,16 +242,12 @@ fn eigen_pseudo_inverse(
     m: &DMatrix<f64>,
     which: &'static str,
 ) -> Result<DMatrix<f64>, InferenceError> {
-    let eig = symmetric_eigen(m, which)?;
-    let max = eig.eigenvalues.iter().fold(0.0_f64, |a, l| a.max(l.abs()));
-    let tol = 1e-12 * max;
-    let inv = DVector::from_iterator(
-        eig.eigenvalues.len(),
-        eig.eigenvalues
-            .iter()
-            .map(|&l| if l > tol { 1.0 / l } else { 0.0 }),
-    );
-    Ok(&eig.eigenvectors * DMatrix::from_diagonal(&inv) * eig.eigenvectors.transpose())
+    eigen_map(
+        m,
+        which,
+        |l, max| if l > 1e-12 * max { 1.0 / l } else { 0.0 },
+        true,
+    )
 }
 
 /// Solves `X P = B` for `X` with `P` symmetric positive semidefinite: by Cholesky when `P` is
