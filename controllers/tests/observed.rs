@@ -99,8 +99,20 @@ fn dense_mpc(
     n: usize,
     reference: fn(usize) -> [f64; 2],
 ) -> f64 {
+    dense_mpc_with_terminal(sys, x0, u_last, n, reference, None)
+}
+
+/// [`dense_mpc`] whose last stage (k = N) is weighted by `terminal` instead of W.
+fn dense_mpc_with_terminal(
+    sys: &Linear,
+    x0: &SVector<f64, 2>,
+    u_last: f64,
+    n: usize,
+    reference: fn(usize) -> [f64; 2],
+    terminal: Option<DMatrix<f64>>,
+) -> f64 {
     let nu = n + 1;
-    let w = weight(1.0);
+    let stage = weight(1.0);
     let mut normal = DMatrix::<f64>::zeros(nu, nu);
     let mut rhs = DVector::<f64>::zeros(nu);
     // χ_k = c_k + M_k U
@@ -110,8 +122,12 @@ fn dense_mpc(
     for k in 0..=n {
         let r = reference(k);
         let z = DVector::from_vec(vec![r[0], r[1], 0.0]);
-        normal += m.transpose() * &w * &m;
-        rhs += m.transpose() * &w * (&z - &c);
+        let w = match &terminal {
+            Some(t) if k == n => t,
+            _ => &stage,
+        };
+        normal += m.transpose() * w * &m;
+        rhs += m.transpose() * w * (&z - &c);
         if k < n {
             // x_{k+1} = A x_k + B u_k; the next χ's control entry is u_{k+1}
             let (a, b) = (sys.a, sys.b);
@@ -213,6 +229,41 @@ fn first_control_equals_dense_least_squares_mpc() {
         assert!(
             (u - reference).abs() < 1e-8 * reference.abs().max(1.0),
             "N = {n}: observed {u} vs dense {reference}"
+        );
+    }
+}
+
+/// A terminal objective replaces the stage cost of the horizon's last step: the first control
+/// equals the dense least-squares MPC with that terminal weight (W_f = 50 W), to 1e-8, and
+/// differs from the one without it.
+#[test]
+fn terminal_objective_equals_dense_mpc_with_a_terminal_weight() {
+    let x0 = SVector::from([0.3, -0.2]);
+    let w_f = weight(1.0) * 50.0;
+    for n in [3, 10] {
+        let reference =
+            dense_mpc_with_terminal(&msd(), &x0, 0.25, n, step_reference, Some(w_f.clone()));
+        let end = QuadraticTracking::new(DMatrix::identity(3, 3), w_f.clone(), |k, _| {
+            let r = step_reference(k);
+            DVector::from_vec(vec![r[0], r[1], 0.0])
+        })
+        .unwrap();
+        let p = problem(1.0, step_reference).with_terminal(end);
+        for (alg, backend) in [
+            (Algorithm::Efficient, Backend::Ekf),
+            (Algorithm::Naive, Backend::Ekf),
+            (Algorithm::ForwardOnly, Backend::unscented()),
+        ] {
+            let u = first_control(&p, &x0, 0.25, n, alg, backend);
+            assert!(
+                (u - reference).abs() < 1e-8 * reference.abs().max(1.0),
+                "N = {n}, {alg:?}: observed {u} vs dense {reference}"
+            );
+        }
+        let plain = dense_mpc(&msd(), &x0, 0.25, n, step_reference);
+        assert!(
+            (plain - reference).abs() > 1e-3,
+            "N = {n}: the terminal weight changed nothing"
         );
     }
 }
@@ -425,7 +476,8 @@ fn receding_horizon_with_and_without_warm_start_reaches_the_reference() {
             .with_horizon(HorizonSettings::fixed(30))
             .unwrap()
             .with_warm_start(warm)
-            .with_bounds(ControlBounds::symmetric(SVector::from([3.0])));
+            .with_bounds(ControlBounds::symmetric(SVector::from([3.0])))
+            .unwrap();
         let sys = msd();
         let mut x = SVector::<f64, 2>::zeros();
         for k in 0..150 {

@@ -284,6 +284,7 @@ pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackR
         .with_horizon(config.horizon)
         .map_err(|e| StudyError::Config(e.to_string()))?
         .with_bounds(bounds)
+        .map_err(|e| StudyError::Config(e.to_string()))?
         .with_warm_start(config.warm_start);
     // the disturbance observer
     let observer_model = StateSpaceModel::new(

@@ -288,7 +288,8 @@ pub fn run_cartpole(config: &CartPoleConfig) -> Result<CartPoleReport, StudyErro
         // anti-windup: the smooth bound's variable v stays where tanh still has slope
         .with_bounds(ControlBounds::symmetric(SVector::from([
             config.max_force * config.windup_limit,
-        ])));
+        ])))
+        .map_err(|e| StudyError::Config(e.to_string()))?;
     // truth: the same plant, RK4 at 1 ms under zero-order hold
     let truth = Discretized::new(plant, Substeps::new(Rk4, 50)?);
     let mut s = SVector::<f64, 4>::from([0.0, 0.0, std::f64::consts::PI, 0.0]);
@@ -442,11 +443,13 @@ pub fn run_needle_observed(
         .with_horizon(config.horizon)
         .map_err(|e| StudyError::Config(e.to_string()))?;
     if config.saturate {
-        controller = controller.with_bounds(ControlBounds {
-            lower: SVector::from([0.0, -0.043, -0.043, -0.043]),
-            upper: SVector::from([5.6e-3, 0.043, 0.043, 0.043]),
-            rate: SVector::repeat(f64::INFINITY),
-        });
+        controller = controller
+            .with_bounds(ControlBounds {
+                lower: SVector::from([0.0, -0.043, -0.043, -0.043]),
+                upper: SVector::from([5.6e-3, 0.043, 0.043, 0.043]),
+                rate: SVector::repeat(f64::INFINITY),
+            })
+            .map_err(|e| StudyError::Config(e.to_string()))?;
     }
     let truth = Discretized::new(TipNeedle::default(), Substeps::new(Rk4, 40)?);
     let steps = (duration / config.control_period).ceil() as usize;

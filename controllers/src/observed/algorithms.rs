@@ -231,7 +231,7 @@ where
     }
     let eta = NX + NU;
     let q = problem.process();
-    let pass = Pass::new(problem, backend, drift, t0);
+    let pass = Pass::new(problem, backend, drift, t0, horizon.max_steps);
     // k = 0: the current state, known exactly, and the last control with covariance R̃⁻¹
     let chi0 = stack(x0, u_last);
     let mut step = pass.update(chi0, q.clone(), None, 0)?;
@@ -354,6 +354,8 @@ struct Pass<'a, P, O, const NX: usize, const NU: usize, const NP: usize> {
     backend: Backend,
     drift: &'a [SVector<f64, NU>],
     t0: f64,
+    /// The horizon's last step (where a terminal objective applies).
+    last: usize,
 }
 
 impl<'a, P, O, const NX: usize, const NU: usize, const NP: usize> Pass<'a, P, O, NX, NU, NP>
@@ -366,12 +368,14 @@ where
         backend: Backend,
         drift: &'a [SVector<f64, NU>],
         t0: f64,
+        last: usize,
     ) -> Self {
         Self {
             problem,
             backend,
             drift,
             t0,
+            last,
         }
     }
 
@@ -433,7 +437,9 @@ where
         phi: Option<DMatrix<f64>>,
         k: usize,
     ) -> Result<Step, ObservedControlError> {
-        let m = self.problem.measure(&prior, k, self.time(k))?;
+        let m = self
+            .problem
+            .measure_step(&prior, k, self.time(k), k == self.last)?;
         let factor = Factor {
             residual: m.residual,
             jacobian: m.sensitivity,

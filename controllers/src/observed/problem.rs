@@ -3,9 +3,11 @@
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use steer_framework::{DiscretePlant, linearize};
 
+use std::sync::Arc;
+
 use super::linalg::spd_inverse;
 use super::objective::stack;
-use super::{Objective, ObservedControlError};
+use super::{ControlBounds, Objective, ObservedControlError};
 
 /// A predictive-control problem: a discrete plant `x⁺ = F(x, u, p, t, Δt)`, an [`Objective`], the
 /// step `Δt`, and the control-rate weight `R̃` (the paper's `R̃[lqr]`: the cost `‖u_k − u_{k−1}‖²_R̃`,
@@ -37,6 +39,20 @@ pub struct ControlProblem<P, O, const NX: usize, const NU: usize, const NP: usiz
     objective: O,
     /// `Q̀` (η × η): `diag(state_noise · I, R̃⁻¹)`.
     process: DMatrix<f64>,
+    /// The objective of the last step of a horizon that runs to its end.
+    terminal: Option<Terminal<NX, NU>>,
+    /// Box bounds and rate limits of the applied control.
+    bounds: ControlBounds<NU>,
+}
+
+/// A terminal objective, shared by clones of the problem.
+#[derive(Clone)]
+struct Terminal<const NX: usize, const NU: usize>(Arc<dyn Objective<NX, NU>>);
+
+impl<const NX: usize, const NU: usize> std::fmt::Debug for Terminal<NX, NU> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Terminal(objective)")
+    }
 }
 
 impl<P, O, const NX: usize, const NU: usize, const NP: usize> ControlProblem<P, O, NX, NU, NP>
@@ -86,7 +102,66 @@ where
             dt,
             objective,
             process,
+            terminal: None,
+            bounds: ControlBounds::none(),
         })
+    }
+
+    /// Adds a terminal objective: at the last step of a horizon that runs to its
+    /// `max_steps` (a fixed horizon, or an adaptive one that did not stop early) its
+    /// pseudo-measurement replaces the stage objective's — the terminal cost of MPC.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+    /// use steer_controllers::observed::{solve, Algorithm, Backend, ControlProblem, HorizonSettings, QuadraticTracking};
+    /// use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+    /// struct Integrator;
+    /// impl DiscretePlant<1, 1> for Integrator {
+    ///     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+    ///     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+    ///     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+    ///         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+    /// }
+    /// let weights = |w: f64| DMatrix::from_diagonal(&DVector::from_vec(vec![w, 0.1]));
+    /// let goal = |_: usize, _: f64| DVector::from_vec(vec![1.0, 0.0]);
+    /// let stage = QuadraticTracking::new(DMatrix::identity(2, 2), weights(1e-3), goal)?;
+    /// let terminal = QuadraticTracking::new(DMatrix::identity(2, 2), weights(1e3), goal)?;
+    /// let plain = ControlProblem::new(Integrator, SVector::zeros(), 0.1, stage.clone(), SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+    /// let with_end = plain.clone().with_terminal(terminal);
+    /// let h = HorizonSettings::fixed(10);
+    /// let u = |p: &ControlProblem<_, _, 1, 1, 0>| solve(p, &SVector::zeros(), &SVector::zeros(), 0.0, &[], &h,
+    ///     Algorithm::Efficient, Backend::Ekf).map(|s| s.u[0]);
+    /// assert!(u(&with_end)? > 2.0 * u(&plain)?); // the heavy end weight pushes harder
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    #[must_use]
+    pub fn with_terminal(mut self, objective: impl Objective<NX, NU> + 'static) -> Self {
+        self.terminal = Some(Terminal(Arc::new(objective)));
+        self
+    }
+
+    /// Sets the bounds and rate limits of the applied control (the receding-horizon controller
+    /// projects onto them, decision 0009).
+    ///
+    /// # Errors
+    /// [`ObservedControlError::Settings`] for a lower bound above an upper one, a NaN bound, or
+    /// a negative or NaN rate.
+    ///
+    /// # Example
+    /// See [`ControlBounds`].
+    pub fn with_bounds(mut self, bounds: ControlBounds<NU>) -> Result<Self, ObservedControlError> {
+        bounds.validate()?;
+        self.bounds = bounds;
+        Ok(self)
+    }
+
+    /// The bounds and rate limits of the applied control.
+    ///
+    /// # Example
+    /// See [`ControlBounds`].
+    pub fn bounds(&self) -> &ControlBounds<NU> {
+        &self.bounds
     }
 
     /// Adds a state process noise `β⁻¹ I` (the paper's finite-β relaxation of the dynamics; the
@@ -188,9 +263,32 @@ where
         k: usize,
         t: f64,
     ) -> Result<super::PseudoMeasurement, ObservedControlError> {
+        self.measure_with(&self.objective, chi, k, t)
+    }
+
+    /// The pseudo-measurement at step `k`, the terminal objective's when `last` and one is set.
+    pub(crate) fn measure_step(
+        &self,
+        chi: &DVector<f64>,
+        k: usize,
+        t: f64,
+        last: bool,
+    ) -> Result<super::PseudoMeasurement, ObservedControlError> {
+        match (&self.terminal, last) {
+            (Some(Terminal(end)), true) => self.measure_with(end.as_ref(), chi, k, t),
+            _ => self.measure(chi, k, t),
+        }
+    }
+
+    fn measure_with(
+        &self,
+        objective: &(impl Objective<NX, NU> + ?Sized),
+        chi: &DVector<f64>,
+        k: usize,
+        t: f64,
+    ) -> Result<super::PseudoMeasurement, ObservedControlError> {
         let (x, u) = Self::split(chi);
-        let m = self
-            .objective
+        let m = objective
             .measure(k, t, &x, &u)
             .map_err(|source| ObservedControlError::Model { step: k, source })?;
         let (mu, eta) = (m.residual.len(), NX + NU);

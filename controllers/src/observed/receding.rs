@@ -56,6 +56,32 @@ impl<const NU: usize> ControlBounds<NU> {
         }
     }
 
+    /// Checks the bounds: `lower ≤ upper`, no NaN, rates ≥ 0.
+    ///
+    /// # Errors
+    /// [`ObservedControlError::Settings`] naming the component.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::SVector;
+    /// use steer_controllers::observed::ControlBounds;
+    /// assert!(ControlBounds::symmetric(SVector::<f64, 1>::from([-1.0])).validate().is_err());
+    /// ```
+    pub fn validate(&self) -> Result<(), ObservedControlError> {
+        for i in 0..NU {
+            let (lo, hi, rate) = (self.lower[i], self.upper[i], self.rate[i]);
+            if lo.is_nan() || hi.is_nan() || lo > hi || rate.is_nan() || rate < 0.0 {
+                return Err(ObservedControlError::Settings {
+                    name: "bounds",
+                    why: format!(
+                        "control {i}: need lower ≤ upper and a rate ≥ 0, got [{lo}, {hi}] at {rate}/s"
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// Projects `u` onto the bounds and onto `|u − u_last| ≤ rate Δt`; returns the projection and
     /// whether it moved `u`.
     ///
@@ -120,7 +146,7 @@ pub struct ControlUpdate<const NU: usize> {
 ///     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
 /// let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
 /// let mut ctl = ObservedController::new(problem, SVector::zeros())
-///     .with_bounds(ControlBounds::symmetric(SVector::from([0.5])));
+///     .with_bounds(ControlBounds::symmetric(SVector::from([0.5])))?;
 /// let mut x = SVector::<f64, 1>::zeros();
 /// for k in 0..100 {
 ///     let up = ctl.update(&x, k as f64 * 0.1)?;
@@ -136,7 +162,6 @@ pub struct ObservedController<P, O, const NX: usize, const NU: usize, const NP: 
     horizon: HorizonSettings,
     algorithm: Algorithm,
     backend: Backend,
-    bounds: ControlBounds<NU>,
     warm_start: bool,
     u_last: SVector<f64, NU>,
     plan: Vec<SVector<f64, NU>>,
@@ -158,7 +183,6 @@ where
             horizon: HorizonSettings::default(),
             algorithm: Algorithm::default(),
             backend: Backend::default(),
-            bounds: ControlBounds::none(),
             warm_start: false,
             u_last: u_initial,
             plan: Vec::new(),
@@ -197,13 +221,16 @@ where
         Ok(self)
     }
 
-    /// Sets the bounds.
+    /// Sets the bounds and rate limits (stored in the problem, [`ControlProblem::with_bounds`]).
+    ///
+    /// # Errors
+    /// As [`ControlProblem::with_bounds`].
     ///
     /// # Example
     /// See [`ObservedController`].
-    pub fn with_bounds(mut self, bounds: ControlBounds<NU>) -> Self {
-        self.bounds = bounds;
-        self
+    pub fn with_bounds(mut self, bounds: ControlBounds<NU>) -> Result<Self, ObservedControlError> {
+        self.problem = self.problem.with_bounds(bounds)?;
+        Ok(self)
     }
 
     /// Turns the warm start (the previous plan's increments as the controls' drift) on or off
@@ -268,9 +295,10 @@ where
             self.algorithm,
             self.backend,
         )?;
-        let (u, limited) = self
-            .bounds
-            .project(&solution.u, &self.u_last, self.problem.dt());
+        let (u, limited) =
+            self.problem
+                .bounds()
+                .project(&solution.u, &self.u_last, self.problem.dt());
         self.u_last = u;
         self.plan = solution.plan.clone();
         Ok(ControlUpdate {
