@@ -116,6 +116,7 @@ where
     /// use nalgebra::{DMatrix, DVector, SMatrix, SVector};
     /// use steer_controllers::observed::{solve, Algorithm, Backend, ControlProblem, HorizonSettings, QuadraticTracking};
     /// use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+    /// #[derive(Clone)]
     /// struct Integrator;
     /// impl DiscretePlant<1, 1> for Integrator {
     ///     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
