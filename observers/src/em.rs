@@ -326,11 +326,11 @@ fn relative_change(new: &DMatrix<f64>, old: &DMatrix<f64>) -> f64 {
     (new - old).norm() / old.norm().max(new.norm()).max(f64::MIN_POSITIVE)
 }
 
-/// Identifies `Q`, every sensor's `R` and the model parameters by EM from data.
+/// [`crate::identify`] with the augmented size `NA = NX + NP` spelled out (checked at compile
+/// time): the entry for models larger than the sizes [`crate::AugmentedSize`] covers.
 ///
 /// `prior` is the belief about the initial plant state, `parameter_cov` the prior covariance of
-/// the parameter guess `model.params`; both the initial state and the parameters are re-estimated.
-/// `NA` must be `NX + NP` (checked at compile time).
+/// the parameter guess `model.params`.
 ///
 /// # Errors
 /// Invalid settings or data (unknown sensor, measurement before `t0`). Failures during the
@@ -338,8 +338,8 @@ fn relative_change(new: &DMatrix<f64>, old: &DMatrix<f64>) -> f64 {
 /// estimates (never NaN).
 ///
 /// # Example
-/// See `observers/tests/em.rs` and `needle identify`.
-pub fn identify<F, const NX: usize, const NU: usize, const NP: usize, const NA: usize>(
+/// See [`crate::identify`]; `identify_augmented::<_, 2, 1, 0, 2>(&model, &prior, &cov, 0.0, &u, &log, &settings)`.
+pub fn identify_augmented<F, const NX: usize, const NU: usize, const NP: usize, const NA: usize>(
     model: &StateSpaceModel<F, NX, NU, NP>,
     prior: &Gaussian<NX>,
     parameter_cov: &SMatrix<f64, NP, NP>,

@@ -31,6 +31,7 @@ mod iterated;
 mod linear;
 mod model;
 mod pass;
+mod problem;
 mod rts;
 mod sensor;
 mod square_root_ekf;
@@ -38,7 +39,7 @@ mod ukf;
 
 pub use augment::Augmented;
 pub use ekf::{Ekf, EkfSettings};
-pub use em::{EmIteration, EmResult, EmSettings, EmVariables, Structure, identify};
+pub use em::{EmIteration, EmResult, EmSettings, EmVariables, Structure, identify_augmented};
 pub use error::EstimationError;
 pub use filter::{Filter, Prediction, UpdateRecord};
 pub use grid::{TIME_MERGE_TOLERANCE, TimeGrid, substeps};
@@ -49,6 +50,7 @@ pub use iterated::{
 pub use linear::{LinearFit, LinearGaussian};
 pub use model::{ProcessNoise, SensorSpec, StateSpaceModel};
 pub use pass::{FilterPass, FilterStep, filter, filter_square_root, filter_unscented};
+pub use problem::{AugmentedSize, EstimationProblem, Sizes, identify};
 pub use rts::{Smoothed, smooth};
 pub use sensor::{
     BeliefMut, CorrectionError, ObservationLinearization, ObservationModel, Reading,

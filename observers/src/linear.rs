@@ -15,7 +15,7 @@ use steer_framework::{
 
 use crate::{
     EkfSettings, EmSettings, EmVariables, EstimationError, FilterPass, InitialConditionSettings,
-    ProcessNoise, SensorModel, Smoothed, StateSpaceModel, Structure, identify, smooth,
+    ProcessNoise, SensorModel, Smoothed, StateSpaceModel, Structure, identify_augmented, smooth,
 };
 
 /// A linear-Gaussian state-space model (pykalman's `KalmanFilter` parameters: `A` =
@@ -407,7 +407,7 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
             },
             ..EmSettings::default()
         };
-        let fit = identify::<_, NX, NU, 0, NX>(
+        let fit = identify_augmented::<_, NX, NU, 0, NX>(
             &model,
             &self.initial,
             &SMatrix::zeros(),

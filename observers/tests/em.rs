@@ -15,7 +15,8 @@ use steer_framework::{
     Rk4, Scalar, Signal,
 };
 use steer_observers::{
-    EmSettings, ProcessNoise, SensorModel, StateSpaceModel, Structure, identify,
+    AugmentedSize, EmResult, EmSettings, EstimationError, EstimationProblem, ProcessNoise,
+    SensorModel, Sizes, StateSpaceModel, Structure, identify,
 };
 
 /// x⁺ = A x + B u, A = [[1, dt], [0, 0.95]], B = [0, dt].
@@ -95,6 +96,25 @@ fn model(q: f64, r: f64) -> StateSpaceModel<Damped, 2, 1, 0> {
     .unwrap()
 }
 
+/// EM through the problem-and-settings entry point.
+fn em_fit<F, const NX: usize, const NU: usize, const NP: usize>(
+    model: &StateSpaceModel<F, NX, NU, NP>,
+    prior: &Gaussian<NX>,
+    parameter_cov: &SMatrix<f64, NP, NP>,
+    t0: f64,
+    inputs: &InputSchedule<NU>,
+    log: &MeasurementLog,
+    settings: &EmSettings,
+) -> Result<EmResult<NX, NP>, EstimationError>
+where
+    F: DiscretePlant<NX, NU, NP>,
+    Sizes<NX, NP>: AugmentedSize<NX, NP>,
+{
+    let problem = EstimationProblem::new(model, inputs, log, t0, *prior)?
+        .with_parameter_prior(*parameter_cov)?;
+    identify(&problem, settings)
+}
+
 #[test]
 fn linear_gaussian_em_log_likelihood_never_decreases_and_recovers_q_and_r() {
     let (inputs, log) = data(1500, 21);
@@ -105,7 +125,7 @@ fn linear_gaussian_em_log_likelihood_never_decreases_and_recovers_q_and_r() {
         tolerance: 1e-6,
         ..EmSettings::default()
     };
-    let fit = identify::<_, 2, 1, 0, 2>(
+    let fit = em_fit(
         &model(1e-1, 1.0),
         &prior,
         &SMatrix::zeros(),
@@ -157,7 +177,7 @@ fn floors_and_structures_are_applied_and_reported() {
         ..EmSettings::default()
     }
     .with_r_floor("gps", 0.05);
-    let fit = identify::<_, 2, 1, 0, 2>(
+    let fit = em_fit(
         &model(1e-2, 1e-2),
         &prior,
         &SMatrix::zeros(),
@@ -175,7 +195,7 @@ fn floors_and_structures_are_applied_and_reported() {
     // unknown sensor names in the settings are rejected up front
     let bad = EmSettings::default().with_r_floor("camera", 1.0);
     assert!(
-        identify::<_, 2, 1, 0, 2>(
+        em_fit(
             &model(1e-2, 1e-2),
             &prior,
             &SMatrix::zeros(),
@@ -235,7 +255,7 @@ fn bicycle_model_at_its_singularity_ends_with_a_typed_status_not_nan() {
         SMatrix::identity() * 1e-6,
     )
     .unwrap();
-    let fit = identify::<_, 9, 4, 1, 10>(
+    let fit = em_fit(
         &model,
         &prior,
         &SMatrix::<f64, 1, 1>::new(25.0),
@@ -266,7 +286,7 @@ fn a_collapsing_noise_estimate_is_reported_with_the_sensor_and_iteration() {
     let (inputs, log) = data(300, 8);
     let prior = Gaussian::new(SVector::from([0.0, 0.0]), SMatrix::identity()).unwrap();
     let run = |collapse_ratio: f64| {
-        identify::<_, 2, 1, 0, 2>(
+        em_fit(
             &model(1e-2, 100.0 * R_TRUE),
             &prior,
             &SMatrix::zeros(),
@@ -313,7 +333,7 @@ fn a_collapsing_noise_estimate_is_reported_with_the_sensor_and_iteration() {
         ..EmSettings::default()
     };
     assert!(
-        identify::<_, 2, 1, 0, 2>(
+        em_fit(
             &model(1e-2, 1.0),
             &prior,
             &SMatrix::zeros(),

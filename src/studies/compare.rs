@@ -7,7 +7,7 @@ use nalgebra::{DMatrix, SMatrix, SVector};
 use serde::Serialize;
 use steer_framework::{Discretized, Gaussian, Outcome, Plant, Rk4};
 use steer_observers::{
-    EmSettings, ProcessNoise, SensorModel, StateSpaceModel, Structure, identify,
+    EmSettings, EstimationProblem, ProcessNoise, SensorModel, StateSpaceModel, Structure, identify,
 };
 use steer_plants::{BicycleNeedle, FieldSensor, MagneticNeedle, PositionCameraXY};
 
@@ -234,15 +234,9 @@ where
     }
     .with_r_floor("camera", 2.5e-9);
     let start = Instant::now();
-    let em = identify::<_, 9, 4, 1, 10>(
-        &model,
-        &prior,
-        &SMatrix::<f64, 1, 1>::new(guess * guess),
-        0.0,
-        &data.inputs,
-        &data.log,
-        &settings,
-    )?;
+    let problem = EstimationProblem::new(&model, &data.inputs, &data.log, 0.0, prior)?
+        .with_parameter_prior(SMatrix::<f64, 1, 1>::new(guess * guess))?;
+    let em = identify(&problem, &settings)?;
     let q_block_traces = (0..3)
         .map(|b| (0..3).map(|i| em.q[(3 * b + i, 3 * b + i)]).sum::<f64>() / 3.0)
         .collect();

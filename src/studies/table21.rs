@@ -7,7 +7,7 @@ use nalgebra::{DMatrix, SMatrix, SVector};
 use serde::Serialize;
 use steer_framework::{Discretized, Gaussian, Outcome, Plant, Rk4};
 use steer_observers::{
-    EmSettings, ProcessNoise, SensorModel, StateSpaceModel, Structure, identify,
+    EmSettings, EstimationProblem, ProcessNoise, SensorModel, StateSpaceModel, Structure, identify,
 };
 use steer_plants::{BicycleNeedle, FullState, MagneticNeedle};
 
@@ -333,13 +333,7 @@ where
         },
         ..EmSettings::default()
     };
-    Ok(identify::<_, 9, 4, 1, 10>(
-        &model,
-        &prior,
-        &parameter_cov,
-        0.0,
-        &data.inputs,
-        &data.log,
-        &settings,
-    )?)
+    let problem = EstimationProblem::new(&model, &data.inputs, &data.log, 0.0, prior)?
+        .with_parameter_prior(parameter_cov)?;
+    Ok(identify(&problem, &settings)?)
 }

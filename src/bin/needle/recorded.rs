@@ -11,7 +11,8 @@ use serde_json::json;
 use steer::framework::measurements::{MeasurementLog, SensorChannel};
 use steer::framework::{Discretized, Gaussian, InputSchedule, Plant, Rk4};
 use steer::observers::{
-    EmSettings, ProcessNoise, SensorModel, StateSpaceModel, Structure, identify as em_identify,
+    EmSettings, EstimationProblem, ProcessNoise, SensorModel, StateSpaceModel, Structure,
+    identify as em_identify,
 };
 use steer::plants::{BicycleNeedle, FieldSensor, FullState, MagneticNeedle, PositionCameraXY};
 use steer::studies::{NeedleModelKind, SensorPlan, constant_turn, s_turn, simulate_needle_data};
@@ -305,15 +306,10 @@ where
         }
     }
     let prior = Gaussian::new(x0, SMatrix::<f64, 9, 9>::identity() * 1e-6)?;
-    let em = em_identify::<_, 9, 4, 1, 10>(
-        &model,
-        &prior,
-        &SMatrix::<f64, 1, 1>::new(guess * guess),
-        inputs.times.first().copied().unwrap_or(0.0),
-        inputs,
-        log,
-        &settings,
-    )?;
+    let t0 = inputs.times.first().copied().unwrap_or(0.0);
+    let problem = EstimationProblem::new(&model, inputs, log, t0, prior)?
+        .with_parameter_prior(SMatrix::<f64, 1, 1>::new(guess * guess))?;
+    let em = em_identify(&problem, &settings)?;
     let q = DMatrix::from_column_slice(9, 9, em.q.as_slice());
     Ok(json!({
         "parameter": em.params[0],

@@ -1,0 +1,198 @@
+//! An estimation problem, separate from the numbers estimated: the model's structure, the data
+//! and the start, checked once; EM returns the numbers (`EmResult`: Q, R_j, parameters, x₀,
+//! the trajectory) as a value of their own.
+
+use nalgebra::SMatrix;
+use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog};
+
+use crate::inference::check_definiteness;
+use crate::{EmResult, EmSettings, EstimationError, StateSpaceModel, TimeGrid};
+
+/// A model, its recorded data and the start of the estimation, validated when built: every
+/// sensor in the data exists in the model with the right size, no measurement precedes `t0`,
+/// the inputs cover the start, and the priors are finite and positive semidefinite.
+///
+/// # Example
+/// ```
+/// use nalgebra::{DMatrix, SMatrix, SVector};
+/// use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
+/// use steer_framework::measurements::{MeasurementLog, SensorChannel};
+/// use steer_observers::{identify, EmSettings, EstimationProblem, ProcessNoise, SensorModel, StateSpaceModel};
+/// use steer_plants::{PositionCamera, TipNeedle};
+/// let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+///     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?
+///     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
+/// let mut u = InputSchedule::new();
+/// u.push(0.0, SVector::from([1e-3, 0.0, 0.0, 0.0]))?;
+/// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera",
+///     &[Signal::new("px", "m"), Signal::new("py", "m"), Signal::new("pz", "m")])]);
+/// for k in 0..=20 { log.push(k as f64, 0, vec![0.0, 0.0, 1e-3 * k as f64])?; }
+/// let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
+/// let problem = EstimationProblem::new(&model, &u, &log, 0.0, prior)?
+///     .with_parameter_prior(SMatrix::<f64, 1, 1>::new(100.0))?;
+/// let fit = identify(&problem, &EmSettings { max_iterations: 3, ..EmSettings::default() })?;
+/// assert_eq!(fit.history.len(), 3);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug)]
+pub struct EstimationProblem<'a, F, const NX: usize, const NU: usize, const NP: usize> {
+    model: &'a StateSpaceModel<F, NX, NU, NP>,
+    inputs: &'a InputSchedule<NU>,
+    log: &'a MeasurementLog,
+    t0: f64,
+    prior: Gaussian<NX>,
+    parameter_cov: SMatrix<f64, NP, NP>,
+}
+
+impl<'a, F, const NX: usize, const NU: usize, const NP: usize> EstimationProblem<'a, F, NX, NU, NP>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    /// The problem, checked; the parameters start with no prior spread (they stay at
+    /// `model.params` unless [`EstimationProblem::with_parameter_prior`] gives them one).
+    ///
+    /// # Errors
+    /// As [`TimeGrid::build`]; a non-finite or indefinite prior.
+    ///
+    /// # Example
+    /// See [`EstimationProblem`].
+    pub fn new(
+        model: &'a StateSpaceModel<F, NX, NU, NP>,
+        inputs: &'a InputSchedule<NU>,
+        log: &'a MeasurementLog,
+        t0: f64,
+        prior: Gaussian<NX>,
+    ) -> Result<Self, EstimationError> {
+        TimeGrid::build(model, inputs, log, t0, None, None)?;
+        if prior.mean.iter().any(|v| !v.is_finite()) {
+            return Err(EstimationError::Settings {
+                name: "prior",
+                why: "the prior mean must be finite".into(),
+            });
+        }
+        check_definiteness(&prior.cov, "prior covariance").map_err(|source| {
+            EstimationError::Inference {
+                source,
+                sensor: None,
+                step: 0,
+                t: t0,
+            }
+        })?;
+        Ok(Self {
+            model,
+            inputs,
+            log,
+            t0,
+            prior,
+            parameter_cov: SMatrix::zeros(),
+        })
+    }
+
+    /// The prior covariance of the parameter guess `model.params` (what lets EM move them).
+    ///
+    /// # Errors
+    /// A covariance that is not finite and positive semidefinite.
+    ///
+    /// # Example
+    /// See [`EstimationProblem`].
+    pub fn with_parameter_prior(
+        mut self,
+        cov: SMatrix<f64, NP, NP>,
+    ) -> Result<Self, EstimationError> {
+        check_definiteness(&cov, "parameter prior covariance").map_err(|source| {
+            EstimationError::Inference {
+                source,
+                sensor: None,
+                step: 0,
+                t: self.t0,
+            }
+        })?;
+        self.parameter_cov = cov;
+        Ok(self)
+    }
+
+    /// The model.
+    ///
+    /// # Example
+    /// See [`EstimationProblem`].
+    pub fn model(&self) -> &StateSpaceModel<F, NX, NU, NP> {
+        self.model
+    }
+}
+
+/// The state sizes whose augmented size `NX + NP` [`identify`] finds by itself: every
+/// `NX ≤ 16` with `NP ≤ 4`, one implementation each (stable Rust cannot compute `NX + NP` as a
+/// const argument in generic code, docs/decisions/0010). Larger models call
+/// [`crate::identify_augmented`] and name the sum.
+///
+/// # Example
+/// See [`EstimationProblem`].
+pub trait AugmentedSize<const NX: usize, const NP: usize> {
+    /// EM on `problem` with the augmented state `[x; p]`.
+    ///
+    /// # Errors
+    /// As [`crate::identify_augmented`].
+    fn identify<F, const NU: usize>(
+        problem: &EstimationProblem<'_, F, NX, NU, NP>,
+        settings: &EmSettings,
+    ) -> Result<EmResult<NX, NP>, EstimationError>
+    where
+        F: DiscretePlant<NX, NU, NP>;
+}
+
+/// The marker type [`AugmentedSize`] is implemented for.
+///
+/// # Example
+/// See [`EstimationProblem`].
+#[derive(Debug, Clone, Copy)]
+pub struct Sizes<const NX: usize, const NP: usize>;
+
+macro_rules! augmented_sizes {
+    ($($nx:literal),*; $nps:tt) => { $( augmented_sizes!(@row $nx; $nps); )* };
+    (@row $nx:literal; [$($np:literal),*]) => {
+        $(
+            impl AugmentedSize<$nx, $np> for Sizes<$nx, $np> {
+                fn identify<F, const NU: usize>(
+                    problem: &EstimationProblem<'_, F, $nx, NU, $np>,
+                    settings: &EmSettings,
+                ) -> Result<EmResult<$nx, $np>, EstimationError>
+                where
+                    F: DiscretePlant<$nx, NU, $np>,
+                {
+                    crate::identify_augmented::<F, $nx, NU, $np, { $nx + $np }>(
+                        problem.model,
+                        &problem.prior,
+                        &problem.parameter_cov,
+                        problem.t0,
+                        problem.inputs,
+                        problem.log,
+                        settings,
+                    )
+                }
+            }
+        )*
+    };
+}
+
+augmented_sizes!(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16; [0, 1, 2, 3, 4]);
+
+/// Identifies `Q`, every sensor's `R`, the model parameters and the initial state by EM
+/// (thesis Algorithm 1; what is estimated: [`crate::EmVariables`]). The problem is the model
+/// and its data; the result is the numbers. The augmented size is found by [`AugmentedSize`].
+///
+/// # Errors
+/// Invalid settings. Failures during the iterations are not errors: they end the run with a
+/// diverged [`steer_framework::Outcome`] and the last good estimates (never NaN).
+///
+/// # Example
+/// See [`EstimationProblem`].
+pub fn identify<F, const NX: usize, const NU: usize, const NP: usize>(
+    problem: &EstimationProblem<'_, F, NX, NU, NP>,
+    settings: &EmSettings,
+) -> Result<EmResult<NX, NP>, EstimationError>
+where
+    F: DiscretePlant<NX, NU, NP>,
+    Sizes<NX, NP>: AugmentedSize<NX, NP>,
+{
+    <Sizes<NX, NP> as AugmentedSize<NX, NP>>::identify(problem, settings)
+}
