@@ -5,8 +5,11 @@
 use nalgebra::SMatrix;
 use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog};
 
-use crate::inference::check_definiteness;
-use crate::{EmResult, EmSettings, EstimationError, StateSpaceModel, TimeGrid};
+use crate::inference::{SigmaRule, check_definiteness};
+use crate::{
+    EkfSettings, EmResult, EmSettings, EstimationError, FilterPass, GaussNewtonResult,
+    GaussNewtonSettings, StateSpaceModel, TimeGrid,
+};
 
 /// A model, its recorded data and the start of the estimation, validated when built: every
 /// sensor in the data exists in the model with the right size, no measurement precedes `t0`,
@@ -32,6 +35,8 @@ use crate::{EmResult, EmSettings, EstimationError, StateSpaceModel, TimeGrid};
 ///     .with_parameter_prior(SMatrix::<f64, 1, 1>::new(100.0))?;
 /// let fit = identify(&problem, &EmSettings { max_iterations: 3, ..EmSettings::default() })?;
 /// assert_eq!(fit.history.len(), 3);
+/// let pass = problem.filter(&steer_observers::EkfSettings::default())?;
+/// assert_eq!(pass.steps.len(), 21);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 #[derive(Debug)]
@@ -117,6 +122,64 @@ where
     /// See [`EstimationProblem`].
     pub fn model(&self) -> &StateSpaceModel<F, NX, NU, NP> {
         self.model
+    }
+
+    /// The EKF over the problem's data ([`crate::filter`]).
+    ///
+    /// # Errors
+    /// As [`crate::filter`].
+    ///
+    /// # Example
+    /// See [`EstimationProblem`]; `problem.filter(&EkfSettings::default())?`.
+    pub fn filter(&self, settings: &EkfSettings) -> Result<FilterPass<NX>, EstimationError> {
+        crate::filter(self.model, &self.prior, self.t0, self.inputs, self.log, settings)
+    }
+
+    /// The UKF over the problem's data ([`crate::filter_unscented`]).
+    ///
+    /// # Errors
+    /// As [`crate::filter`].
+    ///
+    /// # Example
+    /// See [`EstimationProblem`]; `problem.filter_unscented(&EkfSettings::default(), SigmaRule::Cubature)?`.
+    pub fn filter_unscented(
+        &self,
+        settings: &EkfSettings,
+        rule: SigmaRule,
+    ) -> Result<FilterPass<NX>, EstimationError> {
+        crate::filter_unscented(
+            self.model,
+            &self.prior,
+            self.t0,
+            self.inputs,
+            self.log,
+            settings,
+            rule,
+        )
+    }
+
+    /// The Gauss–Newton iterated smoother over the problem's data
+    /// ([`crate::smooth_gauss_newton`]).
+    ///
+    /// # Errors
+    /// As [`crate::smooth_gauss_newton`].
+    ///
+    /// # Example
+    /// See [`EstimationProblem`]; `problem.smooth_gauss_newton(&EkfSettings::default(), &GaussNewtonSettings::default())?`.
+    pub fn smooth_gauss_newton(
+        &self,
+        ekf: &EkfSettings,
+        settings: &GaussNewtonSettings,
+    ) -> Result<GaussNewtonResult<NX>, EstimationError> {
+        crate::smooth_gauss_newton(
+            self.model,
+            &self.prior,
+            self.t0,
+            self.inputs,
+            self.log,
+            ekf,
+            settings,
+        )
     }
 }
 
