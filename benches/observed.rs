@@ -41,6 +41,9 @@ fn bench_cartpole(c: &mut Criterion) {
             (Algorithm::Efficient, "efficient"),
             (Algorithm::ForwardOnly, "forward_only"),
         ] {
+            let Ok(problem) = problem.clone().with_solver(alg, Backend::Ekf) else {
+                return;
+            };
             group.bench_with_input(BenchmarkId::new(name, n), &n, |b, &n| {
                 b.iter(|| {
                     solve(
@@ -50,24 +53,23 @@ fn bench_cartpole(c: &mut Criterion) {
                         0.0,
                         &[],
                         &HorizonSettings::fixed(n),
-                        alg,
-                        Backend::Ekf,
                     )
                 })
             });
         }
     }
+    let Ok(ukf) = problem.with_solver(Algorithm::ForwardOnly, Backend::unscented()) else {
+        return;
+    };
     group.bench_function("ukf_forward_only/100", |b| {
         b.iter(|| {
             solve(
-                &problem,
+                &ukf,
                 black_box(&x),
                 &SVector::from([1.0]),
                 0.0,
                 &[],
                 &HorizonSettings::fixed(100),
-                Algorithm::ForwardOnly,
-                Backend::unscented(),
             )
         })
     });
@@ -106,8 +108,6 @@ fn bench_catheter(c: &mut Criterion) {
                 5.0,
                 &[],
                 &HorizonSettings::fixed(10),
-                Algorithm::Efficient,
-                Backend::Ekf,
             )
         })
     });

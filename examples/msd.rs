@@ -105,7 +105,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ] {
             for anticipate in [false, true] {
                 let cost = simulate(&mut |x, u_last, t| {
-                    let p = problem(anticipate, t)?;
+                    let p = problem(anticipate, t)?.with_solver(alg, Backend::Ekf)?;
                     let s = solve(
                         &p,
                         x,
@@ -113,8 +113,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         t,
                         &[],
                         &HorizonSettings::fixed(n),
-                        alg,
-                        Backend::Ekf,
                     )?;
                     Ok(s.u[0])
                 })?;

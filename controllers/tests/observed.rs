@@ -204,15 +204,14 @@ fn first_control(
     algorithm: Algorithm,
     backend: Backend,
 ) -> f64 {
+    let p = p.clone().with_solver(algorithm, backend).unwrap();
     solve(
-        p,
+        &p,
         x0,
         &SVector::from([u_last]),
         0.0,
         &[],
         &HorizonSettings::fixed(n),
-        algorithm,
-        backend,
     )
     .unwrap()
     .u[0]
@@ -357,14 +356,12 @@ fn early_termination_stops_within_tolerance_of_the_long_horizon() {
             tau_tolerance: 1e-8,
         };
         let s = solve(
-            &p,
+            &p.clone().with_solver(alg, Backend::Ekf).unwrap(),
             &x0,
             &SVector::zeros(),
             0.0,
             &[],
             &horizon,
-            alg,
-            Backend::Ekf,
         )
         .unwrap();
         assert!(
@@ -408,6 +405,7 @@ fn any_time_control_is_the_reactive_lqr_at_n_zero_and_the_mpc_at_long_horizons()
 }
 
 /// The LQR stage cost as a `StageCost` (‖[x; u] − z‖²_W / 2 with z = [x_r; 0], W = diag(10, 1, 0.1)).
+#[derive(Clone)]
 struct LqrStage(fn(usize) -> [f64; 2]);
 
 impl steer_controllers::observed::StageCost<2, 1> for LqrStage {
@@ -450,14 +448,12 @@ fn sqp_mode_on_a_quadratic_cost_equals_the_quadratic_mode() {
         Algorithm::Naive,
     ] {
         let u = solve(
-            &sqp,
+            &sqp.clone().with_solver(alg, Backend::Ekf).unwrap(),
             &x0,
             &SVector::from([0.25]),
             0.0,
             &[],
             &HorizonSettings::fixed(30),
-            alg,
-            Backend::Ekf,
         )
         .unwrap()
         .u[0];

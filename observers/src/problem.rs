@@ -132,7 +132,14 @@ where
     /// # Example
     /// See [`EstimationProblem`]; `problem.filter(&EkfSettings::default())?`.
     pub fn filter(&self, settings: &EkfSettings) -> Result<FilterPass<NX>, EstimationError> {
-        crate::filter(self.model, &self.prior, self.t0, self.inputs, self.log, settings)
+        crate::filter(
+            self.model,
+            &self.prior,
+            self.t0,
+            self.inputs,
+            self.log,
+            settings,
+        )
     }
 
     /// The UKF over the problem's data ([`crate::filter_unscented`]).

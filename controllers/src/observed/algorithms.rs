@@ -184,13 +184,14 @@ pub struct Solution<const NU: usize> {
 ///
 /// # Errors
 /// [`ObservedControlError`] for model failures, singular innovation covariances, non-finite
-/// values, or Algorithm 3 with the UKF backend.
+/// values, or an invalid horizon. The algorithm and backend are the problem's
+/// ([`ControlProblem::with_solver`]).
 ///
 /// # Example
 /// A scalar integrator `x⁺ = x + Δt u` driven toward x = 1:
 /// ```
 /// use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-/// use steer_controllers::observed::{solve, Algorithm, Backend, ControlProblem, HorizonSettings, QuadraticTracking};
+/// use steer_controllers::observed::{solve, ControlProblem, HorizonSettings, QuadraticTracking};
 /// use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 /// struct Integrator;
 /// impl DiscretePlant<1, 1> for Integrator {
@@ -202,12 +203,29 @@ pub struct Solution<const NU: usize> {
 /// let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.1])),
 ///     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
 /// let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
-/// let s = solve(&problem, &SVector::zeros(), &SVector::zeros(), 0.0, &[], &HorizonSettings::default(),
-///     Algorithm::Efficient, Backend::Ekf)?;
+/// let s = solve(&problem, &SVector::zeros(), &SVector::zeros(), 0.0, &[], &HorizonSettings::default())?;
 /// assert!(s.u[0] > 0.0 && s.outcome.is_converged());
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 pub fn solve<P, O, const NX: usize, const NU: usize, const NP: usize>(
+    problem: &ControlProblem<P, O, NX, NU, NP>,
+    x0: &SVector<f64, NX>,
+    u_last: &SVector<f64, NU>,
+    t0: f64,
+    drift: &[SVector<f64, NU>],
+    horizon: &HorizonSettings,
+) -> Result<Solution<NU>, ObservedControlError>
+where
+    P: DiscretePlant<NX, NU, NP>,
+    O: Objective<NX, NU>,
+{
+    let (algorithm, backend) = problem.solver();
+    solve_with(problem, x0, u_last, t0, drift, horizon, algorithm, backend)
+}
+
+/// [`solve`] with an explicit algorithm and backend (Algorithm 4's anticipatory pass needs
+/// Algorithm 3 with the EKF whatever the problem's choice).
+pub(crate) fn solve_with<P, O, const NX: usize, const NU: usize, const NP: usize>(
     problem: &ControlProblem<P, O, NX, NU, NP>,
     x0: &SVector<f64, NX>,
     u_last: &SVector<f64, NU>,

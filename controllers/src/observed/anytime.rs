@@ -9,10 +9,9 @@ use steer_framework::DiscretePlant;
 use steer_observers::inference::{Factor, correct};
 
 use super::algorithms::InverseFreeGain;
+use super::algorithms::solve_with;
 use super::objective::stack;
-use super::{
-    Algorithm, Backend, ControlProblem, HorizonSettings, Objective, ObservedControlError, solve,
-};
+use super::{Algorithm, Backend, ControlProblem, HorizonSettings, Objective, ObservedControlError};
 
 /// The reactive gain and the linear model of Algorithm 4.
 ///
@@ -162,7 +161,7 @@ impl<const NX: usize, const NU: usize> AnyTimeController<NX, NU> {
         // the anticipatory pass is Algorithm 3 from χ₀⁻ = z₀ (Algorithm 4's loop): it returns
         // z₀,u + u_a
         let (zx, zu) = ControlProblem::<P, O, NX, NU, NP>::split(&z0);
-        let anticipatory = solve(
+        let anticipatory = solve_with(
             problem,
             &zx,
             &zu,

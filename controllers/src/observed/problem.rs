@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use super::linalg::spd_inverse;
 use super::objective::stack;
-use super::{ControlBounds, Objective, ObservedControlError};
+use super::{Algorithm, Backend, ControlBounds, Objective, ObservedControlError};
 
 /// A predictive-control problem: a discrete plant `x⁺ = F(x, u, p, t, Δt)`, an [`Objective`], the
 /// step `Δt`, and the control-rate weight `R̃` (the paper's `R̃[lqr]`: the cost `‖u_k − u_{k−1}‖²_R̃`,
@@ -43,6 +43,9 @@ pub struct ControlProblem<P, O, const NX: usize, const NU: usize, const NP: usiz
     terminal: Option<Terminal<NX, NU>>,
     /// Box bounds and rate limits of the applied control.
     bounds: ControlBounds<NU>,
+    /// The algorithm and backend that solve the horizon (a valid pair, checked when set).
+    algorithm: Algorithm,
+    backend: Backend,
 }
 
 /// A terminal objective, shared by clones of the problem.
@@ -104,7 +107,52 @@ where
             process,
             terminal: None,
             bounds: ControlBounds::none(),
+            algorithm: Algorithm::default(),
+            backend: Backend::default(),
         })
+    }
+
+    /// Chooses the algorithm and backend that solve the horizon (default Algorithm 3 with the
+    /// EKF), checked as a pair when the problem is built, so a pair that cannot run
+    /// (Algorithm 3 with the UKF) never reaches an update.
+    ///
+    /// # Errors
+    /// [`ObservedControlError::Settings`] from [`super::check_pair`].
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+    /// use steer_controllers::observed::{Algorithm, Backend, ControlProblem, QuadraticTracking};
+    /// use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+    /// struct Integrator;
+    /// impl DiscretePlant<1, 1> for Integrator {
+    ///     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+    ///     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+    ///     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+    ///         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+    /// }
+    /// let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::identity(2, 2), |_, _| DVector::zeros(2))?;
+    /// let p = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+    /// assert!(p.with_solver(Algorithm::Efficient, Backend::unscented()).is_err());
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn with_solver(
+        mut self,
+        algorithm: Algorithm,
+        backend: Backend,
+    ) -> Result<Self, ObservedControlError> {
+        super::check_pair(algorithm, backend)?;
+        self.algorithm = algorithm;
+        self.backend = backend;
+        Ok(self)
+    }
+
+    /// The algorithm and backend that solve the horizon.
+    ///
+    /// # Example
+    /// See [`ControlProblem::with_solver`].
+    pub fn solver(&self) -> (Algorithm, Backend) {
+        (self.algorithm, self.backend)
     }
 
     /// Adds a terminal objective: at the last step of a horizon that runs to its
@@ -114,7 +162,7 @@ where
     /// # Example
     /// ```
     /// use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-    /// use steer_controllers::observed::{solve, Algorithm, Backend, ControlProblem, HorizonSettings, QuadraticTracking};
+    /// use steer_controllers::observed::{solve, ControlProblem, HorizonSettings, QuadraticTracking};
     /// use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
     /// #[derive(Clone)]
     /// struct Integrator;
@@ -131,8 +179,8 @@ where
     /// let plain = ControlProblem::new(Integrator, SVector::zeros(), 0.1, stage.clone(), SMatrix::<f64, 1, 1>::from([[0.01]]))?;
     /// let with_end = plain.clone().with_terminal(terminal);
     /// let h = HorizonSettings::fixed(10);
-    /// let u = |p: &ControlProblem<_, _, 1, 1, 0>| solve(p, &SVector::zeros(), &SVector::zeros(), 0.0, &[], &h,
-    ///     Algorithm::Efficient, Backend::Ekf).map(|s| s.u[0]);
+    /// let u = |p: &ControlProblem<_, _, 1, 1, 0>| solve(p, &SVector::zeros(), &SVector::zeros(), 0.0, &[], &h)
+    ///     .map(|s| s.u[0]);
     /// assert!(u(&with_end)? > 2.0 * u(&plain)?); // the heavy end weight pushes harder
     /// # Ok::<(), Box<dyn std::error::Error>>(())
     /// ```

@@ -160,8 +160,6 @@ pub struct ControlUpdate<const NU: usize> {
 pub struct ObservedController<P, O, const NX: usize, const NU: usize, const NP: usize> {
     problem: ControlProblem<P, O, NX, NU, NP>,
     horizon: HorizonSettings,
-    algorithm: Algorithm,
-    backend: Backend,
     warm_start: bool,
     u_last: SVector<f64, NU>,
     plan: Vec<SVector<f64, NU>>,
@@ -181,8 +179,6 @@ where
         Self {
             problem,
             horizon: HorizonSettings::default(),
-            algorithm: Algorithm::default(),
-            backend: Backend::default(),
             warm_start: false,
             u_last: u_initial,
             plan: Vec::new(),
@@ -202,7 +198,8 @@ where
         Ok(self)
     }
 
-    /// Sets the algorithm and backend, checked as a pair ([`super::check_pair`]).
+    /// Sets the algorithm and backend of the controller's problem
+    /// ([`ControlProblem::with_solver`], checked as a pair).
     ///
     /// # Errors
     /// [`ObservedControlError::Settings`] for a pair that cannot run (Algorithm 3 with the UKF)
@@ -215,9 +212,7 @@ where
         algorithm: Algorithm,
         backend: Backend,
     ) -> Result<Self, ObservedControlError> {
-        super::check_pair(algorithm, backend)?;
-        self.algorithm = algorithm;
-        self.backend = backend;
+        self.problem = self.problem.with_solver(algorithm, backend)?;
         Ok(self)
     }
 
@@ -285,16 +280,7 @@ where
         } else {
             Vec::new()
         };
-        let solution = solve(
-            &self.problem,
-            x,
-            &self.u_last,
-            t,
-            &drift,
-            &self.horizon,
-            self.algorithm,
-            self.backend,
-        )?;
+        let solution = solve(&self.problem, x, &self.u_last, t, &drift, &self.horizon)?;
         let (u, limited) =
             self.problem
                 .bounds()
