@@ -117,7 +117,7 @@ impl Default for EmVariables {
     }
 }
 
-/// Settings of [`identify`].
+/// Settings of [`crate::identify`].
 ///
 /// # Example
 /// ```
@@ -215,7 +215,7 @@ pub struct EmIteration {
     pub ieks_passes: usize,
 }
 
-/// Result of [`identify`].
+/// Result of [`crate::identify`].
 #[derive(Debug, Clone, Serialize)]
 pub struct EmResult<const NX: usize, const NP: usize> {
     /// Identified parameters.

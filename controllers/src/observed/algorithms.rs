@@ -1,11 +1,11 @@
 //! Algorithms 1–3 of observed control, with EKF and UKF backends and ρ/τ early termination.
 
-use nalgebra::{DMatrix, DVector, SVector};
+use nalgebra::{DMatrix, DVector, Dyn, SVector};
 use serde::Serialize;
 use steer_framework::{DiscretePlant, Outcome};
 
 use steer_observers::inference::{
-    Factor, Moments, SigmaPoints, SigmaRule, check_definiteness, correct, principal_square_root,
+    Belief, Factor, Moments, SigmaPoints, SigmaRule, check_definiteness, principal_square_root,
     rts_step, smoother_gain,
 };
 
@@ -265,14 +265,14 @@ where
     };
     let mut u0 = *u_last;
     acc.absorb(&mut u0, &step, true, 0)?;
-    let mut plan = vec![split_u::<NX, NU>(&step.post)];
+    let mut plan = vec![split_u::<NX, NU>(&step.post.mean)];
     let mut terminated = false;
     let mut k = 0;
     while k < horizon.max_steps {
         k += 1;
         let next = pass.advance(&step, k)?;
         acc.absorb(&mut u0, &next, false, k)?;
-        plan.push(split_u::<NX, NU>(&next.post));
+        plan.push(split_u::<NX, NU>(&next.post.mean));
         let done = std::mem::replace(&mut step, next);
         if let Accumulator::Naive(steps) = &mut acc {
             // the backward pass needs every filtered step: keep it (moved, not copied)
@@ -352,10 +352,10 @@ fn split_u<const NX: usize, const NU: usize>(chi: &DVector<f64>) -> SVector<f64,
 /// One filtered horizon step.
 #[derive(Debug, Clone)]
 struct Step {
-    prior: DVector<f64>,
-    prior_cov: DMatrix<f64>,
-    post: DVector<f64>,
-    post_cov: DMatrix<f64>,
+    /// The predicted belief `(χ⁻, P⁻)`.
+    prior: Belief<Dyn>,
+    /// The corrected belief.
+    post: Belief<Dyn>,
     /// `K` (η × µ), `H` (µ × η), `S = Hᵀ(HPHᵀ + R̀)⁻¹` (η × µ), the residual.
     gain: DMatrix<f64>,
     h: DMatrix<f64>,
@@ -412,8 +412,8 @@ where
         let q = self.problem.process();
         let (prior, prior_cov, phi, cross) = match self.backend.sigma_rule() {
             None => {
-                let (prior, phi) = self.problem.predict(&prev.post, &drift, t, k)?;
-                let cross = &prev.post_cov * phi.transpose();
+                let (prior, phi) = self.problem.predict(&prev.post.mean, &drift, t, k)?;
+                let cross = &prev.post.cov * phi.transpose();
                 let cov = &phi * &cross + q;
                 (prior, cov, Some(phi), cross)
             }
@@ -422,9 +422,9 @@ where
                 // the principal square root: sigma points independent of the state order
                 // (docs/decisions/0010 measures the cart-pole with both)
                 let root =
-                    principal_square_root(&prev.post_cov, "horizon covariance").map_err(core)?;
+                    principal_square_root(&prev.post.cov, "horizon covariance").map_err(core)?;
                 let points =
-                    SigmaPoints::from_square_root(&prev.post, &root, rule).map_err(core)?;
+                    SigmaPoints::from_square_root(&prev.post.mean, &root, rule).map_err(core)?;
                 let images = points
                     .points
                     .iter()
@@ -463,16 +463,19 @@ where
             jacobian: m.sensitivity,
             noise: m.covariance,
         };
-        let (mut post, mut post_cov) = (prior.clone(), prior_cov.clone());
-        let c = correct(&mut post, &mut post_cov, &factor, None)
+        let prior = Belief {
+            mean: prior,
+            cov: prior_cov,
+        };
+        let mut post = prior.clone();
+        let c = post
+            .correct(&factor, None)
             .map_err(|source| ObservedControlError::Inference { step: k, source })?;
         // S = Hᵀ (H P Hᵀ + R̀)⁻¹
         let s = c.innovation.solve(&factor.jacobian).transpose();
         Ok(Step {
             prior,
-            prior_cov,
             post,
-            post_cov,
             gain: c.gain,
             h: factor.jacobian,
             s,
@@ -602,15 +605,15 @@ impl Accumulator {
                 tau,
             } => {
                 if let Some(cross) = &step.cross {
-                    let (l, _) = smoother_gain(cross, &step.prior_cov)
+                    let (l, _) = smoother_gain(cross, &step.prior.cov)
                         .map_err(|source| ObservedControlError::Inference { step: k, source })?;
                     *gamma = &*gamma * l;
                 }
-                let du = &*gamma * (&step.post - &step.prior);
+                let du = &*gamma * (&step.post.mean - &step.prior.mean);
                 for i in 0..NU {
                     u0[i] += du[i];
                 }
-                let dp = &*gamma * (&step.prior_cov - &step.post_cov) * gamma.transpose();
+                let dp = &*gamma * (&step.prior.cov - &step.post.cov) * gamma.transpose();
                 *puu -= &dp;
                 *rho = spectral_norm(&(&*gamma * &step.gain));
                 *tau = dp.trace() / puu.trace();
@@ -646,8 +649,8 @@ fn rts(steps: &[Step]) -> Result<Vec<DVector<f64>>, ObservedControlError> {
         return Ok(Vec::new());
     };
     let mut means = vec![DVector::zeros(0); n];
-    let mut cov = last.post_cov.clone();
-    means[n - 1] = last.post.clone();
+    let mut cov = last.post.cov.clone();
+    means[n - 1] = last.post.mean.clone();
     for k in (0..n - 1).rev() {
         let next = &steps[k + 1];
         let cross = next.cross.as_ref().ok_or(ObservedControlError::Singular {
@@ -655,14 +658,8 @@ fn rts(steps: &[Step]) -> Result<Vec<DVector<f64>>, ObservedControlError> {
             what: "smoother gain",
         })?;
         let step = rts_step(
-            Moments {
-                mean: &steps[k].post,
-                cov: &steps[k].post_cov,
-            },
-            Moments {
-                mean: &next.prior,
-                cov: &next.prior_cov,
-            },
+            steps[k].post.moments(),
+            next.prior.moments(),
             cross,
             Moments {
                 mean: &means[k + 1],

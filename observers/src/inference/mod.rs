@@ -3,6 +3,7 @@
 //! iterated smoothers, EM) and by observed control in `steer-controllers`
 //! (docs/decisions/0010).
 //!
+//! - [`Belief`]: mean and covariance, fixed-size or run-time sized;
 //! - [`Factor`]: residual, Jacobian and noise: what a sensor's linearization and an
 //!   observed-control objective both produce;
 //! - [`correct`] (Joseph form) and [`correct_square_root`] (Potter, on `P = S Sᵀ`);
@@ -31,6 +32,7 @@
 //! # Ok::<(), steer_observers::inference::InferenceError>(())
 //! ```
 
+mod belief;
 mod error;
 mod factor;
 mod psd;
@@ -38,6 +40,7 @@ mod smoother;
 mod square_root;
 mod unscented;
 
+pub use belief::Belief;
 pub use error::InferenceError;
 pub use factor::{Correction, Factor, correct, predict_covariance};
 pub use psd::{DEFINITENESS_TOLERANCE, check_definiteness, principal_square_root, psd_square_root};
