@@ -322,6 +322,9 @@ fn collapse<const NX: usize, const NU: usize, const NP: usize>(
     None
 }
 
+/// Iterations in a row with a falling log-likelihood after which EM stops.
+const FALLING_LIMIT: usize = 5;
+
 fn relative_change(new: &DMatrix<f64>, old: &DMatrix<f64>) -> f64 {
     (new - old).norm() / old.norm().max(new.norm()).max(f64::MIN_POSITIVE)
 }
@@ -433,6 +436,8 @@ where
             .find(|(n, _)| n == name)
             .map_or(settings.r_structure, |(_, s)| *s)
     };
+    let mut best: Option<(f64, usize, EmResult<NX, NP>)> = None;
+    let mut falling = 0;
     let mut result = EmResult {
         params: model.params,
         q,
@@ -497,6 +502,40 @@ where
                 "log-likelihood is not finite",
                 None,
                 None,
+            );
+            return Ok(result);
+        }
+        // EM cannot lower the likelihood of its own iterates; an approximate (linearized)
+        // E-step can. Keep the estimates at the likelihood's best and stop once it has fallen
+        // for FALLING_LIMIT iterations in a row.
+        match best.as_ref() {
+            Some((best_ll, _, _)) if ll < *best_ll => falling += 1,
+            _ => {
+                // (the history stays out of the copy: it is the run's, whatever is kept)
+                let history = std::mem::take(&mut result.history);
+                let mut at_best = result.clone();
+                result.history = history;
+                at_best.smoothed_times.clone_from(&sm.times);
+                at_best.smoothed_states = sm
+                    .means
+                    .iter()
+                    .map(|m| SVector::from_fn(|i, _| m[i]))
+                    .collect();
+                best = Some((ll, result.history.len(), at_best));
+                falling = 0;
+            }
+        }
+        if falling >= FALLING_LIMIT
+            && let Some((best_ll, at, at_best)) = best.take()
+        {
+            let history = std::mem::take(&mut result.history);
+            result = at_best;
+            result.history = history;
+            result.status = Outcome::stalled(
+                Reason::NoProgress,
+                format!(
+                    "the log-likelihood fell for {FALLING_LIMIT} iterations in a row (to {ll:.6e} from {best_ll:.6e}; a linearized E-step has no ascent guarantee): the estimates that gave the best likelihood, iteration {at}, are kept"
+                ),
             );
             return Ok(result);
         }

@@ -345,3 +345,117 @@ fn a_collapsing_noise_estimate_is_reported_with_the_sensor_and_iteration() {
         .is_err()
     );
 }
+
+/// Van der Pol with an unknown damping μ: x'' = μ(1 − x²)x' − x.
+struct VanDerPol;
+impl steer_framework::Plant<2, 0, 1> for VanDerPol {
+    fn states(&self) -> [Signal; 2] {
+        [Signal::new("x", "1"), Signal::new("dx", "1/s")]
+    }
+    fn inputs(&self) -> [Signal; 0] {
+        []
+    }
+    fn parameters(&self) -> [Signal; 1] {
+        [Signal::new("mu", "1/s")]
+    }
+    fn derivative<D: Scalar>(
+        &self,
+        x: &SVector<D, 2>,
+        _u: &SVector<D, 0>,
+        p: &SVector<D, 1>,
+        _t: f64,
+    ) -> Result<SVector<D, 2>, ModelError> {
+        Ok(SVector::from([
+            x[1],
+            p[0] * (D::one() - x[0] * x[0]) * x[1] - x[0],
+        ]))
+    }
+}
+
+struct FirstState;
+impl Measurement<2, 0, 1, 1> for FirstState {
+    fn outputs(&self) -> [Signal; 1] {
+        [Signal::new("x", "1")]
+    }
+    fn observe<D: Scalar>(
+        &self,
+        x: &SVector<D, 2>,
+        _u: &SVector<D, 0>,
+        _p: &SVector<D, 1>,
+        _t: f64,
+    ) -> Result<SVector<D, 1>, ModelError> {
+        Ok(SVector::from([x[0]]))
+    }
+}
+
+/// A nonlinear fit whose likelihood falls (the linearized E-step has no ascent guarantee)
+/// stops instead of running to the limit, and keeps the estimates of the best likelihood:
+/// Van der Pol, μ = 1.5 from a guess of 1, no process noise in the truth, 300 samples of x with
+/// σ = 0.1 over 30 s, RK4 at 0.1 s. Measured: the likelihood peaks at the second iteration and
+/// falls from there while Q's velocity entry grows 40-fold; before, the run went to the
+/// 100-iteration limit.
+#[test]
+fn a_van_der_pol_fit_whose_likelihood_falls_stops_with_the_best_estimates() {
+    use steer_framework::{Discretized, Rk4};
+    let truth = Discretized::new(VanDerPol, Rk4);
+    let mut rng = StdRng::seed_from_u64(5);
+    let mut inputs = InputSchedule::new();
+    inputs.push(0.0, SVector::zeros()).unwrap();
+    let mut log = MeasurementLog::new(vec![SensorChannel::new("x", &[Signal::new("x", "1")])]);
+    let mut x = SVector::from([2.0, 0.0]);
+    for k in 0..300 {
+        let v: f64 = StandardNormal.sample(&mut rng);
+        log.push(k as f64 * 0.1, 0, vec![x[0] + 0.1 * v]).unwrap();
+        x = truth
+            .transition(&x, &SVector::zeros(), &SVector::from([1.5]), 0.0, 0.1)
+            .unwrap();
+    }
+    let model = StateSpaceModel::new(
+        Discretized::new(VanDerPol, Rk4),
+        SVector::from([1.0]),
+        ProcessNoise::PerSecond(SMatrix::<f64, 2, 2>::identity() * 1e-4),
+    )
+    .unwrap()
+    .with_sensor(
+        SensorModel::<_, 1>::new("x", FirstState),
+        DMatrix::from_element(1, 1, 0.05),
+    )
+    .unwrap();
+    let prior = Gaussian::new(SVector::from([2.0, 0.0]), SMatrix::identity() * 0.1).unwrap();
+    let fit = em_fit(
+        &model,
+        &prior,
+        &SMatrix::<f64, 1, 1>::new(1.0),
+        0.0,
+        &inputs,
+        &log,
+        &EmSettings {
+            q_structure: Structure::Diagonal,
+            ..EmSettings::default()
+        },
+    )
+    .unwrap();
+    eprintln!(
+        "Van der Pol: μ̂ = {:.4}, R̂ = {:.4e}, {} iterations, {:?}",
+        fit.params[0],
+        fit.r[0].1[(0, 0)],
+        fit.history.len(),
+        fit.status
+    );
+    assert_eq!(
+        fit.status.reason(),
+        Some(Reason::NoProgress),
+        "{:?}",
+        fit.status
+    );
+    assert!(fit.history.len() < 20);
+    // the kept estimates are those of the best likelihood, not the last iterate's
+    let best = fit
+        .history
+        .iter()
+        .map(|h| h.log_likelihood)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let last = fit.history.last().map_or(f64::NAN, |h| h.log_likelihood);
+    assert!(best > last);
+    assert!((fit.params[0] - 1.5).abs() < 0.15, "μ̂ = {}", fit.params[0]);
+}
