@@ -8,7 +8,8 @@ use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog};
 use crate::inference::{SigmaRule, check_definiteness};
 use crate::{
     EkfSettings, EmResult, EmSettings, EstimationError, FilterPass, GaussNewtonResult,
-    GaussNewtonSettings, StateSpaceModel, TimeGrid,
+    GaussNewtonSettings, InitialConditionResult, InitialConditionSettings, StateSpaceModel,
+    TimeGrid,
 };
 
 /// A model, its recorded data and the start of the estimation, validated when built: every
@@ -37,6 +38,8 @@ use crate::{
 /// assert_eq!(fit.history.len(), 3);
 /// let pass = problem.filter(&steer_observers::EkfSettings::default())?;
 /// assert_eq!(pass.steps.len(), 21);
+/// let ieks = problem.smooth_initial_condition(&Default::default(), &Default::default())?;
+/// assert!(ieks.outcome.is_converged());
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 #[derive(Debug)]
@@ -162,6 +165,30 @@ where
             self.log,
             settings,
             rule,
+        )
+    }
+
+    /// The thesis's IEKS on the initial condition over the problem's data
+    /// ([`crate::smooth_initial_condition`]).
+    ///
+    /// # Errors
+    /// As [`crate::smooth_initial_condition`].
+    ///
+    /// # Example
+    /// See [`EstimationProblem`]; `problem.smooth_initial_condition(&EkfSettings::default(), &InitialConditionSettings::default())?`.
+    pub fn smooth_initial_condition(
+        &self,
+        ekf: &EkfSettings,
+        settings: &InitialConditionSettings,
+    ) -> Result<InitialConditionResult<NX>, EstimationError> {
+        crate::smooth_initial_condition(
+            self.model,
+            &self.prior,
+            self.t0,
+            self.inputs,
+            self.log,
+            ekf,
+            settings,
         )
     }
 
