@@ -1,5 +1,6 @@
-//! The whole Table 2.1 EM run (target in docs/decisions/0010, earlier 0005), and the data simulation
-//! it includes (subtract it to get the EM time; `needle identify` also prints the EM time alone).
+//! The whole Table 2.1 EM run (target ≤ 20 ms, docs/decisions/0010; earlier 100 ms, 0005), and
+//! the data simulation it includes (subtract it to get the EM time; `needle identify` also
+//! prints the EM time alone).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{SMatrix, SVector};

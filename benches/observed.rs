@@ -1,5 +1,6 @@
-//! Observed control (targets, docs/decisions/0009 and 0010: cart-pole update with the EKF backend ≤ 1 ms at N = 100 on
-//! one thread, linear in N; the catheter update fast enough for ≥ 50 Hz, i.e. ≤ 20 ms).
+//! Observed control (targets: the cart-pole update with the EKF backend at N = 100 ≤ 0.15 ms on
+//! one thread, docs/decisions/0010, and linear in N; the catheter update fast enough for
+//! ≥ 50 Hz, i.e. ≤ 20 ms, docs/decisions/0009).
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{SMatrix, SVector};
