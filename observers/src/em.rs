@@ -178,6 +178,49 @@ impl Default for EmSettings {
 }
 
 impl EmSettings {
+    /// Checks every setting (called by EM before anything runs; sensor names are checked
+    /// against the model there too).
+    ///
+    /// # Errors
+    /// [`EstimationError::Settings`] naming the setting.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_observers::EmSettings;
+    /// assert!(EmSettings { tolerance: 0.0, ..EmSettings::default() }.validate().is_err());
+    /// assert!(EmSettings::default().validate().is_ok());
+    /// ```
+    pub fn validate(&self) -> Result<(), EstimationError> {
+        let settings = self;
+        settings.initial_condition.validate()?;
+        settings.ekf.validate()?;
+        let fraction = |v: f64| v.is_finite() && (0.0..1.0).contains(&v);
+        if !(fraction(settings.collapse_ratio)
+            && settings.log_likelihood_tolerance.is_finite()
+            && settings.log_likelihood_tolerance >= 0.0)
+        {
+            return Err(EstimationError::Settings {
+                name: "EM",
+                why: format!(
+                    "need 0 ≤ collapse_ratio < 1 and a finite log_likelihood_tolerance ≥ 0, got {} and {}",
+                    settings.collapse_ratio, settings.log_likelihood_tolerance
+                ),
+            });
+        }
+        if settings.max_iterations == 0
+            || !(settings.tolerance.is_finite() && settings.tolerance > 0.0)
+        {
+            return Err(EstimationError::Settings {
+                name: "EM",
+                why: format!(
+                    "need max_iterations ≥ 1 and a positive tolerance, got {} and {}",
+                    settings.max_iterations, settings.tolerance
+                ),
+            });
+        }
+        Ok(())
+    }
+
     /// Adds a floor on the diagonal of sensor `name`'s `R`.
     ///
     /// # Example
@@ -354,31 +397,7 @@ pub fn identify_augmented<F, const NX: usize, const NU: usize, const NP: usize, 
 where
     F: DiscretePlant<NX, NU, NP>,
 {
-    settings.initial_condition.validate()?;
-    settings.ekf.validate()?;
-    let fraction = |v: f64| v.is_finite() && (0.0..1.0).contains(&v);
-    if !(fraction(settings.collapse_ratio)
-        && settings.log_likelihood_tolerance.is_finite()
-        && settings.log_likelihood_tolerance >= 0.0)
-    {
-        return Err(EstimationError::Settings {
-            name: "EM",
-            why: format!(
-                "need 0 ≤ collapse_ratio < 1 and a finite log_likelihood_tolerance ≥ 0, got {} and {}",
-                settings.collapse_ratio, settings.log_likelihood_tolerance
-            ),
-        });
-    }
-    if settings.max_iterations == 0 || !(settings.tolerance.is_finite() && settings.tolerance > 0.0)
-    {
-        return Err(EstimationError::Settings {
-            name: "EM",
-            why: format!(
-                "need max_iterations ≥ 1 and a positive tolerance, got {} and {}",
-                settings.max_iterations, settings.tolerance
-            ),
-        });
-    }
+    settings.validate()?;
     let sensor_names: Vec<String> = model
         .sensors
         .iter()
