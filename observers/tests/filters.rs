@@ -544,3 +544,40 @@ fn filters_reject_bad_settings_and_priors_when_built() {
     assert!(Ekf::new(&c.model, indefinite, 0.0, EkfSettings::default()).is_err());
     assert!(Ekf::new(&c.model, c.prior, f64::NAN, EkfSettings::default()).is_err());
 }
+
+/// Non-finite inputs and readings end in typed errors in every filter, and the belief is left
+/// as it was (never NaN, never silently clamped).
+#[test]
+fn non_finite_inputs_are_typed_errors_and_leave_the_belief_unchanged() {
+    let c = case(4);
+    let bad_u = Vector2::new(f64::NAN, 0.0);
+    let good_u = Vector2::zeros();
+    fn check(f: &mut impl Filter<4, 2>, bad_u: &Vector2<f64>, good_u: &Vector2<f64>) {
+        let before = f.belief();
+        assert!(f.predict(bad_u, DT).is_err());
+        assert!(f.correct(0, &[f64::NAN, 0.0], good_u).is_err());
+        assert!(f.correct(0, &[0.0], good_u).is_err()); // wrong size
+        assert!(f.correct(7, &[0.0, 0.0], good_u).is_err()); // no such sensor
+        assert!(f.predict(good_u, -1.0).is_err());
+        let after = f.belief();
+        assert_eq!(before.mean, after.mean);
+        assert_eq!(before.cov, after.cov);
+        assert!(f.predict(good_u, DT).is_ok() && f.correct(0, &[0.1, 0.0], good_u).is_ok());
+    }
+    let s = EkfSettings::default();
+    check(
+        &mut Ekf::new(&c.model, c.prior, 0.0, s).unwrap(),
+        &bad_u,
+        &good_u,
+    );
+    check(
+        &mut Ukf::new(&c.model, c.prior, 0.0, s).unwrap(),
+        &bad_u,
+        &good_u,
+    );
+    check(
+        &mut SquareRootEkf::new(&c.model, c.prior, 0.0, s).unwrap(),
+        &bad_u,
+        &good_u,
+    );
+}
