@@ -21,10 +21,10 @@ pub enum ControlError {
     },
     /// The law produced a non-finite command (a degenerate geometry the law's cases do not
     /// cover); the caller decides what to apply (the closed-loop runner stops safely).
-    #[error("the control law produced a non-finite command ({case}): v = {v}, B = {field:?}")]
+    #[error("the control law produced a non-finite command (case {case}): v = {v}, B = {field:?}")]
     NonFinite {
-        /// The case of the law that produced it.
-        case: &'static str,
+        /// The case of the law that produced it (1 … 4).
+        case: usize,
         /// The insertion speed.
         v: f64,
         /// The field.

@@ -493,12 +493,7 @@ impl LyapunovController {
         }
         if !(v.is_finite() && field.iter().all(|x| x.is_finite())) {
             return Err(ControlError::NonFinite {
-                case: match case {
-                    LyapunovCase::Case1 => "case 1",
-                    LyapunovCase::Case2 => "case 2",
-                    LyapunovCase::Case3 => "case 3",
-                    LyapunovCase::Case4 => "case 4",
-                },
+                case: case.index(),
                 v,
                 field: [field[0], field[1], field[2]],
             });

@@ -239,7 +239,6 @@ where
     P: DiscretePlant<NX, NU, NP>,
     O: Objective<NX, NU>,
 {
-    check_pair(algorithm, backend)?;
     horizon.validate()?;
     if x0.iter().chain(u_last.iter()).any(|v| !v.is_finite()) {
         return Err(ObservedControlError::NonFinite {
@@ -316,8 +315,8 @@ where
 }
 
 /// Rejects an algorithm × backend pair that cannot run (Algorithm 3 needs the EKF's Φ) and an
-/// invalid sigma-point spread; [`crate::observed::ObservedController::with_algorithm`] calls it
-/// when the controller is built, so no bad pair reaches the first update.
+/// invalid sigma-point spread; [`ControlProblem::with_solver`] calls it when the problem is
+/// built, so no bad pair reaches an update.
 ///
 /// # Errors
 /// [`ObservedControlError::Settings`] naming the problem.
