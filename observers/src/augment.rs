@@ -5,7 +5,7 @@
 
 use std::sync::Arc;
 
-use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use nalgebra::{DMatrix, DVector, SVector};
 use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 
 use crate::sensor::correct_dynamic;
@@ -174,7 +174,7 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize> Observa
         if NP != 0 {
             return correct_dynamic(self, belief, reading, how);
         }
-        let x_of = |v: &SVector<f64, NA>| SVector::<f64, NX>::from_fn(|i, _| v[i]);
+        let x_of = |v: &SVector<f64, NA>| v.fixed_rows::<NX>(0).into_owned();
         let p = SVector::<f64, NP>::zeros();
         let inner = Reading {
             y: reading.y,
@@ -193,37 +193,15 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize> Observa
             }
             SensorLinearization::Unscented(rule) => SensorLinearization::Unscented(rule),
         };
-        let (mean, matrix, square_root) = match belief {
-            BeliefMut::Covariance { mean, cov } => (mean, cov, false),
-            BeliefMut::SquareRoot { mean, sqrt_cov } => (mean, sqrt_cov, true),
-        };
+        // NP = 0: the augmented state is the plant's, copied in and out as fixed views
+        let (mean, matrix, form) = belief.into_parts();
         let mut m = x_of(mean);
-        let mut c = SMatrix::<f64, NX, NX>::from_fn(|i, j| matrix[(i, j)]);
-        let out = if square_root {
-            self.inner.correct(
-                BeliefMut::SquareRoot {
-                    mean: &mut m,
-                    sqrt_cov: &mut c,
-                },
-                &inner,
-                how,
-            )?
-        } else {
-            self.inner.correct(
-                BeliefMut::Covariance {
-                    mean: &mut m,
-                    cov: &mut c,
-                },
-                &inner,
-                how,
-            )?
-        };
-        for i in 0..NX {
-            mean[i] = m[i];
-            for j in 0..NX {
-                matrix[(i, j)] = c[(i, j)];
-            }
-        }
+        let mut c = matrix.fixed_view::<NX, NX>(0, 0).into_owned();
+        let out = self
+            .inner
+            .correct(BeliefMut::from_parts(&mut m, &mut c, form), &inner, how)?;
+        mean.fixed_rows_mut::<NX>(0).copy_from(&m);
+        matrix.fixed_view_mut::<NX, NX>(0, 0).copy_from(&c);
         Ok(out)
     }
 }

@@ -2,14 +2,12 @@
 //! Joseph-form corrections from any number of sensors at their own times, both by the
 //! inference core ([`crate::inference`]).
 
-use nalgebra::{SMatrix, SVector};
+use nalgebra::{Const, SMatrix, SVector};
 use serde::Serialize;
 use steer_framework::{DiscretePlant, Gaussian, linearize_state};
 
-use crate::filter::{
-    SensorFactor, check_start, core_error, correct_sensor, model_error, predict_in_pieces,
-};
-use crate::inference::{correct, predict_covariance};
+use crate::filter::{check_start, core_error, correct_sensor, model_error, predict_in_pieces};
+use crate::inference::{Factor, correct, predict_covariance};
 use crate::{
     BeliefMut, EstimationError, Filter, Prediction, SensorLinearization, StateSpaceModel,
     UpdateRecord,
@@ -218,7 +216,7 @@ where
     /// Gauss–Newton smoother), ungated.
     pub(crate) fn correct_factor(
         &mut self,
-        factor: &SensorFactor<NX>,
+        factor: &Factor<Const<NX>, Const<NX>>,
         what: &str,
     ) -> Result<(), EstimationError> {
         correct(&mut self.mean, &mut self.cov, factor, None).map_err(core_error(

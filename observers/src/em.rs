@@ -365,6 +365,16 @@ fn collapse<const NX: usize, const NU: usize, const NP: usize>(
     None
 }
 
+/// The plant states of augmented states `[x; p]`.
+fn plant_states<const NX: usize, const NA: usize>(
+    means: &[SVector<f64, NA>],
+) -> Vec<SVector<f64, NX>> {
+    means
+        .iter()
+        .map(|m| m.fixed_rows::<NX>(0).into_owned())
+        .collect()
+}
+
 /// Iterations in a row with a falling log-likelihood after which EM stops.
 const FALLING_LIMIT: usize = 5;
 
@@ -530,16 +540,20 @@ where
         match best.as_ref() {
             Some((best_ll, _, _)) if ll < *best_ll => falling += 1,
             _ => {
-                // (the history stays out of the copy: it is the run's, whatever is kept)
+                // the estimates that gave this likelihood, with this E-step's trajectory; the
+                // history (the run's, whatever is kept) and the previous trajectory stay out
+                // of the copy
                 let history = std::mem::take(&mut result.history);
+                let times = std::mem::take(&mut result.smoothed_times);
+                let states = std::mem::take(&mut result.smoothed_states);
                 let mut at_best = result.clone();
-                result.history = history;
+                (
+                    result.history,
+                    result.smoothed_times,
+                    result.smoothed_states,
+                ) = (history, times, states);
                 at_best.smoothed_times.clone_from(&sm.times);
-                at_best.smoothed_states = sm
-                    .means
-                    .iter()
-                    .map(|m| SVector::from_fn(|i, _| m[i]))
-                    .collect();
+                at_best.smoothed_states = plant_states(&sm.means);
                 best = Some((ll, result.history.len(), at_best));
                 falling = 0;
             }
@@ -736,11 +750,7 @@ where
         result.initial_state = SVector::from_fn(|i, _| x0a[i]);
         result.initial_cov = prior_a.cov.fixed_view::<NX, NX>(0, 0).into_owned();
         result.smoothed_times = sm.times.clone();
-        result.smoothed_states = sm
-            .means
-            .iter()
-            .map(|m| SVector::from_fn(|i, _| m[i]))
-            .collect();
+        result.smoothed_states = plant_states(&sm.means);
         let settled =
             change_p < settings.tolerance && change_ll < settings.log_likelihood_tolerance;
         if change_p.max(change_q).max(change_r) < settings.tolerance || settled {

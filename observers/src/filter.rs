@@ -1,11 +1,11 @@
 //! The [`Filter`] trait: what every online Gaussian filter offers (the EKF, the UKF and the
 //! square-root EKF), and the records a prediction and a correction return.
 
-use nalgebra::{Const, Dyn, SMatrix, SVector};
+use nalgebra::{SMatrix, SVector};
 use serde::Serialize;
 use steer_framework::Gaussian;
 
-use crate::inference::{Factor, InferenceError};
+use crate::inference::InferenceError;
 use crate::{EstimationError, SensorSpec, StateSpaceModel};
 
 /// An online Gaussian filter over a [`StateSpaceModel`]: predict over any interval, correct with
@@ -142,13 +142,23 @@ pub(crate) fn check_start<const NX: usize>(
     settings: &crate::EkfSettings,
 ) -> Result<(), EstimationError> {
     settings.validate()?;
-    if !t0.is_finite() || prior.mean.iter().any(|v| !v.is_finite()) {
+    if !t0.is_finite() {
         return Err(EstimationError::Settings {
-            name: "prior",
-            why: format!("the start time and prior mean must be finite, got t0 = {t0}"),
+            name: "t0",
+            why: format!("the start time must be finite, got {t0}"),
         });
     }
-    crate::inference::check_definiteness(&prior.cov, "prior covariance")
+    check_prior(prior, t0)
+}
+
+/// A prior's mean is finite and its covariance finite and positive semidefinite (the core's
+/// [`crate::inference::Belief::new`] checks).
+pub(crate) fn check_prior<const NX: usize>(
+    prior: &Gaussian<NX>,
+    t0: f64,
+) -> Result<(), EstimationError> {
+    crate::inference::Belief::from_gaussian_checked(prior)
+        .map(|_| ())
         .map_err(core_error(None, 0, t0))
 }
 
@@ -251,6 +261,3 @@ pub(crate) fn sensor_for<'m, F, const NX: usize, const NU: usize, const NP: usiz
     }
     Ok(spec)
 }
-
-/// A run-time-sized sensor factor on a fixed-size state.
-pub(crate) type SensorFactor<const NX: usize> = Factor<Const<NX>, Dyn>;

@@ -1,10 +1,9 @@
 //! Batch passes: every filter of this crate run over the [`TimeGrid`] of recorded data, keeping
 //! what the smoothers and EM need at each grid point.
 
-use nalgebra::{DMatrix, DVector, Dyn, OMatrix, SMatrix, SVector};
+use nalgebra::{SMatrix, SVector};
 use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog};
 
-use crate::filter::SensorFactor;
 use crate::inference::{Factor, SigmaRule};
 use crate::{
     Ekf, EkfSettings, EstimationError, Filter, Prediction, SquareRootEkf, StateSpaceModel,
@@ -142,13 +141,10 @@ where
         };
         let xbar = nominal_at(self.nominal, n)?;
         let mean = Filter::belief(&self.ekf).mean;
-        let factor: SensorFactor<NX> = Factor {
-            residual: DVector::from_column_slice((xbar - mean).as_slice()),
-            jacobian: OMatrix::<f64, Dyn, nalgebra::Const<NX>>::identity_generic(
-                Dyn(NX),
-                nalgebra::Const::<NX>,
-            ),
-            noise: DMatrix::from_diagonal(&DVector::from_column_slice(scale.as_slice())) / lambda,
+        let factor = Factor {
+            residual: xbar - mean,
+            jacobian: SMatrix::<f64, NX, NX>::identity(),
+            noise: SMatrix::from_diagonal(scale) / lambda,
         };
         self.ekf
             .correct_factor(&factor, "Levenberg–Marquardt damping")

@@ -5,6 +5,7 @@
 use nalgebra::SMatrix;
 use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog};
 
+use crate::filter::{check_prior, core_error};
 use crate::inference::{SigmaRule, check_definiteness};
 use crate::{
     EkfSettings, EmResult, EmSettings, EstimationError, FilterPass, GaussNewtonResult,
@@ -72,20 +73,7 @@ where
         prior: Gaussian<NX>,
     ) -> Result<Self, EstimationError> {
         TimeGrid::build(model, inputs, log, t0, None, None)?;
-        if prior.mean.iter().any(|v| !v.is_finite()) {
-            return Err(EstimationError::Settings {
-                name: "prior",
-                why: "the prior mean must be finite".into(),
-            });
-        }
-        check_definiteness(&prior.cov, "prior covariance").map_err(|source| {
-            EstimationError::Inference {
-                source,
-                sensor: None,
-                step: 0,
-                t: t0,
-            }
-        })?;
+        check_prior(&prior, t0)?;
         Ok(Self {
             model,
             inputs,
@@ -107,14 +95,8 @@ where
         mut self,
         cov: SMatrix<f64, NP, NP>,
     ) -> Result<Self, EstimationError> {
-        check_definiteness(&cov, "parameter prior covariance").map_err(|source| {
-            EstimationError::Inference {
-                source,
-                sensor: None,
-                step: 0,
-                t: self.t0,
-            }
-        })?;
+        check_definiteness(&cov, "parameter prior covariance")
+            .map_err(core_error(None, 0, self.t0))?;
         self.parameter_cov = cov;
         Ok(self)
     }

@@ -36,6 +36,70 @@ pub enum BeliefMut<'a, const NX: usize> {
     },
 }
 
+/// The two forms a [`BeliefMut`] stores its covariance in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum CovarianceForm {
+    Covariance,
+    SquareRoot,
+}
+
+impl<'a, const NX: usize> BeliefMut<'a, NX> {
+    /// The mean, the stored matrix (`P` or `S`) and which of the two it is.
+    pub(crate) fn into_parts(
+        self,
+    ) -> (
+        &'a mut SVector<f64, NX>,
+        &'a mut SMatrix<f64, NX, NX>,
+        CovarianceForm,
+    ) {
+        match self {
+            Self::Covariance { mean, cov } => (mean, cov, CovarianceForm::Covariance),
+            Self::SquareRoot { mean, sqrt_cov } => (mean, sqrt_cov, CovarianceForm::SquareRoot),
+        }
+    }
+
+    /// A belief of `form` over `mean` and `matrix`.
+    pub(crate) fn from_parts(
+        mean: &'a mut SVector<f64, NX>,
+        matrix: &'a mut SMatrix<f64, NX, NX>,
+        form: CovarianceForm,
+    ) -> Self {
+        match form {
+            CovarianceForm::Covariance => Self::Covariance { mean, cov: matrix },
+            CovarianceForm::SquareRoot => Self::SquareRoot {
+                mean,
+                sqrt_cov: matrix,
+            },
+        }
+    }
+
+    fn mean(&self) -> &SVector<f64, NX> {
+        match self {
+            Self::Covariance { mean, .. } | Self::SquareRoot { mean, .. } => mean,
+        }
+    }
+
+    /// The covariance `P` (`S Sᵀ` for the square-root form).
+    fn covariance(&self) -> SMatrix<f64, NX, NX> {
+        match self {
+            Self::Covariance { cov, .. } => **cov,
+            Self::SquareRoot { sqrt_cov, .. } => **sqrt_cov * sqrt_cov.transpose(),
+        }
+    }
+
+    /// The point a sensor is linearized at, and for an expansion about a nominal state the
+    /// shift `x̂ − x̄` its prediction adds `H (x̂ − x̄)` for.
+    fn expansion(
+        &self,
+        how: SensorLinearization<'_, NX>,
+    ) -> (SVector<f64, NX>, Option<SVector<f64, NX>>) {
+        match how {
+            SensorLinearization::About(xbar) => (*xbar, Some(self.mean() - xbar)),
+            _ => (*self.mean(), None),
+        }
+    }
+}
+
 /// How a sensor is linearized for a correction.
 ///
 /// # Example
@@ -221,13 +285,16 @@ where
                 .iter()
                 .map(|x| model.observe(x, reading.u, reading.p, reading.t))
                 .collect::<Result<Vec<_>, _>>()?;
-            unscented_factor(&points, &images, reading.y, reading.noise.clone())?
+            unscented_factor(
+                &points,
+                &belief.covariance(),
+                &images,
+                reading.y,
+                reading.noise.clone(),
+            )?
         }
         SensorLinearization::AtMean | SensorLinearization::About(_) => {
-            let at = match how {
-                SensorLinearization::About(xbar) => *xbar,
-                _ => *belief_mean(&belief),
-            };
+            let (at, shift) = belief.expansion(how);
             let lin = model.linearize(&at, reading.u, reading.p, reading.t)?;
             let h = OMatrix::<f64, Dyn, Const<NX>>::from_column_slice_generic(
                 Dyn(lin.h.nrows()),
@@ -235,8 +302,8 @@ where
                 lin.h.as_slice(),
             );
             let mut predicted = lin.y;
-            if let SensorLinearization::About(xbar) = how {
-                predicted += &h * (belief_mean(&belief) - xbar);
+            if let Some(shift) = shift {
+                predicted += &h * shift;
             }
             Factor {
                 residual: DVector::from_column_slice(reading.y) - predicted,
@@ -246,12 +313,6 @@ where
         }
     };
     apply(belief, &factor, reading.gate)
-}
-
-fn belief_mean<'b, const NX: usize>(belief: &'b BeliefMut<'_, NX>) -> &'b SVector<f64, NX> {
-    match belief {
-        BeliefMut::Covariance { mean, .. } | BeliefMut::SquareRoot { mean, .. } => mean,
-    }
 }
 
 /// The sigma points of a belief (the square-root form's factor is its square root).
@@ -271,6 +332,7 @@ fn sigma_points<const NX: usize>(
 /// `R + P_yy − H P Hᵀ`, residual `y − ŷ`.
 fn unscented_factor<const NX: usize, M: Dim>(
     points: &SigmaPoints<Const<NX>>,
+    cov: &SMatrix<f64, NX, NX>,
     images: &[OVector<f64, M>],
     y: &[f64],
     noise: OMatrix<f64, M, M>,
@@ -280,14 +342,8 @@ where
         Allocator<M> + Allocator<M, M> + Allocator<M, Const<NX>> + Allocator<Const<NX>, M>,
 {
     let moments = points.transform(images)?;
-    let mut cov = SMatrix::<f64, NX, NX>::zeros();
-    for (x, w) in points.points.iter().zip(&points.cov_weights) {
-        let d = x - points.mean;
-        cov.ger(*w, &d, &d, 1.0);
-    }
-    symmetrize::<Const<NX>>(&mut cov);
     let cross_t: OMatrix<f64, M, Const<NX>> = moments.cross.transpose();
-    let (jacobian, _) = right_solve_psd::<M, Const<NX>>(&cross_t, &cov, "covariance")?;
+    let (jacobian, _) = right_solve_psd::<M, Const<NX>>(&cross_t, cov, "covariance")?;
     let hp: OMatrix<f64, M, Const<NX>> = &jacobian * cov;
     let hph: OMatrix<f64, M, M> = hp * jacobian.transpose();
     let mut noise = noise + &moments.cov - hph;
@@ -311,13 +367,14 @@ where
     DefaultAllocator:
         Allocator<M> + Allocator<M, M> + Allocator<M, Const<NX>> + Allocator<Const<NX>, M>,
 {
-    let (nis, log_likelihood, accepted) = match belief {
-        BeliefMut::Covariance { mean, cov } => {
-            let c = correct::<Const<NX>, M>(mean, cov, factor, gate)?;
+    let (mean, matrix, form) = belief.into_parts();
+    let (nis, log_likelihood, accepted) = match form {
+        CovarianceForm::Covariance => {
+            let c = correct::<Const<NX>, M>(mean, matrix, factor, gate)?;
             (c.nis, c.log_likelihood, c.accepted)
         }
-        BeliefMut::SquareRoot { mean, sqrt_cov } => {
-            let c = correct_square_root::<Const<NX>, M>(mean, sqrt_cov, factor, gate)?;
+        CovarianceForm::SquareRoot => {
+            let c = correct_square_root::<Const<NX>, M>(mean, matrix, factor, gate)?;
             (c.nis, c.log_likelihood, c.accepted)
         }
     };
@@ -419,18 +476,15 @@ where
                     .iter()
                     .map(|x| self.model.observe(x, reading.u, reading.p, reading.t))
                     .collect::<Result<Vec<_>, _>>()?;
-                unscented_factor(&points, &images, reading.y, noise)?
+                unscented_factor(&points, &belief.covariance(), &images, reading.y, noise)?
             }
             SensorLinearization::AtMean | SensorLinearization::About(_) => {
-                let at = match how {
-                    SensorLinearization::About(xbar) => *xbar,
-                    _ => *belief_mean(&belief),
-                };
+                let (at, shift) = belief.expansion(how);
                 let lin =
                     linearize_measurement_state(&self.model, &at, reading.u, reading.p, reading.t)?;
                 let mut predicted = lin.y;
-                if let SensorLinearization::About(xbar) = how {
-                    predicted += lin.h * (belief_mean(&belief) - xbar);
+                if let Some(shift) = shift {
+                    predicted += lin.h * shift;
                 }
                 Factor {
                     residual: y - predicted,

@@ -6,7 +6,7 @@ use nalgebra::{SMatrix, SVector};
 use steer_framework::{DiscretePlant, Gaussian};
 
 use crate::filter::{check_start, core_error, correct_sensor, model_error, predict_in_pieces};
-use crate::inference::{SigmaPoints, SigmaRule, check_definiteness, right_solve_psd, symmetrize};
+use crate::inference::{SigmaPoints, SigmaRule, check_definiteness, right_solve_psd};
 use crate::{
     BeliefMut, EkfSettings, EstimationError, Filter, Prediction, SensorLinearization,
     StateSpaceModel, UpdateRecord,
@@ -110,8 +110,7 @@ where
         let moments = points
             .transform(&images)
             .map_err(core_error(None, step, t + h))?;
-        let mut cov = moments.cov + self.model.process_noise.discrete(h);
-        symmetrize(&mut cov);
+        let cov = moments.cov + self.model.process_noise.discrete(h);
         check_definiteness(&cov, "predicted covariance").map_err(core_error(None, step, t + h))?;
         let (jacobian, _) = right_solve_psd(&moments.cross.transpose(), &self.cov, "covariance")
             .map_err(core_error(None, step, t))?;

@@ -97,6 +97,25 @@ where
     }
 }
 
+impl<const N: usize> Belief<Const<N>> {
+    /// The belief of a `Gaussian`, checked as [`Belief::new`] checks.
+    ///
+    /// # Errors
+    /// As [`Belief::new`].
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::{Matrix1, Vector1};
+    /// use steer_framework::Gaussian;
+    /// use steer_observers::inference::Belief;
+    /// let g = Gaussian { mean: Vector1::new(f64::NAN), cov: Matrix1::new(1.0) };
+    /// assert!(Belief::from_gaussian_checked(&g).is_err());
+    /// ```
+    pub fn from_gaussian_checked(g: &Gaussian<N>) -> Result<Self, InferenceError> {
+        Self::new(g.mean, g.cov)
+    }
+}
+
 impl<const N: usize> From<Gaussian<N>> for Belief<Const<N>> {
     fn from(g: Gaussian<N>) -> Self {
         Self {
