@@ -463,41 +463,35 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
         inputs: &[SVector<f64, NU>],
         mut normal: impl FnMut() -> f64,
     ) -> Result<(Vec<SVector<f64, NX>>, Vec<SVector<f64, NY>>), EstimationError> {
-        let root = |m: &DMatrix<f64>, what: &'static str| {
-            crate::inference::psd_square_root(m, what).map_err(|source| {
-                EstimationError::Inference {
-                    source,
-                    sensor: None,
-                    step: 0,
-                    t: 0.0,
-                }
-            })
-        };
-        let dynamic = |m: &[f64], n: usize| DMatrix::from_column_slice(n, n, m);
-        let l0 = root(
-            &dynamic(self.initial.cov.as_slice(), NX),
-            "initial covariance",
-        )?;
-        let lq = root(
-            &dynamic(self.process_noise.as_slice(), NX),
-            "process noise Q",
-        )?;
-        let lr = root(
-            &dynamic(self.measurement_noise.as_slice(), NY),
-            "measurement noise R",
-        )?;
-        let mut draw =
-            |l: &DMatrix<f64>| l * nalgebra::DVector::from_fn(l.nrows(), |_, _| normal());
+        let l0 = sqrt_of(&self.initial.cov, "initial covariance")?;
+        let lq = sqrt_of(&self.process_noise, "process noise Q")?;
+        let lr = sqrt_of(&self.measurement_noise, "measurement noise R")?;
         let (mut xs, mut ys) = (Vec::with_capacity(steps), Vec::with_capacity(steps));
-        let mut x = self.initial.mean + SVector::<f64, NX>::from_column_slice(draw(&l0).as_slice());
+        let mut x = self.initial.mean + draw(&l0, &mut normal);
         for k in 0..steps {
-            let v = SVector::<f64, NY>::from_column_slice(draw(&lr).as_slice());
+            let v = draw(&lr, &mut normal);
             ys.push(self.observation * x + self.observation_offset + v);
             xs.push(x);
             let u = inputs.get(k).copied().unwrap_or_else(SVector::zeros);
-            let w = SVector::<f64, NX>::from_column_slice(draw(&lq).as_slice());
+            let w = draw(&lq, &mut normal);
             x = self.transition * x + self.control * u + self.transition_offset + w;
         }
         Ok((xs, ys))
     }
+}
+
+/// A square root of one of the model's covariances.
+fn sqrt_of<const N: usize>(
+    m: &SMatrix<f64, N, N>,
+    what: &'static str,
+) -> Result<SMatrix<f64, N, N>, EstimationError> {
+    crate::inference::psd_square_root(m, what).map_err(crate::filter::core_error(None, 0, 0.0))
+}
+
+/// `L z` with `z` standard normal, drawn in order.
+fn draw<const N: usize>(
+    l: &SMatrix<f64, N, N>,
+    normal: &mut impl FnMut() -> f64,
+) -> SVector<f64, N> {
+    l * SVector::<f64, N>::from_fn(|_, _| normal())
 }
