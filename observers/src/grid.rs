@@ -118,7 +118,7 @@ impl TimeGrid {
                 why: format!("must be finite and > 0, got {h}"),
             });
         }
-        inputs.index_at(t0)?;
+        let first_input = inputs.index_at(t0)?;
         // map the log's sensors onto the model's
         let mut channel_to_sensor = Vec::with_capacity(log.channels.len());
         for c in &log.channels {
@@ -177,7 +177,7 @@ impl TimeGrid {
             updates[g].push((channel_to_sensor[r.sensor], k));
         }
         let mut input_index = Vec::with_capacity(times.len());
-        let mut k = inputs.index_at(t0)?;
+        let mut k = first_input;
         for &t in &times {
             while k + 1 < inputs.times.len() && inputs.times[k + 1] <= t {
                 k += 1;

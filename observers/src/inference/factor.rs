@@ -61,6 +61,24 @@ where
         Ok(f)
     }
 
+    /// Checks a belief's matrix (`what`: its covariance or factor) against a mean of size `nx`,
+    /// then the factor against that state.
+    pub(crate) fn check_operands(
+        &self,
+        nx: usize,
+        matrix: (usize, usize),
+        what: &'static str,
+    ) -> Result<(), InferenceError> {
+        if matrix != (nx, nx) {
+            return Err(InferenceError::SizeMismatch {
+                what,
+                expected: format!("{nx}×{nx}"),
+                got: format!("{}×{}", matrix.0, matrix.1),
+            });
+        }
+        self.check(nx)
+    }
+
     /// Checks the shapes against a state of size `nx` and that every value is finite.
     pub(crate) fn check(&self, nx: usize) -> Result<(), InferenceError> {
         let m = self.residual.len();
@@ -145,14 +163,7 @@ where
         + Allocator<M, D>
         + Allocator<D, M>,
 {
-    if cov.shape() != (mean.len(), mean.len()) {
-        return Err(InferenceError::SizeMismatch {
-            what: "covariance",
-            expected: format!("{0}×{0}", mean.len()),
-            got: format!("{}×{}", cov.nrows(), cov.ncols()),
-        });
-    }
-    factor.check(mean.len())?;
+    factor.check_operands(mean.len(), cov.shape(), "covariance")?;
     let h = &factor.jacobian;
     let pht = &*cov * h.transpose();
     let mut s = h * &pht + &factor.noise;

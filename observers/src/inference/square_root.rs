@@ -55,14 +55,7 @@ where
     DefaultAllocator:
         Allocator<D> + Allocator<D, D> + Allocator<M> + Allocator<M, M> + Allocator<M, D>,
 {
-    if sqrt_cov.shape() != (mean.len(), mean.len()) {
-        return Err(InferenceError::SizeMismatch {
-            what: "covariance factor",
-            expected: format!("{0}×{0}", mean.len()),
-            got: format!("{}×{}", sqrt_cov.nrows(), sqrt_cov.ncols()),
-        });
-    }
-    factor.check(mean.len())?;
+    factor.check_operands(mean.len(), sqrt_cov.shape(), "covariance factor")?;
     let noise = Cholesky::new(factor.noise.clone()).ok_or(InferenceError::NotPositiveDefinite {
         which: "measurement noise R",
     })?;
