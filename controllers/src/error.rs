@@ -30,6 +30,10 @@ pub enum ControlError {
         /// The field.
         field: [f64; 3],
     },
+    /// A reference path asks for more than the needle can do (docs/decisions/0011): which limit,
+    /// where on the path and by how much.
+    #[error("the path is infeasible: {0}")]
+    InfeasiblePath(Box<crate::feasibility::LimitUse>),
     /// An input (state estimate, reference, parameter) is not finite or out of range.
     #[error("invalid controller input {what}: {why}")]
     Input {

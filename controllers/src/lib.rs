@@ -6,11 +6,17 @@
 //!   saturation-aware field commands.
 //! - [`paths`]: reference paths parametrized by arc length (lines, circles, splines through points,
 //!   the cube).
+//! - [`feasibility`]: whether the needle can follow a path (curvature under per-axis field
+//!   saturation, the trailing wire's angle).
+//! - [`planner`]: paths from an entry point and direction to a target around obstacles, within
+//!   those limits.
 
 mod error;
+pub mod feasibility;
 mod lyapunov;
 pub mod observed;
 pub mod paths;
+pub mod planner;
 
 pub use error::ControlError;
 pub use lyapunov::{

@@ -68,8 +68,9 @@ impl LyapunovCase {
 }
 
 /// Actuator limits: insertion speed in `[v_min, v_max]` (m/s) and each field axis within
-/// `±b_max` (T). The field is scaled as a whole vector (its direction kept) when an axis exceeds
-/// the limit, and always computed with the saturated speed.
+/// `±b_max` (T). When an axis exceeds the limit, the field first gains the component along the
+/// heading (which does not steer) that makes its largest axis smallest, and is then scaled as a
+/// whole vector (its steering direction kept); it is always computed with the saturated speed.
 ///
 /// # Example
 /// ```
@@ -190,7 +191,7 @@ pub struct Reference {
 pub struct ControlOutput {
     /// Insertion speed, m/s.
     pub v: f64,
-    /// Field vector, T (perpendicular to the heading).
+    /// Field vector, T (perpendicular to the heading unless saturation added a component along it).
     pub field: Vector3<f64>,
     /// The case used.
     pub case: LyapunovCase,
@@ -485,9 +486,14 @@ impl LyapunovController {
             }
         }
         if let Some(sat) = st.saturation {
-            let worst = field.amax();
-            if worst > sat.b_max {
-                field *= sat.b_max / worst;
+            if field.amax() > sat.b_max {
+                // the field along h does not steer: add the part that makes the largest axis
+                // smallest, then scale what still exceeds (the bound of feasibility.rs)
+                let (t, worst) = crate::feasibility::least_infinity_norm(&field, &h);
+                field += h * t;
+                if worst > sat.b_max {
+                    field *= sat.b_max / worst;
+                }
                 saturated = true;
             }
         }

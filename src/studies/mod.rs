@@ -26,7 +26,9 @@ pub use observed::{
     NeedleObservedConfig, NeedleObservedReport, run_cartpole, run_needle_observed,
 };
 pub use table21::{NeedleModelKind, Table21Config, Table21Report, run_table21};
-pub use tracking::{TrackConfig, TrackReport, TrackSample, TrackTrajectory, run_track};
+pub use tracking::{
+    TrackConfig, TrackReport, TrackSample, TrackTrajectory, run_track, run_track_path, track_limits,
+};
 
 use steer_framework::{DataError, IntegrationError, ModelError};
 use steer_observers::EstimationError;
@@ -54,6 +56,9 @@ pub enum StudyError {
     /// Data handling failed.
     #[error(transparent)]
     Data(#[from] DataError),
+    /// A path breaks the needle's limits (docs/decisions/0011): which limit, where, by how much.
+    #[error("the path is infeasible: {0}")]
+    Infeasible(Box<steer_controllers::feasibility::LimitUse>),
     /// An estimator failed outright (EM failures are a status, not this error).
     #[error(transparent)]
     Estimation(#[from] EstimationError),

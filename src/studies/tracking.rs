@@ -8,7 +8,8 @@ use serde::Serialize;
 use steer_adapters::{
     ClosedLoop, CommandLimits, LoopRecord, RunSettings, SimulatedPlant, run_closed_loop,
 };
-use steer_controllers::paths::{Circle, Line, Path, Spline, rounded_cube};
+use steer_controllers::feasibility::{Feasibility, NeedleLimits, check_path};
+use steer_controllers::paths::{Circle, Line, Path, Piecewise, Spline, rounded_cube};
 use steer_controllers::{LyapunovController, LyapunovLaw, LyapunovSettings, Saturation};
 use steer_framework::Plant;
 use steer_framework::{Discretized, Gaussian, Rk4, Stamped};
@@ -31,13 +32,16 @@ pub enum TrackTrajectory {
     Cube,
     /// Half circle at the maximum curvature κ·B_max (radius 51 mm).
     Circle,
-    /// S-turn in the xz plane over 80 mm.
+    /// S-turn in the xz plane: 60° toward −x and 60° back at the circle's curvature κ·B_max
+    /// (51 mm radius), 51 mm across and 88 mm deep, ending along the insertion direction.
     STurn,
     /// Straight line of 60 mm with a 4 mm initial offset.
     StraightOffset,
     /// Half a turn of a helix (radius 60 mm, pitch 2π·30 mm, curvature 13.3 1/m), 1 mm offset:
     /// the observed-control comparison (docs/decisions/0009).
     Helix,
+    /// A path given by the caller (`needle track --path plan.json`); [`run_track_path`] runs it.
+    Planned,
 }
 
 impl TrackTrajectory {
@@ -52,6 +56,7 @@ impl TrackTrajectory {
             Self::STurn => "s-turn",
             Self::StraightOffset => "straight-offset",
             Self::Helix => "helix",
+            Self::Planned => "planned",
         }
     }
 
@@ -73,17 +78,7 @@ impl TrackTrajectory {
                     .map_err(err)?,
                 )
             }
-            Self::STurn => Box::new(
-                Spline::through(&[
-                    Vector3::new(0.0, 0.0, 0.0),
-                    Vector3::new(0.0, 0.0, 0.01),
-                    Vector3::new(0.008, 0.0, 0.03),
-                    Vector3::new(-0.008, 0.0, 0.05),
-                    Vector3::new(0.0, 0.0, 0.07),
-                    Vector3::new(0.0, 0.0, 0.08),
-                ])
-                .map_err(err)?,
-            ),
+            Self::STurn => Box::new(s_turn().map_err(err)?),
             Self::StraightOffset => {
                 Box::new(Line::new(Vector3::zeros(), Vector3::z(), 0.06).map_err(err)?)
             }
@@ -97,6 +92,11 @@ impl TrackTrajectory {
                     })
                     .collect();
                 Box::new(Spline::through(&points).map_err(err)?)
+            }
+            Self::Planned => {
+                return Err(StudyError::Config(
+                    "a planned path is given to run_track_path, not chosen by name".into(),
+                ));
             }
         })
     }
@@ -118,8 +118,29 @@ impl TrackTrajectory {
         match self {
             Self::Cube | Self::StraightOffset => 4e-3,
             Self::Circle | Self::STurn | Self::Helix => 1e-3,
+            Self::Planned => 0.0,
         }
     }
+}
+
+/// The S-turn of [`TrackTrajectory::STurn`]: from the origin along +z, 60° toward −x at radius
+/// `1/(κ B_max)` and 60° back, so that the path changes direction at the largest curvature the
+/// saturated field reaches about a coil axis (docs/decisions/0011).
+fn s_turn() -> Result<Piecewise, steer_controllers::ControlError> {
+    let radius = 1.0 / (DEFAULT_KAPPA_PER_TESLA * 0.043);
+    let angle = std::f64::consts::FRAC_PI_3;
+    let first = Circle::new(
+        Vector3::new(-radius, 0.0, 0.0),
+        radius,
+        Vector3::x(),
+        Vector3::z(),
+        angle,
+    )?;
+    let end = first.at(first.length());
+    // the second arc turns the other way: its centre lies on the other side of the heading
+    let side = Vector3::new(end.h[2], 0.0, -end.h[0]);
+    let second = Circle::new(end.p + side * radius, radius, -side, end.h, angle)?;
+    Piecewise::new(vec![Box::new(first), Box::new(second)])
 }
 
 /// Configuration of a tracking run.
@@ -158,6 +179,9 @@ pub struct TrackConfig {
     pub heading_std: f64,
     /// Multiplies the Table 2.2 process noise (truth and filter) when `noise` is on (default 1).
     pub process_noise_scale: f64,
+    /// Track a path that breaks the needle's limits instead of refusing it (the violation is
+    /// still reported).
+    pub allow_infeasible: bool,
 }
 
 impl TrackConfig {
@@ -181,6 +205,7 @@ impl TrackConfig {
             const_b: 300.0,
             heading_std: 0.014,
             process_noise_scale: 1.0,
+            allow_infeasible: false,
         }
     }
 }
@@ -194,6 +219,8 @@ pub struct TrackSample {
     pub target: [f64; 3],
     /// True tip position, m.
     pub actual: [f64; 3],
+    /// The EKF's tip position, m (what the law acted on).
+    pub estimate: [f64; 3],
     /// |actual − target|, mm.
     pub error_mm: f64,
     /// Commanded speed, m/s.
@@ -223,6 +250,13 @@ pub struct TrackReport {
     pub max_error_mm: Option<f64>,
     /// Time of convergence, s.
     pub converged_at_s: Option<f64>,
+    /// Mean distance of the EKF's tip estimate from the true tip, mm: the part of the error
+    /// the estimator contributes.
+    pub estimation_error_mm: f64,
+    /// Mean distance of the EKF's tip estimate from the target, mm: the part the law leaves.
+    pub control_error_mm: f64,
+    /// The path against the needle's limits (docs/decisions/0011).
+    pub feasibility: Feasibility,
     /// Control steps per case 1–4.
     pub case_counts: [usize; 4],
     /// Control steps.
@@ -314,6 +348,9 @@ impl ClosedLoop<4, 6> for Tracker<'_> {
                 out.v,
                 out.field.norm(),
                 out.case.index() as f64,
+                p[0],
+                p[1],
+                p[2],
             ],
         };
         Ok((self.u, record))
@@ -334,8 +371,55 @@ impl ClosedLoop<4, 6> for Tracker<'_> {
 /// ```
 pub fn run_track(cfg: &TrackConfig) -> Result<TrackReport, StudyError> {
     let path = cfg.trajectory.path()?;
-    let duration = path.length() / cfg.speed;
     let x0 = cfg.trajectory.start_state(path.as_ref());
+    run_track_path(cfg, path.as_ref(), x0)
+}
+
+/// The limits `needle track` checks a path against: the thesis's hardware (κ = 455 1/(m·T),
+/// 43 mT per axis) and wire, whole limits (docs/decisions/0011).
+///
+/// # Example
+/// ```
+/// assert_eq!(steer::studies::track_limits().b_max, 0.043);
+/// ```
+pub fn track_limits() -> NeedleLimits {
+    NeedleLimits {
+        kappa: DEFAULT_KAPPA_PER_TESLA,
+        b_max: Saturation::thesis().b_max,
+        ..NeedleLimits::thesis()
+    }
+}
+
+/// Runs the closed loop on any `path` from the needle state `x0 = [p; h]` (`cfg.trajectory` only
+/// labels the report). The path is first checked against [`track_limits`].
+///
+/// # Errors
+/// [`StudyError::Infeasible`] when the path breaks a limit and `cfg.allow_infeasible` is off;
+/// otherwise as [`run_track`].
+///
+/// # Example
+/// ```no_run
+/// use nalgebra::{SVector, Vector3};
+/// use steer::studies::{run_track_path, TrackConfig, TrackTrajectory};
+/// let line = steer::controllers::paths::Line::new(Vector3::zeros(), Vector3::z(), 0.02)?;
+/// let x0 = SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+/// let r = run_track_path(&TrackConfig::new(TrackTrajectory::Planned), &line, x0)?;
+/// assert!(r.final_error_mm < 0.1);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub fn run_track_path(
+    cfg: &TrackConfig,
+    path: &dyn Path,
+    x0: SVector<f64, 6>,
+) -> Result<TrackReport, StudyError> {
+    let feasibility = check_path(path, &track_limits())
+        .map_err(|e| StudyError::Config(format!("feasibility check: {e}")))?;
+    if let Some(violation) = feasibility.violation()
+        && !cfg.allow_infeasible
+    {
+        return Err(StudyError::Infeasible(Box::new(violation)));
+    }
+    let duration = path.length() / cfg.speed;
     let kappa = DEFAULT_KAPPA_PER_TESLA;
     let plant = TipNeedle::default();
     // the camera sees the tip position and axis (thesis Chapter 3)
@@ -404,7 +488,7 @@ pub fn run_track(cfg: &TrackConfig) -> Result<TrackReport, StudyError> {
     let mut app = Tracker {
         ekf: Ekf::new(&model, prior, 0.0, EkfSettings::default())?,
         controller,
-        path: path.as_ref(),
+        path,
         speed: cfg.speed,
         period: cfg.control_period,
         kappa,
@@ -430,6 +514,7 @@ pub fn run_track(cfg: &TrackConfig) -> Result<TrackReport, StudyError> {
                 t: rec.t,
                 target,
                 actual: [x[0], x[1], x[2]],
+                estimate: [rec.values[6], rec.values[7], rec.values[8]],
                 error_mm: err * 1e3,
                 v: rec.values[3],
                 field_t: rec.values[4],
@@ -441,6 +526,14 @@ pub fn run_track(cfg: &TrackConfig) -> Result<TrackReport, StudyError> {
     .map_err(|e| StudyError::Config(format!("closed loop: {e}")))?;
     let wall_seconds = wall.elapsed().as_secs_f64();
     let errors: Vec<f64> = samples.iter().map(|s| s.error_mm).collect();
+    let distance_mm = |a: &[f64; 3], b: &[f64; 3]| {
+        1e3 * ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    };
+    let mean = |f: &dyn Fn(&TrackSample) -> f64| {
+        samples.iter().map(f).sum::<f64>() / samples.len().max(1) as f64
+    };
+    let estimation_error_mm = mean(&|s| distance_mm(&s.estimate, &s.actual));
+    let control_error_mm = mean(&|s| distance_mm(&s.estimate, &s.target));
     let stats = ErrorStats::of(&errors);
     let mut case_counts = [0usize; 4];
     for s in &samples {
@@ -457,6 +550,9 @@ pub fn run_track(cfg: &TrackConfig) -> Result<TrackReport, StudyError> {
         final_error_mm: stats.final_error,
         max_error_mm: stats.converged_max,
         converged_at_s: stats.converged_at.map(|k| samples[k].t),
+        estimation_error_mm,
+        control_error_mm,
+        feasibility,
         case_counts,
         control_steps: steps,
         clipped_commands: device.clipped_commands(),

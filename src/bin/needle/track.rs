@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
 use steer::controllers::LyapunovLaw;
-use steer::studies::{TrackConfig, TrackTrajectory, run_track};
+use steer::studies::{StudyError, TrackConfig, TrackTrajectory, run_track, run_track_path};
 
 /// Control law names on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -18,7 +18,7 @@ pub(crate) enum LawArg {
 /// Options of `needle track`.
 #[derive(Debug, Args)]
 pub(crate) struct TrackArgs {
-    /// Scenario.
+    /// Scenario (`planned` needs --path).
     #[arg(long, value_enum, default_value = "cube")]
     trajectory: TrackTrajectory,
     /// Add process noise (thesis Table 2.2) and camera noise (0.052 mm).
@@ -45,6 +45,14 @@ pub(crate) struct TrackArgs {
     /// Scale of the Table 2.2 process noise used with --noise (truth and filter).
     #[arg(long, default_value_t = 1.0)]
     process_noise_scale: f64,
+    /// Follow a path planned by `needle plan` (its JSON) instead of a scenario; the needle
+    /// starts at the plan's entry along its insertion direction.
+    #[arg(long, conflicts_with = "trajectory")]
+    path: Option<PathBuf>,
+    /// Track a path that breaks the needle's curvature or wire-angle limit instead of refusing
+    /// it; the violation is in the JSON's `feasibility`.
+    #[arg(long)]
+    allow_infeasible: bool,
     /// Write the JSON report here (`-` = stdout; the per-step samples are included).
     #[arg(long)]
     json: Option<PathBuf>,
@@ -66,9 +74,31 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
         const_v: args.const_v,
         const_b: args.const_b,
         process_noise_scale: args.process_noise_scale,
-        ..TrackConfig::new(args.trajectory)
+        allow_infeasible: args.allow_infeasible,
+        ..TrackConfig::new(if args.path.is_some() {
+            TrackTrajectory::Planned
+        } else {
+            args.trajectory
+        })
     };
-    let r = run_track(&cfg)?;
+    let hint = "run with --allow-infeasible to track it anyway";
+    let r = match &args.path {
+        Some(file) => {
+            let plan = crate::plan::read_plan(file)?;
+            let path = plan.path()?;
+            let (p, h) = (plan.entry_m, plan.direction);
+            let x0 = nalgebra::SVector::from([p[0], p[1], p[2], h[0], h[1], h[2]]);
+            run_track_path(&cfg, &path, x0)
+        }
+        None => run_track(&cfg),
+    }
+    .map_err(|e| match e {
+        StudyError::Infeasible(_) => anyhow::anyhow!("{e}; {hint}"),
+        other => other.into(),
+    })?;
+    if let Some(v) = r.feasibility.violation() {
+        eprintln!("warning: tracking an infeasible path: {v}");
+    }
     let opt = |v: Option<f64>| v.map_or_else(|| "never".to_string(), |v| format!("{v:.3}"));
     eprintln!(
         "needle track {} (noise {}, saturation {}, {:?}): T = {:.0} s over {:.1} mm\n  \
