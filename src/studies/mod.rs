@@ -10,7 +10,9 @@ mod data;
 mod inputs;
 mod montecarlo;
 mod observed;
+mod planning;
 mod table21;
+mod table32;
 mod tracking;
 
 pub use catheter_track::{
@@ -25,7 +27,9 @@ pub use observed::{
     CartPole, CartPoleConfig, CartPoleCost, CartPoleModel, CartPoleReport, CartPoleSample,
     NeedleObservedConfig, NeedleObservedReport, run_cartpole, run_needle_observed,
 };
+pub use planning::{PlanStudyConfig, PlanStudyReport, PlannedInsertion, Spread, run_plan_study};
 pub use table21::{NeedleModelKind, Table21Config, Table21Report, run_table21};
+pub use table32::{MeanSd, Table32Config, Table32Report, Table32Row, run_table32};
 pub use tracking::{
     TrackConfig, TrackReport, TrackSample, TrackTrajectory, run_track, run_track_path, track_limits,
 };

@@ -102,7 +102,7 @@ impl Default for PlannerSettings {
         Self {
             limits: default_limits(),
             max_turn_rad: std::f64::consts::PI,
-            max_iterations: 3000,
+            max_iterations: 10000,
             step_m: 0.015,
             goal_bias: 0.1,
             seed: 1,

@@ -336,8 +336,13 @@ fn search(problem: &Problem<'_>, settings: &PlannerSettings) -> Result<Found, us
             continue;
         };
         let (p, h, turned) = (nodes[near].p, nodes[near].h, nodes[near].turned);
-        let Some(full) = arc_then_line(&p, &h, &sample, problem.min_radius) else {
-            continue;
+        // toward the sample along the single arc when it is gentle enough, else the tightest turn
+        let full = match single_arc(&p, &h, &sample) {
+            Some((arc, r)) if r >= problem.min_radius => vec![arc],
+            _ => match arc_then_line(&p, &h, &sample, problem.min_radius) {
+                Some(segs) => segs,
+                None => continue,
+            },
         };
         let step = truncate(&full, settings.step_m);
         if step.is_empty() || !problem.valid(&step, turned) {
@@ -422,8 +427,8 @@ fn shortcut(
     (best, waypoints)
 }
 
-/// Where the tree samples: the box around entry, target and obstacles, grown by two turning
-/// radii.
+/// Where the tree samples: the box around entry, target and obstacles, grown by half a turning
+/// radius.
 fn sampling_box(problem: &Problem<'_>) -> (Vector3<f64>, Vector3<f64>) {
     let mut lo = problem.entry.inf(&problem.target);
     let mut hi = problem.entry.sup(&problem.target);
@@ -433,6 +438,6 @@ fn sampling_box(problem: &Problem<'_>) -> (Vector3<f64>, Vector3<f64>) {
         lo = lo.inf(&(c - r));
         hi = hi.sup(&(c + r));
     }
-    let margin = Vector3::repeat(2.0 * problem.min_radius);
+    let margin = Vector3::repeat(0.5 * problem.min_radius);
     (lo - margin, hi + margin)
 }

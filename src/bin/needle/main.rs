@@ -9,9 +9,12 @@ mod compare;
 mod demo;
 mod identify;
 mod montecarlo;
+mod plan;
+mod plan_study;
 mod plot;
 mod recorded;
 mod sweep;
+mod table32;
 mod track;
 
 use std::process::ExitCode;
@@ -42,6 +45,15 @@ enum Command {
     Simulate(recorded::SimulateArgs),
     /// Closed-loop Lyapunov steering of the tip needle on the thesis's scenarios.
     Track(track::TrackArgs),
+    /// The thesis's Table 3.2 scenarios (circle, S-turn, straight offset) with noise and
+    /// saturation over seeds, next to the thesis's numbers.
+    Table32(table32::Table32Args),
+    /// Plan a path from an entry point and direction to a target around spherical obstacles,
+    /// within the needle's curvature and wire-angle limits (JSON for `track --path`, PNG).
+    Plan(plan::PlanArgs),
+    /// Random reachable targets behind obstacles, planned then tracked with noise and saturation:
+    /// share within the 2 mm clinical target, planning time.
+    PlanStudy(plan_study::PlanStudyArgs),
     /// Monte Carlo study of the Lyapunov law (random paths, no noise, no saturation).
     Montecarlo(montecarlo::MonteCarloArgs),
     /// Merge Monte Carlo shard summaries.
@@ -57,6 +69,9 @@ fn main() -> ExitCode {
         Command::Compare(args) => compare::run(&args),
         Command::Simulate(args) => recorded::simulate(&args),
         Command::Track(args) => track::run(&args),
+        Command::Table32(args) => table32::run(&args),
+        Command::Plan(args) => plan::run(&args),
+        Command::PlanStudy(args) => plan_study::run(&args),
         Command::Montecarlo(args) => montecarlo::run(&args),
         Command::Merge(args) => montecarlo::merge(&args),
     };

@@ -249,3 +249,103 @@ pub(crate) fn track(path: &Path, report: &steer::studies::TrackReport) -> anyhow
     root.present()?;
     Ok(())
 }
+
+/// A planned path: the x-z and y-z projections with the obstacles (their outlines), the entry
+/// and the target.
+pub(crate) fn plan(path: &Path, plan: &steer::controllers::planner::Plan) -> anyhow::Result<()> {
+    use steer::controllers::paths::Path as _;
+    register_font()?;
+    let curve = plan.path()?;
+    let n = (curve.length() / 5e-4).ceil().max(2.0) as usize;
+    let points: Vec<[f64; 3]> = (0..=n)
+        .map(|k| {
+            let p = curve.at(curve.length() * k as f64 / n as f64).p * 1e3;
+            [p[0], p[1], p[2]]
+        })
+        .collect();
+    let root = BitMapBackend::new(path, (1200, 600)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (left, right) = root.split_horizontally(600);
+    let obstacles = &plan.request.obstacles;
+    for (area, axis, name) in [(&left, 0usize, "x"), (&right, 1usize, "y")] {
+        let extent =
+            points
+                .iter()
+                .map(|p| (p[axis], p[axis], p[2], p[2]))
+                .chain(obstacles.iter().map(|o| {
+                    let (c, r) = (o.center_m.map(|v| v * 1e3), o.radius_m * 1e3);
+                    (c[axis] - r, c[axis] + r, c[2] - r, c[2] + r)
+                }));
+        let (mut a_lo, mut a_hi, mut z_lo, mut z_hi) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for (a0, a1, z0, z1) in extent {
+            (a_lo, a_hi, z_lo, z_hi) = (a_lo.min(a0), a_hi.max(a1), z_lo.min(z0), z_hi.max(z1));
+        }
+        // equal scales on both axes so that arcs look like arcs
+        let span = (a_hi - a_lo).max(z_hi - z_lo) * 1.1 + 1.0;
+        let (a_mid, z_mid) = (0.5 * (a_lo + a_hi), 0.5 * (z_lo + z_hi));
+        let mut chart = ChartBuilder::on(area)
+            .caption(
+                format!("planned path ({name}-z), {:.1} mm", plan.length_m * 1e3),
+                ("sans-serif", 20),
+            )
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(55)
+            .build_cartesian_2d(
+                (a_mid - span / 2.0)..(a_mid + span / 2.0),
+                (z_mid + span / 2.0)..(z_mid - span / 2.0),
+            )?;
+        chart
+            .configure_mesh()
+            .x_desc(format!("{name} [mm]"))
+            .y_desc("z [mm] (depth)")
+            .draw()?;
+        for o in obstacles {
+            let (c, r) = (o.center_m.map(|v| v * 1e3), o.radius_m * 1e3);
+            let outline: Vec<(f64, f64)> = (0..=72)
+                .map(|k| {
+                    let th = std::f64::consts::TAU * f64::from(k) / 72.0;
+                    (c[axis] + r * th.cos(), c[2] + r * th.sin())
+                })
+                .collect();
+            chart.draw_series(std::iter::once(Polygon::new(outline, RED.mix(0.25))))?;
+        }
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().map(|p| (p[axis], p[2])),
+                BLUE.stroke_width(2),
+            ))?
+            .label("path")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+        let target = plan.request.target_m.map(|v| v * 1e3);
+        let entry = plan.entry_m.map(|v| v * 1e3);
+        chart
+            .draw_series(std::iter::once(Circle::new(
+                (target[axis], target[2]),
+                5,
+                GREEN.filled(),
+            )))?
+            .label("target")
+            .legend(|(x, y)| Circle::new((x + 10, y), 5, GREEN.filled()));
+        chart
+            .draw_series(std::iter::once(TriangleMarker::new(
+                (entry[axis], entry[2]),
+                7,
+                BLACK.filled(),
+            )))?
+            .label("entry")
+            .legend(|(x, y)| TriangleMarker::new((x + 10, y), 6, BLACK.filled()));
+        chart
+            .configure_series_labels()
+            .border_style(BLACK)
+            .background_style(WHITE.mix(0.9))
+            .draw()?;
+    }
+    root.present()?;
+    Ok(())
+}
