@@ -485,17 +485,17 @@ impl LyapunovController {
                 }
             }
         }
-        if let Some(sat) = st.saturation {
-            if field.amax() > sat.b_max {
-                // the field along h does not steer: add the part that makes the largest axis
-                // smallest, then scale what still exceeds (the bound of feasibility.rs)
-                let (t, worst) = crate::feasibility::least_infinity_norm(&field, &h);
-                field += h * t;
-                if worst > sat.b_max {
-                    field *= sat.b_max / worst;
-                }
-                saturated = true;
+        if let Some(sat) = st.saturation
+            && field.amax() > sat.b_max
+        {
+            // the field along h does not steer: add the part that makes the largest axis
+            // smallest, then scale what still exceeds (the bound of feasibility.rs)
+            let (t, worst) = crate::feasibility::least_infinity_norm(&field, &h);
+            field += h * t;
+            if worst > sat.b_max {
+                field *= sat.b_max / worst;
             }
+            saturated = true;
         }
         if !(v.is_finite() && field.iter().all(|x| x.is_finite())) {
             return Err(ControlError::NonFinite {

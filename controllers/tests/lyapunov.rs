@@ -331,7 +331,19 @@ fn saturation_keeps_limits_and_field_direction() {
         let out = ctl.control(&p, &h, &r, KAPPA, 0.2).unwrap();
         assert!(out.v >= sat.v_min && out.v <= sat.v_max);
         assert!(out.field.amax() <= sat.b_max * (1.0 + 1e-12));
-        assert!(out.field.dot(&h).abs() <= 1e-12 * out.field.norm().max(1e-30)); // no field along h
+        let along = out.field.dot(&h);
+        let steering = out.field - h * along;
+        if along.abs() > 1e-12 * out.field.norm() {
+            // a field along h (which does not steer) only where the steering part alone
+            // would break the box (docs/decisions/0011)
+            assert!(steering.amax() > sat.b_max, "{steering:?}");
+        }
+        if out.field.amax() >= sat.b_max * (1.0 - 1e-9) && along.abs() > 0.0 {
+            // scaled at the box: the steering part is as large as the box allows in its
+            // direction, min_t ‖P_h B + t h‖_∞ = B_max
+            let (_, g) = steer_controllers::feasibility::least_infinity_norm(&steering, &h);
+            assert!((g - sat.b_max).abs() <= 1e-9 * sat.b_max, "{g}");
+        }
         let free = unsat.control(&p, &h, &r, KAPPA, 0.2).unwrap();
         if !out.saturated && !out.guarded {
             assert!((out.v - free.v).abs() <= 1e-12 * free.v.abs());

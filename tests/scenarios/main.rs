@@ -8,4 +8,5 @@ mod catheter_observer;
 mod identification;
 mod needle_cli;
 mod observed;
+mod paths;
 mod tracking;

@@ -15,12 +15,13 @@
 //! let request = PlanRequest {
 //!     entry_m: [0.0, 0.0, 0.0],
 //!     direction: [0.0, 0.0, 1.0],
-//!     target_m: [0.02, 0.0, 0.08],
-//!     obstacles: vec![Sphere { center_m: [0.008, 0.0, 0.04], radius_m: 0.006 }],
+//!     target_m: [0.0, 0.0, 0.12],
+//!     obstacles: vec![Sphere { center_m: [0.0, 0.0, 0.06], radius_m: 0.004 }], // on the way
 //!     clearance_m: 0.002,
 //! };
 //! let p = plan(&request, &PlannerSettings::default())?;
-//! assert!(p.end_error_m < 1e-4 && p.min_clearance_m >= 0.002 && p.feasibility.feasible);
+//! assert!(p.end_error_m < 1e-4 && p.min_clearance_m >= 0.002);
+//! assert!(p.feasibility.is_some_and(|f| f.feasible));
 //! # Ok::<(), steer_controllers::planner::PlanError>(())
 //! ```
 
