@@ -88,16 +88,7 @@ impl NeedleLimits {
     /// assert!(l.validate().is_err());
     /// ```
     pub fn validate(&self) -> Result<(), ControlError> {
-        let positive = |name: &'static str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(ControlError::Settings {
-                    name,
-                    why: format!("must be finite and positive, got {v}"),
-                })
-            }
-        };
+        use crate::checks::positive;
         positive("kappa", self.kappa)?;
         positive("b_max", self.b_max)?;
         positive("wire_relaxation_length", self.wire_relaxation_length)?;
@@ -252,6 +243,23 @@ pub struct LimitUse {
     pub allowed: f64,
 }
 
+impl LimitUse {
+    /// Records the point `(sigma, position)` when `value/allowed` is the worst ratio so far.
+    fn keep_worse(&mut self, sigma: f64, position_m: [f64; 3], value: f64, allowed: f64) {
+        let ratio = value / allowed;
+        if ratio > self.ratio {
+            *self = Self {
+                ratio,
+                sigma_m: sigma,
+                position_m,
+                value,
+                allowed,
+                ..*self
+            };
+        }
+    }
+}
+
 impl std::fmt::Display for LimitUse {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let unit = match self.limit {
@@ -386,17 +394,7 @@ pub fn check_path(path: &dyn Path, limits: &NeedleLimits) -> Result<Feasibility,
         if k_norm > 0.0 {
             let allowed =
                 limits.curvature_fraction * limits.curvature_bound(&pt.h, &(pt.curvature / k_norm));
-            let ratio = k_norm / allowed;
-            if ratio > curvature.ratio {
-                curvature = LimitUse {
-                    limit: BindingLimit::Curvature,
-                    ratio,
-                    sigma_m: sigma,
-                    position_m,
-                    value: k_norm,
-                    allowed,
-                };
-            }
+            curvature.keep_worse(sigma, position_m, k_norm, allowed);
         }
         if k > 0 {
             // RK4 over [σ − ds, σ] with the tip heading at the ends and the middle
@@ -410,17 +408,7 @@ pub fn check_path(path: &dyn Path, limits: &NeedleLimits) -> Result<Feasibility,
             wire = wire.try_normalize(1e-12).unwrap_or(h1);
         }
         let angle = wire.dot(&pt.h).clamp(-1.0, 1.0).acos().to_degrees();
-        let ratio = angle / angle_allowed;
-        if ratio > wire_angle.ratio {
-            wire_angle = LimitUse {
-                limit: BindingLimit::WireAngle,
-                ratio,
-                sigma_m: sigma,
-                position_m,
-                value: angle,
-                allowed: angle_allowed,
-            };
-        }
+        wire_angle.keep_worse(sigma, position_m, angle, angle_allowed);
     }
     let tolerance = 1.0 + 1e-6;
     Ok(Feasibility {

@@ -11,6 +11,7 @@
 //! - [`planner`]: paths from an entry point and direction to a target around obstacles, within
 //!   those limits.
 
+mod checks;
 mod error;
 pub mod feasibility;
 mod lyapunov;

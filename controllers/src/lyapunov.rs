@@ -13,6 +13,7 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use crate::ControlError;
+use crate::checks::positive;
 
 /// Which form of the law to use.
 ///
@@ -226,26 +227,8 @@ pub struct LyapunovController {
     gamma_b: f64,
 }
 
-fn positive(name: &'static str, v: f64) -> Result<(), ControlError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(ControlError::Settings {
-            name,
-            why: format!("must be finite and > 0, got {v}"),
-        })
-    }
-}
-
 fn finite3(what: &'static str, v: &Vector3<f64>) -> Result<(), ControlError> {
-    if v.iter().all(|x| x.is_finite()) {
-        Ok(())
-    } else {
-        Err(ControlError::Input {
-            what,
-            why: format!("not finite: {v:?}"),
-        })
-    }
+    crate::checks::finite(what, v.as_slice())
 }
 
 fn sgn(x: f64) -> f64 {

@@ -91,6 +91,32 @@ fn planned_insertions_end_within_the_clinical_target() {
     assert!(r.planning_ms.unwrap().median < 50.0);
 }
 
+/// `needle plan` from the origin along +z to `target` (mm), writing `json`.
+fn plan_to(target: &str, json: &std::path::Path, extra: &[&str]) -> std::process::Output {
+    let mut args = vec![
+        "plan",
+        "--entry",
+        "0,0,0",
+        "--direction",
+        "0,0,1",
+        "--target",
+        target,
+        "--json",
+        json.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    needle(&args)
+}
+
+/// Asserts that a command succeeded, showing its stderr otherwise.
+fn succeeded(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 fn needle(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_needle"))
         .args(args)
@@ -104,28 +130,19 @@ fn plan_then_track_from_the_command_line() {
     std::fs::create_dir_all(&dir).unwrap();
     let plan = dir.join("plan.json");
     let png = dir.join("plan.png");
-    let out = needle(&[
-        "plan",
-        "--entry",
-        "0,0,0",
-        "--direction",
-        "0,0,1",
-        "--target",
+    let out = plan_to(
         "0,0,120",
-        "--obstacle",
-        "sphere:0,0,60,4",
-        "--clearance",
-        "2",
-        "--json",
-        plan.to_str().unwrap(),
-        "--plot",
-        png.to_str().unwrap(),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        &plan,
+        &[
+            "--obstacle",
+            "sphere:0,0,60,4",
+            "--clearance",
+            "2",
+            "--plot",
+            png.to_str().unwrap(),
+        ],
     );
+    succeeded(&out);
     let p: serde_json::Value = serde_json::from_slice(&std::fs::read(&plan).unwrap()).unwrap();
     assert_eq!(p["status"], "planned");
     assert!(p["end_error_m"].as_f64().unwrap() < 1e-4);
@@ -144,27 +161,13 @@ fn plan_then_track_from_the_command_line() {
         "--json",
         track.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     let t: serde_json::Value = serde_json::from_slice(&std::fs::read(&track).unwrap()).unwrap();
     assert!(t["final_error_mm"].as_f64().unwrap() < 2.0);
     assert_eq!(t["config"]["trajectory"], "planned");
     // a target 5 mm deep and 30 mm aside is unreachable: a typed outcome and a failing status
     let bad = dir.join("bad.json");
-    let out = needle(&[
-        "plan",
-        "--entry",
-        "0,0,0",
-        "--direction",
-        "0,0,1",
-        "--target",
-        "30,0,5",
-        "--json",
-        bad.to_str().unwrap(),
-    ]);
+    let out = plan_to("30,0,5", &bad, &[]);
     assert!(!out.status.success());
     let b: serde_json::Value = serde_json::from_slice(&std::fs::read(&bad).unwrap()).unwrap();
     assert_eq!(b["status"], "unreachable");
@@ -193,11 +196,7 @@ fn plan_then_track_from_the_command_line() {
         "--json",
         "-",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     let t: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(t["feasibility"]["feasible"], false);
     // a plan whose pieces do not join is rejected with the piece named

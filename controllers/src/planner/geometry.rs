@@ -7,13 +7,13 @@ use serde::{Deserialize, Serialize};
 use crate::ControlError;
 use crate::paths::{Circle, Line, Path};
 
-/// One piece of a planned path.
+/// One piece of a planned path (JSON: `{"kind": "line" | "arc", …fields}`).
 ///
 /// # Example
 /// ```
 /// use nalgebra::Vector3;
-/// use steer_controllers::planner::Segment;
-/// let s = Segment::Line { start_m: [0.0; 3], direction: [0.0, 0.0, 1.0], length_m: 0.01 };
+/// use steer_controllers::planner::{LinePiece, Segment};
+/// let s = Segment::Line(LinePiece { start_m: [0.0; 3], direction: [0.0, 0.0, 1.0], length_m: 0.01 });
 /// let (p, h) = s.end();
 /// assert!((p.z - 0.01).abs() < 1e-15 && h == Vector3::z());
 /// ```
@@ -21,27 +21,49 @@ use crate::paths::{Circle, Line, Path};
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Segment {
     /// A straight segment.
-    Line {
-        /// Start, m.
-        start_m: [f64; 3],
-        /// Unit direction.
-        direction: [f64; 3],
-        /// Length, m.
-        length_m: f64,
-    },
-    /// A circular arc: `center + R (u cos θ + w sin θ)` for `θ ∈ [0, angle]`.
-    Arc {
-        /// Centre, m.
-        center_m: [f64; 3],
-        /// Radius, m.
-        radius_m: f64,
-        /// Unit vector from the centre to the start (`u`).
-        start_dir: [f64; 3],
-        /// Unit heading at the start (`w`, ⊥ `u`).
-        heading: [f64; 3],
-        /// Angle turned, rad.
-        angle_rad: f64,
-    },
+    Line(LinePiece),
+    /// A circular arc.
+    Arc(ArcPiece),
+}
+
+/// A straight segment.
+///
+/// # Example
+/// See [`Segment`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LinePiece {
+    /// Start, m.
+    pub start_m: [f64; 3],
+    /// Unit direction.
+    pub direction: [f64; 3],
+    /// Length, m.
+    pub length_m: f64,
+}
+
+/// A circular arc: `center + R (u cos θ + w sin θ)` for `θ ∈ [0, angle]`.
+///
+/// # Example
+/// ```
+/// use steer_controllers::planner::{ArcPiece, Segment};
+/// let quarter = Segment::Arc(ArcPiece {
+///     center_m: [-0.05, 0.0, 0.0], radius_m: 0.05, start_dir: [1.0, 0.0, 0.0],
+///     heading: [0.0, 0.0, 1.0], angle_rad: std::f64::consts::FRAC_PI_2,
+/// });
+/// let (p, h) = quarter.end();
+/// assert!((p.z - 0.05).abs() < 1e-15 && (h.x + 1.0).abs() < 1e-15);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ArcPiece {
+    /// Centre, m.
+    pub center_m: [f64; 3],
+    /// Radius, m.
+    pub radius_m: f64,
+    /// Unit vector from the centre to the start (`u`).
+    pub start_dir: [f64; 3],
+    /// Unit heading at the start (`w`, ⊥ `u`).
+    pub heading: [f64; 3],
+    /// Angle turned, rad.
+    pub angle_rad: f64,
 }
 
 fn v3(a: &[f64; 3]) -> Vector3<f64> {
@@ -52,6 +74,68 @@ pub(crate) fn arr(v: &Vector3<f64>) -> [f64; 3] {
     [v[0], v[1], v[2]]
 }
 
+impl LinePiece {
+    fn at(&self, s: f64) -> (Vector3<f64>, Vector3<f64>) {
+        (
+            v3(&self.start_m) + v3(&self.direction) * s,
+            v3(&self.direction),
+        )
+    }
+
+    fn distance_to(&self, q: &Vector3<f64>) -> f64 {
+        let (a, d) = (v3(&self.start_m), v3(&self.direction));
+        let s = (q - a).dot(&d).clamp(0.0, self.length_m);
+        (a + d * s - q).norm()
+    }
+
+    fn min_ahead(&self, origin: &Vector3<f64>, normal: &Vector3<f64>) -> f64 {
+        let (a, b) = (self.at(0.0).0, self.at(self.length_m).0);
+        (a - origin).dot(normal).min((b - origin).dot(normal))
+    }
+}
+
+impl ArcPiece {
+    fn at(&self, s: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let (u, w) = (v3(&self.start_dir), v3(&self.heading));
+        let (sn, cs) = (s / self.radius_m).sin_cos();
+        (
+            v3(&self.center_m) + (u * cs + w * sn) * self.radius_m,
+            w * cs - u * sn,
+        )
+    }
+
+    /// Closest point of the full circle if it lies on the arc, else the nearer end.
+    fn distance_to(&self, q: &Vector3<f64>) -> f64 {
+        let (u, w) = (v3(&self.start_dir), v3(&self.heading));
+        let r = q - v3(&self.center_m);
+        let (a, b) = (r.dot(&u), r.dot(&w));
+        let off_plane2 = (r - u * a - w * b).norm_squared();
+        let phi = b.atan2(a).rem_euclid(std::f64::consts::TAU);
+        if phi <= self.angle_rad {
+            ((a.hypot(b) - self.radius_m).powi(2) + off_plane2).sqrt()
+        } else {
+            let start = (self.at(0.0).0 - q).norm();
+            let end = (self.at(self.radius_m * self.angle_rad).0 - q).norm();
+            start.min(end)
+        }
+    }
+
+    /// `(x − o)·n = c + R (α cos θ + β sin θ)`: the minimum is at an end or where the
+    /// derivative vanishes with a positive second derivative.
+    fn min_ahead(&self, origin: &Vector3<f64>, normal: &Vector3<f64>) -> f64 {
+        let (u, w) = (v3(&self.start_dir), v3(&self.heading));
+        let c = (v3(&self.center_m) - origin).dot(normal);
+        let (al, be) = (u.dot(normal) * self.radius_m, w.dot(normal) * self.radius_m);
+        let value = |th: f64| c + al * th.cos() + be * th.sin();
+        let mut best = value(0.0).min(value(self.angle_rad));
+        let th = (-be).atan2(-al).rem_euclid(std::f64::consts::TAU);
+        if th <= self.angle_rad {
+            best = best.min(value(th));
+        }
+        best
+    }
+}
+
 impl Segment {
     /// Length, m.
     ///
@@ -59,12 +143,8 @@ impl Segment {
     /// See [`Segment`].
     pub fn length(&self) -> f64 {
         match self {
-            Self::Line { length_m, .. } => *length_m,
-            Self::Arc {
-                radius_m,
-                angle_rad,
-                ..
-            } => radius_m * angle_rad,
+            Self::Line(l) => l.length_m,
+            Self::Arc(a) => a.radius_m * a.angle_rad,
         }
     }
 
@@ -74,8 +154,8 @@ impl Segment {
     /// See [`Segment`].
     pub fn curvature(&self) -> f64 {
         match self {
-            Self::Line { .. } => 0.0,
-            Self::Arc { radius_m, .. } => 1.0 / radius_m,
+            Self::Line(_) => 0.0,
+            Self::Arc(a) => 1.0 / a.radius_m,
         }
     }
 
@@ -85,23 +165,8 @@ impl Segment {
     /// See [`Segment`].
     pub fn at(&self, s: f64) -> (Vector3<f64>, Vector3<f64>) {
         match self {
-            Self::Line {
-                start_m, direction, ..
-            } => (v3(start_m) + v3(direction) * s, v3(direction)),
-            Self::Arc {
-                center_m,
-                radius_m,
-                start_dir,
-                heading,
-                ..
-            } => {
-                let (u, w) = (v3(start_dir), v3(heading));
-                let (sn, cs) = (s / radius_m).sin_cos();
-                (
-                    v3(center_m) + (u * cs + w * sn) * *radius_m,
-                    w * cs - u * sn,
-                )
-            }
+            Self::Line(l) => l.at(s),
+            Self::Arc(a) => a.at(s),
         }
     }
 
@@ -116,26 +181,11 @@ impl Segment {
     /// The first `s` metres of this piece.
     pub(crate) fn truncated(&self, s: f64) -> Self {
         match *self {
-            Self::Line {
-                start_m, direction, ..
-            } => Self::Line {
-                start_m,
-                direction,
-                length_m: s,
-            },
-            Self::Arc {
-                center_m,
-                radius_m,
-                start_dir,
-                heading,
-                ..
-            } => Self::Arc {
-                center_m,
-                radius_m,
-                start_dir,
-                heading,
-                angle_rad: s / radius_m,
-            },
+            Self::Line(l) => Self::Line(LinePiece { length_m: s, ..l }),
+            Self::Arc(a) => Self::Arc(ArcPiece {
+                angle_rad: s / a.radius_m,
+                ..a
+            }),
         }
     }
 
@@ -144,45 +194,14 @@ impl Segment {
     /// # Example
     /// ```
     /// use nalgebra::Vector3;
-    /// use steer_controllers::planner::Segment;
-    /// let s = Segment::Line { start_m: [0.0; 3], direction: [0.0, 0.0, 1.0], length_m: 0.01 };
+    /// use steer_controllers::planner::{LinePiece, Segment};
+    /// let s = Segment::Line(LinePiece { start_m: [0.0; 3], direction: [0.0, 0.0, 1.0], length_m: 0.01 });
     /// assert!((s.distance_to(&Vector3::new(0.003, 0.0, 0.005)) - 0.003).abs() < 1e-15);
     /// ```
     pub fn distance_to(&self, q: &Vector3<f64>) -> f64 {
         match self {
-            Self::Line {
-                start_m,
-                direction,
-                length_m,
-            } => {
-                let (a, d) = (v3(start_m), v3(direction));
-                let s = (q - a).dot(&d).clamp(0.0, *length_m);
-                (a + d * s - q).norm()
-            }
-            Self::Arc {
-                center_m,
-                radius_m,
-                start_dir,
-                heading,
-                angle_rad,
-            } => {
-                let (u, w) = (v3(start_dir), v3(heading));
-                let r = q - v3(center_m);
-                let (a, b) = (r.dot(&u), r.dot(&w));
-                let off_plane2 = (r - u * a - w * b).norm_squared();
-                let in_plane = a.hypot(b);
-                let mut phi = b.atan2(a);
-                if phi < 0.0 {
-                    phi += std::f64::consts::TAU;
-                }
-                if phi <= *angle_rad {
-                    ((in_plane - radius_m).powi(2) + off_plane2).sqrt()
-                } else {
-                    let start = (self.at(0.0).0 - q).norm();
-                    let end = (self.end().0 - q).norm();
-                    start.min(end)
-                }
-            }
+            Self::Line(l) => l.distance_to(q),
+            Self::Arc(a) => a.distance_to(q),
         }
     }
 
@@ -190,33 +209,8 @@ impl Segment {
     /// plane).
     pub(crate) fn min_ahead(&self, origin: &Vector3<f64>, normal: &Vector3<f64>) -> f64 {
         match self {
-            Self::Line { .. } => {
-                let (a, b) = (self.at(0.0).0, self.end().0);
-                (a - origin).dot(normal).min((b - origin).dot(normal))
-            }
-            Self::Arc {
-                center_m,
-                radius_m,
-                start_dir,
-                heading,
-                angle_rad,
-            } => {
-                // (x − o)·n = c + R (α cos θ + β sin θ): the minimum is at an end or at the
-                // angle where the derivative vanishes with a positive second derivative
-                let (u, w) = (v3(start_dir), v3(heading));
-                let c = (v3(center_m) - origin).dot(normal);
-                let (al, be) = (u.dot(normal) * radius_m, w.dot(normal) * radius_m);
-                let value = |th: f64| c + al * th.cos() + be * th.sin();
-                let mut best = value(0.0).min(value(*angle_rad));
-                let mut th = (-be).atan2(-al);
-                if th < 0.0 {
-                    th += std::f64::consts::TAU;
-                }
-                if th <= *angle_rad {
-                    best = best.min(value(th));
-                }
-                best
-            }
+            Self::Line(l) => l.min_ahead(origin, normal),
+            Self::Arc(a) => a.min_ahead(origin, normal),
         }
     }
 
@@ -226,23 +220,13 @@ impl Segment {
     /// For a non-positive length or radius, or degenerate directions.
     pub(crate) fn to_path(self) -> Result<Box<dyn Path>, ControlError> {
         Ok(match self {
-            Self::Line {
-                start_m,
-                direction,
-                length_m,
-            } => Box::new(Line::new(v3(&start_m), v3(&direction), length_m)?),
-            Self::Arc {
-                center_m,
-                radius_m,
-                start_dir,
-                heading,
-                angle_rad,
-            } => Box::new(Circle::new(
-                v3(&center_m),
-                radius_m,
-                v3(&start_dir),
-                v3(&heading),
-                angle_rad,
+            Self::Line(l) => Box::new(Line::new(v3(&l.start_m), v3(&l.direction), l.length_m)?),
+            Self::Arc(a) => Box::new(Circle::new(
+                v3(&a.center_m),
+                a.radius_m,
+                v3(&a.start_dir),
+                v3(&a.heading),
+                a.angle_rad,
             )?),
         })
     }
@@ -250,6 +234,57 @@ impl Segment {
 
 /// Pieces shorter than this are dropped from a steering result, m.
 const NEGLIGIBLE: f64 = 1e-9;
+
+/// A goal seen from a pose `(p, h)`: straight ahead (or behind), or in the turning plane with
+/// lateral distance `l` along the unit `n` and forward distance `f`.
+enum Seen {
+    /// On the heading's line: the line to it when ahead.
+    OnAxis(Option<Segment>),
+    /// Off it.
+    Aside {
+        n: Vector3<f64>,
+        lateral: f64,
+        forward: f64,
+    },
+}
+
+fn seen(p: &Vector3<f64>, h: &Vector3<f64>, goal: &Vector3<f64>) -> Seen {
+    let d = goal - p;
+    let forward = d.dot(h);
+    let lateral_vec = d - h * forward;
+    let lateral = lateral_vec.norm();
+    if lateral <= 1e-12 * d.norm().max(1e-12) {
+        return Seen::OnAxis((forward > NEGLIGIBLE).then(|| {
+            Segment::Line(LinePiece {
+                start_m: arr(p),
+                direction: arr(h),
+                length_m: forward,
+            })
+        }));
+    }
+    Seen::Aside {
+        n: lateral_vec / lateral,
+        lateral,
+        forward,
+    }
+}
+
+/// The arc from `(p, h)` turning toward `n` at `radius` through `theta`.
+fn arc_from(
+    p: &Vector3<f64>,
+    h: &Vector3<f64>,
+    n: &Vector3<f64>,
+    radius: f64,
+    theta: f64,
+) -> Segment {
+    Segment::Arc(ArcPiece {
+        center_m: arr(&(p + n * radius)),
+        radius_m: radius,
+        start_dir: arr(&-n),
+        heading: arr(h),
+        angle_rad: theta.rem_euclid(std::f64::consts::TAU),
+    })
+}
 
 /// The arc of radius `radius` from pose `(p, h)` turning toward `goal`, then the straight line to
 /// it; `None` when `goal` lies inside the turning circle (or straight behind). A goal straight
@@ -264,20 +299,14 @@ pub(crate) fn arc_then_line(
     goal: &Vector3<f64>,
     radius: f64,
 ) -> Option<Vec<Segment>> {
-    let d = goal - p;
-    let forward = d.dot(h);
-    let lateral_vec = d - h * forward;
-    let lateral = lateral_vec.norm();
-    if lateral <= 1e-12 * d.norm().max(1e-12) {
-        return (forward > NEGLIGIBLE).then(|| {
-            vec![Segment::Line {
-                start_m: arr(p),
-                direction: arr(h),
-                length_m: forward,
-            }]
-        });
-    }
-    let n = lateral_vec / lateral;
+    let (n, lateral, forward) = match seen(p, h, goal) {
+        Seen::OnAxis(line) => return line.map(|l| vec![l]),
+        Seen::Aside {
+            n,
+            lateral,
+            forward,
+        } => (n, lateral, forward),
+    };
     let (qx, qy) = (lateral - radius, forward);
     let dist2 = qx * qx + qy * qy;
     let r2 = radius * radius;
@@ -285,26 +314,18 @@ pub(crate) fn arc_then_line(
         return None;
     }
     let t = (dist2 - r2).max(0.0).sqrt();
-    let mut theta = t.atan2(-radius) - qy.atan2(qx);
-    theta = theta.rem_euclid(std::f64::consts::TAU);
-    let arc = Segment::Arc {
-        center_m: arr(&(p + n * radius)),
-        radius_m: radius,
-        start_dir: arr(&-n),
-        heading: arr(h),
-        angle_rad: theta,
-    };
+    let arc = arc_from(p, h, &n, radius, t.atan2(-radius) - qy.atan2(qx));
     let mut out = Vec::with_capacity(2);
     let (q, hq) = arc.end();
-    if theta * radius > NEGLIGIBLE {
+    if arc.length() > NEGLIGIBLE {
         out.push(arc);
     }
     if t > NEGLIGIBLE {
-        out.push(Segment::Line {
+        out.push(Segment::Line(LinePiece {
             start_m: arr(&q),
             direction: arr(&hq),
             length_m: t,
-        });
+        }));
     }
     (!out.is_empty()).then_some(out)
 }
@@ -317,35 +338,17 @@ pub(crate) fn single_arc(
     h: &Vector3<f64>,
     goal: &Vector3<f64>,
 ) -> Option<(Segment, f64)> {
-    let d = goal - p;
-    let forward = d.dot(h);
-    let lateral_vec = d - h * forward;
-    let lateral = lateral_vec.norm();
-    if lateral <= 1e-12 * d.norm().max(1e-12) {
-        return (forward > NEGLIGIBLE).then(|| {
-            (
-                Segment::Line {
-                    start_m: arr(p),
-                    direction: arr(h),
-                    length_m: forward,
-                },
-                f64::INFINITY,
-            )
-        });
+    match seen(p, h, goal) {
+        Seen::OnAxis(line) => line.map(|l| (l, f64::INFINITY)),
+        Seen::Aside {
+            n,
+            lateral,
+            forward,
+        } => {
+            let radius = (lateral * lateral + forward * forward) / (2.0 * lateral);
+            // the point at angle θ is p + R (1 − cos θ) n + R sin θ h
+            let theta = (forward / radius).atan2(1.0 - lateral / radius);
+            Some((arc_from(p, h, &n, radius, theta), radius))
+        }
     }
-    let n = lateral_vec / lateral;
-    let radius = (lateral * lateral + forward * forward) / (2.0 * lateral);
-    // the point at angle θ is p + R (1 − cos θ) n + R sin θ h
-    let theta = (forward / radius).atan2(1.0 - lateral / radius);
-    let theta = theta.rem_euclid(std::f64::consts::TAU);
-    Some((
-        Segment::Arc {
-            center_m: arr(&(p + n * radius)),
-            radius_m: radius,
-            start_dir: arr(&-n),
-            heading: arr(h),
-            angle_rad: theta,
-        },
-        radius,
-    ))
 }

@@ -28,7 +28,7 @@
 mod geometry;
 mod search;
 
-pub use geometry::Segment;
+pub use geometry::{ArcPiece, LinePiece, Segment};
 pub use search::plan;
 
 use nalgebra::Vector3;

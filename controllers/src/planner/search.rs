@@ -10,6 +10,7 @@ use rand::{RngExt, SeedableRng};
 use super::geometry::{Segment, arc_then_line, arr, single_arc};
 use super::{Plan, PlanError, PlanRequest, PlannerSettings, Sphere, Unreachable};
 use crate::ControlError;
+use crate::checks::{finite, positive};
 use crate::feasibility::check_path;
 
 /// The request in vectors, with the planning radius.
@@ -109,17 +110,6 @@ fn turn(segments: &[Segment]) -> f64 {
     segments.iter().map(|s| s.length() * s.curvature()).sum()
 }
 
-fn finite(what: &'static str, v: &[f64]) -> Result<(), ControlError> {
-    if v.iter().all(|x| x.is_finite()) {
-        Ok(())
-    } else {
-        Err(ControlError::Input {
-            what,
-            why: format!("not finite: {v:?}"),
-        })
-    }
-}
-
 fn check_request(
     request: &PlanRequest,
     settings: &PlannerSettings,
@@ -152,23 +142,8 @@ fn check_request(
             });
         }
     }
-    let positive = |name: &'static str, v: f64| {
-        if v.is_finite() && v > 0.0 {
-            Ok(())
-        } else {
-            Err(ControlError::Settings {
-                name,
-                why: format!("must be finite and positive, got {v}"),
-            })
-        }
-    };
     positive("step_m", settings.step_m)?;
-    if !(settings.max_turn_rad.is_finite() && settings.max_turn_rad > 0.0) {
-        return Err(ControlError::Settings {
-            name: "max_turn_rad",
-            why: format!("must be finite and positive, got {}", settings.max_turn_rad),
-        });
-    }
+    positive("max_turn_rad", settings.max_turn_rad)?;
     if !(0.0..1.0).contains(&settings.goal_bias) {
         return Err(ControlError::Settings {
             name: "goal_bias",

@@ -81,6 +81,9 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
             args.trajectory
         })
     };
+    if args.path.is_none() && args.trajectory == TrackTrajectory::Planned {
+        anyhow::bail!("--trajectory planned needs --path PLAN.json (written by `needle plan`)");
+    }
     let hint = "run with --allow-infeasible to track it anyway";
     let r = match &args.path {
         Some(file) => {
