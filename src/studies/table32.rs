@@ -86,6 +86,9 @@ pub struct Table32Row {
     pub wire_angle_deg: f64,
     /// Seeds that never converged below 1 mm (left out of the means).
     pub never_converged: usize,
+    /// Every run, seed 1 first (for plots; not written to JSON).
+    #[serde(skip)]
+    pub runs: Vec<TrackReport>,
 }
 
 /// Outcome of [`run_table32`].
@@ -169,6 +172,7 @@ pub fn run_table32(cfg: &Table32Config) -> Result<Table32Report, StudyError> {
             curvature_use: feasibility.map_or(f64::NAN, |f| f.curvature.ratio),
             wire_angle_deg: feasibility.map_or(f64::NAN, |f| f.wire_angle.value),
             never_converged: runs.len() - converged.len(),
+            runs,
         });
     }
     let mean_of_averages_mm = rows.iter().map(|r| r.avg_mm.mean).sum::<f64>() / rows.len() as f64;

@@ -349,3 +349,118 @@ pub(crate) fn plan(path: &Path, plan: &steer::controllers::planner::Plan) -> any
     root.present()?;
     Ok(())
 }
+
+/// Table 3.2: per scenario, the target and the needle of seed 1 (x-z, depth downward) and the
+/// error of every seed against time with the thesis's average.
+pub(crate) fn table32(path: &Path, report: &steer::studies::Table32Report) -> anyhow::Result<()> {
+    register_font()?;
+    let root = BitMapBackend::new(path, (1500, 900)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (top, bottom) = root.split_vertically(480);
+    let tops = top.split_evenly((1, 3));
+    let bottoms = bottom.split_evenly((1, 3));
+    for (k, row) in report.rows.iter().enumerate() {
+        let Some(first) = row.runs.first() else {
+            continue;
+        };
+        let target: Vec<(f64, f64)> = first
+            .samples
+            .iter()
+            .map(|s| (s.target[0] * 1e3, s.target[2] * 1e3))
+            .collect();
+        let actual: Vec<(f64, f64)> = first
+            .samples
+            .iter()
+            .map(|s| (s.actual[0] * 1e3, s.actual[2] * 1e3))
+            .collect();
+        let (x_lo, x_hi) = bounds(target.iter().chain(&actual).map(|p| p.0));
+        let (z_lo, z_hi) = bounds(target.iter().chain(&actual).map(|p| p.1));
+        let span = (x_hi - x_lo).max(z_hi - z_lo);
+        let (xm, zm) = (0.5 * (x_lo + x_hi), 0.5 * (z_lo + z_hi));
+        let mut chart = ChartBuilder::on(&tops[k])
+            .caption(
+                format!("{} (seed 1)", row.trajectory.name()),
+                ("sans-serif", 20),
+            )
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(50)
+            .build_cartesian_2d(
+                (xm - span / 2.0)..(xm + span / 2.0),
+                (zm + span / 2.0)..(zm - span / 2.0),
+            )?;
+        chart
+            .configure_mesh()
+            .x_desc("x [mm]")
+            .y_desc("z [mm] (depth)")
+            .draw()?;
+        chart
+            .draw_series(LineSeries::new(target, BLACK.mix(0.5).stroke_width(3)))?
+            .label("target")
+            .legend(|(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.5).stroke_width(3))
+            });
+        chart
+            .draw_series(LineSeries::new(actual, BLUE.stroke_width(1)))?
+            .label("needle tip")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+        chart
+            .configure_series_labels()
+            .border_style(BLACK)
+            .background_style(WHITE.mix(0.9))
+            .draw()?;
+        let t_end = first.duration_s.max(1.0);
+        let top_err = row
+            .runs
+            .iter()
+            .flat_map(|r| r.samples.iter().map(|s| s.error_mm))
+            .fold(row.thesis_mm[2], f64::max)
+            * 1.05;
+        let mut chart = ChartBuilder::on(&bottoms[k])
+            .caption(
+                format!(
+                    "error, {} seeds: avg {:.2} mm (thesis {:.2})",
+                    row.runs.len(),
+                    row.avg_mm.mean,
+                    row.thesis_mm[0]
+                ),
+                ("sans-serif", 18),
+            )
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..t_end, 0.0..top_err)?;
+        chart
+            .configure_mesh()
+            .x_desc("time [s]")
+            .y_desc("|p - p_d| [mm]")
+            .draw()?;
+        for r in &row.runs {
+            chart.draw_series(LineSeries::new(
+                r.samples.iter().map(|s| (s.t, s.error_mm)),
+                RED.mix(0.35),
+            ))?;
+        }
+        chart
+            .draw_series(LineSeries::new(
+                [(0.0, row.thesis_mm[0]), (t_end, row.thesis_mm[0])],
+                BLACK.stroke_width(2),
+            ))?
+            .label("thesis average")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+        chart
+            .draw_series(LineSeries::new(
+                [(0.0, row.avg_mm.mean), (t_end, row.avg_mm.mean)],
+                BLUE.stroke_width(2),
+            ))?
+            .label("our average")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+        chart
+            .configure_series_labels()
+            .border_style(BLACK)
+            .background_style(WHITE.mix(0.9))
+            .draw()?;
+    }
+    root.present()?;
+    Ok(())
+}

@@ -17,6 +17,9 @@ pub(crate) struct Table32Args {
     /// Write the JSON report here (`-` = stdout).
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Write a PNG: each scenario's path (seed 1) and every seed's error against time.
+    #[arg(long)]
+    plot: Option<PathBuf>,
 }
 
 pub(crate) fn run(args: &Table32Args) -> anyhow::Result<()> {
@@ -51,6 +54,9 @@ pub(crate) fn run(args: &Table32Args) -> anyhow::Result<()> {
         "  mean of the averages {:.3} mm [0.52], {:.1} s wall",
         r.mean_of_averages_mm, r.wall_seconds
     );
+    if let Some(file) = &args.plot {
+        crate::plot::table32(file, &r)?;
+    }
     if let Some(target) = &args.json {
         crate::write_json(target, &serde_json::to_value(&r)?)?;
     }
