@@ -142,7 +142,8 @@ fn bad_requests_are_typed_errors() {
     assert!(matches!(plan(&r, &settings), Err(PlanError::Invalid(_))));
 }
 
-/// Targets 40–120 mm deep within 40 mm of the axis, with 0–5 spheres of 3–10 mm radius between.
+/// Random entries (within 50 mm of the origin) and insertion directions; in the entry's frame
+/// targets 40–120 mm deep within 40 mm of the axis, and 0–5 spheres of 3–10 mm radius between.
 fn scene() -> impl Strategy<Value = PlanRequest> {
     let target = (-0.04..0.04f64, -0.04..0.04f64, 0.04..0.12f64);
     let sphere = (
@@ -151,21 +152,42 @@ fn scene() -> impl Strategy<Value = PlanRequest> {
         0.015..0.09f64,
         0.003..0.01f64,
     );
-    (target, prop::collection::vec(sphere, 0..=5), 0.0..0.003f64).prop_map(|(t, obs, clearance)| {
-        PlanRequest {
-            entry_m: [0.0; 3],
-            direction: [0.0, 0.0, 1.0],
-            target_m: [t.0, t.1, t.2],
-            obstacles: obs
-                .into_iter()
-                .map(|(x, y, z, r)| Sphere {
-                    center_m: [x, y, z],
-                    radius_m: r,
-                })
-                .collect(),
-            clearance_m: clearance,
-        }
-    })
+    let entry = (-0.05..0.05f64, -0.05..0.05f64, -0.05..0.05f64);
+    let direction = (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64)
+        .prop_filter("a direction", |d| Vector3::new(d.0, d.1, d.2).norm() > 0.1);
+    (
+        entry,
+        direction,
+        target,
+        prop::collection::vec(sphere, 0..=5),
+        0.0..0.003f64,
+    )
+        .prop_map(|(e, d, t, obs, clearance)| {
+            let e = Vector3::new(e.0, e.1, e.2);
+            let d = Vector3::new(d.0, d.1, d.2).normalize();
+            // the rotation taking +z to d (about z × d)
+            let frame =
+                nalgebra::Rotation3::rotation_between(&Vector3::z(), &d).unwrap_or_else(|| {
+                    nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+                });
+            let place = |x: f64, y: f64, z: f64| {
+                let p = e + frame * Vector3::new(x, y, z);
+                [p[0], p[1], p[2]]
+            };
+            PlanRequest {
+                entry_m: [e[0], e[1], e[2]],
+                direction: [d[0], d[1], d[2]],
+                target_m: place(t.0, t.1, t.2),
+                obstacles: obs
+                    .into_iter()
+                    .map(|(x, y, z, r)| Sphere {
+                        center_m: place(x, y, z),
+                        radius_m: r,
+                    })
+                    .collect(),
+                clearance_m: clearance,
+            }
+        })
 }
 
 /// Every plan over 300 random scenes passes the checks; the share that is reachable is
@@ -198,9 +220,11 @@ fn every_plan_is_feasible_clear_and_on_target() {
                     prop_assert!(sampled_clearance(&path, o) >= r.clearance_m - 1e-6);
                 }
                 // the path stays in the tissue ahead of the entry plane
+                let (e, d) = (Vector3::from(r.entry_m), Vector3::from(r.direction));
                 let n = (path.length() / 1e-4).ceil() as usize;
                 for k in 0..=n {
-                    prop_assert!(path.at(path.length() * k as f64 / n as f64).p.z >= -1e-9);
+                    let p = path.at(path.length() * k as f64 / n as f64).p;
+                    prop_assert!((p - e).dot(&d) >= -1e-9);
                 }
             }
             Err(PlanError::Unreachable(u)) => {
