@@ -7,7 +7,7 @@
 //! when the direct connection is blocked, and a shortcut pass then removes needless waypoints.
 //! Every arc uses at most [`NeedleLimits::planning_curvature`], which keeps both the curvature
 //! and the trailing wire's steady angle within their fractions of the limits in any direction.
-//! The result is checked again by [`check_path`].
+//! The result is checked again by [`check_path`](crate::feasibility::check_path).
 //!
 //! # Example
 //! ```
