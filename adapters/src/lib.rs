@@ -4,8 +4,10 @@
 //! `steer_framework::Sensor` for any plant (truth by adaptive DOP853 under zero-order hold,
 //! optional process and sensor noise, command limits), and [`run_closed_loop`] drives a sensor,
 //! an estimator and a controller against an actuator, calling `safe_stop` on every error and
-//! writing its log incrementally.
+//! writing its log incrementally. [`emns`] drives electromagnetic navigation systems from their
+//! calibration files.
 
+pub mod emns;
 mod runner;
 mod sim;
 
