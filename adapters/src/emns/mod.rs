@@ -4,10 +4,17 @@
 //! - [`Calibration`]: the calibration file (reader with key-path errors).
 //! - [`mpem`]: the forward model — field per ampere of each coil, the field and its gradient for
 //!   given currents, the 8×K actuation matrix, force and torque on a dipole.
+//! - [`minimum_norm`] and [`allocate`]: coil currents for a field (and gradient) at a point,
+//!   without limits (SVD) or within current and power limits (clarabel).
 
+mod allocation;
 mod calibration;
 pub mod mpem;
 
+pub use allocation::{
+    Allocation, AllocationSettings, AllocationStatus, CoilLimits, FieldFit, GradientRequest,
+    allocate, minimum_norm,
+};
 pub use calibration::{Calibration, CalibrationError, Coil, Source};
 
 /// A failure of the eMNS layer.
@@ -31,6 +38,9 @@ pub enum EmnsError {
         /// Currents given.
         given: usize,
     },
+    /// An allocation request or its limits are invalid.
+    #[error("allocation: {0}")]
+    Allocation(String),
     /// An input is not finite.
     #[error("{what} is not finite: {value}")]
     NonFinite {

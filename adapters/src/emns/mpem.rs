@@ -25,6 +25,7 @@ use super::calibration::{Calibration, Coil, Source};
 /// let s = Source { name: "s".into(), position: Vector3::zeros(), direction: Vector3::z(),
 ///                  a: vec![], b: vec![1e-6] };
 /// let b = source_field(&s, &Vector3::new(0.0, 0.0, 0.1));
+/// let b: Vector3<f64> = b;
 /// assert!((b.z - 2e-6 / 1e-3).abs() < 1e-15 && b.x.abs() < 1e-18);
 /// ```
 pub fn source_field<D: Scalar>(source: &Source, p: &Vector3<D>) -> Vector3<D> {
