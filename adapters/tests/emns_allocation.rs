@@ -1,5 +1,9 @@
 //! Current allocation on the OctoMag: exact where reachable, the pseudo-inverse when no limit is
 //! active, every limit kept and the miss reported when out of reach.
+#![expect(
+    clippy::unwrap_used,
+    reason = "test helpers outside #[test] functions unwrap freely"
+)]
 
 use nalgebra::{DMatrix, DVector, Vector3};
 use steer_adapters::emns::{

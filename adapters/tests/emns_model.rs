@@ -1,4 +1,8 @@
 //! The MPEM reader and forward model against closed forms and an independent evaluation.
+#![expect(
+    clippy::unwrap_used,
+    reason = "test helpers outside #[test] functions unwrap freely"
+)]
 
 use nalgebra::{Matrix3, Vector3};
 use serde_json::Value;
