@@ -6,9 +6,15 @@
 //!   given currents, the 8×K actuation matrix, force and torque on a dipole.
 //! - [`minimum_norm`] and [`allocate`]: coil currents for a field (and gradient) at a point,
 //!   without limits (SVD) or within current and power limits (clarabel).
+//! - [`CurrentDriver`] and [`SimulatedDriver`]: the amplifiers (L/R coils, slew, saturation,
+//!   heating and an over-temperature trip).
+//! - [`CoilArray`]: a field command at the estimated tip realised through currents
+//!   (`steer_framework::Actuator`).
 
 mod allocation;
 mod calibration;
+mod coil_array;
+mod driver;
 pub mod mpem;
 
 pub use allocation::{
@@ -16,6 +22,8 @@ pub use allocation::{
     allocate, minimum_norm,
 };
 pub use calibration::{Calibration, CalibrationError, Coil, Source};
+pub use coil_array::{CoilArray, Saturation};
+pub use driver::{CoilModel, CurrentDriver, DriverError, SimulatedDriver};
 
 /// A failure of the eMNS layer.
 ///
