@@ -1,6 +1,5 @@
 //! The simulated coil driver against closed forms: the L/R step response, voltage saturation,
 //! slew, the safe stop's ramp and the thermal trip.
-#![expect(clippy::unwrap_used, reason = "tests unwrap freely")]
 
 use steer_adapters::emns::{CoilModel, CurrentDriver, DriverError, SimulatedDriver};
 
