@@ -202,7 +202,8 @@ fn rows(
 const RANK_TOLERANCE: f64 = 1e-10;
 
 /// The minimum-norm least-squares currents `I = A⁺ b` for the field (and gradient) asked at `p`,
-/// with the rank of `A`; no limits.
+/// with the rank of `A`; no limits. Full row rank goes through a QR of `Aᵀ`, anything else
+/// through the SVD.
 ///
 /// # Errors
 /// [`EmnsError::NonFinite`] for a non-finite request.
@@ -226,17 +227,23 @@ pub fn minimum_norm(
     check_request(field, gradient, p)?;
     let actuation = calibration.actuation(p);
     let (a, b) = rows(&actuation, field, gradient);
-    let svd = a.clone().svd(true, true);
-    let top = svd.singular_values.max();
-    let rank = svd
-        .singular_values
-        .iter()
-        .filter(|s| **s > RANK_TOLERANCE * top)
-        .count();
-    let currents = svd
-        .pseudo_inverse(RANK_TOLERANCE * top)
-        .map_err(|e| EmnsError::Allocation(e.to_string()))?
-        * &b;
+    let (currents, rank, method) = match min_norm_qr(&a, &b) {
+        Some(x) => (x, a.nrows(), "minimum-norm least squares (QR of Aᵀ, full row rank)"),
+        None => {
+            let svd = a.clone().svd(true, true);
+            let top = svd.singular_values.max();
+            let rank = svd
+                .singular_values
+                .iter()
+                .filter(|s| **s > RANK_TOLERANCE * top)
+                .count();
+            let x = svd
+                .pseudo_inverse(RANK_TOLERANCE * top)
+                .map_err(|e| EmnsError::Allocation(e.to_string()))?
+                * &b;
+            (x, rank, "minimum-norm least squares (SVD, rank deficient)")
+        }
+    };
     Ok(report(
         &actuation,
         field,
@@ -244,10 +251,27 @@ pub fn minimum_norm(
         currents.as_slice(),
         None,
         AllocationStatus::Exact,
-        "minimum-norm least squares (SVD)".into(),
+        method.into(),
         rank,
     )
     .with_reach(&b, &a))
+}
+
+/// `x = Q R⁻ᵀ b` from `Aᵀ = Q R`: the minimum-norm solution of `A x = b` when `A` (m × K,
+/// m ≤ K) has full row rank (every `|R_ii|` above the tolerance); `None` otherwise.
+fn min_norm_qr(a: &DMatrix<f64>, b: &DVector<f64>) -> Option<DVector<f64>> {
+    let (m, k) = a.shape();
+    if m > k {
+        return None;
+    }
+    let qr = a.transpose().qr();
+    let r = qr.r();
+    let top = r.diagonal().amax();
+    if top <= 0.0 || r.diagonal().iter().any(|d| d.abs() <= RANK_TOLERANCE * top) {
+        return None;
+    }
+    let y = r.transpose().solve_lower_triangular(b)?;
+    Some(qr.q() * y)
 }
 
 fn check_request(
