@@ -8,6 +8,7 @@ use serde::Serialize;
 use steer_adapters::{
     ClosedLoop, CommandLimits, LoopRecord, RunSettings, SimulatedPlant, run_closed_loop,
 };
+use steer_framework::{Actuator, Sensor};
 use steer_controllers::feasibility::{Feasibility, NeedleLimits, check_path};
 use steer_controllers::paths::{Circle, Line, Path, Piecewise, Spline, rounded_cube};
 use steer_controllers::{LyapunovController, LyapunovLaw, LyapunovSettings, Saturation};
@@ -310,6 +311,7 @@ struct Tracker<'m> {
     period: f64,
     kappa: f64,
     u: SVector<f64, 4>,
+    tip: Option<&'m std::cell::Cell<[f64; 3]>>,
 }
 
 impl ClosedLoop<4, 6> for Tracker<'_> {
@@ -334,6 +336,9 @@ impl ClosedLoop<4, 6> for Tracker<'_> {
             Vector3::new(x[0], x[1], x[2]),
             Vector3::new(x[3], x[4], x[5]),
         );
+        if let Some(tip) = self.tip {
+            tip.set([p[0], p[1], p[2]]);
+        }
         let r = self.path.reference(t, self.speed);
         let out = self
             .controller
@@ -412,15 +417,7 @@ pub fn run_track_path(
     path: &dyn Path,
     x0: SVector<f64, 6>,
 ) -> Result<TrackReport, StudyError> {
-    let feasibility = check_path(path, &track_limits())
-        .map_err(|e| StudyError::Config(format!("feasibility check: {e}")))?;
-    if let Some(violation) = feasibility.violation()
-        && !cfg.allow_infeasible
-    {
-        return Err(StudyError::Infeasible(Box::new(violation)));
-    }
-    let duration = path.length() / cfg.speed;
-    let kappa = DEFAULT_KAPPA_PER_TESLA;
+    let feasibility = checked(cfg, path)?;
     let plant = TipNeedle::default();
     // the camera sees the tip position and axis (thesis Chapter 3)
     let camera = FullState::new(plant.states());
@@ -428,42 +425,100 @@ pub fn run_track_path(
         plant,
         camera,
         x0,
-        SVector::from([kappa]),
+        SVector::from([DEFAULT_KAPPA_PER_TESLA]),
         cfg.camera_hz,
         cfg.seed,
     )
     .map_err(|e| StudyError::Config(e.to_string()))?;
-    let (q, r) = if cfg.noise {
+    if let Some((q, std)) = truth_noise(cfg) {
         device = device
-            .with_process_noise(SMatrix::from_diagonal(
-                &(SVector::from([Q_P, Q_P, Q_P, Q_H, Q_H, Q_H]) * cfg.process_noise_scale),
-            ))
-            .with_sensor_noise(SVector::from([
-                R_P.sqrt(),
-                R_P.sqrt(),
-                R_P.sqrt(),
-                cfg.heading_std,
-                cfg.heading_std,
-                cfg.heading_std,
-            ]));
-        let rh = cfg.heading_std * cfg.heading_std;
-        (
-            SVector::from([Q_P, Q_P, Q_P, Q_H, Q_H, Q_H]) * cfg.process_noise_scale,
-            SVector::from([R_P, R_P, R_P, rh, rh, rh]),
-        )
-    } else {
-        (SVector::repeat(1e-12), SVector::repeat(1e-12))
-    };
-    let saturation = if cfg.saturate {
+            .with_process_noise(SMatrix::from_diagonal(&q))
+            .with_sensor_noise(std);
+    }
+    if cfg.saturate {
         let s = Saturation::thesis();
         device = device.with_limits(CommandLimits {
             lower: SVector::from([0.0, -s.b_max, -s.b_max, -s.b_max]),
             upper: SVector::from([s.v_max, s.b_max, s.b_max, s.b_max]),
         });
-        Some(s)
-    } else {
-        None
+    }
+    close_loop(cfg, path, x0, feasibility, &mut device, None)
+}
+
+/// The path's feasibility, or the refusal when it breaks a limit and `allow_infeasible` is off.
+pub(crate) fn checked(cfg: &TrackConfig, path: &dyn Path) -> Result<Feasibility, StudyError> {
+    let feasibility = check_path(path, &track_limits())
+        .map_err(|e| StudyError::Config(format!("feasibility check: {e}")))?;
+    if let Some(violation) = feasibility.violation()
+        && !cfg.allow_infeasible
+    {
+        return Err(StudyError::Infeasible(Box::new(violation)));
+    }
+    Ok(feasibility)
+}
+
+/// The truth's process noise per second (diagonal) and the camera's standard deviations, when
+/// `cfg.noise` is on.
+pub(crate) fn truth_noise(cfg: &TrackConfig) -> Option<(SVector<f64, 6>, SVector<f64, 6>)> {
+    cfg.noise.then(|| {
+        (
+            SVector::from([Q_P, Q_P, Q_P, Q_H, Q_H, Q_H]) * cfg.process_noise_scale,
+            SVector::from([
+                R_P.sqrt(),
+                R_P.sqrt(),
+                R_P.sqrt(),
+                cfg.heading_std,
+                cfg.heading_std,
+                cfg.heading_std,
+            ]),
+        )
+    })
+}
+
+/// What the tracking loop needs of a simulated device besides commands and readings: the true
+/// state for the log, and how many commands its limits clipped.
+pub(crate) trait TrackedDevice: Actuator<4> + Sensor<6> {
+    /// The true `[p; h]`.
+    fn truth(&self) -> SVector<f64, 6>;
+    /// Commands clipped by the device's limits.
+    fn clipped(&self) -> usize;
+}
+
+impl<P: Plant<6, 4, 1>, M: steer_framework::Measurement<6, 4, 1, 6>> TrackedDevice
+    for SimulatedPlant<P, M, 6, 4, 1, 6>
+{
+    fn truth(&self) -> SVector<f64, 6> {
+        *self.state()
+    }
+    fn clipped(&self) -> usize {
+        self.clipped_commands()
+    }
+}
+
+/// The closed loop of [`run_track_path`] on any device: the EKF (Table 2.2 noise scaled as in
+/// `cfg`), the Lyapunov law (saturated when `cfg.saturate`), control every `cfg.control_period`.
+/// When `tip` is given, the EKF's tip position is written there before every command (where an
+/// eMNS allocates the field).
+pub(crate) fn close_loop<Dev: TrackedDevice>(
+    cfg: &TrackConfig,
+    path: &dyn Path,
+    x0: SVector<f64, 6>,
+    feasibility: Feasibility,
+    device: &mut Dev,
+    tip: Option<&std::cell::Cell<[f64; 3]>>,
+) -> Result<TrackReport, StudyError> {
+    let duration = path.length() / cfg.speed;
+    let kappa = DEFAULT_KAPPA_PER_TESLA;
+    let plant = TipNeedle::default();
+    let camera = FullState::new(plant.states());
+    let (q, r) = match truth_noise(cfg) {
+        Some((q, _)) => {
+            let rh = cfg.heading_std * cfg.heading_std;
+            (q, SVector::from([R_P, R_P, R_P, rh, rh, rh]))
+        }
+        None => (SVector::repeat(1e-12), SVector::repeat(1e-12)),
     };
+    let saturation = cfg.saturate.then(Saturation::thesis);
     let model = StateSpaceModel::new(
         Discretized::new(plant, Rk4),
         SVector::from([kappa]),
@@ -493,18 +548,19 @@ pub fn run_track_path(
         period: cfg.control_period,
         kappa,
         u: SVector::zeros(),
+        tip,
     };
     let mut samples = Vec::new();
     let wall = Instant::now();
     let steps = run_closed_loop(
-        &mut device,
+        device,
         &mut app,
         &RunSettings {
             control_period: cfg.control_period,
             duration,
         },
         &mut |rec, dev| {
-            let x = dev.state();
+            let x = dev.truth();
             let target = [rec.values[0], rec.values[1], rec.values[2]];
             let err = ((x[0] - target[0]).powi(2)
                 + (x[1] - target[1]).powi(2)
@@ -555,7 +611,7 @@ pub fn run_track_path(
         feasibility,
         case_counts,
         control_steps: steps,
-        clipped_commands: device.clipped_commands(),
+        clipped_commands: device.clipped(),
         wall_seconds,
         samples,
     })
