@@ -7,6 +7,7 @@
 mod catheter_track;
 mod compare;
 mod data;
+mod emns_track;
 mod inputs;
 mod montecarlo;
 mod observed;
@@ -21,6 +22,7 @@ pub use catheter_track::{
 };
 pub use compare::{CompareConfig, CompareReport, CompareTrajectory, ModelFit, run_compare};
 pub use data::{NeedleData, SensorPlan, simulate_needle_data};
+pub use emns_track::{EMNS_COILS, EmnsSettings, EmnsTrackReport, run_track_emns};
 pub use inputs::{constant_turn, s_turn};
 pub use montecarlo::{MonteCarloSummary, run_montecarlo};
 pub use observed::{

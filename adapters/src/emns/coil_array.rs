@@ -28,7 +28,7 @@ pub struct Saturation {
 }
 
 /// An eMNS as the needle's field actuator: `command([Bx, By, Bz])` allocates currents for that
-/// field at the last tip estimate ([`CoilArray::set_tip`]) with the gradient request and limits
+/// field (less the file's offset field) at the last tip estimate ([`CoilArray::set_tip`]) with the gradient request and limits
 /// of its settings, and sets them on the driver. A command out of reach is refused (typed
 /// [`IoError::Refused`] naming the miss) unless `saturate` is on; then the best fit within the
 /// limits is applied and the saturation logged.
@@ -124,6 +124,14 @@ impl<D: CurrentDriver> CoilArray<D> {
     /// See [`CoilArray`].
     pub fn saturations(&self) -> &[Saturation] {
         &self.saturations
+    }
+
+    /// Field commands realised so far.
+    ///
+    /// # Example
+    /// See [`CoilArray`].
+    pub fn commands(&self) -> usize {
+        self.commands
     }
 
     /// The last allocation.

@@ -53,6 +53,13 @@ pub(crate) struct TrackArgs {
     /// it; the violation is in the JSON's `feasibility`.
     #[arg(long)]
     allow_infeasible: bool,
+    /// Drive the field through this eMNS (MPEM calibration, 8 coils): the scenario is placed in
+    /// its calibrated box and cut where it leaves it, and also run with a uniform field.
+    #[arg(long, conflicts_with = "path")]
+    emns: Option<PathBuf>,
+    /// Largest current per coil with --emns, A.
+    #[arg(long, default_value_t = 60.0)]
+    max_current: f64,
     /// Write the JSON report here (`-` = stdout; the per-step samples are included).
     #[arg(long)]
     json: Option<PathBuf>,
@@ -83,6 +90,9 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
     };
     if args.path.is_none() && args.trajectory == TrackTrajectory::Planned {
         anyhow::bail!("--trajectory planned needs --path PLAN.json (written by `needle plan`)");
+    }
+    if let Some(file) = &args.emns {
+        return emns(args, &cfg, file);
     }
     let hint = "run with --allow-infeasible to track it anyway";
     let r = match &args.path {
@@ -125,6 +135,53 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
     );
     if let Some(path) = &args.plot {
         crate::plot::track(path, &r)?;
+    }
+    if let Some(target) = &args.json {
+        crate::write_json(target, &serde_json::to_value(&r)?)?;
+    }
+    Ok(())
+}
+
+fn emns(args: &TrackArgs, cfg: &TrackConfig, file: &std::path::Path) -> anyhow::Result<()> {
+    let calibration = steer::adapters::emns::Calibration::load(file)?;
+    let settings = steer::studies::EmnsSettings {
+        max_current_a: args.max_current,
+        ..steer::studies::EmnsSettings::default()
+    };
+    let r = steer::studies::run_track_emns(cfg, &calibration, &settings)?;
+    eprintln!(
+        "needle track {} through {} (noise {}, saturation {}): {:.1} of {:.1} mm tracked from ({:.1}, {:.1}, {:.1}) mm\n  \
+         average error {:.3} mm (uniform field {:.3}), final {:.3} mm (uniform {:.3})\n  \
+         currents peak {:.2} A, RMS {:.2} A; power mean {:.1} W, peak {:.1} W; {} of {} field commands saturated, {} speeds clipped\n  \
+         field error mean {:.3} mT, max {:.3} mT; gradient force on the tip mean {:.3} mN, max {:.3} mN; peak coil {:.1} °C",
+        cfg.trajectory.name(),
+        r.system_name,
+        cfg.noise,
+        cfg.saturate,
+        r.tracked_length_m * 1e3,
+        r.scenario_length_m * 1e3,
+        r.start_m[0] * 1e3,
+        r.start_m[1] * 1e3,
+        r.start_m[2] * 1e3,
+        r.emns.avg_error_mm,
+        r.uniform.avg_error_mm,
+        r.emns.final_error_mm,
+        r.uniform.final_error_mm,
+        r.peak_current_a,
+        r.rms_current_a,
+        r.mean_power_w,
+        r.peak_power_w,
+        r.saturated_commands,
+        r.commands,
+        r.clipped_speeds,
+        r.mean_field_error_t * 1e3,
+        r.max_field_error_t * 1e3,
+        r.mean_force_n * 1e3,
+        r.max_force_n * 1e3,
+        r.peak_temperature_c,
+    );
+    if let Some(path) = &args.plot {
+        crate::plot::track(path, &r.emns)?;
     }
     if let Some(target) = &args.json {
         crate::write_json(target, &serde_json::to_value(&r)?)?;
