@@ -27,7 +27,15 @@ fn bench_emns(c: &mut Criterion) {
         fit: FieldFit::Exact,
     };
     c.bench_function("emns_clarabel_allocation_limits_inactive", |b| {
-        b.iter(|| allocate(&cal, black_box(&field), &GradientRequest::Zero, &p, &settings))
+        b.iter(|| {
+            allocate(
+                &cal,
+                black_box(&field),
+                &GradientRequest::Zero,
+                &p,
+                &settings,
+            )
+        })
     });
     let tight = AllocationSettings {
         limits: CoilLimits::uniform(8, 3.0),
@@ -45,7 +53,15 @@ fn bench_emns(c: &mut Criterion) {
         fit: FieldFit::Exact,
     };
     c.bench_function("emns_clarabel_allocation_power_cone", |b| {
-        b.iter(|| allocate(&cal, black_box(&strong), &GradientRequest::Free, &p, &powered))
+        b.iter(|| {
+            allocate(
+                &cal,
+                black_box(&strong),
+                &GradientRequest::Free,
+                &p,
+                &powered,
+            )
+        })
     });
 }
 

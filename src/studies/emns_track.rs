@@ -7,11 +7,11 @@ use std::cell::Cell;
 
 use nalgebra::{SVector, Vector3};
 use serde::Serialize;
+use steer_adapters::SimulatedPlant;
 use steer_adapters::emns::{
     AllocationSettings, Calibration, CoilArray, CoilLimits, CoilModel, CurrentDriver, FieldFit,
     GradientRequest, SimulatedDriver, mpem::coil_field,
 };
-use steer_adapters::SimulatedPlant;
 use steer_controllers::Saturation;
 use steer_controllers::paths::{Path, PathPoint};
 use steer_framework::{Actuator, IoError, ModelError, Plant, Scalar, Sensor, Signal, Stamped};
@@ -189,7 +189,9 @@ fn place<'p>(
         w[2][0] + margin,
     );
     let offset = target - start;
-    let inside = |p: &Vector3<f64>| (0..3).all(|i| p[i] >= w[i][0] + margin * 0.5 && p[i] <= w[i][1] - margin * 0.5);
+    let inside = |p: &Vector3<f64>| {
+        (0..3).all(|i| p[i] >= w[i][0] + margin * 0.5 && p[i] <= w[i][1] - margin * 0.5)
+    };
     let step = 1e-4;
     let n = (path.length() / step).ceil() as usize;
     let mut length = path.length();
@@ -295,7 +297,10 @@ impl Sensor<6> for EmnsDevice<'_> {
 impl EmnsDevice<'_> {
     fn record(&mut self, currents: &[f64]) -> Result<(), IoError> {
         let x = self.plant.state();
-        let (p, h) = (Vector3::new(x[0], x[1], x[2]), Vector3::new(x[3], x[4], x[5]));
+        let (p, h) = (
+            Vector3::new(x[0], x[1], x[2]),
+            Vector3::new(x[3], x[4], x[5]),
+        );
         let at = self
             .calibration
             .field_and_gradient(currents, &p, true)
@@ -314,7 +319,9 @@ impl EmnsDevice<'_> {
         let field_error = (at.field - self.field_cmd).norm();
         s.sum_field_error += field_error;
         s.max_field_error = s.max_field_error.max(field_error);
-        let force = at.force(&(h.normalize() * self.settings.tip_moment_a_m2)).norm();
+        let force = at
+            .force(&(h.normalize() * self.settings.tip_moment_a_m2))
+            .norm();
         s.sum_force += force;
         s.max_force = s.max_force.max(force);
         s.peak_temperature = self

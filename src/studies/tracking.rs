@@ -8,11 +8,11 @@ use serde::Serialize;
 use steer_adapters::{
     ClosedLoop, CommandLimits, LoopRecord, RunSettings, SimulatedPlant, run_closed_loop,
 };
-use steer_framework::{Actuator, Sensor};
 use steer_controllers::feasibility::{Feasibility, NeedleLimits, check_path};
 use steer_controllers::paths::{Circle, Line, Path, Piecewise, Spline, rounded_cube};
 use steer_controllers::{LyapunovController, LyapunovLaw, LyapunovSettings, Saturation};
 use steer_framework::Plant;
+use steer_framework::{Actuator, Sensor};
 use steer_framework::{Discretized, Gaussian, Rk4, Stamped};
 use steer_observers::{Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, StateSpaceModel};
 use steer_plants::{FullState, TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};

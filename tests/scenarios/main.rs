@@ -5,6 +5,7 @@
 )]
 
 mod catheter_observer;
+mod emns;
 mod identification;
 mod needle_cli;
 mod observed;

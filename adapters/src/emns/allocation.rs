@@ -228,7 +228,11 @@ pub fn minimum_norm(
     let actuation = calibration.actuation(p);
     let (a, b) = rows(&actuation, field, gradient);
     let (currents, rank, method) = match min_norm_qr(&a, &b) {
-        Some(x) => (x, a.nrows(), "minimum-norm least squares (QR of Aᵀ, full row rank)"),
+        Some(x) => (
+            x,
+            a.nrows(),
+            "minimum-norm least squares (QR of Aᵀ, full row rank)",
+        ),
         None => {
             let svd = a.clone().svd(true, true);
             let top = svd.singular_values.max();
