@@ -226,12 +226,15 @@ pub fn catheter_disturbance_walk() -> RandomWalk<3, 4> {
 /// # Ok::<(), steer::studies::StudyError>(())
 /// ```
 pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackReport, StudyError> {
-    let fail = |what: &str, e: &dyn std::fmt::Display| StudyError::Config(format!("{what}: {e}"));
-    // the controller's model: the default catheter without gravity; the truth differs
-    let mut model_params = CatheterParams::default_catheter();
-    model_params.weight_per_length = Vector3::zeros();
-    model_params.magnet_weight = Vector3::zeros();
-    model_params.steps = 20;
+    let mut truth = UniformTruth {
+        tip: CatheterTip::new(truth_params(config), Disturbance::TipOffset),
+        last: None,
+    };
+    run_catheter_loop(config, &mut truth)
+}
+
+/// The truth catheter: the default catheter with the configured stiffness, dipole and gravity.
+pub(crate) fn truth_params(config: &CatheterTrackConfig) -> CatheterParams {
     let mut truth_params = CatheterParams::default_catheter();
     truth_params.ei *= config.stiffness_ratio;
     truth_params.gj *= config.stiffness_ratio;
@@ -240,7 +243,66 @@ pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackR
         truth_params.weight_per_length = Vector3::zeros();
         truth_params.magnet_weight = Vector3::zeros();
     }
-    let truth = CatheterTip::new(truth_params, Disturbance::TipOffset);
+    truth_params
+}
+
+/// Where the truth's tip is at each camera frame, given the held control.
+pub(crate) trait CatheterTruth {
+    /// The true tip at frame time `t` (`frame` s after the previous one) under the held control
+    /// `u`; `update` is true on the frame where the control changed; `estimate` is where the
+    /// tip was last seen.
+    fn tip(
+        &mut self,
+        u: &SVector<f64, 4>,
+        t: f64,
+        frame: f64,
+        update: bool,
+        estimate: &Vector3<f64>,
+    ) -> Result<Vector3<f64>, StudyError>;
+}
+
+/// The uniform field the controller asks for: quasi-static, so the tip moves only when the
+/// control does.
+struct UniformTruth {
+    tip: CatheterTip,
+    last: Option<Vector3<f64>>,
+}
+
+impl CatheterTruth for UniformTruth {
+    fn tip(
+        &mut self,
+        u: &SVector<f64, 4>,
+        t: f64,
+        _frame: f64,
+        update: bool,
+        _estimate: &Vector3<f64>,
+    ) -> Result<Vector3<f64>, StudyError> {
+        match self.last {
+            Some(p) if !update => Ok(p),
+            _ => {
+                let p = self
+                    .tip
+                    .solve_at(&Vector3::zeros(), u, t)
+                    .map_err(|e| StudyError::Config(format!("truth at t = {t:.2} s: {e}")))?
+                    .tip_position;
+                self.last = Some(p);
+                Ok(p)
+            }
+        }
+    }
+}
+
+/// The cube loop of [`run_catheter_track`] against any truth.
+pub(crate) fn run_catheter_loop(
+    config: &CatheterTrackConfig,
+    truth: &mut dyn CatheterTruth,
+) -> Result<CatheterTrackReport, StudyError> {
+    let fail = |what: &str, e: &dyn std::fmt::Display| StudyError::Config(format!("{what}: {e}"));
+    // the controller's model: the default catheter without gravity; the truth differs
+    let mut model_params = CatheterParams::default_catheter();
+    model_params.weight_per_length = Vector3::zeros();
+    model_params.magnet_weight = Vector3::zeros();
+    model_params.steps = 20;
     let cfg = *config;
     let tracking = OutputTracking::new(
         CatheterTip::new(model_params, config.disturbance),
@@ -313,12 +375,13 @@ pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackR
     let duration = path_duration(config);
     let frames = (duration / frame).ceil() as usize;
     let mut samples = Vec::with_capacity(frames + 1);
-    let (mut next_control, mut u, mut tip) = (0.0, u0, Vector3::zeros());
+    let (mut next_control, mut u, mut seen) = (0.0, u0, Vector3::zeros());
     let (mut update_time, mut updates, mut horizon_sum, mut limited) =
         (0.0, 0usize, 0usize, 0usize);
     for f in 0..=frames {
         let t = f as f64 * frame;
-        if t + 1e-12 >= next_control {
+        let update = t + 1e-12 >= next_control;
+        if update {
             let d_hat = if config.closed_loop {
                 observer.belief().mean
             } else {
@@ -334,22 +397,19 @@ pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackR
             limited += usize::from(up.limited);
             u = up.u;
             next_control += config.control_dt;
-            // quasi-static: the truth moves only when the held control does (frame 0 is a tick)
-            tip = truth
-                .solve_at(&Vector3::zeros(), &u, t)
-                .map_err(|e| fail(&format!("truth at t = {t:.2} s"), &e))?
-                .tip_position;
         }
+        let tip = truth.tip(&u, t, frame, update, &seen)?;
         let target = cube_target(config, t);
         let noise = Vector3::from_fn(|_, _| {
             let z: f64 = StandardNormal.sample(&mut rng);
             config.camera_sigma * z
         });
+        seen = tip + noise;
         if config.closed_loop {
             if f > 0 {
                 observer.predict(&u, frame)?;
             }
-            observer.correct(0, (tip + noise).as_slice(), &u)?;
+            observer.correct(0, seen.as_slice(), &u)?;
         }
         let d = observer.belief().mean;
         samples.push(CatheterTrackSample {
