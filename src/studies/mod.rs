@@ -4,6 +4,7 @@
 //! This is application wiring, not algorithms: every estimator used here lives in
 //! `steer_observers`, every model in `steer_plants`.
 
+mod catheter_emns;
 mod catheter_track;
 mod compare;
 mod data;
@@ -16,6 +17,7 @@ mod table21;
 mod table32;
 mod tracking;
 
+pub use catheter_emns::{CatheterEmnsReport, CatheterEmnsSettings, run_catheter_track_emns};
 pub use catheter_track::{
     CatheterTrackConfig, CatheterTrackReport, CatheterTrackSample, catheter_disturbance_walk,
     cube_target, run_catheter_track,

@@ -46,6 +46,14 @@ pub struct TrackArgs {
     /// Where to write a PNG: target against tip (two projections) and error against time.
     #[arg(long)]
     plot: Option<PathBuf>,
+    /// Drive the field through this eMNS (MPEM calibration): the catheter's base is placed so
+    /// that the cube's centre is the calibrated box's centre; the gradient's pull on the tip
+    /// magnet enters the rod as a tip force. Also runs the uniform field for comparison.
+    #[arg(long)]
+    emns: Option<PathBuf>,
+    /// Largest current per coil with --emns, A.
+    #[arg(long, default_value_t = 60.0)]
+    max_current: f64,
 }
 
 /// Options of `catheter demo`.
@@ -98,6 +106,9 @@ pub fn track(args: &TrackArgs) -> anyhow::Result<()> {
         },
         ..CatheterTrackConfig::default()
     };
+    if let Some(file) = &args.emns {
+        return track_emns(args, &config, file);
+    }
     let r = run(&config)?;
     eprintln!(
         "catheter track (cube, {} loop): mean {:.3} mm, max {:.3} mm, final {:.3} mm; {:.3} ms per control update (thesis: 3.3 mm open loop, 0.33 mm closed loop)",
@@ -268,4 +279,64 @@ fn plot(path: &Path, reports: &[&CatheterTrackReport]) -> anyhow::Result<()> {
         .draw()?;
     root.present()?;
     Ok(())
+}
+
+fn track_emns(
+    args: &TrackArgs,
+    config: &CatheterTrackConfig,
+    file: &std::path::Path,
+) -> anyhow::Result<()> {
+    let calibration = steer::adapters::emns::Calibration::load(file)?;
+    let settings = steer::studies::CatheterEmnsSettings {
+        max_current_a: args.max_current,
+        ..steer::studies::CatheterEmnsSettings::default()
+    };
+    let bar = indicatif::ProgressBar::new_spinner();
+    bar.set_message(format!("catheter cube through {}", calibration.system_name));
+    bar.enable_steady_tick(std::time::Duration::from_millis(120));
+    let r = steer::studies::run_catheter_track_emns(config, &calibration, &settings);
+    bar.finish_and_clear();
+    let r = r?;
+    eprintln!(
+        "catheter track (cube, {} loop) through {}: mean {:.3} mm (uniform field {:.3}), max {:.3} mm, final {:.3} mm\n  \
+         currents peak {:.2} A, RMS {:.2} A; gradient force on the tip mean {:.3} mN, max {:.3} mN; {} saturated commands, {} unsettled frames",
+        if config.closed_loop { "closed" } else { "open" },
+        r.system_name,
+        r.emns.mean_error_mm,
+        r.uniform.mean_error_mm,
+        r.emns.max_error_mm,
+        r.emns.final_error_mm,
+        r.peak_current_a,
+        r.rms_current_a,
+        r.mean_force_n * 1e3,
+        r.max_force_n * 1e3,
+        r.saturated_commands,
+        r.unsettled_frames,
+    );
+    if let Some(path) = &args.plot {
+        plot(path, &[&r.emns])?;
+    }
+    let value = json!({
+        "system_name": r.system_name,
+        "base_m": r.base_m,
+        "mean_error_mm": r.emns.mean_error_mm,
+        "max_error_mm": r.emns.max_error_mm,
+        "final_error_mm": r.emns.final_error_mm,
+        "uniform_mean_error_mm": r.uniform.mean_error_mm,
+        "peak_current_a": r.peak_current_a,
+        "rms_current_a": r.rms_current_a,
+        "mean_force_n": r.mean_force_n,
+        "max_force_n": r.max_force_n,
+        "saturated_commands": r.saturated_commands,
+        "unsettled_frames": r.unsettled_frames,
+        "emns": report_json(&r.emns),
+        "uniform": report_json(&r.uniform),
+    });
+    match &args.json {
+        Some(t) => write_json(t, &value),
+        None => {
+            println!("{}", json!({"mean_error_mm": r.emns.mean_error_mm, "uniform_mean_error_mm": r.uniform.mean_error_mm}));
+            Ok(())
+        }
+    }
 }
