@@ -192,3 +192,26 @@ fn the_clinical_array_is_what_its_script_says() {
         assert!((b - d * 1e-3).norm() < 1e-15, "coil {k}: {b}");
     }
 }
+
+#[test]
+fn the_catheter_through_the_octomag_keeps_the_closed_loop_accuracy() {
+    // the cube's centre at the OctoMag's; the gradient pulls on the tip magnet (a tip force in
+    // the rod). Measured: 0.186 mm closed loop (0.136 mm with the uniform field), forces up to
+    // 0.6 mN, every frame's fixed point settled
+    let cal = Calibration::load(&data("octomag.yaml")).unwrap();
+    let settings = steer::studies::CatheterEmnsSettings {
+        max_current_a: 20.0,
+        ..Default::default()
+    };
+    let r = steer::studies::run_catheter_track_emns(
+        &steer::studies::CatheterTrackConfig::default(),
+        &cal,
+        &settings,
+    )
+    .unwrap();
+    assert!(r.emns.mean_error_mm < 0.33, "{}", r.emns.mean_error_mm); // the thesis's closed loop
+    assert!((r.uniform.mean_error_mm - 0.136).abs() < 0.01);
+    assert_eq!(r.unsettled_frames, 0);
+    assert!(r.max_force_n > 1e-4 && r.max_force_n < 2e-3, "{}", r.max_force_n);
+    assert!(r.peak_current_a <= 20.0);
+}
