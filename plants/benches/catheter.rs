@@ -1,5 +1,5 @@
-//! Catheter solves (targets, docs/decisions/0008: warm-started reduced solve ≤ 50 µs at N = 20; full 6-unknown
-//! solve ≤ 150 µs at N = 50; the Jacobian adds ≤ 10 µs).
+//! Catheter solves (targets: docs/decisions/0012, warm-started reduced solve ≤ 15 µs at N = 20 and full
+//! 6-unknown solve ≤ 50 µs at N = 50, with an eMNS field gradient; the Jacobian adds ≤ 10 µs, decision 0008).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Vector3;
@@ -35,6 +35,25 @@ fn bench_catheter(c: &mut Criterion) {
     c.bench_function("full_solve_warm_n50", |b| {
         b.iter(|| solve(&p50, black_box(&nearby), Some(&base50), &full))
     });
+    // with an eMNS field gradient (the OctoMag's order of magnitude, 0.3 T/m): the magnet is
+    // pulled, and the solver shoots on the full wrench
+    let gradient = nalgebra::Matrix3::new(0.1, 0.2, 0.0, 0.2, -0.3, 0.05, 0.0, 0.05, 0.2);
+    let with_gradient = CatheterInput {
+        field_gradient: gradient,
+        ..input
+    };
+    let nearby_gradient = CatheterInput {
+        field_gradient: gradient,
+        ..nearby
+    };
+    for (name, params) in [("n20", &p20), ("n50", &p50)] {
+        let Ok(base) = solve_with_continuation(params, &with_gradient, 10, &settings) else {
+            return;
+        };
+        c.bench_function(&format!("full_solve_warm_{name}_gradient"), |b| {
+            b.iter(|| solve(params, black_box(&nearby_gradient), Some(&base), &settings))
+        });
+    }
     // the Jacobians at a warm-started solution, as a control loop would use them
     let Ok(warm20) = solve(&p20, &nearby, Some(&base20), &settings) else {
         return;
