@@ -458,12 +458,6 @@ pub fn solve(
     let mut norm = r.norm();
     let mut iterations = 0;
     let mut sensitivity: Option<Sensitivity> = None;
-    // a warm start of the same kind lends its (secant-updated) Jacobian to the first steps: no
-    // differencing while the residual keeps falling by half per step (quasi-Newton)
-    let mut borrowed = guess
-        .filter(|g| g.full_wrench == full)
-        .and_then(|g| g.sensitivity.clone())
-        .filter(|s| s.jr.nrows() == x.len() && s.jr.ncols() == x.len());
     // written so that a NaN residual enters the loop and is reported
     while norm.is_nan() || norm > settings.tolerance {
         if iterations >= settings.max_iterations || !norm.is_finite() {
@@ -473,11 +467,7 @@ pub fn solve(
             });
         }
         iterations += 1;
-        let (mut sens, differenced) = match borrowed.take() {
-            Some(s) => (s, false),
-            None => (sensitivity_at(params, input, &x, &r, &end, full, &sc), true),
-        };
-        let before = norm;
+        let mut sens = sensitivity_at(params, input, &x, &r, &end, full, &sc);
         let step = sens
             .jr
             .clone()
@@ -502,12 +492,7 @@ pub fn solve(
             }
             alpha *= 0.5;
         }
-        if norm < 0.5 * before {
-            borrowed = Some(sens.clone());
-        }
-        // only a Jacobian differenced in this solve (and moved one secant step) belongs to the
-        // solution; a borrowed one is left out, and the Jacobian functions recompute it
-        sensitivity = differenced.then_some(sens);
+        sensitivity = Some(sens);
     }
     let (n0, m0) = unknowns(params, input, &x, full, &sc);
     let mut shape = Vec::with_capacity(params.steps + 1);
