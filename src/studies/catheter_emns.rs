@@ -112,7 +112,11 @@ impl CatheterTruth for EmnsTruth<'_> {
             StudyError::Config(format!("{what} at t = {t:.2} s: {e}"))
         };
         if update {
-            let seen = if self.frames == 0 { self.tip } else { *estimate };
+            let seen = if self.frames == 0 {
+                self.tip
+            } else {
+                *estimate
+            };
             self.array.set_tip(seen + self.base);
             self.array
                 .command(&SVector::from([u[1], u[2], u[3]]))
@@ -151,9 +155,7 @@ impl CatheterTruth for EmnsTruth<'_> {
             };
             let moved = (solved.tip_position - self.tip).norm();
             self.tip = solved.tip_position;
-            force = at
-                .force(&(solved.end_rotation * self.params.dipole))
-                .norm();
+            force = at.force(&(solved.end_rotation * self.params.dipole)).norm();
             self.warm = Some(solved);
             if moved < 1e-6 {
                 settled = true;

@@ -212,6 +212,10 @@ fn the_catheter_through_the_octomag_keeps_the_closed_loop_accuracy() {
     assert!(r.emns.mean_error_mm < 0.33, "{}", r.emns.mean_error_mm); // the thesis's closed loop
     assert!((r.uniform.mean_error_mm - 0.136).abs() < 0.01);
     assert_eq!(r.unsettled_frames, 0);
-    assert!(r.max_force_n > 1e-4 && r.max_force_n < 2e-3, "{}", r.max_force_n);
+    assert!(
+        r.max_force_n > 1e-4 && r.max_force_n < 2e-3,
+        "{}",
+        r.max_force_n
+    );
     assert!(r.peak_current_a <= 20.0);
 }

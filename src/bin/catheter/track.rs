@@ -335,7 +335,10 @@ fn track_emns(
     match &args.json {
         Some(t) => write_json(t, &value),
         None => {
-            println!("{}", json!({"mean_error_mm": r.emns.mean_error_mm, "uniform_mean_error_mm": r.uniform.mean_error_mm}));
+            println!(
+                "{}",
+                json!({"mean_error_mm": r.emns.mean_error_mm, "uniform_mean_error_mm": r.uniform.mean_error_mm})
+            );
             Ok(())
         }
     }

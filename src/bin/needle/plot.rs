@@ -2,10 +2,47 @@
 
 use std::path::Path;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use steer::framework::Trajectory;
 
 use crate::common::register_font;
+
+type Chart2d<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The legend box every chart here uses.
+fn legend<'a>(chart: &mut Chart2d<'a, 'a>) -> anyhow::Result<()> {
+    chart
+        .configure_series_labels()
+        .border_style(BLACK)
+        .background_style(WHITE.mix(0.9))
+        .draw()?;
+    Ok(())
+}
+
+/// The target (grey, `width` px) and the needle tip (blue) with their legend.
+fn target_and_tip<'a>(
+    chart: &mut Chart2d<'a, 'a>,
+    target: Vec<(f64, f64)>,
+    actual: Vec<(f64, f64)>,
+    width: u32,
+) -> anyhow::Result<()> {
+    chart
+        .draw_series(LineSeries::new(target, BLACK.mix(0.5).stroke_width(width)))?
+        .label("target")
+        .legend(move |(x, y)| {
+            PathElement::new(
+                vec![(x, y), (x + 20, y)],
+                BLACK.mix(0.5).stroke_width(width),
+            )
+        });
+    chart
+        .draw_series(LineSeries::new(actual, BLUE.stroke_width(1)))?
+        .label("needle tip")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+    legend(chart)
+}
 
 fn bounds(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
@@ -61,11 +98,7 @@ pub(crate) fn s_turn(path: &Path, traj: &Trajectory<9>, kappa: f64) -> anyhow::R
         }))?
         .label("field direction B")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .border_style(BLACK)
-        .background_style(WHITE.mix(0.9))
-        .draw()?;
+    legend(&mut chart)?;
 
     // angles against time (degrees from −y)
     let deg = |x: f64, y: f64| x.atan2(-y).to_degrees();
@@ -215,21 +248,7 @@ pub(crate) fn track(path: &Path, report: &steer::studies::TrackReport) -> anyhow
         .x_desc("x [mm]")
         .y_desc("z [mm]")
         .draw()?;
-    chart
-        .draw_series(LineSeries::new(target, BLACK.mix(0.5).stroke_width(2)))?
-        .label("target")
-        .legend(|(x, y)| {
-            PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.5).stroke_width(2))
-        });
-    chart
-        .draw_series(LineSeries::new(actual, BLUE.stroke_width(1)))?
-        .label("needle tip")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .border_style(BLACK)
-        .background_style(WHITE.mix(0.9))
-        .draw()?;
+    target_and_tip(&mut chart, target, actual, 2)?;
     let err: Vec<(f64, f64)> = report.samples.iter().map(|s| (s.t, s.error_mm)).collect();
     let top = err.iter().map(|e| e.1).fold(0.0, f64::max).max(0.01) * 1.1;
     let t_end = report.duration_s.max(1.0);
@@ -340,11 +359,7 @@ pub(crate) fn plan(path: &Path, plan: &steer::controllers::planner::Plan) -> any
             )))?
             .label("entry")
             .legend(|(x, y)| TriangleMarker::new((x + 10, y), 6, BLACK.filled()));
-        chart
-            .configure_series_labels()
-            .border_style(BLACK)
-            .background_style(WHITE.mix(0.9))
-            .draw()?;
+        legend(&mut chart)?;
     }
     root.present()?;
     Ok(())
@@ -394,21 +409,7 @@ pub(crate) fn table32(path: &Path, report: &steer::studies::Table32Report) -> an
             .x_desc("x [mm]")
             .y_desc("z [mm] (depth)")
             .draw()?;
-        chart
-            .draw_series(LineSeries::new(target, BLACK.mix(0.5).stroke_width(3)))?
-            .label("target")
-            .legend(|(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.5).stroke_width(3))
-            });
-        chart
-            .draw_series(LineSeries::new(actual, BLUE.stroke_width(1)))?
-            .label("needle tip")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
-        chart
-            .configure_series_labels()
-            .border_style(BLACK)
-            .background_style(WHITE.mix(0.9))
-            .draw()?;
+        target_and_tip(&mut chart, target, actual, 3)?;
         let t_end = first.duration_s.max(1.0);
         let top_err = row
             .runs
@@ -455,11 +456,7 @@ pub(crate) fn table32(path: &Path, report: &steer::studies::Table32Report) -> an
             ))?
             .label("our average")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
-        chart
-            .configure_series_labels()
-            .border_style(BLACK)
-            .background_style(WHITE.mix(0.9))
-            .draw()?;
+        legend(&mut chart)?;
     }
     root.present()?;
     Ok(())
