@@ -41,12 +41,7 @@ pub struct CatheterEmnsSettings {
 impl Default for CatheterEmnsSettings {
     fn default() -> Self {
         Self {
-            coil: CoilModel {
-                max_current_a: 60.0,
-                max_voltage_v: 120.0,
-                slew_a_per_s: 2000.0,
-                ..CoilModel::default()
-            },
+            coil: super::emns_track::rig_coil(),
             max_current_a: 60.0,
             gradient: GradientRequest::Free,
             substeps: 4,

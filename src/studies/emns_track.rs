@@ -95,15 +95,21 @@ pub struct EmnsSettings {
     pub margin_m: f64,
 }
 
+/// The coils of the simulated rigs: the default cored coil (1 Ω, 50 mH) behind a 120 V, 60 A
+/// amplifier slewing at 2 kA/s.
+pub(crate) fn rig_coil() -> CoilModel {
+    CoilModel {
+        max_current_a: 60.0,
+        max_voltage_v: 120.0,
+        slew_a_per_s: 2000.0,
+        ..CoilModel::default()
+    }
+}
+
 impl Default for EmnsSettings {
     fn default() -> Self {
         Self {
-            coil: CoilModel {
-                max_current_a: 60.0,
-                max_voltage_v: 120.0,
-                slew_a_per_s: 2000.0,
-                ..CoilModel::default()
-            },
+            coil: rig_coil(),
             max_current_a: 60.0,
             gradient: GradientRequest::Free,
             substeps: 6,

@@ -436,6 +436,7 @@ pub fn allocate(
         .max_power
         .as_ref()
         .map(|(_, r)| r.as_slice());
+    let give_up = |status| failed(&actuation, field, gradient, resistances, status, rank);
     let (solution, solver) = match settings.fit {
         FieldFit::Exact => match solve(&a_s, &b_s, &settings.limits, None) {
             Ok(x) => (x, "clarabel: field as equalities".to_string()),
@@ -448,30 +449,12 @@ pub fn allocate(
                     Err(e) => return Err(e),
                 }
             }
-            Err(status) => {
-                return Ok(failed(
-                    &actuation,
-                    field,
-                    gradient,
-                    resistances,
-                    status,
-                    rank,
-                ));
-            }
+            Err(status) => return Ok(give_up(status)),
         },
         FieldFit::WeightedLeastSquares { weight } => {
             match solve(&a_s, &b_s, &settings.limits, Some(weight)) {
                 Ok(x) => (x, "clarabel: weighted least squares".to_string()),
-                Err(status) => {
-                    return Ok(failed(
-                        &actuation,
-                        field,
-                        gradient,
-                        resistances,
-                        status,
-                        rank,
-                    ));
-                }
+                Err(status) => return Ok(give_up(status)),
             }
         }
     };

@@ -44,6 +44,17 @@ fn target_and_tip<'a>(
     legend(chart)
 }
 
+/// The target's and the true tip's x-z projections, mm.
+fn target_and_actual_xz(
+    samples: &[steer::studies::TrackSample],
+) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+    let xz = |p: &[f64; 3]| (p[0] * 1e3, p[2] * 1e3);
+    (
+        samples.iter().map(|s| xz(&s.target)).collect(),
+        samples.iter().map(|s| xz(&s.actual)).collect(),
+    )
+}
+
 fn bounds(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
         (a.min(v), b.max(v))
@@ -219,16 +230,7 @@ pub(crate) fn track(path: &Path, report: &steer::studies::TrackReport) -> anyhow
     let root = BitMapBackend::new(path, (1200, 560)).into_drawing_area();
     root.fill(&WHITE)?;
     let (left, right) = root.split_horizontally(560);
-    let target: Vec<(f64, f64)> = report
-        .samples
-        .iter()
-        .map(|s| (s.target[0] * 1e3, s.target[2] * 1e3))
-        .collect();
-    let actual: Vec<(f64, f64)> = report
-        .samples
-        .iter()
-        .map(|s| (s.actual[0] * 1e3, s.actual[2] * 1e3))
-        .collect();
+    let (target, actual) = target_and_actual_xz(&report.samples);
     let (x_lo, x_hi) = bounds(target.iter().chain(&actual).map(|p| p.0));
     let (z_lo, z_hi) = bounds(target.iter().chain(&actual).map(|p| p.1));
     let mut chart = ChartBuilder::on(&left)
@@ -378,16 +380,7 @@ pub(crate) fn table32(path: &Path, report: &steer::studies::Table32Report) -> an
         let Some(first) = row.runs.first() else {
             continue;
         };
-        let target: Vec<(f64, f64)> = first
-            .samples
-            .iter()
-            .map(|s| (s.target[0] * 1e3, s.target[2] * 1e3))
-            .collect();
-        let actual: Vec<(f64, f64)> = first
-            .samples
-            .iter()
-            .map(|s| (s.actual[0] * 1e3, s.actual[2] * 1e3))
-            .collect();
+        let (target, actual) = target_and_actual_xz(&first.samples);
         let (x_lo, x_hi) = bounds(target.iter().chain(&actual).map(|p| p.0));
         let (z_lo, z_hi) = bounds(target.iter().chain(&actual).map(|p| p.1));
         let span = (x_hi - x_lo).max(z_hi - z_lo);
