@@ -44,10 +44,11 @@ fn target_and_tip<'a>(
     legend(chart)
 }
 
+/// A projected curve, mm.
+type Curve = Vec<(f64, f64)>;
+
 /// The target's and the true tip's x-z projections, mm.
-fn target_and_actual_xz(
-    samples: &[steer::studies::TrackSample],
-) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+fn target_and_actual_xz(samples: &[steer::studies::TrackSample]) -> (Curve, Curve) {
     let xz = |p: &[f64; 3]| (p[0] * 1e3, p[2] * 1e3);
     (
         samples.iter().map(|s| xz(&s.target)).collect(),
