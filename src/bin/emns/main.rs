@@ -21,7 +21,12 @@ use steer::adapters::emns::{
 
 /// Electromagnetic navigation systems: field, allocation and maps from a calibration file.
 #[derive(Debug, Parser)]
-#[command(name = "emns", version, about, long_about = None)]
+#[command(
+    name = "emns",
+    version,
+    about = "Electromagnetic navigation systems from their MPEM calibration files: field, current allocation, maps (mm, mT, A in; SI JSON out)",
+    long_about = None
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
