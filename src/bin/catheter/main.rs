@@ -20,7 +20,7 @@ use steer::plants::catheter::{
 
 /// Magnetic catheter: quasi-static Cosserat-rod model with a tip magnet in a uniform field.
 #[derive(Debug, Parser)]
-#[command(name = "catheter", version, about, long_about = None)]
+#[command(name = "catheter", version, long_about = None)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

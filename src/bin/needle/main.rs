@@ -24,7 +24,7 @@ pub(crate) use common::write_json;
 
 /// Magnetic needle steering: simulation, identification and control.
 #[derive(Debug, Parser)]
-#[command(name = "needle", version, about, long_about = None)]
+#[command(name = "needle", version, long_about = None)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
