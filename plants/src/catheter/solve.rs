@@ -303,8 +303,24 @@ pub(crate) fn residual(
     full: bool,
     sc: &Scales,
 ) -> (DVector<f64>, RodState) {
+    residual_recording(params, input, x, full, sc, None)
+}
+
+/// [`residual`], recording the node positions into `shape` (cleared first) when given.
+fn residual_recording(
+    params: &CatheterParams,
+    input: &CatheterInput,
+    x: &DVector<f64>,
+    full: bool,
+    sc: &Scales,
+    shape: Option<&mut Vec<Vector3<f64>>>,
+) -> (DVector<f64>, RodState) {
     let (n0, m0) = unknowns(params, input, x, full, sc);
-    let end = params.integrate(&n0, &m0, input.length, None);
+    let shape = shape.map(|s| {
+        s.clear();
+        s
+    });
+    let end = params.integrate(&n0, &m0, input.length, shape);
     (tip_residual(params, input, &end, full, sc), end)
 }
 
@@ -454,7 +470,9 @@ pub fn solve(
             scaled_unknowns(&n0, &m0, full, &sc)
         }
     };
-    let (mut r, mut end) = residual(params, input, &x, full, &sc);
+    let mut shape = Vec::with_capacity(params.steps + 1);
+    let mut trial_shape = Vec::with_capacity(params.steps + 1);
+    let (mut r, mut end) = residual_recording(params, input, &x, full, &sc, Some(&mut shape));
     let mut norm = r.norm();
     let mut iterations = 0;
     let mut sensitivity: Option<Sensitivity> = None;
@@ -480,7 +498,8 @@ pub fn solve(
         let mut alpha = 1.0;
         loop {
             let trial = &x - &step * alpha;
-            let (rt, et) = residual(params, input, &trial, full, &sc);
+            let (rt, et) =
+                residual_recording(params, input, &trial, full, &sc, Some(&mut trial_shape));
             let nt = rt.norm();
             if nt < norm || alpha < 1e-4 {
                 broyden_update(params, &mut sens, &(&trial - &x), &(&rt - &r), &end, &et);
@@ -488,6 +507,7 @@ pub fn solve(
                 r = rt;
                 end = et;
                 norm = nt;
+                std::mem::swap(&mut shape, &mut trial_shape);
                 break;
             }
             alpha *= 0.5;
@@ -495,8 +515,8 @@ pub fn solve(
         sensitivity = Some(sens);
     }
     let (n0, m0) = unknowns(params, input, &x, full, &sc);
-    let mut shape = Vec::with_capacity(params.steps + 1);
-    let end_state = params.integrate(&n0, &m0, input.length, Some(&mut shape));
+    // the accepted iterate's integration is the solution's: no extra pass
+    let end_state = end;
     let heading = end_state.r * Vector3::z();
     Ok(CatheterSolution {
         base_force: n0,
