@@ -316,10 +316,10 @@ fn residual_recording(
     shape: Option<&mut Vec<Vector3<f64>>>,
 ) -> (DVector<f64>, RodState) {
     let (n0, m0) = unknowns(params, input, x, full, sc);
-    let shape = shape.map(|s| {
+    let mut shape = shape;
+    if let Some(s) = shape.as_mut() {
         s.clear();
-        s
-    });
+    }
     let end = params.integrate(&n0, &m0, input.length, shape);
     (tip_residual(params, input, &end, full, sc), end)
 }
