@@ -15,6 +15,7 @@ use steer_plants::catheter::{
 };
 
 use super::catheter_track::{CatheterTruth, run_catheter_loop, truth_params};
+use super::emns_track::CoilUse;
 use super::{CatheterTrackConfig, CatheterTrackReport, StudyError, run_catheter_track};
 
 /// Settings of the catheter loop through an eMNS.
@@ -87,10 +88,7 @@ struct EmnsTruth<'c> {
     warm: Option<CatheterSolution>,
     tip: Vector3<f64>,
     frames: usize,
-    peak_current: f64,
-    sum_current2: f64,
-    sum_force: f64,
-    max_force: f64,
+    coils: CoilUse,
     unsettled: usize,
 }
 
@@ -159,12 +157,7 @@ impl CatheterTruth for EmnsTruth<'_> {
         }
         self.unsettled += usize::from(!settled);
         self.frames += 1;
-        self.peak_current = currents
-            .iter()
-            .fold(self.peak_current, |m, i| m.max(i.abs()));
-        self.sum_current2 += currents.iter().map(|i| i * i).sum::<f64>() / currents.len() as f64;
-        self.sum_force += force;
-        self.max_force = self.max_force.max(force);
+        self.coils.record(&currents, force);
         Ok(self.tip)
     }
 }
@@ -235,23 +228,19 @@ pub fn run_catheter_track_emns(
         warm: None,
         tip: Vector3::from(config.cube_center),
         frames: 0,
-        peak_current: 0.0,
-        sum_current2: 0.0,
-        sum_force: 0.0,
-        max_force: 0.0,
+        coils: CoilUse::default(),
         unsettled: 0,
     };
     let emns = run_catheter_loop(config, &mut truth)?;
-    let n = truth.frames.max(1) as f64;
     Ok(CatheterEmnsReport {
         system_name: calibration.system_name.clone(),
         base_m: [base.x, base.y, base.z],
         emns,
         uniform,
-        peak_current_a: truth.peak_current,
-        rms_current_a: (truth.sum_current2 / n).sqrt(),
-        mean_force_n: truth.sum_force / n,
-        max_force_n: truth.max_force,
+        peak_current_a: truth.coils.peak_current_a(),
+        rms_current_a: truth.coils.rms_current_a(),
+        mean_force_n: truth.coils.mean_force_n(),
+        max_force_n: truth.coils.max_force_n(),
         saturated_commands: truth.array.saturations().len(),
         unsettled_frames: truth.unsettled,
     })

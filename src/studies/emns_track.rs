@@ -237,17 +237,61 @@ struct EmnsDevice<'c> {
     stats: Stats,
 }
 
-#[derive(Default)]
-struct Stats {
+/// Currents and the gradient force on the tip over a run through an eMNS (shared by the
+/// needle and the catheter loops).
+#[derive(Debug, Default)]
+pub(crate) struct CoilUse {
     samples: usize,
     peak_current: f64,
     sum_current2: f64,
+    sum_force: f64,
+    max_force: f64,
+}
+
+impl CoilUse {
+    /// Records one sample of the coil currents (A) and the force on the tip (N).
+    pub(crate) fn record(&mut self, currents: &[f64], force: f64) {
+        self.samples += 1;
+        self.peak_current = currents
+            .iter()
+            .fold(self.peak_current, |m, i| m.max(i.abs()));
+        self.sum_current2 += currents.iter().map(|i| i * i).sum::<f64>() / currents.len() as f64;
+        self.sum_force += force;
+        self.max_force = self.max_force.max(force);
+    }
+
+    fn n(&self) -> f64 {
+        self.samples.max(1) as f64
+    }
+
+    /// Largest |I|, A.
+    pub(crate) fn peak_current_a(&self) -> f64 {
+        self.peak_current
+    }
+
+    /// RMS current over coils and samples, A.
+    pub(crate) fn rms_current_a(&self) -> f64 {
+        (self.sum_current2 / self.n()).sqrt()
+    }
+
+    /// Mean force, N.
+    pub(crate) fn mean_force_n(&self) -> f64 {
+        self.sum_force / self.n()
+    }
+
+    /// Largest force, N.
+    pub(crate) fn max_force_n(&self) -> f64 {
+        self.max_force
+    }
+}
+
+#[derive(Default)]
+struct Stats {
+    coils: CoilUse,
     sum_power: f64,
     peak_power: f64,
     sum_field_error: f64,
     max_field_error: f64,
-    sum_force: f64,
-    max_force: f64,
     peak_temperature: f64,
 }
 
@@ -315,11 +359,8 @@ impl EmnsDevice<'_> {
                 message: e.to_string(),
             })?;
         let s = &mut self.stats;
-        s.samples += 1;
         let r = self.settings.coil.resistance_ohm;
         let power: f64 = currents.iter().map(|i| r * i * i).sum();
-        s.peak_current = currents.iter().fold(s.peak_current, |m, i| m.max(i.abs()));
-        s.sum_current2 += currents.iter().map(|i| i * i).sum::<f64>() / currents.len() as f64;
         s.sum_power += power;
         s.peak_power = s.peak_power.max(power);
         let field_error = (at.field - self.field_cmd).norm();
@@ -328,8 +369,7 @@ impl EmnsDevice<'_> {
         let force = at
             .force(&(h.normalize() * self.settings.tip_moment_a_m2))
             .norm();
-        s.sum_force += force;
-        s.max_force = s.max_force.max(force);
+        s.coils.record(currents, force);
         s.peak_temperature = self
             .array
             .driver()
@@ -448,7 +488,7 @@ pub fn run_track_emns(
     };
     let emns = close_loop(cfg, &placed, x0, feasibility, &mut device, Some(&tip))?;
     let s = &device.stats;
-    let n = s.samples.max(1) as f64;
+    let n = s.coils.n();
     Ok(EmnsTrackReport {
         system_name: calibration.system_name.clone(),
         start_m: [x0[0], x0[1], x0[2]],
@@ -456,8 +496,8 @@ pub fn run_track_emns(
         scenario_length_m: scenario.length(),
         emns,
         uniform,
-        peak_current_a: s.peak_current,
-        rms_current_a: (s.sum_current2 / n).sqrt(),
+        peak_current_a: s.coils.peak_current_a(),
+        rms_current_a: s.coils.rms_current_a(),
         mean_power_w: s.sum_power / n,
         peak_power_w: s.peak_power,
         saturated_commands: device.array.saturations().len(),
@@ -465,8 +505,8 @@ pub fn run_track_emns(
         commands: device.array.commands(),
         mean_field_error_t: s.sum_field_error / n,
         max_field_error_t: s.max_field_error,
-        mean_force_n: s.sum_force / n,
-        max_force_n: s.max_force,
+        mean_force_n: s.coils.mean_force_n(),
+        max_force_n: s.coils.max_force_n(),
         peak_temperature_c: s.peak_temperature,
     })
 }
