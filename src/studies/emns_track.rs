@@ -447,10 +447,10 @@ pub fn run_track_emns(
         cfg.seed,
     )
     .map_err(|e| StudyError::Config(e.to_string()))?;
-    if let Some((q, std)) = truth_noise(cfg) {
+    if let Some(noise) = truth_noise(cfg) {
         truth = truth
-            .with_process_noise(nalgebra::SMatrix::from_diagonal(&q))
-            .with_sensor_noise(std);
+            .with_process_noise(nalgebra::SMatrix::from_diagonal(&noise.q_per_second))
+            .with_sensor_noise(noise.camera_std);
     }
     let mut driver = SimulatedDriver::new(
         vec![

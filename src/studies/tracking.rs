@@ -430,10 +430,10 @@ pub fn run_track_path(
         cfg.seed,
     )
     .map_err(|e| StudyError::Config(e.to_string()))?;
-    if let Some((q, std)) = truth_noise(cfg) {
+    if let Some(noise) = truth_noise(cfg) {
         device = device
-            .with_process_noise(SMatrix::from_diagonal(&q))
-            .with_sensor_noise(std);
+            .with_process_noise(SMatrix::from_diagonal(&noise.q_per_second))
+            .with_sensor_noise(noise.camera_std);
     }
     if cfg.saturate {
         let s = Saturation::thesis();
@@ -457,21 +457,24 @@ pub(crate) fn checked(cfg: &TrackConfig, path: &dyn Path) -> Result<Feasibility,
     Ok(feasibility)
 }
 
-/// The truth's process noise per second (diagonal) and the camera's standard deviations, when
-/// `cfg.noise` is on.
-pub(crate) fn truth_noise(cfg: &TrackConfig) -> Option<(SVector<f64, 6>, SVector<f64, 6>)> {
+/// The Table 2.2 process noise per second (diagonal, scaled) and the camera's standard deviations
+/// and variances (`R_P` exactly, not the square of its root), when `cfg.noise` is on; the
+/// truth simulates them and the EKF assumes them.
+pub(crate) struct TrackNoise {
+    pub(crate) q_per_second: SVector<f64, 6>,
+    pub(crate) camera_std: SVector<f64, 6>,
+    pub(crate) camera_variance: SVector<f64, 6>,
+}
+
+pub(crate) fn truth_noise(cfg: &TrackConfig) -> Option<TrackNoise> {
     cfg.noise.then(|| {
-        (
-            SVector::from([Q_P, Q_P, Q_P, Q_H, Q_H, Q_H]) * cfg.process_noise_scale,
-            SVector::from([
-                R_P.sqrt(),
-                R_P.sqrt(),
-                R_P.sqrt(),
-                cfg.heading_std,
-                cfg.heading_std,
-                cfg.heading_std,
-            ]),
-        )
+        let (rs, hs) = (R_P.sqrt(), cfg.heading_std);
+        let rh = hs * hs;
+        TrackNoise {
+            q_per_second: SVector::from([Q_P, Q_P, Q_P, Q_H, Q_H, Q_H]) * cfg.process_noise_scale,
+            camera_std: SVector::from([rs, rs, rs, hs, hs, hs]),
+            camera_variance: SVector::from([R_P, R_P, R_P, rh, rh, rh]),
+        }
     })
 }
 
@@ -512,10 +515,7 @@ pub(crate) fn close_loop<Dev: TrackedDevice>(
     let plant = TipNeedle::default();
     let camera = FullState::new(plant.states());
     let (q, r) = match truth_noise(cfg) {
-        Some((q, _)) => {
-            let rh = cfg.heading_std * cfg.heading_std;
-            (q, SVector::from([R_P, R_P, R_P, rh, rh, rh]))
-        }
+        Some(noise) => (noise.q_per_second, noise.camera_variance),
         None => (SVector::repeat(1e-12), SVector::repeat(1e-12)),
     };
     let saturation = cfg.saturate.then(Saturation::thesis);
