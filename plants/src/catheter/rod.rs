@@ -142,35 +142,72 @@ impl RodState {
     }
 }
 
-fn hat(u: &Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::new(0.0, -u[2], u[1], u[2], 0.0, -u[0], -u[1], u[0], 0.0)
+/// The reciprocal stiffnesses, formed once per integration so the inner loop multiplies.
+#[derive(Clone, Copy)]
+struct Compliance {
+    bend: f64,
+    twist: f64,
+    shear: f64,
+    stretch: f64,
+}
+
+/// The rates `(p', R', m')` of the rod at one point; `n' = −λg` is constant and handled by the
+/// caller.
+#[derive(Clone, Copy)]
+struct Rates {
+    p: Vector3<f64>,
+    r: Matrix3<f64>,
+    m: Vector3<f64>,
 }
 
 impl CatheterParams {
-    pub(crate) fn derivative(&self, y: &RodState) -> RodState {
-        let m_body = y.r.tr_mul(&y.m);
-        let u = Vector3::new(
-            m_body[0] / self.ei,
-            m_body[1] / self.ei,
-            m_body[2] / self.gj,
-        );
-        let v = match self.model {
-            RodModel::Kirchhoff => Vector3::z(),
+    fn compliance(&self) -> Compliance {
+        Compliance {
+            bend: 1.0 / self.ei,
+            twist: 1.0 / self.gj,
+            shear: 1.0 / self.ga,
+            stretch: 1.0 / self.ea,
+        }
+    }
+
+    /// `p' = R v`, `R' = R û` with `u = K_bt⁻¹ Rᵀ m`, `m' = −p' × n`; `R û` is formed column by
+    /// column (`R û e_j = R (u × e_j)`), and the Kirchhoff `p'` is the third column of `R`.
+    #[inline(always)]
+    fn rates(&self, c: &Compliance, r: &Matrix3<f64>, n: &Vector3<f64>, m: &Vector3<f64>) -> Rates {
+        let m_body = r.tr_mul(m);
+        let u = [m_body[0] * c.bend, m_body[1] * c.bend, m_body[2] * c.twist];
+        let (r0, r1, r2) = (r.column(0), r.column(1), r.column(2));
+        let pdot: Vector3<f64> = match self.model {
+            RodModel::Kirchhoff => r2.into_owned(),
             RodModel::Cosserat => {
-                let n_body = y.r.tr_mul(&y.n);
-                Vector3::new(
-                    n_body[0] / self.ga,
-                    n_body[1] / self.ga,
-                    1.0 + n_body[2] / self.ea,
+                let n_body = r.tr_mul(n);
+                r * Vector3::new(
+                    n_body[0] * c.shear,
+                    n_body[1] * c.shear,
+                    1.0 + n_body[2] * c.stretch,
                 )
             }
         };
-        let pdot = y.r * v;
-        RodState {
+        let rdot = Matrix3::from_columns(&[
+            r1 * u[2] - r2 * u[1],
+            r2 * u[0] - r0 * u[2],
+            r0 * u[1] - r1 * u[0],
+        ]);
+        Rates {
             p: pdot,
-            r: y.r * hat(&u),
+            r: rdot,
+            m: n.cross(&pdot),
+        }
+    }
+
+    /// The right-hand side of the static rod equations at `y`.
+    pub(crate) fn derivative(&self, y: &RodState) -> RodState {
+        let k = self.rates(&self.compliance(), &y.r, &y.n, &y.m);
+        RodState {
+            p: k.p,
+            r: k.r,
             n: -self.weight_per_length,
-            m: -pdot.cross(&y.n),
+            m: k.m,
         }
     }
 
@@ -207,18 +244,24 @@ impl CatheterParams {
     ) -> RodState {
         let steps = self.steps.max(1);
         let h = span / steps as f64;
+        let c = self.compliance();
+        // n' = −λg does not depend on the state: the stages' n are exact, and only (R, m) couple
+        let dn_half = self.weight_per_length * (-h / 2.0);
+        let (half, sixth) = (h / 2.0, h / 6.0);
         let mut y = start;
         visit(&y);
         for _ in 0..steps {
-            let k1 = self.derivative(&y);
-            let k2 = self.derivative(&y.plus(&k1, h / 2.0));
-            let k3 = self.derivative(&y.plus(&k2, h / 2.0));
-            let k4 = self.derivative(&y.plus(&k3, h));
+            let n_mid = y.n + dn_half;
+            let n_end = n_mid + dn_half;
+            let k1 = self.rates(&c, &y.r, &y.n, &y.m);
+            let k2 = self.rates(&c, &(y.r + k1.r * half), &n_mid, &(y.m + k1.m * half));
+            let k3 = self.rates(&c, &(y.r + k2.r * half), &n_mid, &(y.m + k2.m * half));
+            let k4 = self.rates(&c, &(y.r + k3.r * h), &n_end, &(y.m + k3.m * h));
             y = RodState {
-                p: y.p + (k1.p + k2.p * 2.0 + k3.p * 2.0 + k4.p) * (h / 6.0),
-                r: y.r + (k1.r + k2.r * 2.0 + k3.r * 2.0 + k4.r) * (h / 6.0),
-                n: y.n + (k1.n + k2.n * 2.0 + k3.n * 2.0 + k4.n) * (h / 6.0),
-                m: y.m + (k1.m + k2.m * 2.0 + k3.m * 2.0 + k4.m) * (h / 6.0),
+                p: y.p + (k1.p + (k2.p + k3.p) * 2.0 + k4.p) * sixth,
+                r: y.r + (k1.r + (k2.r + k3.r) * 2.0 + k4.r) * sixth,
+                n: n_end,
+                m: y.m + (k1.m + (k2.m + k3.m) * 2.0 + k4.m) * sixth,
             };
             visit(&y);
         }
