@@ -2,14 +2,19 @@
 //!
 //! The edge of the world: [`SimulatedPlant`] implements `steer_framework::Actuator` and
 //! `steer_framework::Sensor` for any plant (truth by adaptive DOP853 under zero-order hold,
-//! optional process and sensor noise, command limits), and [`run_closed_loop`] drives a sensor,
-//! an estimator and a controller against an actuator, calling `safe_stop` on every error and
-//! writing its log incrementally. [`emns`] drives electromagnetic navigation systems from their
+//! optional process and sensor noise, command limits), and [`Runner`] drives sensors, an
+//! estimator, a controller and actuators, calling `safe_stop` on every exit path and writing
+//! its log incrementally. [`emns`] drives electromagnetic navigation systems from their
 //! calibration files.
 
 pub mod emns;
+mod faults;
 mod runner;
 mod sim;
 
-pub use runner::{ClosedLoop, LoopRecord, RunError, RunSettings, run_closed_loop};
-pub use sim::{CommandLimits, SimulatedPlant};
+pub use faults::{ActuatorFaults, FaultyActuator, FaultySensor, SensorFaults};
+pub use runner::{
+    BoxError, ClosedLoop, JsonLinesLog, LatePolicy, LogEntry, Pacing, Rejection, RunEnd, RunError,
+    RunLog, RunSettings, RunSummary, Runner, Safety, SensorCounts, Shared,
+};
+pub use sim::{CommandLimits, OutOfLimits, Saturation, SimulatedPlant};

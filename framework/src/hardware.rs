@@ -52,6 +52,22 @@ pub trait Actuator<const NU: usize> {
     /// # Errors
     /// [`IoError`] when the device cannot confirm the stop.
     fn safe_stop(&mut self) -> Result<(), IoError>;
+
+    /// Sends one command that takes effect at time `t` (seconds on the runner's clock). The
+    /// default ignores the time and calls [`Actuator::command`]; a simulated device first
+    /// advances its truth to `t`, so the zero-order hold starts exactly there.
+    ///
+    /// # Errors
+    /// As [`Actuator::command`].
+    fn command_at(&mut self, t: f64, u: &SVector<f64, NU>) -> Result<(), IoError> {
+        let _ = t;
+        self.command(u)
+    }
+
+    /// The device's name in logs and errors (default `"actuator"`).
+    fn name(&self) -> &str {
+        "actuator"
+    }
 }
 
 /// A device that produces time-stamped readings of `NY` components.
@@ -78,4 +94,29 @@ pub trait Sensor<const NY: usize> {
     /// # Errors
     /// [`IoError`] on timeout, device fault, or the end of a replayed log.
     fn read(&mut self) -> Result<Stamped<SVector<f64, NY>>, IoError>;
+
+    /// The device's name in logs and errors (default `"sensor"`).
+    fn name(&self) -> &str {
+        "sensor"
+    }
+
+    /// The stamp the next reading will carry, when the sensor knows it in advance (simulated and
+    /// replayed sensors); `None` for a live device (the default). A simulated-time runner
+    /// advances its clock to these stamps.
+    fn next_stamp(&self) -> Option<f64> {
+        None
+    }
+
+    /// A reading stamped no later than `now` if one is available, without waiting for one that
+    /// is not. The default reads when [`Sensor::next_stamp`] is due (or unknown, which blocks);
+    /// live devices that receive in the background override it to return what has arrived.
+    ///
+    /// # Errors
+    /// As [`Sensor::read`].
+    fn poll(&mut self, now: f64) -> Result<Option<Stamped<SVector<f64, NY>>>, IoError> {
+        match self.next_stamp() {
+            Some(t) if t > now => Ok(None),
+            _ => self.read().map(Some),
+        }
+    }
 }

@@ -321,6 +321,12 @@ impl Actuator<4> for EmnsDevice<'_> {
 }
 
 impl Sensor<6> for EmnsDevice<'_> {
+    fn next_stamp(&self) -> Option<f64> {
+        // a frame is the last of `substeps` plant samples (summed as the plant steps its clock)
+        let first = self.plant.next_stamp()?;
+        Some((1..self.settings.substeps).fold(first, |t, _| t + self.sub_dt))
+    }
+
     fn read(&mut self) -> Result<Stamped<SVector<f64, 6>>, IoError> {
         let mut last = None;
         for _ in 0..self.settings.substeps {
@@ -450,6 +456,7 @@ pub fn run_track_emns(
     if let Some(noise) = truth_noise(cfg) {
         truth = truth
             .with_process_noise(nalgebra::SMatrix::from_diagonal(&noise.q_per_second))
+            .map_err(|e| StudyError::Config(e.to_string()))?
             .with_sensor_noise(noise.camera_std);
     }
     let mut driver = SimulatedDriver::new(
@@ -473,7 +480,7 @@ pub fn run_track_emns(
         settings.gradient,
         cfg.saturate,
     );
-    let mut device = EmnsDevice {
+    let device = EmnsDevice {
         plant: truth,
         array,
         calibration,
@@ -486,7 +493,7 @@ pub fn run_track_emns(
         clipped_speeds: 0,
         stats: Stats::default(),
     };
-    let emns = close_loop(cfg, &placed, x0, feasibility, &mut device, Some(&tip))?;
+    let (emns, device) = close_loop(cfg, &placed, x0, feasibility, device, Some(&tip))?;
     let s = &device.stats;
     let n = s.coils.n();
     Ok(EmnsTrackReport {

@@ -6,7 +6,8 @@ use std::time::Instant;
 use nalgebra::{DMatrix, SMatrix, SVector, Vector3};
 use serde::Serialize;
 use steer_adapters::{
-    ClosedLoop, CommandLimits, LoopRecord, RunSettings, SimulatedPlant, run_closed_loop,
+    BoxError, ClosedLoop, CommandLimits, LogEntry, OutOfLimits, RunSettings, Runner, Shared,
+    SimulatedPlant,
 };
 use steer_controllers::feasibility::{Feasibility, NeedleLimits, check_path};
 use steer_controllers::paths::{Circle, Line, Path, Piecewise, Spline, rounded_cube};
@@ -314,23 +315,29 @@ struct Tracker<'m> {
     tip: Option<&'m std::cell::Cell<[f64; 3]>>,
 }
 
-impl ClosedLoop<4, 6> for Tracker<'_> {
-    fn measure(
-        &mut self,
-        reading: &Stamped<SVector<f64, 6>>,
-    ) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+/// What the tracking loop logs at each control step.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub(crate) struct TrackStep {
+    target: [f64; 3],
+    v: f64,
+    field_t: f64,
+    case: usize,
+    estimate: [f64; 3],
+}
+
+impl ClosedLoop<4> for Tracker<'_> {
+    type Record = TrackStep;
+
+    fn measure(&mut self, sensor: usize, reading: &Stamped<&[f64]>) -> Result<(), BoxError> {
         let dt = reading.t - self.ekf.time();
         if dt > 0.0 {
             self.ekf.predict(&self.u, dt)?;
         }
-        self.ekf.correct(0, reading.value.as_slice(), &self.u)?;
+        self.ekf.correct(sensor, reading.value, &self.u)?;
         Ok(())
     }
 
-    fn control(
-        &mut self,
-        t: f64,
-    ) -> Result<(SVector<f64, 4>, LoopRecord), Box<dyn std::error::Error + Send + Sync>> {
+    fn control(&mut self, t: f64) -> Result<(SVector<f64, 4>, TrackStep), BoxError> {
         let x = self.ekf.belief().mean;
         let (p, h) = (
             Vector3::new(x[0], x[1], x[2]),
@@ -344,19 +351,12 @@ impl ClosedLoop<4, 6> for Tracker<'_> {
             .controller
             .control(&p, &h, &r, self.kappa, self.period)?;
         self.u = SVector::from([out.v, out.field[0], out.field[1], out.field[2]]);
-        let record = LoopRecord {
-            t,
-            values: vec![
-                r.p[0],
-                r.p[1],
-                r.p[2],
-                out.v,
-                out.field.norm(),
-                out.case.index() as f64,
-                p[0],
-                p[1],
-                p[2],
-            ],
+        let record = TrackStep {
+            target: [r.p[0], r.p[1], r.p[2]],
+            v: out.v,
+            field_t: out.field.norm(),
+            case: out.case.index(),
+            estimate: [p[0], p[1], p[2]],
         };
         Ok((self.u, record))
     }
@@ -433,16 +433,20 @@ pub fn run_track_path(
     if let Some(noise) = truth_noise(cfg) {
         device = device
             .with_process_noise(SMatrix::from_diagonal(&noise.q_per_second))
+            .map_err(|e| StudyError::Config(e.to_string()))?
             .with_sensor_noise(noise.camera_std);
     }
     if cfg.saturate {
         let s = Saturation::thesis();
-        device = device.with_limits(CommandLimits {
-            lower: SVector::from([0.0, -s.b_max, -s.b_max, -s.b_max]),
-            upper: SVector::from([s.v_max, s.b_max, s.b_max, s.b_max]),
-        });
+        device = device.with_limits(
+            CommandLimits {
+                lower: SVector::from([0.0, -s.b_max, -s.b_max, -s.b_max]),
+                upper: SVector::from([s.v_max, s.b_max, s.b_max, s.b_max]),
+            },
+            OutOfLimits::Saturate,
+        );
     }
-    close_loop(cfg, path, x0, feasibility, &mut device, None)
+    close_loop(cfg, path, x0, feasibility, device, None).map(|(report, _)| report)
 }
 
 /// The path's feasibility, or the refusal when it breaks a limit and `allow_infeasible` is off.
@@ -498,18 +502,18 @@ impl<P: Plant<6, 4, 1>, M: steer_framework::Measurement<6, 4, 1, 6>> TrackedDevi
     }
 }
 
-/// The closed loop of [`run_track_path`] on any device: the EKF (Table 2.2 noise scaled as in
-/// `cfg`), the Lyapunov law (saturated when `cfg.saturate`), control every `cfg.control_period`.
-/// When `tip` is given, the EKF's tip position is written there before every command (where an
-/// eMNS allocates the field).
+/// The closed loop of [`run_track_path`] on any device, through the runner: the EKF (Table 2.2
+/// noise scaled as in `cfg`), the Lyapunov law (saturated when `cfg.saturate`), control every
+/// `cfg.control_period`. When `tip` is given, the EKF's tip position is written there before
+/// every command (where an eMNS allocates the field). The device comes back with the report.
 pub(crate) fn close_loop<Dev: TrackedDevice>(
     cfg: &TrackConfig,
     path: &dyn Path,
     x0: SVector<f64, 6>,
     feasibility: Feasibility,
-    device: &mut Dev,
+    device: Dev,
     tip: Option<&std::cell::Cell<[f64; 3]>>,
-) -> Result<TrackReport, StudyError> {
+) -> Result<(TrackReport, Dev), StudyError> {
     let duration = path.length() / cfg.speed;
     let kappa = DEFAULT_KAPPA_PER_TESLA;
     let plant = TipNeedle::default();
@@ -552,34 +556,42 @@ pub(crate) fn close_loop<Dev: TrackedDevice>(
     };
     let mut samples = Vec::new();
     let wall = Instant::now();
-    let steps = run_closed_loop(
-        device,
-        &mut app,
-        &RunSettings {
-            control_period: cfg.control_period,
-            duration,
-        },
-        &mut |rec, dev| {
-            let x = dev.truth();
-            let target = [rec.values[0], rec.values[1], rec.values[2]];
-            let err = ((x[0] - target[0]).powi(2)
-                + (x[1] - target[1]).powi(2)
-                + (x[2] - target[2]).powi(2))
-            .sqrt();
-            samples.push(TrackSample {
-                t: rec.t,
-                target,
-                actual: [x[0], x[1], x[2]],
-                estimate: [rec.values[6], rec.values[7], rec.values[8]],
-                error_mm: err * 1e3,
-                v: rec.values[3],
-                field_t: rec.values[4],
-                case: rec.values[5] as usize,
-            });
+    let device = Shared::new("needle rig", device);
+    let truth = device.clone();
+    let mut runner = Runner::<4>::new(RunSettings::simulated(cfg.control_period, duration))
+        .map_err(|e| StudyError::Config(e.to_string()))?
+        .with_sensor::<_, 6>(device.clone())
+        .with_actuator::<_, 4>(device.clone());
+    let summary = runner
+        .run(&mut app, &mut |entry: &LogEntry<'_, TrackStep>| {
+            if let LogEntry::Step { t, record, .. } = entry {
+                let x = truth
+                    .with(|d| d.truth())
+                    .ok_or_else(|| std::io::Error::other("the device is in use while logging"))?;
+                let target = record.target;
+                let err = ((x[0] - target[0]).powi(2)
+                    + (x[1] - target[1]).powi(2)
+                    + (x[2] - target[2]).powi(2))
+                .sqrt();
+                samples.push(TrackSample {
+                    t: *t,
+                    target,
+                    actual: [x[0], x[1], x[2]],
+                    estimate: record.estimate,
+                    error_mm: err * 1e3,
+                    v: record.v,
+                    field_t: record.field_t,
+                    case: record.case,
+                });
+            }
             Ok(())
-        },
-    )
-    .map_err(|e| StudyError::Config(format!("closed loop: {e}")))?;
+        })
+        .map_err(|e| StudyError::Config(format!("closed loop: {e}")))?;
+    drop((runner, truth));
+    let steps = summary.control_steps;
+    let device = device
+        .into_inner()
+        .map_err(|_| StudyError::Config("the device is still shared after the run".into()))?;
     let wall_seconds = wall.elapsed().as_secs_f64();
     let errors: Vec<f64> = samples.iter().map(|s| s.error_mm).collect();
     let distance_mm = |a: &[f64; 3], b: &[f64; 3]| {
@@ -597,22 +609,25 @@ pub(crate) fn close_loop<Dev: TrackedDevice>(
             case_counts[s.case - 1] += 1;
         }
     }
-    Ok(TrackReport {
-        config: *cfg,
-        path_length_m: path.length(),
-        duration_s: duration,
-        avg_error_mm: stats.avg,
-        converged_avg_error_mm: stats.converged_avg,
-        final_error_mm: stats.final_error,
-        max_error_mm: stats.converged_max,
-        converged_at_s: stats.converged_at.map(|k| samples[k].t),
-        estimation_error_mm,
-        control_error_mm,
-        feasibility,
-        case_counts,
-        control_steps: steps,
-        clipped_commands: device.clipped(),
-        wall_seconds,
-        samples,
-    })
+    Ok((
+        TrackReport {
+            config: *cfg,
+            path_length_m: path.length(),
+            duration_s: duration,
+            avg_error_mm: stats.avg,
+            converged_avg_error_mm: stats.converged_avg,
+            final_error_mm: stats.final_error,
+            max_error_mm: stats.converged_max,
+            converged_at_s: stats.converged_at.map(|k| samples[k].t),
+            estimation_error_mm,
+            control_error_mm,
+            feasibility,
+            case_counts,
+            control_steps: steps,
+            clipped_commands: device.clipped(),
+            wall_seconds,
+            samples,
+        },
+        device,
+    ))
 }

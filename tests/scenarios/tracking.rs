@@ -3,7 +3,7 @@
 
 use nalgebra::SVector;
 use steer::adapters::{
-    ClosedLoop, LoopRecord, RunError, RunSettings, SimulatedPlant, run_closed_loop,
+    BoxError, ClosedLoop, LogEntry, RunError, RunSettings, Runner, Shared, SimulatedPlant,
 };
 use steer::framework::Stamped;
 use steer::plants::{PositionCamera, TipNeedle};
@@ -48,56 +48,49 @@ struct FailingController {
     calls: usize,
 }
 
-impl ClosedLoop<4, 3> for FailingController {
-    fn measure(
-        &mut self,
-        _r: &Stamped<SVector<f64, 3>>,
-    ) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+impl ClosedLoop<4> for FailingController {
+    type Record = f64;
+    fn measure(&mut self, _sensor: usize, _r: &Stamped<&[f64]>) -> Result<(), BoxError> {
         Ok(())
     }
-    fn control(
-        &mut self,
-        t: f64,
-    ) -> Result<(SVector<f64, 4>, LoopRecord), Box<dyn std::error::Error + Send + Sync>> {
+    fn control(&mut self, t: f64) -> Result<(SVector<f64, 4>, f64), BoxError> {
         self.calls += 1;
         if self.calls > 3 {
             return Err("controller diverged".into());
         }
-        Ok((
-            SVector::from([1e-3, 0.0, 0.0, 0.0]),
-            LoopRecord { t, values: vec![t] },
-        ))
+        Ok((SVector::from([1e-3, 0.0, 0.0, 0.0]), t))
     }
 }
 
 #[test]
 fn runner_stops_the_device_safely_and_keeps_the_log_on_an_error() {
-    let mut device = SimulatedPlant::<_, _, 6, 4, 1, 3>::new(
-        TipNeedle::default(),
-        PositionCamera,
-        SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]),
-        SVector::from([455.0]),
-        30.0,
-        0,
-    )
-    .unwrap();
+    let device = Shared::new(
+        "needle",
+        SimulatedPlant::<_, _, 6, 4, 1, 3>::new(
+            TipNeedle::default(),
+            PositionCamera,
+            SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]),
+            SVector::from([455.0]),
+            30.0,
+            0,
+        )
+        .unwrap(),
+    );
     let mut app = FailingController { calls: 0 };
     let mut logged = Vec::new();
-    let err = run_closed_loop(
-        &mut device,
-        &mut app,
-        &RunSettings {
-            control_period: 0.2,
-            duration: 10.0,
-        },
-        &mut |rec, _| {
-            logged.push(rec.t);
+    let err = Runner::<4>::new(RunSettings::simulated(0.2, 10.0))
+        .unwrap()
+        .with_sensor::<_, 3>(device.clone())
+        .with_actuator::<_, 4>(device.clone())
+        .run(&mut app, &mut |e: &LogEntry<'_, f64>| {
+            if let LogEntry::Step { record, .. } = e {
+                logged.push(**record);
+            }
             Ok(())
-        },
-    )
-    .unwrap_err();
+        })
+        .unwrap_err();
     assert!(matches!(err, RunError::Controller { .. }), "{err}");
-    assert!(device.is_stopped());
+    assert_eq!(device.with(|d| d.is_stopped()), Some(true));
     assert_eq!(logged.len(), 3); // every step before the failure was logged
 }
 

@@ -1,0 +1,150 @@
+//! How a run is paced and what it tolerates (docs/decisions/0013-runner.md).
+
+use serde::Serialize;
+
+/// What a wall-clock run does with a control step that starts later than its slot allows.
+///
+/// # Example
+/// ```
+/// assert_eq!(steer_adapters::LatePolicy::default(), steer_adapters::LatePolicy::Hold);
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LatePolicy {
+    /// Run the late step now and restart the schedule from it (the default).
+    #[default]
+    Hold,
+    /// Drop the late step (the actuators keep their last command) and resume at the next slot.
+    Skip,
+    /// End the run: `safe_stop`, then [`crate::RunError::LateStep`].
+    Stop,
+}
+
+/// How the runner's clock advances.
+///
+/// # Example
+/// ```
+/// use steer_adapters::{LatePolicy, Pacing};
+/// let p = Pacing::WallClock { late_policy: LatePolicy::Skip, late_tolerance_s: 0.02, poll_interval_s: 1e-3 };
+/// assert!(matches!(p, Pacing::WallClock { .. }));
+/// assert_eq!(Pacing::default(), Pacing::Simulated);
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Pacing {
+    /// Deterministic and as fast as possible: the clock jumps to the next sensor stamp or
+    /// control slot (the default).
+    #[default]
+    Simulated,
+    /// Real time: control steps are paced by the system's monotonic clock, seconds since the
+    /// run started; steps later than `late_tolerance_s` follow `late_policy`, and the sensors
+    /// are polled every `poll_interval_s` while nothing arrives.
+    WallClock {
+        /// What a late step does.
+        late_policy: LatePolicy,
+        /// How late a step may start before it counts as late, s.
+        late_tolerance_s: f64,
+        /// Sleep between polls when no reading arrived, s.
+        poll_interval_s: f64,
+    },
+}
+
+/// What the runner rejects and when it stops (docs/decisions/0013-runner.md).
+///
+/// Every reading is checked before the estimator sees it, and a rejected one is counted and
+/// logged, never passed on: non-finite values or stamp; a stamp not after the same sensor's
+/// previous one (a stuck or backward clock); a stamp older than the estimator's time (a late
+/// reading from a slower sensor: dropped, not re-filtered); a stamp more than `max_lead_s` ahead
+/// of the runner's clock. A read timeout is counted as a missed reading and the run goes on. A
+/// sensor with no accepted reading for longer than `sensor_timeout_s` ends the run with
+/// `safe_stop`.
+///
+/// # Example
+/// ```
+/// let s = steer_adapters::Safety::default();
+/// assert_eq!((s.sensor_timeout_s, s.max_lead_s), (1.0, 1.0));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Safety {
+    /// Longest silence (no accepted reading) of any sensor before the run stops, s (default 1).
+    pub sensor_timeout_s: f64,
+    /// Largest lead of a stamp over the runner's clock before it is rejected, s (default 1).
+    pub max_lead_s: f64,
+    /// Write every accepted reading to the log, not only the control steps (default off).
+    pub log_readings: bool,
+}
+
+impl Default for Safety {
+    fn default() -> Self {
+        Self {
+            sensor_timeout_s: 1.0,
+            max_lead_s: 1.0,
+            log_readings: false,
+        }
+    }
+}
+
+/// Loop timing, pacing and safety.
+///
+/// # Example
+/// ```
+/// let s = steer_adapters::RunSettings::simulated(0.2, 10.0);
+/// assert_eq!((s.control_period, s.duration), (0.2, 10.0));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RunSettings {
+    /// Control period, s (thesis ≈ 0.2 s, 5 Hz).
+    pub control_period: f64,
+    /// Run length, s.
+    pub duration: f64,
+    /// Simulated time or wall clock.
+    pub pacing: Pacing,
+    /// Rejections and stops.
+    pub safety: Safety,
+}
+
+impl RunSettings {
+    /// Simulated time with the default safety settings.
+    ///
+    /// # Example
+    /// See [`RunSettings`].
+    pub fn simulated(control_period: f64, duration: f64) -> Self {
+        Self {
+            control_period,
+            duration,
+            pacing: Pacing::Simulated,
+            safety: Safety::default(),
+        }
+    }
+
+    pub(crate) fn validate(&self) -> Result<(), String> {
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        if !(positive(self.control_period) && positive(self.duration)) {
+            return Err(format!(
+                "control period {} s and duration {} s must be finite and positive",
+                self.control_period, self.duration
+            ));
+        }
+        if !(positive(self.safety.sensor_timeout_s) && positive(self.safety.max_lead_s)) {
+            return Err(format!(
+                "sensor timeout {} s and maximum stamp lead {} s must be finite and positive",
+                self.safety.sensor_timeout_s, self.safety.max_lead_s
+            ));
+        }
+        if let Pacing::WallClock {
+            late_tolerance_s,
+            poll_interval_s,
+            ..
+        } = self.pacing
+            && !(late_tolerance_s.is_finite()
+                && late_tolerance_s >= 0.0
+                && positive(poll_interval_s))
+        {
+            return Err(format!(
+                "late tolerance {late_tolerance_s} s must be finite and ≥ 0 and poll interval \
+                 {poll_interval_s} s finite and positive"
+            ));
+        }
+        Ok(())
+    }
+}
