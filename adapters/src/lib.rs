@@ -15,6 +15,6 @@ mod sim;
 pub use faults::{ActuatorFaults, FaultyActuator, FaultySensor, SensorFaults};
 pub use runner::{
     BoxError, ClosedLoop, JsonLinesLog, LatePolicy, LogEntry, Pacing, Rejection, RunEnd, RunError,
-    RunLog, RunSettings, RunSummary, Runner, Safety, SensorCounts, Shared,
+    RunLog, RunSettings, RunSummary, Runner, Safety, SensorCounts, Shared, SlotOrder,
 };
 pub use sim::{CommandLimits, OutOfLimits, Saturation, SimulatedPlant};

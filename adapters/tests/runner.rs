@@ -582,6 +582,7 @@ fn wall(policy: LatePolicy) -> RunSettings {
             poll_interval_s: 1e-3,
         },
         safety: Safety::default(),
+        slot_order: steer_adapters::SlotOrder::ReadingsFirst,
     }
 }
 

@@ -212,6 +212,9 @@ pub struct Spline {
     table_s: Vec<f64>,
 }
 
+/// Arc-length table entries per spline segment.
+const TABLE_PER_SEGMENT: usize = 16;
+
 const GAUSS5: [(f64, f64); 5] = [
     (0.0, 0.568_888_888_888_888_9),
     (-0.538_469_310_105_683_1, 0.478_628_670_499_366_5),
@@ -307,11 +310,26 @@ impl Spline {
     }
 
     fn speed(&self, u: f64) -> f64 {
-        self.eval(u).1.norm()
+        self.speed_in(self.segment(u), u)
+    }
+
+    /// `|c′(u)|` on segment `i` (the arc-length quadrature knows its segment: no search, and
+    /// only the first derivative).
+    fn speed_in(&self, i: usize, u: f64) -> f64 {
+        let (u0, u1) = (self.knots[i], self.knots[i + 1]);
+        let h = u1 - u0;
+        let (a, b) = ((u1 - u) / h, (u - u0) / h);
+        let (p0, p1, m0, m1) = (
+            self.points[i],
+            self.points[i + 1],
+            self.second[i],
+            self.second[i + 1],
+        );
+        ((p1 - p0) / h + (m1 * (3.0 * b * b - 1.0) - m0 * (3.0 * a * a - 1.0)) * (h / 6.0)).norm()
     }
 
     fn build_table(&mut self) {
-        let per_segment = 16;
+        let per_segment = TABLE_PER_SEGMENT;
         let mut us = vec![0.0];
         let mut ss = vec![0.0];
         for w in self.knots.windows(2) {
@@ -349,17 +367,19 @@ impl Spline {
             self.table_u[k + 1],
         );
         let mut u = u0 + (u1 - u0) * (s - s0) / (s1 - s0).max(f64::MIN_POSITIVE);
+        // the table's interval k lies in the spline's segment k / TABLE_PER_SEGMENT
+        let segment = (k / TABLE_PER_SEGMENT).min(self.knots.len() - 2);
         // Newton on σ(u) − s with σ(u) = s0 + ∫_{u0}^{u} |c′|
         for _ in 0..3 {
             let mid = 0.5 * (u0 + u);
             let half = 0.5 * (u - u0);
             let len: f64 = GAUSS5
                 .iter()
-                .map(|(x, wt)| wt * self.speed(mid + half * x))
+                .map(|(x, wt)| wt * self.speed_in(segment, mid + half * x))
                 .sum::<f64>()
                 * half;
             let f = s0 + len - s;
-            u -= f / self.speed(u).max(1e-12);
+            u -= f / self.speed_in(segment, u).max(1e-12);
             u = u.clamp(u0, u1);
         }
         u

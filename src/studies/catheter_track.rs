@@ -8,10 +8,11 @@ use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
+use steer_adapters::{BoxError, ClosedLoop, LogEntry, RunSettings, Runner, Shared, SlotOrder};
 use steer_controllers::observed::{
     ControlBounds, ControlProblem, HorizonSettings, ObservedController, OutputTracking,
 };
-use steer_framework::{Gaussian, RandomWalk, Signal};
+use steer_framework::{Actuator, Gaussian, IoError, RandomWalk, Sensor, Signal, Stamped};
 use steer_observers::{Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, StateSpaceModel};
 use steer_plants::catheter::{CatheterParams, CatheterTip, Disturbance};
 
@@ -292,7 +293,132 @@ impl CatheterTruth for UniformTruth {
     }
 }
 
-/// The cube loop of [`run_catheter_track`] against any truth.
+/// The truth behind the runner's ports: the held control, and a 30 Hz camera on the true tip.
+struct CatheterRig<'t> {
+    truth: &'t mut dyn CatheterTruth,
+    u: SVector<f64, 4>,
+    /// The control changed since the last frame.
+    updated: bool,
+    /// Where the camera last saw the tip (the eMNS allocates there).
+    seen: Vector3<f64>,
+    /// The true tip at the last frame.
+    tip: Vector3<f64>,
+    rng: StdRng,
+    camera_sigma: f64,
+    frame: f64,
+    next: usize,
+    /// A failed truth solve, kept with its message for the report.
+    failure: Option<String>,
+}
+
+impl Actuator<4> for CatheterRig<'_> {
+    fn command(&mut self, u: &SVector<f64, 4>) -> Result<(), IoError> {
+        self.u = *u;
+        self.updated = true;
+        Ok(())
+    }
+    fn safe_stop(&mut self) -> Result<(), IoError> {
+        Ok(())
+    }
+}
+
+impl Sensor<3> for CatheterRig<'_> {
+    fn read(&mut self) -> Result<Stamped<SVector<f64, 3>>, IoError> {
+        let t = self.next as f64 * self.frame;
+        let tip = match self
+            .truth
+            .tip(&self.u, t, self.frame, self.updated, &self.seen)
+        {
+            Ok(tip) => tip,
+            Err(e) => {
+                let message = e.to_string();
+                self.failure = Some(message.clone());
+                return Err(IoError::Device {
+                    device: "catheter truth".into(),
+                    message,
+                });
+            }
+        };
+        self.updated = false;
+        let noise = Vector3::from_fn(|_, _| {
+            let z: f64 = StandardNormal.sample(&mut self.rng);
+            self.camera_sigma * z
+        });
+        self.tip = tip;
+        self.seen = tip + noise;
+        self.next += 1;
+        Ok(Stamped {
+            t,
+            value: self.seen,
+        })
+    }
+    fn next_stamp(&self) -> Option<f64> {
+        Some(self.next as f64 * self.frame)
+    }
+}
+
+/// Observed control of the tip and the disturbance observer, as the runner's application; it
+/// records every frame.
+struct CatheterApp<'r, 't> {
+    config: &'r CatheterTrackConfig,
+    controller: ObservedController<RandomWalk<3, 4>, OutputTracking<CatheterTip, 3>, 3, 4, 0>,
+    observer: Ekf<'r, RandomWalk<3, 4>, 3, 4, 0>,
+    rig: Shared<CatheterRig<'t>>,
+    u: SVector<f64, 4>,
+    samples: Vec<CatheterTrackSample>,
+    update_time: f64,
+    updates: usize,
+    horizon_sum: usize,
+    limited: usize,
+}
+
+impl ClosedLoop<4> for CatheterApp<'_, '_> {
+    type Record = ();
+
+    fn control(&mut self, t: f64) -> Result<(SVector<f64, 4>, ()), BoxError> {
+        let d_hat = if self.config.closed_loop {
+            self.observer.belief().mean
+        } else {
+            Vector3::zeros()
+        };
+        let clock = std::time::Instant::now();
+        let up = self
+            .controller
+            .update(&d_hat, t)
+            .map_err(|e| format!("control update at t = {t:.2} s: {e}"))?;
+        self.update_time += clock.elapsed().as_secs_f64();
+        self.updates += 1;
+        self.horizon_sum += up.solution.steps;
+        self.limited += usize::from(up.limited);
+        self.u = up.u;
+        Ok((up.u, ()))
+    }
+
+    fn measure(&mut self, _sensor: usize, reading: &Stamped<&[f64]>) -> Result<(), BoxError> {
+        let u = self.u;
+        if self.config.closed_loop {
+            if reading.t > 0.0 {
+                // one camera period (the frames are evenly spaced)
+                self.observer.predict(&u, 1.0 / self.config.camera_rate)?;
+            }
+            self.observer.correct(0, reading.value, &u)?;
+        }
+        let tip = self
+            .rig
+            .with(|r| r.tip)
+            .ok_or("the rig is in use while recording")?;
+        self.samples.push(CatheterTrackSample {
+            t: reading.t,
+            target: cube_target(self.config, reading.t).into(),
+            tip: tip.into(),
+            controls: u.into(),
+            disturbance: self.observer.belief().mean.into(),
+        });
+        Ok(())
+    }
+}
+
+/// The cube loop of [`run_catheter_track`] against any truth, through the runner.
 pub(crate) fn run_catheter_loop(
     config: &CatheterTrackConfig,
     truth: &mut dyn CatheterTruth,
@@ -342,7 +468,7 @@ pub(crate) fn run_catheter_loop(
     // start on the first target with the model's own inverse: a straight rod at the right length
     let start = cube_target(config, 0.0);
     let u0 = SVector::from([start.x, 0.0, 0.0, 0.0]);
-    let mut controller = ObservedController::new(problem, u0)
+    let controller = ObservedController::new(problem, u0)
         .with_horizon(config.horizon)
         .map_err(|e| StudyError::Config(e.to_string()))?
         .with_bounds(bounds)
@@ -368,58 +494,65 @@ pub(crate) fn run_catheter_loop(
     };
     let prior = Gaussian::new(Vector3::zeros(), Matrix3::identity() * prior_sd * prior_sd)
         .map_err(|e| fail("prior", &e))?;
-    let mut observer = Ekf::new(&observer_model, prior, 0.0, EkfSettings::default())
+    let observer = Ekf::new(&observer_model, prior, 0.0, EkfSettings::default())
         .map_err(|e| fail("disturbance observer", &e))?;
-    let mut rng = StdRng::seed_from_u64(config.seed);
     let frame = 1.0 / config.camera_rate;
     let duration = path_duration(config);
     let frames = (duration / frame).ceil() as usize;
-    let mut samples = Vec::with_capacity(frames + 1);
-    let (mut next_control, mut u, mut seen) = (0.0, u0, Vector3::zeros());
-    let (mut update_time, mut updates, mut horizon_sum, mut limited) =
-        (0.0, 0usize, 0usize, 0usize);
-    for f in 0..=frames {
-        let t = f as f64 * frame;
-        let update = t + 1e-12 >= next_control;
-        if update {
-            let d_hat = if config.closed_loop {
-                observer.belief().mean
-            } else {
-                Vector3::zeros()
-            };
-            let clock = std::time::Instant::now();
-            let up = controller
-                .update(&d_hat, t)
-                .map_err(|e| fail(&format!("control update at t = {t:.2} s"), &e))?;
-            update_time += clock.elapsed().as_secs_f64();
-            updates += 1;
-            horizon_sum += up.solution.steps;
-            limited += usize::from(up.limited);
-            u = up.u;
-            next_control += config.control_dt;
-        }
-        let tip = truth.tip(&u, t, frame, update, &seen)?;
-        let target = cube_target(config, t);
-        let noise = Vector3::from_fn(|_, _| {
-            let z: f64 = StandardNormal.sample(&mut rng);
-            config.camera_sigma * z
-        });
-        seen = tip + noise;
-        if config.closed_loop {
-            if f > 0 {
-                observer.predict(&u, frame)?;
-            }
-            observer.correct(0, seen.as_slice(), &u)?;
-        }
-        let d = observer.belief().mean;
-        samples.push(CatheterTrackSample {
-            t,
-            target: target.into(),
-            tip: tip.into(),
-            controls: u.into(),
-            disturbance: d.into(),
-        });
+    // the camera on the truth: the quasi-static rod settles at once, so a frame at a control
+    // instant sees that step's command (`SlotOrder::ControlFirst`)
+    let rig = Shared::new(
+        "catheter rig",
+        CatheterRig {
+            truth,
+            u: u0,
+            updated: false,
+            seen: Vector3::zeros(),
+            tip: Vector3::zeros(),
+            rng: StdRng::seed_from_u64(config.seed),
+            camera_sigma: config.camera_sigma,
+            frame,
+            next: 0,
+            failure: None,
+        },
+    );
+    let mut app = CatheterApp {
+        config,
+        controller,
+        observer,
+        rig: rig.clone(),
+        u: u0,
+        samples: Vec::with_capacity(frames + 1),
+        update_time: 0.0,
+        updates: 0,
+        horizon_sum: 0,
+        limited: 0,
+    };
+    let settings = RunSettings {
+        slot_order: SlotOrder::ControlFirst,
+        ..RunSettings::simulated(config.control_dt, frames as f64 * frame)
+    };
+    let result = Runner::<4>::new(settings)
+        .map(|r| {
+            r.with_sensor::<_, 3>(rig.clone())
+                .with_actuator::<_, 4>(rig.clone())
+        })
+        .and_then(|mut r| r.run(&mut app, &mut |_: &LogEntry<'_, ()>| Ok(())));
+    if let Err(e) = result {
+        // a failed truth solve surfaces with its own message
+        let failure = rig.with(|r| r.failure.clone()).flatten();
+        return Err(StudyError::Config(
+            failure.unwrap_or_else(|| format!("catheter loop: {e}")),
+        ));
     }
+    let CatheterApp {
+        samples,
+        update_time,
+        updates,
+        horizon_sum,
+        limited,
+        ..
+    } = app;
     let errors: Vec<f64> = samples
         .iter()
         .map(|s| (Vector3::from(s.tip) - Vector3::from(s.target)).norm() * 1e3)

@@ -7,9 +7,10 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use steer_adapters::{BoxError, ClosedLoop, LogEntry, RunSettings, Runner, Safety, Shared};
 use steer_controllers::paths::{Path, Spline};
 use steer_controllers::{LyapunovController, LyapunovLaw, LyapunovSettings, Reference};
-use steer_framework::{Integrator, Rk4, Substeps};
+use steer_framework::{Actuator, Integrator, IoError, Rk4, Sensor, Stamped, Substeps};
 use steer_plants::{TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};
 
 use super::StudyError;
@@ -188,63 +189,143 @@ fn trajectory(seed: u64, index: u64) -> Outcome {
         Ok(c) => c,
         Err(e) => return failed(format!("#{index}: controller: {e}")),
     };
-    let plant = TipNeedle::default();
-    let kappa = SVector::from([DEFAULT_KAPPA_PER_TESLA]);
-    let mut x = SVector::<f64, 6>::from([p0[0], p0[1], p0[2], h0[0], h0[1], h0[2]]);
-    let mut out = Outcome::default();
-    let mut last_error = f64::INFINITY;
-    for k in 0..=resolution {
-        let t = k as f64 * dt;
-        let r: Reference = path.reference(t, SPEED);
+    let x0 = SVector::<f64, 6>::from([p0[0], p0[1], p0[2], h0[0], h0[1], h0[2]]);
+    let truth = Shared::new(
+        "needle truth",
+        Rk4Truth {
+            plant: TipNeedle::default(),
+            kappa: SVector::from([DEFAULT_KAPPA_PER_TESLA]),
+            x: x0,
+            u: SVector::zeros(),
+            dt,
+            k: 0,
+        },
+    );
+    let mut app = Follower {
+        controller,
+        path: &path,
+        x: x0,
+        dt,
+        final_t: resolution as f64 * dt,
+        out: Outcome::default(),
+        last_error: f64::INFINITY,
+    };
+    let settings = RunSettings {
+        // a slow path's samples may be seconds apart
+        safety: Safety {
+            sensor_timeout_s: (3.0 * dt).max(1.0),
+            ..Safety::default()
+        },
+        ..RunSettings::simulated(dt, resolution as f64 * dt)
+    };
+    let run = Runner::<4>::new(settings).map(|r| {
+        r.with_sensor::<_, 6>(truth.clone())
+            .with_actuator::<_, 4>(truth.clone())
+    });
+    let result = run.and_then(|mut r| r.run(&mut app, &mut |_: &LogEntry<'_, ()>| Ok(())));
+    let mut out = app.out;
+    if let Err(e) = result {
+        out.failed = true;
+        out.reason = Some(format!("#{index}: {e}"));
+    }
+    out.final_ok = !out.failed && app.last_error <= 1e-3;
+    out
+}
+
+/// The truth of one trajectory: RK4 over each sample period under the held command, with
+/// sub-steps that turn the heading by at most 0.05 rad each (a fixed count diverges when the
+/// law commands a fast turn); the sensor reads the exact state every period.
+struct Rk4Truth {
+    plant: TipNeedle,
+    kappa: SVector<f64, 1>,
+    x: SVector<f64, 6>,
+    u: SVector<f64, 4>,
+    dt: f64,
+    k: u64,
+}
+
+impl Actuator<4> for Rk4Truth {
+    fn command(&mut self, u: &SVector<f64, 4>) -> Result<(), IoError> {
+        self.u = *u;
+        Ok(())
+    }
+    fn safe_stop(&mut self) -> Result<(), IoError> {
+        self.u = SVector::zeros();
+        Ok(())
+    }
+}
+
+impl Sensor<6> for Rk4Truth {
+    fn read(&mut self) -> Result<Stamped<SVector<f64, 6>>, IoError> {
+        let t = self.k as f64 * self.dt;
+        let field = Vector3::new(self.u[1], self.u[2], self.u[3]);
+        let turn_rate = DEFAULT_KAPPA_PER_TESLA * self.u[0].abs() * field.norm();
+        let substeps = ((turn_rate * self.dt / 0.05).ceil() as usize).clamp(4, 100_000);
+        let failure = |what: String| IoError::Device {
+            device: "needle truth".into(),
+            message: what,
+        };
+        let stepper =
+            Substeps::new(Rk4, substeps).map_err(|e| failure(format!("integrator: {e}")))?;
+        self.x = stepper
+            .step(&self.plant, &self.x, &self.u, &self.kappa, t, self.dt)
+            .map_err(|e| failure(format!("plant at step {}, t = {t:.1} s: {e}", self.k)))?;
+        self.k += 1;
+        Ok(Stamped {
+            t: self.k as f64 * self.dt,
+            value: self.x,
+        })
+    }
+    fn next_stamp(&self) -> Option<f64> {
+        Some((self.k + 1) as f64 * self.dt)
+    }
+}
+
+/// The Lyapunov law along the path from the exact state; every slot counts one point, and the
+/// last slot (the end of the path) only measures.
+struct Follower<'p> {
+    controller: LyapunovController,
+    path: &'p Spline,
+    x: SVector<f64, 6>,
+    dt: f64,
+    final_t: f64,
+    out: Outcome,
+    last_error: f64,
+}
+
+impl ClosedLoop<4> for Follower<'_> {
+    type Record = ();
+
+    fn measure(&mut self, _sensor: usize, reading: &Stamped<&[f64]>) -> Result<(), BoxError> {
+        self.x = SVector::from_column_slice(reading.value);
+        Ok(())
+    }
+
+    fn control(&mut self, t: f64) -> Result<(SVector<f64, 4>, ()), BoxError> {
+        let r: Reference = self.path.reference(t, SPEED);
+        let x = &self.x;
         let (p, h) = (
             Vector3::new(x[0], x[1], x[2]),
             Vector3::new(x[3], x[4], x[5]),
         );
         let err = (p - r.p).norm();
-        out.points += 1;
+        self.out.points += 1;
         if err <= 1e-3 {
-            out.within_1 += 1;
+            self.out.within_1 += 1;
         }
         if err <= 5.2e-3 {
-            out.within_5 += 1;
+            self.out.within_5 += 1;
         }
-        last_error = err;
-        if k == resolution {
-            break;
+        self.last_error = err;
+        if t >= self.final_t - 1e-9 {
+            return Ok((SVector::zeros(), ()));
         }
-        let c = match controller.control(&p, &h, &r, DEFAULT_KAPPA_PER_TESLA, dt) {
-            Ok(c) => c,
-            Err(e) => {
-                out.failed = true;
-                out.reason = Some(format!("#{index}: control at step {k}, t = {t:.1} s: {e}"));
-                break;
-            }
-        };
-        out.cases[c.case.index() - 1] += 1;
-        let u = SVector::from([c.v, c.field[0], c.field[1], c.field[2]]);
-        // RK4 sub-steps that turn the heading by at most 0.05 rad each (the truth of a
-        // zero-order-hold period; a fixed count diverges when the law commands a fast turn)
-        let turn_rate = DEFAULT_KAPPA_PER_TESLA * c.v.abs() * c.field.norm();
-        let substeps = ((turn_rate * dt / 0.05).ceil() as usize).clamp(4, 100_000);
-        let stepper = match Substeps::new(Rk4, substeps) {
-            Ok(s) => s,
-            Err(e) => {
-                out.failed = true;
-                out.reason = Some(format!("#{index}: integrator: {e}"));
-                break;
-            }
-        };
-        match stepper.step(&plant, &x, &u, &kappa, t, dt) {
-            Ok(next) => x = next,
-            Err(e) => {
-                out.failed = true;
-                out.reason = Some(format!("#{index}: plant at step {k}, t = {t:.1} s: {e}"));
-                break;
-            }
-        }
+        let c = self
+            .controller
+            .control(&p, &h, &r, DEFAULT_KAPPA_PER_TESLA, self.dt)?;
+        self.out.cases[c.case.index() - 1] += 1;
+        Ok((SVector::from([c.v, c.field[0], c.field[1], c.field[2]]), ()))
     }
-    out.final_ok = !out.failed && last_error <= 1e-3;
-    out
 }
 
 /// Runs trajectories `shard, shard + shards, …` below `total` (all of them for `shard = 0`,

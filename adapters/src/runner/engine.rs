@@ -12,7 +12,7 @@ use steer_framework::{Actuator, IoError, Sensor, Stamped};
 use super::error::RunError;
 use super::log::{LogEntry, Rejection, RunLog};
 use super::ports::{ActuatorPort, SensorPort, TypedActuator, TypedSensor};
-use super::settings::{LatePolicy, Pacing, RunSettings};
+use super::settings::{LatePolicy, Pacing, RunSettings, SlotOrder};
 
 /// The error type of an application's estimator and controller.
 pub type BoxError = Box<dyn Error + Send + Sync>;
@@ -408,6 +408,7 @@ impl<'a, const NU: usize> Runner<'a, NU> {
             duration,
             pacing,
             safety,
+            slot_order,
         } = self.settings;
         let mut clock = match pacing {
             Pacing::Simulated => Clock::Simulated(0.0),
@@ -466,7 +467,8 @@ impl<'a, const NU: usize> Runner<'a, NU> {
                     summary.control_steps += 1;
                 }
             }
-            if now >= duration - EPS {
+            // the run ends once nothing more is due at or before the duration's instant
+            if now >= duration - EPS && !self.due_now(now) {
                 return Ok(self.finish(summary, RunEnd::Duration, now));
             }
             for s in &self.sensors {
@@ -497,6 +499,10 @@ impl<'a, const NU: usize> Runner<'a, NU> {
                         clock.advance_to(t);
                         let at = clock.now();
                         progress.t = at;
+                        if slot_order == SlotOrder::ControlFirst && at + EPS >= next_control {
+                            // the slot's step runs first, at the reading's instant
+                            continue;
+                        }
                         if let Take::EndOfData =
                             self.take(i, at, app, log, progress, &mut estimator_t)?
                         {
@@ -684,6 +690,16 @@ impl<'a, const NU: usize> Runner<'a, NU> {
         slot.last_accepted = now;
         *estimator_t = estimator_t.max(stamp);
         Ok(Take::Accepted)
+    }
+
+    /// Whether a scheduled sensor has a reading due at this instant (simulated time).
+    fn due_now(&self, now: f64) -> bool {
+        matches!(self.settings.pacing, Pacing::Simulated)
+            && self.sensors.iter().any(|s| {
+                s.port
+                    .next_stamp()
+                    .is_some_and(|t| t <= now + EPS && s.eligible(t.max(now)))
+            })
     }
 
     fn end_of_data(&self, summary: RunSummary, i: usize, now: f64) -> RunSummary {

@@ -13,4 +13,4 @@ pub use engine::{BoxError, ClosedLoop, RunEnd, RunSummary, Runner, SensorCounts}
 pub use error::RunError;
 pub use log::{JsonLinesLog, LogEntry, Rejection, RunLog};
 pub use ports::Shared;
-pub use settings::{LatePolicy, Pacing, RunSettings, Safety};
+pub use settings::{LatePolicy, Pacing, RunSettings, Safety, SlotOrder};

@@ -20,6 +20,24 @@ pub enum LatePolicy {
     Stop,
 }
 
+/// What comes first when a reading is due at a control slot's instant.
+///
+/// # Example
+/// ```
+/// assert_eq!(steer_adapters::SlotOrder::default(), steer_adapters::SlotOrder::ReadingsFirst);
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SlotOrder {
+    /// The reading is taken before the step's command takes effect (a plant with dynamics: the
+    /// default).
+    #[default]
+    ReadingsFirst,
+    /// The step commands first and the reading sees its effect (a quasi-static plant that
+    /// settles at once, e.g. the catheter).
+    ControlFirst,
+}
+
 /// How the runner's clock advances.
 ///
 /// # Example
@@ -101,6 +119,8 @@ pub struct RunSettings {
     pub pacing: Pacing,
     /// Rejections and stops.
     pub safety: Safety,
+    /// Readings or the control step first when they fall on the same instant (simulated time).
+    pub slot_order: SlotOrder,
 }
 
 impl RunSettings {
@@ -114,6 +134,7 @@ impl RunSettings {
             duration,
             pacing: Pacing::Simulated,
             safety: Safety::default(),
+            slot_order: SlotOrder::ReadingsFirst,
         }
     }
 
