@@ -154,6 +154,16 @@ fn clean(app: &mut Toward1) -> Outcome {
     )
 }
 
+/// The clean controller under sensor faults.
+fn with_faults(faults: SensorFaults) -> Outcome {
+    run(
+        faults,
+        ActuatorFaults::default(),
+        &mut Toward1::default(),
+        settings(),
+    )
+}
+
 #[test]
 fn without_faults_the_loop_matches_the_sampled_solution() {
     let o = clean(&mut Toward1::default());
@@ -246,12 +256,7 @@ fn lost_readings_are_tolerated() {
         dropout: 0.3,
         ..Default::default()
     };
-    let o = run(
-        faults,
-        ActuatorFaults::default(),
-        &mut Toward1::default(),
-        settings(),
-    );
+    let o = with_faults(faults);
     let s = o.result.unwrap();
     let accepted = s.sensors[0].accepted;
     assert!((140..210).contains(&accepted), "{accepted}");
@@ -266,12 +271,7 @@ fn late_and_jittered_readings_are_used_and_reordered_ones_rejected() {
         reorder: 0.2,
         ..Default::default()
     };
-    let o = run(
-        faults,
-        ActuatorFaults::default(),
-        &mut Toward1::default(),
-        settings(),
-    );
+    let o = with_faults(faults);
     let s = o.result.unwrap();
     let c = &s.sensors[0];
     assert!(c.not_advancing > 10, "{c:?}");
@@ -287,12 +287,7 @@ fn a_stuck_clock_ends_the_run_after_the_timeout() {
         stuck_clock_from: Some(2.0),
         ..Default::default()
     };
-    let o = run(
-        faults,
-        ActuatorFaults::default(),
-        &mut Toward1::default(),
-        settings(),
-    );
+    let o = with_faults(faults);
     match o.result {
         Err(RunError::SensorSilent { t, timeout_s, .. }) => {
             assert_eq!(timeout_s.to_bits(), 1f64.to_bits());
@@ -318,12 +313,7 @@ fn stamps_that_jump_back_are_rejected_until_they_catch_up() {
         stamp_jump: Some((2.0, -0.51)),
         ..Default::default()
     };
-    let o = run(
-        faults,
-        ActuatorFaults::default(),
-        &mut Toward1::default(),
-        settings(),
-    );
+    let o = with_faults(faults);
     let s = o.result.unwrap();
     // the readings of 2.00 … 2.48 s, stamped 1.49 … 1.97 s, repeat the past (the last good
     // stamp is 1.98 s): 25 rejected; 2.50 s, stamped 1.99 s, is accepted again
@@ -337,12 +327,7 @@ fn stamps_far_in_the_future_are_rejected_and_the_sensor_times_out() {
         stamp_jump: Some((2.0, 100.0)),
         ..Default::default()
     };
-    let o = run(
-        faults,
-        ActuatorFaults::default(),
-        &mut Toward1::default(),
-        settings(),
-    );
+    let o = with_faults(faults);
     assert!(
         matches!(o.result, Err(RunError::SensorSilent { .. })),
         "{:?}",
@@ -359,12 +344,7 @@ fn nan_readings_are_rejected_and_counted() {
         nan: 0.2,
         ..Default::default()
     };
-    let o = run(
-        faults,
-        ActuatorFaults::default(),
-        &mut Toward1::default(),
-        settings(),
-    );
+    let o = with_faults(faults);
     let s = o.result.unwrap();
     let c = &s.sensors[0];
     assert_eq!(c.accepted + c.non_finite, 250);
@@ -378,12 +358,7 @@ fn a_disconnected_sensor_ends_the_run_after_the_timeout() {
         disconnect_at: Some(2.0),
         ..Default::default()
     };
-    let o = run(
-        faults,
-        ActuatorFaults::default(),
-        &mut Toward1::default(),
-        settings(),
-    );
+    let o = with_faults(faults);
     match o.result {
         Err(RunError::SensorSilent { t, .. }) => assert!(t > 2.98 && t <= 3.08 + 1e-9, "{t}"),
         other => panic!("{other:?}"),
@@ -398,12 +373,7 @@ fn a_stuck_value_is_not_detectable_and_freezes_the_command() {
         stuck_value_from: Some(2.0),
         ..Default::default()
     };
-    let o = run(
-        faults,
-        ActuatorFaults::default(),
-        &mut Toward1::default(),
-        settings(),
-    );
+    let o = with_faults(faults);
     assert!(o.result.is_ok());
     let after: Vec<f64> = o
         .steps

@@ -212,6 +212,28 @@ pub struct Spline {
     table_s: Vec<f64>,
 }
 
+/// One spline segment at a parameter: width `h`, local coordinates `a = (u1 − u)/h` and
+/// `b = (u − u0)/h`, end points and end second derivatives.
+struct Local {
+    h: f64,
+    a: f64,
+    b: f64,
+    p0: Vector3<f64>,
+    p1: Vector3<f64>,
+    m0: Vector3<f64>,
+    m1: Vector3<f64>,
+}
+
+impl Local {
+    /// `c′(u)`.
+    #[inline]
+    fn tangent(&self) -> Vector3<f64> {
+        (self.p1 - self.p0) / self.h
+            + (self.m1 * (3.0 * self.b * self.b - 1.0) - self.m0 * (3.0 * self.a * self.a - 1.0))
+                * (self.h / 6.0)
+    }
+}
+
 /// Arc-length table entries per spline segment.
 const TABLE_PER_SEGMENT: usize = 16;
 
@@ -293,20 +315,27 @@ impl Spline {
 
     /// Position, first and second derivative with respect to the spline parameter `u`.
     fn eval(&self, u: f64) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
-        let i = self.segment(u);
+        let c = self.local(self.segment(u), u);
+        let p = c.p0 * c.a
+            + c.p1 * c.b
+            + (c.m0 * (c.a * c.a * c.a - c.a) + c.m1 * (c.b * c.b * c.b - c.b)) * (c.h * c.h / 6.0);
+        let dd = c.m0 * c.a + c.m1 * c.b;
+        (p, c.tangent(), dd)
+    }
+
+    /// Segment `i`'s knots, points and second derivatives with the local coordinates of `u`.
+    fn local(&self, i: usize, u: f64) -> Local {
         let (u0, u1) = (self.knots[i], self.knots[i + 1]);
         let h = u1 - u0;
-        let (a, b) = ((u1 - u) / h, (u - u0) / h);
-        let (p0, p1, m0, m1) = (
-            self.points[i],
-            self.points[i + 1],
-            self.second[i],
-            self.second[i + 1],
-        );
-        let p = p0 * a + p1 * b + (m0 * (a * a * a - a) + m1 * (b * b * b - b)) * (h * h / 6.0);
-        let d = (p1 - p0) / h + (m1 * (3.0 * b * b - 1.0) - m0 * (3.0 * a * a - 1.0)) * (h / 6.0);
-        let dd = m0 * a + m1 * b;
-        (p, d, dd)
+        Local {
+            h,
+            a: (u1 - u) / h,
+            b: (u - u0) / h,
+            p0: self.points[i],
+            p1: self.points[i + 1],
+            m0: self.second[i],
+            m1: self.second[i + 1],
+        }
     }
 
     fn speed(&self, u: f64) -> f64 {
@@ -316,16 +345,7 @@ impl Spline {
     /// `|c′(u)|` on segment `i` (the arc-length quadrature knows its segment: no search, and
     /// only the first derivative).
     fn speed_in(&self, i: usize, u: f64) -> f64 {
-        let (u0, u1) = (self.knots[i], self.knots[i + 1]);
-        let h = u1 - u0;
-        let (a, b) = ((u1 - u) / h, (u - u0) / h);
-        let (p0, p1, m0, m1) = (
-            self.points[i],
-            self.points[i + 1],
-            self.second[i],
-            self.second[i + 1],
-        );
-        ((p1 - p0) / h + (m1 * (3.0 * b * b - 1.0) - m0 * (3.0 * a * a - 1.0)) * (h / 6.0)).norm()
+        self.local(i, u).tangent().norm()
     }
 
     fn build_table(&mut self) {
