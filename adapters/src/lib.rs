@@ -10,6 +10,7 @@
 pub mod emns;
 mod faults;
 mod runner;
+mod sampled;
 mod sim;
 
 pub use faults::{ActuatorFaults, FaultyActuator, FaultySensor, SensorFaults};
@@ -17,4 +18,5 @@ pub use runner::{
     BoxError, ClosedLoop, JsonLinesLog, LatePolicy, LogEntry, Pacing, Rejection, RunEnd, RunError,
     RunLog, RunSettings, RunSummary, Runner, Safety, SensorCounts, Shared, SlotOrder,
 };
+pub use sampled::SampledPlant;
 pub use sim::{CommandLimits, OutOfLimits, Saturation, SimulatedPlant};

@@ -7,9 +7,10 @@ use steer_controllers::observed::{
     Algorithm, Backend, ControlBounds, ControlProblem, GradientDescent, HorizonSettings,
     ObservedController, SmoothBounds, StageCost,
 };
-use steer_framework::{
-    DiscretePlant, Discretized, ModelError, Plant, Rk4, Scalar, Signal, Substeps,
-};
+use steer_framework::{Discretized, ModelError, Plant, Rk4, Scalar, Signal, Substeps};
+
+use steer_adapters::{BoxError, ClosedLoop, LogEntry, RunSettings, Runner, SampledPlant, Shared};
+use steer_framework::Stamped;
 
 use super::StudyError;
 
@@ -252,7 +253,42 @@ fn wrap(a: f64) -> f64 {
 /// force bounded smoothly (`F = F_max tanh(v / F_max)`).
 pub type CartPoleModel = SmoothBounds<Discretized<CartPole, Substeps<Rk4>>, 1>;
 
-/// Observed control of the cart-pole from hanging at rest (θ = π).
+/// The swing-up as the runner's application: observed control from the exact state.
+struct CartPoleLoop<O> {
+    controller: ObservedController<CartPoleModel, O, 4, 1, 0>,
+    s: SVector<f64, 4>,
+    samples: Vec<CartPoleSample>,
+    elapsed: f64,
+}
+
+impl<O: steer_controllers::observed::Objective<4, 1>> ClosedLoop<1> for CartPoleLoop<O> {
+    type Record = ();
+
+    fn measure(&mut self, _sensor: usize, reading: &Stamped<&[f64]>) -> Result<(), BoxError> {
+        self.s = SVector::from_column_slice(reading.value);
+        Ok(())
+    }
+
+    fn control(&mut self, t: f64) -> Result<(SVector<f64, 1>, ()), BoxError> {
+        let start = std::time::Instant::now();
+        let up = self
+            .controller
+            .update(&self.s, t)
+            .map_err(|e| format!("control update at t = {t} s: {e}"))?;
+        self.elapsed += start.elapsed().as_secs_f64();
+        let force = self.controller.problem().plant().applied(&up.u);
+        let s = &self.s;
+        self.samples.push(CartPoleSample {
+            t,
+            state: [s[0], s[1], wrap(s[2]), s[3]],
+            force: force[0],
+            horizon: up.solution.steps,
+        });
+        Ok((force, ()))
+    }
+}
+
+/// Observed control of the cart-pole from hanging at rest (θ = π), through the runner.
 ///
 /// # Errors
 /// [`StudyError`] for bad settings or a failed update.
@@ -280,7 +316,7 @@ pub fn run_cartpole(config: &CartPoleConfig) -> Result<CartPoleReport, StudyErro
         SMatrix::from([[config.force_rate_weight]]),
     )
     .map_err(|e| StudyError::Config(e.to_string()))?;
-    let mut controller = ObservedController::new(problem, SVector::zeros())
+    let controller = ObservedController::new(problem, SVector::zeros())
         .with_horizon(config.horizon)
         .map_err(|e| StudyError::Config(e.to_string()))?
         .with_algorithm(config.algorithm, config.backend)
@@ -290,28 +326,40 @@ pub fn run_cartpole(config: &CartPoleConfig) -> Result<CartPoleReport, StudyErro
             config.max_force * config.windup_limit,
         ])))
         .map_err(|e| StudyError::Config(e.to_string()))?;
-    // truth: the same plant, RK4 at 1 ms under zero-order hold
+    // truth: the same plant, RK4 at 1 ms under zero-order hold, read exactly every period
     let truth = Discretized::new(plant, Substeps::new(Rk4, 50)?);
-    let mut s = SVector::<f64, 4>::from([0.0, 0.0, std::f64::consts::PI, 0.0]);
+    let s0 = SVector::<f64, 4>::from([0.0, 0.0, std::f64::consts::PI, 0.0]);
     let steps = (config.duration / config.dt).round() as usize;
-    let mut samples = Vec::with_capacity(steps);
-    let mut elapsed = 0.0;
-    for k in 0..steps {
-        let t = k as f64 * config.dt;
-        let start = std::time::Instant::now();
-        let up = controller
-            .update(&s, t)
-            .map_err(|e| StudyError::Config(format!("control update at t = {t} s: {e}")))?;
-        elapsed += start.elapsed().as_secs_f64();
-        let force = controller.problem().plant().applied(&up.u);
-        samples.push(CartPoleSample {
-            t,
-            state: [s[0], s[1], wrap(s[2]), s[3]],
-            force: force[0],
-            horizon: up.solution.steps,
-        });
-        s = truth.transition(&s, &force, &SVector::zeros(), t, config.dt)?;
+    if steps < 2 {
+        return Err(StudyError::Config(format!(
+            "duration {} s holds fewer than two control periods of {} s",
+            config.duration, config.dt
+        )));
     }
+    let device = Shared::new(
+        "cart-pole",
+        SampledPlant::new(truth, s0, SVector::zeros(), config.dt)
+            .map_err(|e| StudyError::Config(e.to_string()))?,
+    );
+    let mut app = CartPoleLoop {
+        controller,
+        s: s0,
+        samples: Vec::with_capacity(steps),
+        elapsed: 0.0,
+    };
+    Runner::<1>::new(RunSettings::simulated(
+        config.dt,
+        (steps - 1) as f64 * config.dt,
+    ))
+    .map(|r| {
+        r.with_sensor::<_, 4>(device.clone())
+            .with_actuator::<_, 1>(device.clone())
+    })
+    .and_then(|mut r| r.run(&mut app, &mut |_: &LogEntry<'_, ()>| Ok(())))
+    .map_err(|e| StudyError::Config(format!("cart-pole loop: {e}")))?;
+    let CartPoleLoop {
+        samples, elapsed, ..
+    } = app;
     let tail_from = config.duration - 2.0;
     let tail = samples.iter().filter(|x| x.t >= tail_from);
     let (final_max_angle_rad, final_max_position_m) = tail.fold((0.0_f64, 0.0_f64), |(a, p), x| {
@@ -406,8 +454,40 @@ pub struct NeedleObservedReport {
     pub errors_mm: Vec<f64>,
 }
 
+/// Observed control as a tracking law: one receding-horizon update per control step from the
+/// EKF's estimate, timed.
+struct ObservedTrack<P, O> {
+    controller: ObservedController<P, O, 6, 4, 1>,
+    elapsed: f64,
+    horizon: usize,
+    updates: usize,
+}
+
+impl<P, O> super::tracking::TrackLaw for ObservedTrack<P, O>
+where
+    P: steer_framework::DiscretePlant<6, 4, 1>,
+    O: steer_controllers::observed::Objective<6, 4>,
+{
+    fn command(
+        &mut self,
+        x: &SVector<f64, 6>,
+        t: f64,
+    ) -> Result<(SVector<f64, 4>, usize), steer_adapters::BoxError> {
+        let clock = std::time::Instant::now();
+        let up = self
+            .controller
+            .update(x, t)
+            .map_err(|e| format!("control update at t = {t:.1} s: {e}"))?;
+        self.elapsed += clock.elapsed().as_secs_f64();
+        self.horizon += up.solution.steps;
+        self.updates += 1;
+        Ok((up.u, 0))
+    }
+}
+
 /// Tracks the scenario's path with observed control on `TipNeedle` (output tracking of the tip
-/// position, Algorithm 3, EKF backend), from the same offset start as `needle track`.
+/// position, Algorithm 3, EKF backend), from the same offset start as `needle track`, through
+/// the same runner, truth (DOP853, 30 Hz camera) and EKF as the Lyapunov law.
 ///
 /// # Errors
 /// [`StudyError`] for a failed update or simulation.
@@ -421,12 +501,10 @@ pub struct NeedleObservedReport {
 pub fn run_needle_observed(
     config: &NeedleObservedConfig,
 ) -> Result<NeedleObservedReport, StudyError> {
-    use nalgebra::Vector3;
     use steer_controllers::observed::OutputTracking;
     use steer_plants::{PositionCamera, TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};
     let path: std::sync::Arc<dyn steer_controllers::paths::Path> = config.trajectory.path()?.into();
-    let duration = path.length() / config.speed;
-    let mut x = config.trajectory.start_state(path.as_ref());
+    let x = config.trajectory.start_state(path.as_ref());
     let kappa = SVector::from([DEFAULT_KAPPA_PER_TESLA]);
     let model = Discretized::new(TipNeedle::default(), Substeps::new(Rk4, 4)?);
     let speed = config.speed;
@@ -451,26 +529,27 @@ pub fn run_needle_observed(
             })
             .map_err(|e| StudyError::Config(e.to_string()))?;
     }
-    let truth = Discretized::new(TipNeedle::default(), Substeps::new(Rk4, 40)?);
-    let steps = (duration / config.control_period).ceil() as usize;
-    let (mut errors, mut elapsed, mut horizon) = (Vec::with_capacity(steps), 0.0, 0usize);
-    for k in 0..=steps {
-        let t = k as f64 * config.control_period;
-        let target = path.reference(t, speed).p;
-        errors.push((Vector3::new(x[0], x[1], x[2]) - target).norm() * 1e3);
-        let clock = std::time::Instant::now();
-        let up = controller
-            .update(&x, t)
-            .map_err(|e| StudyError::Config(format!("control update at t = {t:.1} s: {e}")))?;
-        elapsed += clock.elapsed().as_secs_f64();
-        horizon += up.solution.steps;
-        x = truth.transition(&x, &up.u, &kappa, t, config.control_period)?;
-        // keep the heading a unit vector, as the truth of `needle track` does
-        let h = Vector3::new(x[3], x[4], x[5]).normalize();
-        x[3] = h[0];
-        x[4] = h[1];
-        x[5] = h[2];
-    }
+    // the same runner, DOP853 truth, 30 Hz camera and EKF as `needle track` (docs/decisions/0013)
+    let mut law = ObservedTrack {
+        controller,
+        elapsed: 0.0,
+        horizon: 0,
+        updates: 0,
+    };
+    let track = super::tracking::run_track_with(
+        &super::TrackConfig {
+            speed,
+            control_period: config.control_period,
+            saturate: config.saturate,
+            allow_infeasible: true,
+            ..super::TrackConfig::new(config.trajectory)
+        },
+        path.as_ref(),
+        x,
+        Some(&mut law),
+    )?;
+    let errors: Vec<f64> = track.samples.iter().map(|s| s.error_mm).collect();
+    let (elapsed, horizon) = (law.elapsed, law.horizon);
     let stats = super::tracking::ErrorStats::of(&errors);
     let n = errors.len().max(1) as f64;
     Ok(NeedleObservedReport {

@@ -304,13 +304,53 @@ const Q_P: f64 = 1.1e-7;
 const Q_H: f64 = 6.65e-4;
 const R_P: f64 = 2.7e-9;
 
-struct Tracker<'m> {
-    ekf: Ekf<'m, Discretized<TipNeedle, Rk4>, 6, 4, 1>,
+/// A law that steers the needle from the estimated state: the command `[v, B]` at time `t` and
+/// its case (1–4 for the Lyapunov law, 0 for a law without cases). Every law runs through the
+/// same runner, truth, camera and EKF (docs/decisions/0013).
+pub(crate) trait TrackLaw {
+    /// The command for the estimate `x = [p; h]` at `t`.
+    fn command(
+        &mut self,
+        x: &SVector<f64, 6>,
+        t: f64,
+    ) -> Result<(SVector<f64, 4>, usize), BoxError>;
+}
+
+/// The Lyapunov-redesign law along a path.
+struct LyapunovTrack<'m> {
     controller: LyapunovController,
     path: &'m dyn Path,
     speed: f64,
     period: f64,
     kappa: f64,
+}
+
+impl TrackLaw for LyapunovTrack<'_> {
+    fn command(
+        &mut self,
+        x: &SVector<f64, 6>,
+        t: f64,
+    ) -> Result<(SVector<f64, 4>, usize), BoxError> {
+        let (p, h) = (
+            Vector3::new(x[0], x[1], x[2]),
+            Vector3::new(x[3], x[4], x[5]),
+        );
+        let r = self.path.reference(t, self.speed);
+        let out = self
+            .controller
+            .control(&p, &h, &r, self.kappa, self.period)?;
+        Ok((
+            SVector::from([out.v, out.field[0], out.field[1], out.field[2]]),
+            out.case.index(),
+        ))
+    }
+}
+
+struct Tracker<'m> {
+    ekf: Ekf<'m, Discretized<TipNeedle, Rk4>, 6, 4, 1>,
+    law: &'m mut dyn TrackLaw,
+    path: &'m dyn Path,
+    speed: f64,
     u: SVector<f64, 4>,
     tip: Option<&'m std::cell::Cell<[f64; 3]>>,
 }
@@ -339,26 +379,20 @@ impl ClosedLoop<4> for Tracker<'_> {
 
     fn control(&mut self, t: f64) -> Result<(SVector<f64, 4>, TrackStep), BoxError> {
         let x = self.ekf.belief().mean;
-        let (p, h) = (
-            Vector3::new(x[0], x[1], x[2]),
-            Vector3::new(x[3], x[4], x[5]),
-        );
         if let Some(tip) = self.tip {
-            tip.set([p[0], p[1], p[2]]);
+            tip.set([x[0], x[1], x[2]]);
         }
+        let (u, case) = self.law.command(&x, t)?;
+        self.u = u;
         let r = self.path.reference(t, self.speed);
-        let out = self
-            .controller
-            .control(&p, &h, &r, self.kappa, self.period)?;
-        self.u = SVector::from([out.v, out.field[0], out.field[1], out.field[2]]);
         let record = TrackStep {
             target: [r.p[0], r.p[1], r.p[2]],
-            v: out.v,
-            field_t: out.field.norm(),
-            case: out.case.index(),
-            estimate: [p[0], p[1], p[2]],
+            v: u[0],
+            field_t: Vector3::new(u[1], u[2], u[3]).norm(),
+            case,
+            estimate: [x[0], x[1], x[2]],
         };
-        Ok((self.u, record))
+        Ok((u, record))
     }
 }
 
@@ -417,6 +451,16 @@ pub fn run_track_path(
     path: &dyn Path,
     x0: SVector<f64, 6>,
 ) -> Result<TrackReport, StudyError> {
+    run_track_with(cfg, path, x0, None)
+}
+
+/// [`run_track_path`] with `law` in place of the Lyapunov law (the same truth, camera and EKF).
+pub(crate) fn run_track_with(
+    cfg: &TrackConfig,
+    path: &dyn Path,
+    x0: SVector<f64, 6>,
+    law: Option<&mut dyn TrackLaw>,
+) -> Result<TrackReport, StudyError> {
     let feasibility = checked(cfg, path)?;
     let plant = TipNeedle::default();
     // the camera sees the tip position and axis (thesis Chapter 3)
@@ -446,7 +490,7 @@ pub fn run_track_path(
             OutOfLimits::Saturate,
         );
     }
-    close_loop(cfg, path, x0, feasibility, device, None).map(|(report, _)| report)
+    close_loop(cfg, path, x0, feasibility, device, None, law).map(|(report, _)| report)
 }
 
 /// The path's feasibility, or the refusal when it breaks a limit and `allow_infeasible` is off.
@@ -503,9 +547,10 @@ impl<P: Plant<6, 4, 1>, M: steer_framework::Measurement<6, 4, 1, 6>> TrackedDevi
 }
 
 /// The closed loop of [`run_track_path`] on any device, through the runner: the EKF (Table 2.2
-/// noise scaled as in `cfg`), the Lyapunov law (saturated when `cfg.saturate`), control every
-/// `cfg.control_period`. When `tip` is given, the EKF's tip position is written there before
-/// every command (where an eMNS allocates the field). The device comes back with the report.
+/// noise scaled as in `cfg`), `law` or else the Lyapunov law (saturated when `cfg.saturate`),
+/// control every `cfg.control_period`. When `tip` is given, the EKF's tip position is written
+/// there before every command (where an eMNS allocates the field). The device comes back with
+/// the report.
 pub(crate) fn close_loop<Dev: TrackedDevice>(
     cfg: &TrackConfig,
     path: &dyn Path,
@@ -513,6 +558,7 @@ pub(crate) fn close_loop<Dev: TrackedDevice>(
     feasibility: Feasibility,
     device: Dev,
     tip: Option<&std::cell::Cell<[f64; 3]>>,
+    law: Option<&mut dyn TrackLaw>,
 ) -> Result<(TrackReport, Dev), StudyError> {
     let duration = path.length() / cfg.speed;
     let kappa = DEFAULT_KAPPA_PER_TESLA;
@@ -544,13 +590,21 @@ pub(crate) fn close_loop<Dev: TrackedDevice>(
     };
     let controller =
         LyapunovController::new(settings).map_err(|e| StudyError::Config(e.to_string()))?;
-    let mut app = Tracker {
-        ekf: Ekf::new(&model, prior, 0.0, EkfSettings::default())?,
+    let mut lyapunov = LyapunovTrack {
         controller,
         path,
         speed: cfg.speed,
         period: cfg.control_period,
         kappa,
+    };
+    let mut app = Tracker {
+        ekf: Ekf::new(&model, prior, 0.0, EkfSettings::default())?,
+        law: match law {
+            Some(l) => l,
+            None => &mut lyapunov,
+        },
+        path,
+        speed: cfg.speed,
         u: SVector::zeros(),
         tip,
     };
