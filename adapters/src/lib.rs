@@ -9,6 +9,7 @@
 
 pub mod emns;
 mod faults;
+pub mod igtl;
 mod runner;
 mod sampled;
 mod sim;

@@ -1,0 +1,241 @@
+//! TCP client and server: frames in and out, a body limit, and reconnection with back-off.
+
+use std::net::{SocketAddr, TcpListener, TcpStream, ToSocketAddrs};
+use std::time::Duration;
+
+use super::error::IgtlError;
+use super::messages::Message;
+use super::wire::{DEFAULT_BODY_LIMIT, Header, Timestamp, read_frame, write_frame};
+
+/// The protocol's default port, on the loopback interface: steer never listens on other
+/// interfaces unless told to.
+pub const DEFAULT_ADDRESS: &str = "127.0.0.1:18944";
+
+/// A received message with its header (device name, time stamp) and version-2 metadata.
+///
+/// # Example
+/// See [`IgtlServer`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Received {
+    /// The frame's header.
+    pub header: Header,
+    /// The decoded message.
+    pub message: Message,
+    /// Version-2 metadata.
+    pub metadata: Vec<(String, String)>,
+}
+
+/// One OpenIGTLink connection (either side).
+///
+/// # Example
+/// See [`IgtlServer`].
+#[derive(Debug)]
+pub struct IgtlConnection {
+    stream: TcpStream,
+    limit: u64,
+}
+
+impl IgtlConnection {
+    fn new(stream: TcpStream, limit: u64) -> Result<Self, IgtlError> {
+        stream.set_nodelay(true)?;
+        Ok(Self { stream, limit })
+    }
+
+    /// Sends `message` as `device`, stamped `timestamp`.
+    ///
+    /// # Errors
+    /// As [`Message::encode`] and [`write_frame`].
+    ///
+    /// # Example
+    /// See [`IgtlServer`].
+    pub fn send(
+        &mut self,
+        device: &str,
+        timestamp: Timestamp,
+        message: &Message,
+    ) -> Result<(), IgtlError> {
+        let content = message.encode()?;
+        write_frame(
+            &mut self.stream,
+            message.kind(),
+            device,
+            timestamp,
+            &content,
+        )
+    }
+
+    /// Waits for the next message (up to the read timeout, if one is set).
+    ///
+    /// # Errors
+    /// [`IgtlError::Crc`], [`IgtlError::Malformed`] and a skipped [`IgtlError::TooLarge`] leave
+    /// the connection usable; a `TooLarge` over 16 × the limit shuts it down;
+    /// [`IgtlError::Closed`] and [`IgtlError::Io`] (a timeout among them) come from the socket.
+    ///
+    /// # Example
+    /// See [`IgtlServer`].
+    pub fn receive(&mut self) -> Result<Received, IgtlError> {
+        let frame = match read_frame(&mut self.stream, self.limit) {
+            Ok(f) => f,
+            Err(e @ IgtlError::TooLarge { skipped: false, .. }) => {
+                // the body was not drained: the stream is out of step, close it cleanly
+                let _ = self.stream.shutdown(std::net::Shutdown::Both);
+                return Err(e);
+            }
+            Err(e) => return Err(e),
+        };
+        let message = Message::decode(&frame.header.kind, &frame.header.device, &frame.content)?;
+        Ok(Received {
+            header: frame.header,
+            message,
+            metadata: frame.metadata,
+        })
+    }
+
+    /// Sets how long [`IgtlConnection::receive`] waits (`None`: for ever).
+    ///
+    /// # Errors
+    /// [`IgtlError::Io`] for a zero duration.
+    ///
+    /// # Example
+    /// See [`IgtlServer`].
+    pub fn set_read_timeout(&mut self, timeout: Option<Duration>) -> Result<(), IgtlError> {
+        Ok(self.stream.set_read_timeout(timeout)?)
+    }
+
+    /// Changes the body limit (default 16 MiB).
+    ///
+    /// # Example
+    /// See [`IgtlServer`].
+    pub fn set_body_limit(&mut self, limit: u64) {
+        self.limit = limit;
+    }
+
+    /// The peer's address.
+    ///
+    /// # Errors
+    /// [`IgtlError::Io`] when the socket is gone.
+    ///
+    /// # Example
+    /// See [`IgtlServer`].
+    pub fn peer(&self) -> Result<SocketAddr, IgtlError> {
+        Ok(self.stream.peer_addr()?)
+    }
+}
+
+/// A listening OpenIGTLink server.
+///
+/// # Example
+/// ```
+/// use steer_adapters::igtl::{connect, Backoff, IgtlServer, Message, Status, Timestamp};
+/// let server = IgtlServer::bind("127.0.0.1:0")?;
+/// let addr = server.local_addr()?;
+/// let peer = std::thread::spawn(move || -> Result<(), steer_adapters::igtl::IgtlError> {
+///     let mut c = connect(addr, &Backoff::default())?;
+///     c.send("Stage", Timestamp::from_seconds(1.5), &Message::Status(Status::ok("ready")))
+/// });
+/// let mut conn = server.accept()?;
+/// let got = conn.receive()?;
+/// assert_eq!(got.header.device, "Stage");
+/// assert_eq!(got.message, Message::Status(Status::ok("ready")));
+/// peer.join().unwrap()?;
+/// # Ok::<(), steer_adapters::igtl::IgtlError>(())
+/// ```
+#[derive(Debug)]
+pub struct IgtlServer {
+    listener: TcpListener,
+    limit: u64,
+}
+
+impl IgtlServer {
+    /// Listens on `address` (use [`DEFAULT_ADDRESS`], or port 0 for any free port).
+    ///
+    /// # Errors
+    /// [`IgtlError::Io`] when the address is taken or invalid.
+    ///
+    /// # Example
+    /// See [`IgtlServer`].
+    pub fn bind(address: impl ToSocketAddrs) -> Result<Self, IgtlError> {
+        Ok(Self {
+            listener: TcpListener::bind(address)?,
+            limit: DEFAULT_BODY_LIMIT,
+        })
+    }
+
+    /// The bound address.
+    ///
+    /// # Errors
+    /// [`IgtlError::Io`].
+    ///
+    /// # Example
+    /// See [`IgtlServer`].
+    pub fn local_addr(&self) -> Result<SocketAddr, IgtlError> {
+        Ok(self.listener.local_addr()?)
+    }
+
+    /// Waits for a client.
+    ///
+    /// # Errors
+    /// [`IgtlError::Io`].
+    ///
+    /// # Example
+    /// See [`IgtlServer`].
+    pub fn accept(&self) -> Result<IgtlConnection, IgtlError> {
+        let (stream, _) = self.listener.accept()?;
+        IgtlConnection::new(stream, self.limit)
+    }
+}
+
+/// Reconnection policy: `attempts` tries, waiting `initial`, then twice as long each time up
+/// to `max`.
+///
+/// # Example
+/// ```
+/// let b = steer_adapters::igtl::Backoff::default();
+/// assert_eq!(b.attempts, 10);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Backoff {
+    /// First wait.
+    pub initial: Duration,
+    /// Longest wait.
+    pub max: Duration,
+    /// Tries in all.
+    pub attempts: usize,
+}
+
+impl Default for Backoff {
+    fn default() -> Self {
+        Self {
+            initial: Duration::from_millis(50),
+            max: Duration::from_secs(2),
+            attempts: 10,
+        }
+    }
+}
+
+/// Connects to `address`, retrying with `backoff`.
+///
+/// # Errors
+/// The last [`IgtlError::Io`] once every attempt failed.
+///
+/// # Example
+/// See [`IgtlServer`].
+pub fn connect(
+    address: impl ToSocketAddrs,
+    backoff: &Backoff,
+) -> Result<IgtlConnection, IgtlError> {
+    let addrs: Vec<SocketAddr> = address.to_socket_addrs()?.collect();
+    let mut wait = backoff.initial;
+    let mut last = std::io::Error::new(std::io::ErrorKind::InvalidInput, "no address to try");
+    for attempt in 0..backoff.attempts.max(1) {
+        if attempt > 0 {
+            std::thread::sleep(wait);
+            wait = (wait * 2).min(backoff.max);
+        }
+        match TcpStream::connect(addrs.as_slice()) {
+            Ok(stream) => return IgtlConnection::new(stream, DEFAULT_BODY_LIMIT),
+            Err(e) => last = e,
+        }
+    }
+    Err(IgtlError::Io(last))
+}
