@@ -1,16 +1,21 @@
 //! OpenIGTLink, the link of image-guided therapy (3D Slicer, PLUS, navigation systems):
 //! frames with a CRC-64 and a body limit ([`read_frame`], [`write_frame`]), the TRANSFORM,
 //! POSITION, POINT, STATUS, STRING, SENSOR and IMAGE messages ([`Message`]), and a TCP client
-//! and server ([`connect`], [`IgtlServer`]) bound to loopback by default. Why this is ours and
+//! and server ([`connect`], [`IgtlServer`]) bound to loopback by default; the runner's devices
+//! over it ([`IgtlSensor`], [`IgtlActuator`]) and the stream 3D Slicer shows ([`SlicerStream`]). Why this is ours and
 //! not a crate, and what it was tested against: docs/decisions/0014-openigtlink.md.
 
 mod crc;
+mod devices;
 mod error;
 mod link;
 mod messages;
 mod wire;
 
 pub use crc::crc64;
+pub use devices::{
+    Extract, IgtlActuator, IgtlSensor, LinkCounts, LinkSettings, MM_PER_M, SlicerStream,
+};
 pub use error::IgtlError;
 pub use link::{Backoff, DEFAULT_ADDRESS, IgtlConnection, IgtlServer, Received, connect};
 pub use messages::{Image, Message, PointElement, Position, SensorData, Status, Transform};

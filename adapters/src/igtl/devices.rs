@@ -1,0 +1,577 @@
+//! The runner's devices over OpenIGTLink: a tracker or camera node as a [`Sensor`], a device
+//! that takes SENSOR commands and answers STATUS as an [`Actuator`], and the stream of the
+//! estimated tip, the target and the planned path that 3D Slicer shows.
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, TryRecvError, channel};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use nalgebra::SVector;
+use steer_framework::{Actuator, IoError, Sensor, Stamped};
+
+use super::error::IgtlError;
+use super::link::{Backoff, IgtlConnection, connect};
+use super::messages::{Message, PointElement, SensorData, Transform};
+use super::wire::Timestamp;
+
+/// Millimetres per metre: OpenIGTLink peers (3D Slicer, PLUS) send positions in mm; steer is SI.
+pub const MM_PER_M: f64 = 1000.0;
+
+/// What an [`IgtlSensor`] reads from each message of its device.
+///
+/// # Example
+/// ```
+/// assert_eq!(steer_adapters::igtl::Extract::Pose.dimension(), 6);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Extract {
+    /// The position (m) from TRANSFORM, POSITION or the first POINT: 3 values.
+    Position,
+    /// The position (m) and the tool axis (the rotation's third column) from TRANSFORM, or the
+    /// quaternion's third axis from POSITION: 6 values, as the needle's `[p; h]`.
+    Pose,
+}
+
+impl Extract {
+    /// Values per reading.
+    ///
+    /// # Example
+    /// See [`Extract`].
+    pub fn dimension(self) -> usize {
+        match self {
+            Self::Position => 3,
+            Self::Pose => 6,
+        }
+    }
+
+    fn values(self, message: &Message) -> Option<Vec<f64>> {
+        let (p, axis) = match message {
+            Message::Transform(t) => (t.translation(), t.axis()),
+            Message::Position(pos) => {
+                let [x, y, z, w] = pos.quaternion.map(f64::from);
+                // third column of the rotation of the unit quaternion (x, y, z, w)
+                let axis = [
+                    2.0 * (x * z + w * y),
+                    2.0 * (y * z - w * x),
+                    1.0 - 2.0 * (x * x + y * y),
+                ];
+                (pos.position.map(f64::from), axis)
+            }
+            Message::Point(points) => (points.first()?.position.map(f64::from), [f64::NAN; 3]),
+            _ => return None,
+        };
+        let p = p.map(|v| v / MM_PER_M);
+        Some(match self {
+            Self::Position => p.to_vec(),
+            Self::Pose => [p, axis].concat(),
+        })
+    }
+}
+
+/// How an [`IgtlSensor`] or [`IgtlActuator`] reaches its device.
+///
+/// # Example
+/// ```
+/// let s = steer_adapters::igtl::LinkSettings::new("127.0.0.1:18944".parse().unwrap(), "Tracker");
+/// assert_eq!(s.device, "Tracker");
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkSettings {
+    /// The device server's address.
+    pub address: SocketAddr,
+    /// The device name to read (sensor) or to send as (actuator).
+    pub device: String,
+    /// Reconnection policy.
+    pub backoff: Backoff,
+    /// The device's clock at the run's start, s: stamps are mapped to `stamp − time_origin_s`.
+    pub time_origin_s: f64,
+    /// How long a blocking read or a STATUS reply may take.
+    pub timeout: Duration,
+}
+
+impl LinkSettings {
+    /// Defaults: back-off 50 ms … 2 s over 10 tries, time origin 0, timeout 100 ms.
+    ///
+    /// # Example
+    /// See [`LinkSettings`].
+    pub fn new(address: SocketAddr, device: &str) -> Self {
+        Self {
+            address,
+            device: device.into(),
+            backoff: Backoff::default(),
+            time_origin_s: 0.0,
+            timeout: Duration::from_millis(100),
+        }
+    }
+}
+
+/// What an [`IgtlSensor`]'s receiver saw besides readings.
+///
+/// # Example
+/// See [`IgtlSensor`].
+#[derive(Debug, Default)]
+pub struct LinkCounts {
+    /// Frames refused (over the limit, bad CRC, bad layout) with the link kept.
+    pub refused: AtomicUsize,
+    /// Messages of the device that carried nothing to extract.
+    pub ignored: AtomicUsize,
+    /// Reconnections after the link dropped.
+    pub reconnects: AtomicUsize,
+}
+
+type Reading = Stamped<Vec<f64>>;
+
+/// A tracker or camera node as a [`Sensor`]: a receiver thread reads the link (reconnecting with
+/// back-off when it drops), keeps the messages of one device, converts mm to m, maps the stamps
+/// to the run's clock, and queues the readings; [`Sensor::poll`] returns what has arrived
+/// without waiting.
+///
+/// # Example
+/// ```
+/// use std::time::Duration;
+/// use steer_adapters::igtl::{Extract, IgtlSensor, IgtlServer, LinkSettings, Message, Timestamp, Transform};
+/// use steer_framework::Sensor;
+/// let server = IgtlServer::bind("127.0.0.1:0")?;
+/// let settings = LinkSettings::new(server.local_addr()?, "Tip");
+/// let mut sensor = IgtlSensor::<3>::connect(settings, Extract::Position)?;
+/// let mut tracker = server.accept()?;
+/// let pose = Transform::from_rotation_translation([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], [10.0, 0.0, 2.5]);
+/// tracker.send("Tip", Timestamp::from_seconds(0.5), &Message::Transform(pose))?;
+/// let r = sensor.read()?;
+/// assert_eq!((r.t, r.value[0], r.value[2]), (0.5, 0.01, 0.0025));
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug)]
+pub struct IgtlSensor<const NY: usize> {
+    name: String,
+    readings: Receiver<Reading>,
+    stop: Arc<AtomicBool>,
+    counts: Arc<LinkCounts>,
+    timeout: Duration,
+    worker: Option<JoinHandle<()>>,
+}
+
+impl<const NY: usize> IgtlSensor<NY> {
+    /// Connects (with back-off) and starts the receiver.
+    ///
+    /// # Errors
+    /// [`IgtlError::Malformed`] when `extract` does not give `NY` values; the connection's
+    /// error when no attempt succeeds.
+    ///
+    /// # Example
+    /// See [`IgtlSensor`].
+    pub fn connect(settings: LinkSettings, extract: Extract) -> Result<Self, IgtlError> {
+        if extract.dimension() != NY {
+            return Err(IgtlError::Malformed {
+                kind: "sensor".into(),
+                device: settings.device,
+                why: format!("{extract:?} gives {} values, not {NY}", extract.dimension()),
+            });
+        }
+        let first = connect(settings.address, &settings.backoff)?;
+        let (tx, rx) = channel();
+        let stop = Arc::new(AtomicBool::new(false));
+        let counts = Arc::new(LinkCounts::default());
+        let (stop_w, counts_w, s) = (Arc::clone(&stop), Arc::clone(&counts), settings.clone());
+        let worker = std::thread::Builder::new()
+            .name(format!("igtl sensor {}", settings.device))
+            .spawn(move || {
+                let mut conn = Some(first);
+                while !stop_w.load(Ordering::Relaxed) {
+                    let Some(c) = conn.as_mut() else {
+                        match connect(s.address, &s.backoff) {
+                            Ok(c) => {
+                                counts_w.reconnects.fetch_add(1, Ordering::Relaxed);
+                                conn = Some(c);
+                            }
+                            Err(_) => std::thread::sleep(s.backoff.max),
+                        }
+                        continue;
+                    };
+                    if c.set_read_timeout(Some(Duration::from_millis(50))).is_err() {
+                        conn = None;
+                        continue;
+                    }
+                    match c.receive() {
+                        Ok(got) if got.header.device == s.device => {
+                            match extract.values(&got.message) {
+                                Some(values) => {
+                                    let t = got.header.timestamp.to_seconds() - s.time_origin_s;
+                                    if tx.send(Stamped { t, value: values }).is_err() {
+                                        return;
+                                    }
+                                }
+                                None => {
+                                    counts_w.ignored.fetch_add(1, Ordering::Relaxed);
+                                }
+                            }
+                        }
+                        Ok(_) => {}
+                        Err(IgtlError::Io(e))
+                            if matches!(
+                                e.kind(),
+                                std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                            ) => {}
+                        Err(
+                            IgtlError::Crc { .. }
+                            | IgtlError::Malformed { .. }
+                            | IgtlError::TooLarge { skipped: true, .. },
+                        ) => {
+                            counts_w.refused.fetch_add(1, Ordering::Relaxed);
+                        }
+                        Err(_) => conn = None,
+                    }
+                }
+            })
+            .map_err(IgtlError::Io)?;
+        Ok(Self {
+            name: settings.device,
+            readings: rx,
+            stop,
+            counts,
+            timeout: settings.timeout,
+            worker: Some(worker),
+        })
+    }
+
+    /// What the receiver refused, ignored and how often it reconnected.
+    ///
+    /// # Example
+    /// See [`IgtlSensor`].
+    pub fn counts(&self) -> &LinkCounts {
+        &self.counts
+    }
+
+    fn to_stamped(r: Reading) -> Stamped<SVector<f64, NY>> {
+        Stamped {
+            t: r.t,
+            // `connect` checked that the extraction gives NY values; a short one reads as NaN,
+            // which the runner rejects
+            value: SVector::from_fn(|i, _| r.value.get(i).copied().unwrap_or(f64::NAN)),
+        }
+    }
+}
+
+impl<const NY: usize> Drop for IgtlSensor<NY> {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(w) = self.worker.take() {
+            let _ = w.join();
+        }
+    }
+}
+
+impl<const NY: usize> Sensor<NY> for IgtlSensor<NY> {
+    fn read(&mut self) -> Result<Stamped<SVector<f64, NY>>, IoError> {
+        match self.readings.recv_timeout(self.timeout) {
+            Ok(r) => Ok(Self::to_stamped(r)),
+            Err(RecvTimeoutError::Timeout) => Err(IoError::Timeout {
+                device: self.name.clone(),
+                waited_s: self.timeout.as_secs_f64(),
+            }),
+            Err(RecvTimeoutError::Disconnected) => Err(IoError::Device {
+                device: self.name.clone(),
+                message: "the OpenIGTLink receiver stopped".into(),
+            }),
+        }
+    }
+
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn poll(&mut self, _now: f64) -> Result<Option<Stamped<SVector<f64, NY>>>, IoError> {
+        match self.readings.try_recv() {
+            Ok(r) => Ok(Some(Self::to_stamped(r))),
+            Err(TryRecvError::Empty) => Ok(None),
+            Err(TryRecvError::Disconnected) => Err(IoError::Device {
+                device: self.name.clone(),
+                message: "the OpenIGTLink receiver stopped".into(),
+            }),
+        }
+    }
+}
+
+/// A device driven over OpenIGTLink as an [`Actuator`]: each command goes out as a SENSOR
+/// message (SI values, e.g. `[v (m/s), B (T)]` or coil currents in A) and the device must answer
+/// with a STATUS within the timeout; a status other than OK refuses the command. `safe_stop`
+/// sends zeros and a STRING `STOP`, and also waits for an OK.
+///
+/// # Example
+/// ```
+/// use nalgebra::SVector;
+/// use steer_adapters::igtl::{IgtlActuator, IgtlServer, LinkSettings, Message, Status, Timestamp};
+/// use steer_framework::Actuator;
+/// let server = IgtlServer::bind("127.0.0.1:0")?;
+/// let settings = LinkSettings::new(server.local_addr()?, "Field");
+/// let device = std::thread::spawn(move || -> Result<(), steer_adapters::igtl::IgtlError> {
+///     let mut c = server.accept()?;
+///     let _command = c.receive()?;
+///     c.send("Field", Timestamp::default(), &Message::Status(Status::ok("applied")))
+/// });
+/// let mut coils = IgtlActuator::<3>::connect(settings)?;
+/// coils.command(&SVector::from([0.01, 0.0, 0.0]))?;
+/// device.join().unwrap()?;
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug)]
+pub struct IgtlActuator<const NU: usize> {
+    name: String,
+    conn: IgtlConnection,
+    timeout: Duration,
+    time_origin_s: f64,
+    sent: usize,
+}
+
+impl<const NU: usize> IgtlActuator<NU> {
+    /// Connects (with back-off).
+    ///
+    /// # Errors
+    /// The connection's error when no attempt succeeds.
+    ///
+    /// # Example
+    /// See [`IgtlActuator`].
+    pub fn connect(settings: LinkSettings) -> Result<Self, IgtlError> {
+        let mut conn = connect(settings.address, &settings.backoff)?;
+        conn.set_read_timeout(Some(settings.timeout))?;
+        Ok(Self {
+            name: settings.device,
+            conn,
+            timeout: settings.timeout,
+            time_origin_s: settings.time_origin_s,
+            sent: 0,
+        })
+    }
+
+    /// Sends `message` and waits for the device's STATUS.
+    fn exchange(&mut self, t: f64, message: &Message) -> Result<(), IoError> {
+        let name = self.name.clone();
+        let timeout = self.timeout;
+        let conn = &mut self.conn;
+        conn.send(
+            &name,
+            Timestamp::from_seconds(t + self.time_origin_s),
+            message,
+        )
+        .map_err(|e| IoError::Device {
+            device: name.clone(),
+            message: e.to_string(),
+        })?;
+        loop {
+            match conn.receive() {
+                Ok(r) => {
+                    if let Message::Status(s) = r.message {
+                        if s.is_ok() {
+                            return Ok(());
+                        }
+                        return Err(IoError::Refused {
+                            device: name,
+                            why: format!("status {} {}: {}", s.code, s.error_name, s.message),
+                        });
+                    }
+                }
+                Err(IgtlError::Io(e))
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) =>
+                {
+                    return Err(IoError::Timeout {
+                        device: name,
+                        waited_s: timeout.as_secs_f64(),
+                    });
+                }
+                Err(
+                    IgtlError::Crc { .. }
+                    | IgtlError::Malformed { .. }
+                    | IgtlError::TooLarge { skipped: true, .. },
+                ) => {}
+                Err(e) => {
+                    return Err(IoError::Device {
+                        device: name,
+                        message: e.to_string(),
+                    });
+                }
+            }
+        }
+    }
+}
+
+impl<const NU: usize> Actuator<NU> for IgtlActuator<NU> {
+    fn command(&mut self, u: &SVector<f64, NU>) -> Result<(), IoError> {
+        self.command_at(0.0, u)
+    }
+
+    fn command_at(&mut self, t: f64, u: &SVector<f64, NU>) -> Result<(), IoError> {
+        if u.iter().any(|v| !v.is_finite()) {
+            return Err(IoError::Refused {
+                device: self.name.clone(),
+                why: format!("non-finite command {:?}", u.as_slice()),
+            });
+        }
+        self.sent += 1;
+        let message = Message::Sensor(SensorData {
+            status: 0,
+            unit: 0,
+            data: u.iter().copied().collect(),
+        });
+        self.exchange(t, &message)
+    }
+
+    fn safe_stop(&mut self) -> Result<(), IoError> {
+        let zeros = Message::Sensor(SensorData {
+            status: 0,
+            unit: 0,
+            data: vec![0.0; NU],
+        });
+        self.exchange(0.0, &zeros)?;
+        self.exchange(
+            0.0,
+            &Message::String {
+                encoding: 3,
+                text: "STOP".into(),
+            },
+        )
+    }
+
+    fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+/// What 3D Slicer shows of a run: the estimated tip (TRANSFORM `SteerTip`), the target (POINT
+/// `SteerTarget`) and the planned path (POINT list `SteerPath`), in mm.
+///
+/// # Example
+/// ```
+/// use steer_adapters::igtl::{IgtlServer, Message, SlicerStream};
+/// let slicer = IgtlServer::bind("127.0.0.1:0")?;
+/// let mut stream = SlicerStream::connect(slicer.local_addr()?)?;
+/// let mut view = slicer.accept()?;
+/// stream.tip(1.0, [0.01, 0.0, 0.02], [0.0, 0.0, 1.0])?;
+/// match view.receive()?.message {
+///     Message::Transform(t) => assert_eq!(t.translation(), [10.0, 0.0, 20.0]),
+///     other => panic!("{other:?}"),
+/// }
+/// # Ok::<(), steer_adapters::igtl::IgtlError>(())
+/// ```
+#[derive(Debug)]
+pub struct SlicerStream {
+    conn: IgtlConnection,
+}
+
+impl SlicerStream {
+    /// Connects to Slicer's OpenIGTLinkIF server (with the default back-off).
+    ///
+    /// # Errors
+    /// The connection's error.
+    ///
+    /// # Example
+    /// See [`SlicerStream`].
+    pub fn connect(address: SocketAddr) -> Result<Self, IgtlError> {
+        Ok(Self {
+            conn: connect(address, &Backoff::default())?,
+        })
+    }
+
+    /// The estimated tip at `t` s: position (m) and heading (unit), as a transform whose third
+    /// axis is the heading.
+    ///
+    /// # Errors
+    /// [`IgtlError`] from the link.
+    ///
+    /// # Example
+    /// See [`SlicerStream`].
+    pub fn tip(&mut self, t: f64, p: [f64; 3], h: [f64; 3]) -> Result<(), IgtlError> {
+        let rotation = frame_with_axis(h);
+        let mm = p.map(|v| v * MM_PER_M);
+        let pose = Transform::from_rotation_translation(rotation, mm);
+        self.conn.send(
+            "SteerTip",
+            Timestamp::from_seconds(t),
+            &Message::Transform(pose),
+        )
+    }
+
+    /// The target at `t` s (m).
+    ///
+    /// # Errors
+    /// [`IgtlError`] from the link.
+    ///
+    /// # Example
+    /// See [`SlicerStream`].
+    pub fn target(&mut self, t: f64, p: [f64; 3]) -> Result<(), IgtlError> {
+        let point = point("target", "Target", [255, 64, 0, 255], p);
+        self.conn.send(
+            "SteerTarget",
+            Timestamp::from_seconds(t),
+            &Message::Point(vec![point]),
+        )
+    }
+
+    /// The planned path as points (m), at most 512 of them (evenly thinned).
+    ///
+    /// # Errors
+    /// [`IgtlError`] from the link.
+    ///
+    /// # Example
+    /// ```no_run
+    /// # let mut stream = steer_adapters::igtl::SlicerStream::connect("127.0.0.1:18944".parse().unwrap())?;
+    /// stream.path(0.0, &[[0.0, 0.0, 0.0], [0.0, 0.0, 0.01]])?;
+    /// # Ok::<(), steer_adapters::igtl::IgtlError>(())
+    /// ```
+    pub fn path(&mut self, t: f64, points: &[[f64; 3]]) -> Result<(), IgtlError> {
+        let step = points.len().div_ceil(512).max(1);
+        let list = points
+            .iter()
+            .step_by(step)
+            .enumerate()
+            .map(|(i, p)| point(&format!("path {i}"), "Path", [0, 160, 255, 255], *p))
+            .collect();
+        self.conn.send(
+            "SteerPath",
+            Timestamp::from_seconds(t),
+            &Message::Point(list),
+        )
+    }
+}
+
+fn point(name: &str, group: &str, rgba: [u8; 4], p: [f64; 3]) -> PointElement {
+    PointElement {
+        name: name.into(),
+        group: group.into(),
+        rgba,
+        position: p.map(|v| (v * MM_PER_M) as f32),
+        radius: 1.0,
+        owner: String::new(),
+    }
+}
+
+/// A rotation (rows) whose third column is `h` (normalised; `z` when `h` is zero).
+fn frame_with_axis(h: [f64; 3]) -> [[f64; 3]; 3] {
+    let n = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
+    let z = if n > 0.0 && n.is_finite() {
+        h.map(|v| v / n)
+    } else {
+        [0.0, 0.0, 1.0]
+    };
+    // any unit vector orthogonal to z, then y = z × x
+    let seed = if z[0].abs() < 0.9 {
+        [1.0, 0.0, 0.0]
+    } else {
+        [0.0, 1.0, 0.0]
+    };
+    let d = seed[0] * z[0] + seed[1] * z[1] + seed[2] * z[2];
+    let x0 = [seed[0] - d * z[0], seed[1] - d * z[1], seed[2] - d * z[2]];
+    let xn = (x0[0] * x0[0] + x0[1] * x0[1] + x0[2] * x0[2]).sqrt();
+    let x = x0.map(|v| v / xn);
+    let y = [
+        z[1] * x[2] - z[2] * x[1],
+        z[2] * x[0] - z[0] * x[2],
+        z[0] * x[1] - z[1] * x[0],
+    ];
+    [[x[0], y[0], z[0]], [x[1], y[1], z[1]], [x[2], y[2], z[2]]]
+}
