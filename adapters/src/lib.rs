@@ -10,11 +10,13 @@
 pub mod emns;
 mod faults;
 pub mod igtl;
+mod replay;
 mod runner;
 mod sampled;
 mod sim;
 
 pub use faults::{ActuatorFaults, FaultyActuator, FaultySensor, SensorFaults};
+pub use replay::{CommandPair, RecordedStep, Recording, ReplayActuator, ReplayError, ReplaySensor};
 pub use runner::{
     BoxError, ClosedLoop, JsonLinesLog, LatePolicy, LogEntry, Pacing, Rejection, RunEnd, RunError,
     RunLog, RunSettings, RunSummary, Runner, Safety, SensorCounts, Shared, SlotOrder,

@@ -493,7 +493,16 @@ pub fn run_track_emns(
         clipped_speeds: 0,
         stats: Stats::default(),
     };
-    let (emns, device) = close_loop(cfg, &placed, x0, feasibility, device, Some(&tip), None)?;
+    let (emns, device) = close_loop(
+        cfg,
+        &placed,
+        x0,
+        feasibility,
+        device,
+        Some(&tip),
+        None,
+        None,
+    )?;
     let s = &device.stats;
     let n = s.coils.n();
     Ok(EmnsTrackReport {

@@ -13,6 +13,7 @@ mod inputs;
 mod montecarlo;
 mod observed;
 mod planning;
+mod replay;
 mod table21;
 mod table32;
 mod tracking;
@@ -32,10 +33,12 @@ pub use observed::{
     NeedleObservedConfig, NeedleObservedReport, run_cartpole, run_needle_observed,
 };
 pub use planning::{PlanStudyConfig, PlanStudyReport, PlannedInsertion, Spread, run_plan_study};
+pub use replay::{RECORDED_CAMERA, ReplayReport, run_track_replay};
 pub use table21::{NeedleModelKind, Table21Config, Table21Report, run_table21};
 pub use table32::{MeanSd, Table32Config, Table32Report, Table32Row, run_table32};
 pub use tracking::{
-    TrackConfig, TrackReport, TrackSample, TrackTrajectory, run_track, run_track_path, track_limits,
+    TrackConfig, TrackReport, TrackSample, TrackStep, TrackTrajectory, run_track, run_track_path,
+    run_track_recorded, track_limits,
 };
 
 use steer_framework::{DataError, IntegrationError, ModelError};

@@ -547,6 +547,7 @@ pub fn run_needle_observed(
         path.as_ref(),
         x,
         Some(&mut law),
+        None,
     )?;
     let errors: Vec<f64> = track.samples.iter().map(|s| s.error_mm).collect();
     let (elapsed, horizon) = (law.elapsed, law.horizon);

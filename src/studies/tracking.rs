@@ -6,8 +6,8 @@ use std::time::Instant;
 use nalgebra::{DMatrix, SMatrix, SVector, Vector3};
 use serde::Serialize;
 use steer_adapters::{
-    BoxError, ClosedLoop, CommandLimits, LogEntry, OutOfLimits, RunSettings, Runner, Shared,
-    SimulatedPlant,
+    BoxError, ClosedLoop, CommandLimits, LogEntry, OutOfLimits, RunLog, RunSettings, Runner,
+    Shared, SimulatedPlant,
 };
 use steer_controllers::feasibility::{Feasibility, NeedleLimits, check_path};
 use steer_controllers::paths::{Circle, Line, Path, Piecewise, Spline, rounded_cube};
@@ -62,7 +62,18 @@ impl TrackTrajectory {
         }
     }
 
-    pub(crate) fn path(self) -> Result<Box<dyn Path>, StudyError> {
+    /// The scenario's path.
+    ///
+    /// # Errors
+    /// [`StudyError::Config`] for [`TrackTrajectory::Planned`], whose path comes from a plan.
+    ///
+    /// # Example
+    /// ```
+    /// let p = steer::studies::TrackTrajectory::Circle.path()?;
+    /// assert!((p.length() - std::f64::consts::PI * 0.0511).abs() < 1e-3);
+    /// # Ok::<(), steer::studies::StudyError>(())
+    /// ```
+    pub fn path(self) -> Result<Box<dyn Path>, StudyError> {
         let err = |e: steer_controllers::ControlError| StudyError::Config(e.to_string());
         Ok(match self {
             // 100 mm edges, corners rounded at 40 mm ≥ 1/(κ·B_max) = 51 mm·(1/√2 per axis pair)
@@ -105,7 +116,15 @@ impl TrackTrajectory {
 
     /// The needle's start `[p; h]` on `path`: its first point moved by the initial offset
     /// perpendicular to the first heading, heading along the path.
-    pub(crate) fn start_state(self, path: &dyn Path) -> SVector<f64, 6> {
+    ///
+    /// # Example
+    /// ```
+    /// let t = steer::studies::TrackTrajectory::StraightOffset;
+    /// let x0 = t.start_state(t.path()?.as_ref());
+    /// assert!((x0[3] * x0[3] + x0[4] * x0[4] + x0[5] * x0[5] - 1.0).abs() < 1e-12);
+    /// # Ok::<(), steer::studies::StudyError>(())
+    /// ```
+    pub fn start_state(self, path: &dyn Path) -> SVector<f64, 6> {
         let start = path.at(0.0);
         let side = if start.h.cross(&Vector3::y()).norm() > 0.5 {
             start.h.cross(&Vector3::y()).normalize()
@@ -317,7 +336,7 @@ pub(crate) trait TrackLaw {
 }
 
 /// The Lyapunov-redesign law along a path.
-struct LyapunovTrack<'m> {
+pub(crate) struct LyapunovTrack<'m> {
     controller: LyapunovController,
     path: &'m dyn Path,
     speed: f64,
@@ -346,7 +365,7 @@ impl TrackLaw for LyapunovTrack<'_> {
     }
 }
 
-struct Tracker<'m> {
+pub(crate) struct Tracker<'m> {
     ekf: Ekf<'m, Discretized<TipNeedle, Rk4>, 6, 4, 1>,
     law: &'m mut dyn TrackLaw,
     path: &'m dyn Path,
@@ -355,14 +374,25 @@ struct Tracker<'m> {
     tip: Option<&'m std::cell::Cell<[f64; 3]>>,
 }
 
-/// What the tracking loop logs at each control step.
-#[derive(Debug, Clone, Copy, Serialize)]
-pub(crate) struct TrackStep {
-    target: [f64; 3],
-    v: f64,
-    field_t: f64,
-    case: usize,
-    estimate: [f64; 3],
+/// What the tracking loop logs at each control step (SI units).
+///
+/// # Example
+/// ```
+/// let s = steer::studies::TrackStep { target: [0.0; 3], v: 1e-3, field_t: 0.01, case: 1, estimate: [0.0; 3] };
+/// assert_eq!(s.case, 1);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrackStep {
+    /// The path's reference position, m.
+    pub target: [f64; 3],
+    /// Commanded insertion speed, m/s.
+    pub v: f64,
+    /// Commanded field magnitude, T.
+    pub field_t: f64,
+    /// The law's case (1–4; 0 for a law without cases).
+    pub case: usize,
+    /// The EKF's tip estimate, m.
+    pub estimate: [f64; 3],
 }
 
 impl ClosedLoop<4> for Tracker<'_> {
@@ -451,7 +481,32 @@ pub fn run_track_path(
     path: &dyn Path,
     x0: SVector<f64, 6>,
 ) -> Result<TrackReport, StudyError> {
-    run_track_with(cfg, path, x0, None)
+    run_track_with(cfg, path, x0, None, None)
+}
+
+/// [`run_track_path`], writing the run's log (every control step and camera reading) to `log`,
+/// e.g. a [`steer_adapters::JsonLinesLog`] for `needle replay`.
+///
+/// # Errors
+/// As [`run_track_path`].
+///
+/// # Example
+/// ```no_run
+/// use nalgebra::{SVector, Vector3};
+/// use steer::studies::{run_track_recorded, TrackConfig, TrackTrajectory};
+/// let line = steer::controllers::paths::Line::new(Vector3::zeros(), Vector3::z(), 0.02)?;
+/// let x0 = SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+/// let mut log = steer::adapters::JsonLinesLog::new(Vec::new());
+/// run_track_recorded(&TrackConfig::new(TrackTrajectory::Planned), &line, x0, &mut log)?;
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub fn run_track_recorded(
+    cfg: &TrackConfig,
+    path: &dyn Path,
+    x0: SVector<f64, 6>,
+    log: &mut dyn RunLog<TrackStep>,
+) -> Result<TrackReport, StudyError> {
+    run_track_with(cfg, path, x0, None, Some(log))
 }
 
 /// [`run_track_path`] with `law` in place of the Lyapunov law (the same truth, camera and EKF).
@@ -460,6 +515,7 @@ pub(crate) fn run_track_with(
     path: &dyn Path,
     x0: SVector<f64, 6>,
     law: Option<&mut dyn TrackLaw>,
+    record: Option<&mut dyn RunLog<TrackStep>>,
 ) -> Result<TrackReport, StudyError> {
     let feasibility = checked(cfg, path)?;
     let plant = TipNeedle::default();
@@ -490,7 +546,7 @@ pub(crate) fn run_track_with(
             OutOfLimits::Saturate,
         );
     }
-    close_loop(cfg, path, x0, feasibility, device, None, law).map(|(report, _)| report)
+    close_loop(cfg, path, x0, feasibility, device, None, law, record).map(|(report, _)| report)
 }
 
 /// The path's feasibility, or the refusal when it breaks a limit and `allow_infeasible` is off.
@@ -546,6 +602,79 @@ impl<P: Plant<6, 4, 1>, M: steer_framework::Measurement<6, 4, 1, 6>> TrackedDevi
     }
 }
 
+/// The EKF's model of the tracking loop (Table 2.2 noise scaled as in `cfg`, or nearly none)
+/// and its prior at `x0`.
+pub(crate) fn estimator(
+    cfg: &TrackConfig,
+    x0: SVector<f64, 6>,
+) -> Result<(TrackModel, Gaussian<6>), StudyError> {
+    let plant = TipNeedle::default();
+    let camera = FullState::new(plant.states());
+    let (q, r) = match truth_noise(cfg) {
+        Some(noise) => (noise.q_per_second, noise.camera_variance),
+        None => (SVector::repeat(1e-12), SVector::repeat(1e-12)),
+    };
+    let model = StateSpaceModel::new(
+        Discretized::new(plant, Rk4),
+        SVector::from([DEFAULT_KAPPA_PER_TESLA]),
+        ProcessNoise::PerSecond(SMatrix::from_diagonal(&q)),
+    )?
+    .with_sensor(
+        SensorModel::<_, 6>::new("camera", camera),
+        DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(r.as_slice())),
+    )?;
+    let prior = Gaussian::new(x0, SMatrix::<f64, 6, 6>::identity() * 1e-10)
+        .map_err(steer_observers::EstimationError::from)?;
+    Ok((model, prior))
+}
+
+/// The EKF's model in the tracking loop.
+pub(crate) type TrackModel = StateSpaceModel<Discretized<TipNeedle, Rk4>, 6, 4, 1>;
+
+/// The Lyapunov law of `cfg` along `path` (saturated when `cfg.saturate`).
+pub(crate) fn lyapunov_law<'p>(
+    cfg: &TrackConfig,
+    path: &'p dyn Path,
+) -> Result<LyapunovTrack<'p>, StudyError> {
+    let duration = path.length() / cfg.speed;
+    let settings = LyapunovSettings {
+        law: cfg.law,
+        saturation: cfg.saturate.then(Saturation::thesis),
+        length_scale: cfg.length_scale,
+        const_v: cfg.const_v,
+        const_b: cfg.const_b,
+        ..LyapunovSettings::for_duration(duration)
+    };
+    let controller =
+        LyapunovController::new(settings).map_err(|e| StudyError::Config(e.to_string()))?;
+    Ok(LyapunovTrack {
+        controller,
+        path,
+        speed: cfg.speed,
+        period: cfg.control_period,
+        kappa: DEFAULT_KAPPA_PER_TESLA,
+    })
+}
+
+/// The tracking application (EKF and law) over `path` from `x0`, for a runner whose sensor 0
+/// is the camera.
+pub(crate) fn tracker<'m>(
+    model: &'m TrackModel,
+    prior: Gaussian<6>,
+    law: &'m mut dyn TrackLaw,
+    path: &'m dyn Path,
+    cfg: &TrackConfig,
+) -> Result<Tracker<'m>, StudyError> {
+    Ok(Tracker {
+        ekf: Ekf::new(model, prior, 0.0, EkfSettings::default())?,
+        law,
+        path,
+        speed: cfg.speed,
+        u: SVector::zeros(),
+        tip: None,
+    })
+}
+
 /// The closed loop of [`run_track_path`] on any device, through the runner: the EKF (Table 2.2
 /// noise scaled as in `cfg`), `law` or else the Lyapunov law (saturated when `cfg.saturate`),
 /// control every `cfg.control_period`. When `tip` is given, the EKF's tip position is written
@@ -559,44 +688,11 @@ pub(crate) fn close_loop<Dev: TrackedDevice>(
     device: Dev,
     tip: Option<&std::cell::Cell<[f64; 3]>>,
     law: Option<&mut dyn TrackLaw>,
+    mut record: Option<&mut dyn RunLog<TrackStep>>,
 ) -> Result<(TrackReport, Dev), StudyError> {
     let duration = path.length() / cfg.speed;
-    let kappa = DEFAULT_KAPPA_PER_TESLA;
-    let plant = TipNeedle::default();
-    let camera = FullState::new(plant.states());
-    let (q, r) = match truth_noise(cfg) {
-        Some(noise) => (noise.q_per_second, noise.camera_variance),
-        None => (SVector::repeat(1e-12), SVector::repeat(1e-12)),
-    };
-    let saturation = cfg.saturate.then(Saturation::thesis);
-    let model = StateSpaceModel::new(
-        Discretized::new(plant, Rk4),
-        SVector::from([kappa]),
-        ProcessNoise::PerSecond(SMatrix::from_diagonal(&q)),
-    )?
-    .with_sensor(
-        SensorModel::<_, 6>::new("camera", camera),
-        DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(r.as_slice())),
-    )?;
-    let prior = Gaussian::new(x0, SMatrix::<f64, 6, 6>::identity() * 1e-10)
-        .map_err(steer_observers::EstimationError::from)?;
-    let settings = LyapunovSettings {
-        law: cfg.law,
-        saturation,
-        length_scale: cfg.length_scale,
-        const_v: cfg.const_v,
-        const_b: cfg.const_b,
-        ..LyapunovSettings::for_duration(duration)
-    };
-    let controller =
-        LyapunovController::new(settings).map_err(|e| StudyError::Config(e.to_string()))?;
-    let mut lyapunov = LyapunovTrack {
-        controller,
-        path,
-        speed: cfg.speed,
-        period: cfg.control_period,
-        kappa,
-    };
+    let (model, prior) = estimator(cfg, x0)?;
+    let mut lyapunov = lyapunov_law(cfg, path)?;
     let mut app = Tracker {
         ekf: Ekf::new(&model, prior, 0.0, EkfSettings::default())?,
         law: match law {
@@ -612,12 +708,17 @@ pub(crate) fn close_loop<Dev: TrackedDevice>(
     let wall = Instant::now();
     let device = Shared::new("needle rig", device);
     let truth = device.clone();
-    let mut runner = Runner::<4>::new(RunSettings::simulated(cfg.control_period, duration))
+    let mut settings = RunSettings::simulated(cfg.control_period, duration);
+    settings.safety.log_readings = record.is_some();
+    let mut runner = Runner::<4>::new(settings)
         .map_err(|e| StudyError::Config(e.to_string()))?
         .with_sensor::<_, 6>(device.clone())
         .with_actuator::<_, 4>(device.clone());
     let summary = runner
         .run(&mut app, &mut |entry: &LogEntry<'_, TrackStep>| {
+            if let Some(log) = record.as_mut() {
+                log.write(entry)?;
+            }
             if let LogEntry::Step { t, record, .. } = entry {
                 let x = truth
                     .with(|d| d.truth())

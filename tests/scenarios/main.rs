@@ -10,4 +10,5 @@ mod identification;
 mod needle_cli;
 mod observed;
 mod paths;
+mod replay;
 mod tracking;

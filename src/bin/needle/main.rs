@@ -13,6 +13,7 @@ mod plan;
 mod plan_study;
 mod plot;
 mod recorded;
+mod replay;
 mod sweep;
 mod table32;
 mod track;
@@ -54,6 +55,9 @@ enum Command {
     /// Random reachable targets behind obstacles, planned then tracked with noise and saturation:
     /// share within the 2 mm clinical target, planning time.
     PlanStudy(plan_study::PlanStudyArgs),
+    /// Replay a recorded run (`track --log`) through the EKF and a law offline: the commands it
+    /// would have sent beside the recorded ones (JSON).
+    Replay(replay::ReplayArgs),
     /// Monte Carlo study of the Lyapunov law (random paths, no noise, no saturation).
     Montecarlo(montecarlo::MonteCarloArgs),
     /// Merge Monte Carlo shard summaries.
@@ -72,6 +76,7 @@ fn main() -> ExitCode {
         Command::Table32(args) => table32::run(&args),
         Command::Plan(args) => plan::run(&args),
         Command::PlanStudy(args) => plan_study::run(&args),
+        Command::Replay(args) => replay::run(&args),
         Command::Montecarlo(args) => montecarlo::run(&args),
         Command::Merge(args) => montecarlo::merge(&args),
     };

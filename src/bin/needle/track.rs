@@ -3,8 +3,13 @@
 use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
+use nalgebra::SVector;
+use steer::adapters::JsonLinesLog;
 use steer::controllers::LyapunovLaw;
-use steer::studies::{StudyError, TrackConfig, TrackTrajectory, run_track, run_track_path};
+use steer::controllers::paths::Path;
+use steer::studies::{
+    StudyError, TrackConfig, TrackTrajectory, run_track_path, run_track_recorded,
+};
 
 /// Control law names on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -56,19 +61,24 @@ pub(crate) struct TrackArgs {
     /// Drive the field through this eMNS (MPEM calibration, 8 coils): the scenario is placed in
     /// its calibrated box and cut where it leaves it, and also run with a uniform field.
     #[arg(long, conflicts_with = "path")]
-    emns: Option<PathBuf>,
+    pub(crate) emns: Option<PathBuf>,
     /// Largest current per coil with --emns, A.
     #[arg(long, default_value_t = 60.0)]
     max_current: f64,
+    /// Write the run's log here as JSON lines (every control step with its command and record,
+    /// every camera reading), for `needle replay`.
+    #[arg(long, conflicts_with = "emns")]
+    pub(crate) log: Option<PathBuf>,
     /// Write the JSON report here (`-` = stdout; the per-step samples are included).
     #[arg(long)]
-    json: Option<PathBuf>,
+    pub(crate) json: Option<PathBuf>,
     /// Write a PNG plot (target vs actual path, error vs time).
     #[arg(long)]
-    plot: Option<PathBuf>,
+    pub(crate) plot: Option<PathBuf>,
 }
 
-pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
+/// The configuration the options describe.
+pub(crate) fn config(args: &TrackArgs) -> anyhow::Result<TrackConfig> {
     let cfg = TrackConfig {
         noise: args.noise,
         saturate: args.saturate,
@@ -91,19 +101,46 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
     if args.path.is_none() && args.trajectory == TrackTrajectory::Planned {
         anyhow::bail!("--trajectory planned needs --path PLAN.json (written by `needle plan`)");
     }
+    Ok(cfg)
+}
+
+/// The path to follow and the needle's start `[p; h]`: the plan's, or the scenario's.
+pub(crate) fn path_and_start(
+    args: &TrackArgs,
+    cfg: &TrackConfig,
+) -> anyhow::Result<(Box<dyn Path>, SVector<f64, 6>)> {
+    Ok(match &args.path {
+        Some(file) => {
+            let plan = crate::plan::read_plan(file)?;
+            let (p, h) = (plan.entry_m, plan.direction);
+            (
+                Box::new(plan.path()?),
+                SVector::from([p[0], p[1], p[2], h[0], h[1], h[2]]),
+            )
+        }
+        None => {
+            let path = cfg.trajectory.path()?;
+            let x0 = cfg.trajectory.start_state(path.as_ref());
+            (path, x0)
+        }
+    })
+}
+
+pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
+    let cfg = config(args)?;
     if let Some(file) = &args.emns {
         return emns(args, &cfg, file);
     }
     let hint = "run with --allow-infeasible to track it anyway";
-    let r = match &args.path {
+    let (path, x0) = path_and_start(args, &cfg)?;
+    let r = match &args.log {
         Some(file) => {
-            let plan = crate::plan::read_plan(file)?;
-            let path = plan.path()?;
-            let (p, h) = (plan.entry_m, plan.direction);
-            let x0 = nalgebra::SVector::from([p[0], p[1], p[2], h[0], h[1], h[2]]);
-            run_track_path(&cfg, &path, x0)
+            let out = std::fs::File::create(file)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+            let mut log = JsonLinesLog::new(std::io::BufWriter::new(out));
+            run_track_recorded(&cfg, path.as_ref(), x0, &mut log)
         }
-        None => run_track(&cfg),
+        None => run_track_path(&cfg, path.as_ref(), x0),
     }
     .map_err(|e| match e {
         StudyError::Infeasible(_) => anyhow::anyhow!("{e}; {hint}"),
