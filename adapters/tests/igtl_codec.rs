@@ -225,3 +225,30 @@ proptest! {
         prop_assert_eq!(Message::decode("SENSOR", "Field", &f.content).unwrap(), m);
     }
 }
+
+#[test]
+fn a_read_timeout_inside_a_frame_loses_nothing() {
+    let server = IgtlServer::bind("127.0.0.1:0").unwrap();
+    let addr = server.local_addr().unwrap();
+    let wire = status_frame();
+    let (first, rest) = wire.split_at(20);
+    let (first, rest) = (first.to_vec(), rest.to_vec());
+    let sender = std::thread::spawn(move || {
+        let mut s = std::net::TcpStream::connect(addr).unwrap();
+        s.write_all(&first).unwrap();
+        std::thread::sleep(Duration::from_millis(150));
+        s.write_all(&rest).unwrap();
+        std::thread::sleep(Duration::from_millis(50));
+    });
+    let mut conn = server.accept().unwrap();
+    conn.set_read_timeout(Some(Duration::from_millis(30)))
+        .unwrap();
+    // the first 20 bytes arrive, then the timeout: an I/O timeout, the bytes kept
+    assert!(matches!(conn.receive(), Err(IgtlError::Io(_))));
+    conn.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    assert_eq!(
+        conn.receive().unwrap().message,
+        Message::Status(Status::ok("ready"))
+    );
+    sender.join().unwrap();
+}

@@ -134,6 +134,7 @@ fn run_against_rig(
             late_policy: LatePolicy::Hold,
             late_tolerance_s: 0.05,
             poll_interval_s: 1e-3,
+            speed_up: 1.0,
         },
         safety: Safety::default(),
         slot_order: SlotOrder::ReadingsFirst,

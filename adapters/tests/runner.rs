@@ -550,6 +550,7 @@ fn wall(policy: LatePolicy) -> RunSettings {
             late_policy: policy,
             late_tolerance_s: 0.02,
             poll_interval_s: 1e-3,
+            speed_up: 1.0,
         },
         safety: Safety::default(),
         slot_order: steer_adapters::SlotOrder::ReadingsFirst,

@@ -72,6 +72,7 @@ fn a_recording_replays_in_real_time_on_the_wall_clock() {
             late_policy: LatePolicy::Hold,
             late_tolerance_s: 0.05,
             poll_interval_s: 1e-3,
+            speed_up: 1.0,
         },
         safety: Safety::default(),
         slot_order: SlotOrder::ReadingsFirst,

@@ -486,9 +486,7 @@ impl SlicerStream {
     /// # Example
     /// See [`SlicerStream`].
     pub fn tip(&mut self, t: f64, p: [f64; 3], h: [f64; 3]) -> Result<(), IgtlError> {
-        let rotation = frame_with_axis(h);
-        let mm = p.map(|v| v * MM_PER_M);
-        let pose = Transform::from_rotation_translation(rotation, mm);
+        let pose = Transform::from_position_axis(p.map(|v| v * MM_PER_M), h);
         self.conn.send(
             "SteerTip",
             Timestamp::from_seconds(t),
@@ -548,30 +546,4 @@ fn point(name: &str, group: &str, rgba: [u8; 4], p: [f64; 3]) -> PointElement {
         radius: 1.0,
         owner: String::new(),
     }
-}
-
-/// A rotation (rows) whose third column is `h` (normalised; `z` when `h` is zero).
-fn frame_with_axis(h: [f64; 3]) -> [[f64; 3]; 3] {
-    let n = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
-    let z = if n > 0.0 && n.is_finite() {
-        h.map(|v| v / n)
-    } else {
-        [0.0, 0.0, 1.0]
-    };
-    // any unit vector orthogonal to z, then y = z × x
-    let seed = if z[0].abs() < 0.9 {
-        [1.0, 0.0, 0.0]
-    } else {
-        [0.0, 1.0, 0.0]
-    };
-    let d = seed[0] * z[0] + seed[1] * z[1] + seed[2] * z[2];
-    let x0 = [seed[0] - d * z[0], seed[1] - d * z[1], seed[2] - d * z[2]];
-    let xn = (x0[0] * x0[0] + x0[1] * x0[1] + x0[2] * x0[2]).sqrt();
-    let x = x0.map(|v| v / xn);
-    let y = [
-        z[1] * x[2] - z[2] * x[1],
-        z[2] * x[0] - z[0] * x[2],
-        z[0] * x[1] - z[1] * x[0],
-    ];
-    [[x[0], y[0], z[0]], [x[1], y[1], z[1]], [x[2], y[2], z[2]]]
 }

@@ -3,9 +3,14 @@
 use std::net::{SocketAddr, TcpListener, TcpStream, ToSocketAddrs};
 use std::time::Duration;
 
+use std::io::Read;
+
 use super::error::IgtlError;
 use super::messages::Message;
-use super::wire::{DEFAULT_BODY_LIMIT, Header, Timestamp, read_frame, write_frame};
+use super::wire::{
+    DEFAULT_BODY_LIMIT, HEADER_SIZE, Header, SKIP_FACTOR, Timestamp, be_u64, read_frame,
+    write_frame,
+};
 
 /// The protocol's default port, on the loopback interface: steer never listens on other
 /// interfaces unless told to.
@@ -33,12 +38,104 @@ pub struct Received {
 pub struct IgtlConnection {
     stream: TcpStream,
     limit: u64,
+    /// Bytes received but not yet a whole frame (a read timeout never loses a partial frame).
+    pending: Vec<u8>,
+    /// Bytes of a refused oversized body still to be read past.
+    skip: u64,
 }
+
+/// Bytes read from the socket at a time.
+const CHUNK: usize = 64 * 1024;
 
 impl IgtlConnection {
     fn new(stream: TcpStream, limit: u64) -> Result<Self, IgtlError> {
         stream.set_nodelay(true)?;
-        Ok(Self { stream, limit })
+        Ok(Self {
+            stream,
+            limit,
+            pending: Vec::new(),
+            skip: 0,
+        })
+    }
+
+    /// A second handle on the same socket (to send from one thread while another receives).
+    ///
+    /// # Errors
+    /// [`IgtlError::Io`].
+    ///
+    /// # Example
+    /// See [`IgtlServer`].
+    pub fn try_clone(&self) -> Result<Self, IgtlError> {
+        Self::new(self.stream.try_clone()?, self.limit)
+    }
+
+    /// Reads what the socket has into `pending` (at most one chunk).
+    fn fill(&mut self) -> Result<(), IgtlError> {
+        let mut chunk = vec![0u8; CHUNK];
+        loop {
+            match self.stream.read(&mut chunk) {
+                Ok(0) if self.pending.is_empty() && self.skip == 0 => {
+                    return Err(IgtlError::Closed);
+                }
+                Ok(0) => {
+                    return Err(IgtlError::Io(std::io::Error::new(
+                        std::io::ErrorKind::UnexpectedEof,
+                        "the peer closed the connection inside a frame",
+                    )));
+                }
+                Ok(n) => {
+                    self.pending.extend_from_slice(&chunk[..n]);
+                    return Ok(());
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(IgtlError::Io(e)),
+            }
+        }
+    }
+
+    /// The next whole frame's bytes, reading as needed; an oversized body is refused at once
+    /// and read past on the following calls.
+    fn next_frame(&mut self) -> Result<Vec<u8>, IgtlError> {
+        loop {
+            if self.skip > 0 {
+                let n = self.skip.min(self.pending.len() as u64) as usize;
+                self.pending.drain(..n);
+                self.skip -= n as u64;
+                if self.skip > 0 {
+                    self.pending.clear();
+                    self.fill()?;
+                    continue;
+                }
+            }
+            if self.pending.len() >= HEADER_SIZE {
+                let body = be_u64(&self.pending, 42);
+                if body > self.limit {
+                    let device = String::from_utf8_lossy(&self.pending[14..34])
+                        .trim_end_matches('\0')
+                        .to_string();
+                    let skipped = body <= self.limit.saturating_mul(SKIP_FACTOR);
+                    if skipped {
+                        self.pending.drain(..HEADER_SIZE);
+                        self.skip = body;
+                    } else {
+                        // not drained: the stream is out of step, close it cleanly
+                        let _ = self.stream.shutdown(std::net::Shutdown::Both);
+                        self.pending.clear();
+                    }
+                    return Err(IgtlError::TooLarge {
+                        device,
+                        size: body,
+                        limit: self.limit,
+                        skipped,
+                    });
+                }
+                let total = HEADER_SIZE + body as usize;
+                if self.pending.len() >= total {
+                    return Ok(self.pending.drain(..total).collect());
+                }
+            }
+            self.fill()?;
+        }
     }
 
     /// Sends `message` as `device`, stamped `timestamp`.
@@ -64,7 +161,8 @@ impl IgtlConnection {
         )
     }
 
-    /// Waits for the next message (up to the read timeout, if one is set).
+    /// Waits for the next message (up to the read timeout, if one is set). A timeout keeps
+    /// what part of a frame has arrived, so the next call resumes it.
     ///
     /// # Errors
     /// [`IgtlError::Crc`], [`IgtlError::Malformed`] and a skipped [`IgtlError::TooLarge`] leave
@@ -74,15 +172,8 @@ impl IgtlConnection {
     /// # Example
     /// See [`IgtlServer`].
     pub fn receive(&mut self) -> Result<Received, IgtlError> {
-        let frame = match read_frame(&mut self.stream, self.limit) {
-            Ok(f) => f,
-            Err(e @ IgtlError::TooLarge { skipped: false, .. }) => {
-                // the body was not drained: the stream is out of step, close it cleanly
-                let _ = self.stream.shutdown(std::net::Shutdown::Both);
-                return Err(e);
-            }
-            Err(e) => return Err(e),
-        };
+        let bytes = self.next_frame()?;
+        let frame = read_frame(&mut bytes.as_slice(), self.limit)?;
         let message = Message::decode(&frame.header.kind, &frame.header.device, &frame.content)?;
         Ok(Received {
             header: frame.header,

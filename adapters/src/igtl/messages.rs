@@ -34,6 +34,18 @@ impl Transform {
         Self { values }
     }
 
+    /// A pose at `p` whose third axis (a tool's axis) is `axis` (normalised; `z` when zero or
+    /// not finite); the first two axes complete a right-handed frame.
+    ///
+    /// # Example
+    /// ```
+    /// let t = steer_adapters::igtl::Transform::from_position_axis([1.0, 2.0, 3.0], [0.0, 2.0, 0.0]);
+    /// assert_eq!(t.axis(), [0.0, 1.0, 0.0]);
+    /// ```
+    pub fn from_position_axis(p: [f64; 3], axis: [f64; 3]) -> Self {
+        Self::from_rotation_translation(frame_with_axis(axis), p)
+    }
+
     /// The translation.
     ///
     /// # Example
@@ -571,4 +583,30 @@ fn image_bytes(img: &Image) -> Option<usize> {
     voxels
         .checked_mul(usize::from(img.components))?
         .checked_mul(Image::scalar_bytes(img.scalar_type)?)
+}
+
+/// A rotation (rows) whose third column is `h` (normalised; `z` when `h` is zero).
+fn frame_with_axis(h: [f64; 3]) -> [[f64; 3]; 3] {
+    let n = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
+    let z = if n > 0.0 && n.is_finite() {
+        h.map(|v| v / n)
+    } else {
+        [0.0, 0.0, 1.0]
+    };
+    // any unit vector orthogonal to z, then y = z × x
+    let seed = if z[0].abs() < 0.9 {
+        [1.0, 0.0, 0.0]
+    } else {
+        [0.0, 1.0, 0.0]
+    };
+    let d = seed[0] * z[0] + seed[1] * z[1] + seed[2] * z[2];
+    let x0 = [seed[0] - d * z[0], seed[1] - d * z[1], seed[2] - d * z[2]];
+    let xn = (x0[0] * x0[0] + x0[1] * x0[1] + x0[2] * x0[2]).sqrt();
+    let x = x0.map(|v| v / xn);
+    let y = [
+        z[1] * x[2] - z[2] * x[1],
+        z[2] * x[0] - z[0] * x[2],
+        z[0] * x[1] - z[1] * x[0],
+    ];
+    [[x[0], y[0], z[0]], [x[1], y[1], z[1]], [x[2], y[2], z[2]]]
 }

@@ -10,7 +10,7 @@ pub const HEADER_SIZE: usize = 58;
 /// The default limit on a frame's body, bytes (16 MiB: a 2048 × 2048 × 4-byte image).
 pub const DEFAULT_BODY_LIMIT: u64 = 16 << 20;
 /// Bodies up to this many times the limit are skipped; larger ones end the link.
-const SKIP_FACTOR: u64 = 16;
+pub(crate) const SKIP_FACTOR: u64 = 16;
 
 /// An OpenIGTLink time stamp: whole seconds and a 32-bit binary fraction (protocol version 2).
 ///

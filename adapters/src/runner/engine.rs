@@ -176,21 +176,22 @@ enum Take {
 
 enum Clock {
     Simulated(f64),
-    Wall(Instant),
+    /// The start and the run seconds per wall second.
+    Wall(Instant, f64),
 }
 
 impl Clock {
     fn now(&self) -> f64 {
         match self {
             Self::Simulated(t) => *t,
-            Self::Wall(start) => start.elapsed().as_secs_f64(),
+            Self::Wall(start, speed_up) => start.elapsed().as_secs_f64() * speed_up,
         }
     }
     fn advance_to(&mut self, t: f64) {
         match self {
             Self::Simulated(now) => *now = now.max(t),
-            Self::Wall(start) => {
-                let wait = t - start.elapsed().as_secs_f64();
+            Self::Wall(start, speed_up) => {
+                let wait = t / *speed_up - start.elapsed().as_secs_f64();
                 if wait > 0.0 {
                     std::thread::sleep(Duration::from_secs_f64(wait));
                 }
@@ -412,7 +413,7 @@ impl<'a, const NU: usize> Runner<'a, NU> {
         } = self.settings;
         let mut clock = match pacing {
             Pacing::Simulated => Clock::Simulated(0.0),
-            Pacing::WallClock { .. } => Clock::Wall(Instant::now()),
+            Pacing::WallClock { speed_up, .. } => Clock::Wall(Instant::now(), speed_up),
         };
         let mut summary = RunSummary {
             control_steps: 0,
@@ -530,7 +531,9 @@ impl<'a, const NU: usize> Runner<'a, NU> {
                     clock.advance_to(horizon);
                 }
                 Pacing::WallClock {
-                    poll_interval_s, ..
+                    poll_interval_s,
+                    speed_up,
+                    ..
                 } => {
                     let mut arrived = false;
                     for i in 0..self.sensors.len() {
@@ -544,7 +547,7 @@ impl<'a, const NU: usize> Runner<'a, NU> {
                         }
                     }
                     if !arrived {
-                        clock.advance_to((now + poll_interval_s).min(horizon));
+                        clock.advance_to((now + poll_interval_s * speed_up).min(horizon));
                     }
                 }
             }

@@ -43,7 +43,7 @@ pub enum SlotOrder {
 /// # Example
 /// ```
 /// use steer_adapters::{LatePolicy, Pacing};
-/// let p = Pacing::WallClock { late_policy: LatePolicy::Skip, late_tolerance_s: 0.02, poll_interval_s: 1e-3 };
+/// let p = Pacing::WallClock { late_policy: LatePolicy::Skip, late_tolerance_s: 0.02, poll_interval_s: 1e-3, speed_up: 1.0 };
 /// assert!(matches!(p, Pacing::WallClock { .. }));
 /// assert_eq!(Pacing::default(), Pacing::Simulated);
 /// ```
@@ -55,8 +55,9 @@ pub enum Pacing {
     #[default]
     Simulated,
     /// Real time: control steps are paced by the system's monotonic clock, seconds since the
-    /// run started; steps later than `late_tolerance_s` follow `late_policy`, and the sensors
-    /// are polled every `poll_interval_s` while nothing arrives.
+    /// run started (times `speed_up`: 1 for a real rig, more for a rig simulator that runs
+    /// faster than real time); steps later than `late_tolerance_s` follow `late_policy`, and
+    /// the sensors are polled every `poll_interval_s` (wall seconds) while nothing arrives.
     WallClock {
         /// What a late step does.
         late_policy: LatePolicy,
@@ -64,6 +65,8 @@ pub enum Pacing {
         late_tolerance_s: f64,
         /// Sleep between polls when no reading arrived, s.
         poll_interval_s: f64,
+        /// Run seconds per wall second (1 on hardware).
+        speed_up: f64,
     },
 }
 
@@ -155,15 +158,17 @@ impl RunSettings {
         if let Pacing::WallClock {
             late_tolerance_s,
             poll_interval_s,
+            speed_up,
             ..
         } = self.pacing
             && !(late_tolerance_s.is_finite()
                 && late_tolerance_s >= 0.0
-                && positive(poll_interval_s))
+                && positive(poll_interval_s)
+                && positive(speed_up))
         {
             return Err(format!(
-                "late tolerance {late_tolerance_s} s must be finite and ≥ 0 and poll interval \
-                 {poll_interval_s} s finite and positive"
+                "late tolerance {late_tolerance_s} s must be finite and ≥ 0, poll interval \
+                 {poll_interval_s} s and speed-up {speed_up} finite and positive"
             ));
         }
         Ok(())
