@@ -14,6 +14,7 @@ mod montecarlo;
 mod observed;
 mod planning;
 mod replay;
+mod rig;
 mod table21;
 mod table32;
 mod tracking;
@@ -34,6 +35,10 @@ pub use observed::{
 };
 pub use planning::{PlanStudyConfig, PlanStudyReport, PlannedInsertion, Spread, run_plan_study};
 pub use replay::{RECORDED_CAMERA, ReplayReport, run_track_replay};
+pub use rig::{
+    RigField, RigFile, RigLink, RigSimReport, RigSimulation, RigTrackReport, RigTracker,
+    TRUE_TIP_DEVICE, run_track_rig, serve_rig, spawn_rig,
+};
 pub use table21::{NeedleModelKind, Table21Config, Table21Report, run_table21};
 pub use table32::{MeanSd, Table32Config, Table32Report, Table32Row, run_table32};
 pub use tracking::{

@@ -11,4 +11,5 @@ mod needle_cli;
 mod observed;
 mod paths;
 mod replay;
+mod rig;
 mod tracking;

@@ -263,6 +263,23 @@ impl IgtlServer {
         Ok(self.listener.local_addr()?)
     }
 
+    /// Makes [`IgtlServer::accept`] return at once (an `Io` error of kind `WouldBlock` when no
+    /// client is waiting) instead of waiting.
+    ///
+    /// # Errors
+    /// [`IgtlError::Io`].
+    ///
+    /// # Example
+    /// ```
+    /// let server = steer_adapters::igtl::IgtlServer::bind("127.0.0.1:0")?;
+    /// server.set_nonblocking(true)?;
+    /// assert!(server.accept().is_err());
+    /// # Ok::<(), steer_adapters::igtl::IgtlError>(())
+    /// ```
+    pub fn set_nonblocking(&self, nonblocking: bool) -> Result<(), IgtlError> {
+        Ok(self.listener.set_nonblocking(nonblocking)?)
+    }
+
     /// Waits for a client.
     ///
     /// # Errors
@@ -272,6 +289,7 @@ impl IgtlServer {
     /// See [`IgtlServer`].
     pub fn accept(&self) -> Result<IgtlConnection, IgtlError> {
         let (stream, _) = self.listener.accept()?;
+        stream.set_nonblocking(false)?;
         IgtlConnection::new(stream, self.limit)
     }
 }

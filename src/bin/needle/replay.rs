@@ -22,9 +22,13 @@ pub(crate) struct ReplayArgs {
 }
 
 pub(crate) fn run(args: &ReplayArgs) -> anyhow::Result<()> {
-    if args.track.log.is_some() || args.track.emns.is_some() || args.track.plot.is_some() {
+    if args.track.log.is_some()
+        || args.track.emns.is_some()
+        || args.track.plot.is_some()
+        || args.track.rig.is_some()
+    {
         anyhow::bail!(
-            "needle replay takes --recording and the law's options, not --log, --emns or --plot"
+            "needle replay takes --recording and the law's options, not --log, --emns, --rig or --plot"
         );
     }
     let cfg = config(&args.track)?;

@@ -65,6 +65,10 @@ pub(crate) struct TrackArgs {
     /// Largest current per coil with --emns, A.
     #[arg(long, default_value_t = 60.0)]
     max_current: f64,
+    /// Drive a rig over OpenIGTLink (a TOML rig file: link, tracker, field device, speed-up;
+    /// `rig-sim` serves a simulated one) instead of the in-process simulation.
+    #[arg(long, conflicts_with_all = ["emns", "log"])]
+    pub(crate) rig: Option<PathBuf>,
     /// Write the run's log here as JSON lines (every control step with its command and record,
     /// every camera reading), for `needle replay`.
     #[arg(long, conflicts_with = "emns")]
@@ -133,6 +137,28 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
     }
     let hint = "run with --allow-infeasible to track it anyway";
     let (path, x0) = path_and_start(args, &cfg)?;
+    if let Some(file) = &args.rig {
+        let rig = steer::studies::RigFile::load(file)?;
+        let r = steer::studies::run_track_rig(&cfg, path.as_ref(), x0, &rig)?;
+        eprintln!(
+            "needle track {} over the rig at {}: average error {:.3} mm, final {:.3} mm (true tip from {})\n  \
+             {} control steps ({} late), {} camera readings ({} rejected), {:.2} s wall",
+            cfg.trajectory.name(),
+            rig.link.address,
+            r.avg_error_mm,
+            r.final_error_mm,
+            steer::studies::TRUE_TIP_DEVICE,
+            r.control_steps,
+            r.late_steps,
+            r.camera_readings,
+            r.rejected_readings,
+            r.wall_seconds
+        );
+        if let Some(target) = &args.json {
+            crate::write_json(target, &serde_json::to_value(&r)?)?;
+        }
+        return Ok(());
+    }
     let r = match &args.log {
         Some(file) => {
             let out = std::fs::File::create(file)

@@ -1,0 +1,77 @@
+//! `needle track --rig` against the rig simulator over loopback OpenIGTLink, with exactly the
+//! devices that would drive hardware (`IgtlSensor`, `IgtlActuator`), against the same loop in
+//! process: the errors agree within what the link's latency allows.
+
+use steer::studies::{RigFile, TrackConfig, TrackTrajectory, run_track, run_track_rig, spawn_rig};
+
+const RIG: &str = r#"
+[link]
+address = "127.0.0.1:0"
+[tracker]
+device = "Tip"
+rate_hz = 30.0
+[field]
+device = "Field"
+max_field_t = 0.043
+max_speed_m_per_s = 0.0056
+[simulation]
+speed_up = 20.0
+"#;
+
+#[test]
+fn tracking_over_the_rig_matches_the_in_process_loop() {
+    let cfg = TrackConfig {
+        saturate: true,
+        ..TrackConfig::new(TrackTrajectory::StraightOffset)
+    };
+    let in_process = run_track(&cfg).unwrap();
+    let mut rig = RigFile::parse(RIG, "rig.toml").unwrap();
+    let path = cfg.trajectory.path().unwrap();
+    let x0 = cfg.trajectory.start_state(path.as_ref());
+    let (addr, stop, sim) = spawn_rig(&rig, x0, 120.0).unwrap();
+    rig.link.address = addr.to_string();
+    let over_link = run_track_rig(&cfg, path.as_ref(), x0, &rig).unwrap();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let served = sim.join().unwrap().unwrap();
+    assert!(served.stopped, "safe_stop reached the rig");
+    assert_eq!(over_link.control_steps, in_process.control_steps);
+    assert_eq!(served.commands, over_link.control_steps + 1); // and safe_stop's zeros
+    assert_eq!(served.refused, 0);
+    // at 20× real time a millisecond of link latency is 20 ms of needle time, a frame or so
+    // of the 30 Hz camera: the loop converges the same way, to within 0.1 mm on average
+    let (a, b) = (in_process.avg_error_mm, over_link.avg_error_mm);
+    eprintln!(
+        "average error in process {a:.4} mm, over the rig {b:.4} mm; final {:.4} / {:.4} mm; \
+         {} camera readings, {} late steps",
+        in_process.final_error_mm,
+        over_link.final_error_mm,
+        over_link.camera_readings,
+        over_link.late_steps
+    );
+    assert!(
+        (a - b).abs() < 0.1,
+        "in process {a} mm, over the rig {b} mm"
+    );
+    assert!(
+        over_link.final_error_mm < 0.1,
+        "{}",
+        over_link.final_error_mm
+    );
+}
+
+#[test]
+fn a_bad_rig_file_is_refused_with_its_name() {
+    for (text, needle) in [
+        ("[tracker]\ndevice = \"Tip\"\n", "missing field"),
+        (&RIG.replace("rate_hz = 30.0", "rate_hz = -1.0"), "rate_hz"),
+        (&RIG.replace("127.0.0.1:0", "localhost"), "IP:port"),
+        (
+            &RIG.replace("[simulation]", "[simulation]\nwarp = 9"),
+            "unknown field",
+        ),
+        (&RIG.replace("\"Field\"", "\"TrueTip\""), "TrueTip"),
+    ] {
+        let err = RigFile::parse(text, "lab.toml").unwrap_err().to_string();
+        assert!(err.contains("lab.toml") && err.contains(needle), "{err}");
+    }
+}
