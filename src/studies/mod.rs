@@ -36,7 +36,7 @@ pub use observed::{
 pub use planning::{PlanStudyConfig, PlanStudyReport, PlannedInsertion, Spread, run_plan_study};
 pub use replay::{RECORDED_CAMERA, ReplayReport, run_track_replay};
 pub use rig::{
-    RigField, RigFile, RigLink, RigSimReport, RigSimulation, RigTrackReport, RigTracker,
+    RigFaults, RigField, RigFile, RigLink, RigSimReport, RigSimulation, RigTrackReport, RigTracker,
     TRUE_TIP_DEVICE, run_track_rig, serve_rig, spawn_rig,
 };
 pub use table21::{NeedleModelKind, Table21Config, Table21Report, run_table21};

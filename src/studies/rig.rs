@@ -9,6 +9,8 @@ use std::sync::mpsc::{Receiver, channel};
 use std::time::{Duration, Instant};
 
 use nalgebra::SVector;
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 use steer_adapters::igtl::{
     Extract, IgtlActuator, IgtlConnection, IgtlError, IgtlSensor, IgtlServer, LinkSettings,
@@ -208,6 +210,23 @@ impl RigFile {
     }
 }
 
+/// Faults `rig-sim` injects, to see a client stop safely (all off by default).
+///
+/// # Example
+/// ```
+/// let f = steer::studies::RigFaults { stall_at_s: Some(10.0), ..Default::default() };
+/// assert_eq!(f.dropout, 0.0);
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct RigFaults {
+    /// Probability that a tracker frame is not sent.
+    pub dropout: f64,
+    /// From this simulated time on, the tracker sends nothing (a stalled camera), s.
+    pub stall_at_s: Option<f64>,
+    /// After this many applied commands, every command is refused (a device fault).
+    pub refuse_after: Option<usize>,
+}
+
 /// What a rig simulation did.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct RigSimReport {
@@ -239,10 +258,18 @@ pub fn serve_rig(
     rig: &RigFile,
     x0: SVector<f64, 6>,
     duration_s: f64,
+    faults: RigFaults,
     stop: &AtomicBool,
     ready: Option<std::sync::mpsc::Sender<std::net::SocketAddr>>,
 ) -> Result<RigSimReport, StudyError> {
     let config = |e: &dyn std::fmt::Display| StudyError::Config(format!("rig-sim: {e}"));
+    if !(0.0..=1.0).contains(&faults.dropout) {
+        return Err(config(&format!(
+            "dropout {} must lie in [0, 1]",
+            faults.dropout
+        )));
+    }
+    let mut rng = StdRng::seed_from_u64(rig.simulation.seed);
     let server = IgtlServer::bind(rig.address()?).map_err(|e| config(&e))?;
     server.set_nonblocking(true).map_err(|e| config(&e))?;
     if let Some(tx) = ready {
@@ -286,6 +313,10 @@ pub fn serve_rig(
         }
         while sim.next_stamp().is_some_and(|s| s <= t) {
             let r = sim.read().map_err(|e| config(&e))?;
+            let stalled = faults.stall_at_s.is_some_and(|at| r.t >= at);
+            if stalled || (faults.dropout > 0.0 && rng.random::<f64>() < faults.dropout) {
+                continue;
+            }
             let x = sim.state();
             let pose = |v: &SVector<f64, 6>| {
                 Message::Transform(Transform::from_position_axis(
@@ -306,7 +337,15 @@ pub fn serve_rig(
             }
             report.frames += 1;
         }
-        serve_commands(rig, &commands, &mut clients, &mut sim, t, &mut report);
+        serve_commands(
+            rig,
+            faults,
+            &commands,
+            &mut clients,
+            &mut sim,
+            t,
+            &mut report,
+        );
         std::thread::sleep(Duration::from_micros(200));
     }
     Ok(report)
@@ -336,6 +375,7 @@ fn spawn_reader(
 
 fn serve_commands(
     rig: &RigFile,
+    faults: RigFaults,
     commands: &Receiver<(usize, Message)>,
     clients: &mut [Option<IgtlConnection>],
     sim: &mut SimulatedPlant<TipNeedle, FullState<6>, 6, 4, 1, 6>,
@@ -351,7 +391,15 @@ fn serve_commands(
                     rig.field.max_speed_m_per_s * (1.0 + 1e-9),
                     rig.field.max_field_t * (1.0 + 1e-9),
                 );
-                if !(v.is_finite() && (-1e-15..=v_max).contains(&v))
+                if faults.refuse_after.is_some_and(|n| report.commands >= n) {
+                    report.refused += 1;
+                    Status {
+                        code: 2,
+                        subcode: 2,
+                        error_name: "Fault".into(),
+                        message: "injected device fault".into(),
+                    }
+                } else if !(v.is_finite() && (-1e-15..=v_max).contains(&v))
                     || b.iter().any(|c| !c.is_finite() || c.abs() > b_max)
                 {
                     report.refused += 1;
@@ -564,6 +612,7 @@ pub fn spawn_rig(
     rig: &RigFile,
     x0: SVector<f64, 6>,
     duration_s: f64,
+    faults: RigFaults,
 ) -> Result<
     (
         std::net::SocketAddr,
@@ -575,7 +624,8 @@ pub fn spawn_rig(
     let (tx, rx) = channel();
     let stop = Arc::new(AtomicBool::new(false));
     let (rig, flag) = (rig.clone(), Arc::clone(&stop));
-    let handle = std::thread::spawn(move || serve_rig(&rig, x0, duration_s, &flag, Some(tx)));
+    let handle =
+        std::thread::spawn(move || serve_rig(&rig, x0, duration_s, faults, &flag, Some(tx)));
     let addr = rx
         .recv_timeout(Duration::from_secs(5))
         .map_err(|_| StudyError::Config("rig-sim did not start".into()))?;

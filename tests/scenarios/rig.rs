@@ -2,7 +2,9 @@
 //! devices that would drive hardware (`IgtlSensor`, `IgtlActuator`), against the same loop in
 //! process: the errors agree within what the link's latency allows.
 
-use steer::studies::{RigFile, TrackConfig, TrackTrajectory, run_track, run_track_rig, spawn_rig};
+use steer::studies::{
+    RigFaults, RigFile, TrackConfig, TrackTrajectory, run_track, run_track_rig, spawn_rig,
+};
 
 const RIG: &str = r#"
 [link]
@@ -28,13 +30,18 @@ fn tracking_over_the_rig_matches_the_in_process_loop() {
     let mut rig = RigFile::parse(RIG, "rig.toml").unwrap();
     let path = cfg.trajectory.path().unwrap();
     let x0 = cfg.trajectory.start_state(path.as_ref());
-    let (addr, stop, sim) = spawn_rig(&rig, x0, 120.0).unwrap();
+    let (addr, stop, sim) = spawn_rig(&rig, x0, 120.0, RigFaults::default()).unwrap();
     rig.link.address = addr.to_string();
     let over_link = run_track_rig(&cfg, path.as_ref(), x0, &rig).unwrap();
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let served = sim.join().unwrap().unwrap();
     assert!(served.stopped, "safe_stop reached the rig");
-    assert_eq!(over_link.control_steps, in_process.control_steps);
+    // a late step (a loaded machine) restarts the schedule from itself: a step or two fewer
+    let fewer = in_process.control_steps - over_link.control_steps;
+    assert!(
+        fewer <= over_link.late_steps.max(1) + 1,
+        "{fewer} fewer steps"
+    );
     assert_eq!(served.commands, over_link.control_steps + 1); // and safe_stop's zeros
     assert_eq!(served.refused, 0);
     // at 20× real time a millisecond of link latency is 20 ms of needle time, a frame or so
@@ -74,4 +81,41 @@ fn a_bad_rig_file_is_refused_with_its_name() {
         let err = RigFile::parse(text, "lab.toml").unwrap_err().to_string();
         assert!(err.contains("lab.toml") && err.contains(needle), "{err}");
     }
+}
+
+/// Runs the straight line against a faulty rig; the client's error and what the rig saw.
+fn against_faulty_rig(faults: RigFaults) -> (String, steer::studies::RigSimReport) {
+    let cfg = TrackConfig {
+        saturate: true,
+        ..TrackConfig::new(TrackTrajectory::StraightOffset)
+    };
+    let mut rig = RigFile::parse(RIG, "rig.toml").unwrap();
+    let path = cfg.trajectory.path().unwrap();
+    let x0 = cfg.trajectory.start_state(path.as_ref());
+    let (addr, stop, sim) = spawn_rig(&rig, x0, 120.0, faults).unwrap();
+    rig.link.address = addr.to_string();
+    let err = run_track_rig(&cfg, path.as_ref(), x0, &rig)
+        .unwrap_err()
+        .to_string();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    (err, sim.join().unwrap().unwrap())
+}
+
+#[test]
+fn a_stalled_camera_and_a_device_fault_stop_the_rig_safely() {
+    let (err, served) = against_faulty_rig(RigFaults {
+        stall_at_s: Some(10.0),
+        ..RigFaults::default()
+    });
+    // the camera's silence ends the run after the 20 s (1 s × speed-up) timeout
+    assert!(err.contains("no accepted reading"), "{err}");
+    assert!(served.stopped);
+    let (err, served) = against_faulty_rig(RigFaults {
+        refuse_after: Some(5),
+        ..RigFaults::default()
+    });
+    assert!(err.contains("injected device fault"), "{err}");
+    // the 6th command and safe_stop's zeros are refused; STOP still goes out
+    assert_eq!((served.commands, served.refused), (5, 2));
+    assert!(served.stopped);
 }

@@ -298,7 +298,7 @@ impl<const NY: usize> Sensor<NY> for IgtlSensor<NY> {
 /// A device driven over OpenIGTLink as an [`Actuator`]: each command goes out as a SENSOR
 /// message (SI values, e.g. `[v (m/s), B (T)]` or coil currents in A) and the device must answer
 /// with a STATUS within the timeout; a status other than OK refuses the command. `safe_stop`
-/// sends zeros and a STRING `STOP`, and also waits for an OK.
+/// sends zeros and then, whatever became of them, a STRING `STOP`, each waiting for an OK.
 ///
 /// # Example
 /// ```
@@ -427,14 +427,16 @@ impl<const NU: usize> Actuator<NU> for IgtlActuator<NU> {
             unit: 0,
             data: vec![0.0; NU],
         });
-        self.exchange(0.0, &zeros)?;
-        self.exchange(
+        // STOP goes out even when the zeros are refused; the first failure is reported
+        let zeroed = self.exchange(0.0, &zeros);
+        let stopped = self.exchange(
             0.0,
             &Message::String {
                 encoding: 3,
                 text: "STOP".into(),
             },
-        )
+        );
+        zeroed.and(stopped)
     }
 
     fn name(&self) -> &str {

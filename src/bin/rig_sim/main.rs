@@ -10,7 +10,7 @@ use std::process::ExitCode;
 use std::sync::atomic::AtomicBool;
 
 use clap::Parser;
-use steer::studies::{RigFile, TrackTrajectory, serve_rig};
+use steer::studies::{RigFaults, RigFile, TrackTrajectory, serve_rig};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -28,6 +28,15 @@ struct Cli {
     /// Stop after this much simulated time, s (default: the scenario at 1 mm/s, plus 5 s).
     #[arg(long)]
     duration: Option<f64>,
+    /// Fault: probability that a tracker frame is not sent.
+    #[arg(long, default_value_t = 0.0)]
+    dropout: f64,
+    /// Fault: the tracker stops sending at this simulated time, s (a stalled camera).
+    #[arg(long)]
+    stall_at: Option<f64>,
+    /// Fault: after this many applied commands the device refuses every command.
+    #[arg(long)]
+    refuse_after: Option<usize>,
     /// Write what it did as JSON here (`-` = stdout).
     #[arg(long)]
     json: Option<PathBuf>,
@@ -49,7 +58,12 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         rig.field.device,
         rig.simulation.speed_up
     );
-    let report = serve_rig(&rig, x0, duration, &AtomicBool::new(false), None)?;
+    let faults = RigFaults {
+        dropout: cli.dropout,
+        stall_at_s: cli.stall_at,
+        refuse_after: cli.refuse_after,
+    };
+    let report = serve_rig(&rig, x0, duration, faults, &AtomicBool::new(false), None)?;
     eprintln!(
         "rig-sim: {} frames, {} commands applied, {} refused, stopped: {}",
         report.frames, report.commands, report.refused, report.stopped
