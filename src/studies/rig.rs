@@ -14,7 +14,7 @@ use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 use steer_adapters::igtl::{
     Extract, IgtlActuator, IgtlConnection, IgtlError, IgtlSensor, IgtlServer, LinkSettings,
-    MM_PER_M, Message, Status, Timestamp, Transform,
+    MM_PER_M, Message, SlicerStream, Status, Timestamp, Transform,
 };
 use steer_adapters::{
     LatePolicy, LogEntry, Pacing, RunSettings, Runner, Safety, SimulatedPlant, SlotOrder,
@@ -452,7 +452,9 @@ fn serve_commands(
 
 /// `needle track --rig`: the tracking loop (EKF and Lyapunov law) over OpenIGTLink against the
 /// rig of `rig`, on the wall clock (times the rig's `speed_up`). Each step's record carries the
-/// true tip when the rig publishes [`TRUE_TIP_DEVICE`] (a simulator does).
+/// true tip when the rig publishes [`TRUE_TIP_DEVICE`] (a simulator does). With `slicer`, the
+/// planned path goes to 3D Slicer's OpenIGTLinkIF server at that address once, then the
+/// estimated tip and the target at every step ([`SlicerStream`]).
 ///
 /// # Errors
 /// [`StudyError::Config`] when the rig cannot be reached or the run fails (the devices are
@@ -465,6 +467,7 @@ pub fn run_track_rig(
     path: &dyn Path,
     x0: SVector<f64, 6>,
     rig: &RigFile,
+    slicer: Option<std::net::SocketAddr>,
 ) -> Result<RigTrackReport, StudyError> {
     let config = |e: &dyn std::fmt::Display| StudyError::Config(format!("rig: {e}"));
     let address = rig.address()?;
@@ -482,6 +485,21 @@ pub fn run_track_rig(
     let (model, prior) = estimator(cfg, x0)?;
     let mut law = lyapunov_law(cfg, path)?;
     let app = tracker(&model, prior, &mut law, path, cfg)?;
+    let mut view = match slicer {
+        Some(addr) => {
+            let mut s = SlicerStream::connect(addr).map_err(|e| config(&e))?;
+            let n = 200;
+            let points: Vec<[f64; 3]> = (0..=n)
+                .map(|k| {
+                    let p = path.at(path.length() * f64::from(k) / f64::from(n)).p;
+                    [p[0], p[1], p[2]]
+                })
+                .collect();
+            s.path(0.0, &points).map_err(|e| config(&e))?;
+            Some(s)
+        }
+        None => None,
+    };
     let mut app = WithTruth {
         inner: app,
         truth: None,
@@ -502,6 +520,7 @@ pub fn run_track_rig(
         slot_order: SlotOrder::ReadingsFirst,
     };
     let mut steps = Vec::new();
+    let mut slicer_failures = 0usize;
     let wall = Instant::now();
     let summary = Runner::<4>::new(run)
         .map_err(|e| config(&e))?
@@ -514,6 +533,15 @@ pub fn run_track_rig(
         >| {
             if let LogEntry::Step { t, record, .. } = e {
                 steps.push((*t, record.0, record.1));
+                // the display is not part of the loop: a failed frame is counted, not fatal
+                if let Some(s) = view.as_mut() {
+                    let step = &record.0;
+                    if s.tip(*t, step.estimate, step.estimate_heading).is_err()
+                        || s.target(*t, step.target).is_err()
+                    {
+                        slicer_failures += 1;
+                    }
+                }
             }
             Ok(())
         })
@@ -540,6 +568,7 @@ pub fn run_track_rig(
         avg_error_mm: stats.avg,
         final_error_mm: stats.final_error,
         errors_mm: errors,
+        slicer_failures,
         wall_seconds: wall.elapsed().as_secs_f64(),
     })
 }
@@ -561,6 +590,8 @@ pub struct RigTrackReport {
     pub final_error_mm: f64,
     /// Error per control step, mm.
     pub errors_mm: Vec<f64>,
+    /// Steps whose frames to 3D Slicer could not be sent (the run went on).
+    pub slicer_failures: usize,
     /// Wall time, s.
     pub wall_seconds: f64,
 }

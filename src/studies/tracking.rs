@@ -378,7 +378,7 @@ pub(crate) struct Tracker<'m> {
 ///
 /// # Example
 /// ```
-/// let s = steer::studies::TrackStep { target: [0.0; 3], v: 1e-3, field_t: 0.01, case: 1, estimate: [0.0; 3] };
+/// let s = steer::studies::TrackStep { target: [0.0; 3], v: 1e-3, field_t: 0.01, case: 1, estimate: [0.0; 3], estimate_heading: [0.0, 0.0, 1.0] };
 /// assert_eq!(s.case, 1);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -393,6 +393,8 @@ pub struct TrackStep {
     pub case: usize,
     /// The EKF's tip estimate, m.
     pub estimate: [f64; 3],
+    /// The EKF's heading estimate (unit vector).
+    pub estimate_heading: [f64; 3],
 }
 
 impl ClosedLoop<4> for Tracker<'_> {
@@ -421,6 +423,7 @@ impl ClosedLoop<4> for Tracker<'_> {
             field_t: Vector3::new(u[1], u[2], u[3]).norm(),
             case,
             estimate: [x[0], x[1], x[2]],
+            estimate_heading: [x[3], x[4], x[5]],
         };
         Ok((u, record))
     }

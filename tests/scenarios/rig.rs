@@ -32,7 +32,18 @@ fn tracking_over_the_rig_matches_the_in_process_loop() {
     let x0 = cfg.trajectory.start_state(path.as_ref());
     let (addr, stop, sim) = spawn_rig(&rig, x0, 120.0, RigFaults::default()).unwrap();
     rig.link.address = addr.to_string();
-    let over_link = run_track_rig(&cfg, path.as_ref(), x0, &rig).unwrap();
+    // 3D Slicer's part: a server that counts what it is shown
+    let slicer = steer::adapters::igtl::IgtlServer::bind("127.0.0.1:0").unwrap();
+    let slicer_addr = slicer.local_addr().unwrap();
+    let shown = std::thread::spawn(move || {
+        let mut view = slicer.accept().unwrap();
+        let mut counts = std::collections::BTreeMap::<String, usize>::new();
+        while let Ok(m) = view.receive() {
+            *counts.entry(m.header.device).or_default() += 1;
+        }
+        counts
+    });
+    let over_link = run_track_rig(&cfg, path.as_ref(), x0, &rig, Some(slicer_addr)).unwrap();
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let served = sim.join().unwrap().unwrap();
     assert!(served.stopped, "safe_stop reached the rig");
@@ -64,6 +75,12 @@ fn tracking_over_the_rig_matches_the_in_process_loop() {
         "{}",
         over_link.final_error_mm
     );
+    // Slicer saw the path once, then the tip and the target at every step
+    let shown = shown.join().unwrap();
+    assert_eq!(shown["SteerPath"], 1);
+    assert_eq!(shown["SteerTip"], over_link.control_steps);
+    assert_eq!(shown["SteerTarget"], over_link.control_steps);
+    assert_eq!(over_link.slicer_failures, 0);
 }
 
 #[test]
@@ -94,7 +111,7 @@ fn against_faulty_rig(faults: RigFaults) -> (String, steer::studies::RigSimRepor
     let x0 = cfg.trajectory.start_state(path.as_ref());
     let (addr, stop, sim) = spawn_rig(&rig, x0, 120.0, faults).unwrap();
     rig.link.address = addr.to_string();
-    let err = run_track_rig(&cfg, path.as_ref(), x0, &rig)
+    let err = run_track_rig(&cfg, path.as_ref(), x0, &rig, None)
         .unwrap_err()
         .to_string();
     stop.store(true, std::sync::atomic::Ordering::Relaxed);

@@ -69,6 +69,10 @@ pub(crate) struct TrackArgs {
     /// `rig-sim` serves a simulated one) instead of the in-process simulation.
     #[arg(long, conflicts_with_all = ["emns", "log"])]
     pub(crate) rig: Option<PathBuf>,
+    /// With --rig, show the run in 3D Slicer: its OpenIGTLinkIF server's address (e.g.
+    /// 127.0.0.1:18945) gets the path, the estimated tip (`SteerTip`) and the target.
+    #[arg(long, requires = "rig")]
+    pub(crate) slicer: Option<std::net::SocketAddr>,
     /// Write the run's log here as JSON lines (every control step with its command and record,
     /// every camera reading), for `needle replay`.
     #[arg(long, conflicts_with = "emns")]
@@ -139,7 +143,7 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
     let (path, x0) = path_and_start(args, &cfg)?;
     if let Some(file) = &args.rig {
         let rig = steer::studies::RigFile::load(file)?;
-        let r = steer::studies::run_track_rig(&cfg, path.as_ref(), x0, &rig)?;
+        let r = steer::studies::run_track_rig(&cfg, path.as_ref(), x0, &rig, args.slicer)?;
         eprintln!(
             "needle track {} over the rig at {}: average error {:.3} mm, final {:.3} mm (true tip from {})\n  \
              {} control steps ({} late), {} camera readings ({} rejected), {:.2} s wall",
