@@ -20,10 +20,7 @@ use steer_adapters::igtl::{
     Extract, IgtlActuator, IgtlError, IgtlSensor, IgtlServer, LinkSettings, Message, Status,
     Timestamp, Transform,
 };
-use steer_adapters::{
-    BoxError, ClosedLoop, LatePolicy, LogEntry, Pacing, RunError, RunSettings, Runner, Safety,
-    SlotOrder,
-};
+use steer_adapters::{BoxError, ClosedLoop, LogEntry, RunError, RunSettings, Runner};
 use steer_framework::{Sensor, Stamped};
 
 /// The rig: tracker and actuator on one server, commands above `limit` refused.
@@ -127,18 +124,7 @@ fn run_against_rig(
     let sensor =
         IgtlSensor::<3>::connect(LinkSettings::new(addr, "Tip"), Extract::Position).unwrap();
     let actuator = IgtlActuator::<1>::connect(LinkSettings::new(addr, "Coil")).unwrap();
-    let settings = RunSettings {
-        control_period: 0.1,
-        duration: 1.5,
-        pacing: Pacing::WallClock {
-            late_policy: LatePolicy::Hold,
-            late_tolerance_s: 0.05,
-            poll_interval_s: 1e-3,
-            speed_up: 1.0,
-        },
-        safety: Safety::default(),
-        slot_order: SlotOrder::ReadingsFirst,
-    };
+    let settings = RunSettings::wall_clock(0.1, 1.5);
     let result = Runner::<1>::new(settings)
         .unwrap()
         .with_sensor(sensor)

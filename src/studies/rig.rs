@@ -16,9 +16,7 @@ use steer_adapters::igtl::{
     Extract, IgtlActuator, IgtlConnection, IgtlError, IgtlSensor, IgtlServer, LinkSettings,
     MM_PER_M, Message, SlicerStream, Status, Timestamp, Transform,
 };
-use steer_adapters::{
-    LatePolicy, LogEntry, Pacing, RunSettings, Runner, Safety, SimulatedPlant, SlotOrder,
-};
+use steer_adapters::{LatePolicy, LogEntry, Pacing, RunSettings, Runner, SimulatedPlant};
 use steer_controllers::paths::Path;
 use steer_framework::{Actuator, Plant, Sensor};
 use steer_plants::{FullState, TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};
@@ -504,21 +502,15 @@ pub fn run_track_rig(
         inner: app,
         truth: None,
     };
-    let run = RunSettings {
-        control_period: cfg.control_period,
-        duration,
-        pacing: Pacing::WallClock {
-            late_policy: LatePolicy::Hold,
-            late_tolerance_s: cfg.control_period / 2.0,
-            poll_interval_s: 5e-4,
-            speed_up: rig.simulation.speed_up,
-        },
-        safety: Safety {
-            sensor_timeout_s: 1.0 * rig.simulation.speed_up.max(1.0),
-            ..Safety::default()
-        },
-        slot_order: SlotOrder::ReadingsFirst,
+    let mut run = RunSettings::wall_clock(cfg.control_period, duration);
+    run.pacing = Pacing::WallClock {
+        late_policy: LatePolicy::Hold,
+        late_tolerance_s: cfg.control_period / 2.0,
+        poll_interval_s: 5e-4,
+        speed_up: rig.simulation.speed_up,
     };
+    // a second of wall time without a frame, in run seconds
+    run.safety.sensor_timeout_s = rig.simulation.speed_up.max(1.0);
     let mut steps = Vec::new();
     let mut slicer_failures = 0usize;
     let wall = Instant::now();

@@ -4,8 +4,8 @@
 
 use nalgebra::SVector;
 use steer::adapters::{
-    BoxError, ClosedLoop, JsonLinesLog, LatePolicy, LogEntry, Pacing, Recording, ReplayActuator,
-    RunEnd, RunSettings, Runner, Safety, SlotOrder,
+    BoxError, ClosedLoop, JsonLinesLog, LogEntry, Recording, ReplayActuator, RunEnd, RunSettings,
+    Runner,
 };
 use steer::controllers::LyapunovLaw;
 use steer::framework::Stamped;
@@ -65,18 +65,7 @@ fn a_recording_replays_in_real_time_on_the_wall_clock() {
         );
     }
     let recording = Recording::parse(&text, "short.jsonl").unwrap();
-    let settings = RunSettings {
-        control_period: 0.1,
-        duration: 1.0,
-        pacing: Pacing::WallClock {
-            late_policy: LatePolicy::Hold,
-            late_tolerance_s: 0.05,
-            poll_interval_s: 1e-3,
-            speed_up: 1.0,
-        },
-        safety: Safety::default(),
-        slot_order: SlotOrder::ReadingsFirst,
-    };
+    let settings = RunSettings::wall_clock(0.1, 1.0);
     let start = std::time::Instant::now();
     let mut app = Count(0);
     let s = Runner::<1>::new(settings)

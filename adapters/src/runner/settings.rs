@@ -141,6 +141,26 @@ impl RunSettings {
         }
     }
 
+    /// Real time on the wall clock with the default safety settings: late steps (over half a
+    /// period) are held, the sensors polled every millisecond.
+    ///
+    /// # Example
+    /// ```
+    /// let s = steer_adapters::RunSettings::wall_clock(0.2, 10.0);
+    /// assert!(matches!(s.pacing, steer_adapters::Pacing::WallClock { speed_up: 1.0, .. }));
+    /// ```
+    pub fn wall_clock(control_period: f64, duration: f64) -> Self {
+        Self {
+            pacing: Pacing::WallClock {
+                late_policy: LatePolicy::Hold,
+                late_tolerance_s: control_period / 2.0,
+                poll_interval_s: 1e-3,
+                speed_up: 1.0,
+            },
+            ..Self::simulated(control_period, duration)
+        }
+    }
+
     pub(crate) fn validate(&self) -> Result<(), String> {
         let positive = |v: f64| v.is_finite() && v > 0.0;
         if !(positive(self.control_period) && positive(self.duration)) {
