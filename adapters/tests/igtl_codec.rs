@@ -160,7 +160,7 @@ fn over_a_socket_the_connection_survives_refused_frames() {
         let _ = s.write_all(&announced(1 << 40));
     });
     let mut conn = server.accept().unwrap();
-    conn.set_body_limit(1 << 20);
+    conn.set_body_limit(1 << 20).unwrap();
     conn.set_read_timeout(Some(Duration::from_secs(10)))
         .unwrap();
     assert!(matches!(

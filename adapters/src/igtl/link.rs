@@ -8,8 +8,8 @@ use std::io::Read;
 use super::error::IgtlError;
 use super::messages::Message;
 use super::wire::{
-    DEFAULT_BODY_LIMIT, HEADER_SIZE, Header, SKIP_FACTOR, Timestamp, be_u64, read_frame,
-    write_frame,
+    DEFAULT_BODY_LIMIT, HEADER_SIZE, Header, MAX_BODY_LIMIT, SKIP_FACTOR, Timestamp, be_u64,
+    read_frame, write_frame,
 };
 
 /// The protocol's default port, on the loopback interface: steer never listens on other
@@ -195,10 +195,30 @@ impl IgtlConnection {
 
     /// Changes the body limit (default 16 MiB).
     ///
+    /// # Errors
+    /// [`IgtlError::Malformed`] for a limit over [`MAX_BODY_LIMIT`] (1 GiB).
+    ///
     /// # Example
-    /// See [`IgtlServer`].
-    pub fn set_body_limit(&mut self, limit: u64) {
+    /// ```
+    /// # let server = steer_adapters::igtl::IgtlServer::bind("127.0.0.1:0")?;
+    /// # let addr = server.local_addr()?;
+    /// let mut c = steer_adapters::igtl::connect(addr, &Default::default())?;
+    /// c.set_body_limit(1 << 20)?;
+    /// assert!(c.set_body_limit(u64::MAX).is_err());
+    /// # Ok::<(), steer_adapters::igtl::IgtlError>(())
+    /// ```
+    pub fn set_body_limit(&mut self, limit: u64) -> Result<(), IgtlError> {
+        if limit > MAX_BODY_LIMIT {
+            return Err(IgtlError::Malformed {
+                kind: "settings".into(),
+                device: "(local)".into(),
+                why: format!(
+                    "a body limit of {limit} bytes is over the {MAX_BODY_LIMIT}-byte maximum"
+                ),
+            });
+        }
         self.limit = limit;
+        Ok(())
     }
 
     /// The peer's address.

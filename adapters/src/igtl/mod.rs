@@ -20,5 +20,6 @@ pub use error::IgtlError;
 pub use link::{Backoff, DEFAULT_ADDRESS, IgtlConnection, IgtlServer, Received, connect};
 pub use messages::{Image, Message, PointElement, Position, SensorData, Status, Transform};
 pub use wire::{
-    DEFAULT_BODY_LIMIT, Frame, HEADER_SIZE, Header, Timestamp, read_frame, write_frame,
+    DEFAULT_BODY_LIMIT, Frame, HEADER_SIZE, Header, MAX_BODY_LIMIT, Timestamp, read_frame,
+    write_frame,
 };

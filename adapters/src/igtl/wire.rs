@@ -9,6 +9,9 @@ use super::error::IgtlError;
 pub const HEADER_SIZE: usize = 58;
 /// The default limit on a frame's body, bytes (16 MiB: a 2048 × 2048 × 4-byte image).
 pub const DEFAULT_BODY_LIMIT: u64 = 16 << 20;
+/// The largest body limit, bytes (1 GiB): a larger limit is refused by
+/// [`crate::igtl::IgtlConnection::set_body_limit`] and read as this one by [`read_frame`].
+pub const MAX_BODY_LIMIT: u64 = 1 << 30;
 /// Bodies up to this many times the limit are skipped; larger ones end the link.
 pub(crate) const SKIP_FACTOR: u64 = 16;
 
@@ -160,7 +163,7 @@ pub(crate) fn be_u64(b: &[u8], at: usize) -> u64 {
     u64::from_be_bytes(a)
 }
 
-/// Reads one frame. A body over `limit` bytes is refused ([`IgtlError::TooLarge`]) and never
+/// Reads one frame. A body over `limit` bytes (at most [`MAX_BODY_LIMIT`]) is refused ([`IgtlError::TooLarge`]) and never
 /// allocated: up to 16 times the limit it is read past in bounded chunks, so the stream is at
 /// the next frame; beyond that it is not drained (the caller closes the link). A CRC mismatch
 /// or a malformed extended header is refused after the body was read, the stream at the next
@@ -180,6 +183,7 @@ pub(crate) fn be_u64(b: &[u8], at: usize) -> u64 {
 /// # Ok::<(), steer_adapters::igtl::IgtlError>(())
 /// ```
 pub fn read_frame<R: Read>(r: &mut R, limit: u64) -> Result<Frame, IgtlError> {
+    let limit = limit.min(MAX_BODY_LIMIT);
     let mut h = [0u8; HEADER_SIZE];
     let mut got = 0;
     while got < HEADER_SIZE {
