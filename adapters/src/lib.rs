@@ -7,6 +7,7 @@
 //! its log incrementally. [`emns`] drives electromagnetic navigation systems from their
 //! calibration files.
 
+pub mod camera;
 pub mod emns;
 mod faults;
 pub mod igtl;
