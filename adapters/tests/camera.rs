@@ -174,3 +174,79 @@ fn opencv_and_ros_calibration_files_are_read_and_bad_ones_refused() {
         assert!(err.contains("cam1.yml") && err.contains(needle), "{err}");
     }
 }
+
+/// Collects the tip positions the runner passes on.
+struct Collect(Vec<(f64, Vector3<f64>)>);
+
+impl steer_adapters::ClosedLoop<1> for Collect {
+    type Record = ();
+    fn measure(
+        &mut self,
+        _: usize,
+        r: &steer_framework::Stamped<&[f64]>,
+    ) -> Result<(), steer_adapters::BoxError> {
+        self.0
+            .push((r.t, Vector3::new(r.value[0], r.value[1], r.value[2])));
+        Ok(())
+    }
+    fn control(
+        &mut self,
+        _: f64,
+    ) -> Result<(nalgebra::SVector<f64, 1>, ()), steer_adapters::BoxError> {
+        Ok((nalgebra::SVector::zeros(), ()))
+    }
+}
+
+#[test]
+fn the_stereo_camera_feeds_the_runner_and_a_lost_frame_is_only_missed() {
+    use steer_adapters::camera::{GreyImage, StereoTipSensor};
+    use steer_adapters::{LogEntry, RunSettings, Runner};
+    let (left, right) = rig();
+    // the needle advances 10 mm along +x at 30 Hz; frame 7 is blank in the left view
+    let tips: Vec<Vector3<f64>> = (0..30)
+        .map(|k| Vector3::new(-0.005 + 1e-2 * f64::from(k) / 30.0, 0.002, 0.001))
+        .collect();
+    let heading = Vector3::new(1.0, 0.1, -0.05);
+    let frames = tips
+        .iter()
+        .enumerate()
+        .map(|(k, tip)| {
+            let draw = |cam: &PinholeCamera, seed: u64| {
+                let s = RenderSettings {
+                    seed,
+                    ..RenderSettings::default()
+                };
+                render_needle(cam, &needle(*tip, heading), &s).0
+            };
+            let l = if k == 7 {
+                GreyImage::new(640, 480, vec![200; 640 * 480]).unwrap()
+            } else {
+                draw(&left, 2 * k as u64)
+            };
+            (l, draw(&right, 2 * k as u64 + 1))
+        })
+        .collect();
+    let camera =
+        StereoTipSensor::new(left, right, frames, 30.0, DetectSettings::default(), 0.1).unwrap();
+    let mut app = Collect(Vec::new());
+    let summary = Runner::<1>::new(RunSettings::simulated(0.2, 1.0))
+        .unwrap()
+        .with_sensor(camera)
+        .with_actuator(steer_adapters::ReplayActuator::<1>::new(
+            &steer_adapters::Recording::parse("", "none").unwrap(),
+        ))
+        .run(&mut app, &mut |_: &LogEntry<'_, ()>| Ok(()))
+        .unwrap();
+    assert_eq!(summary.sensors[0].missed, 1);
+    assert_eq!(app.0.len(), 29);
+    let sq: f64 = app
+        .0
+        .iter()
+        .map(|(t, p)| {
+            let k = (t * 30.0).round() as usize;
+            (p - tips[k]).norm_squared()
+        })
+        .sum();
+    let rms = (sq / app.0.len() as f64).sqrt();
+    assert!(rms <= 1e-4, "{} mm RMS", rms * 1e3);
+}

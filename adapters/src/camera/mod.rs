@@ -8,12 +8,14 @@ mod detect;
 mod frame;
 mod model;
 mod render;
+mod sensor;
 mod triangulate;
 
 pub use detect::{DetectSettings, TipDetection, detect_tip};
 pub use frame::GreyImage;
 pub use model::PinholeCamera;
 pub use render::{RenderSettings, render_needle};
+pub use sensor::StereoTipSensor;
 pub use triangulate::{TriangulatedTip, triangulate};
 
 /// A camera-tracking failure.
