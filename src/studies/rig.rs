@@ -13,8 +13,8 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 use steer_adapters::igtl::{
-    Extract, IgtlActuator, IgtlConnection, IgtlError, IgtlSensor, IgtlServer, LinkSettings,
-    MM_PER_M, Message, SlicerStream, Status, Timestamp, Transform,
+    Extract, IgtlActuator, IgtlConnection, IgtlSensor, IgtlServer, LinkSettings, MM_PER_M, Message,
+    SlicerStream, Status, Timestamp, Transform,
 };
 use steer_adapters::{LatePolicy, LogEntry, Pacing, RunSettings, Runner, SimulatedPlant};
 use steer_controllers::paths::Path;
@@ -306,7 +306,7 @@ pub fn serve_rig(
                 had_client = true;
                 start.get_or_insert_with(Instant::now);
             }
-            Err(IgtlError::Io(e)) if e.kind() == std::io::ErrorKind::WouldBlock => {}
+            Err(e) if e.is_timeout() => {}
             Err(e) => return Err(config(&e)),
         }
         while sim.next_stamp().is_some_and(|s| s <= t) {
@@ -364,7 +364,7 @@ fn spawn_reader(
                         return;
                     }
                 }
-                Err(IgtlError::Crc { .. } | IgtlError::Malformed { .. }) => {}
+                Err(e) if e.is_refused_frame() => {}
                 Err(_) => return,
             }
         }

@@ -210,16 +210,8 @@ impl<const NY: usize> IgtlSensor<NY> {
                             }
                         }
                         Ok(_) => {}
-                        Err(IgtlError::Io(e))
-                            if matches!(
-                                e.kind(),
-                                std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                            ) => {}
-                        Err(
-                            IgtlError::Crc { .. }
-                            | IgtlError::Malformed { .. }
-                            | IgtlError::TooLarge { skipped: true, .. },
-                        ) => {
+                        Err(e) if e.is_timeout() => {}
+                        Err(e) if e.is_refused_frame() => {
                             counts_w.refused.fetch_add(1, Ordering::Relaxed);
                         }
                         Err(_) => conn = None,
@@ -373,22 +365,13 @@ impl<const NU: usize> IgtlActuator<NU> {
                         });
                     }
                 }
-                Err(IgtlError::Io(e))
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                    ) =>
-                {
+                Err(e) if e.is_timeout() => {
                     return Err(IoError::Timeout {
                         device: name,
                         waited_s: timeout.as_secs_f64(),
                     });
                 }
-                Err(
-                    IgtlError::Crc { .. }
-                    | IgtlError::Malformed { .. }
-                    | IgtlError::TooLarge { skipped: true, .. },
-                ) => {}
+                Err(e) if e.is_refused_frame() => {}
                 Err(e) => {
                     return Err(IoError::Device {
                         device: name,

@@ -56,3 +56,37 @@ pub enum IgtlError {
     #[error("OpenIGTLink socket: {0}")]
     Io(#[from] std::io::Error),
 }
+
+impl IgtlError {
+    /// A read timeout (the socket's read timeout or a non-blocking call with nothing there):
+    /// nothing is lost, the next call resumes.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_adapters::igtl::IgtlError;
+    /// let e = IgtlError::Io(std::io::ErrorKind::TimedOut.into());
+    /// assert!(e.is_timeout() && !IgtlError::Closed.is_timeout());
+    /// ```
+    pub fn is_timeout(&self) -> bool {
+        matches!(self, Self::Io(e) if matches!(
+            e.kind(),
+            std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+        ))
+    }
+
+    /// A refused frame after which the connection is still usable: a bad CRC or layout, or a
+    /// skipped oversized body.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_adapters::igtl::IgtlError;
+    /// let e = IgtlError::TooLarge { device: "Cam".into(), size: 1 << 25, limit: 1 << 24, skipped: true };
+    /// assert!(e.is_refused_frame() && !IgtlError::Closed.is_refused_frame());
+    /// ```
+    pub fn is_refused_frame(&self) -> bool {
+        matches!(
+            self,
+            Self::Crc { .. } | Self::Malformed { .. } | Self::TooLarge { skipped: true, .. }
+        )
+    }
+}
