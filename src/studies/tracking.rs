@@ -696,17 +696,12 @@ pub(crate) fn close_loop<Dev: TrackedDevice>(
     let duration = path.length() / cfg.speed;
     let (model, prior) = estimator(cfg, x0)?;
     let mut lyapunov = lyapunov_law(cfg, path)?;
-    let mut app = Tracker {
-        ekf: Ekf::new(&model, prior, 0.0, EkfSettings::default())?,
-        law: match law {
-            Some(l) => l,
-            None => &mut lyapunov,
-        },
-        path,
-        speed: cfg.speed,
-        u: SVector::zeros(),
-        tip,
+    let law: &mut dyn TrackLaw = match law {
+        Some(l) => l,
+        None => &mut lyapunov,
     };
+    let mut app = tracker(&model, prior, law, path, cfg)?;
+    app.tip = tip;
     let mut samples = Vec::new();
     let wall = Instant::now();
     let device = Shared::new("needle rig", device);

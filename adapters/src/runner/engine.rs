@@ -487,16 +487,7 @@ impl<'a, const NU: usize> Runner<'a, NU> {
             let horizon = next_control;
             match pacing {
                 Pacing::Simulated => {
-                    let due = self
-                        .sensors
-                        .iter()
-                        .enumerate()
-                        .filter_map(|(i, s)| {
-                            let t = s.port.next_stamp()?.max(now);
-                            (s.eligible(t) && t <= horizon + EPS).then_some((i, t))
-                        })
-                        .min_by(|a, b| a.1.total_cmp(&b.1));
-                    if let Some((i, t)) = due {
+                    if let Some((i, t)) = self.next_due(now, horizon) {
                         clock.advance_to(t);
                         let at = clock.now();
                         progress.t = at;
@@ -695,14 +686,22 @@ impl<'a, const NU: usize> Runner<'a, NU> {
         Ok(Take::Accepted)
     }
 
+    /// The scheduled sensor whose next reading is due first, no later than `horizon`, and
+    /// when (not before `now`).
+    fn next_due(&self, now: f64, horizon: f64) -> Option<(usize, f64)> {
+        self.sensors
+            .iter()
+            .enumerate()
+            .filter_map(|(i, s)| {
+                let t = s.port.next_stamp()?.max(now);
+                (s.eligible(t) && t <= horizon + EPS).then_some((i, t))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    }
+
     /// Whether a scheduled sensor has a reading due at this instant (simulated time).
     fn due_now(&self, now: f64) -> bool {
-        matches!(self.settings.pacing, Pacing::Simulated)
-            && self.sensors.iter().any(|s| {
-                s.port
-                    .next_stamp()
-                    .is_some_and(|t| t <= now + EPS && s.eligible(t.max(now)))
-            })
+        matches!(self.settings.pacing, Pacing::Simulated) && self.next_due(now, now).is_some()
     }
 
     fn end_of_data(&self, summary: RunSummary, i: usize, now: f64) -> RunSummary {
