@@ -7,10 +7,14 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use steer_adapters::{BoxError, ClosedLoop, LogEntry, RunSettings, Runner, Safety, Shared};
+use steer_adapters::{
+    BoxError, ClosedLoop, LogEntry, RunSettings, Runner, Safety, SampledPlant, Shared,
+};
 use steer_controllers::paths::{Path, Spline};
 use steer_controllers::{LyapunovController, LyapunovLaw, LyapunovSettings, Reference};
-use steer_framework::{Actuator, Integrator, IoError, Rk4, Sensor, Stamped, Substeps};
+use steer_framework::{
+    DiscretePlant, Integrator, ModelError, Plant, Rk4, Scalar, Signal, Stamped, Substeps,
+};
 use steer_plants::{TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};
 
 use super::StudyError;
@@ -190,17 +194,15 @@ fn trajectory(seed: u64, index: u64) -> Outcome {
         Err(e) => return failed(format!("#{index}: controller: {e}")),
     };
     let x0 = SVector::<f64, 6>::from([p0[0], p0[1], p0[2], h0[0], h0[1], h0[2]]);
-    let truth = Shared::new(
-        "needle truth",
-        Rk4Truth {
-            plant: TipNeedle::default(),
-            kappa: SVector::from([DEFAULT_KAPPA_PER_TESLA]),
-            x: x0,
-            u: SVector::zeros(),
-            dt,
-            k: 0,
-        },
-    );
+    let truth = match SampledPlant::new(
+        TurnLimitedRk4(TipNeedle::default()),
+        x0,
+        SVector::from([DEFAULT_KAPPA_PER_TESLA]),
+        dt,
+    ) {
+        Ok(t) => Shared::new("needle truth", t),
+        Err(e) => return failed(format!("#{index}: truth: {e}")),
+    };
     let mut app = Follower {
         controller,
         path: &path,
@@ -234,50 +236,32 @@ fn trajectory(seed: u64, index: u64) -> Outcome {
 
 /// The truth of one trajectory: RK4 over each sample period under the held command, with
 /// sub-steps that turn the heading by at most 0.05 rad each (a fixed count diverges when the
-/// law commands a fast turn); the sensor reads the exact state every period.
-struct Rk4Truth {
-    plant: TipNeedle,
-    kappa: SVector<f64, 1>,
-    x: SVector<f64, 6>,
-    u: SVector<f64, 4>,
-    dt: f64,
-    k: u64,
-}
+/// law commands a fast turn); behind a [`SampledPlant`], which reads the exact state every
+/// period.
+struct TurnLimitedRk4(TipNeedle);
 
-impl Actuator<4> for Rk4Truth {
-    fn command(&mut self, u: &SVector<f64, 4>) -> Result<(), IoError> {
-        self.u = *u;
-        Ok(())
+impl DiscretePlant<6, 4, 1> for TurnLimitedRk4 {
+    fn states(&self) -> [Signal; 6] {
+        self.0.states()
     }
-    fn safe_stop(&mut self) -> Result<(), IoError> {
-        self.u = SVector::zeros();
-        Ok(())
+    fn inputs(&self) -> [Signal; 4] {
+        self.0.inputs()
     }
-}
-
-impl Sensor<6> for Rk4Truth {
-    fn read(&mut self) -> Result<Stamped<SVector<f64, 6>>, IoError> {
-        let t = self.k as f64 * self.dt;
-        let field = Vector3::new(self.u[1], self.u[2], self.u[3]);
-        let turn_rate = DEFAULT_KAPPA_PER_TESLA * self.u[0].abs() * field.norm();
-        let substeps = ((turn_rate * self.dt / 0.05).ceil() as usize).clamp(4, 100_000);
-        let failure = |what: String| IoError::Device {
-            device: "needle truth".into(),
-            message: what,
-        };
-        let stepper =
-            Substeps::new(Rk4, substeps).map_err(|e| failure(format!("integrator: {e}")))?;
-        self.x = stepper
-            .step(&self.plant, &self.x, &self.u, &self.kappa, t, self.dt)
-            .map_err(|e| failure(format!("plant at step {}, t = {t:.1} s: {e}", self.k)))?;
-        self.k += 1;
-        Ok(Stamped {
-            t: self.k as f64 * self.dt,
-            value: self.x,
-        })
+    fn parameters(&self) -> [Signal; 1] {
+        self.0.parameters()
     }
-    fn next_stamp(&self) -> Option<f64> {
-        Some((self.k + 1) as f64 * self.dt)
+    fn transition<D: Scalar>(
+        &self,
+        x: &SVector<D, 6>,
+        u: &SVector<D, 4>,
+        p: &SVector<D, 1>,
+        t: f64,
+        dt: f64,
+    ) -> Result<SVector<D, 6>, ModelError> {
+        let field = Vector3::new(u[1].re(), u[2].re(), u[3].re());
+        let turn_rate = DEFAULT_KAPPA_PER_TESLA * u[0].re().abs() * field.norm();
+        let substeps = ((turn_rate * dt / 0.05).ceil() as usize).clamp(4, 100_000);
+        Substeps::new(Rk4, substeps)?.step(&self.0, x, u, p, t, dt)
     }
 }
 
