@@ -5,7 +5,6 @@
 //! STRING and IMAGE and pyigtl reports every field it received.
 #![expect(
     clippy::unwrap_used,
-    clippy::expect_used,
     reason = "a test: a failing peer must stop it loudly"
 )]
 #![expect(
@@ -13,7 +12,6 @@
     reason = "the fields are single-precision numbers that must come back exactly"
 )]
 
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -24,22 +22,9 @@ use steer_adapters::igtl::{
 
 const ROUNDS: usize = 30;
 
-fn peer_python() -> PathBuf {
-    if let Ok(p) = std::env::var("STEER_PEER_PYTHON") {
-        return PathBuf::from(p);
-    }
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../.ci/peers");
-    let out = Command::new("bash")
-        .arg(script)
-        .output()
-        .expect("running .ci/peers");
-    assert!(
-        out.status.success(),
-        "the pyigtl peer could not be installed (.ci/peers): {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
-}
+#[path = "../../tests/support/peer_python.rs"]
+mod peer_python;
+use peer_python::peer_python;
 
 fn floats(v: &Value) -> Vec<f64> {
     v.as_array()

@@ -4,11 +4,9 @@
 //! numbers on a seeded problem with missing observations.
 #![expect(
     clippy::unwrap_used,
-    clippy::expect_used,
     reason = "a test: a failing peer must stop it loudly"
 )]
 
-use std::path::PathBuf;
 use std::process::Command;
 
 use nalgebra::{Matrix2, Matrix2x1, SMatrix, SVector, Vector2};
@@ -19,24 +17,9 @@ use serde_json::{Value, json};
 use steer_framework::Gaussian;
 use steer_observers::{EmVariables, LinearGaussian};
 
-/// The peers' interpreter: `STEER_PEER_PYTHON`, or the venv `.ci/peers` makes (run here when
-/// it is missing).
-fn peer_python() -> PathBuf {
-    if let Ok(p) = std::env::var("STEER_PEER_PYTHON") {
-        return PathBuf::from(p);
-    }
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../.ci/peers");
-    let out = Command::new("bash")
-        .arg(script)
-        .output()
-        .expect("running .ci/peers");
-    assert!(
-        out.status.success(),
-        "the pykalman peer could not be installed (.ci/peers): {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
-}
+#[path = "../../tests/support/peer_python.rs"]
+mod peer_python;
+use peer_python::peer_python;
 
 fn matrix<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> Value {
     json!(
