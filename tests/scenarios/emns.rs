@@ -60,11 +60,22 @@ fn emns(args: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
+/// Runs `emns` with `args`, which succeeds, and reads the JSON it prints.
+fn emns_json(args: &[&str]) -> serde_json::Value {
+    let out = emns(args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 #[test]
 fn the_emns_command_line_composes_with_json() {
     let octomag = data("octomag.yaml");
     let cal = octomag.to_str().unwrap();
-    let out = emns(&[
+    let v = emns_json(&[
         "field",
         "--calibration",
         cal,
@@ -75,12 +86,6 @@ fn the_emns_command_line_composes_with_json() {
         "--json",
         "-",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     // coil 0 at the centre, from the independent reference (adapters/tests/reference)
     let bx = v["field_t"][0].as_f64().unwrap();
     assert!((bx + 0.001353061539547324).abs() < 1e-15, "{bx}");
@@ -90,7 +95,7 @@ fn the_emns_command_line_composes_with_json() {
     let g = &v["gradient_t_per_m"];
     let trace: f64 = (0..3).map(|i| g[i][i].as_f64().unwrap()).sum();
     assert!(trace.abs() < 1e-12);
-    let out = emns(&[
+    let v = emns_json(&[
         "allocate",
         "--calibration",
         cal,
@@ -101,12 +106,6 @@ fn the_emns_command_line_composes_with_json() {
         "--json",
         "-",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["status"]["status"], "exact");
     assert!((v["achieved_field_t"][1].as_f64().unwrap() - 0.02).abs() < 1e-11);
     assert!(v["miss_t"].as_f64().unwrap() < 1e-11);
