@@ -77,7 +77,7 @@ pub struct CatheterEmnsReport {
     pub unsettled_frames: usize,
 }
 
-struct EmnsTruth<'c> {
+pub(crate) struct EmnsTruth<'c> {
     params: CatheterParams,
     settings: SolveSettings,
     calibration: &'c Calibration,
@@ -162,6 +162,63 @@ impl CatheterTruth for EmnsTruth<'_> {
     }
 }
 
+/// The catheter's truth behind the coils of `calibration`: its base placed so that the cube's
+/// centre is the calibrated box's centre, the drivers, and the allocation where the tip was seen.
+pub(crate) fn emns_truth<'c>(
+    config: &CatheterTrackConfig,
+    calibration: &'c Calibration,
+    settings: &CatheterEmnsSettings,
+) -> Result<EmnsTruth<'c>, StudyError> {
+    if settings.substeps == 0 || settings.iterations == 0 {
+        return Err(StudyError::Config(
+            "sub-steps and iterations must be at least one".into(),
+        ));
+    }
+    let k = calibration.coils.len();
+    let w = calibration.workspace.unwrap_or([[-0.15, 0.15]; 3]);
+    let centre = Vector3::new(
+        0.5 * (w[0][0] + w[0][1]),
+        0.5 * (w[1][0] + w[1][1]),
+        0.5 * (w[2][0] + w[2][1]),
+    );
+    let base = centre - Vector3::from(config.cube_center);
+    let mut driver = SimulatedDriver::new(
+        vec![
+            CoilModel {
+                max_current_a: settings.max_current_a,
+                ..settings.coil
+            };
+            k
+        ],
+        0.5,
+    );
+    driver.enable();
+    let array = CoilArray::new(
+        calibration.clone(),
+        driver,
+        AllocationSettings {
+            limits: CoilLimits::uniform(k, settings.max_current_a),
+            fit: FieldFit::Exact,
+        },
+        settings.gradient,
+        true,
+    );
+    Ok(EmnsTruth {
+        params: truth_params(config),
+        settings: SolveSettings::default(),
+        calibration,
+        array,
+        base,
+        substeps: settings.substeps,
+        iterations: settings.iterations,
+        warm: None,
+        tip: Vector3::from(config.cube_center),
+        frames: 0,
+        coils: CoilUse::default(),
+        unsettled: 0,
+    })
+}
+
 /// Runs the catheter's cube through the eMNS of `calibration`, with the base placed so that
 /// the cube's centre is the calibrated box's centre, and the same cube with a uniform field.
 ///
@@ -187,50 +244,9 @@ pub fn run_catheter_track_emns(
             "sub-steps and iterations must be at least one".into(),
         ));
     }
-    let k = calibration.coils.len();
-    let w = calibration.workspace.unwrap_or([[-0.15, 0.15]; 3]);
-    let centre = Vector3::new(
-        0.5 * (w[0][0] + w[0][1]),
-        0.5 * (w[1][0] + w[1][1]),
-        0.5 * (w[2][0] + w[2][1]),
-    );
-    let base = centre - Vector3::from(config.cube_center);
     let uniform = run_catheter_track(config)?;
-    let mut driver = SimulatedDriver::new(
-        vec![
-            CoilModel {
-                max_current_a: settings.max_current_a,
-                ..settings.coil
-            };
-            k
-        ],
-        0.5,
-    );
-    driver.enable();
-    let array = CoilArray::new(
-        calibration.clone(),
-        driver,
-        AllocationSettings {
-            limits: CoilLimits::uniform(k, settings.max_current_a),
-            fit: FieldFit::Exact,
-        },
-        settings.gradient,
-        true,
-    );
-    let mut truth = EmnsTruth {
-        params: truth_params(config),
-        settings: SolveSettings::default(),
-        calibration,
-        array,
-        base,
-        substeps: settings.substeps,
-        iterations: settings.iterations,
-        warm: None,
-        tip: Vector3::from(config.cube_center),
-        frames: 0,
-        coils: CoilUse::default(),
-        unsettled: 0,
-    };
+    let mut truth = emns_truth(config, calibration, settings)?;
+    let base = truth.base;
     let emns = run_catheter_loop(config, &mut truth)?;
     Ok(CatheterEmnsReport {
         system_name: calibration.system_name.clone(),

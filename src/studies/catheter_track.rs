@@ -186,8 +186,20 @@ pub fn cube_target(config: &CatheterTrackConfig, t: f64) -> Vector3<f64> {
 }
 
 fn path_duration(config: &CatheterTrackConfig) -> f64 {
-    // 15 edges of one side each
-    (CUBE_PATH.len() - 1) as f64 * config.cube_side / config.speed
+    config.duration_s()
+}
+
+impl CatheterTrackConfig {
+    /// How long the cube takes at the configured speed: 15 edges of one side each, s.
+    ///
+    /// # Example
+    /// ```
+    /// let c = steer::studies::CatheterTrackConfig::default();
+    /// assert!((c.duration_s() - 75.0).abs() < 1e-9); // 150 mm at 2 mm/s
+    /// ```
+    pub fn duration_s(&self) -> f64 {
+        (CUBE_PATH.len() - 1) as f64 * self.cube_side / self.speed
+    }
 }
 
 /// The catheter's disturbance as a random walk: three states (named for the tip offset, m) and
@@ -227,11 +239,7 @@ pub fn catheter_disturbance_walk() -> RandomWalk<3, 4> {
 /// # Ok::<(), steer::studies::StudyError>(())
 /// ```
 pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackReport, StudyError> {
-    let mut truth = UniformTruth {
-        tip: CatheterTip::new(truth_params(config), Disturbance::TipOffset),
-        last: None,
-    };
-    run_catheter_loop(config, &mut truth)
+    run_catheter_loop(config, &mut UniformTruth::new(config))
 }
 
 /// The truth catheter: the default catheter with the configured stiffness, dipole and gravity.
@@ -264,9 +272,19 @@ pub(crate) trait CatheterTruth {
 
 /// The uniform field the controller asks for: quasi-static, so the tip moves only when the
 /// control does.
-struct UniformTruth {
+pub(crate) struct UniformTruth {
     tip: CatheterTip,
     last: Option<Vector3<f64>>,
+}
+
+impl UniformTruth {
+    /// The truth catheter of `config` in the uniform field of the command.
+    pub(crate) fn new(config: &CatheterTrackConfig) -> Self {
+        Self {
+            tip: CatheterTip::new(truth_params(config), Disturbance::TipOffset),
+            last: None,
+        }
+    }
 }
 
 impl CatheterTruth for UniformTruth {
@@ -294,7 +312,7 @@ impl CatheterTruth for UniformTruth {
 }
 
 /// The truth behind the runner's ports: the held control, and a 30 Hz camera on the true tip.
-struct CatheterRig<'t> {
+pub(crate) struct CatheterRig<'t> {
     truth: &'t mut dyn CatheterTruth,
     u: SVector<f64, 4>,
     /// The control changed since the last frame.
@@ -309,6 +327,38 @@ struct CatheterRig<'t> {
     next: usize,
     /// A failed truth solve, kept with its message for the report.
     failure: Option<String>,
+}
+
+impl<'t> CatheterRig<'t> {
+    /// The truth holding `u0`, seen by the camera of `config` (its rate, noise and seed).
+    pub(crate) fn new(
+        truth: &'t mut dyn CatheterTruth,
+        u0: SVector<f64, 4>,
+        config: &CatheterTrackConfig,
+    ) -> Self {
+        Self {
+            truth,
+            u: u0,
+            updated: false,
+            seen: Vector3::zeros(),
+            tip: Vector3::zeros(),
+            rng: StdRng::seed_from_u64(config.seed),
+            camera_sigma: config.camera_sigma,
+            frame: 1.0 / config.camera_rate,
+            next: 0,
+            failure: None,
+        }
+    }
+
+    /// The true tip at the last frame, m.
+    pub(crate) fn true_tip(&self) -> Vector3<f64> {
+        self.tip
+    }
+
+    /// The control it holds.
+    pub(crate) fn held(&self) -> SVector<f64, 4> {
+        self.u
+    }
 }
 
 impl Actuator<4> for CatheterRig<'_> {
@@ -357,20 +407,34 @@ impl Sensor<3> for CatheterRig<'_> {
     }
 }
 
+/// Where the application learns the true tip it records.
+pub(crate) enum TrueTip<'t> {
+    /// From the in-process rig, at every camera frame.
+    Rig(Shared<CatheterRig<'t>>),
+    /// From sensor 1 of the runner (a rig simulator's true tip): each of its readings is a
+    /// recorded frame.
+    Sensor,
+}
+
 /// Observed control of the tip and the disturbance observer, as the runner's application; it
 /// records every frame.
-struct CatheterApp<'r, 't> {
+pub(crate) struct CatheterApp<'r, 't> {
     config: &'r CatheterTrackConfig,
-    controller: ObservedController<RandomWalk<3, 4>, OutputTracking<CatheterTip, 3>, 3, 4, 0>,
+    controller: CatheterController,
     observer: Ekf<'r, RandomWalk<3, 4>, 3, 4, 0>,
-    rig: Shared<CatheterRig<'t>>,
+    truth: TrueTip<'t>,
     u: SVector<f64, 4>,
+    /// The last camera reading's time (the observer predicts from it).
+    last_camera: Option<f64>,
     samples: Vec<CatheterTrackSample>,
     update_time: f64,
     updates: usize,
     horizon_sum: usize,
     limited: usize,
 }
+
+type CatheterController =
+    ObservedController<RandomWalk<3, 4>, OutputTracking<CatheterTip, 3>, 3, 4, 0>;
 
 impl ClosedLoop<4> for CatheterApp<'_, '_> {
     type Record = ();
@@ -394,44 +458,127 @@ impl ClosedLoop<4> for CatheterApp<'_, '_> {
         Ok((up.u, ()))
     }
 
-    fn measure(&mut self, _sensor: usize, reading: &Stamped<&[f64]>) -> Result<(), BoxError> {
+    fn measure(&mut self, sensor: usize, reading: &Stamped<&[f64]>) -> Result<(), BoxError> {
         let u = self.u;
+        if sensor == 1 {
+            // the simulator's true tip: a recorded frame
+            let v = reading.value;
+            self.record(reading.t, Vector3::new(v[0], v[1], v[2]));
+            return Ok(());
+        }
         if self.config.closed_loop {
-            if reading.t > 0.0 {
-                // one camera period (the frames are evenly spaced)
-                self.observer.predict(&u, 1.0 / self.config.camera_rate)?;
+            let dt = match (&self.truth, self.last_camera) {
+                // in process the frames are evenly spaced: one camera period
+                (TrueTip::Rig(_), Some(_)) => Some(1.0 / self.config.camera_rate),
+                (TrueTip::Sensor, Some(last)) => Some(reading.t - last),
+                (_, None) => None,
+            };
+            if let Some(dt) = dt.filter(|dt| *dt > 0.0) {
+                self.observer.predict(&u, dt)?;
             }
             self.observer.correct(0, reading.value, &u)?;
         }
-        let tip = self
-            .rig
-            .with(|r| r.tip)
-            .ok_or("the rig is in use while recording")?;
-        self.samples.push(CatheterTrackSample {
-            t: reading.t,
-            target: cube_target(self.config, reading.t).into(),
-            tip: tip.into(),
-            controls: u.into(),
-            disturbance: self.observer.belief().mean.into(),
-        });
+        self.last_camera = Some(reading.t);
+        if let TrueTip::Rig(rig) = &self.truth {
+            let tip = rig
+                .with(|r| r.true_tip())
+                .ok_or("the rig is in use while recording")?;
+            self.record(reading.t, tip);
+        }
         Ok(())
     }
 }
 
-/// The cube loop of [`run_catheter_track`] against any truth, through the runner.
-pub(crate) fn run_catheter_loop(
-    config: &CatheterTrackConfig,
-    truth: &mut dyn CatheterTruth,
-) -> Result<CatheterTrackReport, StudyError> {
-    let fail = |what: &str, e: &dyn std::fmt::Display| StudyError::Config(format!("{what}: {e}"));
-    // the controller's model: the default catheter without gravity; the truth differs
+impl<'r, 't> CatheterApp<'r, 't> {
+    /// The application of `config` on `model` (from [`catheter_observer_model`]), starting
+    /// from `u0`, recording the true tip from `truth`.
+    pub(crate) fn new(
+        config: &'r CatheterTrackConfig,
+        model: &'r CatheterObserverModel,
+        truth: TrueTip<'t>,
+    ) -> Result<Self, StudyError> {
+        let (controller, u0) = catheter_controller(config)?;
+        // prior: ±10 mm of offset, or ±0.3 mN of force (≈ 5 mm of tip deflection here)
+        let prior_sd = match config.disturbance {
+            Disturbance::TipForce => 3e-4,
+            _ => 1e-2,
+        };
+        let prior = Gaussian::new(Vector3::zeros(), Matrix3::identity() * prior_sd * prior_sd)
+            .map_err(|e| StudyError::Config(format!("prior: {e}")))?;
+        let observer = Ekf::new(model, prior, 0.0, EkfSettings::default())
+            .map_err(|e| StudyError::Config(format!("disturbance observer: {e}")))?;
+        let frames = (path_duration(config) * config.camera_rate).ceil() as usize;
+        Ok(Self {
+            config,
+            controller,
+            observer,
+            truth,
+            u: u0,
+            last_camera: None,
+            samples: Vec::with_capacity(frames + 1),
+            update_time: 0.0,
+            updates: 0,
+            horizon_sum: 0,
+            limited: 0,
+        })
+    }
+
+    fn record(&mut self, t: f64, tip: Vector3<f64>) {
+        self.samples.push(CatheterTrackSample {
+            t,
+            target: cube_target(self.config, t).into(),
+            tip: tip.into(),
+            controls: self.u.into(),
+            disturbance: self.observer.belief().mean.into(),
+        });
+    }
+
+    /// The report of what was recorded.
+    pub(crate) fn report(self) -> CatheterTrackReport {
+        let Self {
+            config,
+            samples,
+            update_time,
+            updates,
+            horizon_sum,
+            limited,
+            ..
+        } = self;
+        let errors: Vec<f64> = samples
+            .iter()
+            .map(|s| (Vector3::from(s.tip) - Vector3::from(s.target)).norm() * 1e3)
+            .collect();
+        CatheterTrackReport {
+            config: *config,
+            mean_error_mm: errors.iter().sum::<f64>() / errors.len().max(1) as f64,
+            max_error_mm: errors.iter().fold(0.0, |m, e| m.max(*e)),
+            final_error_mm: errors.last().copied().unwrap_or(f64::NAN),
+            mean_update_ms: update_time * 1e3 / updates.max(1) as f64,
+            mean_horizon: horizon_sum as f64 / updates.max(1) as f64,
+            limited_updates: limited,
+            samples,
+        }
+    }
+}
+
+/// The controller's model: the default catheter without gravity (the truth differs).
+fn model_params() -> CatheterParams {
     let mut model_params = CatheterParams::default_catheter();
     model_params.weight_per_length = Vector3::zeros();
     model_params.magnet_weight = Vector3::zeros();
     model_params.steps = 20;
+    model_params
+}
+
+/// The observed controller of `config` and its first control: a straight rod at the first
+/// target's length.
+fn catheter_controller(
+    config: &CatheterTrackConfig,
+) -> Result<(CatheterController, SVector<f64, 4>), StudyError> {
+    let fail = |what: &str, e: &dyn std::fmt::Display| StudyError::Config(format!("{what}: {e}"));
     let cfg = *config;
     let tracking = OutputTracking::new(
-        CatheterTip::new(model_params, config.disturbance),
+        CatheterTip::new(model_params(), config.disturbance),
         SMatrix::<f64, 3, 3>::identity() / (config.target_sigma * config.target_sigma),
         move |_, t| cube_target(&cfg, t),
     )
@@ -465,17 +612,30 @@ pub(crate) fn run_catheter_loop(
             config.field_rate,
         ]),
     };
-    // start on the first target with the model's own inverse: a straight rod at the right length
-    let start = cube_target(config, 0.0);
-    let u0 = SVector::from([start.x, 0.0, 0.0, 0.0]);
+    let u0 = catheter_start(config);
     let controller = ObservedController::new(problem, u0)
         .with_horizon(config.horizon)
         .map_err(|e| StudyError::Config(e.to_string()))?
         .with_bounds(bounds)
         .map_err(|e| StudyError::Config(e.to_string()))?
         .with_warm_start(config.warm_start);
-    // the disturbance observer
-    let observer_model = StateSpaceModel::new(
+    Ok((controller, u0))
+}
+
+/// The first control: a straight rod at the first target's length, no field.
+pub(crate) fn catheter_start(config: &CatheterTrackConfig) -> SVector<f64, 4> {
+    let start = cube_target(config, 0.0);
+    SVector::from([start.x, 0.0, 0.0, 0.0])
+}
+
+/// The disturbance observer's model: a random walk seen through the model catheter's tip.
+pub(crate) type CatheterObserverModel = StateSpaceModel<RandomWalk<3, 4>, 3, 4, 0>;
+
+/// The disturbance observer's model of `config`.
+pub(crate) fn catheter_observer_model(
+    config: &CatheterTrackConfig,
+) -> Result<CatheterObserverModel, StudyError> {
+    Ok(StateSpaceModel::new(
         catheter_disturbance_walk(),
         SVector::<f64, 0>::zeros(),
         ProcessNoise::PerSecond(Matrix3::identity() * config.disturbance_sigma.powi(2)),
@@ -483,54 +643,32 @@ pub(crate) fn run_catheter_loop(
     .with_sensor(
         SensorModel::<_, 3>::new(
             "camera",
-            CatheterTip::new(model_params, Disturbance::TipOffset),
+            CatheterTip::new(model_params(), Disturbance::TipOffset),
         ),
         DMatrix::identity(3, 3) * config.camera_sigma.powi(2),
-    )?;
-    // prior: ±10 mm of offset, or ±0.3 mN of force (≈ 5 mm of tip deflection here)
-    let prior_sd = match config.disturbance {
-        Disturbance::TipForce => 3e-4,
-        _ => 1e-2,
-    };
-    let prior = Gaussian::new(Vector3::zeros(), Matrix3::identity() * prior_sd * prior_sd)
-        .map_err(|e| fail("prior", &e))?;
-    let observer = Ekf::new(&observer_model, prior, 0.0, EkfSettings::default())
-        .map_err(|e| fail("disturbance observer", &e))?;
+    )?)
+}
+
+/// The duration the cube loop runs: whole camera frames over the path, s.
+pub(crate) fn catheter_run_duration(config: &CatheterTrackConfig) -> f64 {
     let frame = 1.0 / config.camera_rate;
-    let duration = path_duration(config);
-    let frames = (duration / frame).ceil() as usize;
+    (path_duration(config) / frame).ceil() * frame
+}
+
+/// The cube loop of [`run_catheter_track`] against any truth, through the runner.
+pub(crate) fn run_catheter_loop(
+    config: &CatheterTrackConfig,
+    truth: &mut dyn CatheterTruth,
+) -> Result<CatheterTrackReport, StudyError> {
+    let observer_model = catheter_observer_model(config)?;
+    let u0 = catheter_start(config);
     // the camera on the truth: the quasi-static rod settles at once, so a frame at a control
     // instant sees that step's command (`SlotOrder::ControlFirst`)
-    let rig = Shared::new(
-        "catheter rig",
-        CatheterRig {
-            truth,
-            u: u0,
-            updated: false,
-            seen: Vector3::zeros(),
-            tip: Vector3::zeros(),
-            rng: StdRng::seed_from_u64(config.seed),
-            camera_sigma: config.camera_sigma,
-            frame,
-            next: 0,
-            failure: None,
-        },
-    );
-    let mut app = CatheterApp {
-        config,
-        controller,
-        observer,
-        rig: rig.clone(),
-        u: u0,
-        samples: Vec::with_capacity(frames + 1),
-        update_time: 0.0,
-        updates: 0,
-        horizon_sum: 0,
-        limited: 0,
-    };
+    let rig = Shared::new("catheter rig", CatheterRig::new(truth, u0, config));
+    let mut app = CatheterApp::new(config, &observer_model, TrueTip::Rig(rig.clone()))?;
     let settings = RunSettings {
         slot_order: SlotOrder::ControlFirst,
-        ..RunSettings::simulated(config.control_dt, frames as f64 * frame)
+        ..RunSettings::simulated(config.control_dt, catheter_run_duration(config))
     };
     let result = Runner::<4>::new(settings)
         .map(|r| {
@@ -545,26 +683,5 @@ pub(crate) fn run_catheter_loop(
             failure.unwrap_or_else(|| format!("catheter loop: {e}")),
         ));
     }
-    let CatheterApp {
-        samples,
-        update_time,
-        updates,
-        horizon_sum,
-        limited,
-        ..
-    } = app;
-    let errors: Vec<f64> = samples
-        .iter()
-        .map(|s| (Vector3::from(s.tip) - Vector3::from(s.target)).norm() * 1e3)
-        .collect();
-    Ok(CatheterTrackReport {
-        config: *config,
-        mean_error_mm: errors.iter().sum::<f64>() / errors.len().max(1) as f64,
-        max_error_mm: errors.iter().fold(0.0, |m, e| m.max(*e)),
-        final_error_mm: errors.last().copied().unwrap_or(f64::NAN),
-        mean_update_ms: update_time * 1e3 / updates.max(1) as f64,
-        mean_horizon: horizon_sum as f64 / updates.max(1) as f64,
-        limited_updates: limited,
-        samples,
-    })
+    Ok(app.report())
 }

@@ -163,13 +163,14 @@ pub struct EmnsTrackReport {
 
 /// The scenario placed in the calibrated box: started `margin` inside its `z` face at the
 /// box's centre in `x` and `y`, and cut where it first leaves the box.
-struct Placed<'p> {
-    inner: &'p dyn Path,
-    offset: Vector3<f64>,
+pub(crate) struct Placed<P> {
+    inner: P,
+    /// Where the scenario moved, m.
+    pub(crate) offset: Vector3<f64>,
     length: f64,
 }
 
-impl Path for Placed<'_> {
+impl<P: std::ops::Deref<Target = dyn Path> + Send + Sync> Path for Placed<P> {
     fn length(&self) -> f64 {
         self.length
     }
@@ -182,11 +183,11 @@ impl Path for Placed<'_> {
     }
 }
 
-fn place<'p>(
-    path: &'p dyn Path,
+pub(crate) fn place<P: std::ops::Deref<Target = dyn Path>>(
+    path: P,
     calibration: &Calibration,
     margin: f64,
-) -> Result<Placed<'p>, StudyError> {
+) -> Result<Placed<P>, StudyError> {
     let w = calibration.workspace.unwrap_or([[-0.15, 0.15]; 3]);
     let start = path.at(0.0).p;
     let target = Vector3::new(
@@ -223,7 +224,7 @@ fn place<'p>(
 
 /// The simulated rig: truth needle in the eMNS field of the actual currents, coil drivers,
 /// allocation at the estimated tip.
-struct EmnsDevice<'c> {
+pub(crate) struct EmnsDevice<'c> {
     plant: SimulatedPlant<EmnsTipNeedle<'c>, FullState<6>, 6, { EMNS_COILS + 1 }, 1, 6>,
     array: CoilArray<SimulatedDriver>,
     calibration: &'c Calibration,
@@ -395,27 +396,8 @@ impl TrackedDevice for EmnsDevice<'_> {
     }
 }
 
-/// Runs `cfg`'s scenario through the eMNS of `calibration` (8 coils), placed in its calibrated
-/// box, and the same placed path with a uniform field for comparison.
-///
-/// # Errors
-/// [`StudyError::Config`] for a calibration without 8 coils or a box too small for 5 mm of the
-/// scenario; otherwise as [`run_track_path`] (a refused field command ends the run when
-/// `cfg.saturate` is off).
-///
-/// # Example
-/// ```no_run
-/// use steer::studies::{run_track_emns, EmnsSettings, TrackConfig, TrackTrajectory};
-/// let cal = steer::adapters::emns::Calibration::load("data/emns/clinical_cube8.yaml".as_ref())?;
-/// let r = run_track_emns(&TrackConfig::new(TrackTrajectory::Cube), &cal, &EmnsSettings::default())?;
-/// println!("{} vs {} mm", r.emns.avg_error_mm, r.uniform.avg_error_mm);
-/// # Ok::<(), Box<dyn std::error::Error>>(())
-/// ```
-pub fn run_track_emns(
-    cfg: &TrackConfig,
-    calibration: &Calibration,
-    settings: &EmnsSettings,
-) -> Result<EmnsTrackReport, StudyError> {
+/// The needle loop drives eight coils with at least one driver step per frame.
+fn check_emns(calibration: &Calibration, settings: &EmnsSettings) -> Result<(), StudyError> {
     if calibration.coils.len() != EMNS_COILS {
         return Err(StudyError::Config(format!(
             "the needle loop through an eMNS drives {EMNS_COILS} coils; {} has {}",
@@ -426,22 +408,19 @@ pub fn run_track_emns(
     if settings.substeps == 0 {
         return Err(StudyError::Config("at least one sub-step".into()));
     }
-    let scenario = cfg.trajectory.path()?;
-    let placed = place(scenario.as_ref(), calibration, settings.margin_m)?;
-    let mut x0 = cfg.trajectory.start_state(scenario.as_ref());
-    for i in 0..3 {
-        x0[i] += placed.offset[i];
-    }
-    let uniform = run_track_path(
-        &TrackConfig {
-            allow_infeasible: true,
-            ..*cfg
-        },
-        &placed,
-        x0,
-    )?;
-    let feasibility = checked(cfg, &placed)?;
-    let tip = Cell::new([x0[0], x0[1], x0[2]]);
+    Ok(())
+}
+
+/// The simulated needle rig through the coils of `calibration` from `x0`: the truth in the field
+/// of the actual currents, the drivers, and the allocation at the tip last seen in `tip`.
+pub(crate) fn emns_device<'c>(
+    cfg: &TrackConfig,
+    calibration: &'c Calibration,
+    settings: &EmnsSettings,
+    x0: SVector<f64, 6>,
+    tip: &'c Cell<[f64; 3]>,
+) -> Result<EmnsDevice<'c>, StudyError> {
+    check_emns(calibration, settings)?;
     let plant = EmnsTipNeedle { calibration };
     let camera = FullState::new(plant.states());
     let mut truth = SimulatedPlant::new(
@@ -480,11 +459,11 @@ pub fn run_track_emns(
         settings.gradient,
         cfg.saturate,
     );
-    let device = EmnsDevice {
+    Ok(EmnsDevice {
         plant: truth,
         array,
         calibration,
-        tip: &tip,
+        tip,
         settings: *settings,
         sub_dt: 1.0 / (cfg.camera_hz * settings.substeps as f64),
         v: 0.0,
@@ -492,7 +471,48 @@ pub fn run_track_emns(
         saturate: cfg.saturate,
         clipped_speeds: 0,
         stats: Stats::default(),
-    };
+    })
+}
+
+/// Runs `cfg`'s scenario through the eMNS of `calibration` (8 coils), placed in its calibrated
+/// box, and the same placed path with a uniform field for comparison.
+///
+/// # Errors
+/// [`StudyError::Config`] for a calibration without 8 coils or a box too small for 5 mm of the
+/// scenario; otherwise as [`run_track_path`] (a refused field command ends the run when
+/// `cfg.saturate` is off).
+///
+/// # Example
+/// ```no_run
+/// use steer::studies::{run_track_emns, EmnsSettings, TrackConfig, TrackTrajectory};
+/// let cal = steer::adapters::emns::Calibration::load("data/emns/clinical_cube8.yaml".as_ref())?;
+/// let r = run_track_emns(&TrackConfig::new(TrackTrajectory::Cube), &cal, &EmnsSettings::default())?;
+/// println!("{} vs {} mm", r.emns.avg_error_mm, r.uniform.avg_error_mm);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub fn run_track_emns(
+    cfg: &TrackConfig,
+    calibration: &Calibration,
+    settings: &EmnsSettings,
+) -> Result<EmnsTrackReport, StudyError> {
+    check_emns(calibration, settings)?;
+    let scenario = cfg.trajectory.path()?;
+    let placed = place(scenario.as_ref(), calibration, settings.margin_m)?;
+    let mut x0 = cfg.trajectory.start_state(scenario.as_ref());
+    for i in 0..3 {
+        x0[i] += placed.offset[i];
+    }
+    let uniform = run_track_path(
+        &TrackConfig {
+            allow_infeasible: true,
+            ..*cfg
+        },
+        &placed,
+        x0,
+    )?;
+    let feasibility = checked(cfg, &placed)?;
+    let tip = Cell::new([x0[0], x0[1], x0[2]]);
+    let device = emns_device(cfg, calibration, settings, x0, &tip)?;
     let (emns, device) = close_loop(
         cfg,
         &placed,

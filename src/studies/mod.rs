@@ -36,8 +36,10 @@ pub use observed::{
 pub use planning::{PlanStudyConfig, PlanStudyReport, PlannedInsertion, Spread, run_plan_study};
 pub use replay::{RECORDED_CAMERA, ReplayReport, run_track_replay};
 pub use rig::{
-    RigFaults, RigField, RigFile, RigLink, RigSimReport, RigSimulation, RigTrackReport, RigTracker,
-    TRUE_TIP_DEVICE, run_track_rig, serve_rig, spawn_rig,
+    CatheterRigReport, DEFAULT_LENGTH_LIMITS_M, RigAddresses, RigCamera, RigCameras, RigEmns,
+    RigFaults, RigField, RigFile, RigLink, RigPlant, RigSimReport, RigSimulation, RigStart,
+    RigTrackReport, RigTracker, TRUE_TIP_DEVICE, catheter_rig_config, needle_rig_scenario,
+    run_catheter_track_rig, run_track_rig, serve_rig, spawn_rig,
 };
 pub use table21::{NeedleModelKind, Table21Config, Table21Report, run_table21};
 pub use table32::{MeanSd, Table32Config, Table32Report, Table32Row, run_table32};

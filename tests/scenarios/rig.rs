@@ -3,7 +3,7 @@
 //! process: the errors agree within what the link's latency allows.
 
 use steer::studies::{
-    RigFaults, RigFile, TrackConfig, TrackTrajectory, run_track, run_track_rig, spawn_rig,
+    RigFaults, RigFile, RigStart, TrackConfig, TrackTrajectory, run_track, run_track_rig, spawn_rig,
 };
 
 const RIG: &str = r#"
@@ -30,8 +30,9 @@ fn tracking_over_the_rig_matches_the_in_process_loop() {
     let mut rig = RigFile::parse(RIG, "rig.toml").unwrap();
     let path = cfg.trajectory.path().unwrap();
     let x0 = cfg.trajectory.start_state(path.as_ref());
-    let (addr, stop, sim) = spawn_rig(&rig, x0, 120.0, RigFaults::default()).unwrap();
-    rig.link.address = addr.to_string();
+    let start = RigStart::Needle(cfg.trajectory);
+    let (addr, stop, sim) = spawn_rig(&rig, start, 120.0, RigFaults::default()).unwrap();
+    rig.link.address = addr.link.to_string();
     // 3D Slicer's part: a server that counts what it is shown
     let slicer = steer::adapters::igtl::IgtlServer::bind("127.0.0.1:0").unwrap();
     let slicer_addr = slicer.local_addr().unwrap();
@@ -94,6 +95,26 @@ fn a_bad_rig_file_is_refused_with_its_name() {
             "unknown field",
         ),
         (&RIG.replace("\"Field\"", "\"TrueTip\""), "TrueTip"),
+        (&RIG.replace("\"Field\"", "\"Tip\""), "also tracker's"),
+        (
+            &RIG.replace("max_speed_m_per_s = 0.0056", ""),
+            "needs field.max_speed_m_per_s",
+        ),
+        (
+            &RIG.replace("[simulation]", "[simulation]\nplant = \"catheter\""),
+            "not field.max_speed_m_per_s",
+        ),
+        (
+            &RIG.replace("[simulation]", "[simulation]\nplant = \"cart\""),
+            "unknown variant",
+        ),
+        (
+            &RIG.replace(
+                "[simulation]",
+                "[emns]\ncalibration = \"x.yaml\"\nmax_current_a = -1.0\n[simulation]",
+            ),
+            "max_current_a",
+        ),
     ] {
         let err = RigFile::parse(text, "lab.toml").unwrap_err().to_string();
         assert!(err.contains("lab.toml") && err.contains(needle), "{err}");
@@ -109,8 +130,9 @@ fn against_faulty_rig(faults: RigFaults) -> (String, steer::studies::RigSimRepor
     let mut rig = RigFile::parse(RIG, "rig.toml").unwrap();
     let path = cfg.trajectory.path().unwrap();
     let x0 = cfg.trajectory.start_state(path.as_ref());
-    let (addr, stop, sim) = spawn_rig(&rig, x0, 120.0, faults).unwrap();
-    rig.link.address = addr.to_string();
+    let start = RigStart::Needle(cfg.trajectory);
+    let (addr, stop, sim) = spawn_rig(&rig, start, 120.0, faults).unwrap();
+    rig.link.address = addr.link.to_string();
     let err = run_track_rig(&cfg, path.as_ref(), x0, &rig, None)
         .unwrap_err()
         .to_string();
@@ -135,4 +157,190 @@ fn a_stalled_camera_and_a_device_fault_stop_the_rig_safely() {
     // the 6th command and safe_stop's zeros are refused; STOP still goes out
     assert_eq!((served.commands, served.refused), (5, 2));
     assert!(served.stopped);
+}
+
+/// A rig file of the repository, bound to free ports (tests run side by side).
+fn repo_rig(name: &str) -> RigFile {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("data/rigs")
+        .join(name);
+    let mut rig = RigFile::load(&path).unwrap();
+    rig.link.address = "127.0.0.1:0".into();
+    if let Some(c) = rig.cameras.as_mut() {
+        c.address = "127.0.0.1:0".into();
+    }
+    rig
+}
+
+/// Serves `rig` and runs the catheter loop of `config` against it; the report and what the rig
+/// saw.
+fn catheter_over(
+    mut rig: RigFile,
+    config: &steer::studies::CatheterTrackConfig,
+) -> (
+    steer::studies::CatheterRigReport,
+    steer::studies::RigSimReport,
+) {
+    let duration = config.duration_s() + 30.0;
+    let (addr, stop, sim) =
+        spawn_rig(&rig, RigStart::Catheter, duration, RigFaults::default()).unwrap();
+    rig.link.address = addr.link.to_string();
+    if let (Some(c), Some(a)) = (rig.cameras.as_mut(), addr.cameras) {
+        c.address = a.to_string();
+    }
+    let report = steer::studies::run_catheter_track_rig(config, &rig).unwrap();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    (report, sim.join().unwrap().unwrap())
+}
+
+#[test]
+fn the_catheter_over_the_rig_matches_the_in_process_loop() {
+    let mut rig = repo_rig("catheter.toml");
+    rig.emns = None; // the uniform field first
+    let config = steer::studies::catheter_rig_config(&rig);
+    let in_process = steer::studies::run_catheter_track(&config).unwrap();
+    let (over, served) = catheter_over(rig, &config);
+    assert_eq!(over.tip_source, "tracker");
+    assert!(served.stopped, "safe_stop reached the rig");
+    assert_eq!(
+        served.refused, 0,
+        "safe_stop held the length inside its limits"
+    );
+    // every command but those of late steps reached the rig, and safe_stop's
+    assert!(served.commands >= over.control_steps, "{served:?}");
+    let (a, b) = (in_process.mean_error_mm, over.track.mean_error_mm);
+    eprintln!(
+        "catheter mean error in process {a:.4} mm, over the rig {b:.4} mm; final {:.4} / {:.4} mm; \
+         {} frames recorded, {} late steps",
+        in_process.final_error_mm,
+        over.track.final_error_mm,
+        over.track.samples.len(),
+        over.late_steps
+    );
+    // at 10× real time a millisecond of latency is 10 ms of cube, a third of a camera frame: the
+    // loop's error is the in-process one to within 0.1 mm
+    assert!(
+        (a - b).abs() < 0.1,
+        "in process {a} mm, over the rig {b} mm"
+    );
+    assert!(
+        over.track.final_error_mm < 0.2,
+        "{}",
+        over.track.final_error_mm
+    );
+    // the true tip came at (nearly) every camera frame: the first goes out before the true tip's
+    // link is up, and the last in flight when the run ends
+    let frames = (config.duration_s() * config.camera_rate) as usize;
+    assert!(
+        over.track.samples.len() * 50 >= frames * 49,
+        "{} of {frames}",
+        over.track.samples.len()
+    );
+}
+
+#[test]
+fn the_catheter_through_the_rigs_emns_matches_the_in_process_emns_loop() {
+    let rig = repo_rig("catheter.toml");
+    let config = steer::studies::catheter_rig_config(&rig);
+    let cal = rig.emns_calibration().unwrap().unwrap();
+    let in_process = steer::studies::run_catheter_track_emns(
+        &config,
+        &cal,
+        &steer::studies::CatheterEmnsSettings::default(),
+    )
+    .unwrap();
+    let (over, served) = catheter_over(rig, &config);
+    assert!(served.stopped);
+    let (a, b) = (in_process.emns.mean_error_mm, over.track.mean_error_mm);
+    eprintln!(
+        "catheter through the OctoMag: in process {a:.4} mm, over the rig {b:.4} mm; {} late steps",
+        over.late_steps
+    );
+    assert!(
+        (a - b).abs() < 0.1,
+        "in process {a} mm, over the rig {b} mm"
+    );
+}
+
+#[test]
+fn the_catheter_seen_by_two_cameras_over_the_rig_tracks_the_cube() {
+    let mut rig = repo_rig("catheter_cameras.toml");
+    // a 3 mm cube at twice real time: 11 s, so that the frames' rendering and detection keep up
+    // in a test build on a loaded machine
+    rig.simulation.speed_up = 2.0;
+    let config = steer::studies::CatheterTrackConfig {
+        cube_side: 0.003,
+        ..steer::studies::catheter_rig_config(&rig)
+    };
+    let in_process = steer::studies::run_catheter_track(&config).unwrap();
+    let (over, served) = catheter_over(rig, &config);
+    assert_eq!(over.tip_source, "cameras");
+    assert!(served.camera_frames > 0 && served.stopped);
+    // the tip was found in (nearly) every pair the rig sent; a reading that comes after the
+    // control step past its stamp is stale and counted as rejected (the runner's rule), and a
+    // tenth of them at most are
+    let seen = over.tip_readings + over.rejected_readings;
+    assert!(
+        seen + over.missed_frames + 5 >= served.camera_frames
+            && over.missed_frames * 100 <= served.camera_frames
+            && over.rejected_readings * 10 <= seen,
+        "{} readings ({} rejected), {} missed of {} pairs",
+        over.tip_readings,
+        over.rejected_readings,
+        over.missed_frames,
+        served.camera_frames
+    );
+    let (a, b) = (in_process.mean_error_mm, over.track.mean_error_mm);
+    eprintln!(
+        "catheter by cameras: in process (tracker noise 0.05 mm) {a:.4} mm, over the rig's cameras {b:.4} mm; \
+         {} readings ({} rejected), {} missed, {} late steps",
+        over.tip_readings, over.rejected_readings, over.missed_frames, over.late_steps
+    );
+    assert!(
+        (a - b).abs() < 0.15,
+        "in process {a} mm, by the cameras {b} mm"
+    );
+}
+
+#[test]
+fn the_needle_through_an_emns_rig_matches_the_in_process_emns_loop() {
+    let mut rig = RigFile::parse(
+        &RIG.replace(
+            "[simulation]",
+            "[emns]\ncalibration = \"data/emns/clinical_cube8.yaml\"\n[simulation]",
+        ),
+        "rig.toml",
+    )
+    .unwrap();
+    rig.folder = env!("CARGO_MANIFEST_DIR").into();
+    let cfg = TrackConfig {
+        saturate: true,
+        ..TrackConfig::new(TrackTrajectory::StraightOffset)
+    };
+    let cal = rig.emns_calibration().unwrap().unwrap();
+    let in_process =
+        steer::studies::run_track_emns(&cfg, &cal, &steer::studies::EmnsSettings::default())
+            .unwrap();
+    let (path, x0) = steer::studies::needle_rig_scenario(&rig, cfg.trajectory).unwrap();
+    let (addr, stop, sim) = spawn_rig(
+        &rig,
+        RigStart::Needle(cfg.trajectory),
+        120.0,
+        RigFaults::default(),
+    )
+    .unwrap();
+    rig.link.address = addr.link.to_string();
+    let over = run_track_rig(&cfg, path.as_ref(), x0, &rig, None).unwrap();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let served = sim.join().unwrap().unwrap();
+    assert!(served.stopped);
+    let (a, b) = (in_process.emns.avg_error_mm, over.avg_error_mm);
+    eprintln!(
+        "needle through the coils: in process {a:.4} mm, over the rig {b:.4} mm; {} late steps",
+        over.late_steps
+    );
+    assert!(
+        (a - b).abs() < 0.1,
+        "in process {a} mm, over the rig {b} mm"
+    );
 }

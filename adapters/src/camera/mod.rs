@@ -9,6 +9,7 @@ mod frame;
 mod model;
 mod render;
 mod sensor;
+mod stream;
 mod triangulate;
 
 pub use detect::{DetectSettings, TipDetection, detect_tip};
@@ -16,6 +17,7 @@ pub use frame::GreyImage;
 pub use model::PinholeCamera;
 pub use render::{RenderSettings, render_needle};
 pub use sensor::StereoTipSensor;
+pub use stream::StereoStream;
 pub use triangulate::{TriangulatedTip, triangulate};
 
 /// A camera-tracking failure.

@@ -13,7 +13,7 @@ use nalgebra::SVector;
 use steer_framework::{Actuator, IoError, Sensor, Stamped};
 
 use super::error::IgtlError;
-use super::link::{Backoff, IgtlConnection, connect};
+use super::link::{Backoff, IgtlConnection, Received, connect};
 use super::messages::{Message, PointElement, SensorData, Transform};
 use super::wire::Timestamp;
 
@@ -124,6 +124,20 @@ pub struct LinkCounts {
 
 type Reading = Stamped<Vec<f64>>;
 
+/// What an [`IgtlSensor`]'s converter makes of one message.
+///
+/// # Example
+/// See [`IgtlSensor::connect_with`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum Convert {
+    /// A reading (SI values).
+    Reading(Vec<f64>),
+    /// A message of the sensor's device that carried nothing to read (counted).
+    Ignored,
+    /// Not the sensor's message.
+    Skip,
+}
+
 /// A tracker or camera node as a [`Sensor`]: a receiver thread reads the link (reconnecting with
 /// back-off when it drops), keeps the messages of one device, converts mm to m, maps the stamps
 /// to the run's clock, and queues the readings; [`Sensor::poll`] returns what has arrived
@@ -171,6 +185,46 @@ impl<const NY: usize> IgtlSensor<NY> {
                 why: format!("{extract:?} gives {} values, not {NY}", extract.dimension()),
             });
         }
+        let device = settings.device.clone();
+        Self::connect_with(settings, move |got: &Received| {
+            if got.header.device != device {
+                return Convert::Skip;
+            }
+            match extract.values(&got.message) {
+                Some(values) => Convert::Reading(values),
+                None => Convert::Ignored,
+            }
+        })
+    }
+
+    /// Connects (with back-off) and starts a receiver that turns messages into readings with
+    /// `convert` (it sees every message on the link, of any device, and may keep state, e.g. to
+    /// pair two cameras' frames): the reading's stamp is the message's, less the time origin.
+    /// The sensor is named after `settings.device`.
+    ///
+    /// # Errors
+    /// The connection's error when no attempt succeeds.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_adapters::igtl::{Convert, IgtlSensor, IgtlServer, LinkSettings, Message, Timestamp};
+    /// use steer_framework::Sensor;
+    /// let server = IgtlServer::bind("127.0.0.1:0")?;
+    /// let settings = LinkSettings::new(server.local_addr()?, "Temperature");
+    /// // a STRING carrying a number, as some lab devices send
+    /// let mut sensor = IgtlSensor::<1>::connect_with(settings, |got| match &got.message {
+    ///     Message::String { text, .. } => text.parse().map_or(Convert::Ignored, |v| Convert::Reading(vec![v])),
+    ///     _ => Convert::Skip,
+    /// })?;
+    /// let mut node = server.accept()?;
+    /// node.send("Temperature", Timestamp::from_seconds(2.0), &Message::String { encoding: 3, text: "36.6".into() })?;
+    /// assert_eq!(sensor.read()?.value[0], 36.6);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn connect_with(
+        settings: LinkSettings,
+        mut convert: impl FnMut(&Received) -> Convert + Send + 'static,
+    ) -> Result<Self, IgtlError> {
         let first = connect(settings.address, &settings.backoff)?;
         let (tx, rx) = channel();
         let stop = Arc::new(AtomicBool::new(false));
@@ -196,20 +250,18 @@ impl<const NY: usize> IgtlSensor<NY> {
                         continue;
                     }
                     match c.receive() {
-                        Ok(got) if got.header.device == s.device => {
-                            match extract.values(&got.message) {
-                                Some(values) => {
-                                    let t = got.header.timestamp.to_seconds() - s.time_origin_s;
-                                    if tx.send(Stamped { t, value: values }).is_err() {
-                                        return;
-                                    }
-                                }
-                                None => {
-                                    counts_w.ignored.fetch_add(1, Ordering::Relaxed);
+                        Ok(got) => match convert(&got) {
+                            Convert::Reading(value) => {
+                                let t = got.header.timestamp.to_seconds() - s.time_origin_s;
+                                if tx.send(Stamped { t, value }).is_err() {
+                                    return;
                                 }
                             }
-                        }
-                        Ok(_) => {}
+                            Convert::Ignored => {
+                                counts_w.ignored.fetch_add(1, Ordering::Relaxed);
+                            }
+                            Convert::Skip => {}
+                        },
                         Err(e) if e.is_timeout() => {}
                         Err(e) if e.is_refused_frame() => {
                             counts_w.refused.fetch_add(1, Ordering::Relaxed);
@@ -235,6 +287,21 @@ impl<const NY: usize> IgtlSensor<NY> {
     /// See [`IgtlSensor`].
     pub fn counts(&self) -> &LinkCounts {
         &self.counts
+    }
+
+    /// The counts, shared: they stay readable after the sensor has moved into a runner.
+    ///
+    /// # Example
+    /// ```no_run
+    /// # use steer_adapters::igtl::{Extract, IgtlSensor, LinkSettings};
+    /// let sensor = IgtlSensor::<3>::connect(LinkSettings::new("127.0.0.1:18944".parse()?, "Tip"), Extract::Position)?;
+    /// let counts = sensor.counts_handle();
+    /// drop(sensor);
+    /// assert_eq!(counts.refused.load(std::sync::atomic::Ordering::Relaxed), 0);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn counts_handle(&self) -> Arc<LinkCounts> {
+        Arc::clone(&self.counts)
     }
 
     fn to_stamped(r: Reading) -> Stamped<SVector<f64, NY>> {
@@ -290,7 +357,7 @@ impl<const NY: usize> Sensor<NY> for IgtlSensor<NY> {
 /// A device driven over OpenIGTLink as an [`Actuator`]: each command goes out as a SENSOR
 /// message (SI values, e.g. `[v (m/s), B (T)]` or coil currents in A) and the device must answer
 /// with a STATUS within the timeout; a status other than OK refuses the command. `safe_stop`
-/// sends zeros and then, whatever became of them, a STRING `STOP`, each waiting for an OK.
+/// sends zeros (or holds what [`IgtlActuator::holding_on_stop`] names) and then, whatever became of them, a STRING `STOP`, each waiting for an OK.
 ///
 /// # Example
 /// ```
@@ -316,6 +383,9 @@ pub struct IgtlActuator<const NU: usize> {
     timeout: Duration,
     time_origin_s: f64,
     sent: usize,
+    /// Components that `safe_stop` holds at their last value instead of zeroing.
+    hold_on_stop: usize,
+    last: Option<SVector<f64, NU>>,
 }
 
 impl<const NU: usize> IgtlActuator<NU> {
@@ -335,7 +405,26 @@ impl<const NU: usize> IgtlActuator<NU> {
             timeout: settings.timeout,
             time_origin_s: settings.time_origin_s,
             sent: 0,
+            hold_on_stop: 0,
+            last: None,
         })
+    }
+
+    /// Makes `safe_stop` hold the first `k` components at their last commanded value and zero
+    /// the rest: a catheter's insertion stage keeps its length while the field goes to zero
+    /// (zeroing it would pull the catheter back). `k` is capped at the command's size.
+    ///
+    /// # Example
+    /// ```no_run
+    /// # use steer_adapters::igtl::{IgtlActuator, LinkSettings};
+    /// let catheter = IgtlActuator::<4>::connect(LinkSettings::new("127.0.0.1:18944".parse()?, "Field"))?
+    ///     .holding_on_stop(1); // [L, Bx, By, Bz]: L stays, the field goes to zero
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    #[must_use]
+    pub fn holding_on_stop(mut self, k: usize) -> Self {
+        self.hold_on_stop = k.min(NU);
+        self
     }
 
     /// Sends `message` and waits for the device's STATUS.
@@ -401,14 +490,19 @@ impl<const NU: usize> Actuator<NU> for IgtlActuator<NU> {
             unit: 0,
             data: u.iter().copied().collect(),
         });
-        self.exchange(t, &message)
+        self.exchange(t, &message)?;
+        self.last = Some(*u);
+        Ok(())
     }
 
     fn safe_stop(&mut self) -> Result<(), IoError> {
+        let last = self.last.unwrap_or_else(SVector::zeros);
         let zeros = Message::Sensor(SensorData {
             status: 0,
             unit: 0,
-            data: vec![0.0; NU],
+            data: (0..NU)
+                .map(|i| if i < self.hold_on_stop { last[i] } else { 0.0 })
+                .collect(),
         });
         // STOP goes out even when the zeros are refused; the first failure is reported
         let zeroed = self.exchange(0.0, &zeros);

@@ -14,7 +14,7 @@ mod wire;
 
 pub use crc::crc64;
 pub use devices::{
-    Extract, IgtlActuator, IgtlSensor, LinkCounts, LinkSettings, MM_PER_M, SlicerStream,
+    Convert, Extract, IgtlActuator, IgtlSensor, LinkCounts, LinkSettings, MM_PER_M, SlicerStream,
 };
 pub use error::IgtlError;
 pub use link::{Backoff, DEFAULT_ADDRESS, IgtlConnection, IgtlServer, Received, connect};

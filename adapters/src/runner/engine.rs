@@ -145,6 +145,9 @@ struct SensorSlot<'a> {
     blocked_at: Option<f64>,
     /// The clock instant of the last poll and how many polls it has seen.
     polls: (f64, usize),
+    /// A monitor: its readings neither advance nor are held to the estimator's time, and its
+    /// silence does not stop the run.
+    monitor: bool,
 }
 
 impl SensorSlot<'_> {
@@ -277,7 +280,55 @@ impl<'a, const NU: usize> Runner<'a, NU> {
     /// # Example
     /// See [`Runner`].
     #[must_use]
-    pub fn with_sensor<S: Sensor<NY> + 'a, const NY: usize>(mut self, sensor: S) -> Self {
+    pub fn with_sensor<S: Sensor<NY> + 'a, const NY: usize>(self, sensor: S) -> Self {
+        self.add_sensor(sensor, false)
+    }
+
+    /// Adds a monitor: a sensor whose readings reach [`ClosedLoop::measure`] (with its index,
+    /// counted with the sensors) for the record, not for the estimator. Its readings are
+    /// checked (finite, advancing, not too far ahead) but neither advance the estimator's time
+    /// nor are dropped as stale against it, and its silence does not stop the run: a
+    /// simulator's true tip, a force sensor logged beside the loop, a device that may be absent.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::SVector;
+    /// use steer_adapters::{BoxError, ClosedLoop, RunSettings, Runner};
+    /// use steer_framework::{Actuator, IoError, Sensor, Stamped};
+    /// // a monitor that falls silent after its first reading; the run goes on
+    /// struct Once(bool);
+    /// impl Sensor<1> for Once {
+    ///     fn read(&mut self) -> Result<Stamped<SVector<f64, 1>>, IoError> {
+    ///         self.0 = true;
+    ///         Ok(Stamped { t: 0.0, value: SVector::from([1.0]) })
+    ///     }
+    ///     fn next_stamp(&self) -> Option<f64> { (!self.0).then_some(0.0) }
+    /// }
+    /// struct Count(usize);
+    /// impl ClosedLoop<1> for Count {
+    ///     type Record = ();
+    ///     fn measure(&mut self, _: usize, _: &Stamped<&[f64]>) -> Result<(), BoxError> { self.0 += 1; Ok(()) }
+    ///     fn control(&mut self, _: f64) -> Result<(SVector<f64, 1>, ()), BoxError> { Ok((SVector::zeros(), ())) }
+    /// }
+    /// struct Idle;
+    /// impl Actuator<1> for Idle {
+    ///     fn command(&mut self, _: &SVector<f64, 1>) -> Result<(), IoError> { Ok(()) }
+    ///     fn safe_stop(&mut self) -> Result<(), IoError> { Ok(()) }
+    /// }
+    /// let mut settings = RunSettings::simulated(0.1, 5.0);
+    /// settings.safety.sensor_timeout_s = 1.0;
+    /// let mut app = Count(0);
+    /// let mut log = |_: &steer_adapters::LogEntry<'_, ()>| Ok(());
+    /// let summary = Runner::<1>::new(settings)?.with_monitor(Once(false)).with_actuator(Idle).run(&mut app, &mut log)?;
+    /// assert_eq!((app.0, summary.control_steps), (1, 51));
+    /// # Ok::<(), steer_adapters::RunError>(())
+    /// ```
+    #[must_use]
+    pub fn with_monitor<S: Sensor<NY> + 'a, const NY: usize>(self, sensor: S) -> Self {
+        self.add_sensor(sensor, true)
+    }
+
+    fn add_sensor<S: Sensor<NY> + 'a, const NY: usize>(mut self, sensor: S, monitor: bool) -> Self {
         self.sensors.push(SensorSlot {
             counts: SensorCounts {
                 name: sensor.name().to_string(),
@@ -288,6 +339,7 @@ impl<'a, const NU: usize> Runner<'a, NU> {
             last_accepted: 0.0,
             blocked_at: None,
             polls: (f64::NAN, 0),
+            monitor,
         });
         self
     }
@@ -472,7 +524,7 @@ impl<'a, const NU: usize> Runner<'a, NU> {
             if now >= duration - EPS && !self.due_now(now) {
                 return Ok(self.finish(summary, RunEnd::Duration, now));
             }
-            for s in &self.sensors {
+            for s in self.sensors.iter().filter(|s| !s.monitor) {
                 let silent = now - s.last_accepted;
                 if silent > safety.sensor_timeout_s {
                     return Err(RunError::SensorSilent {
@@ -632,7 +684,7 @@ impl<'a, const NU: usize> Runner<'a, NU> {
             Some(Rejection::NonFinite)
         } else if stamp <= slot.last_stamp {
             Some(Rejection::NotAdvancing)
-        } else if stamp < *estimator_t {
+        } else if !slot.monitor && stamp < *estimator_t {
             Some(Rejection::Stale)
         } else if stamp > now + safety.max_lead_s {
             Some(Rejection::FromTheFuture)
@@ -682,7 +734,9 @@ impl<'a, const NU: usize> Runner<'a, NU> {
         slot.counts.accepted += 1;
         slot.last_stamp = stamp;
         slot.last_accepted = now;
-        *estimator_t = estimator_t.max(stamp);
+        if !slot.monitor {
+            *estimator_t = estimator_t.max(stamp);
+        }
         Ok(Take::Accepted)
     }
 

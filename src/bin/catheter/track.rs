@@ -5,7 +5,10 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use plotters::prelude::*;
 use serde_json::json;
-use steer::studies::{CatheterTrackConfig, CatheterTrackReport, run_catheter_track};
+use steer::studies::{
+    CatheterTrackConfig, CatheterTrackReport, RigFile, catheter_rig_config, run_catheter_track,
+    run_catheter_track_rig,
+};
 
 use crate::common::{register_font, write_json};
 
@@ -54,6 +57,11 @@ pub struct TrackArgs {
     /// Largest current per coil with --emns, A.
     #[arg(long, default_value_t = 60.0)]
     max_current: f64,
+    /// Drive a catheter rig over OpenIGTLink (a TOML rig file with `plant = "catheter"`: link,
+    /// tracker or cameras, field device, eMNS, speed-up; `rig-sim` serves a simulated one)
+    /// instead of the in-process simulation. The camera rate, limits and seed are the rig's.
+    #[arg(long, conflicts_with_all = ["emns", "seed"])]
+    rig: Option<PathBuf>,
 }
 
 /// Options of `catheter demo`.
@@ -109,6 +117,9 @@ pub fn track(args: &TrackArgs) -> anyhow::Result<()> {
     if let Some(file) = &args.emns {
         return track_emns(args, &config, file);
     }
+    if let Some(file) = &args.rig {
+        return track_rig(args, &config, file);
+    }
     let r = run(&config)?;
     eprintln!(
         "catheter track (cube, {} loop): mean {:.3} mm, max {:.3} mm, final {:.3} mm; {:.3} ms per control update (thesis: 3.3 mm open loop, 0.33 mm closed loop)",
@@ -127,6 +138,69 @@ pub fn track(args: &TrackArgs) -> anyhow::Result<()> {
             "{}",
             json!({"mean_error_mm": r.mean_error_mm, "max_error_mm": r.max_error_mm,
                    "final_error_mm": r.final_error_mm, "mean_update_ms": r.mean_update_ms})
+        ),
+    }
+    Ok(())
+}
+
+/// `catheter track --rig`: the same loop against a rig over OpenIGTLink.
+fn track_rig(args: &TrackArgs, base: &CatheterTrackConfig, file: &Path) -> anyhow::Result<()> {
+    let rig = RigFile::load(file)?;
+    let config = CatheterTrackConfig {
+        closed_loop: base.closed_loop,
+        disturbance: base.disturbance,
+        ..catheter_rig_config(&rig)
+    };
+    eprintln!(
+        "catheter track: driving the rig at {} for {:.0} s of cube ({}× real time)",
+        rig.link.address,
+        config.duration_s(),
+        rig.simulation.speed_up
+    );
+    let r = run_catheter_track_rig(&config, &rig)?;
+    eprintln!(
+        "catheter track (cube, {} loop) over the rig, tip from the {}: mean {:.3} mm, max {:.3} mm, final {:.3} mm (true tip from {})\n  \
+         {} control steps ({} late), {} tip readings ({} rejected, {} camera pairs missed), {:.1} s",
+        if config.closed_loop { "closed" } else { "open" },
+        r.tip_source,
+        r.track.mean_error_mm,
+        r.track.max_error_mm,
+        r.track.final_error_mm,
+        steer::studies::TRUE_TIP_DEVICE,
+        r.control_steps,
+        r.late_steps,
+        r.tip_readings,
+        r.rejected_readings,
+        r.missed_frames,
+        r.wall_seconds
+    );
+    if let Some(path) = &args.plot {
+        plot(path, &[&r.track])?;
+    }
+    let mut out = report_json(&r.track);
+    if let Some(map) = out.as_object_mut() {
+        map.insert(
+            "rig".into(),
+            json!({
+                "file": file,
+                "address": rig.link.address,
+                "tip_source": r.tip_source,
+                "control_steps": r.control_steps,
+                "late_steps": r.late_steps,
+                "tip_readings": r.tip_readings,
+                "rejected_readings": r.rejected_readings,
+                "missed_frames": r.missed_frames,
+                "wall_seconds": r.wall_seconds,
+            }),
+        );
+    }
+    match &args.json {
+        Some(t) => write_json(t, &out)?,
+        None => println!(
+            "{}",
+            json!({"mean_error_mm": r.track.mean_error_mm, "max_error_mm": r.track.max_error_mm,
+                   "final_error_mm": r.track.final_error_mm, "tip_source": r.tip_source,
+                   "late_steps": r.late_steps})
         ),
     }
     Ok(())

@@ -140,9 +140,16 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
         return emns(args, &cfg, file);
     }
     let hint = "run with --allow-infeasible to track it anyway";
-    let (path, x0) = path_and_start(args, &cfg)?;
     if let Some(file) = &args.rig {
         let rig = steer::studies::RigFile::load(file)?;
+        let (path, x0) = match (&rig.emns, &args.path) {
+            // the rig simulator places its needle in the coils' box the same way
+            (Some(_), None) => steer::studies::needle_rig_scenario(&rig, cfg.trajectory)?,
+            (Some(_), Some(_)) => anyhow::bail!(
+                "--path: a planned path on an eMNS rig must lie in its calibrated box; plan it there and use a rig file without [emns]"
+            ),
+            (None, _) => path_and_start(args, &cfg)?,
+        };
         let r = steer::studies::run_track_rig(&cfg, path.as_ref(), x0, &rig, args.slicer)?;
         eprintln!(
             "needle track {} over the rig at {}: average error {:.3} mm, final {:.3} mm (true tip from {})\n  \
@@ -163,6 +170,7 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
         }
         return Ok(());
     }
+    let (path, x0) = path_and_start(args, &cfg)?;
     let r = match &args.log {
         Some(file) => {
             let out = std::fs::File::create(file)

@@ -1,31 +1,37 @@
-//! `rig-sim`: a simulated needle rig served over OpenIGTLink, for `needle track --rig`.
+//! `rig-sim`: a simulated needle or catheter rig served over OpenIGTLink, for `needle track
+//! --rig` and `catheter track --rig`.
 //!
-//! It serves a simulated tip needle (DOP853 truth, the thesis's κ) behind the rig file's
-//! tracker (TRANSFORM frames, mm, tool axis = heading) and field/insertion device (SENSOR
-//! commands `[v (m/s), Bx, By, Bz (T)]` answered by STATUS; outside the limits they are
-//! refused). It also publishes the true tip as `TrueTip`, which a real rig does not have.
+//! It serves the rig file's plant (the tip needle with the thesis's κ, or the catheter with the
+//! model mismatch of `catheter track`) behind its tracker (TRANSFORM frames, mm; for the
+//! needle the tool axis is the heading) and field/insertion device (SENSOR commands
+//! `[v (m/s) or L (m), Bx, By, Bz (T)]` answered by STATUS; outside the limits they are
+//! refused), through the coils of its `[emns]` calibration when it names one, and renders its
+//! `[cameras]` as IMAGE frames. It also publishes the true tip as `TrueTip`, which a real rig
+//! does not have.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::AtomicBool;
 
 use clap::Parser;
-use steer::studies::{RigFaults, RigFile, TrackTrajectory, serve_rig};
+use steer::studies::{
+    RigFaults, RigFile, RigPlant, RigStart, TrackTrajectory, catheter_rig_config, serve_rig,
+};
 
 #[derive(Debug, Parser)]
 #[command(
     name = "rig-sim",
     version,
-    about = "A simulated needle rig served over OpenIGTLink (see docs/decisions/0014)"
+    about = "A simulated needle or catheter rig served over OpenIGTLink (see docs/decisions/0014)"
 )]
 struct Cli {
-    /// The rig file (TOML: link, tracker, field, simulation).
+    /// The rig file (TOML: link, tracker, field, simulation; optionally emns and cameras).
     #[arg(long)]
     rig: PathBuf,
-    /// The needle starts where this scenario starts (its offset start state).
+    /// A needle rig's needle starts where this scenario starts (its offset start state).
     #[arg(long, value_enum, default_value = "cube")]
     trajectory: TrackTrajectory,
-    /// Stop after this much simulated time, s (default: the scenario at 1 mm/s, plus 5 s).
+    /// Stop after this much simulated time, s (default: the scenario, plus 5 s).
     #[arg(long)]
     duration: Option<f64>,
     /// Fault: probability that a tracker frame is not sent.
@@ -44,14 +50,29 @@ struct Cli {
 
 fn run(cli: &Cli) -> anyhow::Result<()> {
     let rig = RigFile::load(&cli.rig)?;
-    let path = cli.trajectory.path()?;
-    let x0 = cli.trajectory.start_state(path.as_ref());
-    let duration = cli.duration.unwrap_or(path.length() / 1e-3 + 5.0);
+    let (start, scenario_s) = match rig.simulation.plant {
+        RigPlant::Needle => (
+            RigStart::Needle(cli.trajectory),
+            // the scenario at the tracking loop's 1 mm/s
+            cli.trajectory.path()?.length() / 1e-3,
+        ),
+        RigPlant::Catheter => (RigStart::Catheter, catheter_rig_config(&rig).duration_s()),
+    };
+    let duration = cli.duration.unwrap_or(scenario_s + 5.0);
     if !(duration.is_finite() && duration > 0.0) {
         anyhow::bail!("--duration {duration} s must be positive");
     }
     eprintln!(
-        "rig-sim: serving on {} (tracker \"{}\" at {} Hz, field \"{}\"), {}× real time, for {duration:.0} s",
+        "rig-sim: serving a {:?} rig{}{} on {} (tracker \"{}\" at {} Hz, field \"{}\"), {}× real time, for {duration:.0} s",
+        rig.simulation.plant,
+        if rig.emns.is_some() {
+            " through its eMNS"
+        } else {
+            ""
+        },
+        rig.cameras
+            .as_ref()
+            .map_or(String::new(), |c| format!(" with cameras on {}", c.address)),
         rig.link.address,
         rig.tracker.device,
         rig.tracker.rate_hz,
@@ -63,7 +84,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         stall_at_s: cli.stall_at,
         refuse_after: cli.refuse_after,
     };
-    let report = serve_rig(&rig, x0, duration, faults, &AtomicBool::new(false), None)?;
+    let report = serve_rig(&rig, start, duration, faults, &AtomicBool::new(false), None)?;
     eprintln!(
         "rig-sim: {} frames, {} commands applied, {} refused, stopped: {}",
         report.frames, report.commands, report.refused, report.stopped

@@ -1,0 +1,435 @@
+//! The TOML rig file: where the devices are, their names, rates, limits, the eMNS calibration
+//! and the cameras' calibration (docs/decisions/0014-openigtlink.md).
+
+use std::path::{Path as FsPath, PathBuf};
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+use steer_adapters::camera::PinholeCamera;
+use steer_adapters::emns::Calibration;
+
+use super::TRUE_TIP_DEVICE;
+use crate::studies::StudyError;
+
+/// The link section of a rig file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigLink {
+    /// The rig's OpenIGTLink server (default `127.0.0.1:18944`).
+    #[serde(default = "default_address")]
+    pub address: String,
+}
+
+fn default_address() -> String {
+    steer_adapters::igtl::DEFAULT_ADDRESS.into()
+}
+
+/// The tracker (camera node) section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigTracker {
+    /// Device name of its TRANSFORM messages (position in mm; for the needle the tool axis is
+    /// the heading).
+    pub device: String,
+    /// Frame rate, Hz.
+    pub rate_hz: f64,
+    /// The tracker's clock at the run's start, s: its stamps are read as `stamp − time_origin_s`
+    /// (0 when the tracker's clock starts with the run, as `rig-sim`'s does).
+    #[serde(default)]
+    pub time_origin_s: f64,
+}
+
+/// The field and insertion device section: it takes SENSOR `[insertion, Bx, By, Bz (T)]` and
+/// answers STATUS. The insertion is the needle's speed `v` (m/s) or the catheter's free length
+/// `L` (m).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigField {
+    /// Device name of the commands.
+    pub device: String,
+    /// Largest field per axis, T.
+    pub max_field_t: f64,
+    /// Largest insertion speed, m/s (a needle rig).
+    #[serde(default)]
+    pub max_speed_m_per_s: Option<f64>,
+    /// Shortest and longest free length, m (a catheter rig; default 20–100 mm).
+    #[serde(default)]
+    pub length_limits_m: Option<[f64; 2]>,
+    /// How long a command may wait for its STATUS, ms.
+    #[serde(default = "default_reply_ms")]
+    pub reply_timeout_ms: u64,
+}
+
+fn default_reply_ms() -> u64 {
+    200
+}
+
+/// What the rig carries.
+///
+/// # Example
+/// ```
+/// assert_eq!(steer::studies::RigPlant::default(), steer::studies::RigPlant::Needle);
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RigPlant {
+    /// The magnetic tip needle (commands `[v, B]`).
+    #[default]
+    Needle,
+    /// The magnetic catheter (commands `[L, B]`).
+    Catheter,
+}
+
+/// The simulator section (read by `rig-sim`; `speed_up` also paces the client).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigSimulation {
+    /// What the rig carries.
+    #[serde(default)]
+    pub plant: RigPlant,
+    /// Simulated seconds per wall second (1 on hardware).
+    #[serde(default = "default_speed_up")]
+    pub speed_up: f64,
+    /// Seed of the simulated tracker and camera noise.
+    #[serde(default)]
+    pub seed: u64,
+}
+
+fn default_speed_up() -> f64 {
+    1.0
+}
+
+/// The eMNS section: the field device realises each field command through the coils of this
+/// calibration (MPEM YAML, a path relative to the rig file), allocated at the tracked tip.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigEmns {
+    /// The calibration file.
+    pub calibration: PathBuf,
+    /// Largest current per coil, A.
+    #[serde(default = "default_current")]
+    pub max_current_a: f64,
+}
+
+fn default_current() -> f64 {
+    60.0
+}
+
+/// One camera of the stereo pair.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigCamera {
+    /// Its intrinsic calibration: OpenCV `FileStorage` or ROS `camera_info` YAML (relative to
+    /// the rig file).
+    pub intrinsics: PathBuf,
+    /// Device name of its IMAGE messages.
+    pub device: String,
+    /// World → camera rotation, rows (from the extrinsic calibration).
+    pub rotation: [[f64; 3]; 3],
+    /// World → camera translation, m.
+    pub translation_m: [f64; 3],
+}
+
+/// The stereo cameras section: two cameras whose 8-bit IMAGE frames, served on their own
+/// address, are the tip sensor instead of the tracker.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigCameras {
+    /// The camera node's OpenIGTLink server.
+    pub address: String,
+    /// The detector's pixel noise, px (for the triangulated covariance).
+    #[serde(default = "default_pixel_std")]
+    pub pixel_std_px: f64,
+    /// The left camera.
+    pub left: RigCamera,
+    /// The right camera.
+    pub right: RigCamera,
+}
+
+fn default_pixel_std() -> f64 {
+    0.1
+}
+
+/// A rig file: where the devices are, their names, rates and limits, and optionally the eMNS
+/// and the cameras.
+///
+/// ```toml
+/// [link]
+/// address = "127.0.0.1:18944"
+/// [tracker]
+/// device = "Tip"
+/// rate_hz = 30.0
+/// [field]
+/// device = "Field"
+/// max_field_t = 0.043
+/// max_speed_m_per_s = 0.0056
+/// [emns]                       # optional
+/// calibration = "../emns/clinical_cube8.yaml"
+/// [simulation]
+/// plant = "needle"             # or "catheter"
+/// speed_up = 1.0
+/// ```
+///
+/// # Example
+/// ```
+/// let rig = steer::studies::RigFile::parse(
+///     "[tracker]\ndevice = \"Tip\"\nrate_hz = 30.0\n[field]\ndevice = \"Field\"\nmax_field_t = 0.043\nmax_speed_m_per_s = 0.0056\n",
+///     "rig.toml",
+/// )?;
+/// assert_eq!(rig.link.address, "127.0.0.1:18944");
+/// # Ok::<(), steer::studies::StudyError>(())
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigFile {
+    /// The link.
+    #[serde(default = "default_link")]
+    pub link: RigLink,
+    /// The tracker.
+    pub tracker: RigTracker,
+    /// The field and insertion device.
+    pub field: RigField,
+    /// The eMNS behind the field device, if any.
+    #[serde(default)]
+    pub emns: Option<RigEmns>,
+    /// The stereo cameras, if any.
+    #[serde(default)]
+    pub cameras: Option<RigCameras>,
+    /// The simulator.
+    #[serde(default = "default_simulation")]
+    pub simulation: RigSimulation,
+    /// The folder relative paths are read from (the rig file's).
+    #[serde(skip)]
+    pub folder: PathBuf,
+}
+
+fn default_link() -> RigLink {
+    RigLink {
+        address: default_address(),
+    }
+}
+
+fn default_simulation() -> RigSimulation {
+    RigSimulation {
+        plant: RigPlant::Needle,
+        speed_up: 1.0,
+        seed: 0,
+    }
+}
+
+/// The catheter's free length limits when the rig file names none, m.
+pub const DEFAULT_LENGTH_LIMITS_M: [f64; 2] = [0.02, 0.1];
+
+impl RigFile {
+    /// Reads and checks a rig file; its relative paths are read from its folder.
+    ///
+    /// # Errors
+    /// [`StudyError::Config`] naming the file and, for a syntax error, its line.
+    ///
+    /// # Example
+    /// ```
+    /// let rig = steer::studies::RigFile::load(concat!(env!("CARGO_MANIFEST_DIR"), "/data/rigs/catheter.toml").as_ref())?;
+    /// assert!(rig.emns_calibration()?.is_some());
+    /// # Ok::<(), steer::studies::StudyError>(())
+    /// ```
+    pub fn load(path: &FsPath) -> Result<Self, StudyError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| StudyError::Config(format!("{}: {e}", path.display())))?;
+        let folder = path.parent().map(FsPath::to_path_buf).unwrap_or_default();
+        Self::parse_in(&text, &path.display().to_string(), folder)
+    }
+
+    /// Parses and checks a rig file's text (`name` in errors); relative paths are read from the
+    /// working directory.
+    ///
+    /// # Errors
+    /// [`StudyError::Config`].
+    ///
+    /// # Example
+    /// See [`RigFile`].
+    pub fn parse(text: &str, name: &str) -> Result<Self, StudyError> {
+        Self::parse_in(text, name, PathBuf::new())
+    }
+
+    fn parse_in(text: &str, name: &str, folder: PathBuf) -> Result<Self, StudyError> {
+        let mut rig: Self =
+            toml::from_str(text).map_err(|e| StudyError::Config(format!("{name}: {e}")))?;
+        rig.folder = folder;
+        rig.check()
+            .map_err(|why| StudyError::Config(format!("{name}: {why}")))?;
+        Ok(rig)
+    }
+
+    fn check(&self) -> Result<(), String> {
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        if self.link.address.parse::<std::net::SocketAddr>().is_err() {
+            return Err(format!(
+                "link.address \"{}\" is not IP:port",
+                self.link.address
+            ));
+        }
+        if !positive(self.tracker.rate_hz) {
+            return Err(format!(
+                "tracker.rate_hz = {} must be > 0",
+                self.tracker.rate_hz
+            ));
+        }
+        if !self.tracker.time_origin_s.is_finite() {
+            return Err("tracker.time_origin_s must be finite".into());
+        }
+        if !positive(self.field.max_field_t) {
+            return Err(format!(
+                "field.max_field_t = {} T must be > 0",
+                self.field.max_field_t
+            ));
+        }
+        match (
+            self.simulation.plant,
+            self.field.max_speed_m_per_s,
+            self.field.length_limits_m,
+        ) {
+            (RigPlant::Needle, Some(v), None) if positive(v) => {}
+            (RigPlant::Needle, _, _) => {
+                return Err(
+                    "a needle rig needs field.max_speed_m_per_s > 0 and no field.length_limits_m"
+                        .into(),
+                );
+            }
+            (RigPlant::Catheter, None, limits) => {
+                let [lo, hi] = limits.unwrap_or(DEFAULT_LENGTH_LIMITS_M);
+                if !(positive(lo) && hi.is_finite() && hi > lo) {
+                    return Err(format!(
+                        "field.length_limits_m = [{lo}, {hi}] must satisfy 0 < min < max"
+                    ));
+                }
+            }
+            (RigPlant::Catheter, Some(_), _) => {
+                return Err(
+                    "a catheter rig takes field.length_limits_m, not field.max_speed_m_per_s"
+                        .into(),
+                );
+            }
+        }
+        if !positive(self.simulation.speed_up) {
+            return Err(format!(
+                "simulation.speed_up = {} must be > 0",
+                self.simulation.speed_up
+            ));
+        }
+        if let Some(e) = &self.emns
+            && !positive(e.max_current_a)
+        {
+            return Err(format!(
+                "emns.max_current_a = {} A must be > 0",
+                e.max_current_a
+            ));
+        }
+        let mut devices = vec![
+            ("tracker", &self.tracker.device),
+            ("field", &self.field.device),
+        ];
+        if let Some(c) = &self.cameras {
+            if c.address.parse::<std::net::SocketAddr>().is_err() {
+                return Err(format!("cameras.address \"{}\" is not IP:port", c.address));
+            }
+            if !positive(c.pixel_std_px) {
+                return Err(format!(
+                    "cameras.pixel_std_px = {} must be > 0",
+                    c.pixel_std_px
+                ));
+            }
+            for (side, cam) in [("left", &c.left), ("right", &c.right)] {
+                let r = Matrix3::from_fn(|i, j| cam.rotation[i][j]);
+                let orthonormal = (r.transpose() * r - Matrix3::identity()).norm() < 1e-6
+                    && (r.determinant() - 1.0).abs() < 1e-6;
+                if !orthonormal || cam.translation_m.iter().any(|v| !v.is_finite()) {
+                    return Err(format!(
+                        "cameras.{side}: the rotation must be orthonormal with determinant 1 and the translation finite"
+                    ));
+                }
+            }
+            devices.push(("cameras.left", &c.left.device));
+            devices.push(("cameras.right", &c.right.device));
+        }
+        for (k, (what, device)) in devices.iter().enumerate() {
+            if device.is_empty() || device.len() > 20 || *device == TRUE_TIP_DEVICE {
+                return Err(format!(
+                    "{what}.device \"{device}\" must be 1–20 bytes and not \"{TRUE_TIP_DEVICE}\""
+                ));
+            }
+            if let Some((other, _)) = devices[..k].iter().find(|(_, d)| d == device) {
+                return Err(format!(
+                    "{what}.device \"{device}\" is also {other}'s: every device needs its own name"
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    pub(crate) fn address(&self) -> Result<std::net::SocketAddr, StudyError> {
+        self.link
+            .address
+            .parse()
+            .map_err(|e| StudyError::Config(format!("link.address: {e}")))
+    }
+
+    /// The catheter's free length limits, m.
+    ///
+    /// # Example
+    /// ```
+    /// let rig = steer::studies::RigFile::load(concat!(env!("CARGO_MANIFEST_DIR"), "/data/rigs/catheter.toml").as_ref())?;
+    /// assert_eq!(rig.length_limits_m(), [0.02, 0.1]);
+    /// # Ok::<(), steer::studies::StudyError>(())
+    /// ```
+    pub fn length_limits_m(&self) -> [f64; 2] {
+        self.field
+            .length_limits_m
+            .unwrap_or(DEFAULT_LENGTH_LIMITS_M)
+    }
+
+    /// The eMNS calibration the rig file names, read from its folder.
+    ///
+    /// # Errors
+    /// [`StudyError::Config`] naming the calibration file.
+    ///
+    /// # Example
+    /// See [`RigFile::load`].
+    pub fn emns_calibration(&self) -> Result<Option<Calibration>, StudyError> {
+        self.emns
+            .as_ref()
+            .map(|e| {
+                let path = self.folder.join(&e.calibration);
+                Calibration::load(&path)
+                    .map_err(|err| StudyError::Config(format!("emns.calibration: {err}")))
+            })
+            .transpose()
+    }
+
+    /// The two cameras the rig file names (intrinsics read from its folder, the poses from the
+    /// file).
+    ///
+    /// # Errors
+    /// [`StudyError::Config`] naming the calibration file.
+    ///
+    /// # Example
+    /// ```
+    /// let rig = steer::studies::RigFile::load(concat!(env!("CARGO_MANIFEST_DIR"), "/data/rigs/catheter_cameras.toml").as_ref())?;
+    /// let (left, right) = rig.camera_models()?.unwrap();
+    /// assert_eq!((left.width, right.height), (320, 240));
+    /// # Ok::<(), steer::studies::StudyError>(())
+    /// ```
+    pub fn camera_models(&self) -> Result<Option<(PinholeCamera, PinholeCamera)>, StudyError> {
+        let Some(c) = &self.cameras else {
+            return Ok(None);
+        };
+        let model = |cam: &RigCamera| {
+            PinholeCamera::load(
+                &self.folder.join(&cam.intrinsics),
+                Matrix3::from_fn(|i, j| cam.rotation[i][j]),
+                Vector3::from(cam.translation_m),
+            )
+            .map_err(|e| StudyError::Config(format!("cameras: {e}")))
+        };
+        Ok(Some((model(&c.left)?, model(&c.right)?)))
+    }
+}

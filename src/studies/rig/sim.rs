@@ -1,0 +1,606 @@
+//! The rig simulator that `rig-sim` serves: a simulated needle or catheter, through a uniform
+//! field or the coils of an eMNS, behind a tracker, a field/insertion device and optionally two
+//! cameras, over OpenIGTLink.
+
+use std::cell::Cell;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::time::{Duration, Instant};
+
+use nalgebra::{SVector, Vector3};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use serde::Serialize;
+use steer_adapters::SimulatedPlant;
+use steer_adapters::camera::{PinholeCamera, RenderSettings, render_needle};
+use steer_adapters::igtl::{
+    IgtlConnection, IgtlServer, Image, MM_PER_M, Message, Status, Timestamp, Transform,
+};
+use steer_framework::{Actuator, Plant, Sensor};
+use steer_plants::{FullState, TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};
+
+use super::{RigFile, RigPlant, TRUE_TIP_DEVICE, catheter_rig_config};
+use crate::studies::catheter_emns::emns_truth;
+use crate::studies::catheter_track::{CatheterRig, CatheterTruth, UniformTruth};
+use crate::studies::emns_track::emns_device;
+use crate::studies::tracking::TrackedDevice;
+use crate::studies::{
+    CatheterEmnsSettings, EmnsSettings, StudyError, TrackConfig, TrackTrajectory,
+};
+
+/// Faults `rig-sim` injects, to see a client stop safely (all off by default).
+///
+/// # Example
+/// ```
+/// let f = steer::studies::RigFaults { stall_at_s: Some(10.0), ..Default::default() };
+/// assert_eq!(f.dropout, 0.0);
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct RigFaults {
+    /// Probability that a tracker frame is not sent.
+    pub dropout: f64,
+    /// From this simulated time on, the tracker sends nothing (a stalled camera), s.
+    pub stall_at_s: Option<f64>,
+    /// After this many applied commands, every command is refused (a device fault).
+    pub refuse_after: Option<usize>,
+}
+
+/// What a rig simulation did.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct RigSimReport {
+    /// Tracker frames published.
+    pub frames: usize,
+    /// Camera frame pairs published (with a `[cameras]` section).
+    pub camera_frames: usize,
+    /// Commands applied.
+    pub commands: usize,
+    /// Commands refused (outside the limits).
+    pub refused: usize,
+    /// Whether a client stopped the device (`safe_stop`).
+    pub stopped: bool,
+    /// Simulated time at the end, s.
+    pub t_end: f64,
+}
+
+/// Where the simulated device starts.
+///
+/// # Example
+/// ```
+/// use steer::studies::{RigStart, TrackTrajectory};
+/// let start = RigStart::Needle(TrackTrajectory::Cube);
+/// assert!(matches!(start, RigStart::Needle(_)));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RigStart {
+    /// A needle rig: the needle starts where this scenario starts (placed in the calibrated box
+    /// when the rig has an eMNS, as [`super::needle_rig_scenario`] places it for the client).
+    Needle(TrackTrajectory),
+    /// A catheter rig: the catheter starts straight at the cube's first target's length.
+    Catheter,
+}
+
+/// One tracker frame of a simulated device.
+struct RigFrame {
+    t: f64,
+    /// What the tracker reports: `[p]` or `[p; h]`, m.
+    seen: Vec<f64>,
+    /// The truth, as `seen`.
+    truth: Vec<f64>,
+    /// The visible end of the device (world points, the tip last), m.
+    shaft: [Vector3<f64>; 2],
+}
+
+/// A simulated device behind the rig's ports.
+trait RigDevice {
+    fn next_stamp(&self) -> Option<f64>;
+    fn frame(&mut self) -> Result<RigFrame, String>;
+    fn apply(&mut self, t: f64, u: &SVector<f64, 4>) -> Result<(), String>;
+    fn stop(&mut self);
+}
+
+/// A needle device; the eMNS allocates where the tracker saw the tip (`seen`).
+struct NeedleRig<'c, D: TrackedDevice> {
+    device: D,
+    seen: Option<&'c Cell<[f64; 3]>>,
+}
+
+impl<D: TrackedDevice> RigDevice for NeedleRig<'_, D> {
+    fn next_stamp(&self) -> Option<f64> {
+        self.device.next_stamp()
+    }
+    fn frame(&mut self) -> Result<RigFrame, String> {
+        let r = self.device.read().map_err(|e| e.to_string())?;
+        if let Some(cell) = self.seen {
+            cell.set([r.value[0], r.value[1], r.value[2]]);
+        }
+        let x = self.device.truth();
+        let (p, h) = (
+            Vector3::new(x[0], x[1], x[2]),
+            Vector3::new(x[3], x[4], x[5]),
+        );
+        Ok(RigFrame {
+            t: r.t,
+            seen: r.value.iter().copied().collect(),
+            truth: x.iter().copied().collect(),
+            // the last 30 mm of the needle, straight behind the tip
+            shaft: [p - h.normalize() * 0.03, p],
+        })
+    }
+    fn apply(&mut self, t: f64, u: &SVector<f64, 4>) -> Result<(), String> {
+        self.device.command_at(t, u).map_err(|e| e.to_string())
+    }
+    fn stop(&mut self) {
+        let _ = self.device.safe_stop();
+    }
+}
+
+impl RigDevice for CatheterRig<'_> {
+    fn next_stamp(&self) -> Option<f64> {
+        Sensor::next_stamp(self)
+    }
+    fn frame(&mut self) -> Result<RigFrame, String> {
+        let r = self.read().map_err(|e| e.to_string())?;
+        let tip = self.true_tip();
+        Ok(RigFrame {
+            t: r.t,
+            seen: r.value.iter().copied().collect(),
+            truth: tip.iter().copied().collect(),
+            // the last 20 mm of the catheter, drawn straight along the insertion axis
+            shaft: [tip - Vector3::x() * 0.02, tip],
+        })
+    }
+    fn apply(&mut self, _t: f64, u: &SVector<f64, 4>) -> Result<(), String> {
+        self.command(u).map_err(|e| e.to_string())
+    }
+    fn stop(&mut self) {
+        // the field goes to zero with the held length (the client's STOP command)
+        let held = self.held();
+        let _ = self.command(&SVector::from([held[0], 0.0, 0.0, 0.0]));
+    }
+}
+
+/// Serves the simulated device of `start` on the rig's address: tracker frames (TRANSFORM, mm;
+/// for the needle the tool axis is the heading) and the true tip as [`TRUE_TIP_DEVICE`] at the
+/// tracker's rate to every client; commands of the field device applied (zero-order hold from
+/// their arrival) or refused outside the limits, each answered with STATUS; `STOP` stops it.
+/// With an `[emns]` section the field commands are realised through its coils, allocated at
+/// the tracked tip; with `[cameras]`, both cameras' rendered frames go out as IMAGE messages on
+/// the cameras' address. Its clock starts at the first command and runs `speed_up`
+/// times faster than real time until `duration_s` of simulated time, until every client has
+/// left, or until `stop` is set. `ready` gets the bound addresses (link, cameras).
+///
+/// # Errors
+/// [`StudyError::Config`] for an address that cannot be bound, a plant that is not the rig
+/// file's, or a failed simulation.
+///
+/// # Example
+/// See `rig-sim --help` and the rig tests.
+pub fn serve_rig(
+    rig: &RigFile,
+    start: RigStart,
+    duration_s: f64,
+    faults: RigFaults,
+    stop: &AtomicBool,
+    ready: Option<Sender<RigAddresses>>,
+) -> Result<RigSimReport, StudyError> {
+    let config = |e: &dyn std::fmt::Display| StudyError::Config(format!("rig-sim: {e}"));
+    if !(0.0..=1.0).contains(&faults.dropout) {
+        return Err(config(&format!(
+            "dropout {} must lie in [0, 1]",
+            faults.dropout
+        )));
+    }
+    let calibration = rig.emns_calibration()?;
+    let seen = Cell::new([0.0; 3]);
+    match (start, rig.simulation.plant) {
+        (RigStart::Needle(trajectory), RigPlant::Needle) => {
+            let (_, x0) = super::needle_rig_scenario(rig, trajectory)?;
+            seen.set([x0[0], x0[1], x0[2]]);
+            let cfg = TrackConfig {
+                camera_hz: rig.tracker.rate_hz,
+                seed: rig.simulation.seed,
+                ..TrackConfig::new(trajectory)
+            };
+            match &calibration {
+                Some(cal) => {
+                    let settings = EmnsSettings {
+                        max_current_a: rig.emns.as_ref().map_or(60.0, |e| e.max_current_a),
+                        ..EmnsSettings::default()
+                    };
+                    let device = emns_device(&cfg, cal, &settings, x0, &seen)?;
+                    let mut dev = NeedleRig {
+                        device,
+                        seen: Some(&seen),
+                    };
+                    serve(rig, &mut dev, duration_s, faults, stop, ready)
+                }
+                None => {
+                    let plant = TipNeedle::default();
+                    let device = SimulatedPlant::<_, _, 6, 4, 1, 6>::new(
+                        plant,
+                        FullState::new(plant.states()),
+                        x0,
+                        SVector::from([DEFAULT_KAPPA_PER_TESLA]),
+                        rig.tracker.rate_hz,
+                        rig.simulation.seed,
+                    )
+                    .map_err(|e| config(&e))?;
+                    let mut dev = NeedleRig { device, seen: None };
+                    serve(rig, &mut dev, duration_s, faults, stop, ready)
+                }
+            }
+        }
+        (RigStart::Catheter, RigPlant::Catheter) => {
+            let cfg = catheter_rig_config(rig);
+            let mut uniform;
+            let mut through_coils;
+            let truth: &mut dyn CatheterTruth = match &calibration {
+                Some(cal) => {
+                    let settings = CatheterEmnsSettings {
+                        max_current_a: rig.emns.as_ref().map_or(60.0, |e| e.max_current_a),
+                        ..CatheterEmnsSettings::default()
+                    };
+                    through_coils = emns_truth(&cfg, cal, &settings)?;
+                    &mut through_coils
+                }
+                None => {
+                    uniform = UniformTruth::new(&cfg);
+                    &mut uniform
+                }
+            };
+            let u0 = crate::studies::catheter_track::catheter_start(&cfg);
+            let mut dev = CatheterRig::new(truth, u0, &cfg);
+            serve(rig, &mut dev, duration_s, faults, stop, ready)
+        }
+        (start, plant) => Err(config(&format!(
+            "the rig file describes a {plant:?} rig; {start:?} cannot run on it"
+        ))),
+    }
+}
+
+/// The addresses a served rig is bound to.
+///
+/// # Example
+/// See [`spawn_rig`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RigAddresses {
+    /// The link (tracker, true tip, field device).
+    pub link: std::net::SocketAddr,
+    /// The cameras' IMAGE stream, when the rig has cameras.
+    pub cameras: Option<std::net::SocketAddr>,
+}
+
+/// A camera node: its server, the cameras, and who watches.
+struct CameraNode {
+    server: IgtlServer,
+    left: PinholeCamera,
+    right: PinholeCamera,
+    devices: [String; 2],
+    viewers: Vec<Option<IgtlConnection>>,
+}
+
+impl CameraNode {
+    fn publish(&mut self, t: f64, shaft: &[Vector3<f64>; 2], frame: usize, seed: u64) {
+        let look = RenderSettings {
+            seed: seed.wrapping_add(frame as u64),
+            ..RenderSettings::default()
+        };
+        let views = [&self.left, &self.right].map(|cam| {
+            let (img, _) = render_needle(cam, shaft, &look);
+            // the rig file's cameras are at most 65535 px wide (u16 on the wire)
+            (
+                u16::try_from(img.width).unwrap_or(u16::MAX),
+                u16::try_from(img.height).unwrap_or(u16::MAX),
+                img.data,
+            )
+        });
+        let stamp = Timestamp::from_seconds(t);
+        for slot in &mut self.viewers {
+            if let Some(c) = slot {
+                for (device, (w, h, data)) in self.devices.iter().zip(&views) {
+                    let image = Message::Image(Image::grey8(*w, *h, data.clone()));
+                    if c.send(device, stamp, &image).is_err() {
+                        *slot = None;
+                        break;
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn serve(
+    rig: &RigFile,
+    device: &mut dyn RigDevice,
+    duration_s: f64,
+    faults: RigFaults,
+    stop: &AtomicBool,
+    ready: Option<Sender<RigAddresses>>,
+) -> Result<RigSimReport, StudyError> {
+    let config = |e: &dyn std::fmt::Display| StudyError::Config(format!("rig-sim: {e}"));
+    let mut rng = StdRng::seed_from_u64(rig.simulation.seed);
+    let server = IgtlServer::bind(rig.address()?).map_err(|e| config(&e))?;
+    server.set_nonblocking(true).map_err(|e| config(&e))?;
+    let mut cameras = match (&rig.cameras, rig.camera_models()?) {
+        (Some(c), Some((left, right))) => {
+            for cam in [&left, &right] {
+                if cam.width > u32::from(u16::MAX) || cam.height > u32::from(u16::MAX) {
+                    return Err(config(&"a camera wider or taller than 65535 px"));
+                }
+            }
+            let s = IgtlServer::bind(c.address.as_str()).map_err(|e| config(&e))?;
+            s.set_nonblocking(true).map_err(|e| config(&e))?;
+            Some(CameraNode {
+                server: s,
+                left,
+                right,
+                devices: [c.left.device.clone(), c.right.device.clone()],
+                viewers: Vec::new(),
+            })
+        }
+        _ => None,
+    };
+    if let Some(tx) = ready {
+        let cams = match &cameras {
+            Some(c) => Some(c.server.local_addr().map_err(|e| config(&e))?),
+            None => None,
+        };
+        let _ = tx.send(RigAddresses {
+            link: server.local_addr().map_err(|e| config(&e))?,
+            cameras: cams,
+        });
+    }
+    let limits = CommandLimits::of(rig);
+    let (tx, commands) = channel::<(usize, Message)>();
+    let mut clients: Vec<Option<IgtlConnection>> = Vec::new();
+    let mut report = RigSimReport::default();
+    // the simulated clock starts at the first command, so its stamps start with the client's
+    // run (the frame at 0 goes out as soon as a client connects)
+    let mut start: Option<Instant> = None;
+    let mut had_client = false;
+    loop {
+        let t = start.map_or(0.0, |s| s.elapsed().as_secs_f64() * rig.simulation.speed_up);
+        report.t_end = t;
+        if t > duration_s || stop.load(Ordering::Relaxed) {
+            break;
+        }
+        if had_client && clients.iter().all(Option::is_none) {
+            break;
+        }
+        match server.accept() {
+            Ok(conn) => {
+                let reader = conn.try_clone().map_err(|e| config(&e))?;
+                spawn_reader(reader, clients.len(), tx.clone());
+                clients.push(Some(conn));
+                had_client = true;
+            }
+            Err(e) if e.is_timeout() => {}
+            Err(e) => return Err(config(&e)),
+        }
+        if let Some(node) = cameras.as_mut() {
+            match node.server.accept() {
+                Ok(conn) => node.viewers.push(Some(conn)),
+                Err(e) if e.is_timeout() => {}
+                Err(e) => return Err(config(&e)),
+            }
+        }
+        while device.next_stamp().is_some_and(|s| s <= t) {
+            let f = device.frame().map_err(|e| config(&e))?;
+            let stalled = faults.stall_at_s.is_some_and(|at| f.t >= at);
+            if stalled || (faults.dropout > 0.0 && rng.random::<f64>() < faults.dropout) {
+                continue;
+            }
+            let (seen, truth) = (pose_message(&f.seen), pose_message(&f.truth));
+            let stamp = Timestamp::from_seconds(f.t);
+            for slot in &mut clients {
+                if let Some(c) = slot
+                    && (c.send(&rig.tracker.device, stamp, &seen).is_err()
+                        || c.send(TRUE_TIP_DEVICE, stamp, &truth).is_err())
+                {
+                    *slot = None;
+                }
+            }
+            report.frames += 1;
+            if let Some(node) = cameras.as_mut() {
+                node.publish(f.t, &f.shaft, report.camera_frames, rig.simulation.seed);
+                report.camera_frames += 1;
+            }
+        }
+        let served = serve_commands(
+            rig,
+            &limits,
+            faults,
+            &commands,
+            &mut clients,
+            device,
+            t,
+            &mut report,
+        );
+        if served > 0 {
+            start.get_or_insert_with(Instant::now);
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    Ok(report)
+}
+
+/// A TRANSFORM of `[p]` (identity rotation) or `[p; h]` (tool axis `h`), m → mm.
+fn pose_message(v: &[f64]) -> Message {
+    let p = |i: usize| v.get(i).copied().unwrap_or(f64::NAN) * MM_PER_M;
+    let axis = if v.len() >= 6 {
+        [v[3], v[4], v[5]]
+    } else {
+        [0.0, 0.0, 1.0]
+    };
+    Message::Transform(Transform::from_position_axis([p(0), p(1), p(2)], axis))
+}
+
+/// A client's receiving half: every message goes to the simulator's loop, tagged with the
+/// client; a closed link ends the thread.
+fn spawn_reader(mut conn: IgtlConnection, client: usize, tx: Sender<(usize, Message)>) {
+    std::thread::spawn(move || {
+        loop {
+            match conn.receive() {
+                Ok(r) => {
+                    if tx.send((client, r.message)).is_err() {
+                        return;
+                    }
+                }
+                Err(e) if e.is_refused_frame() => {}
+                Err(_) => return,
+            }
+        }
+    });
+}
+
+/// The field device's limits on `[insertion, Bx, By, Bz]`, to rounding (1e-9 relative: a
+/// saturated law lands on them).
+struct CommandLimits {
+    insertion: [f64; 2],
+    field: f64,
+}
+
+impl CommandLimits {
+    fn of(rig: &RigFile) -> Self {
+        let slack = 1.0 + 1e-9;
+        let insertion = match rig.simulation.plant {
+            RigPlant::Needle => [-1e-15, rig.field.max_speed_m_per_s.unwrap_or(0.0) * slack],
+            RigPlant::Catheter => {
+                let [lo, hi] = rig.length_limits_m();
+                [lo / slack, hi * slack]
+            }
+        };
+        Self {
+            insertion,
+            field: rig.field.max_field_t * slack,
+        }
+    }
+
+    fn admit(&self, u: &[f64]) -> bool {
+        let [lo, hi] = self.insertion;
+        u[0].is_finite()
+            && (lo..=hi).contains(&u[0])
+            && u[1..]
+                .iter()
+                .all(|c| c.is_finite() && c.abs() <= self.field)
+    }
+}
+
+fn serve_commands(
+    rig: &RigFile,
+    limits: &CommandLimits,
+    faults: RigFaults,
+    commands: &Receiver<(usize, Message)>,
+    clients: &mut [Option<IgtlConnection>],
+    device: &mut dyn RigDevice,
+    t: f64,
+    report: &mut RigSimReport,
+) -> usize {
+    let mut served = 0;
+    let status = |code: u16, subcode: i64, name: &str, message: String| Status {
+        code,
+        subcode,
+        error_name: name.into(),
+        message,
+    };
+    while let Ok((client, message)) = commands.try_recv() {
+        served += 1;
+        let reply = match message {
+            Message::Sensor(s) if s.data.len() == 4 => {
+                if faults.refuse_after.is_some_and(|n| report.commands >= n) {
+                    report.refused += 1;
+                    status(2, 2, "Fault", "injected device fault".into())
+                } else if !limits.admit(&s.data) {
+                    report.refused += 1;
+                    status(
+                        10,
+                        1,
+                        "Limit",
+                        format!("command {:?} outside the rig's limits", s.data),
+                    )
+                } else {
+                    match device.apply(t, &SVector::from_column_slice(&s.data)) {
+                        Ok(()) => {
+                            report.commands += 1;
+                            Status::ok("applied")
+                        }
+                        Err(e) => status(2, 0, "Error", e),
+                    }
+                }
+            }
+            Message::Sensor(s) => status(
+                12,
+                0,
+                "Unknown",
+                format!(
+                    "{} values, the rig takes [insertion, Bx, By, Bz]",
+                    s.data.len()
+                ),
+            ),
+            Message::String { text, .. } if text == "STOP" => {
+                report.stopped = true;
+                device.stop();
+                Status::ok("stopped")
+            }
+            _ => continue,
+        };
+        if let Some(Some(c)) = clients.get_mut(client)
+            && c.send(
+                &rig.field.device,
+                Timestamp::from_seconds(t),
+                &Message::Status(reply),
+            )
+            .is_err()
+        {
+            clients[client] = None;
+        }
+    }
+    served
+}
+
+/// Runs [`serve_rig`] on a thread (for tests and examples) and returns its addresses, its stop
+/// flag and its handle.
+///
+/// # Errors
+/// As [`serve_rig`], when it cannot bind.
+///
+/// # Example
+/// See the rig tests.
+#[expect(
+    clippy::type_complexity,
+    reason = "a thread's handle, its flag and its addresses"
+)]
+pub fn spawn_rig(
+    rig: &RigFile,
+    start: RigStart,
+    duration_s: f64,
+    faults: RigFaults,
+) -> Result<
+    (
+        RigAddresses,
+        Arc<AtomicBool>,
+        std::thread::JoinHandle<Result<RigSimReport, StudyError>>,
+    ),
+    StudyError,
+> {
+    let (tx, rx) = channel();
+    let stop = Arc::new(AtomicBool::new(false));
+    let (rig, flag) = (rig.clone(), Arc::clone(&stop));
+    let handle =
+        std::thread::spawn(move || serve_rig(&rig, start, duration_s, faults, &flag, Some(tx)));
+    match rx.recv_timeout(Duration::from_secs(5)) {
+        Ok(addr) => Ok((addr, stop, handle)),
+        // the simulator ended before it was bound: its own error says why
+        Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => Err(match handle.join() {
+            Ok(Err(e)) => e,
+            _ => StudyError::Config("rig-sim stopped before it was bound".into()),
+        }),
+        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+            stop.store(true, Ordering::Relaxed);
+            Err(StudyError::Config(
+                "rig-sim did not start within 5 s".into(),
+            ))
+        }
+    }
+}
