@@ -344,3 +344,56 @@ fn the_needle_through_an_emns_rig_matches_the_in_process_emns_loop() {
         "in process {a} mm, over the rig {b} mm"
     );
 }
+
+#[test]
+fn catheter_track_drives_rig_sim_from_the_command_line() {
+    // a free port for this test's rig (the two programs find each other through the file)
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .unwrap()
+        .port();
+    let dir = std::env::temp_dir().join(format!("steer-rig-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/rigs/catheter.toml"),
+    )
+    .unwrap()
+    .replace("127.0.0.1:18944", &format!("127.0.0.1:{port}"))
+    .replace(
+        "../emns/octomag.yaml",
+        &format!("{}/data/emns/octomag.yaml", env!("CARGO_MANIFEST_DIR")),
+    )
+    .replace("speed_up = 10.0", "speed_up = 20.0");
+    let file = dir.join("rig.toml");
+    std::fs::write(&file, text).unwrap();
+    let (sim_json, track_json) = (dir.join("sim.json"), dir.join("track.json"));
+    let mut sim = std::process::Command::new(env!("CARGO_BIN_EXE_rig-sim"))
+        .args(["--rig", file.to_str().unwrap(), "--json"])
+        .arg(&sim_json)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let track = std::process::Command::new(env!("CARGO_BIN_EXE_catheter"))
+        .args(["track", "--rig", file.to_str().unwrap(), "--json"])
+        .arg(&track_json)
+        .output()
+        .unwrap();
+    let served = sim.wait().unwrap();
+    assert!(
+        track.status.success() && served.success(),
+        "{}",
+        String::from_utf8_lossy(&track.stderr)
+    );
+    let read = |p: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let (report, sim_report) = (read(&track_json), read(&sim_json));
+    // the in-process OctoMag loop's mean is 0.186 mm (docs/decisions/0012); over the rig at 20×
+    // it agrees within 0.1 mm
+    let mean = report["mean_error_mm"].as_f64().unwrap();
+    assert!((mean - 0.186).abs() < 0.1, "{mean}");
+    assert_eq!(report["rig"]["tip_source"], "tracker");
+    assert_eq!(sim_report["stopped"], true);
+    assert_eq!(sim_report["refused"], 0);
+    let _ = std::fs::remove_dir_all(&dir);
+}

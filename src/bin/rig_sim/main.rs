@@ -63,8 +63,8 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         anyhow::bail!("--duration {duration} s must be positive");
     }
     eprintln!(
-        "rig-sim: serving a {:?} rig{}{} on {} (tracker \"{}\" at {} Hz, field \"{}\"), {}× real time, for {duration:.0} s",
-        rig.simulation.plant,
+        "rig-sim: serving a {} rig{}{} on {} (tracker \"{}\" at {} Hz, field \"{}\"), {}× real time, for {duration:.0} s",
+        format!("{:?}", rig.simulation.plant).to_lowercase(),
         if rig.emns.is_some() {
             " through its eMNS"
         } else {
@@ -72,7 +72,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         },
         rig.cameras
             .as_ref()
-            .map_or(String::new(), |c| format!(" with cameras on {}", c.address)),
+            .map_or(String::new(), |c| format!(" (cameras on {})", c.address)),
         rig.link.address,
         rig.tracker.device,
         rig.tracker.rate_hz,
