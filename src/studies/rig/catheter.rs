@@ -2,11 +2,11 @@
 //! the code that would drive hardware; the tip comes from the tracker or from two cameras'
 //! IMAGE frames.
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use serde::Serialize;
 use steer_adapters::camera::StereoStream;
-use steer_adapters::igtl::{Extract, IgtlActuator, IgtlSensor, LinkSettings};
+use steer_adapters::igtl::{Extract, IgtlActuator, IgtlSensor};
 use steer_adapters::{LatePolicy, LogEntry, Pacing, RunSettings, Runner, SlotOrder};
 
 use super::{RigFile, RigPlant, TRUE_TIP_DEVICE};
@@ -74,18 +74,8 @@ pub fn run_catheter_track_rig(
     rig: &RigFile,
 ) -> Result<CatheterRigReport, StudyError> {
     let fail = |e: &dyn std::fmt::Display| StudyError::Config(format!("rig: {e}"));
-    if rig.simulation.plant != RigPlant::Catheter {
-        return Err(fail(
-            &"the rig file describes a needle rig (`needle track --rig`)",
-        ));
-    }
+    rig.require(RigPlant::Catheter)?;
     let address = rig.address()?;
-    let settings = |address, device: &str| {
-        let mut s = LinkSettings::new(address, device);
-        s.timeout = Duration::from_millis(rig.field.reply_timeout_ms);
-        s.time_origin_s = rig.tracker.time_origin_s;
-        s
-    };
     let (tip, tip_source) = match (&rig.cameras, rig.camera_models()?) {
         (Some(c), Some((left, right))) => {
             let cameras: std::net::SocketAddr = c.address.parse().map_err(|e| fail(&e))?;
@@ -94,19 +84,25 @@ pub fn run_catheter_track_rig(
                 ..StereoStream::new(left, right, &c.left.device, &c.right.device)
             };
             let sensor = stream
-                .connect(settings(cameras, "stereo camera"))
+                .connect(rig.link_to(cameras, "stereo camera", true))
                 .map_err(|e| fail(&e))?;
             (sensor, "cameras")
         }
         _ => (
-            IgtlSensor::<3>::connect(settings(address, &rig.tracker.device), Extract::Position)
-                .map_err(|e| fail(&e))?,
+            IgtlSensor::<3>::connect(
+                rig.link_to(address, &rig.tracker.device, true),
+                Extract::Position,
+            )
+            .map_err(|e| fail(&e))?,
             "tracker",
         ),
     };
-    let truth = IgtlSensor::<3>::connect(settings(address, TRUE_TIP_DEVICE), Extract::Position)
-        .map_err(|e| fail(&e))?;
-    let field = IgtlActuator::<4>::connect(settings(address, &rig.field.device))
+    let truth = IgtlSensor::<3>::connect(
+        rig.link_to(address, TRUE_TIP_DEVICE, false),
+        Extract::Position,
+    )
+    .map_err(|e| fail(&e))?;
+    let field = IgtlActuator::<4>::connect(rig.link_to(address, &rig.field.device, false))
         .map_err(|e| fail(&e))?
         .holding_on_stop(1);
     let observer_model = catheter_observer_model(config)?;

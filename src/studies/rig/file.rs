@@ -366,6 +366,36 @@ impl RigFile {
         Ok(())
     }
 
+    /// Refuses a rig of another plant than `plant`, naming the command that drives it.
+    pub(crate) fn require(&self, plant: RigPlant) -> Result<(), StudyError> {
+        if self.simulation.plant == plant {
+            return Ok(());
+        }
+        let other = match self.simulation.plant {
+            RigPlant::Needle => "a needle rig (`needle track --rig`)",
+            RigPlant::Catheter => "a catheter rig (`catheter track --rig`)",
+        };
+        Err(StudyError::Config(format!(
+            "rig: the rig file describes {other}"
+        )))
+    }
+
+    /// How a client reaches `device` at `address`: the rig's reply timeout, and the tracker's
+    /// time origin for a device on the tracker's clock.
+    pub(crate) fn link_to(
+        &self,
+        address: std::net::SocketAddr,
+        device: &str,
+        tracker_clock: bool,
+    ) -> steer_adapters::igtl::LinkSettings {
+        let mut s = steer_adapters::igtl::LinkSettings::new(address, device);
+        s.timeout = std::time::Duration::from_millis(self.field.reply_timeout_ms);
+        if tracker_clock {
+            s.time_origin_s = self.tracker.time_origin_s;
+        }
+        s
+    }
+
     pub(crate) fn address(&self) -> Result<std::net::SocketAddr, StudyError> {
         self.link
             .address

@@ -1,11 +1,11 @@
 //! `needle track --rig`: the tracking loop driving a needle rig over OpenIGTLink with the code
 //! that would drive hardware.
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use nalgebra::SVector;
 use serde::Serialize;
-use steer_adapters::igtl::{Extract, IgtlActuator, IgtlSensor, LinkSettings, SlicerStream};
+use steer_adapters::igtl::{Extract, IgtlActuator, IgtlSensor, SlicerStream};
 use steer_adapters::{LatePolicy, LogEntry, Pacing, RunSettings, Runner};
 use steer_controllers::paths::Path;
 
@@ -73,23 +73,18 @@ pub fn run_track_rig(
     slicer: Option<std::net::SocketAddr>,
 ) -> Result<RigTrackReport, StudyError> {
     let config = |e: &dyn std::fmt::Display| StudyError::Config(format!("rig: {e}"));
-    if rig.simulation.plant != RigPlant::Needle {
-        return Err(config(
-            &"the rig file describes a catheter rig (`catheter track --rig`)",
-        ));
-    }
+    rig.require(RigPlant::Needle)?;
     let address = rig.address()?;
-    let settings = |device: &str| {
-        let mut s = LinkSettings::new(address, device);
-        s.timeout = Duration::from_millis(rig.field.reply_timeout_ms);
-        s
-    };
-    let mut tracker_link = settings(&rig.tracker.device);
-    tracker_link.time_origin_s = rig.tracker.time_origin_s;
-    let camera = IgtlSensor::<6>::connect(tracker_link, Extract::Pose).map_err(|e| config(&e))?;
-    let truth = IgtlSensor::<6>::connect(settings(TRUE_TIP_DEVICE), Extract::Pose)
+    let camera = IgtlSensor::<6>::connect(
+        rig.link_to(address, &rig.tracker.device, true),
+        Extract::Pose,
+    )
+    .map_err(|e| config(&e))?;
+    let truth =
+        IgtlSensor::<6>::connect(rig.link_to(address, TRUE_TIP_DEVICE, false), Extract::Pose)
+            .map_err(|e| config(&e))?;
+    let field = IgtlActuator::<4>::connect(rig.link_to(address, &rig.field.device, false))
         .map_err(|e| config(&e))?;
-    let field = IgtlActuator::<4>::connect(settings(&rig.field.device)).map_err(|e| config(&e))?;
     let duration = path.length() / cfg.speed;
     let (model, prior) = estimator(cfg, x0)?;
     let mut law = lyapunov_law(cfg, path)?;
