@@ -322,6 +322,37 @@ fn stamps_that_jump_back_are_rejected_until_they_catch_up() {
 }
 
 #[test]
+fn stamps_far_in_the_past_are_rejected_and_the_sensor_times_out() {
+    // a clock that jumps 1.5 s back at 1 s: its stamps repeat the past until 2.48 s, then lag
+    // the run's clock by more than the 1 s allowed (Safety::max_lag_s): taken, they would be
+    // 1.5 s out of date. With a 3 s timeout the silence ends the run at 3.98 s.
+    let faults = SensorFaults {
+        stamp_jump: Some((1.0, -1.5)),
+        ..Default::default()
+    };
+    let mut patient = settings();
+    patient.safety.sensor_timeout_s = 3.0;
+    let o = run(
+        faults,
+        ActuatorFaults::default(),
+        &mut Toward1::default(),
+        patient,
+    );
+    assert!(
+        matches!(o.result, Err(RunError::SensorSilent { .. })),
+        "{:?}",
+        o.result
+    );
+    assert!(o.rejected.contains(&Rejection::TooOld));
+    assert!(
+        o.rejected
+            .iter()
+            .all(|r| matches!(r, Rejection::TooOld | Rejection::NotAdvancing))
+    );
+    assert!(o.stopped);
+}
+
+#[test]
 fn stamps_far_in_the_future_are_rejected_and_the_sensor_times_out() {
     let faults = SensorFaults {
         stamp_jump: Some((2.0, 100.0)),

@@ -13,6 +13,7 @@ mod inputs;
 mod montecarlo;
 mod observed;
 mod planning;
+mod recorded;
 mod replay;
 mod rig;
 mod table21;
@@ -34,6 +35,10 @@ pub use observed::{
     NeedleObservedConfig, NeedleObservedReport, run_cartpole, run_needle_observed,
 };
 pub use planning::{PlanStudyConfig, PlanStudyReport, PlannedInsertion, Spread, run_plan_study};
+pub use recorded::{
+    MIN_MEASUREMENT_ROWS, MIN_SAMPLE_SPACING_S, RECORDED_INPUT, RecordedData, RecordedFit,
+    RecordedFitSettings, RecordedLimits, RecordedNoise, UnitConversion, fit_recorded,
+};
 pub use replay::{RECORDED_CAMERA, ReplayReport, run_track_replay};
 pub use rig::{
     CatheterRigReport, DEFAULT_LENGTH_LIMITS_M, RigAddresses, RigCamera, RigCameras, RigEmns,

@@ -99,7 +99,11 @@ fn simulate_then_identify_from_the_csv_file() {
     assert_eq!(v["r"].as_array().unwrap().len(), 2); // camera and field
     assert_eq!(v["status"]["status"], "iteration_limit");
     // a malformed file is reported with its line
-    std::fs::write(dir.join("bad.csv"), "t [s],input.v [m/s]\n0,oops\n").unwrap();
+    std::fs::write(
+        dir.join("bad.csv"),
+        "t [s],input.v [m/s],input.wx [rad/s],input.wy [rad/s],input.wz [rad/s]\n0,oops,0,0,0\n",
+    )
+    .unwrap();
     let bad = Command::new(env!("CARGO_BIN_EXE_needle"))
         .args(["identify", "--data"])
         .arg(dir.join("bad.csv"))

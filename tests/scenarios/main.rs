@@ -10,6 +10,7 @@ mod identification;
 mod needle_cli;
 mod observed;
 mod paths;
+mod recorded;
 mod replay;
 mod rig;
 mod tracking;

@@ -143,7 +143,10 @@ fn against_faulty_rig(faults: RigFaults) -> (String, steer::studies::RigSimRepor
 #[test]
 fn a_stalled_camera_and_a_device_fault_stop_the_rig_safely() {
     let (err, served) = against_faulty_rig(RigFaults {
-        stall_at_s: Some(10.0),
+        tracker: steer::adapters::SensorFaults {
+            disconnect_at: Some(10.0),
+            ..Default::default()
+        },
         ..RigFaults::default()
     });
     // the camera's silence ends the run after the 20 s (1 s × speed-up) timeout
@@ -399,4 +402,138 @@ fn catheter_track_drives_rig_sim_from_the_command_line() {
     assert_eq!(sim_report["stopped"], true);
     assert_eq!(sim_report["refused"], 0);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Runs the straight line against a rig with `faults`: the client's outcome and what the rig
+/// saw.
+fn over_faulty_rig(
+    faults: RigFaults,
+) -> (
+    Result<steer::studies::RigTrackReport, String>,
+    steer::studies::RigSimReport,
+) {
+    let cfg = TrackConfig {
+        saturate: true,
+        ..TrackConfig::new(TrackTrajectory::StraightOffset)
+    };
+    let mut rig = RigFile::parse(RIG, "rig.toml").unwrap();
+    let path = cfg.trajectory.path().unwrap();
+    let x0 = cfg.trajectory.start_state(path.as_ref());
+    let (addr, stop, sim) =
+        spawn_rig(&rig, RigStart::Needle(cfg.trajectory), 120.0, faults).unwrap();
+    rig.link.address = addr.link.to_string();
+    let outcome = run_track_rig(&cfg, path.as_ref(), x0, &rig, None).map_err(|e| e.to_string());
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    (outcome, sim.join().unwrap().unwrap())
+}
+
+#[test]
+fn every_tracker_fault_of_rig_sim_ends_as_its_policy_says() {
+    use steer::adapters::SensorFaults;
+    let tracker = |f: SensorFaults| RigFaults {
+        tracker: f,
+        ..RigFaults::default()
+    };
+    let cases: Vec<(&str, RigFaults)> = vec![
+        (
+            "dropout",
+            tracker(SensorFaults {
+                dropout: 0.3,
+                ..Default::default()
+            }),
+        ),
+        (
+            "late and out of order",
+            tracker(SensorFaults {
+                delay_s: 0.05,
+                jitter_s: 0.03,
+                reorder: 0.1,
+                ..Default::default()
+            }),
+        ),
+        (
+            "NaN",
+            tracker(SensorFaults {
+                nan: 0.1,
+                ..Default::default()
+            }),
+        ),
+        (
+            "stamps jump back",
+            tracker(SensorFaults {
+                stamp_jump: Some((10.0, -5.0)),
+                ..Default::default()
+            }),
+        ),
+        (
+            "stuck clock",
+            tracker(SensorFaults {
+                stuck_clock_from: Some(10.0),
+                ..Default::default()
+            }),
+        ),
+        (
+            "failing stop",
+            RigFaults {
+                refuse_stop: true,
+                ..RigFaults::default()
+            },
+        ),
+    ];
+    // the cases run side by side, each against its own rig
+    let outcomes: Vec<_> = std::thread::scope(|scope| {
+        let runs: Vec<_> = cases
+            .iter()
+            .map(|(name, f)| (name, scope.spawn(move || over_faulty_rig(*f))))
+            .collect();
+        runs.into_iter()
+            .map(|(name, h)| (*name, h.join().unwrap()))
+            .collect()
+    });
+    for (name, (outcome, served)) in &outcomes {
+        eprintln!("{name}: {outcome:?} / rig {served:?}");
+    }
+    let get = |name: &str| &outcomes.iter().find(|(n, _)| *n == name).unwrap().1;
+    // lost frames: the loop runs on the rest, a little worse than the clean 0.966 mm
+    let (r, served) = get("dropout");
+    let r = r.as_ref().unwrap();
+    let period = TrackConfig::new(TrackTrajectory::StraightOffset).control_period;
+    let all = r.control_steps as f64 * period * 30.0;
+    let kept = r.camera_readings as f64 / all;
+    assert!((0.62..0.78).contains(&kept), "{kept} of the frames kept");
+    assert!(served.frames >= r.camera_readings);
+    assert!(r.avg_error_mm < 1.3, "{}", r.avg_error_mm);
+    // late, jittered and reordered frames: a frame older than one already used is rejected as
+    // not advancing, the others are used
+    let (r, _) = get("late and out of order");
+    let r = r.as_ref().unwrap();
+    assert!(r.rejected_readings > 0 && r.avg_error_mm < 1.3, "{r:?}");
+    // NaN frames are rejected and counted, about one in ten
+    let (r, _) = get("NaN");
+    let r = r.as_ref().unwrap();
+    let share = r.rejected_readings as f64 / (r.rejected_readings + r.camera_readings) as f64;
+    assert!((0.06..0.14).contains(&share), "{share}");
+    // stamps 5 s back: older than the 4 s (0.2 s of wall time) a reading may lag, so every
+    // one is rejected, and the silence stops the run safely; taken as they come, they would
+    // steer the needle 5 mm off (24 mm final error, before the lag rule)
+    let (r, served) = get("stamps jump back");
+    assert!(
+        r.as_ref().is_err_and(|e| e.contains("no accepted reading")),
+        "{r:?}"
+    );
+    assert!(served.stopped);
+    // a stuck clock: every frame is rejected, the silence stops the run, safely
+    let (r, served) = get("stuck clock");
+    assert!(
+        r.as_ref().is_err_and(|e| e.contains("no accepted reading")),
+        "{r:?}"
+    );
+    assert!(served.stopped);
+    // the device refuses to stop: the run's own end is reported as a failed safe stop
+    let (r, served) = get("failing stop");
+    assert!(
+        r.as_ref().is_err_and(|e| e.contains("did not stop")),
+        "{r:?}"
+    );
+    assert!(!served.stopped);
 }

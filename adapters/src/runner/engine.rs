@@ -74,6 +74,8 @@ pub struct SensorCounts {
     pub stale: usize,
     /// Rejected: too far ahead of the runner's clock.
     pub from_the_future: usize,
+    /// Rejected: too far behind the runner's clock.
+    pub too_old: usize,
     /// Reads that timed out.
     pub missed: usize,
 }
@@ -84,7 +86,7 @@ impl SensorCounts {
     /// # Example
     /// See [`SensorCounts`].
     pub fn rejected(&self) -> usize {
-        self.non_finite + self.not_advancing + self.stale + self.from_the_future
+        self.non_finite + self.not_advancing + self.stale + self.from_the_future + self.too_old
     }
 }
 
@@ -688,6 +690,8 @@ impl<'a, const NU: usize> Runner<'a, NU> {
             Some(Rejection::Stale)
         } else if stamp > now + safety.max_lead_s {
             Some(Rejection::FromTheFuture)
+        } else if stamp < now - safety.max_lag_s {
+            Some(Rejection::TooOld)
         } else {
             None
         };
@@ -698,6 +702,7 @@ impl<'a, const NU: usize> Runner<'a, NU> {
                 Rejection::NotAdvancing => c.not_advancing += 1,
                 Rejection::Stale => c.stale += 1,
                 Rejection::FromTheFuture => c.from_the_future += 1,
+                Rejection::TooOld => c.too_old += 1,
             }
             progress.stage = "log";
             log.write(&LogEntry::Rejected {

@@ -22,6 +22,9 @@ pub enum Rejection {
     NotAdvancing,
     /// The stamp is older than the estimator's time.
     Stale,
+    /// The stamp lags the runner's clock by more than allowed (a clock that jumped back, a
+    /// link that queued it for too long).
+    TooOld,
     /// The stamp is further ahead of the runner's clock than allowed.
     FromTheFuture,
 }

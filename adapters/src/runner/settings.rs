@@ -76,14 +76,15 @@ pub enum Pacing {
 /// logged, never passed on: non-finite values or stamp; a stamp not after the same sensor's
 /// previous one (a stuck or backward clock); a stamp older than the estimator's time (a late
 /// reading from a slower sensor: dropped, not re-filtered); a stamp more than `max_lead_s` ahead
-/// of the runner's clock. A read timeout is counted as a missed reading and the run goes on. A
+/// of the runner's clock, or more than `max_lag_s` behind it (a clock that jumped back, or a
+/// reading held up so long that it is no longer the device's present). A read timeout is counted as a missed reading and the run goes on. A
 /// sensor with no accepted reading for longer than `sensor_timeout_s` ends the run with
 /// `safe_stop`.
 ///
 /// # Example
 /// ```
 /// let s = steer_adapters::Safety::default();
-/// assert_eq!((s.sensor_timeout_s, s.max_lead_s), (1.0, 1.0));
+/// assert_eq!((s.sensor_timeout_s, s.max_lead_s, s.max_lag_s), (1.0, 1.0, 1.0));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Safety {
@@ -91,6 +92,8 @@ pub struct Safety {
     pub sensor_timeout_s: f64,
     /// Largest lead of a stamp over the runner's clock before it is rejected, s (default 1).
     pub max_lead_s: f64,
+    /// Largest lag of a stamp behind the runner's clock before it is rejected, s (default 1).
+    pub max_lag_s: f64,
     /// Write every accepted reading to the log, not only the control steps (default off).
     pub log_readings: bool,
 }
@@ -100,6 +103,7 @@ impl Default for Safety {
         Self {
             sensor_timeout_s: 1.0,
             max_lead_s: 1.0,
+            max_lag_s: 1.0,
             log_readings: false,
         }
     }
@@ -169,10 +173,13 @@ impl RunSettings {
                 self.control_period, self.duration
             ));
         }
-        if !(positive(self.safety.sensor_timeout_s) && positive(self.safety.max_lead_s)) {
+        if !(positive(self.safety.sensor_timeout_s)
+            && positive(self.safety.max_lead_s)
+            && positive(self.safety.max_lag_s))
+        {
             return Err(format!(
-                "sensor timeout {} s and maximum stamp lead {} s must be finite and positive",
-                self.safety.sensor_timeout_s, self.safety.max_lead_s
+                "sensor timeout {} s and maximum stamp lead {} s and lag {} s must be finite and positive",
+                self.safety.sensor_timeout_s, self.safety.max_lead_s, self.safety.max_lag_s
             ));
         }
         if let Pacing::WallClock {

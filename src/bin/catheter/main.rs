@@ -29,10 +29,13 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Equilibrium shape for a free length and a field; JSON (and an SVG plot) out.
+    #[command(allow_negative_numbers = true)]
     Shape(ShapeArgs),
     /// Observed control of the tip along a reference (open or closed loop); JSON and PNG out.
+    #[command(allow_negative_numbers = true)]
     Track(track::TrackArgs),
     /// The cube open and closed loop, with plots, in one command.
+    #[command(allow_negative_numbers = true)]
     Demo(track::DemoArgs),
 }
 

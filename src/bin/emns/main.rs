@@ -35,10 +35,13 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Field, gradient and actuation matrix for given currents at a point.
+    #[command(allow_negative_numbers = true)]
     Field(FieldArgs),
     /// Coil currents for a desired field (and gradient) at a point, within limits.
+    #[command(allow_negative_numbers = true)]
     Allocate(AllocateArgs),
     /// Field magnitude and direction over a slice of the workspace (PNG, and JSON).
+    #[command(allow_negative_numbers = true)]
     Map(MapArgs),
 }
 

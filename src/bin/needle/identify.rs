@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use serde_json::json;
-use steer::studies::{NeedleModelKind, Table21Config, run_table21};
+use steer::studies::{NeedleModelKind, RecordedFitSettings, Table21Config, run_table21};
 
 /// Options of `needle identify`.
 #[derive(Debug, Args)]
@@ -20,25 +20,25 @@ pub(crate) struct IdentifyArgs {
     #[arg(long, value_enum, default_value = "mnm")]
     model: NeedleModelKind,
     /// True κ of the simulation, 1/m.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, conflicts_with = "data")]
     kappa_true: f64,
-    /// Initial guess of the parameter (κ or 1/ℓ), 1/m.
+    /// Initial guess of the parameter (κ or 1/ℓ), 1/m, within [1e-6, 1e6].
     #[arg(long, default_value_t = 15.0)]
     kappa_guess: f64,
     /// True Q (per second) and R of the simulation (the thesis sets R = Q).
-    #[arg(long, default_value_t = 5e-7)]
+    #[arg(long, default_value_t = 5e-7, conflicts_with = "data")]
     q_true: f64,
     /// Q guess as a multiple of Q_true.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, conflicts_with = "data")]
     q_guess_factor: f64,
     /// R guess as a multiple of R_true.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, conflicts_with = "data")]
     r_guess_factor: f64,
     /// Number of samples N over the 27 s insertion.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, conflicts_with = "data")]
     n: usize,
     /// Random seed of the simulated data.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, conflicts_with = "data")]
     seed: u64,
     /// EM iteration limit.
     #[arg(long, default_value_t = 100)]
@@ -58,14 +58,18 @@ pub(crate) struct IdentifyArgs {
 }
 
 pub(crate) fn run(args: &IdentifyArgs) -> anyhow::Result<()> {
+    let fit = RecordedFitSettings {
+        model: args.model,
+        parameter_guess: args.kappa_guess,
+        max_iterations: args.max_iterations,
+        tolerance: args.tolerance,
+        ieks_tolerance: args.ieks_tolerance,
+        ieks_passes: args.ieks_passes,
+    };
+    // the same checks for both paths: the EM settings are the same
+    fit.validate()?;
     if let Some(path) = &args.data {
-        return crate::recorded::identify(
-            path,
-            args.model,
-            args.kappa_guess,
-            args.max_iterations,
-            args.json.as_ref(),
-        );
+        return crate::recorded::identify(path, &fit, args.json.as_ref());
     }
     anyhow::ensure!(args.simulate, "give --simulate or --data FILE.csv");
     let cfg = Table21Config {

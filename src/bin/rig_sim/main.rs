@@ -14,6 +14,7 @@ use std::process::ExitCode;
 use std::sync::atomic::AtomicBool;
 
 use clap::Parser;
+use steer::adapters::SensorFaults;
 use steer::studies::{
     RigFaults, RigFile, RigPlant, RigStart, TrackTrajectory, catheter_rig_config, serve_rig,
 };
@@ -37,12 +38,36 @@ struct Cli {
     /// Fault: probability that a tracker frame is not sent.
     #[arg(long, default_value_t = 0.0)]
     dropout: f64,
+    /// Fault: every tracker frame leaves this much later, s (simulated time).
+    #[arg(long, default_value_t = 0.0)]
+    delay: f64,
+    /// Fault: each tracker frame leaves up to this much later again (uniform), s.
+    #[arg(long, default_value_t = 0.0)]
+    jitter: f64,
+    /// Fault: probability that a tracker frame is held back and sent after the next one.
+    #[arg(long, default_value_t = 0.0)]
+    reorder: f64,
+    /// Fault: probability that a tracker frame carries NaN.
+    #[arg(long, default_value_t = 0.0)]
+    nan: f64,
+    /// Fault: from this time on the tracker repeats its last position (a frozen image), s.
+    #[arg(long)]
+    stuck_value_at: Option<f64>,
+    /// Fault: from this time on the tracker repeats its last stamp (a stuck clock), s.
+    #[arg(long)]
+    stuck_clock_at: Option<f64>,
+    /// Fault: `FROM,OFFSET`: from FROM on the tracker's stamps are shifted by OFFSET, s.
+    #[arg(long, value_parser = parse_pair, allow_hyphen_values = true)]
+    stamp_jump: Option<(f64, f64)>,
     /// Fault: the tracker stops sending at this simulated time, s (a stalled camera).
     #[arg(long)]
     stall_at: Option<f64>,
     /// Fault: after this many applied commands the device refuses every command.
     #[arg(long)]
     refuse_after: Option<usize>,
+    /// Fault: the device refuses STOP (a failing safe stop).
+    #[arg(long)]
+    refuse_stop: bool,
     /// Write what it did as JSON here (`-` = stdout).
     #[arg(long)]
     json: Option<PathBuf>,
@@ -80,9 +105,19 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         rig.simulation.speed_up
     );
     let faults = RigFaults {
-        dropout: cli.dropout,
-        stall_at_s: cli.stall_at,
+        tracker: SensorFaults {
+            dropout: cli.dropout,
+            delay_s: cli.delay,
+            jitter_s: cli.jitter,
+            reorder: cli.reorder,
+            stuck_value_from: cli.stuck_value_at,
+            stuck_clock_from: cli.stuck_clock_at,
+            nan: cli.nan,
+            stamp_jump: cli.stamp_jump,
+            disconnect_at: cli.stall_at,
+        },
         refuse_after: cli.refuse_after,
+        refuse_stop: cli.refuse_stop,
     };
     let report = serve_rig(&rig, start, duration, faults, &AtomicBool::new(false), None)?;
     eprintln!(
@@ -98,6 +133,19 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// `FROM,OFFSET` in seconds.
+fn parse_pair(text: &str) -> Result<(f64, f64), String> {
+    let (a, b) = text
+        .split_once(',')
+        .ok_or_else(|| format!("\"{text}\": expected FROM,OFFSET (seconds)"))?;
+    let number = |v: &str| {
+        v.trim()
+            .parse::<f64>()
+            .map_err(|e| format!("\"{v}\" in \"{text}\": {e}"))
+    };
+    Ok((number(a)?, number(b)?))
 }
 
 fn main() -> ExitCode {

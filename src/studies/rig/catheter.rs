@@ -117,6 +117,8 @@ pub fn run_catheter_track_rig(
     };
     // a second of wall time without a tip, in run seconds
     run.safety.sensor_timeout_s = rig.simulation.speed_up.max(1.0);
+    // a reading more than 0.2 s of wall time behind the clock is not the device's present
+    run.safety.max_lag_s = (0.2 * rig.simulation.speed_up).max(1.0);
     let wall = Instant::now();
     let counts = tip.counts_handle();
     let summary = Runner::<4>::new(run)

@@ -117,6 +117,8 @@ pub fn run_track_rig(
     };
     // a second of wall time without a frame, in run seconds
     run.safety.sensor_timeout_s = rig.simulation.speed_up.max(1.0);
+    // a reading more than 0.2 s of wall time behind the clock is not the device's present
+    run.safety.max_lag_s = (0.2 * rig.simulation.speed_up).max(1.0);
     let mut steps = Vec::new();
     let mut slicer_failures = 0usize;
     let wall = Instant::now();

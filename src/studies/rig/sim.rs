@@ -2,22 +2,22 @@
 //! field or the coils of an eMNS, behind a tracker, a field/insertion device and optionally two
 //! cameras, over OpenIGTLink.
 
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
+use std::collections::VecDeque;
+use std::rc::Rc;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::time::{Duration, Instant};
 
 use nalgebra::{SVector, Vector3};
-use rand::rngs::StdRng;
-use rand::{RngExt, SeedableRng};
 use serde::Serialize;
-use steer_adapters::SimulatedPlant;
 use steer_adapters::camera::{PinholeCamera, RenderSettings, render_needle};
 use steer_adapters::igtl::{
     IgtlConnection, IgtlServer, Image, MM_PER_M, Message, Status, Timestamp, Transform,
 };
-use steer_framework::{Actuator, Plant, Sensor};
+use steer_adapters::{FaultySensor, SensorFaults, SimulatedPlant};
+use steer_framework::{Actuator, IoError, Plant, Sensor, Stamped};
 use steer_plants::{FullState, TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};
 
 use super::{RigFile, RigPlant, TRUE_TIP_DEVICE, catheter_rig_config};
@@ -29,21 +29,27 @@ use crate::studies::{
     CatheterEmnsSettings, EmnsSettings, StudyError, TrackConfig, TrackTrajectory,
 };
 
-/// Faults `rig-sim` injects, to see a client stop safely (all off by default).
+/// Faults `rig-sim` injects, to see a client cope or stop safely (all off by default).
 ///
 /// # Example
 /// ```
-/// let f = steer::studies::RigFaults { stall_at_s: Some(10.0), ..Default::default() };
-/// assert_eq!(f.dropout, 0.0);
+/// use steer::adapters::SensorFaults;
+/// let f = steer::studies::RigFaults {
+///     tracker: SensorFaults { disconnect_at: Some(10.0), ..Default::default() },
+///     ..Default::default()
+/// };
+/// assert_eq!((f.refuse_after, f.refuse_stop), (None, false));
 /// ```
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct RigFaults {
-    /// Probability that a tracker frame is not sent.
-    pub dropout: f64,
-    /// From this simulated time on, the tracker sends nothing (a stalled camera), s.
-    pub stall_at_s: Option<f64>,
+    /// What happens to the tracker's frames on their way to the wire: dropout, delay, jitter,
+    /// reordering, a stuck value or clock, NaN, a stamp jump, and `disconnect_at` (the tracker
+    /// sends nothing from then on: a stalled camera). Times are the frames' stamps, s.
+    pub tracker: SensorFaults,
     /// After this many applied commands, every command is refused (a device fault).
     pub refuse_after: Option<usize>,
+    /// The device refuses `STOP` (a failing safe stop).
+    pub refuse_stop: bool,
 }
 
 /// What a rig simulation did.
@@ -185,12 +191,6 @@ pub fn serve_rig(
     ready: Option<Sender<RigAddresses>>,
 ) -> Result<RigSimReport, StudyError> {
     let config = |e: &dyn std::fmt::Display| StudyError::Config(format!("rig-sim: {e}"));
-    if !(0.0..=1.0).contains(&faults.dropout) {
-        return Err(config(&format!(
-            "dropout {} must lie in [0, 1]",
-            faults.dropout
-        )));
-    }
     let calibration = rig.emns_calibration()?;
     let seen = Cell::new([0.0; 3]);
     match (start, rig.simulation.plant) {
@@ -319,7 +319,15 @@ fn serve(
     ready: Option<Sender<RigAddresses>>,
 ) -> Result<RigSimReport, StudyError> {
     let config = |e: &dyn std::fmt::Display| StudyError::Config(format!("rig-sim: {e}"));
-    let mut rng = StdRng::seed_from_u64(rig.simulation.seed);
+    let pending = Rc::new(RefCell::new(VecDeque::new()));
+    let mut tracker = FaultySensor::new(
+        TrackerFeed {
+            pending: Rc::clone(&pending),
+        },
+        faults.tracker,
+        rig.simulation.seed,
+    )
+    .map_err(|e| config(&e))?;
     let server = IgtlServer::bind(rig.address()?).map_err(|e| config(&e))?;
     server.set_nonblocking(true).map_err(|e| config(&e))?;
     let mut cameras = match (&rig.cameras, rig.camera_models()?) {
@@ -387,25 +395,32 @@ fn serve(
         }
         while device.next_stamp().is_some_and(|s| s <= t) {
             let f = device.frame().map_err(|e| config(&e))?;
-            let stalled = faults.stall_at_s.is_some_and(|at| f.t >= at);
-            if stalled || (faults.dropout > 0.0 && rng.random::<f64>() < faults.dropout) {
-                continue;
-            }
-            let (seen, truth) = (pose_message(&f.seen), pose_message(&f.truth));
             let stamp = Timestamp::from_seconds(f.t);
-            for slot in &mut clients {
-                if let Some(c) = slot
-                    && (c.send(&rig.tracker.device, stamp, &seen).is_err()
-                        || c.send(TRUE_TIP_DEVICE, stamp, &truth).is_err())
-                {
-                    *slot = None;
-                }
+            let truth = pose_message(&f.truth);
+            publish(&mut clients, TRUE_TIP_DEVICE, stamp, &truth);
+            let mut seen = [0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+            for (k, v) in f.seen.iter().take(6).enumerate() {
+                seen[k] = *v;
             }
-            report.frames += 1;
+            pending.borrow_mut().push_back(Stamped {
+                t: f.t,
+                value: SVector::from(seen),
+            });
             if let Some(node) = cameras.as_mut() {
                 node.publish(f.t, &f.shaft, report.camera_frames, rig.simulation.seed);
                 report.camera_frames += 1;
             }
+        }
+        // the tracker's frames that have come through its faults by now
+        while let Ok(Some(r)) = tracker.poll(t) {
+            let message = pose_message(r.value.as_slice());
+            publish(
+                &mut clients,
+                &rig.tracker.device,
+                Timestamp::from_seconds(r.t),
+                &message,
+            );
+            report.frames += 1;
         }
         let served = serve_commands(
             rig,
@@ -423,6 +438,48 @@ fn serve(
         std::thread::sleep(Duration::from_micros(200));
     }
     Ok(report)
+}
+
+/// Sends `message` to every client; a client whose link fails is dropped.
+fn publish(
+    clients: &mut [Option<IgtlConnection>],
+    device: &str,
+    stamp: Timestamp,
+    message: &Message,
+) {
+    for slot in clients.iter_mut() {
+        if let Some(c) = slot
+            && c.send(device, stamp, message).is_err()
+        {
+            *slot = None;
+        }
+    }
+}
+
+/// The tracker's frames before their faults: what the simulated tracker measured, in order.
+struct TrackerFeed {
+    pending: Rc<RefCell<VecDeque<Stamped<SVector<f64, 6>>>>>,
+}
+
+impl Sensor<6> for TrackerFeed {
+    fn read(&mut self) -> Result<Stamped<SVector<f64, 6>>, IoError> {
+        self.pending
+            .borrow_mut()
+            .pop_front()
+            .ok_or_else(|| IoError::Timeout {
+                device: "tracker".into(),
+                waited_s: 0.0,
+            })
+    }
+    fn name(&self) -> &str {
+        "tracker"
+    }
+    fn next_stamp(&self) -> Option<f64> {
+        self.pending.borrow().front().map(|r| r.t)
+    }
+    fn poll(&mut self, _now: f64) -> Result<Option<Stamped<SVector<f64, 6>>>, IoError> {
+        Ok(self.pending.borrow_mut().pop_front())
+    }
 }
 
 /// A TRANSFORM of `[p]` (identity rotation) or `[p; h]` (tool axis `h`), m → mm.
@@ -537,6 +594,12 @@ fn serve_commands(
                     "{} values, the rig takes [insertion, Bx, By, Bz]",
                     s.data.len()
                 ),
+            ),
+            Message::String { text, .. } if text == "STOP" && faults.refuse_stop => status(
+                2,
+                3,
+                "Fault",
+                "injected fault: the device did not stop".into(),
             ),
             Message::String { text, .. } if text == "STOP" => {
                 report.stopped = true;
