@@ -263,7 +263,14 @@ impl Spline {
             if d <= 1e-12 {
                 return Err(invalid("spline", "two consecutive points coincide"));
             }
-            knots.push(knots[knots.len() - 1] + d);
+            let next = knots[knots.len() - 1] + d;
+            if !next.is_finite() {
+                return Err(invalid(
+                    "spline",
+                    "the points are so far apart that the length overflows",
+                ));
+            }
+            knots.push(next);
         }
         let n = points.len();
         // natural spline: solve the tridiagonal system for the second derivatives (Thomas)
@@ -302,6 +309,17 @@ impl Spline {
             table_s: Vec::new(),
         };
         spline.build_table();
+        if spline
+            .table_s
+            .iter()
+            .chain(spline.second.iter().flat_map(|v| v.iter()))
+            .any(|v| !v.is_finite())
+        {
+            return Err(invalid(
+                "spline",
+                "the points are too far apart or too close for a finite spline",
+            ));
+        }
         Ok(spline)
     }
 

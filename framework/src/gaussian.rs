@@ -8,7 +8,8 @@ use crate::CovarianceError;
 /// A multivariate normal distribution with mean and covariance.
 ///
 /// Construction validates: finite entries, symmetry (to `1e-9` relative), positive
-/// semidefiniteness. Serializes to JSON as `{"mean": [...], "cov": [...]}` (column-major).
+/// semidefiniteness. Serializes to JSON as `{"mean": [...], "cov": [...]}` (column-major);
+/// reading it back goes through the same checks as [`Gaussian::new`].
 ///
 /// # Example
 /// ```
@@ -22,11 +23,27 @@ use crate::CovarianceError;
 /// # Ok::<(), steer_framework::CovarianceError>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "GaussianFields<N>")]
 pub struct Gaussian<const N: usize> {
     /// Mean.
     pub mean: SVector<f64, N>,
     /// Covariance (symmetric positive semidefinite).
     pub cov: SMatrix<f64, N, N>,
+}
+
+/// A Gaussian as read, before [`Gaussian::new`] checks it.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GaussianFields<const N: usize> {
+    mean: SVector<f64, N>,
+    cov: SMatrix<f64, N, N>,
+}
+
+impl<const N: usize> TryFrom<GaussianFields<N>> for Gaussian<N> {
+    type Error = CovarianceError;
+    fn try_from(g: GaussianFields<N>) -> Result<Self, CovarianceError> {
+        Self::new(g.mean, g.cov)
+    }
 }
 
 /// What [`make_symmetric_psd`] changed, so that a repair is never silent.

@@ -95,11 +95,47 @@ pub struct MeasurementRecord {
 /// # Ok::<(), steer_framework::DataError>(())
 /// ```
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "LogFields")]
 pub struct MeasurementLog {
     /// The sensors.
     pub channels: Vec<SensorChannel>,
     /// The measurements, in non-decreasing time order.
     pub records: Vec<MeasurementRecord>,
+}
+
+/// A log as read, before [`MeasurementLog::push`] checks each record.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LogFields {
+    channels: Vec<SensorChannel>,
+    records: Vec<MeasurementRecord>,
+}
+
+impl TryFrom<LogFields> for MeasurementLog {
+    type Error = DataError;
+    fn try_from(f: LogFields) -> Result<Self, DataError> {
+        for (k, c) in f.channels.iter().enumerate() {
+            if c.name.is_empty() || c.outputs.is_empty() {
+                return Err(DataError::Invalid(format!(
+                    "sensor {k}: a sensor needs a name and at least one output"
+                )));
+            }
+            if f.channels[..k].iter().any(|o| o.name == c.name) {
+                return Err(DataError::Invalid(format!(
+                    "sensor `{}` is listed twice",
+                    c.name
+                )));
+            }
+        }
+        let mut log = Self::new(f.channels);
+        for (k, r) in f.records.into_iter().enumerate() {
+            log.push(r.t, r.sensor, r.value).map_err(|e| match e {
+                DataError::Invalid(why) => DataError::Invalid(format!("record {k}: {why}")),
+                other => other,
+            })?;
+        }
+        Ok(log)
+    }
 }
 
 impl MeasurementLog {

@@ -26,11 +26,38 @@ use crate::{DataError, Signal};
 /// # Ok::<(), steer_framework::DataError>(())
 /// ```
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "ScheduleFields<NU>")]
 pub struct InputSchedule<const NU: usize> {
     /// Switching times in seconds.
     pub times: Vec<f64>,
     /// The input held from each switching time.
     pub values: Vec<SVector<f64, NU>>,
+}
+
+/// A schedule as read, before [`InputSchedule::push`] checks each entry.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScheduleFields<const NU: usize> {
+    times: Vec<f64>,
+    values: Vec<SVector<f64, NU>>,
+}
+
+impl<const NU: usize> TryFrom<ScheduleFields<NU>> for InputSchedule<NU> {
+    type Error = DataError;
+    fn try_from(f: ScheduleFields<NU>) -> Result<Self, DataError> {
+        if f.times.len() != f.values.len() {
+            return Err(DataError::Invalid(format!(
+                "input schedule: {} times and {} values",
+                f.times.len(),
+                f.values.len()
+            )));
+        }
+        let mut s = Self::new();
+        for (t, u) in f.times.into_iter().zip(f.values) {
+            s.push(t, u)?;
+        }
+        Ok(s)
+    }
 }
 
 impl<const NU: usize> InputSchedule<NU> {

@@ -45,11 +45,38 @@ pub struct Stamped<T> {
 /// # Ok::<(), steer_framework::DataError>(())
 /// ```
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "TrajectoryFields<NX>")]
 pub struct Trajectory<const NX: usize> {
     /// Times in seconds, strictly increasing.
     pub times: Vec<f64>,
     /// The state at each time.
     pub states: Vec<SVector<f64, NX>>,
+}
+
+/// A trajectory as read, before [`Trajectory::push`] checks each sample.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TrajectoryFields<const NX: usize> {
+    times: Vec<f64>,
+    states: Vec<SVector<f64, NX>>,
+}
+
+impl<const NX: usize> TryFrom<TrajectoryFields<NX>> for Trajectory<NX> {
+    type Error = DataError;
+    fn try_from(f: TrajectoryFields<NX>) -> Result<Self, DataError> {
+        if f.times.len() != f.states.len() {
+            return Err(DataError::Invalid(format!(
+                "trajectory: {} times and {} states",
+                f.times.len(),
+                f.states.len()
+            )));
+        }
+        let mut tr = Self::new();
+        for (t, x) in f.times.into_iter().zip(f.states) {
+            tr.push(t, x)?;
+        }
+        Ok(tr)
+    }
 }
 
 impl<const NX: usize> Trajectory<NX> {
@@ -217,6 +244,14 @@ pub(crate) fn write_series<W: Write, const N: usize>(
     times: &[f64],
     values: &[SVector<f64, N>],
 ) -> Result<(), DataError> {
+    if times.len() != values.len() {
+        return Err(DataError::Invalid(format!(
+            "{}: {} times and {} values: nothing written",
+            file.display(),
+            times.len(),
+            values.len()
+        )));
+    }
     let mut header = vec![String::from("t [s]")];
     header.extend(names.iter().map(Signal::header));
     let rows = times.iter().zip(values).map(|(t, v)| {

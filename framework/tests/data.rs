@@ -208,3 +208,96 @@ fn gaussian_validation_and_repair() {
     assert!((repair.asymmetry - 1e-3).abs() < 1e-15);
     assert!((p - p.transpose()).abs().max() < 1e-18);
 }
+
+/// Every deserialized data type goes through its constructor's checks: what a hand-edited or
+/// corrupted JSON file holds is refused with what is wrong, never accepted to panic later.
+#[test]
+fn json_data_are_validated_as_their_constructors_validate() {
+    let channel = r#"{"name": "camera", "outputs": [{"name": "px", "unit": "m"}]}"#;
+    for (text, needle) in [
+        // a record of sensor 5 of 1
+        (
+            format!(
+                r#"{{"channels": [{channel}], "records": [{{"t": 0.0, "sensor": 5, "value": [1.0]}}]}}"#
+            ),
+            "record 0: sensor index 5 out of range",
+        ),
+        // the wrong number of values
+        (
+            format!(
+                r#"{{"channels": [{channel}], "records": [{{"t": 0.0, "sensor": 0, "value": [1.0, 2.0]}}]}}"#
+            ),
+            "2 values given, the sensor has 1 outputs",
+        ),
+        // out of time order
+        (
+            format!(
+                r#"{{"channels": [{channel}], "records": [{{"t": 1.0, "sensor": 0, "value": [1.0]}}, {{"t": 0.5, "sensor": 0, "value": [1.0]}}]}}"#
+            ),
+            "record 1: camera: time 0.5 s precedes",
+        ),
+        // one sensor twice
+        (
+            format!(r#"{{"channels": [{channel}, {channel}], "records": []}}"#),
+            "listed twice",
+        ),
+    ] {
+        let err = json::from_str::<MeasurementLog>(&text)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(needle), "{needle}\n  got: {err}");
+    }
+    // a schedule with 3 times and 1 value, or times that go back
+    let err = json::from_str::<InputSchedule<1>>(r#"{"times": [0, 1, 2], "values": [[1.0]]}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("3 times and 1 values"), "{err}");
+    let err = json::from_str::<InputSchedule<1>>(r#"{"times": [1, 0], "values": [[1.0], [2.0]]}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("does not follow"), "{err}");
+    // a trajectory of mismatched lengths
+    let err = json::from_str::<Trajectory<1>>(r#"{"times": [0, 1], "states": [[1.0]]}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("2 times and 1 states"), "{err}");
+    // an indefinite covariance (eigenvalues 3 and −1)
+    let err = json::from_str::<Gaussian<2>>(r#"{"mean": [0, 0], "cov": [1, 2, 2, 1]}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("semidefinite") || err.contains("eigenvalue"),
+        "{err}"
+    );
+    // and the valid ones still round-trip exactly
+    let g = Gaussian::new(
+        SVector::from([1.0, 2.0]),
+        SMatrix::<f64, 2, 2>::new(2.0, 0.5, 0.5, 1.0),
+    )
+    .unwrap();
+    let back: Gaussian<2> = json::from_str(&serde_json::to_string(&g).unwrap()).unwrap();
+    assert_eq!(back, g);
+    let mut log = MeasurementLog::new(vec![SensorChannel::new(
+        "camera",
+        &[Signal::new("px", "m")],
+    )]);
+    log.push(0.0, 0, vec![1.0]).unwrap();
+    log.push(0.1, 0, vec![2.0]).unwrap();
+    let back: MeasurementLog = json::from_str(&serde_json::to_string(&log).unwrap()).unwrap();
+    assert_eq!(back, log);
+}
+
+#[test]
+fn a_trajectory_of_mismatched_lengths_is_not_saved_truncated() {
+    let tr = Trajectory::<1> {
+        times: vec![0.0, 1.0, 2.0],
+        states: vec![SVector::from([1.0])],
+    };
+    let mut out = Vec::new();
+    let err = tr
+        .write_csv(&mut out, &[Signal::new("x", "m")])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("3 times and 1 values"), "{err}");
+    assert!(out.is_empty());
+}

@@ -795,3 +795,140 @@ fn conjugate_points_locate_the_critical_length_and_classify_both_arc_branches() 
     let st = stability(&d, &input, &s).unwrap();
     assert!(st.stable && st.margin > 0.0, "{st:?}");
 }
+
+/// Every input the solver cannot use is refused before any work, naming the parameter; what
+/// used to solve to NaN or to "no convergence after 0 iterations" says what is wrong.
+#[test]
+fn invalid_catheter_inputs_are_refused_naming_the_parameter() {
+    let base = CatheterParams::default_catheter();
+    let field = Vector3::new(0.0, 0.02, 0.0);
+    let input = CatheterInput::new(0.05, field);
+    let settings = SolveSettings::default();
+    let skewed = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(
+        1.0, 0.1, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0,
+    ));
+    let cases: Vec<(&str, CatheterParams, CatheterInput, SolveSettings)> = vec![
+        (
+            "free length",
+            base,
+            CatheterInput::new(1e-297, field),
+            settings,
+        ),
+        (
+            "magnet length",
+            CatheterParams {
+                magnet_length: -0.06,
+                ..base
+            },
+            input,
+            settings,
+        ),
+        (
+            "magnet length",
+            CatheterParams {
+                magnet_length: 0.2,
+                ..base
+            },
+            input,
+            settings,
+        ),
+        (
+            "base position",
+            CatheterParams {
+                base_position: Vector3::new(f64::NAN, 0.0, 0.0),
+                ..base
+            },
+            input,
+            settings,
+        ),
+        (
+            "base rotation",
+            CatheterParams {
+                base_rotation: skewed,
+                ..base
+            },
+            input,
+            settings,
+        ),
+        (
+            "tolerance",
+            base,
+            input,
+            SolveSettings {
+                tolerance: f64::NAN,
+                ..settings
+            },
+        ),
+        (
+            "tolerance",
+            base,
+            input,
+            SolveSettings {
+                tolerance: f64::INFINITY,
+                ..settings
+            },
+        ),
+        (
+            "dipole",
+            CatheterParams {
+                dipole: Vector3::new(f64::NAN, 0.0, 0.0),
+                ..base
+            },
+            input,
+            settings,
+        ),
+        (
+            "weight per length",
+            CatheterParams {
+                weight_per_length: Vector3::new(0.0, 0.0, f64::NAN),
+                ..base
+            },
+            input,
+            settings,
+        ),
+        (
+            "EI",
+            CatheterParams {
+                ei: f64::INFINITY,
+                ..base
+            },
+            input,
+            settings,
+        ),
+        ("EI", CatheterParams { ei: 1e-300, ..base }, input, settings),
+        (
+            "integration steps",
+            CatheterParams {
+                steps: 20_000_000,
+                ..base
+            },
+            input,
+            settings,
+        ),
+        (
+            "Newton iterations",
+            base,
+            input,
+            SolveSettings {
+                max_iterations: 10_000_000,
+                ..settings
+            },
+        ),
+        (
+            "field",
+            base,
+            CatheterInput::new(0.05, Vector3::new(f64::NAN, 0.0, 0.0)),
+            settings,
+        ),
+    ];
+    for (name, params, input, settings) in cases {
+        let outcome = solve(&params, &input, None, &settings);
+        assert!(
+            matches!(&outcome, Err(CatheterError::InvalidInput(why)) if why.contains(name)),
+            "{name}: expected an invalid input naming it, got {outcome:?}"
+        );
+    }
+    // a million continuation steps is a bound, not a run
+    let err = solve_with_continuation(&base, &input, 1_000_000, &settings).unwrap_err();
+    assert!(err.to_string().contains("continuation steps"), "{err}");
+}

@@ -29,7 +29,7 @@ pub use compare::{CompareConfig, CompareReport, CompareTrajectory, ModelFit, run
 pub use data::{NeedleData, SensorPlan, simulate_needle_data};
 pub use emns_track::{EMNS_COILS, EmnsSettings, EmnsTrackReport, run_track_emns};
 pub use inputs::{constant_turn, s_turn};
-pub use montecarlo::{MonteCarloSummary, run_montecarlo};
+pub use montecarlo::{MAX_TRAJECTORIES, MonteCarloSummary, run_montecarlo};
 pub use observed::{
     CartPole, CartPoleConfig, CartPoleCost, CartPoleModel, CartPoleReport, CartPoleSample,
     NeedleObservedConfig, NeedleObservedReport, run_cartpole, run_needle_observed,

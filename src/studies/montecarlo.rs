@@ -24,9 +24,13 @@ use super::StudyError;
 /// # Example
 /// ```
 /// use steer::studies::MonteCarloSummary;
-/// let a = MonteCarloSummary { trajectories: 1, points: 10, points_within_1mm_count: 9, ..Default::default() };
-/// let m = MonteCarloSummary::merge(&[a.clone(), a])?;
-/// assert_eq!(m.points, 20);
+/// let a = MonteCarloSummary {
+///     trajectories: 1, points: 10, points_within_1mm_count: 9, points_within_5_2mm_count: 10,
+///     total: 2, shard: Some((0, 2)), ..Default::default()
+/// };
+/// let b = MonteCarloSummary { shard: Some((1, 2)), ..a.clone() };
+/// let m = MonteCarloSummary::merge(&[a, b])?;
+/// assert_eq!((m.points, m.trajectories), (20, 2));
 /// assert!((m.points_within_1mm - 0.9).abs() < 1e-12);
 /// # Ok::<(), steer::studies::StudyError>(())
 /// ```
@@ -58,8 +62,15 @@ pub struct MonteCarloSummary {
     pub failure_examples: Vec<String>,
     /// Wall time of this run or the sum over shards, s.
     pub wall_seconds: f64,
-    /// Which trajectories: `shard`/`shards` of `total`.
+    /// Which trajectories: `shard`/`shards` of `total` (`None` for the whole run, merged or
+    /// not).
     pub shard: Option<(u64, u64)>,
+    /// Trajectories in the whole run (all shards).
+    #[serde(default)]
+    pub total: u64,
+    /// How many shard summaries were merged into this one (0: it was run as one).
+    #[serde(default)]
+    pub shards_merged: u64,
 }
 
 impl MonteCarloSummary {
@@ -72,44 +83,182 @@ impl MonteCarloSummary {
         self
     }
 
-    /// Adds shards of the same run (same seed) into one summary.
+    /// Merges the shard summaries of one run into the run's summary. The shards must partition
+    /// the run exactly: the same seed and total, the same shard count `N`, every shard `0..N`
+    /// once, each with the trajectories its shard holds, and counts that are consistent.
     ///
     /// # Errors
-    /// [`StudyError::Config`] for no shards or mixed seeds.
+    /// [`StudyError::Config`] naming what is missing, doubled or inconsistent (shards are
+    /// numbered in the order given, from 1).
     ///
     /// # Example
-    /// See [`MonteCarloSummary`].
+    /// ```
+    /// let a = steer::studies::run_montecarlo(6, 7, 0, 2, &|| {})?;
+    /// let b = steer::studies::run_montecarlo(6, 7, 1, 2, &|| {})?;
+    /// let all = steer::studies::run_montecarlo(6, 7, 0, 1, &|| {})?;
+    /// let m = steer::studies::MonteCarloSummary::merge(&[b.clone(), a.clone()])?;
+    /// assert_eq!((m.points, m.shard, m.shards_merged), (all.points, None, 2));
+    /// assert!(steer::studies::MonteCarloSummary::merge(&[a.clone(), a]).unwrap_err().to_string().contains("twice"));
+    /// assert!(steer::studies::MonteCarloSummary::merge(&[b]).unwrap_err().to_string().contains("missing"));
+    /// # Ok::<(), steer::studies::StudyError>(())
+    /// ```
     pub fn merge(parts: &[Self]) -> Result<Self, StudyError> {
-        let first = parts
-            .first()
-            .ok_or_else(|| StudyError::Config("nothing to merge".into()))?;
-        if parts.iter().any(|p| p.seed != first.seed) {
-            return Err(StudyError::Config(
-                "shards of different seeds cannot be merged".into(),
-            ));
+        let bad = |why: String| Err(StudyError::Config(format!("merge: {why}")));
+        let Some(first) = parts.first() else {
+            return bad("nothing to merge".into());
+        };
+        for (i, p) in parts.iter().enumerate() {
+            p.check()
+                .map_err(|why| StudyError::Config(format!("merge: summary {}: {why}", i + 1)))?;
+            if p.seed != first.seed || p.total != first.total {
+                return bad(format!(
+                    "summary {} is of seed {} and {} trajectories, summary 1 of seed {} and {}: shards of different runs",
+                    i + 1,
+                    p.seed,
+                    p.total,
+                    first.seed,
+                    first.total
+                ));
+            }
+        }
+        let shards = match first.shard {
+            Some((_, n)) => n,
+            None => 1,
+        };
+        if shards > 1 << 20 {
+            return bad(format!("{shards} shards: at most 2^20"));
+        }
+        let mut seen: Vec<Option<usize>> = vec![None; usize::try_from(shards).unwrap_or(1 << 20)];
+        for (i, p) in parts.iter().enumerate() {
+            let (k, n) = p.shard.unwrap_or((0, 1));
+            if n != shards {
+                return bad(format!(
+                    "summary {} is shard {k}/{n}, summary 1 of {shards} shards",
+                    i + 1
+                ));
+            }
+            let last = seen.len() - 1;
+            let slot = &mut seen[usize::try_from(k).unwrap_or(usize::MAX).min(last)];
+            if let Some(j) = slot {
+                return bad(format!(
+                    "shard {k}/{n} is given twice (summaries {} and {})",
+                    *j + 1,
+                    i + 1
+                ));
+            }
+            *slot = Some(i);
+        }
+        let missing: Vec<String> = seen
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.is_none())
+            .map(|(k, _)| format!("{k}/{shards}"))
+            .take(20)
+            .collect();
+        if !missing.is_empty() {
+            return bad(format!("shards missing: {}", missing.join(", ")));
         }
         let mut m = Self {
             seed: first.seed,
+            total: first.total,
+            shards_merged: u64::try_from(parts.len()).unwrap_or(u64::MAX),
             ..Self::default()
         };
-        for p in parts {
-            m.trajectories += p.trajectories;
-            m.points += p.points;
-            m.points_within_1mm_count += p.points_within_1mm_count;
-            m.points_within_5_2mm_count += p.points_within_5_2mm_count;
-            m.final_within_1mm_count += p.final_within_1mm_count;
-            m.failures += p.failures;
-            for e in &p.failure_examples {
-                if m.failure_examples.len() < 10 {
-                    m.failure_examples.push(e.clone());
-                }
-            }
-            m.wall_seconds += p.wall_seconds;
-            for k in 0..4 {
-                m.case_counts[k] += p.case_counts[k];
-            }
+        // in shard order, so that the merged summary does not depend on the order the files
+        // are given in
+        for i in seen.iter().flatten() {
+            m.absorb(&parts[*i])
+                .map_err(|why| StudyError::Config(format!("merge: {why}")))?;
         }
         Ok(m.finish())
+    }
+
+    /// Adds another part's counts (overflow is an error, not a wrap).
+    fn absorb(&mut self, p: &Self) -> Result<(), String> {
+        let add = |a: &mut u64, b: u64| -> Result<(), String> {
+            *a = a
+                .checked_add(b)
+                .ok_or_else(|| "a count overflows 64 bits".to_string())?;
+            Ok(())
+        };
+        add(&mut self.trajectories, p.trajectories)?;
+        add(&mut self.points, p.points)?;
+        add(&mut self.points_within_1mm_count, p.points_within_1mm_count)?;
+        add(
+            &mut self.points_within_5_2mm_count,
+            p.points_within_5_2mm_count,
+        )?;
+        add(&mut self.final_within_1mm_count, p.final_within_1mm_count)?;
+        add(&mut self.failures, p.failures)?;
+        for k in 0..4 {
+            add(&mut self.case_counts[k], p.case_counts[k])?;
+        }
+        for e in &p.failure_examples {
+            if self.failure_examples.len() < 10 {
+                self.failure_examples.push(e.clone());
+            }
+        }
+        self.wall_seconds += p.wall_seconds;
+        Ok(())
+    }
+
+    /// Checks that a (shard) summary is consistent in itself.
+    fn check(&self) -> Result<(), String> {
+        if self.total == 0 {
+            return Err(
+                "no `total`: written by an older steer, or by hand; rerun its shard".into(),
+            );
+        }
+        let (k, n) = self.shard.unwrap_or((0, 1));
+        if n == 0 || k >= n {
+            return Err(format!("shard {k}/{n} is invalid (need 0 ≤ K < N)"));
+        }
+        if self.shard.is_none() && self.shards_merged > 0 {
+            return Err("already a merged run".into());
+        }
+        let expected = self.total.saturating_sub(k).div_ceil(n);
+        if self.trajectories != expected {
+            return Err(format!(
+                "shard {k}/{n} of {} trajectories holds {expected}, the summary says {}",
+                self.total, self.trajectories
+            ));
+        }
+        let cases: u64 = self
+            .case_counts
+            .iter()
+            .fold(0u64, |a, c| a.saturating_add(*c));
+        if self.points_within_1mm_count > self.points_within_5_2mm_count
+            || self.points_within_5_2mm_count > self.points
+            || self.final_within_1mm_count > self.trajectories
+            || self.failures > self.trajectories
+            || cases > self.points
+        {
+            return Err("its counts are inconsistent (a count exceeds what it counts)".into());
+        }
+        Ok(())
+    }
+}
+
+/// Most trajectories one run may hold.
+pub const MAX_TRAJECTORIES: u64 = 1_000_000_000_000;
+
+impl MonteCarloSummary {
+    /// Adds one trajectory's counts.
+    fn add(&mut self, o: &Outcome) {
+        self.trajectories += 1;
+        self.points += o.points;
+        self.points_within_1mm_count += o.within_1;
+        self.points_within_5_2mm_count += o.within_5;
+        self.final_within_1mm_count += u64::from(o.final_ok);
+        self.failures += u64::from(o.failed);
+        if let Some(r) = &o.reason
+            && self.failure_examples.len() < 10
+        {
+            self.failure_examples.push(r.clone());
+        }
+        for k in 0..4 {
+            self.case_counts[k] += o.cases[k];
+        }
     }
 }
 
@@ -338,37 +487,35 @@ pub fn run_montecarlo(
             "shard {shard}/{shards} is invalid (need 0 ≤ K < N)"
         )));
     }
+    if total > MAX_TRAJECTORIES {
+        return Err(StudyError::Config(format!(
+            "{total} trajectories: at most {MAX_TRAJECTORIES} (at about 1400 per second on two cores, more would run for decades)"
+        )));
+    }
     let start = std::time::Instant::now();
-    let indices: Vec<u64> = (shard..total).step_by(shards as usize).collect();
-    let outcomes: Vec<Outcome> = indices
-        .par_iter()
-        .map(|&i| {
-            let o = trajectory(seed, i);
-            progress();
-            o
-        })
-        .collect();
-    let mut s = MonteCarloSummary {
+    let count = total.saturating_sub(shard).div_ceil(shards);
+    // reduced as it goes: each thread folds its contiguous run of trajectories, the runs are
+    // combined in order, so memory is constant in the number of trajectories and the summary
+    // (its first failures included) does not depend on the thread count
+    let empty = || MonteCarloSummary {
         seed,
-        shard: (shards > 1).then_some((shard, shards)),
         ..Default::default()
     };
-    for o in &outcomes {
-        s.trajectories += 1;
-        s.points += o.points;
-        s.points_within_1mm_count += o.within_1;
-        s.points_within_5_2mm_count += o.within_5;
-        s.final_within_1mm_count += u64::from(o.final_ok);
-        s.failures += u64::from(o.failed);
-        if let Some(r) = &o.reason
-            && s.failure_examples.len() < 10
-        {
-            s.failure_examples.push(r.clone());
-        }
-        for k in 0..4 {
-            s.case_counts[k] += o.cases[k];
-        }
-    }
+    let mut s = (0..count)
+        .into_par_iter()
+        .fold(empty, |mut acc, j| {
+            let o = trajectory(seed, shard + j * shards);
+            progress();
+            acc.add(&o);
+            acc
+        })
+        .reduce(empty, |mut a, b| {
+            // two runs of one shard hold at most `total` trajectories: no overflow
+            let _ = a.absorb(&b);
+            a
+        });
+    s.shard = (shards > 1).then_some((shard, shards));
+    s.total = total;
     s.wall_seconds = start.elapsed().as_secs_f64();
     Ok(s.finish())
 }

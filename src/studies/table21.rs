@@ -263,6 +263,21 @@ pub fn run_table21(
             f64::NAN
         }
     });
+    let estimates = [fitted.params[0], q_hat, r_hat];
+    if estimates.iter().any(|v| !v.is_finite())
+        || fitted.q.iter().any(|v| !v.is_finite())
+        || fitted
+            .r
+            .iter()
+            .any(|(_, m)| m.iter().any(|v| !v.is_finite()))
+    {
+        // a report with `null` estimates would read as a result
+        return Err(StudyError::Config(format!(
+            "EM ended with non-finite estimates (parameter {}, Q {q_hat:e}, R {r_hat:e}; status {:?}): \
+             the guesses are too far from the data",
+            fitted.params[0], fitted.status
+        )));
+    }
     Ok(Table21Report {
         config: *cfg,
         q_matrix: q_rows,

@@ -5,6 +5,7 @@
 )]
 
 mod catheter_observer;
+mod cli_matrix;
 mod emns;
 mod identification;
 mod needle_cli;

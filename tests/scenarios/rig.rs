@@ -368,8 +368,7 @@ fn catheter_track_drives_rig_sim_from_the_command_line() {
     .replace(
         "../emns/octomag.yaml",
         &format!("{}/data/emns/octomag.yaml", env!("CARGO_MANIFEST_DIR")),
-    )
-    .replace("speed_up = 10.0", "speed_up = 20.0");
+    );
     let file = dir.join("rig.toml");
     std::fs::write(&file, text).unwrap();
     let (sim_json, track_json) = (dir.join("sim.json"), dir.join("track.json"));
@@ -394,8 +393,8 @@ fn catheter_track_drives_rig_sim_from_the_command_line() {
         serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
     };
     let (report, sim_report) = (read(&track_json), read(&sim_json));
-    // the in-process OctoMag loop's mean is 0.186 mm (docs/decisions/0012); over the rig at 20×
-    // it agrees within 0.1 mm
+    // the in-process OctoMag loop's mean is 0.186 mm (docs/decisions/0012); over the rig at the
+    // file's 10× it agrees within 0.1 mm (at 20× on a loaded machine it did not: 0.61 mm)
     let mean = report["mean_error_mm"].as_f64().unwrap();
     assert!((mean - 0.186).abs() < 0.1, "{mean}");
     assert_eq!(report["rig"]["tip_source"], "tracker");

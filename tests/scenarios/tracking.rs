@@ -109,3 +109,58 @@ fn monte_carlo_is_deterministic_across_shards() {
     // a small sample already lands near the thesis's Table 3.1 (final ≤ 1 mm: 99.92 %)
     assert!(all.final_within_1mm >= 0.9, "{}", all.final_within_1mm);
 }
+
+#[test]
+fn a_merge_takes_only_shards_that_partition_one_run() {
+    let a = run_montecarlo(7, 5, 0, 3, &|| {}).unwrap();
+    let b = run_montecarlo(7, 5, 1, 3, &|| {}).unwrap();
+    let c = run_montecarlo(7, 5, 2, 3, &|| {}).unwrap();
+    let all = run_montecarlo(7, 5, 0, 1, &|| {}).unwrap();
+    // any order gives the same summary, and it is the whole run's
+    let m = MonteCarloSummary::merge(&[c.clone(), a.clone(), b.clone()]).unwrap();
+    let again = MonteCarloSummary::merge(&[a.clone(), b.clone(), c.clone()]).unwrap();
+    assert_eq!(
+        (
+            m.trajectories,
+            m.points,
+            m.case_counts,
+            m.shard,
+            m.total,
+            m.shards_merged
+        ),
+        (all.trajectories, all.points, all.case_counts, None, 7, 3)
+    );
+    assert_eq!(m.failure_examples, again.failure_examples);
+    let refused =
+        |parts: &[MonteCarloSummary]| MonteCarloSummary::merge(parts).unwrap_err().to_string();
+    // the same shard twice, a shard missing
+    assert!(
+        refused(&[a.clone(), a.clone(), b.clone()])
+            .contains("shard 0/3 is given twice (summaries 1 and 2)")
+    );
+    assert!(refused(&[a.clone(), c.clone()]).contains("shards missing: 1/3"));
+    // shards of another run: other seed, other total, other shard count
+    let other_seed = run_montecarlo(7, 6, 1, 3, &|| {}).unwrap();
+    assert!(refused(&[a.clone(), other_seed, c.clone()]).contains("different runs"));
+    let other_total = run_montecarlo(8, 5, 1, 3, &|| {}).unwrap();
+    assert!(refused(&[a.clone(), other_total, c.clone()]).contains("different runs"));
+    let halves = run_montecarlo(7, 5, 1, 2, &|| {}).unwrap();
+    assert!(refused(&[a.clone(), halves]).contains("summary 1 of 3 shards"));
+    // counts that do not add up, a count that would wrap, a summary without its total
+    let mut bad = b.clone();
+    bad.points_within_1mm_count = bad.points + 1;
+    assert!(refused(&[a.clone(), bad, c.clone()]).contains("inconsistent"));
+    let mut huge = b.clone();
+    huge.trajectories = u64::MAX;
+    assert!(refused(&[a.clone(), huge, c.clone()]).contains("holds 2"));
+    let mut old = b.clone();
+    old.total = 0;
+    assert!(refused(&[a.clone(), old, c.clone()]).contains("no `total`"));
+    // a merged run is not a shard
+    assert!(refused(&[m]).contains("already a merged run"));
+    // and a run too large to finish is refused before it starts, in constant memory
+    let err = run_montecarlo(u64::MAX, 1, 0, 1, &|| {})
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("at most"), "{err}");
+}

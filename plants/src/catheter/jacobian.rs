@@ -247,6 +247,12 @@ pub fn tip_jacobian(
     solution: &CatheterSolution,
 ) -> Result<TipJacobian, CatheterError> {
     let all = columns(params, input, solution, true)?;
+    if all.iter().any(|v| !v.is_finite()) {
+        return Err(CatheterError::NoConvergence {
+            iterations: solution.iterations,
+            residual: f64::NAN,
+        });
+    }
     Ok(TipJacobian {
         position: all.fixed_rows::<3>(0).into_owned(),
         heading: all.fixed_rows::<3>(3).into_owned(),
@@ -267,6 +273,12 @@ pub fn control_jacobian(
     solution: &CatheterSolution,
 ) -> Result<ControlJacobian, CatheterError> {
     let all = columns(params, input, solution, false)?;
+    if all.iter().any(|v| !v.is_finite()) {
+        return Err(CatheterError::NoConvergence {
+            iterations: solution.iterations,
+            residual: f64::NAN,
+        });
+    }
     let pick = |rows: usize| {
         SMatrix::<f64, 3, 4>::from_fn(|i, j| all[(rows + i, if j == 0 { 3 } else { j - 1 })])
     };

@@ -22,6 +22,7 @@ pub use jacobian::{ControlJacobian, TipJacobian, control_jacobian, tip_jacobian}
 pub use measurement::{CatheterTip, Disturbance, TipLinearization};
 pub use rod::{CatheterParams, RodModel, RodState};
 pub use solve::{
-    CatheterError, CatheterInput, CatheterSolution, SolveSettings, solve, solve_with_continuation,
+    CatheterError, CatheterInput, CatheterSolution, LENGTH_RANGE_M, MAX_STEPS, STIFFNESS_RANGE,
+    SolveSettings, solve, solve_with_continuation,
 };
 pub use stability::{Stability, is_stable, stability};

@@ -390,36 +390,112 @@ fn unknowns(
     }
 }
 
+/// Shortest and longest free length the scaled solve handles, m.
+pub const LENGTH_RANGE_M: [f64; 2] = [1e-6, 1e3];
+
+/// Range of the stiffnesses (EI, GJ in N m²; GA, EA in N) the scaled solve handles: outside it
+/// the scaling overflows or underflows.
+pub const STIFFNESS_RANGE: [f64; 2] = [1e-15, 1e12];
+
+/// Most integration steps along the rod, Newton iterations and continuation ramp steps: a bound
+/// on the work one solve may take.
+pub const MAX_STEPS: usize = 100_000;
+
 fn validate(params: &CatheterParams, input: &CatheterInput) -> Result<(), CatheterError> {
-    if !(input.length.is_finite() && input.length > 0.0) {
-        return Err(CatheterError::InvalidInput(format!(
-            "free length L = {} m must be finite and > 0",
+    let bad = |why: String| Err(CatheterError::InvalidInput(why));
+    let [l_min, l_max] = LENGTH_RANGE_M;
+    if !(input.length.is_finite() && (l_min..=l_max).contains(&input.length)) {
+        return bad(format!(
+            "free length L = {} m must lie in [{l_min}, {l_max}] m",
             input.length
-        )));
-    }
-    let finite = input
-        .field
-        .iter()
-        .chain(input.tip_force.iter())
-        .chain(input.tip_moment.iter())
-        .chain(input.field_gradient.iter())
-        .all(|v| v.is_finite());
-    if !finite {
-        return Err(CatheterError::InvalidInput(
-            "field, field gradient and tip loads must be finite".into(),
         ));
     }
-    if !(params.ei > 0.0
-        && params.gj > 0.0
-        && params.ga > 0.0
-        && params.ea > 0.0
-        && params.steps > 0)
+    for (name, v) in [
+        ("field", &input.field),
+        ("tip force", &input.tip_force),
+        ("tip moment", &input.tip_moment),
+    ] {
+        if v.iter().any(|c| !c.is_finite()) {
+            return bad(format!("{name} {:?} is not finite", v.as_slice()));
+        }
+    }
+    if input.field_gradient.iter().any(|c| !c.is_finite()) {
+        return bad("the field gradient is not finite".into());
+    }
+    let [k_min, k_max] = STIFFNESS_RANGE;
+    for (name, v) in [
+        ("EI", params.ei),
+        ("GJ", params.gj),
+        ("GA", params.ga),
+        ("EA", params.ea),
+    ] {
+        if !(v.is_finite() && (k_min..=k_max).contains(&v)) {
+            return bad(format!(
+                "stiffness {name} = {v} must lie in [{k_min}, {k_max}] (N m² or N)"
+            ));
+        }
+    }
+    for (name, v) in [
+        ("weight per length", &params.weight_per_length),
+        ("dipole", &params.dipole),
+        ("magnet weight", &params.magnet_weight),
+        ("base position", &params.base_position),
+    ] {
+        if v.iter().any(|c| !c.is_finite()) {
+            return bad(format!("{name} {:?} is not finite", v.as_slice()));
+        }
+    }
+    if !(params.magnet_length.is_finite()
+        && params.magnet_length >= 0.0
+        && params.magnet_length <= input.length)
     {
-        return Err(CatheterError::InvalidInput(
-            "stiffnesses must be positive and steps ≥ 1".into(),
+        return bad(format!(
+            "magnet length {} m must lie in [0, L = {} m]",
+            params.magnet_length, input.length
+        ));
+    }
+    let r = params.base_rotation.matrix();
+    let orthonormal = r.iter().all(|v| v.is_finite())
+        && (r.transpose() * r - nalgebra::Matrix3::identity()).norm() < 1e-9
+        && (r.determinant() - 1.0).abs() < 1e-9;
+    if !orthonormal {
+        return bad("the base rotation is not orthonormal with determinant 1".into());
+    }
+    if !(1..=MAX_STEPS).contains(&params.steps) {
+        return bad(format!(
+            "{} integration steps: between 1 and {MAX_STEPS}",
+            params.steps
         ));
     }
     Ok(())
+}
+
+impl SolveSettings {
+    /// Checks the tolerance and the iteration limit.
+    ///
+    /// # Errors
+    /// [`CatheterError::InvalidInput`] naming the setting.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_plants::catheter::SolveSettings;
+    /// assert!(SolveSettings { tolerance: f64::NAN, ..SolveSettings::default() }.validate().is_err());
+    /// ```
+    pub fn validate(&self) -> Result<(), CatheterError> {
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+            return Err(CatheterError::InvalidInput(format!(
+                "solver tolerance {} must be finite and > 0",
+                self.tolerance
+            )));
+        }
+        if !(1..=MAX_STEPS).contains(&self.max_iterations) {
+            return Err(CatheterError::InvalidInput(format!(
+                "{} Newton iterations: between 1 and {MAX_STEPS}",
+                self.max_iterations
+            )));
+        }
+        Ok(())
+    }
 }
 
 /// Solves the equilibrium by damped Newton from `guess` (a previous solution: warm start) or from
@@ -445,6 +521,7 @@ pub fn solve(
     settings: &SolveSettings,
 ) -> Result<CatheterSolution, CatheterError> {
     validate(params, input)?;
+    settings.validate()?;
     let full = settings.full_wrench || !input.fast_path_applies();
     let sc = scales(params, input);
     let mut x = match guess {
@@ -518,6 +595,21 @@ pub fn solve(
     // the accepted iterate's integration is the solution's: no extra pass
     let end_state = end;
     let heading = end_state.r * Vector3::z();
+    let finite = |v: &[f64]| v.iter().all(|c| c.is_finite());
+    if !(finite(n0.as_slice())
+        && finite(m0.as_slice())
+        && finite(end_state.p.as_slice())
+        && finite(end_state.r.as_slice())
+        && finite(end_state.n.as_slice())
+        && finite(end_state.m.as_slice())
+        && shape.iter().all(|p| finite(p.as_slice())))
+    {
+        // a converged residual over non-finite states: nothing to report as a solution
+        return Err(CatheterError::NoConvergence {
+            iterations,
+            residual: f64::NAN,
+        });
+    }
     Ok(CatheterSolution {
         base_force: n0,
         base_moment: m0,
@@ -580,6 +672,11 @@ pub fn solve_with_continuation(
     ramp_steps: usize,
     settings: &SolveSettings,
 ) -> Result<CatheterSolution, CatheterError> {
+    if ramp_steps > MAX_STEPS {
+        return Err(CatheterError::InvalidInput(format!(
+            "{ramp_steps} continuation steps: at most {MAX_STEPS}"
+        )));
+    }
     let n = ramp_steps.max(1);
     let mut previous: Option<CatheterSolution> = None;
     for k in 1..=n {

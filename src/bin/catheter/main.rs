@@ -1,6 +1,7 @@
 //! `catheter`: the quasi-static magnetic catheter (Cosserat rod with a tip magnet).
 
 #[path = "../common/mod.rs"]
+#[macro_use]
 mod common;
 mod track;
 
@@ -102,9 +103,19 @@ fn triple(name: &str, s: &str) -> anyhow::Result<Vector3<f64>> {
 }
 
 fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
+    common::check_outputs(
+        &[
+            ("--json", args.json.as_deref(), true),
+            ("--plot", args.plot.as_deref(), false),
+        ],
+        &[],
+    )?;
     let mut params = CatheterParams::default_catheter();
     if let Some(ei) = args.ei {
-        anyhow::ensure!(ei > 0.0, "--ei must be > 0");
+        anyhow::ensure!(
+            ei.is_finite() && ei > 0.0,
+            "--ei {ei} must be finite and > 0"
+        );
         params.gj *= ei / params.ei;
         params.ei = ei;
     }
@@ -121,8 +132,11 @@ fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
         ModelArg::Cosserat => RodModel::Cosserat,
     };
     let dir = triple("base-dir", &args.base_dir)?;
-    anyhow::ensure!(dir.norm() > 0.0, "--base-dir must be nonzero");
-    params.base_rotation = Rotation3::rotation_between(&Vector3::z(), &dir.normalize())
+    // scaled before normalizing, so that 1e300,1e300,0 is the diagonal, not an overflow
+    let largest = dir.amax();
+    anyhow::ensure!(largest > 0.0, "--base-dir must be nonzero");
+    let dir = (dir / largest).normalize();
+    params.base_rotation = Rotation3::rotation_between(&Vector3::z(), &dir)
         .unwrap_or_else(|| Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
     let input = CatheterInput {
         tip_force: triple("tip-force", &args.tip_force)?,
@@ -160,7 +174,7 @@ fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
         "jacobian_tip_per_length": jac.map(|j| [j.position[(0, 3)], j.position[(1, 3)], j.position[(2, 3)]]),
         "wall_seconds": wall,
     });
-    eprintln!(
+    note!(
         "catheter shape: L = {} mm, B = {:?} mT: tip at ({:.4}, {:.4}, {:.4}) mm, heading ({:.4}, {:.4}, {:.4}), {} Newton iterations (last ramp step)",
         args.length,
         [
@@ -176,11 +190,12 @@ fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
         s.tip_heading[2],
         s.iterations
     );
-    if let Some(path) = &args.plot {
-        plot(path, &s.shape)?;
-    }
+    // the JSON first: a plot that fails must not lose the results
     if let Some(t) = &args.json {
         write_json(t, &report)?;
+    }
+    if let Some(path) = &args.plot {
+        plot(path, &s.shape)?;
     }
     Ok(())
 }
@@ -233,11 +248,5 @@ fn main() -> ExitCode {
         Command::Track(args) => track::track(&args),
         Command::Demo(args) => track::demo(&args),
     };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("catheter: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    common::exit("catheter", result)
 }

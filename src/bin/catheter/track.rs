@@ -104,6 +104,19 @@ fn run(config: &CatheterTrackConfig) -> anyhow::Result<CatheterTrackReport> {
 
 /// `catheter track`.
 pub fn track(args: &TrackArgs) -> anyhow::Result<()> {
+    let inputs: Vec<&Path> = args
+        .emns
+        .iter()
+        .chain(&args.rig)
+        .map(PathBuf::as_path)
+        .collect();
+    crate::common::check_outputs(
+        &[
+            ("--json", args.json.as_deref(), true),
+            ("--plot", args.plot.as_deref(), false),
+        ],
+        &inputs,
+    )?;
     let TrajectoryArg::Cube = args.trajectory;
     let config = CatheterTrackConfig {
         closed_loop: !args.open_loop,
@@ -121,7 +134,7 @@ pub fn track(args: &TrackArgs) -> anyhow::Result<()> {
         return track_rig(args, &config, file);
     }
     let r = run(&config)?;
-    eprintln!(
+    note!(
         "catheter track (cube, {} loop): mean {:.3} mm, max {:.3} mm, final {:.3} mm; {:.3} ms per control update (thesis: 3.3 mm open loop, 0.33 mm closed loop)",
         if config.closed_loop { "closed" } else { "open" },
         r.mean_error_mm,
@@ -129,16 +142,17 @@ pub fn track(args: &TrackArgs) -> anyhow::Result<()> {
         r.final_error_mm,
         r.mean_update_ms
     );
-    if let Some(path) = &args.plot {
-        plot(path, &[&r])?;
-    }
     match &args.json {
         Some(t) => write_json(t, &report_json(&r))?,
-        None => println!(
+        None => crate::common::print_stdout(&format!(
             "{}",
             json!({"mean_error_mm": r.mean_error_mm, "max_error_mm": r.max_error_mm,
                    "final_error_mm": r.final_error_mm, "mean_update_ms": r.mean_update_ms})
-        ),
+        ))?,
+    }
+    // after the JSON: a plot that fails must not lose the results
+    if let Some(path) = &args.plot {
+        plot(path, &[&r])?;
     }
     Ok(())
 }
@@ -151,14 +165,14 @@ fn track_rig(args: &TrackArgs, base: &CatheterTrackConfig, file: &Path) -> anyho
         disturbance: base.disturbance,
         ..catheter_rig_config(&rig)
     };
-    eprintln!(
+    note!(
         "catheter track: driving the rig at {} for {:.0} s of cube ({}× real time)",
         rig.link.address,
         config.duration_s(),
         rig.simulation.speed_up
     );
     let r = run_catheter_track_rig(&config, &rig)?;
-    eprintln!(
+    note!(
         "catheter track (cube, {} loop) over the rig, tip from the {}: mean {:.3} mm, max {:.3} mm, final {:.3} mm (true tip from {})\n  \
          {} control steps ({} late), {} tip readings ({} rejected, {} camera pairs missed), {:.1} s",
         if config.closed_loop { "closed" } else { "open" },
@@ -174,9 +188,6 @@ fn track_rig(args: &TrackArgs, base: &CatheterTrackConfig, file: &Path) -> anyho
         r.missed_frames,
         r.wall_seconds
     );
-    if let Some(path) = &args.plot {
-        plot(path, &[&r.track])?;
-    }
     let mut out = report_json(&r.track);
     if let Some(map) = out.as_object_mut() {
         map.insert(
@@ -196,12 +207,16 @@ fn track_rig(args: &TrackArgs, base: &CatheterTrackConfig, file: &Path) -> anyho
     }
     match &args.json {
         Some(t) => write_json(t, &out)?,
-        None => println!(
+        None => crate::common::print_stdout(&format!(
             "{}",
             json!({"mean_error_mm": r.track.mean_error_mm, "max_error_mm": r.track.max_error_mm,
                    "final_error_mm": r.track.final_error_mm, "tip_source": r.tip_source,
                    "late_steps": r.late_steps})
-        ),
+        ))?,
+    }
+    // after the JSON: a plot that fails must not lose the results
+    if let Some(path) = &args.plot {
+        plot(path, &[&r.track])?;
     }
     Ok(())
 }
@@ -219,20 +234,23 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<()> {
         let r = run(&config)?;
         let name = if closed { "closed_loop" } else { "open_loop" };
         write_json(&args.out.join(format!("{name}.json")), &report_json(&r))?;
-        eprintln!(
+        note!(
             "{name:>11}: mean {:.3} mm, max {:.3} mm, final {:.3} mm, {:.3} ms/update",
-            r.mean_error_mm, r.max_error_mm, r.final_error_mm, r.mean_update_ms
+            r.mean_error_mm,
+            r.max_error_mm,
+            r.final_error_mm,
+            r.mean_update_ms
         );
         reports.push(r);
     }
     let refs: Vec<&CatheterTrackReport> = reports.iter().collect();
     let png = args.out.join("cube.png");
     plot(&png, &refs)?;
-    eprintln!(
+    note!(
         "wrote {} (thesis: 3.3 mm open loop, 0.33 mm closed loop)",
         png.display()
     );
-    println!(
+    crate::common::print_stdout(&format!(
         "{}",
         json!({
             "open_loop_mean_error_mm": reports[0].mean_error_mm,
@@ -241,7 +259,7 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<()> {
             "mean_update_ms": reports[1].mean_update_ms,
             "out": args.out,
         })
-    );
+    ))?;
     Ok(())
 }
 
@@ -371,7 +389,7 @@ fn track_emns(
     let r = steer::studies::run_catheter_track_emns(config, &calibration, &settings);
     bar.finish_and_clear();
     let r = r?;
-    eprintln!(
+    note!(
         "catheter track (cube, {} loop) through {}: mean {:.3} mm (uniform field {:.3}), max {:.3} mm, final {:.3} mm\n  \
          currents peak {:.2} A, RMS {:.2} A; gradient force on the tip mean {:.3} mN, max {:.3} mN; {} saturated commands, {} unsettled frames",
         if config.closed_loop { "closed" } else { "open" },
@@ -387,9 +405,6 @@ fn track_emns(
         r.saturated_commands,
         r.unsettled_frames,
     );
-    if let Some(path) = &args.plot {
-        plot(path, &[&r.emns])?;
-    }
     let value = json!({
         "system_name": r.system_name,
         "base_m": r.base_m,
@@ -407,13 +422,15 @@ fn track_emns(
         "uniform": report_json(&r.uniform),
     });
     match &args.json {
-        Some(t) => write_json(t, &value),
-        None => {
-            println!(
-                "{}",
-                json!({"mean_error_mm": r.emns.mean_error_mm, "uniform_mean_error_mm": r.uniform.mean_error_mm})
-            );
-            Ok(())
-        }
+        Some(t) => write_json(t, &value)?,
+        None => crate::common::print_stdout(&format!(
+            "{}",
+            json!({"mean_error_mm": r.emns.mean_error_mm, "uniform_mean_error_mm": r.uniform.mean_error_mm})
+        ))?,
     }
+    // after the JSON: a plot that fails must not lose the results
+    if let Some(path) = &args.plot {
+        plot(path, &[&r.emns])?;
+    }
+    Ok(())
 }

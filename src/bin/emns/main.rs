@@ -4,6 +4,7 @@
 //! mm, mT and A on the command line; SI units in the JSON, named in the keys.
 
 #[path = "../common/mod.rs"]
+#[macro_use]
 mod common;
 
 use std::path::PathBuf;
@@ -168,7 +169,7 @@ struct MapArgs {
 fn load(path: &std::path::Path) -> anyhow::Result<Calibration> {
     let c = Calibration::load(path)?;
     for r in &c.repairs {
-        eprintln!("emns: repaired {r}");
+        note!("emns: repaired {r}");
     }
     Ok(c)
 }
@@ -178,6 +179,10 @@ fn mm(v: [f64; 3]) -> Vector3<f64> {
 }
 
 fn field(args: &FieldArgs) -> anyhow::Result<()> {
+    common::check_outputs(
+        &[("--json", Some(args.json.as_path()), true)],
+        &[args.calibration.as_path()],
+    )?;
     let c = load(&args.calibration)?;
     let p = mm(args.at);
     let with_offset = !args.no_offset;
@@ -203,7 +208,7 @@ fn field(args: &FieldArgs) -> anyhow::Result<()> {
         out["force_n"] = json!([f.x, f.y, f.z]);
         out["torque_n_m"] = json!([t.x, t.y, t.z]);
     }
-    eprintln!(
+    note!(
         "emns field: |B| = {:.3} mT at ({:.1}, {:.1}, {:.1}) mm{}",
         at.field.norm() * 1e3,
         args.at[0],
@@ -219,6 +224,10 @@ fn field(args: &FieldArgs) -> anyhow::Result<()> {
 }
 
 fn allocate_cmd(args: &AllocateArgs) -> anyhow::Result<()> {
+    common::check_outputs(
+        &[("--json", Some(args.json.as_path()), true)],
+        &[args.calibration.as_path()],
+    )?;
     let c = load(&args.calibration)?;
     let k = c.coils.len();
     let p = mm(args.at);
@@ -251,7 +260,7 @@ fn allocate_cmd(args: &AllocateArgs) -> anyhow::Result<()> {
     out["in_workspace"] = c.in_workspace(&p).into();
     out["position_m"] = json!([p.x, p.y, p.z]);
     out["asked_field_t"] = json!([b.x, b.y, b.z]);
-    eprintln!(
+    note!(
         "emns allocate: {:?}, max |I| {:.3} A, miss {:.3e} mT ({})",
         a.status,
         a.currents_a.iter().fold(0.0f64, |m, i| m.max(i.abs())),
@@ -262,6 +271,13 @@ fn allocate_cmd(args: &AllocateArgs) -> anyhow::Result<()> {
 }
 
 fn map(args: &MapArgs) -> anyhow::Result<()> {
+    common::check_outputs(
+        &[
+            ("--plot", Some(args.plot.as_path()), false),
+            ("--json", args.json.as_deref(), true),
+        ],
+        &[args.calibration.as_path()],
+    )?;
     let c = load(&args.calibration)?;
     let (axis, value) = args
         .plane
@@ -373,7 +389,7 @@ fn map(args: &MapArgs) -> anyhow::Result<()> {
             &json!({"system_name": c.system_name, "plane": args.plane, "currents_a": args.currents.0, "max_field_t": top, "min_field_t": low, "points": points}),
         )?;
     }
-    eprintln!(
+    note!(
         "emns map: {} points, max |B| {:.2} mT, {}",
         n * n,
         top * 1e3,
@@ -389,11 +405,5 @@ fn main() -> ExitCode {
         Command::Allocate(a) => allocate_cmd(a),
         Command::Map(a) => map(a),
     };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("emns: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    common::exit("emns", result)
 }

@@ -23,6 +23,7 @@ pub(crate) struct CompareArgs {
 }
 
 pub(crate) fn run(args: &CompareArgs) -> anyhow::Result<()> {
+    crate::common::check_outputs(&[("--json", args.json.as_deref(), true)], &[])?;
     let report = run_compare(&CompareConfig {
         trajectory: args.trajectory,
         seed: args.seed,
@@ -45,7 +46,7 @@ pub(crate) fn run(args: &CompareArgs) -> anyhow::Result<()> {
             f.iterations
         )
     };
-    eprintln!(
+    note!(
         "needle compare {:?}: min |hᵀB| along the truth {:.3}\n  {}\n  {}",
         args.trajectory,
         report.min_abs_h_dot_b,

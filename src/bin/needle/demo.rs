@@ -168,7 +168,7 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
             "plot_png": if args.no_plot { serde_json::Value::Null } else { json!(png) },
         },
     });
-    eprintln!(
+    note!(
         "needle demo: S-turn insertion, κ = {} 1/m, {} mm/s for {} s\n  \
          final tip position ({:.3}, {:.3}, {:.3}) mm, max lateral deviation {:.3} mm, path {:.2} mm\n  \
          heading {:.2}° and field {:.2}° from −y at the end; |h|,|B| within {:.1e} of 1\n  \
@@ -217,7 +217,7 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
         if !args.no_plot {
             crate::plot::track(&png, &r)?;
         }
-        eprintln!(
+        note!(
             "  closed loop, cube ({}): average error {:.3} mm, converged average {} mm, final {:.3} mm",
             if noise {
                 "noise + saturation"

@@ -58,6 +58,8 @@ pub(crate) struct IdentifyArgs {
 }
 
 pub(crate) fn run(args: &IdentifyArgs) -> anyhow::Result<()> {
+    let inputs: Vec<&std::path::Path> = args.data.iter().map(PathBuf::as_path).collect();
+    crate::common::check_outputs(&[("--json", args.json.as_deref(), true)], &inputs)?;
     let fit = RecordedFitSettings {
         model: args.model,
         parameter_guess: args.kappa_guess,
@@ -88,7 +90,7 @@ pub(crate) fn run(args: &IdentifyArgs) -> anyhow::Result<()> {
         ..Table21Config::default()
     };
     let report = run_table21(&cfg, args.model).context("identification study")?;
-    eprintln!(
+    note!(
         "needle identify: {:?} fit, {} = {:.4} 1/m (true {}, error {:.3} %), Q = {:.3e} ({:.1} %), R = {:.3e} ({:.1} %)\n  \
          RMS position error {:.3} mm (raw measurements {:.3} mm), {} iterations, status {:?}, EM {:.1} ms",
         args.model,

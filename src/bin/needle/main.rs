@@ -4,6 +4,7 @@
 //! (`--json FILE`, or `-` for stdout) so that it composes with scripts.
 
 #[path = "../common/mod.rs"]
+#[macro_use]
 mod common;
 mod compare;
 mod demo;
@@ -92,11 +93,5 @@ fn main() -> ExitCode {
         Command::Montecarlo(args) => montecarlo::run(&args),
         Command::Merge(args) => montecarlo::merge(&args),
     };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("needle: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    common::exit("needle", result)
 }

@@ -49,7 +49,7 @@ fn parse_shard(s: &str) -> anyhow::Result<(u64, u64)> {
 }
 
 fn report(s: &MonteCarloSummary) {
-    eprintln!(
+    note!(
         "needle montecarlo: {} trajectories, {} points ({} failures), {:.1} s\n  \
          points ≤ 1 mm {:.2} % (thesis 95.62 %), final ≤ 1 mm {:.2} % (thesis 99.92 %), points ≤ 5.2 mm {:.3} % (thesis 99.999 %)\n  \
          cases {:?} (Case 1 {:.2} %, thesis 99.75 %)",
@@ -66,6 +66,7 @@ fn report(s: &MonteCarloSummary) {
 }
 
 pub(crate) fn run(args: &MonteCarloArgs) -> anyhow::Result<()> {
+    crate::common::check_outputs(&[("--json", args.json.as_deref(), true)], &[])?;
     let (shard, shards) = match &args.shard {
         Some(s) => parse_shard(s)?,
         None => (0, 1),
@@ -104,15 +105,24 @@ pub(crate) fn merge(args: &MergeArgs) -> anyhow::Result<()> {
     if args.inputs.is_empty() {
         bail!("give the shard summaries to merge");
     }
+    let inputs: Vec<&std::path::Path> = args.inputs.iter().map(PathBuf::as_path).collect();
+    crate::common::check_outputs(&[("--json", args.json.as_deref(), true)], &inputs)?;
     let mut parts = Vec::new();
-    for path in &args.inputs {
+    for (k, path) in args.inputs.iter().enumerate() {
+        if args.inputs[..k]
+            .iter()
+            .any(|p| p.canonicalize().ok() == path.canonicalize().ok())
+        {
+            bail!("{} is given twice", path.display());
+        }
         let s: MonteCarloSummary = steer::framework::json::load(path)?;
         parts.push(s);
     }
     let merged = MonteCarloSummary::merge(&parts)?;
-    report(&merged);
+    // the JSON first: a summary line that cannot be printed must not lose it
     if let Some(target) = &args.json {
         crate::write_json(target, &serde_json::to_value(&merged)?)?;
     }
+    report(&merged);
     Ok(())
 }

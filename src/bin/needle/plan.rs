@@ -111,6 +111,13 @@ pub(crate) fn read_plan(file: &Path) -> anyhow::Result<Plan> {
 }
 
 pub(crate) fn run(args: &PlanArgs) -> anyhow::Result<()> {
+    crate::common::check_outputs(
+        &[
+            ("--json", Some(args.json.as_path()), true),
+            ("--plot", args.plot.as_deref(), false),
+        ],
+        &[],
+    )?;
     let mm = |v: [f64; 3]| [v[0] * 1e-3, v[1] * 1e-3, v[2] * 1e-3];
     let request = PlanRequest {
         entry_m: mm(args.entry),
@@ -134,7 +141,7 @@ pub(crate) fn run(args: &PlanArgs) -> anyhow::Result<()> {
     };
     match plan(&request, &settings) {
         Ok(p) => {
-            eprintln!(
+            note!(
                 "needle plan: {:.1} mm in {} pieces ({} waypoints, {} tree samples), {:.2} ms\n  \
                  curvature ≤ {:.2} 1/m used of {:.2} allowed ({} binds), turn {:.0}°, end {:.1e} mm from the target, clearance {:.2} mm",
                 p.length_m * 1e3,
@@ -149,12 +156,14 @@ pub(crate) fn run(args: &PlanArgs) -> anyhow::Result<()> {
                 p.end_error_m * 1e3,
                 p.min_clearance_m * 1e3,
             );
+            let mut value = serde_json::to_value(&p)?;
+            value["status"] = "planned".into();
+            // the JSON first: a plot that fails must not lose the plan
+            crate::write_json(&args.json, &value)?;
             if let Some(file) = &args.plot {
                 crate::plot::plan(file, &p)?;
             }
-            let mut value = serde_json::to_value(&p)?;
-            value["status"] = "planned".into();
-            crate::write_json(&args.json, &value)
+            Ok(())
         }
         Err(e) => {
             crate::write_json(&args.json, &outcome(&e))?;

@@ -33,6 +33,7 @@ pub(crate) struct PlanStudyArgs {
 }
 
 pub(crate) fn run(args: &PlanStudyArgs) -> anyhow::Result<()> {
+    crate::common::check_outputs(&[("--json", args.json.as_deref(), true)], &[])?;
     let cfg = PlanStudyConfig {
         insertions: args.insertions,
         seed: args.seed,
@@ -54,7 +55,7 @@ pub(crate) fn run(args: &PlanStudyArgs) -> anyhow::Result<()> {
             },
         )
     };
-    eprintln!(
+    note!(
         "needle plan-study: {} scenes with {} spheres, {} planned, unreachable {:?}\n  \
          planning ms: {}\n  planning ms of the {} that needed the tree search: {}\n  final error mm: {}\n  final error below 2 mm: {}, tracking failures {}, {:.1} s wall",
         cfg.insertions,

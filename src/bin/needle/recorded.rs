@@ -59,6 +59,13 @@ pub(crate) struct SimulateArgs {
 }
 
 pub(crate) fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
+    crate::common::check_outputs(
+        &[
+            ("--out", Some(args.out.as_path()), false),
+            ("--truth", args.truth.as_deref(), false),
+        ],
+        &[],
+    )?;
     let (duration, dt): (f64, f64) = (27.0, 1.0 / 18.0);
     let steps = (duration / dt).round() as usize + 1;
     let inputs = match args.trajectory {
@@ -119,7 +126,7 @@ pub(crate) fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         data.truth
             .save_csv(path, &MagneticNeedle::default().states())?;
     }
-    eprintln!(
+    note!(
         "needle simulate: {:?}, {} samples over {duration} s ({} measurement records), wrote {}",
         args.trajectory,
         data.truth.len(),
@@ -138,7 +145,7 @@ pub(crate) fn identify(
     settings.validate()?;
     let data = RecordedData::load(path, &RecordedLimits::default())?;
     for c in &data.conversions {
-        eprintln!(
+        note!(
             "needle identify: {} converted to {} (× {})",
             c.column,
             if c.to.is_empty() {
@@ -155,7 +162,7 @@ pub(crate) fn identify(
     report["wall_seconds"] = json!(start.elapsed().as_secs_f64());
     report["model"] = json!(settings.model);
     report["data"] = json!(path);
-    eprintln!(
+    note!(
         "needle identify --data {}: {:?}, {} = {}, status {}, {} iterations",
         path.display(),
         settings.model,

@@ -22,6 +22,10 @@ pub(crate) struct ReplayArgs {
 }
 
 pub(crate) fn run(args: &ReplayArgs) -> anyhow::Result<()> {
+    crate::common::check_outputs(
+        &[("--json", args.track.json.as_deref(), true)],
+        &[args.recording.as_path()],
+    )?;
     if args.track.log.is_some()
         || args.track.emns.is_some()
         || args.track.plot.is_some()
@@ -35,7 +39,7 @@ pub(crate) fn run(args: &ReplayArgs) -> anyhow::Result<()> {
     let (path, x0) = path_and_start(&args.track, &cfg)?;
     let recording = Recording::load(&args.recording)?;
     let r = run_track_replay(&cfg, path.as_ref(), x0, &recording)?;
-    eprintln!(
+    note!(
         "needle replay {} ({:?}): {} steps, {} matched, {} identical to the recording\n  \
          speed difference mean {:.3e} m/s, max {:.3e} m/s; field difference mean {:.3} mT, max {:.3} mT",
         args.recording.display(),

@@ -156,7 +156,7 @@ pub(crate) fn run(args: &SweepArgs) -> anyhow::Result<()> {
         .iter()
         .map(|(_, r)| r.parameter_error_percent)
         .fold(0.0, f64::max);
-    eprintln!(
+    note!(
         "needle sweep {name}: {} runs, worst κ error {:.3} % (thesis: within 0.62 %); wrote {}, {}, {}",
         reports.len(),
         worst,

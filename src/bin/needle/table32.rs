@@ -23,17 +23,25 @@ pub(crate) struct Table32Args {
 }
 
 pub(crate) fn run(args: &Table32Args) -> anyhow::Result<()> {
+    crate::common::check_outputs(
+        &[
+            ("--json", args.json.as_deref(), true),
+            ("--plot", args.plot.as_deref(), false),
+        ],
+        &[],
+    )?;
     let cfg = Table32Config {
         seeds: args.seeds,
         process_noise_scale: args.process_noise_scale,
     };
     let r = run_table32(&cfg)?;
-    eprintln!(
+    note!(
         "needle table32: {} seeds each, noise (process × {}) and saturation; after convergence, mm (thesis in brackets)",
-        cfg.seeds, cfg.process_noise_scale
+        cfg.seeds,
+        cfg.process_noise_scale
     );
     for row in &r.rows {
-        eprintln!(
+        note!(
             "  {:<16} avg {:.3} ± {:.3} [{:.2}]  final {:.3} ± {:.3} [{:.2}]  max {:.3} ± {:.3} [{:.3}]  estimation {:.3}  curvature use {:.2}, wire angle {:.1}°",
             row.trajectory.name(),
             row.avg_mm.mean,
@@ -50,15 +58,17 @@ pub(crate) fn run(args: &Table32Args) -> anyhow::Result<()> {
             row.wire_angle_deg,
         );
     }
-    eprintln!(
+    note!(
         "  mean of the averages {:.3} mm [0.52], {:.1} s wall",
-        r.mean_of_averages_mm, r.wall_seconds
+        r.mean_of_averages_mm,
+        r.wall_seconds
     );
-    if let Some(file) = &args.plot {
-        crate::plot::table32(file, &r)?;
-    }
+    // the JSON first: a plot that fails must not lose the results
     if let Some(target) = &args.json {
         crate::write_json(target, &serde_json::to_value(&r)?)?;
+    }
+    if let Some(file) = &args.plot {
+        crate::plot::table32(file, &r)?;
     }
     Ok(())
 }

@@ -135,6 +135,21 @@ pub(crate) fn path_and_start(
 }
 
 pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
+    let inputs: Vec<&std::path::Path> = args
+        .path
+        .iter()
+        .chain(&args.emns)
+        .chain(&args.rig)
+        .map(PathBuf::as_path)
+        .collect();
+    crate::common::check_outputs(
+        &[
+            ("--json", args.json.as_deref(), true),
+            ("--plot", args.plot.as_deref(), false),
+            ("--log", args.log.as_deref(), false),
+        ],
+        &inputs,
+    )?;
     let cfg = config(args)?;
     if let Some(file) = &args.emns {
         return emns(args, &cfg, file);
@@ -151,7 +166,7 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
             (None, _) => path_and_start(args, &cfg)?,
         };
         let r = steer::studies::run_track_rig(&cfg, path.as_ref(), x0, &rig, args.slicer)?;
-        eprintln!(
+        note!(
             "needle track {} over the rig at {}: average error {:.3} mm, final {:.3} mm (true tip from {})\n  \
              {} control steps ({} late), {} camera readings ({} rejected), {:.2} s wall",
             cfg.trajectory.name(),
@@ -185,10 +200,10 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
         other => other.into(),
     })?;
     if let Some(v) = r.feasibility.violation() {
-        eprintln!("warning: tracking an infeasible path: {v}");
+        note!("warning: tracking an infeasible path: {v}");
     }
     let opt = |v: Option<f64>| v.map_or_else(|| "never".to_string(), |v| format!("{v:.3}"));
-    eprintln!(
+    note!(
         "needle track {} (noise {}, saturation {}, {:?}): T = {:.0} s over {:.1} mm\n  \
          average error {:.3} mm, converged average {} mm, final {:.3} mm, max after convergence {} mm (converged at {} s)\n  \
          cases {:?}, {} control steps, {} clipped commands, {:.2} s wall",
@@ -208,11 +223,12 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
         r.clipped_commands,
         r.wall_seconds
     );
-    if let Some(path) = &args.plot {
-        crate::plot::track(path, &r)?;
-    }
+    // the JSON first: a plot that fails must not lose the results
     if let Some(target) = &args.json {
         crate::write_json(target, &serde_json::to_value(&r)?)?;
+    }
+    if let Some(path) = &args.plot {
+        crate::plot::track(path, &r)?;
     }
     Ok(())
 }
@@ -224,7 +240,7 @@ fn emns(args: &TrackArgs, cfg: &TrackConfig, file: &std::path::Path) -> anyhow::
         ..steer::studies::EmnsSettings::default()
     };
     let r = steer::studies::run_track_emns(cfg, &calibration, &settings)?;
-    eprintln!(
+    note!(
         "needle track {} through {} (noise {}, saturation {}): {:.1} of {:.1} mm tracked from ({:.1}, {:.1}, {:.1}) mm\n  \
          average error {:.3} mm (uniform field {:.3}), final {:.3} mm (uniform {:.3})\n  \
          currents peak {:.2} A, RMS {:.2} A; power mean {:.1} W, peak {:.1} W; {} of {} field commands saturated, {} speeds clipped\n  \
@@ -255,11 +271,12 @@ fn emns(args: &TrackArgs, cfg: &TrackConfig, file: &std::path::Path) -> anyhow::
         r.max_force_n * 1e3,
         r.peak_temperature_c,
     );
-    if let Some(path) = &args.plot {
-        crate::plot::track(path, &r.emns)?;
-    }
+    // the JSON first: a plot that fails must not lose the results
     if let Some(target) = &args.json {
         crate::write_json(target, &serde_json::to_value(&r)?)?;
+    }
+    if let Some(path) = &args.plot {
+        crate::plot::track(path, &r.emns)?;
     }
     Ok(())
 }
