@@ -7,6 +7,7 @@
 mod catheter_observer;
 mod cli_matrix;
 mod emns;
+mod fuzz;
 mod identification;
 mod needle_cli;
 mod observed;
