@@ -932,3 +932,47 @@ fn invalid_catheter_inputs_are_refused_naming_the_parameter() {
     let err = solve_with_continuation(&base, &input, 1_000_000, &settings).unwrap_err();
     assert!(err.to_string().contains("continuation steps"), "{err}");
 }
+
+mod parameter_box {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        /// Over the catheter's working box (free length 20–80 mm, a field up to 40 mT per axis,
+        /// stiffness and dipole within a factor 2, with or without gravity) the solver converges
+        /// to a finite shape or says it did not, never `Ok` with non-finite values.
+        #[test]
+        fn the_solver_converges_or_fails_typed(
+            length in 0.02f64..0.08,
+            b in prop::collection::vec(-0.04f64..0.04, 3),
+            stiffness in 0.5f64..2.0,
+            dipole in 0.5f64..2.0,
+            gravity in any::<bool>(),
+        ) {
+            let mut params = CatheterParams::default_catheter();
+            params.ei *= stiffness;
+            params.gj *= stiffness;
+            params.dipole *= dipole;
+            if !gravity {
+                params.weight_per_length = Vector3::zeros();
+                params.magnet_weight = Vector3::zeros();
+            }
+            let input = CatheterInput::new(length, Vector3::from_column_slice(&b));
+            match solve_with_continuation(&params, &input, 8, &SolveSettings::default()) {
+                Ok(s) => {
+                    prop_assert!(s.residual.is_finite() && s.residual <= 1e-8, "{}", s.residual);
+                    prop_assert!(s.tip_position.iter().all(|v| v.is_finite()));
+                    prop_assert!(s.shape.iter().flat_map(|p| p.iter()).all(|v| v.is_finite()));
+                    // the rod is inextensible to the model's precision: the tip within L + magnet
+                    prop_assert!(s.tip_position.norm() <= length + params.magnet_length + 1e-6);
+                }
+                Err(e) => prop_assert!(
+                    matches!(e, CatheterError::NoConvergence { .. } | CatheterError::SingularJacobian { .. }),
+                    "{e}"
+                ),
+            }
+        }
+    }
+}

@@ -46,7 +46,9 @@ pub use rig::{
     RigTrackReport, RigTracker, TRUE_TIP_DEVICE, catheter_rig_config, needle_rig_scenario,
     run_catheter_track_rig, run_track_rig, serve_rig, spawn_rig,
 };
-pub use table21::{NeedleModelKind, Table21Config, Table21Report, run_table21};
+pub use table21::{
+    EM_BYTES_PER_SAMPLE, MAX_EM_SAMPLES, NeedleModelKind, Table21Config, Table21Report, run_table21,
+};
 pub use table32::{MeanSd, Table32Config, Table32Report, Table32Row, run_table32};
 pub use tracking::{
     TrackConfig, TrackReport, TrackSample, TrackStep, TrackTrajectory, run_track, run_track_path,

@@ -129,13 +129,14 @@ const SCHEMA: [(&str, &[(&str, Quantity)]); 4] = [
 /// # Example
 /// ```
 /// let l = steer::studies::RecordedLimits::default();
-/// assert_eq!(l.max_rows, 10_000_000);
+/// assert_eq!(l.max_rows, 1_000_000);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct RecordedLimits {
     /// Largest file, bytes (default 2 GiB).
     pub max_bytes: u64,
-    /// Most data rows (default 10⁷).
+    /// Most data rows (default 10⁶: EM holds about 8 kB per sample,
+    /// [`super::EM_BYTES_PER_SAMPLE`]).
     pub max_rows: usize,
 }
 
@@ -143,7 +144,7 @@ impl Default for RecordedLimits {
     fn default() -> Self {
         Self {
             max_bytes: 2 << 30,
-            max_rows: 10_000_000,
+            max_rows: super::MAX_EM_SAMPLES,
         }
     }
 }

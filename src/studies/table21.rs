@@ -42,6 +42,15 @@ impl NeedleModelKind {
     }
 }
 
+/// What EM holds per sample of the needle models, bytes (measured: the resident memory of
+/// `identify --simulate` grows by 8.1 kB per sample): the filter's predicted and filtered
+/// moments, its Jacobians and cross-covariances, the smoother's moments and lag-one
+/// covariances, over the 10-state augmented model.
+pub const EM_BYTES_PER_SAMPLE: usize = 8_100;
+
+/// Most samples an EM run takes (about 8 GB at [`EM_BYTES_PER_SAMPLE`]).
+pub const MAX_EM_SAMPLES: usize = 1_000_000;
+
 /// Configuration of one Table 2.1 run; defaults are the thesis's defaults.
 ///
 /// # Example
@@ -182,6 +191,13 @@ pub fn run_table21(
         return Err(StudyError::Config(format!(
             "need at least 3 samples, got {}",
             cfg.samples
+        )));
+    }
+    if cfg.samples > MAX_EM_SAMPLES {
+        return Err(StudyError::Config(format!(
+            "{} samples: at most {MAX_EM_SAMPLES} (EM holds about {} kB per sample, docs/decisions/0017)",
+            cfg.samples,
+            EM_BYTES_PER_SAMPLE / 1000
         )));
     }
     for (name, v) in [

@@ -182,6 +182,9 @@ fn every_bad_input_is_a_usage_or_runtime_error() {
         cases.len(),
         failures.join("\n")
     );
+    // a long heavy rod solves: the continuation ramps its weight too
+    let (code, stderr) = run(catheter, &["shape", "--length", "150"]);
+    assert_eq!(code, Some(0), "{stderr}");
     // a far-apart base direction is the diagonal, not +z
     let (code, _) = run(
         catheter,

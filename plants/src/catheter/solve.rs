@@ -650,10 +650,11 @@ fn broyden_update(
 }
 
 /// Ramps the field and the external tip loads from zero in `ramp_steps` solves, each warm-started
-/// from the previous one (for cold starts and large loads).
+/// from the previous one (for cold starts and large loads). When that fails on a rod with weight,
+/// it ramps the weight with them (a long heavy rod leaves Newton's basin under gravity alone).
 ///
 /// # Errors
-/// As [`solve`], at the first ramp step that fails.
+/// As [`solve`], at the first ramp step that fails (of the ramp without gravity).
 ///
 /// # Example
 /// ```
@@ -678,10 +679,37 @@ pub fn solve_with_continuation(
         )));
     }
     let n = ramp_steps.max(1);
+    let gravity = params.weight_per_length.norm() > 0.0 || params.magnet_weight.norm() > 0.0;
+    match ramp(params, input, n, settings, false) {
+        Ok(s) => Ok(s),
+        // a heavy long rod leaves Newton's basin under its own weight: ramp gravity too
+        Err(first) if gravity => ramp(params, input, n, settings, true).map_err(|_| first),
+        Err(e) => Err(e),
+    }
+}
+
+/// `n` solves from zero load to `input`, each warm-started from the last; with
+/// `with_gravity` the rod's and the magnet's weight ramp with the loads.
+fn ramp(
+    params: &CatheterParams,
+    input: &CatheterInput,
+    n: usize,
+    settings: &SolveSettings,
+    with_gravity: bool,
+) -> Result<CatheterSolution, CatheterError> {
     let mut previous: Option<CatheterSolution> = None;
     for k in 1..=n {
         let s = k as f64 / n as f64;
-        let sol = solve(params, &input.scaled(s), previous.as_ref(), settings)?;
+        let scaled = if with_gravity {
+            CatheterParams {
+                weight_per_length: params.weight_per_length * s,
+                magnet_weight: params.magnet_weight * s,
+                ..*params
+            }
+        } else {
+            *params
+        };
+        let sol = solve(&scaled, &input.scaled(s), previous.as_ref(), settings)?;
         previous = Some(sol);
     }
     previous.ok_or(CatheterError::NoConvergence {

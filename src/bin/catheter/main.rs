@@ -3,6 +3,8 @@
 #[path = "../common/mod.rs"]
 #[macro_use]
 mod common;
+#[path = "../common/progress.rs"]
+mod progress;
 mod track;
 
 use std::path::PathBuf;
@@ -157,7 +159,8 @@ fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
             bail!("{e}");
         }
     };
-    let jac = tip_jacobian(&params, &input, &s).ok();
+    // a shape without its Jacobian is not a result to report as one
+    let jac = tip_jacobian(&params, &input, &s).context("the tip Jacobian")?;
     let mm = |v: &Vector3<f64>| [v[0] * 1e3, v[1] * 1e3, v[2] * 1e3];
     let report = json!({
         "status": "converged",
@@ -170,8 +173,8 @@ fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
         "iterations": s.iterations,
         "residual": s.residual,
         "shape_mm": s.shape.iter().map(mm).collect::<Vec<_>>(),
-        "jacobian_tip_m_per_t": jac.map(|j| (0..3).map(|r| (0..3).map(|c| j.position[(r, c)]).collect::<Vec<_>>()).collect::<Vec<_>>()),
-        "jacobian_tip_per_length": jac.map(|j| [j.position[(0, 3)], j.position[(1, 3)], j.position[(2, 3)]]),
+        "jacobian_tip_m_per_t": (0..3).map(|r| (0..3).map(|c| jac.position[(r, c)]).collect::<Vec<_>>()).collect::<Vec<_>>(),
+        "jacobian_tip_per_length": [jac.position[(0, 3)], jac.position[(1, 3)], jac.position[(2, 3)]],
         "wall_seconds": wall,
     });
     note!(

@@ -91,12 +91,10 @@ fn report_json(r: &CatheterTrackReport) -> serde_json::Value {
 }
 
 fn run(config: &CatheterTrackConfig) -> anyhow::Result<CatheterTrackReport> {
-    let bar = indicatif::ProgressBar::new_spinner();
-    bar.set_message(format!(
+    let bar = crate::progress::spinner(&format!(
         "catheter cube, {} loop",
         if config.closed_loop { "closed" } else { "open" }
     ));
-    bar.enable_steady_tick(std::time::Duration::from_millis(120));
     let r = run_catheter_track(config);
     bar.finish_and_clear();
     Ok(r?)
@@ -383,9 +381,10 @@ fn track_emns(
         max_current_a: args.max_current,
         ..steer::studies::CatheterEmnsSettings::default()
     };
-    let bar = indicatif::ProgressBar::new_spinner();
-    bar.set_message(format!("catheter cube through {}", calibration.system_name));
-    bar.enable_steady_tick(std::time::Duration::from_millis(120));
+    let bar = crate::progress::spinner(&format!(
+        "catheter cube through {}",
+        calibration.system_name
+    ));
     let r = steer::studies::run_catheter_track_emns(config, &calibration, &settings);
     bar.finish_and_clear();
     let r = r?;

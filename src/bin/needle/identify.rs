@@ -89,7 +89,13 @@ pub(crate) fn run(args: &IdentifyArgs) -> anyhow::Result<()> {
         ieks_max_passes: args.ieks_passes,
         ..Table21Config::default()
     };
-    let report = run_table21(&cfg, args.model).context("identification study")?;
+    let bar = crate::progress::spinner(&format!(
+        "EM on {} simulated samples (up to {} iterations)",
+        cfg.samples, cfg.max_iterations
+    ));
+    let report = run_table21(&cfg, args.model);
+    bar.finish_and_clear();
+    let report = report.context("identification study")?;
     note!(
         "needle identify: {:?} fit, {} = {:.4} 1/m (true {}, error {:.3} %), Q = {:.3e} ({:.1} %), R = {:.3e} ({:.1} %)\n  \
          RMS position error {:.3} mm (raw measurements {:.3} mm), {} iterations, status {:?}, EM {:.1} ms",

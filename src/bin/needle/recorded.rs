@@ -157,7 +157,15 @@ pub(crate) fn identify(
         );
     }
     let start = Instant::now();
-    let fit = fit_recorded(&data, settings)?;
+    let bar = crate::progress::spinner(&format!(
+        "EM on {} measurement rows of {} (up to {} iterations)",
+        data.log.records.len(),
+        path.display(),
+        settings.max_iterations
+    ));
+    let fit = fit_recorded(&data, settings);
+    bar.finish_and_clear();
+    let fit = fit?;
     let mut report = serde_json::to_value(&fit)?;
     report["wall_seconds"] = json!(start.elapsed().as_secs_f64());
     report["model"] = json!(settings.model);
