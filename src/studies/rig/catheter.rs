@@ -7,7 +7,7 @@ use std::time::Instant;
 use serde::Serialize;
 use steer_adapters::camera::StereoStream;
 use steer_adapters::igtl::{Extract, IgtlActuator, IgtlSensor};
-use steer_adapters::{LatePolicy, LogEntry, Pacing, RunSettings, Runner, SlotOrder};
+use steer_adapters::{LogEntry, Runner, SlotOrder};
 
 use super::{RigFile, RigPlant, TRUE_TIP_DEVICE};
 use crate::studies::catheter_track::{
@@ -107,18 +107,8 @@ pub fn run_catheter_track_rig(
         .holding_on_stop(1);
     let observer_model = catheter_observer_model(config)?;
     let mut app = CatheterApp::new(config, &observer_model, TrueTip::Sensor)?;
-    let mut run = RunSettings::wall_clock(config.control_dt, catheter_run_duration(config));
+    let mut run = rig.run_settings(config.control_dt, catheter_run_duration(config));
     run.slot_order = SlotOrder::ControlFirst;
-    run.pacing = Pacing::WallClock {
-        late_policy: LatePolicy::Hold,
-        late_tolerance_s: config.control_dt / 2.0,
-        poll_interval_s: 5e-4,
-        speed_up: rig.simulation.speed_up,
-    };
-    // a second of wall time without a tip, in run seconds
-    run.safety.sensor_timeout_s = rig.simulation.speed_up.max(1.0);
-    // a reading more than 0.2 s of wall time behind the clock is not the device's present
-    run.safety.max_lag_s = (0.2 * rig.simulation.speed_up).max(1.0);
     let wall = Instant::now();
     let counts = tip.counts_handle();
     let summary = Runner::<4>::new(run)

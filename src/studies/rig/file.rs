@@ -396,6 +396,27 @@ impl RigFile {
         s
     }
 
+    /// The runner's settings for a loop on this rig: the wall clock at the rig's speed-up, late
+    /// steps held, a second of wall time without a reading ends the run, and a reading more
+    /// than 0.2 s of wall time behind the clock is not the device's present.
+    pub(crate) fn run_settings(
+        &self,
+        control_period: f64,
+        duration: f64,
+    ) -> steer_adapters::RunSettings {
+        let speed_up = self.simulation.speed_up;
+        let mut run = steer_adapters::RunSettings::wall_clock(control_period, duration);
+        run.pacing = steer_adapters::Pacing::WallClock {
+            late_policy: steer_adapters::LatePolicy::Hold,
+            late_tolerance_s: control_period / 2.0,
+            poll_interval_s: 5e-4,
+            speed_up,
+        };
+        run.safety.sensor_timeout_s = speed_up.max(1.0);
+        run.safety.max_lag_s = (0.2 * speed_up).max(1.0);
+        run
+    }
+
     pub(crate) fn address(&self) -> Result<std::net::SocketAddr, StudyError> {
         self.link
             .address

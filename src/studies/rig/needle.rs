@@ -6,7 +6,7 @@ use std::time::Instant;
 use nalgebra::SVector;
 use serde::Serialize;
 use steer_adapters::igtl::{Extract, IgtlActuator, IgtlSensor, SlicerStream};
-use steer_adapters::{LatePolicy, LogEntry, Pacing, RunSettings, Runner};
+use steer_adapters::{LogEntry, Runner};
 use steer_controllers::paths::Path;
 
 use super::{RigFile, RigPlant, TRUE_TIP_DEVICE};
@@ -108,17 +108,7 @@ pub fn run_track_rig(
         inner: app,
         truth: None,
     };
-    let mut run = RunSettings::wall_clock(cfg.control_period, duration);
-    run.pacing = Pacing::WallClock {
-        late_policy: LatePolicy::Hold,
-        late_tolerance_s: cfg.control_period / 2.0,
-        poll_interval_s: 5e-4,
-        speed_up: rig.simulation.speed_up,
-    };
-    // a second of wall time without a frame, in run seconds
-    run.safety.sensor_timeout_s = rig.simulation.speed_up.max(1.0);
-    // a reading more than 0.2 s of wall time behind the clock is not the device's present
-    run.safety.max_lag_s = (0.2 * rig.simulation.speed_up).max(1.0);
+    let run = rig.run_settings(cfg.control_period, duration);
     let mut steps = Vec::new();
     let mut slicer_failures = 0usize;
     let wall = Instant::now();
