@@ -20,7 +20,12 @@ fn min_eig3(m: &Matrix3<f64>) -> f64 {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(500))]
+    #![proptest_config(ProptestConfig {
+        cases: 500,
+        // seeded: the same cases every run
+        rng_seed: proptest::test_runner::RngSeed::Fixed(1),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn a_step_keeps_the_covariance_definite_and_shrinks_it(
@@ -82,7 +87,12 @@ mod em_from_random_guesses {
     use steer_observers::{EmVariables, LinearGaussian};
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(48))]
+        #![proptest_config(ProptestConfig {
+        cases: 48,
+        // seeded: the same cases every run
+        rng_seed: proptest::test_runner::RngSeed::Fixed(1),
+        ..ProptestConfig::default()
+    })]
 
         /// EM on a constant-velocity track from guesses 10⁻⁴…10⁴ times the truth: it never
         /// panics, never reports non-finite estimates with a success, and every run's

@@ -938,7 +938,12 @@ mod parameter_box {
     use proptest::prelude::*;
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(64))]
+        #![proptest_config(ProptestConfig {
+        cases: 64,
+        // seeded: the same cases every run
+        rng_seed: proptest::test_runner::RngSeed::Fixed(1),
+        ..ProptestConfig::default()
+    })]
 
         /// Over the catheter's working box (free length 20–80 mm, a field up to 40 mT per axis,
         /// stiffness and dipole within a factor 2, with or without gravity) the solver converges

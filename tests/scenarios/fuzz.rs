@@ -52,11 +52,14 @@ fn mutated(seed: &'static [u8]) -> impl Strategy<Value = Vec<u8>> {
 
 /// Runs `reader` on mutations of `seed`; a panic fails the test with the input.
 fn fuzz(name: &str, seed: &'static [u8], reader: impl Fn(&[u8])) {
-    let mut runner = TestRunner::new(Config {
+    let config = Config {
         cases: cases(),
         failure_persistence: None,
         ..Config::default()
-    });
+    };
+    // seeded: the same inputs every run (a longer run draws more of the same stream)
+    let rng = proptest::test_runner::TestRng::deterministic_rng(config.rng_algorithm);
+    let mut runner = TestRunner::new_with_rng(config, rng);
     let result = runner.run(&mutated(seed), |bytes| {
         reader(&bytes);
         Ok(())
