@@ -71,8 +71,8 @@ fn an_obstacle_on_the_way_is_avoided_with_its_clearance() {
     let brute = sampled_clearance(&path, &o);
     assert!(brute >= 0.002 - 1e-6, "clearance {brute}");
     assert!(
-        (brute - p.min_clearance_m).abs() < 1e-5,
-        "{brute} vs {}",
+        p.min_clearance_m.is_some_and(|c| (brute - c).abs() < 1e-5),
+        "{brute} vs {:?}",
         p.min_clearance_m
     );
     assert!(p.feasibility.unwrap().feasible);

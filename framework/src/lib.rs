@@ -37,6 +37,7 @@
 
 pub(crate) mod csvio;
 pub mod error;
+pub mod finite;
 pub mod gaussian;
 pub mod hardware;
 pub mod integrate;
@@ -53,6 +54,7 @@ pub mod simulate;
 pub mod trajectory;
 
 pub use error::{CovarianceError, DataError, IntegrationError, IoError, ModelError};
+pub use finite::{NonFinite, check_finite};
 pub use gaussian::{CovarianceRepair, Gaussian};
 pub use hardware::{Actuator, Sensor};
 pub use integrate::{

@@ -182,6 +182,35 @@ fn every_bad_input_is_a_usage_or_runtime_error() {
         cases.len(),
         failures.join("\n")
     );
+    // a plan without obstacles has no clearance to report (null, not an infinity written as
+    // null), and `track --path` reads it back
+    let plan = dir.join("plan.json");
+    let (code, stderr) = run(
+        needle,
+        &[
+            "plan",
+            "--entry",
+            "0,0,0",
+            "--direction",
+            "0,0,1",
+            "--target",
+            "10,0,60",
+            "--json",
+            plan.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(code, Some(0), "{stderr}");
+    let (code, stderr) = run(
+        needle,
+        &[
+            "track",
+            "--path",
+            plan.to_str().unwrap(),
+            "--json",
+            dir.join("t.json").to_str().unwrap(),
+        ],
+    );
+    assert_eq!(code, Some(0), "{stderr}");
     // a long heavy rod solves: the continuation ramps its weight too
     let (code, stderr) = run(catheter, &["shape", "--length", "150"]);
     assert_eq!(code, Some(0), "{stderr}");

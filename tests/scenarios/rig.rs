@@ -58,12 +58,12 @@ fn tracking_over_the_rig_matches_the_in_process_loop() {
     assert_eq!(served.refused, 0);
     // at 20× real time a millisecond of link latency is 20 ms of needle time, a frame or so
     // of the 30 Hz camera: the loop converges the same way, to within 0.1 mm on average
-    let (a, b) = (in_process.avg_error_mm, over_link.avg_error_mm);
+    let (a, b) = (in_process.avg_error_mm, over_link.avg_error_mm.unwrap());
     eprintln!(
         "average error in process {a:.4} mm, over the rig {b:.4} mm; final {:.4} / {:.4} mm; \
          {} camera readings, {} late steps",
         in_process.final_error_mm,
-        over_link.final_error_mm,
+        over_link.final_error_mm.unwrap(),
         over_link.camera_readings,
         over_link.late_steps
     );
@@ -72,8 +72,8 @@ fn tracking_over_the_rig_matches_the_in_process_loop() {
         "in process {a} mm, over the rig {b} mm"
     );
     assert!(
-        over_link.final_error_mm < 0.1,
-        "{}",
+        over_link.final_error_mm.unwrap() < 0.1,
+        "{:?}",
         over_link.final_error_mm
     );
     // Slicer saw the path once, then the tip and the target at every step
@@ -340,7 +340,7 @@ fn the_needle_through_an_emns_rig_matches_the_in_process_emns_loop() {
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let served = sim.join().unwrap().unwrap();
     assert!(served.stopped);
-    let (a, b) = (in_process.emns.avg_error_mm, over.avg_error_mm);
+    let (a, b) = (in_process.emns.avg_error_mm, over.avg_error_mm.unwrap());
     eprintln!(
         "needle through the coils: in process {a:.4} mm, over the rig {b:.4} mm; {} late steps",
         over.late_steps
@@ -501,12 +501,15 @@ fn every_tracker_fault_of_rig_sim_ends_as_its_policy_says() {
     let kept = r.camera_readings as f64 / all;
     assert!((0.62..0.78).contains(&kept), "{kept} of the frames kept");
     assert!(served.frames >= r.camera_readings);
-    assert!(r.avg_error_mm < 1.3, "{}", r.avg_error_mm);
+    assert!(r.avg_error_mm.unwrap() < 1.3, "{:?}", r.avg_error_mm);
     // late, jittered and reordered frames: a frame older than one already used is rejected as
     // not advancing, the others are used
     let (r, _) = get("late and out of order");
     let r = r.as_ref().unwrap();
-    assert!(r.rejected_readings > 0 && r.avg_error_mm < 1.3, "{r:?}");
+    assert!(
+        r.rejected_readings > 0 && r.avg_error_mm.unwrap() < 1.3,
+        "{r:?}"
+    );
     // NaN frames are rejected and counted, about one in ten
     let (r, _) = get("NaN");
     let r = r.as_ref().unwrap();

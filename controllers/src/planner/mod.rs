@@ -20,7 +20,7 @@
 //!     clearance_m: 0.002,
 //! };
 //! let p = plan(&request, &PlannerSettings::default())?;
-//! assert!(p.end_error_m < 1e-4 && p.min_clearance_m >= 0.002);
+//! assert!(p.end_error_m < 1e-4 && p.min_clearance_m.is_some_and(|c| c >= 0.002));
 //! assert!(p.feasibility.is_some_and(|f| f.feasible));
 //! # Ok::<(), steer_controllers::planner::PlanError>(())
 //! ```
@@ -251,8 +251,8 @@ pub struct Plan {
     pub total_turn_rad: f64,
     /// Distance from the path's end to the target, m.
     pub end_error_m: f64,
-    /// Smallest distance from the path to an obstacle's surface, m (infinite without obstacles).
-    pub min_clearance_m: f64,
+    /// Smallest distance from the path to an obstacle's surface, m (`None` without obstacles).
+    pub min_clearance_m: Option<f64>,
     /// The path against the planning limits.
     #[serde(skip_deserializing, default = "unchecked")]
     pub feasibility: Option<Feasibility>,

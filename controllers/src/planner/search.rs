@@ -255,7 +255,7 @@ fn finish(
         max_curvature_per_m: segments.iter().map(Segment::curvature).fold(0.0, f64::max),
         total_turn_rad: turn(&segments),
         end_error_m: (end - problem.target).norm(),
-        min_clearance_m: problem.clearance_of(&segments),
+        min_clearance_m: Some(problem.clearance_of(&segments)).filter(|c| c.is_finite()),
         segments,
         feasibility: None,
         iterations,

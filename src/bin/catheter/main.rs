@@ -161,6 +161,7 @@ fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
     };
     // a shape without its Jacobian is not a result to report as one
     let jac = tip_jacobian(&params, &input, &s).context("the tip Jacobian")?;
+    common::report_json(&s)?;
     let mm = |v: &Vector3<f64>| [v[0] * 1e3, v[1] * 1e3, v[2] * 1e3];
     let report = json!({
         "status": "converged",

@@ -72,22 +72,16 @@ pub struct DemoArgs {
     out: PathBuf,
 }
 
-fn report_json(r: &CatheterTrackReport) -> serde_json::Value {
-    json!({
-        "trajectory": "cube",
-        "closed_loop": r.config.closed_loop,
-        "disturbance": format!("{:?}", r.config.disturbance),
-        "mean_error_mm": r.mean_error_mm,
-        "max_error_mm": r.max_error_mm,
-        "final_error_mm": r.final_error_mm,
-        "mean_update_ms": r.mean_update_ms,
-        "mean_horizon": r.mean_horizon,
-        "limited_updates": r.limited_updates,
-        "frames": r.samples.len(),
-        "config": r.config,
-        "units": {"t": "s", "target": "m", "tip": "m", "controls": "[L m, Bx T, By T, Bz T]", "disturbance": "m"},
-        "samples": r.samples,
-    })
+/// The cube run's JSON: the report's fields (checked finite), its trajectory, loop, disturbance
+/// form, frame count and units.
+fn report_json(r: &CatheterTrackReport) -> anyhow::Result<serde_json::Value> {
+    let mut v = crate::common::report_json(r)?;
+    v["trajectory"] = json!("cube");
+    v["closed_loop"] = json!(r.config.closed_loop);
+    v["disturbance"] = json!(format!("{:?}", r.config.disturbance));
+    v["frames"] = json!(r.samples.len());
+    v["units"] = json!({"t": "s", "target": "m", "tip": "m", "controls": "[L m, Bx T, By T, Bz T]", "disturbance": "m"});
+    Ok(v)
 }
 
 fn run(config: &CatheterTrackConfig) -> anyhow::Result<CatheterTrackReport> {
@@ -141,7 +135,7 @@ pub fn track(args: &TrackArgs) -> anyhow::Result<()> {
         r.mean_update_ms
     );
     match &args.json {
-        Some(t) => write_json(t, &report_json(&r))?,
+        Some(t) => write_json(t, &report_json(&r)?)?,
         None => crate::common::print_stdout(&format!(
             "{}",
             json!({"mean_error_mm": r.mean_error_mm, "max_error_mm": r.max_error_mm,
@@ -186,7 +180,7 @@ fn track_rig(args: &TrackArgs, base: &CatheterTrackConfig, file: &Path) -> anyho
         r.missed_frames,
         r.wall_seconds
     );
-    let mut out = report_json(&r.track);
+    let mut out = report_json(&r.track)?;
     if let Some(map) = out.as_object_mut() {
         map.insert(
             "rig".into(),
@@ -231,7 +225,7 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<()> {
         };
         let r = run(&config)?;
         let name = if closed { "closed_loop" } else { "open_loop" };
-        write_json(&args.out.join(format!("{name}.json")), &report_json(&r))?;
+        write_json(&args.out.join(format!("{name}.json")), &report_json(&r)?)?;
         note!(
             "{name:>11}: mean {:.3} mm, max {:.3} mm, final {:.3} mm, {:.3} ms/update",
             r.mean_error_mm,
@@ -417,8 +411,8 @@ fn track_emns(
         "max_force_n": r.max_force_n,
         "saturated_commands": r.saturated_commands,
         "unsettled_frames": r.unsettled_frames,
-        "emns": report_json(&r.emns),
-        "uniform": report_json(&r.uniform),
+        "emns": report_json(&r.emns)?,
+        "uniform": report_json(&r.uniform)?,
     });
     match &args.json {
         Some(t) => write_json(t, &value)?,

@@ -54,7 +54,7 @@ pub(crate) fn run(args: &CompareArgs) -> anyhow::Result<()> {
         show(&report.binm)
     );
     if let Some(target) = &args.json {
-        crate::write_json(target, &serde_json::to_value(&report)?)?;
+        crate::write_json(target, &crate::common::report_json(&report)?)?;
     }
     Ok(())
 }

@@ -115,7 +115,7 @@ pub(crate) fn run(args: &IdentifyArgs) -> anyhow::Result<()> {
         report.em_wall_seconds * 1e3
     );
     if let Some(target) = &args.json {
-        let mut value = serde_json::to_value(&report)?;
+        let mut value = crate::common::report_json(&report)?;
         value["rms_position_error_mm"] = json!(report.rms_position_error_mm);
         value["wall_seconds"] = json!(report.em_wall_seconds);
         crate::write_json(target, &value)?;

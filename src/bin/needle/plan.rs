@@ -154,9 +154,9 @@ pub(crate) fn run(args: &PlanArgs) -> anyhow::Result<()> {
                 p.binding_limit.name(),
                 p.total_turn_rad.to_degrees(),
                 p.end_error_m * 1e3,
-                p.min_clearance_m * 1e3,
+                p.min_clearance_m.map_or(f64::INFINITY, |c| c * 1e3),
             );
-            let mut value = serde_json::to_value(&p)?;
+            let mut value = crate::common::report_json(&p)?;
             value["status"] = "planned".into();
             // the JSON first: a plot that fails must not lose the plan
             crate::write_json(&args.json, &value)?;

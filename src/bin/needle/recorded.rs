@@ -166,7 +166,7 @@ pub(crate) fn identify(
     let fit = fit_recorded(&data, settings);
     bar.finish_and_clear();
     let fit = fit?;
-    let mut report = serde_json::to_value(&fit)?;
+    let mut report = crate::common::report_json(&fit)?;
     report["wall_seconds"] = json!(start.elapsed().as_secs_f64());
     report["model"] = json!(settings.model);
     report["data"] = json!(path);

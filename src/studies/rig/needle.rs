@@ -155,8 +155,9 @@ pub fn run_track_rig(
         late_steps: summary.late_steps,
         camera_readings: summary.sensors[0].accepted,
         rejected_readings: summary.sensors[0].rejected(),
-        avg_error_mm: stats.avg,
-        final_error_mm: stats.final_error,
+        // no true tip (a real rig): no error to report, said so
+        avg_error_mm: (!errors.is_empty()).then_some(stats.avg),
+        final_error_mm: (!errors.is_empty()).then_some(stats.final_error),
         errors_mm: errors,
         slicer_failures,
         wall_seconds: wall.elapsed().as_secs_f64(),
@@ -174,10 +175,10 @@ pub struct RigTrackReport {
     pub camera_readings: usize,
     /// Camera readings rejected.
     pub rejected_readings: usize,
-    /// Mean error of the true tip against the target, mm (NaN without a true tip).
-    pub avg_error_mm: f64,
-    /// Error at the end, mm.
-    pub final_error_mm: f64,
+    /// Mean error of the true tip against the target, mm (`None` without a true tip).
+    pub avg_error_mm: Option<f64>,
+    /// Error at the end, mm (`None` without a true tip).
+    pub final_error_mm: Option<f64>,
     /// Error per control step, mm.
     pub errors_mm: Vec<f64>,
     /// Steps whose frames to 3D Slicer could not be sent (the run went on).
