@@ -261,6 +261,7 @@ impl RecordedData {
             inner: reader,
             left: limits.max_bytes,
             max: limits.max_bytes,
+            line: 0,
         };
         let mut csv = csv::ReaderBuilder::new()
             .has_headers(true)
@@ -599,11 +600,16 @@ impl RecordedData {
     }
 }
 
-/// A reader that fails, instead of ending, once more than `max` bytes would be read.
+/// Longest line of a recorded CSV, bytes.
+const MAX_LINE_BYTES: usize = 1 << 16;
+
+/// A reader that fails, instead of ending, once more than `max` bytes would be read or a line
+/// grows past [`MAX_LINE_BYTES`].
 struct Bounded<R> {
     inner: R,
     left: u64,
     max: u64,
+    line: usize,
 }
 
 impl<R: Read> Read for Bounded<R> {
@@ -624,6 +630,20 @@ impl<R: Read> Read for Bounded<R> {
             .min(usize::try_from(self.left).unwrap_or(usize::MAX));
         let got = self.inner.read(&mut buf[..n])?;
         self.left = self.left.saturating_sub(got as u64);
+        // a line (a CSV record) is short: a file without line ends is not a CSV, and the CSV
+        // reader would hold all of it as one field
+        for b in &buf[..got] {
+            if *b == b'\n' {
+                self.line = 0;
+            } else {
+                self.line += 1;
+                if self.line > MAX_LINE_BYTES {
+                    return Err(std::io::Error::other(format!(
+                        "a line longer than {MAX_LINE_BYTES} bytes: not a recorded CSV"
+                    )));
+                }
+            }
+        }
         Ok(got)
     }
 }

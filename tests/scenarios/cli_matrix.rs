@@ -123,6 +123,12 @@ fn every_bad_input_is_a_usage_or_runtime_error() {
         (needle, vec!["identify", "--data", folder], 1, folder),
         (
             needle,
+            vec!["identify", "--data", "/dev/zero"],
+            1,
+            "not a recorded CSV",
+        ),
+        (
+            needle,
             vec!["identify", "--simulate", "--json", "/proc/steer/x.json"],
             1,
             "/proc/steer/x.json",
