@@ -72,6 +72,9 @@ pub enum StudyError {
     /// Invalid study configuration.
     #[error("invalid study configuration: {0}")]
     Config(String),
+    /// A data file that cannot be used: the message names the file, line and column.
+    #[error("{0}")]
+    Input(String),
     /// Truth simulation failed.
     #[error("truth simulation: {0}")]
     Integration(#[from] IntegrationError),

@@ -215,7 +215,7 @@ impl RecordedData {
     /// Reads a recorded CSV file.
     ///
     /// # Errors
-    /// [`StudyError::Data`] naming the file, line and column: a missing, unknown, repeated or
+    /// [`StudyError::Input`] naming the file, line and column: a missing, unknown, repeated or
     /// misnamed column, a unit that is not the expected one (or a convertible one), a number
     /// that is not finite, a row out of time order, a repeated time, a measurement before the
     /// first control, a partly filled sensor, too few rows, or a file over the limits.
@@ -224,7 +224,7 @@ impl RecordedData {
     /// See [`RecordedData::read`].
     pub fn load(path: &Path, limits: &RecordedLimits) -> Result<Self, StudyError> {
         let file = std::fs::File::open(path)
-            .map_err(|e| StudyError::Config(format!("{}: {e}", path.display())))?;
+            .map_err(|e| StudyError::Input(format!("{}: {e}", path.display())))?;
         Self::read(file, &path.display().to_string(), limits)
     }
 
@@ -251,7 +251,7 @@ impl RecordedData {
         limits: &RecordedLimits,
     ) -> Result<Self, StudyError> {
         let at = |line: u64, column: usize, why: String| {
-            StudyError::Config(if column == 0 {
+            StudyError::Input(if column == 0 {
                 format!("{source}:{line}: {why}")
             } else {
                 format!("{source}:{line}:{column}: {why}")
@@ -447,13 +447,13 @@ impl RecordedData {
             }
         }
         if inputs.times.len() < 2 {
-            return Err(StudyError::Config(format!(
+            return Err(StudyError::Input(format!(
                 "{source}: {} input rows; at least 2 are needed (the controls from start to end)",
                 inputs.times.len()
             )));
         }
         if log.records.len() < MIN_MEASUREMENT_ROWS {
-            return Err(StudyError::Config(format!(
+            return Err(StudyError::Input(format!(
                 "{source}: {} measurement rows; a fit needs at least {MIN_MEASUREMENT_ROWS} (it estimates the parameter, Q and R)",
                 log.records.len()
             )));
@@ -700,7 +700,7 @@ impl RecordedFitSettings {
         let g = self.parameter_guess;
         if !(g.is_finite() && (1e-6..=1e6).contains(&g)) {
             return bad(format!(
-                "the parameter guess {g} 1/m must lie in [1e-6, 1e6] 1/m"
+                "the parameter guess {g:?} 1/m must lie in [1e-6, 1e6] 1/m"
             ));
         }
         if self.max_iterations == 0 || self.ieks_passes == 0 {
@@ -711,7 +711,7 @@ impl RecordedFitSettings {
             ("ieks tolerance", self.ieks_tolerance),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return bad(format!("the {name} {v} must be finite and > 0"));
+                return bad(format!("the {name} {v:?} must be finite and > 0"));
             }
         }
         Ok(())

@@ -406,7 +406,7 @@ fn validate(params: &CatheterParams, input: &CatheterInput) -> Result<(), Cathet
     let [l_min, l_max] = LENGTH_RANGE_M;
     if !(input.length.is_finite() && (l_min..=l_max).contains(&input.length)) {
         return bad(format!(
-            "free length L = {} m must lie in [{l_min}, {l_max}] m",
+            "free length L = {:?} m must lie in [{l_min:?}, {l_max:?}] m",
             input.length
         ));
     }
@@ -431,7 +431,7 @@ fn validate(params: &CatheterParams, input: &CatheterInput) -> Result<(), Cathet
     ] {
         if !(v.is_finite() && (k_min..=k_max).contains(&v)) {
             return bad(format!(
-                "stiffness {name} = {v} must lie in [{k_min}, {k_max}] (N m² or N)"
+                "stiffness {name} = {v:?} must lie in [{k_min:?}, {k_max:?}] (N m² or N)"
             ));
         }
     }
@@ -450,7 +450,7 @@ fn validate(params: &CatheterParams, input: &CatheterInput) -> Result<(), Cathet
         && params.magnet_length <= input.length)
     {
         return bad(format!(
-            "magnet length {} m must lie in [0, L = {} m]",
+            "magnet length {:?} m must lie in [0, L = {:?} m]",
             params.magnet_length, input.length
         ));
     }
@@ -484,7 +484,7 @@ impl SolveSettings {
     pub fn validate(&self) -> Result<(), CatheterError> {
         if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
             return Err(CatheterError::InvalidInput(format!(
-                "solver tolerance {} must be finite and > 0",
+                "solver tolerance {:?} must be finite and > 0",
                 self.tolerance
             )));
         }
