@@ -26,6 +26,13 @@ fn bench_camera(c: &mut Criterion) {
     c.bench_function("detect_tip_640x480", |b| {
         b.iter(|| detect_tip(black_box(&frame), &settings))
     });
+    let raw = DetectSettings {
+        opening: false,
+        ..settings
+    };
+    c.bench_function("detect_tip_640x480_without_opening", |b| {
+        b.iter(|| detect_tip(black_box(&frame), &raw))
+    });
 }
 
 criterion_group!(benches, bench_camera);

@@ -71,6 +71,53 @@ fn the_tip_is_found_to_a_third_of_a_pixel_at_five_grey_levels_of_noise() {
     assert!(rms <= 0.3, "{rms} px RMS");
 }
 
+/// Dark specks and a 2-pixel hair from the tip (dust on the phantom): the opening removes them
+/// from the mask, so the tip is not moved to the hair's end (the hair's grey levels still bias
+/// the sub-pixel refinement where it joins: the opening cleans the mask, not the image).
+#[test]
+fn the_opening_keeps_specks_and_a_hair_off_the_tip() {
+    let (cam, _) = rig();
+    let (tip, heading) = (Vector3::new(0.004, 0.002, 0.0), Vector3::new(1.0, 0.1, 0.0));
+    let (mut frame, truth) = render_needle(&cam, &needle(tip, heading), &RenderSettings::default());
+    let truth = truth.unwrap();
+    let w = frame.width;
+    let (tx, ty) = (truth.x.round() as usize, truth.y.round() as usize);
+    // a hair 2 px wide leaving the tip forward at 45°, 20 px long
+    for k in 0..22 {
+        for t in 0..2 {
+            frame.data[(ty + k + t) * w + tx + k] = 40;
+        }
+    }
+    // specks of 2 × 2 px scattered over the frame
+    let mut rng = StdRng::seed_from_u64(9);
+    for _ in 0..200 {
+        let (x, y) = (
+            rng.random_range(1..w - 3),
+            rng.random_range(1..frame.height - 3),
+        );
+        for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+            frame.data[(y + dy) * w + x + dx] = 40;
+        }
+    }
+    let opened = detect_tip(&frame, &DetectSettings::default()).unwrap();
+    let raw = detect_tip(
+        &frame,
+        &DetectSettings {
+            opening: false,
+            ..DetectSettings::default()
+        },
+    );
+    let raw_error = raw.map_or(f64::NAN, |d| (d.tip - truth).norm());
+    eprintln!(
+        "tip error with the opening {:.3} px, without {raw_error:.3} px",
+        (opened.tip - truth).norm()
+    );
+    // without it the hair is the needle's tip (26.5 px off); with it the mask is the needle's,
+    // and the hair's grey levels where it joins cost about a pixel (1.04 px measured)
+    assert!((opened.tip - truth).norm() < 1.5);
+    assert!(raw_error > 10.0, "{raw_error}");
+}
+
 #[test]
 fn two_views_give_the_tip_to_a_tenth_of_a_millimetre() {
     let (left, right) = rig();

@@ -22,6 +22,9 @@ pub struct DetectSettings {
     /// Roughly where the needle points in the image (the insertion direction); the tip is its
     /// extreme point this way.
     pub direction: Vector2<f64>,
+    /// Open the thresholded mask (3 × 3 erosion, then dilation) before the components: specks
+    /// and one-pixel bridges of noise go, the needle (wider than 3 px) stays.
+    pub opening: bool,
 }
 
 impl Default for DetectSettings {
@@ -30,8 +33,38 @@ impl Default for DetectSettings {
             dark_needle: true,
             min_area: 30,
             direction: Vector2::x(),
+            opening: true,
         }
     }
+}
+
+/// The pixels above `threshold`, opened by a 3 × 3 square when `opening` (erosion, then
+/// dilation); the work is over the foreground pixels only, which are few.
+fn foreground(diff: &[u8], w: usize, h: usize, threshold: u8, opening: bool) -> Vec<bool> {
+    let raw: Vec<bool> = diff.iter().map(|p| *p > threshold).collect();
+    if !opening {
+        return raw;
+    }
+    let around = |i: usize| {
+        let (x, y) = (i % w, i / w);
+        let (x0, x1) = (x.saturating_sub(1), (x + 1).min(w - 1));
+        let (y0, y1) = (y.saturating_sub(1), (y + 1).min(h - 1));
+        (y0..=y1).flat_map(move |yy| (x0..=x1).map(move |xx| yy * w + xx))
+    };
+    let interior = |i: usize| {
+        let (x, y) = (i % w, i / w);
+        x > 0 && y > 0 && x + 1 < w && y + 1 < h
+    };
+    let mut opened = vec![false; raw.len()];
+    for (i, _) in raw.iter().enumerate().filter(|(_, f)| **f) {
+        // eroded: the whole 3 × 3 square is foreground; dilated: its square is set
+        if interior(i) && around(i).all(|j| raw[j]) {
+            for j in around(i) {
+                opened[j] = true;
+            }
+        }
+    }
+    opened
 }
 
 /// A detected tip.
@@ -171,13 +204,14 @@ pub fn detect_tip(img: &GreyImage, s: &DetectSettings) -> Result<TipDetection, C
     let (w, h) = (img.width, img.height);
     let diff = contrast(img, s.dark_needle);
     let threshold = otsu(&diff);
-    let fg = |p: u8| p > threshold;
+    let mask = foreground(&diff, w, h, threshold, s.opening);
+    let fg = |i: usize| mask[i];
     // two-pass labelling with union-find, 8-connected
     let mut labels = vec![0u32; w * h];
     let mut parent: Vec<u32> = vec![0];
     for y in 0..h {
         for x in 0..w {
-            if !fg(diff[y * w + x]) {
+            if !fg(y * w + x) {
                 continue;
             }
             let mut neighbours = [0u32; 4];
