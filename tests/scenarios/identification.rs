@@ -64,16 +64,7 @@ fn bicycle_model_reports_its_singularity_on_t2_naive() {
 fn simulate_then_identify_from_the_csv_file() {
     let dir = std::env::temp_dir().join(format!("steer_identify_{}", std::process::id()));
     let data = dir.join("needle.csv");
-    let sim = Command::new(env!("CARGO_BIN_EXE_needle"))
-        .args(["simulate", "--trajectory", "t2", "--out"])
-        .arg(&data)
-        .output()
-        .unwrap();
-    assert!(
-        sim.status.success(),
-        "{}",
-        String::from_utf8_lossy(&sim.stderr)
-    );
+    crate::recorded::simulate_into(&data);
     let out = Command::new(env!("CARGO_BIN_EXE_needle"))
         .args([
             "identify",

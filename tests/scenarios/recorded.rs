@@ -13,12 +13,12 @@ fn folder(name: &str) -> PathBuf {
     dir
 }
 
-/// `needle simulate`'s camera-and-field file (the thesis's rig, κ = 10).
-fn simulated(dir: &Path) -> String {
-    let file = dir.join("needle.csv");
+/// Runs `needle simulate --trajectory t2` (the thesis's rig: camera and field, κ = 10) into
+/// `file`.
+pub(crate) fn simulate_into(file: &Path) {
     let sim = Command::new(env!("CARGO_BIN_EXE_needle"))
         .args(["simulate", "--trajectory", "t2", "--out"])
-        .arg(&file)
+        .arg(file)
         .output()
         .unwrap();
     assert!(
@@ -26,6 +26,12 @@ fn simulated(dir: &Path) -> String {
         "{}",
         String::from_utf8_lossy(&sim.stderr)
     );
+}
+
+/// `needle simulate`'s camera-and-field file as text.
+fn simulated(dir: &Path) -> String {
+    let file = dir.join("needle.csv");
+    simulate_into(&file);
     std::fs::read_to_string(file).unwrap()
 }
 
