@@ -45,17 +45,10 @@ struct ScheduleFields<const NU: usize> {
 impl<const NU: usize> TryFrom<ScheduleFields<NU>> for InputSchedule<NU> {
     type Error = DataError;
     fn try_from(f: ScheduleFields<NU>) -> Result<Self, DataError> {
-        if f.times.len() != f.values.len() {
-            return Err(DataError::Invalid(format!(
-                "input schedule: {} times and {} values",
-                f.times.len(),
-                f.values.len()
-            )));
-        }
         let mut s = Self::new();
-        for (t, u) in f.times.into_iter().zip(f.values) {
-            s.push(t, u)?;
-        }
+        crate::trajectory::rebuild(("input schedule", "values"), f.times, f.values, |t, u| {
+            s.push(t, u)
+        })?;
         Ok(s)
     }
 }

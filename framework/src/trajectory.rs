@@ -64,19 +64,33 @@ struct TrajectoryFields<const NX: usize> {
 impl<const NX: usize> TryFrom<TrajectoryFields<NX>> for Trajectory<NX> {
     type Error = DataError;
     fn try_from(f: TrajectoryFields<NX>) -> Result<Self, DataError> {
-        if f.times.len() != f.states.len() {
-            return Err(DataError::Invalid(format!(
-                "trajectory: {} times and {} states",
-                f.times.len(),
-                f.states.len()
-            )));
-        }
         let mut tr = Self::new();
-        for (t, x) in f.times.into_iter().zip(f.states) {
-            tr.push(t, x)?;
-        }
+        rebuild(("trajectory", "states"), f.times, f.states, |t, x| {
+            tr.push(t, x)
+        })?;
         Ok(tr)
     }
+}
+
+/// Feeds a series read from a file to its checked `push`, sample by sample, after checking
+/// that there are as many values as times (`what`: the series' name and its values' noun).
+pub(crate) fn rebuild<V>(
+    (what, values_noun): (&str, &str),
+    times: Vec<f64>,
+    values: Vec<V>,
+    mut push: impl FnMut(f64, V) -> Result<(), DataError>,
+) -> Result<(), DataError> {
+    if times.len() != values.len() {
+        return Err(DataError::Invalid(format!(
+            "{what}: {} times and {} {values_noun}",
+            times.len(),
+            values.len()
+        )));
+    }
+    times
+        .into_iter()
+        .zip(values)
+        .try_for_each(|(t, v)| push(t, v))
 }
 
 impl<const NX: usize> Trajectory<NX> {

@@ -137,8 +137,10 @@ impl MonteCarloSummary {
                     i + 1
                 ));
             }
-            let last = seen.len() - 1;
-            let slot = &mut seen[usize::try_from(k).unwrap_or(usize::MAX).min(last)];
+            // `check` holds k < n = seen.len()
+            let Some(slot) = usize::try_from(k).ok().and_then(|k| seen.get_mut(k)) else {
+                return bad(format!("shard {k}/{n} is out of range"));
+            };
             if let Some(j) = slot {
                 return bad(format!(
                     "shard {k}/{n} is given twice (summaries {} and {})",

@@ -209,6 +209,8 @@ struct Present {
     schema: usize,
     /// Which CSV column holds each output, in the schema's order.
     columns: Vec<usize>,
+    /// The field's direction is written as a field (T, mT, µT): each row is normalized.
+    as_field: Option<bool>,
 }
 
 impl RecordedData {
@@ -407,11 +409,8 @@ impl RecordedData {
                 }
                 last_per_channel[channel] = (t, line);
                 let mut value: Vec<f64> = v.iter().map(|x| x.unwrap_or(f64::NAN)).collect();
-                if SCHEMA[present[channel].schema]
-                    .1
-                    .iter()
-                    .any(|(_, q)| *q == Quantity::FieldDirection)
-                {
+                if present[channel].as_field == Some(true) {
+                    // a field in T: the sensor model measures its direction
                     let norm = value.iter().map(|x| x * x).sum::<f64>().sqrt();
                     if norm.is_nan() || norm <= 0.0 {
                         return Err(at(
@@ -420,9 +419,7 @@ impl RecordedData {
                             "the field is zero: its direction is undefined".into(),
                         ));
                     }
-                    if (norm - 1.0).abs() > 1e-3 {
-                        value.iter_mut().for_each(|x| *x /= norm);
-                    }
+                    value.iter_mut().for_each(|x| *x /= norm);
                 }
                 if channel == input_channel {
                     inputs
@@ -563,6 +560,7 @@ impl RecordedData {
                     present.push(Present {
                         schema,
                         columns: vec![usize::MAX; outputs.len()],
+                        as_field: None,
                     });
                     present.len() - 1
                 }
@@ -578,6 +576,20 @@ impl RecordedData {
                 ));
             }
             present[channel].columns[k] = j;
+            if quantity == Quantity::FieldDirection {
+                let as_field = !matches!(unit.trim(), "" | "1");
+                match present[channel].as_field {
+                    Some(other) if other != as_field => {
+                        return Err((
+                            j + 1,
+                            format!(
+                                "`{cell}`: write all of `{sensor}`'s columns as a direction or all as a field"
+                            ),
+                        ));
+                    }
+                    _ => present[channel].as_field = Some(as_field),
+                }
+            }
             uses[j] = Some(ColumnUse {
                 channel,
                 output: k,

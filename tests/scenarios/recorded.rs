@@ -190,6 +190,10 @@ fn wrong_columns_and_units_are_refused_naming_the_column() {
         (rows(",camera.px [m]", ",1"), "`camera.py` is missing"),
         (rows(",lidar.x [m]", ",1"), "unknown sensor `lidar`"),
         (
+            rows(",field.Bx [mT],field.By,field.Bz", ",1,0,0"),
+            "run.csv:1:7: `field.By`: write all of `field`'s columns as a direction or all as a field",
+        ),
+        (
             rows(",camera.px [m],camera.py [m]", ",1,"),
             "run.csv:2:7: sensor `camera` is only partly filled",
         ),

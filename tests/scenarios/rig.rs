@@ -162,6 +162,16 @@ fn a_stalled_camera_and_a_device_fault_stop_the_rig_safely() {
     assert!(served.stopped);
 }
 
+/// The in-process error `a` and the error over the rig `b` agree within 0.1 mm (mm, printed
+/// with the late steps).
+fn agree(what: &str, a: f64, b: f64, late_steps: usize) {
+    eprintln!("{what}: in process {a:.4} mm, over the rig {b:.4} mm; {late_steps} late steps");
+    assert!(
+        (a - b).abs() < 0.1,
+        "in process {a} mm, over the rig {b} mm"
+    );
+}
+
 /// A rig file of the repository, bound to free ports (tests run side by side).
 fn repo_rig(name: &str) -> RigFile {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -257,14 +267,11 @@ fn the_catheter_through_the_rigs_emns_matches_the_in_process_emns_loop() {
     .unwrap();
     let (over, served) = catheter_over(rig, &config);
     assert!(served.stopped);
-    let (a, b) = (in_process.emns.mean_error_mm, over.track.mean_error_mm);
-    eprintln!(
-        "catheter through the OctoMag: in process {a:.4} mm, over the rig {b:.4} mm; {} late steps",
-        over.late_steps
-    );
-    assert!(
-        (a - b).abs() < 0.1,
-        "in process {a} mm, over the rig {b} mm"
+    agree(
+        "catheter through the OctoMag",
+        in_process.emns.mean_error_mm,
+        over.track.mean_error_mm,
+        over.late_steps,
     );
 }
 
@@ -340,14 +347,11 @@ fn the_needle_through_an_emns_rig_matches_the_in_process_emns_loop() {
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let served = sim.join().unwrap().unwrap();
     assert!(served.stopped);
-    let (a, b) = (in_process.emns.avg_error_mm, over.avg_error_mm.unwrap());
-    eprintln!(
-        "needle through the coils: in process {a:.4} mm, over the rig {b:.4} mm; {} late steps",
-        over.late_steps
-    );
-    assert!(
-        (a - b).abs() < 0.1,
-        "in process {a} mm, over the rig {b} mm"
+    agree(
+        "needle through the coils",
+        in_process.emns.avg_error_mm,
+        over.avg_error_mm.unwrap(),
+        over.late_steps,
     );
 }
 

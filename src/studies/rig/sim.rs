@@ -281,7 +281,11 @@ struct CameraNode {
 }
 
 impl CameraNode {
-    fn publish(&mut self, t: f64, shaft: &[Vector3<f64>; 2], frame: usize, seed: u64) {
+    /// Renders and sends both views to every viewer; `false` (nothing rendered) without one.
+    fn publish(&mut self, t: f64, shaft: &[Vector3<f64>; 2], frame: usize, seed: u64) -> bool {
+        if self.viewers.iter().all(Option::is_none) {
+            return false;
+        }
         let look = RenderSettings {
             seed: seed.wrapping_add(frame as u64),
             ..RenderSettings::default()
@@ -307,6 +311,7 @@ impl CameraNode {
                 }
             }
         }
+        true
     }
 }
 
@@ -406,8 +411,9 @@ fn serve(
                 t: f.t,
                 value: SVector::from(seen),
             });
-            if let Some(node) = cameras.as_mut() {
-                node.publish(f.t, &f.shaft, report.camera_frames, rig.simulation.seed);
+            if let Some(node) = cameras.as_mut()
+                && node.publish(f.t, &f.shaft, report.camera_frames, rig.simulation.seed)
+            {
                 report.camera_frames += 1;
             }
         }
