@@ -32,8 +32,34 @@ pub struct PathPoint {
 pub trait Path: Send + Sync {
     /// Total length, m.
     fn length(&self) -> f64;
-    /// The point at arc length `sigma` (clamped to `[0, length]`).
+    /// The point at arc length `sigma` (clamped to `[0, length]`). A NaN `sigma` gives a NaN
+    /// point, which the control laws refuse as an input error; [`Path::point`] refuses it here.
     fn at(&self, sigma: f64) -> PathPoint;
+
+    /// [`Path::at`], checked: a non-finite `sigma` is an error, never a NaN point or a clamp.
+    ///
+    /// # Errors
+    /// [`ControlError::Input`] for a non-finite `sigma`.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::Vector3;
+    /// use steer_controllers::paths::{Path, Spline};
+    /// let s = Spline::through(&[Vector3::zeros(), Vector3::new(0.0, 0.01, 0.02), Vector3::new(0.0, 0.0, 0.04)])?;
+    /// assert!(s.point(f64::NAN).is_err());
+    /// assert!((s.point(s.length())?.p.z - 0.04).abs() < 1e-12);
+    /// # Ok::<(), steer_controllers::ControlError>(())
+    /// ```
+    fn point(&self, sigma: f64) -> Result<PathPoint, ControlError> {
+        if sigma.is_finite() {
+            Ok(self.at(sigma))
+        } else {
+            Err(invalid(
+                "arc length",
+                format!("must be finite, got {sigma}"),
+            ))
+        }
+    }
 
     /// The reference at time `t` when the path is followed from its start at speed `v_d` (m/s);
     /// after the end the target stays at the end point (`v_d = 0`).

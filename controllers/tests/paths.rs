@@ -67,3 +67,34 @@ fn rounded_cube_is_continuous_with_bounded_curvature() {
     }
     assert!((c.at(c.length()).p).norm() < 1e-12); // the tour closes at the origin
 }
+
+#[test]
+fn a_nan_arc_length_is_refused_by_the_path_and_by_the_control_law() {
+    use steer_controllers::{ControlError, LyapunovController, LyapunovSettings};
+    let s = Spline::through(&[
+        Vector3::zeros(),
+        Vector3::new(0.0, 0.01, 0.02),
+        Vector3::new(0.0, 0.0, 0.04),
+    ])
+    .unwrap();
+    for sigma in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        assert!(
+            matches!(
+                s.point(sigma),
+                Err(ControlError::Input {
+                    what: "arc length",
+                    ..
+                })
+            ),
+            "σ = {sigma}"
+        );
+    }
+    // the unchecked point is NaN, and the control law refuses a NaN reference by name
+    let reference = s.reference(f64::NAN, 1e-3);
+    assert!(reference.p.x.is_nan());
+    let law = LyapunovController::new(LyapunovSettings::for_duration(40.0)).unwrap();
+    let e = law
+        .control(&Vector3::zeros(), &Vector3::z(), &reference, 10.0, 0.01)
+        .unwrap_err();
+    assert!(e.to_string().contains("reference position"), "{e}");
+}

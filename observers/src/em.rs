@@ -21,6 +21,7 @@ use steer_framework::{
 };
 
 use crate::augment::{Augmented, AugmentedSensor};
+use crate::em_progress::EmProgress;
 use crate::{
     EkfSettings, EstimationError, InitialConditionSettings, ProcessNoise, StateSpaceModel,
     TimeGrid, iterated::initial_condition_on_grid,
@@ -157,6 +158,9 @@ pub struct EmSettings {
     pub initial_condition: InitialConditionSettings,
     /// EKF settings.
     pub ekf: EkfSettings,
+    /// Called after every iteration (default: nothing), e.g. for a progress bar.
+    #[serde(skip)]
+    pub progress: EmProgress,
 }
 
 impl Default for EmSettings {
@@ -173,6 +177,7 @@ impl Default for EmSettings {
             estimate: EmVariables::default(),
             initial_condition: InitialConditionSettings::default(),
             ekf: EkfSettings::default(),
+            progress: EmProgress::default(),
         }
     }
 }
@@ -727,6 +732,9 @@ where
             r: r_new.clone(),
             ieks_passes: e.passes,
         });
+        if let Some(record) = result.history.last() {
+            settings.progress.report(result.history.len(), record);
+        }
         q = q_new;
         r = r_new;
         let mut next_mean = x0a;

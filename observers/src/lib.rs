@@ -23,6 +23,7 @@
 mod augment;
 mod ekf;
 mod em;
+mod em_progress;
 mod error;
 mod filter;
 mod grid;
@@ -40,6 +41,7 @@ mod ukf;
 pub use augment::Augmented;
 pub use ekf::{Ekf, EkfSettings};
 pub use em::{EmIteration, EmResult, EmSettings, EmVariables, Structure, identify_augmented};
+pub use em_progress::EmProgress;
 pub use error::EstimationError;
 pub use filter::{Filter, Prediction, UpdateRecord};
 pub use grid::{TIME_MERGE_TOLERANCE, TimeGrid, substeps};

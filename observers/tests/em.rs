@@ -459,3 +459,55 @@ fn a_van_der_pol_fit_whose_likelihood_falls_stops_with_the_best_estimates() {
     assert!(best > last);
     assert!((fit.params[0] - 1.5).abs() < 0.15, "μ̂ = {}", fit.params[0]);
 }
+
+#[test]
+fn the_progress_hook_sees_every_iteration_as_the_history_records_it() {
+    use std::sync::{Arc, Mutex};
+    let (inputs, log) = data(200, 5);
+    let prior = Gaussian::new(SVector::from([0.0, 0.0]), SMatrix::identity()).unwrap();
+    let seen: Arc<Mutex<Vec<(usize, f64)>>> = Arc::default();
+    let sink = Arc::clone(&seen);
+    let settings = EmSettings {
+        max_iterations: 7,
+        tolerance: 1e-12,
+        progress: steer_observers::EmProgress::new(move |k, it| {
+            sink.lock().unwrap().push((k, it.log_likelihood));
+        }),
+        ..EmSettings::default()
+    };
+    let fit = em_fit(
+        &model(1e-1, 1.0),
+        &prior,
+        &SMatrix::zeros(),
+        0.0,
+        &inputs,
+        &log,
+        &settings,
+    )
+    .unwrap();
+    let seen = seen.lock().unwrap().clone();
+    // the hook is called once per recorded iteration, numbered from 1, with its record
+    let expected: Vec<(usize, f64)> = fit
+        .history
+        .iter()
+        .enumerate()
+        .map(|(i, h)| (i + 1, h.log_likelihood))
+        .collect();
+    assert_eq!(seen, expected);
+    assert_eq!(seen.len(), 7);
+    // the hook does not change the fit
+    let quiet = em_fit(
+        &model(1e-1, 1.0),
+        &prior,
+        &SMatrix::zeros(),
+        0.0,
+        &inputs,
+        &log,
+        &EmSettings {
+            progress: steer_observers::EmProgress::default(),
+            ..settings.clone()
+        },
+    )
+    .unwrap();
+    assert_eq!(quiet.q, fit.q);
+}

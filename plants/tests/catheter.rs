@@ -981,3 +981,43 @@ mod parameter_box {
         }
     }
 }
+
+#[test]
+fn a_tolerance_below_the_rounding_floor_stalls_with_what_to_change() {
+    // the clinical catheter at 150 mm, 1000 steps: the scaled residual bottoms out near 1e-15
+    // (rounding in the integration; it reaches 2e-15 with a 1e-14 tolerance). Asking for 1e-15
+    // must end as a stall naming the floor and a tolerance that works, not wander for 50
+    // iterations (it ended at a residual of 2.95 before) or report a bare "no convergence".
+    let p = CatheterParams {
+        steps: 1000,
+        ..CatheterParams::default_catheter()
+    };
+    let input = CatheterInput::new(0.15, Vector3::new(0.0, 0.01, 0.01));
+    let strict = SolveSettings {
+        tolerance: 1e-15,
+        ..SolveSettings::default()
+    };
+    let e = solve_with_continuation(&p, &input, 20, &strict).unwrap_err();
+    let CatheterError::Stalled {
+        residual,
+        tolerance,
+        ..
+    } = e
+    else {
+        panic!("{e:?}")
+    };
+    assert!((tolerance - 1e-15).abs() < 1e-30, "{tolerance:e}");
+    assert!(residual > 1e-15 && residual < 1e-13, "{residual:e}");
+    assert!(e.to_string().contains("loosen the tolerance"), "{e}");
+    assert_eq!(
+        e.outcome().reason(),
+        Some(steer_framework::Reason::NoProgress)
+    );
+    // the suggested tolerance solves
+    let suggested = SolveSettings {
+        tolerance: 10.0 * residual,
+        ..SolveSettings::default()
+    };
+    let s = solve_with_continuation(&p, &input, 20, &suggested).unwrap();
+    assert!(s.residual <= 10.0 * residual);
+}

@@ -38,6 +38,7 @@ pub use planning::{PlanStudyConfig, PlanStudyReport, PlannedInsertion, Spread, r
 pub use recorded::{
     MIN_MEASUREMENT_ROWS, MIN_SAMPLE_SPACING_S, RECORDED_INPUT, RecordedData, RecordedFit,
     RecordedFitSettings, RecordedLimits, RecordedNoise, UnitConversion, fit_recorded,
+    fit_recorded_with_progress,
 };
 pub use replay::{RECORDED_CAMERA, ReplayReport, run_track_replay};
 pub use rig::{
@@ -47,7 +48,8 @@ pub use rig::{
     run_catheter_track_rig, run_track_rig, serve_rig, spawn_rig,
 };
 pub use table21::{
-    EM_BYTES_PER_SAMPLE, MAX_EM_SAMPLES, NeedleModelKind, Table21Config, Table21Report, run_table21,
+    EM_BYTES_PER_SAMPLE, MAX_EM_SAMPLES, NeedleModelKind, Table21Config, Table21Report,
+    run_table21, run_table21_with_progress,
 };
 pub use table32::{MeanSd, Table32Config, Table32Report, Table32Row, run_table32};
 pub use tracking::{

@@ -11,7 +11,8 @@ use serde::Serialize;
 use steer_framework::measurements::{MeasurementLog, SensorChannel};
 use steer_framework::{Discretized, Gaussian, InputSchedule, Outcome, Plant, Rk4, Signal};
 use steer_observers::{
-    EmSettings, EstimationProblem, ProcessNoise, SensorModel, StateSpaceModel, Structure, identify,
+    EmProgress, EmSettings, EstimationProblem, ProcessNoise, SensorModel, StateSpaceModel,
+    Structure, identify,
 };
 use steer_plants::{BicycleNeedle, FieldSensor, FullState, MagneticNeedle, PositionCameraXY};
 
@@ -794,10 +795,25 @@ pub fn fit_recorded(
     data: &RecordedData,
     settings: &RecordedFitSettings,
 ) -> Result<RecordedFit, StudyError> {
+    fit_recorded_with_progress(data, settings, &EmProgress::default())
+}
+
+/// [`fit_recorded`], with `progress` called after every EM iteration.
+///
+/// # Errors
+/// As [`fit_recorded`].
+///
+/// # Example
+/// See [`RecordedFit`]; `fit_recorded_with_progress(&data, &settings, &EmProgress::new(|k, _| eprintln!("{k}")))`.
+pub fn fit_recorded_with_progress(
+    data: &RecordedData,
+    settings: &RecordedFitSettings,
+    progress: &EmProgress,
+) -> Result<RecordedFit, StudyError> {
     settings.validate()?;
     match settings.model {
-        NeedleModelKind::Mnm => fit_with(MagneticNeedle::default(), data, settings),
-        NeedleModelKind::Binm => fit_with(BicycleNeedle::default(), data, settings),
+        NeedleModelKind::Mnm => fit_with(MagneticNeedle::default(), data, settings, progress),
+        NeedleModelKind::Binm => fit_with(BicycleNeedle::default(), data, settings, progress),
     }
 }
 
@@ -811,6 +827,7 @@ fn fit_with<P>(
     plant: P,
     data: &RecordedData,
     s: &RecordedFitSettings,
+    progress: &EmProgress,
 ) -> Result<RecordedFit, StudyError>
 where
     P: Plant<9, 4, 1> + Copy + Send + Sync + 'static,
@@ -830,6 +847,7 @@ where
         tolerance: s.tolerance,
         q_structure: Structure::BlockScalar(3),
         r_structure: Structure::Scalar,
+        progress: progress.clone(),
         ..EmSettings::default()
     };
     em.initial_condition.tolerance = s.ieks_tolerance;

@@ -7,7 +7,8 @@ use nalgebra::{DMatrix, SMatrix, SVector};
 use serde::Serialize;
 use steer_framework::{Discretized, Gaussian, Outcome, Plant, Rk4};
 use steer_observers::{
-    EmSettings, EstimationProblem, ProcessNoise, SensorModel, StateSpaceModel, Structure, identify,
+    EmProgress, EmSettings, EstimationProblem, ProcessNoise, SensorModel, StateSpaceModel,
+    Structure, identify,
 };
 use steer_plants::{BicycleNeedle, FullState, MagneticNeedle};
 
@@ -187,6 +188,26 @@ pub fn run_table21(
     cfg: &Table21Config,
     model: NeedleModelKind,
 ) -> Result<Table21Report, StudyError> {
+    run_table21_with_progress(cfg, model, &EmProgress::default())
+}
+
+/// [`run_table21`], with `progress` called after every EM iteration.
+///
+/// # Errors
+/// As [`run_table21`].
+///
+/// # Example
+/// ```no_run
+/// use steer::studies::{run_table21_with_progress, NeedleModelKind};
+/// let progress = steer_observers::EmProgress::new(|k, it| eprintln!("iteration {k}: log-likelihood {}", it.log_likelihood));
+/// let report = run_table21_with_progress(&Default::default(), NeedleModelKind::Mnm, &progress)?;
+/// # Ok::<(), steer::studies::StudyError>(())
+/// ```
+pub fn run_table21_with_progress(
+    cfg: &Table21Config,
+    model: NeedleModelKind,
+    progress: &EmProgress,
+) -> Result<Table21Report, StudyError> {
     if cfg.samples < 3 {
         return Err(StudyError::Config(format!(
             "need at least 3 samples, got {}",
@@ -236,8 +257,8 @@ pub fn run_table21(
     )?;
     let start = Instant::now();
     let fitted = match model {
-        NeedleModelKind::Mnm => fit(MagneticNeedle::default(), cfg, &data)?,
-        NeedleModelKind::Binm => fit(BicycleNeedle::default(), cfg, &data)?,
+        NeedleModelKind::Mnm => fit(MagneticNeedle::default(), cfg, &data, progress)?,
+        NeedleModelKind::Binm => fit(BicycleNeedle::default(), cfg, &data, progress)?,
     };
     let em_wall_seconds = start.elapsed().as_secs_f64();
     let measured: Vec<SVector<f64, 9>> = data
@@ -323,6 +344,7 @@ fn fit<P>(
     plant: P,
     cfg: &Table21Config,
     data: &super::NeedleData,
+    progress: &EmProgress,
 ) -> Result<steer_observers::EmResult<9, 1>, StudyError>
 where
     P: Plant<9, 4, 1> + Copy + Send + Sync + 'static,
@@ -362,6 +384,7 @@ where
             tolerance: cfg.ieks_tolerance,
             max_passes: cfg.ieks_max_passes.max(1),
         },
+        progress: progress.clone(),
         ..EmSettings::default()
     };
     let problem = EstimationProblem::new(&model, &data.inputs, &data.log, 0.0, prior)?

@@ -120,6 +120,21 @@ pub enum CatheterError {
         /// Last scaled residual.
         residual: f64,
     },
+    /// Newton stalled above the tolerance: no step along its direction lowers the residual (the
+    /// floor that rounding in the integration sets for this rod and step count).
+    #[error(
+        "Newton stalled after {iterations} iterations at scaled residual {residual:e}, above the tolerance \
+         {tolerance:e}: no step along its direction lowers it; {hint}",
+        hint = stall_hint(*residual, *tolerance)
+    )]
+    Stalled {
+        /// Iterations run.
+        iterations: usize,
+        /// The lowest scaled residual reached.
+        residual: f64,
+        /// The tolerance asked for.
+        tolerance: f64,
+    },
     /// The Newton Jacobian of the shooting map was singular.
     #[error("singular shooting Jacobian at iteration {iterations} (scaled residual {residual:e})")]
     SingularJacobian {
@@ -128,6 +143,20 @@ pub enum CatheterError {
         /// Scaled residual there.
         residual: f64,
     },
+}
+
+/// What to change after a stall: near the tolerance it is rounding (loosen it, or integrate in
+/// fewer steps); far from it the guess is outside Newton's basin (ramp the loads in more steps).
+fn stall_hint(residual: f64, tolerance: f64) -> String {
+    if residual < 1e3 * tolerance {
+        format!(
+            "that is the floor rounding in the integration sets: loosen the tolerance to about {:e} \
+             or integrate in fewer steps",
+            10.0 * residual
+        )
+    } else {
+        "the start is outside Newton's basin: ramp the loads in more continuation steps".to_string()
+    }
 }
 
 impl CatheterError {
@@ -147,6 +176,12 @@ impl CatheterError {
     pub fn outcome(&self) -> Outcome {
         match self {
             Self::NoConvergence { residual, .. } if residual.is_finite() => Outcome::IterationLimit,
+            Self::Stalled { iterations, .. } => Outcome::diverged(
+                Reason::NoProgress,
+                self.to_string(),
+                Some(*iterations),
+                None,
+            ),
             Self::NoConvergence { iterations, .. } => {
                 Outcome::diverged(Reason::NonFinite, self.to_string(), Some(*iterations), None)
             }
@@ -578,7 +613,17 @@ pub fn solve(
             let (rt, et) =
                 residual_recording(params, input, &trial, full, &sc, Some(&mut trial_shape));
             let nt = rt.norm();
-            if nt < norm || alpha < 1e-4 {
+            // false for a NaN trial too
+            let lower = nt < norm;
+            if alpha < 1e-4 && !lower {
+                // no step along Newton's direction lowers the residual: the rounding floor
+                return Err(CatheterError::Stalled {
+                    iterations,
+                    residual: norm,
+                    tolerance: settings.tolerance,
+                });
+            }
+            if lower {
                 broyden_update(params, &mut sens, &(&trial - &x), &(&rt - &r), &end, &et);
                 x = trial;
                 r = rt;
@@ -683,8 +728,29 @@ pub fn solve_with_continuation(
     match ramp(params, input, n, settings, false) {
         Ok(s) => Ok(s),
         // a heavy long rod leaves Newton's basin under its own weight: ramp gravity too
-        Err(first) if gravity => ramp(params, input, n, settings, true).map_err(|_| first),
+        // when both fail, the one that came closer says more
+        Err(first) if gravity => ramp(params, input, n, settings, true).map_err(|second| {
+            if residual_of(&second) < residual_of(&first) {
+                second
+            } else {
+                first
+            }
+        }),
         Err(e) => Err(e),
+    }
+}
+
+/// The residual a failure reached (infinite when it has none).
+fn residual_of(e: &CatheterError) -> f64 {
+    match e {
+        CatheterError::NoConvergence { residual, .. }
+        | CatheterError::Stalled { residual, .. }
+        | CatheterError::SingularJacobian { residual, .. }
+            if residual.is_finite() =>
+        {
+            *residual
+        }
+        _ => f64::INFINITY,
     }
 }
 

@@ -5,7 +5,9 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use serde_json::json;
-use steer::studies::{NeedleModelKind, RecordedFitSettings, Table21Config, run_table21};
+use steer::studies::{
+    NeedleModelKind, RecordedFitSettings, Table21Config, run_table21_with_progress,
+};
 
 /// Options of `needle identify`.
 #[derive(Debug, Args)]
@@ -89,11 +91,11 @@ pub(crate) fn run(args: &IdentifyArgs) -> anyhow::Result<()> {
         ieks_max_passes: args.ieks_passes,
         ..Table21Config::default()
     };
-    let bar = crate::progress::spinner(&format!(
-        "EM on {} simulated samples (up to {} iterations)",
-        cfg.samples, cfg.max_iterations
-    ));
-    let report = run_table21(&cfg, args.model);
+    let (bar, progress) = em_bar(
+        &format!("EM on {} simulated samples", cfg.samples),
+        cfg.max_iterations,
+    );
+    let report = run_table21_with_progress(&cfg, args.model, &progress);
     bar.finish_and_clear();
     let report = report.context("identification study")?;
     note!(
@@ -121,4 +123,30 @@ pub(crate) fn run(args: &IdentifyArgs) -> anyhow::Result<()> {
         crate::write_json(target, &value)?;
     }
     Ok(())
+}
+
+/// A bar on stderr over EM's iterations (up to `max_iterations`) with the last log-likelihood,
+/// and the hook that advances it.
+pub(crate) fn em_bar(
+    message: &str,
+    max_iterations: usize,
+) -> (indicatif::ProgressBar, steer::observers::EmProgress) {
+    let bar = indicatif::ProgressBar::new(max_iterations as u64);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{spinner} {msg} [{bar:30}] {pos}/{len} iterations ({elapsed})",
+    ) {
+        bar.set_style(style);
+    }
+    bar.set_message(message.to_string());
+    bar.enable_steady_tick(std::time::Duration::from_millis(120));
+    let hook_bar = bar.clone();
+    let base = message.to_string();
+    let progress = steer::observers::EmProgress::new(move |iteration, record| {
+        hook_bar.set_position(iteration as u64);
+        hook_bar.set_message(format!(
+            "{base}, log-likelihood {:.6e}",
+            record.log_likelihood
+        ));
+    });
+    (bar, progress)
 }

@@ -13,8 +13,6 @@ mod montecarlo;
 mod plan;
 mod plan_study;
 mod plot;
-#[path = "../common/progress.rs"]
-mod progress;
 mod recorded;
 mod replay;
 mod sweep;

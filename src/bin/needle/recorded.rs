@@ -12,7 +12,7 @@ use steer::framework::measurements::{MeasurementLog, SensorChannel};
 use steer::plants::MagneticNeedle;
 use steer::studies::{
     RECORDED_INPUT, RecordedData, RecordedFitSettings, RecordedLimits, SensorPlan, constant_turn,
-    fit_recorded, s_turn, simulate_needle_data,
+    fit_recorded_with_progress, s_turn, simulate_needle_data,
 };
 
 /// Trajectories `needle simulate` can produce.
@@ -157,13 +157,15 @@ pub(crate) fn identify(
         );
     }
     let start = Instant::now();
-    let bar = crate::progress::spinner(&format!(
-        "EM on {} measurement rows of {} (up to {} iterations)",
-        data.log.records.len(),
-        path.display(),
-        settings.max_iterations
-    ));
-    let fit = fit_recorded(&data, settings);
+    let (bar, progress) = crate::identify::em_bar(
+        &format!(
+            "EM on {} measurement rows of {}",
+            data.log.records.len(),
+            path.display()
+        ),
+        settings.max_iterations,
+    );
+    let fit = fit_recorded_with_progress(&data, settings, &progress);
     bar.finish_and_clear();
     let fit = fit?;
     let mut report = crate::common::report_json(&fit)?;
