@@ -1,7 +1,7 @@
 //! How an iterative method ended: one shape for EM, the iterated smoothers, observed control's
 //! horizon solve and the catheter's shooting solve (docs/decisions/0010).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The outcome of an iterative method. Serialized with a `status` tag (`converged`,
 /// `iteration_limit`, `stalled`, `diverged`), a typed `reason` and a human-readable `message`.
@@ -15,7 +15,7 @@ use serde::Serialize;
 /// assert!(json.contains(r#""status":"diverged","reason":"singular_model""#));
 /// assert_eq!(serde_json::to_string(&Outcome::Converged).unwrap(), r#"{"status":"converged"}"#);
 /// ```
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "status", rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum Outcome {
@@ -48,7 +48,7 @@ pub enum Outcome {
 ///
 /// # Example
 /// See [`Outcome`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum Reason {

@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use nalgebra::{DMatrix, SMatrix, SVector};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use steer_framework::{Discretized, Gaussian, Outcome, Plant, Rk4};
 use steer_observers::{
     EmProgress, EmSettings, EstimationProblem, ProcessNoise, SensorModel, StateSpaceModel,
@@ -21,7 +21,7 @@ use super::{SensorPlan, StudyError, s_turn, simulate_needle_data};
 /// use steer::studies::NeedleModelKind;
 /// assert_eq!(NeedleModelKind::Binm.parameter_name(), "inv_length");
 /// ```
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum NeedleModelKind {
     /// The magnetic needle model (parameter κ, 1/m).
@@ -59,7 +59,7 @@ pub const MAX_EM_SAMPLES: usize = 1_000_000;
 /// let c = steer::studies::Table21Config::default();
 /// assert_eq!((c.kappa_true, c.kappa_guess, c.samples), (10.0, 15.0, 100));
 /// ```
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Table21Config {
     /// True κ, 1/m (thesis default 10, range 10–1000).
     pub kappa_true: f64,
@@ -116,7 +116,7 @@ impl Default for Table21Config {
 }
 
 /// Outcome of one run.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Table21Report {
     /// The configuration.
     pub config: Table21Config,

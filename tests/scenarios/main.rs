@@ -6,6 +6,7 @@
 
 mod catheter_observer;
 mod cli_matrix;
+mod cluster;
 mod emns;
 mod fuzz;
 mod identification;

@@ -38,7 +38,7 @@ pub(crate) struct MergeArgs {
     json: Option<PathBuf>,
 }
 
-fn parse_shard(s: &str) -> anyhow::Result<(u64, u64)> {
+pub(crate) fn parse_shard(s: &str) -> anyhow::Result<(u64, u64)> {
     let (k, n) = s
         .split_once('/')
         .with_context(|| format!("--shard {s}: expected K/N"))?;

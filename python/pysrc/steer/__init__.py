@@ -1,0 +1,90 @@
+"""steer from Python: estimation and control on the steer core (Rust).
+
+``LinearGaussian`` is a drop-in for pykalman's ``KalmanFilter`` (filter, smooth, loglikelihood,
+em, sample, with pykalman's conventions: ``y[0]`` updates the prior; a row with a NaN, or a
+masked row, is a missing observation). ``KalmanFilter`` is filterpy's step-by-step interface.
+``needle`` runs the needle studies with the CLI's JSON keys.
+
+Errors are :class:`SteerError` (a ``ValueError``) with the Rust error's message.
+
+Example::
+
+    import numpy as np
+    import steer
+    kf = steer.LinearGaussian(A=[[1, 1], [0, 1]], H=[[1, 0]], Q=np.eye(2) * 0.01, R=[[0.5]],
+                              m0=[0, 0], P0=np.eye(2))
+    states, y = kf.sample(100, random_state=1)
+    means, covs = kf.smooth(y)
+    kf.em(y, n_iter=10, em_vars=["transition_covariance", "observation_covariance"])
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _native
+from ._native import MAX_STATES, SteerError
+from .stepwise import KalmanFilter
+from . import needle
+
+__all__ = ["LinearGaussian", "KalmanFilter", "SteerError", "MAX_STATES", "needle"]
+
+
+def _observations(X):
+    """Masked entries become NaN (a missing row), as pykalman reads masked arrays."""
+    if isinstance(X, np.ma.MaskedArray):
+        return np.ma.filled(X.astype(float), np.nan)
+    return X
+
+
+class LinearGaussian(_native.LinearGaussian):
+    """A linear-Gaussian state-space model (pykalman's ``KalmanFilter``)::
+
+        x[k+1] = A x[k] + B u[k] + b[k] + w[k],   w ~ N(0, Q)
+        y[k]   = H x[k] + d[k] + v[k],            v ~ N(0, R)
+        x[0]   ~ N(m0, P0)   (before y[0])
+
+    ``offsets=(b, d)``: each constant or one row per step. Up to ``MAX_STATES`` states, any
+    number of outputs. pykalman's attribute names (``transition_covariance``, ...) and the short
+    ones (``Q``, ...) both work.
+    """
+
+    def filter(self, X, *, u=None):
+        """Filtered means ``(T, n)`` and covariances ``(T, n, n)``."""
+        return super().filter(_observations(X), u=u)
+
+    def smooth(self, X, *, u=None, lag_one=False):
+        """Smoothed means and covariances; ``lag_one=True`` adds ``Cov(x[k], x[k-1] | all)``."""
+        return super().smooth(_observations(X), u=u, lag_one=lag_one)
+
+    def loglikelihood(self, X, *, u=None):
+        """The log-likelihood of the observations."""
+        return super().loglikelihood(_observations(X), u=u)
+
+    def em(self, X, y=None, n_iter=10, em_vars=None, *, u=None):
+        """``n_iter`` EM iterations; updates the model in place and returns it."""
+        return super().em(_observations(X), y, n_iter, em_vars, u=u)
+
+    A = property(lambda self: self.transition_matrices, doc="A (transition_matrices)")
+    H = property(lambda self: self.observation_matrices, doc="H (observation_matrices)")
+    B = property(lambda self: self.control_matrix, doc="B (control), or None")
+    Q = property(
+        lambda self: self.transition_covariance,
+        lambda self, v: setattr(self, "transition_covariance", v),
+        doc="Q (transition_covariance)",
+    )
+    R = property(
+        lambda self: self.observation_covariance,
+        lambda self, v: setattr(self, "observation_covariance", v),
+        doc="R (observation_covariance)",
+    )
+    m0 = property(
+        lambda self: self.initial_state_mean,
+        lambda self, v: setattr(self, "initial_state_mean", v),
+        doc="m0 (initial_state_mean)",
+    )
+    P0 = property(
+        lambda self: self.initial_state_covariance,
+        lambda self, v: setattr(self, "initial_state_covariance", v),
+        doc="P0 (initial_state_covariance)",
+    )

@@ -1,0 +1,34 @@
+"""The needle studies from Python, returning dicts with the keys of the CLI's JSON.
+
+Example (a sharded Monte Carlo study, as a job array or Dask would run it)::
+
+    from steer import needle
+    parts = [needle.montecarlo(300, seed=1, shard=(k, 3)) for k in range(3)]
+    whole = needle.merge(parts)
+    assert whole["trajectories"] == 300
+"""
+
+from __future__ import annotations
+
+import json
+
+from . import _native
+
+#: Keys that hold wall-clock timings: they differ between runs, everything else is exact.
+TIMING_KEYS = ("wall_seconds", "trajectories_per_second")
+
+
+def montecarlo(trajectories, seed=1, shard=None):
+    """The thesis's Monte Carlo study of the Lyapunov law (``needle montecarlo``).
+
+    ``shard=(k, n)`` runs trajectories k, k+n, k+2n, ... of the ``trajectories`` in all; merge
+    the shards with :func:`merge`. With the same seed every trajectory is the same whatever the
+    threads, shards or machines. Returns the ``--json`` dict.
+    """
+    return _native.montecarlo(int(trajectories), int(seed), None if shard is None else tuple(shard))
+
+
+def merge(summaries):
+    """Merges shard summaries (dicts from :func:`montecarlo` or ``--json`` files' contents) of
+    one run, as ``needle merge`` does: they must partition the run exactly."""
+    return _native.montecarlo_merge([json.dumps(s) for s in summaries])

@@ -1,0 +1,72 @@
+"""filterpy's step-by-step Kalman filter on the steer core (prediction and Joseph-form update).
+
+Example::
+
+    import numpy as np
+    from steer import KalmanFilter
+    kf = KalmanFilter(dim_x=2, dim_z=1)
+    kf.x = np.array([[2.0], [0.0]])
+    kf.F = np.array([[1.0, 1.0], [0.0, 1.0]])
+    kf.H = np.array([[1.0, 0.0]])
+    kf.P *= 1000.0
+    kf.R = 5.0
+    kf.Q = np.eye(2) * 0.1
+    for z in [1.0, 2.1, 2.9]:
+        kf.predict()
+        kf.update(z)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _native
+
+
+class KalmanFilter:
+    """filterpy's ``KalmanFilter(dim_x, dim_z, dim_u=0)``: set ``x, P, F, H, Q, R`` (and ``B``),
+    then ``predict(u)`` and ``update(z)``. ``x`` keeps the shape it was given, ``(n,)`` or
+    ``(n, 1)``; after an update ``y``, ``K``, ``S`` and ``log_likelihood`` are the
+    residual, gain, innovation covariance and the measurement's log-likelihood."""
+
+    def __init__(self, dim_x, dim_z, dim_u=0):
+        if dim_x < 1 or dim_z < 1 or dim_u < 0:
+            raise _native.SteerError(
+                f"KalmanFilter: dim_x and dim_z must be >= 1 and dim_u >= 0, got {dim_x}, {dim_z}, {dim_u}"
+            )
+        self.dim_x, self.dim_z, self.dim_u = dim_x, dim_z, dim_u
+        self.x = np.zeros((dim_x, 1))
+        self.P = np.eye(dim_x)
+        self.F = np.eye(dim_x)
+        self.Q = np.eye(dim_x)
+        self.H = np.zeros((dim_z, dim_x))
+        self.R = np.eye(dim_z)
+        self.B = None
+        self.y = np.zeros((dim_z, 1))
+        self.K = np.zeros((dim_x, dim_z))
+        self.S = np.zeros((dim_z, dim_z))
+        self.log_likelihood = 0.0
+
+    def _shaped(self, x):
+        return x.reshape(np.shape(self.x)) if np.size(self.x) == np.size(x) else x
+
+    def predict(self, u=None, B=None, F=None, Q=None):
+        """``x = F x + B u``, ``P = F P F' + Q``."""
+        n = self.dim_x
+        F = self.F if F is None else F
+        Q = self.Q if Q is None else Q
+        Q = np.eye(n) * Q if np.ndim(Q) == 0 else Q
+        B = self.B if B is None else B
+        x, P = _native.kalman_predict(self.x, self.P, F, Q, B, u)
+        self.x, self.P = self._shaped(x), P
+
+    def update(self, z, R=None, H=None):
+        """The Joseph-form update with ``z`` (``None``: skipped, as in filterpy)."""
+        if z is None:
+            return
+        R = self.R if R is None else R
+        R = np.eye(self.dim_z) * R if np.ndim(R) == 0 else R
+        H = self.H if H is None else H
+        x, P, y, K, S, ll = _native.kalman_update(self.x, self.P, np.atleast_1d(z).ravel(), H, R)
+        self.x, self.P = self._shaped(x), P
+        self.y, self.K, self.S, self.log_likelihood = y.reshape(-1, 1), K, S, ll

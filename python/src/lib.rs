@@ -1,0 +1,25 @@
+//! Python bindings of steer, built by maturin into the `steer` package (`steer._native`; the
+//! Python layer in `pysrc/steer` adds masked arrays, aliases and docs). See `docs/python.md`.
+
+mod arrays;
+mod engine;
+mod errors;
+mod json;
+mod linear;
+mod needle;
+mod stepwise;
+
+use pyo3::prelude::*;
+
+/// The compiled part of the `steer` Python package.
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("SteerError", m.py().get_type::<errors::SteerError>())?;
+    m.add("MAX_STATES", engine::MAX_STATES)?;
+    m.add_class::<linear::LinearGaussian>()?;
+    m.add_function(wrap_pyfunction!(stepwise::kalman_predict, m)?)?;
+    m.add_function(wrap_pyfunction!(stepwise::kalman_update, m)?)?;
+    m.add_function(wrap_pyfunction!(needle::montecarlo, m)?)?;
+    m.add_function(wrap_pyfunction!(needle::montecarlo_merge, m)?)?;
+    Ok(())
+}

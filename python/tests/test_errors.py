@@ -1,0 +1,56 @@
+"""Bad input is a SteerError (a ValueError) naming what is wrong, never a crash or a NaN result."""
+
+import numpy as np
+import pytest
+
+import steer
+
+
+def model(**change):
+    m = dict(A=np.eye(2), H=[[1.0, 0.0]], Q=np.eye(2) * 0.1, R=[[1.0]], m0=[0.0, 0.0], P0=np.eye(2))
+    m.update(change)
+    return m
+
+
+@pytest.mark.parametrize(
+    "change, words",
+    [
+        (dict(Q=-np.eye(2)), "process noise Q is not positive"),
+        (dict(R=[[np.nan]]), "not finite"),
+        (dict(A=np.ones((2, 3))), "expected a square matrix"),
+        (dict(H=[[1.0, 0.0, 0.0]]), "expected (1, 2)"),
+        (dict(m0=[0.0]), "expected (2,)"),
+        (dict(P0=[[1.0, 2.0], [2.0, 1.0]]), "P0"),
+        (dict(A=np.eye(steer.MAX_STATES + 1), Q=np.eye(steer.MAX_STATES + 1)), "1 to 12 states"),
+        (dict(A="not a matrix"), "not an array of numbers"),
+    ],
+)
+def test_bad_models_are_refused_with_the_reason(change, words):
+    with pytest.raises(steer.SteerError, match=None) as info:
+        steer.LinearGaussian(**model(**change))
+    assert words in str(info.value), str(info.value)
+    assert isinstance(info.value, ValueError)
+
+
+def test_bad_data_and_options_are_refused():
+    kf = steer.LinearGaussian(**model())
+    with pytest.raises(steer.SteerError, match="infinite"):
+        kf.filter(np.array([[1.0], [np.inf]]))
+    with pytest.raises(steer.SteerError, match=r"expected \(T, 1\)"):
+        kf.filter(np.ones((3, 2)))
+    with pytest.raises(steer.SteerError, match="no control matrix B"):
+        kf.filter(np.ones((3, 1)), u=np.ones((2, 1)))
+    with pytest.raises(steer.SteerError, match="not estimated by steer"):
+        kf.em(np.ones((3, 1)), em_vars=["transition_matrices"])
+    with pytest.raises(steer.SteerError, match="unknown"):
+        kf.em(np.ones((3, 1)), em_vars=["Qq"])
+    controlled = steer.LinearGaussian(**model(), B=[[1.0], [0.0]])
+    with pytest.raises(steer.SteerError, match="pass u"):
+        controlled.filter(np.ones((3, 1)))
+    with pytest.raises(steer.SteerError, match="1 rows, at least 3 needed"):
+        controlled.filter(np.ones((4, 1)), u=np.ones((1, 1)))
+    with pytest.raises(steer.SteerError, match="invalid"):
+        steer.needle.montecarlo(10, shard=(3, 3))
+    with pytest.raises(steer.SteerError, match="twice"):
+        part = steer.needle.montecarlo(4, shard=(0, 2))
+        steer.needle.merge([part, part])
