@@ -2,16 +2,13 @@
 //! [`steer_framework::Measurement`] with its noise covariance.
 
 use nalgebra::allocator::Allocator;
-use nalgebra::{
-    Const, DMatrix, DVector, DefaultAllocator, Dim, Dyn, OMatrix, OVector, SMatrix, SVector,
-};
+use nalgebra::{Const, DMatrix, DVector, DefaultAllocator, Dim, Dyn, OMatrix, SMatrix, SVector};
 use steer_framework::{
     Measurement, ModelError, Signal, linearize_measurement, linearize_measurement_state,
 };
 
 use crate::inference::{
-    Factor, InferenceError, SigmaPoints, SigmaRule, correct, correct_square_root, right_solve_psd,
-    symmetrize,
+    Factor, InferenceError, SigmaPoints, SigmaRule, correct, correct_square_root,
 };
 
 /// The belief a correction updates in place.
@@ -285,7 +282,7 @@ where
                 .iter()
                 .map(|x| model.observe(x, reading.u, reading.p, reading.t))
                 .collect::<Result<Vec<_>, _>>()?;
-            unscented_factor(
+            crate::inference::statistical_factor(
                 &points,
                 &belief.covariance(),
                 &images,
@@ -326,35 +323,6 @@ fn sigma_points<const NX: usize>(
             SigmaPoints::from_square_root(mean, sqrt_cov, rule)
         }
     }
-}
-
-/// The statistically linearized factor of sigma-point images: `H = Cᵀ P⁻¹`,
-/// `R + P_yy − H P Hᵀ`, residual `y − ŷ`.
-fn unscented_factor<const NX: usize, M: Dim>(
-    points: &SigmaPoints<Const<NX>>,
-    cov: &SMatrix<f64, NX, NX>,
-    images: &[OVector<f64, M>],
-    y: &[f64],
-    noise: OMatrix<f64, M, M>,
-) -> Result<Factor<Const<NX>, M>, InferenceError>
-where
-    DefaultAllocator:
-        Allocator<M> + Allocator<M, M> + Allocator<M, Const<NX>> + Allocator<Const<NX>, M>,
-{
-    let moments = points.transform(images)?;
-    let cross_t: OMatrix<f64, M, Const<NX>> = moments.cross.transpose();
-    let (jacobian, _) = right_solve_psd::<M, Const<NX>>(&cross_t, cov, "covariance")?;
-    let hp: OMatrix<f64, M, Const<NX>> = &jacobian * cov;
-    let hph: OMatrix<f64, M, M> = hp * jacobian.transpose();
-    let mut noise = noise + &moments.cov - hph;
-    symmetrize::<M>(&mut noise);
-    let (m, _) = moments.mean.shape_generic();
-    let measured = OVector::<f64, M>::from_iterator_generic(m, Const::<1>, y.iter().copied());
-    Ok(Factor {
-        residual: measured - moments.mean,
-        jacobian,
-        noise,
-    })
 }
 
 /// Applies a factor to a belief by the core's update for its form.
@@ -476,7 +444,13 @@ where
                     .iter()
                     .map(|x| self.model.observe(x, reading.u, reading.p, reading.t))
                     .collect::<Result<Vec<_>, _>>()?;
-                unscented_factor(&points, &belief.covariance(), &images, reading.y, noise)?
+                crate::inference::statistical_factor(
+                    &points,
+                    &belief.covariance(),
+                    &images,
+                    reading.y,
+                    noise,
+                )?
             }
             SensorLinearization::AtMean | SensorLinearization::About(_) => {
                 let (at, shift) = belief.expansion(how);

@@ -12,6 +12,8 @@ import time
 
 import numpy as np
 from filterpy.kalman import KalmanFilter as FilterpyKalmanFilter
+from filterpy.kalman import MerweScaledSigmaPoints as FilterpyPoints
+from filterpy.kalman import UnscentedKalmanFilter as FilterpyUKF
 from pykalman import KalmanFilter as PykalmanKalmanFilter
 
 import steer
@@ -79,10 +81,55 @@ def bench_kalman_step(steps=5000):
     return ours, peer
 
 
+DT = 0.1
+F_CV = np.array([[1, DT, 0, 0], [0, 1, 0, 0], [0, 0, 1, DT], [0, 0, 0, 1]], dtype=float)
+H_CV = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])
+
+
+def fx(x, dt):
+    return F_CV @ x
+
+
+def hx(x):
+    return np.array([x[0], x[2]])
+
+
+def bench_ukf_step(steps=2000):
+    """filterpy's documentation model (4-state constant velocity, position sensor)."""
+    zs = np.random.default_rng(3).normal(size=(steps, 2))
+
+    def configure_ukf(kf):
+        kf.x = np.array([-1.0, 1.0, -1.0, 1.0])
+        kf.P *= 0.2
+        kf.R = np.eye(2) * 0.01
+        kf.Q = np.eye(4) * 1e-4
+        return kf
+
+    def run(kf):
+        def go():
+            for z in zs:
+                kf.predict()
+                kf.update(z)
+        return go
+
+    points = steer.MerweScaledSigmaPoints(4, 0.1, 2.0, -1.0)
+    callables = configure_ukf(steer.UnscentedKalmanFilter(4, 2, DT, hx=hx, fx=fx, points=points))
+    matrices = configure_ukf(steer.UnscentedKalmanFilter(4, 2, DT, hx=H_CV, fx=F_CV, points=points))
+    peer = configure_ukf(FilterpyUKF(4, 2, DT, hx=hx, fx=fx, points=FilterpyPoints(4, 0.1, 2.0, -1.0)))
+    batch = configure_ukf(steer.UnscentedKalmanFilter(4, 2, DT, hx=H_CV, fx=F_CV, points=points))
+    return (
+        timed(run(callables), 3) / steps,
+        timed(run(matrices), 3) / steps,
+        timed(lambda: batch.batch_filter(zs), 3) / steps,
+        timed(run(peer), 3) / steps,
+    )
+
+
 def main():
     steps = 1000 if "--quick" in sys.argv else 10_000
     em_ours, em_peer = bench_em(steps)
     kf_ours, kf_peer = bench_kalman_step()
+    ukf_callables, ukf_matrices, ukf_batch, ukf_peer = bench_ukf_step()
     print(
         json.dumps(
             {
@@ -92,6 +139,16 @@ def main():
                     "pykalman_s": em_peer,
                     "ratio": em_peer / em_ours,
                     "target_ratio": 300,
+                },
+                "ukf_predict_update_4_states_2_outputs": {
+                    "steer_callables_s": ukf_callables,
+                    "steer_matrices_s": ukf_matrices,
+                    "steer_matrices_batch_filter_s": ukf_batch,
+                    "filterpy_s": ukf_peer,
+                    "ratio_callables": ukf_peer / ukf_callables,
+                    "ratio_matrices": ukf_peer / ukf_matrices,
+                    "ratio_matrices_batch_filter": ukf_peer / ukf_batch,
+                    "target_ratio": 100,
                 },
                 "kalman_predict_update_4_states_2_outputs": {
                     "steer_s": kf_ours,

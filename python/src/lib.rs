@@ -8,6 +8,8 @@ mod json;
 mod linear;
 mod needle;
 mod stepwise;
+mod studies;
+mod unscented;
 
 use pyo3::prelude::*;
 
@@ -17,9 +19,14 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SteerError", m.py().get_type::<errors::SteerError>())?;
     m.add("MAX_STATES", engine::MAX_STATES)?;
     m.add_class::<linear::LinearGaussian>()?;
+    m.add_class::<unscented::UnscentedKalmanFilter>()?;
     m.add_function(wrap_pyfunction!(stepwise::kalman_predict, m)?)?;
     m.add_function(wrap_pyfunction!(stepwise::kalman_update, m)?)?;
     m.add_function(wrap_pyfunction!(needle::montecarlo, m)?)?;
     m.add_function(wrap_pyfunction!(needle::montecarlo_merge, m)?)?;
+    m.add_function(wrap_pyfunction!(studies::needle_identify, m)?)?;
+    m.add_function(wrap_pyfunction!(studies::needle_track, m)?)?;
+    m.add_function(wrap_pyfunction!(studies::catheter_shape, m)?)?;
+    m.add_function(wrap_pyfunction!(studies::catheter_track, m)?)?;
     Ok(())
 }

@@ -142,6 +142,30 @@ pub struct CatheterTrackReport {
     pub samples: Vec<CatheterTrackSample>,
 }
 
+impl CatheterTrackReport {
+    /// `catheter track --json`'s object: the report's fields (checked finite), its trajectory,
+    /// loop, disturbance form, frame count and units.
+    ///
+    /// # Errors
+    /// As [`super::report_json`].
+    ///
+    /// # Example
+    /// ```no_run
+    /// let r = steer::studies::run_catheter_track(&Default::default())?;
+    /// assert_eq!(r.to_json()?["trajectory"], "cube");
+    /// # Ok::<(), steer::studies::StudyError>(())
+    /// ```
+    pub fn to_json(&self) -> Result<serde_json::Value, StudyError> {
+        let mut v = super::report_json(self)?;
+        v["trajectory"] = serde_json::json!("cube");
+        v["closed_loop"] = serde_json::json!(self.config.closed_loop);
+        v["disturbance"] = serde_json::json!(format!("{:?}", self.config.disturbance));
+        v["frames"] = serde_json::json!(self.samples.len());
+        v["units"] = serde_json::json!({"t": "s", "target": "m", "tip": "m", "controls": "[L m, Bx T, By T, Bz T]", "disturbance": "m"});
+        Ok(v)
+    }
+}
+
 /// The cube's vertex sequence: every edge once, three retraced (15 segments).
 const CUBE_PATH: [[f64; 3]; 16] = [
     [-1.0, -1.0, -1.0],

@@ -5,6 +5,7 @@
 //! `steer_observers`, every model in `steer_plants`.
 
 mod catheter_emns;
+mod catheter_shape;
 mod catheter_track;
 mod compare;
 mod data;
@@ -21,6 +22,7 @@ mod table32;
 mod tracking;
 
 pub use catheter_emns::{CatheterEmnsReport, CatheterEmnsSettings, run_catheter_track_emns};
+pub use catheter_shape::{CatheterShape, CatheterShapeError, CatheterShapeOptions};
 pub use catheter_track::{
     CatheterTrackConfig, CatheterTrackReport, CatheterTrackSample, catheter_disturbance_walk,
     cube_target, run_catheter_track,
@@ -92,4 +94,28 @@ pub enum StudyError {
     /// An estimator failed outright (EM failures are a status, not this error).
     #[error(transparent)]
     Estimation(#[from] EstimationError),
+    /// A result holds a NaN or an infinity (JSON would write `null`, which reads as "absent"):
+    /// the field named.
+    #[error("the result is not finite: {0}")]
+    NotFinite(String),
+}
+
+/// A report as the binaries write it: its fields as JSON, checked finite except under `config`
+/// (a result that echoes its settings may hold a tolerance set to infinity, i.e. off).
+///
+/// # Errors
+/// [`StudyError::NotFinite`] naming the first non-finite field.
+///
+/// # Example
+/// ```
+/// #[derive(serde::Serialize)]
+/// struct R { error_mm: f64 }
+/// assert_eq!(steer::studies::report_json(&R { error_mm: 0.5 })?["error_mm"], 0.5);
+/// assert!(steer::studies::report_json(&R { error_mm: f64::NAN }).is_err());
+/// # Ok::<(), steer::studies::StudyError>(())
+/// ```
+pub fn report_json<T: serde::Serialize>(report: &T) -> Result<serde_json::Value, StudyError> {
+    steer_framework::finite::check_finite_except(report, &["config"])
+        .map_err(|e| StudyError::NotFinite(e.to_string()))?;
+    serde_json::to_value(report).map_err(|e| StudyError::Config(format!("the report: {e}")))
 }

@@ -781,6 +781,29 @@ pub struct RecordedFit {
     pub units_converted: Vec<UnitConversion>,
 }
 
+impl RecordedFit {
+    /// `needle identify --data --json`'s object: the fit's fields (checked finite), the wall
+    /// time, the model and the data file.
+    ///
+    /// # Errors
+    /// As [`super::report_json`].
+    ///
+    /// # Example
+    /// See [`RecordedFit`]; `fit.to_json(NeedleModelKind::Mnm, path, wall_seconds)`.
+    pub fn to_json(
+        &self,
+        model: NeedleModelKind,
+        data: &Path,
+        wall_seconds: f64,
+    ) -> Result<serde_json::Value, StudyError> {
+        let mut report = super::report_json(self)?;
+        report["wall_seconds"] = serde_json::json!(wall_seconds);
+        report["model"] = serde_json::json!(model);
+        report["data"] = serde_json::json!(data);
+        Ok(report)
+    }
+}
+
 /// Fits the needle model of `settings` to recorded data by EM: κ (or 1/ℓ), Q (block-scalar
 /// over p, h, B) and R per sensor (scalar; the camera's floored at 2.5e-9 m² as in the thesis),
 /// from a prior at the first measurements.

@@ -162,6 +162,27 @@ pub struct Table21Report {
     pub em_wall_seconds: f64,
 }
 
+impl Table21Report {
+    /// `needle identify --simulate --json`'s object: the report's fields (checked finite) and
+    /// `wall_seconds`, EM's wall time.
+    ///
+    /// # Errors
+    /// As [`super::report_json`].
+    ///
+    /// # Example
+    /// ```no_run
+    /// let r = steer::studies::run_table21(&Default::default(), steer::studies::NeedleModelKind::Mnm)?;
+    /// assert!(r.to_json()?["wall_seconds"].as_f64().is_some());
+    /// # Ok::<(), steer::studies::StudyError>(())
+    /// ```
+    pub fn to_json(&self) -> Result<serde_json::Value, StudyError> {
+        let mut value = super::report_json(self)?;
+        value["rms_position_error_mm"] = serde_json::json!(self.rms_position_error_mm);
+        value["wall_seconds"] = serde_json::json!(self.em_wall_seconds);
+        Ok(value)
+    }
+}
+
 fn rms_position_mm(a: &[SVector<f64, 9>], b: &[SVector<f64, 9>]) -> f64 {
     let n = a.len().min(b.len()).max(1);
     let ss: f64 = a

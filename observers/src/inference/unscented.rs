@@ -5,8 +5,8 @@ use nalgebra::allocator::Allocator;
 use nalgebra::{DefaultAllocator, Dim, OMatrix, OVector};
 use serde::Serialize;
 
-use super::InferenceError;
-use super::psd::{psd_square_root, symmetrize};
+use super::psd::{psd_square_root, right_solve_psd, symmetrize};
+use super::{Factor, InferenceError};
 
 /// How sigma points are placed.
 ///
@@ -261,4 +261,66 @@ where
         symmetrize(&mut cov);
         Ok(UnscentedTransform { mean, cov, cross })
     }
+}
+
+/// The statistically linearized factor of sigma-point `images` of a measurement `y` with noise
+/// `R`: `H = Cᵀ P⁻¹` (C the points' cross-covariance with their images), noise
+/// `R + P_yy − H P Hᵀ`, residual `y − ŷ`. Its correction has the unscented Kalman filter's
+/// innovation covariance `P_yy + R` and gain `C (P_yy + R)⁻¹`.
+///
+/// # Errors
+/// Sizes that disagree, non-finite images, or a covariance `P` that is not positive
+/// semidefinite.
+///
+/// # Example
+/// ```
+/// use nalgebra::{Matrix1, Vector1};
+/// use steer_observers::inference::{correct, statistical_factor, SigmaPoints, SigmaRule};
+/// // y = x²: on N(1, 0.1) the unscented mean of y is 1.1 (exact for a quadratic)
+/// let (mut m, mut p) = (Vector1::new(1.0), Matrix1::new(0.1));
+/// let points = SigmaPoints::new(&m, &p, SigmaRule::default())?;
+/// let images: Vec<Vector1<f64>> = points.points.iter().map(|x| Vector1::new(x[0] * x[0])).collect();
+/// let f = statistical_factor(&points, &p, &images, &[1.2], Matrix1::new(0.01))?;
+/// assert!((f.residual[0] - (1.2 - 1.1)).abs() < 1e-12);
+/// correct(&mut m, &mut p, &f, None)?;
+/// assert!(p[(0, 0)] < 0.1);
+/// # Ok::<(), steer_observers::inference::InferenceError>(())
+/// ```
+pub fn statistical_factor<D: Dim, M: Dim>(
+    points: &SigmaPoints<D>,
+    cov: &OMatrix<f64, D, D>,
+    images: &[OVector<f64, M>],
+    y: &[f64],
+    noise: OMatrix<f64, M, M>,
+) -> Result<Factor<D, M>, InferenceError>
+where
+    DefaultAllocator: Allocator<D>
+        + Allocator<D, D>
+        + Allocator<M>
+        + Allocator<M, M>
+        + Allocator<M, D>
+        + Allocator<D, M>,
+{
+    let moments = points.transform(images)?;
+    let cross_t: OMatrix<f64, M, D> = moments.cross.transpose();
+    let (jacobian, _) = right_solve_psd::<M, D>(&cross_t, cov, "covariance")?;
+    let hp: OMatrix<f64, M, D> = &jacobian * cov;
+    let hph: OMatrix<f64, M, M> = hp * jacobian.transpose();
+    let mut noise = noise + &moments.cov - hph;
+    symmetrize::<M>(&mut noise);
+    let (m, _) = moments.mean.shape_generic();
+    if y.len() != moments.mean.len() {
+        return Err(InferenceError::SizeMismatch {
+            what: "measurement",
+            expected: format!("{}", moments.mean.len()),
+            got: format!("{}", y.len()),
+        });
+    }
+    let measured =
+        OVector::<f64, M>::from_iterator_generic(m, nalgebra::Const::<1>, y.iter().copied());
+    Ok(Factor {
+        residual: measured - moments.mean,
+        jacobian,
+        noise,
+    })
 }

@@ -9,7 +9,7 @@ use serde::Serialize;
 /// ```
 /// assert_eq!(steer_plants::catheter::RodModel::default(), steer_plants::catheter::RodModel::Kirchhoff);
 /// ```
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
 pub enum RodModel {
     /// `v ≡ e3`.
     #[default]

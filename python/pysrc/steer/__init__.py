@@ -2,8 +2,9 @@
 
 ``LinearGaussian`` is a drop-in for pykalman's ``KalmanFilter`` (filter, smooth, loglikelihood,
 em, sample, with pykalman's conventions: ``y[0]`` updates the prior; a row with a NaN, or a
-masked row, is a missing observation). ``KalmanFilter`` is filterpy's step-by-step interface.
-``needle`` runs the needle studies with the CLI's JSON keys.
+masked row, is a missing observation). ``KalmanFilter`` and ``UnscentedKalmanFilter`` are
+filterpy's step-by-step interfaces.
+``needle`` and ``catheter`` run the studies with the CLI's JSON keys.
 
 Errors are :class:`SteerError` (a ``ValueError``) with the Rust error's message.
 
@@ -24,10 +25,15 @@ import numpy as np
 
 from . import _native
 from ._native import MAX_STATES, SteerError
-from .stepwise import KalmanFilter
-from . import needle
+from .stepwise import KalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
+from . import catheter, needle
 
-__all__ = ["LinearGaussian", "KalmanFilter", "SteerError", "MAX_STATES", "needle"]
+__all__ = [
+    "LinearGaussian",
+    "KalmanFilter",
+    "UnscentedKalmanFilter",
+    "MerweScaledSigmaPoints",
+    "SteerError", "MAX_STATES", "needle", "catheter"]
 
 
 def _observations(X):

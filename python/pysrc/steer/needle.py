@@ -32,3 +32,24 @@ def merge(summaries):
     """Merges shard summaries (dicts from :func:`montecarlo` or ``--json`` files' contents) of
     one run, as ``needle merge`` does: they must partition the run exactly."""
     return _native.montecarlo_merge([json.dumps(s) for s in summaries])
+
+
+def identify(data=None, **options):
+    """EM identification of the needle model's parameter (κ, or 1/ℓ for ``model="binm"``), Q and
+    R (``needle identify``): on the thesis's Table 2.1 simulation when ``data`` is None, else on
+    a recorded CSV file (the README's schema; units in the header are converted).
+
+    Options, as the CLI's: ``model`` ("mnm" or "binm"), ``kappa_guess``, ``max_iterations``,
+    ``tolerance``, ``ieks_tolerance``, ``ieks_passes``; for the simulation also
+    ``kappa_true``, ``q_true`` (= R_true), ``q_guess_factor``, ``r_guess_factor``, ``n``,
+    ``seed``. Returns the ``--json`` dict.
+    """
+    return _native.needle_identify(None if data is None else str(data), **options)
+
+
+def track(trajectory="cube", **options):
+    """The Lyapunov law in closed loop on a scenario (``needle track``): ``trajectory`` is one of
+    the CLI's (cube, circle, s-turn, straight-offset, helix); options ``noise``,
+    ``saturate``, ``law`` ("blended" or "literal"), ``seed``, ``length_scale``, ``const_v``,
+    ``const_b``, ``process_noise_scale``, ``allow_infeasible``. Returns the ``--json`` dict."""
+    return _native.needle_track(trajectory, **options)

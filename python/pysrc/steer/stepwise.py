@@ -70,3 +70,26 @@ class KalmanFilter:
         x, P, y, K, S, ll = _native.kalman_update(self.x, self.P, np.atleast_1d(z).ravel(), H, R)
         self.x, self.P = self._shaped(x), P
         self.y, self.K, self.S, self.log_likelihood = y.reshape(-1, 1), K, S, ll
+
+
+class MerweScaledSigmaPoints:
+    """The scaled sigma points of Van der Merwe (filterpy's class of the same name): 2n+1 points,
+    ``λ = α²(n + κ) − n``. Only ``alpha``, ``beta`` and ``kappa`` are read; filterpy's own
+    object works too."""
+
+    def __init__(self, n, alpha, beta, kappa=0.0):
+        self.n, self.alpha, self.beta, self.kappa = n, float(alpha), float(beta), float(kappa)
+
+    def num_sigmas(self):
+        return 2 * self.n + 1
+
+
+class UnscentedKalmanFilter(_native.UnscentedKalmanFilter):
+    """filterpy's ``UnscentedKalmanFilter(dim_x, dim_z, dt, hx, fx, points)``.
+
+    ``fx(x, dt, **fx_args)`` and ``hx(x, **hx_args)`` are callables as in filterpy (each sigma
+    point costs a Python call, about a microsecond), or matrices: a linear ``F`` or ``H`` runs
+    natively, with no Python in the step. Set ``x, P, Q, R`` by assignment (``ukf.P *= 0.2``
+    works; mutating an element in place, ``ukf.x[0] = 1``, does not: assign the whole array).
+    After an update, ``y``, ``K``, ``S`` and ``log_likelihood`` hold its residual, gain,
+    innovation covariance and log-likelihood."""

@@ -13,13 +13,10 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use common::{register_font, write_json};
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::Vector3;
 use plotters::prelude::*;
-use serde_json::json;
-use steer::plants::catheter::{
-    CatheterInput, CatheterParams, RodModel, SolveSettings, solve_with_continuation, stability,
-    tip_jacobian,
-};
+use steer::plants::catheter::RodModel;
+use steer::studies::{CatheterShapeError, CatheterShapeOptions};
 
 /// Magnetic catheter: quasi-static Cosserat-rod model with a tip magnet in a uniform field.
 #[derive(Debug, Parser)]
@@ -112,94 +109,51 @@ fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
         ],
         &[],
     )?;
-    let mut params = CatheterParams::default_catheter();
-    if let Some(ei) = args.ei {
-        anyhow::ensure!(
-            ei.is_finite() && ei > 0.0,
-            "--ei {ei} must be finite and > 0"
-        );
-        params.gj *= ei / params.ei;
-        params.ei = ei;
-    }
-    if let Some(mu) = args.dipole {
-        params.dipole = Vector3::z() * mu;
-    }
-    params.magnet_length = args.magnet_length * 1e-3;
-    if args.no_gravity {
-        params.weight_per_length = Vector3::zeros();
-        params.magnet_weight = Vector3::zeros();
-    }
-    params.model = match args.model {
-        ModelArg::Kirchhoff => RodModel::Kirchhoff,
-        ModelArg::Cosserat => RodModel::Cosserat,
+    let options = CatheterShapeOptions {
+        length_mm: args.length,
+        field_mt: triple("field", &args.field)?.into(),
+        tip_force_n: triple("tip-force", &args.tip_force)?.into(),
+        tip_moment_nm: triple("tip-moment", &args.tip_moment)?.into(),
+        ei: args.ei,
+        dipole: args.dipole,
+        magnet_length_mm: args.magnet_length,
+        gravity: !args.no_gravity,
+        model: match args.model {
+            ModelArg::Kirchhoff => RodModel::Kirchhoff,
+            ModelArg::Cosserat => RodModel::Cosserat,
+        },
+        base_dir: triple("base-dir", &args.base_dir)?.into(),
     };
-    let dir = triple("base-dir", &args.base_dir)?;
-    // scaled before normalizing, so that 1e300,1e300,0 is the diagonal, not an overflow
-    let largest = dir.amax();
-    anyhow::ensure!(largest > 0.0, "--base-dir must be nonzero");
-    let dir = (dir / largest).normalize();
-    params.base_rotation = Rotation3::rotation_between(&Vector3::z(), &dir)
-        .unwrap_or_else(|| Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
-    let input = CatheterInput {
-        tip_force: triple("tip-force", &args.tip_force)?,
-        tip_moment: triple("tip-moment", &args.tip_moment)?,
-        ..CatheterInput::new(args.length * 1e-3, triple("field", &args.field)? * 1e-3)
-    };
-    let settings = SolveSettings::default();
-    let start = std::time::Instant::now();
-    let result = solve_with_continuation(&params, &input, 20, &settings);
-    let wall = start.elapsed().as_secs_f64();
-    let s = match result {
+    let solved = match options.solve() {
         Ok(s) => s,
-        Err(e) => {
-            let report = serde_json::to_value(e.outcome())?;
+        Err(CatheterShapeError::Solve { error, outcome }) => {
             if let Some(t) = &args.json {
-                write_json(t, &report)?;
+                write_json(t, &outcome)?;
             }
-            bail!("{e}");
+            bail!("{error}");
         }
+        Err(e) => return Err(e.into()),
     };
-    // a shape without its Jacobian is not a result to report as one
-    let jac = tip_jacobian(&params, &input, &s).context("the tip Jacobian")?;
-    common::report_json(&s)?;
-    let mm = |v: &Vector3<f64>| [v[0] * 1e3, v[1] * 1e3, v[2] * 1e3];
-    let report = json!({
-        "status": "converged",
-        "stable": stability(&params, &input, &s).ok().map(|st| st.stable),
-        "conjugate_point_mm": stability(&params, &input, &s).ok().and_then(|st| st.conjugate_point).map(|c| c * 1e3),
-        "tip_position_mm": mm(&s.tip_position),
-        "tip_heading": [s.tip_heading[0], s.tip_heading[1], s.tip_heading[2]],
-        "base_force_n": [s.base_force[0], s.base_force[1], s.base_force[2]],
-        "base_moment_nm": [s.base_moment[0], s.base_moment[1], s.base_moment[2]],
-        "iterations": s.iterations,
-        "residual": s.residual,
-        "shape_mm": s.shape.iter().map(mm).collect::<Vec<_>>(),
-        "jacobian_tip_m_per_t": (0..3).map(|r| (0..3).map(|c| jac.position[(r, c)]).collect::<Vec<_>>()).collect::<Vec<_>>(),
-        "jacobian_tip_per_length": [jac.position[(0, 3)], jac.position[(1, 3)], jac.position[(2, 3)]],
-        "wall_seconds": wall,
-    });
+    let report = solved.report;
+    let num = |key: &str, i: usize| report[key][i].as_f64().unwrap_or(f64::NAN);
     note!(
         "catheter shape: L = {} mm, B = {:?} mT: tip at ({:.4}, {:.4}, {:.4}) mm, heading ({:.4}, {:.4}, {:.4}), {} Newton iterations (last ramp step)",
         args.length,
-        [
-            input.field[0] * 1e3,
-            input.field[1] * 1e3,
-            input.field[2] * 1e3
-        ],
-        s.tip_position[0] * 1e3,
-        s.tip_position[1] * 1e3,
-        s.tip_position[2] * 1e3,
-        s.tip_heading[0],
-        s.tip_heading[1],
-        s.tip_heading[2],
-        s.iterations
+        options.field_mt,
+        num("tip_position_mm", 0),
+        num("tip_position_mm", 1),
+        num("tip_position_mm", 2),
+        num("tip_heading", 0),
+        num("tip_heading", 1),
+        num("tip_heading", 2),
+        report["iterations"]
     );
     // the JSON first: a plot that fails must not lose the results
     if let Some(t) = &args.json {
         write_json(t, &report)?;
     }
     if let Some(path) = &args.plot {
-        plot(path, &s.shape)?;
+        plot(path, &solved.shape)?;
     }
     Ok(())
 }

@@ -75,13 +75,7 @@ pub struct DemoArgs {
 /// The cube run's JSON: the report's fields (checked finite), its trajectory, loop, disturbance
 /// form, frame count and units.
 fn report_json(r: &CatheterTrackReport) -> anyhow::Result<serde_json::Value> {
-    let mut v = crate::common::report_json(r)?;
-    v["trajectory"] = json!("cube");
-    v["closed_loop"] = json!(r.config.closed_loop);
-    v["disturbance"] = json!(format!("{:?}", r.config.disturbance));
-    v["frames"] = json!(r.samples.len());
-    v["units"] = json!({"t": "s", "target": "m", "tip": "m", "controls": "[L m, Bx T, By T, Bz T]", "disturbance": "m"});
-    Ok(v)
+    Ok(r.to_json()?)
 }
 
 fn run(config: &CatheterTrackConfig) -> anyhow::Result<CatheterTrackReport> {

@@ -69,16 +69,6 @@ pub(crate) fn register_font() -> anyhow::Result<()> {
         .map_err(|_| anyhow::anyhow!("the bundled font could not be loaded"))
 }
 
-/// A result as JSON, refused when it holds a NaN or an infinity (JSON would write `null`,
-/// which reads as "absent"): a success is finite, or it is an error naming the field.
-/// The fields under `config` are the settings echoed, which may hold an infinite tolerance
-/// (off), and are not checked.
-pub(crate) fn report_json<T: serde::Serialize>(report: &T) -> anyhow::Result<serde_json::Value> {
-    steer::framework::finite::check_finite_except(report, &["config"])
-        .map_err(|e| anyhow::anyhow!("the result is not finite: {e}"))?;
-    Ok(serde_json::to_value(report)?)
-}
-
 /// Writes `value` as pretty JSON to `target` (`-` = stdout), creating its folder.
 pub(crate) fn write_json(target: &Path, value: &serde_json::Value) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(value)?;

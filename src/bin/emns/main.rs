@@ -256,7 +256,7 @@ fn allocate_cmd(args: &AllocateArgs) -> anyhow::Result<()> {
             allocate(&c, &b, &gradient, &p, &AllocationSettings { limits, fit })?
         }
     };
-    let mut out = common::report_json(&a)?;
+    let mut out = steer::studies::report_json(&a)?;
     out["in_workspace"] = c.in_workspace(&p).into();
     out["position_m"] = json!([p.x, p.y, p.z]);
     out["asked_field_t"] = json!([b.x, b.y, b.z]);

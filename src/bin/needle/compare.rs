@@ -54,7 +54,7 @@ pub(crate) fn run(args: &CompareArgs) -> anyhow::Result<()> {
         show(&report.binm)
     );
     if let Some(target) = &args.json {
-        crate::write_json(target, &crate::common::report_json(&report)?)?;
+        crate::write_json(target, &steer::studies::report_json(&report)?)?;
     }
     Ok(())
 }

@@ -4,7 +4,6 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
-use serde_json::json;
 use steer::studies::{
     NeedleModelKind, RecordedFitSettings, Table21Config, run_table21_with_progress,
 };
@@ -117,10 +116,7 @@ pub(crate) fn run(args: &IdentifyArgs) -> anyhow::Result<()> {
         report.em_wall_seconds * 1e3
     );
     if let Some(target) = &args.json {
-        let mut value = crate::common::report_json(&report)?;
-        value["rms_position_error_mm"] = json!(report.rms_position_error_mm);
-        value["wall_seconds"] = json!(report.em_wall_seconds);
-        crate::write_json(target, &value)?;
+        crate::write_json(target, &report.to_json()?)?;
     }
     Ok(())
 }

@@ -92,7 +92,7 @@ pub(crate) fn run(args: &MonteCarloArgs) -> anyhow::Result<()> {
     })?;
     bar.finish_and_clear();
     report(&summary);
-    let mut value = crate::common::report_json(&summary)?;
+    let mut value = steer::studies::report_json(&summary)?;
     value["trajectories_per_second"] =
         serde_json::json!(summary.trajectories as f64 / summary.wall_seconds.max(1e-9));
     if let Some(target) = &args.json {
@@ -121,7 +121,7 @@ pub(crate) fn merge(args: &MergeArgs) -> anyhow::Result<()> {
     let merged = MonteCarloSummary::merge(&parts)?;
     // the JSON first: a summary line that cannot be printed must not lose it
     if let Some(target) = &args.json {
-        crate::write_json(target, &crate::common::report_json(&merged)?)?;
+        crate::write_json(target, &steer::studies::report_json(&merged)?)?;
     }
     report(&merged);
     Ok(())

@@ -156,7 +156,7 @@ pub(crate) fn run(args: &PlanArgs) -> anyhow::Result<()> {
                 p.end_error_m * 1e3,
                 p.min_clearance_m.map_or(f64::INFINITY, |c| c * 1e3),
             );
-            let mut value = crate::common::report_json(&p)?;
+            let mut value = steer::studies::report_json(&p)?;
             value["status"] = "planned".into();
             // the JSON first: a plot that fails must not lose the plan
             crate::write_json(&args.json, &value)?;

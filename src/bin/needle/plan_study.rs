@@ -74,7 +74,7 @@ pub(crate) fn run(args: &PlanStudyArgs) -> anyhow::Result<()> {
         r.wall_seconds
     );
     if let Some(target) = &args.json {
-        crate::write_json(target, &crate::common::report_json(&r)?)?;
+        crate::write_json(target, &steer::studies::report_json(&r)?)?;
     }
     Ok(())
 }

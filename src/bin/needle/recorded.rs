@@ -6,7 +6,6 @@ use std::time::Instant;
 
 use clap::{Args, ValueEnum};
 use nalgebra::{SMatrix, SVector};
-use serde_json::json;
 use steer::framework::Plant;
 use steer::framework::measurements::{MeasurementLog, SensorChannel};
 use steer::plants::MagneticNeedle;
@@ -168,10 +167,7 @@ pub(crate) fn identify(
     let fit = fit_recorded_with_progress(&data, settings, &progress);
     bar.finish_and_clear();
     let fit = fit?;
-    let mut report = crate::common::report_json(&fit)?;
-    report["wall_seconds"] = json!(start.elapsed().as_secs_f64());
-    report["model"] = json!(settings.model);
-    report["data"] = json!(path);
+    let report = fit.to_json(settings.model, path, start.elapsed().as_secs_f64())?;
     note!(
         "needle identify --data {}: {:?}, {} = {}, status {}, {} iterations",
         path.display(),

@@ -53,7 +53,7 @@ pub(crate) fn run(args: &ReplayArgs) -> anyhow::Result<()> {
         r.max_field_difference_t * 1e3
     );
     if let Some(target) = &args.track.json {
-        crate::write_json(target, &crate::common::report_json(&r)?)?;
+        crate::write_json(target, &steer::studies::report_json(&r)?)?;
     }
     Ok(())
 }

@@ -65,7 +65,7 @@ pub(crate) fn run(args: &Table32Args) -> anyhow::Result<()> {
     );
     // the JSON first: a plot that fails must not lose the results
     if let Some(target) = &args.json {
-        crate::write_json(target, &crate::common::report_json(&r)?)?;
+        crate::write_json(target, &steer::studies::report_json(&r)?)?;
     }
     if let Some(file) = &args.plot {
         crate::plot::table32(file, &r)?;

@@ -181,7 +181,7 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
             r.wall_seconds
         );
         if let Some(target) = &args.json {
-            crate::write_json(target, &crate::common::report_json(&r)?)?;
+            crate::write_json(target, &steer::studies::report_json(&r)?)?;
         }
         return Ok(());
     }
@@ -225,7 +225,7 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
     );
     // the JSON first: a plot that fails must not lose the results
     if let Some(target) = &args.json {
-        crate::write_json(target, &crate::common::report_json(&r)?)?;
+        crate::write_json(target, &steer::studies::report_json(&r)?)?;
     }
     if let Some(path) = &args.plot {
         crate::plot::track(path, &r)?;
@@ -273,7 +273,7 @@ fn emns(args: &TrackArgs, cfg: &TrackConfig, file: &std::path::Path) -> anyhow::
     );
     // the JSON first: a plot that fails must not lose the results
     if let Some(target) = &args.json {
-        crate::write_json(target, &crate::common::report_json(&r)?)?;
+        crate::write_json(target, &steer::studies::report_json(&r)?)?;
     }
     if let Some(path) = &args.plot {
         crate::plot::track(path, &r.emns)?;
