@@ -125,11 +125,30 @@ def bench_ukf_step(steps=2000):
     )
 
 
+def bench_callable_model(steps=2000):
+    """What Python callables cost: the EKF of a 2-state linear model given as callables
+    (with Jacobians, and by central differences) against the same model in LinearGaussian."""
+    A = np.array([[1.0, 0.1], [-0.05, 0.98]])
+    H = np.array([[1.0, 0.0]])
+    Q, R = np.eye(2) * 1e-3, np.array([[0.04]])
+    kf = steer.LinearGaussian(A, H, Q, R, [1.0, 0.0], np.eye(2))
+    _, y = kf.sample(steps, random_state=1)
+    with_jacobians = steer.Model(lambda x, u, p, t: A @ x, lambda x, u, p, t: H @ x, 2, 1, Q, R, [1.0, 0.0], np.eye(2),
+                                 jacobian_f=lambda x, u, p, t: A, jacobian_h=lambda x, u, p, t: H)
+    differenced = steer.Model(lambda x, u, p, t: A @ x, lambda x, u, p, t: H @ x, 2, 1, Q, R, [1.0, 0.0], np.eye(2))
+    return (
+        timed(lambda: with_jacobians.filter(y), 3) / steps,
+        timed(lambda: differenced.filter(y), 3) / steps,
+        timed(lambda: kf.filter(y), 5) / steps,
+    )
+
+
 def main():
     steps = 1000 if "--quick" in sys.argv else 10_000
     em_ours, em_peer = bench_em(steps)
     kf_ours, kf_peer = bench_kalman_step()
     ukf_callables, ukf_matrices, ukf_batch, ukf_peer = bench_ukf_step()
+    model_jac, model_fd, model_native = bench_callable_model()
     print(
         json.dumps(
             {
@@ -149,6 +168,11 @@ def main():
                     "ratio_matrices": ukf_peer / ukf_matrices,
                     "ratio_matrices_batch_filter": ukf_peer / ukf_batch,
                     "target_ratio": 100,
+                },
+                "ekf_step_of_a_callable_model_2_states": {
+                    "with_jacobians_s": model_jac,
+                    "central_differences_s": model_fd,
+                    "same_model_in_rust_s": model_native,
                 },
                 "kalman_predict_update_4_states_2_outputs": {
                     "steer_s": kf_ours,

@@ -2,10 +2,12 @@
 //! Python layer in `pysrc/steer` adds masked arrays, aliases and docs). See `docs/python.md`.
 
 mod arrays;
+mod callables;
 mod engine;
 mod errors;
 mod json;
 mod linear;
+mod model;
 mod needle;
 mod stepwise;
 mod studies;
@@ -19,6 +21,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SteerError", m.py().get_type::<errors::SteerError>())?;
     m.add("MAX_STATES", engine::MAX_STATES)?;
     m.add_class::<linear::LinearGaussian>()?;
+    m.add_class::<model::Model>()?;
     m.add_class::<unscented::UnscentedKalmanFilter>()?;
     m.add_function(wrap_pyfunction!(stepwise::kalman_predict, m)?)?;
     m.add_function(wrap_pyfunction!(stepwise::kalman_update, m)?)?;

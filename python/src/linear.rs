@@ -91,7 +91,7 @@ pub(crate) struct LinearGaussian {
 }
 
 /// pykalman's names of the quantities EM estimates here, and the short ones.
-fn em_variables(names: &[String]) -> PyResult<EmVariables> {
+pub(crate) fn em_variables(names: &[String]) -> PyResult<EmVariables> {
     let mut vars = EmVariables {
         process_noise: false,
         measurement_noise: false,
@@ -132,7 +132,7 @@ fn em_variables(names: &[String]) -> PyResult<EmVariables> {
     Ok(vars)
 }
 
-fn default_em_vars() -> EmVariables {
+pub(crate) fn default_em_vars() -> EmVariables {
     EmVariables {
         process_noise: true,
         measurement_noise: true,

@@ -30,6 +30,7 @@ from . import catheter, needle
 
 __all__ = [
     "LinearGaussian",
+    "Model",
     "KalmanFilter",
     "UnscentedKalmanFilter",
     "MerweScaledSigmaPoints",
@@ -94,3 +95,36 @@ class LinearGaussian(_native.LinearGaussian):
         lambda self, v: setattr(self, "initial_state_covariance", v),
         doc="P0 (initial_state_covariance)",
     )
+
+
+class Model(_native.Model):
+    """A nonlinear model given by Python callables::
+
+        x[k+1] = f(x[k], u[k], p, t[k]) + w[k],   w ~ N(0, Q)
+        y[k]   = h(x[k], u[k], p, t[k]) + v[k],   v ~ N(0, R)
+        x[0]   ~ N(m0, P0)   (before y[0]),       t[k] = k dt
+
+    ``f`` and ``h`` take 1-D arrays ``x``, ``u`` (empty without inputs), ``p`` (``params``) and
+    the time, and return 1-D arrays. ``jacobian_f`` and ``jacobian_h`` (same arguments) return
+    the Jacobians in x; without them steer takes central differences (2 n extra calls each).
+    ``filter``, ``smooth`` and ``loglikelihood`` take ``method="ekf"`` or ``"ukf"``; ``em``
+    estimates Q, R, m0 and P0 with the extended smoother. Every call of ``f`` or ``h`` is a
+    Python call: see docs/python.md for what it costs.
+    """
+
+    def filter(self, X, *, u=None, method="ekf", alpha=1.0, beta=2.0, kappa=0.0):
+        """Filtered means ``(T, n)`` and covariances ``(T, n, n)``."""
+        return super().filter(_observations(X), u=u, method=method, alpha=alpha, beta=beta, kappa=kappa)
+
+    def smooth(self, X, *, u=None, method="ekf", lag_one=False, alpha=1.0, beta=2.0, kappa=0.0):
+        """Smoothed means and covariances (extended or unscented RTS)."""
+        return super().smooth(_observations(X), u=u, method=method, lag_one=lag_one, alpha=alpha, beta=beta, kappa=kappa)
+
+    def loglikelihood(self, X, *, u=None, method="ekf"):
+        """The log-likelihood of the observations."""
+        return super().loglikelihood(_observations(X), u=u, method=method)
+
+    def em(self, X, n_iter=10, em_vars=None, *, u=None):
+        """``n_iter`` EM iterations; updates the model in place and returns it."""
+        return super().em(_observations(X), n_iter, em_vars, u=u)
+

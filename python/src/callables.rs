@@ -1,0 +1,450 @@
+//! A model given by Python callables, `x⁺ = f(x, u, p, t)` and `y = h(x, u, p, t)`, on the
+//! core's EKF, UKF, RTS smoothers and EM. Jacobians are the user's (`jacobian_f`,
+//! `jacobian_h`) or central differences. The core differentiates a model by dual numbers; a
+//! Python function cannot take them, so the transition is evaluated at the real part and its
+//! dual part is carried through the Jacobian: `f(x) ≈ f(x̄) + J (x − x̄)`, exact to first order,
+//! which is all the EKF and EM use.
+
+use std::sync::Arc;
+
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use pyo3::prelude::*;
+use pyo3::types::PyTuple;
+use steer_framework::measurements::{MeasurementLog, SensorChannel};
+use steer_framework::{DiscretePlant, Gaussian, InputSchedule, ModelError, Scalar, Signal};
+use steer_observers::inference::SigmaRule;
+use steer_observers::{
+    EkfSettings, EmSettings, EmVariables, EstimationError, InitialConditionSettings,
+    ObservationLinearization, ObservationModel, ProcessNoise, StateSpaceModel, Structure,
+    identify_augmented,
+};
+
+use crate::engine::{Fit, MAX_STATES, Moments};
+
+/// The Python side of a model: its functions, parameters and inputs.
+#[derive(Debug)]
+pub(crate) struct Functions {
+    pub f: Py<PyAny>,
+    pub h: Py<PyAny>,
+    pub jacobian_f: Option<Py<PyAny>>,
+    pub jacobian_h: Option<Py<PyAny>>,
+    pub params: Vec<f64>,
+    /// `u_k` of each step (empty vectors without inputs).
+    pub inputs: Vec<DVector<f64>>,
+    pub dt: f64,
+    pub ny: usize,
+}
+
+/// Which function failed, for the error.
+fn failure(what: &'static str, t: f64, reason: impl std::fmt::Display) -> ModelError {
+    ModelError::Solver {
+        model: what,
+        reason: reason.to_string(),
+        t,
+    }
+}
+
+impl Functions {
+    fn input(&self, t: f64) -> DVector<f64> {
+        let k = (t / self.dt).round();
+        let k = if k.is_finite() && k >= 0.0 {
+            k as usize
+        } else {
+            0
+        };
+        self.inputs
+            .get(k)
+            .or(self.inputs.last())
+            .cloned()
+            .unwrap_or_else(|| DVector::zeros(0))
+    }
+
+    /// `g(x, u, p, t)` as a vector of length `n` (or an `n × nx` matrix for a Jacobian).
+    fn call(
+        &self,
+        what: &'static str,
+        g: &Py<PyAny>,
+        x: &[f64],
+        t: f64,
+        shape: (usize, usize),
+    ) -> Result<DMatrix<f64>, ModelError> {
+        Python::attach(|py| {
+            let out = (|| -> PyResult<DMatrix<f64>> {
+                let args = PyTuple::new(
+                    py,
+                    [
+                        crate::arrays::array(py, x.to_vec(), &[x.len()])?,
+                        crate::arrays::array(
+                            py,
+                            self.input(t).as_slice().to_vec(),
+                            &[self.input(t).len()],
+                        )?,
+                        crate::arrays::array(py, self.params.clone(), &[self.params.len()])?,
+                        t.into_pyobject(py)?.into_any(),
+                    ],
+                )?;
+                let y = g.bind(py).call1(args)?;
+                let (got, data) = crate::arrays::values(what, &y)?;
+                let expected = if shape.1 == 1 {
+                    vec![shape.0]
+                } else {
+                    vec![shape.0, shape.1]
+                };
+                let fits = got == expected || (shape.1 == 1 && got == [shape.0, 1]);
+                if !fits {
+                    return Err(crate::errors::invalid(
+                        what,
+                        format!("returned shape {got:?}, expected {expected:?}"),
+                    ));
+                }
+                Ok(DMatrix::from_row_slice(shape.0, shape.1, &data))
+            })();
+            out.map_err(|e| failure(what, t, e))
+        })
+    }
+
+    /// The Jacobian of `g` at `x`: the user's, or central differences (step `ε^(1/3)` scaled).
+    fn jacobian(
+        &self,
+        what: &'static str,
+        g: &Py<PyAny>,
+        user: Option<&Py<PyAny>>,
+        x: &[f64],
+        t: f64,
+        rows: usize,
+    ) -> Result<DMatrix<f64>, ModelError> {
+        if let Some(j) = user {
+            return self.call(what, j, x, t, (rows, x.len()));
+        }
+        let mut jac = DMatrix::zeros(rows, x.len());
+        let mut probe = x.to_vec();
+        for j in 0..x.len() {
+            let step = f64::EPSILON.cbrt() * x[j].abs().max(1.0);
+            probe[j] = x[j] + step;
+            let up = self.call(what, g, &probe, t, (rows, 1))?;
+            probe[j] = x[j] - step;
+            let down = self.call(what, g, &probe, t, (rows, 1))?;
+            probe[j] = x[j];
+            jac.set_column(j, &((up - down) / (2.0 * step)).column(0));
+        }
+        Ok(jac)
+    }
+}
+
+/// The transition `f` as a core plant of `NX` states (inputs looked up by time, so the core
+/// sees none).
+struct Transition<const NX: usize> {
+    functions: Arc<Functions>,
+}
+
+impl<const NX: usize> DiscretePlant<NX, 0> for Transition<NX> {
+    fn states(&self) -> [Signal; NX] {
+        [Signal::new("x", ""); NX]
+    }
+    fn inputs(&self) -> [Signal; 0] {
+        []
+    }
+    fn transition<D: Scalar>(
+        &self,
+        x: &SVector<D, NX>,
+        _u: &SVector<D, 0>,
+        _p: &SVector<D, 0>,
+        t: f64,
+        _dt: f64,
+    ) -> Result<SVector<D, NX>, ModelError> {
+        let fx = &self.functions;
+        let real: Vec<f64> = x.iter().map(|v| v.re()).collect();
+        let value = fx.call("f", &fx.f, &real, t, (NX, 1))?;
+        // plain f64 (simulation, sigma points): no Jacobian needed; every dual type is wider
+        if std::mem::size_of::<D>() == std::mem::size_of::<f64>() {
+            return Ok(SVector::from_fn(|i, _| D::from(value[(i, 0)])));
+        }
+        let jac = fx.jacobian("jacobian_f", &fx.f, fx.jacobian_f.as_ref(), &real, t, NX)?;
+        Ok(SVector::from_fn(|i, _| {
+            let mut v = D::from(value[(i, 0)]);
+            for j in 0..NX {
+                v += (x[j] - D::from(real[j])) * jac[(i, j)];
+            }
+            v
+        }))
+    }
+}
+
+/// The observation `h` as a core sensor.
+struct Observation {
+    functions: Arc<Functions>,
+}
+
+impl<const NX: usize> ObservationModel<NX, 0, 0> for Observation {
+    fn name(&self) -> &str {
+        "y"
+    }
+    fn outputs(&self) -> Vec<Signal> {
+        vec![Signal::new("y", ""); self.functions.ny]
+    }
+    fn dimension(&self) -> usize {
+        self.functions.ny
+    }
+    fn observe(
+        &self,
+        x: &SVector<f64, NX>,
+        _u: &SVector<f64, 0>,
+        _p: &SVector<f64, 0>,
+        t: f64,
+    ) -> Result<DVector<f64>, ModelError> {
+        let fx = &self.functions;
+        Ok(fx
+            .call("h", &fx.h, x.as_slice(), t, (fx.ny, 1))?
+            .column(0)
+            .into_owned())
+    }
+    fn linearize(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, 0>,
+        p: &SVector<f64, 0>,
+        t: f64,
+    ) -> Result<ObservationLinearization, ModelError> {
+        let fx = &self.functions;
+        let y = self.observe(x, u, p, t)?;
+        let h = fx.jacobian(
+            "jacobian_h",
+            &fx.h,
+            fx.jacobian_h.as_ref(),
+            x.as_slice(),
+            t,
+            fx.ny,
+        )?;
+        Ok(ObservationLinearization {
+            y,
+            h,
+            hp: DMatrix::zeros(fx.ny, 0),
+        })
+    }
+}
+
+/// A problem for a callable model: noises, prior and the observations.
+#[derive(Debug, Clone)]
+pub(crate) struct CallableProblem {
+    pub q: DMatrix<f64>,
+    pub r: DMatrix<f64>,
+    pub m0: DVector<f64>,
+    pub p0: DMatrix<f64>,
+    pub observations: Vec<Option<DVector<f64>>>,
+}
+
+/// Which filter runs the pass.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Method {
+    Ekf,
+    Ukf(SigmaRule),
+}
+
+/// The work one state size can do for a callable model.
+pub(crate) trait CallableEngine {
+    fn run(
+        &self,
+        functions: &Arc<Functions>,
+        problem: &CallableProblem,
+        method: Method,
+        smooth: bool,
+    ) -> Result<Moments, EstimationError>;
+    fn em(
+        &self,
+        functions: &Arc<Functions>,
+        problem: &CallableProblem,
+        vars: EmVariables,
+        iterations: usize,
+    ) -> Result<Fit, EstimationError>;
+}
+
+struct Sized<const NX: usize>;
+
+/// The implementation for `nx` states.
+///
+/// # Errors
+/// A message for 0 or more than [`MAX_STATES`] states.
+pub(crate) fn callable_engine(nx: usize) -> Result<Box<dyn CallableEngine>, String> {
+    macro_rules! sizes {
+        ($($n:literal),*) => {
+            match nx {
+                $($n => Ok(Box::new(Sized::<$n>)),)*
+                _ => Err(format!("{nx} states: models from Python have 1 to {MAX_STATES} states")),
+            }
+        };
+    }
+    sizes!(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12)
+}
+
+type CallableModel<const NX: usize> = StateSpaceModel<Transition<NX>, NX, 0, 0>;
+
+impl<const NX: usize> Sized<NX> {
+    fn model(
+        functions: &Arc<Functions>,
+        p: &CallableProblem,
+    ) -> Result<CallableModel<NX>, EstimationError> {
+        StateSpaceModel::new(
+            Transition {
+                functions: Arc::clone(functions),
+            },
+            SVector::zeros(),
+            ProcessNoise::PerStep(SMatrix::from_iterator(p.q.iter().copied())),
+        )?
+        .with_sensor(
+            Observation {
+                functions: Arc::clone(functions),
+            },
+            p.r.clone(),
+        )
+    }
+
+    fn prior(p: &CallableProblem) -> Result<Gaussian<NX>, EstimationError> {
+        Gaussian::new(
+            SVector::from_iterator(p.m0.iter().copied()),
+            SMatrix::from_iterator(p.p0.iter().copied()),
+        )
+        .map_err(|source| EstimationError::Covariance {
+            what: "initial state covariance P0",
+            source,
+        })
+    }
+
+    fn data(
+        functions: &Functions,
+        p: &CallableProblem,
+    ) -> Result<(InputSchedule<0>, MeasurementLog), EstimationError> {
+        let mut schedule = InputSchedule::new();
+        for k in 0..p.observations.len() {
+            schedule.push(k as f64 * functions.dt, SVector::zeros())?;
+        }
+        let outputs = vec![Signal::new("y", ""); functions.ny];
+        let mut log = MeasurementLog::new(vec![SensorChannel::new("y", &outputs)]);
+        for (k, y) in p.observations.iter().enumerate() {
+            if let Some(y) = y {
+                log.push(k as f64 * functions.dt, 0, y.iter().copied().collect())?;
+            }
+        }
+        Ok((schedule, log))
+    }
+}
+
+fn flat<const NX: usize>(
+    means: impl Iterator<Item = SVector<f64, NX>>,
+    covs: impl Iterator<Item = SMatrix<f64, NX, NX>>,
+) -> (Vec<f64>, Vec<f64>) {
+    (
+        means
+            .flat_map(|m| m.iter().copied().collect::<Vec<_>>())
+            .collect(),
+        covs.flat_map(|c| c.transpose().iter().copied().collect::<Vec<_>>())
+            .collect(),
+    )
+}
+
+impl<const NX: usize> CallableEngine for Sized<NX> {
+    fn run(
+        &self,
+        functions: &Arc<Functions>,
+        p: &CallableProblem,
+        method: Method,
+        smooth: bool,
+    ) -> Result<Moments, EstimationError> {
+        let model = Self::model(functions, p)?;
+        let (schedule, log) = Self::data(functions, p)?;
+        let prior = Self::prior(p)?;
+        let settings = EkfSettings::default();
+        let pass = match method {
+            Method::Ekf => {
+                steer_observers::filter(&model, &prior, 0.0, &schedule, &log, &settings)?
+            }
+            Method::Ukf(rule) => steer_observers::filter_unscented(
+                &model, &prior, 0.0, &schedule, &log, &settings, rule,
+            )?,
+        };
+        if pass.steps.len() != p.observations.len() {
+            return Err(EstimationError::Settings {
+                name: "time grid",
+                why: format!(
+                    "{} steps gave {} grid points",
+                    p.observations.len(),
+                    pass.steps.len()
+                ),
+            });
+        }
+        if smooth {
+            let s = steer_observers::smooth(&pass)?;
+            let (means, covs) = flat(s.means.iter().copied(), s.covs.iter().copied());
+            let lag = std::iter::once(SMatrix::<f64, NX, NX>::zeros())
+                .chain(s.cross_covs.iter().copied());
+            let (_, lag_one) = flat(std::iter::empty(), lag);
+            return Ok(Moments {
+                means,
+                covs,
+                lag_one,
+                log_likelihood: s.log_likelihood,
+            });
+        }
+        let (means, covs) = flat(
+            pass.steps.iter().map(|s| s.filtered_mean),
+            pass.steps.iter().map(|s| s.filtered_cov),
+        );
+        Ok(Moments {
+            means,
+            covs,
+            lag_one: Vec::new(),
+            log_likelihood: pass.log_likelihood,
+        })
+    }
+
+    fn em(
+        &self,
+        functions: &Arc<Functions>,
+        p: &CallableProblem,
+        vars: EmVariables,
+        iterations: usize,
+    ) -> Result<Fit, EstimationError> {
+        let model = Self::model(functions, p)?;
+        let (schedule, log) = Self::data(functions, p)?;
+        let settings = EmSettings {
+            max_iterations: iterations,
+            tolerance: f64::MIN_POSITIVE,
+            log_likelihood_tolerance: 0.0,
+            q_structure: Structure::Full,
+            r_structure: Structure::Full,
+            estimate: EmVariables {
+                parameters: false,
+                ..vars
+            },
+            initial_condition: InitialConditionSettings {
+                max_passes: 1,
+                ..InitialConditionSettings::default()
+            },
+            ..EmSettings::default()
+        };
+        let prior = Self::prior(p)?;
+        let fit = identify_augmented::<_, NX, 0, 0, NX>(
+            &model,
+            &prior,
+            &SMatrix::zeros(),
+            0.0,
+            &schedule,
+            &log,
+            &settings,
+        )?;
+        Ok(Fit {
+            q: DMatrix::from_column_slice(NX, NX, fit.q.as_slice()),
+            r: fit
+                .r
+                .first()
+                .map_or_else(|| p.r.clone(), |(_, r)| r.clone()),
+            m0: if vars.initial_mean {
+                DVector::from_column_slice(fit.initial_state.as_slice())
+            } else {
+                p.m0.clone()
+            },
+            p0: DMatrix::from_column_slice(NX, NX, fit.initial_cov.as_slice()),
+            log_likelihoods: fit.history.iter().map(|h| h.log_likelihood).collect(),
+            outcome: fit.status,
+        })
+    }
+}
