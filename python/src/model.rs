@@ -141,10 +141,8 @@ impl Model {
             ("jacobian_f", jacobian_f),
             ("jacobian_h", jacobian_h),
         ] {
-            if let Some(g) = g.filter(|g| !g.is_none()) {
-                if !g.is_callable() {
-                    return Err(invalid(name, "must be callable"));
-                }
+            if g.is_some_and(|g| !g.is_none() && !g.is_callable()) {
+                return Err(invalid(name, "must be callable"));
             }
         }
         let params = match params.filter(|p| !p.is_none()) {
@@ -180,11 +178,7 @@ impl Model {
     /// Filtered means (T, n) and covariances (T, n, n) by the EKF (`method="ekf"`) or the UKF
     /// (`"ukf"`, scaled sigma points α, β, κ).
     #[pyo3(signature = (X, *, u=None, method="ekf", alpha=1.0, beta=2.0, kappa=0.0))]
-    #[expect(
-        non_snake_case,
-        clippy::too_many_arguments,
-        reason = "pykalman's name; options"
-    )]
+    #[expect(non_snake_case, reason = "pykalman's name")]
     fn filter<'py>(
         &self,
         py: Python<'py>,
