@@ -1,7 +1,7 @@
 """Type stubs of steer's compiled module (steer._native); the public names are re-exported by
 ``steer`` and documented there."""
 
-from typing import Any, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Optional, Sequence, Tuple, Union
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -66,6 +66,71 @@ class LinearGaussian:
     em_outcome: Optional[dict[str, Any]]
     dims: Tuple[int, int]
 
+class Model:
+    """x[k+1] = f(x, u, p, t) + w, y[k] = h(x, u, p, t) + v, with Python callables."""
+
+    def __init__(
+        self,
+        f: Callable[..., ArrayLike],
+        h: Callable[..., ArrayLike],
+        n_states: int,
+        n_outputs: int,
+        Q: ArrayLike,
+        R: ArrayLike,
+        m0: ArrayLike,
+        P0: ArrayLike,
+        *,
+        params: Optional[ArrayLike] = None,
+        dt: float = 1.0,
+        jacobian_f: Optional[Callable[..., ArrayLike]] = None,
+        jacobian_h: Optional[Callable[..., ArrayLike]] = None,
+    ) -> None: ...
+    def filter(
+        self, X: ArrayLike, *, u: Optional[ArrayLike] = None, method: str = "ekf",
+        alpha: float = 1.0, beta: float = 2.0, kappa: float = 0.0,
+    ) -> Tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+    def smooth(
+        self, X: ArrayLike, *, u: Optional[ArrayLike] = None, method: str = "ekf", lag_one: bool = False,
+        alpha: float = 1.0, beta: float = 2.0, kappa: float = 0.0,
+    ) -> Tuple[NDArray[np.float64], ...]: ...
+    def loglikelihood(self, X: ArrayLike, *, u: Optional[ArrayLike] = None, method: str = "ekf") -> float: ...
+    def em(
+        self, X: ArrayLike, n_iter: int = 10, em_vars: Optional[Sequence[str]] = None, *, u: Optional[ArrayLike] = None
+    ) -> "Model": ...
+    Q: NDArray[np.float64]
+    R: NDArray[np.float64]
+    m0: NDArray[np.float64]
+    P0: NDArray[np.float64]
+    em_loglikelihoods: list[float]
+    em_outcome: Optional[dict[str, Any]]
+
+class UnscentedKalmanFilter:
+    """filterpy's UnscentedKalmanFilter; fx(x, dt) and hx(x) callables or matrices."""
+
+    def __init__(
+        self,
+        dim_x: int,
+        dim_z: int,
+        dt: float,
+        hx: Union[Callable[..., ArrayLike], ArrayLike],
+        fx: Union[Callable[..., ArrayLike], ArrayLike],
+        points: Any,
+    ) -> None: ...
+    def predict(self, dt: Optional[float] = None, fx: Any = None, **fx_args: Any) -> None: ...
+    def update(self, z: Optional[ArrayLike], R: Optional[ArrayLike] = None, hx: Any = None, **hx_args: Any) -> None: ...
+    def batch_filter(
+        self, zs: ArrayLike, Rs: None = None, dts: Optional[ArrayLike] = None
+    ) -> Tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+    x: NDArray[np.float64]
+    P: NDArray[np.float64]
+    Q: NDArray[np.float64]
+    R: NDArray[np.float64]
+    y: NDArray[np.float64]
+    K: NDArray[np.float64]
+    S: NDArray[np.float64]
+    log_likelihood: float
+    dt: float
+
 def kalman_predict(
     x: ArrayLike,
     P: ArrayLike,
@@ -88,3 +153,9 @@ def montecarlo(
     trajectories: int, seed: int = 1, shard: Optional[Tuple[int, int]] = None
 ) -> dict[str, Any]: ...
 def montecarlo_merge(summaries: Sequence[str]) -> dict[str, Any]: ...
+def needle_identify(data: Optional[str] = None, **options: Any) -> dict[str, Any]: ...
+def needle_track(trajectory: str = "cube", **options: Any) -> dict[str, Any]: ...
+def catheter_shape(
+    length_mm: float = 50.0, field_mt: Tuple[float, float, float] = (0.0, 10.0, 10.0), **options: Any
+) -> dict[str, Any]: ...
+def catheter_track(**options: Any) -> dict[str, Any]: ...

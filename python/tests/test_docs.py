@@ -1,0 +1,27 @@
+"""The Python examples of the README and of the package's docstrings run as written."""
+
+import pathlib
+import re
+
+import steer
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+
+
+
+def test_the_readme_python_examples_run():
+    code = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.S)
+    assert code, "the README has a Python example"
+    for block in code:
+        exec(compile(block, "README.md", "exec"), {})
+
+
+def test_the_docstring_examples_run():
+    import textwrap
+
+    for module in [steer, steer.needle, steer.catheter, steer.stepwise]:
+        doc = module.__doc__ or ""
+        if "Example::" not in doc:
+            continue
+        example = textwrap.dedent(doc.split("Example::", 1)[1]).strip()
+        exec(compile(example, module.__name__, "exec"), {})
