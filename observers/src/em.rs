@@ -183,6 +183,35 @@ impl Default for EmSettings {
 }
 
 impl EmSettings {
+    /// pykalman's EM: exactly `iterations` iterations (no convergence test), one smoothing
+    /// pass per E-step, full Q and R, estimating the quantities of `vars` (never parameters).
+    ///
+    /// # Example
+    /// ```
+    /// use steer_observers::{EmSettings, EmVariables};
+    /// let s = EmSettings::pykalman(10, EmVariables::default());
+    /// assert_eq!((s.max_iterations, s.initial_condition.max_passes, s.estimate.parameters), (10, 1, false));
+    /// ```
+    #[must_use]
+    pub fn pykalman(iterations: usize, vars: EmVariables) -> Self {
+        Self {
+            max_iterations: iterations,
+            tolerance: f64::MIN_POSITIVE,
+            log_likelihood_tolerance: 0.0,
+            q_structure: Structure::Full,
+            r_structure: Structure::Full,
+            estimate: EmVariables {
+                parameters: false,
+                ..vars
+            },
+            initial_condition: InitialConditionSettings {
+                max_passes: 1,
+                ..InitialConditionSettings::default()
+            },
+            ..Self::default()
+        }
+    }
+
     /// Checks every setting (called by EM before anything runs; sensor names are checked
     /// against the model there too).
     ///

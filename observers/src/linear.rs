@@ -14,8 +14,8 @@ use steer_framework::{
 };
 
 use crate::{
-    EkfSettings, EmSettings, EmVariables, EstimationError, FilterPass, InitialConditionSettings,
-    ProcessNoise, SensorModel, Smoothed, StateSpaceModel, Structure, identify_augmented, smooth,
+    EkfSettings, EmSettings, EmVariables, EstimationError, FilterPass, ProcessNoise, SensorModel,
+    Smoothed, StateSpaceModel, identify_augmented, smooth,
 };
 
 /// A linear-Gaussian state-space model (pykalman's `KalmanFilter` parameters: `A` =
@@ -391,22 +391,7 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
     ) -> Result<LinearFit<NX, NY, NU>, EstimationError> {
         let model = self.state_space()?;
         let (schedule, log) = Self::data(observations, inputs)?;
-        let settings = EmSettings {
-            max_iterations: iterations,
-            tolerance: f64::MIN_POSITIVE,
-            log_likelihood_tolerance: 0.0,
-            q_structure: Structure::Full,
-            r_structure: Structure::Full,
-            estimate: EmVariables {
-                parameters: false,
-                ..vars
-            },
-            initial_condition: InitialConditionSettings {
-                max_passes: 1,
-                ..InitialConditionSettings::default()
-            },
-            ..EmSettings::default()
-        };
+        let settings = EmSettings::pykalman(iterations, vars);
         let fit = identify_augmented::<_, NX, NU, 0, NX>(
             &model,
             &self.initial,

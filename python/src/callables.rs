@@ -14,9 +14,8 @@ use steer_framework::measurements::{MeasurementLog, SensorChannel};
 use steer_framework::{DiscretePlant, Gaussian, InputSchedule, ModelError, Scalar, Signal};
 use steer_observers::inference::SigmaRule;
 use steer_observers::{
-    EkfSettings, EmSettings, EmVariables, EstimationError, InitialConditionSettings,
-    ObservationLinearization, ObservationModel, ProcessNoise, StateSpaceModel, Structure,
-    identify_augmented,
+    EkfSettings, EmSettings, EmVariables, EstimationError, ObservationLinearization,
+    ObservationModel, ProcessNoise, StateSpaceModel, identify_augmented,
 };
 
 use crate::engine::{Fit, MAX_STATES, Moments};
@@ -405,22 +404,7 @@ impl<const NX: usize> CallableEngine for Sized<NX> {
     ) -> Result<Fit, EstimationError> {
         let model = Self::model(functions, p)?;
         let (schedule, log) = Self::data(functions, p)?;
-        let settings = EmSettings {
-            max_iterations: iterations,
-            tolerance: f64::MIN_POSITIVE,
-            log_likelihood_tolerance: 0.0,
-            q_structure: Structure::Full,
-            r_structure: Structure::Full,
-            estimate: EmVariables {
-                parameters: false,
-                ..vars
-            },
-            initial_condition: InitialConditionSettings {
-                max_passes: 1,
-                ..InitialConditionSettings::default()
-            },
-            ..EmSettings::default()
-        };
+        let settings = EmSettings::pykalman(iterations, vars);
         let prior = Self::prior(p)?;
         let fit = identify_augmented::<_, NX, 0, 0, NX>(
             &model,
@@ -431,20 +415,6 @@ impl<const NX: usize> CallableEngine for Sized<NX> {
             &log,
             &settings,
         )?;
-        Ok(Fit {
-            q: DMatrix::from_column_slice(NX, NX, fit.q.as_slice()),
-            r: fit
-                .r
-                .first()
-                .map_or_else(|| p.r.clone(), |(_, r)| r.clone()),
-            m0: if vars.initial_mean {
-                DVector::from_column_slice(fit.initial_state.as_slice())
-            } else {
-                p.m0.clone()
-            },
-            p0: DMatrix::from_column_slice(NX, NX, fit.initial_cov.as_slice()),
-            log_likelihoods: fit.history.iter().map(|h| h.log_likelihood).collect(),
-            outcome: fit.status,
-        })
+        Ok(Fit::from_em(fit, &p.r, &p.m0, vars))
     }
 }

@@ -9,9 +9,8 @@ use steer_framework::{
     DiscretePlant, Gaussian, InputSchedule, Measurement, ModelError, Outcome, Scalar, Signal,
 };
 use steer_observers::{
-    EkfSettings, EmSettings, EmVariables, EstimationError, InitialConditionSettings,
-    ObservationLinearization, ObservationModel, ProcessNoise, SensorModel, StateSpaceModel,
-    Structure, identify_augmented,
+    EkfSettings, EmSettings, EmVariables, EstimationError, ObservationLinearization,
+    ObservationModel, ProcessNoise, SensorModel, StateSpaceModel, identify_augmented,
 };
 
 /// The most states a model from Python may have (one compiled implementation per size).
@@ -61,6 +60,30 @@ pub(crate) struct Fit {
     pub p0: DMatrix<f64>,
     pub log_likelihoods: Vec<f64>,
     pub outcome: Outcome,
+}
+
+impl Fit {
+    /// The fit of an EM run over `NX` states: its Q, first R (else `r`), initial mean (the
+    /// identified one when `vars` estimates it, else `m0`), initial covariance and history.
+    pub(crate) fn from_em<const NX: usize>(
+        fit: steer_observers::EmResult<NX, 0>,
+        r: &DMatrix<f64>,
+        m0: &DVector<f64>,
+        vars: EmVariables,
+    ) -> Self {
+        Self {
+            q: DMatrix::from_column_slice(NX, NX, fit.q.as_slice()),
+            r: fit.r.first().map_or_else(|| r.clone(), |(_, r)| r.clone()),
+            m0: if vars.initial_mean {
+                DVector::from_column_slice(fit.initial_state.as_slice())
+            } else {
+                m0.clone()
+            },
+            p0: DMatrix::from_column_slice(NX, NX, fit.initial_cov.as_slice()),
+            log_likelihoods: fit.history.iter().map(|h| h.log_likelihood).collect(),
+            outcome: fit.status,
+        }
+    }
 }
 
 /// The work one state size can do.
@@ -327,23 +350,7 @@ impl<const NX: usize, const NY: usize> LinearEngine for Engine<NX, NY> {
     ) -> Result<Fit, EstimationError> {
         let model = Self::model(p)?;
         let (schedule, log) = Self::data(p)?;
-        // pykalman's EM: one smoothing pass per E-step, full Q and R, every iteration run
-        let settings = EmSettings {
-            max_iterations: iterations,
-            tolerance: f64::MIN_POSITIVE,
-            log_likelihood_tolerance: 0.0,
-            q_structure: Structure::Full,
-            r_structure: Structure::Full,
-            estimate: EmVariables {
-                parameters: false,
-                ..vars
-            },
-            initial_condition: InitialConditionSettings {
-                max_passes: 1,
-                ..InitialConditionSettings::default()
-            },
-            ..EmSettings::default()
-        };
+        let settings = EmSettings::pykalman(iterations, vars);
         let prior = Self::prior(p)?;
         let fit = identify_augmented::<_, NX, NX, 0, NX>(
             &model,
@@ -354,21 +361,6 @@ impl<const NX: usize, const NY: usize> LinearEngine for Engine<NX, NY> {
             &log,
             &settings,
         )?;
-        let r = fit
-            .r
-            .first()
-            .map_or_else(|| p.r.clone(), |(_, r)| r.clone());
-        Ok(Fit {
-            q: DMatrix::from_column_slice(NX, NX, fit.q.as_slice()),
-            r,
-            m0: if vars.initial_mean {
-                DVector::from_column_slice(fit.initial_state.as_slice())
-            } else {
-                p.m0.clone()
-            },
-            p0: DMatrix::from_column_slice(NX, NX, fit.initial_cov.as_slice()),
-            log_likelihoods: fit.history.iter().map(|h| h.log_likelihood).collect(),
-            outcome: fit.status,
-        })
+        Ok(Fit::from_em(fit, &p.r, &p.m0, vars))
     }
 }
