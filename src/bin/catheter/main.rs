@@ -109,6 +109,13 @@ fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
         ],
         &[],
     )?;
+    if let Some(ei) = args.ei {
+        // named by its option, as the other checks of this command are
+        anyhow::ensure!(
+            ei.is_finite() && ei > 0.0,
+            "--ei {ei} must be finite and > 0"
+        );
+    }
     let options = CatheterShapeOptions {
         length_mm: args.length,
         field_mt: triple("field", &args.field)?.into(),
