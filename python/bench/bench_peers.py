@@ -6,6 +6,7 @@ Run: python python/bench/bench_peers.py [--quick]
 """
 
 import json
+import math
 import statistics
 import sys
 import time
@@ -143,12 +144,64 @@ def bench_callable_model(steps=2000):
     )
 
 
+# The paper's cart-pole (steer::studies::CartPole): m_c = 0.25 kg, m_p = 0.2 kg, l = 0.45 m,
+# d_v = 0.05 N·s/m, d_ω = 0.015 N·m·s/rad; RK4 in 5 substeps over Δt = 0.05 s, the force
+# reparametrized smoothly into ±10 N; cost diag(1000, 1, 300, 25) on (x, v, θ wrapped, ω) in
+# the gradient mode (α = 1e3), rate weight 20: the Rust example's problem (benches/observed.rs).
+MC, MP, LP, DV, DW, GRAV = 0.25, 0.2, 0.45, 0.05, 0.015, 9.81
+
+
+def cartpole_derivative(v, th, w, force):
+    """Plain floats and math: scalar numpy arithmetic would cost about 10× more."""
+    sn, cs = math.sin(th), math.cos(th)
+    den = (sn * sn * MP + MC) * LP
+    acc = (force * LP - v * DV * LP - w * w * sn * MP * LP * LP + sn * cs * MP * GRAV * LP - w * cs * DW) / den
+    alpha = (cs * acc * MP * LP + sn * MP * GRAV * LP - w * DW) / (MP * LP * LP)
+    return v, acc, w, alpha
+
+
+def cartpole_step(x, u, p, t):
+    force = 10.0 * math.tanh(float(u[0]) / 10.0)
+    h = 0.05 / 5
+    s = [float(v) for v in x]
+    for _ in range(5):
+        k1 = cartpole_derivative(s[1], s[2], s[3], force)
+        m = [s[i] + 0.5 * h * k1[i] for i in range(4)]
+        k2 = cartpole_derivative(m[1], m[2], m[3], force)
+        m = [s[i] + 0.5 * h * k2[i] for i in range(4)]
+        k3 = cartpole_derivative(m[1], m[2], m[3], force)
+        m = [s[i] + h * k3[i] for i in range(4)]
+        k4 = cartpole_derivative(m[1], m[2], m[3], force)
+        s = [s[i] + h / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]) for i in range(4)]
+    return s
+
+
+CARTPOLE_W = np.array([1000.0, 1.0, 300.0, 25.0])
+
+
+def cartpole_cost_derivatives(x, u, k, t):
+    chi = x.copy()
+    chi[2] -= np.round(chi[2] / (2 * np.pi)) * 2 * np.pi
+    gradient = np.concatenate([2 * CARTPOLE_W * chi, [0.0]])
+    hessian = np.diag(np.concatenate([2 * CARTPOLE_W, [0.0]]))
+    return gradient, hessian
+
+
+def bench_cartpole():
+    oc = steer.ObservedControl(cartpole_step, 4, 1, 0.05, [[20.0]],
+                               cost_derivatives=cartpole_cost_derivatives, alpha=1e3)
+    x = np.array([0.1, 0.5, 2.5, 3.0])
+    u = oc.solve(x, [1.0], horizon=100)["u"][0]
+    return timed(lambda: oc.solve(x, [1.0], horizon=100), 5), u
+
+
 def main():
     steps = 1000 if "--quick" in sys.argv else 10_000
     em_ours, em_peer = bench_em(steps)
     kf_ours, kf_peer = bench_kalman_step()
     ukf_callables, ukf_matrices, ukf_batch, ukf_peer = bench_ukf_step()
     model_jac, model_fd, model_native = bench_callable_model()
+    cartpole_s, cartpole_u = bench_cartpole()
     print(
         json.dumps(
             {
@@ -173,6 +226,14 @@ def main():
                     "with_jacobians_s": model_jac,
                     "central_differences_s": model_fd,
                     "same_model_in_rust_s": model_native,
+                },
+                "observed_control_cartpole_n100_callables": {
+                    "steer_s": cartpole_s,
+                    "first_control_n": cartpole_u,
+                    "rust_example_s": 402e-6,
+                    "labs_python_s": 72e-3,
+                    "ratio_to_rust": cartpole_s / 402e-6,
+                    "target_ratio_to_rust": 10,
                 },
                 "kalman_predict_update_4_states_2_outputs": {
                     "steer_s": kf_ours,

@@ -34,8 +34,58 @@ pub(crate) struct Functions {
     pub ny: usize,
 }
 
+/// `g(x, u, p, t)` as a vector of length `shape.0` (`shape.1 = 1`) or a `shape` matrix (a
+/// Jacobian). A Python exception, or a result of another shape, is a [`ModelError::Solver`]
+/// naming the function and the time.
+pub(crate) fn call_python(
+    what: &'static str,
+    g: &Py<PyAny>,
+    (x, u, p): (&[f64], &[f64], &[f64]),
+    t: f64,
+    shape: (usize, usize),
+) -> Result<DMatrix<f64>, ModelError> {
+    Python::attach(|py| {
+        let out = (|| -> PyResult<DMatrix<f64>> {
+            let args = PyTuple::new(
+                py,
+                [
+                    crate::arrays::array(py, x.to_vec(), &[x.len()])?,
+                    crate::arrays::array(py, u.to_vec(), &[u.len()])?,
+                    crate::arrays::array(py, p.to_vec(), &[p.len()])?,
+                    t.into_pyobject(py)?.into_any(),
+                ],
+            )?;
+            let y = g.bind(py).call1(args)?;
+            matrix_result(what, &y, shape)
+        })();
+        out.map_err(|e| failure(what, t, e))
+    })
+}
+
+/// A function's result, checked to have `shape` (a vector when `shape.1 = 1`).
+pub(crate) fn matrix_result(
+    what: &str,
+    y: &Bound<'_, PyAny>,
+    shape: (usize, usize),
+) -> PyResult<DMatrix<f64>> {
+    let (got, data) = crate::arrays::values(what, y)?;
+    let expected = if shape.1 == 1 {
+        vec![shape.0]
+    } else {
+        vec![shape.0, shape.1]
+    };
+    let fits = got == expected || (shape.1 == 1 && got == [shape.0, 1]);
+    if !fits {
+        return Err(crate::errors::invalid(
+            what,
+            format!("returned shape {got:?}, expected {expected:?}"),
+        ));
+    }
+    Ok(DMatrix::from_row_slice(shape.0, shape.1, &data))
+}
+
 /// Which function failed, for the error.
-fn failure(what: &'static str, t: f64, reason: impl std::fmt::Display) -> ModelError {
+pub(crate) fn failure(what: &'static str, t: f64, reason: impl std::fmt::Display) -> ModelError {
     ModelError::Solver {
         model: what,
         reason: reason.to_string(),
@@ -58,7 +108,7 @@ impl Functions {
             .unwrap_or_else(|| DVector::zeros(0))
     }
 
-    /// `g(x, u, p, t)` as a vector of length `n` (or an `n × nx` matrix for a Jacobian).
+    /// `g(x, u_k, p, t)` with the step's input, shaped `shape`.
     fn call(
         &self,
         what: &'static str,
@@ -67,39 +117,13 @@ impl Functions {
         t: f64,
         shape: (usize, usize),
     ) -> Result<DMatrix<f64>, ModelError> {
-        Python::attach(|py| {
-            let out = (|| -> PyResult<DMatrix<f64>> {
-                let args = PyTuple::new(
-                    py,
-                    [
-                        crate::arrays::array(py, x.to_vec(), &[x.len()])?,
-                        crate::arrays::array(
-                            py,
-                            self.input(t).as_slice().to_vec(),
-                            &[self.input(t).len()],
-                        )?,
-                        crate::arrays::array(py, self.params.clone(), &[self.params.len()])?,
-                        t.into_pyobject(py)?.into_any(),
-                    ],
-                )?;
-                let y = g.bind(py).call1(args)?;
-                let (got, data) = crate::arrays::values(what, &y)?;
-                let expected = if shape.1 == 1 {
-                    vec![shape.0]
-                } else {
-                    vec![shape.0, shape.1]
-                };
-                let fits = got == expected || (shape.1 == 1 && got == [shape.0, 1]);
-                if !fits {
-                    return Err(crate::errors::invalid(
-                        what,
-                        format!("returned shape {got:?}, expected {expected:?}"),
-                    ));
-                }
-                Ok(DMatrix::from_row_slice(shape.0, shape.1, &data))
-            })();
-            out.map_err(|e| failure(what, t, e))
-        })
+        call_python(
+            what,
+            g,
+            (x, self.input(t).as_slice(), &self.params),
+            t,
+            shape,
+        )
     }
 
     /// The Jacobian of `g` at `x`: the user's, or central differences (step `ε^(1/3)` scaled).

@@ -3,12 +3,14 @@
 
 mod arrays;
 mod callables;
+mod control;
 mod engine;
 mod errors;
 mod json;
 mod linear;
 mod model;
 mod needle;
+mod observed_control;
 mod stepwise;
 mod studies;
 mod unscented;
@@ -22,6 +24,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MAX_STATES", engine::MAX_STATES)?;
     m.add_class::<linear::LinearGaussian>()?;
     m.add_class::<model::Model>()?;
+    m.add_class::<observed_control::ObservedControl>()?;
     m.add_class::<unscented::UnscentedKalmanFilter>()?;
     m.add_function(wrap_pyfunction!(stepwise::kalman_predict, m)?)?;
     m.add_function(wrap_pyfunction!(stepwise::kalman_update, m)?)?;

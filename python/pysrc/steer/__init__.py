@@ -24,13 +24,14 @@ from __future__ import annotations
 import numpy as np
 
 from . import _native
-from ._native import MAX_STATES, SteerError
+from ._native import MAX_STATES, ObservedControl, SteerError
 from .stepwise import KalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 from . import catheter, needle
 
 __all__ = [
     "LinearGaussian",
     "Model",
+    "ObservedControl",
     "KalmanFilter",
     "UnscentedKalmanFilter",
     "MerweScaledSigmaPoints",

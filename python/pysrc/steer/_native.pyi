@@ -104,6 +104,29 @@ class Model:
     em_loglikelihoods: list[float]
     em_outcome: Optional[dict[str, Any]]
 
+class ObservedControl:
+    """Observed control of x[k+1] = f(x, u, p, t): quadratic tracking or a stage cost's derivatives."""
+
+    def __init__(
+        self,
+        f: Callable[..., ArrayLike],
+        n_states: int,
+        n_inputs: int,
+        dt: float,
+        rate_weight: ArrayLike,
+        *,
+        params: Optional[ArrayLike] = None,
+        jacobian_f: Optional[Callable[..., Tuple[ArrayLike, ArrayLike]]] = None,
+        selection: Optional[ArrayLike] = None,
+        weight: Optional[ArrayLike] = None,
+        reference: Optional[ArrayLike] = None,
+        cost_derivatives: Optional[Callable[..., Tuple[ArrayLike, ArrayLike]]] = None,
+        alpha: float = 1e3,
+        algorithm: str = "efficient",
+        backend: str = "ekf",
+    ) -> None: ...
+    def solve(self, x0: ArrayLike, u_last: ArrayLike, horizon: int = 100, t0: float = 0.0) -> dict[str, Any]: ...
+
 class UnscentedKalmanFilter:
     """filterpy's UnscentedKalmanFilter; fx(x, dt) and hx(x) callables or matrices."""
 

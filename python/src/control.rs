@@ -1,0 +1,321 @@
+//! Observed control for a model given by a Python callable `x⁺ = f(x, u, p, t)`: the core's
+//! Algorithms 1–3 (EKF or UKF backend) with the built-in quadratic tracking of `H [x; u]`
+//! toward a reference (constant or per horizon step), or a stage cost given by its gradient and Hessian in `[x; u]` (the
+//! gradient mode). The transition's dual numbers are carried by its Jacobians in `x` and `u`
+//! (the user's, or central differences), as in [`crate::callables`].
+
+use std::sync::Arc;
+
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use pyo3::prelude::*;
+use pyo3::types::PyTuple;
+use steer_controllers::observed::{
+    Algorithm, Backend, ControlProblem, HorizonSettings, Objective, ObservedControlError,
+    PseudoMeasurement, QuadraticTracking, solve,
+};
+use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+
+use crate::callables::{call_python, failure, matrix_result};
+
+/// The Python side: the transition, its Jacobians and parameters.
+#[derive(Debug)]
+pub(crate) struct Dynamics {
+    pub f: Py<PyAny>,
+    /// `(A, B)` of `f` at `(x, u)`, or central differences.
+    pub jacobian: Option<Py<PyAny>>,
+    pub params: Vec<f64>,
+}
+
+impl Dynamics {
+    fn value(&self, x: &[f64], u: &[f64], t: f64) -> Result<DMatrix<f64>, ModelError> {
+        call_python("f", &self.f, (x, u, &self.params), t, (x.len(), 1))
+    }
+
+    /// `(∂f/∂x, ∂f/∂u)` at `(x, u)`.
+    fn jacobians(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        t: f64,
+    ) -> Result<(DMatrix<f64>, DMatrix<f64>), ModelError> {
+        let (n, m) = (x.len(), u.len());
+        if let Some(j) = &self.jacobian {
+            return Python::attach(|py| {
+                let out = (|| -> PyResult<(DMatrix<f64>, DMatrix<f64>)> {
+                    let args = PyTuple::new(
+                        py,
+                        [
+                            crate::arrays::array(py, x.to_vec(), &[n])?,
+                            crate::arrays::array(py, u.to_vec(), &[m])?,
+                            crate::arrays::array(py, self.params.clone(), &[self.params.len()])?,
+                            t.into_pyobject(py)?.into_any(),
+                        ],
+                    )?;
+                    let pair = j.bind(py).call1(args)?;
+                    let a = matrix_result("jacobian_f's A", &pair.get_item(0)?, (n, n))?;
+                    let b = matrix_result("jacobian_f's B", &pair.get_item(1)?, (n, m))?;
+                    Ok((a, b))
+                })();
+                out.map_err(|e| failure("jacobian_f", t, e))
+            });
+        }
+        let mut chi: Vec<f64> = x.iter().chain(u).copied().collect();
+        let mut jac = DMatrix::zeros(n, n + m);
+        for j in 0..n + m {
+            let step = f64::EPSILON.cbrt() * chi[j].abs().max(1.0);
+            let centre = chi[j];
+            chi[j] = centre + step;
+            let up = self.value(&chi[..n], &chi[n..], t)?;
+            chi[j] = centre - step;
+            let down = self.value(&chi[..n], &chi[n..], t)?;
+            chi[j] = centre;
+            jac.set_column(j, &((up - down) / (2.0 * step)).column(0));
+        }
+        Ok((
+            jac.columns(0, n).into_owned(),
+            jac.columns(n, m).into_owned(),
+        ))
+    }
+}
+
+/// `f` as a core plant: the value at the real parts, the dual parts carried by the Jacobians.
+struct Plant<const NX: usize, const NU: usize> {
+    dynamics: Arc<Dynamics>,
+}
+
+impl<const NX: usize, const NU: usize> DiscretePlant<NX, NU> for Plant<NX, NU> {
+    fn states(&self) -> [Signal; NX] {
+        [Signal::new("x", ""); NX]
+    }
+    fn inputs(&self) -> [Signal; NU] {
+        [Signal::new("u", ""); NU]
+    }
+    fn transition<D: Scalar>(
+        &self,
+        x: &SVector<D, NX>,
+        u: &SVector<D, NU>,
+        _p: &SVector<D, 0>,
+        t: f64,
+        _dt: f64,
+    ) -> Result<SVector<D, NX>, ModelError> {
+        let xr: Vec<f64> = x.iter().map(|v| v.re()).collect();
+        let ur: Vec<f64> = u.iter().map(|v| v.re()).collect();
+        let value = self.dynamics.value(&xr, &ur, t)?;
+        // plain f64 (sigma points): no Jacobian needed; every dual type is wider than f64
+        if std::mem::size_of::<D>() == std::mem::size_of::<f64>() {
+            return Ok(SVector::from_fn(|i, _| D::from(value[(i, 0)])));
+        }
+        let (a, b) = self.dynamics.jacobians(&xr, &ur, t)?;
+        Ok(SVector::from_fn(|i, _| {
+            let mut v = D::from(value[(i, 0)]);
+            for j in 0..NX {
+                v += (x[j] - D::from(xr[j])) * a[(i, j)];
+            }
+            for j in 0..NU {
+                v += (u[j] - D::from(ur[j])) * b[(i, j)];
+            }
+            v
+        }))
+    }
+}
+
+/// The objective: quadratic tracking (no Python in it), or
+/// a stage cost's gradient and Hessian from Python with the gradient mode's variance α.
+pub(crate) enum Cost {
+    Quadratic(QuadraticTracking),
+    Derivatives { f: Py<PyAny>, alpha: f64 },
+}
+
+impl std::fmt::Debug for Cost {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Quadratic(q) => q.fmt(f),
+            Self::Derivatives { alpha, .. } => write!(f, "Derivatives {{ alpha: {alpha} }}"),
+        }
+    }
+}
+
+/// A shared [`Cost`] (the problem owns its objective; the Python object owns the cost).
+#[derive(Debug, Clone)]
+struct SharedCost(Arc<Cost>);
+
+impl<const NX: usize, const NU: usize> Objective<NX, NU> for SharedCost {
+    fn measure(
+        &self,
+        k: usize,
+        t: f64,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+    ) -> Result<PseudoMeasurement, ModelError> {
+        match self.0.as_ref() {
+            Cost::Quadratic(q) => Objective::<NX, NU>::measure(q, k, t, x, u),
+            Cost::Derivatives { f, alpha } => {
+                let n = NX + NU;
+                Python::attach(|py| {
+                    let out = (|| -> PyResult<PseudoMeasurement> {
+                        let args = PyTuple::new(
+                            py,
+                            [
+                                crate::arrays::array(py, x.iter().copied().collect(), &[NX])?,
+                                crate::arrays::array(py, u.iter().copied().collect(), &[NU])?,
+                                k.into_pyobject(py)?.into_any(),
+                                t.into_pyobject(py)?.into_any(),
+                            ],
+                        )?;
+                        let pair = f.bind(py).call1(args)?;
+                        let g = matrix_result(
+                            "cost_derivatives' gradient",
+                            &pair.get_item(0)?,
+                            (n, 1),
+                        )?;
+                        let h =
+                            matrix_result("cost_derivatives' Hessian", &pair.get_item(1)?, (n, n))?;
+                        Ok(PseudoMeasurement {
+                            residual: -g.column(0).into_owned(),
+                            sensitivity: h,
+                            covariance: DMatrix::identity(n, n) * *alpha,
+                        })
+                    })();
+                    out.map_err(|e| failure("cost_derivatives", t, e))
+                })
+            }
+        }
+    }
+}
+
+/// How a problem is solved.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Solver {
+    pub dt: f64,
+    pub algorithm: Algorithm,
+    pub backend: Backend,
+}
+
+/// A solved horizon at run-time sizes.
+#[derive(Debug, Clone)]
+pub(crate) struct HorizonSolution {
+    pub u: Vec<f64>,
+    pub steps: usize,
+    pub outcome: steer_framework::Outcome,
+    pub rho: Option<f64>,
+    pub tau: Option<f64>,
+    pub control_variance: Option<f64>,
+    pub plan: Vec<f64>,
+}
+
+/// The initial state, the last control and the horizon of one solve.
+#[derive(Debug, Clone)]
+pub(crate) struct Start {
+    pub x0: Vec<f64>,
+    pub u_last: Vec<f64>,
+    pub t0: f64,
+    pub horizon: HorizonSettings,
+}
+
+/// The solve for one pair of sizes.
+pub(crate) trait ControlEngine {
+    fn solve(
+        &self,
+        dynamics: &Arc<Dynamics>,
+        cost: &Arc<Cost>,
+        rate_weight: &DMatrix<f64>,
+        solver: Solver,
+        start: &Start,
+    ) -> Result<HorizonSolution, ObservedControlError>;
+}
+
+struct Sized<const NX: usize, const NU: usize>;
+
+/// The most states and inputs observed control from Python takes.
+pub(crate) const MAX_CONTROL_SIZES: (usize, usize) = (8, 3);
+
+/// The implementation for `nx` states and `nu` inputs.
+///
+/// # Errors
+/// A message for sizes outside [`MAX_CONTROL_SIZES`].
+pub(crate) fn control_engine(nx: usize, nu: usize) -> Result<Box<dyn ControlEngine>, String> {
+    macro_rules! sizes {
+        ($($n:literal),*) => {
+            match (nx, nu) {
+                $(
+                    ($n, 1) => Ok(Box::new(Sized::<$n, 1>)),
+                    ($n, 2) => Ok(Box::new(Sized::<$n, 2>)),
+                    ($n, 3) => Ok(Box::new(Sized::<$n, 3>)),
+                )*
+                _ => Err(format!(
+                    "{nx} states and {nu} inputs: observed control from Python takes 1 to {} states and 1 to {} inputs",
+                    MAX_CONTROL_SIZES.0, MAX_CONTROL_SIZES.1
+                )),
+            }
+        };
+    }
+    sizes!(1, 2, 3, 4, 5, 6, 7, 8)
+}
+
+impl<const NX: usize, const NU: usize> ControlEngine for Sized<NX, NU> {
+    fn solve(
+        &self,
+        dynamics: &Arc<Dynamics>,
+        cost: &Arc<Cost>,
+        rate_weight: &DMatrix<f64>,
+        solver: Solver,
+        start: &Start,
+    ) -> Result<HorizonSolution, ObservedControlError> {
+        let problem = ControlProblem::new(
+            Plant::<NX, NU> {
+                dynamics: Arc::clone(dynamics),
+            },
+            SVector::zeros(),
+            solver.dt,
+            SharedCost(Arc::clone(cost)),
+            SMatrix::<f64, NU, NU>::from_iterator(rate_weight.iter().copied()),
+        )?
+        .with_solver(solver.algorithm, solver.backend)?;
+        let s = solve(
+            &problem,
+            &SVector::from_iterator(start.x0.iter().copied()),
+            &SVector::from_iterator(start.u_last.iter().copied()),
+            start.t0,
+            &[],
+            &start.horizon,
+        )?;
+        Ok(HorizonSolution {
+            u: s.u.iter().copied().collect(),
+            steps: s.steps,
+            outcome: s.outcome,
+            rho: s.rho,
+            tau: s.tau,
+            control_variance: s.control_variance,
+            plan: s.plan.iter().flat_map(|u| u.iter().copied()).collect(),
+        })
+    }
+}
+
+/// The reference `z(k, t)` of quadratic tracking.
+pub(crate) type Reference = Box<dyn Fn(usize, f64) -> DVector<f64> + Send + Sync>;
+
+/// A reference for quadratic tracking: constant, or one row per horizon step (the last row
+/// after the end).
+pub(crate) fn reference_fn(reference: &Bound<'_, PyAny>, rows: usize) -> PyResult<Reference> {
+    let (shape, data) = crate::arrays::values("reference", reference)?;
+    match shape.as_slice() {
+        [n] if *n == rows => {
+            let z = DVector::from_vec(data);
+            Ok(Box::new(move |_, _| z.clone()))
+        }
+        [k, n] if *n == rows && *k > 0 => {
+            let table: Vec<DVector<f64>> = data.chunks(rows).map(DVector::from_row_slice).collect();
+            Ok(Box::new(move |k, _| {
+                table
+                    .get(k)
+                    .or(table.last())
+                    .cloned()
+                    .unwrap_or_else(|| DVector::zeros(rows))
+            }))
+        }
+        _ => Err(crate::errors::invalid(
+            "reference",
+            format!("shape {shape:?}, expected ({rows},) or (K, {rows})"),
+        )),
+    }
+}

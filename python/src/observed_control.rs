@@ -1,0 +1,203 @@
+//! `steer.ObservedControl`: observed control (model-predictive control solved by a Kalman
+//! filter that treats the targets as measurements) of a model given by a Python callable.
+
+use std::sync::Arc;
+
+use nalgebra::DMatrix;
+use pyo3::prelude::*;
+use steer_controllers::observed::{Algorithm, Backend, HorizonSettings, QuadraticTracking};
+
+use crate::arrays::{array, matrix};
+use crate::control::{Cost, Dynamics, Solver, Start, control_engine, reference_fn};
+use crate::errors::{invalid, steer_error};
+
+/// Observed control of `x[k+1] = f(x[k], u[k], p, t)`.
+#[pyclass(module = "steer._native", subclass, name = "ObservedControl")]
+#[derive(Debug)]
+pub(crate) struct ObservedControl {
+    dynamics: Arc<Dynamics>,
+    cost: Arc<Cost>,
+    rate_weight: DMatrix<f64>,
+    solver: Solver,
+    nx: usize,
+    nu: usize,
+}
+
+/// An optional argument that was given (not absent, not None).
+fn given<'py>(o: Option<&Bound<'py, PyAny>>) -> Option<Bound<'py, PyAny>> {
+    o.filter(|o| !o.is_none()).cloned()
+}
+
+#[pymethods]
+impl ObservedControl {
+    /// `ObservedControl(f, n_states, n_inputs, dt, rate_weight, *, params=None,
+    /// jacobian_f=None, selection=None, weight=None, reference=None, cost_derivatives=None,
+    /// alpha=1e3, algorithm="efficient", backend="ekf")`.
+    ///
+    /// The cost is either quadratic tracking, `Σ_k ‖z_k − H [x_k; u_k]‖²_W` (`selection` H,
+    /// `weight` W, `reference` z constant or one row per step), or a stage cost given by
+    /// `cost_derivatives(x, u, k, t) -> (gradient, Hessian)` in `[x; u]` (the gradient mode,
+    /// variance `alpha`). `rate_weight` R̃ weighs `u_k − u_{k−1}`. `jacobian_f(x, u, p, t)`
+    /// returns `(A, B)`; without it steer takes central differences.
+    #[new]
+    #[pyo3(signature = (f, n_states, n_inputs, dt, rate_weight, *, params=None, jacobian_f=None,
+        selection=None, weight=None, reference=None, cost_derivatives=None, alpha=1e3,
+        algorithm="efficient", backend="ekf"))]
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "the problem's parts, as keywords"
+    )]
+    fn new(
+        f: &Bound<'_, PyAny>,
+        n_states: usize,
+        n_inputs: usize,
+        dt: f64,
+        rate_weight: &Bound<'_, PyAny>,
+        params: Option<&Bound<'_, PyAny>>,
+        jacobian_f: Option<&Bound<'_, PyAny>>,
+        selection: Option<&Bound<'_, PyAny>>,
+        weight: Option<&Bound<'_, PyAny>>,
+        reference: Option<&Bound<'_, PyAny>>,
+        cost_derivatives: Option<&Bound<'_, PyAny>>,
+        alpha: f64,
+        algorithm: &str,
+        backend: &str,
+    ) -> PyResult<Self> {
+        control_engine(n_states, n_inputs).map_err(|e| invalid("sizes", e))?;
+        if !f.is_callable() {
+            return Err(invalid("f", "must be callable"));
+        }
+        let eta = n_states + n_inputs;
+        let cost = match (given(cost_derivatives), given(weight)) {
+            (Some(c), None) => {
+                if !c.is_callable() {
+                    return Err(invalid("cost_derivatives", "must be callable"));
+                }
+                if !(alpha.is_finite() && alpha > 0.0) {
+                    return Err(invalid("alpha", format!("{alpha} must be finite and > 0")));
+                }
+                Cost::Derivatives {
+                    f: c.unbind(),
+                    alpha,
+                }
+            }
+            (None, Some(w)) => {
+                let h = match given(selection) {
+                    Some(h) => {
+                        let (shape, _) = crate::arrays::values("selection", &h)?;
+                        let rows = shape.first().copied().unwrap_or(1);
+                        matrix("selection", &h, rows, eta)?
+                    }
+                    None => DMatrix::identity(eta, eta),
+                };
+                let rows = h.nrows();
+                let w = matrix("weight", &w, rows, rows)?;
+                let z = match given(reference) {
+                    Some(r) => reference_fn(&r, rows)?,
+                    None => {
+                        return Err(invalid("reference", "quadratic tracking needs a reference"));
+                    }
+                };
+                Cost::Quadratic(QuadraticTracking::new(h, w, z).map_err(|e| steer_error(&e))?)
+            }
+            (Some(_), Some(_)) => {
+                return Err(invalid(
+                    "cost",
+                    "give either weight (quadratic tracking) or cost_derivatives, not both",
+                ));
+            }
+            (None, None) => {
+                return Err(invalid(
+                    "cost",
+                    "give weight, selection and reference (quadratic tracking), or cost_derivatives",
+                ));
+            }
+        };
+        let algorithm = match algorithm {
+            "naive" => Algorithm::Naive,
+            "forward_only" => Algorithm::ForwardOnly,
+            "efficient" => Algorithm::Efficient,
+            other => {
+                return Err(invalid(
+                    "algorithm",
+                    format!("`{other}`: naive, forward_only or efficient"),
+                ));
+            }
+        };
+        let backend = match backend {
+            "ekf" => Backend::Ekf,
+            "ukf" => Backend::unscented(),
+            other => return Err(invalid("backend", format!("`{other}`: ekf or ukf"))),
+        };
+        let params = match given(params) {
+            Some(p) => crate::arrays::values("params", &p)?.1,
+            None => Vec::new(),
+        };
+        if params.iter().any(|v| !v.is_finite()) {
+            return Err(invalid("params", "not finite"));
+        }
+        Ok(Self {
+            dynamics: Arc::new(Dynamics {
+                f: f.clone().unbind(),
+                jacobian: given(jacobian_f).map(Bound::unbind),
+                params,
+            }),
+            cost: Arc::new(cost),
+            rate_weight: matrix("rate_weight", rate_weight, n_inputs, n_inputs)?,
+            solver: Solver {
+                dt,
+                algorithm,
+                backend,
+            },
+            nx: n_states,
+            nu: n_inputs,
+        })
+    }
+
+    /// Solves the horizon of `horizon` steps from `x0` with the last applied control `u_last`
+    /// at time `t0`: a dict with the first control `u`, `steps`, `outcome`, `rho`, `tau`,
+    /// `control_variance` and the planned controls `plan` (steps + 1, n_inputs).
+    #[pyo3(signature = (x0, u_last, horizon=100, t0=0.0))]
+    fn solve(
+        &self,
+        py: Python<'_>,
+        x0: &Bound<'_, PyAny>,
+        u_last: &Bound<'_, PyAny>,
+        horizon: usize,
+        t0: f64,
+    ) -> PyResult<Py<PyAny>> {
+        let start = Start {
+            x0: crate::arrays::vector("x0", x0, self.nx)?
+                .iter()
+                .copied()
+                .collect(),
+            u_last: crate::arrays::vector("u_last", u_last, self.nu)?
+                .iter()
+                .copied()
+                .collect(),
+            t0,
+            horizon: HorizonSettings::fixed(horizon),
+        };
+        let engine = control_engine(self.nx, self.nu).map_err(|e| invalid("sizes", e))?;
+        let s = engine
+            .solve(
+                &self.dynamics,
+                &self.cost,
+                &self.rate_weight,
+                self.solver,
+                &start,
+            )
+            .map_err(|e| steer_error(&e))?;
+        let dict = pyo3::types::PyDict::new(py);
+        let nu = self.nu;
+        let plan_rows = s.plan.len() / nu.max(1);
+        dict.set_item("u", array(py, s.u, &[nu])?)?;
+        dict.set_item("steps", s.steps)?;
+        dict.set_item("outcome", crate::json::serialize(py, &s.outcome)?)?;
+        dict.set_item("rho", s.rho)?;
+        dict.set_item("tau", s.tau)?;
+        dict.set_item("control_variance", s.control_variance)?;
+        dict.set_item("plan", array(py, s.plan, &[plan_rows, nu])?)?;
+        Ok(dict.into_any().unbind())
+    }
+}
