@@ -8,6 +8,7 @@ mod engine;
 mod errors;
 mod json;
 mod linear;
+mod lyapunov;
 mod model;
 mod needle;
 mod observed_control;
@@ -24,6 +25,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MAX_STATES", engine::MAX_STATES)?;
     m.add_class::<linear::LinearGaussian>()?;
     m.add_class::<model::Model>()?;
+    m.add_class::<lyapunov::LyapunovController>()?;
     m.add_class::<observed_control::ObservedControl>()?;
     m.add_class::<unscented::UnscentedKalmanFilter>()?;
     m.add_function(wrap_pyfunction!(stepwise::kalman_predict, m)?)?;

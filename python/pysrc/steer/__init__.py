@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _native
-from ._native import MAX_STATES, ObservedControl, SteerError
+from ._native import MAX_STATES, LyapunovController, ObservedControl, SteerError
 from .stepwise import KalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 from . import catheter, needle
 
@@ -32,6 +32,7 @@ __all__ = [
     "LinearGaussian",
     "Model",
     "ObservedControl",
+    "LyapunovController",
     "KalmanFilter",
     "UnscentedKalmanFilter",
     "MerweScaledSigmaPoints",

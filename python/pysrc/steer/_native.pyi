@@ -127,6 +127,19 @@ class ObservedControl:
     ) -> None: ...
     def solve(self, x0: ArrayLike, u_last: ArrayLike, horizon: int = 100, t0: float = 0.0) -> dict[str, Any]: ...
 
+class LyapunovController:
+    """The thesis's Lyapunov-redesign needle law."""
+
+    def __init__(
+        self, total_time: float, *, alpha: float = 3.0, beta_tilde: float = 4.0, length_scale: float = 0.01,
+        const_v: float = 0.5, const_b: float = 1.0, gamma_p: float = 1.0, law: str = "blended",
+        guard: bool = True, saturation: Optional[Tuple[float, float, float]] = None,
+    ) -> None: ...
+    def control(
+        self, p: ArrayLike, h: ArrayLike, p_ref: ArrayLike, h_ref: ArrayLike, h_rate_ref: ArrayLike,
+        v_ref: float, kappa: float, dt: float,
+    ) -> dict[str, Any]: ...
+
 class UnscentedKalmanFilter:
     """filterpy's UnscentedKalmanFilter; fx(x, dt) and hx(x) callables or matrices."""
 
