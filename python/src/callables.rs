@@ -46,20 +46,28 @@ pub(crate) fn call_python(
 ) -> Result<DMatrix<f64>, ModelError> {
     Python::attach(|py| {
         let out = (|| -> PyResult<DMatrix<f64>> {
-            let args = PyTuple::new(
-                py,
-                [
-                    crate::arrays::array(py, x.to_vec(), &[x.len()])?,
-                    crate::arrays::array(py, u.to_vec(), &[u.len()])?,
-                    crate::arrays::array(py, p.to_vec(), &[p.len()])?,
-                    t.into_pyobject(py)?.into_any(),
-                ],
-            )?;
-            let y = g.bind(py).call1(args)?;
+            let y = g.bind(py).call1(arguments(py, (x, u, p), t)?)?;
             matrix_result(what, &y, shape)
         })();
         out.map_err(|e| failure(what, t, e))
     })
+}
+
+/// The arguments `(x, u, p, t)` of a model function, as numpy arrays and a float.
+pub(crate) fn arguments<'py>(
+    py: Python<'py>,
+    (x, u, p): (&[f64], &[f64], &[f64]),
+    t: f64,
+) -> PyResult<Bound<'py, PyTuple>> {
+    PyTuple::new(
+        py,
+        [
+            crate::arrays::array(py, x.to_vec(), &[x.len()])?,
+            crate::arrays::array(py, u.to_vec(), &[u.len()])?,
+            crate::arrays::array(py, p.to_vec(), &[p.len()])?,
+            t.into_pyobject(py)?.into_any(),
+        ],
+    )
 }
 
 /// A function's result, checked to have `shape` (a vector when `shape.1 = 1`).

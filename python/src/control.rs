@@ -15,7 +15,7 @@ use steer_controllers::observed::{
 };
 use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 
-use crate::callables::{call_python, failure, matrix_result};
+use crate::callables::{arguments, call_python, failure, matrix_result};
 
 /// The Python side: the transition, its Jacobians and parameters.
 #[derive(Debug)]
@@ -42,16 +42,7 @@ impl Dynamics {
         if let Some(j) = &self.jacobian {
             return Python::attach(|py| {
                 let out = (|| -> PyResult<(DMatrix<f64>, DMatrix<f64>)> {
-                    let args = PyTuple::new(
-                        py,
-                        [
-                            crate::arrays::array(py, x.to_vec(), &[n])?,
-                            crate::arrays::array(py, u.to_vec(), &[m])?,
-                            crate::arrays::array(py, self.params.clone(), &[self.params.len()])?,
-                            t.into_pyobject(py)?.into_any(),
-                        ],
-                    )?;
-                    let pair = j.bind(py).call1(args)?;
+                    let pair = j.bind(py).call1(arguments(py, (x, u, &self.params), t)?)?;
                     let a = matrix_result("jacobian_f's A", &pair.get_item(0)?, (n, n))?;
                     let b = matrix_result("jacobian_f's B", &pair.get_item(1)?, (n, m))?;
                     Ok((a, b))
