@@ -125,3 +125,23 @@ def test_sample_is_seeded_and_has_the_model_statistics():
     assert abs(np.var(x1) - 4.0 / 3.0) < 0.05 * 4.0 / 3.0
     assert abs(np.var(y1) - (16.0 / 3.0 + 0.25)) < 0.05 * (16.0 / 3.0 + 0.25)
     assert x1.shape == (20000, 1) and y1.shape == (20000, 1)
+
+
+def test_pykalmans_keywords_build_the_same_model(cv2):
+    m, y = cv2
+    by_keywords = steer.LinearGaussian(
+        transition_matrices=m["A"],
+        observation_matrices=m["H"],
+        transition_covariance=m["Q"],
+        observation_covariance=m["R"],
+        initial_state_mean=m["m0"],
+        initial_state_covariance=m["P0"],
+        transition_offsets=np.zeros(2),
+        observation_offsets=np.zeros(1),
+    )
+    np.testing.assert_array_equal(by_keywords.filter(y)[0], ours(m).filter(y)[0])
+    with pytest.raises(steer.SteerError, match="the same matrix"):
+        steer.LinearGaussian(m["A"], m["H"], m["Q"], m["R"], m["m0"], m["P0"], transition_matrices=m["A"])
+    with pytest.raises(steer.SteerError, match=r"give P0 \(initial_state_covariance\)"):
+        steer.LinearGaussian(m["A"], m["H"], m["Q"], m["R"], m["m0"])
+

@@ -54,9 +54,46 @@ class LinearGaussian(_native.LinearGaussian):
         x[0]   ~ N(m0, P0)   (before y[0])
 
     ``offsets=(b, d)``: each constant or one row per step. Up to ``MAX_STATES`` states, any
-    number of outputs. pykalman's attribute names (``transition_covariance``, ...) and the short
-    ones (``Q``, ...) both work.
+    number of outputs. pykalman's keywords and attribute names (``transition_matrices``,
+    ``transition_covariance``, ``initial_state_mean``, ``transition_offsets``, ...) and the short
+    ones (``A``, ``Q``, ``m0``, ...) both work, so ``KalmanFilter(transition_matrices=A, ...)``
+    becomes ``LinearGaussian(transition_matrices=A, ...)``.
     """
+
+    _PYKALMAN = {
+        "transition_matrices": "A",
+        "observation_matrices": "H",
+        "transition_covariance": "Q",
+        "observation_covariance": "R",
+        "initial_state_mean": "m0",
+        "initial_state_covariance": "P0",
+    }
+
+    def __new__(cls, A=None, H=None, Q=None, R=None, m0=None, P0=None, B=None, offsets=None,
+                em_vars=None, **pykalman):
+        short = dict(A=A, H=H, Q=Q, R=R, m0=m0, P0=P0)
+        b, d = pykalman.pop("transition_offsets", None), pykalman.pop("observation_offsets", None)
+        for name, value in pykalman.items():
+            if name not in cls._PYKALMAN:
+                raise SteerError(f"LinearGaussian: unknown argument `{name}`")
+            if short[cls._PYKALMAN[name]] is not None:
+                raise SteerError(f"LinearGaussian: `{name}` and `{cls._PYKALMAN[name]}` are the same matrix: give one")
+            short[cls._PYKALMAN[name]] = value
+        missing = [k for k, v in short.items() if v is None]
+        if missing:
+            names = {v: k for k, v in cls._PYKALMAN.items()}
+            raise SteerError(
+                "LinearGaussian: give " + ", ".join(f"{m} ({names[m]})" for m in missing)
+            )
+        if b is not None or d is not None:
+            if offsets is not None:
+                raise SteerError("LinearGaussian: give offsets=(b, d) or transition_offsets/observation_offsets, not both")
+            offsets = (b, d)
+        return super().__new__(cls, short["A"], short["H"], short["Q"], short["R"], short["m0"], short["P0"],
+                               B, offsets, em_vars)
+
+    def __init__(self, *args, **kwargs):
+        pass
 
     def filter(self, X, *, u=None):
         """Filtered means ``(T, n)`` and covariances ``(T, n, n)``."""
