@@ -10,15 +10,15 @@ use std::sync::Arc;
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
-use steer_framework::measurements::{MeasurementLog, SensorChannel};
-use steer_framework::{DiscretePlant, Gaussian, InputSchedule, ModelError, Scalar, Signal};
+use steer_framework::measurements::MeasurementLog;
+use steer_framework::{DiscretePlant, InputSchedule, ModelError, Scalar, Signal};
 use steer_observers::inference::SigmaRule;
 use steer_observers::{
     EkfSettings, EmSettings, EmVariables, EstimationError, ObservationLinearization,
     ObservationModel, ProcessNoise, StateSpaceModel, identify_augmented,
 };
 
-use crate::engine::{Fit, MAX_STATES, Moments};
+use crate::engine::{Fit, MAX_STATES, Moments, flat_covs, flat_means, observation_log, prior};
 
 /// The Python side of a model: its functions, parameters and inputs.
 #[derive(Debug)]
@@ -329,17 +329,6 @@ impl<const NX: usize> Sized<NX> {
         )
     }
 
-    fn prior(p: &CallableProblem) -> Result<Gaussian<NX>, EstimationError> {
-        Gaussian::new(
-            SVector::from_iterator(p.m0.iter().copied()),
-            SMatrix::from_iterator(p.p0.iter().copied()),
-        )
-        .map_err(|source| EstimationError::Covariance {
-            what: "initial state covariance P0",
-            source,
-        })
-    }
-
     fn data(
         functions: &Functions,
         p: &CallableProblem,
@@ -348,28 +337,11 @@ impl<const NX: usize> Sized<NX> {
         for k in 0..p.observations.len() {
             schedule.push(k as f64 * functions.dt, SVector::zeros())?;
         }
-        let outputs = vec![Signal::new("y", ""); functions.ny];
-        let mut log = MeasurementLog::new(vec![SensorChannel::new("y", &outputs)]);
-        for (k, y) in p.observations.iter().enumerate() {
-            if let Some(y) = y {
-                log.push(k as f64 * functions.dt, 0, y.iter().copied().collect())?;
-            }
-        }
-        Ok((schedule, log))
+        Ok((
+            schedule,
+            observation_log(functions.ny, &p.observations, functions.dt)?,
+        ))
     }
-}
-
-fn flat<const NX: usize>(
-    means: impl Iterator<Item = SVector<f64, NX>>,
-    covs: impl Iterator<Item = SMatrix<f64, NX, NX>>,
-) -> (Vec<f64>, Vec<f64>) {
-    (
-        means
-            .flat_map(|m| m.iter().copied().collect::<Vec<_>>())
-            .collect(),
-        covs.flat_map(|c| c.transpose().iter().copied().collect::<Vec<_>>())
-            .collect(),
-    )
 }
 
 impl<const NX: usize> CallableEngine for Sized<NX> {
@@ -382,7 +354,7 @@ impl<const NX: usize> CallableEngine for Sized<NX> {
     ) -> Result<Moments, EstimationError> {
         let model = Self::model(functions, p)?;
         let (schedule, log) = Self::data(functions, p)?;
-        let prior = Self::prior(p)?;
+        let prior = prior(&p.m0, &p.p0)?;
         let settings = EkfSettings::default();
         let pass = match method {
             Method::Ekf => {
@@ -404,24 +376,18 @@ impl<const NX: usize> CallableEngine for Sized<NX> {
         }
         if smooth {
             let s = steer_observers::smooth(&pass)?;
-            let (means, covs) = flat(s.means.iter().copied(), s.covs.iter().copied());
             let lag = std::iter::once(SMatrix::<f64, NX, NX>::zeros())
                 .chain(s.cross_covs.iter().copied());
-            let (_, lag_one) = flat(std::iter::empty(), lag);
             return Ok(Moments {
-                means,
-                covs,
-                lag_one,
+                means: flat_means(s.means.iter().copied()),
+                covs: flat_covs(s.covs.iter().copied()),
+                lag_one: flat_covs(lag),
                 log_likelihood: s.log_likelihood,
             });
         }
-        let (means, covs) = flat(
-            pass.steps.iter().map(|s| s.filtered_mean),
-            pass.steps.iter().map(|s| s.filtered_cov),
-        );
         Ok(Moments {
-            means,
-            covs,
+            means: flat_means(pass.steps.iter().map(|s| s.filtered_mean)),
+            covs: flat_covs(pass.steps.iter().map(|s| s.filtered_cov)),
             lag_one: Vec::new(),
             log_likelihood: pass.log_likelihood,
         })
@@ -437,7 +403,7 @@ impl<const NX: usize> CallableEngine for Sized<NX> {
         let model = Self::model(functions, p)?;
         let (schedule, log) = Self::data(functions, p)?;
         let settings = EmSettings::pykalman(iterations, vars);
-        let prior = Self::prior(p)?;
+        let prior = prior(&p.m0, &p.p0)?;
         let fit = identify_augmented::<_, NX, 0, 0, NX>(
             &model,
             &prior,

@@ -86,6 +86,37 @@ impl Fit {
     }
 }
 
+/// The observed steps as the core's log: one sensor `y` of `ny` outputs, step `k` at `k·dt`.
+pub(crate) fn observation_log(
+    ny: usize,
+    observations: &[Option<DVector<f64>>],
+    dt: f64,
+) -> Result<MeasurementLog, EstimationError> {
+    let outputs = vec![Signal::new("y", ""); ny];
+    let mut log = MeasurementLog::new(vec![SensorChannel::new(SENSOR, &outputs)]);
+    for (k, y) in observations.iter().enumerate() {
+        if let Some(y) = y {
+            log.push(k as f64 * dt, 0, y.iter().copied().collect())?;
+        }
+    }
+    Ok(log)
+}
+
+/// The prior `N(m0, P0)` at compile-time size.
+pub(crate) fn prior<const NX: usize>(
+    m0: &DVector<f64>,
+    p0: &DMatrix<f64>,
+) -> Result<Gaussian<NX>, EstimationError> {
+    Gaussian::new(
+        SVector::from_iterator(m0.iter().copied()),
+        SMatrix::from_iterator(p0.iter().copied()),
+    )
+    .map_err(|source| EstimationError::Covariance {
+        what: "initial state covariance P0",
+        source,
+    })
+}
+
 /// The work one state size can do.
 pub(crate) trait LinearEngine: Send + Sync {
     fn filter(&self, problem: &LinearProblem) -> Result<Moments, EstimationError>;
@@ -254,17 +285,6 @@ impl<const NX: usize, const NY: usize> Engine<NX, NY> {
         }
     }
 
-    fn prior(p: &LinearProblem) -> Result<Gaussian<NX>, EstimationError> {
-        Gaussian::new(
-            SVector::from_iterator(p.m0.iter().copied()),
-            SMatrix::from_iterator(p.p0.iter().copied()),
-        )
-        .map_err(|source| EstimationError::Covariance {
-            what: "initial state covariance P0",
-            source,
-        })
-    }
-
     /// A unit-spaced schedule (every step a grid point, a missing observation's too) and the
     /// log of the observed steps.
     fn data(p: &LinearProblem) -> Result<(InputSchedule<NX>, MeasurementLog), EstimationError> {
@@ -272,14 +292,10 @@ impl<const NX: usize, const NY: usize> Engine<NX, NY> {
         for (k, u) in p.drive.iter().enumerate() {
             schedule.push(k as f64, SVector::from_iterator(u.iter().copied()))?;
         }
-        let outputs = vec![Signal::new("y", ""); p.h.nrows()];
-        let mut log = MeasurementLog::new(vec![SensorChannel::new(SENSOR, &outputs)]);
-        for (k, y) in p.observations.iter().enumerate() {
-            if let Some(y) = y {
-                log.push(k as f64, 0, y.iter().copied().collect())?;
-            }
-        }
-        Ok((schedule, log))
+        Ok((
+            schedule,
+            observation_log(p.h.nrows(), &p.observations, 1.0)?,
+        ))
     }
 
     fn pass(p: &LinearProblem) -> Result<steer_observers::FilterPass<NX>, EstimationError> {
@@ -288,7 +304,7 @@ impl<const NX: usize, const NY: usize> Engine<NX, NY> {
         // every step has a schedule entry, so the grid is the steps 0 … T−1
         let pass = steer_observers::filter(
             &model,
-            &Self::prior(p)?,
+            &prior(&p.m0, &p.p0)?,
             0.0,
             &schedule,
             &log,
@@ -308,13 +324,15 @@ impl<const NX: usize, const NY: usize> Engine<NX, NY> {
     }
 }
 
-fn flat_means<const NX: usize>(v: impl Iterator<Item = SVector<f64, NX>>) -> Vec<f64> {
+pub(crate) fn flat_means<const NX: usize>(v: impl Iterator<Item = SVector<f64, NX>>) -> Vec<f64> {
     v.flat_map(|m| m.iter().copied().collect::<Vec<_>>())
         .collect()
 }
 
 /// Row-major `nx × nx` blocks (nalgebra stores columns: transpose each).
-fn flat_covs<const NX: usize>(v: impl Iterator<Item = SMatrix<f64, NX, NX>>) -> Vec<f64> {
+pub(crate) fn flat_covs<const NX: usize>(
+    v: impl Iterator<Item = SMatrix<f64, NX, NX>>,
+) -> Vec<f64> {
     v.flat_map(|m| m.transpose().iter().copied().collect::<Vec<_>>())
         .collect()
 }
@@ -351,7 +369,7 @@ impl<const NX: usize, const NY: usize> LinearEngine for Engine<NX, NY> {
         let model = Self::model(p)?;
         let (schedule, log) = Self::data(p)?;
         let settings = EmSettings::pykalman(iterations, vars);
-        let prior = Self::prior(p)?;
+        let prior = prior(&p.m0, &p.p0)?;
         let fit = identify_augmented::<_, NX, NX, 0, NX>(
             &model,
             &prior,
