@@ -57,6 +57,26 @@ pub(crate) fn vector(name: &str, obj: &Bound<'_, PyAny>, n: usize) -> PyResult<D
     Ok(DVector::from_vec(data))
 }
 
+/// A state vector given as `(n,)`, filterpy's column `(n, 1)` or a scalar; with `n`, its length
+/// is checked. Values must be finite.
+pub(crate) fn state(
+    name: &str,
+    obj: &Bound<'_, PyAny>,
+    n: Option<usize>,
+) -> PyResult<DVector<f64>> {
+    let (shape, data) = values(name, obj)?;
+    let column = matches!(shape.as_slice(), [] | [_] | [_, 1]);
+    if !column || n.is_some_and(|n| n != data.len()) {
+        let want = n.map_or_else(|| "n".to_string(), |n| n.to_string());
+        return Err(invalid(
+            name,
+            format!("shape {shape:?}, expected ({want},) or ({want}, 1)"),
+        ));
+    }
+    finite(name, &data)?;
+    Ok(DVector::from_vec(data))
+}
+
 /// Rows of width `width` (a 1-D array is a column when `width = 1`), with at least `min_rows`;
 /// values are returned as read (NaN kept for the caller to interpret).
 pub(crate) fn rows(

@@ -18,7 +18,9 @@ use steer_observers::{
     ObservationModel, ProcessNoise, StateSpaceModel, identify_augmented,
 };
 
-use crate::engine::{Fit, MAX_STATES, Moments, flat_covs, flat_means, observation_log, prior};
+use crate::engine::{
+    Fit, MAX_STATES, Moments, flat_covs, flat_means, observation_log, one_point_per_step, prior,
+};
 
 /// The Python side of a model: its functions, parameters and inputs.
 #[derive(Debug)]
@@ -162,6 +164,30 @@ impl Functions {
     }
 }
 
+/// Whether the core evaluates at plain `f64` (simulation, sigma points) rather than with dual
+/// numbers (linearization): every dual type is wider than `f64`.
+pub(crate) fn is_plain<D: Scalar>() -> bool {
+    std::mem::size_of::<D>() == std::mem::size_of::<f64>()
+}
+
+/// `value + Σ J (v − v̄)` over `terms` of (Jacobian, dual arguments): a Python function's value
+/// at the real parts, with the dual parts the core seeded carried through its Jacobians (exact
+/// to first order, which is all a linearization reads).
+pub(crate) fn first_order<D: Scalar, const N: usize>(
+    value: &DMatrix<f64>,
+    terms: &[(&DMatrix<f64>, &[D])],
+) -> SVector<D, N> {
+    SVector::from_fn(|i, _| {
+        let mut v = D::from(value[(i, 0)]);
+        for (jacobian, args) in terms {
+            for (j, a) in args.iter().enumerate() {
+                v += (*a - D::from(a.re())) * jacobian[(i, j)];
+            }
+        }
+        v
+    })
+}
+
 /// The transition `f` as a core plant of `NX` states (inputs looked up by time, so the core
 /// sees none).
 struct Transition<const NX: usize> {
@@ -186,18 +212,11 @@ impl<const NX: usize> DiscretePlant<NX, 0> for Transition<NX> {
         let fx = &self.functions;
         let real: Vec<f64> = x.iter().map(|v| v.re()).collect();
         let value = fx.call("f", &fx.f, &real, t, (NX, 1))?;
-        // plain f64 (simulation, sigma points): no Jacobian needed; every dual type is wider
-        if std::mem::size_of::<D>() == std::mem::size_of::<f64>() {
-            return Ok(SVector::from_fn(|i, _| D::from(value[(i, 0)])));
+        if is_plain::<D>() {
+            return Ok(first_order(&value, &[]));
         }
         let jac = fx.jacobian("jacobian_f", &fx.f, fx.jacobian_f.as_ref(), &real, t, NX)?;
-        Ok(SVector::from_fn(|i, _| {
-            let mut v = D::from(value[(i, 0)]);
-            for j in 0..NX {
-                v += (x[j] - D::from(real[j])) * jac[(i, j)];
-            }
-            v
-        }))
+        Ok(first_order(&value, &[(&jac, x.as_slice())]))
     }
 }
 
@@ -364,16 +383,7 @@ impl<const NX: usize> CallableEngine for Sized<NX> {
                 &model, &prior, 0.0, &schedule, &log, &settings, rule,
             )?,
         };
-        if pass.steps.len() != p.observations.len() {
-            return Err(EstimationError::Settings {
-                name: "time grid",
-                why: format!(
-                    "{} steps gave {} grid points",
-                    p.observations.len(),
-                    pass.steps.len()
-                ),
-            });
-        }
+        let pass = one_point_per_step(pass, p.observations.len())?;
         if smooth {
             let s = steer_observers::smooth(&pass)?;
             let lag = std::iter::once(SMatrix::<f64, NX, NX>::zeros())

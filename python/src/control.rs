@@ -15,7 +15,7 @@ use steer_controllers::observed::{
 };
 use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 
-use crate::callables::{arguments, call_python, failure, matrix_result};
+use crate::callables::{arguments, call_python, failure, first_order, is_plain, matrix_result};
 
 /// The Python side: the transition, its Jacobians and parameters.
 #[derive(Debug)]
@@ -92,21 +92,14 @@ impl<const NX: usize, const NU: usize> DiscretePlant<NX, NU> for Plant<NX, NU> {
         let xr: Vec<f64> = x.iter().map(|v| v.re()).collect();
         let ur: Vec<f64> = u.iter().map(|v| v.re()).collect();
         let value = self.dynamics.value(&xr, &ur, t)?;
-        // plain f64 (sigma points): no Jacobian needed; every dual type is wider than f64
-        if std::mem::size_of::<D>() == std::mem::size_of::<f64>() {
-            return Ok(SVector::from_fn(|i, _| D::from(value[(i, 0)])));
+        if is_plain::<D>() {
+            return Ok(first_order(&value, &[]));
         }
         let (a, b) = self.dynamics.jacobians(&xr, &ur, t)?;
-        Ok(SVector::from_fn(|i, _| {
-            let mut v = D::from(value[(i, 0)]);
-            for j in 0..NX {
-                v += (x[j] - D::from(xr[j])) * a[(i, j)];
-            }
-            for j in 0..NU {
-                v += (u[j] - D::from(ur[j])) * b[(i, j)];
-            }
-            v
-        }))
+        Ok(first_order(
+            &value,
+            &[(&a, x.as_slice()), (&b, u.as_slice())],
+        ))
     }
 }
 

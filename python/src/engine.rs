@@ -102,6 +102,21 @@ pub(crate) fn observation_log(
     Ok(log)
 }
 
+/// The pass, checked to have one grid point per time step (every step has a schedule entry, so
+/// nothing else is expected; anything else would misalign the returned rows).
+pub(crate) fn one_point_per_step<const NX: usize>(
+    pass: steer_observers::FilterPass<NX>,
+    steps: usize,
+) -> Result<steer_observers::FilterPass<NX>, EstimationError> {
+    if pass.steps.len() == steps {
+        return Ok(pass);
+    }
+    Err(EstimationError::Settings {
+        name: "time grid",
+        why: format!("{steps} steps gave {} grid points", pass.steps.len()),
+    })
+}
+
 /// The prior `N(m0, P0)` at compile-time size.
 pub(crate) fn prior<const NX: usize>(
     m0: &DVector<f64>,
@@ -310,17 +325,7 @@ impl<const NX: usize, const NY: usize> Engine<NX, NY> {
             &log,
             &EkfSettings::default(),
         )?;
-        if pass.steps.len() != p.drive.len() {
-            return Err(EstimationError::Settings {
-                name: "time grid",
-                why: format!(
-                    "{} steps gave {} grid points",
-                    p.drive.len(),
-                    pass.steps.len()
-                ),
-            });
-        }
-        Ok(pass)
+        one_point_per_step(pass, p.drive.len())
     }
 }
 

@@ -6,25 +6,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 use steer_observers::inference::{Factor, correct, predict_covariance};
 
-use crate::arrays::{matrix, matrix_out, vector, vector_out};
+use crate::arrays::{matrix, matrix_out, vector_out};
 use crate::errors::{invalid, steer_error};
-
-/// The state's size from `x` (`(n,)` or filterpy's `(n, 1)`).
-fn state(x: &Bound<'_, PyAny>) -> PyResult<DVector<f64>> {
-    let (shape, _) = crate::arrays::values("x", x)?;
-    let n = match shape.as_slice() {
-        [n] | [n, 1] => *n,
-        [] => 1,
-        _ => {
-            return Err(invalid(
-                "x",
-                format!("shape {shape:?}, expected (n,) or (n, 1)"),
-            ));
-        }
-    };
-    let (_, data) = crate::arrays::values("x", x)?;
-    vector("x", &PyTuple::new(x.py(), data)?.into_any(), n)
-}
 
 /// `x ← F x + B u`, `P ← F P Fᵀ + Q`: the new `(x, P)`.
 #[pyfunction]
@@ -39,7 +22,7 @@ pub(crate) fn kalman_predict<'py>(
     B: Option<&Bound<'py, PyAny>>,
     u: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyTuple>> {
-    let x = state(x)?;
+    let x = crate::arrays::state("x", x, None)?;
     let n = x.len();
     let (p, f, q) = (
         matrix("P", P, n, n)?,
@@ -72,7 +55,7 @@ pub(crate) fn kalman_update<'py>(
     H: &Bound<'py, PyAny>,
     R: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyTuple>> {
-    let mut mean = state(x)?;
+    let mut mean = crate::arrays::state("x", x, None)?;
     let n = mean.len();
     let mut cov = matrix("P", P, n, n)?;
     let (_, zv) = crate::arrays::values("z", z)?;

@@ -349,8 +349,7 @@ impl UnscentedKalmanFilter {
     /// Sets the state mean.
     #[setter]
     fn set_x(&mut self, value: &Bound<'_, PyAny>) -> PyResult<()> {
-        let (_, data) = crate::arrays::values("x", value)?;
-        self.x = vector("x", &PyTuple::new(value.py(), data)?.into_any(), self.dim_x)?;
+        self.x = crate::arrays::state("x", value, Some(self.dim_x))?;
         self.predicted = None;
         Ok(())
     }
