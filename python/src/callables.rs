@@ -123,44 +123,74 @@ impl Functions {
         &self,
         what: &'static str,
         g: &Py<PyAny>,
-        x: &[f64],
+        (x, p): (&[f64], &[f64]),
         t: f64,
         shape: (usize, usize),
     ) -> Result<DMatrix<f64>, ModelError> {
-        call_python(
-            what,
-            g,
-            (x, self.input(t).as_slice(), &self.params),
-            t,
-            shape,
-        )
+        call_python(what, g, (x, self.input(t).as_slice(), p), t, shape)
     }
 
-    /// The Jacobian of `g` at `x`: the user's, or central differences (step `ε^(1/3)` scaled).
+    /// The Jacobian of `g` in `x` at `(x, p)`: the user's, or central differences.
     fn jacobian(
         &self,
         what: &'static str,
         g: &Py<PyAny>,
         user: Option<&Py<PyAny>>,
-        x: &[f64],
+        (x, p): (&[f64], &[f64]),
         t: f64,
         rows: usize,
     ) -> Result<DMatrix<f64>, ModelError> {
         if let Some(j) = user {
-            return self.call(what, j, x, t, (rows, x.len()));
+            return self.call(what, j, (x, p), t, (rows, x.len()));
         }
-        let mut jac = DMatrix::zeros(rows, x.len());
-        let mut probe = x.to_vec();
-        for j in 0..x.len() {
-            let step = f64::EPSILON.cbrt() * x[j].abs().max(1.0);
-            probe[j] = x[j] + step;
-            let up = self.call(what, g, &probe, t, (rows, 1))?;
-            probe[j] = x[j] - step;
-            let down = self.call(what, g, &probe, t, (rows, 1))?;
-            probe[j] = x[j];
+        self.differences(what, g, (x, p), t, rows, false)
+    }
+
+    /// Central differences of `g` in `x` (or, with `in_parameters`, in `p`), step `ε^(1/3)`
+    /// scaled by the value.
+    fn differences(
+        &self,
+        what: &'static str,
+        g: &Py<PyAny>,
+        (x, p): (&[f64], &[f64]),
+        t: f64,
+        rows: usize,
+        in_parameters: bool,
+    ) -> Result<DMatrix<f64>, ModelError> {
+        let at = if in_parameters { p } else { x };
+        let mut jac = DMatrix::zeros(rows, at.len());
+        let mut probe = at.to_vec();
+        fn point<'a>(
+            in_parameters: bool,
+            x: &'a [f64],
+            p: &'a [f64],
+            probe: &'a [f64],
+        ) -> (&'a [f64], &'a [f64]) {
+            if in_parameters {
+                (x, probe)
+            } else {
+                (probe, p)
+            }
+        }
+        for j in 0..at.len() {
+            let step = f64::EPSILON.cbrt() * at[j].abs().max(1.0);
+            probe[j] = at[j] + step;
+            let up = self.call(what, g, point(in_parameters, x, p, &probe), t, (rows, 1))?;
+            probe[j] = at[j] - step;
+            let down = self.call(what, g, point(in_parameters, x, p, &probe), t, (rows, 1))?;
+            probe[j] = at[j];
             jac.set_column(j, &((up - down) / (2.0 * step)).column(0));
         }
         Ok(jac)
+    }
+
+    /// The parameters a function sees: the core's (estimated, `NP > 0`) or the model's own.
+    fn parameters<D: Scalar, const NP: usize>(&self, p: &SVector<D, NP>) -> Vec<f64> {
+        if NP == 0 {
+            self.params.clone()
+        } else {
+            p.iter().map(|v| v.re()).collect()
+        }
     }
 }
 
@@ -189,12 +219,12 @@ pub(crate) fn first_order<D: Scalar, const N: usize>(
 }
 
 /// The transition `f` as a core plant of `NX` states (inputs looked up by time, so the core
-/// sees none).
-struct Transition<const NX: usize> {
+/// sees none) and `NP` estimated parameters (none: `f` gets the model's own).
+pub(crate) struct Transition<const NX: usize, const NP: usize> {
     functions: Arc<Functions>,
 }
 
-impl<const NX: usize> DiscretePlant<NX, 0> for Transition<NX> {
+impl<const NX: usize, const NP: usize> DiscretePlant<NX, 0, NP> for Transition<NX, NP> {
     fn states(&self) -> [Signal; NX] {
         [Signal::new("x", ""); NX]
     }
@@ -205,27 +235,36 @@ impl<const NX: usize> DiscretePlant<NX, 0> for Transition<NX> {
         &self,
         x: &SVector<D, NX>,
         _u: &SVector<D, 0>,
-        _p: &SVector<D, 0>,
+        p: &SVector<D, NP>,
         t: f64,
         _dt: f64,
     ) -> Result<SVector<D, NX>, ModelError> {
         let fx = &self.functions;
         let real: Vec<f64> = x.iter().map(|v| v.re()).collect();
-        let value = fx.call("f", &fx.f, &real, t, (NX, 1))?;
+        let params = fx.parameters(p);
+        let at = (real.as_slice(), params.as_slice());
+        let value = fx.call("f", &fx.f, at, t, (NX, 1))?;
         if is_plain::<D>() {
             return Ok(first_order(&value, &[]));
         }
-        let jac = fx.jacobian("jacobian_f", &fx.f, fx.jacobian_f.as_ref(), &real, t, NX)?;
-        Ok(first_order(&value, &[(&jac, x.as_slice())]))
+        let jac = fx.jacobian("jacobian_f", &fx.f, fx.jacobian_f.as_ref(), at, t, NX)?;
+        if NP == 0 {
+            return Ok(first_order(&value, &[(&jac, x.as_slice())]));
+        }
+        let jac_p = fx.differences("f", &fx.f, at, t, NX, true)?;
+        Ok(first_order(
+            &value,
+            &[(&jac, x.as_slice()), (&jac_p, p.as_slice())],
+        ))
     }
 }
 
 /// The observation `h` as a core sensor.
-struct Observation {
+pub(crate) struct Observation {
     functions: Arc<Functions>,
 }
 
-impl<const NX: usize> ObservationModel<NX, 0, 0> for Observation {
+impl<const NX: usize, const NP: usize> ObservationModel<NX, 0, NP> for Observation {
     fn name(&self) -> &str {
         "y"
     }
@@ -239,12 +278,13 @@ impl<const NX: usize> ObservationModel<NX, 0, 0> for Observation {
         &self,
         x: &SVector<f64, NX>,
         _u: &SVector<f64, 0>,
-        _p: &SVector<f64, 0>,
+        p: &SVector<f64, NP>,
         t: f64,
     ) -> Result<DVector<f64>, ModelError> {
         let fx = &self.functions;
+        let params = fx.parameters(p);
         Ok(fx
-            .call("h", &fx.h, x.as_slice(), t, (fx.ny, 1))?
+            .call("h", &fx.h, (x.as_slice(), &params), t, (fx.ny, 1))?
             .column(0)
             .into_owned())
     }
@@ -252,24 +292,20 @@ impl<const NX: usize> ObservationModel<NX, 0, 0> for Observation {
         &self,
         x: &SVector<f64, NX>,
         u: &SVector<f64, 0>,
-        p: &SVector<f64, 0>,
+        p: &SVector<f64, NP>,
         t: f64,
     ) -> Result<ObservationLinearization, ModelError> {
         let fx = &self.functions;
         let y = self.observe(x, u, p, t)?;
-        let h = fx.jacobian(
-            "jacobian_h",
-            &fx.h,
-            fx.jacobian_h.as_ref(),
-            x.as_slice(),
-            t,
-            fx.ny,
-        )?;
-        Ok(ObservationLinearization {
-            y,
-            h,
-            hp: DMatrix::zeros(fx.ny, 0),
-        })
+        let params = fx.parameters(p);
+        let at = (x.as_slice(), params.as_slice());
+        let h = fx.jacobian("jacobian_h", &fx.h, fx.jacobian_h.as_ref(), at, t, fx.ny)?;
+        let hp = if NP == 0 {
+            DMatrix::zeros(fx.ny, 0)
+        } else {
+            fx.differences("h", &fx.h, at, t, fx.ny, true)?
+        };
+        Ok(ObservationLinearization { y, h, hp })
     }
 }
 
@@ -326,41 +362,49 @@ pub(crate) fn callable_engine(nx: usize) -> Result<Box<dyn CallableEngine>, Stri
     sizes!(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12)
 }
 
-type CallableModel<const NX: usize> = StateSpaceModel<Transition<NX>, NX, 0, 0>;
+/// A callable model on the core, `NP` of its parameters estimated (none: `f` and `h` get the
+/// model's own).
+pub(crate) type CallableModel<const NX: usize, const NP: usize> =
+    StateSpaceModel<Transition<NX, NP>, NX, 0, NP>;
 
-impl<const NX: usize> Sized<NX> {
-    fn model(
-        functions: &Arc<Functions>,
-        p: &CallableProblem,
-    ) -> Result<CallableModel<NX>, EstimationError> {
-        StateSpaceModel::new(
-            Transition {
-                functions: Arc::clone(functions),
-            },
-            SVector::zeros(),
-            ProcessNoise::PerStep(SMatrix::from_iterator(p.q.iter().copied())),
-        )?
-        .with_sensor(
-            Observation {
-                functions: Arc::clone(functions),
-            },
-            p.r.clone(),
-        )
-    }
+/// The core's model of `functions`, its parameters starting at `functions.params` when `NP > 0`.
+pub(crate) fn callable_model<const NX: usize, const NP: usize>(
+    functions: &Arc<Functions>,
+    p: &CallableProblem,
+) -> Result<CallableModel<NX, NP>, EstimationError> {
+    let params = if NP == 0 {
+        SVector::zeros()
+    } else {
+        SVector::from_iterator(functions.params.iter().copied())
+    };
+    StateSpaceModel::new(
+        Transition {
+            functions: Arc::clone(functions),
+        },
+        params,
+        ProcessNoise::PerStep(SMatrix::from_iterator(p.q.iter().copied())),
+    )?
+    .with_sensor(
+        Observation {
+            functions: Arc::clone(functions),
+        },
+        p.r.clone(),
+    )
+}
 
-    fn data(
-        functions: &Functions,
-        p: &CallableProblem,
-    ) -> Result<(InputSchedule<0>, MeasurementLog), EstimationError> {
-        let mut schedule = InputSchedule::new();
-        for k in 0..p.observations.len() {
-            schedule.push(k as f64 * functions.dt, SVector::zeros())?;
-        }
-        Ok((
-            schedule,
-            observation_log(functions.ny, &p.observations, functions.dt)?,
-        ))
+/// Step `k` at `k·dt` (every step a grid point, so the rows come back aligned) and the log.
+pub(crate) fn callable_data(
+    functions: &Functions,
+    p: &CallableProblem,
+) -> Result<(InputSchedule<0>, MeasurementLog), EstimationError> {
+    let mut schedule = InputSchedule::new();
+    for k in 0..p.observations.len() {
+        schedule.push(k as f64 * functions.dt, SVector::zeros())?;
     }
+    Ok((
+        schedule,
+        observation_log(functions.ny, &p.observations, functions.dt)?,
+    ))
 }
 
 impl<const NX: usize> CallableEngine for Sized<NX> {
@@ -371,8 +415,8 @@ impl<const NX: usize> CallableEngine for Sized<NX> {
         method: Method,
         smooth: bool,
     ) -> Result<Moments, EstimationError> {
-        let model = Self::model(functions, p)?;
-        let (schedule, log) = Self::data(functions, p)?;
+        let model = callable_model::<NX, 0>(functions, p)?;
+        let (schedule, log) = callable_data(functions, p)?;
         let prior = prior(&p.m0, &p.p0)?;
         let settings = EkfSettings::default();
         let pass = match method {
@@ -410,8 +454,8 @@ impl<const NX: usize> CallableEngine for Sized<NX> {
         vars: EmVariables,
         iterations: usize,
     ) -> Result<Fit, EstimationError> {
-        let model = Self::model(functions, p)?;
-        let (schedule, log) = Self::data(functions, p)?;
+        let model = callable_model::<NX, 0>(functions, p)?;
+        let (schedule, log) = callable_data(functions, p)?;
         let settings = EmSettings::pykalman(iterations, vars);
         let prior = prior(&p.m0, &p.p0)?;
         let fit = identify_augmented::<_, NX, 0, 0, NX>(
@@ -423,6 +467,6 @@ impl<const NX: usize> CallableEngine for Sized<NX> {
             &log,
             &settings,
         )?;
-        Ok(Fit::from_em(fit, &p.r, &p.m0, vars))
+        Ok(Fit::from_em(&fit, &p.r, &p.m0, vars))
     }
 }

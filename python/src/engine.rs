@@ -65,8 +65,8 @@ pub(crate) struct Fit {
 impl Fit {
     /// The fit of an EM run over `NX` states: its Q, first R (else `r`), initial mean (the
     /// identified one when `vars` estimates it, else `m0`), initial covariance and history.
-    pub(crate) fn from_em<const NX: usize>(
-        fit: steer_observers::EmResult<NX, 0>,
+    pub(crate) fn from_em<const NX: usize, const NP: usize>(
+        fit: &steer_observers::EmResult<NX, NP>,
         r: &DMatrix<f64>,
         m0: &DVector<f64>,
         vars: EmVariables,
@@ -81,7 +81,7 @@ impl Fit {
             },
             p0: DMatrix::from_column_slice(NX, NX, fit.initial_cov.as_slice()),
             log_likelihoods: fit.history.iter().map(|h| h.log_likelihood).collect(),
-            outcome: fit.status,
+            outcome: fit.status.clone(),
         }
     }
 }
@@ -384,6 +384,6 @@ impl<const NX: usize, const NY: usize> LinearEngine for Engine<NX, NY> {
             &log,
             &settings,
         )?;
-        Ok(Fit::from_em(fit, &p.r, &p.m0, vars))
+        Ok(Fit::from_em(&fit, &p.r, &p.m0, vars))
     }
 }

@@ -2,6 +2,7 @@
 //! Python layer in `pysrc/steer` adds masked arrays, aliases and docs). See `docs/python.md`.
 
 mod arrays;
+mod callable_parameters;
 mod callables;
 mod control;
 mod engine;
@@ -11,6 +12,8 @@ mod linear;
 mod lyapunov;
 mod model;
 mod needle;
+mod needle_engine;
+mod needle_model;
 mod observed_control;
 mod stepwise;
 mod studies;
@@ -25,6 +28,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MAX_STATES", engine::MAX_STATES)?;
     m.add_class::<linear::LinearGaussian>()?;
     m.add_class::<model::Model>()?;
+    m.add_class::<needle_model::NeedleModel>()?;
     m.add_class::<lyapunov::LyapunovController>()?;
     m.add_class::<observed_control::ObservedControl>()?;
     m.add_class::<unscented::UnscentedKalmanFilter>()?;

@@ -9,6 +9,7 @@ use pyo3::types::PyTuple;
 use steer_observers::inference::SigmaRule;
 
 use crate::arrays::{array, matrix, matrix_out, rows, vector, vector_out};
+use crate::callable_parameters::parameter_engine;
 use crate::callables::{CallableProblem, Functions, Method, callable_engine};
 use crate::errors::{invalid, steer_error};
 use crate::linear::{default_em_vars, em_variables};
@@ -30,10 +31,11 @@ pub(crate) struct Model {
     m0: DVector<f64>,
     p0: DMatrix<f64>,
     em_log_likelihoods: Vec<f64>,
+    em_params: Vec<Vec<f64>>,
     em_outcome: Option<steer_framework::Outcome>,
 }
 
-fn method(name: &str, alpha: f64, beta: f64, kappa: f64) -> PyResult<Method> {
+pub(crate) fn method(name: &str, alpha: f64, beta: f64, kappa: f64) -> PyResult<Method> {
     match name {
         "ekf" => Ok(Method::Ekf),
         "ukf" => Ok(Method::Ukf(
@@ -171,6 +173,7 @@ impl Model {
             m0: vector("m0", m0, n_states)?,
             p0: matrix("P0", P0, n_states, n_states)?,
             em_log_likelihoods: Vec::new(),
+            em_params: Vec::new(),
             em_outcome: None,
         })
     }
@@ -252,8 +255,10 @@ impl Model {
     }
 
     /// `n_iter` EM iterations (extended smoother E-step, one pass each) on `em_vars` (Q, R,
-    /// m0, P0 or pykalman's names; default all four); updates the model and returns it.
-    #[pyo3(signature = (X, n_iter=10, em_vars=None, *, u=None))]
+    /// m0, P0 or pykalman's names, and `params`; default Q, R, m0 and P0); updates the model
+    /// and returns it. With `params`, the parameters' prior covariance is `params_cov` (default
+    /// `diag(p²)`, 100 % uncertain).
+    #[pyo3(signature = (X, n_iter=10, em_vars=None, *, u=None, params_cov=None))]
     #[expect(non_snake_case, reason = "pykalman's name")]
     fn em<'py>(
         slf: Bound<'py, Self>,
@@ -261,19 +266,51 @@ impl Model {
         n_iter: usize,
         em_vars: Option<Vec<String>>,
         u: Option<&Bound<'py, PyAny>>,
+        params_cov: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, Self>> {
         let py = slf.py();
-        let vars = match em_vars {
-            Some(names) => em_variables(&names)?,
-            None => default_em_vars(),
+        let names = em_vars.unwrap_or_default();
+        let with_params = names.iter().any(|n| n == "params");
+        let vars = if names.is_empty() {
+            default_em_vars()
+        } else {
+            let rest: Vec<String> = names.into_iter().filter(|n| n != "params").collect();
+            em_variables(&rest).map_err(|e| invalid("em_vars", format!("{e} (or params)")))?
         };
-        let fit = {
+        let (fit, params) = {
             let this = slf.borrow();
             let (functions, problem) = this.problem(py, X, u)?;
-            let engine = callable_engine(this.nx).map_err(|e| invalid("model", e))?;
-            engine
-                .em(&functions, &problem, vars, n_iter)
-                .map_err(|e| steer_error(&e))?
+            if with_params {
+                let np = this.params.len();
+                let cov = match params_cov.filter(|c| !c.is_none()) {
+                    Some(c) => matrix("params_cov", c, np, np)?,
+                    None => {
+                        if let Some(i) = this.params.iter().position(|p| *p == 0.0) {
+                            return Err(invalid(
+                                "params_cov",
+                                format!(
+                                    "params[{i}] = 0 has no default variance (p²): give params_cov"
+                                ),
+                            ));
+                        }
+                        DMatrix::from_diagonal(&DVector::from_iterator(
+                            np,
+                            this.params.iter().map(|p| p * p),
+                        ))
+                    }
+                };
+                let engine = parameter_engine(this.nx, np).map_err(|e| invalid("em_vars", e))?;
+                let fit = engine
+                    .em(&functions, &problem, vars, n_iter, &cov)
+                    .map_err(|e| steer_error(&e))?;
+                (fit.fit, Some((fit.params, fit.history)))
+            } else {
+                let engine = callable_engine(this.nx).map_err(|e| invalid("model", e))?;
+                let fit = engine
+                    .em(&functions, &problem, vars, n_iter)
+                    .map_err(|e| steer_error(&e))?;
+                (fit, None)
+            }
         };
         {
             let mut this = slf.borrow_mut();
@@ -283,8 +320,35 @@ impl Model {
             this.p0 = fit.p0;
             this.em_log_likelihoods = fit.log_likelihoods;
             this.em_outcome = Some(fit.outcome);
+            match params {
+                Some((p, history)) => {
+                    this.params = p;
+                    this.em_params = history;
+                }
+                None => this.em_params.clear(),
+            }
         }
         Ok(slf)
+    }
+
+    /// The parameters `p` handed to `f` and `h`.
+    #[getter]
+    fn params(&self) -> Vec<f64> {
+        self.params.clone()
+    }
+    /// Sets `p` (as many as before).
+    #[setter]
+    fn set_params(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.params = vector("params", v, self.params.len())?
+            .iter()
+            .copied()
+            .collect();
+        Ok(())
+    }
+    /// The parameters after each iteration of the last `em` with `params` (else empty).
+    #[getter]
+    fn em_params(&self) -> Vec<Vec<f64>> {
+        self.em_params.clone()
     }
 
     /// `Q`.

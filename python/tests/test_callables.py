@@ -132,3 +132,59 @@ def test_a_failing_or_misshapen_callable_is_a_steer_error_naming_it(data):
         steer.Model("f", lambda x, u, p, t: H @ x, 2, 1, Q, R, M0, P0)
     with pytest.raises(steer.SteerError, match="ekf or ukf"):
         linear_callables().filter(data, method="pf")
+
+
+def test_one_em_step_on_a_parameter_is_the_augmented_kalman_smoother():
+    """x[k+1] = x[k] + p + w, y = x + v: EM's parameter after one iteration is the smoothed mean
+    of p in the linear model augmented by p (no process noise on it), here computed by pykalman
+    itself."""
+    from pykalman import KalmanFilter as PykalmanFilter
+
+    rng = np.random.default_rng(5)
+    q, r, drift = 0.01, 0.25, 0.3
+    x, ys = 0.0, []
+    for _ in range(80):
+        ys.append([x + rng.normal() * np.sqrt(r)])
+        x = x + drift + rng.normal() * np.sqrt(q)
+    y = np.array(ys)
+    m0, p0, guess, variance = 0.0, 1.0, 0.1, 0.5
+    model = steer.Model(lambda x, u, p, t: x + p[0], lambda x, u, p, t: x, 1, 1, [[q]], [[r]], [m0], [[p0]],
+                        params=[guess])
+    model.em(y, n_iter=1, em_vars=["params"], params_cov=[[variance]])
+    augmented = PykalmanFilter(transition_matrices=[[1.0, 1.0], [0.0, 1.0]], observation_matrices=[[1.0, 0.0]],
+                               transition_covariance=np.diag([q, 0.0]), observation_covariance=[[r]],
+                               initial_state_mean=[m0, guess], initial_state_covariance=np.diag([p0, variance]))
+    want = augmented.smooth(y)[0][0, 1]
+    assert abs(model.params[0] - want) < 1e-9
+    assert model.em_params == [model.params]
+    np.testing.assert_allclose(model.Q, [[q]], rtol=0, atol=0)  # not asked for: unchanged
+
+
+def test_em_recovers_a_pendulums_gravity_over_length():
+    rng = np.random.default_rng(12)
+    truth = 9.81 / L
+
+    def swing(x, u, p, t):
+        return np.array([x[0] + DT * x[1], x[1] - DT * p[0] * np.sin(x[0])])
+
+    q, r = np.diag([1e-6, 1e-5]), np.array([[1e-3]])
+    x, ys = np.array([0.8, 0.0]), []
+    for _ in range(400):
+        ys.append(horizontal(x, None, None, 0) + rng.normal(size=1) * np.sqrt(r[0, 0]))
+        x = swing(x, None, [truth], 0) + rng.multivariate_normal([0, 0], q)
+    y = np.array(ys)
+    model = steer.Model(swing, horizontal, 2, 1, q, r, [0.8, 0.0], np.eye(2) * 0.01, params=[7.0], dt=DT)
+    model.em(y, n_iter=30, em_vars=["params"])
+    # from a guess 29 % low: 9.8035 (0.065 % low) on this draw, where the linearized E-step
+    # stops raising the likelihood (reported, the best iterate kept)
+    assert abs(model.params[0] - truth) / truth < 0.005, model.params
+    assert model.em_outcome["status"] in ("iteration_limit", "stalled"), model.em_outcome
+    assert len(model.em_params) == len(model.em_loglikelihoods) > 5
+
+
+def test_parameter_em_is_refused_where_it_cannot_run(data):
+    with pytest.raises(steer.SteerError, match="params_cov"):
+        steer.Model(lambda x, u, p, t: A @ x, lambda x, u, p, t: H @ x, 2, 1, Q, R, M0, P0,
+                    params=[0.0]).em(data, em_vars=["params"])
+    with pytest.raises(steer.SteerError, match="0 parameters"):
+        linear_callables().em(data, em_vars=["params"], params_cov=np.zeros((0, 0)))

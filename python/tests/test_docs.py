@@ -25,3 +25,19 @@ def test_the_docstring_examples_run():
             continue
         example = textwrap.dedent(doc.split("Example::", 1)[1]).strip()
         exec(compile(example, module.__name__, "exec"), {})
+
+
+def test_the_class_docstring_examples_run():
+    import inspect
+    import textwrap
+
+    ran = 0
+    for name in steer.__all__:
+        cls = getattr(steer, name)
+        doc = (cls.__doc__ or "") if inspect.isclass(cls) else ""
+        if "Example::" not in doc:
+            continue
+        example = textwrap.dedent(doc.split("Example::", 1)[1]).strip()
+        exec(compile(example, f"steer.{name}", "exec"), {})
+        ran += 1
+    assert ran >= 1

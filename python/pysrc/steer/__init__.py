@@ -3,7 +3,8 @@
 ``LinearGaussian`` is a drop-in for pykalman's ``KalmanFilter`` (filter, smooth, loglikelihood,
 em, sample, with pykalman's conventions: ``y[0]`` updates the prior; a row with a NaN, or a
 masked row, is a missing observation). ``KalmanFilter`` and ``UnscentedKalmanFilter`` are
-filterpy's step-by-step interfaces.
+filterpy's step-by-step interfaces. ``Model`` is a nonlinear model given by Python callables;
+``NeedleModel`` is a bundled needle plant and its sensors, by name, run without Python calls.
 ``needle`` and ``catheter`` run the studies with the CLI's JSON keys.
 
 Errors are :class:`SteerError` (a ``ValueError``) with the Rust error's message.
@@ -31,6 +32,7 @@ from . import catheter, needle
 __all__ = [
     "LinearGaussian",
     "Model",
+    "NeedleModel",
     "ObservedControl",
     "LyapunovController",
     "KalmanFilter",
@@ -147,7 +149,8 @@ class Model(_native.Model):
     the time, and return 1-D arrays. ``jacobian_f`` and ``jacobian_h`` (same arguments) return
     the Jacobians in x; without them steer takes central differences (2 n extra calls each).
     ``filter``, ``smooth`` and ``loglikelihood`` take ``method="ekf"`` or ``"ukf"``; ``em``
-    estimates Q, R, m0 and P0 with the extended smoother. Every call of ``f`` or ``h`` is a
+    estimates Q, R, m0, P0 and, with ``em_vars=[..., "params"]``, the parameters p, with the
+    extended smoother (derivatives in p by central differences). Every call of ``f`` or ``h`` is a
     Python call: see docs/python.md for what it costs.
     """
 
@@ -163,7 +166,64 @@ class Model(_native.Model):
         """The log-likelihood of the observations."""
         return super().loglikelihood(_observations(X), u=u, method=method)
 
-    def em(self, X, n_iter=10, em_vars=None, *, u=None):
-        """``n_iter`` EM iterations; updates the model in place and returns it."""
-        return super().em(_observations(X), n_iter, em_vars, u=u)
+    def em(self, X, n_iter=10, em_vars=None, *, u=None, params_cov=None):
+        """``n_iter`` EM iterations of ``em_vars`` (Q, R, m0, P0, and ``"params"`` for p, whose
+        prior covariance is ``params_cov``, default diag(p**2)); updates the model in place and
+        returns it."""
+        return super().em(_observations(X), n_iter, em_vars, u=u, params_cov=params_cov)
 
+
+
+def _by_sensor(observations):
+    """Masked entries become NaN in every sensor's array."""
+    if isinstance(observations, dict):
+        return {name: _observations(y) for name, y in observations.items()}
+    return _observations(observations)
+
+
+class NeedleModel(_native.NeedleModel):
+    """A bundled needle plant and its sensors, by name, on steer's EKF, UKF, smoothers and EM::
+
+        x[k+1] = RK4 step of the plant over dt from x[k] under u[k] (+ w, w ~ N(0, Q dt))
+        y_j[k] = sensor j at x[k] + v_j,   v_j ~ N(0, R_j)
+        x[0]   ~ N(m0, P0)   (before y[0])
+
+    ``plant``: ``"magnetic"`` (the Chapter 2 magnetic needle: x = [p (m), h, B], u = [v (m/s),
+    omega (rad/s)], kappa in 1/m), ``"bicycle"`` (the bicycle needle, the same states, 1/l in
+    1/m) or ``"tip"`` (the Chapter 3 tip-heading needle: x = [p (m), h], u = [v (m/s), B (T)],
+    kappa in 1/(m T)). ``sensors``: ``{name: (kind, R)}`` with kind ``"position"`` (p, m),
+    ``"position_xy"`` (p_x, p_y), ``"field"`` (B, the 9-state plants), ``"tip_camera"``
+    (p_x, p_y, h_x, h_y) or ``"full_state"``. Observations are a dict ``{name: (T, n_y)}``,
+    one row per step with NaN where a sensor has no sample (multi-rate sensors), or an array
+    for a model with one sensor. ``u`` has T - 1 or T rows. The Jacobians come from the
+    plant's automatic differentiation: nothing calls Python inside a step.
+
+    Example::
+
+        import numpy as np, steer
+        model = steer.NeedleModel("magnetic", {"camera": ("position_xy", np.eye(2) * 1e-8)},
+                                  Q=np.eye(9) * 1e-7, m0=[0, 0, 0, 0, -1, 0, 1, 0, 0],
+                                  P0=np.eye(9) * 1e-6, kappa=10.0, dt=1 / 18)
+        u = np.tile([0.002, 0, 0, 0], (100, 1))
+        x = model.simulate(model.m0, u)
+        means, covs = model.filter(model.measure(x)["camera"], u)
+    """
+
+    def filter(self, observations, u, *, method="ekf", alpha=1.0, beta=2.0, kappa_sigma=0.0):
+        """Filtered means ``(T, n)`` and covariances ``(T, n, n)``."""
+        return super().filter(_by_sensor(observations), u, method=method, alpha=alpha, beta=beta,
+                              kappa_sigma=kappa_sigma)
+
+    def smooth(self, observations, u, *, method="ekf", lag_one=False, alpha=1.0, beta=2.0,
+               kappa_sigma=0.0):
+        """Smoothed means and covariances (extended or unscented RTS)."""
+        return super().smooth(_by_sensor(observations), u, method=method, lag_one=lag_one,
+                              alpha=alpha, beta=beta, kappa_sigma=kappa_sigma)
+
+    def loglikelihood(self, observations, u, *, method="ekf"):
+        """The log-likelihood of the observations."""
+        return super().loglikelihood(_by_sensor(observations), u, method=method)
+
+    def em(self, observations, u, n_iter=100, em_vars=None, **options):
+        """EM of ``em_vars`` (default Q, R, kappa, m0); updates the model and returns it."""
+        return super().em(_by_sensor(observations), u, n_iter, em_vars, **options)

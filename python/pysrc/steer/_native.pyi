@@ -1,7 +1,7 @@
 """Type stubs of steer's compiled module (steer._native); the public names are re-exported by
 ``steer`` and documented there."""
 
-from typing import Any, Callable, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -95,13 +95,66 @@ class Model:
     ) -> Tuple[NDArray[np.float64], ...]: ...
     def loglikelihood(self, X: ArrayLike, *, u: Optional[ArrayLike] = None, method: str = "ekf") -> float: ...
     def em(
-        self, X: ArrayLike, n_iter: int = 10, em_vars: Optional[Sequence[str]] = None, *, u: Optional[ArrayLike] = None
+        self, X: ArrayLike, n_iter: int = 10, em_vars: Optional[Sequence[str]] = None, *, u: Optional[ArrayLike] = None,
+        params_cov: Optional[ArrayLike] = None,
     ) -> "Model": ...
+    params: list[float]
+    em_params: list[list[float]]
     Q: NDArray[np.float64]
     R: NDArray[np.float64]
     m0: NDArray[np.float64]
     P0: NDArray[np.float64]
     em_loglikelihoods: list[float]
+    em_outcome: Optional[dict[str, Any]]
+
+class NeedleModel:
+    """A bundled needle plant ("magnetic", "bicycle", "tip") and its named sensors."""
+
+    def __init__(
+        self,
+        plant: str,
+        sensors: Mapping[str, Tuple[str, ArrayLike]],
+        Q: ArrayLike,
+        m0: ArrayLike,
+        P0: ArrayLike,
+        *,
+        kappa: float,
+        dt: float,
+        process_noise: str = "per_second",
+        normalization_gain: float = 1.0,
+    ) -> None: ...
+    def filter(
+        self, observations: Union[ArrayLike, Mapping[str, ArrayLike]], u: ArrayLike, *, method: str = "ekf",
+        alpha: float = 1.0, beta: float = 2.0, kappa_sigma: float = 0.0,
+    ) -> Tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+    def smooth(
+        self, observations: Union[ArrayLike, Mapping[str, ArrayLike]], u: ArrayLike, *, method: str = "ekf",
+        lag_one: bool = False, alpha: float = 1.0, beta: float = 2.0, kappa_sigma: float = 0.0,
+    ) -> Tuple[NDArray[np.float64], ...]: ...
+    def loglikelihood(
+        self, observations: Union[ArrayLike, Mapping[str, ArrayLike]], u: ArrayLike, *, method: str = "ekf"
+    ) -> float: ...
+    def em(
+        self, observations: Union[ArrayLike, Mapping[str, ArrayLike]], u: ArrayLike, n_iter: int = 100,
+        em_vars: Optional[Sequence[str]] = None, *, tolerance: float = 1e-3,
+        kappa_variance: Optional[float] = None, q_structure: str = "full", r_structure: str = "full",
+    ) -> "NeedleModel": ...
+    def simulate(self, x0: ArrayLike, u: ArrayLike) -> NDArray[np.float64]: ...
+    def measure(self, states: ArrayLike) -> dict[str, NDArray[np.float64]]: ...
+    def set_r(self, sensor: str, r: ArrayLike) -> None: ...
+    plant: str
+    state_names: list[str]
+    input_names: list[str]
+    parameter_name: str
+    sensor_names: list[str]
+    dt: float
+    kappa: float
+    Q: NDArray[np.float64]
+    R: dict[str, NDArray[np.float64]]
+    m0: NDArray[np.float64]
+    P0: NDArray[np.float64]
+    em_loglikelihoods: list[float]
+    em_kappa: list[float]
     em_outcome: Optional[dict[str, Any]]
 
 class ObservedControl:
