@@ -5,6 +5,7 @@ mod arrays;
 mod callable_parameters;
 mod callables;
 mod control;
+mod emns;
 mod engine;
 mod errors;
 mod json;
@@ -29,6 +30,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<linear::LinearGaussian>()?;
     m.add_class::<model::Model>()?;
     m.add_class::<needle_model::NeedleModel>()?;
+    m.add_class::<emns::EmnsCalibration>()?;
     m.add_class::<lyapunov::LyapunovController>()?;
     m.add_class::<observed_control::ObservedControl>()?;
     m.add_class::<unscented::UnscentedKalmanFilter>()?;

@@ -4,7 +4,8 @@
 em, sample, with pykalman's conventions: ``y[0]`` updates the prior; a row with a NaN, or a
 masked row, is a missing observation). ``KalmanFilter`` and ``UnscentedKalmanFilter`` are
 filterpy's step-by-step interfaces. ``Model`` is a nonlinear model given by Python callables;
-``NeedleModel`` is a bundled needle plant and its sensors, by name, run without Python calls.
+``NeedleModel`` is a bundled needle plant and its sensors, by name, run without Python calls;
+``EmnsCalibration`` is an eMNS coil array from its calibration file (field, gradient, currents).
 ``needle`` and ``catheter`` run the studies with the CLI's JSON keys.
 
 Errors are :class:`SteerError` (a ``ValueError``) with the Rust error's message.
@@ -25,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _native
-from ._native import MAX_STATES, LyapunovController, ObservedControl, SteerError
+from ._native import MAX_STATES, EmnsCalibration, LyapunovController, ObservedControl, SteerError
 from .stepwise import KalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 from . import catheter, needle
 
@@ -33,6 +34,7 @@ __all__ = [
     "LinearGaussian",
     "Model",
     "NeedleModel",
+    "EmnsCalibration",
     "ObservedControl",
     "LyapunovController",
     "KalmanFilter",

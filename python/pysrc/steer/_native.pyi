@@ -157,6 +157,26 @@ class NeedleModel:
     em_kappa: list[float]
     em_outcome: Optional[dict[str, Any]]
 
+class EmnsCalibration:
+    """An eMNS coil array from its calibration file (MPEM; m, T, A)."""
+
+    def __init__(self, path: str) -> None: ...
+    @staticmethod
+    def from_yaml(text: str, origin: str = "inline") -> "EmnsCalibration": ...
+    system_name: str
+    coil_names: list[str]
+    workspace: Optional[list[list[float]]]
+    repairs: list[str]
+    def field(self, currents: ArrayLike, position: ArrayLike, with_offset: bool = True) -> NDArray[np.float64]: ...
+    def field_and_gradient(
+        self, currents: ArrayLike, position: ArrayLike, with_offset: bool = True
+    ) -> Tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+    def actuation(self, position: ArrayLike) -> NDArray[np.float64]: ...
+    def currents(
+        self, field: ArrayLike, position: ArrayLike, *, gradient: Union[None, str, ArrayLike] = None,
+        max_current: float = 8.0, fit: Optional[float] = None,
+    ) -> dict[str, Any]: ...
+
 class ObservedControl:
     """Observed control of x[k+1] = f(x, u, p, t): quadratic tracking or a stage cost's derivatives."""
 
