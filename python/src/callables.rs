@@ -14,13 +14,11 @@ use steer_framework::measurements::MeasurementLog;
 use steer_framework::{DiscretePlant, InputSchedule, ModelError, Scalar, Signal};
 use steer_observers::inference::SigmaRule;
 use steer_observers::{
-    EkfSettings, EmSettings, EmVariables, EstimationError, ObservationLinearization,
-    ObservationModel, ProcessNoise, StateSpaceModel, identify_augmented,
+    EmSettings, EmVariables, EstimationError, ObservationLinearization, ObservationModel,
+    ProcessNoise, StateSpaceModel, identify_augmented,
 };
 
-use crate::engine::{
-    Fit, MAX_STATES, Moments, flat_covs, flat_means, observation_log, one_point_per_step, prior,
-};
+use crate::engine::{Fit, MAX_STATES, Moments, moments, observation_log, prior};
 
 /// The Python side of a model: its functions, parameters and inputs.
 #[derive(Debug)]
@@ -418,33 +416,14 @@ impl<const NX: usize> CallableEngine for Sized<NX> {
         let model = callable_model::<NX, 0>(functions, p)?;
         let (schedule, log) = callable_data(functions, p)?;
         let prior = prior(&p.m0, &p.p0)?;
-        let settings = EkfSettings::default();
-        let pass = match method {
-            Method::Ekf => {
-                steer_observers::filter(&model, &prior, 0.0, &schedule, &log, &settings)?
-            }
-            Method::Ukf(rule) => steer_observers::filter_unscented(
-                &model, &prior, 0.0, &schedule, &log, &settings, rule,
-            )?,
-        };
-        let pass = one_point_per_step(pass, p.observations.len())?;
-        if smooth {
-            let s = steer_observers::smooth(&pass)?;
-            let lag = std::iter::once(SMatrix::<f64, NX, NX>::zeros())
-                .chain(s.cross_covs.iter().copied());
-            return Ok(Moments {
-                means: flat_means(s.means.iter().copied()),
-                covs: flat_covs(s.covs.iter().copied()),
-                lag_one: flat_covs(lag),
-                log_likelihood: s.log_likelihood,
-            });
-        }
-        Ok(Moments {
-            means: flat_means(pass.steps.iter().map(|s| s.filtered_mean)),
-            covs: flat_covs(pass.steps.iter().map(|s| s.filtered_cov)),
-            lag_one: Vec::new(),
-            log_likelihood: pass.log_likelihood,
-        })
+        moments(
+            &model,
+            &prior,
+            (&schedule, &log),
+            method,
+            smooth,
+            p.observations.len(),
+        )
     }
 
     fn em(

@@ -313,19 +313,20 @@ impl<const NX: usize, const NY: usize> Engine<NX, NY> {
         ))
     }
 
-    fn pass(p: &LinearProblem) -> Result<steer_observers::FilterPass<NX>, EstimationError> {
+    fn run(p: &LinearProblem, smooth: bool) -> Result<Moments, EstimationError> {
         let model = Self::model(p)?;
         let (schedule, log) = Self::data(p)?;
         // every step has a schedule entry, so the grid is the steps 0 … T−1
-        let pass = steer_observers::filter(
+        let prior = prior(&p.m0, &p.p0)?;
+        let ekf = crate::callables::Method::Ekf;
+        moments(
             &model,
-            &prior(&p.m0, &p.p0)?,
-            0.0,
-            &schedule,
-            &log,
-            &EkfSettings::default(),
-        )?;
-        one_point_per_step(pass, p.drive.len())
+            &prior,
+            (&schedule, &log),
+            ekf,
+            smooth,
+            p.drive.len(),
+        )
     }
 }
 
@@ -344,25 +345,11 @@ pub(crate) fn flat_covs<const NX: usize>(
 
 impl<const NX: usize, const NY: usize> LinearEngine for Engine<NX, NY> {
     fn filter(&self, p: &LinearProblem) -> Result<Moments, EstimationError> {
-        let pass = Self::pass(p)?;
-        Ok(Moments {
-            means: flat_means(pass.steps.iter().map(|s| s.filtered_mean)),
-            covs: flat_covs(pass.steps.iter().map(|s| s.filtered_cov)),
-            lag_one: Vec::new(),
-            log_likelihood: pass.log_likelihood,
-        })
+        Self::run(p, false)
     }
 
     fn smooth(&self, p: &LinearProblem) -> Result<Moments, EstimationError> {
-        let s = steer_observers::smooth(&Self::pass(p)?)?;
-        let lag_one =
-            std::iter::once(SMatrix::<f64, NX, NX>::zeros()).chain(s.cross_covs.iter().copied());
-        Ok(Moments {
-            means: flat_means(s.means.iter().copied()),
-            covs: flat_covs(s.covs.iter().copied()),
-            lag_one: flat_covs(lag_one),
-            log_likelihood: s.log_likelihood,
-        })
+        Self::run(p, true)
     }
 
     fn em(
@@ -386,4 +373,49 @@ impl<const NX: usize, const NY: usize> LinearEngine for Engine<NX, NY> {
         )?;
         Ok(Fit::from_em(&fit, &p.r, &p.m0, vars))
     }
+}
+
+/// The filter (EKF or UKF) of `model` over the data from `t = 0`, or with `smooth` its RTS
+/// smoother, as flat moments; the data must give `steps` grid points.
+///
+/// # Errors
+/// As the core's filter and smoother, and a grid of another length.
+pub(crate) fn moments<F, const NX: usize, const NU: usize, const NP: usize>(
+    model: &StateSpaceModel<F, NX, NU, NP>,
+    prior: &Gaussian<NX>,
+    (schedule, log): (&InputSchedule<NU>, &MeasurementLog),
+    method: crate::callables::Method,
+    smooth: bool,
+    steps: usize,
+) -> Result<Moments, EstimationError>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    let settings = EkfSettings::default();
+    let pass = match method {
+        crate::callables::Method::Ekf => {
+            steer_observers::filter(model, prior, 0.0, schedule, log, &settings)?
+        }
+        crate::callables::Method::Ukf(rule) => {
+            steer_observers::filter_unscented(model, prior, 0.0, schedule, log, &settings, rule)?
+        }
+    };
+    let pass = one_point_per_step(pass, steps)?;
+    if smooth {
+        let s = steer_observers::smooth(&pass)?;
+        let lag =
+            std::iter::once(SMatrix::<f64, NX, NX>::zeros()).chain(s.cross_covs.iter().copied());
+        return Ok(Moments {
+            means: flat_means(s.means.iter().copied()),
+            covs: flat_covs(s.covs.iter().copied()),
+            lag_one: flat_covs(lag),
+            log_likelihood: s.log_likelihood,
+        });
+    }
+    Ok(Moments {
+        means: flat_means(pass.steps.iter().map(|s| s.filtered_mean)),
+        covs: flat_covs(pass.steps.iter().map(|s| s.filtered_cov)),
+        lag_one: Vec::new(),
+        log_likelihood: pass.log_likelihood,
+    })
 }

@@ -4,6 +4,7 @@
 mod arrays;
 mod callable_parameters;
 mod callables;
+mod catheter_model;
 mod control;
 mod emns;
 mod engine;
@@ -31,6 +32,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::Model>()?;
     m.add_class::<needle_model::NeedleModel>()?;
     m.add_class::<emns::EmnsCalibration>()?;
+    m.add_class::<catheter_model::CatheterModel>()?;
     m.add_class::<lyapunov::LyapunovController>()?;
     m.add_class::<observed_control::ObservedControl>()?;
     m.add_class::<unscented::UnscentedKalmanFilter>()?;

@@ -5,10 +5,9 @@
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use steer_framework::measurements::{MeasurementLog, SensorChannel};
 use steer_framework::{DiscretePlant, Discretized, InputSchedule, Outcome, Plant, Rk4};
-use steer_observers::inference::SigmaRule;
 use steer_observers::{
-    AugmentedSize, EkfSettings, EmSettings, EstimationError, EstimationProblem, ProcessNoise,
-    SensorModel, Sizes, StateSpaceModel, identify,
+    AugmentedSize, EmSettings, EstimationError, EstimationProblem, ProcessNoise, SensorModel,
+    Sizes, StateSpaceModel, identify,
 };
 use steer_plants::{
     BicycleNeedle, FieldSensor, FullState, MagneticNeedle, PositionCamera, PositionCameraXY,
@@ -16,7 +15,7 @@ use steer_plants::{
 };
 
 use crate::callables::Method;
-use crate::engine::{Moments, flat_covs, flat_means, one_point_per_step, prior};
+use crate::engine::{Moments, moments, prior};
 
 /// The bundled needle plants.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -308,43 +307,14 @@ where
     let model = model::<P, NX>(plant, p)?;
     let (schedule, log) = data::<NX>(p)?;
     let prior = prior::<NX>(&p.m0, &p.p0)?;
-    let settings = EkfSettings::default();
-    let pass = match method {
-        Method::Ekf => steer_observers::filter(&model, &prior, 0.0, &schedule, &log, &settings)?,
-        Method::Ukf(rule) => unscented(&model, &prior, &schedule, &log, &settings, rule)?,
-    };
-    let pass = one_point_per_step(pass, p.inputs.len())?;
-    if smooth {
-        let s = steer_observers::smooth(&pass)?;
-        let lag =
-            std::iter::once(SMatrix::<f64, NX, NX>::zeros()).chain(s.cross_covs.iter().copied());
-        return Ok(Moments {
-            means: flat_means(s.means.iter().copied()),
-            covs: flat_covs(s.covs.iter().copied()),
-            lag_one: flat_covs(lag),
-            log_likelihood: s.log_likelihood,
-        });
-    }
-    Ok(Moments {
-        means: flat_means(pass.steps.iter().map(|s| s.filtered_mean)),
-        covs: flat_covs(pass.steps.iter().map(|s| s.filtered_cov)),
-        lag_one: Vec::new(),
-        log_likelihood: pass.log_likelihood,
-    })
-}
-
-fn unscented<P, const NX: usize>(
-    model: &NeedleStateSpace<P, NX>,
-    prior: &steer_framework::Gaussian<NX>,
-    schedule: &InputSchedule<4>,
-    log: &MeasurementLog,
-    settings: &EkfSettings,
-    rule: SigmaRule,
-) -> Result<steer_observers::FilterPass<NX>, EstimationError>
-where
-    P: Plant<NX, 4, 1> + Copy + Send + Sync + 'static,
-{
-    steer_observers::filter_unscented(model, prior, 0.0, schedule, log, settings, rule)
+    moments(
+        &model,
+        &prior,
+        (&schedule, &log),
+        method,
+        smooth,
+        p.inputs.len(),
+    )
 }
 
 fn em_plant<P, const NX: usize>(

@@ -5,7 +5,8 @@ em, sample, with pykalman's conventions: ``y[0]`` updates the prior; a row with 
 masked row, is a missing observation). ``KalmanFilter`` and ``UnscentedKalmanFilter`` are
 filterpy's step-by-step interfaces. ``Model`` is a nonlinear model given by Python callables;
 ``NeedleModel`` is a bundled needle plant and its sensors, by name, run without Python calls;
-``EmnsCalibration`` is an eMNS coil array from its calibration file (field, gradient, currents).
+``CatheterModel`` is the magnetic catheter's disturbance seen through its tip, and
+``EmnsCalibration`` an eMNS coil array from its calibration file (field, gradient, currents).
 ``needle`` and ``catheter`` run the studies with the CLI's JSON keys.
 
 Errors are :class:`SteerError` (a ``ValueError``) with the Rust error's message.
@@ -26,7 +27,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import _native
-from ._native import MAX_STATES, EmnsCalibration, LyapunovController, ObservedControl, SteerError
+from ._native import (MAX_STATES, CatheterModel, EmnsCalibration, LyapunovController, ObservedControl,
+                      SteerError)
 from .stepwise import KalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 from . import catheter, needle
 
@@ -35,6 +37,7 @@ __all__ = [
     "Model",
     "NeedleModel",
     "EmnsCalibration",
+    "CatheterModel",
     "ObservedControl",
     "LyapunovController",
     "KalmanFilter",

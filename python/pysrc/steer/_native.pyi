@@ -157,6 +157,38 @@ class NeedleModel:
     em_kappa: list[float]
     em_outcome: Optional[dict[str, Any]]
 
+class CatheterModel:
+    """The magnetic catheter's disturbance (a random walk) seen through its tip position."""
+
+    def __init__(
+        self,
+        Q: ArrayLike,
+        R: ArrayLike,
+        m0: ArrayLike,
+        P0: ArrayLike,
+        *,
+        dt: float,
+        disturbance: str = "tip_offset",
+        ei: Optional[float] = None,
+        dipole: Optional[float] = None,
+        magnet_length_mm: float = 0.0,
+        gravity: bool = True,
+        model: str = "kirchhoff",
+        base_dir: Tuple[float, float, float] = (1.0, 0.0, 0.0),
+        steps: int = 50,
+    ) -> None: ...
+    def filter(self, y: ArrayLike, u: ArrayLike, *, method: str = "ekf") -> Tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+    def smooth(self, y: ArrayLike, u: ArrayLike, *, method: str = "ekf") -> Tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+    def loglikelihood(self, y: ArrayLike, u: ArrayLike) -> float: ...
+    def em(self, y: ArrayLike, u: ArrayLike, n_iter: int = 10, em_vars: Optional[Sequence[str]] = None) -> "CatheterModel": ...
+    def measure(self, d: ArrayLike, u: ArrayLike) -> NDArray[np.float64]: ...
+    Q: NDArray[np.float64]
+    R: NDArray[np.float64]
+    m0: NDArray[np.float64]
+    P0: NDArray[np.float64]
+    em_loglikelihoods: list[float]
+    em_outcome: Optional[dict[str, Any]]
+
 class EmnsCalibration:
     """An eMNS coil array from its calibration file (MPEM; m, T, A)."""
 
