@@ -195,6 +195,12 @@ def bench_cartpole():
     return timed(lambda: oc.solve(x, [1.0], horizon=100), 5), u
 
 
+def bench_cartpole_rust():
+    """The Rust example's solve, timed in this process (median of 21; steer._native)."""
+    seconds, _ = steer._native.cartpole_rust_solve(100, 21)
+    return seconds
+
+
 def main():
     steps = 1000 if "--quick" in sys.argv else 10_000
     em_ours, em_peer = bench_em(steps)
@@ -202,6 +208,7 @@ def main():
     ukf_callables, ukf_matrices, ukf_batch, ukf_peer = bench_ukf_step()
     model_jac, model_fd, model_native = bench_callable_model()
     cartpole_s, cartpole_u = bench_cartpole()
+    cartpole_rust_s = bench_cartpole_rust()
     print(
         json.dumps(
             {
@@ -230,9 +237,9 @@ def main():
                 "observed_control_cartpole_n100_callables": {
                     "steer_s": cartpole_s,
                     "first_control_n": cartpole_u,
-                    "rust_example_s": 402e-6,
+                    "rust_example_s": cartpole_rust_s,
                     "labs_python_s": 72e-3,
-                    "ratio_to_rust": cartpole_s / 402e-6,
+                    "ratio_to_rust": cartpole_s / cartpole_rust_s,
                     "target_ratio_to_rust": 10,
                 },
                 "kalman_predict_update_4_states_2_outputs": {

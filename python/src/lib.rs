@@ -4,6 +4,7 @@
 mod arrays;
 mod callable_parameters;
 mod callables;
+mod cartpole;
 mod catheter_model;
 mod control;
 mod emns;
@@ -38,6 +39,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<unscented::UnscentedKalmanFilter>()?;
     m.add_function(wrap_pyfunction!(stepwise::kalman_predict, m)?)?;
     m.add_function(wrap_pyfunction!(stepwise::kalman_update, m)?)?;
+    m.add_function(wrap_pyfunction!(cartpole::cartpole_rust_solve, m)?)?;
     m.add_function(wrap_pyfunction!(needle::montecarlo, m)?)?;
     m.add_function(wrap_pyfunction!(needle::montecarlo_merge, m)?)?;
     m.add_function(wrap_pyfunction!(studies::needle_identify, m)?)?;

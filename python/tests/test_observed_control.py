@@ -77,3 +77,20 @@ def test_bad_problems_are_refused():
         steer.ObservedControl(lambda x, u, p, t: x, 9, 1, DT, [[RATE]], weight=np.eye(10), reference=np.zeros(10))
     with pytest.raises(steer.SteerError, match="expected"):
         controller().solve([0.0, 0.0, 0.0], [0.0])
+
+
+def test_the_cart_pole_as_callables_is_the_rust_example():
+    """The paper's cart-pole written in plain Python (python/bench) against steer's Rust
+    CartPole (dual numbers): the first control at N = 100 agrees to the central differences'
+    error."""
+    import pathlib
+    import sys
+
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "bench"))
+    import bench_peers
+
+    oc = steer.ObservedControl(bench_peers.cartpole_step, 4, 1, 0.05, [[20.0]],
+                               cost_derivatives=bench_peers.cartpole_cost_derivatives, alpha=1e3)
+    python_u = oc.solve(np.array([0.1, 0.5, 2.5, 3.0]), [1.0], horizon=100)["u"][0]
+    seconds, rust_u = steer._native.cartpole_rust_solve(100, 1)
+    assert abs(python_u - rust_u) < 1e-7 and seconds > 0
