@@ -5,33 +5,14 @@
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{SMatrix, SVector};
 use std::hint::black_box;
-use steer::studies::{CartPole, CartPoleCost, CatheterTrackConfig, cube_target};
+use steer::studies::{CartPoleConfig, CatheterTrackConfig, cartpole_problem, cube_target};
 use steer_controllers::observed::{
-    Algorithm, Backend, ControlProblem, GradientDescent, HorizonSettings, OutputTracking,
-    SmoothBounds, solve,
+    Algorithm, Backend, ControlProblem, HorizonSettings, OutputTracking, solve,
 };
-use steer_framework::{Discretized, Rk4, Substeps};
 use steer_plants::catheter::{CatheterParams, CatheterTip, Disturbance};
 
 fn bench_cartpole(c: &mut Criterion) {
-    let Ok(steps) = Substeps::new(Rk4, 5) else {
-        return;
-    };
-    let model = SmoothBounds {
-        plant: Discretized::new(CartPole::default(), steps),
-        limit: SVector::from([10.0]),
-    };
-    let objective = GradientDescent {
-        cost: CartPoleCost::default(),
-        alpha: 1e3,
-    };
-    let Ok(problem) = ControlProblem::new(
-        model,
-        SVector::zeros(),
-        0.05,
-        objective,
-        SMatrix::from([[20.0]]),
-    ) else {
+    let Ok(problem) = cartpole_problem(&CartPoleConfig::default()) else {
         return;
     };
     // a state on the way up

@@ -33,8 +33,9 @@ pub use emns_track::{EMNS_COILS, EmnsSettings, EmnsTrackReport, run_track_emns};
 pub use inputs::{constant_turn, s_turn};
 pub use montecarlo::{MAX_TRAJECTORIES, MonteCarloSummary, run_montecarlo};
 pub use observed::{
-    CartPole, CartPoleConfig, CartPoleCost, CartPoleModel, CartPoleReport, CartPoleSample,
-    NeedleObservedConfig, NeedleObservedReport, run_cartpole, run_needle_observed,
+    CartPole, CartPoleConfig, CartPoleCost, CartPoleModel, CartPoleProblem, CartPoleReport,
+    CartPoleSample, NeedleObservedConfig, NeedleObservedReport, cartpole_problem, run_cartpole,
+    run_needle_observed,
 };
 pub use planning::{PlanStudyConfig, PlanStudyReport, PlannedInsertion, Spread, run_plan_study};
 pub use recorded::{

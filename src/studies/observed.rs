@@ -288,6 +288,40 @@ impl<O: steer_controllers::observed::Objective<4, 1>> ClosedLoop<1> for CartPole
     }
 }
 
+/// The cart-pole's observed-control problem.
+pub type CartPoleProblem = ControlProblem<CartPoleModel, GradientDescent<CartPoleCost>, 4, 1, 0>;
+
+/// The paper's cart-pole problem of `config`: RK4 in 5 substeps over `dt`, the force bounded
+/// smoothly in ±`max_force`, the stage cost in the gradient mode (`alpha`), the force-rate
+/// weight. The solver is the problem's default until `with_solver`.
+///
+/// # Errors
+/// [`StudyError::Config`] for invalid settings.
+///
+/// # Example
+/// ```
+/// let p = steer::studies::cartpole_problem(&steer::studies::CartPoleConfig::default())?;
+/// assert_eq!(p.dt(), 0.05);
+/// # Ok::<(), steer::studies::StudyError>(())
+/// ```
+pub fn cartpole_problem(config: &CartPoleConfig) -> Result<CartPoleProblem, StudyError> {
+    let model: CartPoleModel = SmoothBounds {
+        plant: Discretized::new(CartPole::default(), Substeps::new(Rk4, 5)?),
+        limit: SVector::from([config.max_force]),
+    };
+    ControlProblem::new(
+        model,
+        SVector::zeros(),
+        config.dt,
+        GradientDescent {
+            cost: CartPoleCost::default(),
+            alpha: config.alpha,
+        },
+        SMatrix::from([[config.force_rate_weight]]),
+    )
+    .map_err(|e| StudyError::Config(e.to_string()))
+}
+
 /// Observed control of the cart-pole from hanging at rest (θ = π), through the runner.
 ///
 /// # Errors
@@ -301,21 +335,7 @@ impl<O: steer_controllers::observed::Objective<4, 1>> ClosedLoop<1> for CartPole
 /// ```
 pub fn run_cartpole(config: &CartPoleConfig) -> Result<CartPoleReport, StudyError> {
     let plant = CartPole::default();
-    let model: CartPoleModel = SmoothBounds {
-        plant: Discretized::new(plant, Substeps::new(Rk4, 5)?),
-        limit: SVector::from([config.max_force]),
-    };
-    let problem = ControlProblem::new(
-        model,
-        SVector::zeros(),
-        config.dt,
-        GradientDescent {
-            cost: CartPoleCost::default(),
-            alpha: config.alpha,
-        },
-        SMatrix::from([[config.force_rate_weight]]),
-    )
-    .map_err(|e| StudyError::Config(e.to_string()))?;
+    let problem = cartpole_problem(config)?;
     let controller = ObservedController::new(problem, SVector::zeros())
         .with_horizon(config.horizon)
         .map_err(|e| StudyError::Config(e.to_string()))?
