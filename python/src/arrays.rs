@@ -105,6 +105,31 @@ pub(crate) fn rows(
     Ok(data.chunks(width.max(1)).map(<[f64]>::to_vec).collect())
 }
 
+/// Observation rows of width `width` (at least one): a row with a NaN is missing (`None`), an
+/// infinite value is refused.
+pub(crate) fn observed_rows(
+    name: &str,
+    obj: &Bound<'_, PyAny>,
+    width: usize,
+) -> PyResult<Vec<Option<DVector<f64>>>> {
+    rows(name, obj, width, 1)?
+        .into_iter()
+        .enumerate()
+        .map(|(k, y)| {
+            if y.iter().any(|v| v.is_nan()) {
+                Ok(None)
+            } else if y.iter().any(|v| v.is_infinite()) {
+                Err(invalid(
+                    name,
+                    format!("row {k} has an infinite value (NaN marks a missing one)"),
+                ))
+            } else {
+                Ok(Some(DVector::from_vec(y)))
+            }
+        })
+        .collect()
+}
+
 fn finite(name: &str, data: &[f64]) -> PyResult<()> {
     match data.iter().position(|v| !v.is_finite()) {
         Some(i) => Err(invalid(

@@ -183,11 +183,14 @@ impl Functions {
     }
 
     /// The parameters a function sees: the core's (estimated, `NP > 0`) or the model's own.
-    fn parameters<D: Scalar, const NP: usize>(&self, p: &SVector<D, NP>) -> Vec<f64> {
+    fn parameters<D: Scalar, const NP: usize>(
+        &self,
+        p: &SVector<D, NP>,
+    ) -> std::borrow::Cow<'_, [f64]> {
         if NP == 0 {
-            self.params.clone()
+            std::borrow::Cow::Borrowed(&self.params)
         } else {
-            p.iter().map(|v| v.re()).collect()
+            std::borrow::Cow::Owned(p.iter().map(|v| v.re()).collect())
         }
     }
 }
@@ -240,7 +243,7 @@ impl<const NX: usize, const NP: usize> DiscretePlant<NX, 0, NP> for Transition<N
         let fx = &self.functions;
         let real: Vec<f64> = x.iter().map(|v| v.re()).collect();
         let params = fx.parameters(p);
-        let at = (real.as_slice(), params.as_slice());
+        let at = (real.as_slice(), params.as_ref());
         let value = fx.call("f", &fx.f, at, t, (NX, 1))?;
         if is_plain::<D>() {
             return Ok(first_order(&value, &[]));
@@ -282,7 +285,7 @@ impl<const NX: usize, const NP: usize> ObservationModel<NX, 0, NP> for Observati
         let fx = &self.functions;
         let params = fx.parameters(p);
         Ok(fx
-            .call("h", &fx.h, (x.as_slice(), &params), t, (fx.ny, 1))?
+            .call("h", &fx.h, (x.as_slice(), params.as_ref()), t, (fx.ny, 1))?
             .column(0)
             .into_owned())
     }
@@ -296,7 +299,7 @@ impl<const NX: usize, const NP: usize> ObservationModel<NX, 0, NP> for Observati
         let fx = &self.functions;
         let y = self.observe(x, u, p, t)?;
         let params = fx.parameters(p);
-        let at = (x.as_slice(), params.as_slice());
+        let at = (x.as_slice(), params.as_ref());
         let h = fx.jacobian("jacobian_h", &fx.h, fx.jacobian_h.as_ref(), at, t, fx.ny)?;
         let hp = if NP == 0 {
             DMatrix::zeros(fx.ny, 0)

@@ -7,7 +7,7 @@
 use nalgebra::{DMatrix, DVector, Matrix3, SVector};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
-use steer::plants::catheter::{CatheterTip, Disturbance, RodModel};
+use steer::plants::catheter::{CatheterTip, Disturbance};
 use steer::studies::{CatheterShapeOptions, catheter_disturbance_walk};
 use steer_framework::measurements::{MeasurementLog, SensorChannel};
 use steer_framework::{InputSchedule, Outcome, Signal};
@@ -16,7 +16,7 @@ use steer_observers::{
     StateSpaceModel, identify,
 };
 
-use crate::arrays::{array, matrix, matrix_out, rows, vector, vector_out};
+use crate::arrays::{array, matrix, matrix_out, observed_rows, rows, vector, vector_out};
 use crate::errors::{invalid, steer_error};
 use crate::linear::{default_em_vars, em_variables};
 
@@ -63,7 +63,7 @@ impl CatheterModel {
     }
 
     fn data(&self, y: &Bound<'_, PyAny>, u: &Bound<'_, PyAny>) -> PyResult<Data> {
-        let ys = rows("y", y, 3, 1)?;
+        let ys = observed_rows("y", y, 3)?;
         let us = inputs(u, ys.len())?;
         let mut schedule = InputSchedule::new();
         let outputs = [Signal::new("tip", "m"); 3];
@@ -72,22 +72,33 @@ impl CatheterModel {
         for (k, (y, u)) in ys.iter().zip(&us).enumerate() {
             let t = k as f64 * self.dt;
             schedule.push(t, SVector::from(*u)).map_err(|e| fail(&e))?;
-            if y.iter().any(|v| v.is_nan()) {
-                continue;
+            if let Some(y) = y {
+                log.push(t, 0, y.iter().copied().collect())
+                    .map_err(|e| fail(&e))?;
             }
-            if y.iter().any(|v| v.is_infinite()) {
-                return Err(invalid(
-                    "y",
-                    format!("row {k} has an infinite value (NaN marks a missing one)"),
-                ));
-            }
-            log.push(t, 0, y.clone()).map_err(|e| fail(&e))?;
         }
         Ok(Data {
             schedule,
             log,
             steps: ys.len(),
         })
+    }
+
+    /// The filter's or smoother's means `(T, 3)` and covariances `(T, 3, 3)` as numpy arrays.
+    fn moments_out<'py>(
+        &self,
+        py: Python<'py>,
+        y: &Bound<'py, PyAny>,
+        u: &Bound<'py, PyAny>,
+        method: &str,
+        smooth: bool,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let method = crate::model::method(method, 1.0, 2.0, 0.0)?;
+        let (m, t) = self.pass(py, y, u, method, smooth)?;
+        PyTuple::new(
+            py,
+            [array(py, m.means, &[t, 3])?, array(py, m.covs, &[t, 3, 3])?],
+        )
     }
 
     fn prior(&self) -> Result<steer_framework::Gaussian<3>, EstimationError> {
@@ -179,16 +190,7 @@ impl CatheterModel {
                 ));
             }
         };
-        let model = match model {
-            "kirchhoff" => RodModel::Kirchhoff,
-            "cosserat" => RodModel::Cosserat,
-            other => {
-                return Err(invalid(
-                    "model",
-                    format!("`{other}`: kirchhoff or cosserat"),
-                ));
-            }
-        };
+        let model = crate::studies::rod_model(model)?;
         if !(dt.is_finite() && dt > 0.0) {
             return Err(invalid("dt", format!("{dt} s must be finite and > 0")));
         }
@@ -228,12 +230,7 @@ impl CatheterModel {
         u: &Bound<'py, PyAny>,
         method: &str,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        let method = crate::model::method(method, 1.0, 2.0, 0.0)?;
-        let (m, t) = self.pass(py, y, u, method, false)?;
-        PyTuple::new(
-            py,
-            [array(py, m.means, &[t, 3])?, array(py, m.covs, &[t, 3, 3])?],
-        )
+        self.moments_out(py, y, u, method, false)
     }
 
     /// Smoothed means and covariances (extended or unscented RTS).
@@ -245,12 +242,7 @@ impl CatheterModel {
         u: &Bound<'py, PyAny>,
         method: &str,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        let method = crate::model::method(method, 1.0, 2.0, 0.0)?;
-        let (m, t) = self.pass(py, y, u, method, true)?;
-        PyTuple::new(
-            py,
-            [array(py, m.means, &[t, 3])?, array(py, m.covs, &[t, 3, 3])?],
-        )
+        self.moments_out(py, y, u, method, true)
     }
 
     /// The log-likelihood of the readings under the EKF's innovations.

@@ -10,7 +10,7 @@ use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
 use steer_observers::EmVariables;
 
-use crate::arrays::{array, matrix, matrix_out, rows, square, vector, vector_out};
+use crate::arrays::{array, matrix, matrix_out, observed_rows, rows, square, vector, vector_out};
 use crate::engine::{LinearProblem, engine};
 use crate::errors::{invalid, steer_error};
 
@@ -157,24 +157,18 @@ impl LinearGaussian {
         observations: &Bound<'_, PyAny>,
         u: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<LinearProblem> {
-        let ys = rows("observations", observations, self.ny(), 1)?;
+        let ys = observed_rows("observations", observations, self.ny())?;
         let steps = ys.len();
         let mut obs = Vec::with_capacity(steps);
         for (k, y) in ys.into_iter().enumerate() {
-            if y.iter().any(|v| v.is_nan()) {
-                obs.push(None);
-                continue;
-            }
-            if y.iter().any(|v| v.is_infinite()) {
-                return Err(invalid(
-                    "observations",
-                    format!("row {k} has an infinite value (NaN marks a missing one)"),
-                ));
-            }
-            let d = self
-                .observation_offset
-                .at(k, "observation_offsets", steps)?;
-            obs.push(Some(DVector::from_vec(y) - d));
+            obs.push(match y {
+                Some(y) => Some(
+                    y - self
+                        .observation_offset
+                        .at(k, "observation_offsets", steps)?,
+                ),
+                None => None,
+            });
         }
         let drive = self.drive(steps, u)?;
         Ok(LinearProblem {

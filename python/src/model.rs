@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 use steer_observers::inference::SigmaRule;
 
-use crate::arrays::{array, matrix, matrix_out, rows, vector, vector_out};
+use crate::arrays::{array, matrix, matrix_out, observed_rows, rows, vector, vector_out};
 use crate::callable_parameters::parameter_engine;
 use crate::callables::{CallableProblem, Functions, Method, callable_engine};
 use crate::errors::{invalid, steer_error};
@@ -52,20 +52,7 @@ impl Model {
         observations: &Bound<'_, PyAny>,
         u: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<(Arc<Functions>, CallableProblem)> {
-        let ys = rows("observations", observations, self.ny, 1)?;
-        let mut obs = Vec::with_capacity(ys.len());
-        for (k, y) in ys.iter().enumerate() {
-            if y.iter().any(|v| v.is_nan()) {
-                obs.push(None);
-            } else if y.iter().any(|v| v.is_infinite()) {
-                return Err(invalid(
-                    "observations",
-                    format!("row {k} has an infinite value (NaN marks a missing one)"),
-                ));
-            } else {
-                obs.push(Some(DVector::from_row_slice(y)));
-            }
-        }
+        let obs = observed_rows("observations", observations, self.ny)?;
         let inputs = match u.filter(|u| !u.is_none()) {
             Some(u) => {
                 let (shape, _) = crate::arrays::values("u", u)?;
@@ -73,7 +60,7 @@ impl Model {
                     [_, w] => *w,
                     _ => 1,
                 };
-                let us = rows("u", u, width, ys.len().saturating_sub(1))?;
+                let us = rows("u", u, width, obs.len().saturating_sub(1))?;
                 if let Some(k) = us.iter().position(|r| r.iter().any(|v| !v.is_finite())) {
                     return Err(invalid("u", format!("row {k} is not finite")));
                 }

@@ -2,13 +2,12 @@
 //! UKF, RTS smoothers and EM (κ included). The model is the crate's own Rust code: no Python
 //! runs inside a step.
 
-use nalgebra::DVector;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 use steer_framework::Outcome;
 use steer_observers::{EmSettings, EmVariables, Structure};
 
-use crate::arrays::{array, matrix, matrix_out, rows, square, vector, vector_out};
+use crate::arrays::{array, matrix, matrix_out, observed_rows, rows, square, vector, vector_out};
 use crate::errors::{invalid, steer_error};
 use crate::needle_engine::{
     NeedleFit, NeedleProblem, PlantKind, SensorKind, SensorSpec, em, measure, run, simulate,
@@ -91,7 +90,7 @@ impl NeedleModel {
         for (j, value) in given {
             let s = &sensors[j];
             let what = format!("observations[{:?}]", s.name);
-            let ys = rows(&what, &value, s.kind.outputs(self.nx()), 1)?;
+            let ys = observed_rows(&what, &value, s.kind.outputs(self.nx()))?;
             if steps.is_some_and(|t| t != ys.len()) {
                 return Err(invalid(
                     &what,
@@ -103,7 +102,7 @@ impl NeedleModel {
                 ));
             }
             steps = Some(ys.len());
-            observations[j] = observed(&what, ys)?;
+            observations[j] = ys;
         }
         let steps = steps.unwrap_or_default();
         for o in &mut observations {
@@ -146,25 +145,6 @@ impl NeedleModel {
         self.em_kappa = fit.kappa_history;
         self.em_outcome = Some(fit.outcome);
     }
-}
-
-/// Rows with a NaN are missing; an infinite value is refused.
-fn observed(what: &str, ys: Vec<Vec<f64>>) -> PyResult<Vec<Option<DVector<f64>>>> {
-    ys.into_iter()
-        .enumerate()
-        .map(|(k, y)| {
-            if y.iter().any(|v| v.is_nan()) {
-                Ok(None)
-            } else if y.iter().any(|v| v.is_infinite()) {
-                Err(invalid(
-                    what,
-                    format!("row {k} has an infinite value (NaN marks a missing one)"),
-                ))
-            } else {
-                Ok(Some(DVector::from_vec(y)))
-            }
-        })
-        .collect()
 }
 
 /// At least `min` rows of 4 finite inputs.

@@ -150,6 +150,18 @@ pub(crate) fn needle_track(
     to_python(py, &value.map_err(|e| steer_error(&e))?)
 }
 
+/// The rod model named `name`: `kirchhoff` or `cosserat`.
+pub(crate) fn rod_model(name: &str) -> PyResult<steer::plants::catheter::RodModel> {
+    match name {
+        "kirchhoff" => Ok(steer::plants::catheter::RodModel::Kirchhoff),
+        "cosserat" => Ok(steer::plants::catheter::RodModel::Cosserat),
+        other => Err(invalid(
+            "model",
+            format!("`{other}`: kirchhoff or cosserat"),
+        )),
+    }
+}
+
 /// `catheter shape`: the equilibrium for a free length (mm) and a uniform field (mT); the dict
 /// has `--json`'s keys.
 #[pyfunction]
@@ -170,16 +182,7 @@ pub(crate) fn catheter_shape(
     model: &str,
     base_dir: (f64, f64, f64),
 ) -> PyResult<Py<PyAny>> {
-    let model = match model {
-        "kirchhoff" => steer::plants::catheter::RodModel::Kirchhoff,
-        "cosserat" => steer::plants::catheter::RodModel::Cosserat,
-        other => {
-            return Err(invalid(
-                "model",
-                format!("`{other}`: kirchhoff or cosserat"),
-            ));
-        }
-    };
+    let model = rod_model(model)?;
     let v = |t: (f64, f64, f64)| [t.0, t.1, t.2];
     let options = CatheterShapeOptions {
         length_mm,
