@@ -1,8 +1,10 @@
-//! Observed control for a model given by a Python callable `x⁺ = f(x, u, p, t)`: the core's
-//! Algorithms 1–3 (EKF or UKF backend) with the built-in quadratic tracking of `H [x; u]`
-//! toward a reference (constant or per horizon step), or a stage cost given by its gradient and Hessian in `[x; u]` (the
-//! gradient mode). The transition's dual numbers are carried by its Jacobians in `x` and `u`
-//! (the user's, or central differences), as in [`crate::callables`].
+//! Observed control for a model given from Python: a callable `x⁺ = f(x, u, p, t)` or a traced
+//! one ([`Tape`], see `docs/decisions/0019-traced-python-models.md`). The core's Algorithms 1–3
+//! (EKF or UKF backend) run with the built-in quadratic tracking of `H [x; u]` toward a reference
+//! (constant or per horizon step), a stage cost given by its gradient and Hessian in `[x; u]` (the
+//! gradient mode), or a traced stage cost whose derivatives come from dual numbers. A callable's
+//! dual numbers are carried by its Jacobians in `x` and `u` (the user's, or central differences),
+//! as in [`crate::callables`]; a traced transition is evaluated on the dual numbers themselves.
 
 use std::sync::Arc;
 
@@ -10,63 +12,78 @@ use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 use steer_controllers::observed::{
-    Algorithm, Backend, ControlProblem, HorizonSettings, Objective, ObservedControlError,
-    PseudoMeasurement, QuadraticTracking, solve,
+    Algorithm, Backend, ControlProblem, GradientDescent, HorizonSettings, Objective,
+    ObservedControlError, PseudoMeasurement, QuadraticTracking, StageCost, solve,
 };
 use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 
 use crate::callables::{arguments, call_python, failure, first_order, is_plain, matrix_result};
+use crate::tape::Tape;
 
-/// The Python side: the transition, its Jacobians and parameters.
+/// The transition: a Python function (with its Jacobians, or central differences), or a
+/// traced one ([`Tape`]) that runs in Rust on dual numbers.
 #[derive(Debug)]
-pub(crate) struct Dynamics {
-    pub f: Py<PyAny>,
-    /// `(A, B)` of `f` at `(x, u)`, or central differences.
-    pub jacobian: Option<Py<PyAny>>,
-    pub params: Vec<f64>,
+pub(crate) enum Dynamics {
+    Python {
+        f: Py<PyAny>,
+        /// `(A, B)` of `f` at `(x, u)`, or central differences.
+        jacobian: Option<Py<PyAny>>,
+        params: Vec<f64>,
+    },
+    Traced {
+        tape: Tape,
+        params: Vec<f64>,
+    },
 }
 
-impl Dynamics {
-    fn value(&self, x: &[f64], u: &[f64], t: f64) -> Result<DMatrix<f64>, ModelError> {
-        call_python("f", &self.f, (x, u, &self.params), t, (x.len(), 1))
-    }
+/// `f(x, u, p, t)` called in Python, at the real parts.
+fn python_value(
+    f: &Py<PyAny>,
+    params: &[f64],
+    x: &[f64],
+    u: &[f64],
+    t: f64,
+) -> Result<DMatrix<f64>, ModelError> {
+    call_python("f", f, (x, u, params), t, (x.len(), 1))
+}
 
-    /// `(∂f/∂x, ∂f/∂u)` at `(x, u)`.
-    fn jacobians(
-        &self,
-        x: &[f64],
-        u: &[f64],
-        t: f64,
-    ) -> Result<(DMatrix<f64>, DMatrix<f64>), ModelError> {
-        let (n, m) = (x.len(), u.len());
-        if let Some(j) = &self.jacobian {
-            return Python::attach(|py| {
-                let out = (|| -> PyResult<(DMatrix<f64>, DMatrix<f64>)> {
-                    let pair = j.bind(py).call1(arguments(py, (x, u, &self.params), t)?)?;
-                    let a = matrix_result("jacobian_f's A", &pair.get_item(0)?, (n, n))?;
-                    let b = matrix_result("jacobian_f's B", &pair.get_item(1)?, (n, m))?;
-                    Ok((a, b))
-                })();
-                out.map_err(|e| failure("jacobian_f", t, e))
-            });
-        }
-        let mut chi: Vec<f64> = x.iter().chain(u).copied().collect();
-        let mut jac = DMatrix::zeros(n, n + m);
-        for j in 0..n + m {
-            let step = f64::EPSILON.cbrt() * chi[j].abs().max(1.0);
-            let centre = chi[j];
-            chi[j] = centre + step;
-            let up = self.value(&chi[..n], &chi[n..], t)?;
-            chi[j] = centre - step;
-            let down = self.value(&chi[..n], &chi[n..], t)?;
-            chi[j] = centre;
-            jac.set_column(j, &((up - down) / (2.0 * step)).column(0));
-        }
-        Ok((
-            jac.columns(0, n).into_owned(),
-            jac.columns(n, m).into_owned(),
-        ))
+/// `(∂f/∂x, ∂f/∂u)` of a Python `f` at `(x, u)`: `jacobian_f`'s, or central differences.
+fn python_jacobians(
+    f: &Py<PyAny>,
+    jacobian: Option<&Py<PyAny>>,
+    params: &[f64],
+    x: &[f64],
+    u: &[f64],
+    t: f64,
+) -> Result<(DMatrix<f64>, DMatrix<f64>), ModelError> {
+    let (n, m) = (x.len(), u.len());
+    if let Some(j) = jacobian {
+        return Python::attach(|py| {
+            let out = (|| -> PyResult<(DMatrix<f64>, DMatrix<f64>)> {
+                let pair = j.bind(py).call1(arguments(py, (x, u, params), t)?)?;
+                let a = matrix_result("jacobian_f's A", &pair.get_item(0)?, (n, n))?;
+                let b = matrix_result("jacobian_f's B", &pair.get_item(1)?, (n, m))?;
+                Ok((a, b))
+            })();
+            out.map_err(|e| failure("jacobian_f", t, e))
+        });
     }
+    let mut chi: Vec<f64> = x.iter().chain(u).copied().collect();
+    let mut jac = DMatrix::zeros(n, n + m);
+    for j in 0..n + m {
+        let step = f64::EPSILON.cbrt() * chi[j].abs().max(1.0);
+        let centre = chi[j];
+        chi[j] = centre + step;
+        let up = python_value(f, params, &chi[..n], &chi[n..], t)?;
+        chi[j] = centre - step;
+        let down = python_value(f, params, &chi[..n], &chi[n..], t)?;
+        chi[j] = centre;
+        jac.set_column(j, &((up - down) / (2.0 * step)).column(0));
+    }
+    Ok((
+        jac.columns(0, n).into_owned(),
+        jac.columns(n, m).into_owned(),
+    ))
 }
 
 /// `f` as a core plant: the value at the real parts, the dual parts carried by the Jacobians.
@@ -89,25 +106,70 @@ impl<const NX: usize, const NU: usize> DiscretePlant<NX, NU> for Plant<NX, NU> {
         t: f64,
         _dt: f64,
     ) -> Result<SVector<D, NX>, ModelError> {
-        let xr: Vec<f64> = x.iter().map(|v| v.re()).collect();
-        let ur: Vec<f64> = u.iter().map(|v| v.re()).collect();
-        let value = self.dynamics.value(&xr, &ur, t)?;
-        if is_plain::<D>() {
-            return Ok(first_order(&value, &[]));
+        match self.dynamics.as_ref() {
+            Dynamics::Traced { tape, params } => {
+                let inputs: Vec<D> = x
+                    .iter()
+                    .chain(u.iter())
+                    .copied()
+                    .chain(params.iter().map(|&p| D::from(p)))
+                    .chain(std::iter::once(D::from(t)))
+                    .collect();
+                let mut out = SVector::<D, NX>::zeros();
+                tape.evaluate_finite(&inputs, t, out.as_mut_slice())?;
+                Ok(out)
+            }
+            Dynamics::Python {
+                f,
+                jacobian,
+                params,
+            } => {
+                let xr: Vec<f64> = x.iter().map(|v| v.re()).collect();
+                let ur: Vec<f64> = u.iter().map(|v| v.re()).collect();
+                let value = python_value(f, params, &xr, &ur, t)?;
+                if is_plain::<D>() {
+                    return Ok(first_order(&value, &[]));
+                }
+                let (a, b) = python_jacobians(f, jacobian.as_ref(), params, &xr, &ur, t)?;
+                Ok(first_order(
+                    &value,
+                    &[(&a, x.as_slice()), (&b, u.as_slice())],
+                ))
+            }
         }
-        let (a, b) = self.dynamics.jacobians(&xr, &ur, t)?;
-        Ok(first_order(
-            &value,
-            &[(&a, x.as_slice()), (&b, u.as_slice())],
-        ))
     }
 }
 
-/// The objective: quadratic tracking (no Python in it), or
-/// a stage cost's gradient and Hessian from Python with the gradient mode's variance α.
+/// The objective: quadratic tracking (no Python in it), a stage cost's gradient and Hessian
+/// from Python, or a traced stage cost (its gradient and Hessian by hyper-dual numbers), both
+/// with the gradient mode's variance α.
 pub(crate) enum Cost {
     Quadratic(QuadraticTracking),
     Derivatives { f: Py<PyAny>, alpha: f64 },
+    Stage { tape: Tape, alpha: f64 },
+}
+
+/// A traced stage cost `ℓ(x, u, k, t)` as the core's [`StageCost`].
+struct TracedStage<'a>(&'a Tape);
+
+impl<const NX: usize, const NU: usize> StageCost<NX, NU> for TracedStage<'_> {
+    fn cost<D: Scalar>(
+        &self,
+        k: usize,
+        t: f64,
+        x: &SVector<D, NX>,
+        u: &SVector<D, NU>,
+    ) -> Result<D, ModelError> {
+        let inputs: Vec<D> = x
+            .iter()
+            .chain(u.iter())
+            .copied()
+            .chain([D::from(k as f64), D::from(t)])
+            .collect();
+        let mut out = [D::zero()];
+        self.0.evaluate_finite(&inputs, t, &mut out)?;
+        Ok(out[0])
+    }
 }
 
 impl std::fmt::Debug for Cost {
@@ -115,6 +177,7 @@ impl std::fmt::Debug for Cost {
         match self {
             Self::Quadratic(q) => q.fmt(f),
             Self::Derivatives { alpha, .. } => write!(f, "Derivatives {{ alpha: {alpha} }}"),
+            Self::Stage { tape, alpha } => write!(f, "Stage {{ tape: {tape:?}, alpha: {alpha} }}"),
         }
     }
 }
@@ -133,6 +196,16 @@ impl<const NX: usize, const NU: usize> Objective<NX, NU> for SharedCost {
     ) -> Result<PseudoMeasurement, ModelError> {
         match self.0.as_ref() {
             Cost::Quadratic(q) => Objective::<NX, NU>::measure(q, k, t, x, u),
+            Cost::Stage { tape, alpha } => Objective::<NX, NU>::measure(
+                &GradientDescent {
+                    cost: TracedStage(tape),
+                    alpha: *alpha,
+                },
+                k,
+                t,
+                x,
+                u,
+            ),
             Cost::Derivatives { f, alpha } => {
                 let n = NX + NU;
                 Python::attach(|py| {

@@ -20,6 +20,7 @@ mod needle_model;
 mod observed_control;
 mod stepwise;
 mod studies;
+mod tape;
 mod unscented;
 
 use pyo3::prelude::*;
@@ -37,6 +38,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<lyapunov::LyapunovController>()?;
     m.add_class::<observed_control::ObservedControl>()?;
     m.add_class::<unscented::UnscentedKalmanFilter>()?;
+    m.add_class::<tape::Tape>()?;
     m.add_function(wrap_pyfunction!(stepwise::kalman_predict, m)?)?;
     m.add_function(wrap_pyfunction!(stepwise::kalman_update, m)?)?;
     m.add_function(wrap_pyfunction!(cartpole::cartpole_rust_solve, m)?)?;

@@ -10,6 +10,7 @@ use steer_controllers::observed::{Algorithm, Backend, HorizonSettings, Quadratic
 use crate::arrays::{array, matrix};
 use crate::control::{Cost, Dynamics, Solver, Start, control_engine, reference_fn};
 use crate::errors::{invalid, steer_error};
+use crate::tape::Tape;
 
 /// Observed control of `x[k+1] = f(x[k], u[k], p, t)`.
 #[pyclass(module = "steer._native", subclass, name = "ObservedControl")]
@@ -23,6 +24,15 @@ pub(crate) struct ObservedControl {
     nu: usize,
 }
 
+/// The gradient mode's variance α, checked.
+fn check_alpha(alpha: f64) -> PyResult<()> {
+    if alpha.is_finite() && alpha > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid("alpha", format!("{alpha} must be finite and > 0")))
+    }
+}
+
 /// An optional argument that was given (not absent, not None).
 fn given<'py>(o: Option<&Bound<'py, PyAny>>) -> Option<Bound<'py, PyAny>> {
     o.filter(|o| !o.is_none()).cloned()
@@ -32,17 +42,20 @@ fn given<'py>(o: Option<&Bound<'py, PyAny>>) -> Option<Bound<'py, PyAny>> {
 impl ObservedControl {
     /// `ObservedControl(f, n_states, n_inputs, dt, rate_weight, *, params=None,
     /// jacobian_f=None, selection=None, weight=None, reference=None, cost_derivatives=None,
-    /// alpha=1e3, algorithm="efficient", backend="ekf")`.
+    /// stage_cost=None, alpha=1e3, algorithm="efficient", backend="ekf")`.
     ///
-    /// The cost is either quadratic tracking, `Σ_k ‖z_k − H [x_k; u_k]‖²_W` (`selection` H,
-    /// `weight` W, `reference` z constant or one row per step), or a stage cost given by
-    /// `cost_derivatives(x, u, k, t) -> (gradient, Hessian)` in `[x; u]` (the gradient mode,
-    /// variance `alpha`). `rate_weight` R̃ weighs `u_k − u_{k−1}`. `jacobian_f(x, u, p, t)`
-    /// returns `(A, B)`; without it steer takes central differences.
+    /// `f` is a Python callable, or a traced one (a `Tape` of `f(x, u, p, t)`, which runs in
+    /// Rust with exact Jacobians). The cost is quadratic tracking,
+    /// `Σ_k ‖z_k − H [x_k; u_k]‖²_W` (`selection` H, `weight` W, `reference` z constant or one
+    /// row per step), or a stage cost in the gradient mode (variance `alpha`), given by
+    /// `cost_derivatives(x, u, k, t) -> (gradient, Hessian)` in `[x; u]` or as a traced
+    /// `stage_cost` (a `Tape` of `ℓ(x, u, k, t)`; its derivatives by hyper-dual numbers).
+    /// `rate_weight` R̃ weighs `u_k − u_{k−1}`. `jacobian_f(x, u, p, t)` returns `(A, B)`;
+    /// without it steer takes central differences of a Python `f`.
     #[new]
     #[pyo3(signature = (f, n_states, n_inputs, dt, rate_weight, *, params=None, jacobian_f=None,
-        selection=None, weight=None, reference=None, cost_derivatives=None, alpha=1e3,
-        algorithm="efficient", backend="ekf"))]
+        selection=None, weight=None, reference=None, cost_derivatives=None, stage_cost=None,
+        alpha=1e3, algorithm="efficient", backend="ekf"))]
     #[expect(
         clippy::too_many_arguments,
         reason = "the problem's parts, as keywords"
@@ -59,23 +72,67 @@ impl ObservedControl {
         weight: Option<&Bound<'_, PyAny>>,
         reference: Option<&Bound<'_, PyAny>>,
         cost_derivatives: Option<&Bound<'_, PyAny>>,
+        stage_cost: Option<&Bound<'_, PyAny>>,
         alpha: f64,
         algorithm: &str,
         backend: &str,
     ) -> PyResult<Self> {
         control_engine(n_states, n_inputs).map_err(|e| invalid("sizes", e))?;
-        if !f.is_callable() {
-            return Err(invalid("f", "must be callable"));
+        let traced_f = f.cast::<Tape>().ok().map(|t| t.get().clone());
+        if traced_f.is_none() && !f.is_callable() {
+            return Err(invalid(
+                "f",
+                "must be callable or a traced function (steer.trace)",
+            ));
         }
         let eta = n_states + n_inputs;
+        let stage = match given(stage_cost) {
+            Some(s) => Some(
+                s.cast::<Tape>()
+                    .map_err(|_| {
+                        invalid(
+                            "stage_cost",
+                            "must be traced (ObservedControl traces a callable stage_cost)",
+                        )
+                    })?
+                    .get()
+                    .clone(),
+            ),
+            None => None,
+        };
+        let costs_given = [
+            given(cost_derivatives).is_some(),
+            stage.is_some(),
+            given(weight).is_some(),
+        ];
+        if costs_given.iter().filter(|&&g| g).count() > 1 {
+            return Err(invalid(
+                "cost",
+                "give one of weight (quadratic tracking), cost_derivatives or stage_cost",
+            ));
+        }
         let cost = match (given(cost_derivatives), given(weight)) {
+            (None, None) if stage.is_some() => {
+                let tape = stage.ok_or_else(|| invalid("stage_cost", "missing"))?;
+                if tape.inputs() != eta + 2 || tape.outputs() != 1 {
+                    return Err(invalid(
+                        "stage_cost",
+                        format!(
+                            "traced with {} arguments and {} outputs; expected {} (x, u, k, t) and 1",
+                            tape.inputs(),
+                            tape.outputs(),
+                            eta + 2
+                        ),
+                    ));
+                }
+                check_alpha(alpha)?;
+                Cost::Stage { tape, alpha }
+            }
             (Some(c), None) => {
                 if !c.is_callable() {
                     return Err(invalid("cost_derivatives", "must be callable"));
                 }
-                if !(alpha.is_finite() && alpha > 0.0) {
-                    return Err(invalid("alpha", format!("{alpha} must be finite and > 0")));
-                }
+                check_alpha(alpha)?;
                 Cost::Derivatives {
                     f: c.unbind(),
                     alpha,
@@ -103,13 +160,13 @@ impl ObservedControl {
             (Some(_), Some(_)) => {
                 return Err(invalid(
                     "cost",
-                    "give either weight (quadratic tracking) or cost_derivatives, not both",
+                    "give one of weight (quadratic tracking), cost_derivatives or stage_cost",
                 ));
             }
             (None, None) => {
                 return Err(invalid(
                     "cost",
-                    "give weight, selection and reference (quadratic tracking), or cost_derivatives",
+                    "give weight, selection and reference (quadratic tracking), cost_derivatives or stage_cost",
                 ));
             }
         };
@@ -136,12 +193,35 @@ impl ObservedControl {
         if params.iter().any(|v| !v.is_finite()) {
             return Err(invalid("params", "not finite"));
         }
-        Ok(Self {
-            dynamics: Arc::new(Dynamics {
+        let dynamics = match traced_f {
+            Some(tape) => {
+                if given(jacobian_f).is_some() {
+                    return Err(invalid(
+                        "jacobian_f",
+                        "a traced f has exact Jacobians: leave jacobian_f out",
+                    ));
+                }
+                let expected = n_states + n_inputs + params.len() + 1;
+                if tape.inputs() != expected || tape.outputs() != n_states {
+                    return Err(invalid(
+                        "f",
+                        format!(
+                            "traced with {} arguments and {} outputs; expected {expected} (x, u, p, t) and {n_states}",
+                            tape.inputs(),
+                            tape.outputs()
+                        ),
+                    ));
+                }
+                Dynamics::Traced { tape, params }
+            }
+            None => Dynamics::Python {
                 f: f.clone().unbind(),
                 jacobian: given(jacobian_f).map(Bound::unbind),
                 params,
-            }),
+            },
+        };
+        Ok(Self {
+            dynamics: Arc::new(dynamics),
             cost: Arc::new(cost),
             rate_weight: matrix("rate_weight", rate_weight, n_inputs, n_inputs)?,
             solver: Solver {

@@ -9,17 +9,18 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
 
-def test_the_readme_python_examples_run():
-    code = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.S)
-    assert code, "the README has a Python example"
-    for block in code:
-        exec(compile(block, "README.md", "exec"), {})
+def test_the_readme_and_guide_python_examples_run():
+    for page in ["README.md", "docs/python.md"]:
+        code = re.findall(r"```python\n(.*?)```", (ROOT / page).read_text(), flags=re.S)
+        assert code, f"{page} has a Python example"
+        for block in code:
+            exec(compile(block, page, "exec"), {})
 
 
 def test_the_docstring_examples_run():
     import textwrap
 
-    for module in [steer, steer.needle, steer.catheter, steer.stepwise]:
+    for module in [steer, steer.needle, steer.catheter, steer.stepwise, steer.tracing]:
         doc = module.__doc__ or ""
         if "Example::" not in doc:
             continue

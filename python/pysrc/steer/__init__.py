@@ -27,10 +27,11 @@ from __future__ import annotations
 import numpy as np
 
 from . import _native
-from ._native import (MAX_STATES, CatheterModel, EmnsCalibration, LyapunovController, ObservedControl,
+from ._native import (MAX_STATES, CatheterModel, EmnsCalibration, LyapunovController,
                       SteerError)
 from .stepwise import KalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 from . import catheter, needle
+from .tracing import TraceError, trace
 
 __all__ = [
     "LinearGaussian",
@@ -43,7 +44,7 @@ __all__ = [
     "KalmanFilter",
     "UnscentedKalmanFilter",
     "MerweScaledSigmaPoints",
-    "SteerError", "MAX_STATES", "needle", "catheter"]
+    "SteerError", "TraceError", "trace", "MAX_STATES", "needle", "catheter"]
 
 
 def _observations(X):
@@ -177,6 +178,56 @@ class Model(_native.Model):
         returns it."""
         return super().em(_observations(X), n_iter, em_vars, u=u, params_cov=params_cov)
 
+
+
+class ObservedControl(_native.ObservedControl):
+    """Observed control of ``x[k+1] = f(x[k], u[k], p, t)``: model-predictive control solved by
+    a Kalman filter that treats the targets as measurements.
+
+    ``f(x, u, p, t)`` returns the next state. With ``trace=True`` steer calls ``f`` once, with
+    symbolic arguments, records its operations (``steer.trace``) and runs them in Rust, with
+    exact Jacobians from dual numbers: no Python runs during a solve. ``f`` must then be
+    written with arithmetic and numpy's functions, without branching on the values (see
+    ``steer.trace``). Without it, ``f`` is called at each step, with ``jacobian_f(x, u, p, t)
+    -> (A, B)`` or central differences.
+
+    The cost is quadratic tracking (``selection``, ``weight``, ``reference``), or a stage cost
+    in the gradient mode (variance ``alpha``): ``stage_cost(x, u, k, t)``, a number, always
+    traced (its gradient and Hessian by hyper-dual numbers), or
+    ``cost_derivatives(x, u, k, t) -> (gradient, Hessian)`` in ``[x; u]``, called at each step.
+    ``rate_weight`` weighs ``u[k] - u[k-1]``.
+
+    Example::
+
+        import numpy as np, steer
+        oc = steer.ObservedControl(lambda x, u, p, t: x + 0.1 * u, 1, 1, 0.1, [[1e-3]],
+                                   stage_cost=lambda x, u, k, t: (x[0] - 1.0) ** 2,
+                                   trace=True)
+        oc.solve([0.0], [0.0], horizon=20)["u"]
+    """
+
+    def __new__(cls, f, n_states, n_inputs, dt, rate_weight, *, params=None, trace=False,
+                stage_cost=None, **kwargs):
+        n_params = 0 if params is None else int(np.size(params))
+        if trace:
+            f = _trace_function(f, "f", [("x", n_states), ("u", n_inputs), ("p", n_params),
+                                         ("t", None)], n_states)
+        if stage_cost is not None:
+            stage_cost = _trace_function(stage_cost, "stage_cost",
+                                         [("x", n_states), ("u", n_inputs), ("k", None),
+                                          ("t", None)], None)
+        return super().__new__(cls, f, n_states, n_inputs, dt, rate_weight, params=params,
+                               stage_cost=stage_cost, **kwargs)
+
+    def __init__(self, *args, **kwargs):
+        pass
+
+
+def _trace_function(function, name, layout, n_outputs):
+    """A callable traced to a tape; a tape is kept as it is."""
+    if isinstance(function, _native.Tape):
+        return function
+    return trace(function, name, layout, n_outputs)
 
 
 def _by_sensor(observations):

@@ -209,12 +209,22 @@ class EmnsCalibration:
         max_current: float = 8.0, fit: Optional[float] = None,
     ) -> dict[str, Any]: ...
 
+class Tape:
+    """A function traced by steer.trace: its operations, run in Rust on floats or dual numbers."""
+
+    def __init__(
+        self, name: str, inputs: int, nodes: list[Tuple[str, int, int, float]], outputs: list[int]
+    ) -> None: ...
+    def __len__(self) -> int: ...
+    def __call__(self, inputs: list[float]) -> list[float]: ...
+    def jacobian(self, inputs: list[float]) -> list[list[float]]: ...
+
 class ObservedControl:
-    """Observed control of x[k+1] = f(x, u, p, t): quadratic tracking or a stage cost's derivatives."""
+    """Observed control of x[k+1] = f(x, u, p, t): quadratic tracking or a stage cost."""
 
     def __init__(
         self,
-        f: Callable[..., ArrayLike],
+        f: Union[Callable[..., ArrayLike], Tape],
         n_states: int,
         n_inputs: int,
         dt: float,
@@ -226,6 +236,7 @@ class ObservedControl:
         weight: Optional[ArrayLike] = None,
         reference: Optional[ArrayLike] = None,
         cost_derivatives: Optional[Callable[..., Tuple[ArrayLike, ArrayLike]]] = None,
+        stage_cost: Optional[Tape] = None,
         alpha: float = 1e3,
         algorithm: str = "efficient",
         backend: str = "ekf",

@@ -1,0 +1,364 @@
+//! A model function traced once in Python (`steer.trace`) and evaluated in Rust: the
+//! operations the function applied to its arguments, recorded in order, run again on any
+//! [`Scalar`]: `f64` for values, dual numbers for exact derivatives. A traced function costs
+//! no Python call per evaluation and gets the core's automatic differentiation
+//! (docs/python.md, "Traced models").
+
+use num_dual::{Dual64, DualNum};
+use pyo3::prelude::*;
+use steer_framework::{ModelError, Scalar};
+
+use crate::errors::invalid;
+
+/// A function of one argument.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Unary {
+    Neg,
+    Sin,
+    Cos,
+    Tan,
+    Asin,
+    Acos,
+    Atan,
+    Sinh,
+    Cosh,
+    Tanh,
+    Asinh,
+    Acosh,
+    Atanh,
+    Exp,
+    Expm1,
+    Ln,
+    Ln1p,
+    Log2,
+    Log10,
+    Sqrt,
+    Cbrt,
+    Abs,
+    /// Round to the nearest integer (ties to even, numpy's `rint`): piecewise constant, so its
+    /// derivative is zero wherever it exists.
+    Rint,
+    Floor,
+    Ceil,
+}
+
+/// A function of two arguments.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Binary {
+    Add,
+    Sub,
+    Mul,
+    Div,
+    /// `a^b` with a traced exponent (`exp(b ln a)`: a must be positive).
+    Pow,
+    Atan2,
+    Hypot,
+}
+
+/// One recorded operation; its operands are earlier nodes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Node {
+    Input(usize),
+    Constant(f64),
+    Unary(Unary, usize),
+    Binary(Binary, usize, usize),
+    Powi(usize, i32),
+    Powf(usize, f64),
+}
+
+/// A traced function: `inputs` arguments in, `outputs` node values out.
+#[pyclass(module = "steer._native", frozen, name = "Tape")]
+#[derive(Debug, Clone)]
+pub(crate) struct Tape {
+    name: String,
+    inputs: usize,
+    nodes: Vec<Node>,
+    outputs: Vec<usize>,
+}
+
+fn unary(name: &str) -> Option<Unary> {
+    Some(match name {
+        "neg" => Unary::Neg,
+        "sin" => Unary::Sin,
+        "cos" => Unary::Cos,
+        "tan" => Unary::Tan,
+        "arcsin" => Unary::Asin,
+        "arccos" => Unary::Acos,
+        "arctan" => Unary::Atan,
+        "sinh" => Unary::Sinh,
+        "cosh" => Unary::Cosh,
+        "tanh" => Unary::Tanh,
+        "arcsinh" => Unary::Asinh,
+        "arccosh" => Unary::Acosh,
+        "arctanh" => Unary::Atanh,
+        "exp" => Unary::Exp,
+        "expm1" => Unary::Expm1,
+        "log" => Unary::Ln,
+        "log1p" => Unary::Ln1p,
+        "log2" => Unary::Log2,
+        "log10" => Unary::Log10,
+        "sqrt" => Unary::Sqrt,
+        "cbrt" => Unary::Cbrt,
+        "abs" => Unary::Abs,
+        "rint" => Unary::Rint,
+        "floor" => Unary::Floor,
+        "ceil" => Unary::Ceil,
+        _ => return None,
+    })
+}
+
+fn binary(name: &str) -> Option<Binary> {
+    Some(match name {
+        "add" => Binary::Add,
+        "sub" => Binary::Sub,
+        "mul" => Binary::Mul,
+        "div" => Binary::Div,
+        "pow" => Binary::Pow,
+        "arctan2" => Binary::Atan2,
+        "hypot" => Binary::Hypot,
+        _ => return None,
+    })
+}
+
+#[pymethods]
+impl Tape {
+    /// `Tape(name, inputs, nodes, outputs)`: what `steer.trace` recorded. `nodes` are
+    /// `(op, a, b, value)` in order: `("input", i, 0, 0.0)`, `("const", 0, 0, c)`, a unary op on
+    /// node `a`, a binary op on nodes `a` and `b`, `("powi", a, n, 0.0)` or
+    /// `("powf", a, 0, exponent)`. An operand must be an earlier node.
+    #[new]
+    fn new(
+        name: String,
+        inputs: usize,
+        nodes: Vec<(String, usize, i64, f64)>,
+        outputs: Vec<usize>,
+    ) -> PyResult<Self> {
+        let mut parsed = Vec::with_capacity(nodes.len());
+        for (k, (op, a, b, value)) in nodes.iter().enumerate() {
+            let earlier = |i: usize| -> PyResult<usize> {
+                if i < k {
+                    Ok(i)
+                } else {
+                    Err(invalid(
+                        &name,
+                        format!("tape node {k} (`{op}`) uses node {i}, which is not earlier"),
+                    ))
+                }
+            };
+            let b_node = || -> PyResult<usize> {
+                usize::try_from(*b)
+                    .map_err(|_| invalid(&name, format!("tape node {k} (`{op}`): operand {b} < 0")))
+            };
+            let node = match op.as_str() {
+                "input" if *a < inputs => Node::Input(*a),
+                "input" => {
+                    return Err(invalid(
+                        &name,
+                        format!("tape node {k} reads input {a} of {inputs}"),
+                    ));
+                }
+                "const" => Node::Constant(*value),
+                "powi" => Node::Powi(
+                    earlier(*a)?,
+                    i32::try_from(*b).map_err(|_| {
+                        invalid(&name, format!("tape node {k}: integer power {b} too large"))
+                    })?,
+                ),
+                "powf" => Node::Powf(earlier(*a)?, *value),
+                other => match (unary(other), binary(other)) {
+                    (Some(u), _) => Node::Unary(u, earlier(*a)?),
+                    (None, Some(f)) => Node::Binary(f, earlier(*a)?, earlier(b_node()?)?),
+                    (None, None) => {
+                        return Err(invalid(
+                            &name,
+                            format!("tape node {k}: unknown operation `{other}`"),
+                        ));
+                    }
+                },
+            };
+            parsed.push(node);
+        }
+        if let Some(bad) = outputs.iter().find(|&&o| o >= parsed.len()) {
+            return Err(invalid(
+                &name,
+                format!("output node {bad} of a tape of {} nodes", parsed.len()),
+            ));
+        }
+        Ok(Self {
+            name,
+            inputs,
+            nodes: parsed,
+            outputs,
+        })
+    }
+
+    /// The number of recorded operations.
+    fn __len__(&self) -> usize {
+        self.nodes.len()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Tape({:?}: {} inputs, {} operations, {} outputs)",
+            self.name,
+            self.inputs,
+            self.nodes.len(),
+            self.outputs.len()
+        )
+    }
+
+    /// Evaluates the tape at `inputs` (floats): its outputs, as the traced function would
+    /// return them.
+    fn __call__(&self, inputs: Vec<f64>) -> PyResult<Vec<f64>> {
+        let mut work = Vec::new();
+        self.check_inputs(inputs.len())
+            .map_err(|e| crate::errors::steer_error(&e))?;
+        Ok(self.evaluate(&inputs, &mut work).collect())
+    }
+
+    /// The Jacobian of the outputs in the inputs at `inputs`, by dual numbers (the derivatives
+    /// every traced model gets): a list of rows, one per output.
+    fn jacobian(&self, inputs: Vec<f64>) -> PyResult<Vec<Vec<f64>>> {
+        self.check_inputs(inputs.len())
+            .map_err(|e| crate::errors::steer_error(&e))?;
+        let mut rows = vec![vec![0.0; inputs.len()]; self.outputs.len()];
+        let mut work = Vec::new();
+        for j in 0..inputs.len() {
+            let seeded: Vec<Dual64> = inputs
+                .iter()
+                .enumerate()
+                .map(|(i, &v)| Dual64::new(v, if i == j { 1.0 } else { 0.0 }))
+                .collect();
+            for (row, d) in rows.iter_mut().zip(self.evaluate(&seeded, &mut work)) {
+                row[j] = d.eps;
+            }
+        }
+        Ok(rows)
+    }
+}
+
+impl Tape {
+    /// How many arguments the tape reads.
+    pub(crate) fn inputs(&self) -> usize {
+        self.inputs
+    }
+
+    /// How many values it returns.
+    pub(crate) fn outputs(&self) -> usize {
+        self.outputs.len()
+    }
+
+    /// A [`ModelError`] unless `given` arguments are the tape's.
+    pub(crate) fn check_inputs(&self, given: usize) -> Result<(), ModelError> {
+        if given == self.inputs {
+            return Ok(());
+        }
+        Err(ModelError::Dimension {
+            what: "traced function's arguments",
+            expected: self.inputs,
+            got: given,
+        })
+    }
+
+    /// The outputs at `inputs` (as many as [`Tape::inputs`]; the caller checks), computed in
+    /// `work` (reused between calls to spare the allocation).
+    pub(crate) fn evaluate<'w, D: Scalar>(
+        &'w self,
+        inputs: &[D],
+        work: &'w mut Vec<D>,
+    ) -> impl Iterator<Item = D> + 'w {
+        work.clear();
+        work.reserve(self.nodes.len());
+        for node in &self.nodes {
+            let value = match *node {
+                Node::Input(i) => inputs.get(i).copied().unwrap_or_else(D::zero),
+                Node::Constant(c) => D::from(c),
+                Node::Unary(op, a) => apply(op, work[a]),
+                Node::Binary(op, a, b) => combine(op, work[a], work[b]),
+                Node::Powi(a, n) => work[a].powi(n),
+                Node::Powf(a, e) => DualNum::powf(&work[a], e),
+            };
+            work.push(value);
+        }
+        self.outputs.iter().map(|&o| work[o])
+    }
+
+    /// The outputs at `inputs`, each checked finite: a [`ModelError::Solver`] names the
+    /// function, the output and the time otherwise.
+    pub(crate) fn evaluate_finite<D: Scalar>(
+        &self,
+        inputs: &[D],
+        t: f64,
+        out: &mut [D],
+    ) -> Result<(), ModelError> {
+        self.check_inputs(inputs.len())?;
+        let mut work = Vec::new();
+        for (k, (slot, v)) in out
+            .iter_mut()
+            .zip(self.evaluate(inputs, &mut work))
+            .enumerate()
+        {
+            if !v.re().is_finite() {
+                return Err(ModelError::Solver {
+                    model: "traced function",
+                    reason: format!("{}'s output {k} is {}", self.name, v.re()),
+                    t,
+                });
+            }
+            *slot = v;
+        }
+        Ok(())
+    }
+}
+
+/// A unary operation on any scalar.
+fn apply<D: Scalar>(op: Unary, a: D) -> D {
+    match op {
+        Unary::Neg => -a,
+        Unary::Sin => a.sin(),
+        Unary::Cos => a.cos(),
+        Unary::Tan => a.tan(),
+        Unary::Asin => a.asin(),
+        Unary::Acos => a.acos(),
+        Unary::Atan => a.atan(),
+        Unary::Sinh => a.sinh(),
+        Unary::Cosh => a.cosh(),
+        Unary::Tanh => a.tanh(),
+        Unary::Asinh => a.asinh(),
+        Unary::Acosh => a.acosh(),
+        Unary::Atanh => a.atanh(),
+        Unary::Exp => a.exp(),
+        Unary::Expm1 => a.exp_m1(),
+        Unary::Ln => a.ln(),
+        Unary::Ln1p => a.ln_1p(),
+        Unary::Log2 => a.log2(),
+        Unary::Log10 => a.log10(),
+        Unary::Sqrt => a.sqrt(),
+        Unary::Cbrt => a.cbrt(),
+        // the derivative is sign(a) (+1 at 0)
+        Unary::Abs => {
+            if a.re() < 0.0 {
+                -a
+            } else {
+                a
+            }
+        }
+        // piecewise constant: the value, no derivative
+        Unary::Rint => D::from(a.re().round_ties_even()),
+        Unary::Floor => D::from(a.re().floor()),
+        Unary::Ceil => D::from(a.re().ceil()),
+    }
+}
+
+/// A binary operation on any scalar.
+fn combine<D: Scalar>(op: Binary, a: D, b: D) -> D {
+    match op {
+        Binary::Add => a + b,
+        Binary::Sub => a - b,
+        Binary::Mul => a * b,
+        Binary::Div => a / b,
+        Binary::Pow => a.powd(b),
+        Binary::Atan2 => a.atan2(b),
+        Binary::Hypot => (a * a + b * b).sqrt(),
+    }
+}
