@@ -1,5 +1,6 @@
-"""steer against its Python peers, in one process on the same data: pykalman's EM and
-filterpy's Kalman filter step. Prints one JSON object (medians, seconds, and the ratios).
+"""steer against its Python peers, in one process on the same data: pykalman's EM, filterpy's
+Kalman filter steps, and the cart-pole's observed control against the Rust example (as Python
+callables, and traced). Prints one JSON object (medians, seconds, and the ratios).
 
 Run: python python/bench/bench_peers.py [--quick]
 (--quick: T = 10^3 instead of 10^4 for EM, for a smoke run)
@@ -195,6 +196,50 @@ def bench_cartpole():
     return timed(lambda: oc.solve(x, [1.0], horizon=100), 5), u
 
 
+def traceable_cartpole_derivative(s, force):
+    """The same dynamics in numpy's functions, so that steer.trace can record them."""
+    v, th, w = s[1], s[2], s[3]
+    sn, cs = np.sin(th), np.cos(th)
+    den = (sn * sn * MP + MC) * LP
+    acc = (force * LP - v * DV * LP - w * w * sn * MP * LP * LP + sn * cs * MP * GRAV * LP - w * cs * DW) / den
+    alpha = (cs * acc * MP * LP + sn * MP * GRAV * LP - w * DW) / (MP * LP * LP)
+    return np.array([v, acc, w, alpha])
+
+
+def traceable_cartpole_step(x, u, p, t):
+    """cartpole_step written for tracing: numpy's functions, no float()."""
+    force = 10.0 * np.tanh(u[0] / 10.0)
+    h = 0.05 / 5
+    s = x
+    for _ in range(5):
+        k1 = traceable_cartpole_derivative(s, force)
+        k2 = traceable_cartpole_derivative(s + 0.5 * h * k1, force)
+        k3 = traceable_cartpole_derivative(s + 0.5 * h * k2, force)
+        k4 = traceable_cartpole_derivative(s + h * k3, force)
+        s = s + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return s
+
+
+def cartpole_stage_cost(x, u, k, t):
+    """The cost whose derivatives cartpole_cost_derivatives gives, as one number."""
+    chi = np.array([x[0], x[1], x[2] - np.round(x[2] / (2 * np.pi)) * 2 * np.pi, x[3]])
+    return np.sum(CARTPOLE_W * chi * chi)
+
+
+def traced_cartpole():
+    return steer.ObservedControl(traceable_cartpole_step, 4, 1, 0.05, [[20.0]],
+                                 stage_cost=cartpole_stage_cost, alpha=1e3, trace=True)
+
+
+def bench_cartpole_traced():
+    start = time.perf_counter()
+    oc = traced_cartpole()
+    traced_in = time.perf_counter() - start
+    x = np.array([0.1, 0.5, 2.5, 3.0])
+    u = oc.solve(x, [1.0], horizon=100)["u"][0]
+    return timed(lambda: oc.solve(x, [1.0], horizon=100), 21), u, traced_in
+
+
 def bench_cartpole_rust():
     """The Rust example's solve, timed in this process (median of 21; steer._native)."""
     seconds, _ = steer._native.cartpole_rust_solve(100, 21)
@@ -208,6 +253,7 @@ def main():
     ukf_callables, ukf_matrices, ukf_batch, ukf_peer = bench_ukf_step()
     model_jac, model_fd, model_native = bench_callable_model()
     cartpole_s, cartpole_u = bench_cartpole()
+    traced_s, traced_u, tracing_s = bench_cartpole_traced()
     cartpole_rust_s = bench_cartpole_rust()
     print(
         json.dumps(
@@ -240,6 +286,15 @@ def main():
                     "rust_example_s": cartpole_rust_s,
                     "labs_python_s": 72e-3,
                     "ratio_to_rust": cartpole_s / cartpole_rust_s,
+                    "target_ratio_to_rust": 10,
+                },
+                "observed_control_cartpole_n100_traced": {
+                    "steer_s": traced_s,
+                    "first_control_n": traced_u,
+                    "tracing_once_s": tracing_s,
+                    "rust_example_s": cartpole_rust_s,
+                    "labs_python_s": 72e-3,
+                    "ratio_to_rust": traced_s / cartpole_rust_s,
                     "target_ratio_to_rust": 10,
                 },
                 "kalman_predict_update_4_states_2_outputs": {
