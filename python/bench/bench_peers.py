@@ -152,9 +152,10 @@ def bench_callable_model(steps=2000):
 MC, MP, LP, DV, DW, GRAV = 0.25, 0.2, 0.45, 0.05, 0.015, 9.81
 
 
-def cartpole_derivative(v, th, w, force):
-    """Plain floats and math: scalar numpy arithmetic would cost about 10× more."""
-    sn, cs = math.sin(th), math.cos(th)
+def cartpole_derivative(v, th, w, force, sin=math.sin, cos=math.cos):
+    """Plain floats and math: scalar numpy arithmetic would cost about 10× more. Tracing
+    passes numpy's sin and cos, which it records."""
+    sn, cs = sin(th), cos(th)
     den = (sn * sn * MP + MC) * LP
     acc = (force * LP - v * DV * LP - w * w * sn * MP * LP * LP + sn * cs * MP * GRAV * LP - w * cs * DW) / den
     alpha = (cs * acc * MP * LP + sn * MP * GRAV * LP - w * DW) / (MP * LP * LP)
@@ -198,12 +199,7 @@ def bench_cartpole():
 
 def traceable_cartpole_derivative(s, force):
     """The same dynamics in numpy's functions, so that steer.trace can record them."""
-    v, th, w = s[1], s[2], s[3]
-    sn, cs = np.sin(th), np.cos(th)
-    den = (sn * sn * MP + MC) * LP
-    acc = (force * LP - v * DV * LP - w * w * sn * MP * LP * LP + sn * cs * MP * GRAV * LP - w * cs * DW) / den
-    alpha = (cs * acc * MP * LP + sn * MP * GRAV * LP - w * DW) / (MP * LP * LP)
-    return np.array([v, acc, w, alpha])
+    return np.array(cartpole_derivative(s[1], s[2], s[3], force, np.sin, np.cos))
 
 
 def traceable_cartpole_step(x, u, p, t):

@@ -100,35 +100,13 @@ impl ObservedControl {
             ),
             None => None,
         };
-        let costs_given = [
-            given(cost_derivatives).is_some(),
-            stage.is_some(),
-            given(weight).is_some(),
-        ];
-        if costs_given.iter().filter(|&&g| g).count() > 1 {
-            return Err(invalid(
-                "cost",
-                "give one of weight (quadratic tracking), cost_derivatives or stage_cost",
-            ));
-        }
-        let cost = match (given(cost_derivatives), given(weight)) {
-            (None, None) if stage.is_some() => {
-                let tape = stage.ok_or_else(|| invalid("stage_cost", "missing"))?;
-                if tape.inputs() != eta + 2 || tape.outputs() != 1 {
-                    return Err(invalid(
-                        "stage_cost",
-                        format!(
-                            "traced with {} arguments and {} outputs; expected {} (x, u, k, t) and 1",
-                            tape.inputs(),
-                            tape.outputs(),
-                            eta + 2
-                        ),
-                    ));
-                }
+        let cost = match (given(cost_derivatives), stage, given(weight)) {
+            (None, Some(tape), None) => {
+                tape.check_signature("stage_cost", "x, u, k, t", eta + 2, 1)?;
                 check_alpha(alpha)?;
                 Cost::Stage { tape, alpha }
             }
-            (Some(c), None) => {
+            (Some(c), None, None) => {
                 if !c.is_callable() {
                     return Err(invalid("cost_derivatives", "must be callable"));
                 }
@@ -138,7 +116,7 @@ impl ObservedControl {
                     alpha,
                 }
             }
-            (None, Some(w)) => {
+            (None, None, Some(w)) => {
                 let h = match given(selection) {
                     Some(h) => {
                         let (shape, _) = crate::arrays::values("selection", &h)?;
@@ -157,16 +135,16 @@ impl ObservedControl {
                 };
                 Cost::Quadratic(QuadraticTracking::new(h, w, z).map_err(|e| steer_error(&e))?)
             }
-            (Some(_), Some(_)) => {
-                return Err(invalid(
-                    "cost",
-                    "give one of weight (quadratic tracking), cost_derivatives or stage_cost",
-                ));
-            }
-            (None, None) => {
+            (None, None, None) => {
                 return Err(invalid(
                     "cost",
                     "give weight, selection and reference (quadratic tracking), cost_derivatives or stage_cost",
+                ));
+            }
+            _ => {
+                return Err(invalid(
+                    "cost",
+                    "give one of weight (quadratic tracking), cost_derivatives or stage_cost",
                 ));
             }
         };
@@ -201,17 +179,7 @@ impl ObservedControl {
                         "a traced f has exact Jacobians: leave jacobian_f out",
                     ));
                 }
-                let expected = n_states + n_inputs + params.len() + 1;
-                if tape.inputs() != expected || tape.outputs() != n_states {
-                    return Err(invalid(
-                        "f",
-                        format!(
-                            "traced with {} arguments and {} outputs; expected {expected} (x, u, p, t) and {n_states}",
-                            tape.inputs(),
-                            tape.outputs()
-                        ),
-                    ));
-                }
+                tape.check_signature("f", "x, u, p, t", eta + params.len() + 1, n_states)?;
                 Dynamics::Traced { tape, params }
             }
             None => Dynamics::Python {

@@ -238,14 +238,26 @@ impl Tape {
 }
 
 impl Tape {
-    /// How many arguments the tape reads.
-    pub(crate) fn inputs(&self) -> usize {
-        self.inputs
-    }
-
-    /// How many values it returns.
-    pub(crate) fn outputs(&self) -> usize {
-        self.outputs.len()
+    /// A `PyErr` naming `what` unless the tape takes `inputs` arguments (`arguments` lists
+    /// them, e.g. `"x, u, p, t"`) and returns `outputs` values.
+    pub(crate) fn check_signature(
+        &self,
+        what: &str,
+        arguments: &str,
+        inputs: usize,
+        outputs: usize,
+    ) -> PyResult<()> {
+        if self.inputs == inputs && self.outputs.len() == outputs {
+            return Ok(());
+        }
+        Err(invalid(
+            what,
+            format!(
+                "traced with {} arguments and {} outputs; expected {inputs} ({arguments}) and {outputs}",
+                self.inputs,
+                self.outputs.len()
+            ),
+        ))
     }
 
     /// A [`ModelError`] unless `given` arguments are the tape's.
@@ -260,8 +272,10 @@ impl Tape {
         })
     }
 
-    /// The outputs at `inputs` (as many as [`Tape::inputs`]; the caller checks), computed in
-    /// `work` (reused between calls to spare the allocation).
+    /// The outputs at `inputs` (as many as the tape's arguments; the caller checks), computed
+    /// in `work` (reused between calls to spare the allocation). This loop is the traced
+    /// solve's hot path and its speed depends on how it inlines: a variant that copied the
+    /// inputs into `work` and returned a `Result` made the cart-pole's solve 1.5× slower.
     pub(crate) fn evaluate<'w, D: Scalar>(
         &'w self,
         inputs: &[D],

@@ -62,9 +62,7 @@ class _Recorder:
 
 def _number(value):
     """A plain number (Python or numpy, 0-d arrays included), or None."""
-    if isinstance(value, (bool, np.bool_)):
-        return float(value)
-    if isinstance(value, numbers.Real):
+    if isinstance(value, (numbers.Real, np.bool_)):
         return float(value)
     if isinstance(value, np.ndarray) and value.shape == () and value.dtype.kind in "biuf":
         return float(value)
