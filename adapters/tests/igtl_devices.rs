@@ -79,7 +79,8 @@ fn rig(
                         }
                         _ => Status::ok(""),
                     };
-                    coil.send("Coil", Timestamp::default(), &Message::Status(reply))
+                    // the reply echoes the command's identity, its stamp
+                    coil.send("Coil", r.header.timestamp, &Message::Status(reply))
                         .unwrap();
                 }
                 Err(IgtlError::Io(_)) => {}

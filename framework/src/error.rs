@@ -248,6 +248,15 @@ pub enum IoError {
         /// The device's message.
         message: String,
     },
+    /// The link to the device broke, went out of step or could not be reached: nothing is known
+    /// of the command in flight.
+    #[error("{device}: link lost: {message}")]
+    Link {
+        /// Device name.
+        device: String,
+        /// What happened to the link.
+        message: String,
+    },
     /// The source of readings is exhausted (e.g. a replayed log reached its end).
     #[error("{device}: no more data")]
     EndOfData {

@@ -574,8 +574,13 @@ impl<'r, 't> CatheterApp<'r, 't> {
             .collect();
         CatheterTrackReport {
             config: *config,
-            mean_error_mm: errors.iter().sum::<f64>() / errors.len().max(1) as f64,
-            max_error_mm: errors.iter().fold(0.0, |m, e| m.max(*e)),
+            // no frame with a true tip (a real rig): no error, not a zero one
+            mean_error_mm: if errors.is_empty() {
+                f64::NAN
+            } else {
+                errors.iter().sum::<f64>() / errors.len() as f64
+            },
+            max_error_mm: errors.iter().copied().reduce(f64::max).unwrap_or(f64::NAN),
             final_error_mm: errors.last().copied().unwrap_or(f64::NAN),
             mean_update_ms: update_time * 1e3 / updates.max(1) as f64,
             mean_horizon: horizon_sum as f64 / updates.max(1) as f64,

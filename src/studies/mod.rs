@@ -46,9 +46,9 @@ pub use recorded::{
 pub use replay::{RECORDED_CAMERA, ReplayReport, run_track_replay};
 pub use rig::{
     CatheterRigReport, DEFAULT_LENGTH_LIMITS_M, RigAddresses, RigCamera, RigCameras, RigEmns,
-    RigFaults, RigField, RigFile, RigLink, RigPlant, RigSimReport, RigSimulation, RigStart,
-    RigTrackReport, RigTracker, TRUE_TIP_DEVICE, catheter_rig_config, needle_rig_scenario,
-    run_catheter_track_rig, run_track_rig, serve_rig, spawn_rig,
+    RigFailure, RigFaults, RigField, RigFile, RigLink, RigLinkReport, RigPlant, RigSimReport,
+    RigSimulation, RigStart, RigTrackReport, RigTracker, TRUE_TIP_DEVICE, catheter_rig_config,
+    needle_rig_scenario, run_catheter_track_rig, run_track_rig, serve_rig, spawn_rig,
 };
 pub use table21::{
     EM_BYTES_PER_SAMPLE, MAX_EM_SAMPLES, NeedleModelKind, Table21Config, Table21Report,
@@ -99,6 +99,10 @@ pub enum StudyError {
     /// the field named.
     #[error("the result is not finite: {0}")]
     NotFinite(String),
+    /// A run on a rig failed: why, and whether its STOP was acknowledged (the JSON a failed
+    /// `track --rig` writes).
+    #[error("rig: {}{}", .0.error, if .0.stop_acknowledged { "" } else { " (STOP was not acknowledged: the device may still be energized)" })]
+    RigRun(Box<rig::RigFailure>),
 }
 
 /// A report as the binaries write it: its fields as JSON, checked finite except under `config`

@@ -639,10 +639,20 @@ pub(crate) fn lyapunov_law<'p>(
     cfg: &TrackConfig,
     path: &'p dyn Path,
 ) -> Result<LyapunovTrack<'p>, StudyError> {
+    lyapunov_law_within(cfg, path, cfg.saturate.then(Saturation::thesis))
+}
+
+/// The law of [`lyapunov_law`] held to `saturation` (a rig's own limits) instead of the
+/// configuration's.
+pub(crate) fn lyapunov_law_within<'p>(
+    cfg: &TrackConfig,
+    path: &'p dyn Path,
+    saturation: Option<Saturation>,
+) -> Result<LyapunovTrack<'p>, StudyError> {
     let duration = path.length() / cfg.speed;
     let settings = LyapunovSettings {
         law: cfg.law,
-        saturation: cfg.saturate.then(Saturation::thesis),
+        saturation,
         length_scale: cfg.length_scale,
         const_v: cfg.const_v,
         const_b: cfg.const_b,

@@ -10,11 +10,11 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use nalgebra::SVector;
-use steer_framework::{Actuator, IoError, Sensor, Stamped};
+use steer_framework::{IoError, Sensor, Stamped};
 
 use super::error::IgtlError;
 use super::link::{Backoff, IgtlConnection, Received, connect};
-use super::messages::{Message, PointElement, SensorData, Transform};
+use super::messages::{Message, PointElement, Transform};
 use super::wire::Timestamp;
 
 /// Millimetres per metre: OpenIGTLink peers (3D Slicer, PLUS) send positions in mm; steer is SI.
@@ -88,12 +88,17 @@ pub struct LinkSettings {
     pub backoff: Backoff,
     /// The device's clock at the run's start, s: stamps are mapped to `stamp − time_origin_s`.
     pub time_origin_s: f64,
-    /// How long a blocking read or a STATUS reply may take.
+    /// How long a blocking read or a STATUS reply may take: one deadline for the whole reply,
+    /// which no other traffic on the link extends.
     pub timeout: Duration,
+    /// How long an actuator's `safe_stop` may take in all, reconnections included, to have its
+    /// STOP acknowledged (docs/rig-protocol.md).
+    pub stop_within: Duration,
 }
 
 impl LinkSettings {
-    /// Defaults: back-off 50 ms … 2 s over 10 tries, time origin 0, timeout 100 ms.
+    /// Defaults: back-off 50 ms … 2 s over 10 tries, time origin 0, timeout 100 ms, STOP
+    /// delivered within 5 s.
     ///
     /// # Example
     /// See [`LinkSettings`].
@@ -104,6 +109,7 @@ impl LinkSettings {
             backoff: Backoff::default(),
             time_origin_s: 0.0,
             timeout: Duration::from_millis(100),
+            stop_within: Duration::from_secs(5),
         }
     }
 }
@@ -351,173 +357,6 @@ impl<const NY: usize> Sensor<NY> for IgtlSensor<NY> {
                 message: "the OpenIGTLink receiver stopped".into(),
             }),
         }
-    }
-}
-
-/// A device driven over OpenIGTLink as an [`Actuator`]: each command goes out as a SENSOR
-/// message (SI values, e.g. `[v (m/s), B (T)]` or coil currents in A) and the device must answer
-/// with a STATUS within the timeout; a status other than OK refuses the command. `safe_stop`
-/// sends zeros (or holds what [`IgtlActuator::holding_on_stop`] names) and then, whatever became of them, a STRING `STOP`, each waiting for an OK.
-///
-/// # Example
-/// ```
-/// use nalgebra::SVector;
-/// use steer_adapters::igtl::{IgtlActuator, IgtlServer, LinkSettings, Message, Status, Timestamp};
-/// use steer_framework::Actuator;
-/// let server = IgtlServer::bind("127.0.0.1:0")?;
-/// let settings = LinkSettings::new(server.local_addr()?, "Field");
-/// let device = std::thread::spawn(move || -> Result<(), steer_adapters::igtl::IgtlError> {
-///     let mut c = server.accept()?;
-///     let _command = c.receive()?;
-///     c.send("Field", Timestamp::default(), &Message::Status(Status::ok("applied")))
-/// });
-/// let mut coils = IgtlActuator::<3>::connect(settings)?;
-/// coils.command(&SVector::from([0.01, 0.0, 0.0]))?;
-/// device.join().unwrap()?;
-/// # Ok::<(), Box<dyn std::error::Error>>(())
-/// ```
-#[derive(Debug)]
-pub struct IgtlActuator<const NU: usize> {
-    name: String,
-    conn: IgtlConnection,
-    timeout: Duration,
-    time_origin_s: f64,
-    sent: usize,
-    /// Components that `safe_stop` holds at their last value instead of zeroing.
-    hold_on_stop: usize,
-    last: Option<SVector<f64, NU>>,
-}
-
-impl<const NU: usize> IgtlActuator<NU> {
-    /// Connects (with back-off).
-    ///
-    /// # Errors
-    /// The connection's error when no attempt succeeds.
-    ///
-    /// # Example
-    /// See [`IgtlActuator`].
-    pub fn connect(settings: LinkSettings) -> Result<Self, IgtlError> {
-        let mut conn = connect(settings.address, &settings.backoff)?;
-        conn.set_read_timeout(Some(settings.timeout))?;
-        Ok(Self {
-            name: settings.device,
-            conn,
-            timeout: settings.timeout,
-            time_origin_s: settings.time_origin_s,
-            sent: 0,
-            hold_on_stop: 0,
-            last: None,
-        })
-    }
-
-    /// Makes `safe_stop` hold the first `k` components at their last commanded value and zero
-    /// the rest: a catheter's insertion stage keeps its length while the field goes to zero
-    /// (zeroing it would pull the catheter back). `k` is capped at the command's size.
-    ///
-    /// # Example
-    /// ```no_run
-    /// # use steer_adapters::igtl::{IgtlActuator, LinkSettings};
-    /// let catheter = IgtlActuator::<4>::connect(LinkSettings::new("127.0.0.1:18944".parse()?, "Field"))?
-    ///     .holding_on_stop(1); // [L, Bx, By, Bz]: L stays, the field goes to zero
-    /// # Ok::<(), Box<dyn std::error::Error>>(())
-    /// ```
-    #[must_use]
-    pub fn holding_on_stop(mut self, k: usize) -> Self {
-        self.hold_on_stop = k.min(NU);
-        self
-    }
-
-    /// Sends `message` and waits for the device's STATUS.
-    fn exchange(&mut self, t: f64, message: &Message) -> Result<(), IoError> {
-        let name = self.name.clone();
-        let timeout = self.timeout;
-        let conn = &mut self.conn;
-        conn.send(
-            &name,
-            Timestamp::from_seconds(t + self.time_origin_s),
-            message,
-        )
-        .map_err(|e| IoError::Device {
-            device: name.clone(),
-            message: e.to_string(),
-        })?;
-        loop {
-            match conn.receive() {
-                Ok(r) => {
-                    if let Message::Status(s) = r.message {
-                        if s.is_ok() {
-                            return Ok(());
-                        }
-                        return Err(IoError::Refused {
-                            device: name,
-                            why: format!("status {} {}: {}", s.code, s.error_name, s.message),
-                        });
-                    }
-                }
-                Err(e) if e.is_timeout() => {
-                    return Err(IoError::Timeout {
-                        device: name,
-                        waited_s: timeout.as_secs_f64(),
-                    });
-                }
-                Err(e) if e.is_refused_frame() => {}
-                Err(e) => {
-                    return Err(IoError::Device {
-                        device: name,
-                        message: e.to_string(),
-                    });
-                }
-            }
-        }
-    }
-}
-
-impl<const NU: usize> Actuator<NU> for IgtlActuator<NU> {
-    fn command(&mut self, u: &SVector<f64, NU>) -> Result<(), IoError> {
-        self.command_at(0.0, u)
-    }
-
-    fn command_at(&mut self, t: f64, u: &SVector<f64, NU>) -> Result<(), IoError> {
-        if u.iter().any(|v| !v.is_finite()) {
-            return Err(IoError::Refused {
-                device: self.name.clone(),
-                why: format!("non-finite command {:?}", u.as_slice()),
-            });
-        }
-        self.sent += 1;
-        let message = Message::Sensor(SensorData {
-            status: 0,
-            unit: 0,
-            data: u.iter().copied().collect(),
-        });
-        self.exchange(t, &message)?;
-        self.last = Some(*u);
-        Ok(())
-    }
-
-    fn safe_stop(&mut self) -> Result<(), IoError> {
-        let last = self.last.unwrap_or_else(SVector::zeros);
-        let zeros = Message::Sensor(SensorData {
-            status: 0,
-            unit: 0,
-            data: (0..NU)
-                .map(|i| if i < self.hold_on_stop { last[i] } else { 0.0 })
-                .collect(),
-        });
-        // STOP goes out even when the zeros are refused; the first failure is reported
-        let zeroed = self.exchange(0.0, &zeros);
-        let stopped = self.exchange(
-            0.0,
-            &Message::String {
-                encoding: 3,
-                text: "STOP".into(),
-            },
-        );
-        zeroed.and(stopped)
-    }
-
-    fn name(&self) -> &str {
-        &self.name
     }
 }
 

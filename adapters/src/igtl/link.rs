@@ -1,7 +1,7 @@
 //! TCP client and server: frames in and out, a body limit, and reconnection with back-off.
 
 use std::net::{SocketAddr, TcpListener, TcpStream, ToSocketAddrs};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use std::io::Read;
 
@@ -42,6 +42,10 @@ pub struct IgtlConnection {
     pending: Vec<u8>,
     /// Bytes of a refused oversized body still to be read past.
     skip: u64,
+    /// How long [`IgtlConnection::receive`] waits for a whole frame (`None`: for ever).
+    read_timeout: Option<Duration>,
+    /// The socket's read buffer, reused.
+    chunk: Vec<u8>,
 }
 
 /// Bytes read from the socket at a time.
@@ -55,6 +59,8 @@ impl IgtlConnection {
             limit,
             pending: Vec::new(),
             skip: 0,
+            read_timeout: None,
+            chunk: Vec::new(),
         })
     }
 
@@ -69,11 +75,26 @@ impl IgtlConnection {
         Self::new(self.stream.try_clone()?, self.limit)
     }
 
-    /// Reads what the socket has into `pending` (at most one chunk).
-    fn fill(&mut self) -> Result<(), IgtlError> {
-        let mut chunk = vec![0u8; CHUNK];
+    /// Reads what the socket has into `pending` (at most one chunk), waiting no later than
+    /// `deadline` (`None`: for ever). Past the deadline it is a timeout, whatever arrived
+    /// before: a peer that dribbles a frame byte by byte cannot stretch one wait.
+    fn fill(&mut self, deadline: Option<Instant>) -> Result<(), IgtlError> {
+        if self.chunk.len() != CHUNK {
+            self.chunk = vec![0u8; CHUNK];
+        }
         loop {
-            match self.stream.read(&mut chunk) {
+            let wait = match deadline {
+                Some(d) => {
+                    let left = d.saturating_duration_since(Instant::now());
+                    if left.is_zero() {
+                        return Err(IgtlError::Io(std::io::ErrorKind::TimedOut.into()));
+                    }
+                    Some(left)
+                }
+                None => None,
+            };
+            self.stream.set_read_timeout(wait)?;
+            match self.stream.read(&mut self.chunk) {
                 Ok(0) if self.pending.is_empty() && self.skip == 0 => {
                     return Err(IgtlError::Closed);
                 }
@@ -84,7 +105,7 @@ impl IgtlConnection {
                     )));
                 }
                 Ok(n) => {
-                    self.pending.extend_from_slice(&chunk[..n]);
+                    self.pending.extend_from_slice(&self.chunk[..n]);
                     return Ok(());
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
@@ -95,7 +116,7 @@ impl IgtlConnection {
 
     /// The next whole frame's bytes, reading as needed; an oversized body is refused at once
     /// and read past on the following calls.
-    fn next_frame(&mut self) -> Result<Vec<u8>, IgtlError> {
+    fn next_frame(&mut self, deadline: Option<Instant>) -> Result<Vec<u8>, IgtlError> {
         loop {
             if self.skip > 0 {
                 let n = self.skip.min(self.pending.len() as u64) as usize;
@@ -103,7 +124,7 @@ impl IgtlConnection {
                 self.skip -= n as u64;
                 if self.skip > 0 {
                     self.pending.clear();
-                    self.fill()?;
+                    self.fill(deadline)?;
                     continue;
                 }
             }
@@ -134,7 +155,7 @@ impl IgtlConnection {
                     return Ok(self.pending.drain(..total).collect());
                 }
             }
-            self.fill()?;
+            self.fill(deadline)?;
         }
     }
 
@@ -161,8 +182,9 @@ impl IgtlConnection {
         )
     }
 
-    /// Waits for the next message (up to the read timeout, if one is set). A timeout keeps
-    /// what part of a frame has arrived, so the next call resumes it.
+    /// Waits for the next message: a whole frame within the read timeout, if one is set (one
+    /// deadline for the frame, however its bytes arrive). A timeout keeps what part of a frame
+    /// has arrived, so the next call resumes it.
     ///
     /// # Errors
     /// [`IgtlError::Crc`], [`IgtlError::Malformed`] and a skipped [`IgtlError::TooLarge`] leave
@@ -172,7 +194,32 @@ impl IgtlConnection {
     /// # Example
     /// See [`IgtlServer`].
     pub fn receive(&mut self) -> Result<Received, IgtlError> {
-        let bytes = self.next_frame()?;
+        let deadline = self.read_timeout.map(|d| Instant::now() + d);
+        self.receive_frame(deadline)
+    }
+
+    /// Waits for the next whole message until `deadline`, whatever traffic or dribbled bytes
+    /// come before it: a timeout once it has passed (a partial frame is kept for the next call).
+    ///
+    /// # Errors
+    /// As [`IgtlConnection::receive`].
+    ///
+    /// # Example
+    /// ```
+    /// use std::time::{Duration, Instant};
+    /// let server = steer_adapters::igtl::IgtlServer::bind("127.0.0.1:0")?;
+    /// let mut c = steer_adapters::igtl::connect(server.local_addr()?, &Default::default())?;
+    /// let _peer = server.accept()?; // connected, sends nothing
+    /// let e = c.receive_before(Instant::now() + Duration::from_millis(20)).unwrap_err();
+    /// assert!(e.is_timeout());
+    /// # Ok::<(), steer_adapters::igtl::IgtlError>(())
+    /// ```
+    pub fn receive_before(&mut self, deadline: Instant) -> Result<Received, IgtlError> {
+        self.receive_frame(Some(deadline))
+    }
+
+    fn receive_frame(&mut self, deadline: Option<Instant>) -> Result<Received, IgtlError> {
+        let bytes = self.next_frame(deadline)?;
         let frame = read_frame(&mut bytes.as_slice(), self.limit)?;
         let message = Message::decode(&frame.header.kind, &frame.header.device, &frame.content)?;
         Ok(Received {
@@ -182,7 +229,7 @@ impl IgtlConnection {
         })
     }
 
-    /// Sets how long [`IgtlConnection::receive`] waits (`None`: for ever).
+    /// Sets how long [`IgtlConnection::receive`] waits for a whole frame (`None`: for ever).
     ///
     /// # Errors
     /// [`IgtlError::Io`] for a zero duration.
@@ -190,7 +237,14 @@ impl IgtlConnection {
     /// # Example
     /// See [`IgtlServer`].
     pub fn set_read_timeout(&mut self, timeout: Option<Duration>) -> Result<(), IgtlError> {
-        Ok(self.stream.set_read_timeout(timeout)?)
+        if timeout.is_some_and(|d| d.is_zero()) {
+            return Err(IgtlError::Io(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                "a read timeout of zero",
+            )));
+        }
+        self.read_timeout = timeout;
+        Ok(())
     }
 
     /// Changes the body limit (default 16 MiB).
@@ -362,6 +416,52 @@ pub fn connect(
             wait = (wait * 2).min(backoff.max);
         }
         match TcpStream::connect(addrs.as_slice()) {
+            Ok(stream) => return IgtlConnection::new(stream, DEFAULT_BODY_LIMIT),
+            Err(e) => last = e,
+        }
+    }
+    Err(IgtlError::Io(last))
+}
+
+/// Connects to `address`, retrying with `backoff`, but gives up once `within` has passed (each
+/// attempt is bounded by what time is left): how `safe_stop` reaches a device again.
+///
+/// # Errors
+/// The last [`IgtlError::Io`] once the time is up or every attempt failed.
+///
+/// # Example
+/// ```
+/// use std::time::{Duration, Instant};
+/// use steer_adapters::igtl::{connect_within, Backoff};
+/// // nothing listens on this port: it gives up within the time allowed
+/// let free = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?;
+/// let start = Instant::now();
+/// assert!(connect_within(free, &Backoff::default(), Duration::from_millis(300)).is_err());
+/// assert!(start.elapsed() < Duration::from_secs(2));
+/// # Ok::<(), std::io::Error>(())
+/// ```
+pub fn connect_within(
+    address: SocketAddr,
+    backoff: &Backoff,
+    within: Duration,
+) -> Result<IgtlConnection, IgtlError> {
+    let deadline = Instant::now() + within;
+    let mut wait = backoff.initial;
+    let mut last = std::io::Error::new(std::io::ErrorKind::TimedOut, "no time left to connect");
+    for attempt in 0..backoff.attempts.max(1) {
+        if attempt > 0 {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left <= wait {
+                break;
+            }
+            std::thread::sleep(wait);
+            wait = (wait * 2).min(backoff.max);
+        }
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            break;
+        }
+        match TcpStream::connect_timeout(&address, left) {
             Ok(stream) => return IgtlConnection::new(stream, DEFAULT_BODY_LIMIT),
             Err(e) => last = e,
         }

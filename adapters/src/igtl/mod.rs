@@ -5,6 +5,7 @@
 //! over it ([`IgtlSensor`], [`IgtlActuator`]) and the stream 3D Slicer shows ([`SlicerStream`]). Why this is ours and
 //! not a crate, and what it was tested against: docs/decisions/0014-openigtlink.md.
 
+mod actuator;
 mod crc;
 mod devices;
 mod error;
@@ -12,12 +13,13 @@ mod link;
 mod messages;
 mod wire;
 
+pub use actuator::{IgtlActuator, ReplyCounts};
 pub use crc::crc64;
-pub use devices::{
-    Convert, Extract, IgtlActuator, IgtlSensor, LinkCounts, LinkSettings, MM_PER_M, SlicerStream,
-};
+pub use devices::{Convert, Extract, IgtlSensor, LinkCounts, LinkSettings, MM_PER_M, SlicerStream};
 pub use error::IgtlError;
-pub use link::{Backoff, DEFAULT_ADDRESS, IgtlConnection, IgtlServer, Received, connect};
+pub use link::{
+    Backoff, DEFAULT_ADDRESS, IgtlConnection, IgtlServer, Received, connect, connect_within,
+};
 pub use messages::{Image, Message, PointElement, Position, SensorData, Status, Transform};
 pub use wire::{
     DEFAULT_BODY_LIMIT, Frame, HEADER_SIZE, Header, MAX_BODY_LIMIT, Timestamp, read_frame,

@@ -58,11 +58,13 @@ impl Timestamp {
         f64::from(self.seconds) + f64::from(fraction_to_nanos(self.fraction)) * 1e-9
     }
 
-    fn to_bits(self) -> u64 {
+    /// The header's 64 bits: seconds high, fraction low (the order of time).
+    pub(crate) fn to_bits(self) -> u64 {
         (u64::from(self.seconds) << 32) | u64::from(self.fraction)
     }
 
-    fn from_bits(bits: u64) -> Self {
+    /// From the header's 64 bits.
+    pub(crate) fn from_bits(bits: u64) -> Self {
         Self {
             seconds: (bits >> 32) as u32,
             fraction: bits as u32,

@@ -157,16 +157,27 @@ fn track_rig(args: &TrackArgs, base: &CatheterTrackConfig, file: &Path) -> anyho
         config.duration_s(),
         rig.simulation.speed_up
     );
-    let r = run_catheter_track_rig(&config, &rig)?;
+    let r = crate::common::rig_run(run_catheter_track_rig(&config, &rig), args.json.as_deref())?;
+    let error = |v: f64| {
+        if r.true_tip {
+            format!("{v:.3} mm")
+        } else {
+            "unknown".into()
+        }
+    };
     note!(
-        "catheter track (cube, {} loop) over the rig, tip from the {}: mean {:.3} mm, max {:.3} mm, final {:.3} mm (true tip from {})\n  \
+        "catheter track (cube, {} loop) over the rig, tip from the {}: mean {}, max {}, final {} ({})\n  \
          {} control steps ({} late), {} tip readings ({} rejected, {} camera pairs missed), {:.1} s",
         if config.closed_loop { "closed" } else { "open" },
         r.tip_source,
-        r.track.mean_error_mm,
-        r.track.max_error_mm,
-        r.track.final_error_mm,
-        steer::studies::TRUE_TIP_DEVICE,
+        error(r.track.mean_error_mm),
+        error(r.track.max_error_mm),
+        error(r.track.final_error_mm),
+        if r.true_tip {
+            format!("true tip from {}", steer::studies::TRUE_TIP_DEVICE)
+        } else {
+            format!("the rig publishes no {}", steer::studies::TRUE_TIP_DEVICE)
+        },
         r.control_steps,
         r.late_steps,
         r.tip_readings,
@@ -174,34 +185,23 @@ fn track_rig(args: &TrackArgs, base: &CatheterTrackConfig, file: &Path) -> anyho
         r.missed_frames,
         r.wall_seconds
     );
-    let mut out = report_json(&r.track)?;
-    if let Some(map) = out.as_object_mut() {
-        map.insert(
-            "rig".into(),
-            json!({
-                "file": file,
-                "address": rig.link.address,
-                "tip_source": r.tip_source,
-                "control_steps": r.control_steps,
-                "late_steps": r.late_steps,
-                "tip_readings": r.tip_readings,
-                "rejected_readings": r.rejected_readings,
-                "missed_frames": r.missed_frames,
-                "wall_seconds": r.wall_seconds,
-            }),
-        );
-    }
+    let out = r.to_json(file, &rig.link.address)?;
     match &args.json {
         Some(t) => write_json(t, &out)?,
         None => crate::common::print_stdout(&format!(
             "{}",
-            json!({"mean_error_mm": r.track.mean_error_mm, "max_error_mm": r.track.max_error_mm,
-                   "final_error_mm": r.track.final_error_mm, "tip_source": r.tip_source,
-                   "late_steps": r.late_steps})
+            json!({"mean_error_mm": out["mean_error_mm"], "max_error_mm": out["max_error_mm"],
+                   "final_error_mm": out["final_error_mm"], "tip_source": r.tip_source,
+                   "late_steps": r.late_steps, "stop_acknowledged": r.stop_acknowledged})
         ))?,
     }
     // after the JSON: a plot that fails must not lose the results
     if let Some(path) = &args.plot {
+        if !r.true_tip {
+            anyhow::bail!(
+                "--plot: the rig publishes no true tip, so there is no error to plot (the JSON is written)"
+            );
+        }
         plot(path, &[&r.track])?;
     }
     Ok(())

@@ -135,3 +135,22 @@ pub(crate) fn check_outputs(
     }
     Ok(())
 }
+
+/// A run on a rig: its report, or, when it failed or its STOP was not acknowledged, the
+/// failure's JSON (`completed: false`, the error, `stop_acknowledged`, the link's counts)
+/// written to `json` first and the error returned, so the binary exits non-zero.
+pub(crate) fn rig_run<R>(
+    result: Result<R, steer::studies::StudyError>,
+    json: Option<&Path>,
+) -> anyhow::Result<R> {
+    match result {
+        Ok(r) => Ok(r),
+        Err(steer::studies::StudyError::RigRun(failure)) => {
+            if let Some(target) = json {
+                write_json(target, &failure.to_json())?;
+            }
+            Err(steer::studies::StudyError::RigRun(failure).into())
+        }
+        Err(e) => Err(e.into()),
+    }
+}

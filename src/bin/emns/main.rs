@@ -5,6 +5,10 @@
 
 #[path = "../common/mod.rs"]
 #[macro_use]
+#[expect(
+    dead_code,
+    reason = "the rig helpers are the needle's and the catheter's"
+)]
 mod common;
 
 use std::path::PathBuf;

@@ -165,7 +165,10 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
             ),
             (None, _) => path_and_start(args, &cfg)?,
         };
-        let r = steer::studies::run_track_rig(&cfg, path.as_ref(), x0, &rig, args.slicer)?;
+        let r = crate::common::rig_run(
+            steer::studies::run_track_rig(&cfg, path.as_ref(), x0, &rig, args.slicer),
+            args.json.as_deref(),
+        )?;
         note!(
             "needle track {} over the rig at {}: average error {:.3} mm, final {:.3} mm (true tip from {})\n  \
              {} control steps ({} late), {} camera readings ({} rejected), {:.2} s wall",

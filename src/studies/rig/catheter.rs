@@ -9,6 +9,7 @@ use steer_adapters::camera::StereoStream;
 use steer_adapters::igtl::{Extract, IgtlActuator, IgtlSensor};
 use steer_adapters::{LogEntry, Runner, SlotOrder};
 
+use super::outcome::{RigLinkReport, rig_outcome};
 use super::{RigFile, RigPlant, TRUE_TIP_DEVICE};
 use crate::studies::catheter_track::{
     CatheterApp, TrueTip, catheter_observer_model, catheter_run_duration,
@@ -39,8 +40,11 @@ pub fn catheter_rig_config(rig: &RigFile) -> CatheterTrackConfig {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CatheterRigReport {
     /// The run, its errors against the true tip the rig publishes as [`TRUE_TIP_DEVICE`] (NaN
-    /// without one).
+    /// without one: see `true_tip`; the JSON writes them as null then).
     pub track: CatheterTrackReport,
+    /// Whether the rig published a true tip (a simulator does, a real rig does not): without
+    /// one there is no tracking error to report.
+    pub true_tip: bool,
     /// Where the tip came from: `"tracker"` or `"cameras"`.
     pub tip_source: String,
     /// Control steps.
@@ -55,6 +59,60 @@ pub struct CatheterRigReport {
     pub missed_frames: usize,
     /// Wall time, s.
     pub wall_seconds: f64,
+    /// The field device acknowledged STOP at the end (a run that did not is a
+    /// [`StudyError::RigRun`]).
+    pub stop_acknowledged: bool,
+    /// What the field device's link carried besides the replies.
+    pub link: RigLinkReport,
+}
+
+impl CatheterRigReport {
+    /// `catheter track --rig --json`'s object: the track's JSON (errors `null` without a true
+    /// tip, with `true_tip` saying so) and the rig's counts under `rig`.
+    ///
+    /// # Errors
+    /// [`StudyError::NotFinite`] for a non-finite result other than the errors a rig without a
+    /// true tip cannot have.
+    ///
+    /// # Example
+    /// See `catheter track --rig` and the rig tests.
+    pub fn to_json(
+        &self,
+        file: &std::path::Path,
+        address: &str,
+    ) -> Result<serde_json::Value, StudyError> {
+        let mut out = if self.true_tip {
+            self.track.to_json()?
+        } else {
+            let mut known = self.track.clone();
+            (
+                known.mean_error_mm,
+                known.max_error_mm,
+                known.final_error_mm,
+            ) = (0.0, 0.0, 0.0);
+            let mut v = known.to_json()?;
+            for key in ["mean_error_mm", "max_error_mm", "final_error_mm"] {
+                v[key] = serde_json::Value::Null;
+            }
+            v
+        };
+        out["true_tip"] = serde_json::json!(self.true_tip);
+        out["completed"] = serde_json::json!(true);
+        out["stop_acknowledged"] = serde_json::json!(self.stop_acknowledged);
+        out["rig"] = serde_json::json!({
+            "file": file,
+            "address": address,
+            "tip_source": self.tip_source,
+            "control_steps": self.control_steps,
+            "late_steps": self.late_steps,
+            "tip_readings": self.tip_readings,
+            "rejected_readings": self.rejected_readings,
+            "missed_frames": self.missed_frames,
+            "wall_seconds": self.wall_seconds,
+            "link": self.link,
+        });
+        Ok(out)
+    }
 }
 
 /// `catheter track --rig`: the cube of `config` (see [`catheter_rig_config`]) by observed control
@@ -64,8 +122,9 @@ pub struct CatheterRigReport {
 /// zeroes the field and holds the length.
 ///
 /// # Errors
-/// [`StudyError::Config`] when the rig is a needle rig, cannot be reached, or the run fails
-/// (the devices are stopped first).
+/// [`StudyError::Config`] when the rig is a needle rig or cannot be reached;
+/// [`StudyError::RigRun`] when the run fails or its STOP is not acknowledged (the devices are
+/// stopped first).
 ///
 /// # Example
 /// See the rig tests and `catheter track --rig`.
@@ -105,21 +164,24 @@ pub fn run_catheter_track_rig(
     let field = IgtlActuator::<4>::connect(rig.link_to(address, &rig.field.device, false))
         .map_err(|e| fail(&e))?
         .holding_on_stop(1);
+    let field_counts = field.counts_handle();
     let observer_model = catheter_observer_model(config)?;
     let mut app = CatheterApp::new(config, &observer_model, TrueTip::Sensor)?;
     let mut run = rig.run_settings(config.control_dt, catheter_run_duration(config));
     run.slot_order = SlotOrder::ControlFirst;
     let wall = Instant::now();
     let counts = tip.counts_handle();
-    let summary = Runner::<4>::new(run)
+    let result = Runner::<4>::new(run)
         .map_err(|e| fail(&e))?
         .with_sensor(tip)
         .with_monitor(truth)
         .with_actuator(field)
-        .run(&mut app, &mut |_: &LogEntry<'_, ()>| Ok(()))
-        .map_err(|e| fail(&e))?;
+        .run(&mut app, &mut |_: &LogEntry<'_, ()>| Ok(()));
+    let (summary, link) = rig_outcome(result, &field_counts)?;
+    let track = app.report();
     Ok(CatheterRigReport {
-        track: app.report(),
+        true_tip: !track.samples.is_empty(),
+        track,
         tip_source: tip_source.into(),
         control_steps: summary.control_steps,
         late_steps: summary.late_steps,
@@ -127,5 +189,7 @@ pub fn run_catheter_track_rig(
         rejected_readings: summary.sensors[0].rejected(),
         missed_frames: counts.ignored.load(std::sync::atomic::Ordering::Relaxed),
         wall_seconds: wall.elapsed().as_secs_f64(),
+        stop_acknowledged: true,
+        link,
     })
 }

@@ -5,6 +5,7 @@
 mod catheter;
 mod file;
 mod needle;
+mod outcome;
 mod sim;
 
 pub use catheter::{CatheterRigReport, catheter_rig_config, run_catheter_track_rig};
@@ -13,6 +14,7 @@ pub use file::{
     RigSimulation, RigTracker,
 };
 pub use needle::{RigTrackReport, needle_rig_scenario, run_track_rig};
+pub use outcome::{RigFailure, RigLinkReport};
 pub use sim::{RigAddresses, RigFaults, RigSimReport, RigStart, serve_rig, spawn_rig};
 
 /// The device name under which `rig-sim` also publishes the true tip (simulation only: a real

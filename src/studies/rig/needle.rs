@@ -9,11 +9,12 @@ use steer_adapters::igtl::{Extract, IgtlActuator, IgtlSensor, SlicerStream};
 use steer_adapters::{LogEntry, Runner};
 use steer_controllers::paths::Path;
 
+use super::outcome::{RigLinkReport, rig_outcome};
 use super::{RigFile, RigPlant, TRUE_TIP_DEVICE};
 use crate::studies::StudyError;
 use crate::studies::emns_track::place;
 use crate::studies::tracking::{
-    TrackConfig, TrackStep, TrackTrajectory, estimator, lyapunov_law, tracker,
+    TrackConfig, TrackStep, TrackTrajectory, estimator, lyapunov_law_within, tracker,
 };
 
 /// Where an eMNS rig places the scenario in its calibrated box: 5 mm inside (as `needle track
@@ -54,14 +55,17 @@ pub fn needle_rig_scenario(
 }
 
 /// `needle track --rig`: the tracking loop (EKF and Lyapunov law) over OpenIGTLink against the
-/// rig of `rig`, on the wall clock (times the rig's `speed_up`). Each step's record carries the
+/// rig of `rig`, on the wall clock (times the rig's `speed_up`). The law is always held to the
+/// rig file's limits (`max_field_t`, `max_speed_m_per_s`), whatever `cfg.saturate` says: the rig
+/// would refuse a command beyond them. Each step's record carries the
 /// true tip when the rig publishes [`TRUE_TIP_DEVICE`] (a simulator does). With `slicer`, the
 /// planned path goes to 3D Slicer's OpenIGTLinkIF server at that address once, then the
 /// estimated tip and the target at every step ([`SlicerStream`]).
 ///
 /// # Errors
-/// [`StudyError::Config`] when the rig cannot be reached or the run fails (the devices are
-/// stopped first).
+/// [`StudyError::Config`] when the rig cannot be reached; [`StudyError::RigRun`] when the run
+/// fails or its STOP is not acknowledged (the devices are stopped first; the error says
+/// whether STOP was acknowledged).
 ///
 /// # Example
 /// See the rig tests and `needle track --rig`.
@@ -85,9 +89,15 @@ pub fn run_track_rig(
             .map_err(|e| config(&e))?;
     let field = IgtlActuator::<4>::connect(rig.link_to(address, &rig.field.device, false))
         .map_err(|e| config(&e))?;
+    let field_counts = field.counts_handle();
     let duration = path.length() / cfg.speed;
     let (model, prior) = estimator(cfg, x0)?;
-    let mut law = lyapunov_law(cfg, path)?;
+    let limits = steer_controllers::Saturation {
+        b_max: rig.field.max_field_t,
+        v_max: rig.field.max_speed_m_per_s.unwrap_or(0.0),
+        ..steer_controllers::Saturation::thesis()
+    };
+    let mut law = lyapunov_law_within(cfg, path, Some(limits))?;
     let app = tracker(&model, prior, &mut law, path, cfg)?;
     let mut view = match slicer {
         Some(addr) => {
@@ -112,7 +122,7 @@ pub fn run_track_rig(
     let mut steps = Vec::new();
     let mut slicer_failures = 0usize;
     let wall = Instant::now();
-    let summary = Runner::<4>::new(run)
+    let result = Runner::<4>::new(run)
         .map_err(|e| config(&e))?
         .with_sensor(camera)
         .with_monitor(truth)
@@ -134,8 +144,8 @@ pub fn run_track_rig(
                 }
             }
             Ok(())
-        })
-        .map_err(|e| config(&e))?;
+        });
+    let (summary, link) = rig_outcome(result, &field_counts)?;
     let errors: Vec<f64> = steps
         .iter()
         .filter_map(|(_, s, truth)| {
@@ -161,6 +171,9 @@ pub fn run_track_rig(
         errors_mm: errors,
         slicer_failures,
         wall_seconds: wall.elapsed().as_secs_f64(),
+        completed: true,
+        stop_acknowledged: true,
+        link,
     })
 }
 
@@ -185,6 +198,12 @@ pub struct RigTrackReport {
     pub slicer_failures: usize,
     /// Wall time, s.
     pub wall_seconds: f64,
+    /// The run lasted its duration (a failed run is a [`StudyError::RigRun`]).
+    pub completed: bool,
+    /// The field device acknowledged STOP at the end.
+    pub stop_acknowledged: bool,
+    /// What the field device's link carried besides the replies.
+    pub link: RigLinkReport,
 }
 
 /// The tracking application, with the simulator's true tip (sensor 1) kept for the record.

@@ -365,7 +365,7 @@ fn serve(
         });
     }
     let limits = CommandLimits::of(rig);
-    let (tx, commands) = channel::<(usize, Message)>();
+    let (tx, commands) = channel::<(usize, Timestamp, Message)>();
     let mut clients: Vec<Option<IgtlConnection>> = Vec::new();
     let mut report = RigSimReport::default();
     // the simulated clock starts at the first command, so its stamps start with the client's
@@ -499,14 +499,15 @@ fn pose_message(v: &[f64]) -> Message {
     Message::Transform(Transform::from_position_axis([p(0), p(1), p(2)], axis))
 }
 
-/// A client's receiving half: every message goes to the simulator's loop, tagged with the
-/// client; a closed link ends the thread.
-fn spawn_reader(mut conn: IgtlConnection, client: usize, tx: Sender<(usize, Message)>) {
+/// A client's receiving half: every message goes to the simulator's loop with its stamp (the
+/// command's identity, which the reply echoes), tagged with the client; a closed link ends the
+/// thread.
+fn spawn_reader(mut conn: IgtlConnection, client: usize, tx: Sender<(usize, Timestamp, Message)>) {
     std::thread::spawn(move || {
         loop {
             match conn.receive() {
                 Ok(r) => {
-                    if tx.send((client, r.message)).is_err() {
+                    if tx.send((client, r.header.timestamp, r.message)).is_err() {
                         return;
                     }
                 }
@@ -554,7 +555,7 @@ fn serve_commands(
     rig: &RigFile,
     limits: &CommandLimits,
     faults: RigFaults,
-    commands: &Receiver<(usize, Message)>,
+    commands: &Receiver<(usize, Timestamp, Message)>,
     clients: &mut [Option<IgtlConnection>],
     device: &mut dyn RigDevice,
     t: f64,
@@ -567,7 +568,7 @@ fn serve_commands(
         error_name: name.into(),
         message,
     };
-    while let Ok((client, message)) = commands.try_recv() {
+    while let Ok((client, id, message)) = commands.try_recv() {
         served += 1;
         let reply = match message {
             Message::Sensor(s) if s.data.len() == 4 => {
@@ -614,13 +615,10 @@ fn serve_commands(
             }
             _ => continue,
         };
+        // the reply is stamped with the command's identity (docs/rig-protocol.md)
         if let Some(Some(c)) = clients.get_mut(client)
-            && c.send(
-                &rig.field.device,
-                Timestamp::from_seconds(t),
-                &Message::Status(reply),
-            )
-            .is_err()
+            && c.send(&rig.field.device, id, &Message::Status(reply))
+                .is_err()
         {
             clients[client] = None;
         }
