@@ -1,6 +1,9 @@
 //! `needle track --rig` against the rig simulator over loopback OpenIGTLink, with exactly the
 //! devices that would drive hardware (`IgtlSensor`, `IgtlActuator`), against the same loop in
-//! process: the errors agree within what the link's latency allows.
+//! process. The comparisons run in lock step (both ends on one simulated clock, advanced over
+//! the sockets: docs/rig-protocol.md), so their figures are the same on any machine and load;
+//! one short run at real time keeps the wall-clock path honest, with tolerances that hold on a
+//! busy machine.
 
 use steer::studies::{
     RigFaults, RigFile, RigStart, TrackConfig, TrackTrajectory, run_track, run_track_rig, spawn_rig,
@@ -17,7 +20,7 @@ device = "Field"
 max_field_t = 0.043
 max_speed_m_per_s = 0.0056
 [simulation]
-speed_up = 20.0
+lock_step = true
 "#;
 
 #[test]
@@ -48,16 +51,22 @@ fn tracking_over_the_rig_matches_the_in_process_loop() {
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let served = sim.join().unwrap().unwrap();
     assert!(served.stopped, "safe_stop reached the rig");
-    // a late step (a loaded machine) restarts the schedule from itself: a step or two fewer
-    let fewer = in_process.control_steps - over_link.control_steps;
-    assert!(
-        fewer <= over_link.late_steps.max(1) + 1,
-        "{fewer} fewer steps"
-    );
+    // in lock step every slot runs, none late
+    assert_eq!(over_link.control_steps, in_process.control_steps);
+    assert_eq!(over_link.late_steps, 0);
     assert_eq!(served.commands, over_link.control_steps + 1); // and safe_stop's zeros
     assert_eq!(served.refused, 0);
-    // at 20× real time a millisecond of link latency is 20 ms of needle time, a frame or so
-    // of the 30 Hz camera: the loop converges the same way, to within 0.1 mm on average
+    assert!(over_link.stop_acknowledged && over_link.completed);
+    // each command, each advance of the clock (one after every step, the last to take its own
+    // frames), the zeros, STOP
+    assert_eq!(
+        over_link.link.matched_replies,
+        2 * over_link.control_steps + 2
+    );
+    assert_eq!(
+        over_link.link.stale_replies + over_link.link.unmatched_replies,
+        0
+    );
     let (a, b) = (in_process.avg_error_mm, over_link.avg_error_mm.unwrap());
     eprintln!(
         "average error in process {a:.4} mm, over the rig {b:.4} mm; final {:.4} / {:.4} mm; \
@@ -67,12 +76,14 @@ fn tracking_over_the_rig_matches_the_in_process_loop() {
         over_link.camera_readings,
         over_link.late_steps
     );
+    // the same loop: the tracker's frames cross the wire in mm as f32 (docs/decisions/0014),
+    // which moves the average by 0.005 mm
     assert!(
-        (a - b).abs() < 0.1,
+        (a - b).abs() < 0.01,
         "in process {a} mm, over the rig {b} mm"
     );
     assert!(
-        over_link.final_error_mm.unwrap() < 0.1,
+        over_link.final_error_mm.unwrap() < 0.05,
         "{:?}",
         over_link.final_error_mm
     );
@@ -162,22 +173,25 @@ fn a_stalled_camera_and_a_device_fault_stop_the_rig_safely() {
     assert!(served.stopped);
 }
 
-/// The in-process error `a` and the error over the rig `b` agree within 0.1 mm (mm, printed
-/// with the late steps).
-fn agree(what: &str, a: f64, b: f64, late_steps: usize) {
+/// The in-process error `a` and the error over the rig `b` in lock step agree within
+/// `within` mm (printed with the late steps, which lock step never has).
+fn agree(what: &str, a: f64, b: f64, late_steps: usize, within: f64) {
     eprintln!("{what}: in process {a:.4} mm, over the rig {b:.4} mm; {late_steps} late steps");
+    assert_eq!(late_steps, 0);
     assert!(
-        (a - b).abs() < 0.1,
+        (a - b).abs() < within,
         "in process {a} mm, over the rig {b} mm"
     );
 }
 
-/// A rig file of the repository, bound to free ports (tests run side by side).
+/// A rig file of the repository, bound to free ports (tests run side by side), in lock step
+/// (its figures are the same on any load).
 fn repo_rig(name: &str) -> RigFile {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("data/rigs")
         .join(name);
     let mut rig = RigFile::load(&path).unwrap();
+    rig.simulation.lock_step = true;
     rig.link.address = "127.0.0.1:0".into();
     if let Some(c) = rig.cameras.as_mut() {
         c.address = "127.0.0.1:0".into();
@@ -188,15 +202,26 @@ fn repo_rig(name: &str) -> RigFile {
 /// Serves `rig` and runs the catheter loop of `config` against it; the report and what the rig
 /// saw.
 fn catheter_over(
-    mut rig: RigFile,
+    rig: RigFile,
     config: &steer::studies::CatheterTrackConfig,
 ) -> (
     steer::studies::CatheterRigReport,
     steer::studies::RigSimReport,
 ) {
+    catheter_over_faulty(rig, config, RigFaults::default())
+}
+
+/// As [`catheter_over`], against a rig with `faults`.
+fn catheter_over_faulty(
+    mut rig: RigFile,
+    config: &steer::studies::CatheterTrackConfig,
+    faults: RigFaults,
+) -> (
+    steer::studies::CatheterRigReport,
+    steer::studies::RigSimReport,
+) {
     let duration = config.duration_s() + 30.0;
-    let (addr, stop, sim) =
-        spawn_rig(&rig, RigStart::Catheter, duration, RigFaults::default()).unwrap();
+    let (addr, stop, sim) = spawn_rig(&rig, RigStart::Catheter, duration, faults).unwrap();
     rig.link.address = addr.link.to_string();
     if let (Some(c), Some(a)) = (rig.cameras.as_mut(), addr.cameras) {
         c.address = a.to_string();
@@ -219,8 +244,9 @@ fn the_catheter_over_the_rig_matches_the_in_process_loop() {
         served.refused, 0,
         "safe_stop held the length inside its limits"
     );
-    // every command but those of late steps reached the rig, and safe_stop's
-    assert!(served.commands >= over.control_steps, "{served:?}");
+    // every command reached the rig, and safe_stop's held length
+    assert_eq!(served.commands, over.control_steps + 1, "{served:?}");
+    assert!(over.true_tip && over.stop_acknowledged);
     let (a, b) = (in_process.mean_error_mm, over.track.mean_error_mm);
     eprintln!(
         "catheter mean error in process {a:.4} mm, over the rig {b:.4} mm; final {:.4} / {:.4} mm; \
@@ -230,28 +256,13 @@ fn the_catheter_over_the_rig_matches_the_in_process_loop() {
         over.track.samples.len(),
         over.late_steps
     );
-    // at 10× real time a millisecond of latency is 10 ms of cube, a third of a camera frame: the
-    // loop's error is the in-process one to within 0.1 mm
+    // the same loop, frame for frame: the tip crosses the wire in mm as f32
     assert!(
-        (a - b).abs() < 0.1,
+        (a - b).abs() < 0.001,
         "in process {a} mm, over the rig {b} mm"
     );
-    // the rig's last frame sees the command before the in-process one does (the last command
-    // is still on its way), while the tip is still closing on the last corner: 0.15 mm typical
-    // against 0.05 mm in process
-    assert!(
-        over.track.final_error_mm < 0.3,
-        "{}",
-        over.track.final_error_mm
-    );
-    // the true tip came at (nearly) every camera frame: the first goes out before the true tip's
-    // link is up, and the last in flight when the run ends
-    let frames = (config.duration_s() * config.camera_rate) as usize;
-    assert!(
-        over.track.samples.len() * 50 >= frames * 49,
-        "{} of {frames}",
-        over.track.samples.len()
-    );
+    // the true tip came at every camera frame, as in process
+    assert_eq!(over.track.samples.len(), in_process.samples.len());
 }
 
 #[test]
@@ -272,15 +283,14 @@ fn the_catheter_through_the_rigs_emns_matches_the_in_process_emns_loop() {
         in_process.emns.mean_error_mm,
         over.track.mean_error_mm,
         over.late_steps,
+        0.001,
     );
 }
 
 #[test]
 fn the_catheter_seen_by_two_cameras_over_the_rig_tracks_the_cube() {
-    let mut rig = repo_rig("catheter_cameras.toml");
-    // a 3 mm cube at twice real time: 11 s, so that the frames' rendering and detection keep up
-    // in a test build on a loaded machine
-    rig.simulation.speed_up = 2.0;
+    let rig = repo_rig("catheter_cameras.toml");
+    // a 3 mm cube: 11 s of frames rendered and detected
     let config = steer::studies::CatheterTrackConfig {
         cube_side: 0.003,
         ..steer::studies::catheter_rig_config(&rig)
@@ -352,6 +362,7 @@ fn the_needle_through_an_emns_rig_matches_the_in_process_emns_loop() {
         in_process.emns.avg_error_mm,
         over.avg_error_mm.unwrap(),
         over.late_steps,
+        0.01,
     );
 }
 
@@ -372,7 +383,9 @@ fn catheter_track_drives_rig_sim_from_the_command_line() {
     .replace(
         "../emns/octomag.yaml",
         &format!("{}/data/emns/octomag.yaml", env!("CARGO_MANIFEST_DIR")),
-    );
+    )
+    // both programs on one simulated clock: the figure does not depend on the machine's load
+    .replace("[simulation]", "[simulation]\nlock_step = true");
     let file = dir.join("rig.toml");
     std::fs::write(&file, text).unwrap();
     let (sim_json, track_json) = (dir.join("sim.json"), dir.join("track.json"));
@@ -397,10 +410,13 @@ fn catheter_track_drives_rig_sim_from_the_command_line() {
         serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
     };
     let (report, sim_report) = (read(&track_json), read(&sim_json));
-    // the in-process OctoMag loop's mean is 0.186 mm (docs/decisions/0012); over the rig at the
-    // file's 10× it agrees within 0.1 mm (at 20× on a loaded machine it did not: 0.61 mm)
+    // the in-process OctoMag loop's mean is 0.1856 mm (docs/decisions/0012); in lock step the
+    // two programs run the same loop (at 10× on the wall clock it once gave 1.34 mm on a
+    // loaded machine)
     let mean = report["mean_error_mm"].as_f64().unwrap();
-    assert!((mean - 0.186).abs() < 0.1, "{mean}");
+    assert!((mean - 0.1856).abs() < 0.001, "{mean}");
+    assert_eq!(report["stop_acknowledged"], true);
+    assert_eq!(report["completed"], true);
     assert_eq!(report["rig"]["tip_source"], "tracker");
     assert_eq!(sim_report["stopped"], true);
     assert_eq!(sim_report["refused"], 0);
@@ -542,4 +558,158 @@ fn every_tracker_fault_of_rig_sim_ends_as_its_policy_says() {
         "{r:?}"
     );
     assert!(!served.stopped);
+}
+
+#[test]
+fn the_wall_clock_path_holds_at_real_time() {
+    // a 3 mm line at 1 mm/s in real time: 3 s of wall time, 16 steps of 0.2 s; the tolerances
+    // hold on a busy machine (a late step is held and counted, and a step or two may be lost)
+    let mut rig = RigFile::parse(
+        &RIG.replace("lock_step = true", "speed_up = 1.0"),
+        "rig.toml",
+    )
+    .unwrap();
+    let cfg = TrackConfig {
+        saturate: true,
+        ..TrackConfig::new(TrackTrajectory::StraightOffset)
+    };
+    // rig-sim's needle starts where the straight-offset scenario does; the line starts there
+    let x0 = cfg
+        .trajectory
+        .start_state(cfg.trajectory.path().unwrap().as_ref());
+    let line = steer::controllers::paths::Line::new(
+        nalgebra::Vector3::new(x0[0], x0[1], x0[2]),
+        nalgebra::Vector3::z(),
+        0.003,
+    )
+    .unwrap();
+    let start = RigStart::Needle(cfg.trajectory);
+    let (addr, stop, sim) = spawn_rig(&rig, start, 30.0, RigFaults::default()).unwrap();
+    rig.link.address = addr.link.to_string();
+    let r = run_track_rig(&cfg, &line, x0, &rig, None).unwrap();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let served = sim.join().unwrap().unwrap();
+    eprintln!(
+        "real time: {} steps ({} late), average {:?} mm, {:.2} s wall",
+        r.control_steps, r.late_steps, r.avg_error_mm, r.wall_seconds
+    );
+    assert!(r.completed && r.stop_acknowledged && served.stopped);
+    assert_eq!(served.refused, 0);
+    assert!(r.control_steps >= 8, "{} steps", r.control_steps);
+    assert!(
+        r.wall_seconds >= 2.9,
+        "{} s: not paced at real time",
+        r.wall_seconds
+    );
+    assert!(r.avg_error_mm.unwrap() < 0.5, "{:?}", r.avg_error_mm);
+    assert_eq!(r.link.stale_replies + r.link.unmatched_replies, 0);
+}
+
+#[test]
+fn a_rig_without_a_true_tip_reports_no_error_rather_than_a_wrong_one() {
+    // a real rig publishes no true tip: the run completes and its errors are unknown (null),
+    // where the run used to fail with "final_error_mm is NaN" and write no JSON
+    let rig = repo_rig("catheter.toml");
+    let config = steer::studies::CatheterTrackConfig {
+        cube_side: 0.003,
+        ..steer::studies::catheter_rig_config(&rig)
+    };
+    let faults = RigFaults {
+        hide_true_tip: true,
+        ..RigFaults::default()
+    };
+    let (over, served) = catheter_over_faulty(rig, &config, faults);
+    assert!(!over.true_tip && over.stop_acknowledged && served.stopped);
+    assert!(over.control_steps > 0 && over.tip_readings > 0);
+    let json = over.to_json("rig.toml".as_ref(), "127.0.0.1:0").unwrap();
+    for key in ["mean_error_mm", "max_error_mm", "final_error_mm"] {
+        assert!(json[key].is_null(), "{key}: {}", json[key]);
+    }
+    assert_eq!(json["true_tip"], false);
+    assert_eq!(json["completed"], true);
+    assert_eq!(json["rig"]["tip_readings"], over.tip_readings);
+}
+
+#[test]
+fn the_needle_is_held_to_the_rig_files_field_limit() {
+    // a rig whose field device takes 10 mT at most: the law was held to the thesis's 43 mT and
+    // sent commands the rig refused; now it saturates at the rig's own limit
+    let mut rig = RigFile::parse(
+        &RIG.replace("max_field_t = 0.043", "max_field_t = 0.010"),
+        "rig.toml",
+    )
+    .unwrap();
+    let cfg = TrackConfig::new(TrackTrajectory::StraightOffset);
+    let path = cfg.trajectory.path().unwrap();
+    let x0 = cfg.trajectory.start_state(path.as_ref());
+    let (addr, stop, sim) = spawn_rig(
+        &rig,
+        RigStart::Needle(cfg.trajectory),
+        120.0,
+        RigFaults::default(),
+    )
+    .unwrap();
+    rig.link.address = addr.link.to_string();
+    let r = run_track_rig(&cfg, path.as_ref(), x0, &rig, None).unwrap();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let served = sim.join().unwrap().unwrap();
+    assert_eq!(served.refused, 0, "{served:?}");
+    assert_eq!(served.commands, r.control_steps + 1);
+    assert!(r.stop_acknowledged);
+}
+
+#[test]
+fn a_failed_rig_run_writes_its_json_and_exits_non_zero() {
+    // a rig that refuses STOP: `needle track --rig` must not exit 0, and its JSON says so
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .unwrap()
+        .port();
+    let dir = std::env::temp_dir().join(format!("steer-rig-stop-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("rig.toml");
+    std::fs::write(
+        &file,
+        RIG.replace("127.0.0.1:0", &format!("127.0.0.1:{port}")),
+    )
+    .unwrap();
+    let out = dir.join("track.json");
+    let mut sim = std::process::Command::new(env!("CARGO_BIN_EXE_rig-sim"))
+        .args([
+            "--rig",
+            file.to_str().unwrap(),
+            "--trajectory",
+            "straight-offset",
+            "--refuse-stop",
+        ])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let track = std::process::Command::new(env!("CARGO_BIN_EXE_needle"))
+        .args([
+            "track",
+            "--trajectory",
+            "straight-offset",
+            "--saturate",
+            "--rig",
+            file.to_str().unwrap(),
+            "--json",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let _ = sim.kill();
+    let _ = sim.wait();
+    let stderr = String::from_utf8_lossy(&track.stderr);
+    assert_eq!(track.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("STOP was not acknowledged"), "{stderr}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(json["completed"], false);
+    assert_eq!(json["stop_acknowledged"], false);
+    assert!(
+        json["error"].as_str().unwrap().contains("did not stop"),
+        "{json}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -2,8 +2,8 @@
 //! its STATUS echoes, each command has one deadline for its whole reply, and `safe_stop`
 //! reconnects a broken or poisoned link to deliver STOP (docs/rig-protocol.md).
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use nalgebra::SVector;
@@ -12,6 +12,7 @@ use steer_framework::{Actuator, IoError};
 use super::devices::LinkSettings;
 use super::error::IgtlError;
 use super::link::{IgtlConnection, connect, connect_within};
+use super::lock_step::{LockStepClock, LockStepSync};
 use super::messages::{Message, SensorData};
 use super::wire::Timestamp;
 
@@ -52,7 +53,7 @@ impl ReplyCounts {
 }
 
 /// How one exchange failed.
-enum Failure {
+pub(crate) enum Failure {
     /// The device answered with a status other than OK.
     Refused(String),
     /// No matching reply before the deadline.
@@ -94,17 +95,26 @@ enum Failure {
 /// ```
 #[derive(Debug)]
 pub struct IgtlActuator<const NU: usize> {
+    link: Arc<Mutex<CommandLink>>,
+    name: String,
+    /// Components that `safe_stop` holds at their last value instead of zeroing.
+    hold_on_stop: usize,
+    last: Option<SVector<f64, NU>>,
+    counts: Arc<ReplyCounts>,
+}
+
+/// The commanding link: shared by the actuator and its lock-step clock, which send their
+/// commands on it in turn.
+#[derive(Debug)]
+pub(crate) struct CommandLink {
     settings: LinkSettings,
     conn: Option<IgtlConnection>,
     /// The last command's identity (its header stamp's bits).
     last_id: u64,
-    /// The first identity sent on this actuator (replies below it are no command of ours).
+    /// The first identity sent on this link (replies below it are no command of ours).
     first_id: Option<u64>,
     /// The last command's time, s (the stop's commands are stamped after it).
     last_t: f64,
-    /// Components that `safe_stop` holds at their last value instead of zeroing.
-    hold_on_stop: usize,
-    last: Option<SVector<f64, NU>>,
     counts: Arc<ReplyCounts>,
 }
 
@@ -118,16 +128,49 @@ impl<const NU: usize> IgtlActuator<NU> {
     /// See [`IgtlActuator`].
     pub fn connect(settings: LinkSettings) -> Result<Self, IgtlError> {
         let conn = connect(settings.address, &settings.backoff)?;
+        let counts = Arc::new(ReplyCounts::default());
         Ok(Self {
-            settings,
-            conn: Some(conn),
-            last_id: 0,
-            first_id: None,
-            last_t: 0.0,
+            name: settings.device.clone(),
+            link: Arc::new(Mutex::new(CommandLink {
+                settings,
+                conn: Some(conn),
+                last_id: 0,
+                first_id: None,
+                last_t: 0.0,
+                counts: Arc::clone(&counts),
+            })),
             hold_on_stop: 0,
             last: None,
-            counts: Arc::new(ReplyCounts::default()),
+            counts,
         })
+    }
+
+    /// The clock of a simulator in lock step, driven over this actuator's link (its requests
+    /// are commands with identities, as the actuator's): the runner's
+    /// [`crate::SharedClock`], which waits until every sensor of `sync` has all readings up to
+    /// the time asked (docs/rig-protocol.md, "Lock step").
+    ///
+    /// # Example
+    /// ```no_run
+    /// # use steer_adapters::igtl::{IgtlActuator, LinkSettings, LockStepSync};
+    /// let sync = LockStepSync::new();
+    /// let field = IgtlActuator::<4>::connect(LinkSettings::new("127.0.0.1:18944".parse()?, "Field"))?;
+    /// let clock = field.lock_step_clock(sync.clone());
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn lock_step_clock(&self, sync: LockStepSync) -> LockStepClock {
+        LockStepClock::new(Arc::clone(&self.link), sync)
+    }
+
+    fn with_link<T>(
+        &self,
+        f: impl FnOnce(&mut CommandLink) -> Result<T, IoError>,
+    ) -> Result<T, IoError> {
+        let mut link = self.link.lock().map_err(|_| IoError::Link {
+            device: self.name.clone(),
+            message: "the link's lock was poisoned by a panic".into(),
+        })?;
+        f(&mut link)
     }
 
     /// Makes `safe_stop` hold the first `k` components at their last commanded value and zero
@@ -162,10 +205,54 @@ impl<const NU: usize> IgtlActuator<NU> {
     pub fn counts_handle(&self) -> Arc<ReplyCounts> {
         Arc::clone(&self.counts)
     }
+}
+
+impl CommandLink {
+    /// The device's name and the link's reply timeout.
+    pub(crate) fn identity(&self) -> (String, Duration) {
+        (self.settings.device.clone(), self.settings.timeout)
+    }
+
+    /// Sends `message` as the command of time `t` and waits for its STATUS until the link's
+    /// timeout: a lost link is not reconnected here (only a stop reconnects).
+    pub(crate) fn command(&mut self, t: f64, message: &Message) -> Result<(), IoError> {
+        if self.conn.is_none() {
+            return Err(IoError::Link {
+                device: self.settings.device.clone(),
+                message: "the link was lost; only safe_stop reconnects".into(),
+            });
+        }
+        self.last_t = self.last_t.max(t);
+        let id = self.next_id(t);
+        let deadline = Instant::now() + self.settings.timeout;
+        self.exchange(id, message, deadline)
+            .map_err(|f| self.io_error(f))
+    }
+
+    /// The stop: `zeros`, then `STOP` whatever became of them, each delivered on a
+    /// reconnected link if need be; the zeros may take half of `stop_within`, STOP has the
+    /// rest. Records whether STOP was acknowledged; the first failure is returned.
+    fn stop(&mut self, zeros: &Message) -> Result<(), IoError> {
+        self.counts
+            .stop_acknowledged
+            .store(false, Ordering::Relaxed);
+        let within = self.settings.stop_within.max(Duration::from_millis(2));
+        let start = Instant::now();
+        let zeroed = self.deliver(zeros, start + within / 2);
+        let stop = Message::String {
+            encoding: 3,
+            text: "STOP".into(),
+        };
+        let stopped = self.deliver(&stop, start + within);
+        self.counts
+            .stop_acknowledged
+            .store(stopped.is_ok(), Ordering::Relaxed);
+        zeroed.and(stopped)
+    }
 
     /// The next identity: the stamp of `t`, or one tick after the last identity when that is
     /// not later.
-    fn next_id(&mut self, t: f64) -> u64 {
+    pub(crate) fn next_id(&mut self, t: f64) -> u64 {
         let id = Timestamp::from_seconds(t + self.settings.time_origin_s)
             .to_bits()
             .max(self.last_id.saturating_add(1));
@@ -182,7 +269,12 @@ impl<const NU: usize> IgtlActuator<NU> {
     }
 
     /// Sends `message` as command `id` and waits, until `deadline`, for its STATUS.
-    fn exchange(&mut self, id: u64, message: &Message, deadline: Instant) -> Result<(), Failure> {
+    pub(crate) fn exchange(
+        &mut self,
+        id: u64,
+        message: &Message,
+        deadline: Instant,
+    ) -> Result<(), Failure> {
         let name = &self.settings.device;
         let Some(conn) = self.conn.as_mut() else {
             return Err(Failure::Link("not connected".into()));
@@ -238,7 +330,7 @@ impl<const NU: usize> IgtlActuator<NU> {
         }
     }
 
-    fn io_error(&self, failure: Failure) -> IoError {
+    pub(crate) fn io_error(&self, failure: Failure) -> IoError {
         let device = self.settings.device.clone();
         match failure {
             Failure::Refused(why) => IoError::Refused { device, why },
@@ -249,7 +341,7 @@ impl<const NU: usize> IgtlActuator<NU> {
 
     /// Delivers `message` before `deadline`, reconnecting a lost link and trying again with a
     /// new identity; a refusal is an answer and is not retried.
-    fn deliver(&mut self, message: &Message, deadline: Instant) -> Result<(), IoError> {
+    pub(crate) fn deliver(&mut self, message: &Message, deadline: Instant) -> Result<(), IoError> {
         let mut last = Failure::Link("no time left to deliver it".into());
         while Instant::now() < deadline {
             if self.conn.is_none() {
@@ -279,32 +371,23 @@ impl<const NU: usize> IgtlActuator<NU> {
 
 impl<const NU: usize> Actuator<NU> for IgtlActuator<NU> {
     fn command(&mut self, u: &SVector<f64, NU>) -> Result<(), IoError> {
-        self.command_at(self.last_t, u)
+        let t = self.with_link(|link| Ok(link.last_t))?;
+        self.command_at(t, u)
     }
 
     fn command_at(&mut self, t: f64, u: &SVector<f64, NU>) -> Result<(), IoError> {
         if u.iter().any(|v| !v.is_finite()) {
             return Err(IoError::Refused {
-                device: self.settings.device.clone(),
+                device: self.name.clone(),
                 why: format!("non-finite command {:?}", u.as_slice()),
             });
         }
-        if self.conn.is_none() {
-            return Err(IoError::Link {
-                device: self.settings.device.clone(),
-                message: "the link was lost; only safe_stop reconnects".into(),
-            });
-        }
-        self.last_t = self.last_t.max(t);
         let message = Message::Sensor(SensorData {
             status: 0,
             unit: 0,
             data: u.iter().copied().collect(),
         });
-        let id = self.next_id(t);
-        let deadline = Instant::now() + self.settings.timeout;
-        self.exchange(id, &message, deadline)
-            .map_err(|f| self.io_error(f))?;
+        self.with_link(|link| link.command(t, &message))?;
         self.last = Some(*u);
         Ok(())
     }
@@ -313,9 +396,6 @@ impl<const NU: usize> Actuator<NU> for IgtlActuator<NU> {
         self.counts
             .stop_acknowledged
             .store(false, Ordering::Relaxed);
-        // the zeros may take half the time; STOP has the rest, however the zeros fared
-        let within = self.settings.stop_within.max(Duration::from_millis(2));
-        let start = Instant::now();
         let last = self.last.unwrap_or_else(SVector::zeros);
         let zeros = Message::Sensor(SensorData {
             status: 0,
@@ -324,20 +404,10 @@ impl<const NU: usize> Actuator<NU> for IgtlActuator<NU> {
                 .map(|i| if i < self.hold_on_stop { last[i] } else { 0.0 })
                 .collect(),
         });
-        // STOP goes out even when the zeros are refused or lost; the first failure is reported
-        let zeroed = self.deliver(&zeros, start + within / 2);
-        let stop = Message::String {
-            encoding: 3,
-            text: "STOP".into(),
-        };
-        let stopped = self.deliver(&stop, start + within);
-        self.counts
-            .stop_acknowledged
-            .store(stopped.is_ok(), Ordering::Relaxed);
-        zeroed.and(stopped)
+        self.with_link(|link| link.stop(&zeros))
     }
 
     fn name(&self) -> &str {
-        &self.settings.device
+        &self.name
     }
 }

@@ -2,6 +2,7 @@
 //! that takes SENSOR commands and answers STATUS as an [`Actuator`], and the stream of the
 //! estimated tip, the target and the planned path that 3D Slicer shows.
 
+use std::cell::RefCell;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -14,6 +15,7 @@ use steer_framework::{IoError, Sensor, Stamped};
 
 use super::error::IgtlError;
 use super::link::{Backoff, IgtlConnection, Received, connect};
+use super::lock_step::{CLOCK_DEVICE, LockStepSync};
 use super::messages::{Message, PointElement, Transform};
 use super::wire::Timestamp;
 
@@ -94,6 +96,8 @@ pub struct LinkSettings {
     /// How long an actuator's `safe_stop` may take in all, reconnections included, to have its
     /// STOP acknowledged (docs/rig-protocol.md).
     pub stop_within: Duration,
+    /// A sensor on a lock-step simulator's link notes its marks here (`None`: the wall clock).
+    pub lock_step: Option<LockStepSync>,
 }
 
 impl LinkSettings {
@@ -110,6 +114,7 @@ impl LinkSettings {
             time_origin_s: 0.0,
             timeout: Duration::from_millis(100),
             stop_within: Duration::from_secs(5),
+            lock_step: None,
         }
     }
 }
@@ -168,6 +173,8 @@ pub enum Convert {
 pub struct IgtlSensor<const NY: usize> {
     name: String,
     readings: Receiver<Reading>,
+    /// A reading taken off the queue to tell its stamp ([`Sensor::next_stamp`]), not yet polled.
+    peeked: RefCell<Option<Reading>>,
     stop: Arc<AtomicBool>,
     counts: Arc<LinkCounts>,
     timeout: Duration,
@@ -232,6 +239,10 @@ impl<const NY: usize> IgtlSensor<NY> {
         mut convert: impl FnMut(&Received) -> Convert + Send + 'static,
     ) -> Result<Self, IgtlError> {
         let first = connect(settings.address, &settings.backoff)?;
+        let lock_step = settings
+            .lock_step
+            .as_ref()
+            .map(|sync| (sync.clone(), sync.register()));
         let (tx, rx) = channel();
         let stop = Arc::new(AtomicBool::new(false));
         let counts = Arc::new(LinkCounts::default());
@@ -256,6 +267,15 @@ impl<const NY: usize> IgtlSensor<NY> {
                         continue;
                     }
                     match c.receive() {
+                        Ok(got) if got.header.device == CLOCK_DEVICE => {
+                            // a lock-step mark: every frame before it has been queued
+                            if let (Some((sync, slot)), Message::String { text, .. }) =
+                                (&lock_step, &got.message)
+                                && let Ok(t) = text.trim().parse::<f64>()
+                            {
+                                sync.mark(*slot, t - s.time_origin_s);
+                            }
+                        }
                         Ok(got) => match convert(&got) {
                             Convert::Reading(value) => {
                                 let t = got.header.timestamp.to_seconds() - s.time_origin_s;
@@ -280,6 +300,7 @@ impl<const NY: usize> IgtlSensor<NY> {
         Ok(Self {
             name: settings.device,
             readings: rx,
+            peeked: RefCell::new(None),
             stop,
             counts,
             timeout: settings.timeout,
@@ -331,6 +352,9 @@ impl<const NY: usize> Drop for IgtlSensor<NY> {
 
 impl<const NY: usize> Sensor<NY> for IgtlSensor<NY> {
     fn read(&mut self) -> Result<Stamped<SVector<f64, NY>>, IoError> {
+        if let Some(r) = self.peeked.get_mut().take() {
+            return Ok(Self::to_stamped(r));
+        }
         match self.readings.recv_timeout(self.timeout) {
             Ok(r) => Ok(Self::to_stamped(r)),
             Err(RecvTimeoutError::Timeout) => Err(IoError::Timeout {
@@ -348,7 +372,20 @@ impl<const NY: usize> Sensor<NY> for IgtlSensor<NY> {
         &self.name
     }
 
+    /// The stamp of the first reading that has arrived, if any (on a lock-step link, every
+    /// reading up to the released time has arrived).
+    fn next_stamp(&self) -> Option<f64> {
+        let mut peeked = self.peeked.borrow_mut();
+        if peeked.is_none() {
+            *peeked = self.readings.try_recv().ok();
+        }
+        peeked.as_ref().map(|r| r.t)
+    }
+
     fn poll(&mut self, _now: f64) -> Result<Option<Stamped<SVector<f64, NY>>>, IoError> {
+        if let Some(r) = self.peeked.get_mut().take() {
+            return Ok(Some(Self::to_stamped(r)));
+        }
         match self.readings.try_recv() {
             Ok(r) => Ok(Some(Self::to_stamped(r))),
             Err(TryRecvError::Empty) => Ok(None),

@@ -182,6 +182,45 @@ impl IgtlConnection {
         )
     }
 
+    /// Sends a frame already encoded (by [`write_frame`] into a buffer): one encoding for many
+    /// peers, or bytes a test wants on the wire as they are.
+    ///
+    /// # Errors
+    /// [`IgtlError::Io`].
+    ///
+    /// # Example
+    /// ```
+    /// use steer_adapters::igtl::{connect, write_frame, IgtlServer, Message, Status, Timestamp};
+    /// let server = IgtlServer::bind("127.0.0.1:0")?;
+    /// let mut c = connect(server.local_addr()?, &Default::default())?;
+    /// let mut peer = server.accept()?;
+    /// let m = Message::Status(Status::ok("ready"));
+    /// let mut bytes = Vec::new();
+    /// write_frame(&mut bytes, m.kind(), "Stage", Timestamp::default(), &m.encode()?)?;
+    /// c.send_encoded(&bytes)?;
+    /// assert_eq!(peer.receive()?.message, m);
+    /// # Ok::<(), steer_adapters::igtl::IgtlError>(())
+    /// ```
+    pub fn send_encoded(&mut self, frame: &[u8]) -> Result<(), IgtlError> {
+        use std::io::Write as _;
+        self.stream.write_all(frame)?;
+        Ok(())
+    }
+
+    /// Closes both directions of the socket (every handle on it): the peer sees the link end.
+    ///
+    /// # Example
+    /// ```
+    /// let server = steer_adapters::igtl::IgtlServer::bind("127.0.0.1:0")?;
+    /// let mut c = steer_adapters::igtl::connect(server.local_addr()?, &Default::default())?;
+    /// server.accept()?.shutdown();
+    /// assert!(c.receive().is_err());
+    /// # Ok::<(), steer_adapters::igtl::IgtlError>(())
+    /// ```
+    pub fn shutdown(&self) {
+        let _ = self.stream.shutdown(std::net::Shutdown::Both);
+    }
+
     /// Waits for the next message: a whole frame within the read timeout, if one is set (one
     /// deadline for the frame, however its bytes arrive). A timeout keeps what part of a frame
     /// has arrived, so the next call resumes it.

@@ -42,11 +42,22 @@ impl Timestamp {
         if !(t.is_finite() && t > 0.0) {
             return Self::default();
         }
-        let whole = t.floor().min(f64::from(u32::MAX));
-        let nanos = ((t - whole) * 1e9).round().min(999_999_999.0) as u32;
+        let mut whole = t.floor();
+        let mut nanos = ((t - whole) * 1e9).round();
+        if nanos >= 1e9 {
+            // 59.99999999999 s is 60 s to the nanosecond, not 59.999999999 s
+            whole += 1.0;
+            nanos = 0.0;
+        }
+        if whole > f64::from(u32::MAX) {
+            return Self {
+                seconds: u32::MAX,
+                fraction: nanos_to_fraction(999_999_999),
+            };
+        }
         Self {
             seconds: whole as u32,
-            fraction: nanos_to_fraction(nanos),
+            fraction: nanos_to_fraction(nanos as u32),
         }
     }
 

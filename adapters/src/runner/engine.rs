@@ -9,6 +9,7 @@ use nalgebra::SVector;
 use serde::Serialize;
 use steer_framework::{Actuator, IoError, Sensor, Stamped};
 
+use super::clock::SharedClock;
 use super::error::RunError;
 use super::log::{LogEntry, Rejection, RunLog};
 use super::ports::{ActuatorPort, SensorPort, TypedActuator, TypedSensor};
@@ -257,6 +258,7 @@ pub struct Runner<'a, const NU: usize> {
     settings: RunSettings,
     sensors: Vec<SensorSlot<'a>>,
     actuators: Vec<Box<dyn ActuatorPort + 'a>>,
+    clock: Option<Box<dyn SharedClock + 'a>>,
 }
 
 impl<'a, const NU: usize> Runner<'a, NU> {
@@ -273,7 +275,48 @@ impl<'a, const NU: usize> Runner<'a, NU> {
             settings,
             sensors: Vec::new(),
             actuators: Vec::new(),
+            clock: None,
         })
+    }
+
+    /// Shares the run's simulated clock with the devices (a simulator in lock step over a
+    /// link): before the clock moves on to a control slot, every reading up to it is released
+    /// ([`SharedClock::release`]; the slot's own instant included when readings come first).
+    /// Only a run in [`Pacing::Simulated`] takes one; its figures then do not depend on how fast
+    /// either end runs.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::SVector;
+    /// use steer_adapters::{BoxError, ClosedLoop, LogEntry, RunSettings, Runner, SharedClock};
+    /// use steer_framework::{Actuator, IoError, Stamped};
+    /// struct Asked(std::rc::Rc<std::cell::RefCell<Vec<f64>>>);
+    /// impl SharedClock for Asked {
+    ///     fn release(&mut self, until: f64, _: bool) -> Result<(), IoError> { self.0.borrow_mut().push(until); Ok(()) }
+    /// }
+    /// struct Idle;
+    /// impl Actuator<1> for Idle {
+    ///     fn command(&mut self, _: &SVector<f64, 1>) -> Result<(), IoError> { Ok(()) }
+    ///     fn safe_stop(&mut self) -> Result<(), IoError> { Ok(()) }
+    /// }
+    /// struct Zero;
+    /// impl ClosedLoop<1> for Zero {
+    ///     type Record = ();
+    ///     fn measure(&mut self, _: usize, _: &Stamped<&[f64]>) -> Result<(), BoxError> { Ok(()) }
+    ///     fn control(&mut self, _: f64) -> Result<(SVector<f64, 1>, ()), BoxError> { Ok((SVector::zeros(), ())) }
+    /// }
+    /// let asked = std::rc::Rc::new(std::cell::RefCell::new(Vec::new()));
+    /// let mut runner = Runner::<1>::new(RunSettings::simulated(0.5, 1.0))?
+    ///     .with_actuator(Idle)
+    ///     .with_shared_clock(Asked(asked.clone()));
+    /// runner.run(&mut Zero, &mut |_: &LogEntry<'_, ()>| Ok(()))?;
+    /// assert_eq!(*asked.borrow(), [0.5, 1.0]);
+    /// # Ok::<(), steer_adapters::RunError>(())
+    /// ```
+    #[must_use]
+    pub fn with_shared_clock(mut self, clock: impl SharedClock + 'a) -> Self {
+        self.clock = Some(Box::new(clock));
+        self
     }
 
     /// Adds a sensor; its readings reach [`ClosedLoop::measure`] with its index (the order of
@@ -371,6 +414,11 @@ impl<'a, const NU: usize> Runner<'a, NU> {
         app: &mut L,
         log: &mut dyn RunLog<L::Record>,
     ) -> Result<RunSummary, RunError> {
+        if self.clock.is_some() && self.settings.pacing != Pacing::Simulated {
+            return Err(RunError::Settings(
+                "a shared clock runs in simulated time: the devices release readings when asked, not on the wall clock".into(),
+            ));
+        }
         let dims: usize = self.actuators.iter().map(|a| a.dim()).sum();
         if self.actuators.is_empty() || dims != NU {
             return Err(RunError::Settings(format!(
@@ -479,6 +527,9 @@ impl<'a, const NU: usize> Runner<'a, NU> {
         };
         let mut next_control = 0.0;
         let mut estimator_t = f64::NEG_INFINITY;
+        // how far the shared clock has released readings, and whether the last instant's too
+        let mut released = f64::NEG_INFINITY;
+        let mut last_released = false;
         loop {
             let now = clock.now();
             progress.t = now;
@@ -522,7 +573,23 @@ impl<'a, const NU: usize> Runner<'a, NU> {
                     summary.control_steps += 1;
                 }
             }
-            // the run ends once nothing more is due at or before the duration's instant
+            // the run ends once nothing more is due at or before the duration's instant; a
+            // shared clock that released up to the last slot's instant but not at it (control
+            // first) releases that instant's readings too, as a run in process takes them
+            if now >= duration - EPS
+                && slot_order == SlotOrder::ControlFirst
+                && !last_released
+                && let Some(clock) = self.clock.as_mut()
+            {
+                progress.stage = "clock";
+                clock.release(now, true).map_err(|source| RunError::Io {
+                    stage: "clock",
+                    device: "shared clock".into(),
+                    t: now,
+                    source,
+                })?;
+                last_released = true;
+            }
             if now >= duration - EPS && !self.due_now(now) {
                 return Ok(self.finish(summary, RunEnd::Duration, now));
             }
@@ -541,6 +608,21 @@ impl<'a, const NU: usize> Runner<'a, NU> {
             let horizon = next_control;
             match pacing {
                 Pacing::Simulated => {
+                    if horizon > released
+                        && let Some(clock) = self.clock.as_mut()
+                    {
+                        progress.stage = "clock";
+                        let inclusive = slot_order == SlotOrder::ReadingsFirst;
+                        clock
+                            .release(horizon, inclusive)
+                            .map_err(|source| RunError::Io {
+                                stage: "clock",
+                                device: "shared clock".into(),
+                                t: now,
+                                source,
+                            })?;
+                        released = horizon;
+                    }
                     if let Some((i, t)) = self.next_due(now, horizon) {
                         clock.advance_to(t);
                         let at = clock.now();

@@ -19,7 +19,7 @@ pub enum RunError {
     /// A device failed.
     #[error("{device}: device failure during {stage} at t = {t} s: {source}")]
     Io {
-        /// `read` or `command`.
+        /// `read`, `command` or `clock`.
         stage: &'static str,
         /// The device's name.
         device: String,

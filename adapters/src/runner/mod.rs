@@ -3,12 +3,14 @@
 //! reading, logs every step as it happens ([`RunLog`], [`JsonLinesLog`]), and stops the
 //! actuators on every exit path.
 
+mod clock;
 mod engine;
 mod error;
 mod log;
 mod ports;
 mod settings;
 
+pub use clock::SharedClock;
 pub use engine::{BoxError, ClosedLoop, RunEnd, RunSummary, Runner, SensorCounts};
 pub use error::RunError;
 pub use log::{JsonLinesLog, LogEntry, Rejection, RunLog};

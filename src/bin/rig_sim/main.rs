@@ -68,6 +68,9 @@ struct Cli {
     /// Fault: the device refuses STOP (a failing safe stop).
     #[arg(long)]
     refuse_stop: bool,
+    /// Publish no true tip (`TrueTip`), as a real rig: the client then has no error to report.
+    #[arg(long)]
+    no_true_tip: bool,
     /// Write what it did as JSON here (`-` = stdout).
     #[arg(long)]
     json: Option<PathBuf>,
@@ -118,6 +121,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         },
         refuse_after: cli.refuse_after,
         refuse_stop: cli.refuse_stop,
+        hide_true_tip: cli.no_true_tip,
     };
     let report = serve_rig(&rig, start, duration, faults, &AtomicBool::new(false), None)?;
     eprintln!(

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 use steer_adapters::camera::StereoStream;
-use steer_adapters::igtl::{Extract, IgtlActuator, IgtlSensor};
+use steer_adapters::igtl::{Extract, IgtlActuator, IgtlSensor, LockStepSync};
 use steer_adapters::{LogEntry, Runner, SlotOrder};
 
 use super::outcome::{RigLinkReport, rig_outcome};
@@ -135,6 +135,7 @@ pub fn run_catheter_track_rig(
     let fail = |e: &dyn std::fmt::Display| StudyError::Config(format!("rig: {e}"));
     rig.require(RigPlant::Catheter)?;
     let address = rig.address()?;
+    let sync = LockStepSync::new();
     let (tip, tip_source) = match (&rig.cameras, rig.camera_models()?) {
         (Some(c), Some((left, right))) => {
             let cameras: std::net::SocketAddr = c.address.parse().map_err(|e| fail(&e))?;
@@ -143,13 +144,13 @@ pub fn run_catheter_track_rig(
                 ..StereoStream::new(left, right, &c.left.device, &c.right.device)
             };
             let sensor = stream
-                .connect(rig.link_to(cameras, "stereo camera", true))
+                .connect(rig.sensor_link(cameras, "stereo camera", true, &sync))
                 .map_err(|e| fail(&e))?;
             (sensor, "cameras")
         }
         _ => (
             IgtlSensor::<3>::connect(
-                rig.link_to(address, &rig.tracker.device, true),
+                rig.sensor_link(address, &rig.tracker.device, true, &sync),
                 Extract::Position,
             )
             .map_err(|e| fail(&e))?,
@@ -157,7 +158,7 @@ pub fn run_catheter_track_rig(
         ),
     };
     let truth = IgtlSensor::<3>::connect(
-        rig.link_to(address, TRUE_TIP_DEVICE, false),
+        rig.sensor_link(address, TRUE_TIP_DEVICE, false, &sync),
         Extract::Position,
     )
     .map_err(|e| fail(&e))?;
@@ -171,12 +172,19 @@ pub fn run_catheter_track_rig(
     run.slot_order = SlotOrder::ControlFirst;
     let wall = Instant::now();
     let counts = tip.counts_handle();
-    let result = Runner::<4>::new(run)
+    let clock = rig
+        .simulation
+        .lock_step
+        .then(|| field.lock_step_clock(sync.clone()));
+    let mut runner = Runner::<4>::new(run)
         .map_err(|e| fail(&e))?
         .with_sensor(tip)
         .with_monitor(truth)
-        .with_actuator(field)
-        .run(&mut app, &mut |_: &LogEntry<'_, ()>| Ok(()));
+        .with_actuator(field);
+    if let Some(clock) = clock {
+        runner = runner.with_shared_clock(clock);
+    }
+    let result = runner.run(&mut app, &mut |_: &LogEntry<'_, ()>| Ok(()));
     let (summary, link) = rig_outcome(result, &field_counts)?;
     let track = app.report();
     Ok(CatheterRigReport {

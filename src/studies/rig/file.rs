@@ -55,14 +55,33 @@ pub struct RigField {
     /// Shortest and longest free length, m (a catheter rig; default 20–100 mm).
     #[serde(default)]
     pub length_limits_m: Option<[f64; 2]>,
-    /// How long a command may wait for its STATUS, ms.
+    /// How long a command may wait for its STATUS, ms (one deadline for the whole reply;
+    /// 1–60000).
     #[serde(default = "default_reply_ms")]
     pub reply_timeout_ms: u64,
+    /// How long the device may hear nothing from its commanding client before it zeroes the
+    /// field on its own, ms (`rig-sim`'s watchdog on the wall clock; 10–60000).
+    #[serde(default = "default_watchdog_ms")]
+    pub watchdog_ms: u64,
 }
 
 fn default_reply_ms() -> u64 {
     200
 }
+
+fn default_watchdog_ms() -> u64 {
+    1000
+}
+
+/// The fastest tracker a rig file may declare, Hz: a faster one would flood the link and the
+/// estimator (a control period's readings are all filtered).
+pub const MAX_TRACKER_RATE_HZ: f64 = 1000.0;
+/// The largest speed-up of a simulated rig: past it a millisecond of link latency is more than
+/// a tenth of a second of the plant's time.
+pub const MAX_SPEED_UP: f64 = 100.0;
+/// The widest and tallest camera image a rig file may declare, px (its frames are rendered
+/// and sent whole).
+pub const MAX_CAMERA_PX: u32 = 4096;
 
 /// What the rig carries.
 ///
@@ -93,6 +112,11 @@ pub struct RigSimulation {
     /// Seed of the simulated tracker and camera noise.
     #[serde(default)]
     pub seed: u64,
+    /// Run the simulator and the client on one simulated clock that the client advances over
+    /// the link (docs/rig-protocol.md, "Lock step"): the run's figures are the same on any
+    /// machine and load, and `speed_up` does not apply. Off for a real rig.
+    #[serde(default)]
+    pub lock_step: bool,
 }
 
 fn default_speed_up() -> f64 {
@@ -214,8 +238,13 @@ fn default_simulation() -> RigSimulation {
         plant: RigPlant::Needle,
         speed_up: 1.0,
         seed: 0,
+        lock_step: false,
     }
 }
+
+/// The deadline of every exchange with a lock-step simulator, wall time: long enough for the
+/// busiest machine, short enough that a simulator that has gone is noticed.
+const LOCK_STEP_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(30);
 
 /// The catheter's free length limits when the rig file names none, m.
 pub const DEFAULT_LENGTH_LIMITS_M: [f64; 2] = [0.02, 0.1];
@@ -268,10 +297,22 @@ impl RigFile {
                 self.link.address
             ));
         }
-        if !positive(self.tracker.rate_hz) {
+        if !(positive(self.tracker.rate_hz) && self.tracker.rate_hz <= MAX_TRACKER_RATE_HZ) {
             return Err(format!(
-                "tracker.rate_hz = {} must be > 0",
+                "tracker.rate_hz = {} must be > 0 and at most {MAX_TRACKER_RATE_HZ} Hz",
                 self.tracker.rate_hz
+            ));
+        }
+        if !(1..=60_000).contains(&self.field.reply_timeout_ms) {
+            return Err(format!(
+                "field.reply_timeout_ms = {} must be 1–60000 ms",
+                self.field.reply_timeout_ms
+            ));
+        }
+        if !(10..=60_000).contains(&self.field.watchdog_ms) {
+            return Err(format!(
+                "field.watchdog_ms = {} must be 10–60000 ms",
+                self.field.watchdog_ms
             ));
         }
         if !self.tracker.time_origin_s.is_finite() {
@@ -310,9 +351,9 @@ impl RigFile {
                 );
             }
         }
-        if !positive(self.simulation.speed_up) {
+        if !(positive(self.simulation.speed_up) && self.simulation.speed_up <= MAX_SPEED_UP) {
             return Err(format!(
-                "simulation.speed_up = {} must be > 0",
+                "simulation.speed_up = {} must be > 0 and at most {MAX_SPEED_UP}",
                 self.simulation.speed_up
             ));
         }
@@ -352,9 +393,16 @@ impl RigFile {
             devices.push(("cameras.right", &c.right.device));
         }
         for (k, (what, device)) in devices.iter().enumerate() {
-            if device.is_empty() || device.len() > 20 || *device == TRUE_TIP_DEVICE {
+            let reserved = [TRUE_TIP_DEVICE, steer_adapters::igtl::CLOCK_DEVICE];
+            if device.is_empty()
+                || device.len() > 20
+                || device.contains('\0')
+                || reserved.contains(&device.as_str())
+            {
                 return Err(format!(
-                    "{what}.device \"{device}\" must be 1–20 bytes and not \"{TRUE_TIP_DEVICE}\""
+                    "{what}.device \"{}\" must be 1–20 bytes without NUL and not \"{TRUE_TIP_DEVICE}\" or \"{}\"",
+                    device.escape_debug(),
+                    steer_adapters::igtl::CLOCK_DEVICE
                 ));
             }
             if let Some((other, _)) = devices[..k].iter().find(|(_, d)| d == device) {
@@ -380,6 +428,22 @@ impl RigFile {
         )))
     }
 
+    /// A sensor's link to `device` at `address` ([`RigFile::link_to`]) that notes a lock-step
+    /// rig's marks in `sync` (when the rig runs in lock step).
+    pub(crate) fn sensor_link(
+        &self,
+        address: std::net::SocketAddr,
+        device: &str,
+        tracker_clock: bool,
+        sync: &steer_adapters::igtl::LockStepSync,
+    ) -> steer_adapters::igtl::LinkSettings {
+        let mut s = self.link_to(address, device, tracker_clock);
+        if self.simulation.lock_step {
+            s.lock_step = Some(sync.clone());
+        }
+        s
+    }
+
     /// How a client reaches `device` at `address`: the rig's reply timeout, and the tracker's
     /// time origin for a device on the tracker's clock.
     pub(crate) fn link_to(
@@ -390,6 +454,12 @@ impl RigFile {
     ) -> steer_adapters::igtl::LinkSettings {
         let mut s = steer_adapters::igtl::LinkSettings::new(address, device);
         s.timeout = std::time::Duration::from_millis(self.field.reply_timeout_ms);
+        if self.simulation.lock_step {
+            // in lock step the time is simulated: a deadline only catches a peer that is gone,
+            // and must hold on the busiest machine
+            s.timeout = LOCK_STEP_TIMEOUT;
+            s.stop_within = LOCK_STEP_TIMEOUT;
+        }
         if tracker_clock {
             s.time_origin_s = self.tracker.time_origin_s;
         }
@@ -404,6 +474,10 @@ impl RigFile {
         control_period: f64,
         duration: f64,
     ) -> steer_adapters::RunSettings {
+        if self.simulation.lock_step {
+            // simulated time shared with the rig: the runner's default rules, in its seconds
+            return steer_adapters::RunSettings::simulated(control_period, duration);
+        }
         let speed_up = self.simulation.speed_up;
         let mut run = steer_adapters::RunSettings::wall_clock(control_period, duration);
         run.pacing = steer_adapters::Pacing::WallClock {
@@ -481,6 +555,15 @@ impl RigFile {
             )
             .map_err(|e| StudyError::Config(format!("cameras: {e}")))
         };
-        Ok(Some((model(&c.left)?, model(&c.right)?)))
+        let (left, right) = (model(&c.left)?, model(&c.right)?);
+        for (side, cam) in [("left", &left), ("right", &right)] {
+            if cam.width > MAX_CAMERA_PX || cam.height > MAX_CAMERA_PX {
+                return Err(StudyError::Config(format!(
+                    "cameras.{side}: {} × {} px is over the {MAX_CAMERA_PX} × {MAX_CAMERA_PX} px a rig's camera may have",
+                    cam.width, cam.height
+                )));
+            }
+        }
+        Ok(Some((left, right)))
     }
 }

@@ -6,12 +6,13 @@ mod catheter;
 mod file;
 mod needle;
 mod outcome;
+mod server;
 mod sim;
 
 pub use catheter::{CatheterRigReport, catheter_rig_config, run_catheter_track_rig};
 pub use file::{
-    DEFAULT_LENGTH_LIMITS_M, RigCamera, RigCameras, RigEmns, RigField, RigFile, RigLink, RigPlant,
-    RigSimulation, RigTracker,
+    DEFAULT_LENGTH_LIMITS_M, MAX_CAMERA_PX, MAX_SPEED_UP, MAX_TRACKER_RATE_HZ, RigCamera,
+    RigCameras, RigEmns, RigField, RigFile, RigLink, RigPlant, RigSimulation, RigTracker,
 };
 pub use needle::{RigTrackReport, needle_rig_scenario, run_track_rig};
 pub use outcome::{RigFailure, RigLinkReport};

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use nalgebra::SVector;
 use serde::Serialize;
-use steer_adapters::igtl::{Extract, IgtlActuator, IgtlSensor, SlicerStream};
+use steer_adapters::igtl::{Extract, IgtlActuator, IgtlSensor, LockStepSync, SlicerStream};
 use steer_adapters::{LogEntry, Runner};
 use steer_controllers::paths::Path;
 
@@ -79,14 +79,17 @@ pub fn run_track_rig(
     let config = |e: &dyn std::fmt::Display| StudyError::Config(format!("rig: {e}"));
     rig.require(RigPlant::Needle)?;
     let address = rig.address()?;
+    let sync = LockStepSync::new();
     let camera = IgtlSensor::<6>::connect(
-        rig.link_to(address, &rig.tracker.device, true),
+        rig.sensor_link(address, &rig.tracker.device, true, &sync),
         Extract::Pose,
     )
     .map_err(|e| config(&e))?;
-    let truth =
-        IgtlSensor::<6>::connect(rig.link_to(address, TRUE_TIP_DEVICE, false), Extract::Pose)
-            .map_err(|e| config(&e))?;
+    let truth = IgtlSensor::<6>::connect(
+        rig.sensor_link(address, TRUE_TIP_DEVICE, false, &sync),
+        Extract::Pose,
+    )
+    .map_err(|e| config(&e))?;
     let field = IgtlActuator::<4>::connect(rig.link_to(address, &rig.field.device, false))
         .map_err(|e| config(&e))?;
     let field_counts = field.counts_handle();
@@ -122,29 +125,36 @@ pub fn run_track_rig(
     let mut steps = Vec::new();
     let mut slicer_failures = 0usize;
     let wall = Instant::now();
-    let result = Runner::<4>::new(run)
+    let clock = rig
+        .simulation
+        .lock_step
+        .then(|| field.lock_step_clock(sync.clone()));
+    let mut runner = Runner::<4>::new(run)
         .map_err(|e| config(&e))?
         .with_sensor(camera)
         .with_monitor(truth)
-        .with_actuator(field)
-        .run(&mut app, &mut |e: &LogEntry<
-            '_,
-            (TrackStep, Option<[f64; 3]>),
-        >| {
-            if let LogEntry::Step { t, record, .. } = e {
-                steps.push((*t, record.0, record.1));
-                // the display is not part of the loop: a failed frame is counted, not fatal
-                if let Some(s) = view.as_mut() {
-                    let step = &record.0;
-                    if s.tip(*t, step.estimate, step.estimate_heading).is_err()
-                        || s.target(*t, step.target).is_err()
-                    {
-                        slicer_failures += 1;
-                    }
+        .with_actuator(field);
+    if let Some(clock) = clock {
+        runner = runner.with_shared_clock(clock);
+    }
+    let result = runner.run(&mut app, &mut |e: &LogEntry<
+        '_,
+        (TrackStep, Option<[f64; 3]>),
+    >| {
+        if let LogEntry::Step { t, record, .. } = e {
+            steps.push((*t, record.0, record.1));
+            // the display is not part of the loop: a failed frame is counted, not fatal
+            if let Some(s) = view.as_mut() {
+                let step = &record.0;
+                if s.tip(*t, step.estimate, step.estimate_heading).is_err()
+                    || s.target(*t, step.target).is_err()
+                {
+                    slicer_failures += 1;
                 }
             }
-            Ok(())
-        });
+        }
+        Ok(())
+    });
     let (summary, link) = rig_outcome(result, &field_counts)?;
     let errors: Vec<f64> = steps
         .iter()

@@ -7,19 +7,20 @@ use std::collections::VecDeque;
 use std::rc::Rc;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::mpsc::{Sender, channel};
 use std::time::{Duration, Instant};
 
 use nalgebra::{SVector, Vector3};
 use serde::Serialize;
 use steer_adapters::camera::{PinholeCamera, RenderSettings, render_needle};
 use steer_adapters::igtl::{
-    IgtlConnection, IgtlServer, Image, MM_PER_M, Message, Status, Timestamp, Transform,
+    CLOCK_DEVICE, IgtlServer, Image, MM_PER_M, Message, Status, Timestamp, Transform,
 };
 use steer_adapters::{FaultySensor, SensorFaults, SimulatedPlant};
 use steer_framework::{Actuator, IoError, Plant, Sensor, Stamped};
 use steer_plants::{FullState, TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};
 
+use super::server::{Clients, Incoming, encode};
 use super::{RigFile, RigPlant, TRUE_TIP_DEVICE, catheter_rig_config};
 use crate::studies::catheter_emns::emns_truth;
 use crate::studies::catheter_track::{CatheterRig, CatheterTruth, UniformTruth};
@@ -38,7 +39,7 @@ use crate::studies::{
 ///     tracker: SensorFaults { disconnect_at: Some(10.0), ..Default::default() },
 ///     ..Default::default()
 /// };
-/// assert_eq!((f.refuse_after, f.refuse_stop), (None, false));
+/// assert_eq!((f.refuse_after, f.refuse_stop, f.hide_true_tip), (None, false, false));
 /// ```
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct RigFaults {
@@ -50,6 +51,8 @@ pub struct RigFaults {
     pub refuse_after: Option<usize>,
     /// The device refuses `STOP` (a failing safe stop).
     pub refuse_stop: bool,
+    /// Publish no true tip, as a real rig (whose tip only the tracker sees).
+    pub hide_true_tip: bool,
 }
 
 /// What a rig simulation did.
@@ -65,6 +68,14 @@ pub struct RigSimReport {
     pub refused: usize,
     /// Whether a client stopped the device (`safe_stop`).
     pub stopped: bool,
+    /// Times the watchdog zeroed the field after the commanding client fell silent.
+    pub watchdog_stops: usize,
+    /// Clients dropped because they did not read what they were sent.
+    pub dropped_clients: usize,
+    /// Connections refused past the cap.
+    pub refused_connections: usize,
+    /// Commands refused because another client commands the rig.
+    pub read_only_refusals: usize,
     /// Simulated time at the end, s.
     pub t_end: f64,
 }
@@ -271,48 +282,319 @@ pub struct RigAddresses {
     pub cameras: Option<std::net::SocketAddr>,
 }
 
-/// A camera node: its server, the cameras, and who watches.
+/// A camera node: its server and the cameras (its viewers are among the simulator's clients).
 struct CameraNode {
     server: IgtlServer,
     left: PinholeCamera,
     right: PinholeCamera,
     devices: [String; 2],
-    viewers: Vec<Option<IgtlConnection>>,
 }
 
 impl CameraNode {
     /// Renders and sends both views to every viewer; `false` (nothing rendered) without one.
-    fn publish(&mut self, t: f64, shaft: &[Vector3<f64>; 2], frame: usize, seed: u64) -> bool {
-        if self.viewers.iter().all(Option::is_none) {
-            return false;
+    fn publish(
+        &self,
+        clients: &mut Clients,
+        t: f64,
+        shaft: &[Vector3<f64>; 2],
+        frame: usize,
+        seed: u64,
+    ) -> Result<bool, String> {
+        if !clients.has_viewers() {
+            return Ok(false);
         }
         let look = RenderSettings {
             seed: seed.wrapping_add(frame as u64),
             ..RenderSettings::default()
         };
-        let views = [&self.left, &self.right].map(|cam| {
-            let (img, _) = render_needle(cam, shaft, &look);
-            // the rig file's cameras are at most 65535 px wide (u16 on the wire)
-            (
-                u16::try_from(img.width).unwrap_or(u16::MAX),
-                u16::try_from(img.height).unwrap_or(u16::MAX),
-                img.data,
-            )
-        });
         let stamp = Timestamp::from_seconds(t);
-        for slot in &mut self.viewers {
-            if let Some(c) = slot {
-                for (device, (w, h, data)) in self.devices.iter().zip(&views) {
-                    let image = Message::Image(Image::grey8(*w, *h, data.clone()));
-                    if c.send(device, stamp, &image).is_err() {
-                        *slot = None;
-                        break;
+        for (cam, device) in [&self.left, &self.right].into_iter().zip(&self.devices) {
+            let (img, _) = render_needle(cam, shaft, &look);
+            // the rig file's cameras are at most MAX_CAMERA_PX wide and tall (checked on load)
+            let (w, h) = (
+                u16::try_from(img.width).map_err(|e| e.to_string())?,
+                u16::try_from(img.height).map_err(|e| e.to_string())?,
+            );
+            let image = Message::Image(Image::grey8(w, h, img.data));
+            let frame = encode(device, stamp, &image).map_err(|e| e.to_string())?;
+            clients.publish_to_viewers(&frame);
+        }
+        Ok(true)
+    }
+}
+
+/// The served rig: its device, tracker feed, clients, clock and counts.
+struct Served<'r> {
+    rig: &'r RigFile,
+    faults: RigFaults,
+    limits: CommandLimits,
+    tracker: FaultySensor<TrackerFeed, 6>,
+    pending: Rc<RefCell<VecDeque<Stamped<SVector<f64, 6>>>>>,
+    server: IgtlServer,
+    cameras: Option<CameraNode>,
+    clients: Clients,
+    report: RigSimReport,
+    /// The simulated time frames have been published to, s.
+    published_to: f64,
+    /// Whether the device was stopped (by STOP or the watchdog): only zeros are taken since.
+    halted: bool,
+    /// When the commander last commanded (the watchdog's reference), wall clock.
+    last_command: Option<Instant>,
+}
+
+impl Served<'_> {
+    fn config(e: &dyn std::fmt::Display) -> StudyError {
+        StudyError::Config(format!("rig-sim: {e}"))
+    }
+
+    fn accept(&mut self) -> Result<(), StudyError> {
+        let cameras = self.cameras.as_ref().map(|c| &c.server);
+        self.clients
+            .accept(&self.server, cameras, &self.rig.field.device)
+            .map_err(|e| Self::config(&e))
+    }
+
+    fn publish(
+        &mut self,
+        device: &str,
+        stamp: Timestamp,
+        message: &Message,
+    ) -> Result<(), StudyError> {
+        let frame = encode(device, stamp, message).map_err(|e| Self::config(&e))?;
+        self.clients.publish(&frame);
+        Ok(())
+    }
+
+    /// Publishes every frame stamped up to `t` (before `t` unless `inclusive`): the true tip,
+    /// the camera pairs, and the tracker's frames that have come through its faults by then.
+    fn publish_until(
+        &mut self,
+        device: &mut dyn RigDevice,
+        t: f64,
+        inclusive: bool,
+    ) -> Result<(), StudyError> {
+        // a stamp within AT_THE_INSTANT_S of `t` is at `t`, as the runner schedules it
+        let until = if inclusive {
+            t + AT_THE_INSTANT_S
+        } else {
+            t - AT_THE_INSTANT_S
+        };
+        while device.next_stamp().is_some_and(|s| s <= until) {
+            let f = device.frame().map_err(|e| Self::config(&e))?;
+            let stamp = Timestamp::from_seconds(f.t);
+            if !self.faults.hide_true_tip {
+                self.publish(TRUE_TIP_DEVICE, stamp, &pose_message(&f.truth))?;
+            }
+            let mut seen = [0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+            for (k, v) in f.seen.iter().take(6).enumerate() {
+                seen[k] = *v;
+            }
+            self.pending.borrow_mut().push_back(Stamped {
+                t: f.t,
+                value: SVector::from(seen),
+            });
+            if let Some(node) = &self.cameras
+                && node
+                    .publish(
+                        &mut self.clients,
+                        f.t,
+                        &f.shaft,
+                        self.report.camera_frames,
+                        self.rig.simulation.seed,
+                    )
+                    .map_err(|e| Self::config(&e))?
+            {
+                self.report.camera_frames += 1;
+            }
+        }
+        while let Ok(Some(r)) = self.tracker.poll(until) {
+            let message = pose_message(r.value.as_slice());
+            let device_name = self.rig.tracker.device.clone();
+            self.publish(&device_name, Timestamp::from_seconds(r.t), &message)?;
+            self.report.frames += 1;
+        }
+        self.published_to = self.published_to.max(until);
+        Ok(())
+    }
+
+    /// A lock-step advance to `t`: every client that has connected is taken first, the frames
+    /// up to `t` go out, then the mark on every link and to every viewer.
+    fn advance(
+        &mut self,
+        device: &mut dyn RigDevice,
+        t: f64,
+        inclusive: bool,
+    ) -> Result<(), StudyError> {
+        self.accept()?;
+        self.publish_until(device, t, inclusive)?;
+        let mark = encode(
+            CLOCK_DEVICE,
+            Timestamp::from_seconds(t),
+            &Message::String {
+                encoding: 3,
+                text: format!("{t}"),
+            },
+        )
+        .map_err(|e| Self::config(&e))?;
+        self.clients.publish(&mark);
+        self.clients.publish_to_viewers(&mark);
+        self.report.t_end = t;
+        Ok(())
+    }
+
+    /// Answers every command waiting: applied or refused, each STATUS stamped with its
+    /// command's identity. Returns how many there were.
+    fn serve_commands(
+        &mut self,
+        device: &mut dyn RigDevice,
+        t: f64,
+        lock_step: bool,
+    ) -> Result<usize, StudyError> {
+        let mut served = 0;
+        while let Some(Incoming {
+            client,
+            id,
+            message,
+        }) = self.clients.next_message()
+        {
+            let reply = match &message {
+                Message::Sensor(_) | Message::String { .. } => {
+                    match self.clients.authorize(client) {
+                        Ok(()) => self.command(device, &message, t, lock_step)?,
+                        Err(read_only) => Some(read_only),
+                    }
+                }
+                // frames from a client are not commands: ignored
+                _ => None,
+            };
+            let Some(reply) = reply else {
+                continue;
+            };
+            served += 1;
+            let frame = encode(&self.rig.field.device, id, &Message::Status(reply))
+                .map_err(|e| Self::config(&e))?;
+            self.clients.send_to(client, &frame);
+        }
+        Ok(served)
+    }
+
+    /// One command of the commanding client: its STATUS (`None`: not a command).
+    fn command(
+        &mut self,
+        device: &mut dyn RigDevice,
+        message: &Message,
+        t: f64,
+        lock_step: bool,
+    ) -> Result<Option<Status>, StudyError> {
+        let status = |code: u16, subcode: i64, name: &str, message: String| Status {
+            code,
+            subcode,
+            error_name: name.into(),
+            message,
+        };
+        let reply = match message {
+            Message::Sensor(s) if s.data.len() == 4 => {
+                self.last_command = Some(Instant::now());
+                // what a stopped device still takes: no field, and for the needle no insertion
+                let zeros = s.data[1..].iter().all(|b| *b == 0.0)
+                    && (self.rig.simulation.plant == RigPlant::Catheter || s.data[0] == 0.0);
+                if self.halted && !zeros {
+                    self.report.refused += 1;
+                    status(
+                        13,
+                        1,
+                        "Stopped",
+                        "the device is stopped: only a zero field is taken".into(),
+                    )
+                } else if self
+                    .faults
+                    .refuse_after
+                    .is_some_and(|n| self.report.commands >= n)
+                {
+                    self.report.refused += 1;
+                    status(2, 2, "Fault", "injected device fault".into())
+                } else if !self.limits.admit(&s.data) {
+                    self.report.refused += 1;
+                    status(
+                        10,
+                        1,
+                        "Limit",
+                        format!("command {:?} outside the rig's limits", s.data),
+                    )
+                } else if self.halted {
+                    Status::ok("stopped: zeros kept")
+                } else {
+                    match device.apply(t, &SVector::from_column_slice(&s.data)) {
+                        Ok(()) => {
+                            self.report.commands += 1;
+                            Status::ok("applied")
+                        }
+                        Err(e) => status(2, 0, "Error", e),
                     }
                 }
             }
-        }
-        true
+            Message::Sensor(s) => status(
+                12,
+                0,
+                "Unknown",
+                format!(
+                    "{} values, the rig takes [insertion, Bx, By, Bz]",
+                    s.data.len()
+                ),
+            ),
+            Message::String { text, .. } if text == "STOP" => {
+                self.last_command = Some(Instant::now());
+                if self.faults.refuse_stop {
+                    status(
+                        2,
+                        3,
+                        "Fault",
+                        "injected fault: the device did not stop".into(),
+                    )
+                } else {
+                    self.report.stopped = true;
+                    self.halted = true;
+                    device.stop();
+                    Status::ok("stopped")
+                }
+            }
+            Message::String { text, .. } => match parse_advance(text) {
+                Some(_) if !lock_step => status(
+                    12,
+                    1,
+                    "WallClock",
+                    "this rig runs on the wall clock ([simulation] lock_step = false)".into(),
+                ),
+                // an advance to a time already passed publishes nothing new and marks again
+                Some((to, _)) if !to.is_finite() => {
+                    status(10, 2, "Clock", format!("cannot advance to t = {to} s"))
+                }
+                Some((to, inclusive)) => {
+                    self.advance(device, to, inclusive)?;
+                    Status::ok("advanced")
+                }
+                None => return Ok(None),
+            },
+            _ => return Ok(None),
+        };
+        Ok(Some(reply))
     }
+}
+
+/// How close two stamps are to count as one instant, s: the runner's own tolerance, so a frame
+/// whose stamp rounds to a control slot is released on the same side of the slot's step in lock
+/// step as in process.
+const AT_THE_INSTANT_S: f64 = 1e-9;
+
+/// `ADVANCE t` (frames up to and at `t`) or `ADVANCE_BEFORE t` (frames before `t`).
+fn parse_advance(text: &str) -> Option<(f64, bool)> {
+    let (verb, t) = text.split_once(' ')?;
+    let inclusive = match verb {
+        "ADVANCE" => true,
+        "ADVANCE_BEFORE" => false,
+        _ => return None,
+    };
+    Some((t.trim().parse().ok()?, inclusive))
 }
 
 fn serve(
@@ -325,7 +607,7 @@ fn serve(
 ) -> Result<RigSimReport, StudyError> {
     let config = |e: &dyn std::fmt::Display| StudyError::Config(format!("rig-sim: {e}"));
     let pending = Rc::new(RefCell::new(VecDeque::new()));
-    let mut tracker = FaultySensor::new(
+    let tracker = FaultySensor::new(
         TrackerFeed {
             pending: Rc::clone(&pending),
         },
@@ -335,13 +617,8 @@ fn serve(
     .map_err(|e| config(&e))?;
     let server = IgtlServer::bind(rig.address()?).map_err(|e| config(&e))?;
     server.set_nonblocking(true).map_err(|e| config(&e))?;
-    let mut cameras = match (&rig.cameras, rig.camera_models()?) {
+    let cameras = match (&rig.cameras, rig.camera_models()?) {
         (Some(c), Some((left, right))) => {
-            for cam in [&left, &right] {
-                if cam.width > u32::from(u16::MAX) || cam.height > u32::from(u16::MAX) {
-                    return Err(config(&"a camera wider or taller than 65535 px"));
-                }
-            }
             let s = IgtlServer::bind(c.address.as_str()).map_err(|e| config(&e))?;
             s.set_nonblocking(true).map_err(|e| config(&e))?;
             Some(CameraNode {
@@ -349,7 +626,6 @@ fn serve(
                 left,
                 right,
                 devices: [c.left.device.clone(), c.right.device.clone()],
-                viewers: Vec::new(),
             })
         }
         _ => None,
@@ -364,102 +640,64 @@ fn serve(
             cameras: cams,
         });
     }
-    let limits = CommandLimits::of(rig);
-    let (tx, commands) = channel::<(usize, Timestamp, Message)>();
-    let mut clients: Vec<Option<IgtlConnection>> = Vec::new();
-    let mut report = RigSimReport::default();
-    // the simulated clock starts at the first command, so its stamps start with the client's
-    // run (the frame at 0 goes out as soon as a client connects)
+    let lock_step = rig.simulation.lock_step;
+    let watchdog = Duration::from_millis(rig.field.watchdog_ms);
+    let mut served = Served {
+        rig,
+        faults,
+        limits: CommandLimits::of(rig),
+        tracker,
+        pending,
+        server,
+        cameras,
+        clients: Clients::new(),
+        report: RigSimReport::default(),
+        published_to: f64::NEG_INFINITY,
+        halted: false,
+        last_command: None,
+    };
+    // on the wall clock, the simulated clock starts at the first command, so its stamps start
+    // with the client's run (the frame at 0 goes out as soon as a client connects); in lock
+    // step it moves only when the commanding client advances it
     let mut start: Option<Instant> = None;
-    let mut had_client = false;
     loop {
-        let t = start.map_or(0.0, |s| s.elapsed().as_secs_f64() * rig.simulation.speed_up);
-        report.t_end = t;
-        if t > duration_s || stop.load(Ordering::Relaxed) {
+        let t = if lock_step {
+            served.published_to.max(0.0)
+        } else {
+            start.map_or(0.0, |s| s.elapsed().as_secs_f64() * rig.simulation.speed_up)
+        };
+        if !lock_step {
+            served.report.t_end = t;
+        }
+        if t > duration_s || stop.load(Ordering::Relaxed) || served.clients.all_left() {
             break;
         }
-        if had_client && clients.iter().all(Option::is_none) {
-            break;
+        served.accept()?;
+        if !lock_step {
+            served.publish_until(device, t, true)?;
         }
-        match server.accept() {
-            Ok(conn) => {
-                let reader = conn.try_clone().map_err(|e| config(&e))?;
-                spawn_reader(reader, clients.len(), tx.clone());
-                clients.push(Some(conn));
-                had_client = true;
-            }
-            Err(e) if e.is_timeout() => {}
-            Err(e) => return Err(config(&e)),
-        }
-        if let Some(node) = cameras.as_mut() {
-            match node.server.accept() {
-                Ok(conn) => node.viewers.push(Some(conn)),
-                Err(e) if e.is_timeout() => {}
-                Err(e) => return Err(config(&e)),
-            }
-        }
-        while device.next_stamp().is_some_and(|s| s <= t) {
-            let f = device.frame().map_err(|e| config(&e))?;
-            let stamp = Timestamp::from_seconds(f.t);
-            let truth = pose_message(&f.truth);
-            publish(&mut clients, TRUE_TIP_DEVICE, stamp, &truth);
-            let mut seen = [0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
-            for (k, v) in f.seen.iter().take(6).enumerate() {
-                seen[k] = *v;
-            }
-            pending.borrow_mut().push_back(Stamped {
-                t: f.t,
-                value: SVector::from(seen),
-            });
-            if let Some(node) = cameras.as_mut()
-                && node.publish(f.t, &f.shaft, report.camera_frames, rig.simulation.seed)
-            {
-                report.camera_frames += 1;
-            }
-        }
-        // the tracker's frames that have come through its faults by now
-        while let Ok(Some(r)) = tracker.poll(t) {
-            let message = pose_message(r.value.as_slice());
-            publish(
-                &mut clients,
-                &rig.tracker.device,
-                Timestamp::from_seconds(r.t),
-                &message,
-            );
-            report.frames += 1;
-        }
-        let served = serve_commands(
-            rig,
-            &limits,
-            faults,
-            &commands,
-            &mut clients,
-            device,
-            t,
-            &mut report,
-        );
-        if served > 0 {
+        let n = served.serve_commands(device, t, lock_step)?;
+        if n > 0 && served.clients.commander().is_some() {
             start.get_or_insert_with(Instant::now);
+        }
+        // the watchdog: a commander silent for longer than the rig allows leaves no field on
+        if !lock_step
+            && !served.halted
+            && served
+                .last_command
+                .is_some_and(|at| at.elapsed() > watchdog)
+        {
+            served.halted = true;
+            served.report.watchdog_stops += 1;
+            device.stop();
         }
         std::thread::sleep(Duration::from_micros(200));
     }
-    Ok(report)
-}
-
-/// Sends `message` to every client; a client whose link fails is dropped.
-fn publish(
-    clients: &mut [Option<IgtlConnection>],
-    device: &str,
-    stamp: Timestamp,
-    message: &Message,
-) {
-    for slot in clients.iter_mut() {
-        if let Some(c) = slot
-            && c.send(device, stamp, message).is_err()
-        {
-            *slot = None;
-        }
-    }
+    let counts = served.clients.counts;
+    served.report.dropped_clients = counts.dropped_slow;
+    served.report.refused_connections = counts.refused_connections;
+    served.report.read_only_refusals = counts.read_only_refusals;
+    Ok(served.report)
 }
 
 /// The tracker's frames before their faults: what the simulated tracker measured, in order.
@@ -499,25 +737,6 @@ fn pose_message(v: &[f64]) -> Message {
     Message::Transform(Transform::from_position_axis([p(0), p(1), p(2)], axis))
 }
 
-/// A client's receiving half: every message goes to the simulator's loop with its stamp (the
-/// command's identity, which the reply echoes), tagged with the client; a closed link ends the
-/// thread.
-fn spawn_reader(mut conn: IgtlConnection, client: usize, tx: Sender<(usize, Timestamp, Message)>) {
-    std::thread::spawn(move || {
-        loop {
-            match conn.receive() {
-                Ok(r) => {
-                    if tx.send((client, r.header.timestamp, r.message)).is_err() {
-                        return;
-                    }
-                }
-                Err(e) if e.is_refused_frame() => {}
-                Err(_) => return,
-            }
-        }
-    });
-}
-
 /// The field device's limits on `[insertion, Bx, By, Bz]`, to rounding (1e-9 relative: a
 /// saturated law lands on them).
 struct CommandLimits {
@@ -549,81 +768,6 @@ impl CommandLimits {
                 .iter()
                 .all(|c| c.is_finite() && c.abs() <= self.field)
     }
-}
-
-fn serve_commands(
-    rig: &RigFile,
-    limits: &CommandLimits,
-    faults: RigFaults,
-    commands: &Receiver<(usize, Timestamp, Message)>,
-    clients: &mut [Option<IgtlConnection>],
-    device: &mut dyn RigDevice,
-    t: f64,
-    report: &mut RigSimReport,
-) -> usize {
-    let mut served = 0;
-    let status = |code: u16, subcode: i64, name: &str, message: String| Status {
-        code,
-        subcode,
-        error_name: name.into(),
-        message,
-    };
-    while let Ok((client, id, message)) = commands.try_recv() {
-        served += 1;
-        let reply = match message {
-            Message::Sensor(s) if s.data.len() == 4 => {
-                if faults.refuse_after.is_some_and(|n| report.commands >= n) {
-                    report.refused += 1;
-                    status(2, 2, "Fault", "injected device fault".into())
-                } else if !limits.admit(&s.data) {
-                    report.refused += 1;
-                    status(
-                        10,
-                        1,
-                        "Limit",
-                        format!("command {:?} outside the rig's limits", s.data),
-                    )
-                } else {
-                    match device.apply(t, &SVector::from_column_slice(&s.data)) {
-                        Ok(()) => {
-                            report.commands += 1;
-                            Status::ok("applied")
-                        }
-                        Err(e) => status(2, 0, "Error", e),
-                    }
-                }
-            }
-            Message::Sensor(s) => status(
-                12,
-                0,
-                "Unknown",
-                format!(
-                    "{} values, the rig takes [insertion, Bx, By, Bz]",
-                    s.data.len()
-                ),
-            ),
-            Message::String { text, .. } if text == "STOP" && faults.refuse_stop => status(
-                2,
-                3,
-                "Fault",
-                "injected fault: the device did not stop".into(),
-            ),
-            Message::String { text, .. } if text == "STOP" => {
-                report.stopped = true;
-                device.stop();
-                Status::ok("stopped")
-            }
-            _ => continue,
-        };
-        // the reply is stamped with the command's identity (docs/rig-protocol.md)
-        if let Some(Some(c)) = clients.get_mut(client)
-            && c.send(&rig.field.device, id, &Message::Status(reply))
-                .is_err()
-        {
-            clients[client] = None;
-        }
-    }
-    served
 }
 
 /// Runs [`serve_rig`] on a thread (for tests and examples) and returns its addresses, its stop
