@@ -16,4 +16,5 @@ mod paths;
 mod recorded;
 mod replay;
 mod rig;
+mod rig_clients;
 mod tracking;

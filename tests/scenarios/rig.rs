@@ -9,7 +9,7 @@ use steer::studies::{
     RigFaults, RigFile, RigStart, TrackConfig, TrackTrajectory, run_track, run_track_rig, spawn_rig,
 };
 
-const RIG: &str = r#"
+pub(crate) const RIG: &str = r#"
 [link]
 address = "127.0.0.1:0"
 [tracker]
@@ -186,7 +186,7 @@ fn agree(what: &str, a: f64, b: f64, late_steps: usize, within: f64) {
 
 /// A rig file of the repository, bound to free ports (tests run side by side), in lock step
 /// (its figures are the same on any load).
-fn repo_rig(name: &str) -> RigFile {
+pub(crate) fn repo_rig(name: &str) -> RigFile {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("data/rigs")
         .join(name);

@@ -135,9 +135,10 @@ impl Clients {
         }
     }
 
-    /// Whether any link client has connected and all have left.
+    /// Whether a client has commanded the rig and every link has left since (a client that
+    /// only connected, or was dropped, does not end the simulation).
     pub(super) fn all_left(&self) -> bool {
-        !self.links.is_empty() && !self.links.iter().any(Client::is_up)
+        self.commander.is_some() && !self.links.iter().any(Client::is_up)
     }
 
     /// Whether any camera viewer is connected.
