@@ -19,8 +19,9 @@ mod sim;
 pub use faults::{ActuatorFaults, FaultyActuator, FaultySensor, SensorFaults};
 pub use replay::{CommandPair, RecordedStep, Recording, ReplayActuator, ReplayError, ReplaySensor};
 pub use runner::{
-    BoxError, ClosedLoop, JsonLinesLog, LatePolicy, LogEntry, Pacing, Rejection, RunEnd, RunError,
-    RunLog, RunSettings, RunSummary, Runner, Safety, SensorCounts, Shared, SharedClock, SlotOrder,
+    Bounds, BoxError, ClosedLoop, Implausible, JsonLinesLog, LatePolicy, LogEntry, Pacing,
+    Rejection, RunEnd, RunError, RunLog, RunSettings, RunSummary, Runner, Safety, SensorCounts,
+    Shared, SharedClock, SlotOrder,
 };
 pub use sampled::SampledPlant;
 pub use sim::{CommandLimits, OutOfLimits, Saturation, SimulatedPlant};

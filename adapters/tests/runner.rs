@@ -648,3 +648,110 @@ fn late_steps_follow_the_policy() {
     let s = o.result.unwrap();
     assert!(s.late_steps >= 1 && s.skipped_steps == 0, "{s:?}");
 }
+
+#[test]
+fn too_many_late_steps_stop_the_run_safely() {
+    // the step that sleeps 120 ms is late by more than the 20 ms tolerance on any machine; with
+    // none allowed, the run stops (a loaded machine may add late steps, never remove that one)
+    let mut settings = wall(LatePolicy::Hold);
+    settings.safety.max_late_steps = Some(0);
+    let o = run(
+        SensorFaults::default(),
+        ActuatorFaults::default(),
+        &mut Toward1 {
+            sleep_at: Some((3, 0.12)),
+            ..Default::default()
+        },
+        settings,
+    );
+    assert!(
+        matches!(
+            o.result,
+            Err(RunError::TooManyLateSteps {
+                allowed: 0,
+                late_steps: 1,
+                ..
+            })
+        ),
+        "{:?}",
+        o.result
+    );
+    assert!(o.stopped);
+}
+
+#[test]
+fn a_flood_of_readings_is_coalesced_past_the_cap() {
+    // a 100 kHz sensor: 10 000 readings per 0.1 s period, of which the estimator takes 12; the
+    // rest of each period are dropped as coalesced, and every step still runs
+    let device = Shared::new(
+        "integrator",
+        SimulatedPlant::<_, _, 1, 1, 0, 1>::new(
+            Integrator,
+            FullState::new(Integrator.states()),
+            SVector::zeros(),
+            SVector::zeros(),
+            1e5,
+            0,
+        )
+        .unwrap(),
+    );
+    let mut settings = RunSettings::simulated(0.1, 1.0);
+    settings.safety.max_readings_per_period = Some(12);
+    let mut app = Toward1::default();
+    let s = Runner::<1>::new(settings)
+        .unwrap()
+        .with_sensor(device.clone())
+        .with_actuator::<_, 1>(device.clone())
+        .run(&mut app, &mut |_: &LogEntry<'_, f64>| Ok(()))
+        .unwrap();
+    assert_eq!(s.control_steps, 11);
+    let c = &s.sensors[0];
+    // 11 periods (the last one at 1 s takes the readings of its instant only)
+    assert!(c.accepted <= 12 * 11 && c.accepted >= 12 * 10, "{c:?}");
+    assert_eq!(c.accepted, app.measured);
+    assert!(c.coalesced >= 10 * (10_000 - 12), "{c:?}");
+}
+
+/// Refuses every reading above 0.5 as implausible (an innovation gate).
+struct GatedToward1(Toward1);
+
+impl ClosedLoop<1> for GatedToward1 {
+    type Record = f64;
+    fn measure(&mut self, sensor: usize, r: &Stamped<&[f64]>) -> Result<(), BoxError> {
+        if r.value[0] > 0.5 {
+            return Err(steer_adapters::Implausible {
+                why: format!("{} over 0.5", r.value[0]),
+            }
+            .into());
+        }
+        self.0.measure(sensor, r)
+    }
+    fn control(&mut self, t: f64) -> Result<(SVector<f64, 1>, f64), BoxError> {
+        self.0.control(t)
+    }
+}
+
+#[test]
+fn readings_the_estimator_refuses_are_counted_and_their_silence_stops_the_run() {
+    let device = Shared::new("integrator", sim());
+    let result = Runner::<1>::new(RunSettings::simulated(0.1, 10.0))
+        .unwrap()
+        .with_sensor(device.clone())
+        .with_actuator::<_, 1>(device.clone())
+        .run(
+            &mut GatedToward1(Toward1::default()),
+            &mut |_: &LogEntry<'_, f64>| Ok(()),
+        );
+    // x = 1 − 0.8^k passes 0.5 at the 4th step (0.59); from then on every reading is refused,
+    // the estimate freezes, the command keeps x rising, and a second later the sensor is silent
+    match result {
+        Err(RunError::SensorSilent {
+            last_rejection, t, ..
+        }) => {
+            assert_eq!(last_rejection, Some(Rejection::Implausible));
+            assert!((1.3..1.5).contains(&t), "{t}");
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(device.with(|d| d.is_stopped()).unwrap());
+}

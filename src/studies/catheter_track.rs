@@ -17,6 +17,7 @@ use steer_observers::{Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, State
 use steer_plants::catheter::{CatheterParams, CatheterTip, Disturbance};
 
 use super::StudyError;
+use super::gate::TipGate;
 
 /// Settings of the catheter cube run (SI units).
 ///
@@ -446,6 +447,10 @@ pub(crate) struct CatheterApp<'r, 't> {
     config: &'r CatheterTrackConfig,
     controller: CatheterController,
     observer: Ekf<'r, RandomWalk<3, 4>, 3, 4, 0>,
+    /// The observer's model (a refused reading rolls the observer back on it).
+    model: &'r CatheterObserverModel,
+    /// The plausibility gate on the tip readings.
+    gate: Option<TipGate>,
     truth: TrueTip<'t>,
     u: SVector<f64, 4>,
     /// The last camera reading's time (the observer predicts from it).
@@ -491,6 +496,11 @@ impl ClosedLoop<4> for CatheterApp<'_, '_> {
             return Ok(());
         }
         if self.config.closed_loop {
+            let before = (
+                self.observer.belief(),
+                self.observer.time(),
+                self.last_camera,
+            );
             let dt = match (&self.truth, self.last_camera) {
                 // in process the frames are evenly spaced: one camera period
                 (TrueTip::Rig(_), Some(_)) => Some(1.0 / self.config.camera_rate),
@@ -500,7 +510,20 @@ impl ClosedLoop<4> for CatheterApp<'_, '_> {
             if let Some(dt) = dt.filter(|dt| *dt > 0.0) {
                 self.observer.predict(&u, dt)?;
             }
-            self.observer.correct(0, reading.value, &u)?;
+            let update = self.observer.correct(0, reading.value, &u)?;
+            if let Some(gate) = self.gate
+                && update.innovation.len() == 3
+                && let Err(implausible) = gate.check_along(
+                    &Vector3::from_column_slice(&update.innovation),
+                    update.nis,
+                    reading.t,
+                )
+            {
+                // as if the reading had never come
+                self.observer = Ekf::new(self.model, before.0, before.1, EkfSettings::default())?;
+                self.last_camera = before.2;
+                return Err(implausible.into());
+            }
         }
         self.last_camera = Some(reading.t);
         if let TrueTip::Rig(rig) = &self.truth {
@@ -521,6 +544,17 @@ impl<'r, 't> CatheterApp<'r, 't> {
         model: &'r CatheterObserverModel,
         truth: TrueTip<'t>,
     ) -> Result<Self, StudyError> {
+        Self::gated(config, model, truth, None)
+    }
+
+    /// [`CatheterApp::new`] that refuses a tip reading the gate finds implausible (the runner
+    /// counts it as implausible; the observer is as it was before the reading).
+    pub(crate) fn gated(
+        config: &'r CatheterTrackConfig,
+        model: &'r CatheterObserverModel,
+        truth: TrueTip<'t>,
+        gate: Option<TipGate>,
+    ) -> Result<Self, StudyError> {
         let (controller, u0) = catheter_controller(config)?;
         // prior: ±10 mm of offset, or ±0.3 mN of force (≈ 5 mm of tip deflection here)
         let prior_sd = match config.disturbance {
@@ -536,6 +570,8 @@ impl<'r, 't> CatheterApp<'r, 't> {
             config,
             controller,
             observer,
+            model,
+            gate,
             truth,
             u: u0,
             last_camera: None,

@@ -10,6 +10,7 @@ mod catheter_track;
 mod compare;
 mod data;
 mod emns_track;
+mod gate;
 mod inputs;
 mod montecarlo;
 mod observed;
@@ -46,10 +47,10 @@ pub use recorded::{
 pub use replay::{RECORDED_CAMERA, ReplayReport, run_track_replay};
 pub use rig::{
     CatheterRigReport, DEFAULT_LENGTH_LIMITS_M, MAX_CAMERA_PX, MAX_SPEED_UP, MAX_TRACKER_RATE_HZ,
-    RigAddresses, RigCamera, RigCameras, RigEmns, RigFailure, RigFaults, RigField, RigFile,
-    RigLink, RigLinkReport, RigPlant, RigSimReport, RigSimulation, RigStart, RigTrackReport,
-    RigTracker, TRUE_TIP_DEVICE, catheter_rig_config, needle_rig_scenario, run_catheter_track_rig,
-    run_track_rig, serve_rig, spawn_rig,
+    NIS_GATE_3, RigAddresses, RigCamera, RigCameras, RigEmns, RigFailure, RigFaults, RigField,
+    RigFile, RigLink, RigLinkReport, RigPlant, RigSafety, RigSimReport, RigSimulation, RigStart,
+    RigTrackReport, RigTracker, TRUE_TIP_DEVICE, catheter_rig_config, needle_rig_scenario,
+    run_catheter_track_rig, run_track_rig, serve_rig, spawn_rig,
 };
 pub use table21::{
     EM_BYTES_PER_SAMPLE, MAX_EM_SAMPLES, NeedleModelKind, Table21Config, Table21Report,

@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use nalgebra::{DMatrix, SMatrix, SVector, Vector3};
+use nalgebra::{DMatrix, Matrix3, SMatrix, SVector, Vector3};
 use serde::Serialize;
 use steer_adapters::{
     BoxError, ClosedLoop, CommandLimits, LogEntry, OutOfLimits, RunLog, RunSettings, Runner,
@@ -19,6 +19,7 @@ use steer_observers::{Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, State
 use steer_plants::{FullState, TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};
 
 use super::StudyError;
+use super::gate::TipGate;
 
 /// The thesis's tracking scenarios.
 ///
@@ -372,6 +373,8 @@ pub(crate) struct Tracker<'m> {
     speed: f64,
     u: SVector<f64, 4>,
     tip: Option<&'m std::cell::Cell<[f64; 3]>>,
+    /// The plausibility gate on the camera's tip and the camera's position variances, m².
+    gate: Option<(TipGate, Vector3<f64>)>,
 }
 
 /// What the tracking loop logs at each control step (SI units).
@@ -404,6 +407,17 @@ impl ClosedLoop<4> for Tracker<'_> {
         let dt = reading.t - self.ekf.time();
         if dt > 0.0 {
             self.ekf.predict(&self.u, dt)?;
+        }
+        if let Some((gate, r)) = &self.gate
+            && sensor == 0
+            && reading.value.len() >= 3
+        {
+            // the camera sees the state itself: the innovation is the reading less the
+            // prediction, its covariance the prediction's spread and the camera's noise
+            let b = self.ekf.belief();
+            let nu = Vector3::from_fn(|i, _| reading.value[i] - b.mean[i]);
+            let s = b.cov.fixed_view::<3, 3>(0, 0) + Matrix3::from_diagonal(r);
+            gate.check(&nu, &s, reading.t)?;
         }
         self.ekf.correct(sensor, reading.value, &self.u)?;
         Ok(())
@@ -678,8 +692,28 @@ pub(crate) fn tracker<'m>(
     path: &'m dyn Path,
     cfg: &TrackConfig,
 ) -> Result<Tracker<'m>, StudyError> {
+    gated_tracker(model, prior, law, path, cfg, None)
+}
+
+/// [`tracker`] that refuses a camera reading the gate finds implausible (a rig's tracker that
+/// jumps or flips an axis): the runner counts it as implausible, and a tracker that stays
+/// implausible falls silent and stops the run.
+pub(crate) fn gated_tracker<'m>(
+    model: &'m TrackModel,
+    prior: Gaussian<6>,
+    law: &'m mut dyn TrackLaw,
+    path: &'m dyn Path,
+    cfg: &TrackConfig,
+    gate: Option<TipGate>,
+) -> Result<Tracker<'m>, StudyError> {
+    let camera_variance = match truth_noise(cfg) {
+        Some(noise) => noise.camera_variance,
+        None => SVector::repeat(1e-12),
+    };
+    let positions = Vector3::new(camera_variance[0], camera_variance[1], camera_variance[2]);
     Ok(Tracker {
         ekf: Ekf::new(model, prior, 0.0, EkfSettings::default())?,
+        gate: gate.map(|g| (g, positions)),
         law,
         path,
         speed: cfg.speed,

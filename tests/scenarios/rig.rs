@@ -126,9 +126,57 @@ fn a_bad_rig_file_is_refused_with_its_name() {
             ),
             "max_current_a",
         ),
+        // rates, speed-ups, limits and timeouts past what any rig has (each was accepted)
+        (
+            &RIG.replace("rate_hz = 30.0", "rate_hz = 1e5"),
+            "at most 1000",
+        ),
+        (
+            &RIG.replace("rate_hz = 30.0", "rate_hz = 1e300"),
+            "at most 1000",
+        ),
+        (
+            &RIG.replace("lock_step = true", "speed_up = 1e6"),
+            "simulation.speed_up",
+        ),
+        (
+            &RIG.replace("max_field_t = 0.043", "max_field_t = 1e300"),
+            "at most 1 T",
+        ),
+        (
+            &RIG.replace("max_speed_m_per_s = 0.0056", "max_speed_m_per_s = 1e300"),
+            "max_speed_m_per_s",
+        ),
+        (
+            &RIG.replace(
+                "max_field_t = 0.043",
+                "max_field_t = 0.043\nreply_timeout_ms = 0",
+            ),
+            "reply_timeout_ms",
+        ),
+        (&RIG.replace("\"Field\"", "\"Clock\""), "Clock"),
+        (&RIG.replace("\"Field\"", "\"Fi\\u0000eld\""), "NUL"),
+        (
+            &RIG.replace(
+                "max_speed_m_per_s = 0.0056",
+                "length_limits_m = [0.02, 0.05, 0.1]",
+            )
+            .replace("[simulation]", "[simulation]\nplant = \"catheter\""),
+            "expected 2 numbers, got 3",
+        ),
+        (
+            &RIG.replace(
+                "max_speed_m_per_s = 0.0056",
+                "length_limits_m = [0.02, 1e300]",
+            )
+            .replace("[simulation]", "[simulation]\nplant = \"catheter\""),
+            "length_limits_m",
+        ),
     ] {
         let err = RigFile::parse(text, "lab.toml").unwrap_err().to_string();
         assert!(err.contains("lab.toml") && err.contains(needle), "{err}");
+        // one line, naming the file (before, toml's errors took five)
+        assert!(!err.contains('\n'), "{err}");
     }
 }
 
@@ -498,6 +546,20 @@ fn every_tracker_fault_of_rig_sim_ends_as_its_policy_says() {
                 ..RigFaults::default()
             },
         ),
+        (
+            "jumps to 1 km",
+            RigFaults {
+                tracker_offset: Some((10.0, [1000.0, 0.0, 0.0])),
+                ..RigFaults::default()
+            },
+        ),
+        (
+            "reversed x axis",
+            RigFaults {
+                tracker_mirror_x: Some(2.0),
+                ..RigFaults::default()
+            },
+        ),
     ];
     // the cases run side by side, each against its own rig
     let outcomes: Vec<_> = std::thread::scope(|scope| {
@@ -551,6 +613,18 @@ fn every_tracker_fault_of_rig_sim_ends_as_its_policy_says() {
         "{r:?}"
     );
     assert!(served.stopped);
+    // a tracker that jumps to 1 km, or reports its x axis reversed (the needle is 4 mm off the
+    // axis at the start), is refused by the gate, its silence stops the run safely; before,
+    // the needle was steered on it and the run finished with 140 mm / 30 mm average error
+    for name in ["jumps to 1 km", "reversed x axis"] {
+        let (r, served) = get(name);
+        assert!(
+            r.as_ref()
+                .is_err_and(|e| e.contains("no accepted reading") && e.contains("implausible")),
+            "{name}: {r:?}"
+        );
+        assert!(served.stopped, "{name}");
+    }
     // the device refuses to stop: the run's own end is reported as a failed safe stop
     let (r, served) = get("failing stop");
     assert!(
@@ -712,4 +786,37 @@ fn a_failed_rig_run_writes_its_json_and_exits_non_zero() {
         "{json}"
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_reading_outside_the_rig_files_workspace_is_refused() {
+    // the workspace box of the rig file: the 1 km jump is outside it, rejected before the
+    // estimator sees it, and the silence stops the run safely
+    let text = format!(
+        "{RIG}[safety]\nworkspace_min_m = [-0.05, -0.05, -0.01]\nworkspace_max_m = [0.05, 0.05, 0.1]\n"
+    );
+    let mut rig = RigFile::parse(&text, "rig.toml").unwrap();
+    let cfg = TrackConfig::new(TrackTrajectory::StraightOffset);
+    let path = cfg.trajectory.path().unwrap();
+    let x0 = cfg.trajectory.start_state(path.as_ref());
+    let faults = RigFaults {
+        tracker_offset: Some((5.0, [1000.0, 0.0, 0.0])),
+        ..RigFaults::default()
+    };
+    let (addr, stop, sim) =
+        spawn_rig(&rig, RigStart::Needle(cfg.trajectory), 120.0, faults).unwrap();
+    rig.link.address = addr.link.to_string();
+    let err = run_track_rig(&cfg, path.as_ref(), x0, &rig, None)
+        .unwrap_err()
+        .to_string();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let served = sim.join().unwrap().unwrap();
+    assert!(err.contains("outside the sensor's bounds"), "{err}");
+    assert!(served.stopped);
+    // a box that is not one is refused with the file's name
+    let bad = format!(
+        "{RIG}[safety]\nworkspace_min_m = [0.0, 0.0, 0.0]\nworkspace_max_m = [0.0, 1.0, 1.0]\n"
+    );
+    let e = RigFile::parse(&bad, "lab.toml").unwrap_err().to_string();
+    assert!(e.contains("lab.toml") && e.contains("workspace"), "{e}");
 }

@@ -10,10 +10,11 @@ use serde::Serialize;
 use steer_framework::{Actuator, IoError, Sensor, Stamped};
 
 use super::clock::SharedClock;
+use super::error::Implausible;
 use super::error::RunError;
 use super::log::{LogEntry, Rejection, RunLog};
 use super::ports::{ActuatorPort, SensorPort, TypedActuator, TypedSensor};
-use super::settings::{LatePolicy, Pacing, RunSettings, SlotOrder};
+use super::settings::{Bounds, LatePolicy, Pacing, RunSettings, SlotOrder};
 
 /// The error type of an application's estimator and controller.
 pub type BoxError = Box<dyn Error + Send + Sync>;
@@ -77,6 +78,12 @@ pub struct SensorCounts {
     pub from_the_future: usize,
     /// Rejected: too far behind the runner's clock.
     pub too_old: usize,
+    /// Rejected: outside the sensor's bounds.
+    pub out_of_bounds: usize,
+    /// Rejected by the estimator as implausible (an innovation gate).
+    pub implausible: usize,
+    /// Dropped: more readings in one control period than allowed.
+    pub coalesced: usize,
     /// Reads that timed out.
     pub missed: usize,
 }
@@ -87,7 +94,28 @@ impl SensorCounts {
     /// # Example
     /// See [`SensorCounts`].
     pub fn rejected(&self) -> usize {
-        self.non_finite + self.not_advancing + self.stale + self.from_the_future + self.too_old
+        self.non_finite
+            + self.not_advancing
+            + self.stale
+            + self.from_the_future
+            + self.too_old
+            + self.out_of_bounds
+            + self.implausible
+            + self.coalesced
+    }
+
+    fn count(&mut self, reason: Rejection) {
+        let c = match reason {
+            Rejection::NonFinite => &mut self.non_finite,
+            Rejection::NotAdvancing => &mut self.not_advancing,
+            Rejection::Stale => &mut self.stale,
+            Rejection::FromTheFuture => &mut self.from_the_future,
+            Rejection::TooOld => &mut self.too_old,
+            Rejection::OutOfBounds => &mut self.out_of_bounds,
+            Rejection::Implausible => &mut self.implausible,
+            Rejection::Coalesced => &mut self.coalesced,
+        };
+        *c += 1;
     }
 }
 
@@ -151,6 +179,12 @@ struct SensorSlot<'a> {
     /// A monitor: its readings neither advance nor are held to the estimator's time, and its
     /// silence does not stop the run.
     monitor: bool,
+    /// Where its readings may lie.
+    bounds: Option<Bounds>,
+    /// Why its last reading was rejected, cleared by an accepted one.
+    last_rejection: Option<Rejection>,
+    /// The control period (its index) of the last reading passed on, and how many it has had.
+    period_readings: (i64, usize),
 }
 
 impl SensorSlot<'_> {
@@ -326,7 +360,53 @@ impl<'a, const NU: usize> Runner<'a, NU> {
     /// See [`Runner`].
     #[must_use]
     pub fn with_sensor<S: Sensor<NY> + 'a, const NY: usize>(self, sensor: S) -> Self {
-        self.add_sensor(sensor, false)
+        self.add_sensor(sensor, false, None)
+    }
+
+    /// Adds a sensor whose readings must lie within `bounds` (the rig's workspace); one outside
+    /// is rejected as [`Rejection::OutOfBounds`], counted and logged, never passed on.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::SVector;
+    /// use steer_adapters::{Bounds, BoxError, ClosedLoop, LogEntry, RunSettings, Runner};
+    /// use steer_framework::{Actuator, IoError, Sensor, Stamped};
+    /// // a tracker that jumps to 1 km at its third frame
+    /// struct Jumps(usize);
+    /// impl Sensor<1> for Jumps {
+    ///     fn read(&mut self) -> Result<Stamped<SVector<f64, 1>>, IoError> {
+    ///         self.0 += 1;
+    ///         let x = if self.0 == 3 { 1000.0 } else { 0.01 };
+    ///         Ok(Stamped { t: self.0 as f64 * 0.1, value: SVector::from([x]) })
+    ///     }
+    ///     fn next_stamp(&self) -> Option<f64> { Some((self.0 + 1) as f64 * 0.1) }
+    /// }
+    /// struct Idle;
+    /// impl Actuator<1> for Idle {
+    ///     fn command(&mut self, _: &SVector<f64, 1>) -> Result<(), IoError> { Ok(()) }
+    ///     fn safe_stop(&mut self) -> Result<(), IoError> { Ok(()) }
+    /// }
+    /// struct Max(f64);
+    /// impl ClosedLoop<1> for Max {
+    ///     type Record = ();
+    ///     fn measure(&mut self, _: usize, r: &Stamped<&[f64]>) -> Result<(), BoxError> { self.0 = self.0.max(r.value[0]); Ok(()) }
+    ///     fn control(&mut self, _: f64) -> Result<(SVector<f64, 1>, ()), BoxError> { Ok((SVector::zeros(), ())) }
+    /// }
+    /// let mut app = Max(0.0);
+    /// let summary = Runner::<1>::new(RunSettings::simulated(0.1, 1.0))?
+    ///     .with_sensor_within(Jumps(0), Bounds::new(&[-0.1], &[0.1])?)
+    ///     .with_actuator(Idle)
+    ///     .run(&mut app, &mut |_: &LogEntry<'_, ()>| Ok(()))?;
+    /// assert_eq!((app.0, summary.sensors[0].out_of_bounds), (0.01, 1));
+    /// # Ok::<(), steer_adapters::RunError>(())
+    /// ```
+    #[must_use]
+    pub fn with_sensor_within<S: Sensor<NY> + 'a, const NY: usize>(
+        self,
+        sensor: S,
+        bounds: Bounds,
+    ) -> Self {
+        self.add_sensor(sensor, false, Some(bounds))
     }
 
     /// Adds a monitor: a sensor whose readings reach [`ClosedLoop::measure`] (with its index,
@@ -370,10 +450,15 @@ impl<'a, const NU: usize> Runner<'a, NU> {
     /// ```
     #[must_use]
     pub fn with_monitor<S: Sensor<NY> + 'a, const NY: usize>(self, sensor: S) -> Self {
-        self.add_sensor(sensor, true)
+        self.add_sensor(sensor, true, None)
     }
 
-    fn add_sensor<S: Sensor<NY> + 'a, const NY: usize>(mut self, sensor: S, monitor: bool) -> Self {
+    fn add_sensor<S: Sensor<NY> + 'a, const NY: usize>(
+        mut self,
+        sensor: S,
+        monitor: bool,
+        bounds: Option<Bounds>,
+    ) -> Self {
         self.sensors.push(SensorSlot {
             counts: SensorCounts {
                 name: sensor.name().to_string(),
@@ -385,6 +470,9 @@ impl<'a, const NU: usize> Runner<'a, NU> {
             blocked_at: None,
             polls: (f64::NAN, 0),
             monitor,
+            bounds,
+            last_rejection: None,
+            period_readings: (i64::MIN, 0),
         });
         self
     }
@@ -434,6 +522,8 @@ impl<'a, const NU: usize> Runner<'a, NU> {
             s.last_accepted = 0.0;
             s.blocked_at = None;
             s.polls = (f64::NAN, 0);
+            s.last_rejection = None;
+            s.period_readings = (i64::MIN, 0);
         }
         let mut progress = Progress {
             stage: "start",
@@ -545,6 +635,15 @@ impl<'a, const NU: usize> Runner<'a, NU> {
                     && now - slot > late_tolerance_s
                 {
                     summary.late_steps += 1;
+                    if let Some(allowed) = safety.max_late_steps
+                        && summary.late_steps > allowed
+                    {
+                        return Err(RunError::TooManyLateSteps {
+                            t: now,
+                            late_steps: summary.late_steps,
+                            allowed,
+                        });
+                    }
                     progress.stage = "log";
                     log.write(&LogEntry::Late {
                         t: now,
@@ -601,6 +700,7 @@ impl<'a, const NU: usize> Runner<'a, NU> {
                         t: now,
                         silent_s: silent,
                         timeout_s: safety.sensor_timeout_s,
+                        last_rejection: s.last_rejection,
                     });
                 }
             }
@@ -764,6 +864,13 @@ impl<'a, const NU: usize> Runner<'a, NU> {
             }
         };
         let values = slot.port.values();
+        // the control period this reading falls in (for the cap on readings per period)
+        let period = (now / self.settings.control_period).floor() as i64;
+        let over_cap = self
+            .settings
+            .safety
+            .max_readings_per_period
+            .is_some_and(|cap| slot.period_readings.0 == period && slot.period_readings.1 >= cap);
         let rejection = if !stamp.is_finite() || values.iter().any(|v| !v.is_finite()) {
             Some(Rejection::NonFinite)
         } else if stamp <= slot.last_stamp {
@@ -774,41 +881,42 @@ impl<'a, const NU: usize> Runner<'a, NU> {
             Some(Rejection::FromTheFuture)
         } else if stamp < now - safety.max_lag_s {
             Some(Rejection::TooOld)
+        } else if slot.bounds.as_ref().is_some_and(|b| !b.contains(values)) {
+            Some(Rejection::OutOfBounds)
+        } else if over_cap {
+            Some(Rejection::Coalesced)
         } else {
             None
         };
         if let Some(reason) = rejection {
-            let c = &mut slot.counts;
-            match reason {
-                Rejection::NonFinite => c.non_finite += 1,
-                Rejection::NotAdvancing => c.not_advancing += 1,
-                Rejection::Stale => c.stale += 1,
-                Rejection::FromTheFuture => c.from_the_future += 1,
-                Rejection::TooOld => c.too_old += 1,
-            }
-            progress.stage = "log";
-            log.write(&LogEntry::Rejected {
-                t: now,
-                sensor: &slot.counts.name,
-                stamp,
-                reason,
-            })
-            .map_err(|source| RunError::Log { t: now, source })?;
-            return Ok(Take::Rejected);
+            return Self::reject(slot, log, progress, now, stamp, reason);
         }
         progress.stage = "estimator";
-        app.measure(
+        let measured = app.measure(
             i,
             &Stamped {
                 t: stamp,
                 value: values,
             },
-        )
-        .map_err(|source| RunError::Estimator {
-            t: now,
-            sensor: slot.counts.name.clone(),
-            source,
-        })?;
+        );
+        if slot.period_readings.0 == period {
+            slot.period_readings.1 += 1;
+        } else {
+            slot.period_readings = (period, 1);
+        }
+        match measured {
+            Ok(()) => {}
+            Err(source) if source.downcast_ref::<Implausible>().is_some() => {
+                return Self::reject(slot, log, progress, now, stamp, Rejection::Implausible);
+            }
+            Err(source) => {
+                return Err(RunError::Estimator {
+                    t: now,
+                    sensor: slot.counts.name.clone(),
+                    source,
+                });
+            }
+        }
         if safety.log_readings {
             progress.stage = "log";
             log.write(&LogEntry::Reading {
@@ -821,10 +929,33 @@ impl<'a, const NU: usize> Runner<'a, NU> {
         slot.counts.accepted += 1;
         slot.last_stamp = stamp;
         slot.last_accepted = now;
+        slot.last_rejection = None;
         if !slot.monitor {
             *estimator_t = estimator_t.max(stamp);
         }
         Ok(Take::Accepted)
+    }
+
+    /// Counts and logs a rejected reading.
+    fn reject<R>(
+        slot: &mut SensorSlot<'_>,
+        log: &mut dyn RunLog<R>,
+        progress: &mut Progress,
+        now: f64,
+        stamp: f64,
+        reason: Rejection,
+    ) -> Result<Take, RunError> {
+        slot.counts.count(reason);
+        slot.last_rejection = Some(reason);
+        progress.stage = "log";
+        log.write(&LogEntry::Rejected {
+            t: now,
+            sensor: &slot.counts.name,
+            stamp,
+            reason,
+        })
+        .map_err(|source| RunError::Log { t: now, source })?;
+        Ok(Take::Rejected)
     }
 
     /// The scheduled sensor whose next reading is due first, no later than `horizon`, and

@@ -4,6 +4,8 @@ use std::error::Error;
 
 use steer_framework::IoError;
 
+use super::log::Rejection;
+
 /// A failed run. The runner has called `safe_stop` on every actuator before returning it; when
 /// a stop itself failed, [`RunError::SafeStop`] says which and what caused the run to end.
 ///
@@ -58,7 +60,8 @@ pub enum RunError {
     },
     /// A sensor gave no acceptable reading for longer than the timeout.
     #[error(
-        "{sensor}: no accepted reading for {silent_s:.3} s at t = {t} s (timeout {timeout_s} s)"
+        "{sensor}: no accepted reading for {silent_s:.3} s at t = {t} s (timeout {timeout_s} s){}",
+        last_rejection.map(|r| format!("; its last reading was rejected: {r}")).unwrap_or_default()
     )]
     SensorSilent {
         /// The sensor's name.
@@ -69,6 +72,19 @@ pub enum RunError {
         silent_s: f64,
         /// The timeout, s.
         timeout_s: f64,
+        /// Why its last reading was rejected, if one was (a sustained rejection: an implausible
+        /// tracker, readings outside the workspace).
+        last_rejection: Option<Rejection>,
+    },
+    /// More control steps were late than the settings allow (`Safety::max_late_steps`).
+    #[error("{late_steps} control steps were late by t = {t} s, more than the {allowed} allowed")]
+    TooManyLateSteps {
+        /// Runner clock, s.
+        t: f64,
+        /// Late steps so far.
+        late_steps: usize,
+        /// The most allowed.
+        allowed: usize,
     },
     /// A control step was late and the policy is [`crate::LatePolicy::Stop`].
     #[error("control step of slot {scheduled_t} s ran {late_s:.4} s late at t = {t} s")]
@@ -117,9 +133,28 @@ impl RunError {
             | Self::Panicked { t, .. }
             | Self::SensorSilent { t, .. }
             | Self::LateStep { t, .. }
+            | Self::TooManyLateSteps { t, .. }
             | Self::Log { t, .. } => Some(*t),
             Self::Settings(_) => None,
             Self::SafeStop { cause, .. } => cause.as_ref().and_then(|c| c.time()),
         }
     }
+}
+
+/// What an estimator returns from `ClosedLoop::measure` to refuse a reading as implausible (an
+/// innovation gate): the runner counts and logs the reading as rejected
+/// ([`Rejection::Implausible`]) and the run goes on; a sensor whose readings stay refused falls
+/// silent and the run stops safely.
+///
+/// # Example
+/// ```
+/// use steer_adapters::{BoxError, Implausible};
+/// let e: BoxError = Implausible { why: "NIS 1e9 over the gate 38.3".into() }.into();
+/// assert!(e.downcast_ref::<Implausible>().is_some());
+/// ```
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("implausible reading: {why}")]
+pub struct Implausible {
+    /// Why (e.g. the innovation against the gate).
+    pub why: String,
 }

@@ -27,6 +27,28 @@ pub enum Rejection {
     TooOld,
     /// The stamp is further ahead of the runner's clock than allowed.
     FromTheFuture,
+    /// A value lies outside the sensor's bounds (the rig's workspace).
+    OutOfBounds,
+    /// The estimator refused it as implausible (an innovation gate: [`crate::Implausible`]).
+    Implausible,
+    /// More readings of the sensor in one control period than allowed: dropped so that a
+    /// flood cannot starve the loop (`Safety::max_readings_per_period`).
+    Coalesced,
+}
+
+impl std::fmt::Display for Rejection {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::NonFinite => "non-finite",
+            Self::NotAdvancing => "a stamp not after the previous one",
+            Self::Stale => "older than the estimate",
+            Self::TooOld => "too far behind the clock",
+            Self::FromTheFuture => "too far ahead of the clock",
+            Self::OutOfBounds => "outside the sensor's bounds",
+            Self::Implausible => "implausible to the estimator",
+            Self::Coalesced => "beyond the readings a control period takes",
+        })
+    }
 }
 
 /// One entry of the run's log.

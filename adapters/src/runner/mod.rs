@@ -12,7 +12,7 @@ mod settings;
 
 pub use clock::SharedClock;
 pub use engine::{BoxError, ClosedLoop, RunEnd, RunSummary, Runner, SensorCounts};
-pub use error::RunError;
+pub use error::{Implausible, RunError};
 pub use log::{JsonLinesLog, LogEntry, Rejection, RunLog};
 pub use ports::Shared;
-pub use settings::{LatePolicy, Pacing, RunSettings, Safety, SlotOrder};
+pub use settings::{Bounds, LatePolicy, Pacing, RunSettings, Safety, SlotOrder};

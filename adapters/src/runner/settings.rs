@@ -85,6 +85,7 @@ pub enum Pacing {
 /// ```
 /// let s = steer_adapters::Safety::default();
 /// assert_eq!((s.sensor_timeout_s, s.max_lead_s, s.max_lag_s), (1.0, 1.0, 1.0));
+/// assert_eq!((s.max_late_steps, s.max_readings_per_period), (None, None));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Safety {
@@ -96,6 +97,13 @@ pub struct Safety {
     pub max_lag_s: f64,
     /// Write every accepted reading to the log, not only the control steps (default off).
     pub log_readings: bool,
+    /// Late control steps a wall-clock run tolerates before it stops safely with
+    /// [`crate::RunError::TooManyLateSteps`] (default: no limit).
+    pub max_late_steps: Option<usize>,
+    /// Readings of one sensor passed to the estimator in one control period at most; the rest
+    /// of that period are dropped as [`crate::Rejection::Coalesced`], so that a flood cannot
+    /// starve the loop (default: no limit).
+    pub max_readings_per_period: Option<usize>,
 }
 
 impl Default for Safety {
@@ -105,7 +113,62 @@ impl Default for Safety {
             max_lead_s: 1.0,
             max_lag_s: 1.0,
             log_readings: false,
+            max_late_steps: None,
+            max_readings_per_period: None,
         }
+    }
+}
+
+/// Where a sensor's readings may lie, per component (the rig's workspace: a reading outside it
+/// is rejected as [`crate::Rejection::OutOfBounds`]).
+///
+/// # Example
+/// ```
+/// let b = steer_adapters::Bounds::new(&[-0.1, -0.1, 0.0], &[0.1, 0.1, 0.2])?;
+/// assert!(b.contains(&[0.0, 0.05, 0.1]) && !b.contains(&[1000.0, 0.0, 0.0]));
+/// // a component without bounds: ±∞
+/// let pose = steer_adapters::Bounds::new(&[-0.1, -0.1, 0.0, f64::NEG_INFINITY], &[0.1, 0.1, 0.2, f64::INFINITY])?;
+/// assert!(pose.contains(&[0.0, 0.0, 0.1, 5.0]));
+/// assert!(steer_adapters::Bounds::new(&[1.0], &[0.0]).is_err());
+/// # Ok::<(), steer_adapters::RunError>(())
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bounds {
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+}
+
+impl Bounds {
+    /// Bounds `lo[i] ≤ value[i] ≤ hi[i]` on the first `lo.len()` components (the rest are not
+    /// bounded).
+    ///
+    /// # Errors
+    /// [`crate::RunError::Settings`] for lengths that differ, a NaN, or `lo > hi`.
+    ///
+    /// # Example
+    /// See [`Bounds`].
+    pub fn new(lo: &[f64], hi: &[f64]) -> Result<Self, crate::RunError> {
+        if lo.len() != hi.len() || lo.iter().zip(hi).any(|(l, h)| l.is_nan() || h.is_nan() || l > h) {
+            return Err(crate::RunError::Settings(format!(
+                "bounds {lo:?} … {hi:?}: one lower and one upper bound per component, lower ≤ upper"
+            )));
+        }
+        Ok(Self {
+            lo: lo.to_vec(),
+            hi: hi.to_vec(),
+        })
+    }
+
+    /// Whether every bounded component of `values` lies within its bounds.
+    ///
+    /// # Example
+    /// See [`Bounds`].
+    pub fn contains(&self, values: &[f64]) -> bool {
+        self.lo
+            .iter()
+            .zip(&self.hi)
+            .zip(values)
+            .all(|((l, h), v)| (*l..=*h).contains(v))
     }
 }
 
@@ -181,6 +244,9 @@ impl RunSettings {
                 "sensor timeout {} s and maximum stamp lead {} s and lag {} s must be finite and positive",
                 self.safety.sensor_timeout_s, self.safety.max_lead_s, self.safety.max_lag_s
             ));
+        }
+        if self.safety.max_readings_per_period == Some(0) {
+            return Err("at most 0 readings per control period would take none".into());
         }
         if let Pacing::WallClock {
             late_tolerance_s,

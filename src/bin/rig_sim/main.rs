@@ -68,6 +68,13 @@ struct Cli {
     /// Fault: the device refuses STOP (a failing safe stop).
     #[arg(long)]
     refuse_stop: bool,
+    /// Fault: `FROM,DX,DY,DZ`: from FROM (s) on the tracker's positions are off by (DX, DY, DZ)
+    /// mm (a jump).
+    #[arg(long, value_parser = parse_offset, allow_hyphen_values = true)]
+    tracker_offset: Option<(f64, [f64; 3])>,
+    /// Fault: from this time on (s) the tracker reports its x axis reversed.
+    #[arg(long)]
+    mirror_x_at: Option<f64>,
     /// Publish no true tip (`TrueTip`), as a real rig: the client then has no error to report.
     #[arg(long)]
     no_true_tip: bool,
@@ -122,6 +129,8 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         refuse_after: cli.refuse_after,
         refuse_stop: cli.refuse_stop,
         hide_true_tip: cli.no_true_tip,
+        tracker_offset: cli.tracker_offset,
+        tracker_mirror_x: cli.mirror_x_at,
     };
     let report = serve_rig(&rig, start, duration, faults, &AtomicBool::new(false), None)?;
     eprintln!(
@@ -150,6 +159,26 @@ fn parse_pair(text: &str) -> Result<(f64, f64), String> {
             .map_err(|e| format!("\"{v}\" in \"{text}\": {e}"))
     };
     Ok((number(a)?, number(b)?))
+}
+
+/// `FROM,DX,DY,DZ` (s and mm) as (s, m).
+fn parse_offset(text: &str) -> Result<(f64, [f64; 3]), String> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|v| {
+            v.trim()
+                .parse::<f64>()
+                .map_err(|e| format!("\"{v}\" in \"{text}\": {e}"))
+        })
+        .collect::<Result<_, _>>()?;
+    match values[..] {
+        [from, dx, dy, dz] if values.iter().all(|v| v.is_finite()) => {
+            Ok((from, [dx / 1e3, dy / 1e3, dz / 1e3]))
+        }
+        _ => Err(format!(
+            "\"{text}\": expected FROM,DX,DY,DZ (s, then mm), all finite"
+        )),
+    }
 }
 
 fn main() -> ExitCode {

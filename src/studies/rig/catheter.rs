@@ -167,7 +167,12 @@ pub fn run_catheter_track_rig(
         .holding_on_stop(1);
     let field_counts = field.counts_handle();
     let observer_model = catheter_observer_model(config)?;
-    let mut app = CatheterApp::new(config, &observer_model, TrueTip::Sensor)?;
+    let mut app = CatheterApp::gated(
+        config,
+        &observer_model,
+        TrueTip::Sensor,
+        Some(rig.tip_gate()),
+    )?;
     let mut run = rig.run_settings(config.control_dt, catheter_run_duration(config));
     run.slot_order = SlotOrder::ControlFirst;
     let wall = Instant::now();
@@ -176,11 +181,13 @@ pub fn run_catheter_track_rig(
         .simulation
         .lock_step
         .then(|| field.lock_step_clock(sync.clone()));
-    let mut runner = Runner::<4>::new(run)
-        .map_err(|e| fail(&e))?
-        .with_sensor(tip)
-        .with_monitor(truth)
-        .with_actuator(field);
+    let runner = Runner::<4>::new(run).map_err(|e| fail(&e))?;
+    let mut runner = match rig.workspace(3)? {
+        Some(bounds) => runner.with_sensor_within(tip, bounds),
+        None => runner.with_sensor(tip),
+    }
+    .with_monitor(truth)
+    .with_actuator(field);
     if let Some(clock) = clock {
         runner = runner.with_shared_clock(clock);
     }

@@ -53,7 +53,7 @@ pub struct RigField {
     #[serde(default)]
     pub max_speed_m_per_s: Option<f64>,
     /// Shortest and longest free length, m (a catheter rig; default 20–100 mm).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "some_exactly")]
     pub length_limits_m: Option<[f64; 2]>,
     /// How long a command may wait for its STATUS, ms (one deadline for the whole reply;
     /// 1–60000).
@@ -76,12 +76,75 @@ fn default_watchdog_ms() -> u64 {
 /// The fastest tracker a rig file may declare, Hz: a faster one would flood the link and the
 /// estimator (a control period's readings are all filtered).
 pub const MAX_TRACKER_RATE_HZ: f64 = 1000.0;
+/// The strongest field a rig file may declare, T (the strongest eMNS reach about 0.1 T).
+pub const MAX_FIELD_T: f64 = 1.0;
+/// The fastest insertion a needle rig may declare, m/s.
+pub const MAX_SPEED_M_PER_S: f64 = 0.1;
+/// The longest free length a catheter rig may declare, m.
+pub const MAX_LENGTH_M: f64 = 2.0;
 /// The largest speed-up of a simulated rig: past it a millisecond of link latency is more than
 /// a tenth of a second of the plant's time.
 pub const MAX_SPEED_UP: f64 = 100.0;
 /// The widest and tallest camera image a rig file may declare, px (its frames are rendered
 /// and sent whole).
 pub const MAX_CAMERA_PX: u32 = 4096;
+
+/// The client's safety section: what readings it believes and how many late steps it takes
+/// (docs/rig-protocol.md, "Readings that make sense").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigSafety {
+    /// The workspace's lower corner in the tracker's frame, m: a tip reading outside the box is
+    /// refused (default: the eMNS calibration's box on a needle rig with `[emns]`, else none).
+    #[serde(default, deserialize_with = "some_exactly")]
+    pub workspace_min_m: Option<[f64; 3]>,
+    /// The workspace's upper corner, m.
+    #[serde(default, deserialize_with = "some_exactly")]
+    pub workspace_max_m: Option<[f64; 3]>,
+    /// The innovation gate: a tip reading whose squared distance to the prediction,
+    /// `νᵀ (S + a² I)⁻¹ ν` (`S` the prediction's spread and the sensor's noise, `a` the
+    /// tracker's accuracy), is over it is refused as implausible (default: the χ² quantile
+    /// 1 − 10⁻⁶ of a position, 30.66: a false alarm once in 10⁶ readings).
+    #[serde(default)]
+    pub innovation_gate: Option<f64>,
+    /// The tracker's accuracy, m (default 0.5 mm): what the gate allows beyond the filter's own
+    /// noise model.
+    #[serde(default = "default_tracker_accuracy")]
+    pub tracker_accuracy_m: f64,
+    /// Late control steps a run tolerates before it stops safely (default 10).
+    #[serde(default = "default_max_late_steps")]
+    pub max_late_steps: usize,
+    /// Tracker readings passed to the estimator per control period at most; the rest of the
+    /// period are dropped, so a flood cannot starve the loop (default: twice the tracker's
+    /// frames per period, plus 2).
+    #[serde(default)]
+    pub max_readings_per_period: Option<usize>,
+}
+
+fn default_max_late_steps() -> usize {
+    10
+}
+
+fn default_tracker_accuracy() -> f64 {
+    5e-4
+}
+
+impl Default for RigSafety {
+    fn default() -> Self {
+        Self {
+            workspace_min_m: None,
+            workspace_max_m: None,
+            innovation_gate: None,
+            tracker_accuracy_m: default_tracker_accuracy(),
+            max_late_steps: default_max_late_steps(),
+            max_readings_per_period: None,
+        }
+    }
+}
+
+/// The χ² quantile 1 − 10⁻⁶ for 3 degrees of freedom (a position): the root of
+/// `erfc(√(x/2)) + √(2x/π) e^(−x/2) = 10⁻⁶`.
+pub const NIS_GATE_3: f64 = 30.665;
 
 /// What the rig carries.
 ///
@@ -149,8 +212,10 @@ pub struct RigCamera {
     /// Device name of its IMAGE messages.
     pub device: String,
     /// World → camera rotation, rows (from the extrinsic calibration).
+    #[serde(deserialize_with = "rows_exactly")]
     pub rotation: [[f64; 3]; 3],
     /// World → camera translation, m.
+    #[serde(deserialize_with = "exactly")]
     pub translation_m: [f64; 3],
 }
 
@@ -219,6 +284,9 @@ pub struct RigFile {
     /// The stereo cameras, if any.
     #[serde(default)]
     pub cameras: Option<RigCameras>,
+    /// The client's safety rules.
+    #[serde(default)]
+    pub safety: RigSafety,
     /// The simulator.
     #[serde(default = "default_simulation")]
     pub simulation: RigSimulation,
@@ -245,6 +313,38 @@ fn default_simulation() -> RigSimulation {
 /// The deadline of every exchange with a lock-step simulator, wall time: long enough for the
 /// busiest machine, short enough that a simulator that has gone is noticed.
 const LOCK_STEP_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(30);
+
+/// `N` numbers, no more and no fewer (serde's arrays would drop the extra ones silently).
+fn exactly<'de, D: serde::Deserializer<'de>, const N: usize>(d: D) -> Result<[f64; N], D::Error> {
+    let values = Vec::<f64>::deserialize(d)?;
+    let n = values.len();
+    values
+        .try_into()
+        .map_err(|_| serde::de::Error::custom(format!("expected {N} numbers, got {n}")))
+}
+
+/// [`exactly`], present.
+fn some_exactly<'de, D: serde::Deserializer<'de>, const N: usize>(
+    d: D,
+) -> Result<Option<[f64; N]>, D::Error> {
+    exactly(d).map(Some)
+}
+
+/// Three rows of three numbers, no more and no fewer.
+fn rows_exactly<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[[f64; 3]; 3], D::Error> {
+    let rows = Vec::<Vec<f64>>::deserialize(d)?;
+    let n = rows.len();
+    let rows: Vec<[f64; 3]> = rows
+        .into_iter()
+        .map(|r| {
+            let m = r.len();
+            r.try_into()
+                .map_err(|_| serde::de::Error::custom(format!("a row of {m} numbers, expected 3")))
+        })
+        .collect::<Result<_, _>>()?;
+    rows.try_into()
+        .map_err(|_| serde::de::Error::custom(format!("expected 3 rows, got {n}")))
+}
 
 /// The catheter's free length limits when the rig file names none, m.
 pub const DEFAULT_LENGTH_LIMITS_M: [f64; 2] = [0.02, 0.1];
@@ -281,8 +381,19 @@ impl RigFile {
     }
 
     fn parse_in(text: &str, name: &str, folder: PathBuf) -> Result<Self, StudyError> {
-        let mut rig: Self =
-            toml::from_str(text).map_err(|e| StudyError::Config(format!("{name}: {e}")))?;
+        let mut rig: Self = toml::from_str(text).map_err(|e: toml::de::Error| {
+            // one line: the file, where, and what (toml's own text adds the line quoted)
+            let at = e.span().map_or_else(String::new, |span| {
+                let before = &text[..span.start.min(text.len())];
+                let line = before.matches('\n').count() + 1;
+                let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+                format!("line {line}, column {column}: ")
+            });
+            StudyError::Config(format!(
+                "{name}: {at}{}",
+                e.message().trim().replace('\n', " ")
+            ))
+        })?;
         rig.folder = folder;
         rig.check()
             .map_err(|why| StudyError::Config(format!("{name}: {why}")))?;
@@ -318,9 +429,9 @@ impl RigFile {
         if !self.tracker.time_origin_s.is_finite() {
             return Err("tracker.time_origin_s must be finite".into());
         }
-        if !positive(self.field.max_field_t) {
+        if !(positive(self.field.max_field_t) && self.field.max_field_t <= MAX_FIELD_T) {
             return Err(format!(
-                "field.max_field_t = {} T must be > 0",
+                "field.max_field_t = {} T must be > 0 and at most {MAX_FIELD_T} T",
                 self.field.max_field_t
             ));
         }
@@ -329,18 +440,17 @@ impl RigFile {
             self.field.max_speed_m_per_s,
             self.field.length_limits_m,
         ) {
-            (RigPlant::Needle, Some(v), None) if positive(v) => {}
+            (RigPlant::Needle, Some(v), None) if positive(v) && v <= MAX_SPEED_M_PER_S => {}
             (RigPlant::Needle, _, _) => {
-                return Err(
-                    "a needle rig needs field.max_speed_m_per_s > 0 and no field.length_limits_m"
-                        .into(),
-                );
+                return Err(format!(
+                    "a needle rig needs field.max_speed_m_per_s in (0, {MAX_SPEED_M_PER_S}] m/s and no field.length_limits_m"
+                ));
             }
             (RigPlant::Catheter, None, limits) => {
                 let [lo, hi] = limits.unwrap_or(DEFAULT_LENGTH_LIMITS_M);
-                if !(positive(lo) && hi.is_finite() && hi > lo) {
+                if !(positive(lo) && hi.is_finite() && hi > lo && hi <= MAX_LENGTH_M) {
                     return Err(format!(
-                        "field.length_limits_m = [{lo}, {hi}] must satisfy 0 < min < max"
+                        "field.length_limits_m = [{lo}, {hi}] must satisfy 0 < min < max ≤ {MAX_LENGTH_M} m"
                     ));
                 }
             }
@@ -364,6 +474,32 @@ impl RigFile {
                 "emns.max_current_a = {} A must be > 0",
                 e.max_current_a
             ));
+        }
+        let s = &self.safety;
+        match (s.workspace_min_m, s.workspace_max_m) {
+            (None, None) => {}
+            (Some(lo), Some(hi)) => {
+                if (0..3).any(|i| !(lo[i].is_finite() && hi[i].is_finite() && lo[i] < hi[i])) {
+                    return Err(format!(
+                        "safety.workspace_min_m {lo:?} and workspace_max_m {hi:?} must be finite with min < max"
+                    ));
+                }
+            }
+            _ => return Err("safety.workspace_min_m and workspace_max_m go together".into()),
+        }
+        if let Some(g) = s.innovation_gate
+            && !positive(g)
+        {
+            return Err(format!("safety.innovation_gate = {g} must be > 0"));
+        }
+        if !(s.tracker_accuracy_m.is_finite() && s.tracker_accuracy_m >= 0.0) {
+            return Err(format!(
+                "safety.tracker_accuracy_m = {} m must be finite and ≥ 0",
+                s.tracker_accuracy_m
+            ));
+        }
+        if s.max_readings_per_period == Some(0) {
+            return Err("safety.max_readings_per_period = 0 would take no reading".into());
         }
         let mut devices = vec![
             ("tracker", &self.tracker.device),
@@ -474,9 +610,16 @@ impl RigFile {
         control_period: f64,
         duration: f64,
     ) -> steer_adapters::RunSettings {
+        let frames_per_period = (self.tracker.rate_hz * control_period).ceil() as usize;
+        let cap = self
+            .safety
+            .max_readings_per_period
+            .unwrap_or(2 * frames_per_period + 2);
         if self.simulation.lock_step {
             // simulated time shared with the rig: the runner's default rules, in its seconds
-            return steer_adapters::RunSettings::simulated(control_period, duration);
+            let mut run = steer_adapters::RunSettings::simulated(control_period, duration);
+            run.safety.max_readings_per_period = Some(cap);
+            return run;
         }
         let speed_up = self.simulation.speed_up;
         let mut run = steer_adapters::RunSettings::wall_clock(control_period, duration);
@@ -488,6 +631,8 @@ impl RigFile {
         };
         run.safety.sensor_timeout_s = speed_up.max(1.0);
         run.safety.max_lag_s = (0.2 * speed_up).max(1.0);
+        run.safety.max_late_steps = Some(self.safety.max_late_steps);
+        run.safety.max_readings_per_period = Some(cap);
         run
     }
 
@@ -496,6 +641,44 @@ impl RigFile {
             .address
             .parse()
             .map_err(|e| StudyError::Config(format!("link.address: {e}")))
+    }
+
+    /// The workspace a tip reading must lie in (`[p]` or `[p; h]`, `dimension` values), if the
+    /// rig has one: the `[safety]` box, or on a needle rig the eMNS calibration's.
+    ///
+    /// # Errors
+    /// [`StudyError::Config`] for an unreadable calibration.
+    pub(crate) fn workspace(
+        &self,
+        dimension: usize,
+    ) -> Result<Option<steer_adapters::Bounds>, StudyError> {
+        let corners = match (self.safety.workspace_min_m, self.safety.workspace_max_m) {
+            (Some(lo), Some(hi)) => Some((lo, hi)),
+            _ if self.simulation.plant == RigPlant::Needle => self
+                .emns_calibration()?
+                .and_then(|c| c.workspace)
+                .map(|w| ([w[0][0], w[1][0], w[2][0]], [w[0][1], w[1][1], w[2][1]])),
+            _ => None,
+        };
+        let Some((lo, hi)) = corners else {
+            return Ok(None);
+        };
+        let mut lo = lo.to_vec();
+        let mut hi = hi.to_vec();
+        lo.resize(dimension, f64::NEG_INFINITY);
+        hi.resize(dimension, f64::INFINITY);
+        steer_adapters::Bounds::new(&lo, &hi)
+            .map(Some)
+            .map_err(|e| StudyError::Config(format!("safety: {e}")))
+    }
+
+    /// The plausibility gate on tip readings: the `[safety]` threshold (default the χ²
+    /// quantile 1 − 10⁻⁶ of a position) and the tracker's accuracy.
+    pub(crate) fn tip_gate(&self) -> crate::studies::gate::TipGate {
+        crate::studies::gate::TipGate {
+            threshold: self.safety.innovation_gate.unwrap_or(NIS_GATE_3),
+            accuracy_m: self.safety.tracker_accuracy_m,
+        }
     }
 
     /// The catheter's free length limits, m.

@@ -11,8 +11,9 @@ mod sim;
 
 pub use catheter::{CatheterRigReport, catheter_rig_config, run_catheter_track_rig};
 pub use file::{
-    DEFAULT_LENGTH_LIMITS_M, MAX_CAMERA_PX, MAX_SPEED_UP, MAX_TRACKER_RATE_HZ, RigCamera,
-    RigCameras, RigEmns, RigField, RigFile, RigLink, RigPlant, RigSimulation, RigTracker,
+    DEFAULT_LENGTH_LIMITS_M, MAX_CAMERA_PX, MAX_SPEED_UP, MAX_TRACKER_RATE_HZ, NIS_GATE_3,
+    RigCamera, RigCameras, RigEmns, RigField, RigFile, RigLink, RigPlant, RigSafety, RigSimulation,
+    RigTracker,
 };
 pub use needle::{RigTrackReport, needle_rig_scenario, run_track_rig};
 pub use outcome::{RigFailure, RigLinkReport};

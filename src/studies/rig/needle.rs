@@ -14,7 +14,7 @@ use super::{RigFile, RigPlant, TRUE_TIP_DEVICE};
 use crate::studies::StudyError;
 use crate::studies::emns_track::place;
 use crate::studies::tracking::{
-    TrackConfig, TrackStep, TrackTrajectory, estimator, lyapunov_law_within, tracker,
+    TrackConfig, TrackStep, TrackTrajectory, estimator, gated_tracker, lyapunov_law_within,
 };
 
 /// Where an eMNS rig places the scenario in its calibrated box: 5 mm inside (as `needle track
@@ -101,7 +101,7 @@ pub fn run_track_rig(
         ..steer_controllers::Saturation::thesis()
     };
     let mut law = lyapunov_law_within(cfg, path, Some(limits))?;
-    let app = tracker(&model, prior, &mut law, path, cfg)?;
+    let app = gated_tracker(&model, prior, &mut law, path, cfg, Some(rig.tip_gate()))?;
     let mut view = match slicer {
         Some(addr) => {
             let mut s = SlicerStream::connect(addr).map_err(|e| config(&e))?;
@@ -129,11 +129,13 @@ pub fn run_track_rig(
         .simulation
         .lock_step
         .then(|| field.lock_step_clock(sync.clone()));
-    let mut runner = Runner::<4>::new(run)
-        .map_err(|e| config(&e))?
-        .with_sensor(camera)
-        .with_monitor(truth)
-        .with_actuator(field);
+    let runner = Runner::<4>::new(run).map_err(|e| config(&e))?;
+    let mut runner = match rig.workspace(6)? {
+        Some(bounds) => runner.with_sensor_within(camera, bounds),
+        None => runner.with_sensor(camera),
+    }
+    .with_monitor(truth)
+    .with_actuator(field);
     if let Some(clock) = clock {
         runner = runner.with_shared_clock(clock);
     }

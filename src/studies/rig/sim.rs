@@ -53,6 +53,11 @@ pub struct RigFaults {
     pub refuse_stop: bool,
     /// Publish no true tip, as a real rig (whose tip only the tracker sees).
     pub hide_true_tip: bool,
+    /// `(from, offset)`: from this time on (s) the tracker's positions are off by `offset` (m),
+    /// a tracker that jumps (a lost marker, a swapped tool).
+    pub tracker_offset: Option<(f64, [f64; 3])>,
+    /// From this time on (s) the tracker reports its x axis reversed (a calibration error).
+    pub tracker_mirror_x: Option<f64>,
 }
 
 /// What a rig simulation did.
@@ -408,7 +413,19 @@ impl Served<'_> {
             }
         }
         while let Ok(Some(r)) = self.tracker.poll(until) {
-            let message = pose_message(r.value.as_slice());
+            let mut seen = r.value;
+            if let Some((from, offset)) = self.faults.tracker_offset
+                && r.t >= from
+            {
+                for (k, o) in offset.iter().enumerate() {
+                    seen[k] += o;
+                }
+            }
+            if self.faults.tracker_mirror_x.is_some_and(|from| r.t >= from) {
+                seen[0] = -seen[0];
+                seen[3] = -seen[3];
+            }
+            let message = pose_message(seen.as_slice());
             let device_name = self.rig.tracker.device.clone();
             self.publish(&device_name, Timestamp::from_seconds(r.t), &message)?;
             self.report.frames += 1;
