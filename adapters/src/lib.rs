@@ -15,6 +15,7 @@ mod replay;
 mod runner;
 mod sampled;
 mod sim;
+mod yaml;
 
 pub use faults::{ActuatorFaults, FaultyActuator, FaultySensor, SensorFaults};
 pub use replay::{CommandPair, RecordedStep, Recording, ReplayActuator, ReplayError, ReplaySensor};

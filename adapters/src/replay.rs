@@ -140,10 +140,12 @@ impl Recording {
     /// # Example
     /// See [`Recording`].
     pub fn load(path: &Path) -> Result<Self, ReplayError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ReplayError::Io {
-            path: path.into(),
-            source,
-        })?;
+        let text =
+            steer_framework::files::read_capped(path, steer_framework::files::DATA_FILE_LIMIT)
+                .map_err(|source| ReplayError::Io {
+                    path: path.into(),
+                    source,
+                })?;
         Self::parse(&text, &path.display().to_string())
     }
 

@@ -345,3 +345,46 @@ fn a_device_that_is_gone_fails_the_stop_within_its_bound() {
     assert!(start.elapsed() < FAR_PAST_THE_DEADLINE);
     assert!(!counts.stop_acknowledged.load(Ordering::Relaxed));
 }
+
+#[test]
+fn a_tracker_that_floods_the_link_cannot_grow_the_client() {
+    // before, every frame was queued: a 1e5 Hz tracker grew the client to 359 MB; now the
+    // queue holds READING_QUEUE readings and the rest are dropped and counted
+    use steer_adapters::igtl::{Extract, IgtlSensor, IgtlServer, READING_QUEUE};
+    use steer_framework::Sensor;
+    let server = IgtlServer::bind("127.0.0.1:0").unwrap();
+    let mut sensor = IgtlSensor::<3>::connect(
+        LinkSettings::new(server.local_addr().unwrap(), "Tip"),
+        Extract::Position,
+    )
+    .unwrap();
+    let counts = sensor.counts_handle();
+    let mut tracker = server.accept().unwrap();
+    let sent = 50_000u32;
+    for k in 0..sent {
+        let pose = Transform::from_position_axis([1.0, 2.0, 3.0], [0.0, 0.0, 1.0]);
+        tracker
+            .send(
+                "Tip",
+                Timestamp {
+                    seconds: k,
+                    fraction: 0,
+                },
+                &Message::Transform(pose),
+            )
+            .unwrap();
+    }
+    // nobody reads the queue: once the receiver has seen every frame, it holds exactly
+    // READING_QUEUE of them and has dropped the rest (waiting as long as any machine needs)
+    let expected_drops = sent as usize - READING_QUEUE;
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while counts.overflowed.load(Ordering::Relaxed) < expected_drops && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert_eq!(counts.overflowed.load(Ordering::Relaxed), expected_drops);
+    let mut queued = 0usize;
+    while let Ok(Some(_)) = sensor.poll(0.0) {
+        queued += 1;
+    }
+    assert_eq!(queued, READING_QUEUE);
+}

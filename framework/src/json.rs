@@ -51,10 +51,13 @@ pub fn from_str<T: DeserializeOwned>(text: &str) -> Result<T, DataError> {
 /// # Ok::<(), steer_framework::DataError>(())
 /// ```
 pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T, DataError> {
-    let text = std::fs::read_to_string(path).map_err(|source| DataError::Io {
-        file: path.to_path_buf(),
-        source,
-    })?;
+    let text =
+        crate::files::read_capped(path, crate::files::DATA_FILE_LIMIT).map_err(|source| {
+            DataError::Io {
+                file: path.to_path_buf(),
+                source,
+            }
+        })?;
     serde_json::from_str(&text).map_err(|e| parse_error(path, &e))
 }
 
@@ -66,6 +69,9 @@ pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T, DataError> {
 /// # Example
 /// See [`load`].
 pub fn save<T: Serialize>(path: &Path, value: &T) -> Result<(), DataError> {
+    // JSON would write NaN and infinities as null, which reads back as "absent"
+    crate::finite::check_finite(value)
+        .map_err(|e| DataError::Invalid(format!("{}: not written: {e}", path.display())))?;
     let file = csvio::create(path)?;
     serde_json::to_writer_pretty(std::io::BufWriter::new(file), value).map_err(|e| DataError::Io {
         file: path.to_path_buf(),

@@ -37,6 +37,7 @@
 
 pub(crate) mod csvio;
 pub mod error;
+pub mod files;
 pub mod finite;
 pub mod gaussian;
 pub mod hardware;

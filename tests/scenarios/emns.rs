@@ -218,3 +218,122 @@ fn the_catheter_through_the_octomag_keeps_the_closed_loop_accuracy() {
     );
     assert!(r.peak_current_a <= 20.0);
 }
+
+#[test]
+fn the_emns_command_line_refuses_what_has_no_right_answer() {
+    // each of these exited 0 with nulls in the JSON, spun for ever, or aborted; now each exits
+    // non-zero naming what is wrong, and writes nothing
+    let octomag = data("octomag.yaml");
+    let cal = octomag.to_str().unwrap();
+    let dir = std::env::temp_dir().join(format!("steer-emns-refusals-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bomb = dir.join("bomb.yaml");
+    std::fs::write(
+        &bomb,
+        "a: &a [x, x, x, x, x, x, x, x, x]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a]\nc: &c [*b, *b, *b, *b, *b, *b, *b, *b, *b]\nd: [*c, *c, *c, *c, *c, *c, *c, *c, *c]\n",
+    )
+    .unwrap();
+    let png = dir.join("map.png");
+    let png = png.to_str().unwrap();
+    let bomb = bomb.to_str().unwrap();
+    let field = |at: &str, calibration: &str| {
+        vec![
+            "field",
+            "--calibration",
+            calibration,
+            "--currents",
+            "1,0,0,0,0,0,0,0",
+            "--at",
+            at,
+            "--json",
+            "-",
+        ]
+        .into_iter()
+        .map(String::from)
+        .collect::<Vec<_>>()
+    };
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (field("1e300,0,0", cal), "--at"),
+        (field("0,0,0", bomb), "alias"),
+        (field("0,0,0", "/dev/zero"), "limit"),
+        (
+            [
+                "allocate",
+                "--calibration",
+                cal,
+                "--field",
+                "10,0,0",
+                "--at",
+                "1e300,0,0",
+                "--json",
+                "-",
+            ]
+            .map(String::from)
+            .to_vec(),
+            "--at",
+        ),
+        (
+            [
+                "allocate",
+                "--calibration",
+                cal,
+                "--field",
+                "10,0,0",
+                "--at",
+                "0,0,0",
+                "--max-current",
+                "1e308",
+                "--json",
+                "-",
+            ]
+            .map(String::from)
+            .to_vec(),
+            "--max-current",
+        ),
+        (
+            [
+                "map",
+                "--calibration",
+                cal,
+                "--currents",
+                "1,0,0,0,0,0,0,0",
+                "--plane",
+                "z=nan",
+                "--plot",
+                png,
+            ]
+            .map(String::from)
+            .to_vec(),
+            "--plane",
+        ),
+        (
+            [
+                "map",
+                "--calibration",
+                cal,
+                "--currents",
+                "1,0,0,0,0,0,0,0",
+                "--points",
+                "2000",
+                "--plot",
+                png,
+            ]
+            .map(String::from)
+            .to_vec(),
+            "--points",
+        ),
+    ];
+    for (args, needle) in cases {
+        let argv: Vec<&str> = args.iter().map(String::as_str).collect();
+        let out = emns(&argv);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{argv:?}: {err}");
+        assert!(err.contains(needle), "{argv:?}: {err}");
+        assert!(
+            out.stdout.is_empty(),
+            "{argv:?}: wrote {}",
+            String::from_utf8_lossy(&out.stdout)
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

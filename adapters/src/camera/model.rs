@@ -147,6 +147,11 @@ impl PinholeCamera {
             .filter(|l| !l.trim_start().starts_with("%YAML"))
             .collect::<Vec<_>>()
             .join("\n");
+        crate::yaml::refuse_aliases(&body).map_err(|(line, column)| {
+            bad(format!(
+                "a YAML alias at line {line} column {column}: aliases are refused"
+            ))
+        })?;
         let docs = YamlLoader::load_from_str(&body).map_err(|e| bad(format!("not YAML: {e}")))?;
         let doc = docs.first().ok_or_else(|| bad("empty file".into()))?;
         let matrix = |key: &str| -> Result<Vec<f64>, CameraError> {
@@ -225,10 +230,12 @@ impl PinholeCamera {
         rotation: Matrix3<f64>,
         translation: Vector3<f64>,
     ) -> Result<Self, CameraError> {
-        let text = std::fs::read_to_string(path).map_err(|e| CameraError::Calibration {
-            file: path.display().to_string(),
-            why: e.to_string(),
-        })?;
+        let text =
+            steer_framework::files::read_capped(path, steer_framework::files::CONFIG_FILE_LIMIT)
+                .map_err(|e| CameraError::Calibration {
+                    file: path.display().to_string(),
+                    why: e.to_string(),
+                })?;
         Self::from_yaml(&text, &path.display().to_string(), rotation, translation)
     }
 }

@@ -278,6 +278,12 @@ impl Calibration {
             file: origin,
             repairs: std::cell::RefCell::new(Vec::new()),
         };
+        crate::yaml::refuse_aliases(text).map_err(|(line, column)| {
+            r.fail(
+                &format!("line {line} column {column}"),
+                "a YAML alias: aliases are refused (each can repeat a whole subtree, and nested ones grow without bound)",
+            )
+        })?;
         let docs = YamlLoader::load_from_str(text).map_err(|e| {
             r.fail(
                 &format!("line {} column {}", e.marker().line(), e.marker().col() + 1),
@@ -339,11 +345,13 @@ impl Calibration {
     /// ```
     pub fn load(path: &Path) -> Result<Self, CalibrationError> {
         let origin = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| CalibrationError {
-            file: origin.clone(),
-            path: String::new(),
-            what: format!("cannot read: {e}"),
-        })?;
+        let text =
+            steer_framework::files::read_capped(path, steer_framework::files::CONFIG_FILE_LIMIT)
+                .map_err(|e| CalibrationError {
+                    file: origin.clone(),
+                    path: String::new(),
+                    what: format!("cannot read: {e}"),
+                })?;
         Self::from_yaml_str(&text, &origin)
     }
 

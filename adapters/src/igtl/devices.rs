@@ -6,7 +6,7 @@ use std::cell::RefCell;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, TryRecvError, channel};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, TryRecvError, TrySendError, sync_channel};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -131,7 +131,12 @@ pub struct LinkCounts {
     pub ignored: AtomicUsize,
     /// Reconnections after the link dropped.
     pub reconnects: AtomicUsize,
+    /// Readings dropped because the queue to the runner was full (a device flooding the link).
+    pub overflowed: AtomicUsize,
 }
+
+/// Readings an [`IgtlSensor`] holds for the runner at most (a minute of a 60 Hz tracker).
+pub const READING_QUEUE: usize = 4096;
 
 type Reading = Stamped<Vec<f64>>;
 
@@ -243,12 +248,15 @@ impl<const NY: usize> IgtlSensor<NY> {
             .lock_step
             .as_ref()
             .map(|sync| (sync.clone(), sync.register()));
-        let (tx, rx) = channel();
+        // bounded: a device that floods the link cannot grow the client without limit; what
+        // does not fit is dropped and counted (`LinkCounts::overflowed`)
+        let (tx, rx) = sync_channel(READING_QUEUE);
         let stop = Arc::new(AtomicBool::new(false));
         let counts = Arc::new(LinkCounts::default());
         let (stop_w, counts_w, s) = (Arc::clone(&stop), Arc::clone(&counts), settings.clone());
         let worker = std::thread::Builder::new()
-            .name(format!("igtl sensor {}", settings.device))
+            // a thread's name may not hold NUL
+            .name(format!("igtl sensor {}", settings.device.replace('\0', "?")))
             .spawn(move || {
                 let mut conn = Some(first);
                 while !stop_w.load(Ordering::Relaxed) {
@@ -279,8 +287,12 @@ impl<const NY: usize> IgtlSensor<NY> {
                         Ok(got) => match convert(&got) {
                             Convert::Reading(value) => {
                                 let t = got.header.timestamp.to_seconds() - s.time_origin_s;
-                                if tx.send(Stamped { t, value }).is_err() {
-                                    return;
+                                match tx.try_send(Stamped { t, value }) {
+                                    Ok(()) => {}
+                                    Err(TrySendError::Full(_)) => {
+                                        counts_w.overflowed.fetch_add(1, Ordering::Relaxed);
+                                    }
+                                    Err(TrySendError::Disconnected(_)) => return,
                                 }
                             }
                             Convert::Ignored => {

@@ -16,7 +16,9 @@ mod wire;
 
 pub use actuator::{IgtlActuator, ReplyCounts};
 pub use crc::crc64;
-pub use devices::{Convert, Extract, IgtlSensor, LinkCounts, LinkSettings, MM_PER_M, SlicerStream};
+pub use devices::{
+    Convert, Extract, IgtlSensor, LinkCounts, LinkSettings, MM_PER_M, READING_QUEUE, SlicerStream,
+};
 pub use error::IgtlError;
 pub use link::{
     Backoff, DEFAULT_ADDRESS, IgtlConnection, IgtlServer, Received, connect, connect_within,

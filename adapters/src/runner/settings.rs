@@ -148,7 +148,12 @@ impl Bounds {
     /// # Example
     /// See [`Bounds`].
     pub fn new(lo: &[f64], hi: &[f64]) -> Result<Self, crate::RunError> {
-        if lo.len() != hi.len() || lo.iter().zip(hi).any(|(l, h)| l.is_nan() || h.is_nan() || l > h) {
+        if lo.len() != hi.len()
+            || lo
+                .iter()
+                .zip(hi)
+                .any(|(l, h)| l.is_nan() || h.is_nan() || l > h)
+        {
             return Err(crate::RunError::Settings(format!(
                 "bounds {lo:?} … {hi:?}: one lower and one upper bound per component, lower ≤ upper"
             )));

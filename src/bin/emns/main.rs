@@ -182,16 +182,63 @@ fn mm(v: [f64; 3]) -> Vector3<f64> {
     Vector3::new(v[0], v[1], v[2]) * 1e-3
 }
 
+/// The farthest point from a calibration's origin these commands take, mm: an eMNS's
+/// workspace is well under a metre, and past this the multipole expansion is meaningless.
+const MAX_DISTANCE_MM: f64 = 10_000.0;
+/// The largest current or field component these commands take (A, mT).
+const MAX_CURRENT_A: f64 = 10_000.0;
+const MAX_FIELD_MT: f64 = 10_000.0;
+/// Grid points per side of `emns map` at most.
+const MAX_MAP_POINTS: usize = 1001;
+
+/// `v` (mm) as a point, refused when not finite or farther than [`MAX_DISTANCE_MM`].
+fn point(option: &str, v: [f64; 3]) -> anyhow::Result<Vector3<f64>> {
+    if v.iter()
+        .any(|c| !(c.is_finite() && c.abs() <= MAX_DISTANCE_MM))
+    {
+        bail!(
+            "{option} {v:?} mm: every coordinate must be finite and within ±{MAX_DISTANCE_MM} mm of the calibration's origin"
+        );
+    }
+    Ok(mm(v))
+}
+
+/// Refuses currents that are not finite or over [`MAX_CURRENT_A`].
+fn currents(option: &str, i: &[f64]) -> anyhow::Result<()> {
+    if let Some(bad) = i
+        .iter()
+        .find(|c| !(c.is_finite() && c.abs() <= MAX_CURRENT_A))
+    {
+        bail!("{option}: {bad} A must be finite and within ±{MAX_CURRENT_A} A");
+    }
+    Ok(())
+}
+
+/// Refuses a result that is not finite (a source at the query point, coefficients beyond the
+/// range of f64): JSON would write it as null, which reads as "absent".
+fn finite(what: &str, values: &[f64], at: [f64; 3]) -> anyhow::Result<()> {
+    if values.iter().any(|v| !v.is_finite()) {
+        bail!(
+            "the {what} at {at:?} mm is not finite: a coil's source sits at the point, or the calibration's coefficients overflow there"
+        );
+    }
+    Ok(())
+}
+
 fn field(args: &FieldArgs) -> anyhow::Result<()> {
     common::check_outputs(
         &[("--json", Some(args.json.as_path()), true)],
         &[args.calibration.as_path()],
     )?;
+    let p = point("--at", args.at)?;
+    currents("--currents", &args.currents.0)?;
     let c = load(&args.calibration)?;
-    let p = mm(args.at);
     let with_offset = !args.no_offset;
     let at = c.field_and_gradient(&args.currents.0, &p, with_offset)?;
     let actuation = c.actuation(&p);
+    finite("field", at.field.as_slice(), args.at)?;
+    finite("gradient", at.gradient.as_slice(), args.at)?;
+    finite("actuation matrix", actuation.as_slice(), args.at)?;
     let rows = |m: &dyn Fn(usize, usize) -> f64, r: usize, k: usize| -> Vec<Vec<f64>> {
         (0..r).map(|i| (0..k).map(|j| m(i, j)).collect()).collect()
     };
@@ -232,9 +279,29 @@ fn allocate_cmd(args: &AllocateArgs) -> anyhow::Result<()> {
         &[("--json", Some(args.json.as_path()), true)],
         &[args.calibration.as_path()],
     )?;
+    let p = point("--at", args.at)?;
+    if args
+        .field
+        .iter()
+        .any(|b| !(b.is_finite() && b.abs() <= MAX_FIELD_MT))
+    {
+        bail!(
+            "--field {:?} mT: every component must be finite and within ±{MAX_FIELD_MT} mT",
+            args.field
+        );
+    }
+    if !(args.max_current.is_finite()
+        && args.max_current > 0.0
+        && args.max_current <= MAX_CURRENT_A)
+    {
+        bail!(
+            "--max-current {} A must be finite, positive and at most {MAX_CURRENT_A} A",
+            args.max_current
+        );
+    }
     let c = load(&args.calibration)?;
     let k = c.coils.len();
-    let p = mm(args.at);
+    finite("actuation matrix", c.actuation(&p).as_slice(), args.at)?;
     let b = mm(args.field); // mT → T is the same factor as mm → m
     let gradient = GradientRequest::parse(&args.gradient).map_err(anyhow::Error::msg)?;
     let resistances = match args.resistance.as_ref().map(|r| &r.0) {
@@ -271,7 +338,12 @@ fn allocate_cmd(args: &AllocateArgs) -> anyhow::Result<()> {
         a.miss_t * 1e3,
         a.solver
     );
-    write_json(&args.json, &out)
+    write_json(&args.json, &out)?;
+    if let steer::adapters::emns::AllocationStatus::SolverFailed { solver_status } = &a.status {
+        // the JSON says what the solver said; no currents are an answer
+        bail!("the allocation failed ({solver_status}): no currents to apply");
+    }
+    Ok(())
 }
 
 fn map(args: &MapArgs) -> anyhow::Result<()> {
@@ -293,9 +365,23 @@ fn map(args: &MapArgs) -> anyhow::Result<()> {
             ))
         })
         .context("--plane must be x=V, y=V or z=V (mm)")?;
-    if args.points < 2 {
-        bail!("--points must be at least 2");
+    if !(2..=MAX_MAP_POINTS).contains(&args.points) {
+        bail!("--points {} must be 2–{MAX_MAP_POINTS}", args.points);
     }
+    if !(value.is_finite() && value.abs() <= MAX_DISTANCE_MM) {
+        bail!(
+            "--plane {}: the value must be finite and within ±{MAX_DISTANCE_MM} mm",
+            args.plane
+        );
+    }
+    if !(args.half_width.is_finite() && args.half_width > 0.0 && args.half_width <= MAX_DISTANCE_MM)
+    {
+        bail!(
+            "--half-width {} mm must be finite, positive and at most {MAX_DISTANCE_MM} mm",
+            args.half_width
+        );
+    }
+    currents("--currents", &args.currents.0)?;
     let (u, v) = match axis {
         0 => (1, 2),
         1 => (0, 2),
@@ -316,6 +402,7 @@ fn map(args: &MapArgs) -> anyhow::Result<()> {
             q[u] = u0 + (u1 - u0) * iu as f64 / (n - 1) as f64;
             q[v] = v0 + (v1 - v0) * iv as f64 / (n - 1) as f64;
             let b = c.field(&args.currents.0, &mm(q), true)?;
+            finite("field", b.as_slice(), q)?;
             top = top.max(b.norm());
             low = low.min(b.norm());
             grid.push((q, b));

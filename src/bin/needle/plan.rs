@@ -101,8 +101,8 @@ fn parse_sphere(text: &str) -> Result<Sphere, String> {
 
 /// Reads a plan written by `needle plan` and checks it (pieces valid and continuous).
 pub(crate) fn read_plan(file: &Path) -> anyhow::Result<Plan> {
-    let text =
-        std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
+    let text = steer::framework::files::read_capped(file, steer::framework::files::DATA_FILE_LIMIT)
+        .with_context(|| format!("reading {}", file.display()))?;
     let plan: Plan = serde_json::from_str(&text)
         .with_context(|| format!("{} is not a plan written by `needle plan`", file.display()))?;
     plan.path()

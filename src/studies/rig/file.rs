@@ -362,8 +362,9 @@ impl RigFile {
     /// # Ok::<(), steer::studies::StudyError>(())
     /// ```
     pub fn load(path: &FsPath) -> Result<Self, StudyError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| StudyError::Config(format!("{}: {e}", path.display())))?;
+        let text =
+            steer_framework::files::read_capped(path, steer_framework::files::CONFIG_FILE_LIMIT)
+                .map_err(|e| StudyError::Config(format!("{}: {e}", path.display())))?;
         let folder = path.parent().map(FsPath::to_path_buf).unwrap_or_default();
         Self::parse_in(&text, &path.display().to_string(), folder)
     }
