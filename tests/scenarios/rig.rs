@@ -77,7 +77,7 @@ fn tracking_over_the_rig_matches_the_in_process_loop() {
         over_link.late_steps
     );
     // the same loop: the tracker's frames cross the wire in mm as f32 (docs/decisions/0014),
-    // which moves the average by 0.005 mm
+    // which moves the average by 0.003 mm
     assert!(
         (a - b).abs() < 0.01,
         "in process {a} mm, over the rig {b} mm"
