@@ -150,6 +150,9 @@ pub struct NeedleData {
     pub log: MeasurementLog,
 }
 
+/// The largest κ the needle studies take (the thesis's needles have about 10).
+pub const MAX_KAPPA: f64 = 1000.0;
+
 /// Simulates the magnetic needle model: `x(n+1) = Φ(x(n), u(n)) + w(n)`, `w ~ N(0, Q·Δt)` (Q per
 /// second), Φ the adaptive DOP853 flow over one model step `dt`; then every sensor samples the
 /// truth on its every-k-th step with Gaussian noise. Seeded: equal seeds give equal data.
@@ -182,6 +185,12 @@ pub fn simulate_needle_data(
     if steps < 2 || !(dt.is_finite() && dt > 0.0) {
         return Err(StudyError::Config(format!(
             "need ≥ 2 steps of positive length, got {steps} × {dt} s"
+        )));
+    }
+    // κ is the needle's magnetic gain: a negative or zero one is no needle of Eq. 2.5
+    if !(kappa.is_finite() && kappa > 0.0 && kappa <= MAX_KAPPA) {
+        return Err(StudyError::Config(format!(
+            "kappa = {kappa} must be finite, positive and at most {MAX_KAPPA} (the thesis's needles have about 10)"
         )));
     }
     if sensors

@@ -242,7 +242,7 @@ impl MonteCarloSummary {
 }
 
 /// Most trajectories one run may hold.
-pub const MAX_TRAJECTORIES: u64 = 1_000_000_000_000;
+pub const MAX_TRAJECTORIES: u64 = 1_000_000_000;
 
 impl MonteCarloSummary {
     /// Adds one trajectory's counts.

@@ -258,6 +258,17 @@ pub fn run_table21_with_progress(
             )));
         }
     }
+    // a first guess 10⁶ times off is no guess: EM "converged" from 1e308 × R at R = 1.6e299
+    for (name, v) in [
+        ("q_guess_factor", cfg.q_guess_factor),
+        ("r_guess_factor", cfg.r_guess_factor),
+    ] {
+        if !(1e-6..=1e6).contains(&v) {
+            return Err(StudyError::Config(format!(
+                "{name} = {v} must lie in [1e-6, 1e6]"
+            )));
+        }
+    }
     let dt = cfg.duration / (cfg.samples - 1) as f64;
     let inputs = s_turn(cfg.speed, cfg.duration, dt, cfg.omega_peak)?;
     let x0 = SVector::from([0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, -1.0, 0.0]);

@@ -26,6 +26,8 @@ fn every_bad_input_is_a_usage_or_runtime_error() {
     let folder = dir.to_str().unwrap();
     let missing = dir.join("missing.csv");
     let missing = missing.to_str().unwrap();
+    let sim_out = dir.join("sim.csv");
+    let sim_out = sim_out.to_str().unwrap();
     // (program, arguments, expected exit code, a piece of the message)
     let cases: Vec<(&str, Vec<&str>, i32, &str)> = vec![
         // numbers: not a number, NaN, inf, negative, zero, huge
@@ -94,6 +96,60 @@ fn every_bad_input_is_a_usage_or_runtime_error() {
             vec!["montecarlo", "--trajectories", "-5"],
             2,
             "invalid value",
+        ),
+        // work and values past any study's (each was accepted: years of work, a 10 km plan, R
+        // "converged" at 1.6e299, a needle of negative κ)
+        (
+            needle,
+            vec!["montecarlo", "--trajectories", "100000000000"],
+            1,
+            "at most 1000000000",
+        ),
+        (
+            needle,
+            vec!["identify", "--simulate", "--r-guess-factor", "1e308"],
+            1,
+            "r_guess_factor",
+        ),
+        (
+            needle,
+            vec!["simulate", "--kappa", "-1", "--out", sim_out],
+            1,
+            "kappa",
+        ),
+        (
+            needle,
+            vec![
+                "plan",
+                "--entry",
+                "0,0,0",
+                "--direction",
+                "0,0,1",
+                "--target",
+                "0,0,1e7",
+                "--json",
+                "-",
+            ],
+            1,
+            "±10 m",
+        ),
+        (
+            needle,
+            vec![
+                "plan",
+                "--entry",
+                "0,0,0",
+                "--direction",
+                "0,0,1",
+                "--target",
+                "0,0,50",
+                "--max-iterations",
+                "100000000",
+                "--json",
+                "-",
+            ],
+            1,
+            "max_iterations",
         ),
         (
             needle,

@@ -66,6 +66,58 @@ pub struct ArcPiece {
     pub angle_rad: f64,
 }
 
+/// How far from the origin a plan may reach, m: a needle's insertion is centimetres, and past
+/// this a coordinate is a unit or typing error (1e300 m tracked as "error 0.000 mm").
+pub const MAX_PLAN_REACH_M: f64 = 10.0;
+
+impl Segment {
+    /// Refuses a piece that is not one: a direction that is not a unit vector (a `[0, 0, 2]`
+    /// line runs twice its length), a start or centre beyond [`MAX_PLAN_REACH_M`], a length,
+    /// radius or angle that is not finite and positive.
+    pub(crate) fn check(&self) -> Result<(), String> {
+        let unit = |what: &str, v: &[f64; 3]| {
+            let n = v3(v).norm();
+            if (n - 1.0).abs() > 1e-9 {
+                return Err(format!("{what} {v:?} is not a unit vector (norm {n})"));
+            }
+            Ok(())
+        };
+        let near = |what: &str, p: &[f64; 3]| {
+            if p.iter()
+                .any(|c| !(c.is_finite() && c.abs() <= MAX_PLAN_REACH_M))
+            {
+                return Err(format!(
+                    "{what} {p:?} m is not within ±{MAX_PLAN_REACH_M} m"
+                ));
+            }
+            Ok(())
+        };
+        let positive = |what: &str, v: f64| {
+            if !(v.is_finite() && v > 0.0 && v <= MAX_PLAN_REACH_M * 10.0) {
+                return Err(format!(
+                    "{what} {v} must be finite and positive (and not past {} m or rad)",
+                    MAX_PLAN_REACH_M * 10.0
+                ));
+            }
+            Ok(())
+        };
+        match self {
+            Self::Line(l) => {
+                near("start", &l.start_m)?;
+                unit("direction", &l.direction)?;
+                positive("length", l.length_m)
+            }
+            Self::Arc(a) => {
+                near("centre", &a.center_m)?;
+                unit("start direction", &a.start_dir)?;
+                unit("heading", &a.heading)?;
+                positive("radius", a.radius_m)?;
+                positive("angle", a.angle_rad)
+            }
+        }
+    }
+}
+
 fn v3(a: &[f64; 3]) -> Vector3<f64> {
     Vector3::new(a[0], a[1], a[2])
 }

@@ -28,8 +28,8 @@
 mod geometry;
 mod search;
 
-pub use geometry::{ArcPiece, LinePiece, Segment};
-pub use search::plan;
+pub use geometry::{ArcPiece, LinePiece, MAX_PLAN_REACH_M, Segment};
+pub use search::{MAX_ITERATIONS, plan};
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -302,9 +302,27 @@ impl Plan {
                 why: "has no segments".into(),
             });
         }
+        let direction = Vector3::from(self.direction);
+        if (direction.norm() - 1.0).abs() > 1e-9
+            || self
+                .entry_m
+                .iter()
+                .any(|c| !(c.is_finite() && c.abs() <= geometry::MAX_PLAN_REACH_M))
+        {
+            return Err(ControlError::Input {
+                what: "plan",
+                why: format!(
+                    "its entry {:?} m must lie within ±{} m and its direction {:?} be a unit vector",
+                    self.entry_m,
+                    geometry::MAX_PLAN_REACH_M,
+                    self.direction
+                ),
+            });
+        }
         let mut pieces = Vec::with_capacity(self.segments.len());
         let mut previous: Option<(Vector3<f64>, Vector3<f64>)> = None;
         for (k, seg) in self.segments.iter().enumerate() {
+            seg.check().map_err(|why| bad(k, why))?;
             let piece = seg.to_path().map_err(|e| bad(k, e.to_string()))?;
             let (start, heading) = seg.at(0.0);
             let expected =

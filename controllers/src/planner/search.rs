@@ -110,6 +110,12 @@ fn turn(segments: &[Segment]) -> f64 {
     segments.iter().map(|s| s.length() * s.curvature()).sum()
 }
 
+/// The shortest distance from the entry to the target a plan is made for, m.
+pub const MIN_DISTANCE_M: f64 = 1e-6;
+
+/// The most iterations a search may take (about a minute on one core).
+pub const MAX_ITERATIONS: usize = 1_000_000;
+
 fn check_request(
     request: &PlanRequest,
     settings: &PlannerSettings,
@@ -118,12 +124,46 @@ fn check_request(
     finite("entry", &request.entry_m)?;
     finite("direction", &request.direction)?;
     finite("target", &request.target_m)?;
-    let direction = Vector3::from(request.direction)
-        .try_normalize(1e-12)
+    let reach = super::geometry::MAX_PLAN_REACH_M;
+    for (what, p) in [("entry", &request.entry_m), ("target", &request.target_m)] {
+        if p.iter().any(|c| c.abs() > reach) {
+            return Err(ControlError::Input {
+                what,
+                why: format!(
+                    "{p:?} m is not within ±{reach} m (a needle's insertion is centimetres)"
+                ),
+            });
+        }
+    }
+    let distance = (Vector3::from(request.target_m) - Vector3::from(request.entry_m)).norm();
+    if distance < MIN_DISTANCE_M {
+        return Err(ControlError::Input {
+            what: "target",
+            why: format!(
+                "is {:.3e} mm from the entry: closer than {} mm is nothing to plan",
+                distance * 1e3,
+                MIN_DISTANCE_M * 1e3
+            ),
+        });
+    }
+    // scaled first: a direction of 1e300 is a direction, not an overflow
+    let raw = Vector3::from(request.direction);
+    let largest = raw.amax();
+    let direction = (largest > 0.0)
+        .then(|| (raw / largest).normalize())
         .ok_or_else(|| ControlError::Input {
             what: "direction",
             why: "is the zero vector".into(),
         })?;
+    if settings.max_iterations > MAX_ITERATIONS {
+        return Err(ControlError::Settings {
+            name: "max_iterations",
+            why: format!(
+                "{} is over the {MAX_ITERATIONS} the search may take",
+                settings.max_iterations
+            ),
+        });
+    }
     if !(request.clearance_m.is_finite() && request.clearance_m >= 0.0) {
         return Err(ControlError::Input {
             what: "clearance",
