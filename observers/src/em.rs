@@ -301,7 +301,8 @@ pub struct EmResult<const NX: usize, const NP: usize> {
     pub q: SMatrix<f64, NX, NX>,
     /// Identified measurement noise per sensor (name, matrix).
     pub r: Vec<(String, DMatrix<f64>)>,
-    /// The identified initial state (the last E-step's `x̂(0|N)`).
+    /// The initial state: the last E-step's `x̂(0|N)` when [`EmVariables::initial_mean`] is on,
+    /// else the prior mean it was held at.
     pub initial_state: SVector<f64, NX>,
     /// The initial covariance after the last M-step (the prior's unless
     /// [`EmVariables::initial_covariance`] is on).
@@ -784,7 +785,8 @@ where
             .cloned()
             .zip(r.iter().cloned())
             .collect();
-        result.initial_state = SVector::from_fn(|i, _| x0a[i]);
+        // the initial state used next: x̂(0|N), or the prior mean it is held at
+        result.initial_state = SVector::from_fn(|i, _| next_mean[i]);
         result.initial_cov = prior_a.cov.fixed_view::<NX, NX>(0, 0).into_owned();
         result.smoothed_times = sm.times.clone();
         result.smoothed_states = plant_states(&sm.means);

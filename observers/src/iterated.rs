@@ -107,8 +107,10 @@ pub struct InitialConditionResult<const NX: usize> {
     pub moves: Vec<f64>,
 }
 
-/// `√(dᵀ P⁻¹ d)`; a prior covariance that is not positive definite is an error (the move of
-/// the initial state cannot be measured in its standard deviations).
+/// `√(dᵀ P⁻¹ d)` over the components the prior lets move: a component of zero prior variance
+/// is held (a parameter that is not estimated, or has no prior spread) and is left out, or
+/// counts as an infinite move if it moved. A prior whose free block is not positive definite is
+/// an error (the move of the initial state cannot be measured in its standard deviations).
 fn mahalanobis<const NX: usize>(
     d: &SVector<f64, NX>,
     cov: &SMatrix<f64, NX, NX>,
@@ -120,8 +122,14 @@ fn mahalanobis<const NX: usize>(
         step: 0,
         t,
     };
-    let chol = cov.cholesky().ok_or_else(not_pd)?;
-    let z = chol.l().solve_lower_triangular(d).ok_or_else(not_pd)?;
+    let free: Vec<usize> = (0..NX).filter(|&i| cov[(i, i)] > 0.0).collect();
+    if (0..NX).any(|i| !free.contains(&i) && d[i] != 0.0) {
+        return Ok(f64::INFINITY);
+    }
+    let block = nalgebra::DMatrix::from_fn(free.len(), free.len(), |i, j| cov[(free[i], free[j])]);
+    let moved = nalgebra::DVector::from_fn(free.len(), |i, _| d[free[i]]);
+    let chol = block.cholesky().ok_or_else(not_pd)?;
+    let z = chol.l().solve_lower_triangular(&moved).ok_or_else(not_pd)?;
     Ok(z.norm())
 }
 
