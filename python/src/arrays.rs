@@ -8,6 +8,19 @@ use crate::errors::invalid;
 
 /// An array's shape and its values in row-major (C) order.
 pub(crate) fn values(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<(Vec<usize>, Vec<f64>)> {
+    // numpy would cast complex values to real ones, silently dropping the imaginary part
+    let complex: bool = obj
+        .py()
+        .import("numpy")?
+        .getattr("iscomplexobj")?
+        .call1((obj,))?
+        .extract()?;
+    if complex {
+        return Err(invalid(
+            name,
+            "complex values: steer takes real numbers (the imaginary part would be dropped)",
+        ));
+    }
     let array: PyArrayLikeDyn<'_, f64, AllowTypeChange> = obj
         .extract()
         .map_err(|e| invalid(name, format!("not an array of numbers ({e})")))?;

@@ -19,8 +19,21 @@ pub(crate) struct EmnsCalibration {
     calibration: Calibration,
 }
 
+/// The farthest point from a calibration's origin taken, m (an eMNS's workspace is well under a
+/// metre; past this the expansion is meaningless and the allocation does not end).
+const MAX_DISTANCE_M: f64 = 10.0;
+
 fn point(name: &str, p: &Bound<'_, PyAny>) -> PyResult<Vector3<f64>> {
     let v = vector(name, p, 3)?;
+    if v.iter().any(|c| c.abs() > MAX_DISTANCE_M) {
+        return Err(crate::errors::invalid(
+            name,
+            format!(
+                "{:?} m is not within ±{MAX_DISTANCE_M} m of the calibration's origin",
+                v.as_slice()
+            ),
+        ));
+    }
     Ok(Vector3::new(v[0], v[1], v[2]))
 }
 

@@ -14,6 +14,9 @@ use crate::arrays::{array, matrix, matrix_out, observed_rows, rows, square, vect
 use crate::engine::{LinearProblem, engine};
 use crate::errors::{invalid, steer_error};
 
+/// The most values (states and observations) `sample` draws in one call.
+const MAX_SAMPLED_VALUES: usize = 100_000_000;
+
 /// A constant offset, or one per time step.
 #[derive(Debug, Clone)]
 enum Offset {
@@ -435,6 +438,15 @@ impl LinearGaussian {
             return Err(invalid("n_timesteps", "must be at least 1"));
         }
         let (nx, ny) = (self.nx(), self.ny());
+        // the states and observations drawn are held in memory: 10⁸ values is 800 MB
+        if n_timesteps.saturating_mul(nx + ny) > MAX_SAMPLED_VALUES {
+            return Err(invalid(
+                "n_timesteps",
+                format!(
+                    "{n_timesteps} steps of {nx} states and {ny} outputs are over the {MAX_SAMPLED_VALUES} values sample() may draw"
+                ),
+            ));
+        }
         let sqrt = |m: &DMatrix<f64>, what: &'static str| {
             steer_observers::inference::psd_square_root(m, what).map_err(|e| steer_error(&e))
         };

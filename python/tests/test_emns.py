@@ -93,3 +93,11 @@ def test_bad_calibrations_and_requests_are_refused_by_name(tmp_path):
         c.field([1.0, np.nan], [0, 0, 0])
     with pytest.raises(steer.SteerError, match="gradient"):
         c.currents([0, 0.01, 0], [0, 0, 0], gradient="sideways")
+
+
+def test_points_beyond_any_coil_array_are_refused():
+    # a position of 1e300 m gave NaN fields and an allocation that never ended
+    c = steer.EmnsCalibration(str(OCTOMAG))
+    currents = np.zeros(len(c.coil_names))
+    with pytest.raises(steer.SteerError, match="position"):
+        c.field(currents, [1e300, 0.0, 0.0])

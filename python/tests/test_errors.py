@@ -54,3 +54,31 @@ def test_bad_data_and_options_are_refused():
     with pytest.raises(steer.SteerError, match="twice"):
         part = steer.needle.montecarlo(4, shard=(0, 2))
         steer.needle.merge([part, part])
+
+
+def test_complex_values_are_refused_not_cut_to_their_real_part():
+    # numpy casts complex to real with the imaginary part dropped; steer refuses them
+    with pytest.raises(steer.SteerError, match="complex values"):
+        steer.LinearGaussian(**model(A=np.eye(2) * (1 + 1j)))
+    kf = steer.LinearGaussian(**model())
+    with pytest.raises(steer.SteerError, match="complex values"):
+        kf.filter(np.ones((3, 1)) * 1j)
+
+
+def test_a_sample_larger_than_memory_is_refused_with_its_limit():
+    # sample(10**9) aborted the interpreter allocating it
+    kf = steer.LinearGaussian(**model())
+    with pytest.raises(steer.SteerError, match="n_timesteps") as info:
+        kf.sample(10**9, random_state=0)
+    assert "100000000 values" in str(info.value)
+    states, observations = kf.sample(10, random_state=0)
+    assert states.shape == (10, 2) and observations.shape == (10, 1)
+
+
+def test_em_vars_as_one_string_is_read_as_one_name():
+    # pykalman's em_vars="all" gave "Can't extract `str` to `Vec`"; steer names what it does
+    kf = steer.LinearGaussian(**model())
+    y = np.zeros((5, 1))
+    with pytest.raises(steer.SteerError, match="`all` is not estimated"):
+        kf.em(y, em_vars="all")
+    kf.em(y, n_iter=2, em_vars="Q")

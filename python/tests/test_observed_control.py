@@ -94,3 +94,9 @@ def test_the_cart_pole_as_callables_is_the_rust_example():
     python_u = oc.solve(np.array([0.1, 0.5, 2.5, 3.0]), [1.0], horizon=100)["u"][0]
     seconds, rust_u = steer._native.cartpole_rust_solve(100, 1)
     assert abs(python_u - rust_u) < 1e-7 and seconds > 0
+
+
+def test_a_horizon_past_any_memory_is_refused():
+    # solve(horizon=10**8) ran without bound
+    with pytest.raises(steer.SteerError, match="horizon"):
+        controller().solve([0.3, -0.2], 0.25, horizon=10**8)

@@ -619,6 +619,15 @@ impl<P: Plant<6, 4, 1>, M: steer_framework::Measurement<6, 4, 1, 6>> TrackedDevi
     }
 }
 
+/// The EKF's process noise per second and camera variances: Table 2.2's when `cfg.noise`, else
+/// a numerical floor of 1e-12.
+fn filter_noise(cfg: &TrackConfig) -> (SVector<f64, 6>, SVector<f64, 6>) {
+    match truth_noise(cfg) {
+        Some(noise) => (noise.q_per_second, noise.camera_variance),
+        None => (SVector::repeat(1e-12), SVector::repeat(1e-12)),
+    }
+}
+
 /// The EKF's model of the tracking loop (Table 2.2 noise scaled as in `cfg`, or nearly none)
 /// and its prior at `x0`.
 pub(crate) fn estimator(
@@ -627,10 +636,7 @@ pub(crate) fn estimator(
 ) -> Result<(TrackModel, Gaussian<6>), StudyError> {
     let plant = TipNeedle::default();
     let camera = FullState::new(plant.states());
-    let (q, r) = match truth_noise(cfg) {
-        Some(noise) => (noise.q_per_second, noise.camera_variance),
-        None => (SVector::repeat(1e-12), SVector::repeat(1e-12)),
-    };
+    let (q, r) = filter_noise(cfg);
     let model = StateSpaceModel::new(
         Discretized::new(plant, Rk4),
         SVector::from([DEFAULT_KAPPA_PER_TESLA]),
@@ -706,10 +712,7 @@ pub(crate) fn gated_tracker<'m>(
     cfg: &TrackConfig,
     gate: Option<TipGate>,
 ) -> Result<Tracker<'m>, StudyError> {
-    let camera_variance = match truth_noise(cfg) {
-        Some(noise) => noise.camera_variance,
-        None => SVector::repeat(1e-12),
-    };
+    let (_, camera_variance) = filter_noise(cfg);
     let positions = Vector3::new(camera_variance[0], camera_variance[1], camera_variance[2]);
     Ok(Tracker {
         ekf: Ekf::new(model, prior, 0.0, EkfSettings::default())?,

@@ -232,6 +232,26 @@ fn agree(what: &str, a: f64, b: f64, late_steps: usize, within: f64) {
     );
 }
 
+/// A rig file for two programs that find each other through it: `text` with its address
+/// `from` replaced by a free port's, written to a folder of its own named after `tag`. The
+/// folder, the file and the link's address.
+pub(crate) fn rig_file_on_a_free_port(
+    text: &str,
+    from: &str,
+    tag: &str,
+) -> (std::path::PathBuf, std::path::PathBuf, String) {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .unwrap()
+        .port();
+    let dir = std::env::temp_dir().join(format!("steer-rig-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("rig.toml");
+    let link = format!("127.0.0.1:{port}");
+    std::fs::write(&file, text.replace(from, &link)).unwrap();
+    (dir, file, link)
+}
+
 /// A rig file of the repository, bound to free ports (tests run side by side), in lock step
 /// (its figures are the same on any load).
 pub(crate) fn repo_rig(name: &str) -> RigFile {
@@ -417,25 +437,17 @@ fn the_needle_through_an_emns_rig_matches_the_in_process_emns_loop() {
 #[test]
 fn catheter_track_drives_rig_sim_from_the_command_line() {
     // a free port for this test's rig (the two programs find each other through the file)
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .unwrap()
-        .port();
-    let dir = std::env::temp_dir().join(format!("steer-rig-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
     let text = std::fs::read_to_string(
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/rigs/catheter.toml"),
     )
     .unwrap()
-    .replace("127.0.0.1:18944", &format!("127.0.0.1:{port}"))
     .replace(
         "../emns/octomag.yaml",
         &format!("{}/data/emns/octomag.yaml", env!("CARGO_MANIFEST_DIR")),
     )
     // both programs on one simulated clock: the figure does not depend on the machine's load
     .replace("[simulation]", "[simulation]\nlock_step = true");
-    let file = dir.join("rig.toml");
-    std::fs::write(&file, text).unwrap();
+    let (dir, file, _) = rig_file_on_a_free_port(&text, "127.0.0.1:18944", "cli");
     let (sim_json, track_json) = (dir.join("sim.json"), dir.join("track.json"));
     let mut sim = std::process::Command::new(env!("CARGO_BIN_EXE_rig-sim"))
         .args(["--rig", file.to_str().unwrap(), "--json"])
@@ -735,18 +747,7 @@ fn the_needle_is_held_to_the_rig_files_field_limit() {
 #[test]
 fn a_failed_rig_run_writes_its_json_and_exits_non_zero() {
     // a rig that refuses STOP: `needle track --rig` must not exit 0, and its JSON says so
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .unwrap()
-        .port();
-    let dir = std::env::temp_dir().join(format!("steer-rig-stop-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let file = dir.join("rig.toml");
-    std::fs::write(
-        &file,
-        RIG.replace("127.0.0.1:0", &format!("127.0.0.1:{port}")),
-    )
-    .unwrap();
+    let (dir, file, _) = rig_file_on_a_free_port(RIG, "127.0.0.1:0", "stop");
     let out = dir.join("track.json");
     let mut sim = std::process::Command::new(env!("CARGO_BIN_EXE_rig-sim"))
         .args([
@@ -819,4 +820,26 @@ fn a_reading_outside_the_rig_files_workspace_is_refused() {
     );
     let e = RigFile::parse(&bad, "lab.toml").unwrap_err().to_string();
     assert!(e.contains("lab.toml") && e.contains("workspace"), "{e}");
+}
+
+#[test]
+fn a_camera_larger_than_any_rig_has_is_refused_before_a_frame_is_drawn() {
+    // a camera file declaring 60000 × 60000 px aborted rig-sim allocating its first frame
+    let rigs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/rigs");
+    let dir = std::env::temp_dir().join(format!("steer-rig-camera-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let left = std::fs::read_to_string(rigs.join("left_camera.yaml"))
+        .unwrap()
+        .replace("image_width: 320", "image_width: 60000");
+    std::fs::write(dir.join("left_camera.yaml"), left).unwrap();
+    std::fs::copy(
+        rigs.join("right_camera.yaml"),
+        dir.join("right_camera.yaml"),
+    )
+    .unwrap();
+    std::fs::copy(rigs.join("catheter_cameras.toml"), dir.join("rig.toml")).unwrap();
+    let rig = RigFile::load(&dir.join("rig.toml")).unwrap();
+    let e = rig.camera_models().unwrap_err().to_string();
+    assert!(e.contains("cameras.left") && e.contains("4096"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -16,7 +16,7 @@ use steer::studies::{
     RigFaults, RigFile, RigStart, TrackConfig, TrackTrajectory, run_track_rig, spawn_rig,
 };
 
-use super::rig::{RIG, repo_rig};
+use super::rig::{RIG, repo_rig, rig_file_on_a_free_port};
 
 /// Reads `conn` until a lock-step mark at or after `t`: the real client is running and has
 /// commanded the rig by then.
@@ -178,24 +178,12 @@ fn enormous_bodies_cost_rig_sim_no_memory() {
     // before, rig-sim held 16 MiB for each client that announced a 16 MiB body and stayed open
     // (20 clients: 327 MB); now a client's body is limited to 64 KiB and such a link is closed.
     // Measured as the peak resident memory of the rig-sim process.
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .unwrap()
-        .port();
-    let dir = std::env::temp_dir().join(format!("steer-rig-bodies-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let file = dir.join("rig.toml");
-    std::fs::write(
-        &file,
-        RIG.replace("127.0.0.1:0", &format!("127.0.0.1:{port}")),
-    )
-    .unwrap();
+    let (dir, file, link) = rig_file_on_a_free_port(RIG, "127.0.0.1:0", "bodies");
     let mut sim = std::process::Command::new(env!("CARGO_BIN_EXE_rig-sim"))
         .args(["--rig", file.to_str().unwrap(), "--duration", "60"])
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let link = format!("127.0.0.1:{port}");
     let mut clients = Vec::new();
     for _ in 0..20 {
         let mut c = None;

@@ -79,6 +79,10 @@ impl Backend {
     }
 }
 
+/// The most steps a horizon may have (each step holds a Kalman update's matrices: more would
+/// fill memory long before it finished).
+pub const MAX_HORIZON_STEPS: usize = 1_000_000;
+
 /// The horizon: its maximum length and the early-termination thresholds (eqs 45–47, 59–60).
 ///
 /// # Example
@@ -126,6 +130,15 @@ impl HorizonSettings {
     /// assert!(HorizonSettings::default().validate().is_ok());
     /// ```
     pub fn validate(&self) -> Result<(), ObservedControlError> {
+        if self.max_steps > MAX_HORIZON_STEPS {
+            return Err(ObservedControlError::Settings {
+                name: "horizon",
+                why: format!(
+                    "max_steps = {} is over the {MAX_HORIZON_STEPS} steps a horizon may have",
+                    self.max_steps
+                ),
+            });
+        }
         if self.min_steps > self.max_steps
             || self.rho_tolerance.is_nan()
             || !(self.tau_tolerance.is_finite() && self.tau_tolerance >= 0.0)

@@ -26,7 +26,9 @@ mod objective;
 mod problem;
 mod receding;
 
-pub use algorithms::{Algorithm, Backend, HorizonSettings, Solution, check_pair, solve};
+pub use algorithms::{
+    Algorithm, Backend, HorizonSettings, MAX_HORIZON_STEPS, Solution, check_pair, solve,
+};
 pub use anytime::AnyTimeController;
 pub use error::ObservedControlError;
 pub use objective::{

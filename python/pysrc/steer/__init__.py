@@ -117,6 +117,8 @@ class LinearGaussian(_native.LinearGaussian):
 
     def em(self, X, y=None, n_iter=10, em_vars=None, *, u=None):
         """``n_iter`` EM iterations; updates the model in place and returns it."""
+        if isinstance(em_vars, str):
+            em_vars = [em_vars]
         return super().em(_observations(X), y, n_iter, em_vars, u=u)
 
     A = property(lambda self: self.transition_matrices, doc="A (transition_matrices)")
