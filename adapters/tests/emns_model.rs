@@ -242,6 +242,19 @@ fn malformed_files_are_refused_with_the_key_path() {
             "Workspace_Dimensions[0]: expected [min, max] with min < max",
         ),
         ("Coil_List: [Coil_0\n".into(), "invalid YAML"),
+        // an order of 400 gave NaN fields (and an allocation that never ended)
+        (
+            format!(
+                "Coil_List: [Coil_0]\nCoil_0: {{Source_List: [Src_0], Src_0: {{A_Coeff: ~, B_Coeff: [{}], Source_Position: [0, 0, 1], Source_Direction: [0, 0, 1]}}}}\n",
+                vec!["1.0"; 400].join(", ")
+            ),
+            "Coil_0/Src_0/B_Coeff: 400 coefficients: at most 64",
+        ),
+        // a billion laughs: refused before it is expanded
+        (
+            "a: &a [x, x, x, x, x, x, x, x]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a]\n".into(),
+            "aliases are refused",
+        ),
     ];
     for (text, expected) in cases {
         let message = refused(&text);

@@ -1,7 +1,7 @@
 //! Byte-level fuzzing of every reader a user's file reaches, on stable Rust: valid seeds mutated
 //! (bytes flipped, cut, repeated, spliced) and arbitrary bytes, through the recorded CSV, the
-//! measurement CSV, the JSON data types, the eMNS and camera calibration YAML, the rig file and
-//! the OpenIGTLink frame reader. A reader may refuse its input; it must not panic, hang or
+//! measurement CSV, the JSON data types, the eMNS and camera calibration YAML, the rig file, plan
+//! files and the OpenIGTLink frame reader. A reader may refuse its input; it must not panic, hang or
 //! accept a different meaning silently. CI runs 2000 cases per reader (under a second); set
 //! `STEER_FUZZ_CASES` for a longer run: `STEER_FUZZ_CASES=300000 cargo test --test scenarios
 //! fuzz` takes about a minute (docs/decisions/0017). Every input that ever broke a
@@ -141,6 +141,31 @@ fn the_calibration_and_rig_files_never_panic() {
     });
     fuzz("rig file TOML", RIG, |b| {
         let _ = steer::studies::RigFile::parse(&text(b), "fuzz.toml");
+    });
+}
+
+#[test]
+fn plan_files_never_panic_and_what_they_accept_can_be_tracked() {
+    // a plan written by `needle plan` (entry 0, target (5, 0, 40) mm), mutated: the reader and
+    // the path it builds must refuse or accept it, never panic; an accepted plan's path has a
+    // finite length within the plan's reach
+    const PLAN: &[u8] = include_bytes!("../support/plan.json");
+    let text = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
+    fuzz("plan JSON", PLAN, |b| {
+        if let Ok(plan) =
+            steer::framework::json::from_str::<steer::controllers::planner::Plan>(&text(b))
+            && let Ok(path) = plan.path()
+        {
+            use steer::controllers::paths::Path as _;
+            let length = path.length();
+            assert!(length.is_finite() && length > 0.0, "{length}");
+            let end = path.at(length).p;
+            assert!(
+                end.iter().all(
+                    |c| c.abs() <= 2.0 * steer::controllers::planner::MAX_PLAN_REACH_M + length
+                )
+            );
+        }
     });
 }
 

@@ -60,6 +60,10 @@ pub struct Coil {
     pub sources: Vec<Source>,
 }
 
+/// The highest expansion order a calibration may have (published MPEM fits use 1–8; past
+/// about 150 the terms overflow f64 and the field is NaN).
+pub const MAX_ORDER: usize = 64;
+
 /// An eMNS calibration: coils in current order, the optional zero-current offset field and the
 /// calibrated workspace.
 ///
@@ -169,6 +173,7 @@ impl Reader<'_> {
         Ok(Vector3::new(v[0], v[1], v[2]))
     }
 
+    /// Reads a list of expansion coefficients (see [`MAX_ORDER`]).
     fn coefficients(&self, node: &Yaml, path: &str) -> Result<Vec<f64>, CalibrationError> {
         match node {
             Yaml::Null => Ok(Vec::new()),
@@ -210,6 +215,17 @@ impl Reader<'_> {
         let b = self.coefficients(self.get(node, path, "B_Coeff")?, &format!("{path}/B_Coeff"))?;
         if a.is_empty() && b.is_empty() {
             return Err(self.fail(path, "both A_Coeff and B_Coeff are empty"));
+        }
+        for (key, c) in [("A_Coeff", &a), ("B_Coeff", &b)] {
+            if c.len() > MAX_ORDER {
+                return Err(self.fail(
+                    &format!("{path}/{key}"),
+                    format!(
+                        "{} coefficients: at most {MAX_ORDER} (the order's Legendre terms overflow f64 long before order 400)",
+                        c.len()
+                    ),
+                ));
+            }
         }
         let position = self.vector(
             self.get(node, path, "Source_Position")?,

@@ -21,7 +21,7 @@ pub use allocation::{
     Allocation, AllocationSettings, AllocationStatus, CoilLimits, FieldFit, GradientRequest,
     allocate, minimum_norm,
 };
-pub use calibration::{Calibration, CalibrationError, Coil, Source};
+pub use calibration::{Calibration, CalibrationError, Coil, MAX_ORDER, Source};
 pub use coil_array::{CoilArray, Saturation};
 pub use driver::{CoilModel, CurrentDriver, DriverError, SimulatedDriver};
 
