@@ -237,6 +237,17 @@ impl MonteCarloSummary {
         {
             return Err("its counts are inconsistent (a count exceeds what it counts)".into());
         }
+        // every point but a trajectory's last has its law's case; a failed trajectory may end on
+        // a point with or without one
+        let completed = self.trajectories - self.failures;
+        if cases.saturating_add(self.trajectories) < self.points
+            || cases.saturating_add(completed) > self.points
+        {
+            return Err(format!(
+                "its case_counts sum to {cases} over {} points of {} trajectories ({} failed): every point but each trajectory's last has one case",
+                self.points, self.trajectories, self.failures
+            ));
+        }
         Ok(())
     }
 }

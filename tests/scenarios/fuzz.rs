@@ -96,7 +96,7 @@ fn the_json_data_types_never_panic() {
     const SCHEDULE: &[u8] =
         br#"{"times": [0.0, 1.0, 2.0], "values": [[1.0, 0.0], [2.0, 0.5], [0.0, 0.0]]}"#;
     const GAUSSIAN: &[u8] = br#"{"mean": [1.0, 2.0], "cov": [2.0, 0.5, 0.5, 1.0]}"#;
-    const SUMMARY: &[u8] = br#"{"seed": 1, "trajectories": 2, "points": 20, "points_within_1mm_count": 18, "points_within_5_2mm_count": 20, "final_within_1mm_count": 2, "points_within_1mm": 0.9, "final_within_1mm": 1.0, "points_within_5_2mm": 1.0, "case_counts": [19, 1, 0, 0], "failures": 0, "failure_examples": [], "wall_seconds": 0.1, "shard": [0, 2], "total": 4}"#;
+    const SUMMARY: &[u8] = br#"{"seed": 1, "trajectories": 2, "points": 20, "points_within_1mm_count": 18, "points_within_5_2mm_count": 20, "final_within_1mm_count": 2, "points_within_1mm": 0.9, "final_within_1mm": 1.0, "points_within_5_2mm": 1.0, "case_counts": [17, 1, 0, 0], "failures": 0, "failure_examples": [], "wall_seconds": 0.1, "shard": [0, 2], "total": 4}"#;
     let text = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
     use steer::framework::json::from_str;
     fuzz("MeasurementLog JSON", LOG, |b| {

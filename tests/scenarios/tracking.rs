@@ -133,6 +133,10 @@ fn a_merge_takes_only_shards_that_partition_one_run() {
     assert_eq!(m.failure_examples, again.failure_examples);
     let refused =
         |parts: &[MonteCarloSummary]| MonteCarloSummary::merge(parts).unwrap_err().to_string();
+    // a shard whose cases do not add up to its points (before, it was merged)
+    let mut short = a.clone();
+    short.case_counts[0] -= 5;
+    assert!(refused(&[short, b.clone(), c.clone()]).contains("case_counts sum to"));
     // the same shard twice, a shard missing
     assert!(
         refused(&[a.clone(), a.clone(), b.clone()])
