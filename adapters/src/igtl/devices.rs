@@ -73,7 +73,7 @@ impl Extract {
     }
 }
 
-/// How an [`IgtlSensor`] or [`IgtlActuator`] reaches its device.
+/// How an [`IgtlSensor`] or [`super::IgtlActuator`] reaches its device.
 ///
 /// # Example
 /// ```
