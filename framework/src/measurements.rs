@@ -225,6 +225,56 @@ impl MeasurementLog {
         Ok(())
     }
 
+    /// Checks what [`MeasurementLog::push`] checks, over every record: for a log built through
+    /// its public fields (every reader, writer and estimator calls it before indexing).
+    ///
+    /// # Errors
+    /// [`DataError::Invalid`] naming the record: a sensor index out of range, a value of the
+    /// wrong size or not finite, a time not finite or going backwards.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_framework::{measurements::{MeasurementLog, MeasurementRecord, SensorChannel}, Signal};
+    /// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera", &[Signal::new("px", "m")])]);
+    /// log.push(0.0, 0, vec![1e-3])?;
+    /// log.validate()?;
+    /// log.records.push(MeasurementRecord { t: 1.0, sensor: 3, value: vec![0.0] });
+    /// assert!(log.validate().unwrap_err().to_string().contains("record 1"));
+    /// # Ok::<(), steer_framework::DataError>(())
+    /// ```
+    pub fn validate(&self) -> Result<(), DataError> {
+        let mut previous = f64::NEG_INFINITY;
+        for (k, r) in self.records.iter().enumerate() {
+            let bad =
+                |why: String| DataError::Invalid(format!("record {k} (t = {} s): {why}", r.t));
+            let channel = self.channels.get(r.sensor).ok_or_else(|| {
+                bad(format!(
+                    "sensor index {} out of range ({} sensors)",
+                    r.sensor,
+                    self.channels.len()
+                ))
+            })?;
+            if !r.t.is_finite() || r.t < previous {
+                return Err(bad(format!(
+                    "a time not finite or before the previous ({previous} s)"
+                )));
+            }
+            if r.value.len() != channel.dimension() {
+                return Err(bad(format!(
+                    "{} values, sensor `{}` has {} outputs",
+                    r.value.len(),
+                    channel.name,
+                    channel.dimension()
+                )));
+            }
+            if r.value.iter().any(|v| !v.is_finite()) {
+                return Err(bad("a value is not finite".into()));
+            }
+            previous = r.t;
+        }
+        Ok(())
+    }
+
     /// All samples of one sensor as fixed-size vectors.
     ///
     /// # Errors
@@ -236,6 +286,7 @@ impl MeasurementLog {
         &self,
         sensor: &str,
     ) -> Result<Vec<Stamped<SVector<f64, NY>>>, DataError> {
+        self.validate()?;
         let idx = self.sensor_index(sensor)?;
         let dim = self.channels[idx].dimension();
         if dim != NY {
@@ -285,6 +336,8 @@ impl MeasurementLog {
     }
 
     fn write_csv_to<W: Write>(&self, writer: W, file: &Path) -> Result<(), DataError> {
+        self.validate()
+            .map_err(|e| DataError::Invalid(format!("{}: nothing written: {e}", file.display())))?;
         let mut header = vec![String::from("t [s]")];
         let mut offsets = Vec::with_capacity(self.channels.len());
         for c in &self.channels {

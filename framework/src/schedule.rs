@@ -117,7 +117,15 @@ impl<const NU: usize> InputSchedule<NU> {
     /// # Example
     /// See [`InputSchedule`].
     pub fn at(&self, t: f64) -> Result<SVector<f64, NU>, DataError> {
-        Ok(self.values[self.index_at(t)?])
+        let k = self.index_at(t)?;
+        // a schedule built through its public fields may have fewer values than times
+        self.values.get(k).copied().ok_or_else(|| {
+            DataError::Invalid(format!(
+                "the input schedule has {} times and {} values",
+                self.times.len(),
+                self.values.len()
+            ))
+        })
     }
 
     /// Writes CSV: `t [s]` then one column per input.

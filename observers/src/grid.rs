@@ -120,6 +120,7 @@ impl TimeGrid {
         }
         let first_input = inputs.index_at(t0)?;
         // map the log's sensors onto the model's
+        log.validate().map_err(EstimationError::from)?;
         let mut channel_to_sensor = Vec::with_capacity(log.channels.len());
         for c in &log.channels {
             let j = model.sensor_index(&c.name)?;

@@ -39,6 +39,9 @@ pub(super) struct Incoming {
 struct Client {
     out: Option<SyncSender<Arc<[u8]>>>,
     alive: Arc<AtomicBool>,
+    /// Whether a command of this client has already waited for the commander to go: it waits
+    /// once, so a read-only client cannot stall the simulator a second at every message.
+    waited: bool,
 }
 
 impl Client {
@@ -202,7 +205,11 @@ impl Clients {
         };
         let out = spawn_writer(conn, LINK_QUEUE, Arc::clone(&alive));
         spawn_reader(reader, client, self.inbox_tx.clone(), Arc::clone(&alive));
-        self.links.push(Client { out, alive });
+        self.links.push(Client {
+            out,
+            alive,
+            waited: false,
+        });
     }
 
     fn add_viewer(&mut self, conn: IgtlConnection, device: &str) {
@@ -212,7 +219,11 @@ impl Clients {
         }
         let alive = Arc::new(AtomicBool::new(true));
         let out = spawn_writer(conn, VIEWER_QUEUE, Arc::clone(&alive));
-        self.viewers.push(Client { out, alive });
+        self.viewers.push(Client {
+            out,
+            alive,
+            waited: false,
+        });
     }
 
     /// Sends `frame` to every link client; one that does not read is dropped.
@@ -255,7 +266,16 @@ impl Clients {
         match self.commander {
             Some(c) if c == client => return Ok(()),
             Some(c) => {
-                let deadline = Instant::now() + TAKEOVER_WAIT;
+                let first_try = self.links.get(client).is_some_and(|l| !l.waited);
+                if let Some(l) = self.links.get_mut(client) {
+                    l.waited = true;
+                }
+                let deadline = Instant::now()
+                    + if first_try {
+                        TAKEOVER_WAIT
+                    } else {
+                        Duration::ZERO
+                    };
                 while self.links.get(c).is_some_and(Client::is_up) && Instant::now() < deadline {
                     std::thread::sleep(Duration::from_millis(1));
                 }
