@@ -26,6 +26,7 @@ use super::StudyError;
 /// use steer::studies::MonteCarloSummary;
 /// let a = MonteCarloSummary {
 ///     trajectories: 1, points: 10, points_within_1mm_count: 9, points_within_5_2mm_count: 10,
+///     case_counts: [7, 2, 0, 0], // every point but the last has the law's case
 ///     total: 2, shard: Some((0, 2)), ..Default::default()
 /// };
 /// let b = MonteCarloSummary { shard: Some((1, 2)), ..a.clone() };
