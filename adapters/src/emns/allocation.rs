@@ -1,4 +1,4 @@
-//! Current allocation (`../shared/spec/emns.md` §4): the coil currents that make a desired field
+//! Current allocation (docs/decisions/0012-emns-actuation.md): the coil currents that make a desired field
 //! (and gradient) at a point. The minimum-norm least-squares solution through the SVD, and a
 //! constrained one with clarabel: per-coil limits, an optional total-power cone, the field
 //! exact or fitted, the gradient zero, free or specified. Out of reach, the limits still hold

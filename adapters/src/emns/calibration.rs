@@ -1,5 +1,5 @@
 //! Reading multipole electromagnet model (MPEM) calibration files, the YAML format of ETH's
-//! `mag_manip` / Tesla framework (`../shared/spec/emns.md` §3).
+//! `mag_manip` / Tesla framework (docs/decisions/0012-emns-actuation.md).
 //!
 //! The YAML is parsed by `yaml-rust2` (pure Rust, YAML 1.2, maintained; `serde_yaml` is
 //! archived). The reader walks the document itself, so that every refusal names the path of

@@ -1,4 +1,4 @@
-//! Coil drivers (`../shared/spec/emns.md` §5): the [`CurrentDriver`] trait a rig's amplifier
+//! Coil drivers (docs/decisions/0012-emns-actuation.md): the [`CurrentDriver`] trait a rig's amplifier
 //! adapter implements, and [`SimulatedDriver`], coils with first-order L/R dynamics behind
 //! voltage amplifiers (slew and saturation) and I²R heating with an over-temperature trip.
 

@@ -1,5 +1,5 @@
 //! Electromagnetic navigation systems (eMNS): coil arrays described by multipole electromagnet
-//! model (MPEM) calibration files (`../shared/spec/emns.md`).
+//! model (MPEM) calibration files (docs/decisions/0012-emns-actuation.md).
 //!
 //! - [`Calibration`]: the calibration file (reader with key-path errors).
 //! - [`mpem`]: the forward model — field per ampere of each coil, the field and its gradient for

@@ -1,4 +1,4 @@
-//! The MPEM forward model (`../shared/spec/emns.md` §2): each source's scalar potential
+//! The MPEM forward model (docs/decisions/0012-emns-actuation.md): each source's scalar potential
 //! `Φ = Σ_n (A_n rⁿ + B_n r^-(n+1)) P_n(cos θ)` and field `b = −∇Φ`, generic over
 //! [`Scalar`] so that the spatial gradient comes from automatic differentiation.
 //!

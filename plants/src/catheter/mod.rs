@@ -1,4 +1,4 @@
-//! Quasi-static Cosserat-rod magnetic catheter (spec: `../shared/spec/cosserat.md` §7).
+//! Quasi-static Cosserat-rod magnetic catheter (docs/decisions/0008-catheter-jacobians-and-measurement.md).
 //!
 //! A rod clamped at a base pose carries a tip magnet in a uniform field `B`; its free length `L`
 //! is a control. The static rod equations on `s ∈ [0, L]` (world-frame internal force `n` and
