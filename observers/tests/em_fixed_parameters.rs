@@ -10,8 +10,8 @@ use nalgebra::{DMatrix, SMatrix, SVector};
 use steer_framework::measurements::{MeasurementLog, SensorChannel};
 use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
 use steer_observers::{
-    EmSettings, EmVariables, EstimationProblem, ProcessNoise, SensorModel, StateSpaceModel,
-    identify,
+    EmResult, EmSettings, EmVariables, EstimationProblem, ProcessNoise, SensorModel,
+    StateSpaceModel, identify,
 };
 use steer_plants::{PositionCamera, TipNeedle};
 
@@ -54,10 +54,20 @@ fn problem_parts() -> (
     (model, u, log, prior)
 }
 
-#[test]
-fn parameters_without_a_prior_or_not_estimated_stay_fixed() {
+/// Three EM iterations of `vars` on the problem of [`problem_parts`], and its prior mean.
+fn three_iterations(vars: EmVariables) -> (EmResult<6, 1>, SVector<f64, 6>) {
     let (model, u, log, prior) = problem_parts();
     let problem = EstimationProblem::new(&model, &u, &log, 0.0, prior).unwrap();
+    let settings = EmSettings {
+        max_iterations: 3,
+        estimate: vars,
+        ..EmSettings::default()
+    };
+    (identify(&problem, &settings).unwrap(), prior.mean)
+}
+
+#[test]
+fn parameters_without_a_prior_or_not_estimated_stay_fixed() {
     for vars in [
         EmVariables::default(),
         EmVariables {
@@ -65,15 +75,7 @@ fn parameters_without_a_prior_or_not_estimated_stay_fixed() {
             ..EmVariables::default()
         },
     ] {
-        let fit = identify(
-            &problem,
-            &EmSettings {
-                max_iterations: 3,
-                estimate: vars,
-                ..EmSettings::default()
-            },
-        )
-        .unwrap();
+        let (fit, _) = three_iterations(vars);
         assert_eq!(fit.history.len(), 3, "{:?}: {:?}", vars, fit.status);
         assert_eq!(fit.params[0].to_bits(), 455f64.to_bits());
     }
@@ -81,26 +83,15 @@ fn parameters_without_a_prior_or_not_estimated_stay_fixed() {
 
 #[test]
 fn an_initial_mean_that_is_not_estimated_is_reported_as_given() {
-    let (model, u, log, prior) = problem_parts();
-    let problem = EstimationProblem::new(&model, &u, &log, 0.0, prior).unwrap();
-    let vars = EmVariables {
+    let (fit, prior_mean) = three_iterations(EmVariables {
         initial_mean: false,
         ..EmVariables::default()
-    };
-    let fit = identify(
-        &problem,
-        &EmSettings {
-            max_iterations: 3,
-            estimate: vars,
-            ..EmSettings::default()
-        },
-    )
-    .unwrap();
+    });
     assert_eq!(fit.history.len(), 3, "{:?}", fit.status);
     for i in 0..6 {
         assert_eq!(
             fit.initial_state[i].to_bits(),
-            prior.mean[i].to_bits(),
+            prior_mean[i].to_bits(),
             "x0[{i}]"
         );
     }

@@ -180,23 +180,41 @@ fn a_bad_rig_file_is_refused_with_its_name() {
     }
 }
 
-/// Runs the straight line against a faulty rig; the client's error and what the rig saw.
-fn against_faulty_rig(faults: RigFaults) -> (String, steer::studies::RigSimReport) {
+/// The straight line (saturated when `saturate`) against the rig of `text` with `faults`, while
+/// `beside` runs on a thread with the rig's link address (its clients connect first): the
+/// client's outcome, what the rig saw and what `beside` returned.
+pub(crate) fn straight_line_over<T: Send + 'static>(
+    text: &str,
+    saturate: bool,
+    faults: RigFaults,
+    beside: impl FnOnce(std::net::SocketAddr) -> T + Send + 'static,
+) -> (
+    Result<steer::studies::RigTrackReport, String>,
+    steer::studies::RigSimReport,
+    T,
+) {
     let cfg = TrackConfig {
-        saturate: true,
+        saturate,
         ..TrackConfig::new(TrackTrajectory::StraightOffset)
     };
-    let mut rig = RigFile::parse(RIG, "rig.toml").unwrap();
+    let mut rig = RigFile::parse(text, "rig.toml").unwrap();
     let path = cfg.trajectory.path().unwrap();
     let x0 = cfg.trajectory.start_state(path.as_ref());
-    let start = RigStart::Needle(cfg.trajectory);
-    let (addr, stop, sim) = spawn_rig(&rig, start, 120.0, faults).unwrap();
+    let (addr, stop, sim) =
+        spawn_rig(&rig, RigStart::Needle(cfg.trajectory), 120.0, faults).unwrap();
     rig.link.address = addr.link.to_string();
-    let err = run_track_rig(&cfg, path.as_ref(), x0, &rig, None)
-        .unwrap_err()
-        .to_string();
+    let beside = std::thread::spawn(move || beside(addr.link));
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    let outcome = run_track_rig(&cfg, path.as_ref(), x0, &rig, None).map_err(|e| e.to_string());
+    let beside = beside.join().unwrap();
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    (err, sim.join().unwrap().unwrap())
+    (outcome, sim.join().unwrap().unwrap(), beside)
+}
+
+/// Runs the straight line against a faulty rig; the client's error and what the rig saw.
+fn against_faulty_rig(faults: RigFaults) -> (String, steer::studies::RigSimReport) {
+    let (outcome, served, ()) = straight_line_over(RIG, true, faults, |_| ());
+    (outcome.unwrap_err(), served)
 }
 
 #[test]
@@ -484,6 +502,7 @@ fn catheter_track_drives_rig_sim_from_the_command_line() {
 }
 
 /// Runs the straight line against a rig with `faults`: the client's outcome and what the rig
+/// Runs the straight line against a rig with `faults`: the client's outcome and what the rig
 /// saw.
 fn over_faulty_rig(
     faults: RigFaults,
@@ -491,19 +510,8 @@ fn over_faulty_rig(
     Result<steer::studies::RigTrackReport, String>,
     steer::studies::RigSimReport,
 ) {
-    let cfg = TrackConfig {
-        saturate: true,
-        ..TrackConfig::new(TrackTrajectory::StraightOffset)
-    };
-    let mut rig = RigFile::parse(RIG, "rig.toml").unwrap();
-    let path = cfg.trajectory.path().unwrap();
-    let x0 = cfg.trajectory.start_state(path.as_ref());
-    let (addr, stop, sim) =
-        spawn_rig(&rig, RigStart::Needle(cfg.trajectory), 120.0, faults).unwrap();
-    rig.link.address = addr.link.to_string();
-    let outcome = run_track_rig(&cfg, path.as_ref(), x0, &rig, None).map_err(|e| e.to_string());
-    stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    (outcome, sim.join().unwrap().unwrap())
+    let (outcome, served, ()) = straight_line_over(RIG, true, faults, |_| ());
+    (outcome, served)
 }
 
 #[test]
@@ -720,25 +728,9 @@ fn a_rig_without_a_true_tip_reports_no_error_rather_than_a_wrong_one() {
 fn the_needle_is_held_to_the_rig_files_field_limit() {
     // a rig whose field device takes 10 mT at most: the law was held to the thesis's 43 mT and
     // sent commands the rig refused; now it saturates at the rig's own limit
-    let mut rig = RigFile::parse(
-        &RIG.replace("max_field_t = 0.043", "max_field_t = 0.010"),
-        "rig.toml",
-    )
-    .unwrap();
-    let cfg = TrackConfig::new(TrackTrajectory::StraightOffset);
-    let path = cfg.trajectory.path().unwrap();
-    let x0 = cfg.trajectory.start_state(path.as_ref());
-    let (addr, stop, sim) = spawn_rig(
-        &rig,
-        RigStart::Needle(cfg.trajectory),
-        120.0,
-        RigFaults::default(),
-    )
-    .unwrap();
-    rig.link.address = addr.link.to_string();
-    let r = run_track_rig(&cfg, path.as_ref(), x0, &rig, None).unwrap();
-    stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    let served = sim.join().unwrap().unwrap();
+    let text = RIG.replace("max_field_t = 0.043", "max_field_t = 0.010");
+    let (r, served, ()) = straight_line_over(&text, false, RigFaults::default(), |_| ());
+    let r = r.unwrap();
     assert_eq!(served.refused, 0, "{served:?}");
     assert_eq!(served.commands, r.control_steps + 1);
     assert!(r.stop_acknowledged);
@@ -796,22 +788,12 @@ fn a_reading_outside_the_rig_files_workspace_is_refused() {
     let text = format!(
         "{RIG}[safety]\nworkspace_min_m = [-0.05, -0.05, -0.01]\nworkspace_max_m = [0.05, 0.05, 0.1]\n"
     );
-    let mut rig = RigFile::parse(&text, "rig.toml").unwrap();
-    let cfg = TrackConfig::new(TrackTrajectory::StraightOffset);
-    let path = cfg.trajectory.path().unwrap();
-    let x0 = cfg.trajectory.start_state(path.as_ref());
     let faults = RigFaults {
         tracker_offset: Some((5.0, [1000.0, 0.0, 0.0])),
         ..RigFaults::default()
     };
-    let (addr, stop, sim) =
-        spawn_rig(&rig, RigStart::Needle(cfg.trajectory), 120.0, faults).unwrap();
-    rig.link.address = addr.link.to_string();
-    let err = run_track_rig(&cfg, path.as_ref(), x0, &rig, None)
-        .unwrap_err()
-        .to_string();
-    stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    let served = sim.join().unwrap().unwrap();
+    let (outcome, served, ()) = straight_line_over(&text, false, faults, |_| ());
+    let err = outcome.unwrap_err();
     assert!(err.contains("outside the sensor's bounds"), "{err}");
     assert!(served.stopped);
     // a box that is not one is refused with the file's name

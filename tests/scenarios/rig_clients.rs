@@ -12,11 +12,9 @@ use std::time::{Duration, Instant};
 use steer::adapters::igtl::{
     CLOCK_DEVICE, IgtlConnection, Message, SensorData, Timestamp, connect,
 };
-use steer::studies::{
-    RigFaults, RigFile, RigStart, TrackConfig, TrackTrajectory, run_track_rig, spawn_rig,
-};
+use steer::studies::{RigFaults, RigFile, RigStart, TrackTrajectory, spawn_rig};
 
-use super::rig::{RIG, repo_rig, rig_file_on_a_free_port};
+use super::rig::{RIG, repo_rig, rig_file_on_a_free_port, straight_line_over};
 
 /// Reads `conn` until a lock-step mark at or after `t`: the real client is running and has
 /// commanded the rig by then.
@@ -34,8 +32,8 @@ fn wait_for_mark(conn: &mut IgtlConnection, t: f64) {
     unreachable!("no mark of t = {t} s within 60 s");
 }
 
-/// The straight line in lock step against a rig with `faults`, while `meanwhile` runs beside
-/// it with the rig's link address; the client's report and what the rig saw.
+/// The straight line in lock step, while `meanwhile` runs beside it with the rig's link address;
+/// the client's report and what the rig saw.
 fn needle_run_beside<T: Send + 'static>(
     meanwhile: impl FnOnce(std::net::SocketAddr) -> T + Send + 'static,
 ) -> (
@@ -43,28 +41,8 @@ fn needle_run_beside<T: Send + 'static>(
     steer::studies::RigSimReport,
     T,
 ) {
-    let cfg = TrackConfig {
-        saturate: true,
-        ..TrackConfig::new(TrackTrajectory::StraightOffset)
-    };
-    let mut rig = RigFile::parse(RIG, "rig.toml").unwrap();
-    let path = cfg.trajectory.path().unwrap();
-    let x0 = cfg.trajectory.start_state(path.as_ref());
-    let (addr, stop, sim) = spawn_rig(
-        &rig,
-        RigStart::Needle(cfg.trajectory),
-        120.0,
-        RigFaults::default(),
-    )
-    .unwrap();
-    rig.link.address = addr.link.to_string();
-    let beside = std::thread::spawn(move || meanwhile(addr.link));
-    // the clients beside connect first
-    std::thread::sleep(Duration::from_millis(200));
-    let report = run_track_rig(&cfg, path.as_ref(), x0, &rig, None).unwrap();
-    let beside = beside.join().unwrap();
-    stop.store(true, Ordering::Relaxed);
-    (report, sim.join().unwrap().unwrap(), beside)
+    let (report, served, beside) = straight_line_over(RIG, true, RigFaults::default(), meanwhile);
+    (report.unwrap(), served, beside)
 }
 
 #[test]
