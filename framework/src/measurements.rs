@@ -79,7 +79,7 @@ pub struct MeasurementRecord {
 /// let mut log = MeasurementLog::new(vec![
 ///     SensorChannel::new("camera", &[Signal::new("px", "m")]),
 ///     SensorChannel::new("field", &[Signal::new("Bx", "")]),
-/// ]);
+/// ])?;
 /// log.push(0.0, 0, vec![0.001])?;
 /// log.push(0.0, 1, vec![1.0])?;
 /// log.push(0.05, 1, vec![0.9])?;
@@ -89,7 +89,7 @@ pub struct MeasurementRecord {
 /// assert!(text.starts_with("t [s],camera.px [m],field.Bx\n"));
 /// assert!(text.lines().nth(2).unwrap().contains(",,")); // camera absent at 0.05 s
 /// let back = MeasurementLog::read_csv(csv.as_slice())?;
-/// assert_eq!(back.records, log.records);
+/// assert_eq!(back.records(), log.records());
 /// let field: Vec<_> = back.samples::<1>("field")?;
 /// assert_eq!(field.len(), 2);
 /// # Ok::<(), steer_framework::DataError>(())
@@ -97,13 +97,11 @@ pub struct MeasurementRecord {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "LogFields")]
 pub struct MeasurementLog {
-    /// The sensors.
-    pub channels: Vec<SensorChannel>,
-    /// The measurements, in non-decreasing time order.
-    pub records: Vec<MeasurementRecord>,
+    channels: Vec<SensorChannel>,
+    records: Vec<MeasurementRecord>,
 }
 
-/// A log as read, before [`MeasurementLog::push`] checks each record.
+/// A log as read, before [`MeasurementLog::new`] and [`MeasurementLog::push`] check it.
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct LogFields {
@@ -114,20 +112,7 @@ struct LogFields {
 impl TryFrom<LogFields> for MeasurementLog {
     type Error = DataError;
     fn try_from(f: LogFields) -> Result<Self, DataError> {
-        for (k, c) in f.channels.iter().enumerate() {
-            if c.name.is_empty() || c.outputs.is_empty() {
-                return Err(DataError::Invalid(format!(
-                    "sensor {k}: a sensor needs a name and at least one output"
-                )));
-            }
-            if f.channels[..k].iter().any(|o| o.name == c.name) {
-                return Err(DataError::Invalid(format!(
-                    "sensor `{}` is listed twice",
-                    c.name
-                )));
-            }
-        }
-        let mut log = Self::new(f.channels);
+        let mut log = Self::new(f.channels)?;
         for (k, r) in f.records.into_iter().enumerate() {
             log.push(r.t, r.sensor, r.value).map_err(|e| match e {
                 DataError::Invalid(why) => DataError::Invalid(format!("record {k}: {why}")),
@@ -141,13 +126,68 @@ impl TryFrom<LogFields> for MeasurementLog {
 impl MeasurementLog {
     /// An empty log for these sensors.
     ///
+    /// # Errors
+    /// [`DataError::Invalid`] naming the sensor when one has no name, a name with a `.` (the
+    /// CSV header's separator between sensor and output), no outputs, or is listed twice.
+    ///
     /// # Example
-    /// See [`MeasurementLog`].
-    pub fn new(channels: Vec<SensorChannel>) -> Self {
-        Self {
+    /// ```
+    /// use steer_framework::{measurements::{MeasurementLog, SensorChannel}, Signal};
+    /// let camera = SensorChannel::new("camera", &[Signal::new("px", "m")]);
+    /// let log = MeasurementLog::new(vec![camera.clone()])?;
+    /// assert_eq!(log.channels()[0].name, "camera");
+    /// assert!(MeasurementLog::new(vec![camera.clone(), camera]).is_err()); // listed twice
+    /// # Ok::<(), steer_framework::DataError>(())
+    /// ```
+    pub fn new(channels: Vec<SensorChannel>) -> Result<Self, DataError> {
+        for (k, c) in channels.iter().enumerate() {
+            if c.name.is_empty() || c.outputs.is_empty() {
+                return Err(DataError::Invalid(format!(
+                    "sensor {k}: a sensor needs a name and at least one output"
+                )));
+            }
+            if c.name.contains('.') {
+                return Err(DataError::Invalid(format!(
+                    "sensor `{}`: a sensor name may not contain `.` (it separates sensor and \
+                     output in the CSV header)",
+                    c.name
+                )));
+            }
+            if channels[..k].iter().any(|o| o.name == c.name) {
+                return Err(DataError::Invalid(format!(
+                    "sensor `{}` is listed twice",
+                    c.name
+                )));
+            }
+        }
+        Ok(Self {
             channels,
             records: Vec::new(),
-        }
+        })
+    }
+
+    /// The sensors, in the order their indices refer to.
+    ///
+    /// # Example
+    /// See [`MeasurementLog::new`].
+    pub fn channels(&self) -> &[SensorChannel] {
+        &self.channels
+    }
+
+    /// The measurements, in non-decreasing time order (equal times in insertion order). Each
+    /// record's sensor index is in range and its values are finite and of the sensor's size:
+    /// [`MeasurementLog::push`] is the only way in.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_framework::{measurements::{MeasurementLog, SensorChannel}, Signal};
+    /// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera", &[Signal::new("px", "m")])])?;
+    /// log.push(0.5, 0, vec![1e-3])?;
+    /// assert_eq!(log.records()[0].t, 0.5);
+    /// # Ok::<(), steer_framework::DataError>(())
+    /// ```
+    pub fn records(&self) -> &[MeasurementRecord] {
+        &self.records
     }
 
     /// The index of the sensor called `name`.
@@ -158,7 +198,7 @@ impl MeasurementLog {
     /// # Example
     /// ```
     /// use steer_framework::{measurements::{MeasurementLog, SensorChannel}, Signal};
-    /// let log = MeasurementLog::new(vec![SensorChannel::new("camera", &[Signal::new("px", "m")])]);
+    /// let log = MeasurementLog::new(vec![SensorChannel::new("camera", &[Signal::new("px", "m")])])?;
     /// assert_eq!(log.sensor_index("camera")?, 0);
     /// assert!(log.sensor_index("lidar").is_err());
     /// # Ok::<(), steer_framework::DataError>(())
@@ -225,56 +265,6 @@ impl MeasurementLog {
         Ok(())
     }
 
-    /// Checks what [`MeasurementLog::push`] checks, over every record: for a log built through
-    /// its public fields (every reader, writer and estimator calls it before indexing).
-    ///
-    /// # Errors
-    /// [`DataError::Invalid`] naming the record: a sensor index out of range, a value of the
-    /// wrong size or not finite, a time not finite or going backwards.
-    ///
-    /// # Example
-    /// ```
-    /// use steer_framework::{measurements::{MeasurementLog, MeasurementRecord, SensorChannel}, Signal};
-    /// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera", &[Signal::new("px", "m")])]);
-    /// log.push(0.0, 0, vec![1e-3])?;
-    /// log.validate()?;
-    /// log.records.push(MeasurementRecord { t: 1.0, sensor: 3, value: vec![0.0] });
-    /// assert!(log.validate().unwrap_err().to_string().contains("record 1"));
-    /// # Ok::<(), steer_framework::DataError>(())
-    /// ```
-    pub fn validate(&self) -> Result<(), DataError> {
-        let mut previous = f64::NEG_INFINITY;
-        for (k, r) in self.records.iter().enumerate() {
-            let bad =
-                |why: String| DataError::Invalid(format!("record {k} (t = {} s): {why}", r.t));
-            let channel = self.channels.get(r.sensor).ok_or_else(|| {
-                bad(format!(
-                    "sensor index {} out of range ({} sensors)",
-                    r.sensor,
-                    self.channels.len()
-                ))
-            })?;
-            if !r.t.is_finite() || r.t < previous {
-                return Err(bad(format!(
-                    "a time not finite or before the previous ({previous} s)"
-                )));
-            }
-            if r.value.len() != channel.dimension() {
-                return Err(bad(format!(
-                    "{} values, sensor `{}` has {} outputs",
-                    r.value.len(),
-                    channel.name,
-                    channel.dimension()
-                )));
-            }
-            if r.value.iter().any(|v| !v.is_finite()) {
-                return Err(bad("a value is not finite".into()));
-            }
-            previous = r.t;
-        }
-        Ok(())
-    }
-
     /// All samples of one sensor as fixed-size vectors.
     ///
     /// # Errors
@@ -286,7 +276,6 @@ impl MeasurementLog {
         &self,
         sensor: &str,
     ) -> Result<Vec<Stamped<SVector<f64, NY>>>, DataError> {
-        self.validate()?;
         let idx = self.sensor_index(sensor)?;
         let dim = self.channels[idx].dimension();
         if dim != NY {
@@ -324,11 +313,11 @@ impl MeasurementLog {
     /// # Example
     /// ```
     /// use steer_framework::{measurements::{MeasurementLog, SensorChannel}, Signal};
-    /// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera", &[Signal::new("px", "m")])]);
+    /// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera", &[Signal::new("px", "m")])])?;
     /// log.push(0.0, 0, vec![1e-3])?;
     /// let path = std::env::temp_dir().join("steer_doc_meas.csv");
     /// log.save_csv(&path)?;
-    /// assert_eq!(MeasurementLog::load_csv(&path)?.records, log.records);
+    /// assert_eq!(MeasurementLog::load_csv(&path)?.records(), log.records());
     /// # Ok::<(), steer_framework::DataError>(())
     /// ```
     pub fn save_csv(&self, path: &Path) -> Result<(), DataError> {
@@ -336,8 +325,6 @@ impl MeasurementLog {
     }
 
     fn write_csv_to<W: Write>(&self, writer: W, file: &Path) -> Result<(), DataError> {
-        self.validate()
-            .map_err(|e| DataError::Invalid(format!("{}: nothing written: {e}", file.display())))?;
         let mut header = vec![String::from("t [s]")];
         let mut offsets = Vec::with_capacity(self.channels.len());
         for c in &self.channels {
@@ -442,7 +429,7 @@ impl MeasurementLog {
             }
             column_channel[j] = channels.len() - 1;
         }
-        let mut log = Self::new(channels);
+        let mut log = Self::new(channels).map_err(|e| table.error(1, 0, e.to_string()))?;
         for (line, row) in &table.rows {
             let t = table.number(*line, 0, &row[0])?;
             let mut j = 1;

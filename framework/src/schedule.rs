@@ -28,10 +28,8 @@ use crate::{DataError, Signal};
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "ScheduleFields<NU>")]
 pub struct InputSchedule<const NU: usize> {
-    /// Switching times in seconds.
-    pub times: Vec<f64>,
-    /// The input held from each switching time.
-    pub values: Vec<SVector<f64, NU>>,
+    times: Vec<f64>,
+    values: Vec<SVector<f64, NU>>,
 }
 
 /// A schedule as read, before [`InputSchedule::push`] checks each entry.
@@ -58,13 +56,54 @@ impl<const NU: usize> InputSchedule<NU> {
     ///
     /// # Example
     /// ```
-    /// assert!(steer_framework::InputSchedule::<2>::new().times.is_empty());
+    /// assert!(steer_framework::InputSchedule::<2>::new().is_empty());
     /// ```
     pub fn new() -> Self {
         Self {
             times: Vec::new(),
             values: Vec::new(),
         }
+    }
+
+    /// The switching times in seconds, strictly increasing.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::SVector;
+    /// let mut s = steer_framework::InputSchedule::<1>::new();
+    /// s.push(0.0, SVector::from([0.0]))?;
+    /// s.push(0.5, SVector::from([1.0]))?;
+    /// assert_eq!(s.times(), &[0.0, 0.5]);
+    /// assert_eq!(s.values()[1][0], 1.0);
+    /// assert_eq!(s.len(), 2);
+    /// # Ok::<(), steer_framework::DataError>(())
+    /// ```
+    pub fn times(&self) -> &[f64] {
+        &self.times
+    }
+
+    /// The input held from each switching time, one per entry of [`InputSchedule::times`].
+    ///
+    /// # Example
+    /// See [`InputSchedule::times`].
+    pub fn values(&self) -> &[SVector<f64, NU>] {
+        &self.values
+    }
+
+    /// The number of switching times.
+    ///
+    /// # Example
+    /// See [`InputSchedule::times`].
+    pub fn len(&self) -> usize {
+        self.times.len()
+    }
+
+    /// Whether the schedule has no switching time yet.
+    ///
+    /// # Example
+    /// See [`InputSchedule::new`].
+    pub fn is_empty(&self) -> bool {
+        self.times.is_empty()
     }
 
     /// Appends a switching time and the value held from it.
@@ -118,7 +157,7 @@ impl<const NU: usize> InputSchedule<NU> {
     /// See [`InputSchedule`].
     pub fn at(&self, t: f64) -> Result<SVector<f64, NU>, DataError> {
         let k = self.index_at(t)?;
-        // a schedule built through its public fields may have fewer values than times
+        // `push` keeps one value per time; `get` keeps even a broken invariant an error
         self.values.get(k).copied().ok_or_else(|| {
             DataError::Invalid(format!(
                 "the input schedule has {} times and {} values",

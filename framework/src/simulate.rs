@@ -68,14 +68,14 @@ where
             )));
         }
         // integrate through every input switch before ts
-        while k + 1 < inputs.times.len() && inputs.times[k + 1] <= ts {
-            let switch = inputs.times[k + 1];
+        while k + 1 < inputs.len() && inputs.times()[k + 1] <= ts {
+            let switch = inputs.times()[k + 1];
             if switch > t {
                 let (xn, st) = integrate_adaptive(
                     method,
                     plant,
                     &x,
-                    &inputs.values[k],
+                    &inputs.values()[k],
                     p,
                     t,
                     switch,
@@ -89,7 +89,7 @@ where
         }
         if ts > t {
             let (xn, st) =
-                integrate_adaptive(method, plant, &x, &inputs.values[k], p, t, ts, settings)?;
+                integrate_adaptive(method, plant, &x, &inputs.values()[k], p, t, ts, settings)?;
             accumulate(&mut total, st);
             x = xn;
             t = ts;

@@ -83,7 +83,8 @@ fn multirate_log_round_trips_and_keeps_order() {
                 Signal::new("Bz", ""),
             ],
         ),
-    ]);
+    ])
+    .expect("distinct, named sensors");
     for k in 0..=18 {
         let t = k as f64 / 18.0;
         if k % 3 == 0 {
@@ -118,7 +119,8 @@ fn malformed_measurement_csv_is_rejected_with_position() {
         let err = MeasurementLog::read_csv(text.as_bytes()).unwrap_err();
         assert_eq!(parse_position(&err), expected, "{text:?}: {err}");
     }
-    let mut log = MeasurementLog::new(vec![SensorChannel::new("cam", &[Signal::new("px", "m")])]);
+    let mut log = MeasurementLog::new(vec![SensorChannel::new("cam", &[Signal::new("px", "m")])])
+        .expect("distinct, named sensors");
     assert!(log.push(0.0, 1, vec![1.0]).is_err());
     assert!(log.push(0.0, 0, vec![1.0, 2.0]).is_err());
     assert!(log.push(0.0, 0, vec![f64::INFINITY]).is_err());
@@ -280,7 +282,8 @@ fn json_data_are_validated_as_their_constructors_validate() {
     let mut log = MeasurementLog::new(vec![SensorChannel::new(
         "camera",
         &[Signal::new("px", "m")],
-    )]);
+    )])
+    .expect("distinct, named sensors");
     log.push(0.0, 0, vec![1.0]).unwrap();
     log.push(0.1, 0, vec![2.0]).unwrap();
     let back: MeasurementLog = json::from_str(&serde_json::to_string(&log).unwrap()).unwrap();

@@ -70,7 +70,10 @@ fn bench_eks(c: &mut Criterion) {
     });
     let Ok(model) = model else { return };
     let mut inputs = InputSchedule::new();
-    let mut log = MeasurementLog::new(vec![SensorChannel::new("state", &plant.states())]);
+    let Ok(mut log) = MeasurementLog::new(vec![SensorChannel::new("state", &plant.states())])
+    else {
+        return;
+    };
     let dt = 27.0 / 99.0;
     let mut x = x0();
     for n in 0..100 {

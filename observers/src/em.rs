@@ -680,7 +680,7 @@ where
                         return Ok(result);
                     }
                 };
-                let nu = DVector::from_column_slice(&log.records[k].value) - &lin.y;
+                let nu = DVector::from_column_slice(&log.records()[k].value) - &lin.y;
                 let pd = DMatrix::from_column_slice(NA, NA, sm.covs[n].as_slice());
                 r_sum[j] += &nu * nu.transpose() + &lin.h * pd * lin.h.transpose();
                 counts[j] += 1;

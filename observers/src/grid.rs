@@ -45,7 +45,7 @@ pub fn substeps(dt: f64, max_step: f64) -> usize {
 ///     .with_sensor(SensorModel::<_, 2>::new("camera", PositionCameraXY), DMatrix::identity(2, 2) * 3e-9)?;
 /// let mut u = InputSchedule::new();
 /// u.push(0.0, SVector::from([0.002, 0.0, 0.0, 0.0]))?;
-/// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera", &[Signal::new("px", "m"), Signal::new("py", "m")])]);
+/// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera", &[Signal::new("px", "m"), Signal::new("py", "m")])])?;
 /// log.push(0.5, 0, vec![0.0, -0.001])?;
 /// let grid = TimeGrid::build(&model, &u, &log, 0.0, Some(0.2), None)?;
 /// assert_eq!(grid.times.len(), 4); // 0, 0.2, 0.4, 0.5
@@ -78,13 +78,13 @@ impl TimeGrid {
     ) -> Result<SVector<f64, NU>, EstimationError> {
         self.input_index
             .get(n)
-            .and_then(|&k| schedule.values.get(k))
+            .and_then(|&k| schedule.values().get(k))
             .copied()
             .ok_or_else(|| EstimationError::Settings {
                 name: "input schedule",
                 why: format!(
                     "grid point {n} has no input in a schedule of {}",
-                    schedule.values.len()
+                    schedule.values().len()
                 ),
             })
     }
@@ -120,9 +120,8 @@ impl TimeGrid {
         }
         let first_input = inputs.index_at(t0)?;
         // map the log's sensors onto the model's
-        log.validate().map_err(EstimationError::from)?;
-        let mut channel_to_sensor = Vec::with_capacity(log.channels.len());
-        for c in &log.channels {
+        let mut channel_to_sensor = Vec::with_capacity(log.channels().len());
+        for c in log.channels() {
             let j = model.sensor_index(&c.name)?;
             let ny = model.sensors[j].model.dimension();
             if ny != c.dimension() {
@@ -137,11 +136,17 @@ impl TimeGrid {
             }
             channel_to_sensor.push(j);
         }
-        let last_meas = log.records.last().map_or(t0, |r| r.t);
+        let last_meas = log.records().last().map_or(t0, |r| r.t);
         let end = t_end.map_or(last_meas, |t| t.max(last_meas));
         let mut candidates: Vec<f64> = vec![t0];
-        candidates.extend(log.records.iter().map(|r| r.t));
-        candidates.extend(inputs.times.iter().copied().filter(|&t| t > t0 && t < end));
+        candidates.extend(log.records().iter().map(|r| r.t));
+        candidates.extend(
+            inputs
+                .times()
+                .iter()
+                .copied()
+                .filter(|&t| t > t0 && t < end),
+        );
         candidates.push(end);
         candidates.sort_by(f64::total_cmp);
         let mut times: Vec<f64> = Vec::with_capacity(candidates.len());
@@ -162,13 +167,14 @@ impl TimeGrid {
         }
         let mut updates = vec![Vec::new(); times.len()];
         let mut g = 0;
-        for (k, r) in log.records.iter().enumerate() {
+        for (k, r) in log.records().iter().enumerate() {
             if r.t < t0 - TIME_MERGE_TOLERANCE {
                 return Err(EstimationError::Settings {
                     name: "measurements",
                     why: format!(
                         "{} measurement at t = {} s precedes the start t0 = {t0} s",
-                        log.channels[r.sensor].name, r.t
+                        log.channels()[r.sensor].name,
+                        r.t
                     ),
                 });
             }
@@ -180,7 +186,7 @@ impl TimeGrid {
         let mut input_index = Vec::with_capacity(times.len());
         let mut k = first_input;
         for &t in &times {
-            while k + 1 < inputs.times.len() && inputs.times[k + 1] <= t {
+            while k + 1 < inputs.times().len() && inputs.times()[k + 1] <= t {
                 k += 1;
             }
             input_index.push(k);

@@ -373,7 +373,7 @@ impl<const NX: usize> MapCost<NX> {
                     .model
                     .observe(&states[n], &u, &model.params, t)
                     .map_err(|source| EstimationError::Model { step: n, t, source })?;
-                let nu = DVector::from_column_slice(&log.records[k].value) - y;
+                let nu = DVector::from_column_slice(&log.records()[k].value) - y;
                 cost += 0.5 * (nu.transpose() * &self.r_inv[j] * &nu)[(0, 0)];
             }
         }
@@ -408,7 +408,7 @@ impl<const NX: usize> MapCost<NX> {
 /// let mut u = InputSchedule::new();
 /// u.push(0.0, SVector::from([1e-3, 0.0, 0.01, 0.0]))?;
 /// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera",
-///     &[Signal::new("px", "m"), Signal::new("py", "m"), Signal::new("pz", "m")])]);
+///     &[Signal::new("px", "m"), Signal::new("py", "m"), Signal::new("pz", "m")])])?;
 /// for k in 0..=20 { let s = k as f64 * 1e-3; log.push(k as f64, 0, vec![0.0, 0.5 * 4.55 * s * s, s])?; }
 /// let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.3, 0.0, 0.95]), SMatrix::identity() * 0.1)?;
 /// let gn = smooth_gauss_newton(&model, &prior, 0.0, &u, &log, &EkfSettings::default(), &GaussNewtonSettings::default())?;

@@ -310,7 +310,7 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
             schedule.push(k as f64, u)?;
         }
         let outputs: [Signal; NY] = names(&OUTPUT_NAMES, "y…");
-        let mut log = MeasurementLog::new(vec![SensorChannel::new(SENSOR, &outputs)]);
+        let mut log = MeasurementLog::new(vec![SensorChannel::new(SENSOR, &outputs)])?;
         for (k, y) in observations.iter().enumerate() {
             if let Some(y) = y {
                 log.push(k as f64, 0, y.iter().copied().collect())?;

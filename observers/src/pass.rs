@@ -188,7 +188,7 @@ where
         let predicted = filter.belief();
         let mut updates = Vec::with_capacity(grid.updates[n].len());
         for &(j, k) in &grid.updates[n] {
-            let rec = filter.correct_grid(j, &log.records[k].value, &u, n)?;
+            let rec = filter.correct_grid(j, &log.records()[k].value, &u, n)?;
             if rec.accepted {
                 log_likelihood += rec.log_likelihood;
             } else {
@@ -236,7 +236,7 @@ where
 ///     .with_sensor(SensorModel::<_, 2>::new("camera", PositionCameraXY), DMatrix::identity(2, 2) * 2.5e-9)?;
 /// let mut u = InputSchedule::new();
 /// u.push(0.0, SVector::from([0.002, 0.0, 0.0, 0.0]))?;
-/// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera", &[Signal::new("px", "m"), Signal::new("py", "m")])]);
+/// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera", &[Signal::new("px", "m"), Signal::new("py", "m")])])?;
 /// for k in 1..=6 { log.push(k as f64 / 6.0, 0, vec![0.0, -0.002 * k as f64 / 6.0])?; }
 /// let x0 = SVector::from([0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, -1.0, 0.0]);
 /// let prior = Gaussian::new(x0, SMatrix::identity() * 1e-6)?;

@@ -46,7 +46,7 @@ pub struct Smoothed<const NX: usize> {
 /// let mut u = InputSchedule::new();
 /// u.push(0.0, SVector::from([1e-3, 0.0, 0.0, 0.0]))?;
 /// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera",
-///     &[Signal::new("px", "m"), Signal::new("py", "m"), Signal::new("pz", "m")])]);
+///     &[Signal::new("px", "m"), Signal::new("py", "m"), Signal::new("pz", "m")])])?;
 /// for k in 0..=10 { log.push(k as f64, 0, vec![0.0, 0.0, 1e-3 * k as f64])?; }
 /// let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-4)?;
 /// let pass = filter(&model, &prior, 0.0, &u, &log, &EkfSettings::default())?;

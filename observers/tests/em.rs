@@ -62,7 +62,8 @@ const R_TRUE: f64 = 0.01;
 fn data(n: usize, seed: u64) -> (InputSchedule<1>, MeasurementLog) {
     let mut rng = StdRng::seed_from_u64(seed);
     let mut inputs = InputSchedule::new();
-    let mut log = MeasurementLog::new(vec![SensorChannel::new("gps", &[Signal::new("pos", "m")])]);
+    let mut log =
+        MeasurementLog::new(vec![SensorChannel::new("gps", &[Signal::new("pos", "m")])]).unwrap();
     let mut x = SVector::from([0.0, 0.5]);
     for k in 0..n {
         let t = k as f64;
@@ -223,7 +224,8 @@ fn bicycle_model_at_its_singularity_ends_with_a_typed_status_not_nan() {
                 Signal::new("Bz", ""),
             ],
         ),
-    ]);
+    ])
+    .unwrap();
     for k in 0..60 {
         let t = k as f64 * 0.1;
         inputs
@@ -401,7 +403,8 @@ fn a_van_der_pol_fit_whose_likelihood_falls_stops_with_the_best_estimates() {
     let mut rng = StdRng::seed_from_u64(5);
     let mut inputs = InputSchedule::new();
     inputs.push(0.0, SVector::zeros()).unwrap();
-    let mut log = MeasurementLog::new(vec![SensorChannel::new("x", &[Signal::new("x", "1")])]);
+    let mut log =
+        MeasurementLog::new(vec![SensorChannel::new("x", &[Signal::new("x", "1")])]).unwrap();
     let mut x = SVector::from([2.0, 0.0]);
     for k in 0..300 {
         let v: f64 = StandardNormal.sample(&mut rng);

@@ -41,7 +41,8 @@ fn problem_parts() -> (
             Signal::new("py", "m"),
             Signal::new("pz", "m"),
         ],
-    )]);
+    )])
+    .unwrap();
     for k in 0..=20 {
         log.push(f64::from(k), 0, vec![0.0, 0.0, 1e-3 * f64::from(k)])
             .unwrap();

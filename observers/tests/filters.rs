@@ -141,7 +141,8 @@ fn case(seed: u64) -> Case {
     let mut log = MeasurementLog::new(vec![SensorChannel::new(
         "camera",
         &[Signal::new("px", "m"), Signal::new("py", "m")],
-    )]);
+    )])
+    .unwrap();
     let (mut us, mut ys) = (Vec::new(), Vec::new());
     let mut x = Vector4::new(0.0, 0.0, 1.0, 0.5);
     for n in 0..STEPS {
@@ -315,7 +316,7 @@ fn online_ekf_and_batch_filter_give_identical_numbers() {
         }
         for &(j, k) in &grid.updates[n] {
             let rec = ekf
-                .correct(j, &c.log.records[k].value, &c.inputs.at(t).unwrap())
+                .correct(j, &c.log.records()[k].value, &c.inputs.at(t).unwrap())
                 .unwrap();
             log_likelihood += rec.log_likelihood;
             assert_eq!(rec, pass.steps[n].updates[0]);
@@ -378,7 +379,8 @@ fn max_step_does_not_split_intervals_by_round_off() {
     let mut log = MeasurementLog::new(vec![SensorChannel::new(
         "camera",
         &[Signal::new("px", "m"), Signal::new("py", "m")],
-    )]);
+    )])
+    .unwrap();
     for k in 0..401 {
         log.push(k as f64 * 0.05, 0, vec![0.0, 0.0]).unwrap();
     }

@@ -98,7 +98,8 @@ fn problem(seed: u64) -> Problem {
     .unwrap();
     let chol = q().cholesky().unwrap();
     let mut inputs = InputSchedule::new();
-    let mut log = MeasurementLog::new(vec![SensorChannel::new("gps", &[Signal::new("pos", "m")])]);
+    let mut log =
+        MeasurementLog::new(vec![SensorChannel::new("gps", &[Signal::new("pos", "m")])]).unwrap();
     let (mut ys, mut us) = (Vec::new(), Vec::new());
     let mut x = SVector::from([0.0, 1.0]);
     for n in 0..N {
@@ -359,7 +360,8 @@ fn gauss_newton_beats_one_eks_pass_on_a_nonlinear_model() {
             Signal::new("py", "m"),
             Signal::new("pz", "m"),
         ],
-    )]);
+    )])
+    .unwrap();
     let mut x = SVector::<f64, 6>::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
     let mut rng = StdRng::seed_from_u64(1);
     for k in 0..=30 {
@@ -410,7 +412,17 @@ fn nis_gate_rejects_an_outlier_and_reports_it() {
     let mut p = problem(9);
     // corrupt one measurement by 50 σ
     let k = 10;
-    p.log.records[k].value[0] += 50.0 * R.sqrt();
+    let mut corrupted = MeasurementLog::new(p.log.channels().to_vec()).expect("the same sensors");
+    for (j, r) in p.log.records().iter().enumerate() {
+        let mut value = r.value.clone();
+        if j == k {
+            value[0] += 50.0 * R.sqrt();
+        }
+        corrupted
+            .push(r.t, r.sensor, value)
+            .expect("a finite record");
+    }
+    p.log = corrupted;
     let gated = filter(
         &p.model,
         &p.prior,

@@ -67,7 +67,8 @@ impl CatheterModel {
         let us = inputs(u, ys.len())?;
         let mut schedule = InputSchedule::new();
         let outputs = [Signal::new("tip", "m"); 3];
-        let mut log = MeasurementLog::new(vec![SensorChannel::new("camera", &outputs)]);
+        let mut log = MeasurementLog::new(vec![SensorChannel::new("camera", &outputs)])
+            .map_err(|e| steer_error(&e))?;
         let fail = |e: &dyn std::error::Error| steer_error(e);
         for (k, (y, u)) in ys.iter().zip(&us).enumerate() {
             let t = k as f64 * self.dt;

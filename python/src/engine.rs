@@ -93,7 +93,7 @@ pub(crate) fn observation_log(
     dt: f64,
 ) -> Result<MeasurementLog, EstimationError> {
     let outputs = vec![Signal::new("y", ""); ny];
-    let mut log = MeasurementLog::new(vec![SensorChannel::new(SENSOR, &outputs)]);
+    let mut log = MeasurementLog::new(vec![SensorChannel::new(SENSOR, &outputs)])?;
     for (k, y) in observations.iter().enumerate() {
         if let Some(y) = y {
             log.push(k as f64 * dt, 0, y.iter().copied().collect())?;

@@ -284,7 +284,7 @@ fn data<const NX: usize>(
             SensorChannel::new(&s.name, &outputs)
         })
         .collect();
-    let mut log = MeasurementLog::new(channels);
+    let mut log = MeasurementLog::new(channels)?;
     for k in 0..p.inputs.len() {
         for (j, sensor) in p.observations.iter().enumerate() {
             if let Some(Some(y)) = sensor.get(k) {

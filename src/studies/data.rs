@@ -217,7 +217,7 @@ pub fn simulate_needle_data(
     let p = SVector::from([kappa]);
     let settings = AdaptiveSettings::new(1e-10, 1e-13)?;
     let mut truth = Trajectory::new();
-    let mut log = MeasurementLog::new(sensors.iter().map(SensorPlan::channel).collect());
+    let mut log = MeasurementLog::new(sensors.iter().map(SensorPlan::channel).collect())?;
     let mut x = *x0;
     for n in 0..steps {
         let t = n as f64 * dt;

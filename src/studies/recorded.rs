@@ -312,7 +312,7 @@ impl RecordedData {
             }
         };
         let mut inputs = InputSchedule::new();
-        let mut log = MeasurementLog::new(channels);
+        let mut log = MeasurementLog::new(channels).map_err(|e| at(1, 0, e.to_string()))?;
         let mut last_t = f64::NEG_INFINITY;
         let mut last_per_channel = vec![(f64::NEG_INFINITY, 0u64); present.len()];
         let mut rows = 0usize;
@@ -427,7 +427,7 @@ impl RecordedData {
                         .push(t, SVector::from_column_slice(&value))
                         .map_err(|e| at(line, 0, e.to_string()))?;
                 } else {
-                    if inputs.times.is_empty() {
+                    if inputs.times().is_empty() {
                         return Err(at(
                             line,
                             0,
@@ -444,16 +444,16 @@ impl RecordedData {
                 return Err(at(line, 0, "the row fills no column".into()));
             }
         }
-        if inputs.times.len() < 2 {
+        if inputs.times().len() < 2 {
             return Err(StudyError::Input(format!(
                 "{source}: {} input rows; at least 2 are needed (the controls from start to end)",
-                inputs.times.len()
+                inputs.times().len()
             )));
         }
-        if log.records.len() < MIN_MEASUREMENT_ROWS {
+        if log.records().len() < MIN_MEASUREMENT_ROWS {
             return Err(StudyError::Input(format!(
                 "{source}: {} measurement rows; a fit needs at least {MIN_MEASUREMENT_ROWS} (it estimates the parameter, Q and R)",
-                log.records.len()
+                log.records().len()
             )));
         }
         Ok(Self {
@@ -878,10 +878,10 @@ where
     let first = |name: &str| {
         log.sensor_index(name)
             .ok()
-            .and_then(|j| log.records.iter().find(|r| r.sensor == j))
+            .and_then(|j| log.records().iter().find(|r| r.sensor == j))
     };
     let mut x0 = SVector::from([0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, -1.0, 0.0]);
-    for c in &log.channels {
+    for c in log.channels() {
         model = match c.name.as_str() {
             "state" => model.with_sensor(
                 SensorModel::<_, 9>::new(
@@ -926,7 +926,7 @@ where
     }
     let prior = Gaussian::new(x0, SMatrix::<f64, 9, 9>::identity() * 1e-6)
         .map_err(|e| StudyError::Config(format!("{}: prior: {e}", data.source)))?;
-    let t0 = data.inputs.times.first().copied().unwrap_or(0.0);
+    let t0 = data.inputs.times().first().copied().unwrap_or(0.0);
     let problem = EstimationProblem::new(&model, &data.inputs, log, t0, prior)?
         .with_parameter_prior(SMatrix::<f64, 1, 1>::new(guess * guess))?;
     let result = identify(&problem, &em)?;

@@ -295,7 +295,7 @@ pub fn run_table21_with_progress(
     let em_wall_seconds = start.elapsed().as_secs_f64();
     let measured: Vec<SVector<f64, 9>> = data
         .log
-        .records
+        .records()
         .iter()
         .map(|r| SVector::from_iterator(r.value.iter().copied()))
         .collect();
@@ -395,7 +395,7 @@ where
     // prior: the first measurement, with the guessed measurement noise; κ: 100 % uncertain
     let y0 = data
         .log
-        .records
+        .records()
         .first()
         .map(|r| SVector::<f64, 9>::from_iterator(r.value.iter().copied()))
         .ok_or_else(|| StudyError::Config("no measurements".into()))?;

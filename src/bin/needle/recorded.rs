@@ -103,13 +103,13 @@ pub(crate) fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         RECORDED_INPUT,
         &MagneticNeedle::default().inputs(),
     )];
-    channels.extend(data.log.channels.iter().cloned());
-    let mut merged = MeasurementLog::new(channels);
-    let mut records = data.log.records.iter().peekable();
+    channels.extend(data.log.channels().iter().cloned());
+    let mut merged = MeasurementLog::new(channels)?;
+    let mut records = data.log.records().iter().peekable();
     for (t, u) in inputs
-        .times
+        .times()
         .iter()
-        .zip(&inputs.values)
+        .zip(inputs.values())
         .filter(|(t, _)| **t <= data.truth.times.last().copied().unwrap_or(0.0))
     {
         while let Some(r) = records.next_if(|r| r.t < *t) {
@@ -129,7 +129,7 @@ pub(crate) fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         "needle simulate: {:?}, {} samples over {duration} s ({} measurement records), wrote {}",
         args.trajectory,
         data.truth.len(),
-        data.log.records.len(),
+        data.log.records().len(),
         args.out.display()
     );
     Ok(())
@@ -159,7 +159,7 @@ pub(crate) fn identify(
     let (bar, progress) = crate::identify::em_bar(
         &format!(
             "EM on {} measurement rows of {}",
-            data.log.records.len(),
+            data.log.records().len(),
             path.display()
         ),
         settings.max_iterations,
