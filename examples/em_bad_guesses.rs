@@ -31,6 +31,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         (0, 0, 0, 0, 0, 0);
     let (mut converged_collapsed, mut non_finite, mut degenerate_any) = (0, 0, 0);
     let mut worst_r_ratio = f64::INFINITY;
+    // converged runs whose noise is off by more than a factor of 2 (the thesis's EM lands
+    // within a few percent from its own start)
+    let (mut converged_off, mut converged_off_guesses) = (0, Vec::new());
     let mut reasons = std::collections::BTreeMap::<String, usize>::new();
     for r in &reports {
         let Ok(r) = r else {
@@ -50,6 +53,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 converged += 1;
                 if degenerate {
                     converged_collapsed += 1;
+                }
+                let off = |ratio: f64| !(0.5..=2.0).contains(&ratio);
+                if off(r.r / r.config.r_true) || off(r.q / r.config.q_true) {
+                    converged_off += 1;
+                    converged_off_guesses.push(serde_json::json!({
+                        "r_guess_factor": r.config.r_guess_factor,
+                        "q_guess_factor": r.config.q_guess_factor,
+                        "kappa_guess": r.config.kappa_guess,
+                        "r_over_truth": r.r / r.config.r_true,
+                        "q_over_truth": r.q / r.config.q_true,
+                        "iterations": r.iterations,
+                    }));
                 }
             }
             Outcome::IterationLimit => limit += 1,
@@ -75,6 +90,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "converged_with_noise_below_1e-3_of_truth": converged_collapsed,
         "any_status_with_noise_below_1e-3_of_truth": degenerate_any,
         "smallest_r_over_truth": worst_r_ratio,
+        "converged_with_noise_off_by_more_than_2x": converged_off,
+        "converged_off_cases": converged_off_guesses,
         "non_finite_estimates": non_finite,
         "errors": errors,
     });

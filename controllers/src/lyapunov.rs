@@ -480,7 +480,13 @@ impl LyapunovController {
             }
             saturated = true;
         }
-        if !(v.is_finite() && field.iter().all(|x| x.is_finite())) {
+        let lyapunov_rate = rate(v, &field);
+        // the reported V and V̇ too: a finite command from extreme inputs can still overflow them
+        if !(v.is_finite()
+            && field.iter().all(|x| x.is_finite())
+            && lyap.is_finite()
+            && lyapunov_rate.is_finite())
+        {
             return Err(ControlError::NonFinite {
                 case: case.index(),
                 v,
@@ -492,7 +498,7 @@ impl LyapunovController {
             field,
             case,
             lyapunov: lyap,
-            lyapunov_rate: rate(v, &field),
+            lyapunov_rate,
             saturated,
             guarded,
         })

@@ -29,6 +29,9 @@ pub struct EkfSettings {
     pub nis_gate: Option<f64>,
     /// Largest model step, s; longer intervals between grid points are subdivided (default none).
     pub max_step: Option<f64>,
+    /// Run at least until this time, s (default: the last measurement): the steps after the last
+    /// measurement, and a run with no measurement at all, are predictions to it.
+    pub until: Option<f64>,
 }
 
 impl EkfSettings {
@@ -50,7 +53,31 @@ impl EkfSettings {
         Ok(self)
     }
 
-    /// Checks both settings (for values set on the public fields directly); every filter calls
+    /// Runs the filter until at least `t` seconds, predicting through the steps after the last
+    /// measurement (pykalman's missing observations at the end of a series).
+    ///
+    /// # Errors
+    /// When `t` is not finite.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_observers::EkfSettings;
+    /// assert_eq!(EkfSettings::default().with_until(9.0)?.until, Some(9.0));
+    /// assert!(EkfSettings::default().with_until(f64::NAN).is_err());
+    /// # Ok::<(), steer_observers::EstimationError>(())
+    /// ```
+    pub fn with_until(mut self, t: f64) -> Result<Self, EstimationError> {
+        if !t.is_finite() {
+            return Err(EstimationError::Settings {
+                name: "until",
+                why: format!("must be finite, got {t}"),
+            });
+        }
+        self.until = Some(t);
+        Ok(self)
+    }
+
+    /// Checks the settings (for values set on the public fields directly); every filter calls
     /// it when it is built, so a bad setting never surfaces mid-run.
     ///
     /// # Errors
@@ -59,7 +86,7 @@ impl EkfSettings {
     /// # Example
     /// ```
     /// use steer_observers::EkfSettings;
-    /// assert!(EkfSettings { nis_gate: None, max_step: Some(0.0) }.validate().is_err());
+    /// assert!(EkfSettings { max_step: Some(0.0), ..EkfSettings::default() }.validate().is_err());
     /// assert!(EkfSettings::default().validate().is_ok());
     /// ```
     pub fn validate(&self) -> Result<(), EstimationError> {
@@ -71,7 +98,14 @@ impl EkfSettings {
             _ => Ok(()),
         };
         check("nis_gate", self.nis_gate)?;
-        check("max_step", self.max_step)
+        check("max_step", self.max_step)?;
+        match self.until {
+            Some(t) if !t.is_finite() => Err(EstimationError::Settings {
+                name: "until",
+                why: format!("must be finite, got {t}"),
+            }),
+            _ => Ok(()),
+        }
     }
 
     /// Subdivides prediction intervals longer than `h` seconds.

@@ -319,6 +319,11 @@ pub struct EmResult<const NX: usize, const NP: usize> {
     pub floors_applied: usize,
     /// How often an M-step estimate had to be repaired to be PSD.
     pub psd_repairs: usize,
+    /// Each time the run met its convergence test at a point that is not a maximum of the
+    /// likelihood (a noise estimate stuck near a poor start: scaling it by 10 or 1/10 raised
+    /// the likelihood) and went on from the better point, what was scaled and by how much the
+    /// likelihood rose.
+    pub saddle_escapes: Vec<String>,
 }
 
 /// The outcome of a failed iteration.
@@ -412,6 +417,16 @@ fn plant_states<const NX: usize, const NA: usize>(
 
 /// Iterations in a row with a falling log-likelihood after which EM stops.
 const FALLING_LIMIT: usize = 5;
+
+/// How often one run may leave a point that met the convergence test but is not a maximum.
+const ESCAPE_LIMIT: usize = 3;
+
+/// The factors a noise estimate is scaled by to test that a converged point is a maximum.
+const ESCAPE_SCALES: [f64; 2] = [10.0, 0.1];
+
+/// How much (relative) a scaled noise estimate must raise the log-likelihood to count as a
+/// better point: far above the round-off of a pass, far below a real difference.
+const ESCAPE_MARGIN: f64 = 1e-6;
 
 fn relative_change(new: &DMatrix<f64>, old: &DMatrix<f64>) -> f64 {
     (new - old).norm() / old.norm().max(new.norm()).max(f64::MIN_POSITIVE)
@@ -518,6 +533,7 @@ where
         smoothed_states: Vec::new(),
         floors_applied: 0,
         psd_repairs: 0,
+        saddle_escapes: Vec::new(),
     };
     let noise_of = |q: &SMatrix<f64, NX, NX>| {
         if per_second {
@@ -536,7 +552,14 @@ where
             rj.clone(),
         )?;
     }
-    let grid = TimeGrid::build(&aug, inputs, log, t0, settings.ekf.max_step, None)?;
+    let grid = TimeGrid::build(
+        &aug,
+        inputs,
+        log,
+        t0,
+        settings.ekf.max_step,
+        settings.ekf.until,
+    )?;
     for _iteration in 0..settings.max_iterations {
         aug.process_noise = noise_of(&q);
         for (spec, rj) in aug.sensors.iter_mut().zip(&r) {
@@ -793,6 +816,80 @@ where
         let settled =
             change_p < settings.tolerance && change_ll < settings.log_likelihood_tolerance;
         if change_p.max(change_q).max(change_r) < settings.tolerance || settled {
+            // EM's fixed points include saddles: a noise estimate started far too small can stay
+            // there while the other absorbs the misfit. Test the point against its neighbours
+            // along each estimated noise scale and go on from a better one.
+            if result.saddle_escapes.len() < ESCAPE_LIMIT {
+                let estimated_q = settings.estimate.process_noise
+                    && !matches!(settings.q_structure, Structure::Fixed);
+                let mut candidates: Vec<(Option<usize>, f64)> = Vec::new();
+                for scale in ESCAPE_SCALES {
+                    if estimated_q {
+                        candidates.push((None, scale));
+                    }
+                    for (j, name) in sensor_names.iter().enumerate() {
+                        if settings.estimate.measurement_noise
+                            && !matches!(structure_of(name), Structure::Fixed)
+                        {
+                            candidates.push((Some(j), scale));
+                        }
+                    }
+                }
+                let mut likelihood_at = |q: &SMatrix<f64, NX, NX>, r: &[DMatrix<f64>]| {
+                    aug.process_noise = noise_of(q);
+                    for (spec, rj) in aug.sensors.iter_mut().zip(r) {
+                        spec.noise.clone_from(rj);
+                    }
+                    initial_condition_on_grid(
+                        &aug,
+                        &prior_a,
+                        inputs,
+                        log,
+                        &grid,
+                        &settings.ekf,
+                        &settings.initial_condition,
+                    )
+                    .ok()
+                    .map(|e| e.pass.log_likelihood)
+                    .filter(|ll| ll.is_finite())
+                };
+                if !candidates.is_empty()
+                    && let Some(here) = likelihood_at(&q, &r)
+                {
+                    let mut better: Option<(Option<usize>, f64, f64)> = None;
+                    for &(which, scale) in &candidates {
+                        let (mut q_try, mut r_try) = (q, r.clone());
+                        match which {
+                            None => q_try *= scale,
+                            Some(j) => r_try[j] *= scale,
+                        }
+                        if let Some(ll_try) = likelihood_at(&q_try, &r_try)
+                            && ll_try > here + ESCAPE_MARGIN * here.abs().max(1.0)
+                            && better.is_none_or(|(_, _, best_ll)| ll_try > best_ll)
+                        {
+                            better = Some((which, scale, ll_try));
+                        }
+                    }
+                    if let Some((which, scale, ll_try)) = better {
+                        let what = match which {
+                            None => {
+                                q *= scale;
+                                "process noise Q".to_string()
+                            }
+                            Some(j) => {
+                                r[j] *= scale;
+                                format!("measurement noise R of sensor `{}`", sensor_names[j])
+                            }
+                        };
+                        result.saddle_escapes.push(format!(
+                            "iteration {}: {what} ×{scale} raised the log-likelihood from \
+                             {here:.6e} to {ll_try:.6e}; the run went on from there",
+                            result.history.len()
+                        ));
+                        continue;
+                    }
+                }
+            }
             result.status = Outcome::Converged;
             return Ok(result);
         }

@@ -155,7 +155,7 @@ where
     F: DiscretePlant<NX, NU, NP>,
 {
     settings.validate()?;
-    let grid = TimeGrid::build(model, inputs, log, t0, ekf.max_step, None)?;
+    let grid = TimeGrid::build(model, inputs, log, t0, ekf.max_step, ekf.until)?;
     initial_condition_on_grid(model, prior, inputs, log, &grid, ekf, settings)
 }
 
@@ -428,7 +428,7 @@ where
     F: DiscretePlant<NX, NU, NP>,
 {
     settings.validate()?;
-    let grid = TimeGrid::build(model, inputs, log, t0, ekf.max_step, None)?;
+    let grid = TimeGrid::build(model, inputs, log, t0, ekf.max_step, ekf.until)?;
     let prior_inv =
         prior
             .cov

@@ -280,6 +280,12 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
         )
     }
 
+    /// The time of the last step, observed or not: every estimator runs to it, so missing
+    /// observations at the end are predicted through as pykalman does.
+    fn last_step(observations: &[Option<SVector<f64, NY>>]) -> f64 {
+        observations.len().saturating_sub(1) as f64
+    }
+
     /// The data as the estimators take it: a unit-spaced schedule and a measurement log.
     fn data(
         observations: &[Option<SVector<f64, NY>>],
@@ -334,10 +340,8 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
     ) -> Result<FilterPass<NX>, EstimationError> {
         let model = self.state_space()?;
         let (schedule, log) = Self::data(observations, inputs)?;
-        let end = (observations.len() - 1) as f64;
-        let grid = crate::TimeGrid::build(&model, &schedule, &log, 0.0, None, Some(end))?;
-        let mut ekf = crate::Ekf::new(&model, self.initial, 0.0, EkfSettings::default())?;
-        crate::pass::run_pass(&mut ekf, &schedule, &log, &grid)
+        let settings = EkfSettings::default().with_until(Self::last_step(observations))?;
+        crate::filter(&model, &self.initial, 0.0, &schedule, &log, &settings)
     }
 
     /// The RTS smoother (with the lag-one cross-covariances).
@@ -391,7 +395,8 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
     ) -> Result<LinearFit<NX, NY, NU>, EstimationError> {
         let model = self.state_space()?;
         let (schedule, log) = Self::data(observations, inputs)?;
-        let settings = EmSettings::pykalman(iterations, vars);
+        let mut settings = EmSettings::pykalman(iterations, vars);
+        settings.ekf = settings.ekf.with_until(Self::last_step(observations))?;
         let fit = identify_augmented::<_, NX, NU, 0, NX>(
             &model,
             &self.initial,

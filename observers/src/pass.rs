@@ -256,7 +256,7 @@ pub fn filter<F, const NX: usize, const NU: usize, const NP: usize>(
 where
     F: DiscretePlant<NX, NU, NP>,
 {
-    let grid = TimeGrid::build(model, inputs, log, t0, settings.max_step, None)?;
+    let grid = TimeGrid::build(model, inputs, log, t0, settings.max_step, settings.until)?;
     run_pass(
         &mut Ekf::new(model, *prior, t0, *settings)?,
         inputs,
@@ -286,7 +286,7 @@ pub fn filter_unscented<F, const NX: usize, const NU: usize, const NP: usize>(
 where
     F: DiscretePlant<NX, NU, NP>,
 {
-    let grid = TimeGrid::build(model, inputs, log, t0, settings.max_step, None)?;
+    let grid = TimeGrid::build(model, inputs, log, t0, settings.max_step, settings.until)?;
     let mut ukf = Ukf::new(model, *prior, t0, *settings)?.with_rule(rule);
     run_pass(&mut ukf, inputs, log, &grid)
 }
@@ -309,7 +309,7 @@ pub fn filter_square_root<F, const NX: usize, const NU: usize, const NP: usize>(
 where
     F: DiscretePlant<NX, NU, NP>,
 {
-    let grid = TimeGrid::build(model, inputs, log, t0, settings.max_step, None)?;
+    let grid = TimeGrid::build(model, inputs, log, t0, settings.max_step, settings.until)?;
     let mut srf = SquareRootEkf::new(model, *prior, t0, *settings)?;
     run_pass(&mut srf, inputs, log, &grid)
 }

@@ -528,17 +528,22 @@ fn square_root_ekf_tracks_the_ekf_online() {
 fn filters_reject_bad_settings_and_priors_when_built() {
     let c = case(2);
     let zero_step = EkfSettings {
-        nis_gate: None,
         max_step: Some(0.0),
+        ..EkfSettings::default()
     };
     assert!(Ekf::new(&c.model, c.prior, 0.0, zero_step).is_err());
     assert!(Ukf::new(&c.model, c.prior, 0.0, zero_step).is_err());
     assert!(SquareRootEkf::new(&c.model, c.prior, 0.0, zero_step).is_err());
     let gate = EkfSettings {
         nis_gate: Some(f64::NAN),
-        max_step: None,
+        ..EkfSettings::default()
     };
     assert!(Ekf::new(&c.model, c.prior, 0.0, gate).is_err());
+    let until = EkfSettings {
+        until: Some(f64::INFINITY),
+        ..EkfSettings::default()
+    };
+    assert!(Ekf::new(&c.model, c.prior, 0.0, until).is_err());
     let indefinite = Gaussian {
         mean: c.prior.mean,
         cov: Matrix4::from_diagonal(&Vector4::new(1.0, -1.0, 1.0, 1.0)),

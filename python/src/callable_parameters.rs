@@ -85,6 +85,7 @@ where
         ))?;
         let mut settings = EmSettings::pykalman(iterations, vars);
         settings.estimate.parameters = true;
+        settings.ekf = crate::engine::to_last_step(settings.ekf, &schedule);
         let fit = identify(&problem, &settings)?;
         Ok(ParameterFit {
             fit: Fit::from_em(&fit, &p.r, &p.m0, vars),

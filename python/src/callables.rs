@@ -438,7 +438,8 @@ impl<const NX: usize> CallableEngine for Sized<NX> {
     ) -> Result<Fit, EstimationError> {
         let model = callable_model::<NX, 0>(functions, p)?;
         let (schedule, log) = callable_data(functions, p)?;
-        let settings = EmSettings::pykalman(iterations, vars);
+        let mut settings = EmSettings::pykalman(iterations, vars);
+        settings.ekf = crate::engine::to_last_step(settings.ekf, &schedule);
         let prior = prior(&p.m0, &p.p0)?;
         let fit = identify_augmented::<_, NX, 0, 0, NX>(
             &model,

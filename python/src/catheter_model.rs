@@ -178,7 +178,7 @@ impl CatheterModel {
         gravity: bool,
         model: &str,
         base_dir: (f64, f64, f64),
-        steps: usize,
+        #[pyo3(from_py_with = crate::counts::steps)] steps: usize,
     ) -> PyResult<Self> {
         let disturbance = match disturbance {
             "tip_offset" => Disturbance::TipOffset,
@@ -266,7 +266,7 @@ impl CatheterModel {
         slf: Bound<'py, Self>,
         y: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
-        n_iter: usize,
+        #[pyo3(from_py_with = crate::counts::n_iter)] n_iter: usize,
         em_vars: Option<Vec<String>>,
     ) -> PyResult<Bound<'py, Self>> {
         let py = slf.py();
@@ -274,10 +274,11 @@ impl CatheterModel {
             Some(names) => em_variables(&names)?,
             None => default_em_vars(),
         };
-        let settings = EmSettings::pykalman(n_iter, vars);
+        let mut settings = EmSettings::pykalman(n_iter, vars);
         let fit = {
             let this = slf.borrow();
             let data = this.data(y, u)?;
+            settings.ekf = crate::engine::to_last_step(settings.ekf, &data.schedule);
             let model = this.model().map_err(|e| steer_error(&e))?;
             let prior = this.prior().map_err(|e| steer_error(&e))?;
             py.detach(|| {

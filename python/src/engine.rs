@@ -102,6 +102,18 @@ pub(crate) fn observation_log(
     Ok(log)
 }
 
+/// `ekf` running to the schedule's last step (every front end here gives one schedule entry per
+/// step), so steps without observations at the end are predicted through, as in pykalman.
+pub(crate) fn to_last_step<const NU: usize>(
+    ekf: EkfSettings,
+    schedule: &InputSchedule<NU>,
+) -> EkfSettings {
+    EkfSettings {
+        until: schedule.times().last().copied(),
+        ..ekf
+    }
+}
+
 /// The pass, checked to have one grid point per time step (every step has a schedule entry, so
 /// nothing else is expected; anything else would misalign the returned rows).
 pub(crate) fn one_point_per_step<const NX: usize>(
@@ -360,7 +372,8 @@ impl<const NX: usize, const NY: usize> LinearEngine for Engine<NX, NY> {
     ) -> Result<Fit, EstimationError> {
         let model = Self::model(p)?;
         let (schedule, log) = Self::data(p)?;
-        let settings = EmSettings::pykalman(iterations, vars);
+        let mut settings = EmSettings::pykalman(iterations, vars);
+        settings.ekf = to_last_step(settings.ekf, &schedule);
         let prior = prior(&p.m0, &p.p0)?;
         let fit = identify_augmented::<_, NX, NX, 0, NX>(
             &model,
@@ -391,7 +404,7 @@ pub(crate) fn moments<F, const NX: usize, const NU: usize, const NP: usize>(
 where
     F: DiscretePlant<NX, NU, NP>,
 {
-    let settings = EkfSettings::default();
+    let settings = to_last_step(EkfSettings::default(), schedule);
     let pass = match method {
         crate::callables::Method::Ekf => {
             steer_observers::filter(model, prior, 0.0, schedule, log, &settings)?

@@ -7,6 +7,7 @@ mod callables;
 mod cartpole;
 mod catheter_model;
 mod control;
+mod counts;
 mod emns;
 mod engine;
 mod errors;

@@ -108,11 +108,19 @@ pub(crate) fn em_variables(names: &[String]) -> PyResult<EmVariables> {
             "observation_covariance" | "R" => vars.measurement_noise = true,
             "initial_state_mean" | "m0" => vars.initial_mean = true,
             "initial_state_covariance" | "P0" => vars.initial_covariance = true,
+            "all" => {
+                return Err(invalid(
+                    "em_vars",
+                    "pykalman's `all` also estimates the transition and observation matrices and \
+                     offsets, which steer's EM does not: name what to estimate from \
+                     transition_covariance, observation_covariance, initial_state_mean and \
+                     initial_state_covariance",
+                ));
+            }
             "transition_matrices"
             | "observation_matrices"
             | "transition_offsets"
-            | "observation_offsets"
-            | "all" => {
+            | "observation_offsets" => {
                 return Err(invalid(
                     "em_vars",
                     format!(
@@ -397,7 +405,7 @@ impl LinearGaussian {
         slf: Bound<'py, Self>,
         X: &Bound<'py, PyAny>,
         y: Option<&Bound<'py, PyAny>>,
-        n_iter: usize,
+        #[pyo3(from_py_with = crate::counts::n_iter)] n_iter: usize,
         em_vars: Option<Vec<String>>,
         u: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, Self>> {
@@ -429,9 +437,9 @@ impl LinearGaussian {
     fn sample<'py>(
         &self,
         py: Python<'py>,
-        n_timesteps: usize,
+        #[pyo3(from_py_with = crate::counts::n_timesteps)] n_timesteps: usize,
         initial_state: Option<&Bound<'py, PyAny>>,
-        random_state: Option<u64>,
+        #[pyo3(from_py_with = crate::counts::random_state)] random_state: Option<u64>,
         u: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyTuple>> {
         if n_timesteps == 0 {

@@ -106,8 +106,8 @@ impl Model {
     fn new(
         f: &Bound<'_, PyAny>,
         h: &Bound<'_, PyAny>,
-        n_states: usize,
-        n_outputs: usize,
+        #[pyo3(from_py_with = crate::counts::n_states)] n_states: usize,
+        #[pyo3(from_py_with = crate::counts::n_outputs)] n_outputs: usize,
         Q: &Bound<'_, PyAny>,
         R: &Bound<'_, PyAny>,
         m0: &Bound<'_, PyAny>,
@@ -250,7 +250,7 @@ impl Model {
     fn em<'py>(
         slf: Bound<'py, Self>,
         X: &Bound<'py, PyAny>,
-        n_iter: usize,
+        #[pyo3(from_py_with = crate::counts::n_iter)] n_iter: usize,
         em_vars: Option<Vec<String>>,
         u: Option<&Bound<'py, PyAny>>,
         params_cov: Option<&Bound<'py, PyAny>>,

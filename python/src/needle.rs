@@ -20,9 +20,9 @@ fn summary_json(summary: &MonteCarloSummary) -> PyResult<serde_json::Value> {
 #[pyo3(signature = (trajectories, seed=1, shard=None))]
 pub(crate) fn montecarlo(
     py: Python<'_>,
-    trajectories: u64,
-    seed: u64,
-    shard: Option<(u64, u64)>,
+    #[pyo3(from_py_with = crate::counts::trajectories)] trajectories: u64,
+    #[pyo3(from_py_with = crate::counts::seed)] seed: u64,
+    #[pyo3(from_py_with = crate::counts::shard)] shard: Option<(u64, u64)>,
 ) -> PyResult<Py<PyAny>> {
     let (k, n) = shard.unwrap_or((0, 1));
     let summary = py

@@ -332,7 +332,11 @@ where
     let prior = prior::<NX>(&p.m0, &p.p0)?;
     let problem = EstimationProblem::new(&model, &schedule, &log, 0.0, prior)?
         .with_parameter_prior(SMatrix::<f64, 1, 1>::new(kappa_variance))?;
-    let fit = identify(&problem, settings)?;
+    let settings = EmSettings {
+        ekf: crate::engine::to_last_step(settings.ekf, &schedule),
+        ..settings.clone()
+    };
+    let fit = identify(&problem, &settings)?;
     let vars = settings.estimate;
     Ok(NeedleFit {
         q: DMatrix::from_column_slice(NX, NX, fit.q.as_slice()),

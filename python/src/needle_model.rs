@@ -329,7 +329,7 @@ impl NeedleModel {
         slf: Bound<'py, Self>,
         observations: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
-        n_iter: usize,
+        #[pyo3(from_py_with = crate::counts::n_iter)] n_iter: usize,
         em_vars: Option<Vec<String>>,
         tolerance: f64,
         kappa_variance: Option<f64>,

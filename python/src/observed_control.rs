@@ -62,8 +62,8 @@ impl ObservedControl {
     )]
     fn new(
         f: &Bound<'_, PyAny>,
-        n_states: usize,
-        n_inputs: usize,
+        #[pyo3(from_py_with = crate::counts::n_states)] n_states: usize,
+        #[pyo3(from_py_with = crate::counts::n_inputs)] n_inputs: usize,
         dt: f64,
         rate_weight: &Bound<'_, PyAny>,
         params: Option<&Bound<'_, PyAny>>,
@@ -211,7 +211,7 @@ impl ObservedControl {
         py: Python<'_>,
         x0: &Bound<'_, PyAny>,
         u_last: &Bound<'_, PyAny>,
-        horizon: usize,
+        #[pyo3(from_py_with = crate::counts::horizon)] horizon: usize,
         t0: f64,
     ) -> PyResult<Py<PyAny>> {
         let start = Start {

@@ -41,12 +41,12 @@ pub(crate) fn needle_identify(
     q_true: Option<f64>,
     q_guess_factor: Option<f64>,
     r_guess_factor: Option<f64>,
-    n: Option<usize>,
-    seed: Option<u64>,
-    max_iterations: usize,
+    #[pyo3(from_py_with = crate::counts::n)] n: Option<usize>,
+    #[pyo3(from_py_with = crate::counts::seed_or_none)] seed: Option<u64>,
+    #[pyo3(from_py_with = crate::counts::max_iterations)] max_iterations: usize,
     tolerance: f64,
     ieks_tolerance: f64,
-    ieks_passes: usize,
+    #[pyo3(from_py_with = crate::counts::ieks_passes)] ieks_passes: usize,
 ) -> PyResult<Py<PyAny>> {
     let model: NeedleModelKind = choice("model", model)?;
     let fit = RecordedFitSettings {
@@ -115,7 +115,7 @@ pub(crate) fn needle_track(
     noise: bool,
     saturate: bool,
     law: &str,
-    seed: u64,
+    #[pyo3(from_py_with = crate::counts::seed)] seed: u64,
     length_scale: f64,
     const_v: f64,
     const_b: f64,
@@ -207,7 +207,7 @@ pub(crate) fn catheter_shape(
 pub(crate) fn catheter_track(
     py: Python<'_>,
     open_loop: bool,
-    seed: u64,
+    #[pyo3(from_py_with = crate::counts::seed)] seed: u64,
     disturbance: &str,
     cube_side_mm: Option<f64>,
 ) -> PyResult<Py<PyAny>> {

@@ -213,8 +213,8 @@ impl UnscentedKalmanFilter {
     #[new]
     #[pyo3(signature = (dim_x, dim_z, dt, hx, fx, points))]
     fn new(
-        dim_x: usize,
-        dim_z: usize,
+        #[pyo3(from_py_with = crate::counts::dim_x)] dim_x: usize,
+        #[pyo3(from_py_with = crate::counts::dim_z)] dim_z: usize,
         dt: f64,
         hx: &Bound<'_, PyAny>,
         fx: &Bound<'_, PyAny>,

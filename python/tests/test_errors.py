@@ -79,6 +79,56 @@ def test_em_vars_as_one_string_is_read_as_one_name():
     # pykalman's em_vars="all" gave "Can't extract `str` to `Vec`"; steer names what it does
     kf = steer.LinearGaussian(**model())
     y = np.zeros((5, 1))
-    with pytest.raises(steer.SteerError, match="`all` is not estimated"):
+    with pytest.raises(steer.SteerError, match="pykalman.s `all` also estimates the transition and observation matrices"):
         kf.em(y, em_vars="all")
     kf.em(y, n_iter=2, em_vars="Q")
+
+
+@pytest.mark.parametrize(
+    "call, name",
+    [
+        (lambda kf: kf.sample(-1), "n_timesteps"),
+        (lambda kf: kf.sample(3, random_state=-1), "random_state"),
+        (lambda kf: kf.em(np.ones((3, 1)), n_iter=-2), "n_iter"),
+        (lambda kf: steer.needle.montecarlo(-1), "trajectories"),
+        (lambda kf: steer.needle.montecarlo(4, seed=-1), "seed"),
+        (lambda kf: steer.needle.montecarlo(4, shard=(-1, 2)), "shard[0]"),
+        (lambda kf: steer.needle.montecarlo(2**70), "trajectories"),
+    ],
+)
+def test_negative_or_huge_counts_name_their_argument(call, name):
+    # Python's own conversion says only "can't convert negative int to unsigned"
+    with pytest.raises(steer.SteerError) as info:
+        call(steer.LinearGaussian(**model()))
+    assert f"{name} " in str(info.value) and ("non-negative" in str(info.value) or "too large" in str(info.value)), str(info.value)
+
+
+def test_a_count_that_is_not_an_integer_is_a_type_error_naming_it():
+    kf = steer.LinearGaussian(**model())
+    with pytest.raises(TypeError, match="n_iter must be an integer, got float"):
+        kf.em(np.ones((3, 1)), n_iter=2.5)
+    assert kf.sample(np.int64(3))[0].shape == (3, 2)  # numpy's integers are integers
+
+
+@pytest.mark.parametrize(
+    "step, words",
+    [
+        ("x", "KalmanFilter.predict: x has 3 entries (shape (3,)), expected 2 (dim_x)"),
+        ("u", "KalmanFilter.predict: u has 2 entries (shape (2,)), expected 1 (the columns of B, shape (2, 1))"),
+        ("z", "KalmanFilter.update: z has 2 entries (shape (2,)), expected 1 (the rows of H, shape (1, 2))"),
+    ],
+)
+def test_stepwise_filter_blames_the_vector_of_the_wrong_size(step, words):
+    kf = steer.KalmanFilter(dim_x=2, dim_z=1, dim_u=1)
+    kf.F = np.array([[1.0, 1.0], [0.0, 1.0]])
+    kf.H = np.array([[1.0, 0.0]])
+    kf.B = np.array([[0.5], [1.0]])
+    with pytest.raises(steer.SteerError) as info:
+        if step == "x":
+            kf.x = np.zeros(3)
+            kf.predict()
+        elif step == "u":
+            kf.predict(u=np.ones(2))
+        else:
+            kf.update(np.ones(2))
+    assert str(info.value) == words

@@ -145,3 +145,31 @@ def test_pykalmans_keywords_build_the_same_model(cv2):
     with pytest.raises(steer.SteerError, match=r"give P0 \(initial_state_covariance\)"):
         steer.LinearGaussian(m["A"], m["H"], m["Q"], m["R"], m["m0"])
 
+
+
+@pytest.mark.parametrize("missing", ["first_rows", "last_rows", "every_row"])
+def test_missing_rows_at_either_end_or_everywhere_agree(cv2, missing):
+    # pykalman predicts through missing observations wherever they are; steer did not run past
+    # the last observed row, and refused a series with none
+    m, y = cv2
+    y = y.copy()
+    rows = {"first_rows": slice(0, 5), "last_rows": slice(-7, None), "every_row": slice(None)}
+    y[rows[missing]] = np.nan
+    masked = np.ma.masked_invalid(y)
+    kf, pk = ours(m), peer(m)
+    for got, want in zip(kf.filter(y), pk.filter(masked)):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-10)
+    for got, want in zip(kf.smooth(y), pk.smooth(masked)):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-10)
+    ll, want_ll = kf.loglikelihood(y), pk.loglikelihood(masked)
+    assert abs(ll - want_ll) <= 1e-10 * max(abs(want_ll), 1.0)
+    em_vars = ["transition_covariance", "initial_state_mean"]
+    if missing != "every_row":
+        em_vars.append("observation_covariance")
+    kf.em(y, n_iter=3, em_vars=em_vars)
+    pk.em(masked, n_iter=3, em_vars=em_vars)
+    # with no observation at all, the smoothed covariances grow to ~1e5 over the 300 steps and Q
+    # is a difference of such terms: both implementations round at ~1e-16 of them per step
+    atol = 1e-9 if missing == "every_row" else 1e-14
+    for got, want in [(kf.Q, pk.transition_covariance), (kf.R, pk.observation_covariance), (kf.m0, pk.initial_state_mean)]:
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=atol)

@@ -169,7 +169,7 @@ pub const MAX_KAPPA: f64 = 1000.0;
 /// let q = SMatrix::<f64, 9, 9>::identity() * 5e-7;
 /// let d = simulate_needle_data(&x0, 10.0, &u, 0.27, 100, &q, &[SensorPlan::FullState { every: 1, variance: 5e-7 }], 0)?;
 /// assert_eq!(d.truth.len(), 100);
-/// assert_eq!(d.log.records.len(), 100);
+/// assert_eq!(d.log.records().len(), 100);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 pub fn simulate_needle_data(

@@ -12,8 +12,8 @@ use steer_framework::{DataError, InputSchedule};
 /// # Example
 /// ```
 /// let u = steer::studies::s_turn(0.002, 27.0, 0.27, 0.25)?;
-/// assert_eq!(u.times.len(), 100);
-/// assert!((u.values[0][3] - 0.25 * (std::f64::consts::PI * 0.01).cos()).abs() < 1e-12);
+/// assert_eq!(u.len(), 100);
+/// assert!((u.values()[0][3] - 0.25 * (std::f64::consts::PI * 0.01).cos()).abs() < 1e-12);
 /// # Ok::<(), steer::framework::DataError>(())
 /// ```
 pub fn s_turn(
@@ -40,7 +40,7 @@ pub fn s_turn(
 /// # Example
 /// ```
 /// let u = steer::studies::constant_turn(0.002, 27.0, 0.1, 0.014)?;
-/// assert_eq!(u.values[5][3], 0.014);
+/// assert_eq!(u.values()[5][3], 0.014);
 /// # Ok::<(), steer::framework::DataError>(())
 /// ```
 pub fn constant_turn(

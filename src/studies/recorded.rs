@@ -243,8 +243,8 @@ impl RecordedData {
     ///     csv += &format!("{},2,0,0,0,{},0\n", k as f64 * 0.5, k as f64);
     /// }
     /// let data = steer::studies::RecordedData::read(csv.as_bytes(), "run.csv", &Default::default())?;
-    /// assert_eq!(data.inputs.values[0][0], 0.002); // mm/s → m/s
-    /// assert_eq!(data.log.records[3].value[0], 0.003); // mm → m
+    /// assert_eq!(data.inputs.values()[0][0], 0.002); // mm/s → m/s
+    /// assert_eq!(data.log.records()[3].value[0], 0.003); // mm → m
     /// assert_eq!(data.conversions.len(), 4);
     /// # Ok::<(), steer::studies::StudyError>(())
     /// ```

@@ -35,6 +35,30 @@ fn table21_default_run_reaches_the_thesis_accuracy() {
 }
 
 #[test]
+fn em_does_not_report_convergence_at_a_saddle_where_r_stays_at_a_tiny_guess() {
+    // One of the seeded bad starts of `examples/em_bad_guesses.rs`: R guessed at 1.5 % of the
+    // truth, Q at 866×. Plain EM met its convergence test after 4 iterations with R still at
+    // 1.47 % of the truth and Q at 7.7× (a saddle: R ×10 raises the likelihood). The reference
+    // is the simulation's own truth: a fit that converges must land within a factor of 2.
+    let start = Table21Config {
+        kappa_guess: 20.080476847888075,
+        q_guess_factor: 866.3702907149834,
+        r_guess_factor: 0.014744949092757037,
+        ..Table21Config::default()
+    };
+    let r = run_table21(&start, NeedleModelKind::Mnm).unwrap();
+    let (r_ratio, q_ratio) = (r.r / r.config.r_true, r.q / r.config.q_true);
+    assert!(
+        !r.status.is_converged()
+            || ((0.5..=2.0).contains(&r_ratio) && (0.5..=2.0).contains(&q_ratio)),
+        "{:?} after {} iterations with R at {r_ratio:.4} and Q at {q_ratio:.4} of the truth",
+        r.status,
+        r.iterations
+    );
+    assert!(r.iterations > 4, "{} iterations", r.iterations);
+}
+
+#[test]
 fn bicycle_model_reports_its_singularity_on_t2_naive() {
     let r = run_compare(&CompareConfig {
         trajectory: CompareTrajectory::T2Naive,

@@ -25,7 +25,17 @@ def montecarlo(trajectories, seed=1, shard=None):
     the shards with :func:`merge`. With the same seed every trajectory is the same whatever the
     threads, shards or machines. Returns the ``--json`` dict.
     """
-    return _native.montecarlo(int(trajectories), int(seed), None if shard is None else tuple(shard))
+    shard = None if shard is None else tuple(_whole(f"shard[{i}]", k) for i, k in enumerate(shard))
+    return _native.montecarlo(_whole("trajectories", trajectories), _whole("seed", seed), shard)
+
+
+def _whole(name, value):
+    """``value`` as an int when it is one (``1e4`` too, as before), else a SteerError naming it."""
+    if isinstance(value, float):
+        if not value.is_integer():
+            raise _native.SteerError(f"{name} must be a whole number, got {value}")
+        return int(value)
+    return value
 
 
 def merge(summaries):

@@ -47,6 +47,14 @@ class KalmanFilter:
         self.S = np.zeros((dim_z, dim_z))
         self.log_likelihood = 0.0
 
+    def _check_size(self, step, name, value, expected, what):
+        size = np.size(value)
+        if size != expected:
+            raise _native.SteerError(
+                f"KalmanFilter.{step}: {name} has {size} entries (shape {np.shape(value)}), "
+                f"expected {expected} ({what})"
+            )
+
     def _shaped(self, x):
         return x.reshape(np.shape(self.x)) if np.size(self.x) == np.size(x) else x
 
@@ -57,6 +65,10 @@ class KalmanFilter:
         Q = self.Q if Q is None else Q
         Q = np.eye(n) * Q if np.ndim(Q) == 0 else Q
         B = self.B if B is None else B
+        self._check_size("predict", "x", self.x, n, "dim_x")
+        if B is not None and u is not None:
+            columns = np.shape(B)[1] if np.ndim(B) == 2 else np.size(B) // max(n, 1)
+            self._check_size("predict", "u", u, columns, f"the columns of B, shape {np.shape(B)}")
         x, P = _native.kalman_predict(self.x, self.P, F, Q, B, u)
         self.x, self.P = self._shaped(x), P
 
@@ -67,6 +79,9 @@ class KalmanFilter:
         R = self.R if R is None else R
         R = np.eye(self.dim_z) * R if np.ndim(R) == 0 else R
         H = self.H if H is None else H
+        self._check_size("update", "x", self.x, self.dim_x, "dim_x")
+        rows = np.shape(H)[0] if np.ndim(H) == 2 else self.dim_z
+        self._check_size("update", "z", z, rows, f"the rows of H, shape {np.shape(H)}")
         x, P, y, K, S, ll = _native.kalman_update(self.x, self.P, np.atleast_1d(z).ravel(), H, R)
         self.x, self.P = self._shaped(x), P
         self.y, self.K, self.S, self.log_likelihood = y.reshape(-1, 1), K, S, ll
