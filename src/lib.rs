@@ -6,7 +6,10 @@
 //! - [`framework`]: scalar abstraction (f64 and dual numbers), model traits, integrators, AD
 //!   linearization, data types, hardware traits;
 //! - [`plants`]: magnetic, bicycle and tip-heading needle models and their sensors;
-//! - [`observers`], [`controllers`], [`adapters`]: estimation, control and the hardware edge.
+//! - [`observers`], [`controllers`]: estimation and control;
+//! - the hardware edge, one crate each: [`runner`] (the closed loop, simulated plants, faults,
+//!   replay), [`igtl`] (OpenIGTLink), [`cameras`] (camera tip tracking), [`emns`] (coil arrays);
+//!   [`adapters`] keeps their paths from before the split.
 //!
 //! # Example
 //! ```
@@ -20,10 +23,14 @@
 //! ```
 
 pub use steer_adapters as adapters;
+pub use steer_cameras as cameras;
 pub use steer_controllers as controllers;
+pub use steer_emns as emns;
 pub use steer_framework as framework;
+pub use steer_igtl as igtl;
 pub use steer_observers as observers;
 pub use steer_plants as plants;
+pub use steer_runner as runner;
 
 pub mod studies;
 

@@ -1,28 +1,24 @@
 //! # steer-adapters
 //!
-//! The edge of the world: [`SimulatedPlant`] implements `steer_framework::Actuator` and
-//! `steer_framework::Sensor` for any plant (truth by adaptive DOP853 under zero-order hold,
-//! optional process and sensor noise, command limits), and [`Runner`] drives sensors, an
-//! estimator, a controller and actuators, calling `safe_stop` on every exit path and writing
-//! its log incrementally. [`emns`] drives electromagnetic navigation systems from their
-//! calibration files.
+//! The paths of steer's hardware edge from before it was split into crates, kept so that code
+//! written against them still builds. New code uses the crates themselves
+//! (docs/architecture.md):
+//!
+//! | old path | crate |
+//! | --- | --- |
+//! | `steer_adapters::{Runner, SimulatedPlant, …}` | `steer_runner` |
+//! | `steer_adapters::igtl` | `steer_igtl` |
+//! | `steer_adapters::camera` | `steer_cameras` |
+//! | `steer_adapters::emns` | `steer_emns` |
+//!
+//! # Example
+//! ```
+//! // the old path and the new one name the same type
+//! let old: steer_adapters::RunSettings = steer_runner::RunSettings::simulated(0.2, 10.0);
+//! assert_eq!(old.control_period, 0.2);
+//! ```
 
-pub mod camera;
-pub mod emns;
-mod faults;
-pub mod igtl;
-mod replay;
-mod runner;
-mod sampled;
-mod sim;
-mod yaml;
-
-pub use faults::{ActuatorFaults, FaultyActuator, FaultySensor, SensorFaults};
-pub use replay::{CommandPair, RecordedStep, Recording, ReplayActuator, ReplayError, ReplaySensor};
-pub use runner::{
-    Bounds, BoxError, ClosedLoop, Implausible, JsonLinesLog, LatePolicy, LogEntry, Pacing,
-    Rejection, RunEnd, RunError, RunLog, RunSettings, RunSummary, Runner, Safety, SensorCounts,
-    Shared, SharedClock, SlotOrder,
-};
-pub use sampled::SampledPlant;
-pub use sim::{CommandLimits, OutOfLimits, Saturation, SimulatedPlant};
+pub use steer_cameras as camera;
+pub use steer_emns as emns;
+pub use steer_igtl as igtl;
+pub use steer_runner::*;

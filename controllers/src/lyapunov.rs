@@ -480,17 +480,22 @@ impl LyapunovController {
             }
             saturated = true;
         }
-        let lyapunov_rate = rate(v, &field);
-        // the reported V and V̇ too: a finite command from extreme inputs can still overflow them
-        if !(v.is_finite()
-            && field.iter().all(|x| x.is_finite())
-            && lyap.is_finite()
-            && lyapunov_rate.is_finite())
-        {
+        if !(v.is_finite() && field.iter().all(|x| x.is_finite())) {
             return Err(ControlError::NonFinite {
                 case: case.index(),
                 v,
                 field: [field[0], field[1], field[2]],
+            });
+        }
+        let lyapunov_rate = rate(v, &field);
+        // a finite command from extreme inputs can still overflow the reported V and V̇
+        if !(lyap.is_finite() && lyapunov_rate.is_finite()) {
+            return Err(ControlError::Input {
+                what: "state and reference",
+                why: format!(
+                    "the Lyapunov function V = {lyap} or its rate V̇ = {lyapunov_rate} overflows \
+                     (speed {v} m/s): the errors or the reference speed are beyond the law's range"
+                ),
             });
         }
         Ok(ControlOutput {

@@ -48,3 +48,38 @@ pub fn read_capped(path: &Path, limit: u64) -> Result<String, std::io::Error> {
         )
     })
 }
+
+/// `Err((line, column))` of the first alias in `text`; `Ok` when there is none or the text is
+/// not YAML (the loader then reports the syntax error itself). Every calibration reader calls
+/// it before loading: the loader copies the anchored subtree at each alias, and a few hundred
+/// bytes of nested aliases grow into gigabytes ("billion laughs"). Feature `yaml`.
+///
+/// # Example
+/// ```
+/// use steer_framework::files::refuse_yaml_aliases;
+/// let bomb = "a: &a [x, x, x]\nb: [*a, *a, *a]\n";
+/// assert_eq!(refuse_yaml_aliases(bomb), Err((2, 5)));
+/// assert_eq!(refuse_yaml_aliases("a: [1, 2]\nb: {c: 3}\n"), Ok(()));
+/// ```
+#[cfg(feature = "yaml")]
+pub fn refuse_yaml_aliases(text: &str) -> Result<(), (usize, usize)> {
+    use yaml_rust2::parser::{Event, Parser};
+    let mut parser = Parser::new_from_str(text);
+    loop {
+        match parser.next_token() {
+            Ok((Event::Alias(_), mark)) => return Err((mark.line(), mark.col() + 1)),
+            Ok((Event::StreamEnd, _)) | Err(_) => return Ok(()),
+            Ok(_) => {}
+        }
+    }
+}
+
+#[cfg(all(test, feature = "yaml"))]
+mod yaml_tests {
+    #[test]
+    fn an_alias_bomb_is_refused_and_plain_yaml_is_not() {
+        let bomb = "a: &a [x, x, x, x, x, x, x, x, x]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a]\nc: &c [*b, *b, *b, *b, *b, *b, *b, *b, *b]\n";
+        assert_eq!(super::refuse_yaml_aliases(bomb), Err((2, 8)));
+        assert_eq!(super::refuse_yaml_aliases("a: [1, 2]\nb: {c: 3}\n"), Ok(()));
+    }
+}

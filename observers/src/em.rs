@@ -863,6 +863,20 @@ where
                             None => q_try *= scale,
                             Some(j) => r_try[j] *= scale,
                         }
+                        // a variance held at its floor would always gain below it: not a move
+                        // the M-step could keep
+                        let below_a_floor = which.is_some_and(|j| {
+                            settings
+                                .r_floors
+                                .iter()
+                                .filter(|(name, _)| *name == sensor_names[j])
+                                .any(|(_, floor)| {
+                                    (0..r_try[j].nrows()).any(|i| r_try[j][(i, i)] < *floor)
+                                })
+                        });
+                        if below_a_floor {
+                            continue;
+                        }
                         if let Some(ll_try) = likelihood_at(&q_try, &r_try)
                             && ll_try > here + ESCAPE_MARGIN * here.abs().max(1.0)
                             && better.is_none_or(|(_, _, best_ll)| ll_try > best_ll)
@@ -881,6 +895,14 @@ where
                                 format!("measurement noise R of sensor `{}`", sensor_names[j])
                             }
                         };
+                        // the estimates the run now stands at, also if the iteration limit
+                        // ends it before the next M-step
+                        result.q = q;
+                        result.r = sensor_names
+                            .iter()
+                            .cloned()
+                            .zip(r.iter().cloned())
+                            .collect();
                         result.saddle_escapes.push(format!(
                             "iteration {}: {what} ×{scale} raised the log-likelihood from \
                              {here:.6e} to {ll_try:.6e}; the run went on from there",

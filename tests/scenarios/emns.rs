@@ -86,7 +86,7 @@ fn the_emns_command_line_composes_with_json() {
         "--json",
         "-",
     ]);
-    // coil 0 at the centre, from the independent reference (adapters/tests/reference)
+    // coil 0 at the centre, from the independent reference (adapters/emns/tests/reference)
     let bx = v["field_t"][0].as_f64().unwrap();
     assert!((bx + 0.001353061539547324).abs() < 1e-15, "{bx}");
     assert_eq!(v["actuation"].as_array().unwrap().len(), 8);

@@ -1,0 +1,198 @@
+//! [`CoilArray`]: a field command at the estimated tip, realised through coil currents: allocate
+//! (within the limits), then drive.
+
+use nalgebra::{SVector, Vector3};
+use serde::Serialize;
+use steer_framework::{Actuator, IoError};
+
+use super::allocation::{
+    Allocation, AllocationSettings, AllocationStatus, GradientRequest, allocate,
+};
+use super::calibration::Calibration;
+use super::driver::CurrentDriver;
+
+/// One command the array could not realise exactly and saturated instead.
+///
+/// # Example
+/// See [`CoilArray`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Saturation {
+    /// Index of the command.
+    pub command: usize,
+    /// The field asked, T.
+    pub asked_t: [f64; 3],
+    /// The field realised at the tip estimate, T.
+    pub achieved_t: [f64; 3],
+    /// `|achieved − asked|`, T.
+    pub miss_t: f64,
+}
+
+/// An eMNS as the needle's field actuator: `command([Bx, By, Bz])` allocates currents for that
+/// field (less the file's offset field) at the last tip estimate ([`CoilArray::set_tip`]) with the gradient request and limits
+/// of its settings, and sets them on the driver. A command out of reach is refused (typed
+/// [`IoError::Refused`] naming the miss) unless `saturate` is on; then the best fit within the
+/// limits is applied and the saturation logged.
+///
+/// # Example
+/// ```
+/// use nalgebra::{SVector, Vector3};
+/// use steer_emns::*;
+/// use steer_framework::Actuator;
+/// let cal = Calibration::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/emns/octomag.yaml").as_ref())?;
+/// let mut driver = SimulatedDriver::new(vec![CoilModel::default(); 8], 0.5);
+/// driver.enable();
+/// let settings = AllocationSettings { limits: CoilLimits::uniform(8, 20.0), fit: FieldFit::Exact };
+/// let mut array = CoilArray::new(cal, driver, settings, GradientRequest::Zero, false);
+/// array.set_tip(Vector3::zeros());
+/// array.command(&SVector::from([0.0, 0.02, 0.0]))?;      // 20 mT: within reach
+/// assert!(array.command(&SVector::from([0.0, 2.0, 0.0])).is_err()); // 2 T: refused
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug)]
+pub struct CoilArray<D: CurrentDriver> {
+    calibration: Calibration,
+    driver: D,
+    settings: AllocationSettings,
+    gradient: GradientRequest,
+    saturate: bool,
+    tip: Vector3<f64>,
+    commands: usize,
+    saturations: Vec<Saturation>,
+    last: Option<Allocation>,
+}
+
+impl<D: CurrentDriver> CoilArray<D> {
+    /// The array of `calibration` behind `driver`.
+    ///
+    /// # Example
+    /// See [`CoilArray`].
+    pub fn new(
+        calibration: Calibration,
+        driver: D,
+        settings: AllocationSettings,
+        gradient: GradientRequest,
+        saturate: bool,
+    ) -> Self {
+        Self {
+            calibration,
+            driver,
+            settings,
+            gradient,
+            saturate,
+            tip: Vector3::zeros(),
+            commands: 0,
+            saturations: Vec::new(),
+            last: None,
+        }
+    }
+
+    /// Where the next field command is allocated: the estimated tip, m.
+    ///
+    /// # Example
+    /// See [`CoilArray`].
+    pub fn set_tip(&mut self, p: Vector3<f64>) {
+        self.tip = p;
+    }
+
+    /// The driver (to advance a simulated one, or read its currents).
+    ///
+    /// # Example
+    /// See [`CoilArray`].
+    pub fn driver_mut(&mut self) -> &mut D {
+        &mut self.driver
+    }
+
+    /// The driver.
+    ///
+    /// # Example
+    /// See [`CoilArray`].
+    pub fn driver(&self) -> &D {
+        &self.driver
+    }
+
+    /// The calibration.
+    ///
+    /// # Example
+    /// See [`CoilArray`].
+    pub fn calibration(&self) -> &Calibration {
+        &self.calibration
+    }
+
+    /// Every saturated command so far.
+    ///
+    /// # Example
+    /// See [`CoilArray`].
+    pub fn saturations(&self) -> &[Saturation] {
+        &self.saturations
+    }
+
+    /// Field commands realised so far.
+    ///
+    /// # Example
+    /// See [`CoilArray`].
+    pub fn commands(&self) -> usize {
+        self.commands
+    }
+
+    /// The last allocation.
+    ///
+    /// # Example
+    /// See [`CoilArray`].
+    pub fn last_allocation(&self) -> Option<&Allocation> {
+        self.last.as_ref()
+    }
+
+    fn refuse(why: String) -> IoError {
+        IoError::Refused {
+            device: "coil array".into(),
+            why,
+        }
+    }
+}
+
+impl<D: CurrentDriver> Actuator<3> for CoilArray<D> {
+    fn command(&mut self, u: &SVector<f64, 3>) -> Result<(), IoError> {
+        let field = Vector3::new(u[0], u[1], u[2]);
+        let a = allocate(
+            &self.calibration,
+            &field,
+            &self.gradient,
+            &self.tip,
+            &self.settings,
+        )
+        .map_err(|e| Self::refuse(e.to_string()))?;
+        match &a.status {
+            AllocationStatus::Exact => {}
+            AllocationStatus::OutOfReach if self.saturate => self.saturations.push(Saturation {
+                command: self.commands,
+                asked_t: [field[0], field[1], field[2]],
+                achieved_t: a.achieved_field_t,
+                miss_t: a.miss_t,
+            }),
+            AllocationStatus::OutOfReach => {
+                return Err(Self::refuse(format!(
+                    "field {:.1?} mT at the tip is out of reach within the limits (miss {:.3} mT)",
+                    [field[0] * 1e3, field[1] * 1e3, field[2] * 1e3],
+                    a.miss_t * 1e3
+                )));
+            }
+            AllocationStatus::SolverFailed { solver_status } => {
+                return Err(Self::refuse(format!("allocation failed: {solver_status}")));
+            }
+        }
+        self.driver
+            .set_currents(&a.currents_a)
+            .map_err(|e| IoError::Device {
+                device: "coil driver".into(),
+                message: e.to_string(),
+            })?;
+        self.commands += 1;
+        self.last = Some(a);
+        Ok(())
+    }
+
+    fn safe_stop(&mut self) -> Result<(), IoError> {
+        self.driver.safe_stop();
+        Ok(())
+    }
+}
