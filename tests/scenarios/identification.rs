@@ -49,9 +49,7 @@ fn em_does_not_report_convergence_at_a_saddle_where_r_stays_at_a_tiny_guess() {
     let r = run_table21(&start, NeedleModelKind::Mnm).unwrap();
     let (r_ratio, q_ratio) = (r.r / r.config.r_true, r.q / r.config.q_true);
     assert!(
-        r.status.is_converged()
-            && (0.5..=2.0).contains(&r_ratio)
-            && (0.5..=2.0).contains(&q_ratio),
+        r.status.is_converged() && (0.5..=2.0).contains(&r_ratio) && (0.5..=2.0).contains(&q_ratio),
         "{:?} after {} iterations with R at {r_ratio:.4} and Q at {q_ratio:.4} of the truth",
         r.status,
         r.iterations

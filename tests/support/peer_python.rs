@@ -14,7 +14,12 @@ pub fn peer_python() -> PathBuf {
     if let Ok(p) = std::env::var("STEER_PEER_PYTHON") {
         return PathBuf::from(p);
     }
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../.ci/peers");
+    // the workspace root is the first folder above the crate that holds `.ci/peers`
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .ancestors()
+        .map(|dir| dir.join(".ci/peers"))
+        .find(|script| script.is_file())
+        .expect("no .ci/peers above the crate's folder");
     let out = Command::new("bash")
         .arg(script)
         .output()

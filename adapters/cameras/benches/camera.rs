@@ -4,9 +4,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{Matrix3, Vector3};
 use std::hint::black_box;
-use steer_cameras::{
-    DetectSettings, PinholeCamera, RenderSettings, detect_tip, render_needle,
-};
+use steer_cameras::{DetectSettings, PinholeCamera, RenderSettings, detect_tip, render_needle};
 
 fn bench_camera(c: &mut Criterion) {
     let cam = PinholeCamera::ideal(

@@ -16,12 +16,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use nalgebra::SVector;
+use steer_framework::{Sensor, Stamped};
 use steer_igtl::{
     Extract, IgtlActuator, IgtlError, IgtlSensor, IgtlServer, LinkSettings, Message, Status,
     Timestamp, Transform,
 };
 use steer_runner::{BoxError, ClosedLoop, LogEntry, RunError, RunSettings, Runner};
-use steer_framework::{Sensor, Stamped};
 
 /// The rig: tracker and actuator on one server, commands above `limit` refused.
 fn rig(
@@ -109,14 +109,7 @@ impl ClosedLoop<1> for Toward10mm {
     }
 }
 
-fn run_against_rig(
-    limit: f64,
-) -> (
-    Result<steer_runner::RunSummary, RunError>,
-    f64,
-    usize,
-    bool,
-) {
+fn run_against_rig(limit: f64) -> (Result<steer_runner::RunSummary, RunError>, f64, usize, bool) {
     let server = IgtlServer::bind("127.0.0.1:0").unwrap();
     let addr = server.local_addr().unwrap();
     let epoch = Instant::now();

@@ -19,11 +19,11 @@ use std::sync::mpsc::{Sender, channel};
 use std::time::{Duration, Instant};
 
 use nalgebra::SVector;
+use steer_framework::{Actuator, IoError};
 use steer_igtl::{
     IgtlActuator, LinkSettings, Message, ReplyCounts, Status, Timestamp, Transform, read_frame,
     write_frame,
 };
-use steer_framework::{Actuator, IoError};
 
 /// What the device does with one command on its link.
 #[derive(Clone, Copy, Debug)]
@@ -350,8 +350,8 @@ fn a_device_that_is_gone_fails_the_stop_within_its_bound() {
 fn a_tracker_that_floods_the_link_cannot_grow_the_client() {
     // before, every frame was queued: a 1e5 Hz tracker grew the client to 359 MB; now the
     // queue holds READING_QUEUE readings and the rest are dropped and counted
-    use steer_igtl::{Extract, IgtlSensor, IgtlServer, READING_QUEUE};
     use steer_framework::Sensor;
+    use steer_igtl::{Extract, IgtlSensor, IgtlServer, READING_QUEUE};
     let server = IgtlServer::bind("127.0.0.1:0").unwrap();
     let mut sensor = IgtlSensor::<3>::connect(
         LinkSettings::new(server.local_addr().unwrap(), "Tip"),

@@ -16,13 +16,11 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use serde_json::Value;
-use steer_igtl::{
-    IgtlError, IgtlServer, Image, Message, PointElement, Timestamp, Transform,
-};
+use steer_igtl::{IgtlError, IgtlServer, Image, Message, PointElement, Timestamp, Transform};
 
 const ROUNDS: usize = 30;
 
-#[path = "../../tests/support/peer_python.rs"]
+#[path = "../../../tests/support/peer_python.rs"]
 mod peer_python;
 use peer_python::peer_python;
 

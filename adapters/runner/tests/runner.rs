@@ -11,13 +11,13 @@
 use std::cell::RefCell;
 
 use nalgebra::SVector;
+use steer_framework::{IoError, ModelError, Plant, Scalar, Sensor, Signal, Stamped};
+use steer_plants::FullState;
 use steer_runner::{
     ActuatorFaults, BoxError, ClosedLoop, FaultyActuator, FaultySensor, JsonLinesLog, LatePolicy,
     LogEntry, Pacing, Rejection, RunError, RunSettings, RunSummary, Runner, Safety, SensorFaults,
     Shared, SimulatedPlant,
 };
-use steer_framework::{IoError, ModelError, Plant, Scalar, Sensor, Signal, Stamped};
-use steer_plants::FullState;
 
 #[derive(Debug, Clone, Copy)]
 struct Integrator;

@@ -6,9 +6,9 @@
 )]
 
 use nalgebra::{Matrix2, SMatrix, SVector};
-use steer_runner::SimulatedPlant;
 use steer_framework::{ModelError, Plant, Scalar, Sensor, Signal};
 use steer_plants::FullState;
+use steer_runner::SimulatedPlant;
 
 #[derive(Debug, Clone, Copy)]
 struct Still;
