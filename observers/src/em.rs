@@ -405,6 +405,34 @@ fn collapse<const NX: usize, const NU: usize, const NP: usize>(
     None
 }
 
+/// The E-step with the noise `(noise, r)` put into `model`: the smoother on the grid, with the
+/// initial-condition passes of `settings`.
+fn e_step_at<F, const NA: usize, const NU: usize>(
+    model: &mut StateSpaceModel<F, NA, NU, 0>,
+    noise: ProcessNoise<NA>,
+    r: &[DMatrix<f64>],
+    prior: &Gaussian<NA>,
+    (inputs, log, grid): (&InputSchedule<NU>, &MeasurementLog, &TimeGrid),
+    settings: &EmSettings,
+) -> Result<crate::iterated::InitialConditionResult<NA>, EstimationError>
+where
+    F: DiscretePlant<NA, NU, 0>,
+{
+    model.process_noise = noise;
+    for (spec, rj) in model.sensors.iter_mut().zip(r) {
+        spec.noise.clone_from(rj);
+    }
+    initial_condition_on_grid(
+        model,
+        prior,
+        inputs,
+        log,
+        grid,
+        &settings.ekf,
+        &settings.initial_condition,
+    )
+}
+
 /// The plant states of augmented states `[x; p]`.
 fn plant_states<const NX: usize, const NA: usize>(
     means: &[SVector<f64, NA>],
@@ -561,19 +589,14 @@ where
         settings.ekf.until,
     )?;
     for _iteration in 0..settings.max_iterations {
-        aug.process_noise = noise_of(&q);
-        for (spec, rj) in aug.sensors.iter_mut().zip(&r) {
-            spec.noise.clone_from(rj);
-        }
         // E-step
-        let e = match initial_condition_on_grid(
-            &aug,
+        let e = match e_step_at(
+            &mut aug,
+            noise_of(&q),
+            &r,
             &prior_a,
-            inputs,
-            log,
-            &grid,
-            &settings.ekf,
-            &settings.initial_condition,
+            (inputs, log, &grid),
+            settings,
         ) {
             Ok(e) => e,
             Err(err) => {
@@ -836,18 +859,13 @@ where
                     }
                 }
                 let mut likelihood_at = |q: &SMatrix<f64, NX, NX>, r: &[DMatrix<f64>]| {
-                    aug.process_noise = noise_of(q);
-                    for (spec, rj) in aug.sensors.iter_mut().zip(r) {
-                        spec.noise.clone_from(rj);
-                    }
-                    initial_condition_on_grid(
-                        &aug,
+                    e_step_at(
+                        &mut aug,
+                        noise_of(q),
+                        r,
                         &prior_a,
-                        inputs,
-                        log,
-                        &grid,
-                        &settings.ekf,
-                        &settings.initial_condition,
+                        (inputs, log, &grid),
+                        settings,
                     )
                     .ok()
                     .map(|e| e.pass.log_likelihood)
