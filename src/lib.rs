@@ -6,7 +6,9 @@
 //! - [`framework`]: scalar abstraction (f64 and dual numbers), model traits, integrators, AD
 //!   linearization, data types, hardware traits;
 //! - [`plants`]: magnetic, bicycle and tip-heading needle models and their sensors;
-//! - [`observers`], [`controllers`]: estimation and control;
+//! - [`observers`]: estimation; [`observed_control`]: model-predictive control solved as
+//!   Kalman smoothing, for any plant; [`needle_steering`]: the needle's Lyapunov law, paths,
+//!   feasibility and planner; [`controllers`] keeps both under their paths from before the split;
 //! - the hardware edge, one crate each: [`runner`] (the closed loop, simulated plants, faults,
 //!   replay), [`igtl`] (OpenIGTLink), [`cameras`] (camera tip tracking), [`emns`] (coil arrays);
 //!   [`adapters`] keeps their paths from before the split.
@@ -28,6 +30,8 @@ pub use steer_controllers as controllers;
 pub use steer_emns as emns;
 pub use steer_framework as framework;
 pub use steer_igtl as igtl;
+pub use steer_needle_steering as needle_steering;
+pub use steer_observed_control as observed_control;
 pub use steer_observers as observers;
 pub use steer_plants as plants;
 pub use steer_runner as runner;

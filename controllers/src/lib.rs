@@ -1,26 +1,20 @@
 //! # steer-controllers
 //!
-//! Control laws for steer plants:
-//! - [`LyapunovController`]: the Lyapunov-redesign needle steering law (thesis Chapter 3), in the
-//!   thesis-literal and a blended robust form ([`LyapunovLaw`]), with the Eq 3.4 guard and
-//!   saturation-aware field commands.
-//! - [`paths`]: reference paths parametrized by arc length (lines, circles, splines through points,
-//!   the cube).
-//! - [`feasibility`]: whether the needle can follow a path (curvature under per-axis field
-//!   saturation, the trailing wire's angle).
-//! - [`planner`]: paths from an entry point and direction to a target around obstacles, within
-//!   those limits.
+//! The paths of steer's control laws from before they were split into crates, kept so that
+//! code written against them still builds. New code uses the crates themselves
+//! (docs/architecture.md):
+//!
+//! | old path | crate |
+//! | --- | --- |
+//! | `steer_controllers::{LyapunovController, paths, feasibility, planner, …}` | `steer_needle_steering` |
+//! | `steer_controllers::observed` | `steer_observed_control` |
+//!
+//! # Example
+//! ```
+//! // the old path and the new one name the same type
+//! let old: steer_controllers::observed::Algorithm = steer_observed_control::Algorithm::Efficient;
+//! assert_eq!(old, steer_controllers::observed::Algorithm::default());
+//! ```
 
-mod checks;
-mod error;
-pub mod feasibility;
-mod lyapunov;
-pub mod observed;
-pub mod paths;
-pub mod planner;
-
-pub use error::ControlError;
-pub use lyapunov::{
-    ControlOutput, LyapunovCase, LyapunovController, LyapunovLaw, LyapunovSettings, Reference,
-    Saturation,
-};
+pub use steer_needle_steering::*;
+pub use steer_observed_control as observed;

@@ -1,6 +1,6 @@
 """steer.ObservedControl (a model given by a Python callable) against an independent
 computation: the dense least-squares MPC of the same finite horizon, written out in numpy (as
-controllers/tests/observed.rs does in Rust). Observed control with quadratic tracking solves
+controllers/observed/tests/observed.rs does in Rust). Observed control with quadratic tracking solves
 that least-squares problem exactly; its first control agrees within 1e-8."""
 
 import numpy as np

@@ -11,7 +11,7 @@
 //!
 //! # Example
 //! ```
-//! use steer_controllers::planner::{plan, PlanRequest, PlannerSettings, Sphere};
+//! use steer_needle_steering::planner::{plan, PlanRequest, PlannerSettings, Sphere};
 //! let request = PlanRequest {
 //!     entry_m: [0.0, 0.0, 0.0],
 //!     direction: [0.0, 0.0, 1.0],
@@ -22,7 +22,7 @@
 //! let p = plan(&request, &PlannerSettings::default())?;
 //! assert!(p.end_error_m < 1e-4 && p.min_clearance_m.is_some_and(|c| c >= 0.002));
 //! assert!(p.feasibility.is_some_and(|f| f.feasible));
-//! # Ok::<(), steer_controllers::planner::PlanError>(())
+//! # Ok::<(), steer_needle_steering::planner::PlanError>(())
 //! ```
 
 mod geometry;
@@ -73,7 +73,7 @@ pub struct PlanRequest {
 ///
 /// # Example
 /// ```
-/// let s = steer_controllers::planner::PlannerSettings::default();
+/// let s = steer_needle_steering::planner::PlannerSettings::default();
 /// assert_eq!((s.limits.curvature_fraction, s.limits.wire_angle_fraction), (0.8, 0.5));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -115,7 +115,7 @@ impl Default for PlannerSettings {
 ///
 /// # Example
 /// ```
-/// use steer_controllers::planner::{plan, PlanError, PlanRequest, PlannerSettings, Unreachable};
+/// use steer_needle_steering::planner::{plan, PlanError, PlanRequest, PlannerSettings, Unreachable};
 /// let request = PlanRequest {
 ///     entry_m: [0.0; 3],
 ///     direction: [0.0, 0.0, 1.0],
@@ -280,8 +280,8 @@ impl Plan {
     ///
     /// # Example
     /// ```
-    /// use steer_controllers::paths::Path;
-    /// use steer_controllers::planner::{plan, PlanRequest, PlannerSettings};
+    /// use steer_needle_steering::paths::Path;
+    /// use steer_needle_steering::planner::{plan, PlanRequest, PlannerSettings};
     /// let request = PlanRequest {
     ///     entry_m: [0.0; 3], direction: [0.0, 0.0, 1.0], target_m: [0.0, 0.01, 0.05],
     ///     obstacles: vec![], clearance_m: 0.0,

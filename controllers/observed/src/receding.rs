@@ -15,7 +15,7 @@ use super::{
 /// # Example
 /// ```
 /// use nalgebra::SVector;
-/// let b = steer_controllers::observed::ControlBounds::symmetric(SVector::<f64, 1>::from([5.0]));
+/// let b = steer_observed_control::ControlBounds::symmetric(SVector::<f64, 1>::from([5.0]));
 /// assert_eq!(b.project(&SVector::from([7.0]), &SVector::zeros(), 0.1).0[0], 5.0);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -33,7 +33,7 @@ impl<const NU: usize> ControlBounds<NU> {
     ///
     /// # Example
     /// ```
-    /// let b = steer_controllers::observed::ControlBounds::<2>::none();
+    /// let b = steer_observed_control::ControlBounds::<2>::none();
     /// assert!(b.upper[0].is_infinite());
     /// ```
     pub fn none() -> Self {
@@ -64,7 +64,7 @@ impl<const NU: usize> ControlBounds<NU> {
     /// # Example
     /// ```
     /// use nalgebra::SVector;
-    /// use steer_controllers::observed::ControlBounds;
+    /// use steer_observed_control::ControlBounds;
     /// assert!(ControlBounds::symmetric(SVector::<f64, 1>::from([-1.0])).validate().is_err());
     /// ```
     pub fn validate(&self) -> Result<(), ObservedControlError> {
@@ -133,7 +133,7 @@ pub struct ControlUpdate<const NU: usize> {
 /// # Example
 /// ```
 /// use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-/// use steer_controllers::observed::{ControlBounds, ControlProblem, ObservedController, QuadraticTracking};
+/// use steer_observed_control::{ControlBounds, ControlProblem, ObservedController, QuadraticTracking};
 /// use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 /// struct Integrator;
 /// impl DiscretePlant<1, 1> for Integrator {
@@ -304,7 +304,7 @@ where
 /// # Example
 /// ```
 /// use nalgebra::SVector;
-/// use steer_controllers::observed::SmoothBounds;
+/// use steer_observed_control::SmoothBounds;
 /// let b = SmoothBounds { plant: (), limit: SVector::<f64, 1>::from([5.0]) };
 /// assert!((b.applied(&SVector::from([1e3]))[0] - 5.0).abs() < 1e-12);
 /// assert!((b.applied(&SVector::from([0.01]))[0] - 0.01).abs() < 1e-6);

@@ -23,7 +23,7 @@ use crate::paths::Path;
 ///
 /// # Example
 /// ```
-/// let l = steer_controllers::feasibility::NeedleLimits::thesis();
+/// let l = steer_needle_steering::feasibility::NeedleLimits::thesis();
 /// assert!((l.curvature_floor() - 455.0 * 0.043).abs() < 1e-12); // 19.6 1/m: radius 51 mm
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -65,7 +65,7 @@ impl NeedleLimits {
     ///
     /// # Example
     /// ```
-    /// let l = steer_controllers::feasibility::NeedleLimits::thesis().with_fractions(0.8, 0.5);
+    /// let l = steer_needle_steering::feasibility::NeedleLimits::thesis().with_fractions(0.8, 0.5);
     /// assert_eq!((l.curvature_fraction, l.wire_angle_fraction), (0.8, 0.5));
     /// ```
     pub fn with_fractions(self, curvature: f64, wire_angle: f64) -> Self {
@@ -83,7 +83,7 @@ impl NeedleLimits {
     ///
     /// # Example
     /// ```
-    /// let mut l = steer_controllers::feasibility::NeedleLimits::thesis();
+    /// let mut l = steer_needle_steering::feasibility::NeedleLimits::thesis();
     /// l.b_max = -1.0;
     /// assert!(l.validate().is_err());
     /// ```
@@ -127,7 +127,7 @@ impl NeedleLimits {
     /// # Example
     /// ```
     /// use nalgebra::Vector3;
-    /// let l = steer_controllers::feasibility::NeedleLimits::thesis();
+    /// let l = steer_needle_steering::feasibility::NeedleLimits::thesis();
     /// let about_axis = l.curvature_bound(&Vector3::z(), &Vector3::x());
     /// let diagonal = l.curvature_bound(&Vector3::z(), &Vector3::new(1.0, 1.0, 0.0).normalize());
     /// assert!((about_axis - l.curvature_floor()).abs() < 1e-12);
@@ -143,7 +143,7 @@ impl NeedleLimits {
     ///
     /// # Example
     /// ```
-    /// use steer_controllers::feasibility::{BindingLimit, NeedleLimits};
+    /// use steer_needle_steering::feasibility::{BindingLimit, NeedleLimits};
     /// let (k, why) = NeedleLimits::thesis().with_fractions(0.8, 0.5).planning_curvature();
     /// assert!((k - 0.8 * 455.0 * 0.043).abs() < 1e-12 && why == BindingLimit::Curvature);
     /// ```
@@ -177,7 +177,7 @@ impl BindingLimit {
     ///
     /// # Example
     /// ```
-    /// assert_eq!(steer_controllers::feasibility::BindingLimit::WireAngle.name(), "wire angle");
+    /// assert_eq!(steer_needle_steering::feasibility::BindingLimit::WireAngle.name(), "wire angle");
     /// ```
     pub fn name(self) -> &'static str {
         match self {
@@ -194,7 +194,7 @@ impl BindingLimit {
 /// # Example
 /// ```
 /// use nalgebra::Vector3;
-/// use steer_controllers::feasibility::least_infinity_norm;
+/// use steer_needle_steering::feasibility::least_infinity_norm;
 /// // n = (0.8, −0.6, 0), h = (0.6, 0.8, 0): t = −1/7 balances the two axes at 5/7
 /// let (t, g) = least_infinity_norm(&Vector3::new(0.8, -0.6, 0.0), &Vector3::new(0.6, 0.8, 0.0));
 /// assert!((t + 1.0 / 7.0).abs() < 1e-12 && (g - 5.0 / 7.0).abs() < 1e-12);
@@ -341,14 +341,14 @@ pub const CHECK_STEP: f64 = 5e-4;
 /// # Example
 /// ```
 /// use nalgebra::Vector3;
-/// use steer_controllers::feasibility::{check_path, NeedleLimits};
-/// use steer_controllers::paths::Circle;
+/// use steer_needle_steering::feasibility::{check_path, NeedleLimits};
+/// use steer_needle_steering::paths::Circle;
 /// let limits = NeedleLimits::thesis();
 /// // a quarter circle at 40 mm radius turning about the y axis: 25 1/m > κ B_max = 19.6 1/m
 /// let tight = Circle::new(Vector3::new(-0.04, 0.0, 0.0), 0.04, Vector3::x(), Vector3::z(), 1.5)?;
 /// let f = check_path(&tight, &limits)?;
 /// assert!(!f.feasible && f.curvature.ratio > 1.27 && f.require().is_err());
-/// # Ok::<(), steer_controllers::ControlError>(())
+/// # Ok::<(), steer_needle_steering::ControlError>(())
 /// ```
 pub fn check_path(path: &dyn Path, limits: &NeedleLimits) -> Result<Feasibility, ControlError> {
     limits.validate()?;

@@ -1,7 +1,7 @@
 //! Reference paths against closed forms: arc length, unit tangents, curvature.
 
 use nalgebra::Vector3;
-use steer_controllers::paths::{Circle, Path, Spline, rounded_cube};
+use steer_needle_steering::paths::{Circle, Path, Spline, rounded_cube};
 
 #[test]
 fn spline_through_points_on_a_circle_recovers_its_radius_and_length() {
@@ -70,7 +70,7 @@ fn rounded_cube_is_continuous_with_bounded_curvature() {
 
 #[test]
 fn a_nan_arc_length_is_refused_by_the_path_and_by_the_control_law() {
-    use steer_controllers::{ControlError, LyapunovController, LyapunovSettings};
+    use steer_needle_steering::{ControlError, LyapunovController, LyapunovSettings};
     let s = Spline::through(&[
         Vector3::zeros(),
         Vector3::new(0.0, 0.01, 0.02),

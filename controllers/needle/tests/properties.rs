@@ -4,8 +4,8 @@
 
 use nalgebra::Vector3;
 use proptest::prelude::*;
-use steer_controllers::paths::{Path, Spline};
-use steer_controllers::{LyapunovController, LyapunovSettings, Reference};
+use steer_needle_steering::paths::{Path, Spline};
+use steer_needle_steering::{LyapunovController, LyapunovSettings, Reference};
 
 fn vec3(v: &[f64]) -> Vector3<f64> {
     Vector3::new(v[0], v[1], v[2])

@@ -3,9 +3,9 @@
 
 use nalgebra::Vector3;
 use proptest::prelude::*;
-use steer_controllers::feasibility::{BindingLimit, check_path};
-use steer_controllers::paths::Path;
-use steer_controllers::planner::{
+use steer_needle_steering::feasibility::{BindingLimit, check_path};
+use steer_needle_steering::paths::Path;
+use steer_needle_steering::planner::{
     PlanError, PlanRequest, PlannerSettings, Sphere, Unreachable, plan,
 };
 

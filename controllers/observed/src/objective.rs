@@ -16,7 +16,7 @@ use super::linalg::spd_inverse;
 /// # Example
 /// ```
 /// use nalgebra::{DMatrix, DVector};
-/// let m = steer_controllers::observed::PseudoMeasurement {
+/// let m = steer_observed_control::PseudoMeasurement {
 ///     residual: DVector::from_vec(vec![1.0]),
 ///     sensitivity: DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
 ///     covariance: DMatrix::identity(1, 1),
@@ -62,7 +62,7 @@ pub type ReferenceFn = Arc<dyn Fn(usize, f64) -> DVector<f64> + Send + Sync>;
 /// # Example
 /// ```
 /// use nalgebra::{DMatrix, DVector, SVector};
-/// use steer_controllers::observed::{Objective, QuadraticTracking};
+/// use steer_observed_control::{Objective, QuadraticTracking};
 /// // penalize x (weight 10) of a 1-state, 1-input system toward 2
 /// let obj = QuadraticTracking::new(DMatrix::from_row_slice(1, 2, &[1.0, 0.0]), DMatrix::from_element(1, 1, 10.0),
 ///     |_, _| DVector::from_vec(vec![2.0]))?;
@@ -132,7 +132,7 @@ impl QuadraticTracking {
     /// # Example
     /// ```
     /// use nalgebra::{DMatrix, DVector, SVector};
-    /// use steer_controllers::observed::{Objective, QuadraticTracking};
+    /// use steer_observed_control::{Objective, QuadraticTracking};
     /// let obj = QuadraticTracking::new(DMatrix::from_row_slice(1, 2, &[1.0, 0.0]), DMatrix::identity(1, 1),
     ///     |_, _| DVector::from_vec(vec![0.0]))?.with_angle_rows(vec![0]);
     /// let m = Objective::<1, 1>::measure(&obj, 0, 0.0, &SVector::from([1.5 * std::f64::consts::PI]), &SVector::zeros())?;
@@ -207,7 +207,7 @@ impl<const NX: usize, const NU: usize> Objective<NX, NU> for QuadraticTracking {
 /// # Example
 /// ```
 /// use nalgebra::{SMatrix, SVector};
-/// use steer_controllers::observed::{Objective, OutputTracking};
+/// use steer_observed_control::{Objective, OutputTracking};
 /// use steer_framework::{Measurement, ModelError, Scalar, Signal};
 /// struct Square; // y = x²
 /// impl Measurement<1, 1, 0, 1> for Square {
@@ -288,7 +288,7 @@ where
 /// # Example
 /// ```
 /// use nalgebra::SVector;
-/// use steer_controllers::observed::StageCost;
+/// use steer_observed_control::StageCost;
 /// use steer_framework::{ModelError, Scalar};
 /// struct Energy;
 /// impl StageCost<1, 1> for Energy {
@@ -370,7 +370,7 @@ where
 /// # Example
 /// ```
 /// use nalgebra::SVector;
-/// use steer_controllers::observed::{Objective, Sqp, StageCost};
+/// use steer_observed_control::{Objective, Sqp, StageCost};
 /// use steer_framework::{ModelError, Scalar};
 /// struct Quad; // J = 5 (x − 2)²: the Newton step from x = 0 is +2
 /// impl StageCost<1, 1> for Quad {
@@ -440,7 +440,7 @@ where
 /// # Example
 /// ```
 /// use nalgebra::SVector;
-/// use steer_controllers::observed::{GradientDescent, Objective, StageCost};
+/// use steer_observed_control::{GradientDescent, Objective, StageCost};
 /// use steer_framework::{ModelError, Scalar};
 /// struct Quad;
 /// impl StageCost<1, 1> for Quad {

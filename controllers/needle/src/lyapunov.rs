@@ -19,7 +19,7 @@ use crate::checks::positive;
 ///
 /// # Example
 /// ```
-/// use steer_controllers::LyapunovLaw;
+/// use steer_needle_steering::LyapunovLaw;
 /// assert_eq!(LyapunovLaw::default(), LyapunovLaw::Blended);
 /// ```
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
@@ -38,7 +38,7 @@ pub enum LyapunovLaw {
 ///
 /// # Example
 /// ```
-/// use steer_controllers::LyapunovCase;
+/// use steer_needle_steering::LyapunovCase;
 /// assert_eq!(LyapunovCase::Case1.index(), 1);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
@@ -75,7 +75,7 @@ impl LyapunovCase {
 ///
 /// # Example
 /// ```
-/// let s = steer_controllers::Saturation::thesis();
+/// let s = steer_needle_steering::Saturation::thesis();
 /// assert_eq!((s.v_max, s.b_max), (5.6e-3, 0.043));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -109,7 +109,7 @@ impl Saturation {
 ///
 /// # Example
 /// ```
-/// let s = steer_controllers::LyapunovSettings::for_duration(100.0);
+/// let s = steer_needle_steering::LyapunovSettings::for_duration(100.0);
 /// assert_eq!((s.alpha, s.beta_tilde, s.length_scale), (3.0, 4.0, 0.01));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -172,7 +172,7 @@ impl LyapunovSettings {
 /// # Example
 /// ```
 /// use nalgebra::Vector3;
-/// let r = steer_controllers::Reference { p: Vector3::zeros(), h: Vector3::z(), h_rate: Vector3::zeros(), v: 1e-3 };
+/// let r = steer_needle_steering::Reference { p: Vector3::zeros(), h: Vector3::z(), h_rate: Vector3::zeros(), v: 1e-3 };
 /// assert_eq!(r.v, 1e-3);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -212,12 +212,12 @@ pub struct ControlOutput {
 /// A target 5 mm ahead along the heading: the needle inserts faster than `v_d` and needs no field.
 /// ```
 /// use nalgebra::Vector3;
-/// use steer_controllers::{LyapunovController, LyapunovSettings, Reference};
+/// use steer_needle_steering::{LyapunovController, LyapunovSettings, Reference};
 /// let ctl = LyapunovController::new(LyapunovSettings::for_duration(100.0))?;
 /// let r = Reference { p: Vector3::new(0.0, 0.0, 5e-3), h: Vector3::z(), h_rate: Vector3::zeros(), v: 1e-3 };
 /// let out = ctl.control(&Vector3::zeros(), &Vector3::z(), &r, 455.0, 0.2)?;
 /// assert!(out.v > 1e-3 && out.field.norm() < 1e-12);
-/// # Ok::<(), steer_controllers::ControlError>(())
+/// # Ok::<(), steer_needle_steering::ControlError>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct LyapunovController {
@@ -243,7 +243,7 @@ impl LyapunovController {
     ///
     /// # Example
     /// ```
-    /// use steer_controllers::{LyapunovController, LyapunovSettings};
+    /// use steer_needle_steering::{LyapunovController, LyapunovSettings};
     /// let bad = LyapunovSettings { alpha: 1.0, ..LyapunovSettings::for_duration(10.0) };
     /// assert!(LyapunovController::new(bad).is_err());
     /// ```
@@ -302,11 +302,11 @@ impl LyapunovController {
     ///
     /// # Example
     /// ```
-    /// use steer_controllers::{LyapunovController, LyapunovSettings};
+    /// use steer_needle_steering::{LyapunovController, LyapunovSettings};
     /// let c = LyapunovController::new(LyapunovSettings::for_duration(100.0))?;
     /// let (beta, gv, gb) = c.gains();
     /// assert!((beta - 400.0).abs() < 1e-9 && (gv - 0.5e-6).abs() < 1e-18 && (gb - 0.01).abs() < 1e-15);
-    /// # Ok::<(), steer_controllers::ControlError>(())
+    /// # Ok::<(), steer_needle_steering::ControlError>(())
     /// ```
     pub fn gains(&self) -> (f64, f64, f64) {
         (self.beta, self.gamma_v, self.gamma_b)
@@ -316,11 +316,11 @@ impl LyapunovController {
     ///
     /// # Example
     /// ```
-    /// use steer_controllers::{LyapunovController, LyapunovSettings};
+    /// use steer_needle_steering::{LyapunovController, LyapunovSettings};
     /// let s = LyapunovSettings::for_duration(100.0);
     /// let c = LyapunovController::new(s)?;
     /// assert!((c.beta() * s.length_scale - s.beta_tilde).abs() < 1e-12);
-    /// # Ok::<(), steer_controllers::ControlError>(())
+    /// # Ok::<(), steer_needle_steering::ControlError>(())
     /// ```
     pub fn beta(&self) -> f64 {
         self.beta
@@ -331,11 +331,11 @@ impl LyapunovController {
     /// # Example
     /// ```
     /// use nalgebra::Vector3;
-    /// use steer_controllers::{LyapunovController, LyapunovSettings};
+    /// use steer_needle_steering::{LyapunovController, LyapunovSettings};
     /// let c = LyapunovController::new(LyapunovSettings::for_duration(100.0))?;
     /// // e_h only: V = ½‖e_h‖²
     /// assert!((c.lyapunov(&Vector3::zeros(), &Vector3::new(0.0, 0.2, 0.0)) - 0.02).abs() < 1e-15);
-    /// # Ok::<(), steer_controllers::ControlError>(())
+    /// # Ok::<(), steer_needle_steering::ControlError>(())
     /// ```
     pub fn lyapunov(&self, e_p: &Vector3<f64>, e_h: &Vector3<f64>) -> f64 {
         let (a, b) = (self.settings.alpha, self.beta);

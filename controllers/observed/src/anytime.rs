@@ -18,7 +18,7 @@ use super::{Algorithm, Backend, ControlProblem, HorizonSettings, Objective, Obse
 /// # Example
 /// ```
 /// use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-/// use steer_controllers::observed::{AnyTimeController, ControlProblem, QuadraticTracking};
+/// use steer_observed_control::{AnyTimeController, ControlProblem, QuadraticTracking};
 /// use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 /// struct Integrator;
 /// impl DiscretePlant<1, 1> for Integrator {

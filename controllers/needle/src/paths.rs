@@ -12,11 +12,11 @@ use crate::{ControlError, Reference};
 /// # Example
 /// ```
 /// use nalgebra::Vector3;
-/// use steer_controllers::paths::{Line, Path};
+/// use steer_needle_steering::paths::{Line, Path};
 /// let line = Line::new(Vector3::zeros(), Vector3::z(), 0.05)?;
 /// let pt = line.at(0.01);
 /// assert!((pt.p.z - 0.01).abs() < 1e-15 && pt.curvature.norm() == 0.0);
-/// # Ok::<(), steer_controllers::ControlError>(())
+/// # Ok::<(), steer_needle_steering::ControlError>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct PathPoint {
@@ -44,11 +44,11 @@ pub trait Path: Send + Sync {
     /// # Example
     /// ```
     /// use nalgebra::Vector3;
-    /// use steer_controllers::paths::{Path, Spline};
+    /// use steer_needle_steering::paths::{Path, Spline};
     /// let s = Spline::through(&[Vector3::zeros(), Vector3::new(0.0, 0.01, 0.02), Vector3::new(0.0, 0.0, 0.04)])?;
     /// assert!(s.point(f64::NAN).is_err());
     /// assert!((s.point(s.length())?.p.z - 0.04).abs() < 1e-12);
-    /// # Ok::<(), steer_controllers::ControlError>(())
+    /// # Ok::<(), steer_needle_steering::ControlError>(())
     /// ```
     fn point(&self, sigma: f64) -> Result<PathPoint, ControlError> {
         if sigma.is_finite() {
@@ -67,11 +67,11 @@ pub trait Path: Send + Sync {
     /// # Example
     /// ```
     /// use nalgebra::Vector3;
-    /// use steer_controllers::paths::{Circle, Path};
+    /// use steer_needle_steering::paths::{Circle, Path};
     /// let c = Circle::new(Vector3::zeros(), 0.05, Vector3::x(), Vector3::z(), std::f64::consts::PI)?;
     /// let r = c.reference(10.0, 1e-3); // 10 mm along a 50 mm radius
     /// assert!((r.h_rate.norm() - 1e-3 / 0.05).abs() < 1e-12);
-    /// # Ok::<(), steer_controllers::ControlError>(())
+    /// # Ok::<(), steer_needle_steering::ControlError>(())
     /// ```
     fn reference(&self, t: f64, v_d: f64) -> Reference {
         let sigma = v_d * t;
@@ -222,12 +222,12 @@ impl Path for Circle {
 /// # Example
 /// ```
 /// use nalgebra::Vector3;
-/// use steer_controllers::paths::{Path, Spline};
+/// use steer_needle_steering::paths::{Path, Spline};
 /// // collinear points: the spline is the straight segment
 /// let s = Spline::through(&[Vector3::zeros(), Vector3::new(0.0, 0.0, 0.01), Vector3::new(0.0, 0.0, 0.03)])?;
 /// assert!((s.length() - 0.03).abs() < 1e-12);
 /// assert!((s.at(0.02).p.z - 0.02).abs() < 1e-9);
-/// # Ok::<(), steer_controllers::ControlError>(())
+/// # Ok::<(), steer_needle_steering::ControlError>(())
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Spline {
@@ -472,13 +472,13 @@ impl Path for Spline {
 /// # Example
 /// ```
 /// use nalgebra::Vector3;
-/// use steer_controllers::paths::{Line, Path, Piecewise};
+/// use steer_needle_steering::paths::{Line, Path, Piecewise};
 /// let a = Line::new(Vector3::zeros(), Vector3::z(), 0.01)?;
 /// let b = Line::new(Vector3::new(0.0, 0.0, 0.01), Vector3::x(), 0.02)?;
 /// let p = Piecewise::new(vec![Box::new(a), Box::new(b)])?;
 /// assert!((p.length() - 0.03).abs() < 1e-15);
 /// assert!((p.at(0.02).p.x - 0.01).abs() < 1e-15);
-/// # Ok::<(), steer_controllers::ControlError>(())
+/// # Ok::<(), steer_needle_steering::ControlError>(())
 /// ```
 pub struct Piecewise {
     pieces: Vec<Box<dyn Path>>,
@@ -546,11 +546,11 @@ impl Path for Piecewise {
 /// # Example
 /// ```
 /// use nalgebra::Vector3;
-/// use steer_controllers::paths::{rounded_cube, Path};
+/// use steer_needle_steering::paths::{rounded_cube, Path};
 /// let c = rounded_cube(Vector3::zeros(), 0.1, 0.04)?;
 /// let expected = 8.0 * 0.1 - 7.0 * 2.0 * 0.04 + 7.0 * std::f64::consts::FRAC_PI_2 * 0.04;
 /// assert!((c.length() - expected).abs() < 1e-12);
-/// # Ok::<(), steer_controllers::ControlError>(())
+/// # Ok::<(), steer_needle_steering::ControlError>(())
 /// ```
 pub fn rounded_cube(
     origin: Vector3<f64>,
@@ -615,10 +615,10 @@ const CUBE_TOUR: [[f64; 3]; 9] = [
 /// # Example
 /// ```
 /// use nalgebra::Vector3;
-/// use steer_controllers::paths::{cube, Path};
+/// use steer_needle_steering::paths::{cube, Path};
 /// let c = cube(Vector3::zeros(), 0.08)?;
 /// assert!(c.length() > 8.0 * 0.08 && c.length() < 8.3 * 0.08); // rounded corners overshoot slightly
-/// # Ok::<(), steer_controllers::ControlError>(())
+/// # Ok::<(), steer_needle_steering::ControlError>(())
 /// ```
 pub fn cube(origin: Vector3<f64>, edge: f64) -> Result<Spline, ControlError> {
     if !(edge.is_finite() && edge > 0.0) {

@@ -2,9 +2,9 @@
 //! wire's steady lag `asin(k r_w)` on a circle, and violations located where they are.
 
 use nalgebra::Vector3;
-use steer_controllers::ControlError;
-use steer_controllers::feasibility::{BindingLimit, NeedleLimits, check_path, least_infinity_norm};
-use steer_controllers::paths::{Circle, Line, Path, Piecewise};
+use steer_needle_steering::ControlError;
+use steer_needle_steering::feasibility::{BindingLimit, NeedleLimits, check_path, least_infinity_norm};
+use steer_needle_steering::paths::{Circle, Line, Path, Piecewise};
 
 /// `min_t ‖n + t h‖_∞` by brute force over a fine grid of `t` (independent of the candidate
 /// enumeration).

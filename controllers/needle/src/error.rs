@@ -4,7 +4,7 @@
 ///
 /// # Example
 /// ```
-/// use steer_controllers::ControlError;
+/// use steer_needle_steering::ControlError;
 /// let e = ControlError::Settings { name: "alpha", why: "must be > 1".into() };
 /// assert!(e.to_string().contains("alpha"));
 /// ```

@@ -12,7 +12,7 @@ use crate::paths::{Circle, Line, Path};
 /// # Example
 /// ```
 /// use nalgebra::Vector3;
-/// use steer_controllers::planner::{LinePiece, Segment};
+/// use steer_needle_steering::planner::{LinePiece, Segment};
 /// let s = Segment::Line(LinePiece { start_m: [0.0; 3], direction: [0.0, 0.0, 1.0], length_m: 0.01 });
 /// let (p, h) = s.end();
 /// assert!((p.z - 0.01).abs() < 1e-15 && h == Vector3::z());
@@ -44,7 +44,7 @@ pub struct LinePiece {
 ///
 /// # Example
 /// ```
-/// use steer_controllers::planner::{ArcPiece, Segment};
+/// use steer_needle_steering::planner::{ArcPiece, Segment};
 /// let quarter = Segment::Arc(ArcPiece {
 ///     center_m: [-0.05, 0.0, 0.0], radius_m: 0.05, start_dir: [1.0, 0.0, 0.0],
 ///     heading: [0.0, 0.0, 1.0], angle_rad: std::f64::consts::FRAC_PI_2,
@@ -246,7 +246,7 @@ impl Segment {
     /// # Example
     /// ```
     /// use nalgebra::Vector3;
-    /// use steer_controllers::planner::{LinePiece, Segment};
+    /// use steer_needle_steering::planner::{LinePiece, Segment};
     /// let s = Segment::Line(LinePiece { start_m: [0.0; 3], direction: [0.0, 0.0, 1.0], length_m: 0.01 });
     /// assert!((s.distance_to(&Vector3::new(0.003, 0.0, 0.005)) - 0.003).abs() < 1e-15);
     /// ```

@@ -16,7 +16,7 @@ use super::{Algorithm, Backend, ControlBounds, Objective, ObservedControlError};
 /// # Example
 /// ```
 /// use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-/// use steer_controllers::observed::{ControlProblem, QuadraticTracking};
+/// use steer_observed_control::{ControlProblem, QuadraticTracking};
 /// use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 /// struct Integrator; // x⁺ = x + Δt u
 /// impl DiscretePlant<1, 1> for Integrator {
@@ -122,7 +122,7 @@ where
     /// # Example
     /// ```
     /// use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-    /// use steer_controllers::observed::{Algorithm, Backend, ControlProblem, QuadraticTracking};
+    /// use steer_observed_control::{Algorithm, Backend, ControlProblem, QuadraticTracking};
     /// use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
     /// struct Integrator;
     /// impl DiscretePlant<1, 1> for Integrator {
@@ -162,7 +162,7 @@ where
     /// # Example
     /// ```
     /// use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-    /// use steer_controllers::observed::{solve, ControlProblem, HorizonSettings, QuadraticTracking};
+    /// use steer_observed_control::{solve, ControlProblem, HorizonSettings, QuadraticTracking};
     /// use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
     /// #[derive(Clone)]
     /// struct Integrator;

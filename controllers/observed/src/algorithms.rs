@@ -17,7 +17,7 @@ use super::{ControlProblem, Objective, ObservedControlError};
 ///
 /// # Example
 /// ```
-/// assert_eq!(steer_controllers::observed::Algorithm::default(), steer_controllers::observed::Algorithm::Efficient);
+/// assert_eq!(steer_observed_control::Algorithm::default(), steer_observed_control::Algorithm::Efficient);
 /// ```
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 pub enum Algorithm {
@@ -35,7 +35,7 @@ pub enum Algorithm {
 ///
 /// # Example
 /// ```
-/// use steer_controllers::observed::Backend;
+/// use steer_observed_control::Backend;
 /// assert_eq!(Backend::default(), Backend::Ekf);
 /// let ukf = Backend::unscented();
 /// assert!(matches!(ukf, Backend::Ukf { alpha, .. } if alpha == 1.0));
@@ -87,7 +87,7 @@ pub const MAX_HORIZON_STEPS: usize = 1_000_000;
 ///
 /// # Example
 /// ```
-/// let h = steer_controllers::observed::HorizonSettings::fixed(20);
+/// let h = steer_observed_control::HorizonSettings::fixed(20);
 /// assert_eq!((h.max_steps, h.tau_tolerance), (20, 0.0));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -125,7 +125,7 @@ impl HorizonSettings {
     ///
     /// # Example
     /// ```
-    /// use steer_controllers::observed::HorizonSettings;
+    /// use steer_observed_control::HorizonSettings;
     /// assert!(HorizonSettings { min_steps: 5, ..HorizonSettings::fixed(3) }.validate().is_err());
     /// assert!(HorizonSettings::default().validate().is_ok());
     /// ```
@@ -204,7 +204,7 @@ pub struct Solution<const NU: usize> {
 /// A scalar integrator `x⁺ = x + Δt u` driven toward x = 1:
 /// ```
 /// use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-/// use steer_controllers::observed::{solve, ControlProblem, HorizonSettings, QuadraticTracking};
+/// use steer_observed_control::{solve, ControlProblem, HorizonSettings, QuadraticTracking};
 /// use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 /// struct Integrator;
 /// impl DiscretePlant<1, 1> for Integrator {
@@ -336,7 +336,7 @@ where
 ///
 /// # Example
 /// ```
-/// use steer_controllers::observed::{check_pair, Algorithm, Backend};
+/// use steer_observed_control::{check_pair, Algorithm, Backend};
 /// assert!(check_pair(Algorithm::Efficient, Backend::unscented()).is_err());
 /// assert!(check_pair(Algorithm::ForwardOnly, Backend::unscented()).is_ok());
 /// ```

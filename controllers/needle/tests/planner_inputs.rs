@@ -3,7 +3,7 @@
 //! points are beyond any insertion (each was accepted before: a 10 km plan, a `[0, 0, 2]` line
 //! tracked as a 20 mm gap, 1e300 m tracked as "error 0.000 mm").
 
-use steer_controllers::planner::{PlanRequest, PlannerSettings, Segment, plan};
+use steer_needle_steering::planner::{PlanRequest, PlannerSettings, Segment, plan};
 
 fn request(target_m: [f64; 3]) -> PlanRequest {
     PlanRequest {

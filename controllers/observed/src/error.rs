@@ -7,7 +7,7 @@ use steer_observers::inference::InferenceError;
 ///
 /// # Example
 /// ```
-/// use steer_controllers::observed::ObservedControlError;
+/// use steer_observed_control::ObservedControlError;
 /// let e = ObservedControlError::Settings { name: "horizon", why: "must be ≥ 1".into() };
 /// assert!(e.to_string().contains("horizon"));
 /// ```

@@ -8,7 +8,7 @@
 )]
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-use steer_controllers::observed::{
+use steer_observed_control::{
     Algorithm, AnyTimeController, Backend, ControlProblem, HorizonSettings, QuadraticTracking,
     solve,
 };
@@ -408,7 +408,7 @@ fn any_time_control_is_the_reactive_lqr_at_n_zero_and_the_mpc_at_long_horizons()
 #[derive(Clone)]
 struct LqrStage(fn(usize) -> [f64; 2]);
 
-impl steer_controllers::observed::StageCost<2, 1> for LqrStage {
+impl steer_observed_control::StageCost<2, 1> for LqrStage {
     fn cost<D: Scalar>(
         &self,
         k: usize,
@@ -424,7 +424,7 @@ impl steer_controllers::observed::StageCost<2, 1> for LqrStage {
 
 #[test]
 fn sqp_mode_on_a_quadratic_cost_equals_the_quadratic_mode() {
-    use steer_controllers::observed::Sqp;
+    use steer_observed_control::Sqp;
     let x0 = SVector::from([0.3, -0.2]);
     let quadratic = first_control(
         &problem(1.0, step_reference),
@@ -466,7 +466,7 @@ fn sqp_mode_on_a_quadratic_cost_equals_the_quadratic_mode() {
 
 #[test]
 fn receding_horizon_with_and_without_warm_start_reaches_the_reference() {
-    use steer_controllers::observed::{ControlBounds, ObservedController};
+    use steer_observed_control::{ControlBounds, ObservedController};
     for warm in [false, true] {
         let mut ctl = ObservedController::new(problem(1.0, |_| [1.0, 0.0]), SVector::zeros())
             .with_horizon(HorizonSettings::fixed(30))

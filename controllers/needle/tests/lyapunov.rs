@@ -8,8 +8,8 @@
 use nalgebra::{SVector, Vector3};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
-use steer_controllers::paths::{Circle, Path};
-use steer_controllers::{
+use steer_needle_steering::paths::{Circle, Path};
+use steer_needle_steering::{
     LyapunovCase, LyapunovController, LyapunovLaw, LyapunovSettings, Reference,
 };
 use steer_framework::{Integrator, Plant, Rk4};
@@ -313,7 +313,7 @@ fn every_case_is_reached() {
 
 #[test]
 fn saturation_keeps_limits_and_field_direction() {
-    let sat = steer_controllers::Saturation::thesis();
+    let sat = steer_needle_steering::Saturation::thesis();
     let ctl = LyapunovController::new(LyapunovSettings {
         saturation: Some(sat),
         ..LyapunovSettings::for_duration(100.0)
@@ -341,7 +341,7 @@ fn saturation_keeps_limits_and_field_direction() {
         if out.field.amax() >= sat.b_max * (1.0 - 1e-9) && along.abs() > 0.0 {
             // scaled at the box: the steering part is as large as the box allows in its
             // direction, min_t ‖P_h B + t h‖_∞ = B_max
-            let (_, g) = steer_controllers::feasibility::least_infinity_norm(&steering, &h);
+            let (_, g) = steer_needle_steering::feasibility::least_infinity_norm(&steering, &h);
             assert!((g - sat.b_max).abs() <= 1e-9 * sat.b_max, "{g}");
         }
         let free = unsat.control(&p, &h, &r, KAPPA, 0.2).unwrap();
