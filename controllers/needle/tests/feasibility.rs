@@ -3,7 +3,9 @@
 
 use nalgebra::Vector3;
 use steer_needle_steering::ControlError;
-use steer_needle_steering::feasibility::{BindingLimit, NeedleLimits, check_path, least_infinity_norm};
+use steer_needle_steering::feasibility::{
+    BindingLimit, NeedleLimits, check_path, least_infinity_norm,
+};
 use steer_needle_steering::paths::{Circle, Line, Path, Piecewise};
 
 /// `min_t ‖n + t h‖_∞` by brute force over a fine grid of `t` (independent of the candidate

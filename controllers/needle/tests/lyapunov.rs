@@ -8,11 +8,11 @@
 use nalgebra::{SVector, Vector3};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
+use steer_framework::{Integrator, Plant, Rk4};
 use steer_needle_steering::paths::{Circle, Path};
 use steer_needle_steering::{
     LyapunovCase, LyapunovController, LyapunovLaw, LyapunovSettings, Reference,
 };
-use steer_framework::{Integrator, Plant, Rk4};
 use steer_plants::TipNeedle;
 
 const KAPPA: f64 = 455.0;

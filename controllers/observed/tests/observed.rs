@@ -8,11 +8,11 @@
 )]
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 use steer_observed_control::{
     Algorithm, AnyTimeController, Backend, ControlProblem, HorizonSettings, QuadraticTracking,
     solve,
 };
-use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 
 /// x⁺ = A x + B u.
 #[derive(Clone, Copy)]
