@@ -68,7 +68,7 @@ pub use linearize::{
     linearize_measurement_fd, linearize_measurement_state, linearize_state,
 };
 pub use measurement::Measurement;
-pub use measurements::MeasurementLog;
+pub use measurements::{MeasurementLog, MeasurementRecord, SensorChannel};
 pub use outcome::{Outcome, Reason};
 pub use plant::{DiscretePlant, Discretized, Plant, RandomWalk};
 pub use scalar::Scalar;

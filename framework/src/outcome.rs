@@ -73,6 +73,27 @@ pub enum Reason {
 }
 
 impl Outcome {
+    /// The short name, as in the JSON's `status`: `converged`, `iteration_limit`, `stalled` or
+    /// `diverged`.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_framework::{Outcome, Reason};
+    /// assert_eq!(Outcome::IterationLimit.name(), "iteration_limit");
+    /// let o = Outcome::stalled(Reason::NoProgress, "the likelihood fell");
+    /// assert_eq!(o.name(), "stalled");
+    /// assert_eq!(o.to_string(), "stalled (no_progress): the likelihood fell");
+    /// assert_eq!(Outcome::Converged.to_string(), "converged");
+    /// ```
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Converged => "converged",
+            Self::IterationLimit => "iteration_limit",
+            Self::Stalled { .. } => "stalled",
+            Self::Diverged { .. } => "diverged",
+        }
+    }
+
     /// A divergence.
     ///
     /// # Example
@@ -121,6 +142,60 @@ impl Outcome {
         match self {
             Self::Stalled { reason, .. } | Self::Diverged { reason, .. } => Some(*reason),
             _ => None,
+        }
+    }
+}
+
+impl Reason {
+    /// The short name, as in the JSON's `reason` (`singular_model`, `collapsed_noise`, …).
+    ///
+    /// # Example
+    /// ```
+    /// assert_eq!(steer_framework::Reason::CollapsedNoise.name(), "collapsed_noise");
+    /// ```
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::LineSearchFailed => "line_search_failed",
+            Self::NoDescent => "no_descent",
+            Self::SingularModel => "singular_model",
+            Self::ModelFailure => "model_failure",
+            Self::NotPositiveDefinite => "not_positive_definite",
+            Self::LostDefiniteness => "lost_definiteness",
+            Self::NonFinite => "non_finite",
+            Self::CollapsedNoise => "collapsed_noise",
+            Self::NoProgress => "no_progress",
+        }
+    }
+}
+
+impl std::fmt::Display for Reason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The short name, then for a stall or divergence the reason, the message and, when known, the
+/// step and time: `diverged (singular_model) at step 42, t = 11.3 s: Bᵀh = 0`.
+impl std::fmt::Display for Outcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Converged | Self::IterationLimit => f.write_str(self.name()),
+            Self::Stalled { reason, message } => write!(f, "stalled ({reason}): {message}"),
+            Self::Diverged {
+                reason,
+                message,
+                step,
+                t,
+            } => {
+                write!(f, "diverged ({reason})")?;
+                match (step, t) {
+                    (Some(k), Some(t)) => write!(f, " at step {k}, t = {t} s")?,
+                    (Some(k), None) => write!(f, " at step {k}")?,
+                    (None, Some(t)) => write!(f, " at t = {t} s")?,
+                    (None, None) => {}
+                }
+                write!(f, ": {message}")
+            }
         }
     }
 }

@@ -85,11 +85,17 @@ impl Structure {
 /// Which quantities EM estimates, each on or off (pykalman's `em_vars`). A quantity that is off
 /// keeps its starting value.
 ///
+/// The default is the thesis's set: `Q`, every `R_j`, the parameters and the initial mean, with
+/// the initial covariance held. It differs from pykalman's default, which also estimates the
+/// initial covariance (and has no parameters): that set is [`EmVariables::pykalman`].
+///
 /// # Example
 /// ```
 /// use steer_observers::EmVariables;
 /// let noise_only = EmVariables { initial_mean: false, parameters: false, ..EmVariables::default() };
 /// assert!(noise_only.process_noise && noise_only.measurement_noise && !noise_only.initial_covariance);
+/// assert!(EmVariables::pykalman().initial_covariance && !EmVariables::default().initial_covariance);
+/// assert_eq!(EmVariables { parameters: false, ..EmVariables::all() }, EmVariables::pykalman());
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct EmVariables {
@@ -104,6 +110,52 @@ pub struct EmVariables {
     /// The initial state covariance: `P(0|N) + (x̂(0|N) − m₀)(·)ᵀ` with `m₀` the (new) initial
     /// mean, pykalman's M-step (default off: the thesis keeps `P₀`).
     pub initial_covariance: bool,
+}
+
+impl EmVariables {
+    /// Every quantity: `Q`, every `R_j`, the parameters, the initial mean and covariance.
+    ///
+    /// # Example
+    /// See [`EmVariables`].
+    pub fn all() -> Self {
+        Self {
+            process_noise: true,
+            measurement_noise: true,
+            parameters: true,
+            initial_mean: true,
+            initial_covariance: true,
+        }
+    }
+
+    /// Nothing: EM then only evaluates the likelihood of the starting values.
+    ///
+    /// # Example
+    /// ```
+    /// use steer_observers::EmVariables;
+    /// let only_q = EmVariables { process_noise: true, ..EmVariables::none() };
+    /// assert!(only_q.process_noise && !only_q.measurement_noise && !only_q.parameters);
+    /// ```
+    pub fn none() -> Self {
+        Self {
+            process_noise: false,
+            measurement_noise: false,
+            parameters: false,
+            initial_mean: false,
+            initial_covariance: false,
+        }
+    }
+
+    /// pykalman's default `em_vars`: `Q`, `R`, the initial mean and the initial covariance (no
+    /// parameters; pykalman's models have none).
+    ///
+    /// # Example
+    /// See [`EmVariables`].
+    pub fn pykalman() -> Self {
+        Self {
+            parameters: false,
+            ..Self::all()
+        }
+    }
 }
 
 impl Default for EmVariables {

@@ -28,6 +28,7 @@ mod error;
 mod filter;
 mod grid;
 pub mod inference;
+pub use inference::SigmaRule;
 mod iterated;
 mod linear;
 mod model;

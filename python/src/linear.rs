@@ -95,13 +95,7 @@ pub(crate) struct LinearGaussian {
 
 /// pykalman's names of the quantities EM estimates here, and the short ones.
 pub(crate) fn em_variables(names: &[String]) -> PyResult<EmVariables> {
-    let mut vars = EmVariables {
-        process_noise: false,
-        measurement_noise: false,
-        parameters: false,
-        initial_mean: false,
-        initial_covariance: false,
-    };
+    let mut vars = EmVariables::none();
     for name in names {
         match name.as_str() {
             "transition_covariance" | "Q" => vars.process_noise = true,
@@ -144,13 +138,7 @@ pub(crate) fn em_variables(names: &[String]) -> PyResult<EmVariables> {
 }
 
 pub(crate) fn default_em_vars() -> EmVariables {
-    EmVariables {
-        process_noise: true,
-        measurement_noise: true,
-        parameters: false,
-        initial_mean: true,
-        initial_covariance: true,
-    }
+    EmVariables::pykalman()
 }
 
 impl LinearGaussian {
