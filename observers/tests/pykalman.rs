@@ -17,9 +17,7 @@ use serde_json::{Value, json};
 use steer_framework::Gaussian;
 use steer_observers::{EmVariables, LinearGaussian};
 
-#[path = "../../tests/support/peer_python.rs"]
-mod peer_python;
-use peer_python::peer_python;
+use steer_test_support::peer_python;
 
 fn matrix<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> Value {
     json!(

@@ -20,9 +20,7 @@ use steer_igtl::{IgtlError, IgtlServer, Image, Message, PointElement, Timestamp,
 
 const ROUNDS: usize = 30;
 
-#[path = "../../../tests/support/peer_python.rs"]
-mod peer_python;
-use peer_python::peer_python;
+use steer_test_support::peer_python;
 
 fn floats(v: &Value) -> Vec<f64> {
     v.as_array()

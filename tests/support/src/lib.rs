@@ -1,11 +1,21 @@
-//! The interpreter of the independent Python peers (pykalman, pyigtl): `STEER_PEER_PYTHON`, or
-//! the venv `.ci/peers` makes (run here when it is missing). A missing peer fails the test that
-//! asks, loudly; it is never skipped. Shared by the peer tests of several crates.
+//! # steer-test-support
+//!
+//! Fixtures shared by the test suites of several crates, as a dev-dependency:
+//! [`peer_python`], the interpreter of the independent Python peers (pykalman, pyigtl):
+//! `STEER_PEER_PYTHON`, or the venv `.ci/peers` makes (run here when it is missing). A missing
+//! peer fails the test that asks, loudly; it is never skipped.
 
 use std::path::PathBuf;
 use std::process::Command;
 
 /// The peers' interpreter.
+///
+/// # Example
+/// ```no_run
+/// let python = steer_test_support::peer_python();
+/// let out = std::process::Command::new(python).args(["-c", "import pykalman"]).status();
+/// assert!(out.is_ok_and(|s| s.success()));
+/// ```
 #[expect(
     clippy::expect_used,
     reason = "a test helper: a failing peer must stop the test loudly"
