@@ -279,9 +279,9 @@ impl<const NY: usize> IgtlSensor<NY> {
                             // a lock-step mark: every frame before it has been queued
                             if let (Some((sync, slot)), Message::String { text, .. }) =
                                 (&lock_step, &got.message)
-                                && let Ok(t) = text.trim().parse::<f64>()
+                                && let Some((t, inclusive)) = super::lock_step::parse_mark(text)
                             {
-                                sync.mark(*slot, t - s.time_origin_s);
+                                sync.mark(*slot, t - s.time_origin_s, inclusive);
                             }
                         }
                         Ok(got) => match convert(&got) {

@@ -23,7 +23,7 @@ pub use error::IgtlError;
 pub use link::{
     Backoff, DEFAULT_ADDRESS, IgtlConnection, IgtlServer, Received, connect, connect_within,
 };
-pub use lock_step::{CLOCK_DEVICE, LockStepClock, LockStepSync};
+pub use lock_step::{CLOCK_DEVICE, LockStepClock, LockStepSync, lock_step_mark};
 pub use messages::{Image, Message, PointElement, Position, SensorData, Status, Transform};
 pub use wire::{
     DEFAULT_BODY_LIMIT, Frame, HEADER_SIZE, Header, MAX_BODY_LIMIT, Timestamp, read_frame,

@@ -17,6 +17,55 @@ use steer_runner::SharedClock;
 /// The device name of a lock-step simulator's marks ("every frame up to this time was sent").
 pub const CLOCK_DEVICE: &str = "Clock";
 
+/// How far a link has got: every frame before `t` was sent, and those at `t` too when
+/// `inclusive`. A mark `before t` (for `ADVANCE_BEFORE t`) does not cover the frames at `t`, so
+/// an `ADVANCE t` that follows it waits for its own mark.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Mark {
+    t: f64,
+    inclusive: bool,
+}
+
+impl Mark {
+    const NONE: Self = Self {
+        t: f64::NEG_INFINITY,
+        inclusive: false,
+    };
+
+    /// Whether a link marked `self` has sent every frame `other` asks for.
+    fn covers(self, other: Self) -> bool {
+        match self.t.total_cmp(&other.t) {
+            std::cmp::Ordering::Greater => true,
+            std::cmp::Ordering::Equal => self.inclusive || !other.inclusive,
+            std::cmp::Ordering::Less => false,
+        }
+    }
+}
+
+/// The mark a simulator sends after `ADVANCE t` (`"t"`) or `ADVANCE_BEFORE t` (`"before t"`).
+///
+/// # Example
+/// ```
+/// assert_eq!(steer_igtl::lock_step_mark(2.5, true), "2.5");
+/// assert_eq!(steer_igtl::lock_step_mark(2.5, false), "before 2.5");
+/// ```
+pub fn lock_step_mark(t: f64, inclusive: bool) -> String {
+    if inclusive {
+        format!("{t}")
+    } else {
+        format!("before {t}")
+    }
+}
+
+/// A mark's text as [`lock_step_mark`] writes it: `(t, inclusive)`.
+pub(crate) fn parse_mark(text: &str) -> Option<(f64, bool)> {
+    let text = text.trim();
+    match text.strip_prefix("before ") {
+        Some(t) => Some((t.trim().parse().ok()?, false)),
+        None => Some((text.parse().ok()?, true)),
+    }
+}
+
 /// Where each lock-step sensor's link has got to: the last mark each has seen.
 ///
 /// # Example
@@ -26,7 +75,7 @@ pub const CLOCK_DEVICE: &str = "Clock";
 /// ```
 #[derive(Clone, Default)]
 pub struct LockStepSync {
-    marks: Arc<(Mutex<Vec<f64>>, Condvar)>,
+    marks: Arc<(Mutex<Vec<Mark>>, Condvar)>,
 }
 
 impl std::fmt::Debug for LockStepSync {
@@ -62,7 +111,7 @@ impl LockStepSync {
     pub(crate) fn register(&self) -> usize {
         match self.marks.0.lock() {
             Ok(mut m) => {
-                m.push(f64::NEG_INFINITY);
+                m.push(Mark::NONE);
                 m.len() - 1
             }
             // a poisoned lock: the sensor is never marked and the clock times out, safely
@@ -71,21 +120,25 @@ impl LockStepSync {
     }
 
     /// Sensor `slot` has every frame up to `t`.
-    pub(crate) fn mark(&self, slot: usize, t: f64) {
+    pub(crate) fn mark(&self, slot: usize, t: f64, inclusive: bool) {
+        let mark = Mark { t, inclusive };
         if let Ok(mut m) = self.marks.0.lock()
             && let Some(at) = m.get_mut(slot)
         {
-            *at = at.max(t);
+            if !at.covers(mark) {
+                *at = mark;
+            }
             self.marks.1.notify_all();
         }
     }
 
     /// Waits until every sensor has a mark at or after `t`, or fails at `deadline`.
-    fn wait(&self, t: f64, deadline: Instant) -> Result<(), String> {
+    fn wait(&self, t: f64, inclusive: bool, deadline: Instant) -> Result<(), String> {
+        let asked = Mark { t, inclusive };
         let (lock, changed) = &*self.marks;
         let mut marks = lock.lock().map_err(|_| "a sensor panicked".to_string())?;
         loop {
-            if marks.iter().all(|m| *m >= t) {
+            if marks.iter().all(|m| m.covers(asked)) {
                 return Ok(());
             }
             let left = deadline.saturating_duration_since(Instant::now());
@@ -93,8 +146,8 @@ impl LockStepSync {
                 let behind: Vec<String> = marks
                     .iter()
                     .enumerate()
-                    .filter(|(_, m)| **m < t)
-                    .map(|(i, m)| format!("sensor {i} at {m} s"))
+                    .filter(|(_, m)| !m.covers(asked))
+                    .map(|(i, m)| format!("sensor {i} at {} s", m.t))
                     .collect();
                 return Err(format!(
                     "no mark of t = {t} s from {} (the simulator sent none)",
@@ -148,8 +201,39 @@ impl SharedClock for LockStepClock {
         self.sync
             .wait(
                 until,
+                inclusive,
                 Instant::now() + timeout.max(Duration::from_millis(1)),
             )
             .map_err(|message| IoError::Device { device, message })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::time::{Duration, Instant};
+
+    use super::{LockStepSync, parse_mark};
+
+    #[test]
+    fn a_mark_before_t_does_not_answer_an_advance_to_t() {
+        // the protocol: `ADVANCE_BEFORE t` sends the frames before t, `ADVANCE t` those at t too
+        let sync = LockStepSync::new();
+        let slot = sync.register();
+        let soon = || Instant::now() + Duration::from_millis(20);
+        sync.mark(slot, 10.0, false);
+        assert!(sync.wait(10.0, false, soon()).is_ok());
+        assert!(sync.wait(9.8, true, soon()).is_ok());
+        assert!(
+            sync.wait(10.0, true, soon()).is_err(),
+            "the frames at 10 s may still be on the way"
+        );
+        sync.mark(slot, 10.0, true);
+        assert!(sync.wait(10.0, true, soon()).is_ok());
+        // a late, smaller mark does not move a link back
+        sync.mark(slot, 10.0, false);
+        assert!(sync.wait(10.0, true, soon()).is_ok());
+        assert_eq!(parse_mark("before 2.5"), Some((2.5, false)));
+        assert_eq!(parse_mark(" 2.5 "), Some((2.5, true)));
+        assert_eq!(parse_mark("later"), None);
     }
 }

@@ -15,6 +15,7 @@ use serde::Serialize;
 use steer_adapters::camera::{PinholeCamera, RenderSettings, render_needle};
 use steer_adapters::igtl::{
     CLOCK_DEVICE, IgtlServer, Image, MM_PER_M, Message, Status, Timestamp, Transform,
+    lock_step_mark,
 };
 use steer_adapters::{FaultySensor, SensorFaults, SimulatedPlant};
 use steer_framework::{Actuator, IoError, Plant, Sensor, Stamped};
@@ -449,7 +450,7 @@ impl Served<'_> {
             Timestamp::from_seconds(t),
             &Message::String {
                 encoding: 3,
-                text: format!("{t}"),
+                text: lock_step_mark(t, inclusive),
             },
         )
         .map_err(|e| Self::config(&e))?;
