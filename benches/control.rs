@@ -4,12 +4,12 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, SMatrix, SVector, Vector3};
 use std::hint::black_box;
+use steer::apps::thesis::run_montecarlo;
 use steer::controllers::paths::{Path, rounded_cube};
 use steer::controllers::{LyapunovController, LyapunovSettings, Reference};
 use steer::framework::{Discretized, Gaussian, Rk4};
 use steer::observers::{Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, StateSpaceModel};
 use steer::plants::{PositionCamera, TipNeedle};
-use steer::studies::run_montecarlo;
 
 fn bench_control(c: &mut Criterion) {
     let Ok(ctl) = LyapunovController::new(LyapunovSettings {

@@ -5,7 +5,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{SMatrix, SVector};
 use std::hint::black_box;
-use steer::studies::{
+use steer::apps::thesis::{
     NeedleModelKind, SensorPlan, Table21Config, run_table21, s_turn, simulate_needle_data,
 };
 

@@ -5,7 +5,8 @@
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{SMatrix, SVector};
 use std::hint::black_box;
-use steer::studies::{CartPoleConfig, CatheterTrackConfig, cartpole_problem, cube_target};
+use steer::apps::catheter::{CatheterTrackConfig, cube_target};
+use steer::apps::observed::{CartPoleConfig, cartpole_problem};
 use steer_controllers::observed::{
     Algorithm, Backend, ControlProblem, HorizonSettings, OutputTracking, solve,
 };
@@ -71,7 +72,7 @@ fn bench_catheter(c: &mut Criterion) {
     ) else {
         return;
     };
-    let walk = steer::studies::catheter_disturbance_walk();
+    let walk = steer::apps::catheter::catheter_disturbance_walk();
     let rate = SMatrix::<f64, 4, 4>::from_diagonal(&SVector::from([1e6, 2.5e5, 2.5e5, 2.5e5]));
     let Ok(problem) = ControlProblem::new(walk, SVector::<f64, 0>::zeros(), 0.1, tracking, rate)
     else {

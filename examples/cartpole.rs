@@ -2,7 +2,7 @@
 //! measurement mode, α = 1e3: decision 0009). Prints a progress line per second of simulated time and, as its last
 //! line, a JSON summary. `cargo run --release --example cartpole [-- --ukf]`
 
-use steer::studies::{CartPoleConfig, run_cartpole};
+use steer::apps::observed::{CartPoleConfig, run_cartpole};
 use steer_controllers::observed::Backend;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -8,8 +8,8 @@
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
+use steer::apps::thesis::{NeedleModelKind, Table21Config, run_table21};
 use steer::framework::Outcome;
-use steer::studies::{NeedleModelKind, Table21Config, run_table21};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let runs: usize = std::env::args().nth(1).map_or(Ok(1000), |s| s.parse())?;

@@ -3,9 +3,8 @@
 //! Lyapunov-redesign law (`needle track --trajectory helix --saturate`). The last line is a JSON
 //! summary. `cargo run --release --example needle_helix`
 
-use steer::studies::{
-    NeedleObservedConfig, TrackConfig, TrackTrajectory, run_needle_observed, run_track,
-};
+use steer::apps::needle::{TrackConfig, TrackTrajectory, run_track};
+use steer::apps::observed::{NeedleObservedConfig, run_needle_observed};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let observed = run_needle_observed(&NeedleObservedConfig::default())?;

@@ -1,8 +1,7 @@
 //! # steer
 //!
 //! Nonlinear estimation and control of magnetically steered continuum devices, with plug-in
-//! plants. This umbrella crate re-exports the member crates and holds the `needle` and
-//! `catheter` applications:
+//! plants. This facade names each member crate as a module (the binaries are in `steer-cli`):
 //! - [`framework`]: scalar abstraction (f64 and dual numbers), model traits, integrators, AD
 //!   linearization, data types, hardware traits;
 //! - [`plants`]: magnetic, bicycle and tip-heading needle models and their sensors;
@@ -11,7 +10,14 @@
 //!   feasibility and planner; [`controllers`] keeps both under their paths from before the split;
 //! - the hardware edge, one crate each: [`runner`] (the closed loop, simulated plants, faults,
 //!   replay), [`igtl`] (OpenIGTLink), [`cameras`] (camera tip tracking), [`emns`] (coil arrays);
-//!   [`adapters`] keeps their paths from before the split.
+//!   [`adapters`] keeps their paths from before the split;
+//! - [`apps`]: the applications (needle and catheter tracking, the rig file and simulator,
+//!   recorded data, replay, the thesis's studies) that the CLI and Python share; [`studies`]
+//!   keeps their paths from before the split.
+//!
+//! Features (all on by default): `runner`, `igtl`, `cameras`, `emns`, `adapters` and `apps`.
+//! With `default-features = false` the facade holds the framework, the plants, the observers
+//! and the controllers only.
 //!
 //! # Example
 //! ```
@@ -24,19 +30,48 @@
 //! # Ok::<(), steer::framework::ModelError>(())
 //! ```
 
-pub use steer_adapters as adapters;
-pub use steer_cameras as cameras;
 pub use steer_controllers as controllers;
-pub use steer_emns as emns;
 pub use steer_framework as framework;
-pub use steer_igtl as igtl;
 pub use steer_needle_steering as needle_steering;
 pub use steer_observed_control as observed_control;
 pub use steer_observers as observers;
 pub use steer_plants as plants;
+
+#[cfg(feature = "adapters")]
+pub use steer_adapters as adapters;
+#[cfg(feature = "apps")]
+pub use steer_apps as apps;
+#[cfg(feature = "cameras")]
+pub use steer_cameras as cameras;
+#[cfg(feature = "emns")]
+pub use steer_emns as emns;
+#[cfg(feature = "igtl")]
+pub use steer_igtl as igtl;
+#[cfg(feature = "runner")]
 pub use steer_runner as runner;
 
-pub mod studies;
+/// The applications under their paths from before they became the crate `steer-apps`
+/// ([`apps`]): every name of its modules in one list. New code names the module
+/// (`steer::apps::needle::run_track`); docs/architecture.md lists where each name went.
+///
+/// # Example
+/// ```
+/// use steer::studies::{TrackConfig, TrackTrajectory};
+/// let config = TrackConfig::new(TrackTrajectory::Cube);
+/// assert_eq!(config.trajectory, steer::apps::needle::TrackTrajectory::Cube);
+/// ```
+#[cfg(feature = "apps")]
+pub mod studies {
+    pub use steer_apps::catheter::*;
+    pub use steer_apps::coils::*;
+    pub use steer_apps::needle::*;
+    pub use steer_apps::observed::*;
+    pub use steer_apps::recorded::*;
+    pub use steer_apps::replay::*;
+    pub use steer_apps::rig::*;
+    pub use steer_apps::thesis::*;
+    pub use steer_apps::{StudyError, report_json};
+}
 
 /// The README's code blocks, compiled and run as doctests so they cannot rot.
 #[doc = include_str!("../README.md")]

@@ -253,7 +253,7 @@ fn adaptive_oscillator_matches_cos_sin() {
         .unwrap();
         let err = ((x[0] - 2.0f64.cos()).powi(2) + (x[1] + 2.0f64.sin()).powi(2)).sqrt();
         // reference: the differential-equations crate reached 2.5e-11 (DOP853) and 7.3e-11
-        // (DOPRI5) at this tolerance (spec/crates.md §2); allow 10x that.
+        // (DOPRI5) at this tolerance when measured; allow 10x that.
         let bound = match method {
             AdaptiveMethod::Dopri5 => 7.3e-10,
             AdaptiveMethod::Dop853 => 2.5e-10,

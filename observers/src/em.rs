@@ -183,7 +183,7 @@ pub struct EmSettings {
     /// Iteration limit (default 100, as in the thesis's experiments).
     pub max_iterations: usize,
     /// Converged when the largest relative change of the parameters, `Q` and every `R_j` (Frobenius)
-    /// between iterations is below this (default 1e-3, the value thesis-math §1.8 suggests).
+    /// between iterations is below this (default 1e-3, the thesis's value; docs/decisions/0005).
     pub tolerance: f64,
     /// Structure of `Q` over the plant's states (default full; parameters always get 0).
     pub q_structure: Structure,

@@ -7,7 +7,7 @@ use steer_framework::{ModelError, Plant, Scalar, Signal};
 use crate::vectors::{get3, normalization, perpendicular_part, set3};
 
 /// Default curvature gain κ = 455 1/(m·T): least-squares fit through the origin of the thesis's
-/// Table 2.2 κ means against field strength (thesis-math §1.12).
+/// Table 2.2 κ means against field strength (thesis Table 2.2).
 pub const DEFAULT_KAPPA_PER_TESLA: f64 = 455.0;
 
 /// Tip-heading needle model: `x = [p (m), h]` (6) with `p` the distal end of the tip magnet and

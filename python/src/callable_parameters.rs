@@ -1,5 +1,5 @@
 //! EM of a callable model's parameters `p`, with Q, R, m0 and P0: the core augments the state
-//! with `p` (no process noise on it) and takes its smoothed mean as the M-step (docs/python.md).
+//! with `p` (no process noise on it) and takes its smoothed mean as the M-step (docs/guides/python.md).
 //! `∂f/∂p` and `∂h/∂p` are central differences.
 
 use std::sync::Arc;

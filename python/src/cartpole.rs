@@ -1,11 +1,11 @@
-//! The Rust cart-pole example (`steer::studies::cartpole_problem` with its defaults, as
+//! The Rust cart-pole example (`steer_apps::observed::cartpole_problem` with its defaults, as
 //! `benches/observed.rs` times it: Algorithm "efficient" with the EKF backend), timed in the
 //! calling process, so that `python/bench/bench_peers.py` compares the Python callables
 //! against Rust on the same machine at the same moment.
 
 use nalgebra::SVector;
 use pyo3::prelude::*;
-use steer::studies::{CartPoleConfig, cartpole_problem};
+use steer_apps::observed::{CartPoleConfig, cartpole_problem};
 use steer_controllers::observed::{Algorithm, Backend, HorizonSettings, solve};
 
 use crate::errors::{invalid, steer_error};

@@ -7,14 +7,14 @@
 use nalgebra::{DMatrix, DVector, Matrix3, SVector};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
-use steer::plants::catheter::{CatheterTip, Disturbance};
-use steer::studies::{CatheterShapeOptions, catheter_disturbance_walk};
+use steer_apps::catheter::{CatheterShapeOptions, catheter_disturbance_walk};
 use steer_framework::measurements::{MeasurementLog, SensorChannel};
 use steer_framework::{InputSchedule, Outcome, Signal};
 use steer_observers::{
     EmSettings, EstimationError, EstimationProblem, ObservationModel, ProcessNoise, SensorModel,
     StateSpaceModel, identify,
 };
+use steer_plants::catheter::{CatheterTip, Disturbance};
 
 use crate::arrays::{array, matrix, matrix_out, observed_rows, rows, vector, vector_out};
 use crate::errors::{invalid, steer_error};
@@ -26,7 +26,7 @@ type CatheterStateSpace = StateSpaceModel<steer_framework::RandomWalk<3, 4>, 3, 
 #[pyclass(module = "steer._native", name = "CatheterModel")]
 #[derive(Debug)]
 pub(crate) struct CatheterModel {
-    params: steer::plants::catheter::CatheterParams,
+    params: steer_plants::catheter::CatheterParams,
     disturbance: Disturbance,
     q: Matrix3<f64>,
     r: Matrix3<f64>,

@@ -184,7 +184,7 @@ impl EmnsCalibration {
         let allocation = allocate(&self.calibration, &b, &request, &p, &settings)
             .map_err(|e| steer_error(&e))?;
         // the keys of `emns allocate --json`
-        let mut out = steer::studies::report_json(&allocation).map_err(|e| steer_error(&e))?;
+        let mut out = steer_apps::report_json(&allocation).map_err(|e| steer_error(&e))?;
         out["in_workspace"] = self.calibration.in_workspace(&p).into();
         out["position_m"] = serde_json::json!([p.x, p.y, p.z]);
         out["asked_field_t"] = serde_json::json!([b.x, b.y, b.z]);

@@ -1,5 +1,5 @@
 //! Python bindings of steer, built by maturin into the `steer` package (`steer._native`; the
-//! Python layer in `pysrc/steer` adds masked arrays, aliases and docs). See `docs/python.md`.
+//! Python layer in `pysrc/steer` adds masked arrays, aliases and docs). See `docs/guides/python.md`.
 
 mod arrays;
 mod callable_parameters;

@@ -2,7 +2,7 @@
 //! the merge of shard summaries (for job arrays and Dask).
 
 use pyo3::prelude::*;
-use steer::studies::{MonteCarloSummary, run_montecarlo};
+use steer_apps::thesis::{MonteCarloSummary, run_montecarlo};
 
 use crate::errors::{invalid, steer_error};
 

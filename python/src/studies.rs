@@ -1,28 +1,22 @@
 //! The studies of the `needle` and `catheter` commands from Python: the same library calls and
-//! the same JSON keys as `--json` (the reports are built by `steer::studies`, once for both).
+//! the same JSON keys as `--json` (the reports are built by `steer-apps`, once for both).
 
 use std::path::PathBuf;
 
-use clap::ValueEnum;
 use pyo3::prelude::*;
-use steer::controllers::LyapunovLaw;
-use steer::studies::{
-    CatheterShapeOptions, CatheterTrackConfig, NeedleModelKind, RecordedData, RecordedFitSettings,
-    RecordedLimits, Table21Config, TrackConfig, TrackTrajectory, fit_recorded, run_catheter_track,
-    run_table21, run_track,
-};
+use steer_apps::Named;
+use steer_apps::catheter::{CatheterShapeOptions, CatheterTrackConfig, run_catheter_track};
+use steer_apps::needle::{TrackConfig, TrackTrajectory, run_track};
+use steer_apps::recorded::{RecordedData, RecordedFitSettings, RecordedLimits, fit_recorded};
+use steer_apps::thesis::{NeedleModelKind, Table21Config, run_table21};
+use steer_controllers::LyapunovLaw;
 
 use crate::errors::{invalid, steer_error};
 use crate::json::to_python;
 
-fn choice<T: ValueEnum>(what: &str, name: &str) -> PyResult<T> {
-    T::from_str(name, true).map_err(|_| {
-        let names: Vec<String> = T::value_variants()
-            .iter()
-            .filter_map(|v| v.to_possible_value().map(|p| p.get_name().to_string()))
-            .collect();
-        invalid(what, format!("`{name}`: one of {}", names.join(", ")))
-    })
+fn choice<T: Named>(what: &str, name: &str) -> PyResult<T> {
+    T::from_name(name)
+        .map_err(|e| invalid(what, format!("`{name}`: one of {}", e.names.join(", "))))
 }
 
 /// `needle identify`: EM of κ (or 1/ℓ), Q and R on the Table 2.1 simulation (`data=None`) or
@@ -146,15 +140,15 @@ pub(crate) fn needle_track(
         allow_infeasible,
         ..TrackConfig::new(trajectory)
     };
-    let value = py.detach(|| run_track(&cfg).and_then(|r| steer::studies::report_json(&r)));
+    let value = py.detach(|| run_track(&cfg).and_then(|r| steer_apps::report_json(&r)));
     to_python(py, &value.map_err(|e| steer_error(&e))?)
 }
 
 /// The rod model named `name`: `kirchhoff` or `cosserat`.
-pub(crate) fn rod_model(name: &str) -> PyResult<steer::plants::catheter::RodModel> {
+pub(crate) fn rod_model(name: &str) -> PyResult<steer_plants::catheter::RodModel> {
     match name {
-        "kirchhoff" => Ok(steer::plants::catheter::RodModel::Kirchhoff),
-        "cosserat" => Ok(steer::plants::catheter::RodModel::Cosserat),
+        "kirchhoff" => Ok(steer_plants::catheter::RodModel::Kirchhoff),
+        "cosserat" => Ok(steer_plants::catheter::RodModel::Cosserat),
         other => Err(invalid(
             "model",
             format!("`{other}`: kirchhoff or cosserat"),
@@ -211,7 +205,7 @@ pub(crate) fn catheter_track(
     disturbance: &str,
     cube_side_mm: Option<f64>,
 ) -> PyResult<Py<PyAny>> {
-    use steer::plants::catheter::Disturbance;
+    use steer_plants::catheter::Disturbance;
     let disturbance = match disturbance {
         "offset" => Disturbance::TipOffset,
         "force" => Disturbance::TipForce,

@@ -2,7 +2,7 @@
 //! operations the function applied to its arguments, recorded in order, run again on any
 //! [`Scalar`]: `f64` for values, dual numbers for exact derivatives. A traced function costs
 //! no Python call per evaluation and gets the core's automatic differentiation
-//! (docs/python.md, "Traced models").
+//! (docs/guides/python.md, "Traced models").
 
 use num_dual::{Dual64, DualNum};
 use pyo3::prelude::*;

@@ -10,7 +10,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
 def test_the_readme_and_guide_python_examples_run():
-    for page in ["README.md", "docs/python.md"]:
+    for page in ["README.md", "docs/guides/python.md"]:
         code = re.findall(r"```python\n(.*?)```", (ROOT / page).read_text(), flags=re.S)
         assert code, f"{page} has a Python example"
         for block in code:

@@ -1,5 +1,5 @@
 """steer.EmnsCalibration against independent computations: the point-dipole field written out
-in numpy (an order-one exterior MPEM source is a dipole, spec/emns.md), its gradient by central
+in numpy (an order-one exterior MPEM source is a dipole, docs/decisions/0012), its gradient by central
 differences, and the OctoMag's allocation checked by the forward model."""
 
 import pathlib

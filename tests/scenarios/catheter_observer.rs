@@ -41,7 +41,7 @@ fn field_bias_observer_converges_and_closes_the_tracking_gap() {
     let truth = CatheterTip::new(params, Disturbance::FieldBias);
     let d_true = Vector3::new(0.0, 1e-3, 0.0);
     // (the walk's states are named for an offset; here they carry the field bias, T)
-    let walk = steer::studies::catheter_disturbance_walk();
+    let walk = steer::apps::catheter::catheter_disturbance_walk();
     // σ_d = 1e-5 T/√s: slow against the 30 Hz camera (cosserat.md §7.6 suggests ≈ 1 mT/√s for a
     // drifting field; a constant bias wants less)
     let model = StateSpaceModel::new(

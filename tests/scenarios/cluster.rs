@@ -26,9 +26,7 @@ fn workspace(name: &str) -> (PathBuf, String) {
 }
 
 fn script(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("docs/cluster")
-        .join(name)
+    Path::new(crate::WORKSPACE).join("docs/cluster").join(name)
 }
 
 /// Runs `make(k)` for every shard at once, as the array's tasks run, and waits for all.

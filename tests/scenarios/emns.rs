@@ -3,10 +3,11 @@
 use std::process::Command;
 
 use steer::adapters::emns::Calibration;
-use steer::studies::{EmnsSettings, TrackConfig, TrackTrajectory, run_track_emns};
+use steer::apps::coils::{EmnsSettings, run_track_emns};
+use steer::apps::needle::{TrackConfig, TrackTrajectory};
 
 fn data(name: &str) -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+    std::path::Path::new(crate::WORKSPACE)
         .join("data/emns")
         .join(name)
 }
@@ -198,12 +199,12 @@ fn the_catheter_through_the_octomag_keeps_the_closed_loop_accuracy() {
     // the rod). Measured: 0.186 mm closed loop (0.136 mm with the uniform field), forces up to
     // 0.6 mN, every frame's fixed point settled
     let cal = Calibration::load(&data("octomag.yaml")).unwrap();
-    let settings = steer::studies::CatheterEmnsSettings {
+    let settings = steer::apps::catheter::CatheterEmnsSettings {
         max_current_a: 20.0,
         ..Default::default()
     };
-    let r = steer::studies::run_catheter_track_emns(
-        &steer::studies::CatheterTrackConfig::default(),
+    let r = steer::apps::catheter::run_catheter_track_emns(
+        &steer::apps::catheter::CatheterTrackConfig::default(),
         &cal,
         &settings,
     )

@@ -72,12 +72,12 @@ const RECORDED: &[u8] = b"t [s],input.v [m/s],input.wx [rad/s],input.wy [rad/s],
 
 #[test]
 fn the_recorded_csv_reader_never_panics() {
-    let limits = steer::studies::RecordedLimits {
+    let limits = steer::apps::recorded::RecordedLimits {
         max_bytes: 1 << 16,
         max_rows: 1000,
     };
     fuzz("recorded CSV", RECORDED, |b| {
-        let _ = steer::studies::RecordedData::read(b, "fuzz.csv", &limits);
+        let _ = steer::apps::recorded::RecordedData::read(b, "fuzz.csv", &limits);
     });
 }
 
@@ -116,8 +116,8 @@ fn the_json_data_types_never_panic() {
         let _ = from_str::<steer::framework::Gaussian<2>>(&text(b));
     });
     fuzz("Monte Carlo summary JSON", SUMMARY, |b| {
-        if let Ok(s) = from_str::<steer::studies::MonteCarloSummary>(&text(b)) {
-            let _ = steer::studies::MonteCarloSummary::merge(&[s]);
+        if let Ok(s) = from_str::<steer::apps::thesis::MonteCarloSummary>(&text(b)) {
+            let _ = steer::apps::thesis::MonteCarloSummary::merge(&[s]);
         }
     });
 }
@@ -140,7 +140,7 @@ fn the_calibration_and_rig_files_never_panic() {
         );
     });
     fuzz("rig file TOML", RIG, |b| {
-        let _ = steer::studies::RigFile::parse(&text(b), "fuzz.toml");
+        let _ = steer::apps::rig::RigFile::parse(&text(b), "fuzz.toml");
     });
 }
 
@@ -198,7 +198,7 @@ fn the_openigtlink_frame_reader_never_panics() {
 /// `tests/fuzz_corpus/`.
 #[test]
 fn the_kept_corpus_is_refused_without_a_panic() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz_corpus");
+    let dir = std::path::Path::new(crate::WORKSPACE).join("tests/fuzz_corpus");
     let mut replayed = 0;
     for entry in std::fs::read_dir(&dir).unwrap() {
         let path = entry.unwrap().path();
@@ -213,15 +213,15 @@ fn the_kept_corpus_is_refused_without_a_panic() {
             "schedule_json" => from_str::<steer::framework::InputSchedule<1>>(&text).is_err(),
             "trajectory_json" => from_str::<steer::framework::Trajectory<1>>(&text).is_err(),
             "gaussian_json" => from_str::<steer::framework::Gaussian<2>>(&text).is_err(),
-            "recorded_csv" => steer::studies::RecordedData::read(
+            "recorded_csv" => steer::apps::recorded::RecordedData::read(
                 bytes.as_slice(),
                 &name,
-                &steer::studies::RecordedLimits::default(),
+                &steer::apps::recorded::RecordedLimits::default(),
             )
             .is_err(),
-            "merge_json" => from_str::<Vec<steer::studies::MonteCarloSummary>>(&text)
+            "merge_json" => from_str::<Vec<steer::apps::thesis::MonteCarloSummary>>(&text)
                 .map_or(true, |parts| {
-                    steer::studies::MonteCarloSummary::merge(&parts).is_err()
+                    steer::apps::thesis::MonteCarloSummary::merge(&parts).is_err()
                 }),
             _ => continue,
         };

@@ -2,10 +2,10 @@
 
 use std::process::Command;
 
-use steer::framework::{Outcome, Reason};
-use steer::studies::{
+use steer::apps::thesis::{
     CompareConfig, CompareTrajectory, NeedleModelKind, Table21Config, run_compare, run_table21,
 };
+use steer::framework::{Outcome, Reason};
 
 #[test]
 fn table21_default_run_reaches_the_thesis_accuracy() {

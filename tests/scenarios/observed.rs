@@ -2,7 +2,7 @@
 //! swing-up from hanging at rest reaches and holds the upright within the force bound.
 
 use nalgebra::SVector;
-use steer::studies::{CartPole, CartPoleConfig, run_cartpole};
+use steer::apps::observed::{CartPole, CartPoleConfig, run_cartpole};
 use steer_controllers::observed::Backend;
 use steer_framework::{DiscretePlant, Discretized, Rk4, Substeps};
 
@@ -71,7 +71,7 @@ fn cart_pole_swings_up_and_balances_within_the_force_bound() {
 
 #[test]
 fn catheter_cube_closed_loop_beats_the_thesis_and_respects_the_limits() {
-    use steer::studies::{CatheterTrackConfig, run_catheter_track};
+    use steer::apps::catheter::{CatheterTrackConfig, run_catheter_track};
     let mut means = Vec::new();
     for closed in [false, true] {
         let config = CatheterTrackConfig {

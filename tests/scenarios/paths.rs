@@ -4,12 +4,11 @@
 use std::process::Command;
 
 use nalgebra::{SVector, Vector3};
+use steer::apps::StudyError;
+use steer::apps::needle::{TrackConfig, TrackTrajectory, run_track_path};
+use steer::apps::thesis::{PlanStudyConfig, Table32Config, run_plan_study, run_table32};
 use steer::controllers::feasibility::BindingLimit;
 use steer::controllers::paths::Spline;
-use steer::studies::{
-    PlanStudyConfig, StudyError, Table32Config, TrackConfig, TrackTrajectory, run_plan_study,
-    run_table32, run_track_path,
-};
 
 #[test]
 fn table_3_2_averages_are_within_0_2_mm_of_the_thesis() {

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use steer::studies::{RecordedData, RecordedFitSettings, RecordedLimits, fit_recorded};
+use steer::apps::recorded::{RecordedData, RecordedFitSettings, RecordedLimits, fit_recorded};
 
 /// A folder of its own for each test.
 fn folder(name: &str) -> PathBuf {
@@ -91,7 +91,7 @@ fn swap(text: &str, a: usize, b: usize) -> String {
         .collect()
 }
 
-fn fit(text: &str) -> Result<steer::studies::RecordedFit, String> {
+fn fit(text: &str) -> Result<steer::apps::recorded::RecordedFit, String> {
     let data = RecordedData::read(text.as_bytes(), "run.csv", &RecordedLimits::default())
         .map_err(|e| e.to_string())?;
     fit_recorded(

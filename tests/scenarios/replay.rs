@@ -7,9 +7,10 @@ use steer::adapters::{
     BoxError, ClosedLoop, JsonLinesLog, LogEntry, Recording, ReplayActuator, RunEnd, RunSettings,
     Runner,
 };
+use steer::apps::needle::{TrackConfig, TrackTrajectory, run_track_recorded};
+use steer::apps::replay::run_track_replay;
 use steer::controllers::LyapunovLaw;
 use steer::framework::Stamped;
-use steer::studies::{TrackConfig, TrackTrajectory, run_track_recorded, run_track_replay};
 
 #[test]
 fn replaying_a_recorded_run_with_its_law_reproduces_every_command() {

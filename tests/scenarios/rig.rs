@@ -5,9 +5,8 @@
 //! one short run at real time keeps the wall-clock path honest, with tolerances that hold on a
 //! busy machine.
 
-use steer::studies::{
-    RigFaults, RigFile, RigStart, TrackConfig, TrackTrajectory, run_track, run_track_rig, spawn_rig,
-};
+use steer::apps::needle::{TrackConfig, TrackTrajectory, run_track};
+use steer::apps::rig::{RigFaults, RigFile, RigStart, run_track_rig, spawn_rig};
 
 pub(crate) const RIG: &str = r#"
 [link]
@@ -189,8 +188,8 @@ pub(crate) fn straight_line_over<T: Send + 'static>(
     faults: RigFaults,
     beside: impl FnOnce(std::net::SocketAddr) -> T + Send + 'static,
 ) -> (
-    Result<steer::studies::RigTrackReport, String>,
-    steer::studies::RigSimReport,
+    Result<steer::apps::rig::RigTrackReport, String>,
+    steer::apps::rig::RigSimReport,
     T,
 ) {
     let cfg = TrackConfig {
@@ -212,7 +211,7 @@ pub(crate) fn straight_line_over<T: Send + 'static>(
 }
 
 /// Runs the straight line against a faulty rig; the client's error and what the rig saw.
-fn against_faulty_rig(faults: RigFaults) -> (String, steer::studies::RigSimReport) {
+fn against_faulty_rig(faults: RigFaults) -> (String, steer::apps::rig::RigSimReport) {
     let (outcome, served, ()) = straight_line_over(RIG, true, faults, |_| ());
     (outcome.unwrap_err(), served)
 }
@@ -273,7 +272,7 @@ pub(crate) fn rig_file_on_a_free_port(
 /// A rig file of the repository, bound to free ports (tests run side by side), in lock step
 /// (its figures are the same on any load).
 pub(crate) fn repo_rig(name: &str) -> RigFile {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+    let path = std::path::Path::new(crate::WORKSPACE)
         .join("data/rigs")
         .join(name);
     let mut rig = RigFile::load(&path).unwrap();
@@ -289,10 +288,10 @@ pub(crate) fn repo_rig(name: &str) -> RigFile {
 /// saw.
 fn catheter_over(
     rig: RigFile,
-    config: &steer::studies::CatheterTrackConfig,
+    config: &steer::apps::catheter::CatheterTrackConfig,
 ) -> (
-    steer::studies::CatheterRigReport,
-    steer::studies::RigSimReport,
+    steer::apps::rig::CatheterRigReport,
+    steer::apps::rig::RigSimReport,
 ) {
     catheter_over_faulty(rig, config, RigFaults::default())
 }
@@ -300,11 +299,11 @@ fn catheter_over(
 /// As [`catheter_over`], against a rig with `faults`.
 fn catheter_over_faulty(
     mut rig: RigFile,
-    config: &steer::studies::CatheterTrackConfig,
+    config: &steer::apps::catheter::CatheterTrackConfig,
     faults: RigFaults,
 ) -> (
-    steer::studies::CatheterRigReport,
-    steer::studies::RigSimReport,
+    steer::apps::rig::CatheterRigReport,
+    steer::apps::rig::RigSimReport,
 ) {
     let duration = config.duration_s() + 30.0;
     let (addr, stop, sim) = spawn_rig(&rig, RigStart::Catheter, duration, faults).unwrap();
@@ -312,7 +311,7 @@ fn catheter_over_faulty(
     if let (Some(c), Some(a)) = (rig.cameras.as_mut(), addr.cameras) {
         c.address = a.to_string();
     }
-    let report = steer::studies::run_catheter_track_rig(config, &rig).unwrap();
+    let report = steer::apps::rig::run_catheter_track_rig(config, &rig).unwrap();
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     (report, sim.join().unwrap().unwrap())
 }
@@ -321,8 +320,8 @@ fn catheter_over_faulty(
 fn the_catheter_over_the_rig_matches_the_in_process_loop() {
     let mut rig = repo_rig("catheter.toml");
     rig.emns = None; // the uniform field first
-    let config = steer::studies::catheter_rig_config(&rig);
-    let in_process = steer::studies::run_catheter_track(&config).unwrap();
+    let config = steer::apps::rig::catheter_rig_config(&rig);
+    let in_process = steer::apps::catheter::run_catheter_track(&config).unwrap();
     let (over, served) = catheter_over(rig, &config);
     assert_eq!(over.tip_source, "tracker");
     assert!(served.stopped, "safe_stop reached the rig");
@@ -354,12 +353,12 @@ fn the_catheter_over_the_rig_matches_the_in_process_loop() {
 #[test]
 fn the_catheter_through_the_rigs_emns_matches_the_in_process_emns_loop() {
     let rig = repo_rig("catheter.toml");
-    let config = steer::studies::catheter_rig_config(&rig);
+    let config = steer::apps::rig::catheter_rig_config(&rig);
     let cal = rig.emns_calibration().unwrap().unwrap();
-    let in_process = steer::studies::run_catheter_track_emns(
+    let in_process = steer::apps::catheter::run_catheter_track_emns(
         &config,
         &cal,
-        &steer::studies::CatheterEmnsSettings::default(),
+        &steer::apps::catheter::CatheterEmnsSettings::default(),
     )
     .unwrap();
     let (over, served) = catheter_over(rig, &config);
@@ -377,11 +376,11 @@ fn the_catheter_through_the_rigs_emns_matches_the_in_process_emns_loop() {
 fn the_catheter_seen_by_two_cameras_over_the_rig_tracks_the_cube() {
     let rig = repo_rig("catheter_cameras.toml");
     // a 3 mm cube: 11 s of frames rendered and detected
-    let config = steer::studies::CatheterTrackConfig {
+    let config = steer::apps::catheter::CatheterTrackConfig {
         cube_side: 0.003,
-        ..steer::studies::catheter_rig_config(&rig)
+        ..steer::apps::rig::catheter_rig_config(&rig)
     };
-    let in_process = steer::studies::run_catheter_track(&config).unwrap();
+    let in_process = steer::apps::catheter::run_catheter_track(&config).unwrap();
     let (over, served) = catheter_over(rig, &config);
     assert_eq!(over.tip_source, "cameras");
     assert!(served.camera_frames > 0 && served.stopped);
@@ -421,16 +420,19 @@ fn the_needle_through_an_emns_rig_matches_the_in_process_emns_loop() {
         "rig.toml",
     )
     .unwrap();
-    rig.folder = env!("CARGO_MANIFEST_DIR").into();
+    rig.folder = crate::WORKSPACE.into();
     let cfg = TrackConfig {
         saturate: true,
         ..TrackConfig::new(TrackTrajectory::StraightOffset)
     };
     let cal = rig.emns_calibration().unwrap().unwrap();
-    let in_process =
-        steer::studies::run_track_emns(&cfg, &cal, &steer::studies::EmnsSettings::default())
-            .unwrap();
-    let (path, x0) = steer::studies::needle_rig_scenario(&rig, cfg.trajectory).unwrap();
+    let in_process = steer::apps::coils::run_track_emns(
+        &cfg,
+        &cal,
+        &steer::apps::coils::EmnsSettings::default(),
+    )
+    .unwrap();
+    let (path, x0) = steer::apps::rig::needle_rig_scenario(&rig, cfg.trajectory).unwrap();
     let (addr, stop, sim) = spawn_rig(
         &rig,
         RigStart::Needle(cfg.trajectory),
@@ -456,12 +458,12 @@ fn the_needle_through_an_emns_rig_matches_the_in_process_emns_loop() {
 fn catheter_track_drives_rig_sim_from_the_command_line() {
     // a free port for this test's rig (the two programs find each other through the file)
     let text = std::fs::read_to_string(
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/rigs/catheter.toml"),
+        std::path::Path::new(crate::WORKSPACE).join("data/rigs/catheter.toml"),
     )
     .unwrap()
     .replace(
         "../emns/octomag.yaml",
-        &format!("{}/data/emns/octomag.yaml", env!("CARGO_MANIFEST_DIR")),
+        &format!("{}/data/emns/octomag.yaml", crate::WORKSPACE),
     )
     // both programs on one simulated clock: the figure does not depend on the machine's load
     .replace("[simulation]", "[simulation]\nlock_step = true");
@@ -507,8 +509,8 @@ fn catheter_track_drives_rig_sim_from_the_command_line() {
 fn over_faulty_rig(
     faults: RigFaults,
 ) -> (
-    Result<steer::studies::RigTrackReport, String>,
-    steer::studies::RigSimReport,
+    Result<steer::apps::rig::RigTrackReport, String>,
+    steer::apps::rig::RigSimReport,
 ) {
     let (outcome, served, ()) = straight_line_over(RIG, true, faults, |_| ());
     (outcome, served)
@@ -704,9 +706,9 @@ fn a_rig_without_a_true_tip_reports_no_error_rather_than_a_wrong_one() {
     // a real rig publishes no true tip: the run completes and its errors are unknown (null),
     // where the run used to fail with "final_error_mm is NaN" and write no JSON
     let rig = repo_rig("catheter.toml");
-    let config = steer::studies::CatheterTrackConfig {
+    let config = steer::apps::catheter::CatheterTrackConfig {
         cube_side: 0.003,
-        ..steer::studies::catheter_rig_config(&rig)
+        ..steer::apps::rig::catheter_rig_config(&rig)
     };
     let faults = RigFaults {
         hide_true_tip: true,
@@ -807,7 +809,7 @@ fn a_reading_outside_the_rig_files_workspace_is_refused() {
 #[test]
 fn a_camera_larger_than_any_rig_has_is_refused_before_a_frame_is_drawn() {
     // a camera file declaring 60000 × 60000 px aborted rig-sim allocating its first frame
-    let rigs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/rigs");
+    let rigs = std::path::Path::new(crate::WORKSPACE).join("data/rigs");
     let dir = std::env::temp_dir().join(format!("steer-rig-camera-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let left = std::fs::read_to_string(rigs.join("left_camera.yaml"))

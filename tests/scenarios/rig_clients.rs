@@ -12,7 +12,8 @@ use std::time::{Duration, Instant};
 use steer::adapters::igtl::{
     CLOCK_DEVICE, IgtlConnection, Message, SensorData, Timestamp, connect,
 };
-use steer::studies::{RigFaults, RigFile, RigStart, TrackTrajectory, spawn_rig};
+use steer::apps::needle::TrackTrajectory;
+use steer::apps::rig::{RigFaults, RigFile, RigStart, spawn_rig};
 
 use super::rig::{RIG, repo_rig, rig_file_on_a_free_port, straight_line_over};
 
@@ -37,8 +38,8 @@ fn wait_for_mark(conn: &mut IgtlConnection, t: f64) {
 fn needle_run_beside<T: Send + 'static>(
     meanwhile: impl FnOnce(std::net::SocketAddr) -> T + Send + 'static,
 ) -> (
-    steer::studies::RigTrackReport,
-    steer::studies::RigSimReport,
+    steer::apps::rig::RigTrackReport,
+    steer::apps::rig::RigSimReport,
     T,
 ) {
     let (report, served, beside) = straight_line_over(RIG, true, RigFaults::default(), meanwhile);
@@ -50,9 +51,9 @@ fn a_viewer_that_never_reads_is_dropped_and_the_run_completes() {
     // before, rig-sim wrote to every client from one thread: a camera viewer that never read
     // froze it at once, and the real client could not stop
     let mut rig = repo_rig("catheter_cameras.toml");
-    let config = steer::studies::CatheterTrackConfig {
+    let config = steer::apps::catheter::CatheterTrackConfig {
         cube_side: 0.003,
-        ..steer::studies::catheter_rig_config(&rig)
+        ..steer::apps::rig::catheter_rig_config(&rig)
     };
     let (addr, stop, sim) =
         spawn_rig(&rig, RigStart::Catheter, 60.0, RigFaults::default()).unwrap();
@@ -64,7 +65,7 @@ fn a_viewer_that_never_reads_is_dropped_and_the_run_completes() {
     if let Some(c) = rig.cameras.as_mut() {
         c.address = cameras.to_string();
     }
-    let over = steer::studies::run_catheter_track_rig(&config, &rig).unwrap();
+    let over = steer::apps::rig::run_catheter_track_rig(&config, &rig).unwrap();
     stop.store(true, Ordering::Relaxed);
     let served = sim.join().unwrap().unwrap();
     drop(stuck);

@@ -5,9 +5,10 @@ use nalgebra::SVector;
 use steer::adapters::{
     BoxError, ClosedLoop, LogEntry, RunError, RunSettings, Runner, Shared, SimulatedPlant,
 };
+use steer::apps::needle::{TrackConfig, TrackTrajectory, run_track};
+use steer::apps::thesis::{MonteCarloSummary, run_montecarlo};
 use steer::framework::Stamped;
 use steer::plants::{PositionCamera, TipNeedle};
-use steer::studies::{MonteCarloSummary, TrackConfig, TrackTrajectory, run_montecarlo, run_track};
 
 #[test]
 fn cube_without_noise_or_saturation_tracks_within_the_thesis_average() {

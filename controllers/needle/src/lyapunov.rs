@@ -1,5 +1,5 @@
-//! The Lyapunov-redesign needle steering law (thesis Chapter 3; derivation in
-//! thesis-math §2.3–2.5, since the thesis's appendix is missing).
+//! The Lyapunov-redesign needle steering law (thesis Chapter 3; the derivation,
+//! reconstructed because the thesis's appendix is missing, is in docs/decisions/0007).
 //!
 //! Plant: the tip-heading needle `ṗ = h v`, `ḣ = κ v P_h B` (`P_h = I − hhᵀ`). Errors
 //! `e_p = p_d − p`, `e_h = h_d − h`; Lyapunov function
@@ -27,7 +27,7 @@ use crate::checks::positive;
 pub enum LyapunovLaw {
     /// The thesis's Cases 1–4 as written: `v = γ_v s + N/s` in Case 1 (fragile as `s → 0`).
     Literal,
-    /// Blended Cases 1/2 (thesis-math §2.9): `D = N − v₀s + γ_v s²`,
+    /// Blended Cases 1/2 (docs/decisions/0007): `D = N − v₀s + γ_v s²`,
     /// `v = v₀ + D s/(s² + ‖c‖²)`, `ξ = D/(s² + ‖c‖²)`, with `v₀ = v_d` (or `γ_p‖e_p‖ sgn(hᵀe_p)`
     /// when `v_d = 0`). Same `V̇` wherever `s² + ‖c‖² > 0`, but `v` stays near `v_d`.
     #[default]
@@ -104,7 +104,7 @@ impl Saturation {
 
 /// Settings of [`LyapunovController`]; validated by [`LyapunovController::new`].
 ///
-/// Gains follow thesis-math §2.7: `β = β̃/ℓ`, `γ_v = const_v ℓ²/T`, `γ_B = const_B/T`, with an
+/// Gains follow docs/decisions/0007: `β = β̃/ℓ`, `γ_v = const_v ℓ²/T`, `γ_B = const_B/T`, with an
 /// explicit length scale `ℓ` and the trajectory's total time `T`.
 ///
 /// # Example
@@ -118,7 +118,7 @@ pub struct LyapunovSettings {
     pub alpha: f64,
     /// β̃ ≠ 0, dimensionless (thesis β = 4 in its length unit).
     pub beta_tilde: f64,
-    /// Length scale ℓ, m (default 10 mm; thesis-math §2.7–2.9).
+    /// Length scale ℓ, m (default 10 mm; docs/decisions/0007).
     pub length_scale: f64,
     /// const_v (thesis simulation 0.5).
     pub const_v: f64,

@@ -242,7 +242,7 @@ fn lyapunov_function_does_not_increase_along_a_fine_unsaturated_closed_loop() {
 
 #[test]
 fn y_turn_for_a_stationary_target_behind_the_tip() {
-    // thesis-math §2.9 (iv): v_d = 0, target 5 mm behind, no saturation: the first v is negative
+    // The law's Case (iv) (docs/decisions/0007): v_d = 0, target 5 mm behind, no saturation: the first v is negative
     let r = Reference {
         p: Vector3::new(0.0, 0.0, -5e-3),
         h: Vector3::z(),

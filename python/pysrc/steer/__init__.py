@@ -159,7 +159,7 @@ class Model(_native.Model):
     ``filter``, ``smooth`` and ``loglikelihood`` take ``method="ekf"`` or ``"ukf"``; ``em``
     estimates Q, R, m0, P0 and, with ``em_vars=[..., "params"]``, the parameters p, with the
     extended smoother (derivatives in p by central differences). Every call of ``f`` or ``h`` is a
-    Python call: see docs/python.md for what it costs.
+    Python call: see docs/guides/python.md for what it costs.
     """
 
     def filter(self, X, *, u=None, method="ekf", alpha=1.0, beta=2.0, kappa=0.0):

@@ -1,0 +1,251 @@
+//! `needle track --rig`: the tracking loop driving a needle rig over OpenIGTLink with the code
+//! that would drive hardware.
+
+use std::time::Instant;
+
+use nalgebra::SVector;
+use serde::Serialize;
+use steer_igtl::{Extract, IgtlActuator, IgtlSensor, LockStepSync, SlicerStream};
+use steer_needle_steering::paths::Path;
+use steer_runner::{LogEntry, Runner};
+
+use super::outcome::{RigLinkReport, rig_outcome};
+use super::{RigFile, RigPlant, TRUE_TIP_DEVICE};
+use crate::StudyError;
+use crate::emns_track::place;
+use crate::tracking::{
+    TrackConfig, TrackStep, TrackTrajectory, estimator, gated_tracker, lyapunov_law_within,
+};
+
+/// Where an eMNS rig places the scenario in its calibrated box: 5 mm inside (as `needle track
+/// --emns` does).
+const EMNS_MARGIN_M: f64 = 5e-3;
+
+/// The path a needle rig tracks and the needle's start `[p; h]`: the scenario's, placed in the
+/// calibrated box (and cut where it leaves it) when the rig has an eMNS, as `rig-sim` places
+/// its needle.
+///
+/// # Errors
+/// [`StudyError::Config`] for an unreadable calibration or a box too small for the scenario.
+///
+/// # Example
+/// ```
+/// use steer_apps::rig::{needle_rig_scenario, RigFile};
+/// use steer_apps::needle::TrackTrajectory;
+/// let rig = RigFile::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../data/rigs/sim.toml").as_ref())?;
+/// let (path, x0) = needle_rig_scenario(&rig, TrackTrajectory::Cube)?;
+/// assert!((path.at(0.0).p.x - x0[0]).abs() < 0.01);
+/// # Ok::<(), steer_apps::StudyError>(())
+/// ```
+pub fn needle_rig_scenario(
+    rig: &RigFile,
+    trajectory: TrackTrajectory,
+) -> Result<(Box<dyn Path>, SVector<f64, 6>), StudyError> {
+    let scenario = trajectory.path()?;
+    let mut x0 = trajectory.start_state(scenario.as_ref());
+    match rig.emns_calibration()? {
+        None => Ok((scenario, x0)),
+        Some(cal) => {
+            let placed = place(scenario, &cal, EMNS_MARGIN_M)?;
+            for i in 0..3 {
+                x0[i] += placed.offset[i];
+            }
+            Ok((Box::new(placed), x0))
+        }
+    }
+}
+
+/// `needle track --rig`: the tracking loop (EKF and Lyapunov law) over OpenIGTLink against the
+/// rig of `rig`, on the wall clock (times the rig's `speed_up`). The law is always held to the
+/// rig file's limits (`max_field_t`, `max_speed_m_per_s`), whatever `cfg.saturate` says: the rig
+/// would refuse a command beyond them. Each step's record carries the
+/// true tip when the rig publishes [`TRUE_TIP_DEVICE`] (a simulator does). With `slicer`, the
+/// planned path goes to 3D Slicer's OpenIGTLinkIF server at that address once, then the
+/// estimated tip and the target at every step ([`SlicerStream`]).
+///
+/// # Errors
+/// [`StudyError::Config`] when the rig cannot be reached; [`StudyError::RigRun`] when the run
+/// fails or its STOP is not acknowledged (the devices are stopped first; the error says
+/// whether STOP was acknowledged).
+///
+/// # Example
+/// See the rig tests and `needle track --rig`.
+pub fn run_track_rig(
+    cfg: &TrackConfig,
+    path: &dyn Path,
+    x0: SVector<f64, 6>,
+    rig: &RigFile,
+    slicer: Option<std::net::SocketAddr>,
+) -> Result<RigTrackReport, StudyError> {
+    let config = |e: &dyn std::fmt::Display| StudyError::Config(format!("rig: {e}"));
+    rig.require(RigPlant::Needle)?;
+    let address = rig.address()?;
+    let sync = LockStepSync::new();
+    let camera = IgtlSensor::<6>::connect(
+        rig.sensor_link(address, &rig.tracker.device, true, &sync),
+        Extract::Pose,
+    )
+    .map_err(|e| config(&e))?;
+    let truth = IgtlSensor::<6>::connect(
+        rig.sensor_link(address, TRUE_TIP_DEVICE, false, &sync),
+        Extract::Pose,
+    )
+    .map_err(|e| config(&e))?;
+    let field = IgtlActuator::<4>::connect(rig.link_to(address, &rig.field.device, false))
+        .map_err(|e| config(&e))?;
+    let field_counts = field.counts_handle();
+    let duration = path.length() / cfg.speed;
+    let (model, prior) = estimator(cfg, x0)?;
+    let limits = steer_needle_steering::Saturation {
+        b_max: rig.field.max_field_t,
+        v_max: rig.field.max_speed_m_per_s.unwrap_or(0.0),
+        ..steer_needle_steering::Saturation::thesis()
+    };
+    let mut law = lyapunov_law_within(cfg, path, Some(limits))?;
+    let app = gated_tracker(&model, prior, &mut law, path, cfg, Some(rig.tip_gate()))?;
+    let mut view = match slicer {
+        Some(addr) => {
+            let mut s = SlicerStream::connect(addr).map_err(|e| config(&e))?;
+            let n = 200;
+            let points: Vec<[f64; 3]> = (0..=n)
+                .map(|k| {
+                    let p = path.at(path.length() * f64::from(k) / f64::from(n)).p;
+                    [p[0], p[1], p[2]]
+                })
+                .collect();
+            s.path(0.0, &points).map_err(|e| config(&e))?;
+            Some(s)
+        }
+        None => None,
+    };
+    let mut app = WithTruth {
+        inner: app,
+        truth: None,
+    };
+    let run = rig.run_settings(cfg.control_period, duration);
+    let mut steps = Vec::new();
+    let mut slicer_failures = 0usize;
+    let wall = Instant::now();
+    let clock = rig
+        .simulation
+        .lock_step
+        .then(|| field.lock_step_clock(sync.clone()));
+    let runner = Runner::<4>::new(run).map_err(|e| config(&e))?;
+    let mut runner = match rig.workspace(6)? {
+        Some(bounds) => runner.with_sensor_within(camera, bounds),
+        None => runner.with_sensor(camera),
+    }
+    .with_monitor(truth)
+    .with_actuator(field);
+    if let Some(clock) = clock {
+        runner = runner.with_shared_clock(clock);
+    }
+    let result = runner.run(&mut app, &mut |e: &LogEntry<
+        '_,
+        (TrackStep, Option<[f64; 3]>),
+    >| {
+        if let LogEntry::Step { t, record, .. } = e {
+            steps.push((*t, record.0, record.1));
+            // the display is not part of the loop: a failed frame is counted, not fatal
+            if let Some(s) = view.as_mut() {
+                let step = &record.0;
+                if s.tip(*t, step.estimate, step.estimate_heading).is_err()
+                    || s.target(*t, step.target).is_err()
+                {
+                    slicer_failures += 1;
+                }
+            }
+        }
+        Ok(())
+    });
+    let (summary, link) = rig_outcome(result, &field_counts)?;
+    let errors: Vec<f64> = steps
+        .iter()
+        .filter_map(|(_, s, truth)| {
+            let p = (*truth)?;
+            Some(
+                ((p[0] - s.target[0]).powi(2)
+                    + (p[1] - s.target[1]).powi(2)
+                    + (p[2] - s.target[2]).powi(2))
+                .sqrt()
+                    * 1e3,
+            )
+        })
+        .collect();
+    let stats = crate::tracking::ErrorStats::of(&errors);
+    Ok(RigTrackReport {
+        control_steps: summary.control_steps,
+        late_steps: summary.late_steps,
+        camera_readings: summary.sensors[0].accepted,
+        rejected_readings: summary.sensors[0].rejected(),
+        // no true tip (a real rig): no error to report, said so
+        avg_error_mm: (!errors.is_empty()).then_some(stats.avg),
+        final_error_mm: (!errors.is_empty()).then_some(stats.final_error),
+        errors_mm: errors,
+        slicer_failures,
+        wall_seconds: wall.elapsed().as_secs_f64(),
+        completed: true,
+        stop_acknowledged: true,
+        link,
+    })
+}
+
+/// The tracking loop's outcome on a rig.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RigTrackReport {
+    /// Control steps.
+    pub control_steps: usize,
+    /// Steps that started late.
+    pub late_steps: usize,
+    /// Camera readings accepted.
+    pub camera_readings: usize,
+    /// Camera readings rejected.
+    pub rejected_readings: usize,
+    /// Mean error of the true tip against the target, mm (`None` without a true tip).
+    pub avg_error_mm: Option<f64>,
+    /// Error at the end, mm (`None` without a true tip).
+    pub final_error_mm: Option<f64>,
+    /// Error per control step, mm.
+    pub errors_mm: Vec<f64>,
+    /// Steps whose frames to 3D Slicer could not be sent (the run went on).
+    pub slicer_failures: usize,
+    /// Wall time, s.
+    pub wall_seconds: f64,
+    /// The run lasted its duration (a failed run is a [`StudyError::RigRun`]).
+    pub completed: bool,
+    /// The field device acknowledged STOP at the end.
+    pub stop_acknowledged: bool,
+    /// What the field device's link carried besides the replies.
+    pub link: RigLinkReport,
+}
+
+/// The tracking application, with the simulator's true tip (sensor 1) kept for the record.
+struct WithTruth<'m> {
+    inner: crate::tracking::Tracker<'m>,
+    truth: Option<[f64; 3]>,
+}
+
+impl steer_runner::ClosedLoop<4> for WithTruth<'_> {
+    type Record = (TrackStep, Option<[f64; 3]>);
+
+    fn measure(
+        &mut self,
+        sensor: usize,
+        reading: &steer_framework::Stamped<&[f64]>,
+    ) -> Result<(), steer_runner::BoxError> {
+        if sensor == 1 {
+            let v = reading.value;
+            self.truth = Some([v[0], v[1], v[2]]);
+            return Ok(());
+        }
+        self.inner.measure(sensor, reading)
+    }
+
+    fn control(
+        &mut self,
+        t: f64,
+    ) -> Result<(SVector<f64, 4>, Self::Record), steer_runner::BoxError> {
+        let (u, step) = self.inner.control(t)?;
+        Ok((u, (step, self.truth)))
+    }
+}
