@@ -77,3 +77,29 @@ pub mod studies {
 #[doc = include_str!("../README.md")]
 #[cfg(doctest)]
 pub struct ReadmeDoctests;
+
+/// The user guides' code blocks (docs/guides/), compiled and run as doctests.
+#[cfg(doctest)]
+pub mod guides {
+    /// Writing a plant.
+    #[doc = include_str!("../docs/guides/plant.md")]
+    pub struct Plant;
+    /// Observed control for your own device.
+    #[doc = include_str!("../docs/guides/observed-control.md")]
+    pub struct ObservedControl;
+    /// The needle.
+    #[doc = include_str!("../docs/guides/needle.md")]
+    pub struct Needle;
+    /// The catheter.
+    #[doc = include_str!("../docs/guides/catheter.md")]
+    pub struct Catheter;
+    /// Coil arrays.
+    #[doc = include_str!("../docs/guides/emns.md")]
+    pub struct Emns;
+    /// Running on a rig.
+    #[doc = include_str!("../docs/guides/rig.md")]
+    pub struct Rig;
+    /// Files, units and errors.
+    #[doc = include_str!("../docs/data-formats.md")]
+    pub struct DataFormats;
+}

@@ -678,11 +678,8 @@ fn catheter_controller(
         ]),
     };
     let u0 = catheter_start(config);
-    let controller = ObservedController::new(problem, u0)
-        .with_horizon(config.horizon)
-        .map_err(|e| StudyError::Config(e.to_string()))?
-        .with_bounds(bounds)
-        .map_err(|e| StudyError::Config(e.to_string()))?
+    let controller = ObservedController::new(problem.with_bounds(bounds)?, u0)
+        .with_horizon(config.horizon)?
         .with_warm_start(config.warm_start);
     Ok((controller, u0))
 }

@@ -256,7 +256,7 @@ where
     }
     .with_r_floor("camera", 2.5e-9);
     let start = Instant::now();
-    let problem = EstimationProblem::new(&model, &data.inputs, &data.log, 0.0, prior)?
+    let problem = EstimationProblem::new(&model, prior, 0.0, &data.inputs, &data.log)?
         .with_parameter_prior(SMatrix::<f64, 1, 1>::new(guess * guess))?;
     let em = identify(&problem, &settings)?;
     let q_block_traces = (0..3)
@@ -273,7 +273,7 @@ where
             .collect(),
         iterations: em.history.len(),
         log_likelihood: em.history.last().map(|h| h.log_likelihood),
-        status: em.status,
+        status: em.outcome,
         wall_seconds: start.elapsed().as_secs_f64(),
     })
 }

@@ -166,6 +166,9 @@ pub enum StudyError {
     /// A path breaks the needle's limits (docs/decisions/0011): which limit, where, by how much.
     #[error("the path is infeasible: {0}")]
     Infeasible(Box<steer_needle_steering::feasibility::LimitUse>),
+    /// Observed control refused its settings or failed in a solve.
+    #[error("invalid study configuration: {0}")]
+    Control(#[from] steer_observed_control::ObservedControlError),
     /// An estimator failed outright (EM failures are a status, not this error).
     #[error(transparent)]
     Estimation(#[from] EstimationError),

@@ -319,7 +319,7 @@ pub fn cartpole_problem(config: &CartPoleConfig) -> Result<CartPoleProblem, Stud
         },
         SMatrix::from([[config.force_rate_weight]]),
     )
-    .map_err(|e| StudyError::Config(e.to_string()))
+    .map_err(StudyError::from)
 }
 
 /// Observed control of the cart-pole from hanging at rest (θ = π), through the runner.
@@ -336,16 +336,14 @@ pub fn cartpole_problem(config: &CartPoleConfig) -> Result<CartPoleProblem, Stud
 pub fn run_cartpole(config: &CartPoleConfig) -> Result<CartPoleReport, StudyError> {
     let plant = CartPole::default();
     let problem = cartpole_problem(config)?;
-    let controller = ObservedController::new(problem, SVector::zeros())
-        .with_horizon(config.horizon)
-        .map_err(|e| StudyError::Config(e.to_string()))?
-        .with_algorithm(config.algorithm, config.backend)
-        .map_err(|e| StudyError::Config(e.to_string()))?
+    let problem = problem
+        .with_solver(config.algorithm, config.backend)?
         // anti-windup: the smooth bound's variable v stays where tanh still has slope
         .with_bounds(ControlBounds::symmetric(SVector::from([
             config.max_force * config.windup_limit,
-        ])))
-        .map_err(|e| StudyError::Config(e.to_string()))?;
+        ])))?;
+    let controller =
+        ObservedController::new(problem, SVector::zeros()).with_horizon(config.horizon)?;
     // truth: the same plant, RK4 at 1 ms under zero-order hold, read exactly every period
     let truth = Discretized::new(plant, Substeps::new(Rk4, 50)?);
     let s0 = SVector::<f64, 4>::from([0.0, 0.0, std::f64::consts::PI, 0.0]);
@@ -536,20 +534,16 @@ pub fn run_needle_observed(
         move |_, t| reference.reference(t, speed).p,
     )?;
     let rate = first_and_field_rate_weight(config.rate_sigma);
-    let problem = ControlProblem::new(model, kappa, config.control_period, tracking, rate)
-        .map_err(|e| StudyError::Config(e.to_string()))?;
-    let mut controller = ObservedController::new(problem, SVector::from([speed, 0.0, 0.0, 0.0]))
-        .with_horizon(config.horizon)
-        .map_err(|e| StudyError::Config(e.to_string()))?;
+    let mut problem = ControlProblem::new(model, kappa, config.control_period, tracking, rate)?;
     if config.saturate {
-        controller = controller
-            .with_bounds(ControlBounds {
-                lower: SVector::from([0.0, -0.043, -0.043, -0.043]),
-                upper: SVector::from([5.6e-3, 0.043, 0.043, 0.043]),
-                rate: SVector::repeat(f64::INFINITY),
-            })
-            .map_err(|e| StudyError::Config(e.to_string()))?;
+        problem = problem.with_bounds(ControlBounds {
+            lower: SVector::from([0.0, -0.043, -0.043, -0.043]),
+            upper: SVector::from([5.6e-3, 0.043, 0.043, 0.043]),
+            rate: SVector::repeat(f64::INFINITY),
+        })?;
     }
+    let controller = ObservedController::new(problem, SVector::from([speed, 0.0, 0.0, 0.0]))
+        .with_horizon(config.horizon)?;
     // the same runner, DOP853 truth, 30 Hz camera and EKF as `needle track` (docs/decisions/0013)
     let mut law = ObservedTrack {
         controller,

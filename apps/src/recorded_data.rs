@@ -927,7 +927,7 @@ where
     let prior = Gaussian::new(x0, SMatrix::<f64, 9, 9>::identity() * 1e-6)
         .map_err(|e| StudyError::Config(format!("{}: prior: {e}", data.source)))?;
     let t0 = data.inputs.times().first().copied().unwrap_or(0.0);
-    let problem = EstimationProblem::new(&model, &data.inputs, log, t0, prior)?
+    let problem = EstimationProblem::new(&model, prior, t0, &data.inputs, log)?
         .with_parameter_prior(SMatrix::<f64, 1, 1>::new(guess * guess))?;
     let result = identify(&problem, &em)?;
     let q = DMatrix::from_column_slice(9, 9, result.q.as_slice());
@@ -946,7 +946,7 @@ where
                 trace_over_n: m.trace() / m.nrows().max(1) as f64,
             })
             .collect(),
-        status: result.status,
+        status: result.outcome,
         iterations: result.history.len(),
         log_likelihood: result.history.iter().map(|h| h.log_likelihood).collect(),
         parameter_history: result.history.iter().map(|h| h.params[0]).collect(),

@@ -362,7 +362,7 @@ pub fn run_table21_with_progress(
         return Err(StudyError::Config(format!(
             "EM ended with non-finite estimates (parameter {}, Q {q_hat:e}, R {r_hat:e}; status {:?}): \
              the guesses are too far from the data",
-            fitted.params[0], fitted.status
+            fitted.params[0], fitted.outcome
         )));
     }
     Ok(Table21Report {
@@ -385,7 +385,7 @@ pub fn run_table21_with_progress(
         log_likelihood: fitted.history.iter().map(|h| h.log_likelihood).collect(),
         parameter_history: fitted.history.iter().map(|h| h.params[0]).collect(),
         ieks_passes: fitted.history.iter().map(|h| h.ieks_passes).collect(),
-        status: fitted.status,
+        status: fitted.outcome,
         em_wall_seconds,
     })
 }
@@ -437,7 +437,7 @@ where
         progress: progress.clone(),
         ..EmSettings::default()
     };
-    let problem = EstimationProblem::new(&model, &data.inputs, &data.log, 0.0, prior)?
+    let problem = EstimationProblem::new(&model, prior, 0.0, &data.inputs, &data.log)?
         .with_parameter_prior(parameter_cov)?;
     Ok(identify(&problem, &settings)?)
 }

@@ -361,8 +361,9 @@ pub struct EmResult<const NX: usize, const NP: usize> {
     pub initial_cov: SMatrix<f64, NX, NX>,
     /// Every iteration.
     pub history: Vec<EmIteration>,
-    /// How the run ended.
-    pub status: Outcome,
+    /// How the run ended (serialized as `status`, the key the reports have always used).
+    #[serde(rename = "status")]
+    pub outcome: Outcome,
     /// Times of the smoothed trajectory, s.
     pub smoothed_times: Vec<f64>,
     /// Smoothed plant states of the last E-step.
@@ -608,7 +609,7 @@ where
         initial_state: prior.mean,
         initial_cov: prior.cov,
         history: Vec::new(),
-        status: Outcome::IterationLimit,
+        outcome: Outcome::IterationLimit,
         smoothed_times: Vec::new(),
         smoothed_states: Vec::new(),
         floors_applied: 0,
@@ -652,14 +653,14 @@ where
         ) {
             Ok(e) => e,
             Err(err) => {
-                result.status = divergence(&err);
+                result.outcome = divergence(&err);
                 return Ok(result);
             }
         };
         let ll = e.pass.log_likelihood;
         let sm = &e.smoothed;
         if !ll.is_finite() {
-            result.status = Outcome::diverged(
+            result.outcome = Outcome::diverged(
                 Reason::NonFinite,
                 "log-likelihood is not finite",
                 None,
@@ -697,7 +698,7 @@ where
             let history = std::mem::take(&mut result.history);
             result = at_best;
             result.history = history;
-            result.status = Outcome::stalled(
+            result.outcome = Outcome::stalled(
                 Reason::NoProgress,
                 format!(
                     "the log-likelihood fell for {FALLING_LIMIT} iterations in a row (to {ll:.6e} from {best_ll:.6e}; a linearized E-step has no ascent guarantee): the estimates that gave the best likelihood, iteration {at}, are kept"
@@ -722,7 +723,7 @@ where
             ) {
                 Ok(l) => l,
                 Err(source) => {
-                    result.status = divergence(&EstimationError::Model { step: n, t, source });
+                    result.outcome = divergence(&EstimationError::Model { step: n, t, source });
                     return Ok(result);
                 }
             };
@@ -749,7 +750,7 @@ where
             Ok(rep) if rep.changed() => result.psd_repairs += 1,
             Ok(_) => {}
             Err(e) => {
-                result.status = divergence(&EstimationError::Covariance {
+                result.outcome = divergence(&EstimationError::Covariance {
                     what: "M-step estimate of Q",
                     source: e,
                 });
@@ -774,7 +775,7 @@ where
                 ) {
                     Ok(l) => l,
                     Err(source) => {
-                        result.status = divergence(&EstimationError::Model { step: n, t, source });
+                        result.outcome = divergence(&EstimationError::Model { step: n, t, source });
                         return Ok(result);
                     }
                 };
@@ -806,7 +807,7 @@ where
                 Ok(rep) if rep.changed() => result.psd_repairs += 1,
                 Ok(_) => {}
                 Err(e) => {
-                    result.status = divergence(&EstimationError::Covariance {
+                    result.outcome = divergence(&EstimationError::Covariance {
                         what: "M-step estimate of R",
                         source: e,
                     });
@@ -819,7 +820,7 @@ where
         let x0a = sm.means.first().copied().unwrap_or(e.prior.mean);
         let params_new = SVector::<f64, NP>::from_fn(|i, _| x0a[NX + i]);
         if params_new.iter().any(|v| !v.is_finite()) || q_new.iter().any(|v| !v.is_finite()) {
-            result.status = Outcome::diverged(
+            result.outcome = Outcome::diverged(
                 Reason::NonFinite,
                 "an estimate became non-finite",
                 None,
@@ -834,7 +835,7 @@ where
             &model.sensors,
             result.history.len() + 1,
         ) {
-            result.status = outcome;
+            result.outcome = outcome;
             return Ok(result);
         }
         let change_ll = result.history.last().map_or(f64::INFINITY, |h| {
@@ -982,10 +983,10 @@ where
                     }
                 }
             }
-            result.status = Outcome::Converged;
+            result.outcome = Outcome::Converged;
             return Ok(result);
         }
     }
-    result.status = Outcome::IterationLimit;
+    result.outcome = Outcome::IterationLimit;
     Ok(result)
 }

@@ -422,7 +422,7 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
         Ok(LinearFit {
             model: fitted,
             log_likelihoods: fit.history.iter().map(|h| h.log_likelihood).collect(),
-            outcome: fit.status,
+            outcome: fit.outcome,
         })
     }
 

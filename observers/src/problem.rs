@@ -33,7 +33,7 @@ use crate::{
 ///     &[Signal::new("px", "m"), Signal::new("py", "m"), Signal::new("pz", "m")])])?;
 /// for k in 0..=20 { log.push(k as f64, 0, vec![0.0, 0.0, 1e-3 * k as f64])?; }
 /// let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
-/// let problem = EstimationProblem::new(&model, &u, &log, 0.0, prior)?
+/// let problem = EstimationProblem::new(&model, prior, 0.0, &u, &log)?
 ///     .with_parameter_prior(SMatrix::<f64, 1, 1>::new(100.0))?;
 /// let fit = identify(&problem, &EmSettings { max_iterations: 3, ..EmSettings::default() })?;
 /// assert_eq!(fit.history.len(), 3);
@@ -57,7 +57,9 @@ impl<'a, F, const NX: usize, const NU: usize, const NP: usize> EstimationProblem
 where
     F: DiscretePlant<NX, NU, NP>,
 {
-    /// The problem, checked; the parameters start with no prior spread (they stay at
+    /// The problem, checked. The arguments come in the order of [`crate::filter`]: the model,
+    /// the start (prior and time), then the data (inputs and log). The parameters start with no
+    /// prior spread (they stay at
     /// `model.params` unless [`EstimationProblem::with_parameter_prior`] gives them one).
     ///
     /// # Errors
@@ -67,10 +69,10 @@ where
     /// See [`EstimationProblem`].
     pub fn new(
         model: &'a StateSpaceModel<F, NX, NU, NP>,
+        prior: Gaussian<NX>,
+        t0: f64,
         inputs: &'a InputSchedule<NU>,
         log: &'a MeasurementLog,
-        t0: f64,
-        prior: Gaussian<NX>,
     ) -> Result<Self, EstimationError> {
         TimeGrid::build(model, inputs, log, t0, None, None)?;
         check_prior(&prior, t0)?;

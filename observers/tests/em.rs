@@ -111,7 +111,7 @@ where
     F: DiscretePlant<NX, NU, NP>,
     Sizes<NX, NP>: AugmentedSize<NX, NP>,
 {
-    let problem = EstimationProblem::new(model, inputs, log, t0, *prior)?
+    let problem = EstimationProblem::new(model, *prior, t0, inputs, log)?
         .with_parameter_prior(*parameter_cov)?;
     identify(&problem, settings)
 }
@@ -164,7 +164,7 @@ fn linear_gaussian_em_log_likelihood_never_decreases_and_recovers_q_and_r() {
         fit.q
     );
     // the parameters and likelihood settle well before 300 iterations
-    assert_eq!(fit.status, Outcome::Converged, "{:?}", fit.status);
+    assert_eq!(fit.outcome, Outcome::Converged, "{:?}", fit.outcome);
     assert!(fit.history.len() < 300);
 }
 
@@ -191,7 +191,7 @@ fn floors_and_structures_are_applied_and_reported() {
     assert!(fit.floors_applied > 0);
     assert!((fit.r[0].1[(0, 0)] - 0.05).abs() < 1e-15); // truth 0.01 lies below the floor
     assert!((fit.q[(0, 0)] - fit.q[(1, 1)]).abs() < 1e-18 && fit.q[(0, 1)].abs() < 1e-300);
-    assert_eq!(fit.status, Outcome::IterationLimit);
+    assert_eq!(fit.outcome, Outcome::IterationLimit);
     assert_eq!(fit.history.len(), 5);
     // unknown sensor names in the settings are rejected up front
     let bad = EmSettings::default().with_r_floor("camera", 1.0);
@@ -267,7 +267,7 @@ fn bicycle_model_at_its_singularity_ends_with_a_typed_status_not_nan() {
         &EmSettings::default(),
     )
     .unwrap();
-    match &fit.status {
+    match &fit.outcome {
         Outcome::Diverged {
             reason, t, message, ..
         } => {
@@ -311,7 +311,7 @@ fn a_collapsing_noise_estimate_is_reported_with_the_sensor_and_iteration() {
         .position(|h| h.r[0][(0, 0)] < 0.05 * r_start)
         .expect("R falls below 5 % of its start");
     let checked = run(0.05);
-    match &checked.status {
+    match &checked.outcome {
         Outcome::Diverged {
             reason,
             message,
@@ -443,13 +443,13 @@ fn a_van_der_pol_fit_whose_likelihood_falls_stops_with_the_best_estimates() {
         fit.params[0],
         fit.r[0].1[(0, 0)],
         fit.history.len(),
-        fit.status
+        fit.outcome
     );
     assert_eq!(
-        fit.status.reason(),
+        fit.outcome.reason(),
         Some(Reason::NoProgress),
         "{:?}",
-        fit.status
+        fit.outcome
     );
     assert!(fit.history.len() < 20);
     // the kept estimates are those of the best likelihood, not the last iterate's

@@ -58,7 +58,7 @@ fn problem_parts() -> (
 /// Three EM iterations of `vars` on the problem of [`problem_parts`], and its prior mean.
 fn three_iterations(vars: EmVariables) -> (EmResult<6, 1>, SVector<f64, 6>) {
     let (model, u, log, prior) = problem_parts();
-    let problem = EstimationProblem::new(&model, &u, &log, 0.0, prior).unwrap();
+    let problem = EstimationProblem::new(&model, prior, 0.0, &u, &log).unwrap();
     let settings = EmSettings {
         max_iterations: 3,
         estimate: vars,
@@ -77,7 +77,7 @@ fn parameters_without_a_prior_or_not_estimated_stay_fixed() {
         },
     ] {
         let (fit, _) = three_iterations(vars);
-        assert_eq!(fit.history.len(), 3, "{:?}: {:?}", vars, fit.status);
+        assert_eq!(fit.history.len(), 3, "{:?}: {:?}", vars, fit.outcome);
         assert_eq!(fit.params[0].to_bits(), 455f64.to_bits());
     }
 }
@@ -88,7 +88,7 @@ fn an_initial_mean_that_is_not_estimated_is_reported_as_given() {
         initial_mean: false,
         ..EmVariables::default()
     });
-    assert_eq!(fit.history.len(), 3, "{:?}", fit.status);
+    assert_eq!(fit.history.len(), 3, "{:?}", fit.outcome);
     for i in 0..6 {
         assert_eq!(
             fit.initial_state[i].to_bits(),

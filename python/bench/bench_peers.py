@@ -145,7 +145,7 @@ def bench_callable_model(steps=2000):
     )
 
 
-# The paper's cart-pole (steer::studies::CartPole): m_c = 0.25 kg, m_p = 0.2 kg, l = 0.45 m,
+# The paper's cart-pole (steer::apps::observed::CartPole): m_c = 0.25 kg, m_p = 0.2 kg, l = 0.45 m,
 # d_v = 0.05 N·s/m, d_ω = 0.015 N·m·s/rad; RK4 in 5 substeps over Δt = 0.05 s, the force
 # reparametrized smoothly into ±10 N; cost diag(1000, 1, 300, 25) on (x, v, θ wrapped, ω) in
 # the gradient mode (α = 1e3), rate weight 20: the Rust example's problem (benches/observed.rs).

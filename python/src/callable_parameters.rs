@@ -79,7 +79,7 @@ where
     ) -> Result<ParameterFit, EstimationError> {
         let model = callable_model::<NX, NP>(functions, p)?;
         let (schedule, log) = callable_data(functions, p)?;
-        let problem = EstimationProblem::new(&model, &schedule, &log, 0.0, prior(&p.m0, &p.p0)?)?
+        let problem = EstimationProblem::new(&model, prior(&p.m0, &p.p0)?, 0.0, &schedule, &log)?
             .with_parameter_prior(SMatrix::<f64, NP, NP>::from_iterator(
             parameter_cov.iter().copied(),
         ))?;

@@ -283,7 +283,7 @@ impl CatheterModel {
             let prior = this.prior().map_err(|e| steer_error(&e))?;
             py.detach(|| {
                 let problem =
-                    EstimationProblem::new(&model, &data.schedule, &data.log, 0.0, prior)?;
+                    EstimationProblem::new(&model, prior, 0.0, &data.schedule, &data.log)?;
                 identify(&problem, &settings)
             })
             .map_err(|e| steer_error(&e))?
@@ -300,7 +300,7 @@ impl CatheterModel {
             this.p0 = DMatrix::from_column_slice(3, 3, fit.initial_cov.as_slice());
         }
         this.em_log_likelihoods = fit.history.iter().map(|h| h.log_likelihood).collect();
-        this.em_outcome = Some(fit.status);
+        this.em_outcome = Some(fit.outcome);
         drop(this);
         Ok(slf)
     }

@@ -81,7 +81,7 @@ impl Fit {
             },
             p0: DMatrix::from_column_slice(NX, NX, fit.initial_cov.as_slice()),
             log_likelihoods: fit.history.iter().map(|h| h.log_likelihood).collect(),
-            outcome: fit.status.clone(),
+            outcome: fit.outcome.clone(),
         }
     }
 }

@@ -330,7 +330,7 @@ where
     let model = model::<P, NX>(plant, p)?;
     let (schedule, log) = data::<NX>(p)?;
     let prior = prior::<NX>(&p.m0, &p.p0)?;
-    let problem = EstimationProblem::new(&model, &schedule, &log, 0.0, prior)?
+    let problem = EstimationProblem::new(&model, prior, 0.0, &schedule, &log)?
         .with_parameter_prior(SMatrix::<f64, 1, 1>::new(kappa_variance))?;
     let settings = EmSettings {
         ekf: crate::engine::to_last_step(settings.ekf, &schedule),
@@ -354,7 +354,7 @@ where
         },
         log_likelihoods: fit.history.iter().map(|h| h.log_likelihood).collect(),
         kappa_history: fit.history.iter().map(|h| h.params[0]).collect(),
-        outcome: fit.status,
+        outcome: fit.outcome,
     })
 }
 

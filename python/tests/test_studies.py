@@ -9,7 +9,7 @@ import pytest
 import steer
 from steer import catheter, needle
 
-# `catheter shape --json`'s keys (the report is built by steer::studies for both)
+# `catheter shape --json`'s keys (the report is built by steer-apps for both)
 SHAPE_KEYS = {
     "base_force_n", "base_moment_nm", "conjugate_point_mm", "iterations", "jacobian_tip_m_per_t",
     "jacobian_tip_per_length", "residual", "shape_mm", "stable", "status", "tip_heading",

@@ -144,9 +144,9 @@ pub struct ControlUpdate<const NU: usize> {
 /// }
 /// let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.01])),
 ///     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
-/// let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
-/// let mut ctl = ObservedController::new(problem, SVector::zeros())
+/// let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?
 ///     .with_bounds(ControlBounds::symmetric(SVector::from([0.5])))?;
+/// let mut ctl = ObservedController::new(problem, SVector::zeros());
 /// let mut x = SVector::<f64, 1>::zeros();
 /// for k in 0..100 {
 ///     let up = ctl.update(&x, k as f64 * 0.1)?;
@@ -199,14 +199,16 @@ where
     }
 
     /// Sets the algorithm and backend of the controller's problem
-    /// ([`ControlProblem::with_solver`], checked as a pair).
+    /// ([`ControlProblem::with_solver`], checked as a pair). The problem is the one place for
+    /// them: set them there before building the controller.
     ///
     /// # Errors
     /// [`ObservedControlError::Settings`] for a pair that cannot run (Algorithm 3 with the UKF)
     /// or an invalid sigma-point spread.
     ///
     /// # Example
-    /// See [`ObservedController`].
+    /// See [`ControlProblem::with_solver`].
+    #[deprecated(note = "set the solver on the problem: `ControlProblem::with_solver`")]
     pub fn with_algorithm(
         mut self,
         algorithm: Algorithm,
@@ -216,13 +218,15 @@ where
         Ok(self)
     }
 
-    /// Sets the bounds and rate limits (stored in the problem, [`ControlProblem::with_bounds`]).
+    /// Sets the bounds and rate limits (stored in the problem, [`ControlProblem::with_bounds`],
+    /// the one place for them: set them there before building the controller).
     ///
     /// # Errors
     /// As [`ControlProblem::with_bounds`].
     ///
     /// # Example
-    /// See [`ObservedController`].
+    /// See [`ControlBounds`].
+    #[deprecated(note = "set the bounds on the problem: `ControlProblem::with_bounds`")]
     pub fn with_bounds(mut self, bounds: ControlBounds<NU>) -> Result<Self, ObservedControlError> {
         self.problem = self.problem.with_bounds(bounds)?;
         Ok(self)

@@ -468,12 +468,13 @@ fn sqp_mode_on_a_quadratic_cost_equals_the_quadratic_mode() {
 fn receding_horizon_with_and_without_warm_start_reaches_the_reference() {
     use steer_observed_control::{ControlBounds, ObservedController};
     for warm in [false, true] {
-        let mut ctl = ObservedController::new(problem(1.0, |_| [1.0, 0.0]), SVector::zeros())
-            .with_horizon(HorizonSettings::fixed(30))
-            .unwrap()
-            .with_warm_start(warm)
+        let bounded = problem(1.0, |_| [1.0, 0.0])
             .with_bounds(ControlBounds::symmetric(SVector::from([3.0])))
             .unwrap();
+        let mut ctl = ObservedController::new(bounded, SVector::zeros())
+            .with_horizon(HorizonSettings::fixed(30))
+            .unwrap()
+            .with_warm_start(warm);
         let sys = msd();
         let mut x = SVector::<f64, 2>::zeros();
         for k in 0..150 {
