@@ -101,9 +101,6 @@ impl CatheterTruth for EmnsTruth<'_> {
         update: bool,
         estimate: &Vector3<f64>,
     ) -> Result<Vector3<f64>, StudyError> {
-        let fail = |what: &str, e: &dyn std::fmt::Display| {
-            StudyError::Config(format!("{what} at t = {t:.2} s: {e}"))
-        };
         if update {
             let seen = if self.frames == 0 {
                 self.tip
@@ -113,7 +110,7 @@ impl CatheterTruth for EmnsTruth<'_> {
             self.array.set_tip(seen + self.base);
             self.array
                 .command(&SVector::from([u[1], u[2], u[3]]))
-                .map_err(|e| fail("field command", &e))?;
+                .map_err(|e| StudyError::failed(format!("field command at t = {t:.2} s"), e))?;
         }
         if self.frames > 0 {
             for _ in 0..self.substeps {
@@ -132,7 +129,7 @@ impl CatheterTruth for EmnsTruth<'_> {
             let at = self
                 .calibration
                 .field_and_gradient(&currents, &(self.tip + self.base), true)
-                .map_err(|e| fail("field", &e))?;
+                .map_err(|e| StudyError::failed(format!("field at t = {t:.2} s"), e))?;
             let input = CatheterInput {
                 field_gradient: at.gradient,
                 ..CatheterInput::new(u[0], at.field)
@@ -144,7 +141,7 @@ impl CatheterTruth for EmnsTruth<'_> {
             {
                 Some(Ok(s)) => s,
                 _ => solve_with_continuation(&self.params, &input, 8, &self.settings)
-                    .map_err(|e| fail("truth solve", &e))?,
+                    .map_err(|e| StudyError::failed(format!("truth solve at t = {t:.2} s"), e))?,
             };
             let moved = (solved.tip_position - self.tip).norm();
             self.tip = solved.tip_position;

@@ -179,9 +179,6 @@ impl CatheterShapeOptions {
     /// [`CatheterShapeError::Options`] for invalid options, [`CatheterShapeError::Solve`] for
     /// one the solver refuses (a length out of its range, named) or a failed solve or tip
     /// Jacobian.
-    ///
-    /// # Example
-    /// See [`CatheterShapeOptions`].
     pub fn solve(&self) -> Result<CatheterShape, CatheterShapeError> {
         let (params, input) = self.params_and_input()?;
         let failed = |error: CatheterError| {

@@ -327,7 +327,7 @@ impl CatheterTruth for UniformTruth {
                 let p = self
                     .tip
                     .solve_at(&Vector3::zeros(), u, t)
-                    .map_err(|e| StudyError::Config(format!("truth at t = {t:.2} s: {e}")))?
+                    .map_err(|e| StudyError::failed(format!("truth at t = {t:.2} s"), e))?
                     .tip_position;
                 self.last = Some(p);
                 Ok(p)
@@ -562,9 +562,9 @@ impl<'r, 't> CatheterApp<'r, 't> {
             _ => 1e-2,
         };
         let prior = Gaussian::new(Vector3::zeros(), Matrix3::identity() * prior_sd * prior_sd)
-            .map_err(|e| StudyError::Config(format!("prior: {e}")))?;
+            .map_err(|e| StudyError::failed("prior", e))?;
         let observer = Ekf::new(model, prior, 0.0, EkfSettings::default())
-            .map_err(|e| StudyError::Config(format!("disturbance observer: {e}")))?;
+            .map_err(|e| StudyError::failed("disturbance observer", e))?;
         let frames = (path_duration(config) * config.camera_rate).ceil() as usize;
         Ok(Self {
             config,
@@ -640,14 +640,13 @@ fn model_params() -> CatheterParams {
 fn catheter_controller(
     config: &CatheterTrackConfig,
 ) -> Result<(CatheterController, SVector<f64, 4>), StudyError> {
-    let fail = |what: &str, e: &dyn std::fmt::Display| StudyError::Config(format!("{what}: {e}"));
     let cfg = *config;
     let tracking = OutputTracking::new(
         CatheterTip::new(model_params(), config.disturbance),
         SMatrix::<f64, 3, 3>::identity() / (config.target_sigma * config.target_sigma),
         move |_, t| cube_target(&cfg, t),
     )
-    .map_err(|e| fail("objective", &e))?;
+    .map_err(|e| StudyError::failed("objective", e))?;
     let rate_weight = crate::observed_studies::first_and_field_rate_weight(config.rate_sigma);
     let problem = ControlProblem::new(
         catheter_disturbance_walk(),
@@ -656,7 +655,7 @@ fn catheter_controller(
         tracking,
         rate_weight,
     )
-    .map_err(|e| fail("problem", &e))?;
+    .map_err(|e| StudyError::failed("problem", e))?;
     let bounds = ControlBounds {
         lower: SVector::from([
             config.length_limits[0],

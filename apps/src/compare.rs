@@ -56,9 +56,6 @@ crate::names::named_text!(CompareTrajectory);
 
 impl CompareTrajectory {
     /// Field rotation rate, rad/s.
-    ///
-    /// # Example
-    /// See [`CompareTrajectory`].
     pub fn field_rate(self) -> f64 {
         match self {
             Self::T2 => 0.05,

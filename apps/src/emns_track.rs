@@ -431,11 +431,11 @@ pub(crate) fn emns_device<'c>(
         cfg.camera_hz * settings.substeps as f64,
         cfg.seed,
     )
-    .map_err(|e| StudyError::Config(e.to_string()))?;
+    .map_err(|e| StudyError::failed("truth", e))?;
     if let Some(noise) = truth_noise(cfg) {
         truth = truth
             .with_process_noise(nalgebra::SMatrix::from_diagonal(&noise.q_per_second))
-            .map_err(|e| StudyError::Config(e.to_string()))?
+            .map_err(|e| StudyError::failed("truth", e))?
             .with_sensor_noise(noise.camera_std);
     }
     let mut driver = SimulatedDriver::new(

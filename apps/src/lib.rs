@@ -137,23 +137,41 @@ use thesis::{
 use steer_framework::{DataError, IntegrationError, ModelError};
 use steer_observers::EstimationError;
 
-/// A failure of a study.
+/// A failure of a study: a setting refused, a file refused, or a part of the study that failed
+/// with the typed error of the crate that raised it.
 ///
 /// # Example
 /// ```
 /// use steer_apps::StudyError;
 /// let e = StudyError::Config("N must be at least 2".into());
 /// assert!(e.to_string().contains("N must"));
+/// // a part that failed keeps its cause's type
+/// let io = std::io::Error::new(std::io::ErrorKind::ConnectionRefused, "no tracker");
+/// let e = StudyError::failed("rig", io);
+/// assert_eq!(e.to_string(), "rig: no tracker");
+/// let StudyError::Failed { part, source } = &e else { unreachable!() };
+/// assert_eq!((part.as_str(), source.downcast_ref::<std::io::Error>().map(|e| e.kind())),
+///     ("rig", Some(std::io::ErrorKind::ConnectionRefused)));
 /// ```
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum StudyError {
-    /// Invalid study configuration.
+    /// A setting of the study out of range or inconsistent with another; the message names it.
     #[error("invalid study configuration: {0}")]
     Config(String),
-    /// A data file that cannot be used: the message names the file, line and column.
-    #[error("{0}")]
-    Input(String),
+    /// A data file that cannot be used: the file and, where known, the line and column.
+    #[error(transparent)]
+    Input(#[from] InputError),
+    /// A part of the study failed (`part`: "rig", "closed loop", "truth at t = 1.20 s", …).
+    /// `source` is the error of the crate that raised it (a `steer_runner::RunError`, a
+    /// `steer_igtl::IgtlError`, an `std::io::Error`, …), to inspect with `downcast_ref`.
+    #[error("{part}: {source}")]
+    Failed {
+        /// The part of the study that failed.
+        part: String,
+        /// Its cause.
+        source: Box<dyn std::error::Error + Send + Sync + 'static>,
+    },
     /// Truth simulation failed.
     #[error("truth simulation: {0}")]
     Integration(#[from] IntegrationError),
@@ -182,6 +200,63 @@ pub enum StudyError {
     RigRun(Box<rig::RigFailure>),
 }
 
+impl StudyError {
+    /// `part` of the study failed because of `source` (any error, or a message).
+    pub fn failed(
+        part: impl Into<String>,
+        source: impl Into<Box<dyn std::error::Error + Send + Sync + 'static>>,
+    ) -> Self {
+        Self::Failed {
+            part: part.into(),
+            source: source.into(),
+        }
+    }
+}
+
+/// A data file that cannot be used: which file, where in it, and why.
+///
+/// # Example
+/// ```
+/// let e = steer_apps::InputError::at("run.csv", 3, Some(2), "not a number");
+/// assert_eq!(e.to_string(), "run.csv:3:2: not a number");
+/// assert_eq!((e.line, e.column), (Some(3), Some(2)));
+/// assert_eq!(steer_apps::InputError::file("run.csv", "empty").to_string(), "run.csv: empty");
+/// ```
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{file}{}{}: {why}", .line.map(|l| format!(":{l}")).unwrap_or_default(), .column.map(|c| format!(":{c}")).unwrap_or_default())]
+pub struct InputError {
+    /// The file (or the name the caller gave the data).
+    pub file: String,
+    /// The line, from 1, when the problem has one.
+    pub line: Option<u64>,
+    /// The column, from 1, when the problem has one.
+    pub column: Option<usize>,
+    /// What is wrong.
+    pub why: String,
+}
+
+impl InputError {
+    /// A problem at `line` (and `column`, if any) of `file`.
+    pub fn at(file: &str, line: u64, column: Option<usize>, why: impl Into<String>) -> Self {
+        Self {
+            file: file.into(),
+            line: Some(line),
+            column,
+            why: why.into(),
+        }
+    }
+
+    /// A problem with the whole of `file`.
+    pub fn file(file: &str, why: impl Into<String>) -> Self {
+        Self {
+            file: file.into(),
+            line: None,
+            column: None,
+            why: why.into(),
+        }
+    }
+}
+
 /// A report as the binaries write it: its fields as JSON, checked finite except under `config`
 /// (a result that echoes its settings may hold a tolerance set to infinity, i.e. off).
 ///
@@ -199,5 +274,5 @@ pub enum StudyError {
 pub fn report_json<T: serde::Serialize>(report: &T) -> Result<serde_json::Value, StudyError> {
     steer_framework::finite::check_finite_except(report, &["config"])
         .map_err(|e| StudyError::NotFinite(e.to_string()))?;
-    serde_json::to_value(report).map_err(|e| StudyError::Config(format!("the report: {e}")))
+    serde_json::to_value(report).map_err(|e| StudyError::failed("the report", e))
 }

@@ -357,7 +357,7 @@ pub fn run_cartpole(config: &CartPoleConfig) -> Result<CartPoleReport, StudyErro
     let device = Shared::new(
         "cart-pole",
         SampledPlant::new(truth, s0, SVector::zeros(), config.dt)
-            .map_err(|e| StudyError::Config(e.to_string()))?,
+            .map_err(|e| StudyError::failed("cart-pole truth", e))?,
     );
     let mut app = CartPoleLoop {
         controller,
@@ -374,7 +374,7 @@ pub fn run_cartpole(config: &CartPoleConfig) -> Result<CartPoleReport, StudyErro
             .with_actuator::<_, 1>(device.clone())
     })
     .and_then(|mut r| r.run(&mut app, &mut |_: &LogEntry<'_, ()>| Ok(())))
-    .map_err(|e| StudyError::Config(format!("cart-pole loop: {e}")))?;
+    .map_err(|e| StudyError::failed("cart-pole loop", e))?;
     let CartPoleLoop {
         samples, elapsed, ..
     } = app;

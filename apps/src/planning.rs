@@ -210,7 +210,7 @@ pub fn run_plan_study(cfg: &PlanStudyConfig) -> Result<PlanStudyReport, StudyErr
                 *unreachable.entry(name.clone()).or_insert(0) += 1;
                 name
             }
-            Err(e) => return Err(StudyError::Config(format!("planner: {e}"))),
+            Err(e) => return Err(StudyError::failed("planner", e.to_string())),
         };
         insertions.push(PlannedInsertion {
             request,

@@ -16,7 +16,7 @@ use steer_observers::{
 };
 use steer_plants::{BicycleNeedle, FieldSensor, FullState, MagneticNeedle, PositionCameraXY};
 
-use super::{NeedleModelKind, StudyError};
+use super::{InputError, NeedleModelKind, StudyError};
 
 /// The pseudo-sensor that carries the controls in the CSV.
 pub const RECORDED_INPUT: &str = "input";
@@ -227,7 +227,7 @@ impl RecordedData {
     /// See [`RecordedData::read`].
     pub fn load(path: &Path, limits: &RecordedLimits) -> Result<Self, StudyError> {
         let file = std::fs::File::open(path)
-            .map_err(|e| StudyError::Input(format!("{}: {e}", path.display())))?;
+            .map_err(|e| InputError::file(&path.display().to_string(), e.to_string()))?;
         Self::read(file, &path.display().to_string(), limits)
     }
 
@@ -254,11 +254,12 @@ impl RecordedData {
         limits: &RecordedLimits,
     ) -> Result<Self, StudyError> {
         let at = |line: u64, column: usize, why: String| {
-            StudyError::Input(if column == 0 {
-                format!("{source}:{line}: {why}")
-            } else {
-                format!("{source}:{line}:{column}: {why}")
-            })
+            StudyError::Input(InputError::at(
+                source,
+                line,
+                (column != 0).then_some(column),
+                why,
+            ))
         };
         let mut bounded = Bounded {
             inner: reader,
@@ -445,16 +446,24 @@ impl RecordedData {
             }
         }
         if inputs.times().len() < 2 {
-            return Err(StudyError::Input(format!(
-                "{source}: {} input rows; at least 2 are needed (the controls from start to end)",
-                inputs.times().len()
-            )));
+            return Err(InputError::file(
+                source,
+                format!(
+                    "{} input rows; at least 2 are needed (the controls from start to end)",
+                    inputs.times().len()
+                ),
+            )
+            .into());
         }
         if log.records().len() < MIN_MEASUREMENT_ROWS {
-            return Err(StudyError::Input(format!(
-                "{source}: {} measurement rows; a fit needs at least {MIN_MEASUREMENT_ROWS} (it estimates the parameter, Q and R)",
-                log.records().len()
-            )));
+            return Err(InputError::file(
+                source,
+                format!(
+                    "{} measurement rows; a fit needs at least {MIN_MEASUREMENT_ROWS} (it estimates the parameter, Q and R)",
+                    log.records().len()
+                ),
+            )
+            .into());
         }
         Ok(Self {
             inputs,

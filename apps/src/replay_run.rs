@@ -58,33 +58,38 @@ pub fn run_track_replay(
     x0: SVector<f64, 6>,
     recording: &Recording,
 ) -> Result<ReplayReport, StudyError> {
-    let config = |e: &dyn std::fmt::Display| StudyError::Config(format!("replay: {e}"));
     let camera = recording
         .sensor::<6>(RECORDED_CAMERA)
-        .map_err(|e| config(&e))?;
+        .map_err(|e| StudyError::failed("replay", e))?;
     let (Some(period), Some(duration)) = (recording.control_period(), recording.duration()) else {
-        return Err(config(&"the recording holds fewer than two control steps"));
+        return Err(StudyError::failed(
+            "replay",
+            "the recording holds fewer than two control steps",
+        ));
     };
     // the recorded slots are sums of stamps: they give the period only to rounding
     if (period - cfg.control_period).abs() > 1e-6 {
-        return Err(config(&format!(
-            "the recording's control period is {period} s, the configuration's {} s",
-            cfg.control_period
-        )));
+        return Err(StudyError::failed(
+            "replay",
+            format!(
+                "the recording's control period is {period} s, the configuration's {} s",
+                cfg.control_period
+            ),
+        ));
     }
     let (model, prior) = estimator(cfg, x0)?;
     let mut law = lyapunov_law(cfg, path)?;
     let mut app = tracker(&model, prior, &mut law, path, cfg)?;
     let actuator = Shared::new("replay", ReplayActuator::<4>::new(recording));
     Runner::<4>::new(RunSettings::simulated(cfg.control_period, duration))
-        .map_err(|e| config(&e))?
+        .map_err(|e| StudyError::failed("replay", e))?
         .with_sensor(camera)
         .with_actuator::<_, 4>(actuator.clone())
         .run(&mut app, &mut |_: &LogEntry<'_, TrackStep>| Ok(()))
-        .map_err(|e| config(&e))?;
+        .map_err(|e| StudyError::failed("replay", e))?;
     let commands = actuator
         .with(|a| a.pairs().to_vec())
-        .ok_or_else(|| config(&"the replay actuator is still in use"))?;
+        .ok_or_else(|| StudyError::failed("replay", "the replay actuator is still in use"))?;
     Ok(compare(commands))
 }
 

@@ -50,9 +50,6 @@ crate::names::named_text!(NeedleModelKind);
 
 impl NeedleModelKind {
     /// Name of the model's parameter.
-    ///
-    /// # Example
-    /// See [`NeedleModelKind`].
     pub fn parameter_name(self) -> &'static str {
         match self {
             Self::Mnm => "kappa",

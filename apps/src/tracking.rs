@@ -81,9 +81,6 @@ crate::names::named_text!(TrackTrajectory);
 
 impl TrackTrajectory {
     /// Name.
-    ///
-    /// # Example
-    /// See [`TrackTrajectory`].
     pub fn name(self) -> &'static str {
         match self {
             Self::Cube => "cube",
@@ -107,7 +104,7 @@ impl TrackTrajectory {
     /// # Ok::<(), steer_apps::StudyError>(())
     /// ```
     pub fn path(self) -> Result<Box<dyn Path>, StudyError> {
-        let err = |e: steer_needle_steering::ControlError| StudyError::Config(e.to_string());
+        let err = |e: steer_needle_steering::ControlError| StudyError::failed("reference path", e);
         Ok(match self {
             // 100 mm edges, corners rounded at 40 mm ≥ 1/(κ·B_max) = 51 mm·(1/√2 per axis pair)
             Self::Cube => Box::new(rounded_cube(Vector3::zeros(), 0.12, 0.055).map_err(err)?),
@@ -241,9 +238,6 @@ pub struct TrackConfig {
 impl TrackConfig {
     /// Defaults for a scenario: no noise, no saturation, blended law, and the gains tuned in
     /// docs/decisions/0007 (ℓ = 30 mm, const_v = 5, const_B = 300).
-    ///
-    /// # Example
-    /// See [`TrackConfig`].
     pub fn new(trajectory: TrackTrajectory) -> Self {
         Self {
             trajectory,
@@ -578,11 +572,11 @@ pub(crate) fn run_track_with(
         cfg.camera_hz,
         cfg.seed,
     )
-    .map_err(|e| StudyError::Config(e.to_string()))?;
+    .map_err(|e| StudyError::failed("truth", e))?;
     if let Some(noise) = truth_noise(cfg) {
         device = device
             .with_process_noise(SMatrix::from_diagonal(&noise.q_per_second))
-            .map_err(|e| StudyError::Config(e.to_string()))?
+            .map_err(|e| StudyError::failed("truth", e))?
             .with_sensor_noise(noise.camera_std);
     }
     if cfg.saturate {
@@ -601,7 +595,7 @@ pub(crate) fn run_track_with(
 /// The path's feasibility, or the refusal when it breaks a limit and `allow_infeasible` is off.
 pub(crate) fn checked(cfg: &TrackConfig, path: &dyn Path) -> Result<Feasibility, StudyError> {
     let feasibility = check_path(path, &track_limits())
-        .map_err(|e| StudyError::Config(format!("feasibility check: {e}")))?;
+        .map_err(|e| StudyError::failed("feasibility check", e))?;
     if let Some(violation) = feasibility.violation()
         && !cfg.allow_infeasible
     {
@@ -711,7 +705,7 @@ pub(crate) fn lyapunov_law_within<'p>(
         ..LyapunovSettings::for_duration(duration)
     };
     let controller =
-        LyapunovController::new(settings).map_err(|e| StudyError::Config(e.to_string()))?;
+        LyapunovController::new(settings).map_err(|e| StudyError::failed("Lyapunov law", e))?;
     Ok(LyapunovTrack {
         controller,
         path,
@@ -788,7 +782,7 @@ pub(crate) fn close_loop<Dev: TrackedDevice>(
     let mut settings = RunSettings::simulated(cfg.control_period, duration);
     settings.safety.log_readings = record.is_some();
     let mut runner = Runner::<4>::new(settings)
-        .map_err(|e| StudyError::Config(e.to_string()))?
+        .map_err(|e| StudyError::failed("runner", e))?
         .with_sensor::<_, 6>(device.clone())
         .with_actuator::<_, 4>(device.clone());
     let summary = runner
@@ -818,7 +812,7 @@ pub(crate) fn close_loop<Dev: TrackedDevice>(
             }
             Ok(())
         })
-        .map_err(|e| StudyError::Config(format!("closed loop: {e}")))?;
+        .map_err(|e| StudyError::failed("closed loop", e))?;
     drop((runner, truth));
     let steps = summary.control_steps;
     let device = device

@@ -47,9 +47,6 @@ impl<const N: usize> TryFrom<GaussianFields<N>> for Gaussian<N> {
 }
 
 /// What [`make_symmetric_psd`] changed, so that a repair is never silent.
-///
-/// # Example
-/// See [`make_symmetric_psd`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct CovarianceRepair {
     /// Largest `|P − Pᵀ|` entry before symmetrization.
@@ -266,9 +263,6 @@ impl<const N: usize> Gaussian<N> {
     ///
     /// # Errors
     /// [`CovarianceError`] for a non-finite mean or an invalid covariance.
-    ///
-    /// # Example
-    /// See [`Gaussian`].
     pub fn new(mean: SVector<f64, N>, cov: SMatrix<f64, N, N>) -> Result<Self, CovarianceError> {
         check_finite(&mean, "mean")?;
         validate_covariance(&cov, "covariance")?;
@@ -296,9 +290,6 @@ impl<const N: usize> Gaussian<N> {
     }
 
     /// Standard deviations (square roots of the diagonal).
-    ///
-    /// # Example
-    /// See [`Gaussian`].
     pub fn std_dev(&self) -> SVector<f64, N> {
         self.cov.diagonal().map(|v| v.max(0.0).sqrt())
     }
@@ -307,9 +298,6 @@ impl<const N: usize> Gaussian<N> {
     ///
     /// # Errors
     /// [`CovarianceError::NotPositiveDefinite`] when the covariance is singular.
-    ///
-    /// # Example
-    /// See [`Gaussian`].
     pub fn log_pdf(&self, x: &SVector<f64, N>) -> Result<f64, CovarianceError> {
         let chol = self
             .cov

@@ -65,9 +65,6 @@ pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T, DataError> {
 ///
 /// # Errors
 /// [`DataError::Io`] naming the file.
-///
-/// # Example
-/// See [`load`].
 pub fn save<T: Serialize>(path: &Path, value: &T) -> Result<(), DataError> {
     // JSON would write NaN and infinities as null, which reads back as "absent"
     crate::finite::check_finite(value)

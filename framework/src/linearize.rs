@@ -317,9 +317,6 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NY: usize>
 ///
 /// # Errors
 /// Whatever the model or integrator returns ([`ModelError`]).
-///
-/// # Example
-/// See [`Linearization`].
 pub fn linearize<F, const NX: usize, const NU: usize, const NP: usize>(
     model: &F,
     x: &SVector<f64, NX>,
@@ -629,9 +626,6 @@ where
 ///
 /// The error measure per entry is `|AD − FD| / max(1, |AD|)` (absolute for small entries,
 /// relative for large ones).
-///
-/// # Example
-/// See [`check_jacobians`].
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct JacobianCheck {
     /// Largest scaled error over all entries.

@@ -28,9 +28,6 @@ pub struct SensorChannel {
 
 impl SensorChannel {
     /// A channel from a name and output signals.
-    ///
-    /// # Example
-    /// See [`SensorChannel`].
     pub fn new(name: &str, outputs: &[Signal]) -> Self {
         Self {
             name: name.to_string(),
@@ -39,9 +36,6 @@ impl SensorChannel {
     }
 
     /// Number of outputs.
-    ///
-    /// # Example
-    /// See [`SensorChannel`].
     pub fn dimension(&self) -> usize {
         self.outputs.len()
     }
@@ -167,9 +161,6 @@ impl MeasurementLog {
     }
 
     /// The sensors, in the order their indices refer to.
-    ///
-    /// # Example
-    /// See [`MeasurementLog::new`].
     pub fn channels(&self) -> &[SensorChannel] {
         &self.channels
     }
@@ -223,9 +214,6 @@ impl MeasurementLog {
     ///
     /// # Errors
     /// [`DataError::Invalid`] naming the sensor and the problem.
-    ///
-    /// # Example
-    /// See [`MeasurementLog`].
     pub fn push(&mut self, t: f64, sensor: usize, value: Vec<f64>) -> Result<(), DataError> {
         let channel = self.channels.get(sensor).ok_or_else(|| {
             DataError::Invalid(format!(
@@ -269,9 +257,6 @@ impl MeasurementLog {
     ///
     /// # Errors
     /// [`DataError::Invalid`] for an unknown sensor or when `NY` differs from its dimension.
-    ///
-    /// # Example
-    /// See [`MeasurementLog`].
     pub fn samples<const NY: usize>(
         &self,
         sensor: &str,
@@ -298,9 +283,6 @@ impl MeasurementLog {
     ///
     /// # Errors
     /// [`DataError::Io`] when writing fails.
-    ///
-    /// # Example
-    /// See [`MeasurementLog`].
     pub fn write_csv<W: Write>(&self, writer: W) -> Result<(), DataError> {
         self.write_csv_to(writer, Path::new("<memory>"))
     }
@@ -381,9 +363,6 @@ impl MeasurementLog {
     ///
     /// # Errors
     /// As [`MeasurementLog::read_csv`], naming the file.
-    ///
-    /// # Example
-    /// See [`MeasurementLog::save_csv`].
     pub fn load_csv(path: &Path) -> Result<Self, DataError> {
         Self::parse(&Table::read(csvio::open(path)?, path.to_path_buf())?)
     }

@@ -45,9 +45,6 @@ pub enum Outcome {
 }
 
 /// Why an iterative method stalled or diverged.
-///
-/// # Example
-/// See [`Outcome`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
@@ -95,9 +92,6 @@ impl Outcome {
     }
 
     /// A divergence.
-    ///
-    /// # Example
-    /// See [`Outcome`].
     pub fn diverged(
         reason: Reason,
         message: impl Into<String>,
@@ -127,17 +121,11 @@ impl Outcome {
     }
 
     /// Whether the stopping test was met.
-    ///
-    /// # Example
-    /// See [`Outcome`].
     pub fn is_converged(&self) -> bool {
         matches!(self, Self::Converged)
     }
 
     /// The reason of a stall or divergence.
-    ///
-    /// # Example
-    /// See [`Outcome`].
     pub fn reason(&self) -> Option<Reason> {
         match self {
             Self::Stalled { reason, .. } | Self::Diverged { reason, .. } => Some(*reason),

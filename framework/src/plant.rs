@@ -126,9 +126,6 @@ pub struct Discretized<P, I> {
 
 impl<P, I> Discretized<P, I> {
     /// Pairs a plant with an integrator.
-    ///
-    /// # Example
-    /// See [`Discretized`].
     pub const fn new(plant: P, integrator: I) -> Self {
         Self { plant, integrator }
     }
@@ -213,9 +210,6 @@ pub struct RandomWalk<const NX: usize, const NU: usize> {
 
 impl<const NX: usize, const NU: usize> RandomWalk<NX, NU> {
     /// A random walk with named states and (ignored) inputs.
-    ///
-    /// # Example
-    /// See [`RandomWalk`].
     pub fn new(states: [Signal; NX], inputs: [Signal; NU]) -> Self {
         Self { states, inputs }
     }

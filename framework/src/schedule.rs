@@ -83,25 +83,16 @@ impl<const NU: usize> InputSchedule<NU> {
     }
 
     /// The input held from each switching time, one per entry of [`InputSchedule::times`].
-    ///
-    /// # Example
-    /// See [`InputSchedule::times`].
     pub fn values(&self) -> &[SVector<f64, NU>] {
         &self.values
     }
 
     /// The number of switching times.
-    ///
-    /// # Example
-    /// See [`InputSchedule::times`].
     pub fn len(&self) -> usize {
         self.times.len()
     }
 
     /// Whether the schedule has no switching time yet.
-    ///
-    /// # Example
-    /// See [`InputSchedule::new`].
     pub fn is_empty(&self) -> bool {
         self.times.is_empty()
     }
@@ -110,9 +101,6 @@ impl<const NU: usize> InputSchedule<NU> {
     ///
     /// # Errors
     /// [`DataError::Invalid`] when `t` does not increase or a value is not finite.
-    ///
-    /// # Example
-    /// See [`InputSchedule`].
     pub fn push(&mut self, t: f64, u: SVector<f64, NU>) -> Result<(), DataError> {
         check_next_sample(("input", "component"), &self.times, t, &u)?;
         self.times.push(t);
@@ -152,9 +140,6 @@ impl<const NU: usize> InputSchedule<NU> {
     ///
     /// # Errors
     /// As [`InputSchedule::index_at`].
-    ///
-    /// # Example
-    /// See [`InputSchedule`].
     pub fn at(&self, t: f64) -> Result<SVector<f64, NU>, DataError> {
         let k = self.index_at(t)?;
         // `push` keeps one value per time; `get` keeps even a broken invariant an error
@@ -198,9 +183,6 @@ impl<const NU: usize> InputSchedule<NU> {
     ///
     /// # Errors
     /// [`DataError::Parse`] with line and column.
-    ///
-    /// # Example
-    /// See [`InputSchedule::write_csv`].
     pub fn read_csv<R: Read>(reader: R, names: &[Signal; NU]) -> Result<Self, DataError> {
         let table = Table::read(reader, csvio::source_name(None))?;
         let mut out = Self::new();

@@ -138,9 +138,6 @@ impl<const NX: usize> Trajectory<NX> {
     }
 
     /// Whether there are no samples.
-    ///
-    /// # Example
-    /// See [`Trajectory::new`].
     pub fn is_empty(&self) -> bool {
         self.times.is_empty()
     }
@@ -149,9 +146,6 @@ impl<const NX: usize> Trajectory<NX> {
     ///
     /// # Errors
     /// [`DataError::Io`] when writing fails.
-    ///
-    /// # Example
-    /// See [`Trajectory`].
     pub fn write_csv<W: Write>(&self, writer: W, names: &[Signal; NX]) -> Result<(), DataError> {
         self.write_csv_to(writer, names, Path::new("<memory>"))
     }
@@ -207,9 +201,6 @@ impl<const NX: usize> Trajectory<NX> {
     ///
     /// # Errors
     /// As [`Trajectory::read_csv`], naming the file.
-    ///
-    /// # Example
-    /// See [`Trajectory::save_csv`].
     pub fn load_csv(path: &Path, names: &[Signal; NX]) -> Result<Self, DataError> {
         Self::parse(Table::read(csvio::open(path)?, path.to_path_buf())?, names)
     }

@@ -60,9 +60,6 @@ where
     F: DiscretePlant<NX, NU, NP>,
 {
     /// Wraps a transition (`NA` must equal `NX + NP`, checked at compile time).
-    ///
-    /// # Example
-    /// See [`Augmented`].
     pub fn new(inner: &'a F) -> Self {
         let () = SizeCheck::<NX, NP, NA>::OK;
         Self { inner }

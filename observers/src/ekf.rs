@@ -39,9 +39,6 @@ impl EkfSettings {
     ///
     /// # Errors
     /// When `threshold` is not finite and positive.
-    ///
-    /// # Example
-    /// See [`EkfSettings`].
     pub fn with_nis_gate(mut self, threshold: f64) -> Result<Self, EstimationError> {
         if !(threshold.is_finite() && threshold > 0.0) {
             return Err(EstimationError::Settings {
@@ -112,9 +109,6 @@ impl EkfSettings {
     ///
     /// # Errors
     /// When `h` is not finite and positive.
-    ///
-    /// # Example
-    /// See [`EkfSettings`].
     pub fn with_max_step(mut self, h: f64) -> Result<Self, EstimationError> {
         if !(h.is_finite() && h > 0.0) {
             return Err(EstimationError::Settings {
@@ -165,9 +159,6 @@ where
     /// # Errors
     /// Invalid settings, a non-finite `t0`, or a prior that is not finite and positive
     /// semidefinite.
-    ///
-    /// # Example
-    /// See [`Ekf`].
     pub fn new(
         model: &'m StateSpaceModel<F, NX, NU, NP>,
         prior: Gaussian<NX>,

@@ -53,9 +53,6 @@ pub enum Structure {
 
 impl Structure {
     /// Projects an unstructured estimate onto the structure (`previous` is returned for `Fixed`).
-    ///
-    /// # Example
-    /// See [`Structure`].
     pub fn apply(&self, estimate: &DMatrix<f64>, previous: &DMatrix<f64>) -> DMatrix<f64> {
         let n = estimate.nrows();
         match self {
@@ -114,9 +111,6 @@ pub struct EmVariables {
 
 impl EmVariables {
     /// Every quantity: `Q`, every `R_j`, the parameters, the initial mean and covariance.
-    ///
-    /// # Example
-    /// See [`EmVariables`].
     pub fn all() -> Self {
         Self {
             process_noise: true,
@@ -147,9 +141,6 @@ impl EmVariables {
 
     /// pykalman's default `em_vars`: `Q`, `R`, the initial mean and the initial covariance (no
     /// parameters; pykalman's models have none).
-    ///
-    /// # Example
-    /// See [`EmVariables`].
     pub fn pykalman() -> Self {
         Self {
             parameters: false,

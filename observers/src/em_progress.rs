@@ -26,17 +26,11 @@ pub struct EmProgress(Option<Arc<Hook>>);
 
 impl EmProgress {
     /// A hook called after every EM iteration with its number (from 1) and record.
-    ///
-    /// # Example
-    /// See [`EmProgress`].
     pub fn new(hook: impl Fn(usize, &EmIteration) + Send + Sync + 'static) -> Self {
         Self(Some(Arc::new(hook)))
     }
 
     /// Whether a hook is set.
-    ///
-    /// # Example
-    /// See [`EmProgress`].
     #[must_use]
     pub fn is_set(&self) -> bool {
         self.0.is_some()

@@ -96,9 +96,6 @@ impl TimeGrid {
     /// # Errors
     /// [`EstimationError::Data`]/[`EstimationError::Settings`] for a measurement before `t0`, a
     /// sensor the model does not have, a size mismatch, or an invalid `max_step`.
-    ///
-    /// # Example
-    /// See [`TimeGrid`].
     pub fn build<F, const NX: usize, const NU: usize, const NP: usize>(
         model: &StateSpaceModel<F, NX, NU, NP>,
         inputs: &InputSchedule<NU>,

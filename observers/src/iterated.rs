@@ -20,9 +20,6 @@ use crate::{
 ///
 /// # Errors
 /// As [`crate::filter`] and [`smooth`].
-///
-/// # Example
-/// See [`smooth_gauss_newton`].
 pub fn smooth_data<F, const NX: usize, const NU: usize, const NP: usize>(
     model: &StateSpaceModel<F, NX, NU, NP>,
     prior: &Gaussian<NX>,

@@ -188,9 +188,6 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
     /// # Errors
     /// [`EstimationError::Covariance`] for a `Q` or `R` that is not symmetric positive
     /// semidefinite, [`EstimationError::Settings`] for non-finite matrices.
-    ///
-    /// # Example
-    /// See [`LinearGaussian`].
     pub fn new(
         transition: SMatrix<f64, NX, NX>,
         observation: SMatrix<f64, NY, NX>,
@@ -330,9 +327,6 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
     ///
     /// # Errors
     /// Invalid data (non-finite values, too few inputs) or a failed update.
-    ///
-    /// # Example
-    /// See [`LinearGaussian`].
     pub fn filter(
         &self,
         observations: &[Option<SVector<f64, NY>>],
@@ -348,9 +342,6 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
     ///
     /// # Errors
     /// As [`LinearGaussian::filter`].
-    ///
-    /// # Example
-    /// See [`LinearGaussian`].
     pub fn smooth(
         &self,
         observations: &[Option<SVector<f64, NY>>],
@@ -364,9 +355,6 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
     ///
     /// # Errors
     /// As [`LinearGaussian::filter`].
-    ///
-    /// # Example
-    /// See [`LinearGaussian`].
     pub fn log_likelihood(
         &self,
         observations: &[Option<SVector<f64, NY>>],
@@ -383,9 +371,6 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
     /// # Errors
     /// Invalid data or settings; failures during the iterations end the fit with a diverged
     /// [`Outcome`] instead.
-    ///
-    /// # Example
-    /// See [`LinearGaussian`].
     pub fn em(
         &self,
         observations: &[Option<SVector<f64, NY>>],

@@ -28,9 +28,6 @@ pub enum ProcessNoise<const NX: usize> {
 
 impl<const NX: usize> ProcessNoise<NX> {
     /// The covariance of one step of length `dt`.
-    ///
-    /// # Example
-    /// See [`ProcessNoise`].
     pub fn discrete(&self, dt: f64) -> SMatrix<f64, NX, NX> {
         match self {
             Self::PerSecond(q) => q * dt,
@@ -110,9 +107,6 @@ where
     ///
     /// # Errors
     /// [`EstimationError::Covariance`] for an invalid `Q` or non-finite parameters.
-    ///
-    /// # Example
-    /// See [`StateSpaceModel`].
     pub fn new(
         transition: F,
         params: SVector<f64, NP>,
@@ -138,9 +132,6 @@ where
     ///
     /// # Errors
     /// When `noise` is not NY × NY, not symmetric PSD, or the name is taken.
-    ///
-    /// # Example
-    /// See [`StateSpaceModel`].
     pub fn with_sensor(
         mut self,
         model: impl ObservationModel<NX, NU, NP> + 'static,
@@ -176,9 +167,6 @@ where
     ///
     /// # Errors
     /// [`EstimationError::Settings`] listing the known sensors.
-    ///
-    /// # Example
-    /// See [`StateSpaceModel`].
     pub fn sensor_index(&self, name: &str) -> Result<usize, EstimationError> {
         self.sensors
             .iter()

@@ -64,9 +64,6 @@ where
     ///
     /// # Errors
     /// As [`TimeGrid::build`]; a non-finite or indefinite prior.
-    ///
-    /// # Example
-    /// See [`EstimationProblem`].
     pub fn new(
         model: &'a StateSpaceModel<F, NX, NU, NP>,
         prior: Gaussian<NX>,
@@ -90,9 +87,6 @@ where
     ///
     /// # Errors
     /// A covariance that is not finite and positive semidefinite.
-    ///
-    /// # Example
-    /// See [`EstimationProblem`].
     pub fn with_parameter_prior(
         mut self,
         cov: SMatrix<f64, NP, NP>,
@@ -104,9 +98,6 @@ where
     }
 
     /// The model.
-    ///
-    /// # Example
-    /// See [`EstimationProblem`].
     pub fn model(&self) -> &StateSpaceModel<F, NX, NU, NP> {
         self.model
     }
@@ -115,9 +106,6 @@ where
     ///
     /// # Errors
     /// As [`crate::filter`].
-    ///
-    /// # Example
-    /// See [`EstimationProblem`]; `problem.filter(&EkfSettings::default())?`.
     pub fn filter(&self, settings: &EkfSettings) -> Result<FilterPass<NX>, EstimationError> {
         crate::filter(
             self.model,
@@ -157,9 +145,6 @@ where
     ///
     /// # Errors
     /// As [`crate::smooth_initial_condition`].
-    ///
-    /// # Example
-    /// See [`EstimationProblem`]; `problem.smooth_initial_condition(&EkfSettings::default(), &InitialConditionSettings::default())?`.
     pub fn smooth_initial_condition(
         &self,
         ekf: &EkfSettings,
@@ -264,9 +249,6 @@ augmented_sizes!(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16; [0, 1, 2
 /// # Errors
 /// Invalid settings. Failures during the iterations are not errors: they end the run with a
 /// diverged [`steer_framework::Outcome`] and the last good estimates (never NaN).
-///
-/// # Example
-/// See [`EstimationProblem`].
 pub fn identify<F, const NX: usize, const NU: usize, const NP: usize>(
     problem: &EstimationProblem<'_, F, NX, NU, NP>,
     settings: &EmSettings,

@@ -12,9 +12,6 @@ use crate::inference::{
 };
 
 /// The belief a correction updates in place.
-///
-/// # Example
-/// See [`ObservationModel::correct`].
 #[derive(Debug)]
 pub enum BeliefMut<'a, const NX: usize> {
     /// Mean and covariance (Joseph-form update).
@@ -98,9 +95,6 @@ impl<'a, const NX: usize> BeliefMut<'a, NX> {
 }
 
 /// How a sensor is linearized for a correction.
-///
-/// # Example
-/// See [`ObservationModel::correct`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum SensorLinearization<'a, const NX: usize> {
     /// At the current mean (the EKF): `ŷ = h(x̂)`, `H = ∂h/∂x` by AD.
@@ -113,9 +107,6 @@ pub enum SensorLinearization<'a, const NX: usize> {
 }
 
 /// One reading with what its model needs.
-///
-/// # Example
-/// See [`ObservationModel::correct`].
 #[derive(Debug, Clone, Copy)]
 pub struct Reading<'a, const NU: usize, const NP: usize> {
     /// The measured values.
@@ -355,9 +346,6 @@ where
 }
 
 /// A named [`Measurement`] with `NY` outputs.
-///
-/// # Example
-/// See [`ObservationModel`].
 #[derive(Debug, Clone)]
 pub struct SensorModel<M, const NY: usize> {
     name: String,
@@ -366,9 +354,6 @@ pub struct SensorModel<M, const NY: usize> {
 
 impl<M, const NY: usize> SensorModel<M, NY> {
     /// Names a measurement model.
-    ///
-    /// # Example
-    /// See [`ObservationModel`].
     pub fn new(name: &str, model: M) -> Self {
         Self {
             name: name.to_string(),

@@ -53,9 +53,6 @@ where
     ///
     /// # Errors
     /// As [`crate::Ekf::new`]; a process-noise covariance that is not positive semidefinite.
-    ///
-    /// # Example
-    /// See [`SquareRootEkf`].
     pub fn new(
         model: &'m StateSpaceModel<F, NX, NU, NP>,
         prior: Gaussian<NX>,

@@ -14,9 +14,6 @@ use crate::{
 
 /// An online unscented Kalman filter (scaled unscented transform or cubature rule, see
 /// [`SigmaRule`]); NIS gating and `max_step` as in [`EkfSettings`].
-///
-/// # Example
-/// See [`Filter`].
 #[derive(Debug)]
 pub struct Ukf<'m, F, const NX: usize, const NU: usize, const NP: usize> {
     model: &'m StateSpaceModel<F, NX, NU, NP>,
@@ -37,9 +34,6 @@ where
     ///
     /// # Errors
     /// As [`crate::Ekf::new`].
-    ///
-    /// # Example
-    /// See [`Filter`].
     pub fn new(
         model: &'m StateSpaceModel<F, NX, NU, NP>,
         prior: Gaussian<NX>,
@@ -81,9 +75,6 @@ where
     }
 
     /// The sigma rule.
-    ///
-    /// # Example
-    /// See [`Ukf::with_rule`].
     pub fn rule(&self) -> SigmaRule {
         self.rule
     }

@@ -188,9 +188,6 @@ impl Default for OpacityDepth {
 
 impl OpacityDepth {
     /// Inverts the calibration: depth `p_z` (m) for a grey value.
-    ///
-    /// # Example
-    /// See [`OpacityDepth`].
     pub fn depth_from_grey(&self, grey: f64) -> f64 {
         (grey - self.offset_grey) / self.gain_grey_per_m
     }

@@ -9,7 +9,7 @@ use steer_adapters::emns::{
     AllocationSettings, Calibration, CoilLimits, FieldFit, GradientRequest, allocate,
 };
 
-use crate::arrays::{array, matrix_out, vector};
+use crate::conversions::arrays::{array, matrix_out, vector};
 use crate::errors::{invalid, steer_error};
 
 /// An eMNS calibration (mag_manip's YAML format; positions in m, fields in T per A).
@@ -188,6 +188,6 @@ impl EmnsCalibration {
         out["in_workspace"] = self.calibration.in_workspace(&p).into();
         out["position_m"] = serde_json::json!([p.x, p.y, p.z]);
         out["asked_field_t"] = serde_json::json!([b.x, b.y, b.z]);
-        crate::json::to_python(py, &out)
+        crate::conversions::json::to_python(py, &out)
     }
 }

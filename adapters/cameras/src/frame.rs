@@ -30,9 +30,6 @@ impl GreyImage {
     ///
     /// # Errors
     /// [`CameraError::Frame`] when `data` does not hold `width × height` pixels.
-    ///
-    /// # Example
-    /// See [`GreyImage`].
     pub fn new(width: usize, height: usize, data: Vec<u8>) -> Result<Self, CameraError> {
         if width.checked_mul(height) != Some(data.len()) || width == 0 || height == 0 {
             return Err(CameraError::Frame {
@@ -48,9 +45,6 @@ impl GreyImage {
     }
 
     /// The pixel at column `x`, row `y` (0 outside the frame).
-    ///
-    /// # Example
-    /// See [`GreyImage`].
     pub fn at(&self, x: usize, y: usize) -> u8 {
         if x < self.width && y < self.height {
             self.data[y * self.width + x]
@@ -60,9 +54,6 @@ impl GreyImage {
     }
 
     /// Bilinear interpolation at `(x, y)` (pixel centres at integers; clamped at the border).
-    ///
-    /// # Example
-    /// See [`GreyImage`].
     pub fn bilinear(&self, x: f64, y: f64) -> f64 {
         let xm = (self.width - 1) as f64;
         let ym = (self.height - 1) as f64;

@@ -43,9 +43,6 @@ pub struct PinholeCamera {
 
 impl PinholeCamera {
     /// An undistorted camera with square pixels, the principal point at the image centre.
-    ///
-    /// # Example
-    /// See [`PinholeCamera`].
     pub fn ideal(
         focal_px: f64,
         width: u32,
@@ -77,9 +74,6 @@ impl PinholeCamera {
     }
 
     /// The pixel of a world point, or `None` behind the camera.
-    ///
-    /// # Example
-    /// See [`PinholeCamera`].
     pub fn project(&self, p: &Vector3<f64>) -> Option<Vector2<f64>> {
         let c = self.rotation * p + self.translation;
         if c.z.is_nan() || c.z <= 0.0 {

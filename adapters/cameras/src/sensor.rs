@@ -47,9 +47,6 @@ impl StereoTipSensor {
     /// # Errors
     /// [`CameraError::Frame`] for a non-positive rate or pixel noise, or frames whose size is
     /// not their camera's.
-    ///
-    /// # Example
-    /// See [`StereoTipSensor`].
     pub fn new(
         left: PinholeCamera,
         right: PinholeCamera,

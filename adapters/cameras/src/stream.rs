@@ -55,9 +55,6 @@ pub struct StereoStream {
 impl StereoStream {
     /// The pair with default detection and a pixel noise of 0.1 px (what the detector reaches
     /// at 5 grey levels of noise, docs/decisions/0015-camera-tracking.md).
-    ///
-    /// # Example
-    /// See [`StereoStream`].
     pub fn new(
         left: PinholeCamera,
         right: PinholeCamera,
@@ -80,9 +77,6 @@ impl StereoStream {
     /// # Errors
     /// [`IgtlError::Malformed`] for equal device names or a non-positive pixel noise; the
     /// connection's error when no attempt succeeds.
-    ///
-    /// # Example
-    /// See [`StereoStream`].
     pub fn connect(self, settings: LinkSettings) -> Result<IgtlSensor<3>, IgtlError> {
         if self.left_device == self.right_device
             || !(self.pixel_std.is_finite() && self.pixel_std > 0.0)

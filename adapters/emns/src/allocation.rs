@@ -39,9 +39,6 @@ impl GradientRequest {
     ///
     /// # Errors
     /// A message for anything else.
-    ///
-    /// # Example
-    /// See [`GradientRequest`].
     pub fn parse(text: &str) -> Result<Self, String> {
         match text {
             "free" => Ok(Self::Free),
@@ -87,9 +84,6 @@ pub struct CoilLimits {
 
 impl CoilLimits {
     /// The same current limit on `coils` coils, no power limit.
-    ///
-    /// # Example
-    /// See [`CoilLimits`].
     pub fn uniform(coils: usize, max_current_a: f64) -> Self {
         Self {
             max_current_a: vec![max_current_a; coils],
@@ -131,9 +125,6 @@ impl CoilLimits {
 }
 
 /// How an allocation ended.
-///
-/// # Example
-/// See [`allocate`].
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(tag = "status", rename_all = "snake_case")]
 pub enum AllocationStatus {
@@ -351,9 +342,6 @@ impl Allocation {
 }
 
 /// How the field enters the constrained problem.
-///
-/// # Example
-/// See [`allocate`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FieldFit {
@@ -367,9 +355,6 @@ pub enum FieldFit {
 }
 
 /// Settings of [`allocate`].
-///
-/// # Example
-/// See [`allocate`].
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AllocationSettings {
     /// The limits.

@@ -286,9 +286,6 @@ impl Calibration {
     /// [`CalibrationError`] with the key path for invalid YAML, a missing or malformed key, a
     /// non-finite number, a zero direction, a source without coefficients, a duplicated name or
     /// an inverted workspace.
-    ///
-    /// # Example
-    /// See [`Calibration`].
     pub fn from_yaml_str(text: &str, origin: &str) -> Result<Self, CalibrationError> {
         let r = Reader {
             file: origin,

@@ -63,9 +63,6 @@ pub struct CoilArray<D: CurrentDriver> {
 
 impl<D: CurrentDriver> CoilArray<D> {
     /// The array of `calibration` behind `driver`.
-    ///
-    /// # Example
-    /// See [`CoilArray`].
     pub fn new(
         calibration: Calibration,
         driver: D,
@@ -87,9 +84,6 @@ impl<D: CurrentDriver> CoilArray<D> {
     }
 
     /// Where the next field command is allocated: the estimated tip, m.
-    ///
-    /// # Example
-    /// See [`CoilArray`].
     pub fn set_tip(&mut self, p: Vector3<f64>) {
         self.tip = p;
     }
@@ -103,9 +97,6 @@ impl<D: CurrentDriver> CoilArray<D> {
     }
 
     /// The driver.
-    ///
-    /// # Example
-    /// See [`CoilArray`].
     pub fn driver(&self) -> &D {
         &self.driver
     }

@@ -33,9 +33,6 @@ pub enum DriverError {
 }
 
 /// What a rig's current amplifiers do for steer.
-///
-/// # Example
-/// See [`SimulatedDriver`].
 pub trait CurrentDriver {
     /// Number of coils.
     fn coils(&self) -> usize;
@@ -106,9 +103,6 @@ impl Default for CoilModel {
 
 impl CoilModel {
     /// `L/R`, s.
-    ///
-    /// # Example
-    /// See [`CoilModel`].
     pub fn time_constant_s(&self) -> f64 {
         self.inductance_h / self.resistance_ohm
     }
@@ -146,9 +140,6 @@ pub struct SimulatedDriver {
 
 impl SimulatedDriver {
     /// Coils at ambient temperature, no current, disabled; a safe stop takes `stop_time_s`.
-    ///
-    /// # Example
-    /// See [`SimulatedDriver`].
     pub fn new(coils: Vec<CoilModel>, stop_time_s: f64) -> Self {
         let n = coils.len();
         Self {
@@ -174,9 +165,6 @@ impl SimulatedDriver {
     }
 
     /// Whether the amplifiers are on.
-    ///
-    /// # Example
-    /// See [`SimulatedDriver::advance`].
     pub fn is_enabled(&self) -> bool {
         self.enabled
     }

@@ -103,17 +103,11 @@ pub struct FieldAt {
 
 impl FieldAt {
     /// The force on a dipole of moment `m` (A·m²): `(m·∇)B = G m`, N.
-    ///
-    /// # Example
-    /// See [`Calibration::field_and_gradient`].
     pub fn force(&self, m: &Vector3<f64>) -> Vector3<f64> {
         self.gradient * m
     }
 
     /// The torque on a dipole of moment `m`: `m × B`, N·m.
-    ///
-    /// # Example
-    /// See [`Calibration::field_and_gradient`].
     pub fn torque(&self, m: &Vector3<f64>) -> Vector3<f64> {
         m.cross(&self.field)
     }
@@ -178,9 +172,6 @@ impl Calibration {
     ///
     /// # Errors
     /// As [`Self::field_and_gradient`].
-    ///
-    /// # Example
-    /// See [`Self::field_and_gradient`].
     pub fn field(
         &self,
         currents: &[f64],

@@ -123,9 +123,6 @@ impl<const NU: usize> IgtlActuator<NU> {
     ///
     /// # Errors
     /// The connection's error when no attempt succeeds.
-    ///
-    /// # Example
-    /// See [`IgtlActuator`].
     pub fn connect(settings: LinkSettings) -> Result<Self, IgtlError> {
         let conn = connect(settings.address, &settings.backoff)?;
         let counts = Arc::new(ReplyCounts::default());

@@ -39,9 +39,6 @@ pub enum Extract {
 
 impl Extract {
     /// Values per reading.
-    ///
-    /// # Example
-    /// See [`Extract`].
     pub fn dimension(self) -> usize {
         match self {
             Self::Position => 3,
@@ -103,9 +100,6 @@ pub struct LinkSettings {
 impl LinkSettings {
     /// Defaults: back-off 50 ms … 2 s over 10 tries, time origin 0, timeout 100 ms, STOP
     /// delivered within 5 s.
-    ///
-    /// # Example
-    /// See [`LinkSettings`].
     pub fn new(address: SocketAddr, device: &str) -> Self {
         Self {
             address,
@@ -120,9 +114,6 @@ impl LinkSettings {
 }
 
 /// What an [`IgtlSensor`]'s receiver saw besides readings.
-///
-/// # Example
-/// See [`IgtlSensor`].
 #[derive(Debug, Default)]
 pub struct LinkCounts {
     /// Frames refused (over the limit, bad CRC, bad layout) with the link kept.
@@ -141,9 +132,6 @@ pub const READING_QUEUE: usize = 4096;
 type Reading = Stamped<Vec<f64>>;
 
 /// What an [`IgtlSensor`]'s converter makes of one message.
-///
-/// # Example
-/// See [`IgtlSensor::connect_with`].
 #[derive(Debug, Clone, PartialEq)]
 pub enum Convert {
     /// A reading (SI values).
@@ -192,9 +180,6 @@ impl<const NY: usize> IgtlSensor<NY> {
     /// # Errors
     /// [`IgtlError::Malformed`] when `extract` does not give `NY` values; the connection's
     /// error when no attempt succeeds.
-    ///
-    /// # Example
-    /// See [`IgtlSensor`].
     pub fn connect(settings: LinkSettings, extract: Extract) -> Result<Self, IgtlError> {
         if extract.dimension() != NY {
             return Err(IgtlError::Malformed {
@@ -321,9 +306,6 @@ impl<const NY: usize> IgtlSensor<NY> {
     }
 
     /// What the receiver refused, ignored and how often it reconnected.
-    ///
-    /// # Example
-    /// See [`IgtlSensor`].
     pub fn counts(&self) -> &LinkCounts {
         &self.counts
     }
@@ -435,9 +417,6 @@ impl SlicerStream {
     ///
     /// # Errors
     /// The connection's error.
-    ///
-    /// # Example
-    /// See [`SlicerStream`].
     pub fn connect(address: SocketAddr) -> Result<Self, IgtlError> {
         Ok(Self {
             conn: connect(address, &Backoff::default())?,
@@ -449,9 +428,6 @@ impl SlicerStream {
     ///
     /// # Errors
     /// [`IgtlError`] from the link.
-    ///
-    /// # Example
-    /// See [`SlicerStream`].
     pub fn tip(&mut self, t: f64, p: [f64; 3], h: [f64; 3]) -> Result<(), IgtlError> {
         let pose = Transform::from_position_axis(p.map(|v| v * MM_PER_M), h);
         self.conn.send(
@@ -465,9 +441,6 @@ impl SlicerStream {
     ///
     /// # Errors
     /// [`IgtlError`] from the link.
-    ///
-    /// # Example
-    /// See [`SlicerStream`].
     pub fn target(&mut self, t: f64, p: [f64; 3]) -> Result<(), IgtlError> {
         let point = point("target", "Target", [255, 64, 0, 255], p);
         self.conn.send(

@@ -163,9 +163,6 @@ impl IgtlConnection {
     ///
     /// # Errors
     /// As [`Message::encode`] and [`write_frame`].
-    ///
-    /// # Example
-    /// See [`IgtlServer`].
     pub fn send(
         &mut self,
         device: &str,
@@ -229,9 +226,6 @@ impl IgtlConnection {
     /// [`IgtlError::Crc`], [`IgtlError::Malformed`] and a skipped [`IgtlError::TooLarge`] leave
     /// the connection usable; a `TooLarge` over 16 × the limit shuts it down;
     /// [`IgtlError::Closed`] and [`IgtlError::Io`] (a timeout among them) come from the socket.
-    ///
-    /// # Example
-    /// See [`IgtlServer`].
     pub fn receive(&mut self) -> Result<Received, IgtlError> {
         let deadline = self.read_timeout.map(|d| Instant::now() + d);
         self.receive_frame(deadline)
@@ -318,9 +312,6 @@ impl IgtlConnection {
     ///
     /// # Errors
     /// [`IgtlError::Io`] when the socket is gone.
-    ///
-    /// # Example
-    /// See [`IgtlServer`].
     pub fn peer(&self) -> Result<SocketAddr, IgtlError> {
         Ok(self.stream.peer_addr()?)
     }
@@ -355,9 +346,6 @@ impl IgtlServer {
     ///
     /// # Errors
     /// [`IgtlError::Io`] when the address is taken or invalid.
-    ///
-    /// # Example
-    /// See [`IgtlServer`].
     pub fn bind(address: impl ToSocketAddrs) -> Result<Self, IgtlError> {
         Ok(Self {
             listener: TcpListener::bind(address)?,
@@ -369,9 +357,6 @@ impl IgtlServer {
     ///
     /// # Errors
     /// [`IgtlError::Io`].
-    ///
-    /// # Example
-    /// See [`IgtlServer`].
     pub fn local_addr(&self) -> Result<SocketAddr, IgtlError> {
         Ok(self.listener.local_addr()?)
     }
@@ -397,9 +382,6 @@ impl IgtlServer {
     ///
     /// # Errors
     /// [`IgtlError::Io`].
-    ///
-    /// # Example
-    /// See [`IgtlServer`].
     pub fn accept(&self) -> Result<IgtlConnection, IgtlError> {
         let (stream, _) = self.listener.accept()?;
         stream.set_nonblocking(false)?;
@@ -439,9 +421,6 @@ impl Default for Backoff {
 ///
 /// # Errors
 /// The last [`IgtlError::Io`] once every attempt failed.
-///
-/// # Example
-/// See [`IgtlServer`].
 pub fn connect(
     address: impl ToSocketAddrs,
     backoff: &Backoff,

@@ -92,17 +92,11 @@ impl PartialEq for LockStepSync {
 
 impl LockStepSync {
     /// No sensors yet: each sensor connected with it (`LinkSettings::lock_step`) registers.
-    ///
-    /// # Example
-    /// See [`LockStepSync`].
     pub fn new() -> Self {
         Self::default()
     }
 
     /// Sensors registered.
-    ///
-    /// # Example
-    /// See [`LockStepSync`].
     pub fn sensors(&self) -> usize {
         self.marks.0.lock().map_or(0, |m| m.len())
     }

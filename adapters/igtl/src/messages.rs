@@ -20,9 +20,6 @@ pub struct Transform {
 
 impl Transform {
     /// From a rotation (rows) and a translation.
-    ///
-    /// # Example
-    /// See [`Transform`].
     pub fn from_rotation_translation(rotation: [[f64; 3]; 3], translation: [f64; 3]) -> Self {
         let mut values = [0f32; 12];
         for col in 0..3 {
@@ -47,9 +44,6 @@ impl Transform {
     }
 
     /// The translation.
-    ///
-    /// # Example
-    /// See [`Transform`].
     pub fn translation(&self) -> [f64; 3] {
         [
             f64::from(self.values[9]),
@@ -133,9 +127,6 @@ pub struct Status {
 
 impl Status {
     /// Code 1 (OK) with a message.
-    ///
-    /// # Example
-    /// See [`Status`].
     pub fn ok(message: &str) -> Self {
         Self {
             code: 1,
@@ -204,9 +195,6 @@ pub struct Image {
 
 impl Image {
     /// A `width × height` 8-bit grey frame (unit spacing, LPS), row by row.
-    ///
-    /// # Example
-    /// See [`Image`].
     pub fn grey8(width: u16, height: u16, data: Vec<u8>) -> Self {
         Self {
             components: 1,
@@ -324,9 +312,6 @@ impl Message {
     /// # Errors
     /// [`IgtlError::Malformed`] for a text over its field, a string over 65 535 bytes, more than
     /// 255 sensor values, or image data of the wrong size.
-    ///
-    /// # Example
-    /// See [`Message`].
     pub fn encode(&self) -> Result<Vec<u8>, IgtlError> {
         let mut out = Vec::new();
         let result = match self {
@@ -420,9 +405,6 @@ impl Message {
     ///
     /// # Errors
     /// [`IgtlError::Malformed`] when the content's size or fields break the type's layout.
-    ///
-    /// # Example
-    /// See [`Message`].
     pub fn decode(kind: &str, device: &str, c: &[u8]) -> Result<Self, IgtlError> {
         let bad = |why: String| IgtlError::Malformed {
             kind: kind.into(),

@@ -35,9 +35,6 @@ pub struct Timestamp {
 impl Timestamp {
     /// From seconds (clamped to the field's range: negative and NaN times give 0; the stamp
     /// carries no time zone or epoch).
-    ///
-    /// # Example
-    /// See [`Timestamp`].
     pub fn from_seconds(t: f64) -> Self {
         if !(t.is_finite() && t > 0.0) {
             return Self::default();
@@ -62,9 +59,6 @@ impl Timestamp {
     }
 
     /// Seconds, with the fraction read to the nanosecond as the reference library does.
-    ///
-    /// # Example
-    /// See [`Timestamp`].
     pub fn to_seconds(self) -> f64 {
         f64::from(self.seconds) + f64::from(fraction_to_nanos(self.fraction)) * 1e-9
     }
@@ -332,9 +326,6 @@ fn split_extended(body: &[u8]) -> Result<(Vec<u8>, Metadata), String> {
 /// # Errors
 /// [`IgtlError::Malformed`] for a type name over 12 or a device name over 20 bytes;
 /// [`IgtlError::Io`].
-///
-/// # Example
-/// See [`read_frame`].
 pub fn write_frame<W: Write>(
     w: &mut W,
     kind: &str,

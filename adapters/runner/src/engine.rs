@@ -90,9 +90,6 @@ pub struct SensorCounts {
 
 impl SensorCounts {
     /// All rejected readings.
-    ///
-    /// # Example
-    /// See [`SensorCounts`].
     pub fn rejected(&self) -> usize {
         self.non_finite
             + self.not_advancing
@@ -300,9 +297,6 @@ impl<'a, const NU: usize> Runner<'a, NU> {
     ///
     /// # Errors
     /// [`RunError::Settings`] for a non-positive period, duration, timeout or poll interval.
-    ///
-    /// # Example
-    /// See [`Runner`].
     pub fn new(settings: RunSettings) -> Result<Self, RunError> {
         settings.validate().map_err(RunError::Settings)?;
         Ok(Self {
@@ -355,9 +349,6 @@ impl<'a, const NU: usize> Runner<'a, NU> {
 
     /// Adds a sensor; its readings reach [`ClosedLoop::measure`] with its index (the order of
     /// adding, from 0).
-    ///
-    /// # Example
-    /// See [`Runner`].
     #[must_use]
     pub fn with_sensor<S: Sensor<NY> + 'a, const NY: usize>(self, sensor: S) -> Self {
         self.add_sensor(sensor, false, None)
@@ -478,9 +469,6 @@ impl<'a, const NU: usize> Runner<'a, NU> {
     }
 
     /// Adds an actuator; it receives the next `K` components of the controller's command.
-    ///
-    /// # Example
-    /// See [`Runner`].
     #[must_use]
     pub fn with_actuator<A: Actuator<K> + 'a, const K: usize>(mut self, actuator: A) -> Self {
         self.actuators
@@ -494,9 +482,6 @@ impl<'a, const NU: usize> Runner<'a, NU> {
     ///
     /// # Errors
     /// [`RunError`] naming the stage, the device or sensor, and the time.
-    ///
-    /// # Example
-    /// See [`Runner`].
     pub fn run<L: ClosedLoop<NU>>(
         &mut self,
         app: &mut L,

@@ -113,9 +113,6 @@ impl<S: Sensor<NY>, const NY: usize> FaultySensor<S, NY> {
     ///
     /// # Errors
     /// [`IoError::Device`] for probabilities outside [0, 1] or negative or non-finite times.
-    ///
-    /// # Example
-    /// See [`FaultySensor`].
     pub fn new(inner: S, faults: SensorFaults, seed: u64) -> Result<Self, IoError> {
         faults.validate().map_err(|message| IoError::Device {
             device: inner.name().to_string(),
@@ -297,9 +294,6 @@ pub struct FaultyActuator<A> {
 
 impl<A> FaultyActuator<A> {
     /// Wraps `inner`.
-    ///
-    /// # Example
-    /// See [`FaultyActuator`].
     pub fn new(inner: A, faults: ActuatorFaults) -> Self {
         Self {
             inner,

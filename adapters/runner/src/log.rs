@@ -163,17 +163,11 @@ pub struct JsonLinesLog<W: Write> {
 
 impl<W: Write> JsonLinesLog<W> {
     /// Writes to `out` (wrap a file in a `BufWriter`: the log flushes at every step).
-    ///
-    /// # Example
-    /// See [`JsonLinesLog`].
     pub fn new(out: W) -> Self {
         Self { out }
     }
 
     /// The writer back.
-    ///
-    /// # Example
-    /// See [`JsonLinesLog`].
     pub fn into_inner(self) -> W {
         self.out
     }

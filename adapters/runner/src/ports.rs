@@ -109,9 +109,6 @@ impl<D> Clone for Shared<D> {
 
 impl<D> Shared<D> {
     /// Shares `device` under `name` (the name in logs and errors).
-    ///
-    /// # Example
-    /// See [`Shared`].
     pub fn new(name: &str, device: D) -> Self {
         Self {
             name: name.into(),
@@ -121,9 +118,6 @@ impl<D> Shared<D> {
 
     /// Reads the device; `None` while a port is using it (never while the runner is between
     /// calls).
-    ///
-    /// # Example
-    /// See [`Shared`].
     pub fn with<R>(&self, f: impl FnOnce(&D) -> R) -> Option<R> {
         self.device.try_borrow().ok().map(|d| f(&d))
     }

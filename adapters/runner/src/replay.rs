@@ -155,9 +155,6 @@ impl Recording {
     ///
     /// # Errors
     /// [`ReplayError::Line`] for a line that is not JSON or an entry without its fields.
-    ///
-    /// # Example
-    /// See [`Recording`].
     pub fn parse(text: &str, source: &str) -> Result<Self, ReplayError> {
         let mut readings = Vec::new();
         let mut steps = Vec::new();
@@ -200,17 +197,11 @@ impl Recording {
     }
 
     /// The recorded control steps.
-    ///
-    /// # Example
-    /// See [`Recording`].
     pub fn steps(&self) -> &[RecordedStep] {
         &self.steps
     }
 
     /// The control period: the time between the first two steps.
-    ///
-    /// # Example
-    /// See [`Recording`].
     pub fn control_period(&self) -> Option<f64> {
         match self.steps.as_slice() {
             [a, b, ..] => Some(b.t - a.t),
@@ -230,9 +221,6 @@ impl Recording {
     ///
     /// # Errors
     /// [`ReplayError::Sensor`] when the log has no reading of it or one of another size.
-    ///
-    /// # Example
-    /// See [`Recording`].
     pub fn sensor<const NY: usize>(&self, sensor: &str) -> Result<ReplaySensor<NY>, ReplayError> {
         let mut readings = Vec::new();
         for r in self.readings.iter().filter(|r| r.sensor == sensor) {
@@ -356,9 +344,6 @@ pub struct ReplayActuator<const NU: usize> {
 
 impl<const NU: usize> ReplayActuator<NU> {
     /// An actuator for `recording`'s steps.
-    ///
-    /// # Example
-    /// See [`ReplayActuator`].
     pub fn new(recording: &Recording) -> Self {
         Self {
             recorded: recording.steps.clone(),
@@ -368,9 +353,6 @@ impl<const NU: usize> ReplayActuator<NU> {
     }
 
     /// Every command so far, with its recorded counterpart.
-    ///
-    /// # Example
-    /// See [`ReplayActuator`].
     pub fn pairs(&self) -> &[CommandPair] {
         &self.pairs
     }

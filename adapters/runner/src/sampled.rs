@@ -40,9 +40,6 @@ where
     ///
     /// # Errors
     /// [`IoError::Device`] for a non-positive period or a non-finite state.
-    ///
-    /// # Example
-    /// See [`SampledPlant`].
     pub fn new(
         plant: P,
         state: SVector<f64, NX>,

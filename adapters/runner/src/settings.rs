@@ -144,9 +144,6 @@ impl Bounds {
     ///
     /// # Errors
     /// [`crate::RunError::Settings`] for lengths that differ, a NaN, or `lo > hi`.
-    ///
-    /// # Example
-    /// See [`Bounds`].
     pub fn new(lo: &[f64], hi: &[f64]) -> Result<Self, crate::RunError> {
         if lo.len() != hi.len()
             || lo
@@ -165,9 +162,6 @@ impl Bounds {
     }
 
     /// Whether every bounded component of `values` lies within its bounds.
-    ///
-    /// # Example
-    /// See [`Bounds`].
     pub fn contains(&self, values: &[f64]) -> bool {
         self.lo
             .iter()
@@ -200,9 +194,6 @@ pub struct RunSettings {
 
 impl RunSettings {
     /// Simulated time with the default safety settings.
-    ///
-    /// # Example
-    /// See [`RunSettings`].
     pub fn simulated(control_period: f64, duration: f64) -> Self {
         Self {
             control_period,

@@ -112,9 +112,6 @@ where
     ///
     /// # Errors
     /// [`IoError::Device`] for a non-positive rate or a non-finite state.
-    ///
-    /// # Example
-    /// See [`SimulatedPlant`].
     pub fn new(
         plant: P,
         sensor: M,
@@ -191,9 +188,6 @@ where
 
     /// Limits the commands: outside them a command is refused or saturated (and recorded),
     /// as `policy` says.
-    ///
-    /// # Example
-    /// See [`SimulatedPlant::saturations`].
     #[must_use]
     pub fn with_limits(mut self, limits: CommandLimits<NU>, policy: OutOfLimits) -> Self {
         self.limits = Some((limits, policy));

@@ -130,20 +130,22 @@ pub fn run_catheter_track_rig(
     config: &CatheterTrackConfig,
     rig: &RigFile,
 ) -> Result<CatheterRigReport, StudyError> {
-    let fail = |e: &dyn std::fmt::Display| StudyError::Config(format!("rig: {e}"));
     rig.require(RigPlant::Catheter)?;
     let address = rig.address()?;
     let sync = LockStepSync::new();
     let (tip, tip_source) = match (&rig.cameras, rig.camera_models()?) {
         (Some(c), Some((left, right))) => {
-            let cameras: std::net::SocketAddr = c.address.parse().map_err(|e| fail(&e))?;
+            let cameras: std::net::SocketAddr = c
+                .address
+                .parse()
+                .map_err(|e| StudyError::failed("rig", e))?;
             let stream = StereoStream {
                 pixel_std: c.pixel_std_px,
                 ..StereoStream::new(left, right, &c.left.device, &c.right.device)
             };
             let sensor = stream
                 .connect(rig.sensor_link(cameras, "stereo camera", true, &sync))
-                .map_err(|e| fail(&e))?;
+                .map_err(|e| StudyError::failed("rig", e))?;
             (sensor, "cameras")
         }
         _ => (
@@ -151,7 +153,7 @@ pub fn run_catheter_track_rig(
                 rig.sensor_link(address, &rig.tracker.device, true, &sync),
                 Extract::Position,
             )
-            .map_err(|e| fail(&e))?,
+            .map_err(|e| StudyError::failed("rig", e))?,
             "tracker",
         ),
     };
@@ -159,9 +161,9 @@ pub fn run_catheter_track_rig(
         rig.sensor_link(address, TRUE_TIP_DEVICE, false, &sync),
         Extract::Position,
     )
-    .map_err(|e| fail(&e))?;
+    .map_err(|e| StudyError::failed("rig", e))?;
     let field = IgtlActuator::<4>::connect(rig.link_to(address, &rig.field.device, false))
-        .map_err(|e| fail(&e))?
+        .map_err(|e| StudyError::failed("rig", e))?
         .holding_on_stop(1);
     let field_counts = field.counts_handle();
     let observer_model = catheter_observer_model(config)?;
@@ -179,7 +181,7 @@ pub fn run_catheter_track_rig(
         .simulation
         .lock_step
         .then(|| field.lock_step_clock(sync.clone()));
-    let runner = Runner::<4>::new(run).map_err(|e| fail(&e))?;
+    let runner = Runner::<4>::new(run).map_err(|e| StudyError::failed("rig", e))?;
     let mut runner = match rig.workspace(3)? {
         Some(bounds) => runner.with_sensor_within(tip, bounds),
         None => runner.with_sensor(tip),

@@ -9,7 +9,7 @@ use steer_cameras::PinholeCamera;
 use steer_emns::Calibration;
 
 use super::TRUE_TIP_DEVICE;
-use crate::StudyError;
+use crate::{InputError, StudyError};
 
 /// The link section of a rig file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -364,7 +364,7 @@ impl RigFile {
     pub fn load(path: &FsPath) -> Result<Self, StudyError> {
         let text =
             steer_framework::files::read_capped(path, steer_framework::files::CONFIG_FILE_LIMIT)
-                .map_err(|e| StudyError::Config(format!("{}: {e}", path.display())))?;
+                .map_err(|e| InputError::file(&path.display().to_string(), e.to_string()))?;
         let folder = path.parent().map(FsPath::to_path_buf).unwrap_or_default();
         Self::parse_in(&text, &path.display().to_string(), folder)
     }
@@ -374,9 +374,6 @@ impl RigFile {
     ///
     /// # Errors
     /// [`StudyError::Config`].
-    ///
-    /// # Example
-    /// See [`RigFile`].
     pub fn parse(text: &str, name: &str) -> Result<Self, StudyError> {
         Self::parse_in(text, name, PathBuf::new())
     }
@@ -641,7 +638,7 @@ impl RigFile {
         self.link
             .address
             .parse()
-            .map_err(|e| StudyError::Config(format!("link.address: {e}")))
+            .map_err(|e| StudyError::failed("link.address", e))
     }
 
     /// The workspace a tip reading must lie in (`[p]` or `[p; h]`, `dimension` values), if the
@@ -670,7 +667,7 @@ impl RigFile {
         hi.resize(dimension, f64::INFINITY);
         steer_runner::Bounds::new(&lo, &hi)
             .map(Some)
-            .map_err(|e| StudyError::Config(format!("safety: {e}")))
+            .map_err(|e| StudyError::failed("safety", e))
     }
 
     /// The plausibility gate on tip readings: the `[safety]` threshold (default the χ²
@@ -700,16 +697,12 @@ impl RigFile {
     ///
     /// # Errors
     /// [`StudyError::Config`] naming the calibration file.
-    ///
-    /// # Example
-    /// See [`RigFile::load`].
     pub fn emns_calibration(&self) -> Result<Option<Calibration>, StudyError> {
         self.emns
             .as_ref()
             .map(|e| {
                 let path = self.folder.join(&e.calibration);
-                Calibration::load(&path)
-                    .map_err(|err| StudyError::Config(format!("emns.calibration: {err}")))
+                Calibration::load(&path).map_err(|err| StudyError::failed("emns.calibration", err))
             })
             .transpose()
     }
@@ -737,7 +730,7 @@ impl RigFile {
                 Matrix3::from_fn(|i, j| cam.rotation[i][j]),
                 Vector3::from(cam.translation_m),
             )
-            .map_err(|e| StudyError::Config(format!("cameras: {e}")))
+            .map_err(|e| StudyError::failed("cameras", e))
         };
         let (left, right) = (model(&c.left)?, model(&c.right)?);
         for (side, cam) in [("left", &left), ("right", &right)] {

@@ -77,7 +77,6 @@ pub fn run_track_rig(
     rig: &RigFile,
     slicer: Option<std::net::SocketAddr>,
 ) -> Result<RigTrackReport, StudyError> {
-    let config = |e: &dyn std::fmt::Display| StudyError::Config(format!("rig: {e}"));
     rig.require(RigPlant::Needle)?;
     let address = rig.address()?;
     let sync = LockStepSync::new();
@@ -85,14 +84,14 @@ pub fn run_track_rig(
         rig.sensor_link(address, &rig.tracker.device, true, &sync),
         Extract::Pose,
     )
-    .map_err(|e| config(&e))?;
+    .map_err(|e| StudyError::failed("rig", e))?;
     let truth = IgtlSensor::<6>::connect(
         rig.sensor_link(address, TRUE_TIP_DEVICE, false, &sync),
         Extract::Pose,
     )
-    .map_err(|e| config(&e))?;
+    .map_err(|e| StudyError::failed("rig", e))?;
     let field = IgtlActuator::<4>::connect(rig.link_to(address, &rig.field.device, false))
-        .map_err(|e| config(&e))?;
+        .map_err(|e| StudyError::failed("rig", e))?;
     let field_counts = field.counts_handle();
     let duration = path.length() / cfg.speed;
     let (model, prior) = estimator(cfg, x0)?;
@@ -105,7 +104,7 @@ pub fn run_track_rig(
     let app = gated_tracker(&model, prior, &mut law, path, cfg, Some(rig.tip_gate()))?;
     let mut view = match slicer {
         Some(addr) => {
-            let mut s = SlicerStream::connect(addr).map_err(|e| config(&e))?;
+            let mut s = SlicerStream::connect(addr).map_err(|e| StudyError::failed("rig", e))?;
             let n = 200;
             let points: Vec<[f64; 3]> = (0..=n)
                 .map(|k| {
@@ -113,7 +112,8 @@ pub fn run_track_rig(
                     [p[0], p[1], p[2]]
                 })
                 .collect();
-            s.path(0.0, &points).map_err(|e| config(&e))?;
+            s.path(0.0, &points)
+                .map_err(|e| StudyError::failed("rig", e))?;
             Some(s)
         }
         None => None,
@@ -130,7 +130,7 @@ pub fn run_track_rig(
         .simulation
         .lock_step
         .then(|| field.lock_step_clock(sync.clone()));
-    let runner = Runner::<4>::new(run).map_err(|e| config(&e))?;
+    let runner = Runner::<4>::new(run).map_err(|e| StudyError::failed("rig", e))?;
     let mut runner = match rig.workspace(6)? {
         Some(bounds) => runner.with_sensor_within(camera, bounds),
         None => runner.with_sensor(camera),

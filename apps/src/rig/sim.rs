@@ -206,7 +206,6 @@ pub fn serve_rig(
     stop: &AtomicBool,
     ready: Option<Sender<RigAddresses>>,
 ) -> Result<RigSimReport, StudyError> {
-    let config = |e: &dyn std::fmt::Display| StudyError::Config(format!("rig-sim: {e}"));
     let calibration = rig.emns_calibration()?;
     let seen = Cell::new([0.0; 3]);
     match (start, rig.simulation.plant) {
@@ -241,7 +240,7 @@ pub fn serve_rig(
                         rig.tracker.rate_hz,
                         rig.simulation.seed,
                     )
-                    .map_err(|e| config(&e))?;
+                    .map_err(|e| StudyError::failed("rig-sim", e))?;
                     let mut dev = NeedleRig { device, seen: None };
                     serve(rig, &mut dev, duration_s, faults, stop, ready)
                 }
@@ -269,9 +268,10 @@ pub fn serve_rig(
             let mut dev = CatheterRig::new(truth, u0, &cfg);
             serve(rig, &mut dev, duration_s, faults, stop, ready)
         }
-        (start, plant) => Err(config(&format!(
-            "the rig file describes a {plant:?} rig; {start:?} cannot run on it"
-        ))),
+        (start, plant) => Err(StudyError::failed(
+            "rig-sim",
+            format!("the rig file describes a {plant:?} rig; {start:?} cannot run on it"),
+        )),
     }
 }
 
@@ -348,15 +348,15 @@ struct Served<'r> {
 }
 
 impl Served<'_> {
-    fn config(e: &dyn std::fmt::Display) -> StudyError {
-        StudyError::Config(format!("rig-sim: {e}"))
+    fn config(e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> StudyError {
+        StudyError::failed("rig-sim", e)
     }
 
     fn accept(&mut self) -> Result<(), StudyError> {
         let cameras = self.cameras.as_ref().map(|c| &c.server);
         self.clients
             .accept(&self.server, cameras, &self.rig.field.device)
-            .map_err(|e| Self::config(&e))
+            .map_err(Self::config)
     }
 
     fn publish(
@@ -365,7 +365,7 @@ impl Served<'_> {
         stamp: Timestamp,
         message: &Message,
     ) -> Result<(), StudyError> {
-        let frame = encode(device, stamp, message).map_err(|e| Self::config(&e))?;
+        let frame = encode(device, stamp, message).map_err(Self::config)?;
         self.clients.publish(&frame);
         Ok(())
     }
@@ -385,7 +385,7 @@ impl Served<'_> {
             t - AT_THE_INSTANT_S
         };
         while device.next_stamp().is_some_and(|s| s <= until) {
-            let f = device.frame().map_err(|e| Self::config(&e))?;
+            let f = device.frame().map_err(Self::config)?;
             let stamp = Timestamp::from_seconds(f.t);
             if !self.faults.hide_true_tip {
                 self.publish(TRUE_TIP_DEVICE, stamp, &pose_message(&f.truth))?;
@@ -407,7 +407,7 @@ impl Served<'_> {
                         self.report.camera_frames,
                         self.rig.simulation.seed,
                     )
-                    .map_err(|e| Self::config(&e))?
+                    .map_err(Self::config)?
             {
                 self.report.camera_frames += 1;
             }
@@ -452,7 +452,7 @@ impl Served<'_> {
                 text: lock_step_mark(t, inclusive),
             },
         )
-        .map_err(|e| Self::config(&e))?;
+        .map_err(Self::config)?;
         self.clients.publish(&mark);
         self.clients.publish_to_viewers(&mark);
         self.report.t_end = t;
@@ -489,7 +489,7 @@ impl Served<'_> {
             };
             served += 1;
             let frame = encode(&self.rig.field.device, id, &Message::Status(reply))
-                .map_err(|e| Self::config(&e))?;
+                .map_err(Self::config)?;
             self.clients.send_to(client, &frame);
         }
         Ok(served)
@@ -622,7 +622,6 @@ fn serve(
     stop: &AtomicBool,
     ready: Option<Sender<RigAddresses>>,
 ) -> Result<RigSimReport, StudyError> {
-    let config = |e: &dyn std::fmt::Display| StudyError::Config(format!("rig-sim: {e}"));
     let pending = Rc::new(RefCell::new(VecDeque::new()));
     let tracker = FaultySensor::new(
         TrackerFeed {
@@ -631,13 +630,17 @@ fn serve(
         faults.tracker,
         rig.simulation.seed,
     )
-    .map_err(|e| config(&e))?;
-    let server = IgtlServer::bind(rig.address()?).map_err(|e| config(&e))?;
-    server.set_nonblocking(true).map_err(|e| config(&e))?;
+    .map_err(|e| StudyError::failed("rig-sim", e))?;
+    let server = IgtlServer::bind(rig.address()?).map_err(|e| StudyError::failed("rig-sim", e))?;
+    server
+        .set_nonblocking(true)
+        .map_err(|e| StudyError::failed("rig-sim", e))?;
     let cameras = match (&rig.cameras, rig.camera_models()?) {
         (Some(c), Some((left, right))) => {
-            let s = IgtlServer::bind(c.address.as_str()).map_err(|e| config(&e))?;
-            s.set_nonblocking(true).map_err(|e| config(&e))?;
+            let s = IgtlServer::bind(c.address.as_str())
+                .map_err(|e| StudyError::failed("rig-sim", e))?;
+            s.set_nonblocking(true)
+                .map_err(|e| StudyError::failed("rig-sim", e))?;
             Some(CameraNode {
                 server: s,
                 left,
@@ -649,11 +652,17 @@ fn serve(
     };
     if let Some(tx) = ready {
         let cams = match &cameras {
-            Some(c) => Some(c.server.local_addr().map_err(|e| config(&e))?),
+            Some(c) => Some(
+                c.server
+                    .local_addr()
+                    .map_err(|e| StudyError::failed("rig-sim", e))?,
+            ),
             None => None,
         };
         let _ = tx.send(RigAddresses {
-            link: server.local_addr().map_err(|e| config(&e))?,
+            link: server
+                .local_addr()
+                .map_err(|e| StudyError::failed("rig-sim", e))?,
             cameras: cams,
         });
     }

@@ -46,9 +46,6 @@ impl NeedleLimits {
     /// The thesis's hardware: κ = 455 1/(m·T), 43 mT per axis, the wire relaxing over 22 mm
     /// (fitted to the thesis's κ against field strength, docs/decisions/0011), break at 45°; the
     /// whole of both limits (the check `needle track` applies).
-    ///
-    /// # Example
-    /// See [`NeedleLimits`].
     pub fn thesis() -> Self {
         Self {
             kappa: 455.0,
@@ -114,9 +111,6 @@ impl NeedleLimits {
     }
 
     /// The curvature bound in the worst direction (a turn about a coil axis), `κ B_max`, 1/m.
-    ///
-    /// # Example
-    /// See [`NeedleLimits`].
     pub fn curvature_floor(&self) -> f64 {
         self.kappa * self.b_max
     }
@@ -160,9 +154,6 @@ impl NeedleLimits {
 }
 
 /// Which limit binds.
-///
-/// # Example
-/// See [`NeedleLimits::planning_curvature`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum BindingLimit {
@@ -317,9 +308,6 @@ impl Feasibility {
     ///
     /// # Errors
     /// [`ControlError::InfeasiblePath`] saying which limit, where and by how much.
-    ///
-    /// # Example
-    /// See [`check_path`].
     pub fn require(&self) -> Result<(), ControlError> {
         match self.violation() {
             Some(v) => Err(ControlError::InfeasiblePath(Box::new(v))),

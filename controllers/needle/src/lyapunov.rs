@@ -55,9 +55,6 @@ pub enum LyapunovCase {
 
 impl LyapunovCase {
     /// 1 … 4.
-    ///
-    /// # Example
-    /// See [`LyapunovCase`].
     pub fn index(self) -> usize {
         match self {
             Self::Case1 => 1,
@@ -90,9 +87,6 @@ pub struct Saturation {
 
 impl Saturation {
     /// The thesis's hardware limits: `v ∈ [1 µm/s, 5.6 mm/s]`, `|B_i| ≤ 43 mT`.
-    ///
-    /// # Example
-    /// See [`Saturation`].
     pub fn thesis() -> Self {
         Self {
             v_min: 1e-6,
@@ -144,9 +138,6 @@ pub struct LyapunovSettings {
 
 impl LyapunovSettings {
     /// The thesis's simulation settings for a trajectory of `total_time` seconds.
-    ///
-    /// # Example
-    /// See [`LyapunovSettings`].
     pub fn for_duration(total_time: f64) -> Self {
         Self {
             alpha: 3.0,
@@ -349,9 +340,6 @@ impl LyapunovController {
     /// [`ControlError::Input`] for non-finite inputs, a zero heading, or κ ≤ 0;
     /// [`ControlError::NonFinite`] when the law itself produces a non-finite command (never
     /// replaced silently by another command).
-    ///
-    /// # Example
-    /// See [`LyapunovController`].
     pub fn control(
         &self,
         p: &Vector3<f64>,

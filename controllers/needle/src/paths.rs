@@ -95,9 +95,6 @@ fn invalid(what: &'static str, why: impl Into<String>) -> ControlError {
 }
 
 /// A straight segment.
-///
-/// # Example
-/// See [`PathPoint`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Line {
     start: Vector3<f64>,
@@ -110,9 +107,6 @@ impl Line {
     ///
     /// # Errors
     /// For a zero direction or a non-positive length.
-    ///
-    /// # Example
-    /// See [`PathPoint`].
     pub fn new(
         start: Vector3<f64>,
         direction: Vector3<f64>,
@@ -153,9 +147,6 @@ impl Path for Line {
 }
 
 /// A circular arc starting at `center + R·u` heading along `w` (u ⊥ w).
-///
-/// # Example
-/// See [`Path::reference`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Circle {
     center: Vector3<f64>,
@@ -171,9 +162,6 @@ impl Circle {
     ///
     /// # Errors
     /// For a non-positive radius or angle, or parallel directions.
-    ///
-    /// # Example
-    /// See [`Path::reference`].
     pub fn new(
         center: Vector3<f64>,
         radius: f64,
@@ -276,9 +264,6 @@ impl Spline {
     ///
     /// # Errors
     /// For fewer than 2 points, repeated consecutive points or non-finite coordinates.
-    ///
-    /// # Example
-    /// See [`Spline`].
     pub fn through(points: &[Vector3<f64>]) -> Result<Self, ControlError> {
         if points.len() < 2 || points.iter().any(|p| p.iter().any(|v| !v.is_finite())) {
             return Err(invalid("spline", "needs at least 2 finite points"));
@@ -500,9 +485,6 @@ impl Piecewise {
     ///
     /// # Errors
     /// For no pieces.
-    ///
-    /// # Example
-    /// See [`Piecewise`].
     pub fn new(pieces: Vec<Box<dyn Path>>) -> Result<Self, ControlError> {
         if pieces.is_empty() {
             return Err(invalid("piecewise path", "needs at least one piece"));

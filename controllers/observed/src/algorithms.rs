@@ -67,9 +67,6 @@ impl Backend {
     }
 
     /// The UKF with `α = 1, β = 2, κ = 0` (sigma points at `±√η` standard deviations).
-    ///
-    /// # Example
-    /// See [`Backend`].
     pub fn unscented() -> Self {
         Self::Ukf {
             alpha: 1.0,
@@ -154,9 +151,6 @@ impl HorizonSettings {
     }
 
     /// A fixed horizon of `n` steps (no early termination).
-    ///
-    /// # Example
-    /// See [`HorizonSettings`].
     pub fn fixed(n: usize) -> Self {
         Self {
             max_steps: n,

@@ -52,9 +52,6 @@ impl<const NX: usize, const NU: usize> AnyTimeController<NX, NU> {
     /// # Errors
     /// [`ObservedControlError`] for model failures, a singular innovation, or no convergence
     /// within `max_steps` (an unstabilizable system).
-    ///
-    /// # Example
-    /// See [`AnyTimeController`].
     pub fn new<P, O, const NP: usize>(
         problem: &ControlProblem<P, O, NX, NU, NP>,
         max_steps: usize,
@@ -132,9 +129,6 @@ impl<const NX: usize, const NU: usize> AnyTimeController<NX, NU> {
     ///
     /// # Errors
     /// [`ObservedControlError`] for model failures or a singular innovation.
-    ///
-    /// # Example
-    /// See [`AnyTimeController`].
     pub fn control<P, O, const NP: usize>(
         &self,
         problem: &ControlProblem<P, O, NX, NU, NP>,

@@ -35,9 +35,6 @@ pub struct PseudoMeasurement {
 
 /// An objective seen by observed control: the pseudo-measurement of horizon step `k` (time `t`)
 /// at the prior mean `(x, u)` of that step.
-///
-/// # Example
-/// See [`QuadraticTracking`].
 pub trait Objective<const NX: usize, const NU: usize>: Send + Sync {
     /// The pseudo-measurement at horizon step `k`.
     ///
@@ -104,9 +101,6 @@ impl QuadraticTracking {
     /// # Errors
     /// [`ModelError::InvalidParameter`] for a weight that is not positive definite or sizes that
     /// do not match.
-    ///
-    /// # Example
-    /// See [`QuadraticTracking`].
     pub fn new(
         selection: DMatrix<f64>,
         weight: DMatrix<f64>,
@@ -232,9 +226,6 @@ impl<M, const NY: usize> OutputTracking<M, NY> {
     ///
     /// # Errors
     /// [`ModelError::InvalidParameter`] for a weight that is not positive definite.
-    ///
-    /// # Example
-    /// See [`OutputTracking`].
     pub fn new(
         measurement: M,
         weight: SMatrix<f64, NY, NY>,

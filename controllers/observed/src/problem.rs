@@ -69,9 +69,6 @@ where
     /// [`ObservedControlError::Settings`] for `Δt ≤ 0`, non-finite parameters, or an `R̃` that is
     /// not symmetric positive definite (the paper's remark: it cannot be zero, but may be orders
     /// of magnitude below the other weights).
-    ///
-    /// # Example
-    /// See [`ControlProblem`].
     pub fn new(
         plant: P,
         params: SVector<f64, NP>,
@@ -240,9 +237,6 @@ where
     }
 
     /// The step Δt, s.
-    ///
-    /// # Example
-    /// See [`ControlProblem`].
     pub fn dt(&self) -> f64 {
         self.dt
     }

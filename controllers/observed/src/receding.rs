@@ -45,9 +45,6 @@ impl<const NU: usize> ControlBounds<NU> {
     }
 
     /// `|u_i| ≤ limit_i`, no rate limit.
-    ///
-    /// # Example
-    /// See [`ControlBounds`].
     pub fn symmetric(limit: SVector<f64, NU>) -> Self {
         Self {
             lower: -limit,
@@ -84,9 +81,6 @@ impl<const NU: usize> ControlBounds<NU> {
 
     /// Projects `u` onto the bounds and onto `|u − u_last| ≤ rate Δt`; returns the projection and
     /// whether it moved `u`.
-    ///
-    /// # Example
-    /// See [`ControlBounds`].
     pub fn project(
         &self,
         u: &SVector<f64, NU>,
@@ -172,9 +166,6 @@ where
 {
     /// A controller with the default horizon, Algorithm 3, the EKF, no bounds, and no warm start
     /// (decision 0009: the shifted plan as the controls' drift destabilized the cart-pole).
-    ///
-    /// # Example
-    /// See [`ObservedController`].
     pub fn new(problem: ControlProblem<P, O, NX, NU, NP>, u_initial: SVector<f64, NU>) -> Self {
         Self {
             problem,
@@ -223,9 +214,6 @@ where
     ///
     /// # Errors
     /// As [`ControlProblem::with_bounds`].
-    ///
-    /// # Example
-    /// See [`ControlBounds`].
     #[deprecated(note = "set the bounds on the problem: `ControlProblem::with_bounds`")]
     pub fn with_bounds(mut self, bounds: ControlBounds<NU>) -> Result<Self, ObservedControlError> {
         self.problem = self.problem.with_bounds(bounds)?;
@@ -243,9 +231,6 @@ where
     }
 
     /// The problem.
-    ///
-    /// # Example
-    /// See [`ObservedController`].
     pub fn problem(&self) -> &ControlProblem<P, O, NX, NU, NP> {
         &self.problem
     }
@@ -270,9 +255,6 @@ where
     ///
     /// # Errors
     /// [`ObservedControlError`] from the solve; the controller's state is unchanged then.
-    ///
-    /// # Example
-    /// See [`ObservedController`].
     pub fn update(
         &mut self,
         x: &SVector<f64, NX>,
@@ -323,9 +305,6 @@ pub struct SmoothBounds<P, const NU: usize> {
 
 impl<P, const NU: usize> SmoothBounds<P, NU> {
     /// The physical control for the controller's variable `v`.
-    ///
-    /// # Example
-    /// See [`SmoothBounds`].
     pub fn applied(&self, v: &SVector<f64, NU>) -> SVector<f64, NU> {
         v.zip_map(&self.limit, |v, l| l * (v / l).tanh())
     }

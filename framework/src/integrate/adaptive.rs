@@ -85,9 +85,6 @@ impl AdaptiveSettings {
     ///
     /// # Errors
     /// [`IntegrationError::InvalidSetting`] for an invalid tolerance.
-    ///
-    /// # Example
-    /// See [`AdaptiveSettings`].
     pub fn new(rtol: f64, atol: f64) -> Result<Self, IntegrationError> {
         if !(rtol.is_finite() && rtol > 0.0) {
             return Err(invalid("rtol", rtol, "must be finite and > 0"));
@@ -142,9 +139,6 @@ impl AdaptiveSettings {
     ///
     /// # Errors
     /// When `n` is 0.
-    ///
-    /// # Example
-    /// See [`AdaptiveSettings`].
     pub fn with_max_steps(mut self, n: usize) -> Result<Self, IntegrationError> {
         if n == 0 {
             return Err(invalid("max_steps", 0.0, "must be >= 1"));

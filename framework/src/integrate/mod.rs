@@ -270,9 +270,6 @@ impl<I: Integrator> Substeps<I> {
     }
 
     /// Number of sub-steps per step.
-    ///
-    /// # Example
-    /// See [`Substeps::new`].
     pub fn count(&self) -> usize {
         self.count
     }

@@ -43,9 +43,6 @@ where
     /// # Errors
     /// [`InferenceError::SizeMismatch`], [`InferenceError::NonFinite`] or
     /// [`InferenceError::LostDefiniteness`].
-    ///
-    /// # Example
-    /// See [`Belief`].
     pub fn new(mean: OVector<f64, D>, cov: OMatrix<f64, D, D>) -> Result<Self, InferenceError> {
         if cov.shape() != (mean.len(), mean.len()) {
             return Err(InferenceError::SizeMismatch {
@@ -65,9 +62,6 @@ where
     ///
     /// # Errors
     /// As [`correct`]; on error the belief is unchanged.
-    ///
-    /// # Example
-    /// See [`Belief`].
     pub fn correct<M: Dim>(
         &mut self,
         factor: &Factor<D, M>,

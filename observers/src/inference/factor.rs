@@ -44,9 +44,6 @@ where
     ///
     /// # Errors
     /// [`InferenceError::SizeMismatch`] or [`InferenceError::NonFinite`].
-    ///
-    /// # Example
-    /// See [`Factor`].
     pub fn new(
         residual: OVector<f64, M>,
         jacobian: OMatrix<f64, M, D>,
@@ -146,9 +143,6 @@ pub(crate) fn gaussian_constant(m: usize) -> f64 {
 /// # Errors
 /// Size mismatches, non-finite values, an innovation covariance that is not positive definite,
 /// or an updated covariance that lost its definiteness.
-///
-/// # Example
-/// See [`Factor`].
 pub fn correct<D: Dim, M: Dim>(
     mean: &mut OVector<f64, D>,
     cov: &mut OMatrix<f64, D, D>,

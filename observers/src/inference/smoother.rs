@@ -82,9 +82,6 @@ where
 }
 
 /// The filtered or predicted moments of one grid point.
-///
-/// # Example
-/// See [`rts_step`].
 #[derive(Debug, Clone, Copy)]
 pub struct Moments<'a, D: Dim>
 where

@@ -52,9 +52,6 @@ impl SigmaRule {
     ///
     /// # Errors
     /// [`InferenceError::Settings`] unless α > 0 and α, β, κ are finite.
-    ///
-    /// # Example
-    /// See [`SigmaRule`].
     pub fn unscented(alpha: f64, beta: f64, kappa: f64) -> Result<Self, InferenceError> {
         if !(alpha.is_finite() && alpha > 0.0 && beta.is_finite() && kappa.is_finite()) {
             return Err(InferenceError::Settings {
@@ -158,9 +155,6 @@ where
     ///
     /// # Errors
     /// Invalid rule for this size, or a covariance that is not positive semidefinite.
-    ///
-    /// # Example
-    /// See [`SigmaPoints`].
     pub fn new(
         mean: &OVector<f64, D>,
         cov: &OMatrix<f64, D, D>,
@@ -215,9 +209,6 @@ where
     ///
     /// # Errors
     /// [`InferenceError::SizeMismatch`] for a wrong number of images, or non-finite images.
-    ///
-    /// # Example
-    /// See [`SigmaPoints`].
     pub fn transform<E: Dim>(
         &self,
         images: &[OVector<f64, E>],

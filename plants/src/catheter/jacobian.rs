@@ -19,9 +19,6 @@ use super::{CatheterParams, RodState};
 
 /// Tip sensitivities: columns are `(B_x, B_y, B_z, L, F_x, F_y, F_z)` (T, m, N); rows are the
 /// tip position (m) and the tip heading `R(L)e3`.
-///
-/// # Example
-/// See [`tip_jacobian`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TipJacobian {
     /// `∂p_tip/∂(B, L, F)`, 3 × 7.
@@ -32,25 +29,16 @@ pub struct TipJacobian {
 
 impl TipJacobian {
     /// `∂p_tip/∂B`, m/T.
-    ///
-    /// # Example
-    /// See [`tip_jacobian`].
     pub fn position_wrt_field(&self) -> Matrix3<f64> {
         self.position.fixed_columns::<3>(0).into_owned()
     }
 
     /// `∂p_tip/∂L`.
-    ///
-    /// # Example
-    /// See [`tip_jacobian`].
     pub fn position_wrt_length(&self) -> Vector3<f64> {
         self.position.column(3).into_owned()
     }
 
     /// `∂p_tip/∂F_tip`, m/N.
-    ///
-    /// # Example
-    /// See [`tip_jacobian`].
     pub fn position_wrt_tip_force(&self) -> Matrix3<f64> {
         self.position.fixed_columns::<3>(4).into_owned()
     }

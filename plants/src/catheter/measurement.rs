@@ -97,9 +97,6 @@ fn solver_error(e: CatheterError, t: f64) -> ModelError {
 
 impl CatheterTip {
     /// A catheter tip model with default solver settings; cold starts ramp the loads in 20 steps.
-    ///
-    /// # Example
-    /// See [`CatheterTip`].
     pub fn new(params: CatheterParams, disturbance: Disturbance) -> Self {
         Self {
             params,

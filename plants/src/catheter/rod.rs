@@ -57,9 +57,6 @@ impl CatheterParams {
     /// The default catheter of cosserat.md §3.2 (EI ≈ 2.8033e-6 N·m², μ ≈ 3.7312e-3 A·m², derived
     /// here from the tube and magnet geometry), horizontal base (insertion along +x), gravity along
     /// −z, point magnet, Kirchhoff, N = 50.
-    ///
-    /// # Example
-    /// See [`CatheterParams`].
     pub fn default_catheter() -> Self {
         use std::f64::consts::PI;
         let g = Vector3::new(0.0, 0.0, -9.81);

@@ -32,9 +32,6 @@ pub struct CatheterInput {
 
 impl CatheterInput {
     /// Length and field, no external tip wrench.
-    ///
-    /// # Example
-    /// See [`CatheterInput`].
     pub fn new(length: f64, field: Vector3<f64>) -> Self {
         Self {
             length,

@@ -27,9 +27,6 @@ pub enum Segment {
 }
 
 /// A straight segment.
-///
-/// # Example
-/// See [`Segment`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LinePiece {
     /// Start, m.
@@ -223,9 +220,6 @@ impl Segment {
     }
 
     /// Position and heading at the end.
-    ///
-    /// # Example
-    /// See [`Segment`].
     pub fn end(&self) -> (Vector3<f64>, Vector3<f64>) {
         self.at(self.length())
     }

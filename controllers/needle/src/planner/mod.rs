@@ -39,9 +39,6 @@ use crate::feasibility::{BindingLimit, Feasibility, NeedleLimits};
 use crate::paths::Piecewise;
 
 /// A spherical obstacle (a vessel, a ventricle, a structure to spare).
-///
-/// # Example
-/// See the [module](self) example.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Sphere {
     /// Centre, m.
@@ -51,9 +48,6 @@ pub struct Sphere {
 }
 
 /// What to plan: where the needle enters and heads, where it must end, what it must avoid.
-///
-/// # Example
-/// See the [module](self) example.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlanRequest {
     /// Entry point, m.
@@ -211,9 +205,6 @@ impl std::fmt::Display for Unreachable {
 }
 
 /// A failure to plan.
-///
-/// # Example
-/// See [`Unreachable`].
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum PlanError {

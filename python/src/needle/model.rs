@@ -7,9 +7,11 @@ use pyo3::types::{PyDict, PyTuple};
 use steer_framework::Outcome;
 use steer_observers::{EmSettings, EmVariables, Structure};
 
-use crate::arrays::{array, matrix, matrix_out, observed_rows, rows, square, vector, vector_out};
+use crate::conversions::arrays::{
+    array, matrix, matrix_out, observed_rows, rows, square, vector, vector_out,
+};
 use crate::errors::{invalid, steer_error};
-use crate::needle_engine::{
+use crate::needle::plants::{
     NeedleFit, NeedleProblem, PlantKind, SensorKind, SensorSpec, em, measure, run, simulate,
 };
 
@@ -40,7 +42,7 @@ fn structure(what: &str, name: &str) -> PyResult<Structure> {
 fn variables(names: &[String]) -> PyResult<EmVariables> {
     let parameter = |n: &String| n == "kappa" || n == "params";
     let rest: Vec<String> = names.iter().filter(|n| !parameter(n)).cloned().collect();
-    let mut vars = crate::linear::em_variables(&rest)
+    let mut vars = crate::linear::gaussian::em_variables(&rest)
         .map_err(|e| invalid("em_vars", format!("{e} (or kappa)")))?;
     vars.parameters = names.iter().any(parameter);
     Ok(vars)
@@ -119,7 +121,7 @@ impl NeedleModel {
         py: Python<'py>,
         observations: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
-        method: crate::callables::Method,
+        method: crate::estimation::Method,
         smooth: bool,
         lag_one: bool,
     ) -> PyResult<Bound<'py, PyTuple>> {
@@ -280,7 +282,7 @@ impl NeedleModel {
         beta: f64,
         kappa_sigma: f64,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        let method = crate::model::method(method, alpha, beta, kappa_sigma)?;
+        let method = crate::nonlinear::model::method(method, alpha, beta, kappa_sigma)?;
         self.pass(py, observations, u, method, false, false)
     }
 
@@ -300,7 +302,7 @@ impl NeedleModel {
         beta: f64,
         kappa_sigma: f64,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        let method = crate::model::method(method, alpha, beta, kappa_sigma)?;
+        let method = crate::nonlinear::model::method(method, alpha, beta, kappa_sigma)?;
         self.pass(py, observations, u, method, true, lag_one)
     }
 
@@ -313,7 +315,7 @@ impl NeedleModel {
         method: &str,
     ) -> PyResult<f64> {
         let problem = self.with_data(observations, u)?;
-        let method = crate::model::method(method, 1.0, 2.0, 0.0)?;
+        let method = crate::nonlinear::model::method(method, 1.0, 2.0, 0.0)?;
         let m = run(&problem, method, false).map_err(|e| steer_error(&e))?;
         Ok(m.log_likelihood)
     }
@@ -329,7 +331,7 @@ impl NeedleModel {
         slf: Bound<'py, Self>,
         observations: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
-        #[pyo3(from_py_with = crate::counts::n_iter)] n_iter: usize,
+        #[pyo3(from_py_with = crate::conversions::counts::n_iter)] n_iter: usize,
         em_vars: Option<Vec<String>>,
         tolerance: f64,
         kappa_variance: Option<f64>,
@@ -540,7 +542,7 @@ impl NeedleModel {
     #[getter]
     fn em_outcome(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
         match &self.em_outcome {
-            Some(o) => crate::json::serialize(py, o),
+            Some(o) => crate::conversions::json::serialize(py, o),
             None => Ok(py.None()),
         }
     }

@@ -6,7 +6,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 use steer_observers::inference::{Factor, correct, predict_covariance};
 
-use crate::arrays::{matrix, matrix_out, vector_out};
+use crate::conversions::arrays::{matrix, matrix_out, vector_out};
 use crate::errors::{invalid, steer_error};
 
 /// `x ← F x + B u`, `P ← F P Fᵀ + Q`: the new `(x, P)`.
@@ -22,7 +22,7 @@ pub(crate) fn kalman_predict<'py>(
     B: Option<&Bound<'py, PyAny>>,
     u: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyTuple>> {
-    let x = crate::arrays::state("x", x, None)?;
+    let x = crate::conversions::arrays::state("x", x, None)?;
     let n = x.len();
     let (p, f, q) = (
         matrix("P", P, n, n)?,
@@ -31,7 +31,7 @@ pub(crate) fn kalman_predict<'py>(
     );
     let mut mean = &f * &x;
     if let (Some(b), Some(u)) = (B.filter(|b| !b.is_none()), u.filter(|u| !u.is_none())) {
-        let (_, uv) = crate::arrays::values("u", u)?;
+        let (_, uv) = crate::conversions::arrays::values("u", u)?;
         let b = matrix("B", b, n, uv.len())?;
         let u = DVector::from_vec(uv);
         if u.iter().any(|v| !v.is_finite()) {
@@ -55,10 +55,10 @@ pub(crate) fn kalman_update<'py>(
     H: &Bound<'py, PyAny>,
     R: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyTuple>> {
-    let mut mean = crate::arrays::state("x", x, None)?;
+    let mut mean = crate::conversions::arrays::state("x", x, None)?;
     let n = mean.len();
     let mut cov = matrix("P", P, n, n)?;
-    let (_, zv) = crate::arrays::values("z", z)?;
+    let (_, zv) = crate::conversions::arrays::values("z", z)?;
     let m = zv.len();
     let h: DMatrix<f64> = matrix("H", H, m, n)?;
     let r = matrix("R", R, m, m)?;

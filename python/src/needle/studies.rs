@@ -1,18 +1,18 @@
-//! The studies of the `needle` and `catheter` commands from Python: the same library calls and
-//! the same JSON keys as `--json` (the reports are built by `steer-apps`, once for both).
+//! The studies of the `needle` command from Python (`steer.needle.identify`, `steer.needle.track`):
+//! the same library calls and the same JSON keys as `--json` (the reports are built by
+//! `steer-apps`, once for both).
 
 use std::path::PathBuf;
 
 use pyo3::prelude::*;
 use steer_apps::Named;
-use steer_apps::catheter::{CatheterShapeOptions, CatheterTrackConfig, run_catheter_track};
 use steer_apps::needle::{TrackConfig, TrackTrajectory, run_track};
 use steer_apps::recorded::{RecordedData, RecordedFitSettings, RecordedLimits, fit_recorded};
 use steer_apps::thesis::{NeedleModelKind, Table21Config, run_table21};
 use steer_controllers::LyapunovLaw;
 
+use crate::conversions::json::to_python;
 use crate::errors::{invalid, steer_error};
-use crate::json::to_python;
 
 fn choice<T: Named>(what: &str, name: &str) -> PyResult<T> {
     T::from_name(name)
@@ -35,12 +35,12 @@ pub(crate) fn needle_identify(
     q_true: Option<f64>,
     q_guess_factor: Option<f64>,
     r_guess_factor: Option<f64>,
-    #[pyo3(from_py_with = crate::counts::n)] n: Option<usize>,
-    #[pyo3(from_py_with = crate::counts::seed_or_none)] seed: Option<u64>,
-    #[pyo3(from_py_with = crate::counts::max_iterations)] max_iterations: usize,
+    #[pyo3(from_py_with = crate::conversions::counts::n)] n: Option<usize>,
+    #[pyo3(from_py_with = crate::conversions::counts::seed_or_none)] seed: Option<u64>,
+    #[pyo3(from_py_with = crate::conversions::counts::max_iterations)] max_iterations: usize,
     tolerance: f64,
     ieks_tolerance: f64,
-    #[pyo3(from_py_with = crate::counts::ieks_passes)] ieks_passes: usize,
+    #[pyo3(from_py_with = crate::conversions::counts::ieks_passes)] ieks_passes: usize,
 ) -> PyResult<Py<PyAny>> {
     let model: NeedleModelKind = choice("model", model)?;
     let fit = RecordedFitSettings {
@@ -109,7 +109,7 @@ pub(crate) fn needle_track(
     noise: bool,
     saturate: bool,
     law: &str,
-    #[pyo3(from_py_with = crate::counts::seed)] seed: u64,
+    #[pyo3(from_py_with = crate::conversions::counts::seed)] seed: u64,
     length_scale: f64,
     const_v: f64,
     const_b: f64,
@@ -141,89 +141,5 @@ pub(crate) fn needle_track(
         ..TrackConfig::new(trajectory)
     };
     let value = py.detach(|| run_track(&cfg).and_then(|r| steer_apps::report_json(&r)));
-    to_python(py, &value.map_err(|e| steer_error(&e))?)
-}
-
-/// The rod model named `name`: `kirchhoff` or `cosserat`.
-pub(crate) fn rod_model(name: &str) -> PyResult<steer_plants::catheter::RodModel> {
-    match name {
-        "kirchhoff" => Ok(steer_plants::catheter::RodModel::Kirchhoff),
-        "cosserat" => Ok(steer_plants::catheter::RodModel::Cosserat),
-        other => Err(invalid(
-            "model",
-            format!("`{other}`: kirchhoff or cosserat"),
-        )),
-    }
-}
-
-/// `catheter shape`: the equilibrium for a free length (mm) and a uniform field (mT); the dict
-/// has `--json`'s keys.
-#[pyfunction]
-#[pyo3(signature = (length_mm=50.0, field_mt=(0.0, 10.0, 10.0), *, tip_force_n=(0.0, 0.0, 0.0),
-    tip_moment_nm=(0.0, 0.0, 0.0), ei=None, dipole=None, magnet_length_mm=0.0, gravity=true,
-    model="kirchhoff", base_dir=(1.0, 0.0, 0.0)))]
-#[expect(clippy::too_many_arguments, reason = "the CLI's options, as keywords")]
-pub(crate) fn catheter_shape(
-    py: Python<'_>,
-    length_mm: f64,
-    field_mt: (f64, f64, f64),
-    tip_force_n: (f64, f64, f64),
-    tip_moment_nm: (f64, f64, f64),
-    ei: Option<f64>,
-    dipole: Option<f64>,
-    magnet_length_mm: f64,
-    gravity: bool,
-    model: &str,
-    base_dir: (f64, f64, f64),
-) -> PyResult<Py<PyAny>> {
-    let model = rod_model(model)?;
-    let v = |t: (f64, f64, f64)| [t.0, t.1, t.2];
-    let options = CatheterShapeOptions {
-        length_mm,
-        field_mt: v(field_mt),
-        tip_force_n: v(tip_force_n),
-        tip_moment_nm: v(tip_moment_nm),
-        ei,
-        dipole,
-        magnet_length_mm,
-        gravity,
-        model,
-        base_dir: v(base_dir),
-    };
-    let shape = py.detach(|| options.solve()).map_err(|e| steer_error(&e))?;
-    to_python(py, &shape.report)
-}
-
-/// `catheter track`: observed control of the catheter on the 10 mm cube (closed loop with the
-/// disturbance observer, or open loop); the dict has `--json`'s keys.
-#[pyfunction]
-#[pyo3(signature = (*, open_loop=false, seed=1, disturbance="offset", cube_side_mm=None))]
-pub(crate) fn catheter_track(
-    py: Python<'_>,
-    open_loop: bool,
-    #[pyo3(from_py_with = crate::counts::seed)] seed: u64,
-    disturbance: &str,
-    cube_side_mm: Option<f64>,
-) -> PyResult<Py<PyAny>> {
-    use steer_plants::catheter::Disturbance;
-    let disturbance = match disturbance {
-        "offset" => Disturbance::TipOffset,
-        "force" => Disturbance::TipForce,
-        other => {
-            return Err(invalid(
-                "disturbance",
-                format!("`{other}`: offset or force"),
-            ));
-        }
-    };
-    let d = CatheterTrackConfig::default();
-    let config = CatheterTrackConfig {
-        closed_loop: !open_loop,
-        seed,
-        disturbance,
-        cube_side: cube_side_mm.map_or(d.cube_side, |s| s * 1e-3),
-        ..d
-    };
-    let value = py.detach(|| run_catheter_track(&config).and_then(|r| r.to_json()));
     to_python(py, &value.map_err(|e| steer_error(&e))?)
 }

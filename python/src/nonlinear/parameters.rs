@@ -9,8 +9,8 @@ use steer_observers::{
     AugmentedSize, EmSettings, EmVariables, EstimationError, EstimationProblem, Sizes, identify,
 };
 
-use crate::callables::{CallableProblem, Functions, callable_data, callable_model};
-use crate::engine::{Fit, prior};
+use crate::estimation::{Fit, prior};
+use crate::nonlinear::callables::{CallableProblem, Functions, callable_data, callable_model};
 
 /// The most states of a callable model whose parameters EM estimates.
 pub(crate) const MAX_STATES_WITH_PARAMETERS: usize = 8;
@@ -85,7 +85,7 @@ where
         ))?;
         let mut settings = EmSettings::pykalman(iterations, vars);
         settings.estimate.parameters = true;
-        settings.ekf = crate::engine::to_last_step(settings.ekf, &schedule);
+        settings.ekf = crate::estimation::to_last_step(settings.ekf, &schedule);
         let fit = identify(&problem, &settings)?;
         Ok(ParameterFit {
             fit: Fit::from_em(&fit, &p.r, &p.m0, vars),

@@ -12,13 +12,12 @@ use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 use steer_framework::measurements::MeasurementLog;
 use steer_framework::{DiscretePlant, InputSchedule, ModelError, Scalar, Signal};
-use steer_observers::inference::SigmaRule;
 use steer_observers::{
     EmSettings, EmVariables, EstimationError, ObservationLinearization, ObservationModel,
     ProcessNoise, StateSpaceModel, identify_augmented,
 };
 
-use crate::engine::{Fit, MAX_STATES, Moments, moments, observation_log, prior};
+use crate::estimation::{Fit, MAX_STATES, Method, Moments, moments, observation_log, prior};
 
 /// The Python side of a model: its functions, parameters and inputs.
 #[derive(Debug)]
@@ -62,9 +61,9 @@ pub(crate) fn arguments<'py>(
     PyTuple::new(
         py,
         [
-            crate::arrays::array(py, x.to_vec(), &[x.len()])?,
-            crate::arrays::array(py, u.to_vec(), &[u.len()])?,
-            crate::arrays::array(py, p.to_vec(), &[p.len()])?,
+            crate::conversions::arrays::array(py, x.to_vec(), &[x.len()])?,
+            crate::conversions::arrays::array(py, u.to_vec(), &[u.len()])?,
+            crate::conversions::arrays::array(py, p.to_vec(), &[p.len()])?,
             t.into_pyobject(py)?.into_any(),
         ],
     )
@@ -76,7 +75,7 @@ pub(crate) fn matrix_result(
     y: &Bound<'_, PyAny>,
     shape: (usize, usize),
 ) -> PyResult<DMatrix<f64>> {
-    let (got, data) = crate::arrays::values(what, y)?;
+    let (got, data) = crate::conversions::arrays::values(what, y)?;
     let expected = if shape.1 == 1 {
         vec![shape.0]
     } else {
@@ -320,13 +319,6 @@ pub(crate) struct CallableProblem {
     pub observations: Vec<Option<DVector<f64>>>,
 }
 
-/// Which filter runs the pass.
-#[derive(Debug, Clone, Copy)]
-pub(crate) enum Method {
-    Ekf,
-    Ukf(SigmaRule),
-}
-
 /// The work one state size can do for a callable model.
 pub(crate) trait CallableEngine {
     fn run(
@@ -439,7 +431,7 @@ impl<const NX: usize> CallableEngine for Sized<NX> {
         let model = callable_model::<NX, 0>(functions, p)?;
         let (schedule, log) = callable_data(functions, p)?;
         let mut settings = EmSettings::pykalman(iterations, vars);
-        settings.ekf = crate::engine::to_last_step(settings.ekf, &schedule);
+        settings.ekf = crate::estimation::to_last_step(settings.ekf, &schedule);
         let prior = prior(&p.m0, &p.p0)?;
         let fit = identify_augmented::<_, NX, 0, 0, NX>(
             &model,

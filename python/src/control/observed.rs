@@ -7,10 +7,10 @@ use nalgebra::DMatrix;
 use pyo3::prelude::*;
 use steer_controllers::observed::{Algorithm, Backend, HorizonSettings, QuadraticTracking};
 
-use crate::arrays::{array, matrix};
-use crate::control::{Cost, Dynamics, Solver, Start, control_engine, reference_fn};
+use crate::control::solve::{Cost, Dynamics, Solver, Start, control_engine, reference_fn};
+use crate::conversions::arrays::{array, matrix};
 use crate::errors::{invalid, steer_error};
-use crate::tape::Tape;
+use crate::nonlinear::tape::Tape;
 
 /// Observed control of `x[k+1] = f(x[k], u[k], p, t)`.
 #[pyclass(module = "steer._native", subclass, name = "ObservedControl")]
@@ -62,8 +62,8 @@ impl ObservedControl {
     )]
     fn new(
         f: &Bound<'_, PyAny>,
-        #[pyo3(from_py_with = crate::counts::n_states)] n_states: usize,
-        #[pyo3(from_py_with = crate::counts::n_inputs)] n_inputs: usize,
+        #[pyo3(from_py_with = crate::conversions::counts::n_states)] n_states: usize,
+        #[pyo3(from_py_with = crate::conversions::counts::n_inputs)] n_inputs: usize,
         dt: f64,
         rate_weight: &Bound<'_, PyAny>,
         params: Option<&Bound<'_, PyAny>>,
@@ -119,7 +119,7 @@ impl ObservedControl {
             (None, None, Some(w)) => {
                 let h = match given(selection) {
                     Some(h) => {
-                        let (shape, _) = crate::arrays::values("selection", &h)?;
+                        let (shape, _) = crate::conversions::arrays::values("selection", &h)?;
                         let rows = shape.first().copied().unwrap_or(1);
                         matrix("selection", &h, rows, eta)?
                     }
@@ -165,7 +165,7 @@ impl ObservedControl {
             other => return Err(invalid("backend", format!("`{other}`: ekf or ukf"))),
         };
         let params = match given(params) {
-            Some(p) => crate::arrays::values("params", &p)?.1,
+            Some(p) => crate::conversions::arrays::values("params", &p)?.1,
             None => Vec::new(),
         };
         if params.iter().any(|v| !v.is_finite()) {
@@ -211,15 +211,15 @@ impl ObservedControl {
         py: Python<'_>,
         x0: &Bound<'_, PyAny>,
         u_last: &Bound<'_, PyAny>,
-        #[pyo3(from_py_with = crate::counts::horizon)] horizon: usize,
+        #[pyo3(from_py_with = crate::conversions::counts::horizon)] horizon: usize,
         t0: f64,
     ) -> PyResult<Py<PyAny>> {
         let start = Start {
-            x0: crate::arrays::vector("x0", x0, self.nx)?
+            x0: crate::conversions::arrays::vector("x0", x0, self.nx)?
                 .iter()
                 .copied()
                 .collect(),
-            u_last: crate::arrays::vector("u_last", u_last, self.nu)?
+            u_last: crate::conversions::arrays::vector("u_last", u_last, self.nu)?
                 .iter()
                 .copied()
                 .collect(),
@@ -241,7 +241,10 @@ impl ObservedControl {
         let plan_rows = s.plan.len() / nu.max(1);
         dict.set_item("u", array(py, s.u, &[nu])?)?;
         dict.set_item("steps", s.steps)?;
-        dict.set_item("outcome", crate::json::serialize(py, &s.outcome)?)?;
+        dict.set_item(
+            "outcome",
+            crate::conversions::json::serialize(py, &s.outcome)?,
+        )?;
         dict.set_item("rho", s.rho)?;
         dict.set_item("tau", s.tau)?;
         dict.set_item("control_variance", s.control_variance)?;

@@ -13,7 +13,7 @@ use steer_observers::inference::{
 use nalgebra::{SMatrix, SVector};
 use steer_observers::inference::InferenceError;
 
-use crate::arrays::{matrix, matrix_out, vector, vector_out};
+use crate::conversions::arrays::{matrix, matrix_out, vector, vector_out};
 use crate::errors::{invalid, steer_error};
 
 /// A model function: a Python callable, or a matrix (a linear map, evaluated natively).
@@ -124,8 +124,8 @@ impl UnscentedKalmanFilter {
         PyTuple::new(
             py,
             [
-                crate::arrays::array(py, means, &[t, n])?,
-                crate::arrays::array(py, covs, &[t, n, n])?,
+                crate::conversions::arrays::array(py, means, &[t, n])?,
+                crate::conversions::arrays::array(py, covs, &[t, n, n])?,
             ],
         )
     }
@@ -153,8 +153,8 @@ impl UnscentedKalmanFilter {
         PyTuple::new(
             py,
             [
-                crate::arrays::array(py, means, &[t, n])?,
-                crate::arrays::array(py, covs, &[t, n, n])?,
+                crate::conversions::arrays::array(py, means, &[t, n])?,
+                crate::conversions::arrays::array(py, covs, &[t, n, n])?,
             ],
         )
     }
@@ -213,8 +213,8 @@ impl UnscentedKalmanFilter {
     #[new]
     #[pyo3(signature = (dim_x, dim_z, dt, hx, fx, points))]
     fn new(
-        #[pyo3(from_py_with = crate::counts::dim_x)] dim_x: usize,
-        #[pyo3(from_py_with = crate::counts::dim_z)] dim_z: usize,
+        #[pyo3(from_py_with = crate::conversions::counts::dim_x)] dim_x: usize,
+        #[pyo3(from_py_with = crate::conversions::counts::dim_z)] dim_z: usize,
         dt: f64,
         hx: &Bound<'_, PyAny>,
         fx: &Bound<'_, PyAny>,
@@ -325,14 +325,14 @@ impl UnscentedKalmanFilter {
         if Rs.is_some_and(|r| !r.is_none()) {
             return Err(invalid("Rs", "per-step R is not supported: set R"));
         }
-        let rows = crate::arrays::rows("zs", zs, self.dim_z, 1)?;
+        let rows = crate::conversions::arrays::rows("zs", zs, self.dim_z, 1)?;
         if let (Map::Linear(f), Map::Linear(h), true) =
             (&self.fx, &self.hx, dts.is_none_or(|d| d.is_none()))
         {
             return self.batch_linear(py, f.clone(), h.clone(), &rows);
         }
         let dts = match dts.filter(|d| !d.is_none()) {
-            Some(d) => crate::arrays::rows("dts", d, 1, rows.len())?
+            Some(d) => crate::conversions::arrays::rows("dts", d, 1, rows.len())?
                 .into_iter()
                 .map(|r| r[0])
                 .collect(),
@@ -349,7 +349,7 @@ impl UnscentedKalmanFilter {
     /// Sets the state mean.
     #[setter]
     fn set_x(&mut self, value: &Bound<'_, PyAny>) -> PyResult<()> {
-        self.x = crate::arrays::state("x", value, Some(self.dim_x))?;
+        self.x = crate::conversions::arrays::state("x", value, Some(self.dim_x))?;
         self.predicted = None;
         Ok(())
     }
@@ -416,7 +416,7 @@ impl UnscentedKalmanFilter {
 
 /// A matrix, or a scalar times the identity (filterpy's `ukf.R = 0.5`).
 fn scalar_or_matrix(name: &str, value: &Bound<'_, PyAny>, n: usize) -> PyResult<DMatrix<f64>> {
-    let (shape, data) = crate::arrays::values(name, value)?;
+    let (shape, data) = crate::conversions::arrays::values(name, value)?;
     if shape.is_empty() && n > 1 {
         let v = data.first().copied().unwrap_or(f64::NAN);
         if !v.is_finite() {

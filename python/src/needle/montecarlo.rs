@@ -20,15 +20,15 @@ fn summary_json(summary: &MonteCarloSummary) -> PyResult<serde_json::Value> {
 #[pyo3(signature = (trajectories, seed=1, shard=None))]
 pub(crate) fn montecarlo(
     py: Python<'_>,
-    #[pyo3(from_py_with = crate::counts::trajectories)] trajectories: u64,
-    #[pyo3(from_py_with = crate::counts::seed)] seed: u64,
-    #[pyo3(from_py_with = crate::counts::shard)] shard: Option<(u64, u64)>,
+    #[pyo3(from_py_with = crate::conversions::counts::trajectories)] trajectories: u64,
+    #[pyo3(from_py_with = crate::conversions::counts::seed)] seed: u64,
+    #[pyo3(from_py_with = crate::conversions::counts::shard)] shard: Option<(u64, u64)>,
 ) -> PyResult<Py<PyAny>> {
     let (k, n) = shard.unwrap_or((0, 1));
     let summary = py
         .detach(|| run_montecarlo(trajectories, seed, k, n, &|| {}))
         .map_err(|e| steer_error(&e))?;
-    crate::json::to_python(py, &summary_json(&summary)?)
+    crate::conversions::json::to_python(py, &summary_json(&summary)?)
 }
 
 /// Merges shard summaries (as JSON text) of one run; the shards must partition it exactly.
@@ -41,5 +41,5 @@ pub(crate) fn montecarlo_merge(py: Python<'_>, summaries: Vec<String>) -> PyResu
         parts.push(part);
     }
     let merged = MonteCarloSummary::merge(&parts).map_err(|e| steer_error(&e))?;
-    crate::json::to_python(py, &summary_json(&merged)?)
+    crate::conversions::json::to_python(py, &summary_json(&merged)?)
 }

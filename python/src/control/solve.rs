@@ -4,7 +4,7 @@
 //! (constant or per horizon step), a stage cost given by its gradient and Hessian in `[x; u]` (the
 //! gradient mode), or a traced stage cost whose derivatives come from dual numbers. A callable's
 //! dual numbers are carried by its Jacobians in `x` and `u` (the user's, or central differences),
-//! as in [`crate::callables`]; a traced transition is evaluated on the dual numbers themselves.
+//! as in [`crate::nonlinear::callables`]; a traced transition is evaluated on the dual numbers themselves.
 
 use std::sync::Arc;
 
@@ -17,8 +17,10 @@ use steer_controllers::observed::{
 };
 use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 
-use crate::callables::{arguments, call_python, failure, first_order, is_plain, matrix_result};
-use crate::tape::Tape;
+use crate::nonlinear::callables::{
+    arguments, call_python, failure, first_order, is_plain, matrix_result,
+};
+use crate::nonlinear::tape::Tape;
 
 /// The transition: a Python function (with its Jacobians, or central differences), or a
 /// traced one ([`Tape`]) that runs in Rust on dual numbers.
@@ -213,8 +215,16 @@ impl<const NX: usize, const NU: usize> Objective<NX, NU> for SharedCost {
                         let args = PyTuple::new(
                             py,
                             [
-                                crate::arrays::array(py, x.iter().copied().collect(), &[NX])?,
-                                crate::arrays::array(py, u.iter().copied().collect(), &[NU])?,
+                                crate::conversions::arrays::array(
+                                    py,
+                                    x.iter().copied().collect(),
+                                    &[NX],
+                                )?,
+                                crate::conversions::arrays::array(
+                                    py,
+                                    u.iter().copied().collect(),
+                                    &[NU],
+                                )?,
                                 k.into_pyobject(py)?.into_any(),
                                 t.into_pyobject(py)?.into_any(),
                             ],
@@ -354,7 +364,7 @@ pub(crate) type Reference = Box<dyn Fn(usize, f64) -> DVector<f64> + Send + Sync
 /// A reference for quadratic tracking: constant, or one row per horizon step (the last row
 /// after the end).
 pub(crate) fn reference_fn(reference: &Bound<'_, PyAny>, rows: usize) -> PyResult<Reference> {
-    let (shape, data) = crate::arrays::values("reference", reference)?;
+    let (shape, data) = crate::conversions::arrays::values("reference", reference)?;
     match shape.as_slice() {
         [n] if *n == rows => {
             let z = DVector::from_vec(data);

@@ -10,9 +10,11 @@ use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
 use steer_observers::EmVariables;
 
-use crate::arrays::{array, matrix, matrix_out, observed_rows, rows, square, vector, vector_out};
-use crate::engine::{LinearProblem, engine};
+use crate::conversions::arrays::{
+    array, matrix, matrix_out, observed_rows, rows, square, vector, vector_out,
+};
 use crate::errors::{invalid, steer_error};
+use crate::linear::sizes::{LinearProblem, engine};
 
 /// The most values (states and observations) `sample` draws in one call.
 const MAX_SAMPLED_VALUES: usize = 100_000_000;
@@ -29,7 +31,7 @@ impl Offset {
         let Some(obj) = obj.filter(|o| !o.is_none()) else {
             return Ok(Self::Constant(DVector::zeros(n)));
         };
-        let (shape, _) = crate::arrays::values(name, obj)?;
+        let (shape, _) = crate::conversions::arrays::values(name, obj)?;
         if shape.len() == 2 {
             let per_step = rows(name, obj, n, 1)?;
             if let Some((k, _)) = per_step
@@ -218,7 +220,7 @@ impl LinearGaussian {
         observations: &Bound<'_, PyAny>,
         u: Option<&Bound<'_, PyAny>>,
         work: impl FnOnce(
-            &dyn crate::engine::LinearEngine,
+            &dyn crate::linear::sizes::LinearEngine,
             &LinearProblem,
         ) -> Result<T, steer_observers::EstimationError>,
     ) -> PyResult<T> {
@@ -254,7 +256,7 @@ impl LinearGaussian {
         let a = square("A (transition_matrices)", A)?;
         let nx = a.nrows();
         engine(nx, 1).map_err(|e| invalid("A (transition_matrices)", e))?;
-        let (h_shape, _) = crate::arrays::values("H (observation_matrices)", H)?;
+        let (h_shape, _) = crate::conversions::arrays::values("H (observation_matrices)", H)?;
         let ny = match h_shape.as_slice() {
             [ny, _] => *ny,
             [_] | [] => 1,
@@ -273,7 +275,7 @@ impl LinearGaussian {
         let p0 = matrix("P0 (initial_state_covariance)", P0, nx, nx)?;
         let b = match B.filter(|b| !b.is_none()) {
             Some(b) => {
-                let (shape, _) = crate::arrays::values("B", b)?;
+                let (shape, _) = crate::conversions::arrays::values("B", b)?;
                 let nu = match shape.as_slice() {
                     [_, nu] => *nu,
                     [_] => 1,
@@ -393,7 +395,7 @@ impl LinearGaussian {
         slf: Bound<'py, Self>,
         X: &Bound<'py, PyAny>,
         y: Option<&Bound<'py, PyAny>>,
-        #[pyo3(from_py_with = crate::counts::n_iter)] n_iter: usize,
+        #[pyo3(from_py_with = crate::conversions::counts::n_iter)] n_iter: usize,
         em_vars: Option<Vec<String>>,
         u: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, Self>> {
@@ -425,9 +427,9 @@ impl LinearGaussian {
     fn sample<'py>(
         &self,
         py: Python<'py>,
-        #[pyo3(from_py_with = crate::counts::n_timesteps)] n_timesteps: usize,
+        #[pyo3(from_py_with = crate::conversions::counts::n_timesteps)] n_timesteps: usize,
         initial_state: Option<&Bound<'py, PyAny>>,
-        #[pyo3(from_py_with = crate::counts::random_state)] random_state: Option<u64>,
+        #[pyo3(from_py_with = crate::conversions::counts::random_state)] random_state: Option<u64>,
         u: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyTuple>> {
         if n_timesteps == 0 {
@@ -561,7 +563,7 @@ impl LinearGaussian {
     #[getter]
     fn em_outcome(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
         match &self.em_outcome {
-            Some(o) => crate::json::serialize(py, o),
+            Some(o) => crate::conversions::json::serialize(py, o),
             None => Ok(py.None()),
         }
     }

@@ -16,9 +16,11 @@ use steer_observers::{
 };
 use steer_plants::catheter::{CatheterTip, Disturbance};
 
-use crate::arrays::{array, matrix, matrix_out, observed_rows, rows, vector, vector_out};
+use crate::conversions::arrays::{
+    array, matrix, matrix_out, observed_rows, rows, vector, vector_out,
+};
 use crate::errors::{invalid, steer_error};
-use crate::linear::{default_em_vars, em_variables};
+use crate::linear::gaussian::{default_em_vars, em_variables};
 
 type CatheterStateSpace = StateSpaceModel<steer_framework::RandomWalk<3, 4>, 3, 4, 0>;
 
@@ -94,7 +96,7 @@ impl CatheterModel {
         method: &str,
         smooth: bool,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        let method = crate::model::method(method, 1.0, 2.0, 0.0)?;
+        let method = crate::nonlinear::model::method(method, 1.0, 2.0, 0.0)?;
         let (m, t) = self.pass(py, y, u, method, smooth)?;
         PyTuple::new(
             py,
@@ -103,7 +105,7 @@ impl CatheterModel {
     }
 
     fn prior(&self) -> Result<steer_framework::Gaussian<3>, EstimationError> {
-        crate::engine::prior::<3>(&self.m0, &self.p0)
+        crate::estimation::prior::<3>(&self.m0, &self.p0)
     }
 
     fn pass<'py>(
@@ -111,15 +113,15 @@ impl CatheterModel {
         py: Python<'py>,
         y: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
-        method: crate::callables::Method,
+        method: crate::estimation::Method,
         smooth: bool,
-    ) -> PyResult<(crate::engine::Moments, usize)> {
+    ) -> PyResult<(crate::estimation::Moments, usize)> {
         let data = self.data(y, u)?;
         let model = self.model().map_err(|e| steer_error(&e))?;
         let prior = self.prior().map_err(|e| steer_error(&e))?;
         let m = py
             .detach(|| {
-                crate::engine::moments(
+                crate::estimation::moments(
                     &model,
                     &prior,
                     (&data.schedule, &data.log),
@@ -178,7 +180,7 @@ impl CatheterModel {
         gravity: bool,
         model: &str,
         base_dir: (f64, f64, f64),
-        #[pyo3(from_py_with = crate::counts::steps)] steps: usize,
+        #[pyo3(from_py_with = crate::conversions::counts::steps)] steps: usize,
     ) -> PyResult<Self> {
         let disturbance = match disturbance {
             "tip_offset" => Disturbance::TipOffset,
@@ -191,7 +193,7 @@ impl CatheterModel {
                 ));
             }
         };
-        let model = crate::studies::rod_model(model)?;
+        let model = crate::catheter::studies::rod_model(model)?;
         if !(dt.is_finite() && dt > 0.0) {
             return Err(invalid("dt", format!("{dt} s must be finite and > 0")));
         }
@@ -254,7 +256,7 @@ impl CatheterModel {
         u: &Bound<'_, PyAny>,
     ) -> PyResult<f64> {
         Ok(self
-            .pass(py, y, u, crate::callables::Method::Ekf, false)?
+            .pass(py, y, u, crate::estimation::Method::Ekf, false)?
             .0
             .log_likelihood)
     }
@@ -266,7 +268,7 @@ impl CatheterModel {
         slf: Bound<'py, Self>,
         y: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
-        #[pyo3(from_py_with = crate::counts::n_iter)] n_iter: usize,
+        #[pyo3(from_py_with = crate::conversions::counts::n_iter)] n_iter: usize,
         em_vars: Option<Vec<String>>,
     ) -> PyResult<Bound<'py, Self>> {
         let py = slf.py();
@@ -278,7 +280,7 @@ impl CatheterModel {
         let fit = {
             let this = slf.borrow();
             let data = this.data(y, u)?;
-            settings.ekf = crate::engine::to_last_step(settings.ekf, &data.schedule);
+            settings.ekf = crate::estimation::to_last_step(settings.ekf, &data.schedule);
             let model = this.model().map_err(|e| steer_error(&e))?;
             let prior = this.prior().map_err(|e| steer_error(&e))?;
             py.detach(|| {
@@ -315,7 +317,7 @@ impl CatheterModel {
     ) -> PyResult<Bound<'py, PyAny>> {
         let d = vector("d", d, 3)?;
         let d = SVector::<f64, 3>::from_column_slice(d.as_slice());
-        let (shape, _) = crate::arrays::values("u", u)?;
+        let (shape, _) = crate::conversions::arrays::values("u", u)?;
         let steps = shape.first().copied().unwrap_or(1);
         let us = inputs(u, steps)?;
         let tip =
@@ -364,7 +366,7 @@ impl CatheterModel {
     #[getter]
     fn em_outcome(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
         match &self.em_outcome {
-            Some(o) => crate::json::serialize(py, o),
+            Some(o) => crate::conversions::json::serialize(py, o),
             None => Ok(py.None()),
         }
     }

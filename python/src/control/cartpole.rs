@@ -16,8 +16,8 @@ use crate::errors::{invalid, steer_error};
 #[pyo3(signature = (horizon=100, repeats=21))]
 pub(crate) fn cartpole_rust_solve(
     py: Python<'_>,
-    #[pyo3(from_py_with = crate::counts::horizon)] horizon: usize,
-    #[pyo3(from_py_with = crate::counts::repeats)] repeats: usize,
+    #[pyo3(from_py_with = crate::conversions::counts::horizon)] horizon: usize,
+    #[pyo3(from_py_with = crate::conversions::counts::repeats)] repeats: usize,
 ) -> PyResult<(f64, f64)> {
     if repeats == 0 || horizon == 0 {
         return Err(invalid("repeats, horizon", "must be at least 1"));

@@ -8,7 +8,7 @@ use steer_controllers::{
     LyapunovController as Law, LyapunovLaw, LyapunovSettings, Reference, Saturation,
 };
 
-use crate::arrays::vector;
+use crate::conversions::arrays::vector;
 use crate::errors::{invalid, steer_error};
 
 fn vec3(name: &str, v: &Bound<'_, PyAny>) -> PyResult<Vector3<f64>> {
@@ -102,7 +102,7 @@ impl LyapunovController {
         d.set_item("v", out.v)?;
         d.set_item(
             "field",
-            crate::arrays::array(py, out.field.iter().copied().collect(), &[3])?,
+            crate::conversions::arrays::array(py, out.field.iter().copied().collect(), &[3])?,
         )?;
         d.set_item("case", out.case.index())?;
         d.set_item("lyapunov", out.lyapunov)?;

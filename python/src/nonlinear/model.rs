@@ -8,11 +8,14 @@ use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 use steer_observers::inference::SigmaRule;
 
-use crate::arrays::{array, matrix, matrix_out, observed_rows, rows, vector, vector_out};
-use crate::callable_parameters::parameter_engine;
-use crate::callables::{CallableProblem, Functions, Method, callable_engine};
+use crate::conversions::arrays::{
+    array, matrix, matrix_out, observed_rows, rows, vector, vector_out,
+};
 use crate::errors::{invalid, steer_error};
-use crate::linear::{default_em_vars, em_variables};
+use crate::estimation::Method;
+use crate::linear::gaussian::{default_em_vars, em_variables};
+use crate::nonlinear::callables::{CallableProblem, Functions, callable_engine};
+use crate::nonlinear::parameters::parameter_engine;
 
 /// A discrete-time model `x[k+1] = f(x[k], u[k], p, t[k]) + w`, `y[k] = h(x[k], u[k], p, t[k]) + v`.
 #[pyclass(module = "steer._native", subclass, name = "Model")]
@@ -55,7 +58,7 @@ impl Model {
         let obs = observed_rows("observations", observations, self.ny)?;
         let inputs = match u.filter(|u| !u.is_none()) {
             Some(u) => {
-                let (shape, _) = crate::arrays::values("u", u)?;
+                let (shape, _) = crate::conversions::arrays::values("u", u)?;
                 let width = match shape.as_slice() {
                     [_, w] => *w,
                     _ => 1,
@@ -106,8 +109,8 @@ impl Model {
     fn new(
         f: &Bound<'_, PyAny>,
         h: &Bound<'_, PyAny>,
-        #[pyo3(from_py_with = crate::counts::n_states)] n_states: usize,
-        #[pyo3(from_py_with = crate::counts::n_outputs)] n_outputs: usize,
+        #[pyo3(from_py_with = crate::conversions::counts::n_states)] n_states: usize,
+        #[pyo3(from_py_with = crate::conversions::counts::n_outputs)] n_outputs: usize,
         Q: &Bound<'_, PyAny>,
         R: &Bound<'_, PyAny>,
         m0: &Bound<'_, PyAny>,
@@ -136,7 +139,7 @@ impl Model {
         }
         let params = match params.filter(|p| !p.is_none()) {
             Some(p) => {
-                let (_, data) = crate::arrays::values("params", p)?;
+                let (_, data) = crate::conversions::arrays::values("params", p)?;
                 if data.iter().any(|v| !v.is_finite()) {
                     return Err(invalid("params", "not finite"));
                 }
@@ -250,7 +253,7 @@ impl Model {
     fn em<'py>(
         slf: Bound<'py, Self>,
         X: &Bound<'py, PyAny>,
-        #[pyo3(from_py_with = crate::counts::n_iter)] n_iter: usize,
+        #[pyo3(from_py_with = crate::conversions::counts::n_iter)] n_iter: usize,
         em_vars: Option<Vec<String>>,
         u: Option<&Bound<'py, PyAny>>,
         params_cov: Option<&Bound<'py, PyAny>>,
@@ -391,7 +394,7 @@ impl Model {
     #[getter]
     fn em_outcome(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
         match &self.em_outcome {
-            Some(o) => crate::json::serialize(py, o),
+            Some(o) => crate::conversions::json::serialize(py, o),
             None => Ok(py.None()),
         }
     }

@@ -14,8 +14,8 @@ use steer_plants::{
     TipCamera, TipNeedle,
 };
 
-use crate::callables::Method;
-use crate::engine::{Moments, moments, prior};
+use crate::estimation::Method;
+use crate::estimation::{Moments, moments, prior};
 
 /// The bundled needle plants.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -333,7 +333,7 @@ where
     let problem = EstimationProblem::new(&model, prior, 0.0, &schedule, &log)?
         .with_parameter_prior(SMatrix::<f64, 1, 1>::new(kappa_variance))?;
     let settings = EmSettings {
-        ekf: crate::engine::to_last_step(settings.ekf, &schedule),
+        ekf: crate::estimation::to_last_step(settings.ekf, &schedule),
         ..settings.clone()
     };
     let fit = identify(&problem, &settings)?;
