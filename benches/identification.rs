@@ -6,11 +6,11 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{SMatrix, SVector};
 use std::hint::black_box;
 use steer::apps::thesis::{
-    NeedleModelKind, SensorPlan, Table21Config, run_table21, s_turn, simulate_needle_data,
+    NeedleModelKind, SensorPlan, Table21Settings, run_table21, s_turn, simulate_needle_data,
 };
 
 fn bench_table21(c: &mut Criterion) {
-    let cfg = Table21Config::default();
+    let cfg = Table21Settings::default();
     let mut g = c.benchmark_group("table21");
     g.sample_size(10);
     g.bench_function("simulate_data_n100", |b| {

@@ -5,15 +5,15 @@
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{SMatrix, SVector};
 use std::hint::black_box;
-use steer::apps::catheter::{CatheterTrackConfig, cube_target};
-use steer::apps::observed::{CartPoleConfig, cartpole_problem};
+use steer::apps::catheter::{CatheterTrackSettings, cube_target};
+use steer::apps::observed::{CartPoleSettings, cartpole_problem};
 use steer_controllers::observed::{
     Algorithm, Backend, ControlProblem, HorizonSettings, OutputTracking, solve,
 };
 use steer_plants::catheter::{CatheterParams, CatheterTip, Disturbance};
 
 fn bench_cartpole(c: &mut Criterion) {
-    let Ok(problem) = cartpole_problem(&CartPoleConfig::default()) else {
+    let Ok(problem) = cartpole_problem(&CartPoleSettings::default()) else {
         return;
     };
     // a state on the way up
@@ -60,7 +60,7 @@ fn bench_cartpole(c: &mut Criterion) {
 }
 
 fn bench_catheter(c: &mut Criterion) {
-    let config = CatheterTrackConfig::default();
+    let config = CatheterTrackSettings::default();
     let mut params = CatheterParams::default_catheter();
     params.weight_per_length = nalgebra::Vector3::zeros();
     params.magnet_weight = nalgebra::Vector3::zeros();

@@ -2,11 +2,11 @@
 //! measurement mode, α = 1e3: decision 0009). Prints a progress line per second of simulated time and, as its last
 //! line, a JSON summary. `cargo run --release --example cartpole [-- --ukf]`
 
-use steer::apps::observed::{CartPoleConfig, run_cartpole};
+use steer::apps::observed::{CartPoleSettings, run_cartpole};
 use steer_controllers::observed::Backend;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let mut config = CartPoleConfig::default();
+    let mut config = CartPoleSettings::default();
 
     if std::env::args().any(|a| a == "--ukf") {
         config.backend = Backend::unscented();

@@ -8,19 +8,19 @@
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
-use steer::apps::thesis::{NeedleModelKind, Table21Config, run_table21};
+use steer::apps::thesis::{NeedleModelKind, Table21Settings, run_table21};
 use steer::framework::Outcome;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let runs: usize = std::env::args().nth(1).map_or(Ok(1000), |s| s.parse())?;
     let mut rng = StdRng::seed_from_u64(2026);
     let mut log_uniform = |lo: f64, hi: f64| 10f64.powf(rng.random_range(lo.log10()..=hi.log10()));
-    let configs: Vec<Table21Config> = (0..runs)
-        .map(|_| Table21Config {
+    let configs: Vec<Table21Settings> = (0..runs)
+        .map(|_| Table21Settings {
             kappa_guess: log_uniform(1.0, 100.0),
             q_guess_factor: log_uniform(1e-3, 1e3),
             r_guess_factor: log_uniform(1e-3, 1e3),
-            ..Table21Config::default()
+            ..Table21Settings::default()
         })
         .collect();
     let reports: Vec<_> = configs

@@ -3,14 +3,14 @@
 //! Lyapunov-redesign law (`needle track --trajectory helix --saturate`). The last line is a JSON
 //! summary. `cargo run --release --example needle_helix`
 
-use steer::apps::needle::{TrackConfig, TrackTrajectory, run_track};
-use steer::apps::observed::{NeedleObservedConfig, run_needle_observed};
+use steer::apps::needle::{TrackSettings, TrackTrajectory, run_track};
+use steer::apps::observed::{NeedleObservedSettings, run_needle_observed};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let observed = run_needle_observed(&NeedleObservedConfig::default())?;
-    let lyapunov = run_track(&TrackConfig {
+    let observed = run_needle_observed(&NeedleObservedSettings::default())?;
+    let lyapunov = run_track(&TrackSettings {
         saturate: true,
-        ..TrackConfig::new(TrackTrajectory::Helix)
+        ..TrackSettings::new(TrackTrajectory::Helix)
     })?;
     eprintln!(
         "observed control: avg {:.3} mm, converged avg {:?} mm, final {:.4} mm, max {:?} mm, {:.3} ms/update, horizon {:.1}",

@@ -56,8 +56,8 @@ pub use steer_runner as runner;
 ///
 /// # Example
 /// ```
-/// use steer::studies::{TrackConfig, TrackTrajectory};
-/// let config = TrackConfig::new(TrackTrajectory::Cube);
+/// use steer::studies::{TrackSettings, TrackTrajectory};
+/// let config = TrackSettings::new(TrackTrajectory::Cube);
 /// assert_eq!(config.trajectory, steer::apps::needle::TrackTrajectory::Cube);
 /// ```
 #[cfg(feature = "apps")]

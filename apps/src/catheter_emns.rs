@@ -16,7 +16,7 @@ use steer_plants::catheter::{
 
 use super::catheter_track::{CatheterTruth, run_catheter_loop, truth_params};
 use super::emns_track::CoilUse;
-use super::{CatheterTrackConfig, CatheterTrackReport, StudyError, run_catheter_track};
+use super::{CatheterTrackReport, CatheterTrackSettings, StudyError, run_catheter_track};
 
 /// Settings of the catheter loop through an eMNS.
 ///
@@ -162,7 +162,7 @@ impl CatheterTruth for EmnsTruth<'_> {
 /// The catheter's truth behind the coils of `calibration`: its base placed so that the cube's
 /// centre is the calibrated box's centre, the drivers, and the allocation where the tip was seen.
 pub(crate) fn emns_truth<'c>(
-    config: &CatheterTrackConfig,
+    config: &CatheterTrackSettings,
     calibration: &'c Calibration,
     settings: &CatheterEmnsSettings,
 ) -> Result<EmnsTruth<'c>, StudyError> {
@@ -227,12 +227,12 @@ pub(crate) fn emns_truth<'c>(
 /// ```no_run
 /// let cal = steer_emns::Calibration::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../data/emns/octomag.yaml").as_ref())?;
 /// let r = steer_apps::catheter::run_catheter_track_emns(
-///     &steer_apps::catheter::CatheterTrackConfig::default(), &cal, &Default::default())?;
+///     &steer_apps::catheter::CatheterTrackSettings::default(), &cal, &Default::default())?;
 /// println!("{} mm vs {} mm", r.emns.mean_error_mm, r.uniform.mean_error_mm);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 pub fn run_catheter_track_emns(
-    config: &CatheterTrackConfig,
+    config: &CatheterTrackSettings,
     calibration: &Calibration,
     settings: &CatheterEmnsSettings,
 ) -> Result<CatheterEmnsReport, StudyError> {

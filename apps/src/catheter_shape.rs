@@ -16,13 +16,13 @@ use super::StudyError;
 ///
 /// # Example
 /// ```
-/// let shape = steer_apps::catheter::CatheterShapeOptions::default().solve()?;
+/// let shape = steer_apps::catheter::CatheterShapeSettings::default().solve()?;
 /// assert_eq!(shape.report["status"], "converged");
 /// assert!(shape.report["tip_position_mm"][0].as_f64().unwrap() > 30.0);
 /// # Ok::<(), steer_apps::catheter::CatheterShapeError>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct CatheterShapeOptions {
+pub struct CatheterShapeSettings {
     /// Free length, mm.
     pub length_mm: f64,
     /// Uniform field, mT.
@@ -45,7 +45,7 @@ pub struct CatheterShapeOptions {
     pub base_dir: [f64; 3],
 }
 
-impl Default for CatheterShapeOptions {
+impl Default for CatheterShapeSettings {
     fn default() -> Self {
         Self {
             length_mm: 50.0,
@@ -65,7 +65,7 @@ impl Default for CatheterShapeOptions {
 /// A solved shape: the report (the CLI's JSON) and the centreline, m.
 ///
 /// # Example
-/// See [`CatheterShapeOptions`].
+/// See [`CatheterShapeSettings`].
 #[derive(Debug, Clone)]
 pub struct CatheterShape {
     /// `catheter shape --json`'s object.
@@ -79,7 +79,7 @@ pub struct CatheterShape {
 ///
 /// # Example
 /// ```
-/// let options = steer_apps::catheter::CatheterShapeOptions { length_mm: -60.0, ..Default::default() };
+/// let options = steer_apps::catheter::CatheterShapeSettings { length_mm: -60.0, ..Default::default() };
 /// let e = options.solve().unwrap_err();
 /// assert!(e.to_string().contains("free length"));
 /// ```
@@ -106,7 +106,7 @@ fn finite3(name: &str, v: [f64; 3]) -> Result<Vector3<f64>, StudyError> {
     }
 }
 
-impl CatheterShapeOptions {
+impl CatheterShapeSettings {
     /// The rod and the loads these options describe (SI units).
     ///
     /// # Errors
@@ -114,7 +114,7 @@ impl CatheterShapeOptions {
     ///
     /// # Example
     /// ```
-    /// let (params, input) = steer_apps::catheter::CatheterShapeOptions::default().params_and_input()?;
+    /// let (params, input) = steer_apps::catheter::CatheterShapeSettings::default().params_and_input()?;
     /// assert!((input.length - 0.05).abs() < 1e-15 && params.ei > 0.0);
     /// # Ok::<(), steer_apps::StudyError>(())
     /// ```

@@ -23,11 +23,11 @@ use super::gate::TipGate;
 ///
 /// # Example
 /// ```
-/// let c = steer_apps::catheter::CatheterTrackConfig::default();
+/// let c = steer_apps::catheter::CatheterTrackSettings::default();
 /// assert_eq!((c.cube_side, c.camera_rate), (0.01, 30.0));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct CatheterTrackConfig {
+pub struct CatheterTrackSettings {
     /// Cube centre, m (insertion along +x from the origin).
     pub cube_center: [f64; 3],
     /// Cube side, m.
@@ -74,7 +74,7 @@ pub struct CatheterTrackConfig {
     pub seed: u64,
 }
 
-impl Default for CatheterTrackConfig {
+impl Default for CatheterTrackSettings {
     fn default() -> Self {
         Self {
             cube_center: [0.046, 0.0, 0.0],
@@ -126,7 +126,7 @@ pub struct CatheterTrackSample {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CatheterTrackReport {
     /// Settings.
-    pub config: CatheterTrackConfig,
+    pub config: CatheterTrackSettings,
     /// Mean |tip − target| over all frames, mm.
     pub mean_error_mm: f64,
     /// Largest error, mm.
@@ -191,11 +191,11 @@ const CUBE_PATH: [[f64; 3]; 16] = [
 ///
 /// # Example
 /// ```
-/// let c = steer_apps::catheter::CatheterTrackConfig::default();
+/// let c = steer_apps::catheter::CatheterTrackSettings::default();
 /// let p = steer_apps::catheter::cube_target(&c, 0.0);
 /// assert!((p.x - 0.041).abs() < 1e-12 && (p.y + 0.005).abs() < 1e-12);
 /// ```
-pub fn cube_target(config: &CatheterTrackConfig, t: f64) -> Vector3<f64> {
+pub fn cube_target(config: &CatheterTrackSettings, t: f64) -> Vector3<f64> {
     let c = Vector3::from(config.cube_center);
     let vertex = |i: usize| c + Vector3::from(CUBE_PATH[i]) * (config.cube_side / 2.0);
     let mut remaining = (t * config.speed).max(0.0);
@@ -210,16 +210,16 @@ pub fn cube_target(config: &CatheterTrackConfig, t: f64) -> Vector3<f64> {
     vertex(CUBE_PATH.len() - 1)
 }
 
-fn path_duration(config: &CatheterTrackConfig) -> f64 {
+fn path_duration(config: &CatheterTrackSettings) -> f64 {
     config.duration_s()
 }
 
-impl CatheterTrackConfig {
+impl CatheterTrackSettings {
     /// How long the cube takes at the configured speed: 15 edges of one side each, s.
     ///
     /// # Example
     /// ```
-    /// let c = steer_apps::catheter::CatheterTrackConfig::default();
+    /// let c = steer_apps::catheter::CatheterTrackSettings::default();
     /// assert!((c.duration_s() - 75.0).abs() < 1e-9); // 150 mm at 2 mm/s
     /// ```
     pub fn duration_s(&self) -> f64 {
@@ -259,16 +259,18 @@ pub fn catheter_disturbance_walk() -> RandomWalk<3, 4> {
 ///
 /// # Example
 /// ```no_run
-/// let r = steer_apps::catheter::run_catheter_track(&steer_apps::catheter::CatheterTrackConfig::default())?;
+/// let r = steer_apps::catheter::run_catheter_track(&steer_apps::catheter::CatheterTrackSettings::default())?;
 /// assert!(r.mean_error_mm < 1.0);
 /// # Ok::<(), steer_apps::StudyError>(())
 /// ```
-pub fn run_catheter_track(config: &CatheterTrackConfig) -> Result<CatheterTrackReport, StudyError> {
+pub fn run_catheter_track(
+    config: &CatheterTrackSettings,
+) -> Result<CatheterTrackReport, StudyError> {
     run_catheter_loop(config, &mut UniformTruth::new(config))
 }
 
 /// The truth catheter: the default catheter with the configured stiffness, dipole and gravity.
-pub(crate) fn truth_params(config: &CatheterTrackConfig) -> CatheterParams {
+pub(crate) fn truth_params(config: &CatheterTrackSettings) -> CatheterParams {
     let mut truth_params = CatheterParams::default_catheter();
     truth_params.ei *= config.stiffness_ratio;
     truth_params.gj *= config.stiffness_ratio;
@@ -304,7 +306,7 @@ pub(crate) struct UniformTruth {
 
 impl UniformTruth {
     /// The truth catheter of `config` in the uniform field of the command.
-    pub(crate) fn new(config: &CatheterTrackConfig) -> Self {
+    pub(crate) fn new(config: &CatheterTrackSettings) -> Self {
         Self {
             tip: CatheterTip::new(truth_params(config), Disturbance::TipOffset),
             last: None,
@@ -359,7 +361,7 @@ impl<'t> CatheterRig<'t> {
     pub(crate) fn new(
         truth: &'t mut dyn CatheterTruth,
         u0: SVector<f64, 4>,
-        config: &CatheterTrackConfig,
+        config: &CatheterTrackSettings,
     ) -> Self {
         Self {
             truth,
@@ -444,7 +446,7 @@ pub(crate) enum TrueTip<'t> {
 /// Observed control of the tip and the disturbance observer, as the runner's application; it
 /// records every frame.
 pub(crate) struct CatheterApp<'r, 't> {
-    config: &'r CatheterTrackConfig,
+    config: &'r CatheterTrackSettings,
     controller: CatheterController,
     observer: Ekf<'r, RandomWalk<3, 4>, 3, 4, 0>,
     /// The observer's model (a refused reading rolls the observer back on it).
@@ -540,7 +542,7 @@ impl<'r, 't> CatheterApp<'r, 't> {
     /// The application of `config` on `model` (from [`catheter_observer_model`]), starting
     /// from `u0`, recording the true tip from `truth`.
     pub(crate) fn new(
-        config: &'r CatheterTrackConfig,
+        config: &'r CatheterTrackSettings,
         model: &'r CatheterObserverModel,
         truth: TrueTip<'t>,
     ) -> Result<Self, StudyError> {
@@ -550,7 +552,7 @@ impl<'r, 't> CatheterApp<'r, 't> {
     /// [`CatheterApp::new`] that refuses a tip reading the gate finds implausible (the runner
     /// counts it as implausible; the observer is as it was before the reading).
     pub(crate) fn gated(
-        config: &'r CatheterTrackConfig,
+        config: &'r CatheterTrackSettings,
         model: &'r CatheterObserverModel,
         truth: TrueTip<'t>,
         gate: Option<TipGate>,
@@ -638,7 +640,7 @@ fn model_params() -> CatheterParams {
 /// The observed controller of `config` and its first control: a straight rod at the first
 /// target's length.
 fn catheter_controller(
-    config: &CatheterTrackConfig,
+    config: &CatheterTrackSettings,
 ) -> Result<(CatheterController, SVector<f64, 4>), StudyError> {
     let cfg = *config;
     let tracking = OutputTracking::new(
@@ -684,7 +686,7 @@ fn catheter_controller(
 }
 
 /// The first control: a straight rod at the first target's length, no field.
-pub(crate) fn catheter_start(config: &CatheterTrackConfig) -> SVector<f64, 4> {
+pub(crate) fn catheter_start(config: &CatheterTrackSettings) -> SVector<f64, 4> {
     let start = cube_target(config, 0.0);
     SVector::from([start.x, 0.0, 0.0, 0.0])
 }
@@ -694,7 +696,7 @@ pub(crate) type CatheterObserverModel = StateSpaceModel<RandomWalk<3, 4>, 3, 4, 
 
 /// The disturbance observer's model of `config`.
 pub(crate) fn catheter_observer_model(
-    config: &CatheterTrackConfig,
+    config: &CatheterTrackSettings,
 ) -> Result<CatheterObserverModel, StudyError> {
     Ok(StateSpaceModel::new(
         catheter_disturbance_walk(),
@@ -711,14 +713,14 @@ pub(crate) fn catheter_observer_model(
 }
 
 /// The duration the cube loop runs: whole camera frames over the path, s.
-pub(crate) fn catheter_run_duration(config: &CatheterTrackConfig) -> f64 {
+pub(crate) fn catheter_run_duration(config: &CatheterTrackSettings) -> f64 {
     let frame = 1.0 / config.camera_rate;
     (path_duration(config) / frame).ceil() * frame
 }
 
 /// The cube loop of [`run_catheter_track`] against any truth, through the runner.
 pub(crate) fn run_catheter_loop(
-    config: &CatheterTrackConfig,
+    config: &CatheterTrackSettings,
     truth: &mut dyn CatheterTruth,
 ) -> Result<CatheterTrackReport, StudyError> {
     let observer_model = catheter_observer_model(config)?;

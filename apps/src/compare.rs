@@ -68,10 +68,10 @@ impl CompareTrajectory {
 ///
 /// # Example
 /// ```
-/// assert_eq!(steer_apps::thesis::CompareConfig::default().camera_hz, 6.0);
+/// assert_eq!(steer_apps::thesis::CompareSettings::default().camera_hz, 6.0);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct CompareConfig {
+pub struct CompareSettings {
     /// Trajectory.
     pub trajectory: CompareTrajectory,
     /// True κ, 1/m.
@@ -84,7 +84,7 @@ pub struct CompareConfig {
     pub seed: u64,
 }
 
-impl Default for CompareConfig {
+impl Default for CompareSettings {
     fn default() -> Self {
         Self {
             trajectory: CompareTrajectory::T2,
@@ -121,7 +121,7 @@ pub struct ModelFit {
 #[derive(Debug, Clone, Serialize)]
 pub struct CompareReport {
     /// Configuration.
-    pub config: CompareConfig,
+    pub config: CompareSettings,
     /// Smallest |hᵀB| along the true trajectory.
     pub min_abs_h_dot_b: f64,
     /// Magnetic needle model fit.
@@ -151,7 +151,7 @@ const R_B: f64 = 5.6e-12;
 /// assert!(r.binm.q_block_traces[1] > r.mnm.q_block_traces[1]);
 /// # Ok::<(), steer_apps::StudyError>(())
 /// ```
-pub fn run_compare(cfg: &CompareConfig) -> Result<CompareReport, StudyError> {
+pub fn run_compare(cfg: &CompareSettings) -> Result<CompareReport, StudyError> {
     if !(cfg.camera_hz > 0.0 && cfg.field_hz >= cfg.camera_hz && cfg.kappa_true > 0.0) {
         return Err(StudyError::Config(
             "need 0 < camera rate ≤ field rate and κ > 0".into(),

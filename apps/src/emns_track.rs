@@ -12,13 +12,13 @@ use steer_emns::{
     GradientRequest, SimulatedDriver, mpem::coil_field,
 };
 use steer_framework::{Actuator, IoError, ModelError, Plant, Scalar, Sensor, Signal, Stamped};
-use steer_needle_steering::Saturation;
+use steer_needle_steering::SteeringLimits;
 use steer_needle_steering::paths::{Path, PathPoint};
 use steer_plants::{FullState, TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};
 use steer_runner::SimulatedPlant;
 
 use super::tracking::{TrackedDevice, checked, close_loop, truth_noise};
-use super::{StudyError, TrackConfig, TrackReport, run_track_path};
+use super::{StudyError, TrackReport, TrackSettings, run_track_path};
 
 /// The coils a loop through an eMNS needs (the truth plant's inputs are `[v, I_0 … I_7]`).
 pub const EMNS_COILS: usize = 8;
@@ -300,7 +300,7 @@ impl Actuator<4> for EmnsDevice<'_> {
     fn command(&mut self, u: &SVector<f64, 4>) -> Result<(), IoError> {
         let mut v = u[0];
         if self.saturate {
-            let s = Saturation::thesis();
+            let s = SteeringLimits::thesis();
             let c = v.clamp(0.0, s.v_max);
             if c.to_bits() != v.to_bits() {
                 self.clipped_speeds += 1;
@@ -414,7 +414,7 @@ fn check_emns(calibration: &Calibration, settings: &EmnsSettings) -> Result<(), 
 /// The simulated needle rig through the coils of `calibration` from `x0`: the truth in the field
 /// of the actual currents, the drivers, and the allocation at the tip last seen in `tip`.
 pub(crate) fn emns_device<'c>(
-    cfg: &TrackConfig,
+    cfg: &TrackSettings,
     calibration: &'c Calibration,
     settings: &EmnsSettings,
     x0: SVector<f64, 6>,
@@ -485,14 +485,14 @@ pub(crate) fn emns_device<'c>(
 /// # Example
 /// ```no_run
 /// use steer_apps::coils::{run_track_emns, EmnsSettings};
-/// use steer_apps::needle::{TrackConfig, TrackTrajectory};
+/// use steer_apps::needle::{TrackSettings, TrackTrajectory};
 /// let cal = steer_emns::Calibration::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../data/emns/clinical_cube8.yaml").as_ref())?;
-/// let r = run_track_emns(&TrackConfig::new(TrackTrajectory::Cube), &cal, &EmnsSettings::default())?;
+/// let r = run_track_emns(&TrackSettings::new(TrackTrajectory::Cube), &cal, &EmnsSettings::default())?;
 /// println!("{} vs {} mm", r.emns.avg_error_mm, r.uniform.avg_error_mm);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 pub fn run_track_emns(
-    cfg: &TrackConfig,
+    cfg: &TrackSettings,
     calibration: &Calibration,
     settings: &EmnsSettings,
 ) -> Result<EmnsTrackReport, StudyError> {
@@ -504,7 +504,7 @@ pub fn run_track_emns(
         x0[i] += placed.offset[i];
     }
     let uniform = run_track_path(
-        &TrackConfig {
+        &TrackSettings {
             allow_infeasible: true,
             ..*cfg
         },

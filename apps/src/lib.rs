@@ -21,8 +21,8 @@
 //!
 //! # Example
 //! ```
-//! use steer_apps::needle::{TrackConfig, TrackTrajectory, run_track};
-//! let mut config = TrackConfig::new(TrackTrajectory::StraightOffset);
+//! use steer_apps::needle::{TrackSettings, TrackTrajectory, run_track};
+//! let mut config = TrackSettings::new(TrackTrajectory::StraightOffset);
 //! config.seed = 7;
 //! let report = run_track(&config)?;
 //! assert!(report.final_error_mm < 1.0); // converges onto the line from a 4 mm offset
@@ -54,8 +54,12 @@ pub use names::{Named, UnknownName};
 /// The needle's closed loop on a reference path: truth simulation, tracker, estimator, the
 /// Lyapunov law, and the report `needle track` writes.
 pub mod needle {
+    /// The old name of [`TrackSettings`] (settings are `*Settings` throughout steer).
+    #[deprecated(note = "renamed `TrackSettings`")]
+    pub type TrackConfig = crate::tracking::TrackSettings;
+
     pub use crate::tracking::{
-        TrackConfig, TrackReport, TrackSample, TrackStep, TrackTrajectory, run_track,
+        TrackReport, TrackSample, TrackSettings, TrackStep, TrackTrajectory, run_track,
         run_track_path, run_track_recorded, track_limits,
     };
 }
@@ -63,12 +67,19 @@ pub mod needle {
 /// The catheter's closed loop (`catheter track`), its coils (`catheter track --emns`) and its
 /// shape (`catheter shape`).
 pub mod catheter {
+    /// The old name of [`CatheterTrackSettings`] (settings are `*Settings` throughout steer).
+    #[deprecated(note = "renamed `CatheterTrackSettings`")]
+    pub type CatheterTrackConfig = crate::catheter_track::CatheterTrackSettings;
+    /// The old name of [`CatheterShapeSettings`] (settings are `*Settings` throughout steer).
+    #[deprecated(note = "renamed `CatheterShapeSettings`")]
+    pub type CatheterShapeOptions = crate::catheter_shape::CatheterShapeSettings;
+
     pub use crate::catheter_emns::{
         CatheterEmnsReport, CatheterEmnsSettings, run_catheter_track_emns,
     };
-    pub use crate::catheter_shape::{CatheterShape, CatheterShapeError, CatheterShapeOptions};
+    pub use crate::catheter_shape::{CatheterShape, CatheterShapeError, CatheterShapeSettings};
     pub use crate::catheter_track::{
-        CatheterTrackConfig, CatheterTrackReport, CatheterTrackSample, catheter_disturbance_walk,
+        CatheterTrackReport, CatheterTrackSample, CatheterTrackSettings, catheter_disturbance_walk,
         cube_target, run_catheter_track,
     };
 }
@@ -97,38 +108,58 @@ pub mod replay {
 /// tracking), the comparison of the needle models, the Monte Carlo study, the planner study,
 /// and the simulated data and input signals they use.
 pub mod thesis {
+    /// The old name of [`CompareSettings`] (settings are `*Settings` throughout steer).
+    #[deprecated(note = "renamed `CompareSettings`")]
+    pub type CompareConfig = crate::compare::CompareSettings;
+    /// The old name of [`PlanStudySettings`] (settings are `*Settings` throughout steer).
+    #[deprecated(note = "renamed `PlanStudySettings`")]
+    pub type PlanStudyConfig = crate::planning::PlanStudySettings;
+    /// The old name of [`Table21Settings`] (settings are `*Settings` throughout steer).
+    #[deprecated(note = "renamed `Table21Settings`")]
+    pub type Table21Config = crate::table21::Table21Settings;
+    /// The old name of [`Table32Settings`] (settings are `*Settings` throughout steer).
+    #[deprecated(note = "renamed `Table32Settings`")]
+    pub type Table32Config = crate::table32::Table32Settings;
+
     pub use crate::compare::{
-        CompareConfig, CompareReport, CompareTrajectory, ModelFit, run_compare,
+        CompareReport, CompareSettings, CompareTrajectory, ModelFit, run_compare,
     };
     pub use crate::data::{NeedleData, SensorPlan, simulate_needle_data};
     pub use crate::inputs::{constant_turn, s_turn};
     pub use crate::montecarlo::{MAX_TRAJECTORIES, MonteCarloSummary, run_montecarlo};
     pub use crate::planning::{
-        PlanStudyConfig, PlanStudyReport, PlannedInsertion, Spread, run_plan_study,
+        PlanStudyReport, PlanStudySettings, PlannedInsertion, Spread, run_plan_study,
     };
     pub use crate::table21::{
-        EM_BYTES_PER_SAMPLE, MAX_EM_SAMPLES, NeedleModelKind, Table21Config, Table21Report,
+        EM_BYTES_PER_SAMPLE, MAX_EM_SAMPLES, NeedleModelKind, Table21Report, Table21Settings,
         run_table21, run_table21_with_progress,
     };
-    pub use crate::table32::{MeanSd, Table32Config, Table32Report, Table32Row, run_table32};
+    pub use crate::table32::{MeanSd, Table32Report, Table32Row, Table32Settings, run_table32};
 }
 
 /// The observed-control paper's studies: the cart-pole swing-up and the needle's helix under
 /// observed control.
 pub mod observed {
+    /// The old name of [`CartPoleSettings`] (settings are `*Settings` throughout steer).
+    #[deprecated(note = "renamed `CartPoleSettings`")]
+    pub type CartPoleConfig = crate::observed_studies::CartPoleSettings;
+    /// The old name of [`NeedleObservedSettings`] (settings are `*Settings` throughout steer).
+    #[deprecated(note = "renamed `NeedleObservedSettings`")]
+    pub type NeedleObservedConfig = crate::observed_studies::NeedleObservedSettings;
+
     pub use crate::observed_studies::{
-        CartPole, CartPoleConfig, CartPoleCost, CartPoleModel, CartPoleProblem, CartPoleReport,
-        CartPoleSample, NeedleObservedConfig, NeedleObservedReport, cartpole_problem, run_cartpole,
-        run_needle_observed,
+        CartPole, CartPoleCost, CartPoleModel, CartPoleProblem, CartPoleReport, CartPoleSample,
+        CartPoleSettings, NeedleObservedReport, NeedleObservedSettings, cartpole_problem,
+        run_cartpole, run_needle_observed,
     };
 }
 
 // The names the modules use from one another.
 use catheter::{
-    CatheterEmnsSettings, CatheterTrackConfig, CatheterTrackReport, run_catheter_track,
+    CatheterEmnsSettings, CatheterTrackReport, CatheterTrackSettings, run_catheter_track,
 };
 use coils::EmnsSettings;
-use needle::{TrackConfig, TrackReport, TrackTrajectory, run_track, run_track_path};
+use needle::{TrackReport, TrackSettings, TrackTrajectory, run_track, run_track_path};
 use thesis::{
     MAX_EM_SAMPLES, NeedleData, NeedleModelKind, SensorPlan, constant_turn, s_turn,
     simulate_needle_data,

@@ -164,11 +164,11 @@ impl StageCost<4, 1> for CartPoleCost {
 ///
 /// # Example
 /// ```
-/// let c = steer_apps::observed::CartPoleConfig::default();
+/// let c = steer_apps::observed::CartPoleSettings::default();
 /// assert_eq!((c.dt, c.max_force), (0.05, 10.0));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct CartPoleConfig {
+pub struct CartPoleSettings {
     /// Control period Δt, s.
     pub dt: f64,
     /// Simulated time, s.
@@ -189,7 +189,7 @@ pub struct CartPoleConfig {
     pub force_rate_weight: f64,
 }
 
-impl Default for CartPoleConfig {
+impl Default for CartPoleSettings {
     fn default() -> Self {
         Self {
             dt: 0.05,
@@ -227,7 +227,7 @@ pub struct CartPoleSample {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CartPoleReport {
     /// Settings.
-    pub config: CartPoleConfig,
+    pub config: CartPoleSettings,
     /// First time |θ| < 0.1 rad (wrapped) with |ω| < 1 rad/s, s.
     pub upright_after_s: Option<f64>,
     /// Largest wrapped |θ| over the last 2 s, rad.
@@ -300,11 +300,11 @@ pub type CartPoleProblem = ControlProblem<CartPoleModel, GradientDescent<CartPol
 ///
 /// # Example
 /// ```
-/// let p = steer_apps::observed::cartpole_problem(&steer_apps::observed::CartPoleConfig::default())?;
+/// let p = steer_apps::observed::cartpole_problem(&steer_apps::observed::CartPoleSettings::default())?;
 /// assert_eq!(p.dt(), 0.05);
 /// # Ok::<(), steer_apps::StudyError>(())
 /// ```
-pub fn cartpole_problem(config: &CartPoleConfig) -> Result<CartPoleProblem, StudyError> {
+pub fn cartpole_problem(config: &CartPoleSettings) -> Result<CartPoleProblem, StudyError> {
     let model: CartPoleModel = SmoothBounds {
         plant: Discretized::new(CartPole::default(), Substeps::new(Rk4, 5)?),
         limit: SVector::from([config.max_force]),
@@ -329,11 +329,11 @@ pub fn cartpole_problem(config: &CartPoleConfig) -> Result<CartPoleProblem, Stud
 ///
 /// # Example
 /// ```no_run
-/// let r = steer_apps::observed::run_cartpole(&steer_apps::observed::CartPoleConfig::default())?;
+/// let r = steer_apps::observed::run_cartpole(&steer_apps::observed::CartPoleSettings::default())?;
 /// assert!(r.upright_after_s.is_some());
 /// # Ok::<(), steer_apps::StudyError>(())
 /// ```
-pub fn run_cartpole(config: &CartPoleConfig) -> Result<CartPoleReport, StudyError> {
+pub fn run_cartpole(config: &CartPoleSettings) -> Result<CartPoleReport, StudyError> {
     let plant = CartPole::default();
     let problem = cartpole_problem(config)?;
     let problem = problem
@@ -404,11 +404,11 @@ pub fn run_cartpole(config: &CartPoleConfig) -> Result<CartPoleReport, StudyErro
 ///
 /// # Example
 /// ```
-/// let c = steer_apps::observed::NeedleObservedConfig::default();
+/// let c = steer_apps::observed::NeedleObservedSettings::default();
 /// assert_eq!(c.control_period, 0.2);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct NeedleObservedConfig {
+pub struct NeedleObservedSettings {
     /// Scenario (the helix by default).
     pub trajectory: super::TrackTrajectory,
     /// Desired speed, m/s.
@@ -425,7 +425,7 @@ pub struct NeedleObservedConfig {
     pub saturate: bool,
 }
 
-impl Default for NeedleObservedConfig {
+impl Default for NeedleObservedSettings {
     fn default() -> Self {
         Self {
             trajectory: super::TrackTrajectory::Helix,
@@ -455,7 +455,7 @@ pub(crate) fn first_and_field_rate_weight([first, field]: [f64; 2]) -> SMatrix<f
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct NeedleObservedReport {
     /// Settings.
-    pub config: NeedleObservedConfig,
+    pub config: NeedleObservedSettings,
     /// Mean error, mm.
     pub avg_error_mm: f64,
     /// Mean error after it first falls below 1 mm, mm.
@@ -512,12 +512,12 @@ where
 ///
 /// # Example
 /// ```no_run
-/// let r = steer_apps::observed::run_needle_observed(&steer_apps::observed::NeedleObservedConfig::default())?;
+/// let r = steer_apps::observed::run_needle_observed(&steer_apps::observed::NeedleObservedSettings::default())?;
 /// assert!(r.final_error_mm < 1.0);
 /// # Ok::<(), steer_apps::StudyError>(())
 /// ```
 pub fn run_needle_observed(
-    config: &NeedleObservedConfig,
+    config: &NeedleObservedSettings,
 ) -> Result<NeedleObservedReport, StudyError> {
     use steer_observed_control::OutputTracking;
     use steer_plants::{PositionCamera, TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};
@@ -552,12 +552,12 @@ pub fn run_needle_observed(
         updates: 0,
     };
     let track = super::tracking::run_track_with(
-        &super::TrackConfig {
+        &super::TrackSettings {
             speed,
             control_period: config.control_period,
             saturate: config.saturate,
             allow_infeasible: true,
-            ..super::TrackConfig::new(config.trajectory)
+            ..super::TrackSettings::new(config.trajectory)
         },
         path.as_ref(),
         x,

@@ -11,17 +11,17 @@ use rayon::prelude::*;
 use serde::Serialize;
 use steer_needle_steering::planner::{PlanError, PlanRequest, PlannerSettings, Sphere, plan};
 
-use super::{StudyError, TrackConfig, TrackTrajectory, run_track_path};
+use super::{StudyError, TrackSettings, TrackTrajectory, run_track_path};
 
 /// Configuration of [`run_plan_study`].
 ///
 /// # Example
 /// ```
-/// let c = steer_apps::thesis::PlanStudyConfig::default();
+/// let c = steer_apps::thesis::PlanStudySettings::default();
 /// assert_eq!((c.insertions, c.obstacles), (100, 5));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct PlanStudyConfig {
+pub struct PlanStudySettings {
     /// Random scenes.
     pub insertions: usize,
     /// Seed of the scenes (the tracking of scene `k` uses seed `seed + k`).
@@ -38,7 +38,7 @@ pub struct PlanStudyConfig {
     pub planner: PlannerSettings,
 }
 
-impl Default for PlanStudyConfig {
+impl Default for PlanStudySettings {
     fn default() -> Self {
         Self {
             insertions: 100,
@@ -112,7 +112,7 @@ impl Spread {
 #[derive(Debug, Clone, Serialize)]
 pub struct PlanStudyReport {
     /// Configuration.
-    pub config: PlanStudyConfig,
+    pub config: PlanStudySettings,
     /// Scenes planned.
     pub planned: usize,
     /// Scenes per unreachable reason.
@@ -141,7 +141,7 @@ pub struct PlanStudyReport {
 /// 3–6 mm radius centred within 15 mm of the straight line to it, between 40 % and 75 % of the
 /// way (nearer the entry the needle cannot yet move aside: 7.5 mm at 30 mm depth with the
 /// 64 mm turning radius), none covering the entry or the target.
-fn scene(rng: &mut StdRng, cfg: &PlanStudyConfig, min_radius: f64) -> PlanRequest {
+fn scene(rng: &mut StdRng, cfg: &PlanStudySettings, min_radius: f64) -> PlanRequest {
     let depth = 0.06 + 0.05 * rng.random::<f64>();
     let r = 1.3 * min_radius;
     let reach = if depth < r {
@@ -184,11 +184,11 @@ fn scene(rng: &mut StdRng, cfg: &PlanStudyConfig, min_radius: f64) -> PlanReques
 ///
 /// # Example
 /// ```no_run
-/// let r = steer_apps::thesis::run_plan_study(&steer_apps::thesis::PlanStudyConfig::default())?;
+/// let r = steer_apps::thesis::run_plan_study(&steer_apps::thesis::PlanStudySettings::default())?;
 /// println!("{:?}", r.final_below_2mm);
 /// # Ok::<(), steer_apps::StudyError>(())
 /// ```
-pub fn run_plan_study(cfg: &PlanStudyConfig) -> Result<PlanStudyReport, StudyError> {
+pub fn run_plan_study(cfg: &PlanStudySettings) -> Result<PlanStudyReport, StudyError> {
     let started = std::time::Instant::now();
     let mut rng = StdRng::seed_from_u64(cfg.seed);
     let min_radius = 1.0 / cfg.planner.limits.planning_curvature().0;
@@ -233,12 +233,12 @@ pub fn run_plan_study(cfg: &PlanStudyConfig) -> Result<PlanStudyReport, StudyErr
                     let path = p.path().map_err(|e| e.to_string())?;
                     let (e, h) = (p.entry_m, p.direction);
                     let x0 = SVector::from([e[0], e[1], e[2], h[0], h[1], h[2]]);
-                    let track = TrackConfig {
+                    let track = TrackSettings {
                         noise: true,
                         saturate: true,
                         seed: cfg.seed + k as u64,
                         process_noise_scale: cfg.process_noise_scale,
-                        ..TrackConfig::new(TrackTrajectory::Planned)
+                        ..TrackSettings::new(TrackTrajectory::Planned)
                     };
                     run_track_path(&track, &path, x0)
                         .map(|r| (r.final_error_mm, r.avg_error_mm))

@@ -8,7 +8,7 @@ use std::path::Path;
 
 use nalgebra::{DMatrix, SMatrix, SVector};
 use serde::Serialize;
-use steer_framework::measurements::{MeasurementLog, SensorChannel};
+use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
 use steer_framework::{Discretized, Gaussian, InputSchedule, Outcome, Plant, Rk4, Signal};
 use steer_observers::{
     EmProgress, EmSettings, EstimationProblem, ProcessNoise, SensorModel, StateSpaceModel,

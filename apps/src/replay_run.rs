@@ -7,7 +7,7 @@ use steer_needle_steering::paths::Path;
 use steer_runner::{CommandPair, LogEntry, Recording, ReplayActuator, RunSettings, Runner, Shared};
 
 use super::StudyError;
-use super::tracking::{TrackConfig, TrackStep, estimator, lyapunov_law, tracker};
+use super::tracking::{TrackSettings, TrackStep, estimator, lyapunov_law, tracker};
 
 /// The sensor name under which `needle track --log` records the camera.
 pub const RECORDED_CAMERA: &str = "needle rig";
@@ -44,8 +44,8 @@ pub struct ReplayReport {
 /// # Example
 /// ```no_run
 /// use steer_apps::replay::run_track_replay;
-/// use steer_apps::needle::{TrackConfig, TrackTrajectory};
-/// let cfg = TrackConfig::new(TrackTrajectory::Cube);
+/// use steer_apps::needle::{TrackSettings, TrackTrajectory};
+/// let cfg = TrackSettings::new(TrackTrajectory::Cube);
 /// let path = cfg.trajectory.path()?;
 /// let recording = steer_runner::Recording::load("cube.jsonl".as_ref())?;
 /// let r = run_track_replay(&cfg, path.as_ref(), cfg.trajectory.start_state(path.as_ref()), &recording)?;
@@ -53,7 +53,7 @@ pub struct ReplayReport {
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 pub fn run_track_replay(
-    cfg: &TrackConfig,
+    cfg: &TrackSettings,
     path: &dyn Path,
     x0: SVector<f64, 6>,
     recording: &Recording,

@@ -71,11 +71,11 @@ pub const MAX_EM_SAMPLES: usize = 1_000_000;
 ///
 /// # Example
 /// ```
-/// let c = steer_apps::thesis::Table21Config::default();
+/// let c = steer_apps::thesis::Table21Settings::default();
 /// assert_eq!((c.kappa_true, c.kappa_guess, c.samples), (10.0, 15.0, 100));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Table21Config {
+pub struct Table21Settings {
     /// True κ, 1/m (thesis default 10, range 10–1000).
     pub kappa_true: f64,
     /// Initial guess of κ (thesis 15).
@@ -108,7 +108,7 @@ pub struct Table21Config {
     pub ieks_max_passes: usize,
 }
 
-impl Default for Table21Config {
+impl Default for Table21Settings {
     fn default() -> Self {
         Self {
             kappa_true: 10.0,
@@ -134,7 +134,7 @@ impl Default for Table21Config {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Table21Report {
     /// The configuration.
-    pub config: Table21Config,
+    pub config: Table21Settings,
     /// Which model was fitted.
     pub model: NeedleModelKind,
     /// Identified parameter (κ or 1/ℓ), 1/m.
@@ -221,7 +221,7 @@ fn rms_position_mm(a: &[SVector<f64, 9>], b: &[SVector<f64, 9>]) -> f64 {
 /// # Ok::<(), steer_apps::StudyError>(())
 /// ```
 pub fn run_table21(
-    cfg: &Table21Config,
+    cfg: &Table21Settings,
     model: NeedleModelKind,
 ) -> Result<Table21Report, StudyError> {
     run_table21_with_progress(cfg, model, &EmProgress::default())
@@ -240,7 +240,7 @@ pub fn run_table21(
 /// # Ok::<(), steer_apps::StudyError>(())
 /// ```
 pub fn run_table21_with_progress(
-    cfg: &Table21Config,
+    cfg: &Table21Settings,
     model: NeedleModelKind,
     progress: &EmProgress,
 ) -> Result<Table21Report, StudyError> {
@@ -389,7 +389,7 @@ pub fn run_table21_with_progress(
 
 fn fit<P>(
     plant: P,
-    cfg: &Table21Config,
+    cfg: &Table21Settings,
     data: &super::NeedleData,
     progress: &EmProgress,
 ) -> Result<steer_observers::EmResult<9, 1>, StudyError>

@@ -5,17 +5,17 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::{StudyError, TrackConfig, TrackReport, TrackTrajectory, run_track};
+use super::{StudyError, TrackReport, TrackSettings, TrackTrajectory, run_track};
 
 /// Configuration of [`run_table32`].
 ///
 /// # Example
 /// ```
-/// let c = steer_apps::thesis::Table32Config::default();
+/// let c = steer_apps::thesis::Table32Settings::default();
 /// assert_eq!((c.seeds, c.process_noise_scale), (10, 0.05));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Table32Config {
+pub struct Table32Settings {
     /// Seeds 1 ..= `seeds` per scenario.
     pub seeds: u64,
     /// Scale of the Table 2.2 process noise (0.05 reproduces the thesis's noisy cube,
@@ -23,7 +23,7 @@ pub struct Table32Config {
     pub process_noise_scale: f64,
 }
 
-impl Default for Table32Config {
+impl Default for Table32Settings {
     fn default() -> Self {
         Self {
             seeds: 10,
@@ -95,7 +95,7 @@ pub struct Table32Row {
 #[derive(Debug, Clone, Serialize)]
 pub struct Table32Report {
     /// Configuration.
-    pub config: Table32Config,
+    pub config: Table32Settings,
     /// Circle, S-turn, straight offset.
     pub rows: Vec<Table32Row>,
     /// Mean of the three averages, mm (thesis 0.52).
@@ -118,11 +118,11 @@ const THESIS: [(TrackTrajectory, [f64; 3]); 3] = [
 ///
 /// # Example
 /// ```no_run
-/// let r = steer_apps::thesis::run_table32(&steer_apps::thesis::Table32Config::default())?;
+/// let r = steer_apps::thesis::run_table32(&steer_apps::thesis::Table32Settings::default())?;
 /// assert_eq!(r.rows.len(), 3);
 /// # Ok::<(), steer_apps::StudyError>(())
 /// ```
-pub fn run_table32(cfg: &Table32Config) -> Result<Table32Report, StudyError> {
+pub fn run_table32(cfg: &Table32Settings) -> Result<Table32Report, StudyError> {
     if cfg.seeds == 0 {
         return Err(StudyError::Config("at least one seed".into()));
     }
@@ -132,12 +132,12 @@ pub fn run_table32(cfg: &Table32Config) -> Result<Table32Report, StudyError> {
         let runs: Vec<TrackReport> = (1..=cfg.seeds)
             .into_par_iter()
             .map(|seed| {
-                run_track(&TrackConfig {
+                run_track(&TrackSettings {
                     noise: true,
                     saturate: true,
                     seed,
                     process_noise_scale: cfg.process_noise_scale,
-                    ..TrackConfig::new(trajectory)
+                    ..TrackSettings::new(trajectory)
                 })
             })
             .collect::<Result<_, _>>()?;

@@ -10,7 +10,7 @@ use steer_framework::{Actuator, Sensor};
 use steer_framework::{Discretized, Gaussian, Rk4, Stamped};
 use steer_needle_steering::feasibility::{Feasibility, NeedleLimits, check_path};
 use steer_needle_steering::paths::{Circle, Line, Path, Piecewise, Spline, rounded_cube};
-use steer_needle_steering::{LyapunovController, LyapunovLaw, LyapunovSettings, Saturation};
+use steer_needle_steering::{LyapunovController, LyapunovLaw, LyapunovSettings, SteeringLimits};
 use steer_observers::{Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, StateSpaceModel};
 use steer_plants::{FullState, TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};
 use steer_runner::{
@@ -198,11 +198,11 @@ fn s_turn() -> Result<Piecewise, steer_needle_steering::ControlError> {
 ///
 /// # Example
 /// ```
-/// let c = steer_apps::needle::TrackConfig::new(steer_apps::needle::TrackTrajectory::Cube);
+/// let c = steer_apps::needle::TrackSettings::new(steer_apps::needle::TrackTrajectory::Cube);
 /// assert_eq!((c.speed, c.control_period, c.camera_hz), (1e-3, 0.2, 30.0));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct TrackConfig {
+pub struct TrackSettings {
     /// Scenario.
     pub trajectory: TrackTrajectory,
     /// Process noise (thesis Table 2.2) and camera noise (σ = 0.052 mm).
@@ -235,7 +235,7 @@ pub struct TrackConfig {
     pub allow_infeasible: bool,
 }
 
-impl TrackConfig {
+impl TrackSettings {
     /// Defaults for a scenario: no noise, no saturation, blended law, and the gains tuned in
     /// docs/decisions/0007 (ℓ = 30 mm, const_v = 5, const_B = 300).
     pub fn new(trajectory: TrackTrajectory) -> Self {
@@ -283,7 +283,7 @@ pub struct TrackSample {
 #[derive(Debug, Clone, Serialize)]
 pub struct TrackReport {
     /// Configuration.
-    pub config: TrackConfig,
+    pub config: TrackSettings,
     /// Path length, m, and duration T, s.
     pub path_length_m: f64,
     /// T = length / v_d, s.
@@ -476,12 +476,12 @@ impl ClosedLoop<4> for Tracker<'_> {
 ///
 /// # Example
 /// ```no_run
-/// use steer_apps::needle::{run_track, TrackConfig, TrackTrajectory};
-/// let r = run_track(&TrackConfig::new(TrackTrajectory::StraightOffset))?;
+/// use steer_apps::needle::{run_track, TrackSettings, TrackTrajectory};
+/// let r = run_track(&TrackSettings::new(TrackTrajectory::StraightOffset))?;
 /// assert!(r.final_error_mm < 1.0);
 /// # Ok::<(), steer_apps::StudyError>(())
 /// ```
-pub fn run_track(cfg: &TrackConfig) -> Result<TrackReport, StudyError> {
+pub fn run_track(cfg: &TrackSettings) -> Result<TrackReport, StudyError> {
     let path = cfg.trajectory.path()?;
     let x0 = cfg.trajectory.start_state(path.as_ref());
     run_track_path(cfg, path.as_ref(), x0)
@@ -497,7 +497,7 @@ pub fn run_track(cfg: &TrackConfig) -> Result<TrackReport, StudyError> {
 pub fn track_limits() -> NeedleLimits {
     NeedleLimits {
         kappa: DEFAULT_KAPPA_PER_TESLA,
-        b_max: Saturation::thesis().b_max,
+        b_max: SteeringLimits::thesis().b_max,
         ..NeedleLimits::thesis()
     }
 }
@@ -512,15 +512,15 @@ pub fn track_limits() -> NeedleLimits {
 /// # Example
 /// ```no_run
 /// use nalgebra::{SVector, Vector3};
-/// use steer_apps::needle::{run_track_path, TrackConfig, TrackTrajectory};
+/// use steer_apps::needle::{run_track_path, TrackSettings, TrackTrajectory};
 /// let line = steer_needle_steering::paths::Line::new(Vector3::zeros(), Vector3::z(), 0.02)?;
 /// let x0 = SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
-/// let r = run_track_path(&TrackConfig::new(TrackTrajectory::Planned), &line, x0)?;
+/// let r = run_track_path(&TrackSettings::new(TrackTrajectory::Planned), &line, x0)?;
 /// assert!(r.final_error_mm < 0.1);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 pub fn run_track_path(
-    cfg: &TrackConfig,
+    cfg: &TrackSettings,
     path: &dyn Path,
     x0: SVector<f64, 6>,
 ) -> Result<TrackReport, StudyError> {
@@ -536,15 +536,15 @@ pub fn run_track_path(
 /// # Example
 /// ```no_run
 /// use nalgebra::{SVector, Vector3};
-/// use steer_apps::needle::{run_track_recorded, TrackConfig, TrackTrajectory};
+/// use steer_apps::needle::{run_track_recorded, TrackSettings, TrackTrajectory};
 /// let line = steer_needle_steering::paths::Line::new(Vector3::zeros(), Vector3::z(), 0.02)?;
 /// let x0 = SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
 /// let mut log = steer_runner::JsonLinesLog::new(Vec::new());
-/// run_track_recorded(&TrackConfig::new(TrackTrajectory::Planned), &line, x0, &mut log)?;
+/// run_track_recorded(&TrackSettings::new(TrackTrajectory::Planned), &line, x0, &mut log)?;
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 pub fn run_track_recorded(
-    cfg: &TrackConfig,
+    cfg: &TrackSettings,
     path: &dyn Path,
     x0: SVector<f64, 6>,
     log: &mut dyn RunLog<TrackStep>,
@@ -554,7 +554,7 @@ pub fn run_track_recorded(
 
 /// [`run_track_path`] with `law` in place of the Lyapunov law (the same truth, camera and EKF).
 pub(crate) fn run_track_with(
-    cfg: &TrackConfig,
+    cfg: &TrackSettings,
     path: &dyn Path,
     x0: SVector<f64, 6>,
     law: Option<&mut dyn TrackLaw>,
@@ -580,7 +580,7 @@ pub(crate) fn run_track_with(
             .with_sensor_noise(noise.camera_std);
     }
     if cfg.saturate {
-        let s = Saturation::thesis();
+        let s = SteeringLimits::thesis();
         device = device.with_limits(
             CommandLimits {
                 lower: SVector::from([0.0, -s.b_max, -s.b_max, -s.b_max]),
@@ -593,7 +593,7 @@ pub(crate) fn run_track_with(
 }
 
 /// The path's feasibility, or the refusal when it breaks a limit and `allow_infeasible` is off.
-pub(crate) fn checked(cfg: &TrackConfig, path: &dyn Path) -> Result<Feasibility, StudyError> {
+pub(crate) fn checked(cfg: &TrackSettings, path: &dyn Path) -> Result<Feasibility, StudyError> {
     let feasibility = check_path(path, &track_limits())
         .map_err(|e| StudyError::failed("feasibility check", e))?;
     if let Some(violation) = feasibility.violation()
@@ -613,7 +613,7 @@ pub(crate) struct TrackNoise {
     pub(crate) camera_variance: SVector<f64, 6>,
 }
 
-pub(crate) fn truth_noise(cfg: &TrackConfig) -> Option<TrackNoise> {
+pub(crate) fn truth_noise(cfg: &TrackSettings) -> Option<TrackNoise> {
     cfg.noise.then(|| {
         let (rs, hs) = (R_P.sqrt(), cfg.heading_std);
         let rh = hs * hs;
@@ -647,7 +647,7 @@ impl<P: Plant<6, 4, 1>, M: steer_framework::Measurement<6, 4, 1, 6>> TrackedDevi
 
 /// The EKF's process noise per second and camera variances: Table 2.2's when `cfg.noise`, else
 /// a numerical floor of 1e-12.
-fn filter_noise(cfg: &TrackConfig) -> (SVector<f64, 6>, SVector<f64, 6>) {
+fn filter_noise(cfg: &TrackSettings) -> (SVector<f64, 6>, SVector<f64, 6>) {
     match truth_noise(cfg) {
         Some(noise) => (noise.q_per_second, noise.camera_variance),
         None => (SVector::repeat(1e-12), SVector::repeat(1e-12)),
@@ -657,7 +657,7 @@ fn filter_noise(cfg: &TrackConfig) -> (SVector<f64, 6>, SVector<f64, 6>) {
 /// The EKF's model of the tracking loop (Table 2.2 noise scaled as in `cfg`, or nearly none)
 /// and its prior at `x0`.
 pub(crate) fn estimator(
-    cfg: &TrackConfig,
+    cfg: &TrackSettings,
     x0: SVector<f64, 6>,
 ) -> Result<(TrackModel, Gaussian<6>), StudyError> {
     let plant = TipNeedle::default();
@@ -682,18 +682,18 @@ pub(crate) type TrackModel = StateSpaceModel<Discretized<TipNeedle, Rk4>, 6, 4, 
 
 /// The Lyapunov law of `cfg` along `path` (saturated when `cfg.saturate`).
 pub(crate) fn lyapunov_law<'p>(
-    cfg: &TrackConfig,
+    cfg: &TrackSettings,
     path: &'p dyn Path,
 ) -> Result<LyapunovTrack<'p>, StudyError> {
-    lyapunov_law_within(cfg, path, cfg.saturate.then(Saturation::thesis))
+    lyapunov_law_within(cfg, path, cfg.saturate.then(SteeringLimits::thesis))
 }
 
 /// The law of [`lyapunov_law`] held to `saturation` (a rig's own limits) instead of the
 /// configuration's.
 pub(crate) fn lyapunov_law_within<'p>(
-    cfg: &TrackConfig,
+    cfg: &TrackSettings,
     path: &'p dyn Path,
-    saturation: Option<Saturation>,
+    saturation: Option<SteeringLimits>,
 ) -> Result<LyapunovTrack<'p>, StudyError> {
     let duration = path.length() / cfg.speed;
     let settings = LyapunovSettings {
@@ -722,7 +722,7 @@ pub(crate) fn tracker<'m>(
     prior: Gaussian<6>,
     law: &'m mut dyn TrackLaw,
     path: &'m dyn Path,
-    cfg: &TrackConfig,
+    cfg: &TrackSettings,
 ) -> Result<Tracker<'m>, StudyError> {
     gated_tracker(model, prior, law, path, cfg, None)
 }
@@ -735,7 +735,7 @@ pub(crate) fn gated_tracker<'m>(
     prior: Gaussian<6>,
     law: &'m mut dyn TrackLaw,
     path: &'m dyn Path,
-    cfg: &TrackConfig,
+    cfg: &TrackSettings,
     gate: Option<TipGate>,
 ) -> Result<Tracker<'m>, StudyError> {
     let (_, camera_variance) = filter_noise(cfg);
@@ -757,7 +757,7 @@ pub(crate) fn gated_tracker<'m>(
 /// there before every command (where an eMNS allocates the field). The device comes back with
 /// the report.
 pub(crate) fn close_loop<Dev: TrackedDevice>(
-    cfg: &TrackConfig,
+    cfg: &TrackSettings,
     path: &dyn Path,
     x0: SVector<f64, 6>,
     feasibility: Feasibility,

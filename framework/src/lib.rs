@@ -45,7 +45,7 @@ pub mod integrate;
 pub mod json;
 pub mod linearize;
 pub mod measurement;
-pub mod measurements;
+pub mod measurement_log;
 pub mod outcome;
 pub mod plant;
 pub mod scalar;
@@ -68,7 +68,9 @@ pub use linearize::{
     linearize_measurement_fd, linearize_measurement_state, linearize_state,
 };
 pub use measurement::Measurement;
-pub use measurements::{MeasurementLog, MeasurementRecord, SensorChannel};
+/// The old name of [`measurement_log`] (beside [`measurement`], the sensor model trait).
+pub use measurement_log as measurements;
+pub use measurement_log::{MeasurementLog, MeasurementRecord, SensorChannel};
 pub use outcome::{Outcome, Reason};
 pub use plant::{DiscretePlant, Discretized, Plant, RandomWalk};
 pub use scalar::Scalar;

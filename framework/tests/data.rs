@@ -10,7 +10,7 @@ mod common;
 
 use nalgebra::{SMatrix, SVector};
 use steer_framework::gaussian::make_symmetric_psd;
-use steer_framework::measurements::{MeasurementLog, SensorChannel};
+use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
 use steer_framework::{
     AdaptiveMethod, AdaptiveSettings, CovarianceError, DataError, Gaussian, InputSchedule, Signal,
     Trajectory, json, simulate,

@@ -3,7 +3,7 @@
 //! the readers, writers and estimators that index into them never see one.
 
 use nalgebra::SVector;
-use steer_framework::measurements::{MeasurementLog, SensorChannel};
+use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
 use steer_framework::{InputSchedule, Signal};
 
 fn camera() -> SensorChannel {

@@ -4,7 +4,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, SMatrix, SVector};
 use std::hint::black_box;
-use steer_framework::measurements::{MeasurementLog, SensorChannel};
+use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
 use steer_framework::{Discretized, Gaussian, InputSchedule, Plant, Rk4};
 use steer_observers::{
     Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, StateSpaceModel, filter, smooth,

@@ -6,7 +6,7 @@ use nalgebra::{Const, SMatrix, SVector};
 use serde::Serialize;
 use steer_framework::{DiscretePlant, Gaussian, linearize_state};
 
-use crate::filter::{check_start, core_error, correct_sensor, model_error, predict_in_pieces};
+use crate::filter::{FilterState, core_error, correct_sensor, model_error, predict_in_pieces};
 use crate::inference::{Factor, correct, predict_covariance};
 use crate::{
     BeliefMut, EstimationError, Filter, Prediction, SensorLinearization, StateSpaceModel,
@@ -142,12 +142,8 @@ impl EkfSettings {
 /// ```
 #[derive(Debug)]
 pub struct Ekf<'m, F, const NX: usize, const NU: usize, const NP: usize> {
-    model: &'m StateSpaceModel<F, NX, NU, NP>,
-    mean: SVector<f64, NX>,
+    state: FilterState<'m, F, NX, NU, NP>,
     cov: SMatrix<f64, NX, NX>,
-    t: f64,
-    step: usize,
-    settings: EkfSettings,
 }
 
 impl<'m, F, const NX: usize, const NU: usize, const NP: usize> Ekf<'m, F, NX, NU, NP>
@@ -165,14 +161,9 @@ where
         t0: f64,
         settings: EkfSettings,
     ) -> Result<Self, EstimationError> {
-        check_start(&prior, t0, &settings)?;
         Ok(Self {
-            model,
-            mean: prior.mean,
+            state: FilterState::start(model, &prior, t0, settings)?,
             cov: prior.cov,
-            t: t0,
-            step: 0,
-            settings,
         })
     }
 
@@ -184,17 +175,28 @@ where
         h: f64,
         nominal: Option<&SVector<f64, NX>>,
     ) -> Result<Prediction<NX>, EstimationError> {
-        self.step += 1;
-        let (step, t) = (self.step, self.t);
-        let at = nominal.unwrap_or(&self.mean);
-        let lin = linearize_state(&self.model.transition, at, u, &self.model.params, t, h)
-            .map_err(model_error(step, t))?;
+        self.state.step += 1;
+        let (step, t) = (self.state.step, self.state.t);
+        let at = nominal.unwrap_or(&self.state.mean);
+        let lin = linearize_state(
+            &self.state.model.transition,
+            at,
+            u,
+            &self.state.model.params,
+            t,
+            h,
+        )
+        .map_err(model_error(step, t))?;
         let mean = match nominal {
-            Some(xbar) => lin.next + lin.a * (self.mean - xbar),
+            Some(xbar) => lin.next + lin.a * (self.state.mean - xbar),
             None => lin.next,
         };
-        let cov = predict_covariance(&self.cov, &lin.a, &self.model.process_noise.discrete(h))
-            .map_err(core_error(None, step, t + h))?;
+        let cov = predict_covariance(
+            &self.cov,
+            &lin.a,
+            &self.state.model.process_noise.discrete(h),
+        )
+        .map_err(core_error(None, step, t + h))?;
         if mean.iter().any(|v| !v.is_finite()) {
             return Err(EstimationError::NonFinite {
                 what: "predicted state",
@@ -203,9 +205,9 @@ where
             });
         }
         let cross = self.cov * lin.a.transpose();
-        self.mean = mean;
+        self.state.mean = mean;
         self.cov = cov;
-        self.t += h;
+        self.state.t += h;
         Ok(Prediction {
             jacobian: lin.a,
             cross,
@@ -222,16 +224,16 @@ where
     ) -> Result<UpdateRecord, EstimationError> {
         let how = nominal.map_or(SensorLinearization::AtMean, SensorLinearization::About);
         let belief = BeliefMut::Covariance {
-            mean: &mut self.mean,
+            mean: &mut self.state.mean,
             cov: &mut self.cov,
         };
         correct_sensor(
-            self.model,
+            self.state.model,
             sensor,
             y,
             u,
-            (self.step, self.t),
-            self.settings.nis_gate,
+            (self.state.step, self.state.t),
+            self.state.settings.nis_gate,
             belief,
             how,
         )
@@ -244,10 +246,10 @@ where
         factor: &Factor<Const<NX>, Const<NX>>,
         what: &str,
     ) -> Result<(), EstimationError> {
-        correct(&mut self.mean, &mut self.cov, factor, None).map_err(core_error(
+        correct(&mut self.state.mean, &mut self.cov, factor, None).map_err(core_error(
             Some(what),
-            self.step,
-            self.t,
+            self.state.step,
+            self.state.t,
         ))?;
         Ok(())
     }
@@ -259,13 +261,13 @@ where
 {
     fn belief(&self) -> Gaussian<NX> {
         Gaussian {
-            mean: self.mean,
+            mean: self.state.mean,
             cov: self.cov,
         }
     }
 
     fn time(&self) -> f64 {
-        self.t
+        self.state.t
     }
 
     fn predict(
@@ -273,7 +275,7 @@ where
         u: &SVector<f64, NU>,
         dt: f64,
     ) -> Result<Prediction<NX>, EstimationError> {
-        let settings = self.settings;
+        let settings = self.state.settings;
         predict_in_pieces(&settings, dt, self.cov, |h| self.predict_step(u, h, None))
     }
 

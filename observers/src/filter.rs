@@ -134,6 +134,38 @@ pub(crate) fn record_of(sensor: usize, c: crate::SensorCorrection) -> UpdateReco
     }
 }
 
+/// What the three filters ([`crate::Ekf`], [`crate::Ukf`], [`crate::SquareRootEkf`]) carry
+/// between steps apart from their spread (a covariance, or its square-root factor): the model,
+/// the mean, the time and step reached, and the settings. Built once, by [`FilterState::start`],
+/// which checks the start the same way for all three.
+#[derive(Debug)]
+pub(crate) struct FilterState<'m, F, const NX: usize, const NU: usize, const NP: usize> {
+    pub(crate) model: &'m StateSpaceModel<F, NX, NU, NP>,
+    pub(crate) mean: SVector<f64, NX>,
+    pub(crate) t: f64,
+    pub(crate) step: usize,
+    pub(crate) settings: crate::EkfSettings,
+}
+
+impl<'m, F, const NX: usize, const NU: usize, const NP: usize> FilterState<'m, F, NX, NU, NP> {
+    /// The state at `t0` (step 0) from `prior`'s mean, after [`check_start`].
+    pub(crate) fn start(
+        model: &'m StateSpaceModel<F, NX, NU, NP>,
+        prior: &Gaussian<NX>,
+        t0: f64,
+        settings: crate::EkfSettings,
+    ) -> Result<Self, EstimationError> {
+        check_start(prior, t0, &settings)?;
+        Ok(Self {
+            model,
+            mean: prior.mean,
+            t: t0,
+            step: 0,
+            settings,
+        })
+    }
+}
+
 /// Checks what a filter starts from: its settings, a finite start time, a finite positive
 /// semidefinite prior.
 pub(crate) fn check_start<const NX: usize>(

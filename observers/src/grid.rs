@@ -37,7 +37,7 @@ pub fn substeps(dt: f64, max_step: f64) -> usize {
 /// ```
 /// use nalgebra::{DMatrix, SMatrix, SVector};
 /// use steer_framework::{Discretized, InputSchedule, Rk4, Signal};
-/// use steer_framework::measurements::{MeasurementLog, SensorChannel};
+/// use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
 /// use steer_observers::{ProcessNoise, SensorModel, StateSpaceModel, TimeGrid};
 /// use steer_plants::{MagneticNeedle, PositionCameraXY};
 /// let model = StateSpaceModel::new(Discretized::new(MagneticNeedle::default(), Rk4), SVector::from([10.0]),

@@ -395,7 +395,7 @@ impl<const NX: usize> MapCost<NX> {
 /// ```
 /// use nalgebra::{DMatrix, SMatrix, SVector};
 /// use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
-/// use steer_framework::measurements::{MeasurementLog, SensorChannel};
+/// use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
 /// use steer_observers::{smooth_data, smooth_gauss_newton, EkfSettings, GaussNewtonSettings, ProcessNoise,
 ///     SensorModel, StateSpaceModel};
 /// use steer_plants::{PositionCamera, TipNeedle};

@@ -8,7 +8,7 @@
 
 use nalgebra::{DMatrix, SMatrix, SVector};
 use serde::Serialize;
-use steer_framework::measurements::{MeasurementLog, SensorChannel};
+use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
 use steer_framework::{
     DiscretePlant, Gaussian, InputSchedule, Measurement, ModelError, Outcome, Scalar, Signal,
 };

@@ -228,7 +228,7 @@ where
 /// ```
 /// use nalgebra::{DMatrix, SMatrix, SVector};
 /// use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
-/// use steer_framework::measurements::{MeasurementLog, SensorChannel};
+/// use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
 /// use steer_observers::{filter, EkfSettings, ProcessNoise, SensorModel, StateSpaceModel};
 /// use steer_plants::{MagneticNeedle, PositionCameraXY};
 /// let model = StateSpaceModel::new(Discretized::new(MagneticNeedle::default(), Rk4), SVector::from([10.0]),

@@ -37,7 +37,7 @@ pub struct Smoothed<const NX: usize> {
 /// ```
 /// use nalgebra::{DMatrix, SMatrix, SVector};
 /// use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
-/// use steer_framework::measurements::{MeasurementLog, SensorChannel};
+/// use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
 /// use steer_observers::{filter, smooth, EkfSettings, ProcessNoise, SensorModel, StateSpaceModel};
 /// use steer_plants::{PositionCamera, TipNeedle};
 /// let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),

@@ -5,7 +5,7 @@
 use nalgebra::{SMatrix, SVector};
 use steer_framework::{DiscretePlant, Gaussian, linearize_state};
 
-use crate::filter::{check_start, core_error, correct_sensor, model_error, predict_in_pieces};
+use crate::filter::{FilterState, core_error, correct_sensor, model_error, predict_in_pieces};
 use crate::inference::{predict_square_root, psd_square_root};
 use crate::{
     BeliefMut, EkfSettings, EstimationError, Filter, Prediction, ProcessNoise, SensorLinearization,
@@ -35,14 +35,10 @@ use crate::{
 /// ```
 #[derive(Debug)]
 pub struct SquareRootEkf<'m, F, const NX: usize, const NU: usize, const NP: usize> {
-    model: &'m StateSpaceModel<F, NX, NU, NP>,
-    mean: SVector<f64, NX>,
+    state: FilterState<'m, F, NX, NU, NP>,
     sqrt_cov: SMatrix<f64, NX, NX>,
     /// `√Q` of the model's matrix as given (per second or per step).
     sqrt_q: SMatrix<f64, NX, NX>,
-    t: f64,
-    step: usize,
-    settings: EkfSettings,
 }
 
 impl<'m, F, const NX: usize, const NU: usize, const NP: usize> SquareRootEkf<'m, F, NX, NU, NP>
@@ -59,19 +55,15 @@ where
         t0: f64,
         settings: EkfSettings,
     ) -> Result<Self, EstimationError> {
-        check_start(&prior, t0, &settings)?;
+        let state = FilterState::start(model, &prior, t0, settings)?;
         let sqrt_cov =
             psd_square_root(&prior.cov, "prior covariance").map_err(core_error(None, 0, t0))?;
         let sqrt_q = psd_square_root(model.process_noise.matrix(), "process noise Q")
             .map_err(core_error(None, 0, t0))?;
         Ok(Self {
-            model,
-            mean: prior.mean,
+            state,
             sqrt_cov,
             sqrt_q,
-            t: t0,
-            step: 0,
-            settings,
         })
     }
 
@@ -88,18 +80,18 @@ where
         u: &SVector<f64, NU>,
         h: f64,
     ) -> Result<Prediction<NX>, EstimationError> {
-        self.step += 1;
-        let (step, t) = (self.step, self.t);
+        self.state.step += 1;
+        let (step, t) = (self.state.step, self.state.t);
         let lin = linearize_state(
-            &self.model.transition,
-            &self.mean,
+            &self.state.model.transition,
+            &self.state.mean,
             u,
-            &self.model.params,
+            &self.state.model.params,
             t,
             h,
         )
         .map_err(model_error(step, t))?;
-        let sqrt_noise = match self.model.process_noise {
+        let sqrt_noise = match self.state.model.process_noise {
             ProcessNoise::PerSecond(_) => self.sqrt_q * h.sqrt(),
             ProcessNoise::PerStep(_) => self.sqrt_q,
         };
@@ -113,9 +105,9 @@ where
             });
         }
         let cross = self.sqrt_cov * (self.sqrt_cov.transpose() * lin.a.transpose());
-        self.mean = lin.next;
+        self.state.mean = lin.next;
         self.sqrt_cov = sqrt_cov;
-        self.t += h;
+        self.state.t += h;
         Ok(Prediction {
             jacobian: lin.a,
             cross,
@@ -130,13 +122,13 @@ where
 {
     fn belief(&self) -> Gaussian<NX> {
         Gaussian {
-            mean: self.mean,
+            mean: self.state.mean,
             cov: self.sqrt_cov * self.sqrt_cov.transpose(),
         }
     }
 
     fn time(&self) -> f64 {
-        self.t
+        self.state.t
     }
 
     fn predict(
@@ -144,7 +136,10 @@ where
         u: &SVector<f64, NU>,
         dt: f64,
     ) -> Result<Prediction<NX>, EstimationError> {
-        let (settings, start) = (self.settings, self.sqrt_cov * self.sqrt_cov.transpose());
+        let (settings, start) = (
+            self.state.settings,
+            self.sqrt_cov * self.sqrt_cov.transpose(),
+        );
         predict_in_pieces(&settings, dt, start, |h| self.predict_step(u, h))
     }
 
@@ -155,16 +150,16 @@ where
         u: &SVector<f64, NU>,
     ) -> Result<UpdateRecord, EstimationError> {
         let belief = BeliefMut::SquareRoot {
-            mean: &mut self.mean,
+            mean: &mut self.state.mean,
             sqrt_cov: &mut self.sqrt_cov,
         };
         correct_sensor(
-            self.model,
+            self.state.model,
             sensor,
             y,
             u,
-            (self.step, self.t),
-            self.settings.nis_gate,
+            (self.state.step, self.state.t),
+            self.state.settings.nis_gate,
             belief,
             SensorLinearization::AtMean,
         )

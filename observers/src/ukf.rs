@@ -5,7 +5,7 @@
 use nalgebra::{SMatrix, SVector};
 use steer_framework::{DiscretePlant, Gaussian};
 
-use crate::filter::{check_start, core_error, correct_sensor, model_error, predict_in_pieces};
+use crate::filter::{FilterState, core_error, correct_sensor, model_error, predict_in_pieces};
 use crate::inference::{SigmaPoints, SigmaRule, check_definiteness, right_solve_psd};
 use crate::{
     BeliefMut, EkfSettings, EstimationError, Filter, Prediction, SensorLinearization,
@@ -16,12 +16,8 @@ use crate::{
 /// [`SigmaRule`]); NIS gating and `max_step` as in [`EkfSettings`].
 #[derive(Debug)]
 pub struct Ukf<'m, F, const NX: usize, const NU: usize, const NP: usize> {
-    model: &'m StateSpaceModel<F, NX, NU, NP>,
-    mean: SVector<f64, NX>,
+    state: FilterState<'m, F, NX, NU, NP>,
     cov: SMatrix<f64, NX, NX>,
-    t: f64,
-    step: usize,
-    settings: EkfSettings,
     rule: SigmaRule,
 }
 
@@ -40,14 +36,9 @@ where
         t0: f64,
         settings: EkfSettings,
     ) -> Result<Self, EstimationError> {
-        check_start(&prior, t0, &settings)?;
         Ok(Self {
-            model,
-            mean: prior.mean,
+            state: FilterState::start(model, &prior, t0, settings)?,
             cov: prior.cov,
-            t: t0,
-            step: 0,
-            settings,
             rule: SigmaRule::default(),
         })
     }
@@ -84,31 +75,32 @@ where
         u: &SVector<f64, NU>,
         h: f64,
     ) -> Result<Prediction<NX>, EstimationError> {
-        self.step += 1;
-        let (step, t) = (self.step, self.t);
-        let points = SigmaPoints::new(&self.mean, &self.cov, self.rule)
+        self.state.step += 1;
+        let (step, t) = (self.state.step, self.state.t);
+        let points = SigmaPoints::new(&self.state.mean, &self.cov, self.rule)
             .map_err(core_error(None, step, t))?;
         let images = points
             .points
             .iter()
             .map(|x| {
-                self.model
+                self.state
+                    .model
                     .transition
-                    .transition(x, u, &self.model.params, t, h)
+                    .transition(x, u, &self.state.model.params, t, h)
                     .map_err(model_error(step, t))
             })
             .collect::<Result<Vec<_>, _>>()?;
         let moments = points
             .transform(&images)
             .map_err(core_error(None, step, t + h))?;
-        let cov = moments.cov + self.model.process_noise.discrete(h);
+        let cov = moments.cov + self.state.model.process_noise.discrete(h);
         check_definiteness(&cov, "predicted covariance").map_err(core_error(None, step, t + h))?;
         let (jacobian, _) = right_solve_psd(&moments.cross.transpose(), &self.cov, "covariance")
             .map_err(core_error(None, step, t))?;
         let cross = moments.cross;
-        self.mean = moments.mean;
+        self.state.mean = moments.mean;
         self.cov = cov;
-        self.t += h;
+        self.state.t += h;
         Ok(Prediction { jacobian, cross })
     }
 }
@@ -119,13 +111,13 @@ where
 {
     fn belief(&self) -> Gaussian<NX> {
         Gaussian {
-            mean: self.mean,
+            mean: self.state.mean,
             cov: self.cov,
         }
     }
 
     fn time(&self) -> f64 {
-        self.t
+        self.state.t
     }
 
     fn predict(
@@ -133,7 +125,7 @@ where
         u: &SVector<f64, NU>,
         dt: f64,
     ) -> Result<Prediction<NX>, EstimationError> {
-        let (settings, start) = (self.settings, self.cov);
+        let (settings, start) = (self.state.settings, self.cov);
         predict_in_pieces(&settings, dt, start, |h| self.predict_step(u, h))
     }
 
@@ -144,16 +136,16 @@ where
         u: &SVector<f64, NU>,
     ) -> Result<UpdateRecord, EstimationError> {
         let belief = BeliefMut::Covariance {
-            mean: &mut self.mean,
+            mean: &mut self.state.mean,
             cov: &mut self.cov,
         };
         correct_sensor(
-            self.model,
+            self.state.model,
             sensor,
             y,
             u,
-            (self.step, self.t),
-            self.settings.nis_gate,
+            (self.state.step, self.state.t),
+            self.state.settings.nis_gate,
             belief,
             SensorLinearization::Unscented(self.rule),
         )

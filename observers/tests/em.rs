@@ -9,7 +9,7 @@ use nalgebra::{DMatrix, SMatrix, SVector};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
-use steer_framework::measurements::{MeasurementLog, SensorChannel};
+use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
 use steer_framework::{
     DiscretePlant, Discretized, Gaussian, InputSchedule, Measurement, ModelError, Outcome, Reason,
     Rk4, Scalar, Signal,

@@ -7,7 +7,7 @@
 )]
 
 use nalgebra::{DMatrix, SMatrix, SVector};
-use steer_framework::measurements::{MeasurementLog, SensorChannel};
+use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
 use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
 use steer_observers::{
     EmResult, EmSettings, EmVariables, EstimationProblem, ProcessNoise, SensorModel,

@@ -10,7 +10,7 @@ use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
-use steer_framework::measurements::{MeasurementLog, SensorChannel};
+use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
 use steer_framework::{
     DiscretePlant, Gaussian, InputSchedule, Measurement, ModelError, Scalar, Signal,
 };

@@ -3,7 +3,7 @@
 //! observations as the core's log, and the moments and EM fits in the layout Python receives.
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-use steer_framework::measurements::{MeasurementLog, SensorChannel};
+use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
 use steer_framework::{DiscretePlant, Gaussian, InputSchedule, Outcome, Signal};
 use steer_observers::{EkfSettings, EmVariables, EstimationError, SigmaRule, StateSpaceModel};
 

@@ -4,7 +4,7 @@ use std::process::Command;
 
 use steer::adapters::emns::Calibration;
 use steer::apps::coils::{EmnsSettings, run_track_emns};
-use steer::apps::needle::{TrackConfig, TrackTrajectory};
+use steer::apps::needle::{TrackSettings, TrackTrajectory};
 
 fn data(name: &str) -> std::path::PathBuf {
     std::path::Path::new(crate::WORKSPACE)
@@ -16,9 +16,9 @@ fn data(name: &str) -> std::path::PathBuf {
 fn the_needle_through_the_octomag_tracks_like_the_uniform_field() {
     // the straight line placed in the OctoMag's ±10 mm box: 19.2 mm of its 60 mm fit
     let cal = Calibration::load(&data("octomag.yaml")).unwrap();
-    let cfg = TrackConfig {
+    let cfg = TrackSettings {
         saturate: true,
-        ..TrackConfig::new(TrackTrajectory::StraightOffset)
+        ..TrackSettings::new(TrackTrajectory::StraightOffset)
     };
     let settings = EmnsSettings {
         max_current_a: 20.0,
@@ -204,7 +204,7 @@ fn the_catheter_through_the_octomag_keeps_the_closed_loop_accuracy() {
         ..Default::default()
     };
     let r = steer::apps::catheter::run_catheter_track_emns(
-        &steer::apps::catheter::CatheterTrackConfig::default(),
+        &steer::apps::catheter::CatheterTrackSettings::default(),
         &cal,
         &settings,
     )

@@ -86,7 +86,7 @@ fn the_measurement_csv_reader_never_panics() {
     const LOG: &[u8] =
         b"t [s],camera.px [m],camera.py [m],field.Bx\n0,1,2,\n0.5,,,3\n1,1.5,2.5,3\n";
     fuzz("measurement CSV", LOG, |b| {
-        let _ = steer::framework::measurements::MeasurementLog::read_csv(b);
+        let _ = steer::framework::measurement_log::MeasurementLog::read_csv(b);
     });
 }
 
@@ -100,7 +100,7 @@ fn the_json_data_types_never_panic() {
     let text = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
     use steer::framework::json::from_str;
     fuzz("MeasurementLog JSON", LOG, |b| {
-        let _ = from_str::<steer::framework::measurements::MeasurementLog>(&text(b));
+        let _ = from_str::<steer::framework::measurement_log::MeasurementLog>(&text(b));
     });
     fuzz("InputSchedule JSON", SCHEDULE, |b| {
         let _ = from_str::<steer::framework::InputSchedule<2>>(&text(b));
@@ -208,7 +208,7 @@ fn the_kept_corpus_is_refused_without_a_panic() {
         use steer::framework::json::from_str;
         let refused = match name.split('.').next().unwrap_or("") {
             "log_json" => {
-                from_str::<steer::framework::measurements::MeasurementLog>(&text).is_err()
+                from_str::<steer::framework::measurement_log::MeasurementLog>(&text).is_err()
             }
             "schedule_json" => from_str::<steer::framework::InputSchedule<1>>(&text).is_err(),
             "trajectory_json" => from_str::<steer::framework::Trajectory<1>>(&text).is_err(),

@@ -3,7 +3,7 @@
 use std::process::Command;
 
 use steer::apps::thesis::{
-    CompareConfig, CompareTrajectory, NeedleModelKind, Table21Config, run_compare, run_table21,
+    CompareSettings, CompareTrajectory, NeedleModelKind, Table21Settings, run_compare, run_table21,
 };
 use steer::framework::{Outcome, Reason};
 
@@ -11,7 +11,7 @@ use steer::framework::{Outcome, Reason};
 fn table21_default_run_reaches_the_thesis_accuracy() {
     // Thesis §2.5 (Table 2.1 defaults, N = 100): κ within 0.62 % of κ_true = 10 and RMS position
     // error ≈ 0.81 mm. The reference is the simulation's own truth (κ_true, the true states).
-    let r = run_table21(&Table21Config::default(), NeedleModelKind::Mnm).unwrap();
+    let r = run_table21(&Table21Settings::default(), NeedleModelKind::Mnm).unwrap();
     assert!(
         r.parameter_error_percent < 0.62,
         "κ = {} ({} %)",
@@ -40,11 +40,11 @@ fn em_does_not_report_convergence_at_a_saddle_where_r_stays_at_a_tiny_guess() {
     // truth, Q at 866×. Plain EM met its convergence test after 4 iterations with R still at
     // 1.47 % of the truth and Q at 7.7× (a saddle: R ×10 raises the likelihood). The reference
     // is the simulation's own truth: a fit that converges must land within a factor of 2.
-    let start = Table21Config {
+    let start = Table21Settings {
         kappa_guess: 20.080476847888075,
         q_guess_factor: 866.3702907149834,
         r_guess_factor: 0.014744949092757037,
-        ..Table21Config::default()
+        ..Table21Settings::default()
     };
     let r = run_table21(&start, NeedleModelKind::Mnm).unwrap();
     let (r_ratio, q_ratio) = (r.r / r.config.r_true, r.q / r.config.q_true);
@@ -58,9 +58,9 @@ fn em_does_not_report_convergence_at_a_saddle_where_r_stays_at_a_tiny_guess() {
 
 #[test]
 fn bicycle_model_reports_its_singularity_on_t2_naive() {
-    let r = run_compare(&CompareConfig {
+    let r = run_compare(&CompareSettings {
         trajectory: CompareTrajectory::T2Naive,
-        ..CompareConfig::default()
+        ..CompareSettings::default()
     })
     .unwrap();
     assert!(

@@ -2,7 +2,7 @@
 //! swing-up from hanging at rest reaches and holds the upright within the force bound.
 
 use nalgebra::SVector;
-use steer::apps::observed::{CartPole, CartPoleConfig, run_cartpole};
+use steer::apps::observed::{CartPole, CartPoleSettings, run_cartpole};
 use steer_controllers::observed::Backend;
 use steer_framework::{DiscretePlant, Discretized, Rk4, Substeps};
 
@@ -40,10 +40,10 @@ fn undamped_cart_pole_conserves_its_lagrangian_energy() {
 fn cart_pole_swings_up_and_balances_within_the_force_bound() {
     // measured: EKF upright after 1.65 s, UKF after 2.05 s (docs/decisions/0010)
     for (backend, within) in [(Backend::Ekf, 3.0), (Backend::unscented(), 3.0)] {
-        let config = CartPoleConfig {
+        let config = CartPoleSettings {
             duration: 8.0,
             backend,
-            ..CartPoleConfig::default()
+            ..CartPoleSettings::default()
         };
         let r = run_cartpole(&config).unwrap();
         let up = r.upright_after_s.unwrap_or(f64::INFINITY);
@@ -71,12 +71,12 @@ fn cart_pole_swings_up_and_balances_within_the_force_bound() {
 
 #[test]
 fn catheter_cube_closed_loop_beats_the_thesis_and_respects_the_limits() {
-    use steer::apps::catheter::{CatheterTrackConfig, run_catheter_track};
+    use steer::apps::catheter::{CatheterTrackSettings, run_catheter_track};
     let mut means = Vec::new();
     for closed in [false, true] {
-        let config = CatheterTrackConfig {
+        let config = CatheterTrackSettings {
             closed_loop: closed,
-            ..CatheterTrackConfig::default()
+            ..CatheterTrackSettings::default()
         };
         let r = run_catheter_track(&config).unwrap();
         for s in &r.samples {

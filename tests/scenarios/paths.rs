@@ -5,8 +5,8 @@ use std::process::Command;
 
 use nalgebra::{SVector, Vector3};
 use steer::apps::StudyError;
-use steer::apps::needle::{TrackConfig, TrackTrajectory, run_track_path};
-use steer::apps::thesis::{PlanStudyConfig, Table32Config, run_plan_study, run_table32};
+use steer::apps::needle::{TrackSettings, TrackTrajectory, run_track_path};
+use steer::apps::thesis::{PlanStudySettings, Table32Settings, run_plan_study, run_table32};
 use steer::controllers::feasibility::BindingLimit;
 use steer::controllers::paths::Spline;
 
@@ -15,7 +15,7 @@ fn table_3_2_averages_are_within_0_2_mm_of_the_thesis() {
     // Thesis Table 3.2 (hardware, after convergence): circle 0.56, S-turn 0.57, straight offset
     // 0.44 mm. Ten seeds each with noise (Table 2.2 × 0.05, docs/decisions/0007) and saturation;
     // measured 0.37, 0.46 and 0.30 mm (docs/decisions/0011).
-    let r = run_table32(&Table32Config::default()).unwrap();
+    let r = run_table32(&Table32Settings::default()).unwrap();
     for row in &r.rows {
         assert_eq!(row.never_converged, 0, "{:?}", row.trajectory);
         assert!(
@@ -46,9 +46,9 @@ fn an_infeasible_path_is_refused_with_where_and_by_how_much() {
     ])
     .unwrap();
     let x0 = SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
-    let cfg = TrackConfig {
+    let cfg = TrackSettings {
         saturate: true,
-        ..TrackConfig::new(TrackTrajectory::Planned)
+        ..TrackSettings::new(TrackTrajectory::Planned)
     };
     match run_track_path(&cfg, &path, x0) {
         Err(StudyError::Infeasible(v)) => {
@@ -60,7 +60,7 @@ fn an_infeasible_path_is_refused_with_where_and_by_how_much() {
         other => panic!("{:?}", other.map(|r| r.avg_error_mm)),
     }
     let r = run_track_path(
-        &TrackConfig {
+        &TrackSettings {
             allow_infeasible: true,
             ..cfg
         },
@@ -74,9 +74,9 @@ fn an_infeasible_path_is_refused_with_where_and_by_how_much() {
 #[test]
 fn planned_insertions_end_within_the_clinical_target() {
     // 20 random scenes of 5 spheres: each plan is tracked with noise and saturation
-    let r = run_plan_study(&PlanStudyConfig {
+    let r = run_plan_study(&PlanStudySettings {
         insertions: 20,
-        ..PlanStudyConfig::default()
+        ..PlanStudySettings::default()
     })
     .unwrap();
     assert!(

@@ -7,17 +7,17 @@ use steer::adapters::{
     BoxError, ClosedLoop, JsonLinesLog, LogEntry, Recording, ReplayActuator, RunEnd, RunSettings,
     Runner,
 };
-use steer::apps::needle::{TrackConfig, TrackTrajectory, run_track_recorded};
+use steer::apps::needle::{TrackSettings, TrackTrajectory, run_track_recorded};
 use steer::apps::replay::run_track_replay;
 use steer::controllers::LyapunovLaw;
 use steer::framework::Stamped;
 
 #[test]
 fn replaying_a_recorded_run_with_its_law_reproduces_every_command() {
-    let cfg = TrackConfig {
+    let cfg = TrackSettings {
         noise: true,
         saturate: true,
-        ..TrackConfig::new(TrackTrajectory::StraightOffset)
+        ..TrackSettings::new(TrackTrajectory::StraightOffset)
     };
     let path = cfg.trajectory.path().unwrap();
     let x0 = cfg.trajectory.start_state(path.as_ref());
@@ -29,7 +29,7 @@ fn replaying_a_recorded_run_with_its_law_reproduces_every_command() {
     let same = run_track_replay(&cfg, path.as_ref(), x0, &recording).unwrap();
     assert_eq!(same.steps, live.control_steps);
     assert_eq!(same.identical_steps, live.control_steps);
-    let literal = TrackConfig {
+    let literal = TrackSettings {
         law: LyapunovLaw::Literal,
         ..cfg
     };

@@ -5,7 +5,7 @@
 //! one short run at real time keeps the wall-clock path honest, with tolerances that hold on a
 //! busy machine.
 
-use steer::apps::needle::{TrackConfig, TrackTrajectory, run_track};
+use steer::apps::needle::{TrackSettings, TrackTrajectory, run_track};
 use steer::apps::rig::{RigFaults, RigFile, RigStart, run_track_rig, spawn_rig};
 
 pub(crate) const RIG: &str = r#"
@@ -24,9 +24,9 @@ lock_step = true
 
 #[test]
 fn tracking_over_the_rig_matches_the_in_process_loop() {
-    let cfg = TrackConfig {
+    let cfg = TrackSettings {
         saturate: true,
-        ..TrackConfig::new(TrackTrajectory::StraightOffset)
+        ..TrackSettings::new(TrackTrajectory::StraightOffset)
     };
     let in_process = run_track(&cfg).unwrap();
     let mut rig = RigFile::parse(RIG, "rig.toml").unwrap();
@@ -192,9 +192,9 @@ pub(crate) fn straight_line_over<T: Send + 'static>(
     steer::apps::rig::RigSimReport,
     T,
 ) {
-    let cfg = TrackConfig {
+    let cfg = TrackSettings {
         saturate,
-        ..TrackConfig::new(TrackTrajectory::StraightOffset)
+        ..TrackSettings::new(TrackTrajectory::StraightOffset)
     };
     let mut rig = RigFile::parse(text, "rig.toml").unwrap();
     let path = cfg.trajectory.path().unwrap();
@@ -288,7 +288,7 @@ pub(crate) fn repo_rig(name: &str) -> RigFile {
 /// saw.
 fn catheter_over(
     rig: RigFile,
-    config: &steer::apps::catheter::CatheterTrackConfig,
+    config: &steer::apps::catheter::CatheterTrackSettings,
 ) -> (
     steer::apps::rig::CatheterRigReport,
     steer::apps::rig::RigSimReport,
@@ -299,7 +299,7 @@ fn catheter_over(
 /// As [`catheter_over`], against a rig with `faults`.
 fn catheter_over_faulty(
     mut rig: RigFile,
-    config: &steer::apps::catheter::CatheterTrackConfig,
+    config: &steer::apps::catheter::CatheterTrackSettings,
     faults: RigFaults,
 ) -> (
     steer::apps::rig::CatheterRigReport,
@@ -376,7 +376,7 @@ fn the_catheter_through_the_rigs_emns_matches_the_in_process_emns_loop() {
 fn the_catheter_seen_by_two_cameras_over_the_rig_tracks_the_cube() {
     let rig = repo_rig("catheter_cameras.toml");
     // a 3 mm cube: 11 s of frames rendered and detected
-    let config = steer::apps::catheter::CatheterTrackConfig {
+    let config = steer::apps::catheter::CatheterTrackSettings {
         cube_side: 0.003,
         ..steer::apps::rig::catheter_rig_config(&rig)
     };
@@ -421,9 +421,9 @@ fn the_needle_through_an_emns_rig_matches_the_in_process_emns_loop() {
     )
     .unwrap();
     rig.folder = crate::WORKSPACE.into();
-    let cfg = TrackConfig {
+    let cfg = TrackSettings {
         saturate: true,
-        ..TrackConfig::new(TrackTrajectory::StraightOffset)
+        ..TrackSettings::new(TrackTrajectory::StraightOffset)
     };
     let cal = rig.emns_calibration().unwrap().unwrap();
     let in_process = steer::apps::coils::run_track_emns(
@@ -600,7 +600,7 @@ fn every_tracker_fault_of_rig_sim_ends_as_its_policy_says() {
     // lost frames: the loop runs on the rest, a little worse than the clean 0.966 mm
     let (r, served) = get("dropout");
     let r = r.as_ref().unwrap();
-    let period = TrackConfig::new(TrackTrajectory::StraightOffset).control_period;
+    let period = TrackSettings::new(TrackTrajectory::StraightOffset).control_period;
     let all = r.control_steps as f64 * period * 30.0;
     let kept = r.camera_readings as f64 / all;
     assert!((0.62..0.78).contains(&kept), "{kept} of the frames kept");
@@ -665,9 +665,9 @@ fn the_wall_clock_path_holds_at_real_time() {
         "rig.toml",
     )
     .unwrap();
-    let cfg = TrackConfig {
+    let cfg = TrackSettings {
         saturate: true,
-        ..TrackConfig::new(TrackTrajectory::StraightOffset)
+        ..TrackSettings::new(TrackTrajectory::StraightOffset)
     };
     // rig-sim's needle starts where the straight-offset scenario does; the line starts there
     let x0 = cfg
@@ -706,7 +706,7 @@ fn a_rig_without_a_true_tip_reports_no_error_rather_than_a_wrong_one() {
     // a real rig publishes no true tip: the run completes and its errors are unknown (null),
     // where the run used to fail with "final_error_mm is NaN" and write no JSON
     let rig = repo_rig("catheter.toml");
-    let config = steer::apps::catheter::CatheterTrackConfig {
+    let config = steer::apps::catheter::CatheterTrackSettings {
         cube_side: 0.003,
         ..steer::apps::rig::catheter_rig_config(&rig)
     };

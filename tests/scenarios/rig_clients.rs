@@ -51,7 +51,7 @@ fn a_viewer_that_never_reads_is_dropped_and_the_run_completes() {
     // before, rig-sim wrote to every client from one thread: a camera viewer that never read
     // froze it at once, and the real client could not stop
     let mut rig = repo_rig("catheter_cameras.toml");
-    let config = steer::apps::catheter::CatheterTrackConfig {
+    let config = steer::apps::catheter::CatheterTrackSettings {
         cube_side: 0.003,
         ..steer::apps::rig::catheter_rig_config(&rig)
     };

@@ -5,7 +5,7 @@ use nalgebra::SVector;
 use steer::adapters::{
     BoxError, ClosedLoop, LogEntry, RunError, RunSettings, Runner, Shared, SimulatedPlant,
 };
-use steer::apps::needle::{TrackConfig, TrackTrajectory, run_track};
+use steer::apps::needle::{TrackSettings, TrackTrajectory, run_track};
 use steer::apps::thesis::{MonteCarloSummary, run_montecarlo};
 use steer::framework::Stamped;
 use steer::plants::{PositionCamera, TipNeedle};
@@ -13,7 +13,7 @@ use steer::plants::{PositionCamera, TipNeedle};
 #[test]
 fn cube_without_noise_or_saturation_tracks_within_the_thesis_average() {
     // Thesis §3.5.7: average error 0.05 mm without noise or saturation (4 mm initial offset).
-    let r = run_track(&TrackConfig::new(TrackTrajectory::Cube)).unwrap();
+    let r = run_track(&TrackSettings::new(TrackTrajectory::Cube)).unwrap();
     assert!(r.avg_error_mm <= 0.05, "average {} mm", r.avg_error_mm);
     assert!(r.final_error_mm < 0.05, "final {} mm", r.final_error_mm);
     assert!(r.converged_at_s.is_some_and(|t| t < 30.0));
@@ -21,9 +21,9 @@ fn cube_without_noise_or_saturation_tracks_within_the_thesis_average() {
 
 #[test]
 fn cube_with_saturation_stays_within_the_limits_and_converges() {
-    let r = run_track(&TrackConfig {
+    let r = run_track(&TrackSettings {
         saturate: true,
-        ..TrackConfig::new(TrackTrajectory::Cube)
+        ..TrackSettings::new(TrackTrajectory::Cube)
     })
     .unwrap();
     assert!(r.avg_error_mm <= 0.1, "average {} mm", r.avg_error_mm);

@@ -16,7 +16,7 @@ use super::driver::CurrentDriver;
 /// # Example
 /// See [`CoilArray`].
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Saturation {
+pub struct FieldShortfall {
     /// Index of the command.
     pub command: usize,
     /// The field asked, T.
@@ -26,6 +26,10 @@ pub struct Saturation {
     /// `|achieved − asked|`, T.
     pub miss_t: f64,
 }
+
+/// The old name of [`FieldShortfall`] (three unrelated types were called `Saturation`).
+#[deprecated(note = "renamed `FieldShortfall`")]
+pub type Saturation = FieldShortfall;
 
 /// An eMNS as the needle's field actuator: `command([Bx, By, Bz])` allocates currents for that
 /// field (less the file's offset field) at the last tip estimate ([`CoilArray::set_tip`]) with the gradient request and limits
@@ -57,7 +61,7 @@ pub struct CoilArray<D: CurrentDriver> {
     saturate: bool,
     tip: Vector3<f64>,
     commands: usize,
-    saturations: Vec<Saturation>,
+    saturations: Vec<FieldShortfall>,
     last: Option<Allocation>,
 }
 
@@ -113,7 +117,7 @@ impl<D: CurrentDriver> CoilArray<D> {
     ///
     /// # Example
     /// See [`CoilArray`].
-    pub fn saturations(&self) -> &[Saturation] {
+    pub fn saturations(&self) -> &[FieldShortfall] {
         &self.saturations
     }
 
@@ -154,12 +158,14 @@ impl<D: CurrentDriver> Actuator<3> for CoilArray<D> {
         .map_err(|e| Self::refuse(e.to_string()))?;
         match &a.status {
             AllocationStatus::Exact => {}
-            AllocationStatus::OutOfReach if self.saturate => self.saturations.push(Saturation {
-                command: self.commands,
-                asked_t: [field[0], field[1], field[2]],
-                achieved_t: a.achieved_field_t,
-                miss_t: a.miss_t,
-            }),
+            AllocationStatus::OutOfReach if self.saturate => {
+                self.saturations.push(FieldShortfall {
+                    command: self.commands,
+                    asked_t: [field[0], field[1], field[2]],
+                    achieved_t: a.achieved_field_t,
+                    miss_t: a.miss_t,
+                })
+            }
             AllocationStatus::OutOfReach => {
                 return Err(Self::refuse(format!(
                     "field {:.1?} mT at the tip is out of reach within the limits (miss {:.3} mT)",

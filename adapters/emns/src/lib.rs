@@ -22,7 +22,9 @@ pub use allocation::{
     allocate, minimum_norm,
 };
 pub use calibration::{Calibration, CalibrationError, Coil, MAX_ORDER, Source};
-pub use coil_array::{CoilArray, Saturation};
+#[expect(deprecated, reason = "the old name stays for old code")]
+pub use coil_array::Saturation;
+pub use coil_array::{CoilArray, FieldShortfall};
 pub use driver::{CoilModel, CurrentDriver, DriverError, SimulatedDriver};
 
 /// A failure of the eMNS layer.

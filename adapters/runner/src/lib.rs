@@ -30,4 +30,6 @@ pub use ports::Shared;
 pub use replay::{CommandPair, RecordedStep, Recording, ReplayActuator, ReplayError, ReplaySensor};
 pub use sampled::SampledPlant;
 pub use settings::{Bounds, LatePolicy, Pacing, RunSettings, Safety, SlotOrder};
-pub use sim::{CommandLimits, OutOfLimits, Saturation, SimulatedPlant};
+#[expect(deprecated, reason = "the old name stays for old code")]
+pub use sim::Saturation;
+pub use sim::{CommandLimits, OutOfLimits, SaturatedCommand, SimulatedPlant};

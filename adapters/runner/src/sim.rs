@@ -47,7 +47,7 @@ pub enum OutOfLimits {
 /// # Example
 /// See [`SimulatedPlant::saturations`].
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Saturation<const NU: usize> {
+pub struct SaturatedCommand<const NU: usize> {
     /// Simulation time, s.
     pub t: f64,
     /// The command asked for.
@@ -55,6 +55,10 @@ pub struct Saturation<const NU: usize> {
     /// The command applied.
     pub applied: SVector<f64, NU>,
 }
+
+/// The old name of [`SaturatedCommand`] (three unrelated types were called `Saturation`).
+#[deprecated(note = "renamed `SaturatedCommand`")]
+pub type Saturation<const NU: usize> = SaturatedCommand<NU>;
 
 /// The simulated device. The truth advances when the sensor is read (to its next sample time,
 /// one sample period after the previous one) and when a command is given at a later time
@@ -89,7 +93,7 @@ pub struct SimulatedPlant<P, M, const NX: usize, const NU: usize, const NP: usiz
     process_noise_root: Option<SMatrix<f64, NX, NX>>,
     sensor_std: SVector<f64, NY>,
     limits: Option<(CommandLimits<NU>, OutOfLimits)>,
-    saturations: Vec<Saturation<NU>>,
+    saturations: Vec<SaturatedCommand<NU>>,
     stopped: bool,
     rng: StdRng,
     settings: AdaptiveSettings,
@@ -237,7 +241,7 @@ where
     /// assert_eq!(sim.saturations()[0].applied[0], 5e-3);
     /// # Ok::<(), steer_framework::IoError>(())
     /// ```
-    pub fn saturations(&self) -> &[Saturation<NU>] {
+    pub fn saturations(&self) -> &[SaturatedCommand<NU>] {
         &self.saturations
     }
 
@@ -306,7 +310,7 @@ where
                         ),
                     });
                 }
-                self.saturations.push(Saturation {
+                self.saturations.push(SaturatedCommand {
                     t: self.t,
                     asked: cmd,
                     applied: c,

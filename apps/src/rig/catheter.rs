@@ -12,7 +12,7 @@ use steer_runner::{LogEntry, Runner, SlotOrder};
 use super::outcome::{RigLinkReport, rig_outcome};
 use super::{RigFile, RigPlant, TRUE_TIP_DEVICE};
 use crate::catheter_track::{CatheterApp, TrueTip, catheter_observer_model, catheter_run_duration};
-use crate::{CatheterTrackConfig, CatheterTrackReport, StudyError};
+use crate::{CatheterTrackReport, CatheterTrackSettings, StudyError};
 
 /// The catheter run's settings on `rig`: the defaults with the rig's camera rate, field and
 /// length limits and seed.
@@ -24,13 +24,13 @@ use crate::{CatheterTrackConfig, CatheterTrackReport, StudyError};
 /// assert_eq!((c.camera_rate, c.field_limit), (30.0, 0.043));
 /// # Ok::<(), steer_apps::StudyError>(())
 /// ```
-pub fn catheter_rig_config(rig: &RigFile) -> CatheterTrackConfig {
-    CatheterTrackConfig {
+pub fn catheter_rig_config(rig: &RigFile) -> CatheterTrackSettings {
+    CatheterTrackSettings {
         camera_rate: rig.tracker.rate_hz,
         field_limit: rig.field.max_field_t,
         length_limits: rig.length_limits_m(),
         seed: rig.simulation.seed,
-        ..CatheterTrackConfig::default()
+        ..CatheterTrackSettings::default()
     }
 }
 
@@ -127,7 +127,7 @@ impl CatheterRigReport {
 /// # Example
 /// See the rig tests and `catheter track --rig`.
 pub fn run_catheter_track_rig(
-    config: &CatheterTrackConfig,
+    config: &CatheterTrackSettings,
     rig: &RigFile,
 ) -> Result<CatheterRigReport, StudyError> {
     rig.require(RigPlant::Catheter)?;

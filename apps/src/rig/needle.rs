@@ -14,7 +14,7 @@ use super::{RigFile, RigPlant, TRUE_TIP_DEVICE};
 use crate::StudyError;
 use crate::emns_track::place;
 use crate::tracking::{
-    TrackConfig, TrackStep, TrackTrajectory, estimator, gated_tracker, lyapunov_law_within,
+    TrackSettings, TrackStep, TrackTrajectory, estimator, gated_tracker, lyapunov_law_within,
 };
 
 /// Where an eMNS rig places the scenario in its calibrated box: 5 mm inside (as `needle track
@@ -71,7 +71,7 @@ pub fn needle_rig_scenario(
 /// # Example
 /// See the rig tests and `needle track --rig`.
 pub fn run_track_rig(
-    cfg: &TrackConfig,
+    cfg: &TrackSettings,
     path: &dyn Path,
     x0: SVector<f64, 6>,
     rig: &RigFile,
@@ -95,10 +95,10 @@ pub fn run_track_rig(
     let field_counts = field.counts_handle();
     let duration = path.length() / cfg.speed;
     let (model, prior) = estimator(cfg, x0)?;
-    let limits = steer_needle_steering::Saturation {
+    let limits = steer_needle_steering::SteeringLimits {
         b_max: rig.field.max_field_t,
         v_max: rig.field.max_speed_m_per_s.unwrap_or(0.0),
-        ..steer_needle_steering::Saturation::thesis()
+        ..steer_needle_steering::SteeringLimits::thesis()
     };
     let mut law = lyapunov_law_within(cfg, path, Some(limits))?;
     let app = gated_tracker(&model, prior, &mut law, path, cfg, Some(rig.tip_gate()))?;

@@ -27,7 +27,7 @@ use crate::catheter_emns::emns_truth;
 use crate::catheter_track::{CatheterRig, CatheterTruth, UniformTruth};
 use crate::emns_track::emns_device;
 use crate::tracking::TrackedDevice;
-use crate::{CatheterEmnsSettings, EmnsSettings, StudyError, TrackConfig, TrackTrajectory};
+use crate::{CatheterEmnsSettings, EmnsSettings, StudyError, TrackSettings, TrackTrajectory};
 
 /// Faults `rig-sim` injects, to see a client cope or stop safely (all off by default).
 ///
@@ -212,10 +212,10 @@ pub fn serve_rig(
         (RigStart::Needle(trajectory), RigPlant::Needle) => {
             let (_, x0) = super::needle_rig_scenario(rig, trajectory)?;
             seen.set([x0[0], x0[1], x0[2]]);
-            let cfg = TrackConfig {
+            let cfg = TrackSettings {
                 camera_hz: rig.tracker.rate_hz,
                 seed: rig.simulation.seed,
-                ..TrackConfig::new(trajectory)
+                ..TrackSettings::new(trajectory)
             };
             match &calibration {
                 Some(cal) => {

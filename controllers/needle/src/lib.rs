@@ -21,7 +21,9 @@ pub mod paths;
 pub mod planner;
 
 pub use error::ControlError;
+#[expect(deprecated, reason = "the old name stays for old code")]
+pub use lyapunov::Saturation;
 pub use lyapunov::{
     ControlOutput, LyapunovCase, LyapunovController, LyapunovLaw, LyapunovSettings, Reference,
-    Saturation,
+    SteeringLimits,
 };

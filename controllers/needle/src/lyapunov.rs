@@ -72,11 +72,11 @@ impl LyapunovCase {
 ///
 /// # Example
 /// ```
-/// let s = steer_needle_steering::Saturation::thesis();
+/// let s = steer_needle_steering::SteeringLimits::thesis();
 /// assert_eq!((s.v_max, s.b_max), (5.6e-3, 0.043));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Saturation {
+pub struct SteeringLimits {
     /// Smallest speed, m/s (> 0 keeps `B ∝ 1/v` finite).
     pub v_min: f64,
     /// Largest speed, m/s.
@@ -85,7 +85,11 @@ pub struct Saturation {
     pub b_max: f64,
 }
 
-impl Saturation {
+/// The old name of [`SteeringLimits`] (three unrelated types were called `Saturation`).
+#[deprecated(note = "renamed `SteeringLimits`")]
+pub type Saturation = SteeringLimits;
+
+impl SteeringLimits {
     /// The thesis's hardware limits: `v ∈ [1 µm/s, 5.6 mm/s]`, `|B_i| ≤ 43 mT`.
     pub fn thesis() -> Self {
         Self {
@@ -133,7 +137,7 @@ pub struct LyapunovSettings {
     /// Apply the thesis's Eq 3.4 guard on the discrete change of V.
     pub guard: bool,
     /// Actuator limits, if any.
-    pub saturation: Option<Saturation>,
+    pub saturation: Option<SteeringLimits>,
 }
 
 impl LyapunovSettings {

@@ -313,7 +313,7 @@ fn every_case_is_reached() {
 
 #[test]
 fn saturation_keeps_limits_and_field_direction() {
-    let sat = steer_needle_steering::Saturation::thesis();
+    let sat = steer_needle_steering::SteeringLimits::thesis();
     let ctl = LyapunovController::new(LyapunovSettings {
         saturation: Some(sat),
         ..LyapunovSettings::for_duration(100.0)

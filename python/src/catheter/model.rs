@@ -7,8 +7,8 @@
 use nalgebra::{DMatrix, DVector, Matrix3, SVector};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
-use steer_apps::catheter::{CatheterShapeOptions, catheter_disturbance_walk};
-use steer_framework::measurements::{MeasurementLog, SensorChannel};
+use steer_apps::catheter::{CatheterShapeSettings, catheter_disturbance_walk};
+use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
 use steer_framework::{InputSchedule, Outcome, Signal};
 use steer_observers::{
     EmSettings, EstimationError, EstimationProblem, ObservationModel, ProcessNoise, SensorModel,
@@ -200,14 +200,14 @@ impl CatheterModel {
         if !(1..=100_000).contains(&steps) {
             return Err(invalid("steps", format!("{steps}: 1 to 100000 RK4 steps")));
         }
-        let options = CatheterShapeOptions {
+        let options = CatheterShapeSettings {
             ei,
             dipole,
             magnet_length_mm,
             gravity,
             model,
             base_dir: [base_dir.0, base_dir.1, base_dir.2],
-            ..CatheterShapeOptions::default()
+            ..CatheterShapeSettings::default()
         };
         let (mut params, _) = options.params_and_input().map_err(|e| steer_error(&e))?;
         params.steps = steps;

@@ -2,7 +2,7 @@
 //! `steer.catheter.track`): the same library calls and the same JSON keys as `--json`.
 
 use pyo3::prelude::*;
-use steer_apps::catheter::{CatheterShapeOptions, CatheterTrackConfig, run_catheter_track};
+use steer_apps::catheter::{CatheterShapeSettings, CatheterTrackSettings, run_catheter_track};
 
 use crate::conversions::json::to_python;
 use crate::errors::{invalid, steer_error};
@@ -41,7 +41,7 @@ pub(crate) fn catheter_shape(
 ) -> PyResult<Py<PyAny>> {
     let model = rod_model(model)?;
     let v = |t: (f64, f64, f64)| [t.0, t.1, t.2];
-    let options = CatheterShapeOptions {
+    let options = CatheterShapeSettings {
         length_mm,
         field_mt: v(field_mt),
         tip_force_n: v(tip_force_n),
@@ -79,8 +79,8 @@ pub(crate) fn catheter_track(
             ));
         }
     };
-    let d = CatheterTrackConfig::default();
-    let config = CatheterTrackConfig {
+    let d = CatheterTrackSettings::default();
+    let config = CatheterTrackSettings {
         closed_loop: !open_loop,
         seed,
         disturbance,

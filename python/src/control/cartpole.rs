@@ -5,7 +5,7 @@
 
 use nalgebra::SVector;
 use pyo3::prelude::*;
-use steer_apps::observed::{CartPoleConfig, cartpole_problem};
+use steer_apps::observed::{CartPoleSettings, cartpole_problem};
 use steer_controllers::observed::{Algorithm, Backend, HorizonSettings, solve};
 
 use crate::errors::{invalid, steer_error};
@@ -22,7 +22,7 @@ pub(crate) fn cartpole_rust_solve(
     if repeats == 0 || horizon == 0 {
         return Err(invalid("repeats, horizon", "must be at least 1"));
     }
-    let problem = cartpole_problem(&CartPoleConfig::default())
+    let problem = cartpole_problem(&CartPoleSettings::default())
         .map_err(|e| steer_error(&e))?
         .with_solver(Algorithm::Efficient, Backend::Ekf)
         .map_err(|e| steer_error(&e))?;

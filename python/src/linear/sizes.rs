@@ -4,7 +4,7 @@
 //! per-step drive `B u_k + b_k`, so pykalman's time-varying offsets come for free.
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-use steer_framework::measurements::MeasurementLog;
+use steer_framework::measurement_log::MeasurementLog;
 use steer_framework::{DiscretePlant, InputSchedule, Measurement, ModelError, Scalar, Signal};
 use steer_observers::{
     EmSettings, EmVariables, EstimationError, ObservationLinearization, ObservationModel,

@@ -5,7 +5,7 @@ use nalgebra::Vector3;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use steer_controllers::{
-    LyapunovController as Law, LyapunovLaw, LyapunovSettings, Reference, Saturation,
+    LyapunovController as Law, LyapunovLaw, LyapunovSettings, Reference, SteeringLimits,
 };
 
 use crate::conversions::arrays::vector;
@@ -58,7 +58,7 @@ impl LyapunovController {
             gamma_p,
             law,
             guard,
-            saturation: saturation.map(|(v_min, v_max, b_max)| Saturation {
+            saturation: saturation.map(|(v_min, v_max, b_max)| SteeringLimits {
                 v_min,
                 v_max,
                 b_max,

@@ -3,7 +3,7 @@
 //! nothing here calls Python.
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-use steer_framework::measurements::{MeasurementLog, SensorChannel};
+use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
 use steer_framework::{DiscretePlant, Discretized, InputSchedule, Outcome, Plant, Rk4};
 use steer_observers::{
     AugmentedSize, EmSettings, EstimationError, EstimationProblem, ProcessNoise, SensorModel,

@@ -6,9 +6,9 @@ use std::path::PathBuf;
 
 use pyo3::prelude::*;
 use steer_apps::Named;
-use steer_apps::needle::{TrackConfig, TrackTrajectory, run_track};
+use steer_apps::needle::{TrackSettings, TrackTrajectory, run_track};
 use steer_apps::recorded::{RecordedData, RecordedFitSettings, RecordedLimits, fit_recorded};
-use steer_apps::thesis::{NeedleModelKind, Table21Config, run_table21};
+use steer_apps::thesis::{NeedleModelKind, Table21Settings, run_table21};
 use steer_controllers::LyapunovLaw;
 
 use crate::conversions::json::to_python;
@@ -75,9 +75,9 @@ pub(crate) fn needle_identify(
         });
         return to_python(py, &value.map_err(|e| steer_error(&e))?);
     }
-    let d = Table21Config::default();
+    let d = Table21Settings::default();
     let q = q_true.unwrap_or(d.q_true);
-    let cfg = Table21Config {
+    let cfg = Table21Settings {
         kappa_true: kappa_true.unwrap_or(d.kappa_true),
         kappa_guess,
         q_true: q,
@@ -128,7 +128,7 @@ pub(crate) fn needle_track(
         "blended" => LyapunovLaw::Blended,
         other => return Err(invalid("law", format!("`{other}`: literal or blended"))),
     };
-    let cfg = TrackConfig {
+    let cfg = TrackSettings {
         noise,
         saturate,
         law,
@@ -138,7 +138,7 @@ pub(crate) fn needle_track(
         const_b,
         process_noise_scale,
         allow_infeasible,
-        ..TrackConfig::new(trajectory)
+        ..TrackSettings::new(trajectory)
     };
     let value = py.detach(|| run_track(&cfg).and_then(|r| steer_apps::report_json(&r)));
     to_python(py, &value.map_err(|e| steer_error(&e))?)

@@ -10,7 +10,7 @@ use std::sync::Arc;
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
-use steer_framework::measurements::MeasurementLog;
+use steer_framework::measurement_log::MeasurementLog;
 use steer_framework::{DiscretePlant, InputSchedule, ModelError, Scalar, Signal};
 use steer_observers::{
     EmSettings, EmVariables, EstimationError, ObservationLinearization, ObservationModel,

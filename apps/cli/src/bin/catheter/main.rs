@@ -11,7 +11,7 @@ use anyhow::{Context, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use nalgebra::Vector3;
 use plotters::prelude::*;
-use steer::apps::catheter::{CatheterShapeError, CatheterShapeOptions};
+use steer::apps::catheter::{CatheterShapeError, CatheterShapeSettings};
 use steer::plants::catheter::RodModel;
 use steer_cli::font::register_font;
 use steer_cli::output::write_json;
@@ -114,7 +114,7 @@ fn shape(args: &ShapeArgs) -> anyhow::Result<()> {
             "--ei {ei} must be finite and > 0"
         );
     }
-    let options = CatheterShapeOptions {
+    let options = CatheterShapeSettings {
         length_mm: args.length,
         field_mt: triple("field", &args.field)?.into(),
         tip_force_n: triple("tip-force", &args.tip_force)?.into(),

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use plotters::prelude::*;
 use serde_json::json;
-use steer::apps::catheter::{CatheterTrackConfig, CatheterTrackReport, run_catheter_track};
+use steer::apps::catheter::{CatheterTrackReport, CatheterTrackSettings, run_catheter_track};
 use steer::apps::rig::{RigFile, catheter_rig_config, run_catheter_track_rig};
 
 use steer_cli::font::register_font;
@@ -77,7 +77,7 @@ fn report_json(r: &CatheterTrackReport) -> anyhow::Result<serde_json::Value> {
     Ok(r.to_json()?)
 }
 
-fn run(config: &CatheterTrackConfig) -> anyhow::Result<CatheterTrackReport> {
+fn run(config: &CatheterTrackSettings) -> anyhow::Result<CatheterTrackReport> {
     let bar = steer_cli::progress::spinner(&format!(
         "catheter cube, {} loop",
         if config.closed_loop { "closed" } else { "open" }
@@ -103,14 +103,14 @@ pub fn track(args: &TrackArgs) -> anyhow::Result<()> {
         &inputs,
     )?;
     let TrajectoryArg::Cube = args.trajectory;
-    let config = CatheterTrackConfig {
+    let config = CatheterTrackSettings {
         closed_loop: !args.open_loop,
         seed: args.seed,
         disturbance: match args.disturbance {
             DisturbanceArg::Offset => steer::plants::catheter::Disturbance::TipOffset,
             DisturbanceArg::Force => steer::plants::catheter::Disturbance::TipForce,
         },
-        ..CatheterTrackConfig::default()
+        ..CatheterTrackSettings::default()
     };
     if let Some(file) = &args.emns {
         return track_emns(args, &config, file);
@@ -143,9 +143,9 @@ pub fn track(args: &TrackArgs) -> anyhow::Result<()> {
 }
 
 /// `catheter track --rig`: the same loop against a rig over OpenIGTLink.
-fn track_rig(args: &TrackArgs, base: &CatheterTrackConfig, file: &Path) -> anyhow::Result<()> {
+fn track_rig(args: &TrackArgs, base: &CatheterTrackSettings, file: &Path) -> anyhow::Result<()> {
     let rig = RigFile::load(file)?;
-    let config = CatheterTrackConfig {
+    let config = CatheterTrackSettings {
         closed_loop: base.closed_loop,
         disturbance: base.disturbance,
         ..catheter_rig_config(&rig)
@@ -213,9 +213,9 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<()> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     let mut reports = Vec::new();
     for closed in [false, true] {
-        let config = CatheterTrackConfig {
+        let config = CatheterTrackSettings {
             closed_loop: closed,
-            ..CatheterTrackConfig::default()
+            ..CatheterTrackSettings::default()
         };
         let r = run(&config)?;
         let name = if closed { "closed_loop" } else { "open_loop" };
@@ -361,7 +361,7 @@ fn plot(path: &Path, reports: &[&CatheterTrackReport]) -> anyhow::Result<()> {
 
 fn track_emns(
     args: &TrackArgs,
-    config: &CatheterTrackConfig,
+    config: &CatheterTrackSettings,
     file: &std::path::Path,
 ) -> anyhow::Result<()> {
     let calibration = steer::adapters::emns::Calibration::load(file)?;

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use steer::apps::thesis::{CompareConfig, CompareTrajectory, run_compare};
+use steer::apps::thesis::{CompareSettings, CompareTrajectory, run_compare};
 
 /// Options of `needle compare`.
 #[derive(Debug, Args)]
@@ -24,11 +24,11 @@ pub(crate) struct CompareArgs {
 
 pub(crate) fn run(args: &CompareArgs) -> anyhow::Result<()> {
     steer_cli::output::check_outputs(&[("--json", args.json.as_deref(), true)], &[])?;
-    let report = run_compare(&CompareConfig {
+    let report = run_compare(&CompareSettings {
         trajectory: args.trajectory,
         seed: args.seed,
         kappa_true: args.kappa_true,
-        ..CompareConfig::default()
+        ..CompareSettings::default()
     })?;
     let show = |f: &steer::apps::thesis::ModelFit| {
         format!(

@@ -202,10 +202,10 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let mut summary = summary;
     let mut cube_runs = Vec::new();
     for (noise, saturate) in [(false, false), (true, true)] {
-        let cfg = steer::apps::needle::TrackConfig {
+        let cfg = steer::apps::needle::TrackSettings {
             noise,
             saturate,
-            ..steer::apps::needle::TrackConfig::new(steer::apps::needle::TrackTrajectory::Cube)
+            ..steer::apps::needle::TrackSettings::new(steer::apps::needle::TrackTrajectory::Cube)
         };
         let r = steer::apps::needle::run_track(&cfg).context("closed-loop cube")?;
         let name = if noise {

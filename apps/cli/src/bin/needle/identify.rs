@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use steer::apps::recorded::RecordedFitSettings;
-use steer::apps::thesis::{NeedleModelKind, Table21Config, run_table21_with_progress};
+use steer::apps::thesis::{NeedleModelKind, Table21Settings, run_table21_with_progress};
 
 /// Options of `needle identify`.
 #[derive(Debug, Args)]
@@ -74,7 +74,7 @@ pub(crate) fn run(args: &IdentifyArgs) -> anyhow::Result<()> {
         return crate::recorded::identify(path, &fit, args.json.as_ref());
     }
     anyhow::ensure!(args.simulate, "give --simulate or --data FILE.csv");
-    let cfg = Table21Config {
+    let cfg = Table21Settings {
         kappa_true: args.kappa_true,
         kappa_guess: args.kappa_guess,
         q_true: args.q_true,
@@ -87,7 +87,7 @@ pub(crate) fn run(args: &IdentifyArgs) -> anyhow::Result<()> {
         tolerance: args.tolerance,
         ieks_tolerance: args.ieks_tolerance,
         ieks_max_passes: args.ieks_passes,
-        ..Table21Config::default()
+        ..Table21Settings::default()
     };
     let (bar, progress) = em_bar(
         &format!("EM on {} simulated samples", cfg.samples),

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use steer::apps::thesis::{PlanStudyConfig, run_plan_study};
+use steer::apps::thesis::{PlanStudySettings, run_plan_study};
 
 /// Options of `needle plan-study`.
 #[derive(Debug, Args)]
@@ -34,14 +34,14 @@ pub(crate) struct PlanStudyArgs {
 
 pub(crate) fn run(args: &PlanStudyArgs) -> anyhow::Result<()> {
     steer_cli::output::check_outputs(&[("--json", args.json.as_deref(), true)], &[])?;
-    let cfg = PlanStudyConfig {
+    let cfg = PlanStudySettings {
         insertions: args.insertions,
         seed: args.seed,
         obstacles: args.obstacles,
         clearance_m: args.clearance * 1e-3,
         track: !args.no_track,
         process_noise_scale: args.process_noise_scale,
-        ..PlanStudyConfig::default()
+        ..PlanStudySettings::default()
     };
     let r = run_plan_study(&cfg)?;
     let spread = |s: Option<steer::apps::thesis::Spread>| {

@@ -11,7 +11,7 @@ use steer::apps::recorded::{
 };
 use steer::apps::thesis::{SensorPlan, constant_turn, s_turn, simulate_needle_data};
 use steer::framework::Plant;
-use steer::framework::measurements::{MeasurementLog, SensorChannel};
+use steer::framework::measurement_log::{MeasurementLog, SensorChannel};
 use steer::plants::MagneticNeedle;
 
 /// Trajectories `needle simulate` can produce.

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use steer::apps::thesis::{NeedleModelKind, Table21Config, Table21Report, run_table21};
+use steer::apps::thesis::{NeedleModelKind, Table21Report, Table21Settings, run_table21};
 
 /// Which variable to sweep.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -61,10 +61,10 @@ struct ShardPoint {
     report: Table21Report,
 }
 
-fn configs(param: SweepParam, seed: u64) -> Vec<(String, Table21Config)> {
-    let base = Table21Config {
+fn configs(param: SweepParam, seed: u64) -> Vec<(String, Table21Settings)> {
+    let base = Table21Settings {
         seed,
-        ..Table21Config::default()
+        ..Table21Settings::default()
     };
     match param {
         SweepParam::KappaTrue => [10.0, 30.0, 100.0, 300.0, 1000.0]
@@ -72,7 +72,7 @@ fn configs(param: SweepParam, seed: u64) -> Vec<(String, Table21Config)> {
             .map(|&k| {
                 (
                     format!("{k}"),
-                    Table21Config {
+                    Table21Settings {
                         kappa_true: k,
                         kappa_guess: 100.0,
                         ..base
@@ -82,14 +82,14 @@ fn configs(param: SweepParam, seed: u64) -> Vec<(String, Table21Config)> {
             .collect(),
         SweepParam::N => [100, 250, 500, 1000, 2000]
             .iter()
-            .map(|&n| (format!("{n}"), Table21Config { samples: n, ..base }))
+            .map(|&n| (format!("{n}"), Table21Settings { samples: n, ..base }))
             .collect(),
         SweepParam::QTrue => [5e-10, 5e-9, 5e-8, 5e-7]
             .iter()
             .map(|&q| {
                 (
                     format!("{q:e}"),
-                    Table21Config {
+                    Table21Settings {
                         q_true: q,
                         r_true: q,
                         ..base
@@ -103,7 +103,7 @@ fn configs(param: SweepParam, seed: u64) -> Vec<(String, Table21Config)> {
                 for &rf in &[0.001, 0.1, 10.0, 1000.0] {
                     v.push((
                         format!("{qf}x{rf}"),
-                        Table21Config {
+                        Table21Settings {
                             q_guess_factor: qf,
                             r_guess_factor: rf,
                             ..base
@@ -122,7 +122,7 @@ fn param_name(param: SweepParam) -> String {
 
 /// The points `indices` of the sweep, run in order with a bar.
 fn compute(
-    runs: &[(String, Table21Config)],
+    runs: &[(String, Table21Settings)],
     indices: &[usize],
 ) -> anyhow::Result<Vec<(String, Table21Report)>> {
     let bar = ProgressBar::new(indices.len() as u64);

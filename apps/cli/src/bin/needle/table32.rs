@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use steer::apps::thesis::{Table32Config, run_table32};
+use steer::apps::thesis::{Table32Settings, run_table32};
 
 /// Options of `needle table32`.
 #[derive(Debug, Args)]
@@ -30,7 +30,7 @@ pub(crate) fn run(args: &Table32Args) -> anyhow::Result<()> {
         ],
         &[],
     )?;
-    let cfg = Table32Config {
+    let cfg = Table32Settings {
         seeds: args.seeds,
         process_noise_scale: args.process_noise_scale,
     };

@@ -6,7 +6,7 @@ use clap::{Args, ValueEnum};
 use nalgebra::SVector;
 use steer::adapters::JsonLinesLog;
 use steer::apps::StudyError;
-use steer::apps::needle::{TrackConfig, TrackTrajectory, run_track_path, run_track_recorded};
+use steer::apps::needle::{TrackSettings, TrackTrajectory, run_track_path, run_track_recorded};
 use steer::controllers::LyapunovLaw;
 use steer::controllers::paths::Path;
 
@@ -85,8 +85,8 @@ pub(crate) struct TrackArgs {
 }
 
 /// The configuration the options describe.
-pub(crate) fn config(args: &TrackArgs) -> anyhow::Result<TrackConfig> {
-    let cfg = TrackConfig {
+pub(crate) fn config(args: &TrackArgs) -> anyhow::Result<TrackSettings> {
+    let cfg = TrackSettings {
         noise: args.noise,
         saturate: args.saturate,
         law: match args.law {
@@ -99,7 +99,7 @@ pub(crate) fn config(args: &TrackArgs) -> anyhow::Result<TrackConfig> {
         const_b: args.const_b,
         process_noise_scale: args.process_noise_scale,
         allow_infeasible: args.allow_infeasible,
-        ..TrackConfig::new(if args.path.is_some() {
+        ..TrackSettings::new(if args.path.is_some() {
             TrackTrajectory::Planned
         } else {
             args.trajectory
@@ -114,7 +114,7 @@ pub(crate) fn config(args: &TrackArgs) -> anyhow::Result<TrackConfig> {
 /// The path to follow and the needle's start `[p; h]`: the plan's, or the scenario's.
 pub(crate) fn path_and_start(
     args: &TrackArgs,
-    cfg: &TrackConfig,
+    cfg: &TrackSettings,
 ) -> anyhow::Result<(Box<dyn Path>, SVector<f64, 6>)> {
     Ok(match &args.path {
         Some(file) => {
@@ -235,7 +235,7 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn emns(args: &TrackArgs, cfg: &TrackConfig, file: &std::path::Path) -> anyhow::Result<()> {
+fn emns(args: &TrackArgs, cfg: &TrackSettings, file: &std::path::Path) -> anyhow::Result<()> {
     let calibration = steer::adapters::emns::Calibration::load(file)?;
     let settings = steer::apps::coils::EmnsSettings {
         max_current_a: args.max_current,

@@ -45,7 +45,7 @@ impl SensorChannel {
 ///
 /// # Example
 /// ```
-/// use steer_framework::measurements::MeasurementRecord;
+/// use steer_framework::measurement_log::MeasurementRecord;
 /// let r = MeasurementRecord { t: 0.1, sensor: 0, value: vec![1.0] };
 /// assert_eq!(r.value.len(), 1);
 /// ```
@@ -350,7 +350,7 @@ impl MeasurementLog {
     ///
     /// # Example
     /// ```
-    /// use steer_framework::measurements::MeasurementLog;
+    /// use steer_framework::measurement_log::MeasurementLog;
     /// let text = "t [s],camera.px [m],camera.py [m]\n0.0,1e-3,\n";
     /// let err = MeasurementLog::read_csv(text.as_bytes()).unwrap_err();
     /// assert!(err.to_string().contains("<memory>:2:3"), "{err}");
