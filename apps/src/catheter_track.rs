@@ -383,6 +383,10 @@ impl<'t> CatheterRig<'t> {
     }
 
     /// The control it holds.
+    #[cfg_attr(
+        not(feature = "rig"),
+        expect(dead_code, reason = "the rig simulator's")
+    )]
     pub(crate) fn held(&self) -> SVector<f64, 4> {
         self.u
     }
@@ -440,6 +444,10 @@ pub(crate) enum TrueTip<'t> {
     Rig(Shared<CatheterRig<'t>>),
     /// From sensor 1 of the runner (a rig simulator's true tip): each of its readings is a
     /// recorded frame.
+    #[cfg_attr(
+        not(feature = "rig"),
+        expect(dead_code, reason = "runs over a rig only")
+    )]
     Sensor,
 }
 

@@ -47,6 +47,7 @@ mod table21;
 mod table32;
 mod tracking;
 
+#[cfg(feature = "rig")]
 pub mod rig;
 
 pub use names::{Named, UnknownName};
@@ -90,7 +91,7 @@ pub mod coils {
 }
 
 /// Recorded tracker data: the CSV reader with its units and limits, and the fit of the needle
-/// models to it (`needle identify --recorded`).
+/// models to it (`needle identify --data`).
 pub mod recorded {
     pub use crate::recorded_data::{
         MIN_MEASUREMENT_ROWS, MIN_SAMPLE_SPACING_S, RECORDED_INPUT, RecordedData, RecordedFit,
@@ -155,15 +156,14 @@ pub mod observed {
 }
 
 // The names the modules use from one another.
-use catheter::{
-    CatheterEmnsSettings, CatheterTrackReport, CatheterTrackSettings, run_catheter_track,
-};
-use coils::EmnsSettings;
+use catheter::{CatheterTrackReport, CatheterTrackSettings, run_catheter_track};
 use needle::{TrackReport, TrackSettings, TrackTrajectory, run_track, run_track_path};
 use thesis::{
     MAX_EM_SAMPLES, NeedleData, NeedleModelKind, SensorPlan, constant_turn, s_turn,
     simulate_needle_data,
 };
+#[cfg(feature = "rig")]
+use {catheter::CatheterEmnsSettings, coils::EmnsSettings};
 
 use steer_framework::{DataError, IntegrationError, ModelError};
 use steer_observers::EstimationError;
@@ -227,6 +227,7 @@ pub enum StudyError {
     NotFinite(String),
     /// A run on a rig failed: why, and whether its STOP was acknowledged (the JSON a failed
     /// `track --rig` writes).
+    #[cfg(feature = "rig")]
     #[error("rig: {}{}", .0.error, if .0.stop_acknowledged { "" } else { " (STOP was not acknowledged: the device may still be energized)" })]
     RigRun(Box<rig::RigFailure>),
 }

@@ -450,7 +450,7 @@ fn ad_jacobian_of_rk4_step_on_linear_system_is_the_exact_polynomial() {
 
 #[test]
 fn unit_quaternion_rotation_differentiates_on_duals() {
-    // d/du_z of rotate(u, e_x) at u = (0, 0, 0.5) is (−sin 0.5, cos 0.5, 0) (design.md §2 check).
+    // d/du_z of rotate(u, e_x) at u = (0, 0, 0.5) is (−sin 0.5, cos 0.5, 0) (the rotation's derivative by hand).
     use nalgebra::{UnitQuaternion, Vector3};
     use num_dual::Dual64;
     let u = Vector3::new(

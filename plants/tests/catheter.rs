@@ -1,4 +1,4 @@
-//! The quasi-static catheter against cosserat.md §7.7: analytic arcs, magnetic buckling (reference
+//! The quasi-static catheter against docs/design/catheter-rod.md: analytic arcs, magnetic buckling (reference
 //! computed here by bisection), linear limits, regression values of the default catheter, the
 //! fast and full shooting paths, and failures.
 
@@ -216,7 +216,7 @@ fn default_catheter(hanging: bool) -> CatheterParams {
 
 #[test]
 fn default_catheter_matches_the_regression_table() {
-    // cosserat.md §3.3 (regression values of an independent implementation, N = 50), mm
+    // docs/design/catheter-rod.md (regression values of a separate implementation, N = 50), mm
     let cases: [(bool, f64, [f64; 3], [f64; 3]); 8] = [
         (true, 30.0, [20.0, 0.0, 0.0], [9.0190, 0.0, -28.1004]),
         (true, 50.0, [10.0, 10.0, 0.0], [11.0878, 11.0878, -46.5012]),
@@ -526,7 +526,7 @@ fn simpson(f: &dyn Fn(f64) -> f64, a: f64, b: f64, tol: f64) -> f64 {
     step(f, (a, fa), fm, (b, fb), whole, tol, 50)
 }
 
-/// Bisshopp–Drucker (cosserat.md §2.4) by quadrature: the tip slope θ₀ and (x_tip, y_tip)/L for
+/// Bisshopp–Drucker (1945; docs/design/catheter-rod.md, case 5) by quadrature: the tip slope θ₀ and (x_tip, y_tip)/L for
 /// α = F L²/EI. With θ = θ₀ − t², `sin θ₀ − sin θ = 2 cos(θ₀ − t²/2) sin(t²/2)`, so both
 /// integrands are smooth at t = 0.
 fn bisshopp_drucker(alpha: f64) -> (f64, f64, f64) {
@@ -554,7 +554,7 @@ fn bisshopp_drucker(alpha: f64) -> (f64, f64, f64) {
 
 #[test]
 fn bisshopp_drucker_cantilever_matches_the_elastica_quadrature() {
-    // sanity of the reference itself (cosserat.md §2.4 step 3): linear limits for small α
+    // sanity of the reference itself (the quadrature's own check): linear limits for small α
     let (t0, _, y) = bisshopp_drucker(1e-3);
     assert!((t0 / 5e-4 - 1.0).abs() < 1e-5 && (y / (1e-3 / 3.0) - 1.0).abs() < 1e-5);
     for alpha in [1.0, 2.0, 5.0, 10.0] {
@@ -762,7 +762,7 @@ fn conjugate_points_locate_the_critical_length_and_classify_both_arc_branches() 
             "β = {beta}: conjugate at {at}, expected {expected}"
         );
     }
-    // cosserat.md §7.7 test 3, β = 3, ψ = 170°: two arcs solve θ = β sin(ψ − θ). The one reached by
+    // docs/design/catheter-rod.md, case 3, β = 3, ψ = 170°: two arcs solve θ = β sin(ψ − θ). The one reached by
     // ramping |B| (θ = 2.1622) is stable; the one that continues the straight rod from ψ = 180°
     // (θ ≈ −0.262) is not.
     let field = |psi_deg: f64| {

@@ -5,7 +5,7 @@
 use nalgebra::Vector3;
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
-use steer_adapters::emns::{
+use steer_emns::{
     AllocationSettings, Calibration, CoilLimits, FieldFit, GradientRequest, allocate,
 };
 

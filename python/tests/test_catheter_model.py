@@ -1,5 +1,5 @@
 """steer.CatheterModel (the magnetic catheter's disturbance seen through its tip) against
-independent computations: the reference tip of cosserat.md §3.3, and, for the tip-offset
+independent computations: the reference tip of docs/design/catheter-rod.md, and, for the tip-offset
 disturbance, the Kalman filter and EM of the residuals (steer.LinearGaussian, itself checked
 against pykalman)."""
 
@@ -23,8 +23,8 @@ def model(**options):
                                dt=DT, **options)
 
 
-def test_the_tip_is_cosserat_md_reference():
-    # cosserat.md §3.3: the default catheter at 50 mm in (0, 10, 10) mT, tip (46.8471, 12.7913, 7.3423) mm
+def test_the_tip_is_the_reference_tip():
+    # docs/design/catheter-rod.md, regression values: the default catheter at 50 mm in (0, 10, 10) mT, tip (46.8471, 12.7913, 7.3423) mm
     tip = model().measure(np.zeros(3), [[0.05, 0.0, 0.01, 0.01]])
     np.testing.assert_allclose(tip[0], [46.8471e-3, 12.7913e-3, 7.3423e-3], rtol=0, atol=1e-7)
     offset = model().measure([1e-3, -2e-3, 0.5e-3], [[0.05, 0.0, 0.01, 0.01]])

@@ -1,4 +1,4 @@
-//! cosserat.md §7.7 test 14: a disturbance observer on the quasi-static catheter. The truth has a
+//! docs/design/catheter-rod.md, reference case 11: a disturbance observer on the quasi-static catheter. The truth has a
 //! constant field bias d_B = (0, 1, 0) mT; the camera sees the tip with σ = 0.2 mm. An EKF with a
 //! random-walk d_B (the catheter as a framework `Measurement`, Jacobians by the implicit-function
 //! theorem) estimates the bias, and a controller that uses the estimate brings the tracking
@@ -42,7 +42,7 @@ fn field_bias_observer_converges_and_closes_the_tracking_gap() {
     let d_true = Vector3::new(0.0, 1e-3, 0.0);
     // (the walk's states are named for an offset; here they carry the field bias, T)
     let walk = steer::apps::catheter::catheter_disturbance_walk();
-    // σ_d = 1e-5 T/√s: slow against the 30 Hz camera (cosserat.md §7.6 suggests ≈ 1 mT/√s for a
+    // σ_d = 1e-5 T/√s: slow against the 30 Hz camera (a design starting point is ≈ 1 mT/√s for a
     // drifting field; a constant bias wants less)
     let model = StateSpaceModel::new(
         walk,

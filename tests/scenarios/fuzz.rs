@@ -3,8 +3,8 @@
 //! measurement CSV, the JSON data types, the eMNS and camera calibration YAML, the rig file, plan
 //! files and the OpenIGTLink frame reader. A reader may refuse its input; it must not panic, hang or
 //! accept a different meaning silently. CI runs 2000 cases per reader (under a second); set
-//! `STEER_FUZZ_CASES` for a longer run: `STEER_FUZZ_CASES=300000 cargo test --test scenarios
-//! fuzz` takes about a minute (docs/decisions/0017). Every input that ever broke a
+//! `STEER_FUZZ_CASES` for a longer run: `STEER_FUZZ_CASES=300000 cargo test -p steer-cli --test
+//! scenarios fuzz` takes about a minute (docs/decisions/0017). Every input that ever broke a
 //! reader is kept in `tests/fuzz_corpus/` and replayed here.
 
 use proptest::prelude::*;

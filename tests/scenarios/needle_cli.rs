@@ -67,7 +67,7 @@ fn demo_rejects_bad_arguments_with_a_message() {
 
 #[test]
 fn catheter_shape_reports_the_default_catheter() {
-    // cosserat.md §3.3: horizontal base, L = 50 mm, B = (0, 10, 10) mT → p(L) = (46.8471, 12.7913, 7.3423) mm
+    // docs/design/catheter-rod.md, regression values: horizontal base, L = 50 mm, B = (0, 10, 10) mT → p(L) = (46.8471, 12.7913, 7.3423) mm
     let output = Command::new(env!("CARGO_BIN_EXE_catheter"))
         .args([
             "shape", "--length", "50", "--field", "0,10,10", "--json", "-",

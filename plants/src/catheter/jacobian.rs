@@ -1,5 +1,5 @@
 //! Jacobians of the tip pose with respect to the controls (B, L) and a tip-force disturbance, by
-//! the implicit function theorem at a converged solve (cosserat.md §7.5). With `r(x, θ) = 0`,
+//! the implicit function theorem at a converged solve (docs/design/catheter-rod.md, case 8). With `r(x, θ) = 0`,
 //! ```text
 //! dx/dθ = −J_r⁻¹ (G_y δy_θ + ∂r/∂θ|_y),    dy/dθ = Φ dx/dθ + δy_θ
 //! ```
@@ -54,7 +54,7 @@ impl TipJacobian {
 /// let (p, input) = (CatheterParams::unit_rod(), CatheterInput::new(1.0, Vector3::x()));
 /// let s = solve(&p, &input, None, &SolveSettings::default())?;
 /// let j = control_jacobian(&p, &input, &s)?;
-/// // cosserat.md §7.7 test 7: ∂p/∂L = (0.544578610, 0, 0.808445494)
+/// // docs/design/catheter-rod.md, case 7: ∂p/∂L = (0.544578610, 0, 0.808445494)
 /// assert!((j.position.column(0) - Vector3::new(0.544578610, 0.0, 0.808445494)).norm() < 1e-5);
 /// # Ok::<(), steer_plants::catheter::CatheterError>(())
 /// ```
@@ -218,7 +218,7 @@ fn columns(
 /// equilibrium).
 ///
 /// # Example
-/// cosserat.md §7.7 test 7 (unit rod, tip magnet, B = (1, 0, 0)):
+/// docs/design/catheter-rod.md, case 7 (unit rod, tip magnet, B = (1, 0, 0)):
 /// ```
 /// use nalgebra::Vector3;
 /// use steer_plants::catheter::{solve, tip_jacobian, CatheterInput, CatheterParams, SolveSettings};

@@ -1,6 +1,6 @@
 //! The catheter as a framework [`Measurement`]: the tip position as a function of the controls
 //! `u = [L, B]` and a disturbance state `d` (quasi-static: no dynamics of its own), so the
-//! estimators and observed control use it like any other model (cosserat.md §7.6).
+//! estimators and observed control use it like any other model (docs/decisions/0008).
 //!
 //! Each evaluation solves the rod equilibrium at the real parts of `(d, u)`, warm-started from the
 //! previous solution; with dual numbers the derivative comes from the implicit-function Jacobians
@@ -16,7 +16,7 @@ use super::{
     solve_with_continuation, tip_jacobian,
 };
 
-/// Where the three disturbance states enter the catheter model (cosserat.md §4.2).
+/// Where the three disturbance states enter the catheter model (docs/design/catheter-rod.md).
 ///
 /// # Example
 /// ```
@@ -59,9 +59,9 @@ pub struct TipLinearization {
 /// let tip = CatheterTip::new(CatheterParams::default_catheter(), Disturbance::TipOffset);
 /// let u = SVector::from([0.05, 0.0, 0.01, 0.01]);
 /// let y = Measurement::<3, 4, 0, 3>::observe(&tip, &SVector::zeros(), &u, &SVector::zeros(), 0.0)?;
-/// // cosserat.md §3.3: p(L) = (46.8471, 12.7913, 7.3423) mm
+/// // docs/design/catheter-rod.md, regression values: p(L) = (46.8471, 12.7913, 7.3423) mm
 /// assert!((y - Vector3::new(46.8471e-3, 12.7913e-3, 7.3423e-3)).norm() < 1e-7);
-/// // ∂y/∂u by the implicit-function theorem: ∂p_x/∂L = 0.87855 (cosserat.md §7.7 test 8)
+/// // ∂y/∂u by the implicit-function theorem: ∂p_x/∂L = 0.87855 (docs/design/catheter-rod.md, case 8)
 /// let lin = linearize_measurement::<_, 3, 4, 0, 3>(&tip, &SVector::zeros(), &u, &SVector::zeros(), 0.0)?;
 /// assert!((lin.h - nalgebra::Matrix3::identity()).norm() < 1e-12 && (lin.hu[(0, 0)] - 0.87855).abs() < 1e-4);
 /// # Ok::<(), steer_framework::ModelError>(())

@@ -54,7 +54,7 @@ pub struct CatheterParams {
 }
 
 impl CatheterParams {
-    /// The default catheter of cosserat.md §3.2 (EI ≈ 2.8033e-6 N·m², μ ≈ 3.7312e-3 A·m², derived
+    /// The default catheter of docs/design/catheter-rod.md (EI ≈ 2.8033e-6 N·m², μ ≈ 3.7312e-3 A·m², derived
     /// here from the tube and magnet geometry), horizontal base (insertion along +x), gravity along
     /// −z, point magnet, Kirchhoff, N = 50.
     pub fn default_catheter() -> Self {
@@ -89,7 +89,7 @@ impl CatheterParams {
     }
 
     /// A unit test rod: EI = GJ = 1, no gravity, point magnet with dipole e3, base at 0 along +z,
-    /// Kirchhoff, N = 100 (cosserat.md §7.7).
+    /// Kirchhoff, N = 100 (docs/design/catheter-rod.md).
     ///
     /// # Example
     /// ```

@@ -197,7 +197,7 @@ impl CatheterError {
 
 /// Sensitivities of the converged shooting map `x ↦ (r, p_tip, h_tip)` (scaled unknowns), kept
 /// from the last Newton iteration and brought to the converged point by a secant (Broyden) update,
-/// so the implicit-function Jacobians need no re-integration in `x` (cosserat.md §7.4–7.5).
+/// so the implicit-function Jacobians need no re-integration in `x` (docs/decisions/0008).
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Sensitivity {
     /// `∂r/∂x`.
@@ -702,7 +702,7 @@ fn broyden_update(
 /// ```
 /// use nalgebra::Vector3;
 /// use steer_plants::catheter::{solve_with_continuation, CatheterInput, CatheterParams, SolveSettings};
-/// // tip magnet in B = 3 at 170° from the rod: the stable branch, θ = 2.1622 (cosserat.md §7.7 test 3)
+/// // tip magnet in B = 3 at 170° from the rod: the stable branch, θ = 2.1622 (docs/design/catheter-rod.md, case 3)
 /// let psi = 170f64.to_radians();
 /// let input = CatheterInput::new(1.0, Vector3::new(psi.sin(), 0.0, psi.cos()) * 3.0);
 /// let s = solve_with_continuation(&CatheterParams::unit_rod(), &input, 20, &SolveSettings::default())?;

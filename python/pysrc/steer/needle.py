@@ -47,7 +47,7 @@ def merge(summaries):
 def identify(data=None, **options):
     """EM identification of the needle model's parameter (κ, or 1/ℓ for ``model="binm"``), Q and
     R (``needle identify``): on the thesis's Table 2.1 simulation when ``data`` is None, else on
-    a recorded CSV file (the README's schema; units in the header are converted).
+    a recorded CSV file (the schema of docs/guides/needle.md; units in the header are converted).
 
     Options, as the CLI's: ``model`` ("mnm" or "binm"), ``kappa_guess``, ``max_iterations``,
     ``tolerance``, ``ieks_tolerance``, ``ieks_passes``; for the simulation also

@@ -43,7 +43,7 @@ enum ModelArg {
     Cosserat,
 }
 
-/// Options of `catheter shape` (defaults: the default catheter of cosserat.md §3.2).
+/// Options of `catheter shape` (defaults: the default catheter of docs/design/catheter-rod.md).
 #[derive(Debug, clap::Args)]
 struct ShapeArgs {
     /// Free length, mm.

@@ -13,7 +13,7 @@ pub(crate) struct IdentifyArgs {
     /// Simulate the thesis's Table 2.1 study (identity measurement of all 9 states).
     #[arg(long, conflicts_with = "data")]
     simulate: bool,
-    /// Identify from a recorded CSV file (schema in README: `t [s]`, `input.*`, sensor columns).
+    /// Identify from a recorded CSV file (schema in docs/guides/needle.md: `t [s]`, `input.*`, sensor columns).
     #[arg(long)]
     data: Option<PathBuf>,
     /// Model to fit.
