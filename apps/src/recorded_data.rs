@@ -137,7 +137,7 @@ pub struct RecordedLimits {
     /// Largest file, bytes (default 2 GiB).
     pub max_bytes: u64,
     /// Most data rows (default 10⁶: EM holds about 8 kB per sample,
-    /// [`super::EM_BYTES_PER_SAMPLE`]).
+    /// [`crate::thesis::EM_BYTES_PER_SAMPLE`]).
     pub max_rows: usize,
 }
 

@@ -114,7 +114,7 @@ const THESIS: [(TrackTrajectory, [f64; 3]); 3] = [
 /// Runs the three scenarios with noise and saturation over the seeds (in parallel).
 ///
 /// # Errors
-/// [`StudyError`] from any run (every scenario is feasible; see [`super::track_limits`]).
+/// [`StudyError`] from any run (every scenario is feasible; see [`crate::needle::track_limits`]).
 ///
 /// # Example
 /// ```no_run

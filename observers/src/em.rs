@@ -301,7 +301,11 @@ impl EmSettings {
     /// Adds a floor on the diagonal of sensor `name`'s `R`.
     ///
     /// # Example
-    /// See [`EmSettings`].
+    /// ```
+    /// // the thesis's camera: R never below (0.05 mm)²
+    /// let settings = steer_observers::EmSettings::default().with_r_floor("camera", 2.5e-9);
+    /// assert_eq!(settings.r_floors, vec![("camera".to_string(), 2.5e-9)]);
+    /// ```
     #[must_use]
     pub fn with_r_floor(mut self, name: &str, floor: f64) -> Self {
         self.r_floors.push((name.to_string(), floor));
@@ -311,7 +315,11 @@ impl EmSettings {
     /// Sets the structure of sensor `name`'s `R`.
     ///
     /// # Example
-    /// See [`EmSettings`].
+    /// ```
+    /// use steer_observers::{EmSettings, Structure};
+    /// let settings = EmSettings::default().with_r_structure("field", Structure::Diagonal);
+    /// assert_eq!(settings.r_structure_overrides[0].0, "field");
+    /// ```
     #[must_use]
     pub fn with_r_structure(mut self, name: &str, structure: Structure) -> Self {
         self.r_structure_overrides

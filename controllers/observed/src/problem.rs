@@ -147,7 +147,25 @@ where
     /// The algorithm and backend that solve the horizon.
     ///
     /// # Example
-    /// See [`ControlProblem::with_solver`].
+    /// ```
+    /// # use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+    /// # use steer_observed_control::*;
+    /// # use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+    /// # #[derive(Debug, Clone, PartialEq)]
+    /// # struct Integrator;
+    /// # impl DiscretePlant<1, 1> for Integrator {
+    /// #     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+    /// #     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+    /// #     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+    /// #         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+    /// # }
+    /// # let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.01])),
+    /// #     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
+    /// # let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+    /// let problem = problem.with_solver(Algorithm::Naive, Backend::Ekf)?;
+    /// assert_eq!(problem.solver(), (Algorithm::Naive, Backend::Ekf));
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn solver(&self) -> (Algorithm, Backend) {
         (self.algorithm, self.backend)
     }
@@ -195,7 +213,25 @@ where
     /// a negative or NaN rate.
     ///
     /// # Example
-    /// See [`ControlBounds`].
+    /// ```
+    /// # use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+    /// # use steer_observed_control::*;
+    /// # use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+    /// # #[derive(Debug, Clone, PartialEq)]
+    /// # struct Integrator;
+    /// # impl DiscretePlant<1, 1> for Integrator {
+    /// #     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+    /// #     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+    /// #     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+    /// #         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+    /// # }
+    /// # let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.01])),
+    /// #     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
+    /// # let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+    /// let problem = problem.with_bounds(ControlBounds::symmetric(SVector::from([0.5])))?;
+    /// assert_eq!(problem.bounds().upper[0], 0.5);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn with_bounds(mut self, bounds: ControlBounds<NU>) -> Result<Self, ObservedControlError> {
         bounds.validate()?;
         self.bounds = bounds;
@@ -205,7 +241,24 @@ where
     /// The bounds and rate limits of the applied control.
     ///
     /// # Example
-    /// See [`ControlBounds`].
+    /// ```
+    /// # use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+    /// # use steer_observed_control::*;
+    /// # use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+    /// # #[derive(Debug, Clone, PartialEq)]
+    /// # struct Integrator;
+    /// # impl DiscretePlant<1, 1> for Integrator {
+    /// #     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+    /// #     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+    /// #     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+    /// #         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+    /// # }
+    /// # let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.01])),
+    /// #     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
+    /// # let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+    /// assert!(problem.bounds().upper[0].is_infinite()); // none until set
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn bounds(&self) -> &ControlBounds<NU> {
         &self.bounds
     }
@@ -217,7 +270,25 @@ where
     /// [`ObservedControlError::Settings`] unless `variance` is finite and ≥ 0.
     ///
     /// # Example
-    /// See [`ControlProblem`]; `problem.with_state_noise(1e-9)?`.
+    /// ```
+    /// # use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+    /// # use steer_observed_control::*;
+    /// # use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+    /// # #[derive(Debug, Clone, PartialEq)]
+    /// # struct Integrator;
+    /// # impl DiscretePlant<1, 1> for Integrator {
+    /// #     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+    /// #     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+    /// #     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+    /// #         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+    /// # }
+    /// # let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.01])),
+    /// #     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
+    /// # let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+    /// let relaxed = problem.with_state_noise(1e-9)?; // the dynamics as a soft constraint
+    /// assert!(relaxed.clone().with_state_noise(-1.0).is_err());
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn with_state_noise(mut self, variance: f64) -> Result<Self, ObservedControlError> {
         if !(variance.is_finite() && variance >= 0.0) {
             return Err(ObservedControlError::Settings {
@@ -244,7 +315,26 @@ where
     /// The objective.
     ///
     /// # Example
-    /// See [`ControlProblem`].
+    /// ```
+    /// # use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+    /// # use steer_observed_control::*;
+    /// # use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+    /// # #[derive(Debug, Clone, PartialEq)]
+    /// # struct Integrator;
+    /// # impl DiscretePlant<1, 1> for Integrator {
+    /// #     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+    /// #     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+    /// #     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+    /// #         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+    /// # }
+    /// # let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.01])),
+    /// #     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
+    /// # let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+    /// // the pseudo-measurement at step 3 from x = 0, u = 0: the residual to the target x = 1
+    /// let m = problem.objective().measure(3, 0.3, &SVector::<f64, 1>::zeros(), &SVector::<f64, 1>::zeros())?;
+    /// assert_eq!(m.residual[0], 1.0);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn objective(&self) -> &O {
         &self.objective
     }
@@ -252,7 +342,24 @@ where
     /// The plant.
     ///
     /// # Example
-    /// See [`ControlProblem`].
+    /// ```
+    /// # use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+    /// # use steer_observed_control::*;
+    /// # use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+    /// # #[derive(Debug, Clone, PartialEq)]
+    /// # struct Integrator;
+    /// # impl DiscretePlant<1, 1> for Integrator {
+    /// #     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+    /// #     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+    /// #     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+    /// #         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+    /// # }
+    /// # let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.01])),
+    /// #     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
+    /// # let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+    /// assert_eq!(problem.plant(), &Integrator);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn plant(&self) -> &P {
         &self.plant
     }

@@ -182,7 +182,26 @@ where
     /// [`ObservedControlError::Settings`] for an invalid horizon.
     ///
     /// # Example
-    /// See [`ObservedController`].
+    /// ```
+    /// # use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+    /// # use steer_observed_control::*;
+    /// # use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+    /// # #[derive(Debug, Clone, PartialEq)]
+    /// # struct Integrator;
+    /// # impl DiscretePlant<1, 1> for Integrator {
+    /// #     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+    /// #     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+    /// #     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+    /// #         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+    /// # }
+    /// # let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.01])),
+    /// #     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
+    /// # let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+    /// let ctl = ObservedController::new(problem, SVector::zeros()).with_horizon(HorizonSettings::fixed(20))?;
+    /// let mut ctl = ctl;
+    /// assert_eq!(ctl.update(&SVector::zeros(), 0.0)?.solution.steps, 20); // a fixed horizon runs to its end
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn with_horizon(mut self, horizon: HorizonSettings) -> Result<Self, ObservedControlError> {
         horizon.validate()?;
         self.horizon = horizon;
@@ -224,7 +243,26 @@ where
     /// (default off).
     ///
     /// # Example
-    /// See [`ObservedController`].
+    /// ```
+    /// # use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+    /// # use steer_observed_control::*;
+    /// # use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+    /// # #[derive(Debug, Clone, PartialEq)]
+    /// # struct Integrator;
+    /// # impl DiscretePlant<1, 1> for Integrator {
+    /// #     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+    /// #     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+    /// #     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+    /// #         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+    /// # }
+    /// # let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.01])),
+    /// #     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
+    /// # let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+    /// let mut ctl = ObservedController::new(problem, SVector::zeros()).with_warm_start(true);
+    /// let first = ctl.update(&SVector::zeros(), 0.0)?;
+    /// assert!(first.u[0] > 0.0); // toward the target at 1
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn with_warm_start(mut self, on: bool) -> Self {
         self.warm_start = on;
         self
@@ -238,7 +276,27 @@ where
     /// Mutable access to the problem (e.g. to move a reference or a disturbance estimate).
     ///
     /// # Example
-    /// See [`ObservedController`].
+    /// ```
+    /// # use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+    /// # use steer_observed_control::*;
+    /// # use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+    /// # #[derive(Debug, Clone, PartialEq)]
+    /// # struct Integrator;
+    /// # impl DiscretePlant<1, 1> for Integrator {
+    /// #     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+    /// #     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+    /// #     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+    /// #         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+    /// # }
+    /// # let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.01])),
+    /// #     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
+    /// # let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+    /// let mut ctl = ObservedController::new(problem, SVector::zeros());
+    /// let bounded = ctl.problem().clone().with_bounds(ControlBounds::symmetric(SVector::from([0.1])))?;
+    /// *ctl.problem_mut() = bounded; // e.g. a new limit between updates
+    /// assert!(ctl.update(&SVector::zeros(), 0.0)?.u[0] <= 0.1);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn problem_mut(&mut self) -> &mut ControlProblem<P, O, NX, NU, NP> {
         &mut self.problem
     }
@@ -246,7 +304,27 @@ where
     /// The last applied control.
     ///
     /// # Example
-    /// See [`ObservedController`].
+    /// ```
+    /// # use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+    /// # use steer_observed_control::*;
+    /// # use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+    /// # #[derive(Debug, Clone, PartialEq)]
+    /// # struct Integrator;
+    /// # impl DiscretePlant<1, 1> for Integrator {
+    /// #     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+    /// #     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+    /// #     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+    /// #         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+    /// # }
+    /// # let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.01])),
+    /// #     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
+    /// # let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+    /// let mut ctl = ObservedController::new(problem, SVector::from([0.2]));
+    /// assert_eq!(ctl.last_control()[0], 0.2);
+    /// let up = ctl.update(&SVector::zeros(), 0.0)?;
+    /// assert_eq!(ctl.last_control(), &up.u);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn last_control(&self) -> &SVector<f64, NU> {
         &self.u_last
     }
