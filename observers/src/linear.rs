@@ -231,7 +231,18 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
     /// Adds the offsets `b` and `d`.
     ///
     /// # Example
-    /// See [`LinearGaussian::with_control`]; `kf.with_offsets(b, d)`.
+    /// ```
+    /// use nalgebra::{Matrix1, Matrix1x2, Matrix2, Vector1, Vector2};
+    /// use steer_framework::Gaussian;
+    /// use steer_observers::LinearGaussian;
+    /// // y = H x + 5: a sensor with a known bias
+    /// let kf: LinearGaussian<2, 1> = LinearGaussian::new(Matrix2::identity(), Matrix1x2::new(1.0, 0.0),
+    ///     Matrix2::identity() * 0.1, Matrix1::new(1.0), Gaussian::new(Vector2::zeros(), Matrix2::identity())?)?
+    ///     .with_offsets(Vector2::zeros(), Vector1::new(5.0));
+    /// let pass = kf.filter(&[Some(Vector1::new(5.0))], &[])?;
+    /// assert!(pass.steps[0].filtered_mean.norm() < 1e-12); // the bias explains the whole reading
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     #[must_use]
     pub fn with_offsets(
         mut self,

@@ -70,7 +70,21 @@ where
     /// The covariance factor `S` (`P = S Sᵀ`).
     ///
     /// # Example
-    /// See [`SquareRootEkf`]; `b.sqrt_cov()`.
+    /// ```
+    /// # use nalgebra::{SMatrix, SVector};
+    /// # use steer_framework::{Discretized, Gaussian, Rk4};
+    /// # use steer_observers::{EkfSettings, Filter, ProcessNoise, SquareRootEkf, StateSpaceModel};
+    /// # use steer_plants::TipNeedle;
+    /// # let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+    /// #     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?;
+    /// let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 4e-6)?;
+    /// let mut f = SquareRootEkf::new(&model, prior, 0.0, EkfSettings::default())?;
+    /// assert!((f.sqrt_cov()[(0, 0)] - 2e-3).abs() < 1e-15); // √(4e-6)
+    /// f.predict(&SVector::from([1e-3, 0.0, 0.0, 0.0]), 1.0)?;
+    /// let s = f.sqrt_cov();
+    /// assert!((s * s.transpose() - f.belief().cov).amax() < 1e-18); // P = S Sᵀ
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn sqrt_cov(&self) -> &SMatrix<f64, NX, NX> {
         &self.sqrt_cov
     }

@@ -14,7 +14,22 @@ use super::driver::CurrentDriver;
 /// One command the array could not realise exactly and saturated instead.
 ///
 /// # Example
-/// See [`CoilArray`].
+/// ```
+/// # use nalgebra::{SVector, Vector3};
+/// # use steer_emns::*;
+/// # use steer_framework::Actuator;
+/// # let cal = Calibration::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/emns/octomag.yaml").as_ref())?;
+/// # let mut driver = SimulatedDriver::new(vec![CoilModel::default(); 8], 0.5);
+/// # driver.enable();
+/// # let settings = AllocationSettings { limits: CoilLimits::uniform(8, 20.0), fit: FieldFit::Exact };
+/// # let mut array = CoilArray::new(cal, driver, settings, GradientRequest::Zero, true);
+/// # array.set_tip(Vector3::zeros());
+/// array.command(&SVector::from([0.0, 2.0, 0.0]))?; // 2 T: out of reach, saturated
+/// let short = &array.saturations()[0];
+/// assert_eq!((short.command, short.asked_t), (0, [0.0, 2.0, 0.0]));
+/// assert!(short.miss_t > 1.0);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FieldShortfall {
     /// Index of the command.
@@ -95,7 +110,21 @@ impl<D: CurrentDriver> CoilArray<D> {
     /// The driver (to advance a simulated one, or read its currents).
     ///
     /// # Example
-    /// See [`CoilArray`].
+    /// ```
+    /// # use nalgebra::{SVector, Vector3};
+    /// # use steer_emns::*;
+    /// # use steer_framework::Actuator;
+    /// # let cal = Calibration::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/emns/octomag.yaml").as_ref())?;
+    /// # let mut driver = SimulatedDriver::new(vec![CoilModel::default(); 8], 0.5);
+    /// # driver.enable();
+    /// # let settings = AllocationSettings { limits: CoilLimits::uniform(8, 20.0), fit: FieldFit::Exact };
+    /// # let mut array = CoilArray::new(cal, driver, settings, GradientRequest::Zero, false);
+    /// # array.set_tip(Vector3::zeros());
+    /// array.command(&SVector::from([0.0, 0.02, 0.0]))?;
+    /// array.driver_mut().advance(0.05); // the coils follow the new currents for 50 ms
+    /// assert!((array.driver().time_s() - 0.05).abs() < 1e-12);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn driver_mut(&mut self) -> &mut D {
         &mut self.driver
     }
@@ -108,7 +137,19 @@ impl<D: CurrentDriver> CoilArray<D> {
     /// The calibration.
     ///
     /// # Example
-    /// See [`CoilArray`].
+    /// ```
+    /// # use nalgebra::{SVector, Vector3};
+    /// # use steer_emns::*;
+    /// # use steer_framework::Actuator;
+    /// # let cal = Calibration::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/emns/octomag.yaml").as_ref())?;
+    /// # let mut driver = SimulatedDriver::new(vec![CoilModel::default(); 8], 0.5);
+    /// # driver.enable();
+    /// # let settings = AllocationSettings { limits: CoilLimits::uniform(8, 20.0), fit: FieldFit::Exact };
+    /// # let mut array = CoilArray::new(cal, driver, settings, GradientRequest::Zero, false);
+    /// # array.set_tip(Vector3::zeros());
+    /// assert!(array.calibration().in_workspace(&Vector3::zeros()));
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn calibration(&self) -> &Calibration {
         &self.calibration
     }
@@ -116,7 +157,20 @@ impl<D: CurrentDriver> CoilArray<D> {
     /// Every saturated command so far.
     ///
     /// # Example
-    /// See [`CoilArray`].
+    /// ```
+    /// # use nalgebra::{SVector, Vector3};
+    /// # use steer_emns::*;
+    /// # use steer_framework::Actuator;
+    /// # let cal = Calibration::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/emns/octomag.yaml").as_ref())?;
+    /// # let mut driver = SimulatedDriver::new(vec![CoilModel::default(); 8], 0.5);
+    /// # driver.enable();
+    /// # let settings = AllocationSettings { limits: CoilLimits::uniform(8, 20.0), fit: FieldFit::Exact };
+    /// # let mut array = CoilArray::new(cal, driver, settings, GradientRequest::Zero, true);
+    /// # array.set_tip(Vector3::zeros());
+    /// array.command(&SVector::from([0.0, 0.02, 0.0]))?; // within reach
+    /// assert!(array.saturations().is_empty());
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn saturations(&self) -> &[FieldShortfall] {
         &self.saturations
     }
@@ -124,7 +178,20 @@ impl<D: CurrentDriver> CoilArray<D> {
     /// Field commands realised so far.
     ///
     /// # Example
-    /// See [`CoilArray`].
+    /// ```
+    /// # use nalgebra::{SVector, Vector3};
+    /// # use steer_emns::*;
+    /// # use steer_framework::Actuator;
+    /// # let cal = Calibration::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/emns/octomag.yaml").as_ref())?;
+    /// # let mut driver = SimulatedDriver::new(vec![CoilModel::default(); 8], 0.5);
+    /// # driver.enable();
+    /// # let settings = AllocationSettings { limits: CoilLimits::uniform(8, 20.0), fit: FieldFit::Exact };
+    /// # let mut array = CoilArray::new(cal, driver, settings, GradientRequest::Zero, false);
+    /// # array.set_tip(Vector3::zeros());
+    /// array.command(&SVector::from([0.0, 0.02, 0.0]))?;
+    /// assert_eq!(array.commands(), 1);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn commands(&self) -> usize {
         self.commands
     }
@@ -132,7 +199,21 @@ impl<D: CurrentDriver> CoilArray<D> {
     /// The last allocation.
     ///
     /// # Example
-    /// See [`CoilArray`].
+    /// ```
+    /// # use nalgebra::{SVector, Vector3};
+    /// # use steer_emns::*;
+    /// # use steer_framework::Actuator;
+    /// # let cal = Calibration::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/emns/octomag.yaml").as_ref())?;
+    /// # let mut driver = SimulatedDriver::new(vec![CoilModel::default(); 8], 0.5);
+    /// # driver.enable();
+    /// # let settings = AllocationSettings { limits: CoilLimits::uniform(8, 20.0), fit: FieldFit::Exact };
+    /// # let mut array = CoilArray::new(cal, driver, settings, GradientRequest::Zero, false);
+    /// # array.set_tip(Vector3::zeros());
+    /// assert!(array.last_allocation().is_none());
+    /// array.command(&SVector::from([0.0, 0.02, 0.0]))?;
+    /// assert!(array.last_allocation().is_some_and(|a| a.miss_t < 1e-9 && a.currents_a.len() == 8));
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn last_allocation(&self) -> Option<&Allocation> {
         self.last.as_ref()
     }

@@ -159,7 +159,16 @@ impl SimulatedDriver {
     /// Coil temperatures, °C.
     ///
     /// # Example
-    /// See [`SimulatedDriver::advance`].
+    /// ```
+    /// use steer_emns::{CoilModel, CurrentDriver, SimulatedDriver};
+    /// let mut d = SimulatedDriver::new(vec![CoilModel::default()], 0.5);
+    /// let ambient = d.temperatures_c()[0];
+    /// d.enable();
+    /// d.set_currents(&[10.0])?;
+    /// d.advance(1.0); // 10 A for a second warms the coil
+    /// assert!(d.temperatures_c()[0] > ambient);
+    /// # Ok::<(), steer_emns::DriverError>(())
+    /// ```
     pub fn temperatures_c(&self) -> &[f64] {
         &self.temperatures_c
     }
@@ -172,7 +181,13 @@ impl SimulatedDriver {
     /// Simulated time, s.
     ///
     /// # Example
-    /// See [`SimulatedDriver::advance`].
+    /// ```
+    /// use steer_emns::{CoilModel, SimulatedDriver};
+    /// let mut d = SimulatedDriver::new(vec![CoilModel::default()], 0.5);
+    /// d.advance(0.25);
+    /// d.advance(0.25);
+    /// assert!((d.time_s() - 0.5).abs() < 1e-12); // advanced in sub-steps
+    /// ```
     pub fn time_s(&self) -> f64 {
         self.time_s
     }

@@ -183,7 +183,21 @@ where
     /// Adds independent Gaussian sensor noise with these standard deviations.
     ///
     /// # Example
-    /// See the closed-loop tests.
+    /// ```
+    /// # use nalgebra::SVector;
+    /// # use steer_runner::SimulatedPlant;
+    /// # use steer_framework::Sensor;
+    /// # use steer_plants::{PositionCamera, TipNeedle};
+    /// # let x0 = SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+    /// let camera = |seed| SimulatedPlant::<_, _, 6, 4, 1, 3>::new(TipNeedle::default(), PositionCamera, x0, SVector::from([455.0]), 30.0, seed);
+    /// let mut exact = camera(1)?;
+    /// let mut noisy = camera(1)?.with_sensor_noise(SVector::from([5e-5, 5e-5, 5e-5])); // σ = 0.05 mm
+    /// let (a, b) = (exact.read()?, noisy.read()?);
+    /// assert_eq!(a.t, b.t);
+    /// let off = (a.value - b.value).norm();
+    /// assert!(off > 0.0 && off < 1e-3); // noise of the stated size, nothing else
+    /// # Ok::<(), steer_framework::IoError>(())
+    /// ```
     #[must_use]
     pub fn with_sensor_noise(mut self, std: SVector<f64, NY>) -> Self {
         self.sensor_std = std;
@@ -217,7 +231,20 @@ where
     /// How many commands were saturated to the limits.
     ///
     /// # Example
-    /// See [`SimulatedPlant::saturations`].
+    /// ```
+    /// # use nalgebra::SVector;
+    /// # use steer_runner::{CommandLimits, OutOfLimits, SimulatedPlant};
+    /// # use steer_framework::{Actuator, Sensor};
+    /// # use steer_plants::{PositionCamera, TipNeedle};
+    /// # let x0 = SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+    /// let limits = CommandLimits { lower: SVector::from([0.0, -0.04, -0.04, -0.04]), upper: SVector::from([5e-3, 0.04, 0.04, 0.04]) };
+    /// let mut sim = SimulatedPlant::<_, _, 6, 4, 1, 3>::new(TipNeedle::default(), PositionCamera, x0, SVector::from([455.0]), 30.0, 0)?
+    ///     .with_limits(limits, OutOfLimits::Saturate);
+    /// sim.command(&SVector::from([1e-3, 0.0, 0.0, 0.0]))?; // within the limits
+    /// sim.command(&SVector::from([1e-2, 0.0, 0.0, 0.0]))?; // too fast: clipped
+    /// assert_eq!(sim.clipped_commands(), 1);
+    /// # Ok::<(), steer_framework::IoError>(())
+    /// ```
     pub fn clipped_commands(&self) -> usize {
         self.saturations.len()
     }
