@@ -9,7 +9,11 @@ use serde::ser::{self, Serialize};
 /// Where in a value a non-finite number was found, e.g. `samples[3].error_mm`.
 ///
 /// # Example
-/// See [`check_finite`].
+/// ```
+/// let e = steer_framework::check_finite(&[0.5, f64::INFINITY]).unwrap_err();
+/// assert_eq!((e.path.as_str(), e.value), ("[1]", f64::INFINITY));
+/// assert_eq!(e.to_string(), "`[1]` is inf, not a finite number");
+/// ```
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("`{path}` is {value}, not a finite number")]
 pub struct NonFinite {

@@ -13,7 +13,29 @@ use crate::{
 /// The filter's state at one grid point.
 ///
 /// # Example
-/// See [`crate::filter`].
+/// ```
+/// # use nalgebra::{DMatrix, SMatrix, SVector};
+/// # use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
+/// # use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
+/// # use steer_observers::*;
+/// # use steer_plants::{PositionCamera, TipNeedle};
+/// # let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+/// #     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?
+/// #     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
+/// # let mut u = InputSchedule::new();
+/// # u.push(0.0, SVector::from([1e-3, 0.0, 0.0, 0.0]))?;
+/// # let mut log = MeasurementLog::new(vec![SensorChannel::new("camera",
+/// #     &[Signal::new("px", "m"), Signal::new("py", "m"), Signal::new("pz", "m")])])?;
+/// # for k in 0..=20 { log.push(k as f64, 0, vec![0.0, 0.0, 1e-3 * k as f64])?; }
+/// # let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
+/// let pass = filter(&model, &prior, 0.0, &u, &log, &EkfSettings::default())?;
+/// let step = &pass.steps[20]; // t = 20 s, 20 mm in at 1 mm/s
+/// assert_eq!(step.t, 20.0);
+/// assert!((step.filtered_mean[2] - 0.02).abs() < 1e-6);
+/// assert!(step.filtered_cov[(2, 2)] < step.predicted_cov[(2, 2)]); // the camera reading helped
+/// assert_eq!(step.updates.len(), 1);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct FilterStep<const NX: usize> {
     /// Time, s.
@@ -39,7 +61,26 @@ pub struct FilterStep<const NX: usize> {
 /// A forward pass over a grid.
 ///
 /// # Example
-/// See [`crate::filter`].
+/// ```
+/// # use nalgebra::{DMatrix, SMatrix, SVector};
+/// # use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
+/// # use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
+/// # use steer_observers::*;
+/// # use steer_plants::{PositionCamera, TipNeedle};
+/// # let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+/// #     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?
+/// #     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
+/// # let mut u = InputSchedule::new();
+/// # u.push(0.0, SVector::from([1e-3, 0.0, 0.0, 0.0]))?;
+/// # let mut log = MeasurementLog::new(vec![SensorChannel::new("camera",
+/// #     &[Signal::new("px", "m"), Signal::new("py", "m"), Signal::new("pz", "m")])])?;
+/// # for k in 0..=20 { log.push(k as f64, 0, vec![0.0, 0.0, 1e-3 * k as f64])?; }
+/// # let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
+/// let pass = filter(&model, &prior, 0.0, &u, &log, &EkfSettings::default())?;
+/// assert_eq!((pass.steps.len(), pass.rejected), (21, 0)); // every reading, none gated out
+/// assert!(pass.log_likelihood.is_finite());
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct FilterPass<const NX: usize> {
     /// One entry per grid point.
@@ -272,8 +313,29 @@ where
 /// As [`filter`].
 ///
 /// # Example
-/// See `observers/tests/unscented.rs` (equal to the Kalman filter and RTS smoother on linear
-/// models).
+/// ```
+/// # use nalgebra::{DMatrix, SMatrix, SVector};
+/// # use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
+/// # use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
+/// # use steer_observers::*;
+/// # use steer_plants::{PositionCamera, TipNeedle};
+/// # let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+/// #     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?
+/// #     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
+/// # let mut u = InputSchedule::new();
+/// # u.push(0.0, SVector::from([1e-3, 0.0, 0.0, 0.0]))?;
+/// # let mut log = MeasurementLog::new(vec![SensorChannel::new("camera",
+/// #     &[Signal::new("px", "m"), Signal::new("py", "m"), Signal::new("pz", "m")])])?;
+/// # for k in 0..=20 { log.push(k as f64, 0, vec![0.0, 0.0, 1e-3 * k as f64])?; }
+/// # let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
+/// // the straight insertion: the UKF stays close to the EKF (observers/tests/unscented.rs checks
+/// // linear models, where both equal the Kalman filter)
+/// let ekf = filter(&model, &prior, 0.0, &u, &log, &EkfSettings::default())?;
+/// let ukf = filter_unscented(&model, &prior, 0.0, &u, &log, &EkfSettings::default(), SigmaRule::Cubature)?;
+/// let (a, b) = (&ekf.steps[20].filtered_mean, &ukf.steps[20].filtered_mean);
+/// assert!((a - b).amax() < 1e-5); // 1.0e-6 here: the cubature points see the curvature the EKF drops
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn filter_unscented<F, const NX: usize, const NU: usize, const NP: usize>(
     model: &StateSpaceModel<F, NX, NU, NP>,
     prior: &Gaussian<NX>,
@@ -297,7 +359,28 @@ where
 /// As [`filter`]; a prior or noise covariance that is not positive semidefinite.
 ///
 /// # Example
-/// See `observers/tests/unscented.rs` (equal to the EKF on well-conditioned models).
+/// ```
+/// # use nalgebra::{DMatrix, SMatrix, SVector};
+/// # use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
+/// # use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
+/// # use steer_observers::*;
+/// # use steer_plants::{PositionCamera, TipNeedle};
+/// # let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+/// #     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?
+/// #     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
+/// # let mut u = InputSchedule::new();
+/// # u.push(0.0, SVector::from([1e-3, 0.0, 0.0, 0.0]))?;
+/// # let mut log = MeasurementLog::new(vec![SensorChannel::new("camera",
+/// #     &[Signal::new("px", "m"), Signal::new("py", "m"), Signal::new("pz", "m")])])?;
+/// # for k in 0..=20 { log.push(k as f64, 0, vec![0.0, 0.0, 1e-3 * k as f64])?; }
+/// # let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
+/// let ekf = filter(&model, &prior, 0.0, &u, &log, &EkfSettings::default())?;
+/// let root = filter_square_root(&model, &prior, 0.0, &u, &log, &EkfSettings::default())?;
+/// let (a, b) = (&ekf.steps[20], &root.steps[20]);
+/// assert!((a.filtered_mean - b.filtered_mean).amax() < 1e-12); // the same filter, another algebra
+/// assert!((a.filtered_cov - b.filtered_cov).amax() < 1e-18);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn filter_square_root<F, const NX: usize, const NU: usize, const NP: usize>(
     model: &StateSpaceModel<F, NX, NU, NP>,
     prior: &Gaussian<NX>,

@@ -123,7 +123,26 @@ where
     /// As [`crate::filter`].
     ///
     /// # Example
-    /// See [`EstimationProblem`]; `problem.filter_unscented(&EkfSettings::default(), SigmaRule::Cubature)?`.
+    /// ```
+    /// # use nalgebra::{DMatrix, SMatrix, SVector};
+    /// # use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
+    /// # use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
+    /// # use steer_observers::*;
+    /// # use steer_plants::{PositionCamera, TipNeedle};
+    /// # let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+    /// #     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?
+    /// #     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
+    /// # let mut u = InputSchedule::new();
+    /// # u.push(0.0, SVector::from([1e-3, 0.0, 0.0, 0.0]))?;
+    /// # let mut log = MeasurementLog::new(vec![SensorChannel::new("camera",
+    /// #     &[Signal::new("px", "m"), Signal::new("py", "m"), Signal::new("pz", "m")])])?;
+    /// # for k in 0..=20 { log.push(k as f64, 0, vec![0.0, 0.0, 1e-3 * k as f64])?; }
+    /// # let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
+    /// let problem = EstimationProblem::new(&model, prior, 0.0, &u, &log)?;
+    /// let ukf = problem.filter_unscented(&EkfSettings::default(), SigmaRule::Cubature)?;
+    /// assert_eq!(ukf.steps.len(), 21);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn filter_unscented(
         &self,
         settings: &EkfSettings,
@@ -168,7 +187,27 @@ where
     /// As [`crate::smooth_gauss_newton`].
     ///
     /// # Example
-    /// See [`EstimationProblem`]; `problem.smooth_gauss_newton(&EkfSettings::default(), &GaussNewtonSettings::default())?`.
+    /// ```
+    /// # use nalgebra::{DMatrix, SMatrix, SVector};
+    /// # use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
+    /// # use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
+    /// # use steer_observers::*;
+    /// # use steer_plants::{PositionCamera, TipNeedle};
+    /// # let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+    /// #     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?
+    /// #     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
+    /// # let mut u = InputSchedule::new();
+    /// # u.push(0.0, SVector::from([1e-3, 0.0, 0.0, 0.0]))?;
+    /// # let mut log = MeasurementLog::new(vec![SensorChannel::new("camera",
+    /// #     &[Signal::new("px", "m"), Signal::new("py", "m"), Signal::new("pz", "m")])])?;
+    /// # for k in 0..=20 { log.push(k as f64, 0, vec![0.0, 0.0, 1e-3 * k as f64])?; }
+    /// # let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
+    /// let problem = EstimationProblem::new(&model, prior, 0.0, &u, &log)?;
+    /// let gn = problem.smooth_gauss_newton(&EkfSettings::default(), &GaussNewtonSettings::default())?;
+    /// assert!(gn.outcome.is_converged());
+    /// assert!(gn.costs.windows(2).all(|w| w[1] <= w[0] + 1e-12)); // each pass lowers the cost
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn smooth_gauss_newton(
         &self,
         ekf: &EkfSettings,

@@ -45,7 +45,20 @@ pub enum OutOfLimits {
 /// One saturated command: when, what was asked and what was applied.
 ///
 /// # Example
-/// See [`SimulatedPlant::saturations`].
+/// ```
+/// # use nalgebra::SVector;
+/// # use steer_runner::{CommandLimits, OutOfLimits, SimulatedPlant};
+/// # use steer_framework::{Actuator, Sensor};
+/// # use steer_plants::{PositionCamera, TipNeedle};
+/// # let x0 = SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+/// # let mut sim = SimulatedPlant::<_, _, 6, 4, 1, 3>::new(TipNeedle::default(), PositionCamera, x0, SVector::from([455.0]), 30.0, 0)?;
+/// let limits = CommandLimits { lower: SVector::from([0.0, -0.04, -0.04, -0.04]), upper: SVector::from([5e-3, 0.04, 0.04, 0.04]) };
+/// let mut sim = sim.with_limits(limits, OutOfLimits::Saturate);
+/// sim.command(&SVector::from([0.0, 0.1, 0.0, 0.0]))?; // 100 mT asked
+/// let clipped = sim.saturations()[0];
+/// assert_eq!((clipped.asked[1], clipped.applied[1]), (0.1, 0.04));
+/// # Ok::<(), steer_framework::IoError>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SaturatedCommand<const NU: usize> {
     /// Simulation time, s.
@@ -215,7 +228,19 @@ where
     /// The true state.
     ///
     /// # Example
-    /// See [`SimulatedPlant`].
+    /// ```
+    /// # use nalgebra::SVector;
+    /// # use steer_runner::{CommandLimits, OutOfLimits, SimulatedPlant};
+    /// # use steer_framework::{Actuator, Sensor};
+    /// # use steer_plants::{PositionCamera, TipNeedle};
+    /// # let x0 = SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+    /// # let mut sim = SimulatedPlant::<_, _, 6, 4, 1, 3>::new(TipNeedle::default(), PositionCamera, x0, SVector::from([455.0]), 30.0, 0)?;
+    /// sim.command(&SVector::from([1e-3, 0.0, 0.0, 0.0]))?; // 1 mm/s straight down
+    /// sim.read()?;
+    /// sim.read()?;                                          // the truth advances frame by frame
+    /// assert!(sim.time() > 0.0 && (sim.state()[2] - 1e-3 * sim.time()).abs() < 1e-12);
+    /// # Ok::<(), steer_framework::IoError>(())
+    /// ```
     pub fn state(&self) -> &SVector<f64, NX> {
         &self.state
     }
@@ -223,7 +248,19 @@ where
     /// The simulation time, s.
     ///
     /// # Example
-    /// See [`SimulatedPlant`].
+    /// ```
+    /// # use nalgebra::SVector;
+    /// # use steer_runner::{CommandLimits, OutOfLimits, SimulatedPlant};
+    /// # use steer_framework::{Actuator, Sensor};
+    /// # use steer_plants::{PositionCamera, TipNeedle};
+    /// # let x0 = SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+    /// # let mut sim = SimulatedPlant::<_, _, 6, 4, 1, 3>::new(TipNeedle::default(), PositionCamera, x0, SVector::from([455.0]), 30.0, 0)?;
+    /// sim.read()?;
+    /// let first = sim.time();
+    /// sim.read()?;
+    /// assert!((sim.time() - first - 1.0 / 30.0).abs() < 1e-12); // one 30 Hz camera period
+    /// # Ok::<(), steer_framework::IoError>(())
+    /// ```
     pub fn time(&self) -> f64 {
         self.t
     }
@@ -297,7 +334,18 @@ where
     /// Whether `safe_stop` was called.
     ///
     /// # Example
-    /// See [`SimulatedPlant`].
+    /// ```
+    /// # use nalgebra::SVector;
+    /// # use steer_runner::{CommandLimits, OutOfLimits, SimulatedPlant};
+    /// # use steer_framework::{Actuator, Sensor};
+    /// # use steer_plants::{PositionCamera, TipNeedle};
+    /// # let x0 = SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+    /// # let mut sim = SimulatedPlant::<_, _, 6, 4, 1, 3>::new(TipNeedle::default(), PositionCamera, x0, SVector::from([455.0]), 30.0, 0)?;
+    /// assert!(!sim.is_stopped());
+    /// sim.safe_stop()?;
+    /// assert!(sim.is_stopped());
+    /// # Ok::<(), steer_framework::IoError>(())
+    /// ```
     pub fn is_stopped(&self) -> bool {
         self.stopped
     }
