@@ -74,9 +74,8 @@ mod tests {
         };
         let s = Matrix3::identity() * 1e-12;
         // a 1 µm innovation of a noise-free filter passes; 2.7 mm is √30.665 × 0.5 mm less a bit
-        gate.check(&Vector3::new(1e-6, 0.0, 0.0), &s, 0.0).unwrap();
-        gate.check(&Vector3::new(2.7e-3, 0.0, 0.0), &s, 0.0)
-            .unwrap();
+        assert!(gate.check(&Vector3::new(1e-6, 0.0, 0.0), &s, 0.0).is_ok());
+        assert!(gate.check(&Vector3::new(2.7e-3, 0.0, 0.0), &s, 0.0).is_ok());
         // a reversed 4 mm axis (8 mm) and a 1 km jump do not
         assert!(gate.check(&Vector3::new(8e-3, 0.0, 0.0), &s, 1.0).is_err());
         assert!(gate.check(&Vector3::new(1e3, 0.0, 0.0), &s, 1.0).is_err());

@@ -216,7 +216,7 @@ pub enum StudyError {
     #[error("the path is infeasible: {0}")]
     Infeasible(Box<steer_needle_steering::feasibility::LimitUse>),
     /// Observed control refused its settings or failed in a solve.
-    #[error("invalid study configuration: {0}")]
+    #[error("observed control: {0}")]
     Control(#[from] steer_observed_control::ObservedControlError),
     /// An estimator failed outright (EM failures are a status, not this error).
     #[error(transparent)]
