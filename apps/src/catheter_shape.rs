@@ -65,7 +65,14 @@ impl Default for CatheterShapeSettings {
 /// A solved shape: the report (the CLI's JSON) and the centreline, m.
 ///
 /// # Example
-/// See [`CatheterShapeSettings`].
+/// The default catheter of 50 mm in its default field: a centreline from the base to the tip.
+/// ```
+/// let shape = steer_apps::catheter::CatheterShapeSettings::default().solve()?;
+/// let (base, tip) = (shape.shape[0], shape.shape[shape.shape.len() - 1]);
+/// assert!(base.norm() < 1e-12);
+/// assert!((tip.x * 1e3 - shape.report["tip_position_mm"][0].as_f64().unwrap_or(f64::NAN)).abs() < 1e-9);
+/// # Ok::<(), steer_apps::catheter::CatheterShapeError>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct CatheterShape {
     /// `catheter shape --json`'s object.

@@ -161,7 +161,15 @@ pub const MIN_SAMPLE_SPACING_S: f64 = 1e-6;
 /// One column whose unit was converted to SI.
 ///
 /// # Example
-/// See [`RecordedData::read`].
+/// ```
+/// let mut csv = String::from("t [s],input.v [mm/s],input.wx [rad/s],input.wy [rad/s],input.wz [rad/s],camera.px [m],camera.py [m]\n");
+/// for k in 0..12 { csv += &format!("{},2,0,0,0,{},0\n", k as f64 * 0.5, k as f64 * 1e-3); }
+/// let data = steer_apps::recorded::RecordedData::read(csv.as_bytes(), "run.csv", &Default::default())?;
+/// let c = &data.conversions[0];
+/// assert_eq!((c.column.as_str(), c.factor, c.to.as_str()), ("input.v [mm/s]", 1e-3, "m/s"));
+/// assert_eq!(data.conversions.len(), 1); // the other columns were SI already
+/// # Ok::<(), steer_apps::StudyError>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct UnitConversion {
     /// The column as written, e.g. `camera.px [mm]`.
@@ -224,7 +232,18 @@ impl RecordedData {
     /// first control, a partly filled sensor, too few rows, or a file over the limits.
     ///
     /// # Example
-    /// See [`RecordedData::read`].
+    /// ```
+    /// use steer_apps::recorded::RecordedData;
+    /// let file = std::env::temp_dir().join(format!("steer-doc-recorded-{}.csv", std::process::id()));
+    /// let mut csv = String::from("t [s],input.v [m/s],input.wx [rad/s],input.wy [rad/s],input.wz [rad/s],camera.px [m],camera.py [m]\n");
+    /// for k in 0..12 { csv += &format!("{},0.002,0,0,0,{},0\n", k as f64 * 0.5, k as f64 * 1e-3); }
+    /// std::fs::write(&file, csv)?;
+    /// let data = RecordedData::load(&file, &Default::default())?;
+    /// assert_eq!((data.log.records().len(), data.source.as_str()), (12, file.display().to_string().as_str()));
+    /// assert!(RecordedData::load("no/such/run.csv".as_ref(), &Default::default()).unwrap_err().to_string().contains("no/such/run.csv"));
+    /// # std::fs::remove_file(&file)?;
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn load(path: &Path, limits: &RecordedLimits) -> Result<Self, StudyError> {
         let file = std::fs::File::open(path)
             .map_err(|e| InputError::file(&path.display().to_string(), e.to_string()))?;
@@ -743,7 +762,18 @@ impl RecordedFitSettings {
 /// One sensor's identified noise.
 ///
 /// # Example
-/// See [`RecordedFit`].
+/// ```
+/// # use steer_apps::recorded::{fit_recorded, RecordedData, RecordedFitSettings};
+/// # let mut csv = String::from("t [s],input.v [m/s],input.wx [rad/s],input.wy [rad/s],input.wz [rad/s],camera.px [m],camera.py [m]\n");
+/// # for k in 0..12 { csv += &format!("{},0.002,0,0,0,{},{}\n", k as f64 * 0.5, k as f64 * 1e-3, if k % 2 == 0 { 5e-5 } else { -5e-5 }); }
+/// # let data = RecordedData::read(csv.as_bytes(), "run.csv", &Default::default())?;
+/// let fit = fit_recorded(&data, &RecordedFitSettings { max_iterations: 2, ..Default::default() })?;
+/// let camera = fit.r.iter().find(|n| n.sensor == "camera").expect("the camera's noise");
+/// let trace: f64 = (0..camera.matrix.len()).map(|i| camera.matrix[i][i]).sum();
+/// assert!((camera.trace_over_n - trace / camera.matrix.len() as f64).abs() <= 1e-12 * trace);
+/// assert!(camera.trace_over_n >= 2.5e-9); // never below the camera's floor
+/// # Ok::<(), steer_apps::StudyError>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RecordedNoise {
     /// The sensor.
@@ -798,7 +828,18 @@ impl RecordedFit {
     /// As [`super::report_json`].
     ///
     /// # Example
-    /// See [`RecordedFit`]; `fit.to_json(NeedleModelKind::Mnm, path, wall_seconds)`.
+    /// ```
+    /// # use steer_apps::recorded::{fit_recorded, RecordedData, RecordedFitSettings};
+    /// # let mut csv = String::from("t [s],input.v [m/s],input.wx [rad/s],input.wy [rad/s],input.wz [rad/s],camera.px [m],camera.py [m]\n");
+    /// # for k in 0..12 { csv += &format!("{},0.002,0,0,0,{},0\n", k as f64 * 0.5, k as f64 * 1e-3); }
+    /// # let data = RecordedData::read(csv.as_bytes(), "run.csv", &Default::default())?;
+    /// use steer_apps::thesis::NeedleModelKind;
+    /// let fit = fit_recorded(&data, &RecordedFitSettings { max_iterations: 2, ..Default::default() })?;
+    /// let json = fit.to_json(NeedleModelKind::Mnm, "run.csv".as_ref(), 1.5)?;
+    /// assert_eq!((json["wall_seconds"].as_f64(), json["data"].as_str()), (Some(1.5), Some("run.csv")));
+    /// assert_eq!(json["parameter"].as_f64(), Some(fit.parameter));
+    /// # Ok::<(), steer_apps::StudyError>(())
+    /// ```
     pub fn to_json(
         &self,
         model: NeedleModelKind,
@@ -822,7 +863,17 @@ impl RecordedFit {
 /// as EM ([`StudyError::Estimation`]).
 ///
 /// # Example
-/// See [`RecordedFit`].
+/// A straight insertion at 2 mm/s seen by the camera for 5.5 s:
+/// ```
+/// use steer_apps::recorded::{fit_recorded, RecordedData, RecordedFitSettings};
+/// let mut csv = String::from("t [s],input.v [m/s],input.wx [rad/s],input.wy [rad/s],input.wz [rad/s],camera.px [m],camera.py [m]\n");
+/// for k in 0..12 { csv += &format!("{},0.002,0,0,0,{},0\n", k as f64 * 0.5, k as f64 * 1e-3); }
+/// let data = RecordedData::read(csv.as_bytes(), "run.csv", &Default::default())?;
+/// let fit = fit_recorded(&data, &RecordedFitSettings { max_iterations: 2, ..Default::default() })?;
+/// assert!(fit.iterations <= 2 && fit.log_likelihood.len() == fit.iterations);
+/// assert!(fit.parameter.is_finite() && fit.parameter_history.len() == fit.iterations);
+/// # Ok::<(), steer_apps::StudyError>(())
+/// ```
 pub fn fit_recorded(
     data: &RecordedData,
     settings: &RecordedFitSettings,
@@ -836,7 +887,21 @@ pub fn fit_recorded(
 /// As [`fit_recorded`].
 ///
 /// # Example
-/// See [`RecordedFit`]; `fit_recorded_with_progress(&data, &settings, &EmProgress::new(|k, _| eprintln!("{k}")))`.
+/// The hook sees every iteration:
+/// ```
+/// use std::sync::{Arc, atomic::{AtomicUsize, Ordering}};
+/// use steer_apps::recorded::{fit_recorded_with_progress, RecordedData, RecordedFitSettings};
+/// use steer_observers::EmProgress;
+/// let mut csv = String::from("t [s],input.v [m/s],input.wx [rad/s],input.wy [rad/s],input.wz [rad/s],camera.px [m],camera.py [m]\n");
+/// for k in 0..12 { csv += &format!("{},0.002,0,0,0,{},0\n", k as f64 * 0.5, k as f64 * 1e-3); }
+/// let data = RecordedData::read(csv.as_bytes(), "run.csv", &Default::default())?;
+/// let seen = Arc::new(AtomicUsize::new(0));
+/// let counter = Arc::clone(&seen);
+/// let progress = EmProgress::new(move |_, _| { counter.fetch_add(1, Ordering::Relaxed); });
+/// let fit = fit_recorded_with_progress(&data, &RecordedFitSettings { max_iterations: 2, ..Default::default() }, &progress)?;
+/// assert_eq!(seen.load(Ordering::Relaxed), fit.iterations);
+/// # Ok::<(), steer_apps::StudyError>(())
+/// ```
 pub fn fit_recorded_with_progress(
     data: &RecordedData,
     settings: &RecordedFitSettings,

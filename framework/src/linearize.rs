@@ -48,7 +48,23 @@ pub struct Linearization<const NX: usize, const NU: usize, const NP: usize> {
 /// A measurement and its Jacobians at one point: `y ≈ y0 + H δx + Hu δu + Hp δp`.
 ///
 /// # Example
-/// See [`linearize_measurement`].
+/// A range sensor `y = |x| + u` at `x = (3, 4)`: `H = xᵀ/|x| = (0.6, 0.8)`, `Hu = 1`:
+/// ```
+/// use nalgebra::SVector;
+/// use steer_framework::linearize_measurement;
+/// # use steer_framework::{Measurement, ModelError, Scalar, Signal};
+/// # struct Range;
+/// # impl Measurement<2, 1, 0, 1> for Range {
+/// #     fn outputs(&self) -> [Signal; 1] { [Signal::new("r", "m")] }
+/// #     fn observe<D: Scalar>(&self, x: &SVector<D, 2>, u: &SVector<D, 1>, _p: &SVector<D, 0>, _t: f64)
+/// #         -> Result<SVector<D, 1>, ModelError> { Ok(SVector::from([(x[0] * x[0] + x[1] * x[1]).sqrt() + u[0]])) }
+/// # }
+/// let lin = linearize_measurement(&Range, &SVector::from([3.0, 4.0]), &SVector::from([0.5]), &SVector::zeros(), 0.0)?;
+/// assert!((lin.y[0] - 5.5).abs() < 1e-15);
+/// assert!((lin.h[(0, 0)] - 0.6).abs() < 1e-15 && (lin.h[(0, 1)] - 0.8).abs() < 1e-15);
+/// assert_eq!((lin.hu[(0, 0)], lin.hp.len()), (1.0, 0));
+/// # Ok::<(), ModelError>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct MeasurementLinearization<
     const NX: usize,

@@ -524,7 +524,32 @@ fn relative_change(new: &DMatrix<f64>, old: &DMatrix<f64>) -> f64 {
 /// estimates (never NaN).
 ///
 /// # Example
-/// See [`crate::identify`]; `identify_augmented::<_, 2, 1, 0, 2>(&model, &prior, &cov, 0.0, &u, &log, &settings)`.
+/// The TipNeedle's 6 states and 1 parameter, with `NA = 7` spelled out, give what
+/// [`crate::identify`] gives:
+/// ```
+/// use nalgebra::{DMatrix, SMatrix, SVector};
+/// use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
+/// use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
+/// use steer_observers::{identify, identify_augmented, EmSettings, EstimationProblem, ProcessNoise,
+///     SensorModel, StateSpaceModel};
+/// use steer_plants::{PositionCamera, TipNeedle};
+/// let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+///     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?
+///     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
+/// let mut u = InputSchedule::new();
+/// u.push(0.0, SVector::from([1e-3, 0.0, 0.0, 0.0]))?;
+/// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera",
+///     &[Signal::new("px", "m"), Signal::new("py", "m"), Signal::new("pz", "m")])])?;
+/// for k in 0..=10 { log.push(k as f64, 0, vec![0.0, 0.0, 1e-3 * k as f64])?; }
+/// let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
+/// let cov = SMatrix::<f64, 1, 1>::new(100.0);
+/// let settings = EmSettings { max_iterations: 2, ..EmSettings::default() };
+/// let fit = identify_augmented::<_, 6, 4, 1, 7>(&model, &prior, &cov, 0.0, &u, &log, &settings)?;
+/// let problem = EstimationProblem::new(&model, prior, 0.0, &u, &log)?.with_parameter_prior(cov)?;
+/// let same = identify(&problem, &settings)?;
+/// assert_eq!((fit.params, fit.q), (same.params, same.q));
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn identify_augmented<F, const NX: usize, const NU: usize, const NP: usize, const NA: usize>(
     model: &StateSpaceModel<F, NX, NU, NP>,
     prior: &Gaussian<NX>,

@@ -64,7 +64,22 @@ pub trait Filter<const NX: usize, const NU: usize> {
 /// What a prediction over one interval produced.
 ///
 /// # Example
-/// See [`Filter`].
+/// The EKF's prediction carries its transition Jacobian `F` and `Cov(x_before, x_after) = P Fᵀ`:
+/// ```
+/// use nalgebra::{DMatrix, SMatrix, SVector};
+/// use steer_framework::{Discretized, Gaussian, Rk4};
+/// use steer_observers::{Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, StateSpaceModel};
+/// use steer_plants::{PositionCamera, TipNeedle};
+/// let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+///     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?
+///     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
+/// let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
+/// let mut ekf = Ekf::new(&model, prior, 0.0, EkfSettings::default())?;
+/// let p = ekf.predict(&SVector::from([1e-3, 0.0, 0.0, 0.0]), 1.0)?;
+/// assert!((p.jacobian[(2, 2)] - 1.0).abs() < 1e-12); // depth carries over
+/// assert!((p.cross - prior.cov * p.jacobian.transpose()).amax() < 1e-18);
+/// # Ok::<(), steer_observers::EstimationError>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Prediction<const NX: usize> {
     /// The Jacobian of the interval's transition (EKF), or its statistical linearization
@@ -77,7 +92,27 @@ pub struct Prediction<const NX: usize> {
 /// One sensor correction.
 ///
 /// # Example
-/// See [`Filter`].
+/// A reading 0.5 mm deeper than predicted, then one a metre off that the NIS gate rejects:
+/// ```
+/// use nalgebra::{DMatrix, SMatrix, SVector};
+/// use steer_framework::{Discretized, Gaussian, Rk4};
+/// use steer_observers::{Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, StateSpaceModel};
+/// use steer_plants::{PositionCamera, TipNeedle};
+/// let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+///     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?
+///     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
+/// let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
+/// let u = SVector::from([1e-3, 0.0, 0.0, 0.0]);
+/// let mut ekf = Ekf::new(&model, prior, 0.0, EkfSettings::default().with_nis_gate(16.0)?)?;
+/// ekf.predict(&u, 1.0)?;
+/// let rec = ekf.correct(0, &[0.0, 0.0, 1.5e-3], &u)?;
+/// assert_eq!(rec.sensor, 0);
+/// assert!(rec.accepted && (rec.innovation[2] - 5e-4).abs() < 1e-12);
+/// let before = ekf.belief().mean;
+/// let far = ekf.correct(0, &[1.0, 0.0, 1.5e-3], &u)?;
+/// assert!(!far.accepted && far.nis > 16.0 && ekf.belief().mean == before);
+/// # Ok::<(), steer_observers::EstimationError>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct UpdateRecord {
     /// Sensor index in the model.

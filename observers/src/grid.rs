@@ -70,7 +70,27 @@ impl TimeGrid {
     /// [`EstimationError::Settings`] when `n` or the schedule does not match the grid.
     ///
     /// # Example
-    /// See [`TimeGrid`]; `grid.input(&u, 3)?`.
+    /// The input switches at 0.3 s; grid points at 0.2 s and 0.4 s see the values on either side:
+    /// ```
+    /// use nalgebra::{DMatrix, SMatrix, SVector};
+    /// use steer_framework::{Discretized, InputSchedule, Rk4, Signal};
+    /// use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
+    /// use steer_observers::{ProcessNoise, SensorModel, StateSpaceModel, TimeGrid};
+    /// use steer_plants::{MagneticNeedle, PositionCameraXY};
+    /// let model = StateSpaceModel::new(Discretized::new(MagneticNeedle::default(), Rk4), SVector::from([10.0]),
+    ///     ProcessNoise::PerSecond(SMatrix::<f64, 9, 9>::identity() * 1e-7))?
+    ///     .with_sensor(SensorModel::<_, 2>::new("camera", PositionCameraXY), DMatrix::identity(2, 2) * 3e-9)?;
+    /// let mut u = InputSchedule::new();
+    /// u.push(0.0, SVector::from([0.002, 0.0, 0.0, 0.0]))?;
+    /// u.push(0.3, SVector::from([0.001, 0.0, 0.0, 0.0]))?;
+    /// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera", &[Signal::new("px", "m"), Signal::new("py", "m")])])?;
+    /// log.push(0.5, 0, vec![0.0, -0.001])?;
+    /// let grid = TimeGrid::build(&model, &u, &log, 0.0, Some(0.2), None)?;
+    /// assert_eq!(grid.input(&u, 1)?[0], 0.002); // t = 0.2 s
+    /// assert_eq!(grid.input(&u, 2)?[0], 0.001); // t = 0.4 s
+    /// assert!(grid.input(&u, 9).is_err()); // no such grid point
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn input<const NU: usize>(
         &self,
         schedule: &InputSchedule<NU>,

@@ -137,8 +137,30 @@ fn mahalanobis<const NX: usize>(
 /// As [`smooth_data`].
 ///
 /// # Example
-/// See the tests in `observers/tests/smoothers.rs` (the result equals batch least squares without
-/// the prior term on a linear-Gaussian model).
+/// A straight insertion observed from a prior that is 2 mm off in depth: the passes move the
+/// initial state to the data's start.
+/// ```
+/// use nalgebra::{DMatrix, SMatrix, SVector};
+/// use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
+/// use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
+/// use steer_observers::{smooth_initial_condition, EkfSettings, InitialConditionSettings, ProcessNoise,
+///     SensorModel, StateSpaceModel};
+/// use steer_plants::{PositionCamera, TipNeedle};
+/// let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+///     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-10))?
+///     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
+/// let mut u = InputSchedule::new();
+/// u.push(0.0, SVector::from([1e-3, 0.0, 0.0, 0.0]))?;
+/// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera",
+///     &[Signal::new("px", "m"), Signal::new("py", "m"), Signal::new("pz", "m")])])?;
+/// for k in 0..=10 { log.push(k as f64, 0, vec![0.0, 0.0, 1e-3 * k as f64])?; }
+/// let prior = Gaussian::new(SVector::from([0.0, 0.0, 2e-3, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-4)?;
+/// let ieks = smooth_initial_condition(&model, &prior, 0.0, &u, &log, &EkfSettings::default(),
+///     &InitialConditionSettings::default())?;
+/// assert!(ieks.outcome.is_converged() && ieks.passes == ieks.moves.len());
+/// assert!(ieks.prior.mean[2].abs() < 1e-5); // from 2 mm to the data's 0
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn smooth_initial_condition<F, const NX: usize, const NU: usize, const NP: usize>(
     model: &StateSpaceModel<F, NX, NU, NP>,
     prior: &Gaussian<NX>,

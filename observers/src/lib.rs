@@ -18,7 +18,27 @@
 //! their own rates) and inputs as an `InputSchedule` (zero-order hold).
 //!
 //! # Example
-//! See [`filter`] and [`smooth`].
+//! Filter and smooth a straight insertion seen by a camera:
+//! ```
+//! use nalgebra::{DMatrix, SMatrix, SVector};
+//! use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
+//! use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
+//! use steer_observers::{filter, smooth, EkfSettings, ProcessNoise, SensorModel, StateSpaceModel};
+//! use steer_plants::{PositionCamera, TipNeedle};
+//! let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+//!     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-10))?
+//!     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
+//! let mut u = InputSchedule::new();
+//! u.push(0.0, SVector::from([1e-3, 0.0, 0.0, 0.0]))?; // 1 mm/s insertion
+//! let mut log = MeasurementLog::new(vec![SensorChannel::new("camera",
+//!     &[Signal::new("px", "m"), Signal::new("py", "m"), Signal::new("pz", "m")])])?;
+//! for k in 0..=10 { log.push(k as f64, 0, vec![0.0, 0.0, 1e-3 * k as f64])?; }
+//! let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-4)?;
+//! let pass = filter(&model, &prior, 0.0, &u, &log, &EkfSettings::default())?;
+//! let smoothed = smooth(&pass)?;
+//! assert!((smoothed.means[10][2] - 1e-2).abs() < 1e-6); // 10 mm deep after 10 s
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 mod augment;
 mod ekf;

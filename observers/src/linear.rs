@@ -69,7 +69,22 @@ pub struct LinearGaussian<const NX: usize, const NY: usize, const NU: usize = 0>
 /// The result of [`LinearGaussian::em`].
 ///
 /// # Example
-/// See [`LinearGaussian`].
+/// EM of `Q` and `R` on a random walk observed in noise: the log-likelihood never falls.
+/// ```
+/// use nalgebra::{Matrix1, SVector, Vector1};
+/// use steer_framework::{Gaussian, Outcome};
+/// use steer_observers::{EmVariables, LinearGaussian};
+/// let kf: LinearGaussian<1, 1> = LinearGaussian::new(Matrix1::new(1.0), Matrix1::new(1.0),
+///     Matrix1::new(1.0), Matrix1::new(1.0), Gaussian::new(Vector1::new(0.0), Matrix1::new(1.0))?)?;
+/// let y: Vec<Option<SVector<f64, 1>>> = (0..40).map(|k| Some(Vector1::new(((k * 7) % 5) as f64 * 0.1))).collect();
+/// let noise = EmVariables { process_noise: true, measurement_noise: true, ..EmVariables::none() };
+/// let fit = kf.em(&y, &[], noise, 20)?;
+/// assert_eq!(fit.log_likelihoods.len(), 20);
+/// assert!(fit.log_likelihoods.windows(2).all(|w| w[1] >= w[0] - 1e-9));
+/// assert!(matches!(fit.outcome, Outcome::Converged | Outcome::IterationLimit));
+/// assert_eq!(fit.model.transition, kf.transition); // A was not estimated
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, Serialize)]
 pub struct LinearFit<const NX: usize, const NY: usize, const NU: usize> {
     /// The model with the estimated quantities replaced.

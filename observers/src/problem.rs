@@ -231,7 +231,30 @@ where
 /// [`crate::identify_augmented`] and name the sum.
 ///
 /// # Example
-/// See [`EstimationProblem`].
+/// [`crate::identify`] is this trait's method for the problem's sizes; the TipNeedle's 6 states
+/// and 1 parameter augment to 7:
+/// ```
+/// use nalgebra::{DMatrix, SMatrix, SVector};
+/// use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
+/// use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
+/// use steer_observers::{identify, AugmentedSize, EmSettings, EstimationProblem, ProcessNoise, SensorModel,
+///     Sizes, StateSpaceModel};
+/// use steer_plants::{PositionCamera, TipNeedle};
+/// let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+///     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?
+///     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
+/// let mut u = InputSchedule::new();
+/// u.push(0.0, SVector::from([1e-3, 0.0, 0.0, 0.0]))?;
+/// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera",
+///     &[Signal::new("px", "m"), Signal::new("py", "m"), Signal::new("pz", "m")])])?;
+/// for k in 0..=10 { log.push(k as f64, 0, vec![0.0, 0.0, 1e-3 * k as f64])?; }
+/// let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
+/// let problem = EstimationProblem::new(&model, prior, 0.0, &u, &log)?;
+/// let settings = EmSettings { max_iterations: 2, ..EmSettings::default() };
+/// let direct = <Sizes<6, 1> as AugmentedSize<6, 1>>::identify(&problem, &settings)?;
+/// assert_eq!(direct.q, identify(&problem, &settings)?.q);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub trait AugmentedSize<const NX: usize, const NP: usize> {
     /// EM on `problem` with the augmented state `[x; p]`.
     ///
@@ -248,7 +271,12 @@ pub trait AugmentedSize<const NX: usize, const NP: usize> {
 /// The marker type [`AugmentedSize`] is implemented for.
 ///
 /// # Example
-/// See [`EstimationProblem`].
+/// Every `NX ≤ 16`, `NP ≤ 4` is covered:
+/// ```
+/// use steer_observers::{AugmentedSize, Sizes};
+/// fn covered<S: AugmentedSize<16, 4>>() {}
+/// covered::<Sizes<16, 4>>();
+/// ```
 #[derive(Debug, Clone, Copy)]
 pub struct Sizes<const NX: usize, const NP: usize>;
 

@@ -126,7 +126,23 @@ pub struct Reading<'a, const NU: usize, const NP: usize> {
 /// What a correction reports.
 ///
 /// # Example
-/// See [`ObservationModel::correct`].
+/// A camera reading of `x = 1` on a unit prior: innovation 1, `S = 2`, NIS ½:
+/// ```
+/// use nalgebra::{DMatrix, SMatrix, SVector};
+/// use steer_observers::{BeliefMut, ObservationModel, Reading, SensorLinearization, SensorModel};
+/// use steer_plants::PositionCameraXY;
+/// let cam = SensorModel::<_, 2>::new("camera", PositionCameraXY);
+/// let (mut mean, mut cov) = (SVector::<f64, 9>::zeros(), SMatrix::<f64, 9, 9>::identity());
+/// let reading = Reading { y: &[1.0, 0.0], noise: &DMatrix::identity(2, 2), u: &SVector::<f64, 4>::zeros(),
+///     p: &SVector::<f64, 1>::zeros(), t: 0.0, gate: None };
+/// let c = ObservationModel::<9, 4, 1>::correct(&cam, BeliefMut::Covariance { mean: &mut mean, cov: &mut cov },
+///     &reading, SensorLinearization::AtMean)?;
+/// assert_eq!(c.innovation, vec![1.0, 0.0]);
+/// assert!(c.accepted && (c.nis - 0.5).abs() < 1e-15);
+/// let expected = -0.5 * (0.5 + 2.0 * 2f64.ln() + 2.0 * (2.0 * std::f64::consts::PI).ln()); // S = 2 I
+/// assert!((c.log_likelihood - expected).abs() < 1e-14);
+/// # Ok::<(), steer_observers::CorrectionError>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct SensorCorrection {
     /// Innovation `y − ŷ`.
@@ -162,7 +178,19 @@ pub enum CorrectionError {
 /// A predicted measurement with its Jacobians `H = ∂h/∂x` and `Hp = ∂h/∂p`.
 ///
 /// # Example
-/// See [`ObservationModel`].
+/// The x-y camera reads the first two states: `H = [I₂ 0]`, and it has no parameters:
+/// ```
+/// use nalgebra::SVector;
+/// use steer_observers::{ObservationModel, SensorModel};
+/// use steer_plants::PositionCameraXY;
+/// let cam = SensorModel::<_, 2>::new("camera", PositionCameraXY);
+/// let x = SVector::<f64, 9>::from_fn(|i, _| i as f64);
+/// let lin = ObservationModel::<9, 4, 1>::linearize(&cam, &x, &SVector::zeros(), &SVector::zeros(), 0.0)?;
+/// assert_eq!((lin.h.nrows(), lin.h.ncols(), lin.hp.ncols()), (2, 9, 1));
+/// assert_eq!(lin.h.columns(0, 2), nalgebra::DMatrix::<f64>::identity(2, 2));
+/// assert!(lin.h.columns(2, 7).iter().all(|&v| v == 0.0) && lin.hp.iter().all(|&v| v == 0.0));
+/// # Ok::<(), steer_framework::ModelError>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct ObservationLinearization {
     /// Predicted measurement.

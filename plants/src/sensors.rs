@@ -238,7 +238,16 @@ impl<const N: usize> FullState<N> {
     /// A full-state sensor whose outputs are named after `states`.
     ///
     /// # Example
-    /// See [`FullState`].
+    /// ```
+    /// use nalgebra::SVector;
+    /// use steer_framework::{Measurement, Signal};
+    /// use steer_plants::FullState;
+    /// let sensor = FullState::new([Signal::new("x", "m"), Signal::new("v", "m/s")]);
+    /// assert_eq!(Measurement::<2, 0, 0, 2>::outputs(&sensor)[1].unit, "m/s");
+    /// let y = Measurement::<2, 0, 0, 2>::observe(&sensor, &SVector::from([1.0, 2.0]), &SVector::zeros(), &SVector::zeros(), 0.0)?;
+    /// assert_eq!(y, SVector::from([1.0, 2.0]));
+    /// # Ok::<(), steer_framework::ModelError>(())
+    /// ```
     pub const fn new(states: [Signal; N]) -> Self {
         Self { names: states }
     }

@@ -70,7 +70,18 @@ fn foreground(diff: &[u8], w: usize, h: usize, threshold: u8, opening: bool) -> 
 /// A detected tip.
 ///
 /// # Example
-/// See [`detect_tip`].
+/// A rendered needle along the image's x axis: an elongated component whose axis points to the tip.
+/// ```
+/// use nalgebra::{Matrix3, Vector3};
+/// use steer_cameras::{detect_tip, render_needle, DetectSettings, PinholeCamera, RenderSettings};
+/// let cam = PinholeCamera::ideal(1000.0, 320, 240, Matrix3::identity(), Vector3::new(0.0, 0.0, 0.25));
+/// let needle = [Vector3::new(-0.03, 0.0, 0.0), Vector3::new(0.004, 0.0, 0.0)];
+/// let (frame, _) = render_needle(&cam, &needle, &RenderSettings::default());
+/// let found = detect_tip(&frame, &DetectSettings::default())?;
+/// assert!((found.axis.norm() - 1.0).abs() < 1e-9 && found.axis.x > 0.99);
+/// assert!(found.area > 100 && found.elongation > 5.0 && found.threshold > 0);
+/// # Ok::<(), steer_cameras::CameraError>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TipDetection {
     /// The tip, px (sub-pixel).

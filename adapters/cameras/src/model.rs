@@ -218,7 +218,20 @@ impl PinholeCamera {
     /// [`CameraError::Calibration`].
     ///
     /// # Example
-    /// See [`PinholeCamera::from_yaml`].
+    /// ```
+    /// use nalgebra::{Matrix3, Vector3};
+    /// use steer_cameras::PinholeCamera;
+    /// let file = std::env::temp_dir().join(format!("steer-doc-left-{}.yaml", std::process::id()));
+    /// std::fs::write(&file, "image_width: 640\nimage_height: 480\ncamera_matrix:\n  rows: 3\n  cols: 3\n  \
+    ///     data: [800, 0, 320, 0, 810, 240, 0, 0, 1]\ndistortion_model: plumb_bob\ndistortion_coefficients:\n  \
+    ///     rows: 1\n  cols: 5\n  data: [0, 0, 0, 0, 0]\n")?;
+    /// let cam = PinholeCamera::load(&file, Matrix3::identity(), Vector3::zeros())?;
+    /// assert_eq!((cam.fx, cam.cx), (800.0, 320.0));
+    /// let missing = PinholeCamera::load("no/such/left.yaml".as_ref(), Matrix3::identity(), Vector3::zeros());
+    /// assert!(missing.unwrap_err().to_string().contains("no/such/left.yaml"));
+    /// # std::fs::remove_file(&file)?;
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn load(
         path: &Path,
         rotation: Matrix3<f64>,

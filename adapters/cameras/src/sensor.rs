@@ -128,7 +128,22 @@ impl StereoTipSensor {
     /// The covariance of the last reading, m².
     ///
     /// # Example
-    /// See [`StereoTipSensor`].
+    /// `None` until a reading, then the triangulation's covariance (sub-millimetre here):
+    /// ```
+    /// use nalgebra::{Matrix3, Rotation3, Vector3};
+    /// use steer_cameras::{render_needle, DetectSettings, PinholeCamera, RenderSettings, StereoTipSensor};
+    /// use steer_framework::Sensor;
+    /// let left = PinholeCamera::ideal(1200.0, 320, 240, Matrix3::identity(), Vector3::new(0.0, 0.0, 0.25));
+    /// let turn = Rotation3::from_axis_angle(&Vector3::y_axis(), 0.5).into_inner();
+    /// let right = PinholeCamera::ideal(1200.0, 320, 240, turn, Vector3::new(0.0, 0.0, 0.25));
+    /// let needle = [Vector3::new(-0.017, 0.001, 0.0), Vector3::new(0.003, 0.001, 0.0)];
+    /// let frame = |c: &PinholeCamera| render_needle(c, &needle, &RenderSettings::default()).0;
+    /// let mut s = StereoTipSensor::new(left.clone(), right.clone(), vec![(frame(&left), frame(&right))], 30.0, DetectSettings::default(), 0.1)?;
+    /// assert!(s.covariance().is_none());
+    /// s.read()?;
+    /// assert!(s.covariance().is_some_and(|c| c.trace().sqrt() < 1e-3));
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn covariance(&self) -> Option<Matrix3<f64>> {
         self.covariance
     }

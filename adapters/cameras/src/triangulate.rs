@@ -8,7 +8,21 @@ use super::{CameraError, PinholeCamera};
 /// closest distance (m: a large one means the detections disagree).
 ///
 /// # Example
-/// See [`triangulate`].
+/// Exact projections meet; one view a pixel off leaves a gap between the rays:
+/// ```
+/// use nalgebra::{Matrix3, Rotation3, Vector2, Vector3};
+/// use steer_cameras::{PinholeCamera, triangulate};
+/// let left = PinholeCamera::ideal(1000.0, 640, 480, Matrix3::identity(), Vector3::new(0.0, 0.0, 0.25));
+/// let turn = Rotation3::from_axis_angle(&Vector3::y_axis(), -0.5).into_inner();
+/// let right = PinholeCamera::ideal(1000.0, 640, 480, turn, Vector3::new(0.0, 0.0, 0.25));
+/// let p = Vector3::new(0.004, -0.002, 0.01);
+/// let (pl, pr) = (left.project(&p).unwrap(), right.project(&p).unwrap());
+/// let exact = triangulate(&left, &pl, &right, &pr, 0.2)?;
+/// assert!(exact.ray_gap < 1e-12 && exact.covariance.determinant() > 0.0);
+/// let off = triangulate(&left, &pl, &right, &(pr + Vector2::new(0.0, 1.0)), 0.2)?;
+/// assert!(off.ray_gap > 1e-4); // a pixel at 1000 px and 0.25 m is 0.25 mm
+/// # Ok::<(), steer_cameras::CameraError>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TriangulatedTip {
     /// Position, m.

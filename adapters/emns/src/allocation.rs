@@ -143,7 +143,19 @@ pub enum AllocationStatus {
 /// The result of an allocation.
 ///
 /// # Example
-/// See [`allocate`].
+/// 10 mT at the OctoMag's centre with zero gradient, within 8 A per coil:
+/// ```
+/// use nalgebra::Vector3;
+/// use steer_emns::{allocate, AllocationSettings, Calibration, CoilLimits, FieldFit, GradientRequest};
+/// let c = Calibration::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/emns/octomag.yaml").as_ref())?;
+/// let settings = AllocationSettings { limits: CoilLimits::uniform(8, 8.0), fit: FieldFit::Exact };
+/// let a = allocate(&c, &Vector3::new(0.0, 0.01, 0.0), &GradientRequest::Zero, &Vector3::zeros(), &settings)?;
+/// assert_eq!((a.currents_a.len(), a.rank), (8, 8)); // field and five gradient rows
+/// assert!((a.achieved_field_t[1] - 0.01).abs() < 1e-6 && a.miss_t < 1e-6);
+/// assert!(a.achieved_gradient5_t_per_m.iter().all(|g| g.abs() < 1e-6) && a.gradient_miss_t_per_m < 1e-6);
+/// assert!(a.currents_a.iter().all(|i| i.abs() <= 8.0 + 1e-9));
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Allocation {
     /// Currents, A, in coil order.

@@ -33,7 +33,19 @@ pub struct CalibrationError {
 /// One source of a coil's field: a multipole expansion about `position` along `direction`.
 ///
 /// # Example
-/// See [`Calibration`].
+/// ```
+/// use steer_emns::Calibration;
+/// let c = Calibration::from_yaml_str("
+/// Coil_List: [Coil_0]
+/// Coil_0:
+///   Source_List: [Src_0]
+///   Src_0: {A_Coeff: ~, B_Coeff: [1.0e-6, 2.0e-9], Source_Position: [0, 0, -0.1], Source_Direction: [0, 0, 1]}
+/// ", "inline")?;
+/// let s = &c.coils[0].sources[0];
+/// assert_eq!((s.name.as_str(), s.position.z, s.direction.z), ("Src_0", -0.1, 1.0));
+/// assert!(s.a.is_empty() && s.b == vec![1.0e-6, 2.0e-9]); // `~`: no interior terms
+/// # Ok::<(), steer_emns::CalibrationError>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Source {
     /// Name in the file.
@@ -51,7 +63,26 @@ pub struct Source {
 /// A coil (or the offset field): its sources; the field per ampere is their sum.
 ///
 /// # Example
-/// See [`Calibration`].
+/// A coil of two sources; its field per ampere is their sum:
+/// ```
+/// use nalgebra::Vector3;
+/// use steer_emns::{mpem::coil_field, Calibration};
+/// let c = Calibration::from_yaml_str("
+/// Coil_List: [Coil_0]
+/// Coil_0:
+///   Source_List: [Near, Far]
+///   Near: {A_Coeff: ~, B_Coeff: [1.0e-6], Source_Position: [0, 0, -0.1], Source_Direction: [0, 0, 1]}
+///   Far: {A_Coeff: ~, B_Coeff: [1.0e-6], Source_Position: [0, 0, 0.1], Source_Direction: [0, 0, 1]}
+/// ", "inline")?;
+/// let coil = &c.coils[0];
+/// assert_eq!((coil.name.as_str(), coil.sources.len()), ("Coil_0", 2));
+/// let p = Vector3::new(0.01, 0.0, 0.0);
+/// let sum: Vector3<f64> = coil.sources.iter().map(|s| {
+///     coil_field(&steer_emns::Coil { name: s.name.clone(), sources: vec![s.clone()] }, &p)
+/// }).sum();
+/// assert!((coil_field(coil, &p) - sum).norm() < 1e-18);
+/// # Ok::<(), steer_emns::CalibrationError>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Coil {
     /// Name in the file.

@@ -70,7 +70,20 @@ pub fn source_field<D: Scalar>(source: &Source, p: &Vector3<D>) -> Vector3<D> {
 /// The field of a coil per ampere (or of the offset block) at `p`: the sum of its sources.
 ///
 /// # Example
-/// See [`Calibration::field`].
+/// A dipole source 0.1 m below the point: `2 B₁ / r³ = 2 mT` per ampere on its axis:
+/// ```
+/// use nalgebra::Vector3;
+/// use steer_emns::{mpem::coil_field, Calibration};
+/// let c = Calibration::from_yaml_str("
+/// Coil_List: [Coil_0]
+/// Coil_0:
+///   Source_List: [Src_0]
+///   Src_0: {A_Coeff: ~, B_Coeff: [1.0e-6], Source_Position: [0, 0, -0.1], Source_Direction: [0, 0, 1]}
+/// ", "inline")?;
+/// let b = coil_field(&c.coils[0], &Vector3::<f64>::zeros());
+/// assert!((b.z - 2e-3).abs() < 1e-15 && b.x.abs() < 1e-18);
+/// # Ok::<(), steer_emns::CalibrationError>(())
+/// ```
 pub fn coil_field<D: Scalar>(coil: &Coil, p: &Vector3<D>) -> Vector3<D> {
     coil.sources
         .iter()
@@ -92,7 +105,22 @@ pub fn gradient5(g: &Matrix3<f64>) -> [f64; 5] {
 /// The field and its spatial gradient `G_ij = ∂B_i/∂p_j` at one point.
 ///
 /// # Example
-/// See [`Calibration::field_and_gradient`].
+/// On a dipole's axis `B ∝ r⁻³`, so `∂B_z/∂z = −3 B_z / r`; the torque is `m × B`:
+/// ```
+/// use nalgebra::Vector3;
+/// use steer_emns::Calibration;
+/// let c = Calibration::from_yaml_str("
+/// Coil_List: [Coil_0]
+/// Coil_0:
+///   Source_List: [Src_0]
+///   Src_0: {A_Coeff: ~, B_Coeff: [1.0e-6], Source_Position: [0, 0, -0.1], Source_Direction: [0, 0, 1]}
+/// ", "inline")?;
+/// let at = c.field_and_gradient(&[2.0], &Vector3::zeros(), true)?;
+/// assert!((at.gradient[(2, 2)] + 3.0 * at.field.z / 0.1).abs() < 1e-12);
+/// let m = Vector3::new(1e-3, 0.0, 0.0);
+/// assert!((at.torque(&m).y + 1e-3 * at.field.z).abs() < 1e-18 && (at.force(&m) - at.gradient * m).norm() == 0.0);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FieldAt {
     /// Field, T.

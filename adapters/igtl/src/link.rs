@@ -19,7 +19,18 @@ pub const DEFAULT_ADDRESS: &str = "127.0.0.1:18944";
 /// A received message with its header (device name, time stamp) and version-2 metadata.
 ///
 /// # Example
-/// See [`IgtlServer`].
+/// The header carries the device and stamp; a version-1 frame has no metadata:
+/// ```
+/// use steer_igtl::{connect, Backoff, IgtlServer, Message, Status, Timestamp};
+/// let server = IgtlServer::bind("127.0.0.1:0")?;
+/// let mut c = connect(server.local_addr()?, &Backoff::default())?;
+/// let mut peer = server.accept()?;
+/// c.send("Stage", Timestamp::from_seconds(1.5), &Message::Status(Status::ok("ready")))?;
+/// let got = peer.receive()?;
+/// assert_eq!((got.header.device.as_str(), got.header.kind.as_str()), ("Stage", "STATUS"));
+/// assert!((got.header.timestamp.to_seconds() - 1.5).abs() < 1e-9 && got.metadata.is_empty());
+/// # Ok::<(), steer_igtl::IgtlError>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Received {
     /// The frame's header.
@@ -33,7 +44,18 @@ pub struct Received {
 /// One OpenIGTLink connection (either side).
 ///
 /// # Example
-/// See [`IgtlServer`].
+/// Both sides of one connection send and receive:
+/// ```
+/// use steer_igtl::{connect, Backoff, IgtlServer, Message, Status, Timestamp};
+/// let server = IgtlServer::bind("127.0.0.1:0")?;
+/// let mut client = connect(server.local_addr()?, &Backoff::default())?;
+/// let mut device = server.accept()?;
+/// client.send("Field", Timestamp::default(), &Message::Status(Status::ok("go")))?;
+/// assert_eq!(device.receive()?.message, Message::Status(Status::ok("go")));
+/// device.send("Field", Timestamp::default(), &Message::Status(Status::ok("done")))?;
+/// assert_eq!(client.receive()?.message, Message::Status(Status::ok("done")));
+/// # Ok::<(), steer_igtl::IgtlError>(())
+/// ```
 #[derive(Debug)]
 pub struct IgtlConnection {
     stream: TcpStream,
@@ -70,7 +92,18 @@ impl IgtlConnection {
     /// [`IgtlError::Io`].
     ///
     /// # Example
-    /// See [`IgtlServer`].
+    /// One handle sends while the other receives:
+    /// ```
+    /// use steer_igtl::{connect, Backoff, IgtlServer, Message, Status, Timestamp};
+    /// let server = IgtlServer::bind("127.0.0.1:0")?;
+    /// let client = connect(server.local_addr()?, &Backoff::default())?;
+    /// let mut device = server.accept()?;
+    /// let mut sender = client.try_clone()?;
+    /// let t = std::thread::spawn(move || sender.send("Stage", Timestamp::default(), &Message::Status(Status::ok("a"))));
+    /// assert_eq!(device.receive()?.header.device, "Stage");
+    /// t.join().expect("the sending thread")?;
+    /// # Ok::<(), steer_igtl::IgtlError>(())
+    /// ```
     pub fn try_clone(&self) -> Result<Self, IgtlError> {
         Self::new(self.stream.try_clone()?, self.limit)
     }
@@ -268,7 +301,21 @@ impl IgtlConnection {
     /// [`IgtlError::Io`] for a zero duration.
     ///
     /// # Example
-    /// See [`IgtlServer`].
+    /// A silent peer ends a wait as a timeout, and the connection stays usable:
+    /// ```
+    /// use std::time::Duration;
+    /// use steer_igtl::{connect, Backoff, IgtlServer, Message, Status, Timestamp};
+    /// let server = IgtlServer::bind("127.0.0.1:0")?;
+    /// let mut client = connect(server.local_addr()?, &Backoff::default())?;
+    /// let mut device = server.accept()?;
+    /// device.set_read_timeout(Some(Duration::from_millis(20)))?;
+    /// assert!(device.receive().unwrap_err().is_timeout());
+    /// client.send("Stage", Timestamp::default(), &Message::Status(Status::ok("late")))?;
+    /// device.set_read_timeout(None)?;
+    /// assert_eq!(device.receive()?.header.device, "Stage");
+    /// assert!(device.set_read_timeout(Some(Duration::ZERO)).is_err());
+    /// # Ok::<(), steer_igtl::IgtlError>(())
+    /// ```
     pub fn set_read_timeout(&mut self, timeout: Option<Duration>) -> Result<(), IgtlError> {
         if timeout.is_some_and(|d| d.is_zero()) {
             return Err(IgtlError::Io(std::io::Error::new(

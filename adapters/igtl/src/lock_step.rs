@@ -160,7 +160,17 @@ impl LockStepSync {
 /// commanding link ([`super::IgtlActuator::lock_step_clock`]).
 ///
 /// # Example
-/// See [`super::IgtlActuator::lock_step_clock`].
+/// The runner releases the simulator's time through it (needs a lock-step simulator, such as
+/// `rig-sim` with `lock_step = true`, at the address):
+/// ```no_run
+/// use steer_igtl::{IgtlActuator, LinkSettings, LockStepSync};
+/// use steer_runner::SharedClock;
+/// let sync = LockStepSync::new();
+/// let field = IgtlActuator::<4>::connect(LinkSettings::new("127.0.0.1:18944".parse()?, "Field"))?;
+/// let mut clock = field.lock_step_clock(sync.clone());
+/// clock.release(0.5, true)?; // the simulator has run to 0.5 s and every reading up to it is here
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug)]
 pub struct LockStepClock {
     link: Arc<Mutex<CommandLink>>,

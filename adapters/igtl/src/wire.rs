@@ -106,7 +106,15 @@ fn fraction_to_nanos(fraction: u32) -> u32 {
 /// A frame's header.
 ///
 /// # Example
-/// See [`read_frame`].
+/// ```
+/// use steer_igtl::{read_frame, write_frame, Timestamp};
+/// let mut wire = Vec::new();
+/// write_frame(&mut wire, "STRING", "Note", Timestamp::from_seconds(3.5), &[0, 3, 0, 2, b'h', b'i'])?;
+/// let h = read_frame(&mut wire.as_slice(), 1024)?.header;
+/// assert_eq!((h.version, h.body_size), (1, 6));
+/// assert!((h.timestamp.to_seconds() - 3.5).abs() < 1e-9);
+/// # Ok::<(), steer_igtl::IgtlError>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Header {
     /// Header version: 1 (protocol 1 and 2) or 2 (protocol 3, extended header).
@@ -127,7 +135,16 @@ pub struct Header {
 /// header and metadata) and the metadata's key/value pairs.
 ///
 /// # Example
-/// See [`read_frame`].
+/// ```
+/// use steer_igtl::{read_frame, write_frame, Timestamp};
+/// let mut wire = Vec::new();
+/// write_frame(&mut wire, "STRING", "Note", Timestamp::default(), &[0, 3, 0, 2, b'h', b'i'])?;
+/// let f = read_frame(&mut wire.as_slice(), 1024)?;
+/// assert_eq!(f.content, [0, 3, 0, 2, b'h', b'i']);
+/// assert!(f.metadata.is_empty()); // a version-1 header has none
+/// assert!(read_frame(&mut wire.as_slice(), 4).is_err()); // a body over the limit is refused
+/// # Ok::<(), steer_igtl::IgtlError>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
     /// The header.

@@ -146,7 +146,39 @@ impl std::fmt::Display for RunEnd {
 /// A completed run.
 ///
 /// # Example
-/// See [`Runner`].
+/// Five seconds at 10 Hz of a simulated integrator fed back through its own sensor:
+/// ```
+/// use nalgebra::SVector;
+/// use steer_runner::{BoxError, ClosedLoop, LogEntry, RunEnd, RunSettings, Runner, Shared, SimulatedPlant};
+/// use steer_framework::{ModelError, Plant, Scalar, Signal, Stamped};
+/// use steer_plants::FullState;
+/// #[derive(Clone, Copy)]
+/// struct Integrator;
+/// impl Plant<1, 1, 0> for Integrator {
+///     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+///     fn inputs(&self) -> [Signal; 1] { [Signal::new("u", "m/s")] }
+///     fn derivative<D: Scalar>(&self, _x: &SVector<D, 1>, u: &SVector<D, 1>, _p: &SVector<D, 0>, _t: f64)
+///         -> Result<SVector<D, 1>, ModelError> { Ok(*u) }
+/// }
+/// struct Hold;
+/// impl ClosedLoop<1> for Hold {
+///     type Record = ();
+///     fn measure(&mut self, _: usize, _: &Stamped<&[f64]>) -> Result<(), BoxError> { Ok(()) }
+///     fn control(&mut self, _t: f64) -> Result<(SVector<f64, 1>, ()), BoxError> { Ok((SVector::zeros(), ())) }
+/// }
+/// let sim = SimulatedPlant::<_, _, 1, 1, 0, 1>::new(Integrator, FullState::new(Integrator.states()),
+///     SVector::zeros(), SVector::zeros(), 50.0, 0)?;
+/// let device = Shared::new("integrator", sim);
+/// let mut runner = Runner::<1>::new(RunSettings::simulated(0.1, 5.0))?
+///     .with_sensor(device.clone())
+///     .with_actuator(device.clone());
+/// let summary = runner.run(&mut Hold, &mut |_: &LogEntry<'_, ()>| Ok(()))?;
+/// assert_eq!((summary.control_steps, summary.late_steps, summary.skipped_steps), (51, 0, 0));
+/// assert!(matches!(summary.end, RunEnd::Duration) && (summary.t_end - 5.0).abs() < 1e-9);
+/// assert_eq!(summary.sensors[0].name, "integrator");
+/// assert!(summary.sensors[0].accepted >= 250); // 50 Hz for 5 s
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunSummary {
     /// Control steps run.

@@ -134,7 +134,22 @@ impl<S: Sensor<NY>, const NY: usize> FaultySensor<S, NY> {
     /// The wrapped sensor.
     ///
     /// # Example
-    /// See [`FaultySensor`].
+    /// ```
+    /// use nalgebra::SVector;
+    /// use steer_runner::{FaultySensor, SensorFaults};
+    /// use steer_framework::{IoError, Sensor, Stamped};
+    /// struct Counter { reads: u32 }
+    /// impl Sensor<1> for Counter {
+    ///     fn read(&mut self) -> Result<Stamped<SVector<f64, 1>>, IoError> {
+    ///         self.reads += 1;
+    ///         Ok(Stamped { t: f64::from(self.reads), value: SVector::from([1.0]) })
+    ///     }
+    /// }
+    /// let mut s = FaultySensor::new(Counter { reads: 0 }, SensorFaults::default(), 7)?;
+    /// s.read()?;
+    /// assert_eq!(s.inner().reads, 1);
+    /// # Ok::<(), IoError>(())
+    /// ```
     pub fn inner(&self) -> &S {
         &self.inner
     }
@@ -305,7 +320,21 @@ impl<A> FaultyActuator<A> {
     /// The wrapped actuator.
     ///
     /// # Example
-    /// See [`FaultyActuator`].
+    /// ```
+    /// use nalgebra::SVector;
+    /// use steer_runner::{ActuatorFaults, FaultyActuator};
+    /// use steer_framework::{Actuator, IoError};
+    /// struct Motor { commands: usize }
+    /// impl Actuator<1> for Motor {
+    ///     fn command(&mut self, _u: &SVector<f64, 1>) -> Result<(), IoError> { self.commands += 1; Ok(()) }
+    ///     fn safe_stop(&mut self) -> Result<(), IoError> { Ok(()) }
+    /// }
+    /// let mut m = FaultyActuator::new(Motor { commands: 0 }, ActuatorFaults { fail_at_command: Some(2), ..Default::default() });
+    /// m.command(&SVector::from([1.0]))?;
+    /// assert!(m.command(&SVector::from([1.0])).is_err());
+    /// assert_eq!(m.inner().commands, 1); // the failed command never reached the motor
+    /// # Ok::<(), IoError>(())
+    /// ```
     pub fn inner(&self) -> &A {
         &self.inner
     }

@@ -58,7 +58,12 @@ struct RecordedReading {
 /// One recorded control step: its time and the command sent.
 ///
 /// # Example
-/// See [`Recording`].
+/// ```
+/// let log = "{\"kind\":\"step\",\"t\":0.0,\"scheduled_t\":0.0,\"command\":[1.0, 2.0],\"record\":null}\n";
+/// let r = steer_runner::Recording::parse(log, "run.jsonl")?;
+/// assert_eq!(r.steps()[0], steer_runner::RecordedStep { t: 0.0, command: vec![1.0, 2.0] });
+/// # Ok::<(), steer_runner::ReplayError>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RecordedStep {
     /// Time, s.
@@ -138,7 +143,15 @@ impl Recording {
     /// [`ReplayError::Io`]; [`ReplayError::Line`] naming the line.
     ///
     /// # Example
-    /// See [`Recording`].
+    /// ```
+    /// let file = std::env::temp_dir().join(format!("steer-doc-run-{}.jsonl", std::process::id()));
+    /// std::fs::write(&file, "{\"kind\":\"step\",\"t\":0.0,\"scheduled_t\":0.0,\"command\":[1.0],\"record\":null}\n")?;
+    /// assert_eq!(steer_runner::Recording::load(&file)?.steps().len(), 1);
+    /// let missing = steer_runner::Recording::load("no/such/run.jsonl".as_ref()).unwrap_err();
+    /// assert!(missing.to_string().starts_with("no/such/run.jsonl"));
+    /// # std::fs::remove_file(&file)?;
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn load(path: &Path) -> Result<Self, ReplayError> {
         let text =
             steer_framework::files::read_capped(path, steer_framework::files::DATA_FILE_LIMIT)
@@ -212,7 +225,13 @@ impl Recording {
     /// The last step's time, s.
     ///
     /// # Example
-    /// See [`Recording`].
+    /// ```
+    /// let log = "{\"kind\":\"step\",\"t\":0.0,\"scheduled_t\":0.0,\"command\":[1.0],\"record\":null}\n\
+    ///            {\"kind\":\"step\",\"t\":0.2,\"scheduled_t\":0.2,\"command\":[0.5],\"record\":null}\n";
+    /// assert_eq!(steer_runner::Recording::parse(log, "run.jsonl")?.duration(), Some(0.2));
+    /// assert_eq!(steer_runner::Recording::parse("", "empty.jsonl")?.duration(), None);
+    /// # Ok::<(), steer_runner::ReplayError>(())
+    /// ```
     pub fn duration(&self) -> Option<f64> {
         self.steps.last().map(|s| s.t)
     }
@@ -267,7 +286,16 @@ impl Recording {
 /// possible; wall clock: in real time), then [`IoError::EndOfData`] ends the run.
 ///
 /// # Example
-/// See [`Recording`].
+/// A recorded reading comes back at its stamp, then the data ends:
+/// ```
+/// use steer_framework::{IoError, Sensor};
+/// let log = "{\"kind\":\"reading\",\"t\":0.1,\"sensor\":\"camera\",\"values\":[0.5, 0.25]}\n";
+/// let mut camera = steer_runner::Recording::parse(log, "run.jsonl")?.sensor::<2>("camera")?;
+/// assert!(camera.poll(0.05)?.is_none()); // not yet
+/// assert_eq!(camera.poll(0.1)?.map(|r| r.value[1]), Some(0.25));
+/// assert!(matches!(camera.poll(0.2), Err(IoError::EndOfData { .. })));
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct ReplaySensor<const NY: usize> {
     name: String,
@@ -310,7 +338,19 @@ impl<const NY: usize> Sensor<NY> for ReplaySensor<NY> {
 /// A command the replayed controller sent, with the one recorded at that slot.
 ///
 /// # Example
-/// See [`ReplayActuator`].
+/// A command at a slot the log has, and one at a time it does not:
+/// ```
+/// use nalgebra::SVector;
+/// use steer_runner::{CommandPair, Recording, ReplayActuator};
+/// use steer_framework::Actuator;
+/// let log = "{\"kind\":\"step\",\"t\":0.0,\"scheduled_t\":0.0,\"command\":[1.0],\"record\":null}\n";
+/// let mut a = ReplayActuator::<1>::new(&Recording::parse(log, "run.jsonl")?);
+/// a.command_at(0.0, &SVector::from([0.75]))?;
+/// a.command_at(0.5, &SVector::from([0.25]))?;
+/// assert_eq!(a.pairs()[0], CommandPair { t: 0.0, new: vec![0.75], recorded: Some(vec![1.0]) });
+/// assert_eq!(a.pairs()[1].recorded, None);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CommandPair {
     /// Time, s.

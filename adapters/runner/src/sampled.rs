@@ -67,7 +67,19 @@ where
     /// The true state.
     ///
     /// # Example
-    /// See [`SampledPlant`].
+    /// ```
+    /// use nalgebra::SVector;
+    /// use steer_runner::SampledPlant;
+    /// use steer_framework::{Actuator, Discretized, Rk4, Sensor};
+    /// use steer_plants::TipNeedle;
+    /// let mut dev = SampledPlant::new(Discretized::new(TipNeedle::default(), Rk4),
+    ///     SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SVector::from([455.0]), 0.1)?;
+    /// dev.command(&SVector::from([1e-3, 0.0, 0.0, 0.0]))?;
+    /// let r = dev.read()?;
+    /// assert_eq!(*dev.state(), r.value); // the exact state, as read
+    /// assert!((dev.state()[2] - 1e-4).abs() < 1e-12);
+    /// # Ok::<(), steer_framework::IoError>(())
+    /// ```
     pub fn state(&self) -> &SVector<f64, NX> {
         &self.state
     }

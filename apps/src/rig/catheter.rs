@@ -73,7 +73,17 @@ impl CatheterRigReport {
     /// true tip cannot have.
     ///
     /// # Example
-    /// See `catheter track --rig` and the rig tests.
+    /// After a run against a rig (here the repository's catheter rig, served by `rig-sim`):
+    /// ```no_run
+    /// use steer_apps::rig::{catheter_rig_config, run_catheter_track_rig, RigFile};
+    /// let file = std::path::Path::new("data/rigs/catheter.toml");
+    /// let rig = RigFile::load(file)?;
+    /// let report = run_catheter_track_rig(&catheter_rig_config(&rig), &rig)?;
+    /// let json = report.to_json(file, &rig.link.address)?;
+    /// assert_eq!(json["stop_acknowledged"], true);
+    /// println!("{} control steps", json["rig"]["control_steps"]);
+    /// # Ok::<(), steer_apps::StudyError>(())
+    /// ```
     pub fn to_json(
         &self,
         file: &std::path::Path,
@@ -125,7 +135,14 @@ impl CatheterRigReport {
 /// stopped first).
 ///
 /// # Example
-/// See the rig tests and `catheter track --rig`.
+/// Against `rig-sim --rig data/rigs/catheter.toml` running beside it:
+/// ```no_run
+/// use steer_apps::rig::{catheter_rig_config, run_catheter_track_rig, RigFile};
+/// let rig = RigFile::load("data/rigs/catheter.toml".as_ref())?;
+/// let report = run_catheter_track_rig(&catheter_rig_config(&rig), &rig)?;
+/// assert!(report.stop_acknowledged && report.tip_readings > 0);
+/// # Ok::<(), steer_apps::StudyError>(())
+/// ```
 pub fn run_catheter_track_rig(
     config: &CatheterTrackSettings,
     rig: &RigFile,

@@ -69,7 +69,26 @@ pub fn needle_rig_scenario(
 /// whether STOP was acknowledged).
 ///
 /// # Example
-/// See the rig tests and `needle track --rig`.
+/// The straight line with its 4 mm offset against a simulated rig in lock step (the verdict does
+/// not depend on the machine's speed):
+/// ```
+/// use std::sync::atomic::Ordering;
+/// use steer_apps::needle::{TrackSettings, TrackTrajectory};
+/// use steer_apps::rig::{run_track_rig, spawn_rig, RigFaults, RigFile, RigStart};
+/// let mut rig = RigFile::parse("[link]\naddress = \"127.0.0.1:0\"\n[tracker]\ndevice = \"Tip\"\nrate_hz = 30.0\n\
+///     [field]\ndevice = \"Field\"\nmax_field_t = 0.043\nmax_speed_m_per_s = 0.0056\n[simulation]\nlock_step = true\n", "rig.toml")?;
+/// let cfg = TrackSettings { saturate: true, ..TrackSettings::new(TrackTrajectory::StraightOffset) };
+/// let path = cfg.trajectory.path()?;
+/// let x0 = cfg.trajectory.start_state(path.as_ref());
+/// let (addr, stop, sim) = spawn_rig(&rig, RigStart::Needle(cfg.trajectory), 120.0, RigFaults::default())?;
+/// rig.link.address = addr.link.to_string();
+/// let report = run_track_rig(&cfg, path.as_ref(), x0, &rig, None)?;
+/// stop.store(true, Ordering::Relaxed);
+/// let served = sim.join().map_err(|_| "the rig's thread panicked")??;
+/// assert!(report.completed && report.stop_acknowledged && served.stopped);
+/// assert!(report.final_error_mm.is_some_and(|e| e < 1.0)); // the offset is steered out
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn run_track_rig(
     cfg: &TrackSettings,
     path: &dyn Path,

@@ -197,7 +197,17 @@ impl RigDevice for CatheterRig<'_> {
 /// file's, or a failed simulation.
 ///
 /// # Example
-/// See `rig-sim --help` and the rig tests.
+/// What `rig-sim` does, on this thread until `stop` is set (set it from another):
+/// ```no_run
+/// use std::sync::atomic::AtomicBool;
+/// use steer_apps::needle::TrackTrajectory;
+/// use steer_apps::rig::{serve_rig, RigFaults, RigFile, RigStart};
+/// let rig = RigFile::load("data/rigs/sim.toml".as_ref())?;
+/// let stop = AtomicBool::new(false);
+/// let report = serve_rig(&rig, RigStart::Needle(TrackTrajectory::StraightOffset), 60.0, RigFaults::default(), &stop, None)?;
+/// println!("{} commands, {} refused", report.commands, report.refused);
+/// # Ok::<(), steer_apps::StudyError>(())
+/// ```
 pub fn serve_rig(
     rig: &RigFile,
     start: RigStart,
@@ -278,7 +288,19 @@ pub fn serve_rig(
 /// The addresses a served rig is bound to.
 ///
 /// # Example
-/// See [`spawn_rig`].
+/// A rig with cameras serves them on an address of their own:
+/// ```
+/// use std::sync::atomic::Ordering;
+/// use steer_apps::rig::{spawn_rig, RigFaults, RigFile, RigStart};
+/// let mut rig = RigFile::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../data/rigs/catheter_cameras.toml").as_ref())?;
+/// rig.link.address = "127.0.0.1:0".into();
+/// if let Some(c) = rig.cameras.as_mut() { c.address = "127.0.0.1:0".into(); }
+/// let (addr, stop, sim) = spawn_rig(&rig, RigStart::Catheter, 1.0, RigFaults::default())?;
+/// assert!(addr.link.ip().is_loopback() && addr.cameras.is_some_and(|c| c.port() != addr.link.port()));
+/// stop.store(true, Ordering::Relaxed);
+/// sim.join().map_err(|_| "the rig's thread panicked")??;
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RigAddresses {
     /// The link (tracker, true tip, field device).
@@ -803,7 +825,20 @@ impl CommandLimits {
 /// As [`serve_rig`], when it cannot bind.
 ///
 /// # Example
-/// See the rig tests.
+/// A simulator nobody connects to, stopped at once; it commanded nothing:
+/// ```
+/// use std::sync::atomic::Ordering;
+/// use steer_apps::needle::TrackTrajectory;
+/// use steer_apps::rig::{spawn_rig, RigFaults, RigFile, RigStart};
+/// let rig = RigFile::parse("[link]\naddress = \"127.0.0.1:0\"\n[tracker]\ndevice = \"Tip\"\nrate_hz = 30.0\n\
+///     [field]\ndevice = \"Field\"\nmax_field_t = 0.043\nmax_speed_m_per_s = 0.0056\n", "rig.toml")?;
+/// let (addr, stop, sim) = spawn_rig(&rig, RigStart::Needle(TrackTrajectory::StraightOffset), 10.0, RigFaults::default())?;
+/// assert!(addr.cameras.is_none());
+/// stop.store(true, Ordering::Relaxed);
+/// let served = sim.join().map_err(|_| "the rig's thread panicked")??;
+/// assert_eq!((served.commands, served.refused), (0, 0));
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[expect(
     clippy::type_complexity,
     reason = "a thread's handle, its flag and its addresses"

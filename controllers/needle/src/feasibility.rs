@@ -217,7 +217,18 @@ pub fn least_infinity_norm(n: &Vector3<f64>, h: &Vector3<f64>) -> (f64, f64) {
 /// Where a path comes closest to, or goes beyond, one limit.
 ///
 /// # Example
-/// See [`check_path`].
+/// A quarter circle of 40 mm radius: curvature 25 1/m against the thesis's κ B_max ≈ 19.6 1/m:
+/// ```
+/// use nalgebra::Vector3;
+/// use steer_needle_steering::feasibility::{check_path, BindingLimit, NeedleLimits};
+/// use steer_needle_steering::paths::Circle;
+/// let tight = Circle::new(Vector3::new(-0.04, 0.0, 0.0), 0.04, Vector3::x(), Vector3::z(), 1.5)?;
+/// let c = check_path(&tight, &NeedleLimits::thesis())?.curvature;
+/// assert_eq!(c.limit, BindingLimit::Curvature);
+/// assert!((c.value - 25.0).abs() < 1e-6 && (c.ratio - c.value / c.allowed).abs() < 1e-12);
+/// assert!(c.to_string().starts_with("curvature 25.00 1/m"));
+/// # Ok::<(), steer_needle_steering::ControlError>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct LimitUse {
     /// Which limit.
@@ -275,7 +286,17 @@ impl std::fmt::Display for LimitUse {
 /// The outcome of [`check_path`]: the worst use of each limit along the path.
 ///
 /// # Example
-/// See [`check_path`].
+/// A gentle arc of 100 mm radius (10 1/m) keeps both limits:
+/// ```
+/// use nalgebra::Vector3;
+/// use steer_needle_steering::feasibility::{check_path, NeedleLimits, CHECK_STEP};
+/// use steer_needle_steering::paths::Circle;
+/// let gentle = Circle::new(Vector3::new(-0.1, 0.0, 0.0), 0.1, Vector3::x(), Vector3::z(), 0.5)?;
+/// let f = check_path(&gentle, &NeedleLimits::thesis())?;
+/// assert!(f.feasible && f.curvature.ratio < 1.0 && f.wire_angle.ratio < 1.0);
+/// assert!(f.violation().is_none() && f.require().is_ok() && f.step_m == CHECK_STEP);
+/// # Ok::<(), steer_needle_steering::ControlError>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Feasibility {
     /// Whether both limits hold everywhere (to 1e-6 relative).
@@ -294,7 +315,15 @@ impl Feasibility {
     /// The worse violated limit, if any.
     ///
     /// # Example
-    /// See [`check_path`].
+    /// ```
+    /// use nalgebra::Vector3;
+    /// use steer_needle_steering::feasibility::{check_path, BindingLimit, NeedleLimits};
+    /// use steer_needle_steering::paths::Circle;
+    /// let tight = Circle::new(Vector3::new(-0.04, 0.0, 0.0), 0.04, Vector3::x(), Vector3::z(), 1.5)?;
+    /// let worst = check_path(&tight, &NeedleLimits::thesis())?.violation();
+    /// assert_eq!(worst.map(|v| v.limit), Some(BindingLimit::Curvature));
+    /// # Ok::<(), steer_needle_steering::ControlError>(())
+    /// ```
     pub fn violation(&self) -> Option<LimitUse> {
         let worst = if self.curvature.ratio >= self.wire_angle.ratio {
             self.curvature

@@ -288,7 +288,12 @@ impl LyapunovController {
     /// The settings.
     ///
     /// # Example
-    /// See [`LyapunovController::gains`].
+    /// ```
+    /// use steer_needle_steering::{LyapunovController, LyapunovSettings};
+    /// let c = LyapunovController::new(LyapunovSettings::for_duration(100.0))?;
+    /// assert_eq!(c.settings().total_time, 100.0);
+    /// # Ok::<(), steer_needle_steering::ControlError>(())
+    /// ```
     pub fn settings(&self) -> &LyapunovSettings {
         &self.settings
     }

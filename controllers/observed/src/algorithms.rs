@@ -164,7 +164,27 @@ impl HorizonSettings {
 /// The result of one horizon solve.
 ///
 /// # Example
-/// See [`solve`].
+/// A scalar integrator driven toward x = 1 by a horizon of 20 steps:
+/// ```
+/// use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+/// use steer_framework::{DiscretePlant, ModelError, Outcome, Scalar, Signal};
+/// use steer_observed_control::{solve, ControlProblem, HorizonSettings, QuadraticTracking};
+/// struct Integrator;
+/// impl DiscretePlant<1, 1> for Integrator {
+///     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+///     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+///     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+///         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+/// }
+/// let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.1])),
+///     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
+/// let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+/// let s = solve(&problem, &SVector::zeros(), &SVector::zeros(), 0.0, &[], &HorizonSettings::fixed(20))?;
+/// assert_eq!((s.steps, s.outcome), (20, Outcome::IterationLimit)); // a fixed horizon runs to its end
+/// assert_eq!(s.plan.len(), 21); // u_0 … u_N
+/// assert!(s.u[0] > 0.0 && s.control_variance.is_some_and(|v| v >= 0.0));
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Solution<const NU: usize> {
     /// The first control `u₀[s]`.

@@ -110,7 +110,25 @@ impl<const NX: usize, const NU: usize> AnyTimeController<NX, NU> {
     /// Steps the reactive recursion needed.
     ///
     /// # Example
-    /// See [`AnyTimeController`]; `any.converged_after() > 0`.
+    /// ```
+    /// # use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+    /// # use steer_observed_control::{AnyTimeController, ControlProblem, QuadraticTracking};
+    /// # use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+    /// # struct Integrator;
+    /// # impl DiscretePlant<1, 1> for Integrator {
+    /// #     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+    /// #     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+    /// #     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+    /// #         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+    /// # }
+    /// # let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.1])),
+    /// #     |_, _| DVector::from_vec(vec![0.0, 0.0]))?;
+    /// # let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+    /// let any = AnyTimeController::new(&problem, 10_000)?;
+    /// assert!(any.converged_after() > 0 && any.converged_after() < 10_000);
+    /// assert!(AnyTimeController::new(&problem, 1).is_err()); // too few steps to converge
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn converged_after(&self) -> usize {
         self.converged_after
     }
@@ -118,7 +136,27 @@ impl<const NX: usize, const NU: usize> AnyTimeController<NX, NU> {
     /// The reactive gain `∂u₀/∂χ₀` (NU × η).
     ///
     /// # Example
-    /// See [`AnyTimeController`].
+    /// The gain acts on `χ₀ = [x; u_last]`; for the integrator it pushes `x` back toward 0:
+    /// ```
+    /// # use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+    /// # use steer_observed_control::{AnyTimeController, ControlProblem, QuadraticTracking};
+    /// # use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+    /// # struct Integrator;
+    /// # impl DiscretePlant<1, 1> for Integrator {
+    /// #     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+    /// #     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+    /// #     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+    /// #         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+    /// # }
+    /// # let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.1])),
+    /// #     |_, _| DVector::from_vec(vec![0.0, 0.0]))?;
+    /// # let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?;
+    /// let any = AnyTimeController::new(&problem, 10_000)?;
+    /// let g = any.reactive_gain();
+    /// assert_eq!(g.shape(), (1, 2));
+    /// assert!(g[(0, 0)] < 0.0);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn reactive_gain(&self) -> &DMatrix<f64> {
         &self.reactive
     }

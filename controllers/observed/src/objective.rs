@@ -242,7 +242,21 @@ impl<M, const NY: usize> OutputTracking<M, NY> {
     /// The wrapped measurement model.
     ///
     /// # Example
-    /// See [`OutputTracking`].
+    /// ```
+    /// use nalgebra::{SMatrix, SVector};
+    /// use steer_framework::{Measurement, ModelError, Scalar, Signal};
+    /// use steer_observed_control::OutputTracking;
+    /// struct Square; // y = x²
+    /// impl Measurement<1, 1, 0, 1> for Square {
+    ///     fn outputs(&self) -> [Signal; 1] { [Signal::new("y", "")] }
+    ///     fn observe<D: Scalar>(&self, x: &SVector<D, 1>, _: &SVector<D, 1>, _: &SVector<D, 0>, _: f64) -> Result<SVector<D, 1>, ModelError> {
+    ///         Ok(SVector::from([x[0] * x[0]]))
+    ///     }
+    /// }
+    /// let obj = OutputTracking::new(Square, SMatrix::<f64, 1, 1>::identity(), |_, _| SVector::from([4.0]))?;
+    /// assert_eq!(obj.measurement().outputs()[0].name, "y");
+    /// # Ok::<(), ModelError>(())
+    /// ```
     pub fn measurement(&self) -> &M {
         &self.measurement
     }

@@ -109,7 +109,27 @@ impl<const NU: usize> ControlBounds<NU> {
 /// One receding-horizon update.
 ///
 /// # Example
-/// See [`ObservedController`].
+/// The first step toward x = 1 wants more than the bound of 0.5 m/s, so it is projected:
+/// ```
+/// use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+/// use steer_observed_control::{ControlBounds, ControlProblem, ObservedController, QuadraticTracking};
+/// use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
+/// struct Integrator;
+/// impl DiscretePlant<1, 1> for Integrator {
+///     fn states(&self) -> [Signal; 1] { [Signal::new("x", "m")] }
+///     fn inputs(&self) -> [Signal; 1] { [Signal::new("v", "m/s")] }
+///     fn transition<D: Scalar>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>, _: &SVector<D, 0>, _: f64, dt: f64)
+///         -> Result<SVector<D, 1>, ModelError> { Ok(x + u * D::from(dt)) }
+/// }
+/// let cost = QuadraticTracking::new(DMatrix::identity(2, 2), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.01])),
+///     |_, _| DVector::from_vec(vec![1.0, 0.0]))?;
+/// let problem = ControlProblem::new(Integrator, SVector::zeros(), 0.1, cost, SMatrix::<f64, 1, 1>::from([[0.01]]))?
+///     .with_bounds(ControlBounds::symmetric(SVector::from([0.5])))?;
+/// let up = ObservedController::new(problem, SVector::zeros()).update(&SVector::zeros(), 0.0)?;
+/// assert!(up.limited && up.unconstrained[0] > 0.5 && up.u[0] == 0.5);
+/// assert_eq!(up.solution.u, up.unconstrained);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ControlUpdate<const NU: usize> {
     /// The control to apply (projected).
@@ -216,8 +236,7 @@ where
     /// [`ObservedControlError::Settings`] for a pair that cannot run (Algorithm 3 with the UKF)
     /// or an invalid sigma-point spread.
     ///
-    /// # Example
-    /// See [`ControlProblem::with_solver`].
+    /// Deprecated: [`ControlProblem::with_solver`] sets the same pair, and its example shows it.
     #[deprecated(note = "set the solver on the problem: `ControlProblem::with_solver`")]
     pub fn with_algorithm(
         mut self,

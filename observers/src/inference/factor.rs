@@ -112,7 +112,19 @@ where
 /// innovation covariance `S = H P Hᵀ + R`.
 ///
 /// # Example
-/// See [`Factor`].
+/// Position measured 1.0 with variance 1 on a prior `N(0, I)`: `S = 2`, `K = [½, 0]ᵀ`:
+/// ```
+/// use nalgebra::{Matrix1, Matrix1x2, Matrix2, Vector1, Vector2};
+/// use steer_observers::inference::{correct, Factor};
+/// let factor = Factor::new(Vector1::new(1.0), Matrix1x2::new(1.0, 0.0), Matrix1::new(1.0))?;
+/// let (mut mean, mut cov) = (Vector2::zeros(), Matrix2::identity());
+/// let c = correct(&mut mean, &mut cov, &factor, None)?;
+/// assert!(c.accepted && (c.gain[0] - 0.5).abs() < 1e-15 && c.gain[1].abs() < 1e-15);
+/// assert!((c.innovation.l()[(0, 0)] - 2f64.sqrt()).abs() < 1e-15);
+/// let expected = -0.5 * (0.5 + 2f64.ln() + (2.0 * std::f64::consts::PI).ln());
+/// assert!((c.log_likelihood - expected).abs() < 1e-14);
+/// # Ok::<(), steer_observers::inference::InferenceError>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct Correction<D: Dim, M: Dim>
 where

@@ -63,7 +63,18 @@ where
 /// One smoothed grid point.
 ///
 /// # Example
-/// See [`rts_step`].
+/// A random walk `x⁺ = x + w`, `Q = 1`, from `x(0|0) ~ N(0, 1)`: the gain is `P(0|0) / P(1|0) = ½`:
+/// ```
+/// use nalgebra::{Matrix1, Vector1};
+/// use steer_observers::inference::{rts_step, GainInverse, Moments};
+/// let (m0, p0, m1, p1, ms, ps) = (Vector1::new(0.0), Matrix1::new(1.0), Vector1::new(0.0),
+///     Matrix1::new(2.0), Vector1::new(1.0), Matrix1::new(1.0));
+/// let s = rts_step(Moments { mean: &m0, cov: &p0 }, Moments { mean: &m1, cov: &p1 }, &p0,
+///     Moments { mean: &ms, cov: &ps })?;
+/// assert!((s.gain[(0, 0)] - 0.5).abs() < 1e-15);
+/// assert!(matches!(s.inverse, GainInverse::Cholesky));
+/// # Ok::<(), steer_observers::inference::InferenceError>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct RtsStep<D: Dim>
 where

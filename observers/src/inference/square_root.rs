@@ -16,7 +16,19 @@ use super::{Factor, InferenceError};
 /// The innovation statistics of a square-root correction.
 ///
 /// # Example
-/// See [`correct_square_root`].
+/// The same reading accepted, then refused by a gate below its NIS of ½:
+/// ```
+/// use nalgebra::{Matrix1, Matrix1x2, Matrix2, Vector1, Vector2};
+/// use steer_observers::inference::{correct_square_root, Factor};
+/// let factor = Factor::new(Vector1::new(1.0), Matrix1x2::new(1.0, 0.0), Matrix1::new(1.0))?;
+/// let (mut mean, mut s) = (Vector2::zeros(), Matrix2::identity());
+/// let gated = correct_square_root(&mut mean, &mut s, &factor, Some(0.1))?;
+/// assert!(!gated.accepted && mean == Vector2::zeros() && s == Matrix2::identity());
+/// let c = correct_square_root(&mut mean, &mut s, &factor, None)?;
+/// let expected = -0.5 * (0.5 + 2f64.ln() + (2.0 * std::f64::consts::PI).ln());
+/// assert!(c.accepted && (c.log_likelihood - expected).abs() < 1e-14);
+/// # Ok::<(), steer_observers::inference::InferenceError>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SquareRootCorrection {
     /// Normalized innovation squared `rᵀ S⁻¹ r`.

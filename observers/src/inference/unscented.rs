@@ -132,7 +132,18 @@ where
 /// cross-covariance `Cov(x, y)`.
 ///
 /// # Example
-/// See [`SigmaPoints`].
+/// The transform of `y = 2x` is exact: `Cov(y) = 4P` and `Cov(x, y) = 2P`:
+/// ```
+/// use nalgebra::{Matrix2, Vector2};
+/// use steer_observers::inference::{SigmaPoints, SigmaRule};
+/// let p = Matrix2::new(2.0, 0.5, 0.5, 1.0);
+/// let sp = SigmaPoints::new(&Vector2::new(1.0, -1.0), &p, SigmaRule::default())?;
+/// let images: Vec<Vector2<f64>> = sp.points.iter().map(|x| x * 2.0).collect();
+/// let t = sp.transform(&images)?;
+/// assert!((t.mean - Vector2::new(2.0, -2.0)).amax() < 1e-12);
+/// assert!((t.cov - p * 4.0).amax() < 1e-12 && (t.cross - p * 2.0).amax() < 1e-12);
+/// # Ok::<(), steer_observers::inference::InferenceError>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct UnscentedTransform<D: Dim, E: Dim>
 where
@@ -171,7 +182,18 @@ where
     /// Invalid rule for this size.
     ///
     /// # Example
-    /// See [`SigmaPoints`].
+    /// The cubature rule puts `2n` points at `m ± √n L eⱼ`:
+    /// ```
+    /// use nalgebra::{Matrix2, Vector2};
+    /// use steer_observers::inference::{SigmaPoints, SigmaRule};
+    /// let root = Matrix2::new(2.0, 0.0, 0.0, 1.0); // P = diag(4, 1)
+    /// let sp = SigmaPoints::from_square_root(&Vector2::new(1.0, 0.0), &root, SigmaRule::Cubature)?;
+    /// assert_eq!(sp.points.len(), 4);
+    /// assert!((sp.points[0][0] - (1.0 + 2.0 * 2f64.sqrt())).abs() < 1e-15);
+    /// assert!((sp.points[3][1] + 2f64.sqrt()).abs() < 1e-15);
+    /// assert!(sp.mean_weights.iter().all(|w| (w - 0.25).abs() < 1e-15));
+    /// # Ok::<(), steer_observers::inference::InferenceError>(())
+    /// ```
     pub fn from_square_root(
         mean: &OVector<f64, D>,
         root: &OMatrix<f64, D, D>,

@@ -254,7 +254,17 @@ pub fn tip_jacobian(
 /// As [`tip_jacobian`].
 ///
 /// # Example
-/// See [`ControlJacobian`].
+/// The columns `(L, B)` of the full tip Jacobian, without the force columns:
+/// ```
+/// use nalgebra::Vector3;
+/// use steer_plants::catheter::{control_jacobian, solve, tip_jacobian, CatheterInput, CatheterParams, SolveSettings};
+/// let (p, input) = (CatheterParams::unit_rod(), CatheterInput::new(1.0, Vector3::x()));
+/// let s = solve(&p, &input, None, &SolveSettings::default())?;
+/// let (j, full) = (control_jacobian(&p, &input, &s)?, tip_jacobian(&p, &input, &s)?);
+/// assert!((j.position.column(0) - full.position_wrt_length()).norm() < 1e-12);
+/// assert!((j.position.fixed_columns::<3>(1) - full.position_wrt_field()).norm() < 1e-12);
+/// # Ok::<(), steer_plants::catheter::CatheterError>(())
+/// ```
 pub fn control_jacobian(
     params: &CatheterParams,
     input: &CatheterInput,

@@ -36,7 +36,18 @@ pub enum Disturbance {
 /// The tip position and its Jacobians at one point (see [`CatheterTip::linearize_at`]).
 ///
 /// # Example
-/// See [`CatheterTip::linearize_at`].
+/// With the tip-offset disturbance, `y = p_tip + d`, so `∂y/∂d = I`:
+/// ```
+/// use nalgebra::{SVector, Vector3};
+/// use steer_plants::catheter::{CatheterParams, CatheterTip, Disturbance};
+/// let tip = CatheterTip::new(CatheterParams::default_catheter(), Disturbance::TipOffset);
+/// let u = SVector::from([0.05, 0.0, 0.01, 0.01]);
+/// let (at0, at1) = (tip.linearize_at(&Vector3::zeros(), &u, 0.0)?, tip.linearize_at(&Vector3::new(1e-3, 0.0, 0.0), &u, 0.0)?);
+/// assert!((at0.wrt_disturbance - nalgebra::Matrix3::identity()).norm() < 1e-12);
+/// assert!((at1.y - at0.y - Vector3::new(1e-3, 0.0, 0.0)).norm() < 1e-12);
+/// assert!(at0.wrt_controls.column(0).norm() > 0.0); // inserting moves the tip
+/// # Ok::<(), steer_framework::ModelError>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TipLinearization {
     /// Tip position (with the offset disturbance), m.

@@ -23,7 +23,21 @@ use super::{CatheterParams, RodState};
 /// The conjugate-point test's outcome.
 ///
 /// # Example
-/// See [`stability`].
+/// The straight unit rod with a field of β = 0.5 along it is stable; β = 1.5 against it is not:
+/// ```
+/// use nalgebra::Vector3;
+/// use steer_plants::catheter::{solve, stability, CatheterInput, CatheterParams, SolveSettings};
+/// let p = CatheterParams::unit_rod();
+/// let check = |b: Vector3<f64>| -> Result<_, steer_plants::catheter::CatheterError> {
+///     let input = CatheterInput::new(1.0, b);
+///     stability(&p, &input, &solve(&p, &input, None, &SolveSettings::default())?)
+/// };
+/// let along = check(Vector3::new(0.0, 0.0, 0.5))?;
+/// assert!(along.stable && along.conjugate_point.is_none() && along.margin > 0.0);
+/// let against = check(Vector3::new(0.0, 0.0, -1.5))?;
+/// assert!(!against.stable && against.conjugate_point.is_some() && against.margin < along.margin);
+/// # Ok::<(), steer_plants::catheter::CatheterError>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Stability {
     /// No conjugate point in `[0, L)`.

@@ -189,7 +189,15 @@ impl Segment {
     /// Length, m.
     ///
     /// # Example
-    /// See [`Segment`].
+    /// A quarter circle of 20 mm radius is `π/2 · 20 mm` long:
+    /// ```
+    /// use steer_needle_steering::planner::{ArcPiece, LinePiece, Segment};
+    /// let arc = Segment::Arc(ArcPiece { center_m: [0.02, 0.0, 0.0], radius_m: 0.02, start_dir: [-1.0, 0.0, 0.0],
+    ///     heading: [0.0, 0.0, 1.0], angle_rad: std::f64::consts::FRAC_PI_2 });
+    /// assert!((arc.length() - 0.01 * std::f64::consts::PI).abs() < 1e-15);
+    /// let line = Segment::Line(LinePiece { start_m: [0.0; 3], direction: [0.0, 0.0, 1.0], length_m: 0.03 });
+    /// assert_eq!(line.length(), 0.03);
+    /// ```
     pub fn length(&self) -> f64 {
         match self {
             Self::Line(l) => l.length_m,
@@ -200,7 +208,14 @@ impl Segment {
     /// Curvature, 1/m.
     ///
     /// # Example
-    /// See [`Segment`].
+    /// ```
+    /// use steer_needle_steering::planner::{ArcPiece, LinePiece, Segment};
+    /// let arc = Segment::Arc(ArcPiece { center_m: [0.02, 0.0, 0.0], radius_m: 0.02, start_dir: [-1.0, 0.0, 0.0],
+    ///     heading: [0.0, 0.0, 1.0], angle_rad: 1.0 });
+    /// assert!((arc.curvature() - 50.0).abs() < 1e-12); // 1 / 20 mm
+    /// let line = Segment::Line(LinePiece { start_m: [0.0; 3], direction: [0.0, 0.0, 1.0], length_m: 0.03 });
+    /// assert_eq!(line.curvature(), 0.0);
+    /// ```
     pub fn curvature(&self) -> f64 {
         match self {
             Self::Line(_) => 0.0,
@@ -211,7 +226,17 @@ impl Segment {
     /// Position and unit heading at arc length `s` from the piece's start (`0 ≤ s ≤ length`).
     ///
     /// # Example
-    /// See [`Segment`].
+    /// Half-way round a quarter circle from the origin (heading z, turning toward +x):
+    /// ```
+    /// use steer_needle_steering::planner::{ArcPiece, Segment};
+    /// let r = 0.02;
+    /// let arc = Segment::Arc(ArcPiece { center_m: [r, 0.0, 0.0], radius_m: r, start_dir: [-1.0, 0.0, 0.0],
+    ///     heading: [0.0, 0.0, 1.0], angle_rad: std::f64::consts::FRAC_PI_2 });
+    /// let (p, h) = arc.at(r * std::f64::consts::FRAC_PI_4);
+    /// let c = std::f64::consts::FRAC_1_SQRT_2;
+    /// assert!((p.x - r * (1.0 - c)).abs() < 1e-15 && (p.z - r * c).abs() < 1e-15);
+    /// assert!((h.x - c).abs() < 1e-15 && (h.z - c).abs() < 1e-15);
+    /// ```
     pub fn at(&self, s: f64) -> (Vector3<f64>, Vector3<f64>) {
         match self {
             Self::Line(l) => l.at(s),

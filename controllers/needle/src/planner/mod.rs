@@ -219,7 +219,17 @@ pub enum PlanError {
 /// A planned path and how it uses the limits.
 ///
 /// # Example
-/// See the [module](self) example.
+/// A free straight target: one line, no turn, no search:
+/// ```
+/// use steer_needle_steering::planner::{plan, PlanRequest, PlannerSettings, Segment};
+/// let request = PlanRequest { entry_m: [0.0; 3], direction: [0.0, 0.0, 1.0], target_m: [0.0, 0.0, 0.1],
+///     obstacles: vec![], clearance_m: 0.002 };
+/// let p = plan(&request, &PlannerSettings::default())?;
+/// assert!(matches!(p.segments.as_slice(), [Segment::Line(_)]));
+/// assert!((p.length_m - 0.1).abs() < 1e-12 && p.total_turn_rad.abs() < 1e-12 && p.end_error_m < 1e-12);
+/// assert_eq!((p.iterations, p.min_clearance_m, p.max_curvature_per_m), (0, None, 0.0));
+/// # Ok::<(), steer_needle_steering::planner::PlanError>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Plan {
     /// What was asked.

@@ -200,7 +200,19 @@ fn check_request(
 /// limit or obstacle prevents the target.
 ///
 /// # Example
-/// See the [`planner`](super) module.
+/// A target 10 mm to the side at 80 mm depth is reached by an arc then a line; one behind the
+/// entry is refused:
+/// ```
+/// use steer_needle_steering::planner::{plan, PlanRequest, PlannerSettings, Segment};
+/// let mut request = PlanRequest { entry_m: [0.0; 3], direction: [0.0, 0.0, 1.0], target_m: [0.01, 0.0, 0.08],
+///     obstacles: vec![], clearance_m: 0.002 };
+/// let p = plan(&request, &PlannerSettings::default())?;
+/// assert!(matches!(p.segments[0], Segment::Arc(_)) && p.end_error_m < 1e-4);
+/// assert!(p.max_curvature_per_m <= p.allowed_curvature_per_m + 1e-9);
+/// request.target_m = [0.0, 0.0, -0.05];
+/// assert!(plan(&request, &PlannerSettings::default()).is_err());
+/// # Ok::<(), steer_needle_steering::planner::PlanError>(())
+/// ```
 pub fn plan(request: &PlanRequest, settings: &PlannerSettings) -> Result<Plan, PlanError> {
     let started = Instant::now();
     let direction = check_request(request, settings)?;
