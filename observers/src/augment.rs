@@ -5,10 +5,11 @@
 
 use std::sync::Arc;
 
-use nalgebra::{DMatrix, DVector, SVector};
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 
-use crate::sensor::correct_dynamic;
+use crate::inference::{Factor, InferenceError};
+use crate::sensor::{apply, correct_dynamic};
 use crate::{
     BeliefMut, CorrectionError, ObservationLinearization, ObservationModel, Reading,
     SensorCorrection, SensorLinearization,
@@ -117,6 +118,57 @@ pub(crate) struct AugmentedSensor<
     pub inner: Arc<dyn ObservationModel<NX, NU, NP>>,
 }
 
+impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize>
+    AugmentedSensor<NX, NU, NP, NA>
+{
+    /// The extended correction with `H_a = [∂h/∂x, ∂h/∂p]` at its compile-time size: in
+    /// column-major order `H_a`'s entries are those of `∂h/∂x` followed by those of `∂h/∂p`,
+    /// so the inner sensor writes both straight into it.
+    fn correct_fixed<const NY: usize>(
+        &self,
+        belief: BeliefMut<'_, NA>,
+        reading: &Reading<'_, NU, 0>,
+        how: SensorLinearization<'_, NA>,
+    ) -> Result<SensorCorrection, CorrectionError> {
+        if reading.y.len() != NY || reading.noise.shape() != (NY, NY) {
+            return Err(InferenceError::SizeMismatch {
+                what: "reading",
+                expected: format!("{NY} values and a {NY}×{NY} R"),
+                got: format!(
+                    "{} values, R {}×{}",
+                    reading.y.len(),
+                    reading.noise.nrows(),
+                    reading.noise.ncols()
+                ),
+            }
+            .into());
+        }
+        let (at, shift) = belief.expansion(how);
+        let (x, p) = split::<f64, NX, NP, NA>(&at);
+        let mut predicted = SVector::<f64, NY>::zeros();
+        let mut jacobian = SMatrix::<f64, NY, NA>::zeros();
+        let (hx, hp) = jacobian.as_mut_slice().split_at_mut(NY * NX);
+        self.inner.linearize_into(
+            &x,
+            reading.u,
+            &p,
+            reading.t,
+            predicted.as_mut_slice(),
+            hx,
+            hp,
+        )?;
+        if let Some(shift) = shift {
+            predicted += jacobian * shift;
+        }
+        let factor = Factor {
+            residual: SVector::<f64, NY>::from_column_slice(reading.y) - predicted,
+            jacobian,
+            noise: SMatrix::<f64, NY, NY>::from_column_slice(reading.noise.as_slice()),
+        };
+        apply(belief, &factor, reading.gate)
+    }
+}
+
 impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize> ObservationModel<NA, NU, 0>
     for AugmentedSensor<NX, NU, NP, NA>
 {
@@ -161,7 +213,9 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize> Observa
 
     /// Without parameters (`NP = 0`) the augmented state is the plant's: the inner sensor's own
     /// correction runs on copies of the belief (its sizes known at compile time, no
-    /// allocation); with parameters `H = [∂h/∂x, ∂h/∂p]` goes the run-time-sized way.
+    /// allocation). With parameters, `H = [∂h/∂x, ∂h/∂p]` is assembled at a fixed size for
+    /// sensors of up to nine outputs (the needle's full state) (no allocation either); larger sensors and
+    /// the unscented correction go the run-time-sized way.
     fn correct(
         &self,
         belief: BeliefMut<'_, NA>,
@@ -169,7 +223,21 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize> Observa
         how: SensorLinearization<'_, NA>,
     ) -> Result<SensorCorrection, CorrectionError> {
         if NP != 0 {
-            return correct_dynamic(self, belief, reading, how);
+            if matches!(how, SensorLinearization::Unscented(_)) {
+                return correct_dynamic(self, belief, reading, how);
+            }
+            return match self.inner.dimension() {
+                1 => self.correct_fixed::<1>(belief, reading, how),
+                2 => self.correct_fixed::<2>(belief, reading, how),
+                3 => self.correct_fixed::<3>(belief, reading, how),
+                4 => self.correct_fixed::<4>(belief, reading, how),
+                5 => self.correct_fixed::<5>(belief, reading, how),
+                6 => self.correct_fixed::<6>(belief, reading, how),
+                7 => self.correct_fixed::<7>(belief, reading, how),
+                8 => self.correct_fixed::<8>(belief, reading, how),
+                9 => self.correct_fixed::<9>(belief, reading, how),
+                _ => correct_dynamic(self, belief, reading, how),
+            };
         }
         let x_of = |v: &SVector<f64, NA>| v.fixed_rows::<NX>(0).into_owned();
         let p = SVector::<f64, NP>::zeros();
@@ -200,5 +268,111 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize> Observa
         mean.fixed_rows_mut::<NX>(0).copy_from(&m);
         matrix.fixed_view_mut::<NX, NX>(0, 0).copy_from(&c);
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The fixed-size augmented correction against the run-time-sized one it replaced: the same
+    //! extended update, so the two agree to round-off (an equivalence of two implementations).
+
+    use super::*;
+    use crate::{BeliefMut, SensorModel};
+    use nalgebra::SMatrix;
+    use steer_framework::{Measurement, Scalar};
+
+    /// `y = (x₀ + p x₁, p x₀ x₁)`: depends on the state and the parameter.
+    struct Mixed;
+    impl Measurement<2, 1, 1, 2> for Mixed {
+        fn outputs(&self) -> [Signal; 2] {
+            [Signal::new("a", "m"), Signal::new("b", "m")]
+        }
+        fn observe<D: Scalar>(
+            &self,
+            x: &SVector<D, 2>,
+            _u: &SVector<D, 1>,
+            p: &SVector<D, 1>,
+            _t: f64,
+        ) -> Result<SVector<D, 2>, ModelError> {
+            Ok(SVector::from([x[0] + p[0] * x[1], p[0] * x[0] * x[1]]))
+        }
+    }
+
+    fn both(
+        how: impl Fn(&SVector<f64, 3>) -> Option<SVector<f64, 3>>,
+    ) -> [(SVector<f64, 3>, SMatrix<f64, 3, 3>, f64); 2] {
+        let sensor = AugmentedSensor::<2, 1, 1, 3> {
+            inner: Arc::new(SensorModel::<_, 2>::new("mixed", Mixed)),
+        };
+        let noise = DMatrix::from_row_slice(2, 2, &[0.04, 0.01, 0.01, 0.09]);
+        let reading = Reading {
+            y: &[1.3, 0.4],
+            noise: &noise,
+            u: &SVector::zeros(),
+            p: &SVector::zeros(),
+            t: 0.0,
+            gate: None,
+        };
+        let mean0 = SVector::from([0.9, 0.7, 0.5]);
+        let cov0 = SMatrix::<f64, 3, 3>::from_row_slice(&[
+            0.5, 0.1, 0.05, 0.1, 0.4, -0.02, 0.05, -0.02, 0.3,
+        ]);
+        let nominal = how(&mean0);
+        let run = |fixed: bool| {
+            let (mut mean, mut cov) = (mean0, cov0);
+            let belief = BeliefMut::Covariance {
+                mean: &mut mean,
+                cov: &mut cov,
+            };
+            let lin = match &nominal {
+                Some(n) => SensorLinearization::About(n),
+                None => SensorLinearization::AtMean,
+            };
+            let c = if fixed {
+                sensor.correct(belief, &reading, lin)
+            } else {
+                correct_dynamic(&sensor, belief, &reading, lin)
+            };
+            let nis = c.map(|c| c.nis).unwrap_or(f64::NAN);
+            (mean, cov, nis)
+        };
+        [run(true), run(false)]
+    }
+
+    #[test]
+    fn the_fixed_augmented_correction_equals_the_run_time_sized_one() {
+        for how in [
+            (|_: &SVector<f64, 3>| None) as fn(&SVector<f64, 3>) -> Option<SVector<f64, 3>>,
+            |m| Some(m + SVector::from([0.05, -0.03, 0.02])),
+        ] {
+            let [fixed, dynamic] = both(how);
+            assert!(fixed.2.is_finite() && fixed.2 > 0.0);
+            assert!((fixed.0 - dynamic.0).amax() < 1e-14, "{fixed:?} vs {dynamic:?}");
+            assert!((fixed.1 - dynamic.1).amax() < 1e-14);
+            assert!((fixed.2 - dynamic.2).abs() < 1e-12 * dynamic.2);
+        }
+    }
+
+    #[test]
+    fn a_reading_of_the_wrong_size_is_refused_by_the_fixed_path() {
+        let sensor = AugmentedSensor::<2, 1, 1, 3> {
+            inner: Arc::new(SensorModel::<_, 2>::new("mixed", Mixed)),
+        };
+        let noise = DMatrix::identity(2, 2);
+        let reading = Reading {
+            y: &[1.0, 2.0, 3.0],
+            noise: &noise,
+            u: &SVector::zeros(),
+            p: &SVector::zeros(),
+            t: 0.0,
+            gate: None,
+        };
+        let (mut mean, mut cov) = (SVector::<f64, 3>::zeros(), SMatrix::<f64, 3, 3>::identity());
+        let belief = BeliefMut::Covariance {
+            mean: &mut mean,
+            cov: &mut cov,
+        };
+        let e = sensor.correct(belief, &reading, SensorLinearization::AtMean);
+        assert!(e.is_err_and(|e| e.to_string().contains("3 values")));
     }
 }

@@ -83,7 +83,7 @@ impl<'a, const NX: usize> BeliefMut<'a, NX> {
 
     /// The point a sensor is linearized at, and for an expansion about a nominal state the
     /// shift `x̂ − x̄` its prediction adds `H (x̂ − x̄)` for.
-    fn expansion(
+    pub(crate) fn expansion(
         &self,
         how: SensorLinearization<'_, NX>,
     ) -> (SVector<f64, NX>, Option<SVector<f64, NX>>) {
@@ -247,6 +247,46 @@ pub trait ObservationModel<const NX: usize, const NU: usize, const NP: usize>: S
         t: f64,
     ) -> Result<ObservationLinearization, ModelError>;
 
+    /// [`ObservationModel::linearize`] into the caller's buffers: the prediction into `y`
+    /// (NY), `∂h/∂x` into `h` (NY × NX) and `∂h/∂p` into `hp` (NY × NP), both column-major. A
+    /// fixed-size caller (EM's augmented sensors) allocates nothing; [`SensorModel`] writes
+    /// straight from its compile-time-sized Jacobians, the default copies `linearize`'s.
+    ///
+    /// # Errors
+    /// The model's error; [`ModelError::Dimension`] when a buffer does not have its size.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::SVector;
+    /// use steer_observers::{ObservationModel, SensorModel};
+    /// use steer_plants::PositionCameraXY;
+    /// let cam = SensorModel::<_, 2>::new("camera", PositionCameraXY);
+    /// let x = SVector::<f64, 9>::from_fn(|i, _| i as f64);
+    /// let (mut y, mut h, mut hp) = ([0.0; 2], [0.0; 18], [0.0; 2]);
+    /// ObservationModel::<9, 4, 1>::linearize_into(&cam, &x, &SVector::zeros(), &SVector::zeros(), 0.0,
+    ///     &mut y, &mut h, &mut hp)?;
+    /// assert_eq!((y, h[0], h[3], hp), ([0.0, 1.0], 1.0, 1.0, [0.0; 2])); // H = [I₂ 0]
+    /// assert!(ObservationModel::<9, 4, 1>::linearize_into(&cam, &x, &SVector::zeros(), &SVector::zeros(), 0.0,
+    ///     &mut [0.0; 3], &mut h, &mut hp).is_err());
+    /// # Ok::<(), steer_framework::ModelError>(())
+    /// ```
+    #[expect(clippy::too_many_arguments, reason = "the point, and a buffer per output")]
+    fn linearize_into(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        p: &SVector<f64, NP>,
+        t: f64,
+        y: &mut [f64],
+        h: &mut [f64],
+        hp: &mut [f64],
+    ) -> Result<(), ModelError> {
+        let lin = self.linearize(x, u, p, t)?;
+        copy_sized("predicted measurement", lin.y.as_slice(), y)?;
+        copy_sized("measurement Jacobian", lin.h.as_slice(), h)?;
+        copy_sized("parameter Jacobian", lin.hp.as_slice(), hp)
+    }
+
     /// Corrects `belief` with one reading: builds the factor by `how` and applies the inference
     /// core's update ([`crate::inference::correct`] or [`crate::inference::correct_square_root`]).
     /// [`SensorModel`] does it with its sizes known at compile time (no allocation but the
@@ -277,6 +317,19 @@ pub trait ObservationModel<const NX: usize, const NU: usize, const NP: usize>: S
     ) -> Result<SensorCorrection, CorrectionError> {
         correct_dynamic(self, belief, reading, how)
     }
+}
+
+/// Copies `from` into `to`, which must have its length.
+fn copy_sized(what: &'static str, from: &[f64], to: &mut [f64]) -> Result<(), ModelError> {
+    if from.len() != to.len() {
+        return Err(ModelError::Dimension {
+            what,
+            expected: to.len(),
+            got: from.len(),
+        });
+    }
+    to.copy_from_slice(from);
+    Ok(())
 }
 
 /// [`ObservationModel::correct`] through run-time-sized matrices: the default for models that
@@ -345,7 +398,7 @@ fn sigma_points<const NX: usize>(
 }
 
 /// Applies a factor to a belief by the core's update for its form.
-fn apply<const NX: usize, M: Dim>(
+pub(crate) fn apply<const NX: usize, M: Dim>(
     belief: BeliefMut<'_, NX>,
     factor: &Factor<Const<NX>, M>,
     gate: Option<f64>,
@@ -427,6 +480,21 @@ where
             h: DMatrix::from_column_slice(NY, NX, lin.h.as_slice()),
             hp: DMatrix::from_column_slice(NY, NP, lin.hp.as_slice()),
         })
+    }
+    fn linearize_into(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        p: &SVector<f64, NP>,
+        t: f64,
+        y: &mut [f64],
+        h: &mut [f64],
+        hp: &mut [f64],
+    ) -> Result<(), ModelError> {
+        let lin = linearize_measurement(&self.model, x, u, p, t)?;
+        copy_sized("predicted measurement", lin.y.as_slice(), y)?;
+        copy_sized("measurement Jacobian", lin.h.as_slice(), h)?;
+        copy_sized("parameter Jacobian", lin.hp.as_slice(), hp)
     }
     fn correct(
         &self,
