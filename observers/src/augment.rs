@@ -8,8 +8,8 @@ use std::sync::Arc;
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 
-use crate::inference::{Factor, InferenceError};
-use crate::sensor::{apply, correct_dynamic};
+use crate::inference::Factor;
+use crate::sensor::{apply, correct_dynamic, fixed_reading};
 use crate::{
     BeliefMut, CorrectionError, ObservationLinearization, ObservationModel, Reading,
     SensorCorrection, SensorLinearization,
@@ -130,19 +130,7 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize>
         reading: &Reading<'_, NU, 0>,
         how: SensorLinearization<'_, NA>,
     ) -> Result<SensorCorrection, CorrectionError> {
-        if reading.y.len() != NY || reading.noise.shape() != (NY, NY) {
-            return Err(InferenceError::SizeMismatch {
-                what: "reading",
-                expected: format!("{NY} values and a {NY}×{NY} R"),
-                got: format!(
-                    "{} values, R {}×{}",
-                    reading.y.len(),
-                    reading.noise.nrows(),
-                    reading.noise.ncols()
-                ),
-            }
-            .into());
-        }
+        let (y, noise) = fixed_reading::<NY, NU, 0>(reading)?;
         let (at, shift) = belief.expansion(how);
         let (x, p) = split::<f64, NX, NP, NA>(&at);
         let mut predicted = SVector::<f64, NY>::zeros();
@@ -161,9 +149,9 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize>
             predicted += jacobian * shift;
         }
         let factor = Factor {
-            residual: SVector::<f64, NY>::from_column_slice(reading.y) - predicted,
+            residual: y - predicted,
             jacobian,
-            noise: SMatrix::<f64, NY, NY>::from_column_slice(reading.noise.as_slice()),
+            noise,
         };
         apply(belief, &factor, reading.gate)
     }
@@ -347,7 +335,10 @@ mod tests {
         ] {
             let [fixed, dynamic] = both(how);
             assert!(fixed.2.is_finite() && fixed.2 > 0.0);
-            assert!((fixed.0 - dynamic.0).amax() < 1e-14, "{fixed:?} vs {dynamic:?}");
+            assert!(
+                (fixed.0 - dynamic.0).amax() < 1e-14,
+                "{fixed:?} vs {dynamic:?}"
+            );
             assert!((fixed.1 - dynamic.1).amax() < 1e-14);
             assert!((fixed.2 - dynamic.2).abs() < 1e-12 * dynamic.2);
         }

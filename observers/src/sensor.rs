@@ -270,7 +270,6 @@ pub trait ObservationModel<const NX: usize, const NU: usize, const NP: usize>: S
     ///     &mut [0.0; 3], &mut h, &mut hp).is_err());
     /// # Ok::<(), steer_framework::ModelError>(())
     /// ```
-    #[expect(clippy::too_many_arguments, reason = "the point, and a buffer per output")]
     fn linearize_into(
         &self,
         x: &SVector<f64, NX>,
@@ -282,9 +281,10 @@ pub trait ObservationModel<const NX: usize, const NU: usize, const NP: usize>: S
         hp: &mut [f64],
     ) -> Result<(), ModelError> {
         let lin = self.linearize(x, u, p, t)?;
-        copy_sized("predicted measurement", lin.y.as_slice(), y)?;
-        copy_sized("measurement Jacobian", lin.h.as_slice(), h)?;
-        copy_sized("parameter Jacobian", lin.hp.as_slice(), hp)
+        write_linearization(
+            [lin.y.as_slice(), lin.h.as_slice(), lin.hp.as_slice()],
+            [y, h, hp],
+        )
     }
 
     /// Corrects `belief` with one reading: builds the factor by `how` and applies the inference
@@ -319,16 +319,50 @@ pub trait ObservationModel<const NX: usize, const NU: usize, const NP: usize>: S
     }
 }
 
-/// Copies `from` into `to`, which must have its length.
-fn copy_sized(what: &'static str, from: &[f64], to: &mut [f64]) -> Result<(), ModelError> {
-    if from.len() != to.len() {
-        return Err(ModelError::Dimension {
-            what,
-            expected: to.len(),
-            got: from.len(),
-        });
+/// A reading's values and noise at the sensor's compile-time size `NY`.
+///
+/// # Errors
+/// [`InferenceError::SizeMismatch`] when the reading has another size.
+pub(crate) fn fixed_reading<const NY: usize, const NU: usize, const NP: usize>(
+    reading: &Reading<'_, NU, NP>,
+) -> Result<(SVector<f64, NY>, SMatrix<f64, NY, NY>), CorrectionError> {
+    if reading.y.len() != NY || reading.noise.shape() != (NY, NY) {
+        return Err(InferenceError::SizeMismatch {
+            what: "reading",
+            expected: format!("{NY} values and a {NY}×{NY} R"),
+            got: format!(
+                "{} values, R {}×{}",
+                reading.y.len(),
+                reading.noise.nrows(),
+                reading.noise.ncols()
+            ),
+        }
+        .into());
     }
-    to.copy_from_slice(from);
+    Ok((
+        SVector::<f64, NY>::from_column_slice(reading.y),
+        SMatrix::<f64, NY, NY>::from_column_slice(reading.noise.as_slice()),
+    ))
+}
+
+/// Copies a prediction and its two Jacobians (`from`) into the caller's buffers (`to`), each of
+/// which must have its length.
+fn write_linearization(from: [&[f64]; 3], to: [&mut [f64]; 3]) -> Result<(), ModelError> {
+    let what = [
+        "predicted measurement",
+        "measurement Jacobian",
+        "parameter Jacobian",
+    ];
+    for ((what, from), to) in what.into_iter().zip(from).zip(to) {
+        if from.len() != to.len() {
+            return Err(ModelError::Dimension {
+                what,
+                expected: to.len(),
+                got: from.len(),
+            });
+        }
+        to.copy_from_slice(from);
+    }
     Ok(())
 }
 
@@ -492,9 +526,10 @@ where
         hp: &mut [f64],
     ) -> Result<(), ModelError> {
         let lin = linearize_measurement(&self.model, x, u, p, t)?;
-        copy_sized("predicted measurement", lin.y.as_slice(), y)?;
-        copy_sized("measurement Jacobian", lin.h.as_slice(), h)?;
-        copy_sized("parameter Jacobian", lin.hp.as_slice(), hp)
+        write_linearization(
+            [lin.y.as_slice(), lin.h.as_slice(), lin.hp.as_slice()],
+            [y, h, hp],
+        )
     }
     fn correct(
         &self,
@@ -502,21 +537,7 @@ where
         reading: &Reading<'_, NU, NP>,
         how: SensorLinearization<'_, NX>,
     ) -> Result<SensorCorrection, CorrectionError> {
-        if reading.y.len() != NY || reading.noise.shape() != (NY, NY) {
-            return Err(InferenceError::SizeMismatch {
-                what: "reading",
-                expected: format!("{NY} values and a {NY}×{NY} R"),
-                got: format!(
-                    "{} values, R {}×{}",
-                    reading.y.len(),
-                    reading.noise.nrows(),
-                    reading.noise.ncols()
-                ),
-            }
-            .into());
-        }
-        let noise = SMatrix::<f64, NY, NY>::from_column_slice(reading.noise.as_slice());
-        let y = SVector::<f64, NY>::from_column_slice(reading.y);
+        let (y, noise) = fixed_reading::<NY, NU, NP>(reading)?;
         let factor = match how {
             SensorLinearization::Unscented(rule) => {
                 let points = sigma_points(&belief, rule)?;
