@@ -119,11 +119,16 @@ def bench_ukf_step(steps=2000):
     matrices = configure_ukf(steer.UnscentedKalmanFilter(4, 2, DT, hx=H_CV, fx=F_CV, points=points))
     peer = configure_ukf(FilterpyUKF(4, 2, DT, hx=hx, fx=fx, points=FilterpyPoints(4, 0.1, 2.0, -1.0)))
     batch = configure_ukf(steer.UnscentedKalmanFilter(4, 2, DT, hx=H_CV, fx=F_CV, points=points))
+    traced = configure_ukf(steer.UnscentedKalmanFilter(4, 2, DT, hx=hx, fx=fx, points=points, trace=True))
+    traced_batch = configure_ukf(steer.UnscentedKalmanFilter(4, 2, DT, hx=hx, fx=fx, points=points,
+                                                             trace=True))
     return (
         timed(run(callables), 3) / steps,
         timed(run(matrices), 3) / steps,
         timed(lambda: batch.batch_filter(zs), 3) / steps,
         timed(run(peer), 3) / steps,
+        timed(run(traced), 3) / steps,
+        timed(lambda: traced_batch.batch_filter(zs), 3) / steps,
     )
 
 
@@ -138,10 +143,13 @@ def bench_callable_model(steps=2000):
     with_jacobians = steer.Model(lambda x, u, p, t: A @ x, lambda x, u, p, t: H @ x, 2, 1, Q, R, [1.0, 0.0], np.eye(2),
                                  jacobian_f=lambda x, u, p, t: A, jacobian_h=lambda x, u, p, t: H)
     differenced = steer.Model(lambda x, u, p, t: A @ x, lambda x, u, p, t: H @ x, 2, 1, Q, R, [1.0, 0.0], np.eye(2))
+    traced = steer.Model(lambda x, u, p, t: A @ x, lambda x, u, p, t: H @ x, 2, 1, Q, R, [1.0, 0.0], np.eye(2),
+                         trace=True)
     return (
         timed(lambda: with_jacobians.filter(y), 3) / steps,
         timed(lambda: differenced.filter(y), 3) / steps,
         timed(lambda: kf.filter(y), 5) / steps,
+        timed(lambda: traced.filter(y), 5) / steps,
     )
 
 
@@ -246,8 +254,8 @@ def main():
     steps = 1000 if "--quick" in sys.argv else 10_000
     em_ours, em_peer = bench_em(steps)
     kf_ours, kf_peer = bench_kalman_step()
-    ukf_callables, ukf_matrices, ukf_batch, ukf_peer = bench_ukf_step()
-    model_jac, model_fd, model_native = bench_callable_model()
+    ukf_callables, ukf_matrices, ukf_batch, ukf_peer, ukf_traced, ukf_traced_batch = bench_ukf_step()
+    model_jac, model_fd, model_native, model_traced = bench_callable_model()
     cartpole_s, cartpole_u = bench_cartpole()
     traced_s, traced_u, tracing_s = bench_cartpole_traced()
     cartpole_rust_s = bench_cartpole_rust()
@@ -269,12 +277,17 @@ def main():
                     "ratio_callables": ukf_peer / ukf_callables,
                     "ratio_matrices": ukf_peer / ukf_matrices,
                     "ratio_matrices_batch_filter": ukf_peer / ukf_batch,
+                    "steer_traced_s": ukf_traced,
+                    "steer_traced_batch_filter_s": ukf_traced_batch,
+                    "ratio_traced": ukf_peer / ukf_traced,
+                    "ratio_traced_batch_filter": ukf_peer / ukf_traced_batch,
                     "target_ratio": 100,
                 },
                 "ekf_step_of_a_callable_model_2_states": {
                     "with_jacobians_s": model_jac,
                     "central_differences_s": model_fd,
                     "same_model_in_rust_s": model_native,
+                    "traced_s": model_traced,
                 },
                 "observed_control_cartpole_n100_callables": {
                     "steer_s": cartpole_s,

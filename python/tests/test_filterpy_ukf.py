@@ -121,3 +121,59 @@ def test_batch_filter_equals_filterpys_with_missing_rows():
         want_covs.append(peer.P.copy())
     np.testing.assert_allclose(means, want_means, rtol=0, atol=1e-9)
     np.testing.assert_allclose(covs, want_covs, rtol=0, atol=1e-9)
+
+
+def fx_traceable(x, dt):
+    # fx builds its matrix with dtype=float, a conversion tracing refuses: the same step written
+    # on the values
+    return np.array([x[0] + dt * x[1], x[1], x[2] + dt * x[3], x[3]])
+
+
+def test_traced_callables_give_filterpys_result_without_python_per_point():
+    """trace=True: fx and hx recorded once and run in Rust, against filterpy calling them."""
+    rng = np.random.default_rng(5)
+    truth = np.array([1.0, 0.5, 2.0, -0.2])
+    zs = []
+    for _ in range(40):
+        truth = F @ truth
+        zs.append(range_bearing(truth) + rng.normal(size=2) * [0.05, 0.01])
+    R = np.diag([0.05**2, 0.01**2])
+    points = steer.MerweScaledSigmaPoints(4, 0.5, 2.0, 0.0)
+    ours = configure(steer.UnscentedKalmanFilter(4, 2, DT, hx=range_bearing, fx=fx_traceable,
+                                                 points=points, trace=True), R)
+    peer = configure(PeerUKF(dim_x=4, dim_z=2, dt=DT, hx=range_bearing, fx=fx_traceable,
+                             points=PeerPoints(4, 0.5, 2.0, 0.0)), R)
+    ours.x = peer.x = np.array([1.1, 0.4, 2.1, -0.1])
+    run_both(ours, peer, zs[:20])
+    # the batch loop over the rest, against filterpy's own steps
+    means, _ = ours.batch_filter(np.array(zs[20:]))
+    want = []
+    for z in zs[20:]:
+        peer.predict()
+        peer.update(z)
+        want.append(peer.x.copy())
+    np.testing.assert_allclose(means, want, rtol=0, atol=1e-9)
+
+
+def test_what_cannot_be_traced_is_refused_and_runs_untraced():
+    import pytest
+
+    def clipped(x):
+        return np.array([x[0] if x[0] > 0 else 0.0, x[2]])
+
+    points = steer.MerweScaledSigmaPoints(4, 0.1, 2.0, -1.0)
+    with pytest.raises(steer.TraceError, match="trace=False"):
+        steer.UnscentedKalmanFilter(4, 2, DT, hx=clipped, fx=fx_traceable, points=points, trace=True)
+    with pytest.raises(steer.TraceError, match="converts a traced value to a float"):
+        steer.UnscentedKalmanFilter(4, 2, DT, hx=hx, fx=fx, points=points, trace=True)
+    kf = steer.UnscentedKalmanFilter(4, 2, DT, hx=clipped, fx=fx, points=points)
+    kf.predict()
+    kf.update([0.1, 0.2])
+    assert np.all(np.isfinite(kf.x))
+    traced = steer.UnscentedKalmanFilter(4, 2, DT, hx=hx, fx=fx_traceable, points=points, trace=True)
+    traced.predict()
+    with pytest.raises(steer.SteerError, match="no keyword arguments"):
+        traced.update([0.1, 0.2], scale=2.0)
+    with pytest.raises(steer.SteerError, match="expected 5"):
+        steer.UnscentedKalmanFilter(4, 2, DT, hx=hx, points=points,
+                                    fx=steer.trace(hx, "fx", [("x", 4)], 4 - 2))

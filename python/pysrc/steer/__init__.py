@@ -160,7 +160,37 @@ class Model(_native.Model):
     estimates Q, R, m0, P0 and, with ``em_vars=[..., "params"]``, the parameters p, with the
     extended smoother (derivatives in p by central differences). Every call of ``f`` or ``h`` is a
     Python call: see docs/guides/python.md for what it costs.
+
+    With ``trace=True`` steer calls ``f`` and ``h`` once, with symbolic arguments, records their
+    operations (``steer.trace``) and runs them in Rust: filtering, smoothing and EM then run
+    without Python, with exact Jacobians (in x, and in p for ``em_vars=[..., "params"]``) from
+    dual numbers. ``n_inputs`` is the width of ``u`` they are traced for. A function that
+    branches on its values or converts them to floats raises :class:`TraceError` with what to
+    write instead; it still runs untraced (``trace=False``, the default).
+
+    Example::
+
+        import numpy as np, steer
+        m = steer.Model(lambda x, u, p, t: np.array([x[0] + 0.1 * x[1], 0.98 * x[1]]),
+                        lambda x, u, p, t: np.array([np.hypot(x[0], 1.0)]),
+                        2, 1, 1e-3 * np.eye(2), [[0.01]], [0.0, 1.0], np.eye(2), trace=True)
+        means, covs = m.filter([[1.0], [1.01], [1.02]])
     """
+
+    def __new__(cls, f, h, n_states, n_outputs, Q, R, m0, P0, *, params=None, trace=False,
+                n_inputs=0, **kwargs):
+        if trace:
+            n_params = 0 if params is None else int(np.size(params))
+            layout = [("x", n_states), ("u", n_inputs), ("p", n_params), ("t", None)]
+            f = _trace_function(f, "f", layout, n_states)
+            h = _trace_function(h, "h", layout, n_outputs)
+        elif n_inputs:
+            raise SteerError("Model: n_inputs is the input width a traced model (trace=True) is traced for")
+        return super().__new__(cls, f, h, n_states, n_outputs, Q, R, m0, P0, params=params,
+                               **kwargs)
+
+    def __init__(self, *args, **kwargs):
+        pass
 
     def filter(self, X, *, u=None, method="ekf", alpha=1.0, beta=2.0, kappa=0.0):
         """Filtered means ``(T, n)`` and covariances ``(T, n, n)``."""

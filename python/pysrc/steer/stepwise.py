@@ -107,4 +107,23 @@ class UnscentedKalmanFilter(_native.UnscentedKalmanFilter):
     natively, with no Python in the step. Set ``x, P, Q, R`` by assignment (``ukf.P *= 0.2``
     works; mutating an element in place, ``ukf.x[0] = 1``, does not: assign the whole array).
     After an update, ``y``, ``K``, ``S`` and ``log_likelihood`` hold its residual, gain,
-    innovation covariance and log-likelihood."""
+    innovation covariance and log-likelihood.
+
+    With ``trace=True`` the callables are traced once (``steer.trace``: ``fx(x, dt)`` and
+    ``hx(x)``) and run in Rust, so ``predict``, ``update`` and ``batch_filter`` call no Python
+    per sigma point. A function that branches on its values or converts them to floats raises
+    :class:`steer.TraceError` with what to write instead; it still runs untraced
+    (``trace=False``, the default). A traced function takes no ``fx_args``/``hx_args``."""
+
+    def __new__(cls, dim_x, dim_z, dt, hx, fx, points, trace=False):
+        if trace:
+            from .tracing import trace as _trace
+
+            if callable(fx) and not isinstance(fx, _native.Tape):
+                fx = _trace(fx, "fx", [("x", int(dim_x)), ("dt", None)], int(dim_x))
+            if callable(hx) and not isinstance(hx, _native.Tape):
+                hx = _trace(hx, "hx", [("x", int(dim_x))], int(dim_z))
+        return super().__new__(cls, dim_x, dim_z, dt, hx, fx, points)
+
+    def __init__(self, *args, **kwargs):
+        pass

@@ -8,6 +8,7 @@
 use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use num_dual::DualSVec64;
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 use steer_framework::measurement_log::MeasurementLog;
@@ -18,6 +19,7 @@ use steer_observers::{
 };
 
 use crate::estimation::{Fit, MAX_STATES, Method, Moments, moments, observation_log, prior};
+use crate::nonlinear::tape::Tape;
 
 /// The Python side of a model: its functions, parameters and inputs.
 #[derive(Debug)]
@@ -26,6 +28,9 @@ pub(crate) struct Functions {
     pub h: Py<PyAny>,
     pub jacobian_f: Option<Py<PyAny>>,
     pub jacobian_h: Option<Py<PyAny>>,
+    /// `f` and `h` traced (`steer.trace`): evaluated in Rust on the core's own scalars, so
+    /// their derivatives are exact and no Python runs (docs/guides/python.md, "Traced models").
+    pub traced: Option<TracedPair>,
     pub params: Vec<f64>,
     /// `u_k` of each step (empty vectors without inputs).
     pub inputs: Vec<DVector<f64>>,
@@ -100,7 +105,36 @@ pub(crate) fn failure(what: &'static str, t: f64, reason: impl std::fmt::Display
     }
 }
 
+/// A model's `f(x, u, p, t)` and `h(x, u, p, t)` as tapes.
+#[derive(Debug, Clone)]
+pub(crate) struct TracedPair {
+    pub f: Tape,
+    pub h: Tape,
+}
+
 impl Functions {
+    /// The arguments `[x; u; p; t]` of a traced function: `x` as the core gives it, the step's
+    /// input, the core's parameters when it estimates them (`NP > 0`, with their derivative
+    /// parts) or the model's own.
+    fn traced_arguments<D: Scalar, const NP: usize>(
+        &self,
+        x: &[D],
+        p: &SVector<D, NP>,
+        t: f64,
+    ) -> Vec<D> {
+        let u = self.input(t);
+        let mut args = Vec::with_capacity(x.len() + u.len() + self.params.len().max(NP) + 1);
+        args.extend_from_slice(x);
+        args.extend(u.iter().map(|&v| D::from(v)));
+        if NP == 0 {
+            args.extend(self.params.iter().map(|&v| D::from(v)));
+        } else {
+            args.extend(p.iter().copied());
+        }
+        args.push(D::from(t));
+        args
+    }
+
     fn input(&self, t: f64) -> DVector<f64> {
         let k = (t / self.dt).round();
         let k = if k.is_finite() && k >= 0.0 {
@@ -240,6 +274,15 @@ impl<const NX: usize, const NP: usize> DiscretePlant<NX, 0, NP> for Transition<N
         _dt: f64,
     ) -> Result<SVector<D, NX>, ModelError> {
         let fx = &self.functions;
+        if let Some(traced) = &fx.traced {
+            let mut next = SVector::<D, NX>::zeros();
+            traced.f.evaluate_finite(
+                &fx.traced_arguments(x.as_slice(), p, t),
+                t,
+                next.as_mut_slice(),
+            )?;
+            return Ok(next);
+        }
         let real: Vec<f64> = x.iter().map(|v| v.re()).collect();
         let params = fx.parameters(p);
         let at = (real.as_slice(), params.as_ref());
@@ -282,6 +325,15 @@ impl<const NX: usize, const NP: usize> ObservationModel<NX, 0, NP> for Observati
         t: f64,
     ) -> Result<DVector<f64>, ModelError> {
         let fx = &self.functions;
+        if let Some(traced) = &fx.traced {
+            let mut y = DVector::zeros(fx.ny);
+            traced.h.evaluate_finite(
+                &fx.traced_arguments(x.as_slice(), p, t),
+                t,
+                y.as_mut_slice(),
+            )?;
+            return Ok(y);
+        }
         let params = fx.parameters(p);
         Ok(fx
             .call("h", &fx.h, (x.as_slice(), params.as_ref()), t, (fx.ny, 1))?
@@ -296,6 +348,9 @@ impl<const NX: usize, const NP: usize> ObservationModel<NX, 0, NP> for Observati
         t: f64,
     ) -> Result<ObservationLinearization, ModelError> {
         let fx = &self.functions;
+        if let Some(traced) = &fx.traced {
+            return traced_linearization(&traced.h, fx, x, p, t);
+        }
         let y = self.observe(x, u, p, t)?;
         let params = fx.parameters(p);
         let at = (x.as_slice(), params.as_ref());
@@ -307,6 +362,48 @@ impl<const NX: usize, const NP: usize> ObservationModel<NX, 0, NP> for Observati
         };
         Ok(ObservationLinearization { y, h, hp })
     }
+}
+
+/// A traced `h` and its exact Jacobians in `x` and `p` by forward-mode dual numbers (one pass
+/// seeded in the states, one in the parameters when the core estimates them).
+fn traced_linearization<const NX: usize, const NP: usize>(
+    h: &Tape,
+    fx: &Functions,
+    x: &SVector<f64, NX>,
+    p: &SVector<f64, NP>,
+    t: f64,
+) -> Result<ObservationLinearization, ModelError> {
+    let seeded = SVector::<DualSVec64<NX>, NX>::from_fn(|i, _| {
+        DualSVec64::<NX>::from_re(x[i]).derivative(i)
+    });
+    let fixed = p.map(DualSVec64::<NX>::from_re);
+    let mut out = vec![DualSVec64::<NX>::from_re(0.0); fx.ny];
+    h.evaluate_finite(
+        &fx.traced_arguments(seeded.as_slice(), &fixed, t),
+        t,
+        &mut out,
+    )?;
+    let y = DVector::from_iterator(fx.ny, out.iter().map(|v| v.re));
+    let h_x = DMatrix::from_fn(fx.ny, NX, |i, j| {
+        out[i].eps.0.as_ref().map_or(0.0, |e| e[j])
+    });
+    let mut h_p = DMatrix::zeros(fx.ny, NP);
+    if NP > 0 {
+        let plain = x.map(DualSVec64::<NP>::from_re);
+        let seeded = SVector::<DualSVec64<NP>, NP>::from_fn(|i, _| {
+            DualSVec64::<NP>::from_re(p[i]).derivative(i)
+        });
+        let mut out = vec![DualSVec64::<NP>::from_re(0.0); fx.ny];
+        h.evaluate_finite(
+            &fx.traced_arguments(plain.as_slice(), &seeded, t),
+            t,
+            &mut out,
+        )?;
+        h_p = DMatrix::from_fn(fx.ny, NP, |i, j| {
+            out[i].eps.0.as_ref().map_or(0.0, |e| e[j])
+        });
+    }
+    Ok(ObservationLinearization { y, h: h_x, hp: h_p })
 }
 
 /// A problem for a callable model: noises, prior and the observations.

@@ -14,8 +14,9 @@ use crate::conversions::arrays::{
 use crate::errors::{invalid, steer_error};
 use crate::estimation::Method;
 use crate::linear::gaussian::{default_em_vars, em_variables};
-use crate::nonlinear::callables::{CallableProblem, Functions, callable_engine};
+use crate::nonlinear::callables::{CallableProblem, Functions, TracedPair, callable_engine};
 use crate::nonlinear::parameters::parameter_engine;
+use crate::nonlinear::tape::Tape;
 
 /// A discrete-time model `x[k+1] = f(x[k], u[k], p, t[k]) + w`, `y[k] = h(x[k], u[k], p, t[k]) + v`.
 #[pyclass(module = "steer._native", subclass, name = "Model")]
@@ -25,6 +26,8 @@ pub(crate) struct Model {
     h: Py<PyAny>,
     jacobian_f: Option<Py<PyAny>>,
     jacobian_h: Option<Py<PyAny>>,
+    /// `f` and `h` as tapes, with the input width they were traced for.
+    traced: Option<(TracedPair, usize)>,
     params: Vec<f64>,
     dt: f64,
     nx: usize,
@@ -71,11 +74,21 @@ impl Model {
             }
             None => Vec::new(),
         };
+        if let Some((_, nu)) = &self.traced {
+            let given = inputs.first().map_or(0, |u: &DVector<f64>| u.len());
+            if given != *nu {
+                return Err(invalid(
+                    "u",
+                    format!("f and h were traced for {nu} inputs, got {given} per step"),
+                ));
+            }
+        }
         let functions = Functions {
             f: self.f.clone_ref(py),
             h: self.h.clone_ref(py),
             jacobian_f: self.jacobian_f.as_ref().map(|j| j.clone_ref(py)),
             jacobian_h: self.jacobian_h.as_ref().map(|j| j.clone_ref(py)),
+            traced: self.traced.as_ref().map(|(pair, _)| pair.clone()),
             params: self.params.clone(),
             inputs,
             dt: self.dt,
@@ -127,14 +140,21 @@ impl Model {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(invalid("dt", format!("{dt} must be finite and > 0")));
         }
-        for (name, g) in [
-            ("f", Some(f)),
-            ("h", Some(h)),
-            ("jacobian_f", jacobian_f),
-            ("jacobian_h", jacobian_h),
+        let tapes = (
+            f.cast::<Tape>().ok().map(|t| t.get().clone()),
+            h.cast::<Tape>().ok().map(|t| t.get().clone()),
+        );
+        for (name, g, traced) in [
+            ("f", Some(f), tapes.0.is_some()),
+            ("h", Some(h), tapes.1.is_some()),
+            ("jacobian_f", jacobian_f, false),
+            ("jacobian_h", jacobian_h, false),
         ] {
-            if g.is_some_and(|g| !g.is_none() && !g.is_callable()) {
-                return Err(invalid(name, "must be callable"));
+            if !traced && g.is_some_and(|g| !g.is_none() && !g.is_callable()) {
+                return Err(invalid(
+                    name,
+                    "must be callable or a traced function (steer.trace)",
+                ));
             }
         }
         let params = match params.filter(|p| !p.is_none()) {
@@ -147,6 +167,39 @@ impl Model {
             }
             None => Vec::new(),
         };
+        let traced = match tapes {
+            (None, None) => None,
+            (Some(tf), Some(th)) => {
+                for (name, given) in [("jacobian_f", jacobian_f), ("jacobian_h", jacobian_h)] {
+                    if given.is_some_and(|g| !g.is_none()) {
+                        return Err(invalid(
+                            name,
+                            "traced f and h have exact Jacobians: leave it out",
+                        ));
+                    }
+                }
+                // the tapes take [x; u; p; t]: the input width is what is left
+                let fixed = n_states + params.len() + 1;
+                let nu = tf.arguments().checked_sub(fixed).ok_or_else(|| {
+                    invalid(
+                        "f",
+                        format!(
+                            "traced with {} arguments; x, p and t alone take {fixed}",
+                            tf.arguments()
+                        ),
+                    )
+                })?;
+                tf.check_signature("f", "x, u, p, t", fixed + nu, n_states)?;
+                th.check_signature("h", "x, u, p, t", fixed + nu, n_outputs)?;
+                Some((TracedPair { f: tf, h: th }, nu))
+            }
+            _ => {
+                return Err(invalid(
+                    "f, h",
+                    "trace both or neither (steer.Model(..., trace=True) traces both)",
+                ));
+            }
+        };
         let optional =
             |g: Option<&Bound<'_, PyAny>>| g.filter(|g| !g.is_none()).map(|g| g.clone().unbind());
         Ok(Self {
@@ -154,6 +207,7 @@ impl Model {
             h: h.clone().unbind(),
             jacobian_f: optional(jacobian_f),
             jacobian_h: optional(jacobian_h),
+            traced,
             params,
             dt,
             nx: n_states,

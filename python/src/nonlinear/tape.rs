@@ -238,6 +238,11 @@ impl Tape {
 }
 
 impl Tape {
+    /// How many arguments the tape takes (its inputs, concatenated).
+    pub(crate) fn arguments(&self) -> usize {
+        self.inputs
+    }
+
     /// A `PyErr` naming `what` unless the tape takes `inputs` arguments (`arguments` lists
     /// them, e.g. `"x, u, p, t"`) and returns `outputs` values.
     pub(crate) fn check_signature(

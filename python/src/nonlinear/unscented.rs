@@ -15,16 +15,31 @@ use steer_observers::inference::InferenceError;
 
 use crate::conversions::arrays::{matrix, matrix_out, vector, vector_out};
 use crate::errors::{invalid, steer_error};
+use crate::nonlinear::tape::Tape;
 
-/// A model function: a Python callable, or a matrix (a linear map, evaluated natively).
+/// A model function: a Python callable, a traced one (`steer.trace`, evaluated in Rust), or a
+/// matrix (a linear map, evaluated natively).
 #[derive(Debug)]
 enum Map {
     Python(Py<PyAny>),
+    Traced(Tape),
     Linear(DMatrix<f64>),
 }
 
 impl Map {
+    /// `obj` as `name`: a tape must take `x` (`cols` values) and, for `fx`, `dt`, and return
+    /// `rows` values.
     fn read(name: &str, obj: &Bound<'_, PyAny>, rows: usize, cols: usize) -> PyResult<Self> {
+        if let Ok(tape) = obj.cast::<Tape>() {
+            let tape = tape.get().clone();
+            let (arguments, count) = if name == "fx" {
+                ("x, dt", cols + 1)
+            } else {
+                ("x", cols)
+            };
+            tape.check_signature(name, arguments, count, rows)?;
+            return Ok(Self::Traced(tape));
+        }
         if obj.is_callable() {
             Ok(Self::Python(obj.clone().unbind()))
         } else {
@@ -44,6 +59,28 @@ impl Map {
     ) -> PyResult<Vec<DVector<f64>>> {
         match self {
             Self::Linear(a) => Ok(points.iter().map(|x| a * x).collect()),
+            Self::Traced(tape) => {
+                if kwargs.is_some_and(|k| !k.is_empty()) {
+                    return Err(invalid(
+                        name,
+                        "a traced function takes no keyword arguments (trace it with them bound)",
+                    ));
+                }
+                let mut args =
+                    Vec::with_capacity(size.max(points.first().map_or(0, |x| x.len())) + 1);
+                points
+                    .iter()
+                    .map(|x| {
+                        args.clear();
+                        args.extend(x.iter().copied());
+                        args.extend(leading);
+                        let mut y = DVector::zeros(size);
+                        tape.evaluate_finite(&args, leading.unwrap_or(0.0), y.as_mut_slice())
+                            .map_err(|e| invalid(name, e))?;
+                        Ok(y)
+                    })
+                    .collect()
+            }
             Self::Python(f) => points
                 .iter()
                 .map(|x| {
