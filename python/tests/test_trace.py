@@ -163,3 +163,20 @@ def test_a_non_finite_result_names_the_function_and_output():
                                stage_cost=lambda x, u, k, t: x[0] ** 2, trace=True)
     with pytest.raises(steer.SteerError, match="f's output 0 is NaN"):
         oc.solve([-1.0], [0.0], horizon=5)
+
+
+def test_products_with_zeros_and_ones_of_a_constant_matrix_are_dropped():
+    """F @ x with a constant F records every entry's product; the tape keeps only the entries
+    that change a value. The reference: numpy on floats and central differences."""
+    dt = 0.1
+    F = np.array([[1, dt, 0, 0], [0, 1, 0, 0], [0, 0, 1, dt], [0, 0, 0, 1]], dtype=float)
+    tape = trace(lambda x, t: F @ x + 0.0 * t, "fx", [("x", 4), ("t", None)], 4)
+    assert len(tape) <= 10, repr(tape)  # 4 inputs, the constant dt, 2 products, 2 sums: not 36
+    x = [0.3, -1.2, 2.0, 0.7, 5.0]
+    np.testing.assert_allclose(tape(x), F @ np.array(x[:4]), rtol=0, atol=0)
+    jac = np.array(tape.jacobian(x))
+    np.testing.assert_allclose(jac[:, :4], F, rtol=0, atol=0)
+    np.testing.assert_allclose(jac[:, 4], 0.0, rtol=0, atol=0)
+    # an operation on constants alone is its value
+    folded = trace(lambda x, t: x * np.sin(0.5) ** 2, "g", [("x", 1), ("t", None)], 1)
+    assert len(folded) == 3 and abs(folded([2.0, 0.0])[0] - 2.0 * np.sin(0.5) ** 2) < 1e-15

@@ -184,15 +184,16 @@ impl Tape {
                 format!("output node {bad} of a tape of {} nodes", parsed.len()),
             ));
         }
+        let (nodes, outputs) = simplify(&parsed, &outputs);
         Ok(Self {
             name,
             inputs,
-            nodes: parsed,
+            nodes,
             outputs,
         })
     }
 
-    /// The number of recorded operations.
+    /// The number of operations kept (after [`simplify`]).
     fn __len__(&self) -> usize {
         self.nodes.len()
     }
@@ -328,6 +329,100 @@ impl Tape {
         }
         Ok(())
     }
+}
+
+/// The tape without the work that cannot change a value or a derivative: products with the
+/// constant 1 and sums with the constant 0 become their other operand, products with the
+/// constant 0 the constant 0, operations on constants alone their value, and nodes that no
+/// output reads are dropped. A matrix product `F @ x` with a constant `F` records every entry's
+/// product; its zeros and ones go here (docs/guides/python.md, "Traced models"). Exact: `x · 1`
+/// and `x + 0` are `x` in floating point and in every derivative, and `x · 0` is 0 with a zero
+/// derivative for the finite arguments a filter evaluates at (a non-finite output is an error
+/// anyway).
+fn simplify(nodes: &[Node], outputs: &[usize]) -> (Vec<Node>, Vec<usize>) {
+    let constant = |n: &Node| match n {
+        Node::Constant(c) => Some(*c),
+        _ => None,
+    };
+    let one = |c: f64| c.to_bits() == 1.0f64.to_bits();
+    let zero = |c: f64| c.to_bits() << 1 == 0; // ±0
+    // pass 1: each node rewritten over earlier rewritten nodes, or an alias of one
+    let mut kept: Vec<Node> = Vec::with_capacity(nodes.len());
+    let mut alias: Vec<usize> = Vec::with_capacity(nodes.len());
+    for node in nodes {
+        let node = match *node {
+            Node::Unary(op, a) => Node::Unary(op, alias[a]),
+            Node::Binary(op, a, b) => Node::Binary(op, alias[a], alias[b]),
+            Node::Powi(a, n) => Node::Powi(alias[a], n),
+            Node::Powf(a, e) => Node::Powf(alias[a], e),
+            other => other,
+        };
+        let same_as = match node {
+            Node::Binary(op, a, b) => {
+                let (ca, cb) = (constant(&kept[a]), constant(&kept[b]));
+                match (op, ca, cb) {
+                    (_, Some(x), Some(y)) => {
+                        kept.push(Node::Constant(combine(op, x, y)));
+                        alias.push(kept.len() - 1);
+                        continue;
+                    }
+                    (Binary::Mul, Some(c), _) if one(c) => Some(b),
+                    (Binary::Mul | Binary::Div, _, Some(c)) if one(c) => Some(a),
+                    (Binary::Add, Some(c), _) if zero(c) => Some(b),
+                    (Binary::Add | Binary::Sub, _, Some(c)) if zero(c) => Some(a),
+                    (Binary::Mul, Some(c), _) if zero(c) => Some(a),
+                    (Binary::Mul, _, Some(c)) if zero(c) => Some(b),
+                    _ => None,
+                }
+            }
+            Node::Unary(op, a) => constant(&kept[a]).map(|c| {
+                kept.push(Node::Constant(apply(op, c)));
+                kept.len() - 1
+            }),
+            _ => None,
+        };
+        match same_as {
+            Some(i) => alias.push(i),
+            None => {
+                kept.push(node);
+                alias.push(kept.len() - 1);
+            }
+        }
+    }
+    // pass 2: only what the outputs read, renumbered in order
+    let mut live = vec![false; kept.len()];
+    for &o in outputs {
+        live[alias[o]] = true;
+    }
+    for i in (0..kept.len()).rev() {
+        if live[i] {
+            match kept[i] {
+                Node::Unary(_, a) | Node::Powi(a, _) | Node::Powf(a, _) => live[a] = true,
+                Node::Binary(_, a, b) => {
+                    live[a] = true;
+                    live[b] = true;
+                }
+                Node::Input(_) | Node::Constant(_) => {}
+            }
+        }
+    }
+    let mut index = vec![0; kept.len()];
+    let mut out = Vec::with_capacity(kept.len());
+    for (i, node) in kept.iter().enumerate() {
+        if !live[i] {
+            continue;
+        }
+        index[i] = out.len();
+        out.push(match *node {
+            Node::Unary(op, a) => Node::Unary(op, index[a]),
+            Node::Binary(op, a, b) => Node::Binary(op, index[a], index[b]),
+            Node::Powi(a, n) => Node::Powi(index[a], n),
+            Node::Powf(a, e) => Node::Powf(index[a], e),
+            other => other,
+        });
+    }
+    let outputs = outputs.iter().map(|&o| index[alias[o]]).collect();
+    (out, outputs)
 }
 
 /// A unary operation on any scalar.

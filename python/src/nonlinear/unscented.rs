@@ -47,6 +47,15 @@ impl Map {
         }
     }
 
+    /// The map without Python (a matrix or a tape), if it is one.
+    fn native(&self) -> Option<NativeMap> {
+        match self {
+            Self::Python(_) => None,
+            Self::Traced(tape) => Some(NativeMap::Traced(tape.clone())),
+            Self::Linear(a) => Some(NativeMap::Linear(a.clone())),
+        }
+    }
+
     /// The images of `points`: `f(x, *leading, **kwargs)` or `A x`.
     fn images(
         &self,
@@ -120,19 +129,20 @@ pub(crate) struct UnscentedKalmanFilter {
 }
 
 impl UnscentedKalmanFilter {
-    /// `batch_filter` of a linear model (matrices for `fx` and `hx`) at compile-time sizes,
-    /// without Python, with filterpy's steps (see [`linear_batch`]).
-    fn batch_linear<'py>(
+    /// `batch_filter` of a model without Python (matrices or traced functions for `fx` and
+    /// `hx`) at compile-time sizes, with filterpy's steps (see [`native_batch`]).
+    fn batch_native<'py>(
         &mut self,
         py: Python<'py>,
-        f: DMatrix<f64>,
-        h: DMatrix<f64>,
+        f: NativeMap,
+        h: NativeMap,
         rows: &[Vec<f64>],
     ) -> PyResult<Bound<'py, PyTuple>> {
         let (n, m, t) = (self.dim_x, self.dim_z, rows.len());
-        let model = LinearUkf {
+        let model = NativeUkf {
             f,
             h,
+            dt: self.dt,
             q: self.q.clone(),
             r: self.r.clone(),
             rule: self.rule,
@@ -143,9 +153,9 @@ impl UnscentedKalmanFilter {
             ($($n:literal),*) => {
                 match (n, m) {
                     $(
-                        ($n, 1) => run(linear_batch::<$n, 1>),
-                        ($n, 2) => run(linear_batch::<$n, 2>),
-                        ($n, 3) => run(linear_batch::<$n, 3>),
+                        ($n, 1) => run(native_batch::<$n, 1>),
+                        ($n, 2) => run(native_batch::<$n, 2>),
+                        ($n, 3) => run(native_batch::<$n, 3>),
                     )*
                     _ => return self.batch_loop(py, rows, vec![self.dt; t]),
                 }
@@ -363,10 +373,12 @@ impl UnscentedKalmanFilter {
             return Err(invalid("Rs", "per-step R is not supported: set R"));
         }
         let rows = crate::conversions::arrays::rows("zs", zs, self.dim_z, 1)?;
-        if let (Map::Linear(f), Map::Linear(h), true) =
-            (&self.fx, &self.hx, dts.is_none_or(|d| d.is_none()))
-        {
-            return self.batch_linear(py, f.clone(), h.clone(), &rows);
+        if let (Some(f), Some(h), true) = (
+            self.fx.native(),
+            self.hx.native(),
+            dts.is_none_or(|d| d.is_none()),
+        ) {
+            return self.batch_native(py, f, h, &rows);
         }
         let dts = match dts.filter(|d| !d.is_none()) {
             Some(d) => crate::conversions::arrays::rows("dts", d, 1, rows.len())?
@@ -464,35 +476,102 @@ fn scalar_or_matrix(name: &str, value: &Bound<'_, PyAny>, n: usize) -> PyResult<
     matrix(name, value, n, n)
 }
 
-/// A linear model for the unscented filter: `x⁺ = F x + w`, `z = H x + v`.
+/// A model function evaluated without Python.
 #[derive(Debug, Clone)]
-struct LinearUkf {
-    f: DMatrix<f64>,
-    h: DMatrix<f64>,
+enum NativeMap {
+    /// `A x`.
+    Linear(DMatrix<f64>),
+    /// A traced `fx(x, dt)` or `hx(x)`.
+    Traced(Tape),
+}
+
+/// A model for the unscented filter without Python: `x⁺ = f(x, dt) + w`, `z = h(x) + v`.
+#[derive(Debug, Clone)]
+struct NativeUkf {
+    f: NativeMap,
+    h: NativeMap,
+    dt: f64,
     q: DMatrix<f64>,
     r: DMatrix<f64>,
     rule: SigmaRule,
 }
 
+/// A [`NativeMap`] at compile-time sizes (`R` outputs of `C` inputs), with the buffers a tape
+/// evaluates in (reused from point to point).
+enum FixedMap<'a, const R: usize, const C: usize> {
+    Linear(SMatrix<f64, R, C>),
+    Traced {
+        tape: &'a Tape,
+        /// `dt` for `fx`, none for `hx`.
+        dt: Option<f64>,
+        args: Vec<f64>,
+        work: Vec<f64>,
+    },
+}
+
+impl<'a, const R: usize, const C: usize> FixedMap<'a, R, C> {
+    fn new(map: &'a NativeMap, dt: Option<f64>) -> Self {
+        match map {
+            NativeMap::Linear(a) => Self::Linear(SMatrix::from_iterator(a.iter().copied())),
+            NativeMap::Traced(tape) => Self::Traced {
+                tape,
+                dt,
+                args: Vec::with_capacity(C + 1),
+                work: Vec::new(),
+            },
+        }
+    }
+
+    /// The map at `x`; a traced output that is not finite is an error naming `what`.
+    fn apply(
+        &mut self,
+        x: &SVector<f64, C>,
+        what: &'static str,
+    ) -> Result<SVector<f64, R>, InferenceError> {
+        match self {
+            Self::Linear(a) => Ok(*a * x),
+            Self::Traced {
+                tape,
+                dt,
+                args,
+                work,
+            } => {
+                args.clear();
+                args.extend(x.iter().copied());
+                args.extend(*dt);
+                let mut y = SVector::<f64, R>::zeros();
+                for (slot, v) in y.iter_mut().zip(tape.evaluate(args, work)) {
+                    *slot = v;
+                }
+                if y.iter().all(|v| v.is_finite()) {
+                    Ok(y)
+                } else {
+                    Err(InferenceError::NonFinite { what })
+                }
+            }
+        }
+    }
+}
+
 /// A batch run: the filtered means and covariances, row-major.
 type Batch = fn(
-    &LinearUkf,
+    &NativeUkf,
     &DVector<f64>,
     &DMatrix<f64>,
     &[Vec<f64>],
 ) -> Result<(Vec<f64>, Vec<f64>), (usize, InferenceError)>;
 
 /// filterpy's unscented steps at compile-time sizes: predict the sigma points of `N(x, P)`
-/// through `F` (`x, P ← UT + Q`), then update with the same propagated points through `H`
+/// through `f` (`x, P ← UT + Q`), then update with the same propagated points through `h`
 /// (filterpy does not redraw them after adding Q), skipping rows with a NaN.
-fn linear_batch<const N: usize, const M: usize>(
-    model: &LinearUkf,
+fn native_batch<const N: usize, const M: usize>(
+    model: &NativeUkf,
     x0: &DVector<f64>,
     p0: &DMatrix<f64>,
     rows: &[Vec<f64>],
 ) -> Result<(Vec<f64>, Vec<f64>), (usize, InferenceError)> {
-    let f = SMatrix::<f64, N, N>::from_iterator(model.f.iter().copied());
-    let h = SMatrix::<f64, M, N>::from_iterator(model.h.iter().copied());
+    let mut f = FixedMap::<N, N>::new(&model.f, Some(model.dt));
+    let mut h = FixedMap::<M, N>::new(&model.h, None);
     let q = SMatrix::<f64, N, N>::from_iterator(model.q.iter().copied());
     let r = SMatrix::<f64, M, M>::from_iterator(model.r.iter().copied());
     let mut x = SVector::<f64, N>::from_iterator(x0.iter().copied());
@@ -505,7 +584,12 @@ fn linear_batch<const N: usize, const M: usize>(
     for (k, z) in rows.iter().enumerate() {
         let at = |e: InferenceError| (k, e);
         let points = SigmaPoints::new(&x, &p, model.rule).map_err(at)?;
-        let images: Vec<SVector<f64, N>> = points.points.iter().map(|s| f * s).collect();
+        let images = points
+            .points
+            .iter()
+            .map(|s| f.apply(s, "fx's result"))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(at)?;
         let moments = points.transform(&images).map_err(at)?;
         p = predict_covariance(&moments.cov, &identity, &q).map_err(at)?;
         x = moments.mean;
@@ -516,7 +600,12 @@ fn linear_batch<const N: usize, const M: usize>(
                 cov_weights: points.cov_weights,
                 mean: x,
             };
-            let seen: Vec<SVector<f64, M>> = predicted.points.iter().map(|s| h * s).collect();
+            let seen = predicted
+                .points
+                .iter()
+                .map(|s| h.apply(s, "hx's result"))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(at)?;
             let factor = statistical_factor(&predicted, &p, &seen, z, r).map_err(at)?;
             correct(&mut x, &mut p, &factor, None).map_err(at)?;
         }
