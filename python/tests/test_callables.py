@@ -134,10 +134,10 @@ def test_a_failing_or_misshapen_callable_is_a_steer_error_naming_it(data):
         linear_callables().filter(data, method="pf")
 
 
-def test_one_em_step_on_a_parameter_is_the_augmented_kalman_smoother():
-    """x[k+1] = x[k] + p + w, y = x + v: EM's parameter after one iteration is the smoothed mean
-    of p in the linear model augmented by p (no process noise on it), here computed by pykalman
-    itself."""
+def drift_and_augmented_smoother():
+    """x[k+1] = x[k] + 0.3 + w, y = x + v over 80 seeded steps; the settings (Q, R, m0, P0, the
+    guess of the drift and its variance); and pykalman's smoothed drift at step 0 in the model
+    augmented by it, which one EM iteration on the drift must equal."""
     from pykalman import KalmanFilter as PykalmanFilter
 
     rng = np.random.default_rng(5)
@@ -148,13 +148,20 @@ def test_one_em_step_on_a_parameter_is_the_augmented_kalman_smoother():
         x = x + drift + rng.normal() * np.sqrt(q)
     y = np.array(ys)
     m0, p0, guess, variance = 0.0, 1.0, 0.1, 0.5
-    model = steer.Model(lambda x, u, p, t: x + p[0], lambda x, u, p, t: x, 1, 1, [[q]], [[r]], [m0], [[p0]],
-                        params=[guess])
-    model.em(y, n_iter=1, em_vars=["params"], params_cov=[[variance]])
     augmented = PykalmanFilter(transition_matrices=[[1.0, 1.0], [0.0, 1.0]], observation_matrices=[[1.0, 0.0]],
                                transition_covariance=np.diag([q, 0.0]), observation_covariance=[[r]],
                                initial_state_mean=[m0, guess], initial_state_covariance=np.diag([p0, variance]))
-    want = augmented.smooth(y)[0][0, 1]
+    return y, (q, r, m0, p0, guess, variance), augmented.smooth(y)[0][0, 1]
+
+
+def test_one_em_step_on_a_parameter_is_the_augmented_kalman_smoother():
+    """x[k+1] = x[k] + p + w, y = x + v: EM's parameter after one iteration is the smoothed mean
+    of p in the linear model augmented by p (no process noise on it), here computed by pykalman
+    itself."""
+    y, (q, r, m0, p0, guess, variance), want = drift_and_augmented_smoother()
+    model = steer.Model(lambda x, u, p, t: x + p[0], lambda x, u, p, t: x, 1, 1, [[q]], [[r]], [m0], [[p0]],
+                        params=[guess])
+    model.em(y, n_iter=1, em_vars=["params"], params_cov=[[variance]])
     assert abs(model.params[0] - want) < 1e-9
     assert model.em_params == [model.params]
     np.testing.assert_allclose(model.Q, [[q]], rtol=0, atol=0)  # not asked for: unchanged

@@ -62,14 +62,19 @@ def test_the_documentation_example():
     run_both(ours, peer, zs)
 
 
-def test_a_nonlinear_range_bearing_sensor_with_filterpys_own_points():
+def range_bearing_data():
+    """40 range-bearing readings of a constant-velocity target (seeded), and their noise R."""
     rng = np.random.default_rng(5)
     truth = np.array([1.0, 0.5, 2.0, -0.2])
     zs = []
     for _ in range(40):
         truth = F @ truth
         zs.append(range_bearing(truth) + rng.normal(size=2) * [0.05, 0.01])
-    R = np.diag([0.05**2, 0.01**2])
+    return zs, np.diag([0.05**2, 0.01**2])
+
+
+def test_a_nonlinear_range_bearing_sensor_with_filterpys_own_points():
+    zs, R = range_bearing_data()
     points = PeerPoints(4, alpha=0.5, beta=2.0, kappa=0.0)  # filterpy's object, read by steer
     ours = configure(steer.UnscentedKalmanFilter(4, 2, DT, hx=range_bearing, fx=fx, points=points), R)
     peer = configure(PeerUKF(dim_x=4, dim_z=2, dt=DT, hx=range_bearing, fx=fx, points=PeerPoints(4, 0.5, 2.0, 0.0)), R)
@@ -131,13 +136,7 @@ def fx_traceable(x, dt):
 
 def test_traced_callables_give_filterpys_result_without_python_per_point():
     """trace=True: fx and hx recorded once and run in Rust, against filterpy calling them."""
-    rng = np.random.default_rng(5)
-    truth = np.array([1.0, 0.5, 2.0, -0.2])
-    zs = []
-    for _ in range(40):
-        truth = F @ truth
-        zs.append(range_bearing(truth) + rng.normal(size=2) * [0.05, 0.01])
-    R = np.diag([0.05**2, 0.01**2])
+    zs, R = range_bearing_data()
     points = steer.MerweScaledSigmaPoints(4, 0.5, 2.0, 0.0)
     ours = configure(steer.UnscentedKalmanFilter(4, 2, DT, hx=range_bearing, fx=fx_traceable,
                                                  points=points, trace=True), R)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import steer
-from test_callables import (DT, horizontal, horizontal_jacobian, numpy_ekf, pendulum,
-                            pendulum_jacobian)
+from test_callables import (DT, drift_and_augmented_smoother, horizontal, horizontal_jacobian,
+                            numpy_ekf, pendulum, pendulum_jacobian)
 
 Q2, R1 = np.diag([1e-5, 1e-4]), np.array([[0.01]])
 M0, P0 = np.array([0.7, 0.0]), np.eye(2) * 0.1
@@ -67,25 +67,11 @@ def test_a_traced_parameter_em_step_is_the_augmented_kalman_smoother():
     """x[k+1] = x[k] + p + w, y = x + v: EM's parameter after one iteration is the smoothed mean
     of p in the model augmented by p, computed by pykalman; the traced model's derivative in p
     is exact (the untraced one differences it)."""
-    from pykalman import KalmanFilter as PykalmanFilter
-
-    rng = np.random.default_rng(5)
-    q, r, drift = 0.01, 0.25, 0.3
-    x, ys = 0.0, []
-    for _ in range(80):
-        ys.append([x + rng.normal() * np.sqrt(r)])
-        x = x + drift + rng.normal() * np.sqrt(q)
-    y = np.array(ys)
-    m0, p0, guess, variance = 0.0, 1.0, 0.1, 0.5
+    y, (q, r, m0, p0, guess, variance), want = drift_and_augmented_smoother()
     model = steer.Model(lambda x, u, p, t: x + p[0], lambda x, u, p, t: x, 1, 1, [[q]], [[r]],
                         [m0], [[p0]], params=[guess], trace=True)
     model.em(y, n_iter=1, em_vars=["params"], params_cov=[[variance]])
-    augmented = PykalmanFilter(transition_matrices=[[1.0, 1.0], [0.0, 1.0]],
-                               observation_matrices=[[1.0, 0.0]],
-                               transition_covariance=np.diag([q, 0.0]), observation_covariance=[[r]],
-                               initial_state_mean=[m0, guess],
-                               initial_state_covariance=np.diag([p0, variance]))
-    assert abs(model.params[0] - augmented.smooth(y)[0][0, 1]) < 1e-9
+    assert abs(model.params[0] - want) < 1e-9
 
 
 def test_traced_inputs_and_parameters_reach_f_and_h():

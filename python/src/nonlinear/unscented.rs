@@ -522,6 +522,15 @@ impl<'a, const R: usize, const C: usize> FixedMap<'a, R, C> {
         }
     }
 
+    /// The map at each of `points`.
+    fn images(
+        &mut self,
+        points: &[SVector<f64, C>],
+        what: &'static str,
+    ) -> Result<Vec<SVector<f64, R>>, InferenceError> {
+        points.iter().map(|x| self.apply(x, what)).collect()
+    }
+
     /// The map at `x`; a traced output that is not finite is an error naming `what`.
     fn apply(
         &mut self,
@@ -584,12 +593,7 @@ fn native_batch<const N: usize, const M: usize>(
     for (k, z) in rows.iter().enumerate() {
         let at = |e: InferenceError| (k, e);
         let points = SigmaPoints::new(&x, &p, model.rule).map_err(at)?;
-        let images = points
-            .points
-            .iter()
-            .map(|s| f.apply(s, "fx's result"))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(at)?;
+        let images = f.images(&points.points, "fx's result").map_err(at)?;
         let moments = points.transform(&images).map_err(at)?;
         p = predict_covariance(&moments.cov, &identity, &q).map_err(at)?;
         x = moments.mean;
@@ -600,12 +604,7 @@ fn native_batch<const N: usize, const M: usize>(
                 cov_weights: points.cov_weights,
                 mean: x,
             };
-            let seen = predicted
-                .points
-                .iter()
-                .map(|s| h.apply(s, "hx's result"))
-                .collect::<Result<Vec<_>, _>>()
-                .map_err(at)?;
+            let seen = h.images(&predicted.points, "hx's result").map_err(at)?;
             let factor = statistical_factor(&predicted, &p, &seen, z, r).map_err(at)?;
             correct(&mut x, &mut p, &factor, None).map_err(at)?;
         }
