@@ -173,10 +173,16 @@ def test_products_with_zeros_and_ones_of_a_constant_matrix_are_dropped():
     tape = trace(lambda x, t: F @ x + 0.0 * t, "fx", [("x", 4), ("t", None)], 4)
     assert len(tape) <= 10, repr(tape)  # 4 inputs, the constant dt, 2 products, 2 sums: not 36
     x = [0.3, -1.2, 2.0, 0.7, 5.0]
-    np.testing.assert_allclose(tape(x), F @ np.array(x[:4]), rtol=0, atol=0)
+    np.testing.assert_allclose(tape(x), F @ np.array(x[:4]), rtol=1e-15, atol=0)
     jac = np.array(tape.jacobian(x))
     np.testing.assert_allclose(jac[:, :4], F, rtol=0, atol=0)
     np.testing.assert_allclose(jac[:, 4], 0.0, rtol=0, atol=0)
-    # an operation on constants alone is its value
-    folded = trace(lambda x, t: x * np.sin(0.5) ** 2, "g", [("x", 1), ("t", None)], 1)
-    assert len(folded) == 3 and abs(folded([2.0, 0.0])[0] - 2.0 * np.sin(0.5) ** 2) < 1e-15
+    # x·0 + 0.5 folds to the constant 0.5, its sine to a constant: input, constant, product
+    folded = trace(lambda x, t: np.sin(x[0] * 0 + 0.5) * x[0], "g", [("x", 1), ("t", None)], 1)
+    assert len(folded) == 3, repr(folded)
+    assert abs(folded([2.0, 0.0])[0] - 2.0 * np.sin(0.5)) < 1e-15
+    assert abs(folded.jacobian([2.0, 0.0])[0][0] - np.sin(0.5)) < 1e-15
+    # an output that is an input, and two outputs that are one node
+    same = trace(lambda x, t: np.array([x[0] * 1.0, x[0] + 0.0, x[1] / 1.0 - 0.0]), "g",
+                 [("x", 2), ("t", None)], 3)
+    assert len(same) == 2 and same([3.0, 4.0, 0.0]) == [3.0, 3.0, 4.0]

@@ -87,7 +87,7 @@ def test_traced_inputs_and_parameters_reach_f_and_h():
                         2, 1, Q, [[0.04]], [1.0, 0.0], np.eye(2) * 0.5, params=[1.0],
                         trace=True, n_inputs=1)
     np.testing.assert_allclose(model.filter(y, u=u)[0], kf.filter(y, u=u)[0], rtol=0, atol=1e-10)
-    with pytest.raises(steer.SteerError, match="traced for 1 inputs, got 0"):
+    with pytest.raises(steer.SteerError, match=r"traced for 1 inputs \(n_inputs\), got 0"):
         model.filter(y)
 
 
@@ -108,11 +108,54 @@ def test_traced_options_are_checked():
     with pytest.raises(steer.SteerError, match="exact Jacobians"):
         steer.Model(pendulum, horizontal, 2, 1, Q2, R1, M0, P0, trace=True,
                     jacobian_f=pendulum_jacobian)
-    with pytest.raises(steer.SteerError, match="n_inputs"):
+    with pytest.raises(steer.SteerError, match="input width of traced f and h"):
         steer.Model(pendulum, horizontal, 2, 1, Q2, R1, M0, P0, n_inputs=1)
     tape_f = steer.trace(pendulum, "f", [("x", 2), ("u", 0), ("p", 0), ("t", None)], 2)
     with pytest.raises(steer.SteerError, match="trace both or neither"):
         steer.Model(tape_f, horizontal, 2, 1, Q2, R1, M0, P0)
     wrong_h = steer.trace(horizontal, "h", [("x", 2), ("u", 1), ("p", 0), ("t", None)], 1)
-    with pytest.raises(steer.SteerError, match="expected 3"):
+    with pytest.raises(steer.SteerError, match="expected 3 .x: 2, u: 0"):
         steer.Model(tape_f, wrong_h, 2, 1, Q2, R1, M0, P0)
+
+
+def test_tapes_given_directly_are_checked_against_the_layout():
+    # traced for one input and no parameter: with params=[0.5] and no n_inputs the tape would
+    # read p as u; the layout check refuses it instead
+    tape_f = steer.trace(lambda x, u, p, t: x + u[0], "f", [("x", 1), ("u", 1), ("p", 0), ("t", None)], 1)
+    tape_h = steer.trace(lambda x, u, p, t: x, "h", [("x", 1), ("u", 1), ("p", 0), ("t", None)], 1)
+    with pytest.raises(steer.SteerError, match=r"traced with \(x: 1, u: 1, p: 0, t: scalar\); this model needs \(x: 1, u \(n_inputs\): 0, p \(params\): 1, t: scalar\)"):
+        steer.Model(tape_f, tape_h, 1, 1, [[0.1]], [[0.1]], [0.0], [[1.0]], params=[0.5])
+    ok = steer.Model(tape_f, tape_h, 1, 1, [[0.1]], [[0.1]], [0.0], [[1.0]], n_inputs=1)
+    assert ok.filter([[0.0], [1.0]], u=[[1.0]])[0].shape == (2, 1)
+    for bad in (-1, 1.5, None, True):
+        with pytest.raises(steer.SteerError, match="n_inputs must be a non-negative integer"):
+            steer.Model(pendulum, horizontal, 2, 1, Q2, R1, M0, P0, trace=True, n_inputs=bad)
+
+
+def test_traced_parameter_em_with_inputs_and_a_parameter_in_h_equals_the_untraced_one():
+    """y = p x + v, x[k+1] = 0.9 x + u + w: the traced model's exact ∂h/∂p against the untraced
+    model's central differences (agreeing to the differences' accuracy, 1e-6 relative)."""
+    rng = np.random.default_rng(8)
+    u = rng.normal(size=(119, 1))
+    x, ys = 0.5, []
+    for k in range(120):
+        ys.append([1.7 * x + rng.normal() * 0.1])
+        if k < 119:
+            x = 0.9 * x + u[k, 0] + rng.normal() * 0.05
+    y = np.array(ys)
+
+    def f(x, u, p, t):
+        return 0.9 * x + u[0]
+
+    def h(x, u, p, t):
+        return p[0] * x
+
+    def build(**extra):
+        return steer.Model(f, h, 1, 1, [[0.0025]], [[0.01]], [0.5], [[0.1]], params=[1.2], **extra)
+
+    traced, untraced = build(trace=True, n_inputs=1), build()
+    for m in (traced, untraced):
+        m.em(y, n_iter=3, em_vars=["params"], u=u, params_cov=[[0.5]])
+    assert abs(traced.params[0] - 1.2) > 0.1  # the parameter moved toward the truth, 1.7
+    np.testing.assert_allclose(traced.params, untraced.params, rtol=1e-6)
+    np.testing.assert_allclose(traced.em_loglikelihoods, untraced.em_loglikelihoods, rtol=1e-6)

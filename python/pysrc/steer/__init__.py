@@ -180,14 +180,16 @@ class Model(_native.Model):
     def __new__(cls, f, h, n_states, n_outputs, Q, R, m0, P0, *, params=None, trace=False,
                 n_inputs=0, **kwargs):
         if trace:
+            counts = {"n_states": n_states, "n_outputs": n_outputs, "n_inputs": n_inputs}
+            for name, value in counts.items():
+                if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+                    raise SteerError(f"Model: {name} must be a non-negative integer, got {value!r}")
             n_params = 0 if params is None else int(np.size(params))
-            layout = [("x", n_states), ("u", n_inputs), ("p", n_params), ("t", None)]
-            f = _trace_function(f, "f", layout, n_states)
-            h = _trace_function(h, "h", layout, n_outputs)
-        elif n_inputs:
-            raise SteerError("Model: n_inputs is the input width a traced model (trace=True) is traced for")
+            layout = [("x", int(n_states)), ("u", int(n_inputs)), ("p", n_params), ("t", None)]
+            f = _trace_function(f, "f", layout, int(n_states))
+            h = _trace_function(h, "h", layout, int(n_outputs))
         return super().__new__(cls, f, h, n_states, n_outputs, Q, R, m0, P0, params=params,
-                               **kwargs)
+                               n_inputs=n_inputs, **kwargs)
 
     def __init__(self, *args, **kwargs):
         pass

@@ -71,8 +71,8 @@ class Model:
 
     def __init__(
         self,
-        f: Callable[..., ArrayLike],
-        h: Callable[..., ArrayLike],
+        f: Union[Callable[..., ArrayLike], "Tape"],
+        h: Union[Callable[..., ArrayLike], "Tape"],
         n_states: int,
         n_outputs: int,
         Q: ArrayLike,
@@ -84,6 +84,7 @@ class Model:
         dt: float = 1.0,
         jacobian_f: Optional[Callable[..., ArrayLike]] = None,
         jacobian_h: Optional[Callable[..., ArrayLike]] = None,
+        n_inputs: int = 0,
     ) -> None: ...
     def filter(
         self, X: ArrayLike, *, u: Optional[ArrayLike] = None, method: str = "ekf",
@@ -213,7 +214,8 @@ class Tape:
     """A function traced by steer.trace: its operations, run in Rust on floats or dual numbers."""
 
     def __init__(
-        self, name: str, inputs: int, nodes: list[Tuple[str, int, int, float]], outputs: list[int]
+        self, name: str, inputs: int, nodes: list[Tuple[str, int, int, float]], outputs: list[int],
+        layout: Optional[list[Tuple[str, Optional[int]]]] = None,
     ) -> None: ...
     def __len__(self) -> int: ...
     def __call__(self, inputs: list[float]) -> list[float]: ...
@@ -264,8 +266,8 @@ class UnscentedKalmanFilter:
         dim_x: int,
         dim_z: int,
         dt: float,
-        hx: Union[Callable[..., ArrayLike], ArrayLike],
-        fx: Union[Callable[..., ArrayLike], ArrayLike],
+        hx: Union[Callable[..., ArrayLike], ArrayLike, "Tape"],
+        fx: Union[Callable[..., ArrayLike], ArrayLike, "Tape"],
         points: Any,
     ) -> None: ...
     def predict(self, dt: Optional[float] = None, fx: Any = None, **fx_args: Any) -> None: ...

@@ -115,7 +115,7 @@ class UnscentedKalmanFilter(_native.UnscentedKalmanFilter):
     :class:`steer.TraceError` with what to write instead; it still runs untraced
     (``trace=False``, the default). A traced function takes no ``fx_args``/``hx_args``."""
 
-    def __new__(cls, dim_x, dim_z, dt, hx, fx, points, trace=False):
+    def __new__(cls, dim_x, dim_z, dt, hx, fx, points, *, trace=False):
         if trace:
             from .tracing import trace as _trace
 

@@ -316,5 +316,5 @@ def trace(function, name, layout, n_outputs):
     args, inputs = _arguments(recorder, layout)
     result = function(*args)
     outputs = _outputs(recorder, result, n_outputs)
-    return _native.Tape(name, inputs, recorder.nodes, outputs)
+    return _native.Tape(name, inputs, recorder.nodes, outputs, [(n, s) for n, s in layout])
 

@@ -79,7 +79,7 @@ impl Model {
             if given != *nu {
                 return Err(invalid(
                     "u",
-                    format!("f and h were traced for {nu} inputs, got {given} per step"),
+                    format!("f and h were traced for {nu} inputs (n_inputs), got {given} per step"),
                 ));
             }
         }
@@ -108,12 +108,14 @@ impl Model {
 #[pymethods]
 impl Model {
     /// `Model(f, h, n_states, n_outputs, Q, R, m0, P0, *, params=None, dt=1.0,
-    /// jacobian_f=None, jacobian_h=None)`: `f(x, u, p, t)` returns the next state, `h(x, u, p,
-    /// t)` the predicted measurement, each a 1-D array; the Jacobians, if given, return
-    /// `(n_states, n_states)` and `(n_outputs, n_states)` arrays (else central differences).
+    /// jacobian_f=None, jacobian_h=None, n_inputs=0)`: `f(x, u, p, t)` returns the next state,
+    /// `h(x, u, p, t)` the predicted measurement, each a 1-D array; the Jacobians, if given,
+    /// return `(n_states, n_states)` and `(n_outputs, n_states)` arrays (else central
+    /// differences). `f` and `h` may both be traced functions (`steer.trace` with the layout
+    /// `x, u, p, t`), whose input width is `n_inputs`.
     #[new]
     #[pyo3(signature = (f, h, n_states, n_outputs, Q, R, m0, P0, *, params=None, dt=1.0,
-        jacobian_f=None, jacobian_h=None))]
+        jacobian_f=None, jacobian_h=None, n_inputs=0))]
     #[expect(
         non_snake_case,
         clippy::too_many_arguments,
@@ -132,6 +134,7 @@ impl Model {
         dt: f64,
         jacobian_f: Option<&Bound<'_, PyAny>>,
         jacobian_h: Option<&Bound<'_, PyAny>>,
+        n_inputs: usize,
     ) -> PyResult<Self> {
         callable_engine(n_states).map_err(|e| invalid("n_states", e))?;
         if n_outputs == 0 {
@@ -168,7 +171,13 @@ impl Model {
             None => Vec::new(),
         };
         let traced = match tapes {
-            (None, None) => None,
+            (None, None) if n_inputs == 0 => None,
+            (None, None) => {
+                return Err(invalid(
+                    "n_inputs",
+                    "is the input width of traced f and h (trace=True); callables take any u",
+                ));
+            }
             (Some(tf), Some(th)) => {
                 for (name, given) in [("jacobian_f", jacobian_f), ("jacobian_h", jacobian_h)] {
                     if given.is_some_and(|g| !g.is_none()) {
@@ -178,20 +187,23 @@ impl Model {
                         ));
                     }
                 }
-                // the tapes take [x; u; p; t]: the input width is what is left
-                let fixed = n_states + params.len() + 1;
-                let nu = tf.arguments().checked_sub(fixed).ok_or_else(|| {
-                    invalid(
-                        "f",
-                        format!(
-                            "traced with {} arguments; x, p and t alone take {fixed}",
-                            tf.arguments()
-                        ),
-                    )
-                })?;
-                tf.check_signature("f", "x, u, p, t", fixed + nu, n_states)?;
-                th.check_signature("h", "x, u, p, t", fixed + nu, n_outputs)?;
-                Some((TracedPair { f: tf, h: th }, nu))
+                // the tapes take [x; u; p; t]
+                let layout = format!(
+                    "x: {n_states}, u: {n_inputs} (n_inputs), p: {} (params), t",
+                    params.len()
+                );
+                let arguments = n_states + n_inputs + params.len() + 1;
+                tf.check_signature("f", &layout, arguments, n_states)?;
+                th.check_signature("h", &layout, arguments, n_outputs)?;
+                let sizes = [
+                    ("x", Some(n_states)),
+                    ("u (n_inputs)", Some(n_inputs)),
+                    ("p (params)", Some(params.len())),
+                    ("t", None),
+                ];
+                tf.check_layout("f", &sizes)?;
+                th.check_layout("h", &sizes)?;
+                Some((TracedPair { f: tf, h: th }, n_inputs))
             }
             _ => {
                 return Err(invalid(

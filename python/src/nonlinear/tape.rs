@@ -74,6 +74,8 @@ pub(crate) struct Tape {
     inputs: usize,
     nodes: Vec<Node>,
     outputs: Vec<usize>,
+    /// The arguments it was traced with, `(name, size)` (`None`: a scalar), when known.
+    layout: Option<Vec<(String, Option<usize>)>>,
 }
 
 fn unary(name: &str) -> Option<Unary> {
@@ -127,12 +129,23 @@ impl Tape {
     /// node `a`, a binary op on nodes `a` and `b`, `("powi", a, n, 0.0)` or
     /// `("powf", a, 0, exponent)`. An operand must be an earlier node.
     #[new]
+    #[pyo3(signature = (name, inputs, nodes, outputs, layout=None))]
     fn new(
         name: String,
         inputs: usize,
         nodes: Vec<(String, usize, i64, f64)>,
         outputs: Vec<usize>,
+        layout: Option<Vec<(String, Option<usize>)>>,
     ) -> PyResult<Self> {
+        if let Some(l) = &layout {
+            let total: usize = l.iter().map(|(_, size)| size.unwrap_or(1)).sum();
+            if total != inputs {
+                return Err(invalid(
+                    &name,
+                    format!("a layout of {total} values for a tape of {inputs} inputs"),
+                ));
+            }
+        }
         let mut parsed = Vec::with_capacity(nodes.len());
         for (k, (op, a, b, value)) in nodes.iter().enumerate() {
             let earlier = |i: usize| -> PyResult<usize> {
@@ -190,6 +203,7 @@ impl Tape {
             inputs,
             nodes,
             outputs,
+            layout,
         })
     }
 
@@ -239,11 +253,6 @@ impl Tape {
 }
 
 impl Tape {
-    /// How many arguments the tape takes (its inputs, concatenated).
-    pub(crate) fn arguments(&self) -> usize {
-        self.inputs
-    }
-
     /// A `PyErr` naming `what` unless the tape takes `inputs` arguments (`arguments` lists
     /// them, e.g. `"x, u, p, t"`) and returns `outputs` values.
     pub(crate) fn check_signature(
@@ -262,6 +271,36 @@ impl Tape {
                 "traced with {} arguments and {} outputs; expected {inputs} ({arguments}) and {outputs}",
                 self.inputs,
                 self.outputs.len()
+            ),
+        ))
+    }
+
+    /// A `PyErr` naming `what` when the tape was traced with a layout whose sizes are not
+    /// `expected` (`None`: a scalar), in order; a tape without a layout is not checked here.
+    pub(crate) fn check_layout(
+        &self,
+        what: &str,
+        expected: &[(&str, Option<usize>)],
+    ) -> PyResult<()> {
+        let Some(layout) = &self.layout else {
+            return Ok(());
+        };
+        let sizes: Vec<Option<usize>> = layout.iter().map(|(_, s)| *s).collect();
+        let wanted: Vec<Option<usize>> = expected.iter().map(|(_, s)| *s).collect();
+        if sizes == wanted {
+            return Ok(());
+        }
+        let show = |l: &mut dyn Iterator<Item = (&str, Option<usize>)>| {
+            l.map(|(n, s)| s.map_or(format!("{n}: scalar"), |s| format!("{n}: {s}")))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        Err(invalid(
+            what,
+            format!(
+                "traced with ({}); this model needs ({})",
+                show(&mut layout.iter().map(|(n, s)| (n.as_str(), *s))),
+                show(&mut expected.iter().copied())
             ),
         ))
     }
@@ -331,14 +370,15 @@ impl Tape {
     }
 }
 
-/// The tape without the work that cannot change a value or a derivative: products with the
-/// constant 1 and sums with the constant 0 become their other operand, products with the
-/// constant 0 the constant 0, operations on constants alone their value, and nodes that no
-/// output reads are dropped. A matrix product `F @ x` with a constant `F` records every entry's
-/// product; its zeros and ones go here (docs/guides/python.md, "Traced models"). Exact: `x · 1`
-/// and `x + 0` are `x` in floating point and in every derivative, and `x · 0` is 0 with a zero
-/// derivative for the finite arguments a filter evaluates at (a non-finite output is an error
-/// anyway).
+/// The tape without work that does not change a finite value or derivative: products with the
+/// constant 1 (and quotients by it) and sums with the constant 0 become their other operand,
+/// products with the constant 0 the constant 0, unary and binary operations on constants
+/// alone their value (integer and real powers of constants are left as they are), and nodes
+/// that no output reads are dropped. A matrix product `F @ x` with a constant `F` records
+/// every entry's product; its zeros and ones go here (docs/guides/python.md, "Traced models").
+/// `x · 1` and `x + 0` are `x` in value and derivative up to the sign of a zero result; `x · 0`
+/// is 0 with a zero derivative, also where `x` (or its derivative) is not finite, which the
+/// unfolded tape would have reported.
 fn simplify(nodes: &[Node], outputs: &[usize]) -> (Vec<Node>, Vec<usize>) {
     let constant = |n: &Node| match n {
         Node::Constant(c) => Some(*c),
