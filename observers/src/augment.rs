@@ -8,8 +8,7 @@ use std::sync::Arc;
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 
-use crate::inference::Factor;
-use crate::sensor::{apply, correct_dynamic, fixed_reading};
+use crate::sensor::{apply, correct_dynamic, expanded_factor, fixed_reading};
 use crate::{
     BeliefMut, CorrectionError, ObservationLinearization, ObservationModel, Reading,
     SensorCorrection, SensorLinearization,
@@ -145,14 +144,7 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize>
             hx,
             hp,
         )?;
-        if let Some(shift) = shift {
-            predicted += jacobian * shift;
-        }
-        let factor = Factor {
-            residual: y - predicted,
-            jacobian,
-            noise,
-        };
+        let factor = expanded_factor((y, noise), predicted, jacobian, shift);
         apply(belief, &factor, reading.gate)
     }
 }

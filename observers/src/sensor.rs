@@ -319,6 +319,25 @@ pub trait ObservationModel<const NX: usize, const NU: usize, const NP: usize>: S
     }
 }
 
+/// The factor of reading `(y, noise)` for a sensor predicting `predicted` with Jacobian
+/// `jacobian` at the expansion point; about a nominal state the prediction adds
+/// `jacobian · shift` (`shift = x̂ − x̄`, [`BeliefMut::expansion`]).
+pub(crate) fn expanded_factor<const NY: usize, const N: usize>(
+    (y, noise): (SVector<f64, NY>, SMatrix<f64, NY, NY>),
+    mut predicted: SVector<f64, NY>,
+    jacobian: SMatrix<f64, NY, N>,
+    shift: Option<SVector<f64, N>>,
+) -> Factor<Const<N>, Const<NY>> {
+    if let Some(shift) = shift {
+        predicted += jacobian * shift;
+    }
+    Factor {
+        residual: y - predicted,
+        jacobian,
+        noise,
+    }
+}
+
 /// A reading's values and noise at the sensor's compile-time size `NY`.
 ///
 /// # Errors
@@ -558,15 +577,7 @@ where
                 let (at, shift) = belief.expansion(how);
                 let lin =
                     linearize_measurement_state(&self.model, &at, reading.u, reading.p, reading.t)?;
-                let mut predicted = lin.y;
-                if let Some(shift) = shift {
-                    predicted += lin.h * shift;
-                }
-                Factor {
-                    residual: y - predicted,
-                    jacobian: lin.h,
-                    noise,
-                }
+                expanded_factor((y, noise), lin.y, lin.h, shift)
             }
         };
         apply(belief, &factor, reading.gate)

@@ -373,37 +373,35 @@ fn traced_linearization<const NX: usize, const NP: usize>(
     p: &SVector<f64, NP>,
     t: f64,
 ) -> Result<ObservationLinearization, ModelError> {
-    let seeded = SVector::<DualSVec64<NX>, NX>::from_fn(|i, _| {
-        DualSVec64::<NX>::from_re(x[i]).derivative(i)
-    });
-    let fixed = p.map(DualSVec64::<NX>::from_re);
-    let mut out = vec![DualSVec64::<NX>::from_re(0.0); fx.ny];
-    h.evaluate_finite(
-        &fx.traced_arguments(seeded.as_slice(), &fixed, t),
-        t,
-        &mut out,
-    )?;
-    let y = DVector::from_iterator(fx.ny, out.iter().map(|v| v.re));
-    let h_x = DMatrix::from_fn(fx.ny, NX, |i, j| {
-        out[i].eps.0.as_ref().map_or(0.0, |e| e[j])
-    });
-    let mut h_p = DMatrix::zeros(fx.ny, NP);
-    if NP > 0 {
-        let plain = x.map(DualSVec64::<NP>::from_re);
-        let seeded = SVector::<DualSVec64<NP>, NP>::from_fn(|i, _| {
-            DualSVec64::<NP>::from_re(p[i]).derivative(i)
-        });
-        let mut out = vec![DualSVec64::<NP>::from_re(0.0); fx.ny];
-        h.evaluate_finite(
-            &fx.traced_arguments(plain.as_slice(), &seeded, t),
-            t,
-            &mut out,
-        )?;
-        h_p = DMatrix::from_fn(fx.ny, NP, |i, j| {
-            out[i].eps.0.as_ref().map_or(0.0, |e| e[j])
-        });
-    }
+    let (y, h_x) = dual_pass::<NX, NX, NP>(h, fx, (x, p), true, t)?;
+    let h_p = if NP > 0 {
+        dual_pass::<NP, NX, NP>(h, fx, (x, p), false, t)?.1
+    } else {
+        DMatrix::zeros(fx.ny, 0)
+    };
     Ok(ObservationLinearization { y, h: h_x, hp: h_p })
+}
+
+/// `h` at `(x, p)` on dual numbers of width `N` seeded in `x` (`in_states`, `N = NX`) or in `p`
+/// (`N = NP`): its value and the Jacobian in the seeded argument.
+fn dual_pass<const N: usize, const NX: usize, const NP: usize>(
+    h: &Tape,
+    fx: &Functions,
+    (x, p): (&SVector<f64, NX>, &SVector<f64, NP>),
+    in_states: bool,
+    t: f64,
+) -> Result<(DVector<f64>, DMatrix<f64>), ModelError> {
+    let seed = |v: f64, i: usize, seeded: bool| {
+        let d = DualSVec64::<N>::from_re(v);
+        if seeded { d.derivative(i) } else { d }
+    };
+    let xs = SVector::<DualSVec64<N>, NX>::from_fn(|i, _| seed(x[i], i, in_states));
+    let ps = SVector::<DualSVec64<N>, NP>::from_fn(|i, _| seed(p[i], i, !in_states));
+    let mut out = vec![DualSVec64::<N>::from_re(0.0); fx.ny];
+    h.evaluate_finite(&fx.traced_arguments(xs.as_slice(), &ps, t), t, &mut out)?;
+    let value = DVector::from_iterator(fx.ny, out.iter().map(|v| v.re));
+    let jacobian = DMatrix::from_fn(fx.ny, N, |i, j| out[i].eps.0.as_ref().map_or(0.0, |e| e[j]));
+    Ok((value, jacobian))
 }
 
 /// A problem for a callable model: noises, prior and the observations.

@@ -188,21 +188,21 @@ impl Model {
                     }
                 }
                 // the tapes take [x; u; p; t]
-                let layout = format!(
-                    "x: {n_states}, u: {n_inputs} (n_inputs), p: {} (params), t",
-                    params.len()
-                );
-                let arguments = n_states + n_inputs + params.len() + 1;
-                tf.check_signature("f", &layout, arguments, n_states)?;
-                th.check_signature("h", &layout, arguments, n_outputs)?;
                 let sizes = [
                     ("x", Some(n_states)),
                     ("u (n_inputs)", Some(n_inputs)),
                     ("p (params)", Some(params.len())),
                     ("t", None),
                 ];
-                tf.check_layout("f", &sizes)?;
-                th.check_layout("h", &sizes)?;
+                let layout = format!(
+                    "x: {n_states}, u: {n_inputs} (n_inputs), p: {} (params), t",
+                    params.len()
+                );
+                let arguments = n_states + n_inputs + params.len() + 1;
+                for (what, tape, outputs) in [("f", &tf, n_states), ("h", &th, n_outputs)] {
+                    tape.check_signature(what, &layout, arguments, outputs)?;
+                    tape.check_layout(what, &sizes)?;
+                }
                 Some((TracedPair { f: tf, h: th }, n_inputs))
             }
             _ => {

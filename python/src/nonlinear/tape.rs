@@ -350,13 +350,20 @@ impl Tape {
         t: f64,
         out: &mut [D],
     ) -> Result<(), ModelError> {
+        self.evaluate_finite_in(inputs, t, out, &mut Vec::new())
+    }
+
+    /// [`Tape::evaluate_finite`] computed in `work` (kept by a caller that evaluates the tape
+    /// again and again, [`TapeCall`]).
+    fn evaluate_finite_in<D: Scalar>(
+        &self,
+        inputs: &[D],
+        t: f64,
+        out: &mut [D],
+        work: &mut Vec<D>,
+    ) -> Result<(), ModelError> {
         self.check_inputs(inputs.len())?;
-        let mut work = Vec::new();
-        for (k, (slot, v)) in out
-            .iter_mut()
-            .zip(self.evaluate(inputs, &mut work))
-            .enumerate()
-        {
+        for (k, (slot, v)) in out.iter_mut().zip(self.evaluate(inputs, work)).enumerate() {
             if !v.re().is_finite() {
                 return Err(ModelError::Solver {
                     model: "traced function",
@@ -367,6 +374,38 @@ impl Tape {
             *slot = v;
         }
         Ok(())
+    }
+}
+
+/// A tape applied to one point after another, `f(x)` or `f(x, trailing)` (a filter's sigma
+/// points through `hx(x)` or `fx(x, dt)`), with its argument and work buffers kept between
+/// calls.
+pub(crate) struct TapeCall<'a> {
+    tape: &'a Tape,
+    trailing: Option<f64>,
+    args: Vec<f64>,
+    work: Vec<f64>,
+}
+
+impl<'a> TapeCall<'a> {
+    /// Calls of `tape` with `trailing` after each point's values.
+    pub(crate) fn new(tape: &'a Tape, trailing: Option<f64>) -> Self {
+        Self {
+            tape,
+            trailing,
+            args: Vec::new(),
+            work: Vec::new(),
+        }
+    }
+
+    /// The outputs at `x` into `out`, each checked finite (as [`Tape::evaluate_finite`], with
+    /// `t` for the error).
+    pub(crate) fn run(&mut self, x: &[f64], t: f64, out: &mut [f64]) -> Result<(), ModelError> {
+        self.args.clear();
+        self.args.extend_from_slice(x);
+        self.args.extend(self.trailing);
+        self.tape
+            .evaluate_finite_in(&self.args, t, out, &mut self.work)
     }
 }
 

@@ -15,7 +15,7 @@ use steer_observers::inference::InferenceError;
 
 use crate::conversions::arrays::{matrix, matrix_out, vector, vector_out};
 use crate::errors::{invalid, steer_error};
-use crate::nonlinear::tape::Tape;
+use crate::nonlinear::tape::{Tape, TapeCall};
 
 /// A model function: a Python callable, a traced one (`steer.trace`, evaluated in Rust), or a
 /// matrix (a linear map, evaluated natively).
@@ -75,16 +75,12 @@ impl Map {
                         "a traced function takes no keyword arguments (trace it with them bound)",
                     ));
                 }
-                let mut args =
-                    Vec::with_capacity(size.max(points.first().map_or(0, |x| x.len())) + 1);
+                let mut call = TapeCall::new(tape, leading);
                 points
                     .iter()
                     .map(|x| {
-                        args.clear();
-                        args.extend(x.iter().copied());
-                        args.extend(leading);
                         let mut y = DVector::zeros(size);
-                        tape.evaluate_finite(&args, leading.unwrap_or(0.0), y.as_mut_slice())
+                        call.run(x.as_slice(), leading.unwrap_or(0.0), y.as_mut_slice())
                             .map_err(|e| invalid(name, e))?;
                         Ok(y)
                     })
@@ -500,25 +496,15 @@ struct NativeUkf {
 /// evaluates in (reused from point to point).
 enum FixedMap<'a, const R: usize, const C: usize> {
     Linear(SMatrix<f64, R, C>),
-    Traced {
-        tape: &'a Tape,
-        /// `dt` for `fx`, none for `hx`.
-        dt: Option<f64>,
-        args: Vec<f64>,
-        work: Vec<f64>,
-    },
+    /// A tape called with `dt` after the point for `fx`, with nothing for `hx`.
+    Traced(TapeCall<'a>),
 }
 
 impl<'a, const R: usize, const C: usize> FixedMap<'a, R, C> {
     fn new(map: &'a NativeMap, dt: Option<f64>) -> Self {
         match map {
             NativeMap::Linear(a) => Self::Linear(SMatrix::from_iterator(a.iter().copied())),
-            NativeMap::Traced(tape) => Self::Traced {
-                tape,
-                dt,
-                args: Vec::with_capacity(C + 1),
-                work: Vec::new(),
-            },
+            NativeMap::Traced(tape) => Self::Traced(TapeCall::new(tape, dt)),
         }
     }
 
@@ -539,24 +525,11 @@ impl<'a, const R: usize, const C: usize> FixedMap<'a, R, C> {
     ) -> Result<SVector<f64, R>, InferenceError> {
         match self {
             Self::Linear(a) => Ok(*a * x),
-            Self::Traced {
-                tape,
-                dt,
-                args,
-                work,
-            } => {
-                args.clear();
-                args.extend(x.iter().copied());
-                args.extend(*dt);
+            Self::Traced(call) => {
                 let mut y = SVector::<f64, R>::zeros();
-                for (slot, v) in y.iter_mut().zip(tape.evaluate(args, work)) {
-                    *slot = v;
-                }
-                if y.iter().all(|v| v.is_finite()) {
-                    Ok(y)
-                } else {
-                    Err(InferenceError::NonFinite { what })
-                }
+                call.run(x.as_slice(), 0.0, y.as_mut_slice())
+                    .map_err(|_| InferenceError::NonFinite { what })?;
+                Ok(y)
             }
         }
     }
