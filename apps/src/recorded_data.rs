@@ -130,13 +130,13 @@ const SCHEMA: [(&str, &[(&str, Quantity)]); 4] = [
 /// # Example
 /// ```
 /// let l = steer_apps::recorded::RecordedLimits::default();
-/// assert_eq!(l.max_rows, 1_000_000);
+/// assert_eq!(l.max_rows, 10_000_000);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct RecordedLimits {
     /// Largest file, bytes (default 2 GiB).
     pub max_bytes: u64,
-    /// Most data rows (default 10⁶: EM holds about 8 kB per sample,
+    /// Most data rows (default 10⁷: EM holds about 700 bytes per sample,
     /// [`crate::thesis::EM_BYTES_PER_SAMPLE`]).
     pub max_rows: usize,
 }

@@ -59,13 +59,15 @@ impl NeedleModelKind {
 }
 
 /// What EM holds per sample of the needle models, bytes (measured: the resident memory of
-/// `identify --simulate` grows by 8.1 kB per sample): the filter's predicted and filtered
-/// moments, its Jacobians and cross-covariances, the smoother's moments and lag-one
-/// covariances, over the 10-state augmented model.
-pub const EM_BYTES_PER_SAMPLE: usize = 8_100;
+/// `identify --simulate` grows by 665 B per sample from N = 4×10⁴ to 1.6×10⁵): the simulated
+/// data, the time grid, the smoothed trajectory the report keeps and the E-step's smoothed
+/// means. The filter's and the smoother's moments (10-state augmented model) are not kept per
+/// sample: a long pass is streamed in segments (docs/design/em-memory.md); a short one keeps
+/// them within a fixed 64 MiB.
+pub const EM_BYTES_PER_SAMPLE: usize = 700;
 
-/// Most samples an EM run takes (about 8 GB at [`EM_BYTES_PER_SAMPLE`]).
-pub const MAX_EM_SAMPLES: usize = 1_000_000;
+/// Most samples an EM run takes (about 7 GB at [`EM_BYTES_PER_SAMPLE`]).
+pub const MAX_EM_SAMPLES: usize = 10_000_000;
 
 /// Configuration of one Table 2.1 run; defaults are the thesis's defaults.
 ///
@@ -252,9 +254,8 @@ pub fn run_table21_with_progress(
     }
     if cfg.samples > MAX_EM_SAMPLES {
         return Err(StudyError::Config(format!(
-            "{} samples: at most {MAX_EM_SAMPLES} (EM holds about {} kB per sample, docs/decisions/0017)",
+            "{} samples: at most {MAX_EM_SAMPLES} (EM holds about {EM_BYTES_PER_SAMPLE} bytes per sample, docs/design/em-memory.md)",
             cfg.samples,
-            EM_BYTES_PER_SAMPLE / 1000
         )));
     }
     for (name, v) in [

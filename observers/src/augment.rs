@@ -191,6 +191,32 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize> Observa
         })
     }
 
+    /// `H_a = [∂h/∂x, ∂h/∂p]` in column-major order is `∂h/∂x`'s entries followed by
+    /// `∂h/∂p`'s: the inner sensor writes both straight into `h` (no allocation for a
+    /// [`crate::SensorModel`]); `hp` is empty (the augmented model has no parameters).
+    fn linearize_into(
+        &self,
+        xa: &SVector<f64, NA>,
+        u: &SVector<f64, NU>,
+        _p: &SVector<f64, 0>,
+        t: f64,
+        y: &mut [f64],
+        h: &mut [f64],
+        hp: &mut [f64],
+    ) -> Result<(), ModelError> {
+        let ny = y.len();
+        if h.len() != ny * NA || !hp.is_empty() {
+            return Err(ModelError::Dimension {
+                what: "augmented measurement Jacobian",
+                expected: ny * NA,
+                got: h.len() + hp.len(),
+            });
+        }
+        let (x, p) = split::<f64, NX, NP, NA>(xa);
+        let (hx, hpar) = h.split_at_mut(ny * NX);
+        self.inner.linearize_into(&x, u, &p, t, y, hx, hpar)
+    }
+
     /// Without parameters (`NP = 0`) the augmented state is the plant's: the inner sensor's own
     /// correction runs on copies of the belief (its sizes known at compile time, no
     /// allocation). With parameters, `H = [∂h/∂x, ∂h/∂p]` is assembled at a fixed size for

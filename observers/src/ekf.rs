@@ -146,6 +146,17 @@ pub struct Ekf<'m, F, const NX: usize, const NU: usize, const NP: usize> {
     cov: SMatrix<f64, NX, NX>,
 }
 
+/// A copy of the filter at this point (a checkpoint: the same readings give the same numbers
+/// from here on). By hand: a derived Clone would ask for `F: Clone`.
+impl<F, const NX: usize, const NU: usize, const NP: usize> Clone for Ekf<'_, F, NX, NU, NP> {
+    fn clone(&self) -> Self {
+        Self {
+            state: self.state.clone(),
+            cov: self.cov,
+        }
+    }
+}
+
 impl<'m, F, const NX: usize, const NU: usize, const NP: usize> Ekf<'m, F, NX, NU, NP>
 where
     F: DiscretePlant<NX, NU, NP>,

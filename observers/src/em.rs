@@ -13,18 +13,16 @@
 
 use std::sync::Arc;
 
-use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use nalgebra::{DMatrix, SMatrix, SVector};
 use serde::Serialize;
 use steer_framework::gaussian::{make_dynamic_symmetric_psd, make_symmetric_psd};
-use steer_framework::{
-    DiscretePlant, Gaussian, InputSchedule, MeasurementLog, Outcome, Reason, linearize_state,
-};
+use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog, Outcome, Reason};
 
 use crate::augment::{Augmented, AugmentedSensor};
+use crate::em_estep::{EStep, e_step, segment_length};
 use crate::em_progress::EmProgress;
 use crate::{
-    EkfSettings, EstimationError, InitialConditionSettings, ProcessNoise, StateSpaceModel,
-    TimeGrid, iterated::initial_condition_on_grid,
+    EkfSettings, EstimationError, InitialConditionSettings, ProcessNoise, StateSpaceModel, TimeGrid,
 };
 
 /// The structure imposed on an estimated covariance after each M-step.
@@ -201,6 +199,10 @@ pub struct EmSettings {
     pub initial_condition: InitialConditionSettings,
     /// EKF settings.
     pub ekf: EkfSettings,
+    /// Keep the last E-step's smoothed trajectory in [`EmResult::smoothed_states`] (default
+    /// on). Off, a long series is fitted in less memory: EM then holds, per grid point, only
+    /// the grid and the data (docs/design/em-memory.md).
+    pub keep_trajectory: bool,
     /// Called after every iteration (default: nothing), e.g. for a progress bar.
     #[serde(skip)]
     pub progress: EmProgress,
@@ -220,6 +222,7 @@ impl Default for EmSettings {
             estimate: EmVariables::default(),
             initial_condition: InitialConditionSettings::default(),
             ekf: EkfSettings::default(),
+            keep_trajectory: true,
             progress: EmProgress::default(),
         }
     }
@@ -458,30 +461,31 @@ fn collapse<const NX: usize, const NU: usize, const NP: usize>(
 }
 
 /// The E-step with the noise `(noise, r)` put into `model`: the smoother on the grid, with the
-/// initial-condition passes of `settings`.
+/// initial-condition passes of `settings`, and (when `sums`) the M-step's sums over its last
+/// pass.
 fn e_step_at<F, const NA: usize, const NU: usize>(
     model: &mut StateSpaceModel<F, NA, NU, 0>,
     noise: ProcessNoise<NA>,
     r: &[DMatrix<f64>],
     prior: &Gaussian<NA>,
     (inputs, log, grid): (&InputSchedule<NU>, &MeasurementLog, &TimeGrid),
-    settings: &EmSettings,
-) -> Result<crate::iterated::InitialConditionResult<NA>, EstimationError>
+    (settings, segment, sums): (&EmSettings, usize, bool),
+) -> Result<EStep<NA>, EstimationError>
 where
     F: DiscretePlant<NA, NU, 0>,
 {
+    let per_second = matches!(noise, ProcessNoise::PerSecond(_));
     model.process_noise = noise;
     for (spec, rj) in model.sensors.iter_mut().zip(r) {
         spec.noise.clone_from(rj);
     }
-    initial_condition_on_grid(
+    e_step(
         model,
         prior,
-        inputs,
-        log,
-        grid,
-        &settings.ekf,
-        &settings.initial_condition,
+        (inputs, log, grid),
+        (&settings.ekf, &settings.initial_condition),
+        (r, per_second),
+        (segment, settings.keep_trajectory && sums, sums),
     )
 }
 
@@ -558,6 +562,33 @@ pub fn identify_augmented<F, const NX: usize, const NU: usize, const NP: usize, 
     inputs: &InputSchedule<NU>,
     log: &MeasurementLog,
     settings: &EmSettings,
+) -> Result<EmResult<NX, NP>, EstimationError>
+where
+    F: DiscretePlant<NX, NU, NP>,
+{
+    identify_in_segments::<F, NX, NU, NP, NA>(
+        model,
+        (prior, parameter_cov, t0),
+        (inputs, log),
+        settings,
+        None,
+    )
+}
+
+/// [`identify_augmented`] with the E-step's segment length chosen (`None`: by the memory budget
+/// of `crate::em_estep`); the tests run short segments against one.
+pub(crate) fn identify_in_segments<
+    F,
+    const NX: usize,
+    const NU: usize,
+    const NP: usize,
+    const NA: usize,
+>(
+    model: &StateSpaceModel<F, NX, NU, NP>,
+    (prior, parameter_cov, t0): (&Gaussian<NX>, &SMatrix<f64, NP, NP>, f64),
+    (inputs, log): (&InputSchedule<NU>, &MeasurementLog),
+    settings: &EmSettings,
+    segment: Option<usize>,
 ) -> Result<EmResult<NX, NP>, EstimationError>
 where
     F: DiscretePlant<NX, NU, NP>,
@@ -665,6 +696,9 @@ where
         settings.ekf.max_step,
         settings.ekf.until,
     )?;
+    let segment = segment
+        .filter(|&k| k > 0)
+        .unwrap_or_else(|| segment_length::<NA>(grid.times.len()));
     for _iteration in 0..settings.max_iterations {
         // E-step
         let e = match e_step_at(
@@ -673,7 +707,7 @@ where
             &r,
             &prior_a,
             (inputs, log, &grid),
-            settings,
+            (settings, segment, true),
         ) {
             Ok(e) => e,
             Err(err) => {
@@ -681,8 +715,7 @@ where
                 return Ok(result);
             }
         };
-        let ll = e.pass.log_likelihood;
-        let sm = &e.smoothed;
+        let ll = e.log_likelihood;
         if !ll.is_finite() {
             result.outcome = Outcome::diverged(
                 Reason::NonFinite,
@@ -710,8 +743,10 @@ where
                     result.smoothed_times,
                     result.smoothed_states,
                 ) = (history, times, states);
-                at_best.smoothed_times.clone_from(&sm.times);
-                at_best.smoothed_states = plant_states(&sm.means);
+                if settings.keep_trajectory {
+                    at_best.smoothed_times.clone_from(&grid.times);
+                    at_best.smoothed_states = plant_states(&e.means);
+                }
                 best = Some((ll, result.history.len(), at_best));
                 falling = 0;
             }
@@ -730,35 +765,18 @@ where
             );
             return Ok(result);
         }
-        // M-step: Q over the plant states
-        let mut q_sum = SMatrix::<f64, NA, NA>::zeros();
-        let intervals = sm.means.len().saturating_sub(1);
-        for n in 0..intervals {
-            let t = sm.times[n];
-            let dt = sm.times[n + 1] - t;
-            let u = grid.input(inputs, n)?;
-            let lin = match linearize_state(
-                &transition,
-                &sm.means[n],
-                &u,
-                &SVector::<f64, 0>::zeros(),
-                t,
-                dt,
-            ) {
-                Ok(l) => l,
-                Err(source) => {
-                    result.outcome = divergence(&EstimationError::Model { step: n, t, source });
-                    return Ok(result);
+        // M-step: the sums the E-step gathered over its last pass
+        let stats = e.statistics;
+        if let Some(err) = stats.failure {
+            return match err {
+                EstimationError::Model { .. } => {
+                    result.outcome = divergence(&err);
+                    Ok(result)
                 }
+                other => Err(other),
             };
-            let res = sm.means[n + 1] - lin.next;
-            let c = sm.cross_covs[n];
-            let a = lin.a;
-            let term =
-                res * res.transpose() + sm.covs[n + 1] - c * a.transpose() - a * c.transpose()
-                    + a * sm.covs[n] * a.transpose();
-            q_sum += if per_second { term / dt } else { term };
         }
+        let (q_sum, intervals) = (stats.q_sum, stats.intervals);
         let q_est = DMatrix::from_fn(NX, NX, |i, j| q_sum[(i, j)] / intervals.max(1) as f64);
         let q_old = DMatrix::from_column_slice(NX, NX, q.as_slice());
         let mut q_new = SMatrix::<f64, NX, NX>::from_column_slice(
@@ -782,33 +800,7 @@ where
             }
         }
         // M-step: every R_j
-        let mut r_sum: Vec<DMatrix<f64>> = r
-            .iter()
-            .map(|m| DMatrix::zeros(m.nrows(), m.ncols()))
-            .collect();
-        let mut counts = vec![0usize; r.len()];
-        for (n, ups) in grid.updates.iter().enumerate() {
-            let t = grid.times[n];
-            let u = grid.input(inputs, n)?;
-            for &(j, k) in ups {
-                let lin = match aug.sensors[j].model.linearize(
-                    &sm.means[n],
-                    &u,
-                    &SVector::<f64, 0>::zeros(),
-                    t,
-                ) {
-                    Ok(l) => l,
-                    Err(source) => {
-                        result.outcome = divergence(&EstimationError::Model { step: n, t, source });
-                        return Ok(result);
-                    }
-                };
-                let nu = DVector::from_column_slice(&log.records()[k].value) - &lin.y;
-                let pd = DMatrix::from_column_slice(NA, NA, sm.covs[n].as_slice());
-                r_sum[j] += &nu * nu.transpose() + &lin.h * pd * lin.h.transpose();
-                counts[j] += 1;
-            }
-        }
+        let (r_sum, counts) = (stats.r_sum, stats.counts);
         let mut r_new = Vec::with_capacity(r.len());
         for (j, name) in sensor_names.iter().enumerate() {
             if counts[j] == 0 {
@@ -841,7 +833,7 @@ where
             r_new.push(m);
         }
         // parameters and initial state from the E-step's smoothed x̂(0|N)
-        let x0a = sm.means.first().copied().unwrap_or(e.prior.mean);
+        let x0a = e.first_mean.unwrap_or(e.prior.mean);
         let params_new = SVector::<f64, NP>::from_fn(|i, _| x0a[NX + i]);
         if params_new.iter().any(|v| !v.is_finite()) || q_new.iter().any(|v| !v.is_finite()) {
             result.outcome = Outcome::diverged(
@@ -897,7 +889,11 @@ where
         if settings.estimate.initial_covariance {
             // pykalman's M-step: E[x₀x₀ᵀ] − m₀E[x₀]ᵀ − E[x₀]m₀ᵀ + m₀m₀ᵀ over the plant states
             let d = (x0a - next_mean).fixed_rows::<NX>(0).into_owned();
-            let p0 = sm.covs[0].fixed_view::<NX, NX>(0, 0) + d * d.transpose();
+            let p0 = e
+                .first_cov
+                .unwrap_or(e.prior.cov)
+                .fixed_view::<NX, NX>(0, 0)
+                + d * d.transpose();
             prior_a.cov.fixed_view_mut::<NX, NX>(0, 0).copy_from(&p0);
         }
         prior_a.mean = next_mean;
@@ -911,8 +907,10 @@ where
         // the initial state used next: x̂(0|N), or the prior mean it is held at
         result.initial_state = SVector::from_fn(|i, _| next_mean[i]);
         result.initial_cov = prior_a.cov.fixed_view::<NX, NX>(0, 0).into_owned();
-        result.smoothed_times = sm.times.clone();
-        result.smoothed_states = plant_states(&sm.means);
+        if settings.keep_trajectory {
+            result.smoothed_times.clone_from(&grid.times);
+            result.smoothed_states = plant_states(&e.means);
+        }
         let settled =
             change_p < settings.tolerance && change_ll < settings.log_likelihood_tolerance;
         if change_p.max(change_q).max(change_r) < settings.tolerance || settled {
@@ -942,10 +940,10 @@ where
                         r,
                         &prior_a,
                         (inputs, log, &grid),
-                        settings,
+                        (settings, segment, false),
                     )
                     .ok()
-                    .map(|e| e.pass.log_likelihood)
+                    .map(|e| e.log_likelihood)
                     .filter(|ll| ll.is_finite())
                 };
                 if !candidates.is_empty()

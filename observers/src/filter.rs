@@ -182,6 +182,21 @@ pub(crate) struct FilterState<'m, F, const NX: usize, const NU: usize, const NP:
     pub(crate) settings: crate::EkfSettings,
 }
 
+// by hand: a derived Clone would ask for `F: Clone`, and only the reference is copied
+impl<F, const NX: usize, const NU: usize, const NP: usize> Clone
+    for FilterState<'_, F, NX, NU, NP>
+{
+    fn clone(&self) -> Self {
+        Self {
+            model: self.model,
+            mean: self.mean,
+            t: self.t,
+            step: self.step,
+            settings: self.settings,
+        }
+    }
+}
+
 impl<'m, F, const NX: usize, const NU: usize, const NP: usize> FilterState<'m, F, NX, NU, NP> {
     /// The state at `t0` (step 0) from `prior`'s mean, after [`check_start`].
     pub(crate) fn start(

@@ -182,23 +182,37 @@ impl TimeGrid {
                 None => times.push(t),
             }
         }
-        let mut updates = vec![Vec::new(); times.len()];
-        let mut g = 0;
-        for (k, r) in log.records().iter().enumerate() {
-            if r.t < t0 - TIME_MERGE_TOLERANCE {
-                return Err(EstimationError::Settings {
-                    name: "measurements",
-                    why: format!(
-                        "{} measurement at t = {} s precedes the start t0 = {t0} s",
-                        log.channels()[r.sensor].name,
-                        r.t
-                    ),
-                });
-            }
-            while g + 1 < times.len() && times[g] < r.t - TIME_MERGE_TOLERANCE {
-                g += 1;
-            }
-            updates[g].push((channel_to_sensor[r.sensor], k));
+        // each record's grid point, twice (counting, then filling): a Vec pushed from empty
+        // reserves room for 4 updates, and most points have one
+        let grid_times = &times;
+        let point_of_each = || {
+            let mut g = 0;
+            log.records().iter().enumerate().map(move |(k, r)| {
+                if r.t < t0 - TIME_MERGE_TOLERANCE {
+                    return Err(EstimationError::Settings {
+                        name: "measurements",
+                        why: format!(
+                            "{} measurement at t = {} s precedes the start t0 = {t0} s",
+                            log.channels()[r.sensor].name,
+                            r.t
+                        ),
+                    });
+                }
+                while g + 1 < grid_times.len() && grid_times[g] < r.t - TIME_MERGE_TOLERANCE {
+                    g += 1;
+                }
+                Ok((g, k, r.sensor))
+            })
+        };
+        let mut counts = vec![0usize; times.len()];
+        for point in point_of_each() {
+            counts[point?.0] += 1;
+        }
+        let mut updates: Vec<Vec<(usize, usize)>> =
+            counts.into_iter().map(Vec::with_capacity).collect();
+        for point in point_of_each() {
+            let (g, k, channel) = point?;
+            updates[g].push((channel_to_sensor[channel], k));
         }
         let mut input_index = Vec::with_capacity(times.len());
         let mut k = first_input;

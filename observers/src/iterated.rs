@@ -108,7 +108,7 @@ pub struct InitialConditionResult<const NX: usize> {
 /// is held (a parameter that is not estimated, or has no prior spread) and is left out, or
 /// counts as an infinite move if it moved. A prior whose free block is not positive definite is
 /// an error (the move of the initial state cannot be measured in its standard deviations).
-fn mahalanobis<const NX: usize>(
+pub(crate) fn mahalanobis<const NX: usize>(
     d: &SVector<f64, NX>,
     cov: &SMatrix<f64, NX, NX>,
     t: f64,

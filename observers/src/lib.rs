@@ -43,7 +43,9 @@
 mod augment;
 mod ekf;
 mod em;
+mod em_estep;
 mod em_progress;
+mod em_statistics;
 mod error;
 mod filter;
 mod grid;

@@ -408,6 +408,8 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
         let (schedule, log) = Self::data(observations, inputs)?;
         let mut settings = EmSettings::pykalman(iterations, vars);
         settings.ekf = settings.ekf.with_until(Self::last_step(observations))?;
+        // the fit returns no trajectory: EM need not keep one
+        settings.keep_trajectory = false;
         let fit = identify_augmented::<_, NX, NU, 0, NX>(
             &model,
             &self.initial,

@@ -202,6 +202,63 @@ fn nominal_at<const NX: usize>(
     })
 }
 
+/// What one grid point of a pass gives: the belief predicted into it, the prediction's
+/// linearization (none at the first point) and the belief after its updates.
+pub(crate) struct GridPoint<const NX: usize> {
+    pub predicted: Gaussian<NX>,
+    pub prediction: Option<Prediction<NX>>,
+    pub filtered: Gaussian<NX>,
+}
+
+/// The running totals of a pass: the accepted updates' log-likelihood and the rejected count.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct PassTotals {
+    pub log_likelihood: f64,
+    pub rejected: usize,
+}
+
+/// Advances `filter` through grid point `n`: predict into it (after the first point), apply its
+/// measurements in log order, adding to `totals` and handing each update's record to
+/// `on_update`.
+///
+/// # Errors
+/// The filter's errors, with the step and time.
+pub(crate) fn advance<G, const NX: usize, const NU: usize>(
+    filter: &mut G,
+    (inputs, log, grid): (&InputSchedule<NU>, &MeasurementLog, &TimeGrid),
+    n: usize,
+    totals: &mut PassTotals,
+    mut on_update: impl FnMut(UpdateRecord),
+) -> Result<GridPoint<NX>, EstimationError>
+where
+    G: GridFilter<NX, NU>,
+{
+    let t = grid.times[n];
+    let u = grid.input(inputs, n)?;
+    let prediction = if n > 0 {
+        let t_prev = grid.times[n - 1];
+        Some(filter.predict_grid(&grid.input(inputs, n - 1)?, t - t_prev, n)?)
+    } else {
+        None
+    };
+    let predicted = filter.belief();
+    for &(j, k) in &grid.updates[n] {
+        let rec = filter.correct_grid(j, &log.records()[k].value, &u, n)?;
+        if rec.accepted {
+            totals.log_likelihood += rec.log_likelihood;
+        } else {
+            totals.rejected += 1;
+        }
+        on_update(rec);
+    }
+    filter.finish_grid_point(n)?;
+    Ok(GridPoint {
+        predicted,
+        prediction,
+        filtered: filter.belief(),
+    })
+}
+
 /// Runs `filter` over `grid`: predict into every grid point, apply its measurements in log
 /// order, record the moments.
 ///
@@ -217,43 +274,30 @@ where
     G: GridFilter<NX, NU>,
 {
     let mut steps: Vec<FilterStep<NX>> = Vec::with_capacity(grid.times.len());
-    let (mut log_likelihood, mut rejected) = (0.0, 0);
+    let mut totals = PassTotals::default();
     for (n, &t) in grid.times.iter().enumerate() {
-        let u = grid.input(inputs, n)?;
-        let prediction = if n > 0 {
-            let t_prev = grid.times[n - 1];
-            Some(filter.predict_grid(&grid.input(inputs, n - 1)?, t - t_prev, n)?)
-        } else {
-            None
-        };
-        let predicted = filter.belief();
         let mut updates = Vec::with_capacity(grid.updates[n].len());
-        for &(j, k) in &grid.updates[n] {
-            let rec = filter.correct_grid(j, &log.records()[k].value, &u, n)?;
-            if rec.accepted {
-                log_likelihood += rec.log_likelihood;
-            } else {
-                rejected += 1;
-            }
-            updates.push(rec);
-        }
-        filter.finish_grid_point(n)?;
-        let filtered = filter.belief();
+        let point = advance(filter, (inputs, log, grid), n, &mut totals, |u| {
+            updates.push(u);
+        })?;
         steps.push(FilterStep {
             t,
-            predicted_mean: predicted.mean,
-            predicted_cov: predicted.cov,
-            filtered_mean: filtered.mean,
-            filtered_cov: filtered.cov,
-            jacobian_in: prediction.map_or_else(SMatrix::identity, |p| p.jacobian),
-            cross_in: prediction.map_or_else(SMatrix::zeros, |p| p.cross),
+            predicted_mean: point.predicted.mean,
+            predicted_cov: point.predicted.cov,
+            filtered_mean: point.filtered.mean,
+            filtered_cov: point.filtered.cov,
+            jacobian_in: point
+                .prediction
+                .as_ref()
+                .map_or_else(SMatrix::identity, |p| p.jacobian),
+            cross_in: point.prediction.map_or_else(SMatrix::zeros, |p| p.cross),
             updates,
         });
     }
     Ok(FilterPass {
         steps,
-        log_likelihood,
-        rejected,
+        log_likelihood: totals.log_likelihood,
+        rejected: totals.rejected,
     })
 }
 

@@ -75,6 +75,12 @@ fn every_bad_input_is_a_usage_or_runtime_error() {
         ),
         (
             needle,
+            vec!["identify", "--simulate", "--n", "10000001"],
+            1,
+            "at most 10000000",
+        ),
+        (
+            needle,
             vec!["identify", "--simulate", "--max-iterations", "0"],
             1,
             "at least 1",

@@ -254,6 +254,8 @@ impl<const NX: usize, const NY: usize> LinearEngine for Engine<NX, NY> {
         let (schedule, log) = Self::data(p)?;
         let mut settings = EmSettings::pykalman(iterations, vars);
         settings.ekf = to_last_step(settings.ekf, &schedule);
+        // the fit returns no trajectory: EM need not keep one
+        settings.keep_trajectory = false;
         let prior = prior(&p.m0, &p.p0)?;
         let fit = identify_augmented::<_, NX, NX, 0, NX>(
             &model,
