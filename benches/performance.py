@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Regenerates the table of docs/performance.md: runs the criterion benches behind each target,
-the Python peer benchmark (pykalman, filterpy) and, with --montecarlo, the 2 x 10^5 Monte Carlo,
-then prints the table as Markdown with the machine and its load.
+the Python peer benchmark (pykalman, filterpy), EM over 10^6 samples with its peak memory and,
+with --montecarlo, the 2 x 10^5 Monte Carlo, then prints the table as Markdown with the machine
+and its load.
 
     python3 benches/performance.py --python target/python-ci/venv/bin/python [--montecarlo]
 
@@ -77,6 +78,16 @@ def run_montecarlo() -> float:
     return time.perf_counter() - started
 
 
+def run_em_long_series(samples: int = 1_000_000) -> dict:
+    """EM of the 2-state model over `samples` samples: its time and the peak resident memory."""
+    subprocess.run(["cargo", "build", "--profile", "bench", "-p", "steer-observers", "--example",
+                    "em_long_series"], cwd=ROOT, check=True)
+    out = subprocess.run([str(ROOT / "target" / "release" / "examples" / "em_long_series"),
+                          str(samples)], cwd=ROOT, check=True, capture_output=True,
+                         text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--python", default=sys.executable,
@@ -106,6 +117,12 @@ def main() -> None:
                      f"{human(ukf[seconds_key])} (filterpy {human(ukf['filterpy_s'])}, "
                      f"{ukf[key]:.0f}×)", f"≥ {ukf['target_ratio']}× filterpy",
                      "met" if ukf[key] >= ukf["target_ratio"] else "not met"))
+    long = run_em_long_series()
+    peak_mb = long["peak_resident_kib"] * 1024 / 1e6
+    rows.append((f"EM, 2-state CV, Q and R, 10 iterations, T = {long['samples']:.0e} (Rust)",
+                 f"{human(long['em_seconds'])}, {peak_mb:.0f} MB peak", "≤ 3 s, ≤ 200 MB",
+                 "met" if long["em_seconds"] <= 3 and peak_mb <= 200 else
+                 ("memory met, time not met" if peak_mb <= 200 else "not met")))
     if options.montecarlo:
         wall = run_montecarlo()
         rows.append(("Monte Carlo, 2 × 10⁵ closed-loop insertions", human(wall), "≤ 60 s",
