@@ -181,6 +181,8 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize> Observa
         let (x, p) = split::<f64, NX, NP, NA>(xa);
         let lin = self.inner.linearize(&x, u, &p, t)?;
         let ny = lin.y.len();
+        check_shape(JACOBIAN_X, lin.h.shape(), (ny, NX))?;
+        check_shape(JACOBIAN_P, lin.hp.shape(), (ny, NP))?;
         let mut h = DMatrix::zeros(ny, NA);
         h.view_mut((0, 0), (ny, NX)).copy_from(&lin.h);
         h.view_mut((0, NX), (ny, NP)).copy_from(&lin.hp);
@@ -205,12 +207,21 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize> Observa
         hp: &mut [f64],
     ) -> Result<(), ModelError> {
         let ny = y.len();
-        if h.len() != ny * NA || !hp.is_empty() {
-            return Err(ModelError::Dimension {
-                what: "augmented measurement Jacobian",
-                expected: ny * NA,
-                got: h.len() + hp.len(),
-            });
+        for (what, expected, got) in [
+            ("augmented measurement Jacobian", ny * NA, h.len()),
+            (
+                "augmented parameter Jacobian (the augmented model has none)",
+                0,
+                hp.len(),
+            ),
+        ] {
+            if expected != got {
+                return Err(ModelError::Dimension {
+                    what,
+                    expected,
+                    got,
+                });
+            }
         }
         let (x, p) = split::<f64, NX, NP, NA>(xa);
         let (hx, hpar) = h.split_at_mut(ny * NX);
@@ -275,6 +286,37 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize> Observa
         matrix.fixed_view_mut::<NX, NX>(0, 0).copy_from(&c);
         Ok(out)
     }
+}
+
+/// The names of `∂h/∂x`'s rows and columns in a shape error.
+pub(crate) const JACOBIAN_X: (&str, &str) = (
+    "rows of the measurement Jacobian (the outputs)",
+    "columns of the measurement Jacobian (the states)",
+);
+
+/// The names of `∂h/∂p`'s rows and columns in a shape error.
+pub(crate) const JACOBIAN_P: (&str, &str) = (
+    "rows of the parameter Jacobian (the outputs)",
+    "columns of the parameter Jacobian (the parameters)",
+);
+
+/// A Jacobian of `shape` where `expected` was due: the rows are compared first, then the
+/// columns, each with its own name in the error.
+pub(crate) fn check_shape(
+    (rows, columns): (&'static str, &'static str),
+    shape: (usize, usize),
+    expected: (usize, usize),
+) -> Result<(), ModelError> {
+    for (what, expected, got) in [(rows, expected.0, shape.0), (columns, expected.1, shape.1)] {
+        if expected != got {
+            return Err(ModelError::Dimension {
+                what,
+                expected,
+                got,
+            });
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -383,5 +425,67 @@ mod tests {
         };
         let e = sensor.correct(belief, &reading, SensorLinearization::AtMean);
         assert!(e.is_err_and(|e| e.to_string().contains("3 values")));
+    }
+
+    /// A hand-written sensor of 2 outputs on 3 states whose Jacobian comes back transposed
+    /// (3 × 2): the right number of entries in the wrong layout.
+    struct Transposed;
+    impl ObservationModel<3, 0, 1> for Transposed {
+        fn name(&self) -> &str {
+            "transposed"
+        }
+        fn outputs(&self) -> Vec<Signal> {
+            vec![Signal::new("a", "m"), Signal::new("b", "m")]
+        }
+        fn dimension(&self) -> usize {
+            2
+        }
+        fn observe(
+            &self,
+            x: &SVector<f64, 3>,
+            _u: &SVector<f64, 0>,
+            _p: &SVector<f64, 1>,
+            _t: f64,
+        ) -> Result<DVector<f64>, ModelError> {
+            Ok(DVector::from_column_slice(&x.as_slice()[..2]))
+        }
+        fn linearize(
+            &self,
+            x: &SVector<f64, 3>,
+            u: &SVector<f64, 0>,
+            p: &SVector<f64, 1>,
+            t: f64,
+        ) -> Result<ObservationLinearization, ModelError> {
+            Ok(ObservationLinearization {
+                y: self.observe(x, u, p, t)?,
+                h: DMatrix::zeros(3, 2),
+                hp: DMatrix::zeros(2, 1),
+            })
+        }
+    }
+
+    #[test]
+    fn a_jacobian_of_the_wrong_shape_is_an_error_not_a_panic_or_a_wrong_layout() {
+        let x = SVector::<f64, 3>::from([1.0, 2.0, 3.0]);
+        let (u, p) = (SVector::<f64, 0>::zeros(), SVector::<f64, 1>::zeros());
+        let (mut y, mut h, mut hp) = ([0.0; 2], [0.0; 6], [0.0; 2]);
+        let direct = Transposed.linearize_into(&x, &u, &p, 0.0, &mut y, &mut h, &mut hp);
+        assert!(
+            matches!(
+                direct,
+                Err(ModelError::Dimension {
+                    expected: 2,
+                    got: 3,
+                    ..
+                })
+            ),
+            "{direct:?}"
+        );
+        let augmented = AugmentedSensor::<3, 0, 1, 4> {
+            inner: Arc::new(Transposed),
+        };
+        let xa = SVector::<f64, 4>::from([1.0, 2.0, 3.0, 0.5]);
+        let lin = augmented.linearize(&xa, &u, &SVector::zeros(), 0.0);
+        assert!(matches!(lin, Err(ModelError::Dimension { .. })), "{lin:?}");
     }
 }

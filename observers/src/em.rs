@@ -368,7 +368,8 @@ pub struct EmResult<const NX: usize, const NP: usize> {
     pub outcome: Outcome,
     /// Times of the smoothed trajectory, s.
     pub smoothed_times: Vec<f64>,
-    /// Smoothed plant states of the last E-step.
+    /// Smoothed plant states of the E-step that gave these estimates (the last one, or the best
+    /// one after a stall); empty when [`EmSettings::keep_trajectory`] is off.
     pub smoothed_states: Vec<SVector<f64, NX>>,
     /// How often an `R` floor was applied.
     pub floors_applied: usize,
@@ -765,16 +766,18 @@ where
             );
             return Ok(result);
         }
-        // M-step: the sums the E-step gathered over its last pass
+        // M-step: the sums the E-step gathered over its last pass; a failure to re-linearize
+        // is reported as a divergence (a data error as an error), Q's before R's
         let stats = e.statistics;
-        if let Some(err) = stats.failure {
-            return match err {
-                EstimationError::Model { .. } => {
-                    result.outcome = divergence(&err);
-                    Ok(result)
-                }
-                other => Err(other),
-            };
+        let fail = |err: EstimationError, mut result: EmResult<NX, NP>| match err {
+            EstimationError::Model { .. } => {
+                result.outcome = divergence(&err);
+                Ok(result)
+            }
+            other => Err(other),
+        };
+        if let Some(err) = stats.q_failure {
+            return fail(err, result);
         }
         let (q_sum, intervals) = (stats.q_sum, stats.intervals);
         let q_est = DMatrix::from_fn(NX, NX, |i, j| q_sum[(i, j)] / intervals.max(1) as f64);
@@ -800,6 +803,9 @@ where
             }
         }
         // M-step: every R_j
+        if let Some(err) = stats.r_failure {
+            return fail(err, result);
+        }
         let (r_sum, counts) = (stats.r_sum, stats.counts);
         let mut r_new = Vec::with_capacity(r.len());
         for (j, name) in sensor_names.iter().enumerate() {

@@ -2,12 +2,13 @@
 //! pass and a backward RTS sweep that hands every smoothed point to the M-step's
 //! [`Statistics`].
 //!
-//! A run whose filter moments fit [`STORED_BUDGET_BYTES`] keeps them all (one segment) and the
-//! smoothed moments of the last pass, then sums them; a longer run keeps the filter at every
-//! segment start, re-runs each segment forward during the sweep and sums as it goes, so it holds
-//! one segment of moments and, per grid point, the smoothed mean (docs/design/em-memory.md).
-//! Both orders of work give the same numbers to the bit: the re-run starts from a copy of the
-//! filter, and the sums run from the last point to the first either way.
+//! A pass whose filter and smoother moments fit [`STORED_BUDGET_BYTES`] keeps them all (one
+//! segment) and sums them once the IEKS has converged. A longer pass keeps the filter at every
+//! segment start, runs each segment again during the sweep and sums as it goes (in every IEKS
+//! pass, since which is the last is known only at its end). It holds one segment of moments and,
+//! when the trajectory is kept, the smoothed mean of every grid point
+//! (docs/design/em-memory.md). Both give the same numbers to the bit: the re-run starts from a
+//! copy of the filter, and the sums run from the last point to the first either way.
 
 use nalgebra::{SMatrix, SVector};
 use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog};
@@ -191,6 +192,7 @@ where
 {
     let grid = data.2;
     let total = grid.times.len();
+    let segment = segment.max(1);
     let t0 = grid.times.first().copied().unwrap_or_default();
     let mut filter = Ekf::new(model, *prior, t0, *ekf)?;
     let mut totals = PassTotals::default();
@@ -305,6 +307,10 @@ mod tests {
     /// A curving insertion (the tip turns under a field) seen by a camera with deterministic
     /// pseudo-noise, identified with κ free: the IEKS takes several passes per iteration.
     fn fit(segment: Option<usize>) -> serde_json::Value {
+        fit_keeping(segment, true)
+    }
+
+    fn fit_keeping(segment: Option<usize>, keep_trajectory: bool) -> serde_json::Value {
         let model = StateSpaceModel::new(
             Discretized::new(TipNeedle::default(), Rk4),
             SVector::from([400.0]),
@@ -344,6 +350,7 @@ mod tests {
         .unwrap();
         let settings = EmSettings {
             max_iterations: 4,
+            keep_trajectory,
             ..EmSettings::default()
         };
         let cov = SMatrix::<f64, 1, 1>::new(1e4);
@@ -373,6 +380,24 @@ mod tests {
                 stored,
                 "segments of {segment} grid points"
             );
+        }
+    }
+
+    #[test]
+    fn a_fit_without_its_trajectory_has_the_same_estimates() {
+        for segment in [None, Some(5)] {
+            let (mut with, without) = (fit(segment), fit_keeping(segment, false));
+            assert!(
+                with["smoothed_states"]
+                    .as_array()
+                    .is_some_and(|states| !states.is_empty())
+            );
+            assert_eq!(without["smoothed_states"], serde_json::json!([]));
+            assert_eq!(without["smoothed_times"], serde_json::json!([]));
+            for key in ["smoothed_states", "smoothed_times"] {
+                with[key] = serde_json::json!([]);
+            }
+            assert_eq!(with, without, "segments {segment:?}");
         }
     }
 

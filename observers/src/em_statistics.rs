@@ -1,15 +1,17 @@
 //! The M-step's sufficient statistics, summed point by point as the smoother hands out its
-//! smoothed moments (last grid point first), so that EM never has to hold them all:
+//! smoothed moments (last grid point first), so that a streamed E-step never holds them all:
 //! ```text
-//! Σ_Q   = Σ_n (1/Δt_n) [ (x̂(n+1|N) − F(x̂(n|N)))(·)ᵀ + P(n+1|N) − C_n A_nᵀ − A_n C_nᵀ + A_n P(n|N) A_nᵀ ]
+//! Σ_Q   = Σ_n w_n [ (x̂(n+1|N) − F(x̂(n|N)))(·)ᵀ + P(n+1|N) − C_n A_nᵀ − A_n C_nᵀ + A_n P(n|N) A_nᵀ ]
 //! Σ_R_j = Σ_m [ (y_j,m − h_j(x̂(m|N)))(·)ᵀ + H P(m|N) Hᵀ ]
 //! ```
-//! (docs/design/em-memory.md). The sums run from the last grid point to the first whether the
-//! smoothed moments were stored or streamed, so both give the same numbers to the bit.
+//! with `w_n = 1/Δt_n` for a process noise per second, 1 per step (docs/design/em-memory.md).
+//! The sums run from the last grid point to the first whether the smoothed moments were stored
+//! or streamed, so both give the same numbers to the bit.
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use steer_framework::{DiscretePlant, InputSchedule, MeasurementLog, ModelError, linearize_state};
 
+use crate::augment::{JACOBIAN_X, check_shape};
 use crate::{EstimationError, SensorSpec, TimeGrid};
 
 /// One smoothed grid point as the backward sweep hands it out, with the interval to the next
@@ -36,8 +38,9 @@ pub(crate) struct MStepData<'a, F, const NA: usize, const NU: usize> {
     pub per_second: bool,
 }
 
-/// The running sums of the M-step and the first failure met while summing (the sweep goes on;
-/// the M-step reports it).
+/// The running sums of the M-step and the failures met while summing (the sweep goes on; the
+/// M-step reports them as EM always has: a failure of `Q`'s terms first, at the lowest grid
+/// point, then one of the readings', at the lowest grid point and its first failing reading).
 pub(crate) struct Statistics<const NA: usize> {
     /// `Σ_Q` over the intervals so far.
     pub q_sum: SMatrix<f64, NA, NA>,
@@ -47,8 +50,10 @@ pub(crate) struct Statistics<const NA: usize> {
     pub r_sum: Vec<DMatrix<f64>>,
     /// Readings summed per sensor.
     pub counts: Vec<usize>,
-    /// The first failure (a model that could not be re-linearized at a smoothed state).
-    pub failure: Option<EstimationError>,
+    /// The transition could not be re-linearized at a smoothed state: the lowest such point.
+    pub q_failure: Option<EstimationError>,
+    /// A sensor could not be re-linearized at a smoothed state: the lowest such point.
+    pub r_failure: Option<EstimationError>,
 }
 
 impl<const NA: usize> Statistics<NA> {
@@ -62,12 +67,14 @@ impl<const NA: usize> Statistics<NA> {
                 .map(|m| DMatrix::zeros(m.nrows(), m.ncols()))
                 .collect(),
             counts: vec![0; r.len()],
-            failure: None,
+            q_failure: None,
+            r_failure: None,
         }
     }
 
-    /// Adds point `n`'s readings and, before the last point, the interval to `n + 1`. After a
-    /// failure nothing more is added.
+    /// Adds point `n`'s readings and, before the last point, the interval to `n + 1`. A failure
+    /// is recorded (replacing one from a higher point) and the rest of that point's readings
+    /// skipped; the sums are not used once a failure is recorded.
     pub fn add<F, const NU: usize>(
         &mut self,
         data: &MStepData<'_, F, NA, NU>,
@@ -75,30 +82,57 @@ impl<const NA: usize> Statistics<NA> {
     ) where
         F: DiscretePlant<NA, NU, 0>,
     {
-        if self.failure.is_some() {
-            return;
+        let (n, grid) = (p.n, data.grid);
+        let t = grid.times[n];
+        let u = match grid.input(data.inputs, n) {
+            Ok(u) => u,
+            Err(e) => {
+                self.q_failure = Some(e);
+                return;
+            }
+        };
+        if let Err(e) = self.add_readings(data, p, &u) {
+            self.r_failure = Some(e);
         }
-        if let Err(e) = self.try_add(data, p) {
-            self.failure = Some(e);
+        if let Some((mean_next, cov_next, c)) = p.next {
+            let dt = grid.times[n + 1] - t;
+            match linearize_state(
+                data.transition,
+                p.mean,
+                &u,
+                &SVector::<f64, 0>::zeros(),
+                t,
+                dt,
+            ) {
+                Ok(lin) => {
+                    let res = mean_next - lin.next;
+                    let a = lin.a;
+                    let term =
+                        res * res.transpose() + cov_next - c * a.transpose() - a * c.transpose()
+                            + a * p.cov * a.transpose();
+                    self.q_sum += if data.per_second { term / dt } else { term };
+                    self.intervals += 1;
+                }
+                Err(source) => {
+                    self.q_failure = Some(EstimationError::Model { step: n, t, source });
+                }
+            }
         }
     }
 
-    fn try_add<F, const NU: usize>(
+    /// Point `n`'s readings, in log order, up to the first that fails.
+    fn add_readings<F, const NU: usize>(
         &mut self,
         data: &MStepData<'_, F, NA, NU>,
         p: &SmoothedPoint<'_, NA>,
-    ) -> Result<(), EstimationError>
-    where
-        F: DiscretePlant<NA, NU, 0>,
-    {
+        u: &SVector<f64, NU>,
+    ) -> Result<(), EstimationError> {
         let (n, grid) = (p.n, data.grid);
         let t = grid.times[n];
-        let u = grid.input(data.inputs, n)?;
-        let none = SVector::<f64, 0>::zeros();
         for &(j, k) in &grid.updates[n] {
             let sensor = &data.sensors[j];
             let y = &data.log.records()[k].value;
-            let at = (p.mean, p.cov, &u, t);
+            let at = (p.mean, p.cov, u, t);
             let sum = &mut self.r_sum[j];
             match sensor.model.dimension() {
                 1 => add_reading_term::<1, NA, NU>(sum, sensor, y, at),
@@ -111,17 +145,6 @@ impl<const NA: usize> Statistics<NA> {
             }
             .map_err(|source| EstimationError::Model { step: n, t, source })?;
             self.counts[j] += 1;
-        }
-        if let Some((mean_next, cov_next, c)) = p.next {
-            let dt = grid.times[n + 1] - t;
-            let lin = linearize_state(data.transition, p.mean, &u, &none, t, dt)
-                .map_err(|source| EstimationError::Model { step: n, t, source })?;
-            let res = mean_next - lin.next;
-            let a = lin.a;
-            let term = res * res.transpose() + cov_next - c * a.transpose() - a * c.transpose()
-                + a * p.cov * a.transpose();
-            self.q_sum += if data.per_second { term / dt } else { term };
-            self.intervals += 1;
         }
         Ok(())
     }
@@ -174,6 +197,7 @@ fn add_reading_term_dynamic<const NA: usize, const NU: usize>(
         .model
         .linearize(mean, u, &SVector::<f64, 0>::zeros(), t)?;
     check_sizes(sum, y, lin.y.len())?;
+    check_shape(JACOBIAN_X, lin.h.shape(), (lin.y.len(), NA))?;
     let nu = DVector::from_column_slice(y) - &lin.y;
     let pd = DMatrix::from_column_slice(NA, NA, cov.as_slice());
     *sum += &nu * nu.transpose() + &lin.h * pd * lin.h.transpose();

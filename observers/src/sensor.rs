@@ -281,6 +281,10 @@ pub trait ObservationModel<const NX: usize, const NU: usize, const NP: usize>: S
         hp: &mut [f64],
     ) -> Result<(), ModelError> {
         let lin = self.linearize(x, u, p, t)?;
+        // the shapes too: a transposed Jacobian has the right length and the wrong layout
+        let ny = lin.y.len();
+        crate::augment::check_shape(crate::augment::JACOBIAN_X, lin.h.shape(), (ny, NX))?;
+        crate::augment::check_shape(crate::augment::JACOBIAN_P, lin.hp.shape(), (ny, NP))?;
         write_linearization(
             [lin.y.as_slice(), lin.h.as_slice(), lin.hp.as_slice()],
             [y, h, hp],

@@ -527,6 +527,8 @@ impl<const NX: usize> CallableEngine for Sized<NX> {
         let (schedule, log) = callable_data(functions, p)?;
         let mut settings = EmSettings::pykalman(iterations, vars);
         settings.ekf = crate::estimation::to_last_step(settings.ekf, &schedule);
+        // the fit returns no trajectory: EM need not keep one
+        settings.keep_trajectory = false;
         let prior = prior(&p.m0, &p.p0)?;
         let fit = identify_augmented::<_, NX, 0, 0, NX>(
             &model,

@@ -86,6 +86,8 @@ where
         let mut settings = EmSettings::pykalman(iterations, vars);
         settings.estimate.parameters = true;
         settings.ekf = crate::estimation::to_last_step(settings.ekf, &schedule);
+        // the fit returns no trajectory: EM need not keep one
+        settings.keep_trajectory = false;
         let fit = identify(&problem, &settings)?;
         Ok(ParameterFit {
             fit: Fit::from_em(&fit, &p.r, &p.m0, vars),
