@@ -8,7 +8,7 @@ use std::sync::Arc;
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 
-use crate::sensor::{apply, correct_dynamic, expanded_factor, fixed_reading};
+use crate::sensor::{apply, check_dimensions, correct_dynamic, expanded_factor, fixed_reading};
 use crate::{
     BeliefMut, CorrectionError, ObservationLinearization, ObservationModel, Reading,
     SensorCorrection, SensorLinearization,
@@ -207,22 +207,14 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize> Observa
         hp: &mut [f64],
     ) -> Result<(), ModelError> {
         let ny = y.len();
-        for (what, expected, got) in [
+        check_dimensions([
             ("augmented measurement Jacobian", ny * NA, h.len()),
             (
                 "augmented parameter Jacobian (the augmented model has none)",
                 0,
                 hp.len(),
             ),
-        ] {
-            if expected != got {
-                return Err(ModelError::Dimension {
-                    what,
-                    expected,
-                    got,
-                });
-            }
-        }
+        ])?;
         let (x, p) = split::<f64, NX, NP, NA>(xa);
         let (hx, hpar) = h.split_at_mut(ny * NX);
         self.inner.linearize_into(&x, u, &p, t, y, hx, hpar)
@@ -307,16 +299,7 @@ pub(crate) fn check_shape(
     shape: (usize, usize),
     expected: (usize, usize),
 ) -> Result<(), ModelError> {
-    for (what, expected, got) in [(rows, expected.0, shape.0), (columns, expected.1, shape.1)] {
-        if expected != got {
-            return Err(ModelError::Dimension {
-                what,
-                expected,
-                got,
-            });
-        }
-    }
-    Ok(())
+    check_dimensions([(rows, expected.0, shape.0), (columns, expected.1, shape.1)])
 }
 
 #[cfg(test)]

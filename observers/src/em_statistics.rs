@@ -12,6 +12,7 @@ use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use steer_framework::{DiscretePlant, InputSchedule, MeasurementLog, ModelError, linearize_state};
 
 use crate::augment::{JACOBIAN_X, check_shape};
+use crate::sensor::check_dimensions;
 use crate::{EstimationError, SensorSpec, TimeGrid};
 
 /// One smoothed grid point as the backward sweep hands it out, with the interval to the next
@@ -206,17 +207,8 @@ fn add_reading_term_dynamic<const NA: usize, const NU: usize>(
 
 /// A reading of `ny` values, and a sum of `ny × ny`.
 fn check_sizes(sum: &DMatrix<f64>, y: &[f64], ny: usize) -> Result<(), ModelError> {
-    for (what, expected, got) in [
+    check_dimensions([
         ("reading", ny, y.len()),
         ("measurement-noise sum", ny * ny, sum.len()),
-    ] {
-        if expected != got {
-            return Err(ModelError::Dimension {
-                what,
-                expected,
-                got,
-            });
-        }
-    }
-    Ok(())
+    ])
 }

@@ -368,6 +368,23 @@ pub(crate) fn fixed_reading<const NY: usize, const NU: usize, const NP: usize>(
     ))
 }
 
+/// The first of `checks` — `(what, expected, got)` — whose sizes differ, as an error.
+pub(crate) fn check_dimensions<const N: usize>(
+    checks: [(&'static str, usize, usize); N],
+) -> Result<(), ModelError> {
+    match checks
+        .into_iter()
+        .find(|(_, expected, got)| expected != got)
+    {
+        Some((what, expected, got)) => Err(ModelError::Dimension {
+            what,
+            expected,
+            got,
+        }),
+        None => Ok(()),
+    }
+}
+
 /// Copies a prediction and its two Jacobians (`from`) into the caller's buffers (`to`), each of
 /// which must have its length.
 fn write_linearization(from: [&[f64]; 3], to: [&mut [f64]; 3]) -> Result<(), ModelError> {
