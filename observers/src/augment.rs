@@ -8,7 +8,10 @@ use std::sync::Arc;
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 
-use crate::sensor::{apply, check_dimensions, correct_dynamic, expanded_factor, fixed_reading};
+use crate::sensor::{
+    JACOBIAN_P, JACOBIAN_X, apply, check_dimensions, check_shape, correct_dynamic, expanded_factor,
+    fixed_reading,
+};
 use crate::{
     BeliefMut, CorrectionError, ObservationLinearization, ObservationModel, Reading,
     SensorCorrection, SensorLinearization,
@@ -278,28 +281,6 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize> Observa
         matrix.fixed_view_mut::<NX, NX>(0, 0).copy_from(&c);
         Ok(out)
     }
-}
-
-/// The names of `∂h/∂x`'s rows and columns in a shape error.
-pub(crate) const JACOBIAN_X: (&str, &str) = (
-    "rows of the measurement Jacobian (the outputs)",
-    "columns of the measurement Jacobian (the states)",
-);
-
-/// The names of `∂h/∂p`'s rows and columns in a shape error.
-pub(crate) const JACOBIAN_P: (&str, &str) = (
-    "rows of the parameter Jacobian (the outputs)",
-    "columns of the parameter Jacobian (the parameters)",
-);
-
-/// A Jacobian of `shape` where `expected` was due: the rows are compared first, then the
-/// columns, each with its own name in the error.
-pub(crate) fn check_shape(
-    (rows, columns): (&'static str, &'static str),
-    shape: (usize, usize),
-    expected: (usize, usize),
-) -> Result<(), ModelError> {
-    check_dimensions([(rows, expected.0, shape.0), (columns, expected.1, shape.1)])
 }
 
 #[cfg(test)]

@@ -11,8 +11,7 @@
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use steer_framework::{DiscretePlant, InputSchedule, MeasurementLog, ModelError, linearize_state};
 
-use crate::augment::{JACOBIAN_X, check_shape};
-use crate::sensor::check_dimensions;
+use crate::sensor::{JACOBIAN_X, check_dimensions, check_shape};
 use crate::{EstimationError, SensorSpec, TimeGrid};
 
 /// One smoothed grid point as the backward sweep hands it out, with the interval to the next

@@ -283,8 +283,8 @@ pub trait ObservationModel<const NX: usize, const NU: usize, const NP: usize>: S
         let lin = self.linearize(x, u, p, t)?;
         // the shapes too: a transposed Jacobian has the right length and the wrong layout
         let ny = lin.y.len();
-        crate::augment::check_shape(crate::augment::JACOBIAN_X, lin.h.shape(), (ny, NX))?;
-        crate::augment::check_shape(crate::augment::JACOBIAN_P, lin.hp.shape(), (ny, NP))?;
+        check_shape(JACOBIAN_X, lin.h.shape(), (ny, NX))?;
+        check_shape(JACOBIAN_P, lin.hp.shape(), (ny, NP))?;
         write_linearization(
             [lin.y.as_slice(), lin.h.as_slice(), lin.hp.as_slice()],
             [y, h, hp],
@@ -366,6 +366,28 @@ pub(crate) fn fixed_reading<const NY: usize, const NU: usize, const NP: usize>(
         SVector::<f64, NY>::from_column_slice(reading.y),
         SMatrix::<f64, NY, NY>::from_column_slice(reading.noise.as_slice()),
     ))
+}
+
+/// The names of `∂h/∂x`'s rows and columns in a shape error.
+pub(crate) const JACOBIAN_X: (&str, &str) = (
+    "rows of the measurement Jacobian (the outputs)",
+    "columns of the measurement Jacobian (the states)",
+);
+
+/// The names of `∂h/∂p`'s rows and columns in a shape error.
+pub(crate) const JACOBIAN_P: (&str, &str) = (
+    "rows of the parameter Jacobian (the outputs)",
+    "columns of the parameter Jacobian (the parameters)",
+);
+
+/// A Jacobian of `shape` where `expected` was due: the rows are compared first, then the
+/// columns, each with its own name in the error.
+pub(crate) fn check_shape(
+    (rows, columns): (&'static str, &'static str),
+    shape: (usize, usize),
+    expected: (usize, usize),
+) -> Result<(), ModelError> {
+    check_dimensions([(rows, expected.0, shape.0), (columns, expected.1, shape.1)])
 }
 
 /// The first of `checks` — `(what, expected, got)` — whose sizes differ, as an error.
