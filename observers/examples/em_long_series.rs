@@ -4,7 +4,8 @@
 //! segments once a pass outgrows its memory budget (docs/design/em-memory.md); run it under
 //! `/usr/bin/time -v` for the peak resident memory. Prints a JSON summary as its last line.
 //!
-//! `cargo run --release -p steer-observers --example em_long_series [-- T]` (default 10⁶ samples).
+//! `cargo run --release -p steer-observers --example em_long_series [-- T [REPEATS]]` (default
+//! 10⁶ samples, one run; with REPEATS the fastest of that many runs is reported).
 
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 use rand::rngs::StdRng;
@@ -43,9 +44,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ..EmVariables::default()
     };
     let before = peak_resident_kib();
-    let clock = std::time::Instant::now();
-    let fit = start.em(&ys, &[], vars, 10)?;
-    let seconds = clock.elapsed().as_secs_f64();
+    let repeats: usize = std::env::args().nth(2).map_or(Ok(1), |s| s.parse())?;
+    let mut seconds = f64::INFINITY;
+    let mut fit = None;
+    for _ in 0..repeats.max(1) {
+        let clock = std::time::Instant::now();
+        fit = Some(start.em(&ys, &[], vars, 10)?);
+        seconds = seconds.min(clock.elapsed().as_secs_f64());
+    }
+    let fit = fit.ok_or("no run")?;
     let after = peak_resident_kib();
     let q = fit.model.process_noise;
     println!(

@@ -293,7 +293,7 @@ impl EmSettings {
             return Err(EstimationError::Settings {
                 name: "EM",
                 why: format!(
-                    "need max_iterations ≥ 1 and a positive tolerance, got {} and {}",
+                    "need max_iterations ≥ 1 and a positive tolerance, got {} and {:e}",
                     settings.max_iterations, settings.tolerance
                 ),
             });

@@ -85,6 +85,19 @@ def test_every_em_iteration_agrees(cv2, em_vars):
     assert whole.em_outcome == {"status": "iteration_limit"}
 
 
+def test_zero_em_iterations_leave_the_model_as_pykalman_does(cv2):
+    m, y = cv2
+    kf, pk = ours(m), peer(m)
+    assert kf.em(y, n_iter=0) is kf
+    pk.em(np.ma.masked_invalid(y), n_iter=0)
+    for got, want in [(kf.Q, pk.transition_covariance), (kf.R, pk.observation_covariance),
+                      (kf.m0, pk.initial_state_mean), (kf.P0, pk.initial_state_covariance)]:
+        np.testing.assert_array_equal(got, want)
+    assert kf.em_loglikelihoods == [] and kf.em_outcome == {"status": "iteration_limit"}
+    with pytest.raises(steer.SteerError, match="observations"):
+        kf.em(np.full_like(y[:3], np.inf), n_iter=0)
+
+
 def test_offsets_and_control_agree_with_pykalman_time_varying_offsets():
     # pykalman has no control input: B u_k enters as its time-varying transition offset
     rng = np.random.default_rng(7)

@@ -388,7 +388,8 @@ impl LinearGaussian {
 
     /// `n_iter` EM iterations (pykalman's: one smoothing pass each) on the quantities of
     /// `em_vars` (default: the constructor's, or all four); updates the model in place and
-    /// returns it. `y` is ignored, as in pykalman.
+    /// returns it. `y` is ignored, as in pykalman. `n_iter = 0` leaves the model as it is, as
+    /// pykalman's does (the observations are still checked).
     #[pyo3(signature = (X, y=None, n_iter=10, em_vars=None, *, u=None))]
     #[expect(non_snake_case, reason = "pykalman's name")]
     fn em<'py>(
@@ -405,6 +406,14 @@ impl LinearGaussian {
             Some(names) => em_variables(&names)?,
             None => slf.borrow().em_vars,
         };
+        if n_iter == 0 {
+            slf.borrow().problem(X, u)?;
+            let mut this = slf.borrow_mut();
+            this.em_log_likelihoods = Vec::new();
+            this.em_outcome = Some(steer_framework::Outcome::IterationLimit);
+            drop(this);
+            return Ok(slf);
+        }
         let fit = {
             let this = slf.borrow();
             this.run(X, u, |e, p| py.detach(|| e.em(p, vars, n_iter)))?
