@@ -416,7 +416,10 @@ impl LinearGaussian {
         }
         let fit = {
             let this = slf.borrow();
-            this.run(X, u, |e, p| py.detach(|| e.em(p, vars, n_iter)))?
+            let problem = this.problem(X, u)?;
+            let engine = engine(this.nx(), this.ny()).map_err(|e| invalid("model", e))?;
+            py.detach(|| engine.em(problem, vars, n_iter))
+                .map_err(|e| steer_error(&e))?
         };
         {
             let mut this = slf.borrow_mut();

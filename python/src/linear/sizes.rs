@@ -41,9 +41,11 @@ pub(crate) struct LinearProblem {
 pub(crate) trait LinearEngine: Send + Sync {
     fn filter(&self, problem: &LinearProblem) -> Result<Moments, EstimationError>;
     fn smooth(&self, problem: &LinearProblem) -> Result<Moments, EstimationError>;
+    /// EM takes the problem whole: once its data are in the schedule and the log, the per-step
+    /// copies are freed before the iterations run.
     fn em(
         &self,
-        problem: &LinearProblem,
+        problem: LinearProblem,
         vars: EmVariables,
         iterations: usize,
     ) -> Result<Fit, EstimationError>;
@@ -246,17 +248,19 @@ impl<const NX: usize, const NY: usize> LinearEngine for Engine<NX, NY> {
 
     fn em(
         &self,
-        p: &LinearProblem,
+        p: LinearProblem,
         vars: EmVariables,
         iterations: usize,
     ) -> Result<Fit, EstimationError> {
-        let model = Self::model(p)?;
-        let (schedule, log) = Self::data(p)?;
+        let model = Self::model(&p)?;
+        let (schedule, log) = Self::data(&p)?;
+        let prior = prior(&p.m0, &p.p0)?;
+        // the data live in the schedule and the log now: the per-step vectors go
+        let LinearProblem { r, m0, .. } = p;
         let mut settings = EmSettings::pykalman(iterations, vars);
         settings.ekf = to_last_step(settings.ekf, &schedule);
         // the fit returns no trajectory: EM need not keep one
         settings.keep_trajectory = false;
-        let prior = prior(&p.m0, &p.p0)?;
         let fit = identify_augmented::<_, NX, NX, 0, NX>(
             &model,
             &prior,
@@ -266,6 +270,6 @@ impl<const NX: usize, const NY: usize> LinearEngine for Engine<NX, NY> {
             &log,
             &settings,
         )?;
-        Ok(Fit::from_em(&fit, &p.r, &p.m0, vars))
+        Ok(Fit::from_em(&fit, &r, &m0, vars))
     }
 }
