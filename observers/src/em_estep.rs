@@ -15,7 +15,7 @@ use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog};
 
 use crate::em_statistics::{MStepData, SmoothedPoint, Statistics};
 use crate::inference::{Moments, rts_step};
-use crate::iterated::mahalanobis;
+use crate::iterated::iterate_initial_condition;
 use crate::pass::{PassTotals, advance};
 use crate::{
     Ekf, EkfSettings, EstimationError, InitialConditionSettings, StateSpaceModel, TimeGrid,
@@ -105,9 +105,8 @@ where
         per_second,
     };
     let streamed = segment < grid.times.len();
-    let mut current = *prior;
-    let mut passes = 0;
-    loop {
+    let t0 = grid.times.first().copied().unwrap_or_default();
+    let run = iterate_initial_condition(prior, t0, ic, |current| {
         let mut statistics = Statistics::new(r);
         let mut stored: Vec<StoredPoint<NA>> = Vec::with_capacity(if sums && !streamed {
             grid.times.len()
@@ -116,62 +115,56 @@ where
         });
         let mut means =
             vec![SVector::<f64, NA>::zeros(); if keep_means { grid.times.len() } else { 0 }];
-        let (log_likelihood, first) = {
-            let sink = |p: SmoothedPoint<'_, NA>, keep: &mut Vec<StoredPoint<NA>>| {
-                if sums && streamed {
-                    statistics.add(&data, &p);
-                } else if sums {
-                    let cross = p.next.map_or_else(SMatrix::zeros, |(_, _, c)| *c);
-                    keep.push((*p.mean, *p.cov, cross));
-                }
-            };
-            pass_and_sweep(
-                model,
-                &current,
-                (inputs, log, grid),
-                ekf,
-                segment,
-                &mut means,
-                &mut stored,
-                sink,
-            )?
-        };
-        passes += 1;
-        let t0 = grid.times.first().copied().unwrap_or_default();
-        let x0 = first.map_or(current.mean, |(mean, _)| mean);
-        let converged = mahalanobis(&(x0 - current.mean), &prior.cov, t0)? < ic.tolerance;
-        if converged || passes >= ic.max_passes {
-            if sums && !streamed {
-                // the same sums, in the streamed order: last point first
-                let last = stored.len();
-                for (i, (mean, cov, _)) in stored.iter().enumerate() {
-                    let next = (i > 0).then(|| {
-                        let (m, c, _) = &stored[i - 1];
-                        (m, c, &stored[i].2)
-                    });
-                    statistics.add(
-                        &data,
-                        &SmoothedPoint {
-                            n: last - 1 - i,
-                            mean,
-                            cov,
-                            next,
-                        },
-                    );
-                }
+        let sink = |p: SmoothedPoint<'_, NA>, keep: &mut Vec<StoredPoint<NA>>| {
+            if sums && streamed {
+                statistics.add(&data, &p);
+            } else if sums {
+                let cross = p.next.map_or_else(SMatrix::zeros, |(_, _, c)| *c);
+                keep.push((*p.mean, *p.cov, cross));
             }
-            return Ok(EStep {
-                log_likelihood,
-                passes,
-                prior: current,
-                means,
-                first_mean: first.map(|(mean, _)| mean),
-                first_cov: first.map(|(_, cov)| cov),
-                statistics,
-            });
-        }
-        current.mean = x0;
+        };
+        let (log_likelihood, first) = pass_and_sweep(
+            model,
+            current,
+            (inputs, log, grid),
+            ekf,
+            segment,
+            &mut means,
+            &mut stored,
+            sink,
+        )?;
+        Ok((
+            (log_likelihood, first, means, stored, statistics),
+            first.map(|(mean, _)| mean),
+        ))
+    })?;
+    let (log_likelihood, first, means, stored, mut statistics) = run.last;
+    // a stored pass: the same sums, in the streamed order (last point first)
+    let last = stored.len();
+    for (i, (mean, cov, _)) in stored.iter().enumerate() {
+        let next = (i > 0).then(|| {
+            let (m, c, _) = &stored[i - 1];
+            (m, c, &stored[i].2)
+        });
+        statistics.add(
+            &data,
+            &SmoothedPoint {
+                n: last - 1 - i,
+                mean,
+                cov,
+                next,
+            },
+        );
     }
+    Ok(EStep {
+        log_likelihood,
+        passes: run.passes,
+        prior: run.prior,
+        means,
+        first_mean: first.map(|(mean, _)| mean),
+        first_cov: first.map(|(_, cov)| cov),
+        statistics,
+    })
 }
 
 /// One forward pass from `prior` and the backward sweep over it, segment by segment from the

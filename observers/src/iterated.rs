@@ -108,7 +108,7 @@ pub struct InitialConditionResult<const NX: usize> {
 /// is held (a parameter that is not estimated, or has no prior spread) and is left out, or
 /// counts as an infinite move if it moved. A prior whose free block is not positive definite is
 /// an error (the move of the initial state cannot be measured in its standard deviations).
-pub(crate) fn mahalanobis<const NX: usize>(
+fn mahalanobis<const NX: usize>(
     d: &SVector<f64, NX>,
     cov: &SMatrix<f64, NX, NX>,
     t: f64,
@@ -192,29 +192,62 @@ pub(crate) fn initial_condition_on_grid<F, const NX: usize, const NU: usize, con
 where
     F: DiscretePlant<NX, NU, NP>,
 {
+    let t0 = grid.times.first().copied().unwrap_or_default();
+    let run = iterate_initial_condition(prior, t0, settings, |current| {
+        let pass = run_pass(&mut Ekf::new(model, *current, t0, *ekf)?, inputs, log, grid)?;
+        let smoothed = smooth(&pass)?;
+        let x0 = smoothed.means.first().copied();
+        Ok(((pass, smoothed), x0))
+    })?;
+    let (pass, smoothed) = run.last;
+    Ok(InitialConditionResult {
+        pass,
+        smoothed,
+        prior: run.prior,
+        passes: run.passes,
+        outcome: if run.converged {
+            Outcome::Converged
+        } else {
+            Outcome::IterationLimit
+        },
+        moves: run.moves,
+    })
+}
+
+/// How the IEKS loop ended: the last pass's result, the prior it ran from, the passes, whether
+/// the move fell below the tolerance, and the move of every pass.
+pub(crate) struct InitialConditionRun<const NX: usize, T> {
+    pub last: T,
+    pub prior: Gaussian<NX>,
+    pub passes: usize,
+    pub converged: bool,
+    pub moves: Vec<f64>,
+}
+
+/// The thesis's IEKS loop around any smoother pass: `pass` runs from the current prior and
+/// returns its result with `x̂(0|N)` (none for an empty grid: no move); the prior mean moves
+/// there until it moves less than the tolerance, in prior standard deviations, or
+/// `max_passes` are spent. The EKS of [`smooth_initial_condition`] and EM's E-step share it.
+pub(crate) fn iterate_initial_condition<const NX: usize, T>(
+    prior: &Gaussian<NX>,
+    t0: f64,
+    settings: &InitialConditionSettings,
+    mut pass: impl FnMut(&Gaussian<NX>) -> Result<(T, Option<SVector<f64, NX>>), EstimationError>,
+) -> Result<InitialConditionRun<NX, T>, EstimationError> {
     let mut current = *prior;
     let mut moves = Vec::new();
-    let mut passes = 0;
     loop {
-        let t0 = grid.times.first().copied().unwrap_or_default();
-        let pass = run_pass(&mut Ekf::new(model, current, t0, *ekf)?, inputs, log, grid)?;
-        let smoothed = smooth(&pass)?;
-        passes += 1;
-        let x0 = smoothed.means.first().copied().unwrap_or(current.mean);
+        let (last, x0) = pass(&current)?;
+        let x0 = x0.unwrap_or(current.mean);
         let step = mahalanobis(&(x0 - current.mean), &prior.cov, t0)?;
         moves.push(step);
         let converged = step < settings.tolerance;
-        if converged || passes >= settings.max_passes {
-            return Ok(InitialConditionResult {
-                pass,
-                smoothed,
+        if converged || moves.len() >= settings.max_passes {
+            return Ok(InitialConditionRun {
+                last,
                 prior: current,
-                passes,
-                outcome: if converged {
-                    Outcome::Converged
-                } else {
-                    Outcome::IterationLimit
-                },
+                passes: moves.len(),
+                converged,
                 moves,
             });
         }
