@@ -200,8 +200,9 @@ pub struct EmSettings {
     /// EKF settings.
     pub ekf: EkfSettings,
     /// Keep the last E-step's smoothed trajectory in [`EmResult::smoothed_states`] (default
-    /// on). Off, a long series is fitted in less memory: EM then holds, per grid point, only
-    /// the grid and the data (docs/design/em-memory.md).
+    /// on). Off, a long series is fitted in less memory: beyond a fixed budget for a short pass's
+    /// moments, EM then holds per grid point only the grid and the data
+    /// (docs/design/em-memory.md).
     pub keep_trajectory: bool,
     /// Called after every iteration (default: nothing), e.g. for a progress bar.
     #[serde(skip)]
