@@ -6,7 +6,7 @@
 //! 15 scalar `Dual64` passes ~4.3 µs), and it stays allocation-free.
 
 use nalgebra::{SMatrix, SVector};
-use num_dual::DualSVec64;
+use num_dual::{Derivative, DualSVec64};
 use serde::Serialize;
 
 use crate::{DiscretePlant, Measurement, ModelError, Scalar, Signal};
@@ -96,14 +96,18 @@ fn seed<const N: usize, const W: usize>(
     first: usize,
     end: usize,
 ) -> SVector<Wide<W>, N> {
-    v.map_with_location(|i, _, value| {
+    let seeded = first..(first + W).min(end);
+    SVector::from_fn(|i, _| {
         let column = offset + i;
-        let d = Wide::<W>::from_re(value);
-        if column >= first && column < (first + W).min(end) {
-            d.derivative(column - first)
+        let eps = if seeded.contains(&column) {
+            // the unit vector of this column within the pass (`column − first < W`)
+            Derivative::some(SVector::from_fn(|k, _| {
+                if k + first == column { 1.0 } else { 0.0 }
+            }))
         } else {
-            d
-        }
+            Derivative::none()
+        };
+        Wide::<W>::new(v[i], eps)
     })
 }
 

@@ -155,5 +155,16 @@ fn bench_em(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_step, bench_em);
+/// The definiteness check every covariance operation ends with (docs/decisions/0010), alone, on
+/// the 4-state covariance the step benches carry.
+fn bench_check(c: &mut Criterion) {
+    let p = SMatrix::<f64, 4, 4>::new(
+        1.02, 0.0, 0.11, 0.0, 0.0, 1.02, 0.0, 0.11, 0.11, 0.0, 1.01, 0.0, 0.0, 0.11, 0.0, 1.01,
+    );
+    c.bench_function("definiteness_check/4", |b| {
+        b.iter(|| steer_observers::inference::check_definiteness(black_box(&p), "P"))
+    });
+}
+
+criterion_group!(benches, bench_step, bench_em, bench_check);
 criterion_main!(benches);

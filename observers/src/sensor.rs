@@ -445,11 +445,7 @@ where
     let factor = match how {
         SensorLinearization::Unscented(rule) => {
             let points = sigma_points(&belief, rule)?;
-            let images = points
-                .points
-                .iter()
-                .map(|x| model.observe(x, reading.u, reading.p, reading.t))
-                .collect::<Result<Vec<_>, _>>()?;
+            let images = points.images(|x| model.observe(x, reading.u, reading.p, reading.t))?;
             crate::inference::statistical_factor(
                 &points,
                 &belief.covariance(),
@@ -603,11 +599,8 @@ where
         let factor = match how {
             SensorLinearization::Unscented(rule) => {
                 let points = sigma_points(&belief, rule)?;
-                let images = points
-                    .points
-                    .iter()
-                    .map(|x| self.model.observe(x, reading.u, reading.p, reading.t))
-                    .collect::<Result<Vec<_>, _>>()?;
+                let images =
+                    points.images(|x| self.model.observe(x, reading.u, reading.p, reading.t))?;
                 crate::inference::statistical_factor(
                     &points,
                     &belief.covariance(),

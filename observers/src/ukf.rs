@@ -79,17 +79,13 @@ where
         let (step, t) = (self.state.step, self.state.t);
         let points = SigmaPoints::new(&self.state.mean, &self.cov, self.rule)
             .map_err(core_error(None, step, t))?;
-        let images = points
-            .points
-            .iter()
-            .map(|x| {
-                self.state
-                    .model
-                    .transition
-                    .transition(x, u, &self.state.model.params, t, h)
-                    .map_err(model_error(step, t))
-            })
-            .collect::<Result<Vec<_>, _>>()?;
+        let images = points.images(|x| {
+            self.state
+                .model
+                .transition
+                .transition(x, u, &self.state.model.params, t, h)
+                .map_err(model_error(step, t))
+        })?;
         let moments = points
             .transform(&images)
             .map_err(core_error(None, step, t + h))?;

@@ -180,6 +180,64 @@ fn definiteness_check_accepts_singular_and_rejects_indefinite_covariances() {
     ));
 }
 
+/// The check's verdict against the eigenvalue definition (independent: nalgebra's symmetric
+/// eigen-decomposition), on 2 × 10⁴ seeded random symmetric matrices of 1 to 10 states: positive
+/// definite, singular, slightly and clearly indefinite, with the smallest eigenvalue placed at
+/// ½ and 2 tolerances either side of the cone, scales from 10⁻⁸ to 10⁸, and off-diagonal
+/// entries larger than the diagonal (where `max|Pᵢᵢ| < max|P|`, so the check's cheap first
+/// factorization is shifted less than the full test). Accepted exactly when
+/// `λ_min ≥ −tol·max|P|`.
+#[test]
+fn definiteness_check_agrees_with_the_eigenvalue_definition() {
+    let mut rng = StdRng::seed_from_u64(77);
+    let (mut accepted, mut rejected) = (0, 0);
+    for case in 0..20_000 {
+        let n = 1 + case % 10;
+        let scale = 10f64.powf(rng.random_range(-8.0..=8.0));
+        let u = orthogonal(&mut rng, n);
+        let mut eigenvalues = DVector::from_fn(n, |_, _| 10f64.powf(rng.random_range(-3.0..=0.0)));
+        // where the smallest eigenvalue goes, relative to the tolerance on max|P| ≈ max λ
+        let placement = [0.0, 0.5, -0.5, -2.0, -1e3, 1.0][case % 6];
+        let max = eigenvalues.amax();
+        eigenvalues[0] = placement * DEFINITENESS_TOLERANCE * max;
+        let mut m = &u * DMatrix::from_diagonal(&eigenvalues) * u.transpose() * scale;
+        if case % 7 == 0 && n > 1 {
+            // a large off-diagonal pair: indefinite, and max|P| above the diagonal's largest
+            m[(n - 1, 0)] = 3.0 * m.amax();
+            m[(0, n - 1)] = m[(n - 1, 0)];
+        }
+        let m = (&m + m.transpose()) * 0.5;
+        let threshold = -DEFINITENESS_TOLERANCE * m.amax();
+        let lambda = min_eigenvalue(&m);
+        // rounding of the reference itself decides nothing: skip matrices within 1 % of the
+        // threshold
+        if (lambda - threshold).abs() < 0.01 * threshold.abs() {
+            continue;
+        }
+        let expected = lambda >= threshold;
+        let verdict = check_definiteness(&m, "P");
+        assert_eq!(
+            verdict.is_ok(),
+            expected,
+            "case {case}: n {n}, λ_min {lambda:e}, threshold {threshold:e}, {verdict:?}"
+        );
+        if expected {
+            accepted += 1;
+        } else {
+            assert!(matches!(
+                verdict,
+                Err(InferenceError::LostDefiniteness { .. })
+            ));
+            rejected += 1;
+        }
+    }
+    eprintln!("definiteness check: {accepted} accepted, {rejected} rejected");
+    assert!(
+        accepted > 8_000 && rejected > 5_000,
+        "{accepted} / {rejected}"
+    );
+}
+
 /// Counts over the robustness suite.
 #[derive(Debug, Default)]
 struct Suite {

@@ -26,8 +26,13 @@ where
 }
 
 /// Checks that a covariance is finite and symmetric positive semidefinite within
-/// [`DEFINITENESS_TOLERANCE`]: one Cholesky factorization of `P + tol·max|P|·I`; only when that
-/// fails is the smallest eigenvalue computed, for the error.
+/// [`DEFINITENESS_TOLERANCE`]: one factorization of `P + tol·max|Pᵢᵢ|·I`, then, only when that
+/// fails, the same with `tol·max|P|` and the smallest eigenvalue, for the error.
+///
+/// The first, cheap factorization is shifted by the largest diagonal entry, which bounds every
+/// entry of a semidefinite matrix. Its shift is never larger than the full test's, so every
+/// covariance it accepts the full test accepts too; what it refuses goes to the full test
+/// (docs/decisions/0010).
 ///
 /// # Errors
 /// [`InferenceError::NonFinite`], or [`InferenceError::LostDefiniteness`] with the smallest
@@ -47,13 +52,17 @@ pub fn check_definiteness<D: Dim>(
 where
     DefaultAllocator: Allocator<D, D>,
 {
-    let mut scale = 0.0_f64;
-    for v in cov.iter() {
-        if !v.is_finite() {
-            return Err(InferenceError::NonFinite { what: which });
-        }
-        scale = scale.max(v.abs());
+    // independent tests (no early exit), so the loop has no dependency chain
+    if !cov.iter().fold(true, |finite, v| finite & v.is_finite()) {
+        return Err(InferenceError::NonFinite { what: which });
     }
+    let diagonal_scale = (0..cov.nrows()).fold(0.0_f64, |s, i| s.max(cov[(i, i)].abs()));
+    if diagonal_scale > 0.0
+        && shifted_cholesky_succeeds(cov, DEFINITENESS_TOLERANCE * diagonal_scale)
+    {
+        return Ok(());
+    }
+    let scale = cov.iter().fold(0.0_f64, |s, v| s.max(v.abs()));
     if scale == 0.0 || shifted_cholesky_succeeds(cov, DEFINITENESS_TOLERANCE * scale) {
         return Ok(());
     }
@@ -74,32 +83,27 @@ where
     })
 }
 
-/// Whether `m + shift·I` is positive definite (read from its lower triangle): an `LDLᵀ`
-/// factorization without square roots, allocation-free, the test behind
-/// [`check_definiteness`].
+/// Whether `m + shift·I` is positive definite (read from its lower triangle): Gaussian
+/// elimination of the lower triangle without square roots (the pivots are `LDLᵀ`'s `D`),
+/// allocation-free, the test behind [`check_definiteness`].
 fn shifted_cholesky_succeeds<D: Dim>(m: &OMatrix<f64, D, D>, shift: f64) -> bool
 where
     DefaultAllocator: Allocator<D, D>,
 {
     let n = m.nrows();
-    // l holds L below the diagonal and D on it
-    let mut l = m.clone();
-    for j in 0..n {
-        let mut d = l[(j, j)] + shift;
-        for k in 0..j {
-            d -= l[(j, k)] * l[(j, k)] * l[(k, k)];
-        }
-        if d.is_nan() || d <= 0.0 {
+    let mut a = m.clone();
+    for k in 0..n {
+        let pivot = a[(k, k)] + shift;
+        if !(pivot > 0.0) {
+            // NaN fails too
             return false;
         }
-        l[(j, j)] = d;
-        let inv = 1.0 / d;
-        for i in (j + 1)..n {
-            let mut v = l[(i, j)];
-            for k in 0..j {
-                v -= l[(i, k)] * l[(j, k)] * l[(k, k)];
+        let inv = 1.0 / pivot;
+        for j in (k + 1)..n {
+            let l = a[(j, k)] * inv;
+            for i in j..n {
+                a[(i, j)] -= a[(i, k)] * l;
             }
-            l[(i, j)] = v * inv;
         }
     }
     true

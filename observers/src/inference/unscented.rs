@@ -227,6 +227,32 @@ where
         })
     }
 
+    /// The images `f(points[i])` in the points' order, into a vector of exactly their number
+    /// (collecting `Result`s would grow one from empty); the first error ends it.
+    ///
+    /// # Errors
+    /// The first error `f` returns.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::{Matrix2, Vector2};
+    /// use steer_observers::inference::{SigmaPoints, SigmaRule};
+    /// let sp = SigmaPoints::new(&Vector2::new(1.0, 0.0), &Matrix2::identity(), SigmaRule::Cubature)?;
+    /// let images = sp.images(|x| Ok::<_, String>(x * 2.0))?;
+    /// assert_eq!((images.len(), images.capacity()), (4, 4));
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn images<T, E>(
+        &self,
+        mut f: impl FnMut(&OVector<f64, D>) -> Result<T, E>,
+    ) -> Result<Vec<T>, E> {
+        let mut images = Vec::with_capacity(self.points.len());
+        for x in &self.points {
+            images.push(f(x)?);
+        }
+        Ok(images)
+    }
+
     /// Combines the images `f(points[i])` into the transformed moments.
     ///
     /// # Errors

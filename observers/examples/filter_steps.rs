@@ -1,0 +1,117 @@
+//! Repeated predict + correct steps of one filter on the 4-state constant-velocity model in the
+//! plane with a position sensor (the model of the `cv4_predict_correct` benches), for profilers
+//! and instruction counters: `valgrind --tool=callgrind` or `perf record` on this binary sees
+//! the step and little else. Prints a JSON line with the time per step and the final mean.
+//!
+//! `cargo run --profile bench -p steer-observers --example filter_steps [-- ekf|ukf|srekf [STEPS]]`
+//! (default: the EKF, 10⁶ steps).
+
+use nalgebra::{DMatrix, SMatrix, SVector, Vector4};
+use steer_framework::{DiscretePlant, Gaussian, Measurement, ModelError, Scalar, Signal};
+use steer_observers::{
+    Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, SquareRootEkf, StateSpaceModel, Ukf,
+};
+
+/// x = [px, py, vx, vy], constant velocity.
+struct ConstantVelocity;
+impl DiscretePlant<4, 0> for ConstantVelocity {
+    fn states(&self) -> [Signal; 4] {
+        ["px", "py", "vx", "vy"]
+            .map(|n| Signal::new(n, if n.starts_with('p') { "m" } else { "m/s" }))
+    }
+    fn inputs(&self) -> [Signal; 0] {
+        []
+    }
+    fn transition<D: Scalar>(
+        &self,
+        x: &SVector<D, 4>,
+        _u: &SVector<D, 0>,
+        _p: &SVector<D, 0>,
+        _t: f64,
+        dt: f64,
+    ) -> Result<SVector<D, 4>, ModelError> {
+        Ok(SVector::from([
+            x[0] + x[2] * dt,
+            x[1] + x[3] * dt,
+            x[2],
+            x[3],
+        ]))
+    }
+}
+
+/// The position, in metres.
+struct Position;
+impl Measurement<4, 0, 0, 2> for Position {
+    fn outputs(&self) -> [Signal; 2] {
+        [Signal::new("px", "m"), Signal::new("py", "m")]
+    }
+    fn observe<D: Scalar>(
+        &self,
+        x: &SVector<D, 4>,
+        _u: &SVector<D, 0>,
+        _p: &SVector<D, 0>,
+        _t: f64,
+    ) -> Result<SVector<D, 2>, ModelError> {
+        Ok(SVector::from([x[0], x[1]]))
+    }
+}
+
+fn run<Fl: Filter<4, 0>>(filter: &mut Fl, steps: usize) -> Result<(), Box<dyn std::error::Error>> {
+    let u = SVector::<f64, 0>::zeros();
+    for k in 0..steps {
+        filter.predict(&u, 0.1)?;
+        let t = 0.1 * (k + 1) as f64;
+        filter.correct(0, &[t, 0.5 * t], &u)?;
+    }
+    Ok(())
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let which = std::env::args().nth(1).unwrap_or_else(|| "ekf".into());
+    let steps: usize = std::env::args()
+        .nth(2)
+        .map_or(Ok(1_000_000), |s| s.parse())?;
+    let model = StateSpaceModel::new(
+        ConstantVelocity,
+        SVector::zeros(),
+        ProcessNoise::PerSecond(SMatrix::<f64, 4, 4>::identity() * 0.1),
+    )?
+    .with_sensor(
+        SensorModel::<_, 2>::new("position", Position),
+        DMatrix::identity(2, 2) * 0.01,
+    )?;
+    let prior = Gaussian::new(
+        Vector4::new(0.0, 0.0, 1.0, 0.5),
+        SMatrix::<f64, 4, 4>::identity(),
+    )?;
+    let settings = EkfSettings::default();
+    let start = std::time::Instant::now();
+    let mean = match which.as_str() {
+        "ekf" => {
+            let mut f = Ekf::new(&model, prior, 0.0, settings)?;
+            run(&mut f, steps)?;
+            f.belief().mean
+        }
+        "ukf" => {
+            let mut f = Ukf::new(&model, prior, 0.0, settings)?;
+            run(&mut f, steps)?;
+            f.belief().mean
+        }
+        "srekf" => {
+            let mut f = SquareRootEkf::new(&model, prior, 0.0, settings)?;
+            run(&mut f, steps)?;
+            f.belief().mean
+        }
+        other => return Err(format!("unknown filter `{other}` (ekf, ukf or srekf)").into()),
+    };
+    let per_step = start.elapsed().as_secs_f64() / steps.max(1) as f64;
+    println!(
+        "{{\"filter\":\"{which}\",\"steps\":{steps},\"ns_per_step\":{:.1},\"mean\":[{}]}}",
+        per_step * 1e9,
+        mean.iter()
+            .map(|v| format!("{v:.6}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    );
+    Ok(())
+}
