@@ -94,8 +94,7 @@ where
     let mut a = m.clone();
     for k in 0..n {
         let pivot = a[(k, k)] + shift;
-        if !(pivot > 0.0) {
-            // NaN fails too
+        if pivot.is_nan() || pivot <= 0.0 {
             return false;
         }
         let inv = 1.0 / pivot;
