@@ -19,7 +19,7 @@ use steer_framework::gaussian::{make_dynamic_symmetric_psd, make_symmetric_psd};
 use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog, Outcome, Reason};
 
 use crate::augment::{Augmented, AugmentedSensor};
-use crate::em_estep::{EStep, e_step, segment_length};
+use crate::em_estep::{EStep, Pipelined, Rerun, Sequential, e_step, segment_length};
 use crate::em_progress::EmProgress;
 use crate::{
     EkfSettings, EstimationError, InitialConditionSettings, ProcessNoise, StateSpaceModel, TimeGrid,
@@ -465,7 +465,7 @@ fn collapse<const NX: usize, const NU: usize, const NP: usize>(
 /// The E-step with the noise `(noise, r)` put into `model`: the smoother on the grid, with the
 /// initial-condition passes of `settings`, and (when `sums`) the M-step's sums over its last
 /// pass.
-fn e_step_at<F, const NA: usize, const NU: usize>(
+fn e_step_at<F, R, const NA: usize, const NU: usize>(
     model: &mut StateSpaceModel<F, NA, NU, 0>,
     noise: ProcessNoise<NA>,
     r: &[DMatrix<f64>],
@@ -475,13 +475,14 @@ fn e_step_at<F, const NA: usize, const NU: usize>(
 ) -> Result<EStep<NA>, EstimationError>
 where
     F: DiscretePlant<NA, NU, 0>,
+    R: Rerun<F, NA, NU>,
 {
     let per_second = matches!(noise, ProcessNoise::PerSecond(_));
     model.process_noise = noise;
     for (spec, rj) in model.sensors.iter_mut().zip(r) {
         spec.noise.clone_from(rj);
     }
-    e_step(
+    e_step::<F, R, NA, NU>(
         model,
         prior,
         (inputs, log, grid),
@@ -568,7 +569,67 @@ pub fn identify_augmented<F, const NX: usize, const NU: usize, const NP: usize, 
 where
     F: DiscretePlant<NX, NU, NP>,
 {
-    identify_in_segments::<F, NX, NU, NP, NA>(
+    identify_in_segments::<F, Sequential, NX, NU, NP, NA>(
+        model,
+        (prior, parameter_cov, t0),
+        (inputs, log),
+        settings,
+        None,
+    )
+}
+
+/// [`identify_augmented`] on two threads, for plants that are `Sync`: when the E-step streams
+/// a long series (docs/design/em-memory.md), a second thread runs the filter again over the
+/// next segment while the backward sweep works through the current one. The numbers are those
+/// of [`identify_augmented`] to the bit; only the time differs. Series whose passes fit the
+/// memory budget run on one thread, as there is nothing to run again.
+///
+/// # Errors
+/// As [`identify_augmented`].
+///
+/// # Example
+/// ```
+/// use nalgebra::{DMatrix, SMatrix, SVector};
+/// use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
+/// use steer_framework::measurement_log::{MeasurementLog, SensorChannel};
+/// use steer_observers::{identify_augmented, identify_augmented_pipelined, EmSettings, ProcessNoise,
+///     SensorModel, StateSpaceModel};
+/// use steer_plants::{PositionCamera, TipNeedle};
+/// let model = StateSpaceModel::new(Discretized::new(TipNeedle::default(), Rk4), SVector::from([455.0]),
+///     ProcessNoise::PerSecond(SMatrix::<f64, 6, 6>::identity() * 1e-9))?
+///     .with_sensor(SensorModel::<_, 3>::new("camera", PositionCamera), DMatrix::identity(3, 3) * 1e-8)?;
+/// let mut u = InputSchedule::new();
+/// u.push(0.0, SVector::from([1e-3, 0.0, 0.0, 0.0]))?;
+/// let mut log = MeasurementLog::new(vec![SensorChannel::new("camera",
+///     &[Signal::new("px", "m"), Signal::new("py", "m"), Signal::new("pz", "m")])])?;
+/// for k in 0..=10 { log.push(k as f64, 0, vec![0.0, 0.0, 1e-3 * k as f64])?; }
+/// let prior = Gaussian::new(SVector::from([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), SMatrix::identity() * 1e-6)?;
+/// let cov = SMatrix::<f64, 1, 1>::new(100.0);
+/// let settings = EmSettings { max_iterations: 2, ..EmSettings::default() };
+/// let two = identify_augmented_pipelined::<_, 6, 4, 1, 7>(&model, &prior, &cov, 0.0, &u, &log, &settings)?;
+/// let one = identify_augmented::<_, 6, 4, 1, 7>(&model, &prior, &cov, 0.0, &u, &log, &settings)?;
+/// assert_eq!((two.params, two.q), (one.params, one.q));
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub fn identify_augmented_pipelined<
+    F,
+    const NX: usize,
+    const NU: usize,
+    const NP: usize,
+    const NA: usize,
+>(
+    model: &StateSpaceModel<F, NX, NU, NP>,
+    prior: &Gaussian<NX>,
+    parameter_cov: &SMatrix<f64, NP, NP>,
+    t0: f64,
+    inputs: &InputSchedule<NU>,
+    log: &MeasurementLog,
+    settings: &EmSettings,
+) -> Result<EmResult<NX, NP>, EstimationError>
+where
+    F: DiscretePlant<NX, NU, NP> + Sync,
+{
+    identify_in_segments::<F, Pipelined, NX, NU, NP, NA>(
         model,
         (prior, parameter_cov, t0),
         (inputs, log),
@@ -578,9 +639,10 @@ where
 }
 
 /// [`identify_augmented`] with the E-step's segment length chosen (`None`: by the memory budget
-/// of `crate::em_estep`); the tests run short segments against one.
+/// of `crate::em_estep`) and its re-runs by `R`; the tests run short segments against one.
 pub(crate) fn identify_in_segments<
     F,
+    R,
     const NX: usize,
     const NU: usize,
     const NP: usize,
@@ -594,6 +656,7 @@ pub(crate) fn identify_in_segments<
 ) -> Result<EmResult<NX, NP>, EstimationError>
 where
     F: DiscretePlant<NX, NU, NP>,
+    R: for<'a> Rerun<Augmented<'a, F, NX, NU, NP, NA>, NA, NU>,
 {
     settings.validate()?;
     let sensor_names: Vec<String> = model
@@ -703,7 +766,7 @@ where
         .unwrap_or_else(|| segment_length::<NA>(grid.times.len()));
     for _iteration in 0..settings.max_iterations {
         // E-step
-        let e = match e_step_at(
+        let e = match e_step_at::<_, R, NA, NU>(
             &mut aug,
             noise_of(&q),
             &r,
@@ -941,7 +1004,7 @@ where
                     }
                 }
                 let mut likelihood_at = |q: &SMatrix<f64, NX, NX>, r: &[DMatrix<f64>]| {
-                    e_step_at(
+                    e_step_at::<_, R, NA, NU>(
                         &mut aug,
                         noise_of(q),
                         r,

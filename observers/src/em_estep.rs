@@ -10,6 +10,9 @@
 //! (docs/design/em-memory.md). Both give the same numbers to the bit: the re-run starts from a
 //! copy of the filter, and the sums run from the last point to the first either way.
 
+use std::ops::Range;
+use std::sync::mpsc;
+
 use nalgebra::{SMatrix, SVector};
 use steer_framework::{DiscretePlant, Gaussian, InputSchedule, MeasurementLog};
 
@@ -31,7 +34,7 @@ const MIN_SEGMENT: usize = 64;
 
 /// What the backward sweep needs of one grid point's forward pass.
 #[derive(Clone)]
-struct ForwardPoint<const NA: usize> {
+pub(crate) struct ForwardPoint<const NA: usize> {
     t: f64,
     predicted: Gaussian<NA>,
     /// `Cov(x(n−1), x(n) | data to n−1)` of the step into this point.
@@ -77,15 +80,119 @@ pub(crate) struct EStep<const NA: usize> {
 }
 
 /// The filter's state and the grid span of one segment.
-struct Segment<'m, F, const NA: usize, const NU: usize> {
+pub(crate) struct Segment<'m, F, const NA: usize, const NU: usize> {
     start: Ekf<'m, F, NA, NU, 0>,
-    points: std::ops::Range<usize>,
+    points: Range<usize>,
+}
+
+/// What a pass runs over: the inputs, the readings and the grid.
+type PassData<'d, const NU: usize> = (&'d InputSchedule<NU>, &'d MeasurementLog, &'d TimeGrid);
+
+/// How a streamed sweep gets the forward points of its earlier segments again: [`Sequential`]
+/// runs each one when the sweep reaches it, [`Pipelined`] runs the next one on a second thread
+/// while the sweep works through the current one. Both hand the sweep the same points in the
+/// same order, so the numbers are the same to the bit.
+pub(crate) trait Rerun<F, const NA: usize, const NU: usize> {
+    /// Runs `segments` again from their filter copies, the last first, and hands each one's
+    /// grid span and forward points to `sweep`; the first error (of a re-run or of `sweep`)
+    /// ends it.
+    fn rerun(
+        segments: Vec<Segment<'_, F, NA, NU>>,
+        data: PassData<'_, NU>,
+        sweep: impl FnMut(Range<usize>, &[ForwardPoint<NA>]) -> Result<(), EstimationError>,
+    ) -> Result<(), EstimationError>;
+}
+
+/// Re-runs each segment on the sweep's own thread.
+pub(crate) struct Sequential;
+
+impl<F, const NA: usize, const NU: usize> Rerun<F, NA, NU> for Sequential
+where
+    F: DiscretePlant<NA, NU, 0>,
+{
+    fn rerun(
+        segments: Vec<Segment<'_, F, NA, NU>>,
+        data: PassData<'_, NU>,
+        mut sweep: impl FnMut(Range<usize>, &[ForwardPoint<NA>]) -> Result<(), EstimationError>,
+    ) -> Result<(), EstimationError> {
+        let mut points = Vec::new();
+        for segment in segments.into_iter().rev() {
+            run_segment(segment.start, data, segment.points.clone(), &mut points)?;
+            sweep(segment.points, &points)?;
+        }
+        Ok(())
+    }
+}
+
+/// Re-runs the segments on a second thread, one ahead of the sweep (the plant must be `Sync`).
+/// The two threads pass at most three segments' points between them, so memory stays that of
+/// the sequential sweep plus two segments.
+pub(crate) struct Pipelined;
+
+/// One re-run segment, or the error that ended the re-runs.
+type RerunResult<const NA: usize> = Result<(Range<usize>, Vec<ForwardPoint<NA>>), EstimationError>;
+
+impl<F, const NA: usize, const NU: usize> Rerun<F, NA, NU> for Pipelined
+where
+    F: DiscretePlant<NA, NU, 0> + Sync,
+{
+    fn rerun(
+        segments: Vec<Segment<'_, F, NA, NU>>,
+        data: PassData<'_, NU>,
+        mut sweep: impl FnMut(Range<usize>, &[ForwardPoint<NA>]) -> Result<(), EstimationError>,
+    ) -> Result<(), EstimationError> {
+        if segments.is_empty() {
+            return Ok(());
+        }
+        std::thread::scope(|scope| {
+            // one segment waits in the channel while the next is being run
+            let (to_sweep, from_rerun) = mpsc::sync_channel::<RerunResult<NA>>(1);
+            let (to_rerun, spare) = mpsc::channel::<Vec<ForwardPoint<NA>>>();
+            scope.spawn(move || {
+                for segment in segments.into_iter().rev() {
+                    let mut points = spare.try_recv().unwrap_or_default();
+                    let run = run_segment(segment.start, data, segment.points.clone(), &mut points)
+                        .map(|()| (segment.points, points));
+                    let failed = run.is_err();
+                    // a closed channel: the sweep stopped at an error of its own
+                    if to_sweep.send(run).is_err() || failed {
+                        return;
+                    }
+                }
+            });
+            for run in from_rerun {
+                let (span, points) = run?;
+                sweep(span, &points)?;
+                // the re-run thread may have finished: then the buffer is simply dropped
+                let _ = to_rerun.send(points);
+            }
+            Ok(())
+        })
+    }
+}
+
+/// Runs the filter copy `start` over the grid points `span` into `points` (cleared first).
+fn run_segment<F, const NA: usize, const NU: usize>(
+    mut start: Ekf<'_, F, NA, NU, 0>,
+    data: PassData<'_, NU>,
+    span: Range<usize>,
+    points: &mut Vec<ForwardPoint<NA>>,
+) -> Result<(), EstimationError>
+where
+    F: DiscretePlant<NA, NU, 0>,
+{
+    points.clear();
+    let mut unused = PassTotals::default();
+    for n in span {
+        points.push(forward_point(&mut start, data, n, &mut unused)?);
+    }
+    Ok(())
 }
 
 /// The IEKS on the initial condition (as [`crate::smooth_initial_condition`]) with the M-step's
 /// sums of the last pass (when `sums`: a likelihood alone needs none), `segment` grid points at a
 /// time, keeping the smoothed means when `keep_means`.
-pub(crate) fn e_step<F, const NA: usize, const NU: usize>(
+pub(crate) fn e_step<F, R, const NA: usize, const NU: usize>(
     model: &StateSpaceModel<F, NA, NU, 0>,
     prior: &Gaussian<NA>,
     (inputs, log, grid): (&InputSchedule<NU>, &MeasurementLog, &TimeGrid),
@@ -95,6 +202,7 @@ pub(crate) fn e_step<F, const NA: usize, const NU: usize>(
 ) -> Result<EStep<NA>, EstimationError>
 where
     F: DiscretePlant<NA, NU, 0>,
+    R: Rerun<F, NA, NU>,
 {
     let data = MStepData {
         transition: &model.transition,
@@ -123,7 +231,7 @@ where
                 keep.push((*p.mean, *p.cov, cross));
             }
         };
-        let (log_likelihood, first) = pass_and_sweep(
+        let (log_likelihood, first) = pass_and_sweep::<F, R, NA, NU>(
             model,
             current,
             (inputs, log, grid),
@@ -168,12 +276,13 @@ where
 }
 
 /// One forward pass from `prior` and the backward sweep over it, segment by segment from the
-/// last; every smoothed point goes to `sink` (last first) and its mean into `means` (when it has
-/// room). Returns the pass's log-likelihood and `x̂(0|N)`, `P(0|N)`.
-fn pass_and_sweep<F, const NA: usize, const NU: usize>(
+/// last (the earlier ones run again by `R`); every smoothed point goes to `sink` (last first)
+/// and its mean into `means` (when it has room). Returns the pass's log-likelihood and
+/// `x̂(0|N)`, `P(0|N)`.
+fn pass_and_sweep<F, R, const NA: usize, const NU: usize>(
     model: &StateSpaceModel<F, NA, NU, 0>,
     prior: &Gaussian<NA>,
-    data: (&InputSchedule<NU>, &MeasurementLog, &TimeGrid),
+    data: PassData<'_, NU>,
     ekf: &EkfSettings,
     segment: usize,
     means: &mut [SVector<f64, NA>],
@@ -182,6 +291,7 @@ fn pass_and_sweep<F, const NA: usize, const NU: usize>(
 ) -> Result<(f64, Option<FirstPoint<NA>>), EstimationError>
 where
     F: DiscretePlant<NA, NU, 0>,
+    R: Rerun<F, NA, NU>,
 {
     let grid = data.2;
     let total = grid.times.len();
@@ -201,26 +311,46 @@ where
         }
         points.push(forward_point(&mut filter, data, n, &mut totals)?);
     }
-    // the sweep: the last segment's points are at hand, earlier ones are run again; the point
-    // after a segment's last is carried over from the segment before
-    let mut carried: Option<ForwardPoint<NA>> = None;
-    let mut next: Option<(SVector<f64, NA>, SMatrix<f64, NA, NA>)> = None;
-    let last = segments.len().saturating_sub(1);
-    for (i, seg) in segments.into_iter().enumerate().rev() {
-        if i != last {
-            carried = points.first().cloned();
-            let mut again = seg.start;
-            points.clear();
-            let mut unused = PassTotals::default();
-            for n in seg.points.clone() {
-                points.push(forward_point(&mut again, data, n, &mut unused)?);
-            }
-        }
-        let first = seg.points.start;
-        for n in seg.points.rev() {
+    // the sweep: the last segment's points are at hand, earlier ones are run again
+    let mut sweep = Sweep {
+        carried: None,
+        next: None,
+        means,
+        keep,
+    };
+    if let Some(last) = segments.pop() {
+        sweep.segment(last.points, &points, &mut sink)?;
+    }
+    drop(points);
+    R::rerun(segments, data, |span, points| {
+        sweep.segment(span, points, &mut sink)
+    })?;
+    Ok((totals.log_likelihood, sweep.next))
+}
+
+/// The backward sweep's state between segments.
+struct Sweep<'a, const NA: usize> {
+    /// The first forward point of the segment after the current one.
+    carried: Option<ForwardPoint<NA>>,
+    /// The smoothed mean and covariance of the point after the current one.
+    next: Option<(SVector<f64, NA>, SMatrix<f64, NA, NA>)>,
+    means: &'a mut [SVector<f64, NA>],
+    keep: &'a mut Vec<StoredPoint<NA>>,
+}
+
+impl<const NA: usize> Sweep<'_, NA> {
+    /// Smooths the grid points `span`, whose forward points are `points`, from the last.
+    fn segment(
+        &mut self,
+        span: Range<usize>,
+        points: &[ForwardPoint<NA>],
+        sink: &mut impl FnMut(SmoothedPoint<'_, NA>, &mut Vec<StoredPoint<NA>>),
+    ) -> Result<(), EstimationError> {
+        let first = span.start;
+        for n in span.rev() {
             let now = &points[n - first];
-            let after = points.get(n + 1 - first).or(carried.as_ref());
-            let (mean, cov, cross) = match (after, &next) {
+            let after = points.get(n + 1 - first).or(self.carried.as_ref());
+            let (mean, cov, cross) = match (after, &self.next) {
                 (Some(after), Some((mean_next, cov_next))) => {
                     let step = rts_step(
                         Moments {
@@ -252,25 +382,26 @@ where
                     n,
                     mean: &mean,
                     cov: &cov,
-                    next: match (&next, &cross) {
+                    next: match (&self.next, &cross) {
                         (Some((m, c)), Some(x)) => Some((m, c, x)),
                         _ => None,
                     },
                 },
-                keep,
+                self.keep,
             );
-            if let Some(slot) = means.get_mut(n) {
+            if let Some(slot) = self.means.get_mut(n) {
                 *slot = mean;
             }
-            next = Some((mean, cov));
+            self.next = Some((mean, cov));
         }
+        self.carried = points.first().cloned();
+        Ok(())
     }
-    Ok((totals.log_likelihood, next))
 }
 
 fn forward_point<F, const NA: usize, const NU: usize>(
     filter: &mut Ekf<'_, F, NA, NU, 0>,
-    data: (&InputSchedule<NU>, &MeasurementLog, &TimeGrid),
+    data: PassData<'_, NU>,
     n: usize,
     totals: &mut PassTotals,
 ) -> Result<ForwardPoint<NA>, EstimationError>
@@ -293,17 +424,21 @@ mod tests {
     use steer_framework::{Discretized, Gaussian, InputSchedule, Rk4, Signal};
     use steer_plants::{PositionCamera, TipNeedle};
 
-    use super::{MIN_SEGMENT, STORED_BUDGET_BYTES, segment_length};
+    use super::{MIN_SEGMENT, Pipelined, Rerun, STORED_BUDGET_BYTES, Sequential, segment_length};
+    use crate::augment::Augmented;
     use crate::em::identify_in_segments;
     use crate::{EmSettings, ProcessNoise, SensorModel, StateSpaceModel};
 
     /// A curving insertion (the tip turns under a field) seen by a camera with deterministic
     /// pseudo-noise, identified with κ free: the IEKS takes several passes per iteration.
     fn fit(segment: Option<usize>) -> serde_json::Value {
-        fit_keeping(segment, true)
+        fit_keeping::<Sequential>(segment, true)
     }
 
-    fn fit_keeping(segment: Option<usize>, keep_trajectory: bool) -> serde_json::Value {
+    fn fit_keeping<R>(segment: Option<usize>, keep_trajectory: bool) -> serde_json::Value
+    where
+        R: for<'a> Rerun<Augmented<'a, Discretized<TipNeedle, Rk4>, 6, 4, 1, 7>, 7, 4>,
+    {
         let model = StateSpaceModel::new(
             Discretized::new(TipNeedle::default(), Rk4),
             SVector::from([400.0]),
@@ -347,7 +482,7 @@ mod tests {
             ..EmSettings::default()
         };
         let cov = SMatrix::<f64, 1, 1>::new(1e4);
-        let fit = identify_in_segments::<_, 6, 4, 1, 7>(
+        let fit = identify_in_segments::<_, R, 6, 4, 1, 7>(
             &model,
             (&prior, &cov, 0.0),
             (&u, &log),
@@ -373,13 +508,18 @@ mod tests {
                 stored,
                 "segments of {segment} grid points"
             );
+            assert_eq!(
+                fit_keeping::<Pipelined>(Some(segment), true),
+                stored,
+                "segments of {segment} grid points, re-run on a second thread"
+            );
         }
     }
 
     #[test]
     fn a_fit_without_its_trajectory_has_the_same_estimates() {
         for segment in [None, Some(5)] {
-            let (mut with, without) = (fit(segment), fit_keeping(segment, false));
+            let (mut with, without) = (fit(segment), fit_keeping::<Sequential>(segment, false));
             assert!(
                 with["smoothed_states"]
                     .as_array()

@@ -118,7 +118,7 @@ pub struct UpdateRecord {
     /// Sensor index in the model.
     pub sensor: usize,
     /// Innovation `y − ŷ`.
-    pub innovation: Vec<f64>,
+    pub innovation: crate::Innovation,
     /// Normalized innovation squared `νᵀ S⁻¹ ν`.
     pub nis: f64,
     /// Gaussian log-likelihood of the innovation, `−½(νᵀS⁻¹ν + ln det S + m ln 2π)`.

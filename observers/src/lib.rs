@@ -50,6 +50,7 @@ mod error;
 mod filter;
 mod grid;
 pub mod inference;
+mod innovation;
 pub use inference::SigmaRule;
 mod iterated;
 mod linear;
@@ -63,11 +64,15 @@ mod ukf;
 
 pub use augment::Augmented;
 pub use ekf::{Ekf, EkfSettings};
-pub use em::{EmIteration, EmResult, EmSettings, EmVariables, Structure, identify_augmented};
+pub use em::{
+    EmIteration, EmResult, EmSettings, EmVariables, Structure, identify_augmented,
+    identify_augmented_pipelined,
+};
 pub use em_progress::EmProgress;
 pub use error::EstimationError;
 pub use filter::{Filter, Prediction, UpdateRecord};
 pub use grid::{TIME_MERGE_TOLERANCE, TimeGrid, substeps};
+pub use innovation::Innovation;
 pub use iterated::{
     Damping, GaussNewtonResult, GaussNewtonSettings, InitialConditionResult,
     InitialConditionSettings, smooth_data, smooth_gauss_newton, smooth_initial_condition,

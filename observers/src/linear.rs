@@ -15,7 +15,7 @@ use steer_framework::{
 
 use crate::{
     EkfSettings, EmSettings, EmVariables, EstimationError, FilterPass, ProcessNoise, SensorModel,
-    Smoothed, StateSpaceModel, identify_augmented, smooth,
+    Smoothed, StateSpaceModel, identify_augmented_pipelined, smooth,
 };
 
 /// A linear-Gaussian state-space model (pykalman's `KalmanFilter` parameters: `A` =
@@ -408,9 +408,10 @@ impl<const NX: usize, const NY: usize, const NU: usize> LinearGaussian<NX, NY, N
         let (schedule, log) = Self::data(observations, inputs)?;
         let mut settings = EmSettings::pykalman(iterations, vars);
         settings.ekf = settings.ekf.with_until(Self::last_step(observations))?;
-        // the fit returns no trajectory: EM need not keep one
+        // the fit returns no trajectory: EM need not keep one; a long series re-runs its filter
+        // segments on a second thread (the same numbers)
         settings.keep_trajectory = false;
-        let fit = identify_augmented::<_, NX, NU, 0, NX>(
+        let fit = identify_augmented_pipelined::<_, NX, NU, 0, NX>(
             &model,
             &self.initial,
             &SMatrix::zeros(),

@@ -146,7 +146,7 @@ pub struct Reading<'a, const NU: usize, const NP: usize> {
 #[derive(Debug, Clone, PartialEq)]
 pub struct SensorCorrection {
     /// Innovation `y − ŷ`.
-    pub innovation: Vec<f64>,
+    pub innovation: crate::Innovation,
     /// Normalized innovation squared.
     pub nis: f64,
     /// Gaussian log-likelihood of the innovation.
@@ -511,7 +511,7 @@ where
         }
     };
     Ok(SensorCorrection {
-        innovation: factor.residual.iter().copied().collect(),
+        innovation: crate::Innovation::from(factor.residual.as_slice()),
         nis,
         log_likelihood,
         accepted,

@@ -8,7 +8,7 @@ use steer_framework::measurement_log::MeasurementLog;
 use steer_framework::{DiscretePlant, InputSchedule, Measurement, ModelError, Scalar, Signal};
 use steer_observers::{
     EmSettings, EmVariables, EstimationError, ObservationLinearization, ObservationModel,
-    ProcessNoise, SensorModel, StateSpaceModel, identify_augmented,
+    ProcessNoise, SensorModel, StateSpaceModel, identify_augmented_pipelined,
 };
 
 use crate::estimation::{
@@ -259,9 +259,10 @@ impl<const NX: usize, const NY: usize> LinearEngine for Engine<NX, NY> {
         let LinearProblem { r, m0, .. } = p;
         let mut settings = EmSettings::pykalman(iterations, vars);
         settings.ekf = to_last_step(settings.ekf, &schedule);
-        // the fit returns no trajectory: EM need not keep one
+        // the fit returns no trajectory: EM need not keep one; a long series re-runs its filter
+        // segments on a second thread (the same numbers)
         settings.keep_trajectory = false;
-        let fit = identify_augmented::<_, NX, NX, 0, NX>(
+        let fit = identify_augmented_pipelined::<_, NX, NX, 0, NX>(
             &model,
             &prior,
             &SMatrix::zeros(),
