@@ -1,12 +1,18 @@
 //! # steer-test-support
 //!
 //! Fixtures shared by the test suites of several crates, as a dev-dependency:
-//! [`peer_python`], the interpreter of the independent Python peers (pykalman, pyigtl):
-//! `STEER_PEER_PYTHON`, or the venv `.ci/peers` makes (run here when it is missing). A missing
-//! peer fails the test that asks, loudly; it is never skipped.
+//! - [`peer_python`], the interpreter of the independent Python peers (pykalman, pyigtl):
+//!   `STEER_PEER_PYTHON`, or the venv `.ci/peers` makes (run here when it is missing). A missing
+//!   peer fails the test that asks, loudly; it is never skipped.
+//! - [`in_private_network`], which runs a test inside a network namespace of its own with only
+//!   the loopback interface, multicast routed to it: where DDS discovers its peers, no packet
+//!   can leave the machine.
 
 use std::path::PathBuf;
 use std::process::Command;
+
+mod private_network;
+pub use private_network::{PRIVATE_NETWORK_ENV, in_private_network};
 
 /// The peers' interpreter.
 ///
