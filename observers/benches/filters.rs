@@ -4,76 +4,19 @@
 //! constant-velocity model over T = 10⁴ steps.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use nalgebra::{DMatrix, Matrix2, SMatrix, SVector, Vector2, Vector4};
+use nalgebra::{Matrix2, SMatrix, SVector, Vector2, Vector4};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use std::hint::black_box;
-use steer_framework::{DiscretePlant, Gaussian, Measurement, ModelError, Scalar, Signal};
-use steer_observers::{
-    Ekf, EkfSettings, EmVariables, Filter, LinearGaussian, ProcessNoise, SensorModel,
-    SquareRootEkf, StateSpaceModel, Ukf,
-};
+use steer_framework::Gaussian;
+use steer_observers::{Ekf, EkfSettings, EmVariables, Filter, LinearGaussian, SquareRootEkf, Ukf};
 
-/// x = [px, py, vx, vy], constant velocity.
-struct ConstantVelocity;
-impl DiscretePlant<4, 0> for ConstantVelocity {
-    fn states(&self) -> [Signal; 4] {
-        [
-            Signal::new("px", "m"),
-            Signal::new("py", "m"),
-            Signal::new("vx", "m/s"),
-            Signal::new("vy", "m/s"),
-        ]
-    }
-    fn inputs(&self) -> [Signal; 0] {
-        []
-    }
-    fn transition<D: Scalar>(
-        &self,
-        x: &SVector<D, 4>,
-        _u: &SVector<D, 0>,
-        _p: &SVector<D, 0>,
-        _t: f64,
-        dt: f64,
-    ) -> Result<SVector<D, 4>, ModelError> {
-        Ok(SVector::from([
-            x[0] + x[2] * dt,
-            x[1] + x[3] * dt,
-            x[2],
-            x[3],
-        ]))
-    }
-}
-
-struct Position;
-impl Measurement<4, 0, 0, 2> for Position {
-    fn outputs(&self) -> [Signal; 2] {
-        [Signal::new("px", "m"), Signal::new("py", "m")]
-    }
-    fn observe<D: Scalar>(
-        &self,
-        x: &SVector<D, 4>,
-        _u: &SVector<D, 0>,
-        _p: &SVector<D, 0>,
-        _t: f64,
-    ) -> Result<SVector<D, 2>, ModelError> {
-        Ok(SVector::from([x[0], x[1]]))
-    }
-}
+#[path = "common/cv4_model.rs"]
+mod cv4_model;
 
 fn bench_step(c: &mut Criterion) {
-    let Ok(model) = StateSpaceModel::new(
-        ConstantVelocity,
-        SVector::zeros(),
-        ProcessNoise::PerSecond(SMatrix::<f64, 4, 4>::identity() * 0.1),
-    )
-    .and_then(|m| {
-        m.with_sensor(
-            SensorModel::<_, 2>::new("position", Position),
-            DMatrix::identity(2, 2) * 0.01,
-        )
-    }) else {
+    let Ok(model) = cv4_model::cv4_model() else {
         return;
     };
     let Ok(prior) = Gaussian::new(

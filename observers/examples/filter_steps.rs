@@ -6,55 +6,12 @@
 //! `cargo run --profile bench -p steer-observers --example filter_steps [-- ekf|ukf|srekf [STEPS]]`
 //! (default: the EKF, 10⁶ steps).
 
-use nalgebra::{DMatrix, SMatrix, SVector, Vector4};
-use steer_framework::{DiscretePlant, Gaussian, Measurement, ModelError, Scalar, Signal};
-use steer_observers::{
-    Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, SquareRootEkf, StateSpaceModel, Ukf,
-};
+use nalgebra::{SMatrix, SVector, Vector4};
+use steer_framework::Gaussian;
+use steer_observers::{Ekf, EkfSettings, Filter, SquareRootEkf, Ukf};
 
-/// x = [px, py, vx, vy], constant velocity.
-struct ConstantVelocity;
-impl DiscretePlant<4, 0> for ConstantVelocity {
-    fn states(&self) -> [Signal; 4] {
-        ["px", "py", "vx", "vy"]
-            .map(|n| Signal::new(n, if n.starts_with('p') { "m" } else { "m/s" }))
-    }
-    fn inputs(&self) -> [Signal; 0] {
-        []
-    }
-    fn transition<D: Scalar>(
-        &self,
-        x: &SVector<D, 4>,
-        _u: &SVector<D, 0>,
-        _p: &SVector<D, 0>,
-        _t: f64,
-        dt: f64,
-    ) -> Result<SVector<D, 4>, ModelError> {
-        Ok(SVector::from([
-            x[0] + x[2] * dt,
-            x[1] + x[3] * dt,
-            x[2],
-            x[3],
-        ]))
-    }
-}
-
-/// The position, in metres.
-struct Position;
-impl Measurement<4, 0, 0, 2> for Position {
-    fn outputs(&self) -> [Signal; 2] {
-        [Signal::new("px", "m"), Signal::new("py", "m")]
-    }
-    fn observe<D: Scalar>(
-        &self,
-        x: &SVector<D, 4>,
-        _u: &SVector<D, 0>,
-        _p: &SVector<D, 0>,
-        _t: f64,
-    ) -> Result<SVector<D, 2>, ModelError> {
-        Ok(SVector::from([x[0], x[1]]))
-    }
-}
+#[path = "../benches/common/cv4_model.rs"]
+mod cv4_model;
 
 fn run<Fl: Filter<4, 0>>(filter: &mut Fl, steps: usize) -> Result<(), Box<dyn std::error::Error>> {
     let u = SVector::<f64, 0>::zeros();
@@ -71,15 +28,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let steps: usize = std::env::args()
         .nth(2)
         .map_or(Ok(1_000_000), |s| s.parse())?;
-    let model = StateSpaceModel::new(
-        ConstantVelocity,
-        SVector::zeros(),
-        ProcessNoise::PerSecond(SMatrix::<f64, 4, 4>::identity() * 0.1),
-    )?
-    .with_sensor(
-        SensorModel::<_, 2>::new("position", Position),
-        DMatrix::identity(2, 2) * 0.01,
-    )?;
+    let model = cv4_model::cv4_model()?;
     let prior = Gaussian::new(
         Vector4::new(0.0, 0.0, 1.0, 0.5),
         SMatrix::<f64, 4, 4>::identity(),
