@@ -4,19 +4,30 @@
 //! constant-velocity model over T = 10⁴ steps.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use nalgebra::{Matrix2, SMatrix, SVector, Vector2, Vector4};
+use nalgebra::{DMatrix, Matrix2, SMatrix, SVector, Vector2, Vector4};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use std::hint::black_box;
 use steer_framework::Gaussian;
-use steer_observers::{Ekf, EkfSettings, EmVariables, Filter, LinearGaussian, SquareRootEkf, Ukf};
-
-#[path = "common/cv4_model.rs"]
-mod cv4_model;
+use steer_observers::{
+    Ekf, EkfSettings, EmVariables, Filter, LinearGaussian, ProcessNoise, SensorModel,
+    SquareRootEkf, StateSpaceModel, Ukf,
+};
+use steer_plants::{ConstantVelocityPlane, PlanePosition};
 
 fn bench_step(c: &mut Criterion) {
-    let Ok(model) = cv4_model::cv4_model() else {
+    let Ok(model) = StateSpaceModel::new(
+        ConstantVelocityPlane,
+        SVector::zeros(),
+        ProcessNoise::PerSecond(SMatrix::<f64, 4, 4>::identity() * 0.1),
+    )
+    .and_then(|m| {
+        m.with_sensor(
+            SensorModel::<_, 2>::new("position", PlanePosition),
+            DMatrix::identity(2, 2) * 0.01,
+        )
+    }) else {
         return;
     };
     let Ok(prior) = Gaussian::new(

@@ -6,12 +6,12 @@
 //! `cargo run --profile bench -p steer-observers --example filter_steps [-- ekf|ukf|srekf [STEPS]]`
 //! (default: the EKF, 10⁶ steps).
 
-use nalgebra::{SMatrix, SVector, Vector4};
+use nalgebra::{DMatrix, SMatrix, SVector, Vector4};
 use steer_framework::Gaussian;
-use steer_observers::{Ekf, EkfSettings, Filter, SquareRootEkf, Ukf};
-
-#[path = "../benches/common/cv4_model.rs"]
-mod cv4_model;
+use steer_observers::{
+    Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, SquareRootEkf, StateSpaceModel, Ukf,
+};
+use steer_plants::{ConstantVelocityPlane, PlanePosition};
 
 fn run<Fl: Filter<4, 0>>(filter: &mut Fl, steps: usize) -> Result<(), Box<dyn std::error::Error>> {
     let u = SVector::<f64, 0>::zeros();
@@ -28,7 +28,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let steps: usize = std::env::args()
         .nth(2)
         .map_or(Ok(1_000_000), |s| s.parse())?;
-    let model = cv4_model::cv4_model()?;
+    // the model of the `cv4_predict_correct` benches
+    let model = StateSpaceModel::new(
+        ConstantVelocityPlane,
+        SVector::zeros(),
+        ProcessNoise::PerSecond(SMatrix::<f64, 4, 4>::identity() * 0.1),
+    )?
+    .with_sensor(
+        SensorModel::<_, 2>::new("position", PlanePosition),
+        DMatrix::identity(2, 2) * 0.01,
+    )?;
     let prior = Gaussian::new(
         Vector4::new(0.0, 0.0, 1.0, 0.5),
         SMatrix::<f64, 4, 4>::identity(),

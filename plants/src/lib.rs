@@ -7,6 +7,8 @@
 //! - [`BicycleNeedle`]: the bicycle needle model in the same states and inputs (1/ℓ), with a typed
 //!   error at its `Bᵀh` singularity;
 //! - [`TipNeedle`]: the Chapter 3 tip-heading model (6 states, field vector in tesla);
+//! - [`ConstantVelocityPlane`] and [`PlanePosition`]: the constant-velocity target in the plane,
+//!   the textbook filtering benchmark;
 //! - [`sensors`]: position cameras, the field sensor, the Chapter 3 camera and the opacity depth
 //!   model.
 //!
@@ -25,12 +27,14 @@
 
 pub mod bicycle_needle;
 pub mod catheter;
+mod constant_velocity;
 pub mod magnetic_needle;
 pub mod sensors;
 pub mod tip_needle;
 mod vectors;
 
 pub use bicycle_needle::BicycleNeedle;
+pub use constant_velocity::{ConstantVelocityPlane, PlanePosition};
 pub use magnetic_needle::MagneticNeedle;
 pub use sensors::{
     FieldSensor, FullState, OpacityDepth, PositionCamera, PositionCameraXY, TipCamera,
