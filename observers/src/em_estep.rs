@@ -5,7 +5,8 @@
 //! A pass whose filter and smoother moments fit [`STORED_BUDGET_BYTES`] keeps them all (one
 //! segment) and sums them once the IEKS has converged. A longer pass keeps the filter at every
 //! segment start, runs each segment again during the sweep and sums as it goes (in every IEKS
-//! pass, since which is the last is known only at its end). It holds one segment of moments and,
+//! pass, since which is the last is known only at its end). It holds one segment of moments
+//! (up to three when the re-runs go to a second thread, [`Pipelined`]) and,
 //! when the trajectory is kept, the smoothed mean of every grid point
 //! (docs/design/em-memory.md). Both give the same numbers to the bit: the re-run starts from a
 //! copy of the filter, and the sums run from the last point to the first either way.
@@ -148,18 +149,35 @@ where
             // one segment waits in the channel while the next is being run
             let (to_sweep, from_rerun) = mpsc::sync_channel::<RerunResult<NA>>(1);
             let (to_rerun, spare) = mpsc::channel::<Vec<ForwardPoint<NA>>>();
-            scope.spawn(move || {
-                for segment in segments.into_iter().rev() {
-                    let mut points = spare.try_recv().unwrap_or_default();
-                    let run = run_segment(segment.start, data, segment.points.clone(), &mut points)
-                        .map(|()| (segment.points, points));
-                    let failed = run.is_err();
-                    // a closed channel: the sweep stopped at an error of its own
-                    if to_sweep.send(run).is_err() || failed {
+            // the segments go to the thread once it exists: where the system refuses a thread,
+            // they are still here and the sweep re-runs them itself
+            let (hand_over, handed) = mpsc::channel::<Vec<Segment<'_, F, NA, NU>>>();
+            let started = std::thread::Builder::new()
+                .name("em-rerun".into())
+                .spawn_scoped(scope, move || {
+                    let Ok(segments) = handed.recv() else {
                         return;
+                    };
+                    for segment in segments.into_iter().rev() {
+                        let mut points = spare.try_recv().unwrap_or_default();
+                        let run =
+                            run_segment(segment.start, data, segment.points.clone(), &mut points)
+                                .map(|()| (segment.points, points));
+                        let failed = run.is_err();
+                        // a closed channel: the sweep stopped at an error of its own
+                        if to_sweep.send(run).is_err() || failed {
+                            return;
+                        }
                     }
-                }
-            });
+                });
+            if started.is_err() {
+                return Sequential::rerun(segments, data, sweep);
+            }
+            if let Err(mpsc::SendError(segments)) = hand_over.send(segments) {
+                // the thread is gone before it took them (it cannot be, but the sweep is owed
+                // every segment)
+                return Sequential::rerun(segments, data, sweep);
+            }
             for run in from_rerun {
                 let (span, points) = run?;
                 sweep(span, &points)?;

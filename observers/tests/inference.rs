@@ -180,13 +180,13 @@ fn definiteness_check_accepts_singular_and_rejects_indefinite_covariances() {
     ));
 }
 
-/// The check's verdict against the eigenvalue definition (independent: nalgebra's symmetric
-/// eigen-decomposition), on 2 × 10⁴ seeded random symmetric matrices of 1 to 10 states: positive
-/// definite, singular, slightly and clearly indefinite, with the smallest eigenvalue placed at
-/// ½ and 2 tolerances either side of the cone, scales from 10⁻⁸ to 10⁸, and off-diagonal
-/// entries larger than the diagonal (where `max|Pᵢᵢ| < max|P|`, so the check's cheap first
-/// factorization is shifted less than the full test). Accepted exactly when
-/// `λ_min ≥ −tol·max|P|`.
+/// The check's verdict against the eigenvalue definition (nalgebra's symmetric
+/// eigen-decomposition, which the check itself uses only for its error), on 2 × 10⁴ seeded
+/// random symmetric matrices of 1 to 10 states at scales from 10⁻⁸ to 10⁸: the smallest
+/// eigenvalue is placed at 0, +½, −½, −2 and −1000 tolerances of the largest eigenvalue, or left
+/// positive, and one matrix in seven gets an off-diagonal pair larger than the diagonal (where
+/// `max|Pᵢᵢ| < max|P|`, so the check's first factorization is shifted less than the full test).
+/// Accepted exactly when `λ_min ≥ −tol·max|P|`.
 #[test]
 fn definiteness_check_agrees_with_the_eigenvalue_definition() {
     let mut rng = StdRng::seed_from_u64(77);

@@ -34,7 +34,7 @@ pub enum CdrError {
         /// The expected ROS type.
         type_name: String,
     },
-    /// Longer than [`MAX_SAMPLE_BYTES`].
+    /// Longer than [`MAX_SAMPLE_BYTES`] (to decode, or once encoded).
     #[error("a `{type_name}` sample of {bytes} bytes is over the {MAX_SAMPLE_BYTES}-byte limit")]
     Oversized {
         /// The sample's length.
@@ -66,7 +66,8 @@ pub enum CdrError {
 /// its fields.
 ///
 /// # Errors
-/// [`CdrError::Encode`] when a field cannot be written.
+/// [`CdrError::Encode`] when a field cannot be written, [`CdrError::Oversized`] for a sample
+/// over [`MAX_SAMPLE_BYTES`].
 ///
 /// # Example
 /// ```
@@ -82,6 +83,14 @@ pub fn encode<M: RosMessage>(message: &M) -> Result<Vec<u8>, CdrError> {
             type_name: M::ros_type_name(),
             why: e.to_string(),
         })?;
+    // CDR writes lengths as u32, and `decode` reads at most MAX_SAMPLE_BYTES: a longer sample
+    // would be refused by the reader or hold a wrapped length
+    if payload.len() + 4 > MAX_SAMPLE_BYTES {
+        return Err(CdrError::Oversized {
+            bytes: payload.len() + 4,
+            type_name: M::ros_type_name(),
+        });
+    }
     let mut sample = Vec::with_capacity(4 + payload.len());
     sample.extend_from_slice(&CDR_LE);
     sample.extend_from_slice(&[0, 0]);
@@ -181,6 +190,11 @@ mod tests {
             decode::<Image>(&huge),
             Err(CdrError::Oversized { .. })
         ));
+        let too_big = Image {
+            data: vec![0; MAX_SAMPLE_BYTES],
+            ..Image::default()
+        };
+        assert!(matches!(encode(&too_big), Err(CdrError::Oversized { .. })));
     }
 
     #[test]

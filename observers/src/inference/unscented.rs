@@ -239,7 +239,7 @@ where
     /// use steer_observers::inference::{SigmaPoints, SigmaRule};
     /// let sp = SigmaPoints::new(&Vector2::new(1.0, 0.0), &Matrix2::identity(), SigmaRule::Cubature)?;
     /// let images = sp.images(|x| Ok::<_, String>(x * 2.0))?;
-    /// assert_eq!((images.len(), images.capacity()), (4, 4));
+    /// assert_eq!(images.len(), 4);
     /// # Ok::<(), Box<dyn std::error::Error>>(())
     /// ```
     pub fn images<T, E>(

@@ -3,7 +3,8 @@
 //! routed to it, so that multicast discovery (DDS) works on `lo` and nothing reaches another
 //! machine.
 
-use std::process::Command;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
 
 /// Set (to `1`) in the test process that runs inside the namespace.
 pub const PRIVATE_NETWORK_ENV: &str = "STEER_PRIVATE_NETWORK";
@@ -13,17 +14,23 @@ pub const PRIVATE_NETWORK_ENV: &str = "STEER_PRIVATE_NETWORK";
 const SETUP: &str =
     "ip link set lo up multicast on && ip route add 224.0.0.0/4 dev lo && exec \"$0\" \"$@\"";
 
+/// How long the test may run inside its namespace before it is stopped and failed.
+const DEADLINE: Duration = Duration::from_secs(600);
+
 /// Runs `body` in a network namespace of its own: called outside one, it runs the current test
 /// binary again under `unshare -n` for the test `test_path` (its path as `cargo test` lists
 /// it, e.g. `dds::a_pose_goes_both_ways`) and fails when that run fails; called inside (the
-/// re-run), it checks that loopback is the only interface and runs `body`.
+/// re-run), it checks that it runs the test it was started for and that loopback is the only
+/// interface with an address, then runs `body`.
 ///
-/// Needs root (CI runs as root). Where the namespace cannot be made, the test fails with the
-/// reason: it is never skipped.
+/// As root the namespace is a plain `unshare -n`; otherwise `unshare -rn` (a user namespace
+/// that maps the user to root inside it), where the system allows user namespaces. Where
+/// neither works, the test fails with the reason: it is never skipped. A run longer than ten
+/// minutes is stopped and fails.
 ///
 /// # Panics
-/// When the namespace cannot be made, when the re-run fails, or when the namespace has an
-/// interface other than loopback.
+/// When the namespace cannot be made, when the re-run fails or hangs, or when the namespace
+/// has an address outside loopback.
 ///
 /// # Example
 /// ```no_run
@@ -41,58 +48,119 @@ const SETUP: &str =
 )]
 pub fn in_private_network(test_path: &str, body: impl FnOnce()) {
     if std::env::var(PRIVATE_NETWORK_ENV).as_deref() == Ok("1") {
-        let interfaces = interfaces();
+        // libtest names each test's thread after the test: a path that names another test
+        // would run that one instead
         assert_eq!(
-            interfaces,
-            vec!["lo".to_string()],
-            "the private network namespace should hold the loopback interface only"
+            std::thread::current().name(),
+            Some(test_path),
+            "in_private_network was given another test's path"
+        );
+        let outside: Vec<String> = addressed_interfaces()
+            .into_iter()
+            .filter(|name| name != "lo")
+            .collect();
+        assert!(
+            outside.is_empty(),
+            "the private network namespace has addresses outside loopback on {outside:?}"
         );
         body();
         return;
     }
     let binary = std::env::current_exe().expect("the test binary's path");
-    let out = Command::new("unshare")
-        .args(["-n", "--", "sh", "-c", SETUP])
-        .arg(&binary)
-        .args([test_path, "--exact", "--nocapture", "--test-threads=1"])
-        .env(PRIVATE_NETWORK_ENV, "1")
-        .output()
-        .unwrap_or_else(|e| panic!("could not run `unshare` for a private network namespace: {e}"));
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        out.status.success(),
-        "the test `{test_path}` failed in its private network namespace (unshare -n needs \
-         root or CAP_SYS_ADMIN, and `ip` from iproute2)\n--- stdout\n{stdout}\n--- stderr\n{stderr}"
+    let mut failures = Vec::new();
+    // plain, as root; else in a user namespace of its own
+    for unshare in [&["-n"][..], &["-r", "-n"][..]] {
+        match run_isolated(unshare, &binary, test_path) {
+            Ok(stdout) => {
+                print!("{stdout}");
+                return;
+            }
+            Err(why) => failures.push(format!("unshare {}: {why}", unshare.join(" "))),
+        }
+    }
+    panic!(
+        "the test `{test_path}` could not run in a private network namespace (it needs root, or \
+         user namespaces, and `ip` from iproute2):\n{}",
+        failures.join("\n")
     );
-    // a filter that matched nothing is a mistyped path, not a pass
-    assert!(
-        stdout.contains("1 passed"),
-        "`{test_path}` did not run inside the namespace (is the path right?)\n{stdout}"
-    );
-    print!("{stdout}");
-    eprint!("{stderr}");
 }
 
-/// The network interfaces of this process's namespace, by name, sorted (from
-/// `/proc/self/net/dev`, which follows the namespace; `/sys/class/net` shows the one sysfs was
-/// mounted in).
+/// One run of `test_path` in a new namespace made by `unshare UNSHARE`; its stdout when the
+/// test passed.
+fn run_isolated(
+    unshare: &[&str],
+    binary: &std::path::Path,
+    test_path: &str,
+) -> Result<String, String> {
+    let mut child = Command::new("unshare")
+        .args(unshare)
+        .args(["--", "sh", "-c", SETUP])
+        .arg(binary)
+        .args([
+            test_path,
+            "--exact",
+            "--include-ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env(PRIVATE_NETWORK_ENV, "1")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("could not start: {e}"))?;
+    let started = Instant::now();
+    loop {
+        match child.try_wait() {
+            Ok(Some(_)) => break,
+            Ok(None) if started.elapsed() > DEADLINE => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Err(format!(
+                    "still running after {} s: stopped",
+                    DEADLINE.as_secs()
+                ));
+            }
+            Ok(None) => std::thread::sleep(Duration::from_millis(20)),
+            Err(e) => return Err(format!("could not wait for it: {e}")),
+        }
+    }
+    let out = child
+        .wait_with_output()
+        .map_err(|e| format!("could not read its output: {e}"))?;
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    if !out.status.success() {
+        return Err(format!(
+            "failed\n--- stdout\n{stdout}\n--- stderr\n{stderr}"
+        ));
+    }
+    // a filter that matched nothing is a mistyped path, not a pass
+    if !stdout.contains("test result: ok. 1 passed;") {
+        return Err(format!(
+            "did not run the test (is the path right?)\n{stdout}"
+        ));
+    }
+    Ok(stdout)
+}
+
+/// The interfaces of this process's namespace that hold an address (`ip -o addr`, which follows
+/// the namespace; `/sys/class/net` shows the one sysfs was mounted in). A new namespace may
+/// also list tunnel devices the host's modules create, without addresses.
 #[expect(
     clippy::expect_used,
-    reason = "a test helper: an unreadable /proc/self/net/dev must stop the test"
+    reason = "a test helper: without `ip` the namespace cannot be checked"
 )]
-fn interfaces() -> Vec<String> {
-    let table = std::fs::read_to_string("/proc/self/net/dev").expect("reading /proc/self/net/dev");
-    // two header lines, then `name: counters…`
-    let mut names: Vec<String> = table
+fn addressed_interfaces() -> Vec<String> {
+    let out = Command::new("ip")
+        .args(["-o", "addr"])
+        .output()
+        .expect("running `ip -o addr`");
+    let mut names: Vec<String> = String::from_utf8_lossy(&out.stdout)
         .lines()
-        .skip(2)
-        .filter_map(|line| {
-            line.split_once(':')
-                .map(|(name, _)| name.trim().to_string())
-        })
+        .filter_map(|line| line.split_whitespace().nth(1).map(str::to_string))
         .collect();
     names.sort();
+    names.dedup();
     names
 }
 
@@ -101,7 +169,7 @@ mod tests {
     use std::net::{Ipv4Addr, SocketAddrV4, UdpSocket};
     use std::time::Duration;
 
-    use super::{in_private_network, interfaces};
+    use super::{addressed_interfaces, in_private_network};
 
     /// Inside the namespace: a datagram sent to a multicast group comes back on loopback to a
     /// member of the group (DDS's discovery), and no address outside 127.0.0.0/8 can be reached.
@@ -110,7 +178,7 @@ mod tests {
         in_private_network(
             "private_network::tests::multicast_works_on_loopback_and_nothing_leaves",
             || {
-                assert_eq!(interfaces(), vec!["lo".to_string()]);
+                assert_eq!(addressed_interfaces(), vec!["lo".to_string()]);
                 let group = Ipv4Addr::new(239, 255, 0, 1);
                 let member = UdpSocket::bind(SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, 0)).unwrap();
                 member
