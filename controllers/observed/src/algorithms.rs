@@ -451,11 +451,7 @@ where
                     principal_square_root(&prev.post.cov, "horizon covariance").map_err(core)?;
                 let points =
                     SigmaPoints::from_square_root(&prev.post.mean, &root, rule).map_err(core)?;
-                let images = points
-                    .points
-                    .iter()
-                    .map(|p| self.problem.transition(p, &drift, t, k))
-                    .collect::<Result<Vec<_>, _>>()?;
+                let images = points.images(|p| self.problem.transition(p, &drift, t, k))?;
                 let moments = points.transform(&images).map_err(core)?;
                 (moments.mean, moments.cov + q, None, moments.cross)
             }
