@@ -96,10 +96,11 @@ type PassData<'d, const NU: usize> = (&'d InputSchedule<NU>, &'d MeasurementLog,
 pub(crate) trait Rerun<F, const NA: usize, const NU: usize> {
     /// Runs `segments` again from their filter copies, the last first, and hands each one's
     /// grid span and forward points to `sweep`; the first error (of a re-run or of `sweep`)
-    /// ends it.
+    /// ends it. `spare` is a buffer to reuse (the forward pass's).
     fn rerun(
         segments: Vec<Segment<'_, F, NA, NU>>,
         data: PassData<'_, NU>,
+        spare: Vec<ForwardPoint<NA>>,
         sweep: impl FnMut(Range<usize>, &[ForwardPoint<NA>]) -> Result<(), EstimationError>,
     ) -> Result<(), EstimationError>;
 }
@@ -114,9 +115,10 @@ where
     fn rerun(
         segments: Vec<Segment<'_, F, NA, NU>>,
         data: PassData<'_, NU>,
+        spare: Vec<ForwardPoint<NA>>,
         mut sweep: impl FnMut(Range<usize>, &[ForwardPoint<NA>]) -> Result<(), EstimationError>,
     ) -> Result<(), EstimationError> {
-        let mut points = Vec::new();
+        let mut points = spare;
         for segment in segments.into_iter().rev() {
             run_segment(segment.start, data, segment.points.clone(), &mut points)?;
             sweep(segment.points, &points)?;
@@ -140,6 +142,7 @@ where
     fn rerun(
         segments: Vec<Segment<'_, F, NA, NU>>,
         data: PassData<'_, NU>,
+        spare: Vec<ForwardPoint<NA>>,
         mut sweep: impl FnMut(Range<usize>, &[ForwardPoint<NA>]) -> Result<(), EstimationError>,
     ) -> Result<(), EstimationError> {
         if segments.is_empty() {
@@ -148,7 +151,7 @@ where
         std::thread::scope(|scope| {
             // one segment waits in the channel while the next is being run
             let (to_sweep, from_rerun) = mpsc::sync_channel::<RerunResult<NA>>(1);
-            let (to_rerun, spare) = mpsc::channel::<Vec<ForwardPoint<NA>>>();
+            let (to_rerun, returned) = mpsc::channel::<Vec<ForwardPoint<NA>>>();
             // the segments go to the thread once it exists: where the system refuses a thread,
             // they are still here and the sweep re-runs them itself
             let (hand_over, handed) = mpsc::channel::<Vec<Segment<'_, F, NA, NU>>>();
@@ -159,7 +162,7 @@ where
                         return;
                     };
                     for segment in segments.into_iter().rev() {
-                        let mut points = spare.try_recv().unwrap_or_default();
+                        let mut points = returned.try_recv().unwrap_or_default();
                         let run =
                             run_segment(segment.start, data, segment.points.clone(), &mut points)
                                 .map(|()| (segment.points, points));
@@ -171,12 +174,14 @@ where
                     }
                 });
             if started.is_err() {
-                return Sequential::rerun(segments, data, sweep);
+                return Sequential::rerun(segments, data, spare, sweep);
             }
+            // the thread's first buffer (it may have finished before taking it: then dropped)
+            let _ = to_rerun.send(spare);
             if let Err(mpsc::SendError(segments)) = hand_over.send(segments) {
                 // the thread is gone before it took them (it cannot be, but the sweep is owed
                 // every segment)
-                return Sequential::rerun(segments, data, sweep);
+                return Sequential::rerun(segments, data, Vec::new(), sweep);
             }
             for run in from_rerun {
                 let (span, points) = run?;
@@ -339,8 +344,7 @@ where
     if let Some(last) = segments.pop() {
         sweep.segment(last.points, &points, &mut sink)?;
     }
-    drop(points);
-    R::rerun(segments, data, |span, points| {
+    R::rerun(segments, data, points, |span, points| {
         sweep.segment(span, points, &mut sink)
     })?;
     Ok((totals.log_likelihood, sweep.next))
