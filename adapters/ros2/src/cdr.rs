@@ -78,19 +78,7 @@ pub enum CdrError {
 /// # Ok::<(), steer_ros2::CdrError>(())
 /// ```
 pub fn encode<M: RosMessage>(message: &M) -> Result<Vec<u8>, CdrError> {
-    let payload =
-        cdr_encoding::to_vec::<M, LittleEndian>(message).map_err(|e| CdrError::Encode {
-            type_name: M::ros_type_name(),
-            why: e.to_string(),
-        })?;
-    // CDR writes lengths as u32, and `decode` reads at most MAX_SAMPLE_BYTES: a longer sample
-    // would be refused by the reader or hold a wrapped length
-    if payload.len() + 4 > MAX_SAMPLE_BYTES {
-        return Err(CdrError::Oversized {
-            bytes: payload.len() + 4,
-            type_name: M::ros_type_name(),
-        });
-    }
+    let payload = encode_payload(message)?;
     let mut sample = Vec::with_capacity(4 + payload.len());
     sample.extend_from_slice(&CDR_LE);
     sample.extend_from_slice(&[0, 0]);
@@ -131,18 +119,40 @@ pub fn decode<M: RosMessage>(sample: &[u8]) -> Result<M, CdrError> {
         }
     };
     let kind = [header[0], header[1]];
-    let decoded = if kind == CDR_LE {
-        cdr_encoding::from_bytes::<M, LittleEndian>(payload)
+    let big_endian = if kind == CDR_LE {
+        false
     } else if kind == CDR_BE {
-        cdr_encoding::from_bytes::<M, BigEndian>(payload)
+        true
     } else {
         return Err(CdrError::Encapsulation {
             kind: u16::from_be_bytes(kind),
             type_name: type_name(),
         });
     };
+    decode_payload(payload, big_endian, sample.len())
+}
+
+/// A message from a sample's fields (the bytes after the encapsulation header), in the byte
+/// order the header named; `sample_len` is the whole sample's length, for errors and the limit.
+pub(crate) fn decode_payload<M: RosMessage>(
+    payload: &[u8],
+    big_endian: bool,
+    sample_len: usize,
+) -> Result<M, CdrError> {
+    let type_name = M::ros_type_name;
+    if sample_len > MAX_SAMPLE_BYTES {
+        return Err(CdrError::Oversized {
+            bytes: sample_len,
+            type_name: type_name(),
+        });
+    }
+    let decoded = if big_endian {
+        cdr_encoding::from_bytes::<M, BigEndian>(payload)
+    } else {
+        cdr_encoding::from_bytes::<M, LittleEndian>(payload)
+    };
     let malformed = |why: String| CdrError::Malformed {
-        bytes: sample.len(),
+        bytes: sample_len,
         type_name: type_name(),
         why,
     };
@@ -152,6 +162,25 @@ pub fn decode<M: RosMessage>(sample: &[u8]) -> Result<M, CdrError> {
         return Err(malformed(format!("{left} bytes left after the message")));
     }
     Ok(message)
+}
+
+/// A message's fields in little-endian CDR, without the encapsulation header (which DDS
+/// writes itself), refused as [`encode`] refuses.
+pub(crate) fn encode_payload<M: RosMessage>(message: &M) -> Result<Vec<u8>, CdrError> {
+    let payload =
+        cdr_encoding::to_vec::<M, LittleEndian>(message).map_err(|e| CdrError::Encode {
+            type_name: M::ros_type_name(),
+            why: e.to_string(),
+        })?;
+    // CDR writes lengths as u32, and `decode` reads at most MAX_SAMPLE_BYTES: a longer sample
+    // would be refused by the reader or hold a wrapped length
+    if payload.len() + 4 > MAX_SAMPLE_BYTES {
+        return Err(CdrError::Oversized {
+            bytes: payload.len() + 4,
+            type_name: M::ros_type_name(),
+        });
+    }
+    Ok(payload)
 }
 
 #[cfg(test)]

@@ -30,9 +30,18 @@
 //! # Ok::<(), steer_ros2::CdrError>(())
 //! ```
 
+mod adapter;
 mod cdr;
+mod error;
 pub mod messages;
 mod names;
+mod node;
+mod qos;
+mod topic;
 
 pub use cdr::{CdrError, MAX_SAMPLE_BYTES, decode, encode};
+pub use error::Ros2Error;
 pub use names::{NameError, RosMessage, dds_topic_name};
+pub use node::{MAX_DOMAIN_ID, Ros2Node, Ros2Settings};
+pub use qos::{Reliability, TopicQos};
+pub use topic::{ReaderCounts, Received, TopicReader, TopicWriter};

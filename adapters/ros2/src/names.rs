@@ -12,7 +12,7 @@ use serde::de::DeserializeOwned;
 /// assert_eq!(Float64::ros_type_name(), "std_msgs/msg/Float64");
 /// assert_eq!(Float64::dds_type_name(), "std_msgs::msg::dds_::Float64_");
 /// ```
-pub trait RosMessage: Serialize + DeserializeOwned {
+pub trait RosMessage: Serialize + DeserializeOwned + 'static {
     /// The ROS package, e.g. `geometry_msgs`.
     const PACKAGE: &'static str;
     /// The message's name in its package, e.g. `PoseStamped`.

@@ -75,6 +75,10 @@ pub fn in_private_network(test_path: &str, body: impl FnOnce()) {
                 print!("{stdout}");
                 return;
             }
+            // the namespace was made and the test ran in it: its failure is the verdict
+            Err(why) if why.contains("\nrunning 1 test") => {
+                panic!("the test `{test_path}` failed in its private network namespace:\n{why}")
+            }
             Err(why) => failures.push(format!("unshare {}: {why}", unshare.join(" "))),
         }
     }
