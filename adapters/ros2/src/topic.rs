@@ -76,7 +76,7 @@ impl<M: RosMessage> TopicWriter<M> {
     /// Sends one sample.
     ///
     /// # Errors
-    /// [`Ros2Error::Encode`] for a message CDR cannot hold, [`Ros2Error::Write`] when DDS
+    /// [`Ros2Error::Write`] for a message CDR cannot hold (its reason says so) or when DDS
     /// refuses it.
     pub fn publish(&self, message: M) -> Result<(), Ros2Error> {
         self.writer.write(message, None).map_err(|e| match e {

@@ -1,0 +1,278 @@
+//! A tracker on ROS 2 as the runner's [`Sensor`]: `geometry_msgs/msg/PoseStamped` samples,
+//! their stamps mapped to the run's clock, positions in metres (REP 103).
+
+use std::cell::RefCell;
+use std::time::{Duration, Instant};
+
+use nalgebra::SVector;
+use steer_framework::{IoError, Sensor, Stamped};
+
+use crate::error::Ros2Error;
+use crate::messages::geometry_msgs::{PoseStamped, Quaternion};
+use crate::node::Ros2Node;
+use crate::qos::TopicQos;
+use crate::topic::TopicReader;
+
+/// What a [`Ros2Tracker`] reads from each pose.
+///
+/// # Example
+/// ```
+/// assert_eq!(steer_ros2::PoseReading::Pose.dimension(), 6);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PoseReading {
+    /// The position, m: 3 values.
+    Position,
+    /// The position, m, and the pose's z axis (the needle's heading, as on an OpenIGTLink
+    /// tracker): 6 values `[p; h]`.
+    Pose,
+}
+
+impl PoseReading {
+    /// Values per reading.
+    pub fn dimension(self) -> usize {
+        match self {
+            Self::Position => 3,
+            Self::Pose => 6,
+        }
+    }
+}
+
+/// The z axis of the rotation of a quaternion (normalized first); NaN for a quaternion of
+/// no length, which the runner then refuses as a reading.
+///
+/// # Example
+/// ```
+/// use steer_ros2::messages::geometry_msgs::Quaternion;
+/// let h = steer_ros2::pose_z_axis(&Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 });
+/// assert_eq!(h, [0.0, 0.0, 1.0]);
+/// ```
+pub fn pose_z_axis(q: &Quaternion) -> [f64; 3] {
+    let n = (q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w).sqrt();
+    if n.is_nan() || n <= f64::EPSILON {
+        return [f64::NAN; 3];
+    }
+    let (x, y, z, w) = (q.x / n, q.y / n, q.z / n, q.w / n);
+    [
+        2.0 * (x * z + w * y),
+        2.0 * (y * z - w * x),
+        1.0 - 2.0 * (x * x + y * y),
+    ]
+}
+
+/// The quaternion that turns the z axis onto the unit vector `h` (the shortest turn; a half
+/// turn about x when `h` points down z).
+///
+/// # Example
+/// ```
+/// let q = steer_ros2::heading_quaternion([1.0, 0.0, 0.0]);
+/// let h = steer_ros2::pose_z_axis(&q);
+/// assert!((h[0] - 1.0).abs() < 1e-15 && h[1].abs() < 1e-15 && h[2].abs() < 1e-15);
+/// ```
+pub fn heading_quaternion(h: [f64; 3]) -> Quaternion {
+    let n = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
+    let [hx, hy, hz] = h.map(|v| v / n);
+    let w = 1.0 + hz;
+    if w.is_nan() || w < 1e-12 {
+        return Quaternion {
+            x: 1.0,
+            y: 0.0,
+            z: 0.0,
+            w: 0.0,
+        };
+    }
+    let (x, y) = (-hy, hx);
+    let m = (x * x + y * y + w * w).sqrt();
+    Quaternion {
+        x: x / m,
+        y: y / m,
+        z: 0.0,
+        w: w / m,
+    }
+}
+
+/// Where a [`Ros2Tracker`] reads.
+///
+/// # Example
+/// ```
+/// let t = steer_ros2::TrackerTopic::new("/tracker/tip", steer_ros2::PoseReading::Pose);
+/// assert_eq!(t.qos, steer_ros2::TopicQos::sensor_data());
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackerTopic {
+    /// The topic (resolved in the node's namespace).
+    pub topic: String,
+    /// What each pose gives.
+    pub reading: PoseReading,
+    /// The topic's QoS (best effort by default: a tracker's stream).
+    pub qos: TopicQos,
+    /// The tracker's clock at the run's start, s: stamps map to `stamp − time_origin_s`.
+    pub time_origin_s: f64,
+    /// How long [`Sensor::read`] waits for a pose.
+    pub timeout: Duration,
+    /// The frame the poses must be in (`None`: any); a pose in another frame is refused and
+    /// counted.
+    pub frame_id: Option<String>,
+}
+
+impl TrackerTopic {
+    /// Best effort, time origin 0, a 100 ms read timeout, any frame.
+    pub fn new(topic: &str, reading: PoseReading) -> Self {
+        Self {
+            topic: topic.into(),
+            reading,
+            qos: TopicQos::sensor_data(),
+            time_origin_s: 0.0,
+            timeout: Duration::from_millis(100),
+            frame_id: None,
+        }
+    }
+}
+
+/// A tracker publishing `geometry_msgs/msg/PoseStamped` as a [`Sensor`] of `NY` values:
+/// [`Sensor::poll`] takes what has arrived without waiting; each reading is stamped with the
+/// pose's header stamp on the run's clock. Readings are passed on as they came: the runner
+/// checks them (finite, advancing, not stale, not too far ahead) and stops a run whose
+/// tracker falls silent.
+///
+/// # Example
+/// ```no_run
+/// use steer_framework::Sensor;
+/// use steer_ros2::{PoseReading, Ros2Node, Ros2Settings, Ros2Tracker, TrackerTopic};
+/// let node = Ros2Node::new(&Ros2Settings::new(0, "/"))?;
+/// let mut tip = Ros2Tracker::<6>::open(&node, TrackerTopic::new("/tracker/tip", PoseReading::Pose))?;
+/// let reading = tip.read()?; // [p (m); heading]
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug)]
+pub struct Ros2Tracker<const NY: usize> {
+    name: String,
+    reader: RefCell<TopicReader<PoseStamped>>,
+    settings: TrackerTopic,
+    peeked: RefCell<Option<Stamped<SVector<f64, NY>>>>,
+    /// An error met while peeking, returned by the next poll.
+    pending: RefCell<Option<IoError>>,
+    wrong_frame: RefCell<usize>,
+}
+
+impl<const NY: usize> Ros2Tracker<NY> {
+    /// Subscribes to the tracker's topic and waits (up to the node's discovery timeout) for
+    /// its publisher.
+    ///
+    /// # Errors
+    /// [`Ros2Error::Settings`] when the reading does not give `NY` values; the topic's errors
+    /// ([`Ros2Error::NoPublisher`], [`Ros2Error::WrongType`], …).
+    pub fn open(node: &Ros2Node, settings: TrackerTopic) -> Result<Self, Ros2Error> {
+        if settings.reading.dimension() != NY {
+            return Err(Ros2Error::Settings {
+                why: format!(
+                    "tracker {}: {:?} gives {} values, not {NY}",
+                    settings.topic,
+                    settings.reading,
+                    settings.reading.dimension()
+                ),
+            });
+        }
+        let reader = node.reader::<PoseStamped>(&settings.topic, settings.qos)?;
+        reader.wait_for_publisher(node.settings().discovery_timeout)?;
+        Ok(Self {
+            name: reader.topic().to_string(),
+            reader: RefCell::new(reader),
+            settings,
+            peeked: RefCell::new(None),
+            pending: RefCell::new(None),
+            wrong_frame: RefCell::new(0),
+        })
+    }
+
+    /// Samples taken, and refused as malformed, so far.
+    pub fn counts(&self) -> (usize, usize) {
+        let reader = self.reader.borrow();
+        let c = reader.counts();
+        (
+            c.taken.load(std::sync::atomic::Ordering::Relaxed),
+            c.refused.load(std::sync::atomic::Ordering::Relaxed),
+        )
+    }
+
+    /// Poses refused for their frame id.
+    pub fn wrong_frame(&self) -> usize {
+        *self.wrong_frame.borrow()
+    }
+
+    fn reading(&self, pose: &PoseStamped) -> Stamped<SVector<f64, NY>> {
+        let p = &pose.pose.position;
+        let mut values = [f64::NAN; 6];
+        values[..3].copy_from_slice(&[p.x, p.y, p.z]);
+        if self.settings.reading == PoseReading::Pose {
+            values[3..].copy_from_slice(&pose_z_axis(&pose.pose.orientation));
+        }
+        Stamped {
+            t: pose.header.stamp.seconds() - self.settings.time_origin_s,
+            value: SVector::from_fn(|i, _| values[i]),
+        }
+    }
+
+    /// The next pose that has arrived, in the wanted frame.
+    fn take(&self) -> Result<Option<Stamped<SVector<f64, NY>>>, IoError> {
+        let mut reader = self.reader.borrow_mut();
+        loop {
+            let got = reader.take().map_err(|e| IoError::Device {
+                device: self.name.clone(),
+                message: e.to_string(),
+            })?;
+            let Some(got) = got else { return Ok(None) };
+            if let Some(frame) = &self.settings.frame_id
+                && got.message.header.frame_id != *frame
+            {
+                *self.wrong_frame.borrow_mut() += 1;
+                continue;
+            }
+            return Ok(Some(self.reading(&got.message)));
+        }
+    }
+}
+
+impl<const NY: usize> Sensor<NY> for Ros2Tracker<NY> {
+    fn read(&mut self) -> Result<Stamped<SVector<f64, NY>>, IoError> {
+        let deadline = Instant::now() + self.settings.timeout;
+        loop {
+            if let Some(r) = self.poll(f64::INFINITY)? {
+                return Ok(r);
+            }
+            if Instant::now() >= deadline {
+                return Err(IoError::Timeout {
+                    device: self.name.clone(),
+                    waited_s: self.settings.timeout.as_secs_f64(),
+                });
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The stamp of the first pose that has arrived, if any.
+    fn next_stamp(&self) -> Option<f64> {
+        let mut peeked = self.peeked.borrow_mut();
+        if peeked.is_none() {
+            match self.take() {
+                Ok(r) => *peeked = r,
+                Err(e) => *self.pending.borrow_mut() = Some(e),
+            }
+        }
+        peeked.as_ref().map(|r| r.t)
+    }
+
+    fn poll(&mut self, _now: f64) -> Result<Option<Stamped<SVector<f64, NY>>>, IoError> {
+        if let Some(e) = self.pending.get_mut().take() {
+            return Err(e);
+        }
+        if let Some(r) = self.peeked.get_mut().take() {
+            return Ok(Some(r));
+        }
+        self.take()
+    }
+}

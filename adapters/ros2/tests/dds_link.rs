@@ -1,0 +1,268 @@
+//! The runner's devices over a real DDS link, against Eclipse Cyclone DDS (the `cyclonedds`
+//! Python package) as the other nodes, each test inside a private network namespace:
+//!
+//! - a whole closed loop: Cyclone plays the tracker and a velocity stage in lock step
+//!   (`tests/peers/cyclonedds_plant.py`), steer's runner drives it through `Ros2Tracker`,
+//!   `Ros2Actuator` and `Ros2LockStep`; every pose is checked against the exact integral of
+//!   the commands steer sent, and the stop against what Cyclone received;
+//! - a publisher of another type on the tracker's topic is an error at start;
+//! - a STOP that no subscriber acknowledges is an error, never a success.
+#![expect(
+    clippy::expect_used,
+    reason = "test helpers outside #[test] functions stop loudly"
+)]
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use nalgebra::SVector;
+use steer_framework::{Actuator, Stamped};
+use steer_ros2::messages::std_msgs::Float64;
+use steer_ros2::{
+    CommandSettings, CommandTopic, PoseReading, Ros2Actuator, Ros2Error, Ros2LockStep, Ros2Node,
+    Ros2Settings, Ros2Tracker, TopicQos, TrackerTopic,
+};
+use steer_runner::{BoxError, ClosedLoop, LogEntry, RunSettings, Runner};
+
+fn peer_path(name: &str) -> String {
+    format!("{}/tests/peers/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A peer script started with `args`, and its stdout line by line.
+fn start_peer(script: &str, args: &[String]) -> (Child, mpsc::Receiver<String>) {
+    let mut child = Command::new(steer_test_support::peer_python())
+        .arg(peer_path(script))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starting the Cyclone DDS peer");
+    let (tx, lines) = mpsc::channel();
+    let stdout = child.stdout.take().expect("the peer's stdout");
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    (child, lines)
+}
+
+/// The loop's gain, 1/s: with the 0.1 s period each step halves the error.
+const GAIN: f64 = 5.0;
+const PERIOD: f64 = 0.1;
+const TARGET: [f64; 3] = [0.01, -0.005, 0.02];
+
+/// A proportional controller of a velocity stage: `u = K (r − y)` from the latest pose (the
+/// prior, the start at the origin, before the first: the runner's first step comes at t = 0,
+/// before any reading).
+struct Proportional {
+    y: [f64; 3],
+}
+
+impl ClosedLoop<3> for Proportional {
+    type Record = [f64; 3];
+    fn measure(&mut self, _: usize, reading: &Stamped<&[f64]>) -> Result<(), BoxError> {
+        self.y = [reading.value[0], reading.value[1], reading.value[2]];
+        Ok(())
+    }
+    fn control(&mut self, _t: f64) -> Result<(SVector<f64, 3>, [f64; 3]), BoxError> {
+        let y = self.y;
+        let u = SVector::from_fn(|i, _| GAIN * (TARGET[i] - y[i]));
+        Ok((u, y))
+    }
+}
+
+#[derive(serde::Deserialize)]
+struct PlantReport {
+    /// `[sec, nanosec, ux, uy, uz]` of each command received.
+    commands: Vec<[f64; 5]>,
+    /// `[s, x, y, z]` of each pose published.
+    poses: Vec<[f64; 4]>,
+    last_command: [f64; 3],
+}
+
+#[test]
+fn a_closed_loop_runs_in_lock_step_with_cyclone_dds_as_the_rig() {
+    steer_test_support::in_private_network(
+        "a_closed_loop_runs_in_lock_step_with_cyclone_dds_as_the_rig",
+        || {
+            let args = ["30", "0", "0", "0"].map(String::from);
+            let (child, lines) = start_peer("cyclonedds_plant.py", &args);
+            let mut settings = Ros2Settings::new(0, "/");
+            settings.discovery_timeout = Duration::from_secs(20);
+            let node = Ros2Node::new(&settings).unwrap();
+            // in lock step the tracker is reliable: an acknowledged pose has arrived
+            let tracker = TrackerTopic {
+                qos: TopicQos {
+                    depth: 256,
+                    ..TopicQos::commands()
+                },
+                ..TrackerTopic::new("/tracker/tip", PoseReading::Position)
+            };
+            let tip = Ros2Tracker::<3>::open(&node, tracker).unwrap();
+            let stage = Ros2Actuator::<3>::open(
+                &node,
+                CommandSettings {
+                    ack_timeout: Duration::from_secs(5),
+                    ..CommandSettings::new(
+                        "stage",
+                        vec![CommandTopic::Vector3 {
+                            topic: "/stage/velocity_command".into(),
+                            first: 0,
+                            frame_id: "world".into(),
+                        }],
+                    )
+                },
+            )
+            .unwrap();
+            let clock = Ros2LockStep::open(&node, Duration::from_secs(10)).unwrap();
+            assert_eq!(
+                lines.recv_timeout(Duration::from_secs(40)).as_deref(),
+                Ok("ready")
+            );
+            let mut runner = Runner::<3>::new(RunSettings::simulated(PERIOD, 2.0))
+                .unwrap()
+                .with_shared_clock(clock)
+                .with_sensor(tip)
+                .with_actuator(stage);
+            let mut steps: Vec<(f64, [f64; 3])> = Vec::new();
+            let mut log = |entry: &LogEntry<'_, [f64; 3]>| {
+                if let LogEntry::Step { t, command, .. } = entry {
+                    steps.push((*t, [command[0], command[1], command[2]]));
+                }
+                Ok(())
+            };
+            let mut app = Proportional { y: [0.0; 3] };
+            let summary = runner.run(&mut app, &mut log).unwrap();
+            drop(runner);
+            let report = lines
+                .recv_timeout(Duration::from_secs(30))
+                .expect("the plant's report");
+            let out = child.wait_with_output().unwrap();
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            let report: PlantReport = serde_json::from_str(&report).unwrap();
+
+            // every step ran (the slots 0, 0.1, …, 2.0 s) and every pose was accepted
+            assert_eq!(summary.control_steps, 21);
+            assert_eq!(steps.len(), 21);
+            assert_eq!(summary.sensors[0].rejected(), 0, "{:?}", summary.sensors);
+            assert_eq!(summary.sensors[0].accepted, report.poses.len());
+            // the stage received each command bit for bit, then the stop: zeros
+            assert_eq!(report.commands.len(), steps.len() + 1);
+            for ((_, u), got) in steps.iter().zip(&report.commands) {
+                assert_eq!(
+                    [got[2], got[3], got[4]].map(f64::to_bits),
+                    u.map(f64::to_bits)
+                );
+            }
+            assert_eq!(
+                report.last_command.map(f64::to_bits),
+                [0.0_f64.to_bits(); 3]
+            );
+            // each pose is the exact integral of the commands, each held from its slot
+            for pose in &report.poses {
+                let s = pose[0];
+                for i in 0..3 {
+                    let mut x = 0.0;
+                    for (k, (t, u)) in steps.iter().enumerate() {
+                        let end = steps.get(k + 1).map_or(f64::INFINITY, |n| n.0);
+                        x += u[i] * (s.min(end) - t).max(0.0);
+                    }
+                    assert!(
+                        (pose[1 + i] - x).abs() < 1e-12,
+                        "pose at {s}: {pose:?} against {x}"
+                    );
+                }
+            }
+            // and the loop converged: the error halves each step, from 23 mm
+            let last = report.poses.last().unwrap();
+            for i in 0..3 {
+                assert!((last[1 + i] - TARGET[i]).abs() < 1e-6, "{last:?}");
+            }
+        },
+    );
+}
+
+#[test]
+fn another_type_on_the_trackers_topic_is_an_error_at_start() {
+    steer_test_support::in_private_network(
+        "another_type_on_the_trackers_topic_is_an_error_at_start",
+        || {
+            let (mut child, lines) = start_peer("cyclonedds_impostor.py", &[]);
+            assert_eq!(
+                lines.recv_timeout(Duration::from_secs(30)).as_deref(),
+                Ok("ready")
+            );
+            let mut settings = Ros2Settings::new(0, "/");
+            settings.discovery_timeout = Duration::from_secs(15);
+            let node = Ros2Node::new(&settings).unwrap();
+            let opened =
+                Ros2Tracker::<6>::open(&node, TrackerTopic::new("/tracker/tip", PoseReading::Pose));
+            let _ = child.kill();
+            let _ = child.wait();
+            match opened {
+                Err(Ros2Error::WrongType {
+                    topic,
+                    expected,
+                    found,
+                }) => {
+                    assert_eq!(topic, "/tracker/tip");
+                    assert_eq!(expected, "geometry_msgs::msg::dds_::PoseStamped_");
+                    assert_eq!(found, "std_msgs::msg::dds_::Float64_");
+                }
+                other => panic!("expected a wrong-type error, got {other:?}"),
+            }
+        },
+    );
+}
+
+#[test]
+fn a_stop_nobody_acknowledges_is_an_error() {
+    steer_test_support::in_private_network("a_stop_nobody_acknowledges_is_an_error", || {
+        let mut settings = Ros2Settings::new(0, "/");
+        settings.discovery_timeout = Duration::from_millis(300);
+        let node = Ros2Node::new(&settings).unwrap();
+        let speed = || CommandSettings {
+            stop_within: Duration::from_millis(500),
+            ..CommandSettings::new(
+                "insertion",
+                vec![CommandTopic::Scalar {
+                    topic: "/insertion/speed_command".into(),
+                    component: 0,
+                }],
+            )
+        };
+        // no driver at start: refused
+        assert!(matches!(
+            Ros2Actuator::<1>::open(&node, speed()),
+            Err(Ros2Error::NoSubscriber { .. })
+        ));
+        // a driver that goes away: the stop is not acknowledged
+        settings.discovery_timeout = Duration::from_secs(10);
+        let driver_node = Ros2Node::new(&settings).unwrap();
+        let driver = driver_node
+            .reader::<Float64>("/insertion/speed_command", TopicQos::commands())
+            .unwrap();
+        let node = Ros2Node::new(&settings).unwrap();
+        let mut insertion = Ros2Actuator::<1>::open(&node, speed()).unwrap();
+        insertion.command_at(0.0, &SVector::from([1e-3])).unwrap();
+        drop(driver);
+        drop(driver_node);
+        let stopped = insertion.safe_stop();
+        assert!(stopped.is_err(), "a stop with no driver succeeded");
+        // a command that is not finite is refused before anything is sent
+        assert!(
+            insertion
+                .command_at(0.1, &SVector::from([f64::NAN]))
+                .is_err()
+        );
+    });
+}
