@@ -426,6 +426,14 @@ pub struct TrackStep {
     pub estimate_heading: [f64; 3],
 }
 
+impl Tracker<'_> {
+    /// The estimate's position covariance now, m² (what a display shows as its ellipsoid).
+    pub(crate) fn position_covariance(&self) -> [[f64; 3]; 3] {
+        let cov = self.ekf.belief().cov;
+        std::array::from_fn(|i| std::array::from_fn(|j| cov[(i, j)]))
+    }
+}
+
 impl ClosedLoop<4> for Tracker<'_> {
     type Record = TrackStep;
 

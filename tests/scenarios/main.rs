@@ -21,4 +21,5 @@ mod recorded;
 mod replay;
 mod rig;
 mod rig_clients;
+mod rig_ros2;
 mod tracking;

@@ -75,8 +75,9 @@ fn tracking_over_the_rig_matches_the_in_process_loop() {
         over_link.camera_readings,
         over_link.late_steps
     );
-    // the same loop: the tracker's frames cross the wire in mm as f32 (docs/decisions/0014),
-    // which moves the average by 0.003 mm
+    // the same loop; the simulator's run differs from the in-process one by 0.003 mm on
+    // average, whatever the link: over ROS 2, whose positions are f64 m, the average is the
+    // same to 1e-6 mm (rig_ros2.rs), so it is not the f32 mm of OpenIGTLink's frames
     assert!(
         (a - b).abs() < 0.01,
         "in process {a} mm, over the rig {b} mm"

@@ -3,6 +3,8 @@
 //! (reliable QoS) before the next step; `safe_stop` publishes the safe command and succeeds
 //! only when every topic's driver acknowledged it.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use nalgebra::SVector;
@@ -127,6 +129,24 @@ impl CommandSettings {
     }
 }
 
+/// What a [`Ros2Actuator`] sent and had acknowledged, and how its last `safe_stop` ended.
+///
+/// # Example
+/// ```
+/// let c = steer_ros2::CommandCounts::default();
+/// assert_eq!(c.acknowledged.load(std::sync::atomic::Ordering::Relaxed), 0);
+/// assert!(!c.stop_acknowledged.load(std::sync::atomic::Ordering::Relaxed));
+/// ```
+#[derive(Debug, Default)]
+pub struct CommandCounts {
+    /// Commands published (each on every topic of the device).
+    pub sent: AtomicUsize,
+    /// Commands every topic's subscribers acknowledged in time.
+    pub acknowledged: AtomicUsize,
+    /// Whether the last `safe_stop` was acknowledged on every topic.
+    pub stop_acknowledged: AtomicBool,
+}
+
 enum Writer {
     Scalar(TopicWriter<Float64>, usize),
     Vector3(TopicWriter<Vector3Stamped>, usize, String),
@@ -200,6 +220,7 @@ pub struct Ros2Actuator<const NU: usize> {
     settings: CommandSettings,
     last: Option<SVector<f64, NU>>,
     last_t: f64,
+    counts: Arc<CommandCounts>,
 }
 
 impl<const NU: usize> std::fmt::Debug for Ros2Actuator<NU> {
@@ -287,7 +308,13 @@ impl<const NU: usize> Ros2Actuator<NU> {
             settings,
             last: None,
             last_t: 0.0,
+            counts: Arc::new(CommandCounts::default()),
         })
+    }
+
+    /// A handle on the device's counts, to read after the runner has taken the device.
+    pub fn counts_handle(&self) -> Arc<CommandCounts> {
+        Arc::clone(&self.counts)
     }
 
     /// The last command sent.
@@ -358,7 +385,9 @@ impl<const NU: usize> Actuator<NU> for Ros2Actuator<NU> {
         let stamp = self.stamp(t)?;
         self.last_t = t;
         let deadline = Instant::now() + self.settings.ack_timeout;
+        self.counts.sent.fetch_add(1, Ordering::Relaxed);
         self.send(stamp, u, "command", deadline)?;
+        self.counts.acknowledged.fetch_add(1, Ordering::Relaxed);
         self.last = Some(*u);
         Ok(())
     }
@@ -372,7 +401,13 @@ impl<const NU: usize> Actuator<NU> for Ros2Actuator<NU> {
         }
         let stamp = self.stamp(self.last_t).unwrap_or_default();
         let deadline = Instant::now() + self.settings.stop_within;
+        self.counts
+            .stop_acknowledged
+            .store(false, Ordering::Relaxed);
+        self.counts.sent.fetch_add(1, Ordering::Relaxed);
         self.send(stamp, &stop, "stop", deadline)?;
+        self.counts.acknowledged.fetch_add(1, Ordering::Relaxed);
+        self.counts.stop_acknowledged.store(true, Ordering::Relaxed);
         self.last = Some(stop);
         Ok(())
     }

@@ -208,6 +208,22 @@ impl Ros2Node {
     }
 }
 
+/// `name` resolved in `namespace` as a [`Ros2Node`] of that namespace resolves it: absolute
+/// names stay, relative ones are put under the namespace.
+///
+/// # Errors
+/// [`Ros2Error::Name`] or [`Ros2Error::Settings`] for a name ROS 2 refuses.
+///
+/// # Example
+/// ```
+/// assert_eq!(steer_ros2::resolve_topic("/steer", "tip")?, "/steer/tip");
+/// # Ok::<(), steer_ros2::Ros2Error>(())
+/// ```
+pub fn resolve_topic(namespace: &str, name: &str) -> Result<String, Ros2Error> {
+    check_namespace(namespace)?;
+    resolve(namespace, name)
+}
+
 /// `name` in `namespace`.
 pub(crate) fn resolve(namespace: &str, name: &str) -> Result<String, Ros2Error> {
     let resolved = if name.starts_with('/') {

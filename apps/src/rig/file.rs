@@ -29,7 +29,8 @@ fn default_address() -> String {
 #[serde(deny_unknown_fields)]
 pub struct RigTracker {
     /// Device name of its TRANSFORM messages (position in mm; for the needle the tool axis is
-    /// the heading).
+    /// the heading). OpenIGTLink only (default `Tip`).
+    #[serde(default = "default_tracker_device")]
     pub device: String,
     /// Frame rate, Hz.
     pub rate_hz: f64,
@@ -45,7 +46,8 @@ pub struct RigTracker {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RigField {
-    /// Device name of the commands.
+    /// Device name of the commands. OpenIGTLink only (default `Field`).
+    #[serde(default = "default_field_device")]
     pub device: String,
     /// Largest field per axis, T.
     pub max_field_t: f64,
@@ -63,6 +65,14 @@ pub struct RigField {
     /// field on its own, ms (`rig-sim`'s watchdog on the wall clock; 10–60000).
     #[serde(default = "default_watchdog_ms")]
     pub watchdog_ms: u64,
+}
+
+fn default_tracker_device() -> String {
+    "Tip".into()
+}
+
+fn default_field_device() -> String {
+    "Field".into()
 }
 
 fn default_reply_ms() -> u64 {
@@ -271,9 +281,12 @@ fn default_pixel_std() -> f64 {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RigFile {
-    /// The link.
+    /// The OpenIGTLink link (unused, and refused if written, with `[ros2]`).
     #[serde(default = "default_link")]
     pub link: RigLink,
+    /// The rig on a ROS 2 network instead of OpenIGTLink.
+    #[serde(default)]
+    pub ros2: Option<super::RigRos2>,
     /// The tracker.
     pub tracker: RigTracker,
     /// The field and insertion device.
@@ -395,6 +408,16 @@ impl RigFile {
         rig.folder = folder;
         rig.check()
             .map_err(|why| StudyError::Config(format!("{name}: {why}")))?;
+        if rig.ros2.is_some() {
+            // one link: a file that also names an OpenIGTLink address is ambiguous
+            let table: toml::Table = toml::from_str(text)
+                .map_err(|e| StudyError::Config(format!("{name}: {}", e.message())))?;
+            if table.contains_key("link") {
+                return Err(StudyError::Config(format!(
+                    "{name}: [ros2] and [link] name two links; a rig has one (remove [link] for ROS 2)"
+                )));
+            }
+        }
         Ok(rig)
     }
 
@@ -498,6 +521,12 @@ impl RigFile {
         }
         if s.max_readings_per_period == Some(0) {
             return Err("safety.max_readings_per_period = 0 would take no reading".into());
+        }
+        if let Some(r) = &self.ros2 {
+            r.check()?;
+            if self.cameras.is_some() {
+                return Err("cameras over ROS 2 are not supported yet: use [cameras] with an OpenIGTLink rig".into());
+            }
         }
         let mut devices = vec![
             ("tracker", &self.tracker.device),

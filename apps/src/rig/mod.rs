@@ -1,4 +1,4 @@
-//! Running the needle and the catheter on a rig over OpenIGTLink: the TOML rig file, the rig
+//! Running the needle and the catheter on a rig over OpenIGTLink or ROS 2: the TOML rig file, the rig
 //! simulator that `rig-sim` serves, and `needle track --rig` / `catheter track --rig`, which
 //! drive any such rig with the code that would drive hardware (docs/decisions/0014-openigtlink.md).
 
@@ -6,6 +6,9 @@ mod catheter;
 mod file;
 mod needle;
 mod outcome;
+mod ros2_file;
+mod ros2_sim;
+mod ros2_track;
 mod server;
 mod sim;
 
@@ -17,6 +20,7 @@ pub use file::{
 };
 pub use needle::{RigTrackReport, needle_rig_scenario, run_track_rig};
 pub use outcome::{RigFailure, RigLinkReport};
+pub use ros2_file::{RigRos2, RigRos2Frames, RigRos2Qos, RigRos2Topics};
 pub use sim::{RigAddresses, RigFaults, RigSimReport, RigStart, serve_rig, spawn_rig};
 
 /// The device name under which `rig-sim` also publishes the true tip (simulation only: a real

@@ -5,9 +5,10 @@ use std::time::Instant;
 
 use nalgebra::SVector;
 use serde::Serialize;
+use steer_framework::{Actuator, Sensor};
 use steer_igtl::{Extract, IgtlActuator, IgtlSensor, LockStepSync, SlicerStream};
 use steer_needle_steering::paths::Path;
-use steer_runner::{LogEntry, Runner};
+use steer_runner::{LogEntry, RunError, RunSummary, Runner, SharedClock};
 
 use super::outcome::{RigLinkReport, rig_outcome};
 use super::{RigFile, RigPlant, TRUE_TIP_DEVICE};
@@ -97,6 +98,9 @@ pub fn run_track_rig(
     slicer: Option<std::net::SocketAddr>,
 ) -> Result<RigTrackReport, StudyError> {
     rig.require(RigPlant::Needle)?;
+    if let Some(ros2) = &rig.ros2 {
+        return super::ros2_track::run_needle(cfg, path, x0, rig, ros2, slicer);
+    }
     let address = rig.address()?;
     let sync = LockStepSync::new();
     let camera = IgtlSensor::<6>::connect(
@@ -112,6 +116,93 @@ pub fn run_track_rig(
     let field = IgtlActuator::<4>::connect(rig.link_to(address, &rig.field.device, false))
         .map_err(|e| StudyError::failed("rig", e))?;
     let field_counts = field.counts_handle();
+    let mut view = match slicer {
+        Some(addr) => {
+            let mut s = SlicerStream::connect(addr).map_err(|e| StudyError::failed("rig", e))?;
+            s.path(0.0, &path_points(path))
+                .map_err(|e| StudyError::failed("rig", e))?;
+            Some(s)
+        }
+        None => None,
+    };
+    let mut slicer_failures = 0usize;
+    let wall = Instant::now();
+    let clock = rig
+        .simulation
+        .lock_step
+        .then(|| field.lock_step_clock(sync.clone()));
+    let (result, steps) = drive_needle(
+        cfg,
+        path,
+        x0,
+        rig,
+        camera,
+        truth,
+        field,
+        clock,
+        |t, shown| {
+            let step = shown.step;
+            // the display is not part of the loop: a failed frame is counted, not fatal
+            if let Some(s) = view.as_mut()
+                && (s.tip(t, step.estimate, step.estimate_heading).is_err()
+                    || s.target(t, step.target).is_err())
+            {
+                slicer_failures += 1;
+            }
+        },
+    )?;
+    let (summary, link) = rig_outcome(result, &field_counts)?;
+    Ok(needle_report(&summary, &steps, wall, slicer_failures, link))
+}
+
+/// 200 points along `path`, m (what a display shows of it).
+pub(super) fn path_points(path: &dyn Path) -> Vec<[f64; 3]> {
+    let n = 200;
+    (0..=n)
+        .map(|k| {
+            let p = path.at(path.length() * f64::from(k) / f64::from(n)).p;
+            [p[0], p[1], p[2]]
+        })
+        .collect()
+}
+
+/// One control step of a rig run: its time, the tracker's record and the true tip if known.
+pub(super) type RigStep = (f64, TrackStep, Option<[f64; 3]>);
+
+/// What a display is shown of a step: the tracker's record and the estimate's position
+/// covariance, m².
+pub(super) struct ShownStep<'s> {
+    /// The step.
+    pub(super) step: &'s TrackStep,
+    /// The estimate's position covariance, m².
+    pub(super) covariance: [[f64; 3]; 3],
+}
+
+/// The tracking loop (EKF and Lyapunov law, held to the rig's limits) on a rig's devices,
+/// whatever their link: `camera` the tracker, `truth` the simulator's true tip (a monitor),
+/// `field` the commanded device, `clock` the lock-step clock if any; `on_step` sees each
+/// step (for a display). The run's outcome and each step.
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the loop's settings and each of the rig's devices"
+)]
+pub(super) fn drive_needle<S, M, A, C>(
+    cfg: &TrackSettings,
+    path: &dyn Path,
+    x0: SVector<f64, 6>,
+    rig: &RigFile,
+    camera: S,
+    truth: M,
+    field: A,
+    clock: Option<C>,
+    mut on_step: impl FnMut(f64, ShownStep<'_>),
+) -> Result<(Result<RunSummary, RunError>, Vec<RigStep>), StudyError>
+where
+    S: Sensor<6>,
+    M: Sensor<6>,
+    A: Actuator<4>,
+    C: SharedClock,
+{
     let duration = path.length() / cfg.speed;
     let (model, prior) = estimator(cfg, x0)?;
     let limits = steer_needle_steering::SteeringLimits {
@@ -121,34 +212,12 @@ pub fn run_track_rig(
     };
     let mut law = lyapunov_law_within(cfg, path, Some(limits))?;
     let app = gated_tracker(&model, prior, &mut law, path, cfg, Some(rig.tip_gate()))?;
-    let mut view = match slicer {
-        Some(addr) => {
-            let mut s = SlicerStream::connect(addr).map_err(|e| StudyError::failed("rig", e))?;
-            let n = 200;
-            let points: Vec<[f64; 3]> = (0..=n)
-                .map(|k| {
-                    let p = path.at(path.length() * f64::from(k) / f64::from(n)).p;
-                    [p[0], p[1], p[2]]
-                })
-                .collect();
-            s.path(0.0, &points)
-                .map_err(|e| StudyError::failed("rig", e))?;
-            Some(s)
-        }
-        None => None,
-    };
     let mut app = WithTruth {
         inner: app,
         truth: None,
     };
     let run = rig.run_settings(cfg.control_period, duration);
     let mut steps = Vec::new();
-    let mut slicer_failures = 0usize;
-    let wall = Instant::now();
-    let clock = rig
-        .simulation
-        .lock_step
-        .then(|| field.lock_step_clock(sync.clone()));
     let runner = Runner::<4>::new(run).map_err(|e| StudyError::failed("rig", e))?;
     let mut runner = match rig.workspace(6)? {
         Some(bounds) => runner.with_sensor_within(camera, bounds),
@@ -159,25 +228,30 @@ pub fn run_track_rig(
     if let Some(clock) = clock {
         runner = runner.with_shared_clock(clock);
     }
-    let result = runner.run(&mut app, &mut |e: &LogEntry<
-        '_,
-        (TrackStep, Option<[f64; 3]>),
-    >| {
+    let result = runner.run(&mut app, &mut |e: &LogEntry<'_, TruthStep>| {
         if let LogEntry::Step { t, record, .. } = e {
-            steps.push((*t, record.0, record.1));
-            // the display is not part of the loop: a failed frame is counted, not fatal
-            if let Some(s) = view.as_mut() {
-                let step = &record.0;
-                if s.tip(*t, step.estimate, step.estimate_heading).is_err()
-                    || s.target(*t, step.target).is_err()
-                {
-                    slicer_failures += 1;
-                }
-            }
+            steps.push((*t, record.step, record.truth));
+            on_step(
+                *t,
+                ShownStep {
+                    step: &record.step,
+                    covariance: record.covariance,
+                },
+            );
         }
         Ok(())
     });
-    let (summary, link) = rig_outcome(result, &field_counts)?;
+    Ok((result, steps))
+}
+
+/// The report of a completed needle run on a rig.
+pub(super) fn needle_report(
+    summary: &RunSummary,
+    steps: &[RigStep],
+    wall: Instant,
+    slicer_failures: usize,
+    link: RigLinkReport,
+) -> RigTrackReport {
     let errors: Vec<f64> = steps
         .iter()
         .filter_map(|(_, s, truth)| {
@@ -192,7 +266,7 @@ pub fn run_track_rig(
         })
         .collect();
     let stats = crate::tracking::ErrorStats::of(&errors);
-    Ok(RigTrackReport {
+    RigTrackReport {
         control_steps: summary.control_steps,
         late_steps: summary.late_steps,
         camera_readings: summary.sensors[0].accepted,
@@ -206,7 +280,7 @@ pub fn run_track_rig(
         completed: true,
         stop_acknowledged: true,
         link,
-    })
+    }
 }
 
 /// The tracking loop's outcome on a rig.
@@ -244,8 +318,15 @@ struct WithTruth<'m> {
     truth: Option<[f64; 3]>,
 }
 
+/// A step's record with the true tip and the estimate's position covariance.
+struct TruthStep {
+    step: TrackStep,
+    truth: Option<[f64; 3]>,
+    covariance: [[f64; 3]; 3],
+}
+
 impl steer_runner::ClosedLoop<4> for WithTruth<'_> {
-    type Record = (TrackStep, Option<[f64; 3]>);
+    type Record = TruthStep;
 
     fn measure(
         &mut self,
@@ -265,6 +346,14 @@ impl steer_runner::ClosedLoop<4> for WithTruth<'_> {
         t: f64,
     ) -> Result<(SVector<f64, 4>, Self::Record), steer_runner::BoxError> {
         let (u, step) = self.inner.control(t)?;
-        Ok((u, (step, self.truth)))
+        let covariance = self.inner.position_covariance();
+        Ok((
+            u,
+            TruthStep {
+                step,
+                truth: self.truth,
+                covariance,
+            },
+        ))
     }
 }

@@ -103,18 +103,18 @@ pub enum RigStart {
 }
 
 /// One tracker frame of a simulated device.
-struct RigFrame {
-    t: f64,
+pub(super) struct RigFrame {
+    pub(super) t: f64,
     /// What the tracker reports: `[p]` or `[p; h]`, m.
-    seen: Vec<f64>,
+    pub(super) seen: Vec<f64>,
     /// The truth, as `seen`.
-    truth: Vec<f64>,
+    pub(super) truth: Vec<f64>,
     /// The visible end of the device (world points, the tip last), m.
     shaft: [Vector3<f64>; 2],
 }
 
 /// A simulated device behind the rig's ports.
-trait RigDevice {
+pub(super) trait RigDevice {
     fn next_stamp(&self) -> Option<f64>;
     fn frame(&mut self) -> Result<RigFrame, String>;
     fn apply(&mut self, t: f64, u: &SVector<f64, 4>) -> Result<(), String>;
@@ -238,7 +238,15 @@ pub fn serve_rig(
                         device,
                         seen: Some(&seen),
                     };
-                    serve(rig, &mut dev, duration_s, faults, stop, ready)
+                    serve_on(
+                        rig,
+                        &mut dev,
+                        SVector::zeros(),
+                        duration_s,
+                        faults,
+                        stop,
+                        ready,
+                    )
                 }
                 None => {
                     let plant = TipNeedle::default();
@@ -252,7 +260,15 @@ pub fn serve_rig(
                     )
                     .map_err(|e| StudyError::failed("rig-sim", e))?;
                     let mut dev = NeedleRig { device, seen: None };
-                    serve(rig, &mut dev, duration_s, faults, stop, ready)
+                    serve_on(
+                        rig,
+                        &mut dev,
+                        SVector::zeros(),
+                        duration_s,
+                        faults,
+                        stop,
+                        ready,
+                    )
                 }
             }
         }
@@ -276,7 +292,7 @@ pub fn serve_rig(
             };
             let u0 = crate::catheter_track::catheter_start(&cfg);
             let mut dev = CatheterRig::new(truth, u0, &cfg);
-            serve(rig, &mut dev, duration_s, faults, stop, ready)
+            serve_on(rig, &mut dev, u0, duration_s, faults, stop, ready)
         }
         (start, plant) => Err(StudyError::failed(
             "rig-sim",
@@ -412,13 +428,9 @@ impl Served<'_> {
             if !self.faults.hide_true_tip {
                 self.publish(TRUE_TIP_DEVICE, stamp, &pose_message(&f.truth))?;
             }
-            let mut seen = [0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
-            for (k, v) in f.seen.iter().take(6).enumerate() {
-                seen[k] = *v;
-            }
             self.pending.borrow_mut().push_back(Stamped {
                 t: f.t,
-                value: SVector::from(seen),
+                value: seen_pose(&f),
             });
             if let Some(node) = &self.cameras
                 && node
@@ -435,18 +447,7 @@ impl Served<'_> {
             }
         }
         while let Ok(Some(r)) = self.tracker.poll(until) {
-            let mut seen = r.value;
-            if let Some((from, offset)) = self.faults.tracker_offset
-                && r.t >= from
-            {
-                for (k, o) in offset.iter().enumerate() {
-                    seen[k] += o;
-                }
-            }
-            if self.faults.tracker_mirror_x.is_some_and(|from| r.t >= from) {
-                seen[0] = -seen[0];
-                seen[3] = -seen[3];
-            }
+            let seen = with_tracker_faults(&self.faults, &r);
             let message = pose_message(seen.as_slice());
             let device_name = self.rig.tracker.device.clone();
             self.publish(&device_name, Timestamp::from_seconds(r.t), &message)?;
@@ -620,10 +621,40 @@ impl Served<'_> {
     }
 }
 
+/// A tracker reading as the faulty tracker reports it: offset or mirrored from the faults'
+/// times on.
+pub(super) fn with_tracker_faults(
+    faults: &RigFaults,
+    r: &Stamped<SVector<f64, 6>>,
+) -> SVector<f64, 6> {
+    let mut seen = r.value;
+    if let Some((from, offset)) = faults.tracker_offset
+        && r.t >= from
+    {
+        for (k, o) in offset.iter().enumerate() {
+            seen[k] += o;
+        }
+    }
+    if faults.tracker_mirror_x.is_some_and(|from| r.t >= from) {
+        seen[0] = -seen[0];
+        seen[3] = -seen[3];
+    }
+    seen
+}
+
+/// The seen values of a frame as the tracker's 6: `[p]` gets the heading `+z`.
+pub(super) fn seen_pose(f: &RigFrame) -> SVector<f64, 6> {
+    let mut seen = [0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+    for (k, v) in f.seen.iter().take(6).enumerate() {
+        seen[k] = *v;
+    }
+    SVector::from(seen)
+}
+
 /// How close two stamps are to count as one instant, s: the runner's own tolerance, so a frame
 /// whose stamp rounds to a control slot is released on the same side of the slot's step in lock
 /// step as in process.
-const AT_THE_INSTANT_S: f64 = 1e-9;
+pub(super) const AT_THE_INSTANT_S: f64 = 1e-9;
 
 /// `ADVANCE t` (frames up to and at `t`) or `ADVANCE_BEFORE t` (frames before `t`).
 fn parse_advance(text: &str) -> Option<(f64, bool)> {
@@ -634,6 +665,25 @@ fn parse_advance(text: &str) -> Option<(f64, bool)> {
         _ => return None,
     };
     Some((t.trim().parse().ok()?, inclusive))
+}
+
+/// Serves `device` over the rig's link: ROS 2 with a `[ros2]` section, else OpenIGTLink.
+/// `initial` is the command the device holds before the first one.
+fn serve_on(
+    rig: &RigFile,
+    device: &mut dyn RigDevice,
+    initial: SVector<f64, 4>,
+    duration_s: f64,
+    faults: RigFaults,
+    stop: &AtomicBool,
+    ready: Option<Sender<RigAddresses>>,
+) -> Result<RigSimReport, StudyError> {
+    match &rig.ros2 {
+        Some(ros2) => {
+            super::ros2_sim::serve(rig, ros2, device, initial, duration_s, faults, stop, ready)
+        }
+        None => serve(rig, device, duration_s, faults, stop, ready),
+    }
 }
 
 fn serve(
@@ -749,8 +799,8 @@ fn serve(
 }
 
 /// The tracker's frames before their faults: what the simulated tracker measured, in order.
-struct TrackerFeed {
-    pending: Rc<RefCell<VecDeque<Stamped<SVector<f64, 6>>>>>,
+pub(super) struct TrackerFeed {
+    pub(super) pending: Rc<RefCell<VecDeque<Stamped<SVector<f64, 6>>>>>,
 }
 
 impl Sensor<6> for TrackerFeed {
@@ -787,13 +837,13 @@ fn pose_message(v: &[f64]) -> Message {
 
 /// The field device's limits on `[insertion, Bx, By, Bz]`, to rounding (1e-9 relative: a
 /// saturated law lands on them).
-struct CommandLimits {
+pub(super) struct CommandLimits {
     insertion: [f64; 2],
     field: f64,
 }
 
 impl CommandLimits {
-    fn of(rig: &RigFile) -> Self {
+    pub(super) fn of(rig: &RigFile) -> Self {
         let slack = 1.0 + 1e-9;
         let insertion = match rig.simulation.plant {
             RigPlant::Needle => [-1e-15, rig.field.max_speed_m_per_s.unwrap_or(0.0) * slack],
@@ -808,7 +858,7 @@ impl CommandLimits {
         }
     }
 
-    fn admit(&self, u: &[f64]) -> bool {
+    pub(super) fn admit(&self, u: &[f64]) -> bool {
         let [lo, hi] = self.insertion;
         u[0].is_finite()
             && (lo..=hi).contains(&u[0])

@@ -71,8 +71,9 @@ pub fn in_private_network(test_path: &str, body: impl FnOnce()) {
     // plain, as root; else in a user namespace of its own
     for unshare in [&["-n"][..], &["-r", "-n"][..]] {
         match run_isolated(unshare, &binary, test_path) {
-            Ok(stdout) => {
+            Ok((stdout, stderr)) => {
                 print!("{stdout}");
+                eprint!("{stderr}");
                 return;
             }
             // the namespace was made and the test ran in it: its failure is the verdict
@@ -89,13 +90,13 @@ pub fn in_private_network(test_path: &str, body: impl FnOnce()) {
     );
 }
 
-/// One run of `test_path` in a new namespace made by `unshare UNSHARE`; its stdout when the
-/// test passed.
+/// One run of `test_path` in a new namespace made by `unshare UNSHARE`; its stdout and stderr
+/// when the test passed.
 fn run_isolated(
     unshare: &[&str],
     binary: &std::path::Path,
     test_path: &str,
-) -> Result<String, String> {
+) -> Result<(String, String), String> {
     let mut child = Command::new("unshare")
         .args(unshare)
         .args(["--", "sh", "-c", SETUP])
@@ -144,7 +145,7 @@ fn run_isolated(
             "did not run the test (is the path right?)\n{stdout}"
         ));
     }
-    Ok(stdout)
+    Ok((stdout, stderr.into_owned()))
 }
 
 /// The interfaces of this process's namespace that hold an address (`ip -o addr`, which follows

@@ -1,0 +1,212 @@
+//! `needle track --rig` on a ROS 2 rig: the tracker, the true tip and the commanded devices
+//! as ROS 2 topics (docs/guides/ros2.md), the estimate, target, path and tip frame published
+//! for RViz, and lock step over ROS 2 when the rig file asks for it.
+
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use nalgebra::SVector;
+use steer_needle_steering::paths::Path;
+use steer_ros2::{
+    CommandCounts, CommandSettings, CommandTopic, DisplayTopics, PoseReading, Ros2Actuator,
+    Ros2Display, Ros2LockStep, Ros2Node, Ros2Tracker, TrackerTopic,
+};
+use steer_runner::{RunError, RunSummary};
+
+use super::needle::{RigTrackReport, drive_needle, needle_report, path_points};
+use super::outcome::{RigFailure, RigLinkReport};
+use super::{RigFile, RigRos2};
+use crate::{StudyError, TrackSettings};
+
+/// How long a lock-step release may take, wall time (the busiest machine included).
+const LOCK_STEP_TIMEOUT: Duration = Duration::from_secs(30);
+
+fn failed(e: impl std::fmt::Display) -> StudyError {
+    StudyError::failed("rig", e.to_string())
+}
+
+/// The node of a ROS 2 rig.
+pub(super) fn node(ros2: &RigRos2) -> Result<Ros2Node, StudyError> {
+    Ros2Node::new(&ros2.settings().map_err(StudyError::Config)?).map_err(failed)
+}
+
+/// A tracker of the rig: `topic` as `[p; h]`, with the tracker section's time origin.
+pub(super) fn tracker(
+    node: &Ros2Node,
+    rig: &RigFile,
+    ros2: &RigRos2,
+    topic: &str,
+) -> Result<Ros2Tracker<6>, StudyError> {
+    let settings = TrackerTopic {
+        qos: ros2.sensor_qos(rig.simulation.lock_step),
+        time_origin_s: rig.tracker.time_origin_s,
+        timeout: Duration::from_millis(rig.field.reply_timeout_ms),
+        frame_id: Some(ros2.frames.world.clone()),
+        ..TrackerTopic::new(topic, PoseReading::Pose)
+    };
+    Ros2Tracker::open(node, settings).map_err(failed)
+}
+
+/// The commanded device of a rig: `[insertion, Bx, By, Bz]` on the insertion (or length) topic
+/// and the field topic; `hold_insertion` keeps the insertion on stop (a catheter's length).
+pub(super) fn commanded(
+    node: &Ros2Node,
+    rig: &RigFile,
+    ros2: &RigRos2,
+    insertion_topic: &str,
+    hold_insertion: bool,
+) -> Result<Ros2Actuator<4>, StudyError> {
+    let settings = CommandSettings {
+        qos: ros2.command_qos(),
+        time_origin_s: rig.tracker.time_origin_s,
+        ack_timeout: if rig.simulation.lock_step {
+            LOCK_STEP_TIMEOUT
+        } else {
+            Duration::from_millis(rig.field.reply_timeout_ms)
+        },
+        hold_on_stop: if hold_insertion { vec![0] } else { Vec::new() },
+        ..CommandSettings::new(
+            "field",
+            vec![
+                CommandTopic::Scalar {
+                    topic: insertion_topic.into(),
+                    component: 0,
+                },
+                CommandTopic::Vector3 {
+                    topic: ros2.topics.field_command.clone(),
+                    first: 1,
+                    frame_id: ros2.frames.field.clone(),
+                },
+            ],
+        )
+    };
+    Ros2Actuator::open(node, settings).map_err(failed)
+}
+
+/// What RViz is shown.
+pub(super) fn display(node: &Ros2Node, ros2: &RigRos2) -> Result<Ros2Display, StudyError> {
+    let t = &ros2.topics;
+    Ros2Display::open(
+        node,
+        DisplayTopics {
+            tip: t.tip_estimate.clone(),
+            target: t.target.clone(),
+            path: t.path.clone(),
+            tf: t.tf.clone(),
+            world_frame: ros2.frames.world.clone(),
+            tip_frame: ros2.frames.tip.clone(),
+        },
+    )
+    .map_err(failed)
+}
+
+/// The lock-step clock when the rig runs in lock step.
+pub(super) fn lock_step(
+    node: &Ros2Node,
+    rig: &RigFile,
+) -> Result<Option<Ros2LockStep>, StudyError> {
+    if !rig.simulation.lock_step {
+        return Ok(None);
+    }
+    Ros2LockStep::open(node, LOCK_STEP_TIMEOUT)
+        .map(Some)
+        .map_err(failed)
+}
+
+/// The runner's outcome on a ROS 2 rig: the summary of a completed run whose stop every
+/// driver acknowledged, or [`StudyError::RigRun`] saying why not.
+pub(super) fn outcome(
+    result: Result<RunSummary, RunError>,
+    counts: &CommandCounts,
+) -> Result<(RunSummary, RigLinkReport), StudyError> {
+    let link = RigLinkReport {
+        matched_replies: counts.acknowledged.load(Ordering::Relaxed),
+        ..RigLinkReport::default()
+    };
+    let stop_acknowledged = counts.stop_acknowledged.load(Ordering::Relaxed);
+    match result {
+        Ok(summary) if stop_acknowledged => Ok((summary, link)),
+        Ok(_) => Err(StudyError::RigRun(Box::new(RigFailure {
+            error: "the run completed but the drivers did not acknowledge the stop".into(),
+            stop_acknowledged,
+            link,
+        }))),
+        Err(e) => Err(StudyError::RigRun(Box::new(RigFailure {
+            error: e.to_string(),
+            stop_acknowledged,
+            link,
+        }))),
+    }
+}
+
+/// [`super::run_track_rig`] on a ROS 2 rig.
+pub(super) fn run_needle(
+    cfg: &TrackSettings,
+    path: &dyn Path,
+    x0: SVector<f64, 6>,
+    rig: &RigFile,
+    ros2: &RigRos2,
+    slicer: Option<std::net::SocketAddr>,
+) -> Result<RigTrackReport, StudyError> {
+    let node = node(ros2)?;
+    let camera = tracker(&node, rig, ros2, &ros2.topics.tracker)?;
+    let truth = tracker(&node, rig, ros2, &ros2.topics.true_tip)?;
+    let field = commanded(&node, rig, ros2, &ros2.topics.insertion_command, false)?;
+    let counts = field.counts_handle();
+    let view = display(&node, ros2)?;
+    let points = path_points(path);
+    let mut display_failures = usize::from(view.path(0.0, &points).is_err());
+    let mut slicer_view = match slicer {
+        Some(addr) => {
+            let mut s = steer_igtl::SlicerStream::connect(addr)
+                .map_err(|e| StudyError::failed("rig", e))?;
+            s.path(0.0, &points)
+                .map_err(|e| StudyError::failed("rig", e))?;
+            Some(s)
+        }
+        None => None,
+    };
+    let clock = lock_step(&node, rig)?;
+    let origin = rig.tracker.time_origin_s;
+    let wall = Instant::now();
+    let (result, steps) = drive_needle(
+        cfg,
+        path,
+        x0,
+        rig,
+        camera,
+        truth,
+        field,
+        clock,
+        |t, shown| {
+            let step = shown.step;
+            // the displays are not part of the loop: a failed frame is counted, not fatal
+            if view
+                .tip(
+                    t + origin,
+                    step.estimate,
+                    step.estimate_heading,
+                    shown.covariance,
+                )
+                .is_err()
+                || view.target(t + origin, step.target).is_err()
+            {
+                display_failures += 1;
+            }
+            if let Some(s) = slicer_view.as_mut()
+                && (s.tip(t, step.estimate, step.estimate_heading).is_err()
+                    || s.target(t, step.target).is_err())
+            {
+                display_failures += 1;
+            }
+        },
+    )?;
+    let (summary, link) = outcome(result, &counts)?;
+    Ok(needle_report(
+        &summary,
+        &steps,
+        wall,
+        display_failures,
+        link,
+    ))
+}

@@ -1,0 +1,128 @@
+//! `needle track --rig` against the rig simulator over ROS 2 (DDS on loopback, inside a private
+//! network namespace), with exactly the devices that would drive a ROS 2 rig (`Ros2Tracker`,
+//! `Ros2Actuator`), against the same loop in process, in lock step over ROS 2 (both ends on
+//! one simulated clock), while Eclipse Cyclone DDS subscribes to the tracker's stream as a
+//! viewer would.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+
+use steer::apps::needle::{TrackSettings, TrackTrajectory, run_track};
+use steer::apps::rig::{RigFaults, RigFile, RigStart, run_track_rig, spawn_rig};
+
+pub(crate) const ROS2_RIG: &str = r#"
+[ros2]
+domain_id = 0
+discovery_timeout_ms = 20000
+[tracker]
+rate_hz = 30.0
+[field]
+max_field_t = 0.043
+max_speed_m_per_s = 0.0056
+[simulation]
+lock_step = true
+"#;
+
+#[test]
+fn tracking_over_ros2_matches_the_in_process_loop() {
+    steer_test_support::in_private_network(
+        "rig_ros2::tracking_over_ros2_matches_the_in_process_loop",
+        || {
+            let cfg = TrackSettings {
+                saturate: true,
+                ..TrackSettings::new(TrackTrajectory::StraightOffset)
+            };
+            let in_process = run_track(&cfg).unwrap();
+            let rig = RigFile::parse(ROS2_RIG, "rig.toml").unwrap();
+            let path = cfg.trajectory.path().unwrap();
+            let x0 = cfg.trajectory.start_state(path.as_ref());
+            let (_, stop, sim) = spawn_rig(
+                &rig,
+                RigStart::Needle(cfg.trajectory),
+                120.0,
+                RigFaults::default(),
+            )
+            .unwrap();
+            // a viewer of the tracker's stream, as `ros2 topic echo /tracker/tip` would be
+            let listener = concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../../adapters/ros2/tests/peers/cyclonedds_listen.py"
+            );
+            let mut viewer = Command::new(steer_test_support::peer_python())
+                .args([listener, "rt/tracker/tip", "3"])
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .expect("starting the Cyclone DDS viewer");
+            let mut lines = BufReader::new(viewer.stdout.take().expect("its stdout")).lines();
+            assert_eq!(lines.next().and_then(Result::ok).as_deref(), Some("ready"));
+            let over = run_track_rig(&cfg, path.as_ref(), x0, &rig, None).unwrap();
+            let seen = lines
+                .next()
+                .and_then(Result::ok)
+                .expect("the viewer's count");
+            stop.store(true, std::sync::atomic::Ordering::Relaxed);
+            let served = sim.join().unwrap().unwrap();
+            let status = viewer.wait().unwrap();
+            assert!(status.success());
+            let seen: serde_json::Value = serde_json::from_str(&seen).unwrap();
+
+            assert!(served.stopped, "the stop reached the rig");
+            assert_eq!(over.control_steps, in_process.control_steps);
+            assert_eq!(over.late_steps, 0);
+            // each step's command, then the stop's
+            assert_eq!(served.commands, over.control_steps + 1);
+            assert_eq!(served.refused, 0);
+            assert!(over.stop_acknowledged && over.completed);
+            assert_eq!(over.link.matched_replies, over.control_steps + 1);
+            assert_eq!(over.rejected_readings, 0);
+            // the runner took every frame up to its end (the last release's few after it are
+            // published but not taken)
+            assert!(
+                over.camera_readings <= served.frames && served.frames - over.camera_readings < 10
+            );
+            // the viewer saw the whole stream
+            assert_eq!(seen["samples"], served.frames);
+            let (a, b) = (in_process.avg_error_mm, over.avg_error_mm.unwrap());
+            eprintln!(
+                "average error in process {a:.6} mm, over ROS 2 {b:.6} mm; final {:.6} / {:.6} mm; \
+                 {} tracker frames, {} seen by Cyclone DDS",
+                in_process.final_error_mm,
+                over.final_error_mm.unwrap(),
+                served.frames,
+                seen["samples"]
+            );
+            // the same loop over OpenIGTLink in lock step, against the same simulator
+            let mut igtl = RigFile::parse(super::rig::RIG, "rig.toml").unwrap();
+            let (addr, stop, sim) = spawn_rig(
+                &igtl,
+                RigStart::Needle(cfg.trajectory),
+                120.0,
+                RigFaults::default(),
+            )
+            .unwrap();
+            igtl.link.address = addr.link.to_string();
+            let over_igtl = run_track_rig(&cfg, path.as_ref(), x0, &igtl, None).unwrap();
+            stop.store(true, std::sync::atomic::Ordering::Relaxed);
+            sim.join().unwrap().unwrap();
+            let c = over_igtl.avg_error_mm.unwrap();
+            eprintln!(
+                "average error over OpenIGTLink {c:.6} mm (final {:.6} mm)",
+                over_igtl.final_error_mm.unwrap()
+            );
+            assert!((a - b).abs() < 0.1, "in process {a} mm, over ROS 2 {b} mm");
+            // the two links carry the same loop: OpenIGTLink's positions are f32 mm on the
+            // wire (a few µm at most), ROS 2's f64 m
+            assert!(
+                (b - c).abs() < 1e-3,
+                "over ROS 2 {b} mm, over OpenIGTLink {c} mm"
+            );
+            assert!(
+                (in_process.final_error_mm - over.final_error_mm.unwrap()).abs() < 0.1,
+                "final: in process {} mm, over ROS 2 {:?} mm",
+                in_process.final_error_mm,
+                over.final_error_mm
+            );
+        },
+    );
+}
