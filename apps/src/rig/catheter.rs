@@ -148,6 +148,9 @@ pub fn run_catheter_track_rig(
     rig: &RigFile,
 ) -> Result<CatheterRigReport, StudyError> {
     rig.require(RigPlant::Catheter)?;
+    if let Some(ros2) = &rig.ros2 {
+        return super::ros2_track::run_catheter(config, rig, ros2);
+    }
     let address = rig.address()?;
     let sync = LockStepSync::new();
     let (tip, tip_source) = match (&rig.cameras, rig.camera_models()?) {

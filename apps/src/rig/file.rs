@@ -363,6 +363,46 @@ fn rows_exactly<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[[f64; 3]; 3],
 pub const DEFAULT_LENGTH_LIMITS_M: [f64; 2] = [0.02, 0.1];
 
 impl RigFile {
+    /// Where the rig is, for messages: the OpenIGTLink address, or the ROS 2 domain and
+    /// namespace.
+    ///
+    /// # Example
+    /// ```
+    /// let rig = steer_apps::rig::RigFile::parse(
+    ///     "[ros2]\ndomain_id = 3\n[tracker]\nrate_hz = 30.0\n[field]\nmax_field_t = 0.043\nmax_speed_m_per_s = 0.0056\n",
+    ///     "rig.toml",
+    /// )?;
+    /// assert_eq!(rig.link_description(), "ROS 2 domain 3, namespace /");
+    /// # Ok::<(), steer_apps::StudyError>(())
+    /// ```
+    pub fn link_description(&self) -> String {
+        match &self.ros2 {
+            Some(r) => format!("ROS 2 domain {}, namespace {}", r.domain_id, r.namespace),
+            None => self.link.address.clone(),
+        }
+    }
+
+    /// The tracker and the commanded device, for messages: their OpenIGTLink device names or
+    /// their ROS 2 topics.
+    pub fn devices_description(&self) -> String {
+        match &self.ros2 {
+            Some(r) => {
+                let insertion = match self.simulation.plant {
+                    RigPlant::Needle => &r.topics.insertion_command,
+                    RigPlant::Catheter => &r.topics.length_command,
+                };
+                format!(
+                    "tracker {} at {} Hz, field {}, insertion {}",
+                    r.topics.tracker, self.tracker.rate_hz, r.topics.field_command, insertion
+                )
+            }
+            None => format!(
+                "tracker \"{}\" at {} Hz, field \"{}\"",
+                self.tracker.device, self.tracker.rate_hz, self.field.device
+            ),
+        }
+    }
+
     /// Reads and checks a rig file; its relative paths are read from its folder.
     ///
     /// # Errors

@@ -1,4 +1,4 @@
-//! `needle track --rig` on a ROS 2 rig: the tracker, the true tip and the commanded devices
+//! `needle track --rig` and `catheter track --rig` on a ROS 2 rig: the tracker, the true tip and the commanded devices
 //! as ROS 2 topics (docs/guides/ros2.md), the estimate, target, path and tip frame published
 //! for RViz, and lock step over ROS 2 when the rig file asks for it.
 
@@ -11,12 +11,14 @@ use steer_ros2::{
     CommandCounts, CommandSettings, CommandTopic, DisplayTopics, PoseReading, Ros2Actuator,
     Ros2Display, Ros2LockStep, Ros2Node, Ros2Tracker, TrackerTopic,
 };
-use steer_runner::{RunError, RunSummary};
+use steer_runner::{LogEntry, RunError, RunSummary, Runner, SlotOrder};
 
+use super::catheter::CatheterRigReport;
 use super::needle::{RigTrackReport, drive_needle, needle_report, path_points};
 use super::outcome::{RigFailure, RigLinkReport};
 use super::{RigFile, RigRos2};
-use crate::{StudyError, TrackSettings};
+use crate::catheter_track::{CatheterApp, TrueTip, catheter_observer_model, catheter_run_duration};
+use crate::{CatheterTrackSettings, StudyError, TrackSettings};
 
 /// How long a lock-step release may take, wall time (the busiest machine included).
 const LOCK_STEP_TIMEOUT: Duration = Duration::from_secs(30);
@@ -30,19 +32,25 @@ pub(super) fn node(ros2: &RigRos2) -> Result<Ros2Node, StudyError> {
     Ros2Node::new(&ros2.settings().map_err(StudyError::Config)?).map_err(failed)
 }
 
-/// A tracker of the rig: `topic` as `[p; h]`, with the tracker section's time origin.
-pub(super) fn tracker(
+/// A tracker of the rig: `topic` as `[p; h]` (`NY` = 6) or `[p]` (3), with the tracker
+/// section's time origin; poses in another frame than the world's are refused.
+pub(super) fn tracker<const NY: usize>(
     node: &Ros2Node,
     rig: &RigFile,
     ros2: &RigRos2,
     topic: &str,
-) -> Result<Ros2Tracker<6>, StudyError> {
+) -> Result<Ros2Tracker<NY>, StudyError> {
+    let reading = if NY == 6 {
+        PoseReading::Pose
+    } else {
+        PoseReading::Position
+    };
     let settings = TrackerTopic {
         qos: ros2.sensor_qos(rig.simulation.lock_step),
         time_origin_s: rig.tracker.time_origin_s,
         timeout: Duration::from_millis(rig.field.reply_timeout_ms),
         frame_id: Some(ros2.frames.world.clone()),
-        ..TrackerTopic::new(topic, PoseReading::Pose)
+        ..TrackerTopic::new(topic, reading)
     };
     Ros2Tracker::open(node, settings).map_err(failed)
 }
@@ -149,8 +157,8 @@ pub(super) fn run_needle(
     slicer: Option<std::net::SocketAddr>,
 ) -> Result<RigTrackReport, StudyError> {
     let node = node(ros2)?;
-    let camera = tracker(&node, rig, ros2, &ros2.topics.tracker)?;
-    let truth = tracker(&node, rig, ros2, &ros2.topics.true_tip)?;
+    let camera = tracker::<6>(&node, rig, ros2, &ros2.topics.tracker)?;
+    let truth = tracker::<6>(&node, rig, ros2, &ros2.topics.true_tip)?;
     let field = commanded(&node, rig, ros2, &ros2.topics.insertion_command, false)?;
     let counts = field.counts_handle();
     let view = display(&node, ros2)?;
@@ -209,4 +217,56 @@ pub(super) fn run_needle(
         display_failures,
         link,
     ))
+}
+
+/// [`super::run_catheter_track_rig`] on a ROS 2 rig (the tip from the tracker's topic).
+pub(super) fn run_catheter(
+    config: &CatheterTrackSettings,
+    rig: &RigFile,
+    ros2: &RigRos2,
+) -> Result<CatheterRigReport, StudyError> {
+    let node = node(ros2)?;
+    let tip = tracker::<3>(&node, rig, ros2, &ros2.topics.tracker)?;
+    let truth = tracker::<3>(&node, rig, ros2, &ros2.topics.true_tip)?;
+    // the catheter keeps its length on stop; only the field goes to zero
+    let field = commanded(&node, rig, ros2, &ros2.topics.length_command, true)?;
+    let counts = field.counts_handle();
+    let observer_model = catheter_observer_model(config)?;
+    let mut app = CatheterApp::gated(
+        config,
+        &observer_model,
+        TrueTip::Sensor,
+        Some(rig.tip_gate()),
+    )?;
+    let mut run = rig.run_settings(config.control_dt, catheter_run_duration(config));
+    run.slot_order = SlotOrder::ControlFirst;
+    let clock = lock_step(&node, rig)?;
+    let wall = Instant::now();
+    let runner = Runner::<4>::new(run).map_err(|e| StudyError::failed("rig", e))?;
+    let mut runner = match rig.workspace(3)? {
+        Some(bounds) => runner.with_sensor_within(tip, bounds),
+        None => runner.with_sensor(tip),
+    }
+    .with_monitor(truth)
+    .with_actuator(field);
+    if let Some(clock) = clock {
+        runner = runner.with_shared_clock(clock);
+    }
+    let result = runner.run(&mut app, &mut |_: &LogEntry<'_, ()>| Ok(()));
+    drop(runner);
+    let (summary, link) = outcome(result, &counts)?;
+    let track = app.report();
+    Ok(CatheterRigReport {
+        true_tip: !track.samples.is_empty(),
+        track,
+        tip_source: "tracker".into(),
+        control_steps: summary.control_steps,
+        late_steps: summary.late_steps,
+        tip_readings: summary.sensors[0].accepted,
+        rejected_readings: summary.sensors[0].rejected(),
+        missed_frames: 0,
+        wall_seconds: wall.elapsed().as_secs_f64(),
+        stop_acknowledged: true,
+        link,
+    })
 }

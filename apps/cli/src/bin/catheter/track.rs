@@ -152,7 +152,7 @@ fn track_rig(args: &TrackArgs, base: &CatheterTrackSettings, file: &Path) -> any
     };
     note!(
         "catheter track: driving the rig at {} for {:.0} s of cube ({}× real time)",
-        rig.link.address,
+        rig.link_description(),
         config.duration_s(),
         rig.simulation.speed_up
     );
@@ -185,7 +185,7 @@ fn track_rig(args: &TrackArgs, base: &CatheterTrackSettings, file: &Path) -> any
         r.missed_frames,
         r.wall_seconds
     );
-    let out = r.to_json(file, &rig.link.address)?;
+    let out = r.to_json(file, &rig.link_description())?;
     match &args.json {
         Some(t) => write_json(t, &out)?,
         None => steer_cli::output::print_stdout(&format!(

@@ -172,10 +172,14 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
             "needle track {} over the rig at {}: average error {:.3} mm, final {:.3} mm (true tip from {})\n  \
              {} control steps ({} late), {} camera readings ({} rejected), {:.2} s wall",
             cfg.trajectory.name(),
-            rig.link.address,
+            rig.link_description(),
             r.avg_error_mm.unwrap_or(f64::NAN),
             r.final_error_mm.unwrap_or(f64::NAN),
-            steer::apps::rig::TRUE_TIP_DEVICE,
+            if rig.ros2.is_some() {
+                rig.ros2.as_ref().map_or("", |r| r.topics.true_tip.as_str())
+            } else {
+                steer::apps::rig::TRUE_TIP_DEVICE
+            },
             r.control_steps,
             r.late_steps,
             r.camera_readings,

@@ -97,7 +97,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         anyhow::bail!("--duration {duration} s must be positive");
     }
     eprintln!(
-        "rig-sim: serving a {} rig{}{} on {} (tracker \"{}\" at {} Hz, field \"{}\"), {}× real time, for {duration:.0} s",
+        "rig-sim: serving a {} rig{}{} on {} ({}), {}× real time, for {duration:.0} s",
         format!("{:?}", rig.simulation.plant).to_lowercase(),
         if rig.emns.is_some() {
             " through its eMNS"
@@ -107,10 +107,8 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         rig.cameras
             .as_ref()
             .map_or(String::new(), |c| format!(" (cameras on {})", c.address)),
-        rig.link.address,
-        rig.tracker.device,
-        rig.tracker.rate_hz,
-        rig.field.device,
+        rig.link_description(),
+        rig.devices_description(),
         rig.simulation.speed_up
     );
     let faults = RigFaults {
