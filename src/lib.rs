@@ -9,13 +9,13 @@
 //!   Kalman smoothing, for any plant; [`needle_steering`]: the needle's Lyapunov law, paths,
 //!   feasibility and planner; [`controllers`] keeps both under their paths from before the split;
 //! - the hardware edge, one crate each: [`runner`] (the closed loop, simulated plants, faults,
-//!   replay), [`igtl`] (OpenIGTLink), [`cameras`] (camera tip tracking), [`emns`] (coil arrays);
+//!   replay), [`igtl`] (OpenIGTLink), [`ros2`] (ROS 2), [`cameras`] (camera tip tracking), [`emns`] (coil arrays);
 //!   [`adapters`] keeps their paths from before the split;
 //! - [`apps`]: the applications (needle and catheter tracking, the rig file and simulator,
 //!   recorded data, replay, the thesis's studies) that the CLI and Python share; [`studies`]
 //!   keeps their paths from before the split.
 //!
-//! Features (all on by default): `runner`, `igtl`, `cameras`, `emns`, `adapters` and `apps`.
+//! Features (all on by default): `runner`, `igtl`, `ros2`, `cameras`, `emns`, `adapters` and `apps`.
 //! With `default-features = false` the facade holds the framework, the plants, the observers
 //! and the controllers only.
 //!
@@ -47,6 +47,8 @@ pub use steer_cameras as cameras;
 pub use steer_emns as emns;
 #[cfg(feature = "igtl")]
 pub use steer_igtl as igtl;
+#[cfg(feature = "ros2")]
+pub use steer_ros2 as ros2;
 #[cfg(feature = "runner")]
 pub use steer_runner as runner;
 
@@ -99,6 +101,9 @@ pub mod guides {
     /// Running on a rig.
     #[doc = include_str!("../docs/guides/rig.md")]
     pub struct Rig;
+    /// steer on ROS 2.
+    #[doc = include_str!("../docs/guides/ros2.md")]
+    pub struct Ros2;
     /// Files, units and errors.
     #[doc = include_str!("../docs/data-formats.md")]
     pub struct DataFormats;

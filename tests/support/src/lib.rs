@@ -12,7 +12,7 @@ use std::path::PathBuf;
 use std::process::Command;
 
 mod private_network;
-pub use private_network::{PRIVATE_NETWORK_ENV, in_private_network};
+pub use private_network::{PRIVATE_NETWORK_ENV, in_private_network, rerun_in_private_network};
 
 /// The peers' interpreter.
 ///

@@ -90,6 +90,48 @@ pub fn in_private_network(test_path: &str, body: impl FnOnce()) {
     );
 }
 
+/// For a program (an example, a benchmark) that opens DDS sockets: outside a private network
+/// namespace, runs the program again inside one (as [`in_private_network`] makes it) with the
+/// same arguments and returns its exit status; inside, returns `None` and the program goes on.
+///
+/// # Errors
+/// Why the namespace could not be made or the program not run.
+///
+/// # Example
+/// ```no_run
+/// if let Some(status) = steer_test_support::rerun_in_private_network()? {
+///     std::process::exit(status.code().unwrap_or(1));
+/// }
+/// // here only loopback exists
+/// # Ok::<(), String>(())
+/// ```
+pub fn rerun_in_private_network() -> Result<Option<std::process::ExitStatus>, String> {
+    if std::env::var(PRIVATE_NETWORK_ENV).as_deref() == Ok("1") {
+        return Ok(None);
+    }
+    let binary = std::env::current_exe().map_err(|e| format!("the program's path: {e}"))?;
+    // as root a plain namespace; else one inside a user namespace, where the system allows it
+    let plain = Command::new("unshare")
+        .args(["-n", "true"])
+        .status()
+        .is_ok_and(|s| s.success());
+    let unshare: &[&str] = if plain { &["-n"] } else { &["-r", "-n"] };
+    Command::new("unshare")
+        .args(unshare)
+        .args(["--", "sh", "-c", SETUP])
+        .arg(&binary)
+        .args(std::env::args_os().skip(1))
+        .env(PRIVATE_NETWORK_ENV, "1")
+        .status()
+        .map(Some)
+        .map_err(|e| {
+            format!(
+                "could not run in a private network namespace (`unshare {}`: {e}; root or user namespaces, and `ip`, are needed)",
+                unshare.join(" ")
+            )
+        })
+}
+
 /// One run of `test_path` in a new namespace made by `unshare UNSHARE`; its stdout and stderr
 /// when the test passed.
 fn run_isolated(
