@@ -132,21 +132,31 @@ fn the_catheter_over_ros2_matches_the_in_process_loop() {
     steer_test_support::in_private_network(
         "rig_ros2::the_catheter_over_ros2_matches_the_in_process_loop",
         || {
-            let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/rigs/ros2_catheter.toml");
+            let file = concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../../data/rigs/ros2_catheter.toml"
+            );
             let mut rig = RigFile::load(file.as_ref()).unwrap();
             rig.emns = None; // the uniform field, as the OpenIGTLink comparison
             rig.simulation.lock_step = true;
             let config = steer::apps::rig::catheter_rig_config(&rig);
             let in_process = steer::apps::catheter::run_catheter_track(&config).unwrap();
-            let (_, stop, sim) =
-                spawn_rig(&rig, RigStart::Catheter, config.duration_s() + 30.0, RigFaults::default())
-                    .unwrap();
+            let (_, stop, sim) = spawn_rig(
+                &rig,
+                RigStart::Catheter,
+                config.duration_s() + 30.0,
+                RigFaults::default(),
+            )
+            .unwrap();
             let over = steer::apps::rig::run_catheter_track_rig(&config, &rig).unwrap();
             stop.store(true, std::sync::atomic::Ordering::Relaxed);
             let served = sim.join().unwrap().unwrap();
             assert_eq!(over.tip_source, "tracker");
             assert!(served.stopped, "the stop reached the rig");
-            assert_eq!(served.refused, 0, "the stop held the length inside its limits");
+            assert_eq!(
+                served.refused, 0,
+                "the stop held the length inside its limits"
+            );
             assert_eq!(served.commands, over.control_steps + 1, "{served:?}");
             assert!(over.true_tip && over.stop_acknowledged);
             let (a, b) = (in_process.mean_error_mm, over.track.mean_error_mm);
@@ -154,7 +164,10 @@ fn the_catheter_over_ros2_matches_the_in_process_loop() {
                 "catheter mean error in process {a:.6} mm, over ROS 2 {b:.6} mm; final {:.6} / {:.6} mm",
                 in_process.final_error_mm, over.track.final_error_mm
             );
-            assert!((a - b).abs() < 0.001, "in process {a} mm, over ROS 2 {b} mm");
+            assert!(
+                (a - b).abs() < 0.001,
+                "in process {a} mm, over ROS 2 {b} mm"
+            );
             assert_eq!(over.track.samples.len(), in_process.samples.len());
         },
     );

@@ -169,14 +169,11 @@ fn igtl(steps: usize, rate: f64) -> serde_json::Value {
         let mut commands = server.accept().unwrap();
         let replies = std::thread::spawn(move || {
             while let Ok(got) = commands.receive() {
-                match &got.message {
-                    Message::Sensor(s) => {
-                        let k = s.data[0] as usize;
-                        if let Some(slot) = back_times.lock().unwrap().get_mut(k) {
-                            slot.1.get_or_insert(Instant::now());
-                        }
+                if let Message::Sensor(s) = &got.message {
+                    let k = s.data[0] as usize;
+                    if let Some(slot) = back_times.lock().unwrap().get_mut(k) {
+                        slot.1.get_or_insert(Instant::now());
                     }
-                    _ => {}
                 }
                 let ok = Message::Status(Status::ok("applied"));
                 if commands.send("Field", got.header.timestamp, &ok).is_err() {
