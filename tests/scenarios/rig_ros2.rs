@@ -172,3 +172,25 @@ fn the_catheter_over_ros2_matches_the_in_process_loop() {
         },
     );
 }
+
+#[test]
+fn a_silent_tracker_stops_the_ros2_rig_safely() {
+    steer_test_support::in_private_network(
+        "rig_ros2::a_silent_tracker_stops_the_ros2_rig_safely",
+        || {
+            let faults = RigFaults {
+                tracker: steer::adapters::SensorFaults {
+                    disconnect_at: Some(10.0),
+                    ..Default::default()
+                },
+                ..RigFaults::default()
+            };
+            let (outcome, served, ()) =
+                super::rig::straight_line_over(ROS2_RIG, true, faults, |_| ());
+            let err = outcome.unwrap_err();
+            // the tracker's silence ends the run after the 1 s timeout; the stop still goes out
+            assert!(err.contains("no accepted reading"), "{err}");
+            assert!(served.stopped, "the stop reached the rig");
+        },
+    );
+}

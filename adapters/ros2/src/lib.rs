@@ -47,7 +47,9 @@ pub use cdr::{CdrError, MAX_SAMPLE_BYTES, decode, encode};
 pub use commands::{CommandCounts, CommandSettings, CommandTopic, Ros2Actuator};
 pub use display::{DisplayTopics, Ros2Display};
 pub use error::Ros2Error;
-pub use lock_step::{RELEASE_TOPIC, RELEASED_TOPIC, Ros2LockStep, parse_release, release_message};
+pub use lock_step::{
+    HANDSHAKE_S, RELEASE_TOPIC, RELEASED_TOPIC, Ros2LockStep, parse_release, release_message,
+};
 pub use names::{NameError, RosMessage, dds_topic_name};
 pub use node::{MAX_DOMAIN_ID, Ros2Node, Ros2Settings, resolve_topic};
 pub use qos::{Reliability, TopicQos};

@@ -8,6 +8,11 @@
 //!
 //! Both topics carry `std_msgs/msg/Float64MultiArray` `[until_s, inclusive]` (`inclusive` is
 //! 1 when the readings stamped `until_s` are released too, 0 when only those before it are).
+//! A request not answered within half a second is sent again (a sample sent before the other
+//! end had matched is not delivered), so a simulator answers a time it has already released
+//! again, publishing nothing new. The clock opens with a handshake, a release up to
+//! [`HANDSHAKE_S`]: a simulator answers requests only once it sees steer's readers of its
+//! topics.
 
 use std::time::{Duration, Instant};
 
@@ -98,14 +103,30 @@ impl Ros2LockStep {
         let within = node.settings().discovery_timeout;
         request.wait_for_subscriber(within)?;
         answer.wait_for_publisher(within)?;
-        Ok(Self {
+        let mut clock = Self {
             request,
             answer,
             timeout,
             released: None,
-        })
+        };
+        // the handshake: a release of nothing, answered once the simulator sees steer's ends
+        // (discovery is not symmetric: steer may see the simulator before it sees steer)
+        clock
+            .release(HANDSHAKE_S, false)
+            .map_err(|e| Ros2Error::Read {
+                topic: RELEASED_TOPIC.into(),
+                why: format!("the simulator did not answer the lock-step handshake: {e}"),
+            })?;
+        Ok(clock)
     }
 }
+
+/// The time of the handshake's release: before any reading (stamps start at 0).
+pub const HANDSHAKE_S: f64 = -1.0;
+
+/// How long a release waits for its answer before it asks again (a request or an answer sent
+/// before the other end had matched is not delivered).
+const ASK_AGAIN: Duration = Duration::from_millis(500);
 
 impl SharedClock for Ros2LockStep {
     fn release(&mut self, until: f64, inclusive: bool) -> Result<(), IoError> {
@@ -119,32 +140,38 @@ impl SharedClock for Ros2LockStep {
             message: e.to_string(),
         };
         let deadline = Instant::now() + self.timeout;
-        self.request
-            .publish(release_message(until, inclusive))
-            .map_err(link)?;
-        self.request
-            .wait_acknowledged("release", self.timeout)
-            .map_err(link)?;
         loop {
-            while let Some(got) = self.answer.take().map_err(link)? {
-                let Some(answer) = parse_release(&got.message) else {
-                    return Err(IoError::Device {
+            self.request
+                .publish(release_message(until, inclusive))
+                .map_err(link)?;
+            let asked = Instant::now();
+            self.request
+                .wait_acknowledged("release", self.timeout)
+                .map_err(link)?;
+            loop {
+                while let Some(got) = self.answer.take().map_err(link)? {
+                    let Some(answer) = parse_release(&got.message) else {
+                        return Err(IoError::Device {
+                            device: RELEASED_TOPIC.into(),
+                            message: format!("not a lock-step answer: {:?}", got.message.data),
+                        });
+                    };
+                    self.released = Some(answer);
+                }
+                if self.released.is_some_and(|r| covers(r, wanted)) {
+                    return Ok(());
+                }
+                if Instant::now() >= deadline {
+                    return Err(IoError::Timeout {
                         device: RELEASED_TOPIC.into(),
-                        message: format!("not a lock-step answer: {:?}", got.message.data),
+                        waited_s: self.timeout.as_secs_f64(),
                     });
-                };
-                self.released = Some(answer);
+                }
+                if asked.elapsed() >= ASK_AGAIN {
+                    break;
+                }
+                std::thread::sleep(Duration::from_micros(100));
             }
-            if self.released.is_some_and(|r| covers(r, wanted)) {
-                return Ok(());
-            }
-            if Instant::now() >= deadline {
-                return Err(IoError::Timeout {
-                    device: RELEASED_TOPIC.into(),
-                    waited_s: self.timeout.as_secs_f64(),
-                });
-            }
-            std::thread::sleep(Duration::from_micros(100));
         }
     }
 }

@@ -6,7 +6,10 @@
 //!   `Ros2Actuator` and `Ros2LockStep`; every pose is checked against the exact integral of
 //!   the commands steer sent, and the stop against what Cyclone received;
 //! - a publisher of another type on the tracker's topic is an error at start;
-//! - a STOP that no subscriber acknowledges is an error, never a success.
+//! - a STOP that no subscriber acknowledges is an error, never a success;
+//! - coil currents go out as one `Float64MultiArray`, bit for bit;
+//! - a malformed sample (the right type name, the wrong bytes) is refused and counted, and the
+//!   next sample is read.
 #![expect(
     clippy::expect_used,
     reason = "test helpers outside #[test] functions stop loudly"
@@ -19,7 +22,7 @@ use std::time::Duration;
 
 use nalgebra::SVector;
 use steer_framework::{Actuator, Stamped};
-use steer_ros2::messages::std_msgs::Float64;
+use steer_ros2::messages::std_msgs::{Float64, Float64MultiArray};
 use steer_ros2::{
     CommandSettings, CommandTopic, PoseReading, Ros2Actuator, Ros2Error, Ros2LockStep, Ros2Node,
     Ros2Settings, Ros2Tracker, TopicQos, TrackerTopic,
@@ -265,4 +268,121 @@ fn a_stop_nobody_acknowledges_is_an_error() {
                 .is_err()
         );
     });
+}
+
+#[test]
+fn coil_currents_go_out_as_one_array_in_calibration_order() {
+    steer_test_support::in_private_network(
+        "coil_currents_go_out_as_one_array_in_calibration_order",
+        || {
+            let mut settings = Ros2Settings::new(0, "/");
+            settings.discovery_timeout = Duration::from_secs(10);
+            let driver_node = Ros2Node::new(&settings).unwrap();
+            let mut driver = driver_node
+                .reader::<Float64MultiArray>("/emns/coil_currents", TopicQos::commands())
+                .unwrap();
+            let node = Ros2Node::new(&settings).unwrap();
+            let mut coils = Ros2Actuator::<8>::open(
+                &node,
+                CommandSettings::new(
+                    "coils",
+                    vec![CommandTopic::Array {
+                        topic: "/emns/coil_currents".into(),
+                        first: 0,
+                        len: 8,
+                        label: "coils".into(),
+                    }],
+                ),
+            )
+            .unwrap();
+            let currents = [1.5, -2.25, 0.0, -0.0, 5e-324, 20.0, -19.75, 3.0];
+            coils.command_at(0.5, &SVector::from(currents)).unwrap();
+            coils.safe_stop().unwrap();
+            let mut got = Vec::new();
+            let deadline = std::time::Instant::now() + Duration::from_secs(5);
+            while got.len() < 2 && std::time::Instant::now() < deadline {
+                while let Some(r) = driver.take().unwrap() {
+                    got.push(r.message);
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            assert_eq!(got.len(), 2, "the command and the stop");
+            assert_eq!(
+                got[0].data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                currents.map(f64::to_bits).to_vec()
+            );
+            let dim = &got[0].layout.dim[0];
+            assert_eq!((dim.label.as_str(), dim.size, dim.stride), ("coils", 8, 8));
+            assert!(got[1].data.iter().all(|v| v.to_bits() == 0));
+        },
+    );
+}
+
+/// A payload of 8 bytes: a `std_msgs/Float64`, sent under `PoseStamped`'s type name by a
+/// writer that lies about its type.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+struct Short {
+    data: f64,
+}
+
+#[test]
+fn a_malformed_sample_is_refused_and_counted_and_the_next_is_read() {
+    steer_test_support::in_private_network(
+        "a_malformed_sample_is_refused_and_counted_and_the_next_is_read",
+        || {
+            let mut settings = Ros2Settings::new(0, "/");
+            settings.discovery_timeout = Duration::from_secs(10);
+            // the liar: RustDDS itself, with the right type name and the wrong bytes
+            let liar = rustdds::DomainParticipant::new(0).unwrap();
+            let qos = rustdds::QosPolicyBuilder::new()
+                .reliability(rustdds::policy::Reliability::Reliable {
+                    max_blocking_time: rustdds::Duration::from_millis(100),
+                })
+                .build();
+            let topic = liar
+                .create_topic(
+                    "rt/tracker/tip".into(),
+                    "geometry_msgs::msg::dds_::PoseStamped_".into(),
+                    &qos,
+                    rustdds::TopicKind::NoKey,
+                )
+                .unwrap();
+            let short = liar
+                .create_publisher(&qos)
+                .unwrap()
+                .create_datawriter_no_key::<Short, rustdds::CDRSerializerAdapter<Short>>(
+                    &topic, None,
+                )
+                .unwrap();
+            let node = Ros2Node::new(&settings).unwrap();
+            let honest = node
+                .writer::<steer_ros2::messages::geometry_msgs::PoseStamped>(
+                    "/tracker/tip",
+                    TopicQos::commands(),
+                )
+                .unwrap();
+            let tracker = TrackerTopic {
+                qos: TopicQos::commands(),
+                timeout: Duration::from_secs(5),
+                ..TrackerTopic::new("/tracker/tip", PoseReading::Position)
+            };
+            let mut tip = Ros2Tracker::<3>::open(&node, tracker).unwrap();
+            honest.wait_for_subscriber(Duration::from_secs(10)).unwrap();
+            std::thread::sleep(Duration::from_millis(500));
+            short.write(Short { data: 0.5 }, None).unwrap();
+            std::thread::sleep(Duration::from_millis(200));
+            let mut pose = steer_ros2::messages::geometry_msgs::PoseStamped::default();
+            pose.header.stamp.sec = 2;
+            pose.pose.position.x = 0.01;
+            honest.publish(pose).unwrap();
+            let reading = steer_framework::Sensor::read(&mut tip).unwrap();
+            assert_eq!((reading.t, reading.value[0]), (2.0, 0.01));
+            let (taken, refused) = tip.counts();
+            assert_eq!(
+                (taken, refused),
+                (1, 1),
+                "the short sample was refused and counted"
+            );
+        },
+    );
 }

@@ -279,7 +279,11 @@ pub(super) fn serve(
                 served.publish_until(device, t, true)?;
                 served.apply(device, t)?;
             }
-            Some((requests, answers)) => {
+            // a request is answered only once steer's readers are seen (else its readings and
+            // the answer would go nowhere); steer asks again until answered
+            Some((requests, answers))
+                if served.tip.subscribers() > 0 && answers.subscribers() > 0 =>
+            {
                 while let Some(got) = requests.take().map_err(failed)? {
                     let Some((until, inclusive)) = parse_release(&got.message) else {
                         continue;
@@ -297,9 +301,10 @@ pub(super) fn serve(
                     answers
                         .publish(release_message(until, inclusive))
                         .map_err(failed)?;
-                    served.report.t_end = until;
+                    served.report.t_end = served.report.t_end.max(until);
                 }
             }
+            Some(_) => {}
         }
         // the watchdog: a commander silent for longer than the rig allows leaves no field on
         if !lock_step

@@ -105,9 +105,11 @@ def main():
                                       Pose(Point(*x), Quaternion(0.0, 0.0, 0.0, 1.0))))
                 published.append([s, *x])
                 j += 1
-            # the plant's time is now `until`: the commands of that slot are held from there
-            x = [x[i] + u[i] * (until - t) for i in range(3)]
-            t = until
+            # the plant's time is now `until`: the commands of that slot are held from there (a
+            # repeated request, or the handshake's before 0, moves nothing)
+            if until > t:
+                x = [x[i] + u[i] * (until - t) for i in range(3)]
+                t = until
             tip.wait_for_acks(duration(seconds=5))
             released.write(Float64MultiArray(
                 MultiArrayLayout([MultiArrayDimension("until_s,inclusive", 2, 2)], 0),
