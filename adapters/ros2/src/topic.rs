@@ -1,11 +1,13 @@
 //! A topic's writer and reader: typed samples, the peers matched on the topic, and, for
 //! reliable writers, the wait until every subscriber has acknowledged what was sent.
 
+use std::cell::Cell;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
-use rustdds::DomainParticipant;
 use rustdds::no_key::{DataReader, DataWriter};
+use rustdds::{DataWriterStatus, DomainParticipant, StatusEvented};
 
 use crate::RosMessage;
 use crate::adapter::RosCdr;
@@ -34,6 +36,10 @@ pub struct TopicWriter<M: RosMessage> {
     qos: TopicQos,
     participant: DomainParticipant,
     domain_id: u16,
+    /// Readers matched to the writer, by its own status events.
+    matched: Cell<i32>,
+    /// Whether a matched reader went away since the last publish.
+    lost: Cell<bool>,
 }
 
 impl<M: RosMessage> std::fmt::Debug for TopicWriter<M> {
@@ -60,6 +66,20 @@ impl<M: RosMessage> TopicWriter<M> {
             qos,
             participant,
             domain_id,
+            matched: Cell::new(0),
+            lost: Cell::new(false),
+        }
+    }
+
+    /// Takes the writer's status events: the readers matched to it, and whether one left.
+    fn drain_status(&self) {
+        while let Some(status) = self.writer.try_recv_status() {
+            if let DataWriterStatus::PublicationMatched { current, .. } = status {
+                self.matched.set(current.count());
+                if current.count_change() < 0 {
+                    self.lost.set(true);
+                }
+            }
         }
     }
 
@@ -79,6 +99,8 @@ impl<M: RosMessage> TopicWriter<M> {
     /// [`Ros2Error::Write`] for a message CDR cannot hold (its reason says so) or when DDS
     /// refuses it.
     pub fn publish(&self, message: M) -> Result<(), Ros2Error> {
+        self.drain_status();
+        self.lost.set(false);
         self.writer.write(message, None).map_err(|e| match e {
             rustdds::dds::result::WriteError::Serialization { reason, .. } => Ros2Error::Write {
                 topic: self.topic.clone(),
@@ -124,7 +146,15 @@ impl<M: RosMessage> TopicWriter<M> {
             &self.topic,
             &M::dds_type_name(),
             within,
-            || self.subscribers(),
+            // a subscriber is there once the writer itself has matched it, not only discovered
+            || {
+                self.drain_status();
+                if self.matched.get() > 0 {
+                    self.subscribers()
+                } else {
+                    0
+                }
+            },
         )?
         .ok_or(Ros2Error::NoSubscriber {
             topic: self.topic.clone(),
@@ -150,22 +180,36 @@ impl<M: RosMessage> TopicWriter<M> {
                 ),
             });
         }
+        self.drain_status();
         let subscribers = self.discovered_subscribers(true);
-        if subscribers == 0 {
+        if subscribers == 0 || self.matched.get() == 0 {
             return Err(Ros2Error::NoSubscriber {
                 topic: self.topic.clone(),
                 domain_id: self.domain_id,
                 waited_s: 0.0,
             });
         }
+        let not_acknowledged = || Ros2Error::NotAcknowledged {
+            topic: self.topic.clone(),
+            what,
+            subscribers,
+            within_s: within.as_secs_f64(),
+        };
         match self.writer.wait_for_acknowledgments(within) {
-            Ok(true) => Ok(()),
-            Ok(false) => Err(Ros2Error::NotAcknowledged {
-                topic: self.topic.clone(),
-                what,
-                subscribers,
-                within_s: within.as_secs_f64(),
-            }),
+            // RustDDS also says "acknowledged" once no reliable reader is left: a reader that
+            // went away (in the writer's own events, or gone from discovery) did not acknowledge
+            Ok(true) => {
+                self.drain_status();
+                if self.lost.get()
+                    || self.matched.get() == 0
+                    || self.discovered_subscribers(true) == 0
+                {
+                    Err(not_acknowledged())
+                } else {
+                    Ok(())
+                }
+            }
+            Ok(false) => Err(not_acknowledged()),
             Err(e) => Err(Ros2Error::Write {
                 topic: self.topic.clone(),
                 why: e.to_string(),
@@ -188,6 +232,9 @@ pub struct ReaderCounts {
     pub taken: AtomicUsize,
     /// Samples refused: malformed, oversized, another encoding.
     pub refused: AtomicUsize,
+    /// Samples decoded but passed over by the device that reads them (a pose in another
+    /// frame).
+    pub ignored: AtomicUsize,
 }
 
 /// One sample taken from a topic.
@@ -218,7 +265,7 @@ pub struct TopicReader<M: RosMessage> {
     dds_topic: String,
     participant: DomainParticipant,
     domain_id: u16,
-    counts: ReaderCounts,
+    counts: Arc<ReaderCounts>,
     last_refusal: Option<String>,
 }
 
@@ -250,7 +297,7 @@ impl<M: RosMessage> TopicReader<M> {
             dds_topic,
             participant,
             domain_id,
-            counts: ReaderCounts::default(),
+            counts: Arc::new(ReaderCounts::default()),
             last_refusal: None,
         }
     }
@@ -263,6 +310,11 @@ impl<M: RosMessage> TopicReader<M> {
     /// What the reader took and refused so far.
     pub fn counts(&self) -> &ReaderCounts {
         &self.counts
+    }
+
+    /// A handle on the counts, to read after the reader has been moved (into a runner).
+    pub fn counts_handle(&self) -> Arc<ReaderCounts> {
+        Arc::clone(&self.counts)
     }
 
     /// Why the last refused sample was refused.

@@ -2,6 +2,8 @@
 //! their stamps mapped to the run's clock, positions in metres (REP 103).
 
 use std::cell::RefCell;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use nalgebra::SVector;
@@ -11,7 +13,7 @@ use crate::error::Ros2Error;
 use crate::messages::geometry_msgs::{PoseStamped, Quaternion};
 use crate::node::Ros2Node;
 use crate::qos::TopicQos;
-use crate::topic::TopicReader;
+use crate::topic::{ReaderCounts, TopicReader};
 
 /// What a [`Ros2Tracker`] reads from each pose.
 ///
@@ -60,8 +62,8 @@ pub fn pose_z_axis(q: &Quaternion) -> [f64; 3] {
     ]
 }
 
-/// The quaternion that turns the z axis onto the unit vector `h` (the shortest turn; a half
-/// turn about x when `h` points down z).
+/// The quaternion that turns the z axis onto the direction of `h` (the shortest turn; a half
+/// turn about x when `h` points down z; NaN when `h` has no length or is not finite).
 ///
 /// # Example
 /// ```
@@ -71,22 +73,29 @@ pub fn pose_z_axis(q: &Quaternion) -> [f64; 3] {
 /// ```
 pub fn heading_quaternion(h: [f64; 3]) -> Quaternion {
     let n = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
-    let [hx, hy, hz] = h.map(|v| v / n);
-    let w = 1.0 + hz;
-    if w.is_nan() || w < 1e-12 {
+    if !n.is_finite() || n <= f64::EPSILON {
+        // no direction: no orientation (a reader refuses NaN rather than take a guess)
         return Quaternion {
-            x: 1.0,
-            y: 0.0,
-            z: 0.0,
-            w: 0.0,
+            x: f64::NAN,
+            y: f64::NAN,
+            z: f64::NAN,
+            w: f64::NAN,
         };
     }
-    let (x, y) = (-hy, hx);
-    let m = (x * x + y * y + w * w).sqrt();
+    let [hx, hy, hz] = h.map(|v| v / n);
+    let (x, y, z, w) = if hz >= 0.0 {
+        // the shortest turn from z: (1 + z·h, z × h), well conditioned in the upper half
+        (-hy, hx, 0.0, 1.0 + hz)
+    } else {
+        // in the lower half: a half turn about x (z onto −z), then the shortest turn from −z,
+        // (1 − z·h, −z × h); multiplied out, without the cancellation of 1 + z·h near −z
+        (1.0 - hz, 0.0, hx, -hy)
+    };
+    let m = (x * x + y * y + z * z + w * w).sqrt();
     Quaternion {
         x: x / m,
         y: y / m,
-        z: 0.0,
+        z: z / m,
         w: w / m,
     }
 }
@@ -152,7 +161,7 @@ pub struct Ros2Tracker<const NY: usize> {
     peeked: RefCell<Option<Stamped<SVector<f64, NY>>>>,
     /// An error met while peeking, returned by the next poll.
     pending: RefCell<Option<IoError>>,
-    wrong_frame: RefCell<usize>,
+    counts: Arc<ReaderCounts>,
 }
 
 impl<const NY: usize> Ros2Tracker<NY> {
@@ -177,27 +186,26 @@ impl<const NY: usize> Ros2Tracker<NY> {
         reader.wait_for_publisher(node.settings().discovery_timeout)?;
         Ok(Self {
             name: reader.topic().to_string(),
+            counts: reader.counts_handle(),
             reader: RefCell::new(reader),
             settings,
             peeked: RefCell::new(None),
             pending: RefCell::new(None),
-            wrong_frame: RefCell::new(0),
         })
     }
 
     /// Samples taken, and refused as malformed, so far.
     pub fn counts(&self) -> (usize, usize) {
-        let reader = self.reader.borrow();
-        let c = reader.counts();
         (
-            c.taken.load(std::sync::atomic::Ordering::Relaxed),
-            c.refused.load(std::sync::atomic::Ordering::Relaxed),
+            self.counts.taken.load(Ordering::Relaxed),
+            self.counts.refused.load(Ordering::Relaxed),
         )
     }
 
-    /// Poses refused for their frame id.
-    pub fn wrong_frame(&self) -> usize {
-        *self.wrong_frame.borrow()
+    /// A handle on the topic's counts (taken, refused, and in [`ReaderCounts::ignored`] the
+    /// poses refused for their frame id), to read after the runner has taken the tracker.
+    pub fn counts_handle(&self) -> Arc<ReaderCounts> {
+        Arc::clone(&self.counts)
     }
 
     fn reading(&self, pose: &PoseStamped) -> Stamped<SVector<f64, NY>> {
@@ -225,7 +233,7 @@ impl<const NY: usize> Ros2Tracker<NY> {
             if let Some(frame) = &self.settings.frame_id
                 && got.message.header.frame_id != *frame
             {
-                *self.wrong_frame.borrow_mut() += 1;
+                self.counts.ignored.fetch_add(1, Ordering::Relaxed);
                 continue;
             }
             return Ok(Some(self.reading(&got.message)));
@@ -274,5 +282,75 @@ impl<const NY: usize> Sensor<NY> for Ros2Tracker<NY> {
             return Ok(Some(r));
         }
         self.take()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Quaternion as NaQuaternion, UnitQuaternion, Vector3};
+
+    use super::{heading_quaternion, pose_z_axis};
+    use crate::messages::geometry_msgs::Quaternion;
+
+    /// The z axis of `q` by nalgebra's rotation (an implementation of its own).
+    fn nalgebra_z_axis(q: &Quaternion) -> Vector3<f64> {
+        let r = UnitQuaternion::from_quaternion(NaQuaternion::new(q.w, q.x, q.y, q.z));
+        r * Vector3::z()
+    }
+
+    #[test]
+    fn a_heading_and_its_quaternion_agree_with_nalgebras_rotation() {
+        // headings over the sphere, down z included, and lengths other than 1
+        let mut headings = vec![
+            [0.0, 0.0, 1.0],
+            [0.0, 0.0, -1.0],
+            [1.0, 0.0, 0.0],
+            [0.0, -3.0, 0.0],
+        ];
+        for i in 0..24 {
+            for j in 0..13 {
+                let step = std::f64::consts::PI / 12.0;
+                let (az, el) = (
+                    f64::from(i) * step,
+                    -std::f64::consts::FRAC_PI_2 + f64::from(j) * step,
+                );
+                let r = 0.5 + f64::from(i + j) * 0.1;
+                headings.push([
+                    r * el.cos() * az.cos(),
+                    r * el.cos() * az.sin(),
+                    r * el.sin(),
+                ]);
+            }
+        }
+        for h in headings {
+            let q = heading_quaternion(h);
+            let n = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
+            let unit = Vector3::new(h[0] / n, h[1] / n, h[2] / n);
+            let ours = pose_z_axis(&q);
+            let theirs = nalgebra_z_axis(&q);
+            for k in 0..3 {
+                assert!((ours[k] - unit[k]).abs() < 1e-14, "{h:?}: {ours:?}");
+                assert!(
+                    (theirs[k] - unit[k]).abs() < 1e-14,
+                    "{h:?}: nalgebra {theirs:?}"
+                );
+            }
+            // a unit quaternion
+            let norm = (q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w).sqrt();
+            assert!((norm - 1.0).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn no_direction_gives_no_orientation() {
+        assert!(heading_quaternion([0.0; 3]).w.is_nan());
+        assert!(heading_quaternion([f64::NAN, 0.0, 1.0]).x.is_nan());
+        let none = Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 0.0,
+        };
+        assert!(pose_z_axis(&none)[2].is_nan());
     }
 }

@@ -6,8 +6,9 @@ use std::time::Instant;
 
 use serde::Serialize;
 use steer_cameras::StereoStream;
+use steer_framework::{Actuator, Sensor};
 use steer_igtl::{Extract, IgtlActuator, IgtlSensor, LockStepSync};
-use steer_runner::{LogEntry, Runner, SlotOrder};
+use steer_runner::{LogEntry, RunError, RunSummary, Runner, SharedClock, SlotOrder};
 
 use super::outcome::{RigLinkReport, rig_outcome};
 use super::{RigFile, RigPlant, TRUE_TIP_DEVICE};
@@ -186,6 +187,38 @@ pub fn run_catheter_track_rig(
         .map_err(|e| StudyError::failed("rig", e))?
         .holding_on_stop(1);
     let field_counts = field.counts_handle();
+    let missed = tip.counts_handle();
+    let clock = rig
+        .simulation
+        .lock_step
+        .then(|| field.lock_step_clock(sync.clone()));
+    let wall = Instant::now();
+    let (result, track) = drive_catheter(config, rig, tip, truth, field, clock)?;
+    let (summary, link) = rig_outcome(result, &field_counts)?;
+    let missed = missed.ignored.load(std::sync::atomic::Ordering::Relaxed);
+    Ok(catheter_report(
+        &summary, track, tip_source, missed, wall, link,
+    ))
+}
+
+/// Observed control of the catheter (held to the rig's limits, the tip gated) on a rig's
+/// devices, whatever their link: `tip` the tracker or the cameras, `truth` the simulator's
+/// true tip (a monitor), `field` the commanded device, `clock` the lock-step clock if any. The
+/// run's outcome and the loop's report.
+pub(super) fn drive_catheter<S, M, A, C>(
+    config: &CatheterTrackSettings,
+    rig: &RigFile,
+    tip: S,
+    truth: M,
+    field: A,
+    clock: Option<C>,
+) -> Result<(Result<RunSummary, RunError>, CatheterTrackReport), StudyError>
+where
+    S: Sensor<3>,
+    M: Sensor<3>,
+    A: Actuator<4>,
+    C: SharedClock,
+{
     let observer_model = catheter_observer_model(config)?;
     let mut app = CatheterApp::gated(
         config,
@@ -195,12 +228,6 @@ pub fn run_catheter_track_rig(
     )?;
     let mut run = rig.run_settings(config.control_dt, catheter_run_duration(config));
     run.slot_order = SlotOrder::ControlFirst;
-    let wall = Instant::now();
-    let counts = tip.counts_handle();
-    let clock = rig
-        .simulation
-        .lock_step
-        .then(|| field.lock_step_clock(sync.clone()));
     let runner = Runner::<4>::new(run).map_err(|e| StudyError::failed("rig", e))?;
     let mut runner = match rig.workspace(3)? {
         Some(bounds) => runner.with_sensor_within(tip, bounds),
@@ -212,9 +239,20 @@ pub fn run_catheter_track_rig(
         runner = runner.with_shared_clock(clock);
     }
     let result = runner.run(&mut app, &mut |_: &LogEntry<'_, ()>| Ok(()));
-    let (summary, link) = rig_outcome(result, &field_counts)?;
-    let track = app.report();
-    Ok(CatheterRigReport {
+    drop(runner);
+    Ok((result, app.report()))
+}
+
+/// The report of a completed catheter run on a rig.
+pub(super) fn catheter_report(
+    summary: &RunSummary,
+    track: CatheterTrackReport,
+    tip_source: &str,
+    missed_frames: usize,
+    wall: Instant,
+    link: RigLinkReport,
+) -> CatheterRigReport {
+    CatheterRigReport {
         true_tip: !track.samples.is_empty(),
         track,
         tip_source: tip_source.into(),
@@ -222,9 +260,9 @@ pub fn run_catheter_track_rig(
         late_steps: summary.late_steps,
         tip_readings: summary.sensors[0].accepted,
         rejected_readings: summary.sensors[0].rejected(),
-        missed_frames: counts.ignored.load(std::sync::atomic::Ordering::Relaxed),
+        missed_frames,
         wall_seconds: wall.elapsed().as_secs_f64(),
         stop_acknowledged: true,
         link,
-    })
+    }
 }

@@ -102,8 +102,20 @@ pub(crate) fn rig_outcome(
     result: Result<RunSummary, RunError>,
     counts: &ReplyCounts,
 ) -> Result<(RunSummary, RigLinkReport), StudyError> {
-    let link = RigLinkReport::of(counts);
-    let stop_acknowledged = counts.stop_acknowledged.load(Ordering::Relaxed);
+    outcome_of(
+        result,
+        RigLinkReport::of(counts),
+        counts.stop_acknowledged.load(Ordering::Relaxed),
+    )
+}
+
+/// [`rig_outcome`] for any link: the run's result, the link's counts and whether the stop was
+/// acknowledged.
+pub(crate) fn outcome_of(
+    result: Result<RunSummary, RunError>,
+    link: RigLinkReport,
+    stop_acknowledged: bool,
+) -> Result<(RunSummary, RigLinkReport), StudyError> {
     match result {
         Ok(summary) if stop_acknowledged => Ok((summary, link)),
         Ok(_) => Err(StudyError::RigRun(Box::new(RigFailure {

@@ -11,13 +11,12 @@ use steer_ros2::{
     CommandCounts, CommandSettings, CommandTopic, DisplayTopics, PoseReading, Ros2Actuator,
     Ros2Display, Ros2LockStep, Ros2Node, Ros2Tracker, TrackerTopic,
 };
-use steer_runner::{LogEntry, RunError, RunSummary, Runner, SlotOrder};
+use steer_runner::{RunError, RunSummary};
 
-use super::catheter::CatheterRigReport;
+use super::catheter::{CatheterRigReport, catheter_report, drive_catheter};
 use super::needle::{RigTrackReport, drive_needle, needle_report, path_points};
-use super::outcome::{RigFailure, RigLinkReport};
+use super::outcome::{RigLinkReport, outcome_of};
 use super::{RigFile, RigRos2};
-use crate::catheter_track::{CatheterApp, TrueTip, catheter_observer_model, catheter_run_duration};
 use crate::{CatheterTrackSettings, StudyError, TrackSettings};
 
 /// How long a lock-step release may take, wall time (the busiest machine included).
@@ -131,20 +130,11 @@ pub(super) fn outcome(
         matched_replies: counts.acknowledged.load(Ordering::Relaxed),
         ..RigLinkReport::default()
     };
-    let stop_acknowledged = counts.stop_acknowledged.load(Ordering::Relaxed);
-    match result {
-        Ok(summary) if stop_acknowledged => Ok((summary, link)),
-        Ok(_) => Err(StudyError::RigRun(Box::new(RigFailure {
-            error: "the run completed but the drivers did not acknowledge the stop".into(),
-            stop_acknowledged,
-            link,
-        }))),
-        Err(e) => Err(StudyError::RigRun(Box::new(RigFailure {
-            error: e.to_string(),
-            stop_acknowledged,
-            link,
-        }))),
-    }
+    outcome_of(
+        result,
+        link,
+        counts.stop_acknowledged.load(Ordering::Relaxed),
+    )
 }
 
 /// [`super::run_track_rig`] on a ROS 2 rig.
@@ -231,42 +221,15 @@ pub(super) fn run_catheter(
     // the catheter keeps its length on stop; only the field goes to zero
     let field = commanded(&node, rig, ros2, &ros2.topics.length_command, true)?;
     let counts = field.counts_handle();
-    let observer_model = catheter_observer_model(config)?;
-    let mut app = CatheterApp::gated(
-        config,
-        &observer_model,
-        TrueTip::Sensor,
-        Some(rig.tip_gate()),
-    )?;
-    let mut run = rig.run_settings(config.control_dt, catheter_run_duration(config));
-    run.slot_order = SlotOrder::ControlFirst;
+    let tip_counts = tip.counts_handle();
     let clock = lock_step(&node, rig)?;
     let wall = Instant::now();
-    let runner = Runner::<4>::new(run).map_err(|e| StudyError::failed("rig", e))?;
-    let mut runner = match rig.workspace(3)? {
-        Some(bounds) => runner.with_sensor_within(tip, bounds),
-        None => runner.with_sensor(tip),
-    }
-    .with_monitor(truth)
-    .with_actuator(field);
-    if let Some(clock) = clock {
-        runner = runner.with_shared_clock(clock);
-    }
-    let result = runner.run(&mut app, &mut |_: &LogEntry<'_, ()>| Ok(()));
-    drop(runner);
+    let (result, track) = drive_catheter(config, rig, tip, truth, field, clock)?;
     let (summary, link) = outcome(result, &counts)?;
-    let track = app.report();
-    Ok(CatheterRigReport {
-        true_tip: !track.samples.is_empty(),
-        track,
-        tip_source: "tracker".into(),
-        control_steps: summary.control_steps,
-        late_steps: summary.late_steps,
-        tip_readings: summary.sensors[0].accepted,
-        rejected_readings: summary.sensors[0].rejected(),
-        missed_frames: 0,
-        wall_seconds: wall.elapsed().as_secs_f64(),
-        stop_acknowledged: true,
-        link,
-    })
+    // samples refused on the topic, and poses in another frame
+    let missed =
+        tip_counts.refused.load(Ordering::Relaxed) + tip_counts.ignored.load(Ordering::Relaxed);
+    Ok(catheter_report(
+        &summary, track, "tracker", missed, wall, link,
+    ))
 }
