@@ -34,6 +34,7 @@ mod adapter;
 mod cdr;
 mod commands;
 mod display;
+mod endpoint;
 mod error;
 mod lock_step;
 pub mod messages;

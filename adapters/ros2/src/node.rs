@@ -2,7 +2,7 @@
 //! namespace, and the readers and writers of its topics.
 
 use std::net::IpAddr;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use rustdds::{
     DomainParticipant, DomainParticipantBuilder, Publisher, QosPolicyBuilder, Subscriber, TopicKind,
@@ -10,6 +10,7 @@ use rustdds::{
 
 use crate::RosMessage;
 use crate::adapter::RosCdr;
+use crate::endpoint::Endpoint;
 use crate::error::Ros2Error;
 use crate::names::dds_topic_name;
 use crate::qos::TopicQos;
@@ -143,18 +144,12 @@ impl Ros2Node {
         name: &str,
         qos: TopicQos,
     ) -> Result<TopicWriter<M>, Ros2Error> {
-        let (topic_name, topic) = self.topic::<M>(name, qos)?;
+        let (end, topic) = self.topic::<M>(name, qos)?;
         let writer = self
             .publisher
             .create_datawriter_no_key::<M, RosCdr<M>>(&topic, None)
-            .map_err(|e| self.create_error(&format!("writer on {topic_name}"), e.to_string()))?;
-        Ok(TopicWriter::new(
-            writer,
-            topic_name,
-            qos,
-            self.participant.clone(),
-            self.settings.domain_id,
-        ))
+            .map_err(|e| self.create_error(&format!("writer on {}", end.topic), e.to_string()))?;
+        Ok(TopicWriter::new(writer, end, qos))
     }
 
     /// A reader of `name` (resolved in the namespace).
@@ -166,37 +161,37 @@ impl Ros2Node {
         name: &str,
         qos: TopicQos,
     ) -> Result<TopicReader<M>, Ros2Error> {
-        let (topic_name, topic) = self.topic::<M>(name, qos)?;
+        let (end, topic) = self.topic::<M>(name, qos)?;
         let reader = self
             .subscriber
             .create_datareader_no_key::<M, RosCdr<M>>(&topic, None)
-            .map_err(|e| self.create_error(&format!("reader of {topic_name}"), e.to_string()))?;
-        Ok(TopicReader::new(
-            reader,
-            topic_name,
-            self.participant.clone(),
-            self.settings.domain_id,
-        ))
+            .map_err(|e| self.create_error(&format!("reader of {}", end.topic), e.to_string()))?;
+        Ok(TopicReader::new(reader, end))
     }
 
     fn topic<M: RosMessage>(
         &self,
         name: &str,
         qos: TopicQos,
-    ) -> Result<(String, rustdds::Topic), Ros2Error> {
+    ) -> Result<(Endpoint, rustdds::Topic), Ros2Error> {
         let topic_name = self.resolve(name)?;
-        let dds_name = dds_topic_name(&topic_name)?;
-        check_peer_types(&self.participant, &topic_name, &M::dds_type_name())?;
+        let end = Endpoint {
+            participant: self.participant.clone(),
+            dds_topic: dds_topic_name(&topic_name)?,
+            topic: topic_name,
+            domain_id: self.settings.domain_id,
+        };
+        end.check_peer_types(&M::dds_type_name())?;
         let topic = self
             .participant
             .create_topic(
-                dds_name,
+                end.dds_topic.clone(),
                 M::dds_type_name(),
                 &qos.policies(),
                 TopicKind::NoKey,
             )
-            .map_err(|e| self.create_error(&format!("topic {topic_name}"), e.to_string()))?;
-        Ok((topic_name, topic))
+            .map_err(|e| self.create_error(&format!("topic {}", end.topic), e.to_string()))?;
+        Ok((end, topic))
     }
 
     fn create_error(&self, what: &str, why: String) -> Ros2Error {
@@ -252,61 +247,6 @@ fn check_namespace(namespace: &str) -> Result<(), Ros2Error> {
         .map_err(|e| Ros2Error::Settings {
             why: format!("namespace `{namespace}`: {}", e.why),
         })
-}
-
-/// Refuses a topic that a discovered peer uses with another type (RustDDS matches endpoints
-/// by topic name alone; Cyclone DDS and Fast DDS would silently not match).
-pub(crate) fn check_peer_types(
-    participant: &DomainParticipant,
-    topic: &str,
-    expected: &str,
-) -> Result<(), Ros2Error> {
-    let dds_name = dds_topic_name(topic)?;
-    let readers = participant.discovered_readers();
-    let writers = participant.discovered_writers();
-    let peers = readers
-        .iter()
-        .map(|r| {
-            let d = &r.subscription_topic_data;
-            (d.topic_name().clone(), d.type_name().clone())
-        })
-        .chain(writers.iter().map(|w| {
-            let d = w.publication_topic_data.to_topic_data();
-            (d.name, d.type_name)
-        }));
-    for (name, found) in peers {
-        if name == dds_name && found != expected {
-            return Err(Ros2Error::WrongType {
-                topic: topic.into(),
-                expected: expected.into(),
-                found,
-            });
-        }
-    }
-    Ok(())
-}
-
-/// Waits up to `within` for `count()` to be positive, checking the topic's peer types on
-/// each look; the count when it is.
-pub(crate) fn wait_for_peer(
-    participant: &DomainParticipant,
-    topic: &str,
-    expected: &str,
-    within: Duration,
-    count: impl Fn() -> usize,
-) -> Result<Option<usize>, Ros2Error> {
-    let deadline = Instant::now() + within;
-    loop {
-        check_peer_types(participant, topic, expected)?;
-        let n = count();
-        if n > 0 {
-            return Ok(Some(n));
-        }
-        if Instant::now() >= deadline {
-            return Ok(None);
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
 }
 
 #[cfg(test)]

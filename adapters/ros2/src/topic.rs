@@ -7,13 +7,12 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 use rustdds::no_key::{DataReader, DataWriter};
-use rustdds::{DataWriterStatus, DomainParticipant, StatusEvented};
+use rustdds::{DataWriterStatus, StatusEvented};
 
 use crate::RosMessage;
 use crate::adapter::RosCdr;
+use crate::endpoint::Endpoint;
 use crate::error::Ros2Error;
-use crate::names::dds_topic_name;
-use crate::node::{check_peer_types, wait_for_peer};
 use crate::qos::{Reliability, TopicQos};
 
 /// Publishes `M` on one topic.
@@ -32,10 +31,8 @@ use crate::qos::{Reliability, TopicQos};
 /// ```
 pub struct TopicWriter<M: RosMessage> {
     writer: DataWriter<M, RosCdr<M>>,
-    topic: String,
+    end: Endpoint,
     qos: TopicQos,
-    participant: DomainParticipant,
-    domain_id: u16,
     /// Readers matched to the writer, by its own status events.
     matched: Cell<i32>,
     /// Whether a matched reader went away since the last publish.
@@ -45,7 +42,7 @@ pub struct TopicWriter<M: RosMessage> {
 impl<M: RosMessage> std::fmt::Debug for TopicWriter<M> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("TopicWriter")
-            .field("topic", &self.topic)
+            .field("topic", &self.end.topic)
             .field("type", &M::ros_type_name())
             .field("qos", &self.qos)
             .finish_non_exhaustive()
@@ -53,19 +50,11 @@ impl<M: RosMessage> std::fmt::Debug for TopicWriter<M> {
 }
 
 impl<M: RosMessage> TopicWriter<M> {
-    pub(crate) fn new(
-        writer: DataWriter<M, RosCdr<M>>,
-        topic: String,
-        qos: TopicQos,
-        participant: DomainParticipant,
-        domain_id: u16,
-    ) -> Self {
+    pub(crate) fn new(writer: DataWriter<M, RosCdr<M>>, end: Endpoint, qos: TopicQos) -> Self {
         Self {
             writer,
-            topic,
+            end,
             qos,
-            participant,
-            domain_id,
             matched: Cell::new(0),
             lost: Cell::new(false),
         }
@@ -85,7 +74,7 @@ impl<M: RosMessage> TopicWriter<M> {
 
     /// The ROS topic.
     pub fn topic(&self) -> &str {
-        &self.topic
+        &self.end.topic
     }
 
     /// The topic's quality of service.
@@ -103,11 +92,11 @@ impl<M: RosMessage> TopicWriter<M> {
         self.lost.set(false);
         self.writer.write(message, None).map_err(|e| match e {
             rustdds::dds::result::WriteError::Serialization { reason, .. } => Ros2Error::Write {
-                topic: self.topic.clone(),
+                topic: self.end.topic.clone(),
                 why: format!("encoding: {reason}"),
             },
             other => Ros2Error::Write {
-                topic: self.topic.clone(),
+                topic: self.end.topic.clone(),
                 why: other.to_string(),
             },
         })
@@ -115,25 +104,9 @@ impl<M: RosMessage> TopicWriter<M> {
 
     /// Subscribers discovered on the topic now.
     pub fn subscribers(&self) -> usize {
-        self.discovered_subscribers(false)
+        self.end.readers(false)
     }
 
-    /// Subscribers on the topic, only the reliable ones when `reliable_only`.
-    fn discovered_subscribers(&self, reliable_only: bool) -> usize {
-        let dds_topic = dds_topic_name(&self.topic).unwrap_or_default();
-        self.participant
-            .discovered_readers()
-            .iter()
-            .filter(|r| *r.subscription_topic_data.topic_name() == dds_topic)
-            .filter(|r| {
-                !reliable_only
-                    || matches!(
-                        r.subscription_topic_data.qos().reliability(),
-                        Some(rustdds::policy::Reliability::Reliable { .. })
-                    )
-            })
-            .count()
-    }
 
     /// Waits up to `within` for a subscriber; their number.
     ///
@@ -141,26 +114,25 @@ impl<M: RosMessage> TopicWriter<M> {
     /// [`Ros2Error::NoSubscriber`] when none came, [`Ros2Error::WrongType`] when a peer uses
     /// the topic with another type.
     pub fn wait_for_subscriber(&self, within: Duration) -> Result<usize, Ros2Error> {
-        wait_for_peer(
-            &self.participant,
-            &self.topic,
-            &M::dds_type_name(),
-            within,
-            // a subscriber is there once the writer itself has matched it, not only discovered
-            || {
-                self.drain_status();
-                if self.matched.get() > 0 {
-                    self.subscribers()
-                } else {
-                    0
-                }
-            },
-        )?
-        .ok_or(Ros2Error::NoSubscriber {
-            topic: self.topic.clone(),
-            domain_id: self.domain_id,
-            waited_s: within.as_secs_f64(),
-        })
+        self.end
+            .wait_for_peer(
+                &M::dds_type_name(),
+                within,
+                // a subscriber is there once the writer itself has matched it, not only discovered
+                || {
+                    self.drain_status();
+                    if self.matched.get() > 0 {
+                        self.subscribers()
+                    } else {
+                        0
+                    }
+                },
+            )?
+            .ok_or(Ros2Error::NoSubscriber {
+                topic: self.end.topic.clone(),
+                domain_id: self.end.domain_id,
+                waited_s: within.as_secs_f64(),
+            })
     }
 
     /// Waits up to `within` until every reliable subscriber has acknowledged every sample
@@ -176,21 +148,21 @@ impl<M: RosMessage> TopicWriter<M> {
             return Err(Ros2Error::Settings {
                 why: format!(
                     "{} is best effort: its samples are never acknowledged",
-                    self.topic
+                    self.end.topic
                 ),
             });
         }
         self.drain_status();
-        let subscribers = self.discovered_subscribers(true);
+        let subscribers = self.end.readers(true);
         if subscribers == 0 || self.matched.get() == 0 {
             return Err(Ros2Error::NoSubscriber {
-                topic: self.topic.clone(),
-                domain_id: self.domain_id,
+                topic: self.end.topic.clone(),
+                domain_id: self.end.domain_id,
                 waited_s: 0.0,
             });
         }
         let not_acknowledged = || Ros2Error::NotAcknowledged {
-            topic: self.topic.clone(),
+            topic: self.end.topic.clone(),
             what,
             subscribers,
             within_s: within.as_secs_f64(),
@@ -202,7 +174,7 @@ impl<M: RosMessage> TopicWriter<M> {
                 self.drain_status();
                 if self.lost.get()
                     || self.matched.get() == 0
-                    || self.discovered_subscribers(true) == 0
+                    || self.end.readers(true) == 0
                 {
                     Err(not_acknowledged())
                 } else {
@@ -211,7 +183,7 @@ impl<M: RosMessage> TopicWriter<M> {
             }
             Ok(false) => Err(not_acknowledged()),
             Err(e) => Err(Ros2Error::Write {
-                topic: self.topic.clone(),
+                topic: self.end.topic.clone(),
                 why: e.to_string(),
             }),
         }
@@ -261,10 +233,7 @@ pub struct Received<M> {
 /// ```
 pub struct TopicReader<M: RosMessage> {
     reader: DataReader<M, RosCdr<M>>,
-    topic: String,
-    dds_topic: String,
-    participant: DomainParticipant,
-    domain_id: u16,
+    end: Endpoint,
     counts: Arc<ReaderCounts>,
     last_refusal: Option<String>,
 }
@@ -272,7 +241,7 @@ pub struct TopicReader<M: RosMessage> {
 impl<M: RosMessage> std::fmt::Debug for TopicReader<M> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("TopicReader")
-            .field("topic", &self.topic)
+            .field("topic", &self.end.topic)
             .field("type", &M::ros_type_name())
             .field("counts", &self.counts)
             .finish_non_exhaustive()
@@ -284,19 +253,10 @@ impl<M: RosMessage> std::fmt::Debug for TopicReader<M> {
 const REFUSALS_PER_TAKE: usize = 64;
 
 impl<M: RosMessage> TopicReader<M> {
-    pub(crate) fn new(
-        reader: DataReader<M, RosCdr<M>>,
-        topic: String,
-        participant: DomainParticipant,
-        domain_id: u16,
-    ) -> Self {
-        let dds_topic = dds_topic_name(&topic).unwrap_or_default();
+    pub(crate) fn new(reader: DataReader<M, RosCdr<M>>, end: Endpoint) -> Self {
         Self {
             reader,
-            topic,
-            dds_topic,
-            participant,
-            domain_id,
+            end,
             counts: Arc::new(ReaderCounts::default()),
             last_refusal: None,
         }
@@ -304,7 +264,7 @@ impl<M: RosMessage> TopicReader<M> {
 
     /// The ROS topic.
     pub fn topic(&self) -> &str {
-        &self.topic
+        &self.end.topic
     }
 
     /// What the reader took and refused so far.
@@ -347,11 +307,11 @@ impl<M: RosMessage> TopicReader<M> {
                 Err(rustdds::dds::result::ReadError::Deserialization { reason }) => {
                     self.counts.refused.fetch_add(1, Ordering::Relaxed);
                     self.last_refusal = Some(reason);
-                    check_peer_types(&self.participant, &self.topic, &M::dds_type_name())?;
+                    self.end.check_peer_types(&M::dds_type_name())?;
                 }
                 Err(e) => {
                     return Err(Ros2Error::Read {
-                        topic: self.topic.clone(),
+                        topic: self.end.topic.clone(),
                         why: e.to_string(),
                     });
                 }
@@ -362,11 +322,7 @@ impl<M: RosMessage> TopicReader<M> {
 
     /// Publishers matched now (discovered writers on the topic).
     pub fn publishers(&self) -> usize {
-        self.participant
-            .discovered_writers()
-            .iter()
-            .filter(|w| *w.publication_topic_data.topic_name() == self.dds_topic)
-            .count()
+        self.end.writers()
     }
 
     /// Waits up to `within` for a publisher; their number.
@@ -375,17 +331,12 @@ impl<M: RosMessage> TopicReader<M> {
     /// [`Ros2Error::NoPublisher`] when none came, [`Ros2Error::WrongType`] when a peer uses
     /// the topic with another type.
     pub fn wait_for_publisher(&self, within: Duration) -> Result<usize, Ros2Error> {
-        wait_for_peer(
-            &self.participant,
-            &self.topic,
-            &M::dds_type_name(),
-            within,
-            || self.publishers(),
-        )?
-        .ok_or(Ros2Error::NoPublisher {
-            topic: self.topic.clone(),
-            domain_id: self.domain_id,
-            waited_s: within.as_secs_f64(),
-        })
+        self.end
+            .wait_for_peer(&M::dds_type_name(), within, || self.publishers())?
+            .ok_or(Ros2Error::NoPublisher {
+                topic: self.end.topic.clone(),
+                domain_id: self.end.domain_id,
+                waited_s: within.as_secs_f64(),
+            })
     }
 }

@@ -116,15 +116,7 @@ pub fn run_track_rig(
     let field = IgtlActuator::<4>::connect(rig.link_to(address, &rig.field.device, false))
         .map_err(|e| StudyError::failed("rig", e))?;
     let field_counts = field.counts_handle();
-    let mut view = match slicer {
-        Some(addr) => {
-            let mut s = SlicerStream::connect(addr).map_err(|e| StudyError::failed("rig", e))?;
-            s.path(0.0, &path_points(path))
-                .map_err(|e| StudyError::failed("rig", e))?;
-            Some(s)
-        }
-        None => None,
-    };
+    let mut view = slicer_view(slicer, &path_points(path))?;
     let mut slicer_failures = 0usize;
     let wall = Instant::now();
     let clock = rig
@@ -141,18 +133,39 @@ pub fn run_track_rig(
         field,
         clock,
         |t, shown| {
-            let step = shown.step;
             // the display is not part of the loop: a failed frame is counted, not fatal
-            if let Some(s) = view.as_mut()
-                && (s.tip(t, step.estimate, step.estimate_heading).is_err()
-                    || s.target(t, step.target).is_err())
-            {
+            if !show_in_slicer(view.as_mut(), t, shown.step) {
                 slicer_failures += 1;
             }
         },
     )?;
     let (summary, link) = rig_outcome(result, &field_counts)?;
     Ok(needle_report(&summary, &steps, wall, slicer_failures, link))
+}
+
+/// 3D Slicer's view at `slicer`, if any, shown the planned path once.
+///
+/// # Errors
+/// [`StudyError::Config`] when 3D Slicer cannot be reached.
+pub(super) fn slicer_view(
+    slicer: Option<std::net::SocketAddr>,
+    points: &[[f64; 3]],
+) -> Result<Option<SlicerStream>, StudyError> {
+    let Some(addr) = slicer else {
+        return Ok(None);
+    };
+    let mut s = SlicerStream::connect(addr).map_err(|e| StudyError::failed("rig", e))?;
+    s.path(0.0, points)
+        .map_err(|e| StudyError::failed("rig", e))?;
+    Ok(Some(s))
+}
+
+/// Shows a step's estimate and target in 3D Slicer (when it is there); false when the frames
+/// could not be sent.
+pub(super) fn show_in_slicer(view: Option<&mut SlicerStream>, t: f64, step: &TrackStep) -> bool {
+    view.is_none_or(|s| {
+        s.tip(t, step.estimate, step.estimate_heading).is_ok() && s.target(t, step.target).is_ok()
+    })
 }
 
 /// 200 points along `path`, m (what a display shows of it).

@@ -22,7 +22,7 @@ use steer_ros2::{
 use steer_runner::FaultySensor;
 
 use super::sim::{
-    AT_THE_INSTANT_S, CommandLimits, RigDevice, RigFrame, TrackerFeed, seen_pose,
+    AT_THE_INSTANT_S, CommandLimits, RigDevice, RigFrame, TrackerFeed, seen_pose, stop_when_silent,
     with_tracker_faults,
 };
 use super::{RigAddresses, RigFaults, RigFile, RigPlant, RigRos2, RigSimReport};
@@ -306,16 +306,14 @@ pub(super) fn serve(
             }
             Some(_) => {}
         }
-        // the watchdog: a commander silent for longer than the rig allows leaves no field on
-        if !lock_step
-            && !served.halted
-            && served
-                .last_command
-                .is_some_and(|at| at.elapsed() > watchdog)
-        {
-            served.halted = true;
-            served.report.watchdog_stops += 1;
-            device.stop();
+        if !lock_step {
+            stop_when_silent(
+                device,
+                served.last_command,
+                watchdog,
+                &mut served.halted,
+                &mut served.report,
+            );
         }
         std::thread::sleep(Duration::from_micros(200));
     }

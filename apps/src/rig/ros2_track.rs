@@ -14,7 +14,9 @@ use steer_ros2::{
 use steer_runner::{RunError, RunSummary};
 
 use super::catheter::{CatheterRigReport, catheter_report, drive_catheter};
-use super::needle::{RigTrackReport, drive_needle, needle_report, path_points};
+use super::needle::{
+    RigTrackReport, drive_needle, needle_report, path_points, show_in_slicer, slicer_view,
+};
 use super::outcome::{RigLinkReport, outcome_of};
 use super::{RigFile, RigRos2};
 use crate::{CatheterTrackSettings, StudyError, TrackSettings};
@@ -154,16 +156,7 @@ pub(super) fn run_needle(
     let view = display(&node, ros2)?;
     let points = path_points(path);
     let mut display_failures = usize::from(view.path(0.0, &points).is_err());
-    let mut slicer_view = match slicer {
-        Some(addr) => {
-            let mut s = steer_igtl::SlicerStream::connect(addr)
-                .map_err(|e| StudyError::failed("rig", e))?;
-            s.path(0.0, &points)
-                .map_err(|e| StudyError::failed("rig", e))?;
-            Some(s)
-        }
-        None => None,
-    };
+    let mut slicer_view = slicer_view(slicer, &points)?;
     let clock = lock_step(&node, rig)?;
     let origin = rig.tracker.time_origin_s;
     let wall = Instant::now();
@@ -191,10 +184,7 @@ pub(super) fn run_needle(
             {
                 display_failures += 1;
             }
-            if let Some(s) = slicer_view.as_mut()
-                && (s.tip(t, step.estimate, step.estimate_heading).is_err()
-                    || s.target(t, step.target).is_err())
-            {
+            if !show_in_slicer(slicer_view.as_mut(), t, step) {
                 display_failures += 1;
             }
         },

@@ -621,6 +621,22 @@ impl Served<'_> {
     }
 }
 
+/// The watchdog: a commander silent (since `last_command`) for longer than `window` leaves no
+/// field on; the device is stopped once, and counted, until a command comes again.
+pub(super) fn stop_when_silent(
+    device: &mut dyn RigDevice,
+    last_command: Option<Instant>,
+    window: Duration,
+    halted: &mut bool,
+    report: &mut RigSimReport,
+) {
+    if !*halted && last_command.is_some_and(|at| at.elapsed() > window) {
+        *halted = true;
+        report.watchdog_stops += 1;
+        device.stop();
+    }
+}
+
 /// A tracker reading as the faulty tracker reports it: offset or mirrored from the faults'
 /// times on.
 pub(super) fn with_tracker_faults(
@@ -778,16 +794,14 @@ fn serve(
         if n > 0 && served.clients.commander().is_some() {
             start.get_or_insert_with(Instant::now);
         }
-        // the watchdog: a commander silent for longer than the rig allows leaves no field on
-        if !lock_step
-            && !served.halted
-            && served
-                .last_command
-                .is_some_and(|at| at.elapsed() > watchdog)
-        {
-            served.halted = true;
-            served.report.watchdog_stops += 1;
-            device.stop();
+        if !lock_step {
+            stop_when_silent(
+                device,
+                served.last_command,
+                watchdog,
+                &mut served.halted,
+                &mut served.report,
+            );
         }
         std::thread::sleep(Duration::from_micros(200));
     }
