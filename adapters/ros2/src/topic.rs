@@ -107,7 +107,6 @@ impl<M: RosMessage> TopicWriter<M> {
         self.end.readers(false)
     }
 
-
     /// Waits up to `within` for a subscriber; their number.
     ///
     /// # Errors
@@ -172,10 +171,7 @@ impl<M: RosMessage> TopicWriter<M> {
             // went away (in the writer's own events, or gone from discovery) did not acknowledge
             Ok(true) => {
                 self.drain_status();
-                if self.lost.get()
-                    || self.matched.get() == 0
-                    || self.end.readers(true) == 0
-                {
+                if self.lost.get() || self.matched.get() == 0 || self.end.readers(true) == 0 {
                     Err(not_acknowledged())
                 } else {
                     Ok(())
