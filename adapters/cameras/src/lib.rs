@@ -5,13 +5,19 @@
 //! synthetic frames that drives the tests (docs/decisions/0015-camera-tracking.md).
 //!
 //! Feature `igtl` (default): frames from OpenIGTLink IMAGE messages ([`GreyImage::from_igtl`])
-//! and the stereo stream of two camera links ([`StereoStream`]). Without it the crate needs no
-//! network code.
+//! and the stereo stream of two camera links ([`StereoStream`]). Feature `ros2`: frames and
+//! calibrations from ROS 2 (`sensor_msgs/msg/Image`, `sensor_msgs/msg/CameraInfo`:
+//! [`GreyImage::from_ros`], [`PinholeCamera::from_camera_info`]) and the stereo sensor of two
+//! ROS 2 cameras ([`Ros2Stereo`]). Without either the crate needs no network code.
 
 mod detect;
 mod frame;
 mod model;
 mod render;
+#[cfg(feature = "ros2")]
+mod ros2;
+#[cfg(feature = "ros2")]
+mod ros2_stream;
 mod sensor;
 #[cfg(feature = "igtl")]
 mod stream;
@@ -21,6 +27,8 @@ pub use detect::{DetectSettings, TipDetection, detect_tip};
 pub use frame::GreyImage;
 pub use model::PinholeCamera;
 pub use render::{RenderSettings, render_needle};
+#[cfg(feature = "ros2")]
+pub use ros2_stream::{Ros2Camera, Ros2Stereo, Ros2StereoSettings};
 pub use sensor::StereoTipSensor;
 #[cfg(feature = "igtl")]
 pub use stream::StereoStream;
@@ -61,4 +69,8 @@ pub enum CameraError {
     /// Rays that do not meet (parallel views).
     #[error("cannot triangulate: {0}")]
     Geometry(String),
+    /// A camera topic on ROS 2 that cannot be used (no publisher, another type, …).
+    #[cfg(feature = "ros2")]
+    #[error(transparent)]
+    Ros2(#[from] steer_ros2::Ros2Error),
 }

@@ -9,6 +9,21 @@ use yaml_rust2::{Yaml, YamlLoader};
 
 use super::CameraError;
 
+/// Intrinsics as calibration files and messages carry them: the row-major camera matrix, the
+/// distortion model and its coefficients, the image size (px).
+pub(crate) struct Intrinsics<'a> {
+    /// Row-major 3 × 3.
+    pub k: &'a [f64],
+    /// `plumb_bob` when `None`.
+    pub model: Option<&'a str>,
+    /// `k1 k2 p1 p2 [k3 …]`.
+    pub d: &'a [f64],
+    /// Width, px.
+    pub width: u32,
+    /// Height, px.
+    pub height: u32,
+}
+
 /// A calibrated camera: intrinsics `fx, fy, cx, cy` (px), distortion `k1 k2 p1 p2 k3`, image
 /// size, and the pose `x_cam = R x_world + t` (m).
 ///
@@ -163,51 +178,73 @@ impl PinholeCamera {
                 .collect()
         };
         let k = matrix("camera_matrix")?;
-        if k.len() != 9 {
-            return Err(bad(format!(
-                "camera_matrix.data: {} numbers, expected 9",
-                k.len()
-            )));
-        }
-        if let Some(model) = doc["distortion_model"].as_str()
-            && model != "plumb_bob"
-            && model != "rational_polynomial"
-        {
-            return Err(bad(format!(
-                "distortion_model \"{model}\": only plumb_bob (k1 k2 p1 p2 k3) is supported"
-            )));
-        }
         let d = matrix("distortion_coefficients")?;
-        if d.len() < 4 || d.iter().skip(5).any(|v| *v != 0.0) {
-            return Err(bad(format!(
-                "distortion_coefficients: {} numbers; k1 k2 p1 p2 [k3] are supported, higher terms must be 0",
-                d.len()
-            )));
-        }
         let size = |key: &str| doc[key].as_i64().and_then(|v| u32::try_from(v).ok());
         let (width, height) = match (size("image_width"), size("image_height")) {
             (Some(w), Some(h)) => (w, h),
             _ => return Err(bad("image_width and image_height are needed".into())),
         };
+        let intrinsics = Intrinsics {
+            k: &k,
+            model: doc["distortion_model"].as_str(),
+            d: &d,
+            width,
+            height,
+        };
+        let cam = Self::from_intrinsics(&intrinsics, rotation, translation).map_err(bad)?;
+        if !matches!(doc["camera_matrix"], Yaml::Hash(_)) {
+            return Err(bad("camera_matrix: expected rows, cols and data".into()));
+        }
+        Ok(cam)
+    }
+
+    /// A camera of these intrinsics at this pose: the checks every calibration source shares
+    /// (a 3 × 3 camera matrix with positive focal lengths, `plumb_bob` distortion of 4 or 5
+    /// coefficients, or `rational_polynomial` whose higher terms are 0). The reason when they
+    /// fail.
+    pub(crate) fn from_intrinsics(
+        i: &Intrinsics<'_>,
+        rotation: Matrix3<f64>,
+        translation: Vector3<f64>,
+    ) -> Result<Self, String> {
+        let k = i.k;
+        if k.len() != 9 {
+            return Err(format!(
+                "camera_matrix.data: {} numbers, expected 9",
+                k.len()
+            ));
+        }
+        if let Some(model) = i.model
+            && model != "plumb_bob"
+            && model != "rational_polynomial"
+        {
+            return Err(format!(
+                "distortion_model \"{model}\": only plumb_bob (k1 k2 p1 p2 k3) is supported"
+            ));
+        }
+        let d = i.d;
+        if d.len() < 4 || d.iter().skip(5).any(|v| *v != 0.0) {
+            return Err(format!(
+                "distortion_coefficients: {} numbers; k1 k2 p1 p2 [k3] are supported, higher terms must be 0",
+                d.len()
+            ));
+        }
         let cam = Self {
             fx: k[0],
             fy: k[4],
             cx: k[2],
             cy: k[5],
             distortion: [d[0], d[1], d[2], d[3], d.get(4).copied().unwrap_or(0.0)],
-            width,
-            height,
+            width: i.width,
+            height: i.height,
             rotation,
             translation,
         };
         if !(cam.fx > 0.0 && cam.fy > 0.0 && cam.fx.is_finite() && cam.fy.is_finite()) {
-            return Err(bad(format!(
+            return Err(format!(
                 "focal lengths {} and {} must be positive",
                 cam.fx, cam.fy
-            )));
-        }
-        if !matches!(doc["camera_matrix"], Yaml::Hash(_)) {
-            return Err(bad("camera_matrix: expected rows, cols and data".into()));
+            ));
         }
         Ok(cam)
     }
