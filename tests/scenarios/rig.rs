@@ -287,7 +287,7 @@ pub(crate) fn repo_rig(name: &str) -> RigFile {
 
 /// Serves `rig` and runs the catheter loop of `config` against it; the report and what the rig
 /// saw.
-fn catheter_over(
+pub(crate) fn catheter_over(
     rig: RigFile,
     config: &steer::apps::catheter::CatheterTrackSettings,
 ) -> (

@@ -194,3 +194,69 @@ fn a_silent_tracker_stops_the_ros2_rig_safely() {
         },
     );
 }
+
+#[test]
+fn the_catheter_seen_by_two_ros2_cameras_matches_the_same_cameras_over_openigtlink() {
+    steer_test_support::in_private_network(
+        "rig_ros2::the_catheter_seen_by_two_ros2_cameras_matches_the_same_cameras_over_openigtlink",
+        || {
+            // both links in lock step: the same frames rendered, detected and triangulated
+            let mut rig = super::rig::repo_rig("ros2_catheter_cameras.toml");
+            rig.simulation.lock_step = true;
+            // a 3 mm cube: 11 s of frames rendered and detected
+            let config = steer::apps::catheter::CatheterTrackSettings {
+                cube_side: 0.003,
+                ..steer::apps::rig::catheter_rig_config(&rig)
+            };
+            let in_process = steer::apps::catheter::run_catheter_track(&config).unwrap();
+            let (_, stop, sim) = spawn_rig(
+                &rig,
+                RigStart::Catheter,
+                config.duration_s() + 30.0,
+                RigFaults::default(),
+            )
+            .unwrap();
+            let over = steer::apps::rig::run_catheter_track_rig(&config, &rig).unwrap();
+            stop.store(true, std::sync::atomic::Ordering::Relaxed);
+            let served = sim.join().unwrap().unwrap();
+            assert_eq!(over.tip_source, "cameras");
+            assert!(
+                served.stopped && over.stop_acknowledged,
+                "the stop reached the rig"
+            );
+            assert_eq!(served.commands, over.control_steps + 1, "{served:?}");
+            assert_eq!(over.late_steps, 0);
+
+            let mut igtl = super::rig::repo_rig("catheter_cameras.toml");
+            igtl.simulation.lock_step = true;
+            let (over_igtl, served_igtl) = super::rig::catheter_over(igtl, &config);
+            assert_eq!(over_igtl.tip_source, "cameras");
+            let (a, b, c) = (
+                in_process.mean_error_mm,
+                over.track.mean_error_mm,
+                over_igtl.track.mean_error_mm,
+            );
+            eprintln!(
+                "catheter by cameras: in process (tracker noise 0.05 mm) {a:.6} mm, over ROS 2 {b:.6} mm, \
+                 over OpenIGTLink {c:.6} mm; {} / {} readings, {} / {} missed, {} / {} pairs",
+                over.tip_readings,
+                over_igtl.tip_readings,
+                over.missed_frames,
+                over_igtl.missed_frames,
+                served.camera_frames,
+                served_igtl.camera_frames
+            );
+            // the same pairs reach the runner by either link
+            assert_eq!(over.tip_readings, over_igtl.tip_readings);
+            assert_eq!(over.missed_frames, over_igtl.missed_frames);
+            assert!(
+                (b - c).abs() < 1e-6,
+                "over ROS 2 {b} mm, over OpenIGTLink {c} mm"
+            );
+            assert!(
+                (a - b).abs() < 0.15,
+                "in process {a} mm, by the cameras {b} mm"
+            );
+        },
+    );
+}

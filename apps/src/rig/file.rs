@@ -219,7 +219,9 @@ pub struct RigCamera {
     /// Its intrinsic calibration: OpenCV `FileStorage` or ROS `camera_info` YAML (relative to
     /// the rig file).
     pub intrinsics: PathBuf,
-    /// Device name of its IMAGE messages.
+    /// Device name of its IMAGE messages (OpenIGTLink; on ROS 2 the camera is
+    /// `[ros2.topics] left_camera` or `right_camera`).
+    #[serde(default)]
     pub device: String,
     /// World → camera rotation, rows (from the extrinsic calibration).
     #[serde(deserialize_with = "rows_exactly")]
@@ -229,12 +231,15 @@ pub struct RigCamera {
     pub translation_m: [f64; 3],
 }
 
-/// The stereo cameras section: two cameras whose 8-bit IMAGE frames, served on their own
-/// address, are the tip sensor instead of the tracker.
+/// The stereo cameras section: two cameras whose 8-bit frames are the tip sensor instead of
+/// the tracker: OpenIGTLink IMAGE messages served on their own address, or on a ROS 2 rig
+/// `sensor_msgs/msg/Image` (mono8) with `sensor_msgs/msg/CameraInfo` on the topics of
+/// `[ros2.topics]` (whose calibration must agree with the files here).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RigCameras {
-    /// The camera node's OpenIGTLink server.
+    /// The camera node's OpenIGTLink server (not on a ROS 2 rig).
+    #[serde(default)]
     pub address: String,
     /// The detector's pixel noise, px (for the triangulated covariance).
     #[serde(default = "default_pixel_std")]
@@ -564,16 +569,18 @@ impl RigFile {
         }
         if let Some(r) = &self.ros2 {
             r.check()?;
-            if self.cameras.is_some() {
-                return Err("cameras over ROS 2 are not supported yet: use [cameras] with an OpenIGTLink rig".into());
-            }
         }
         let mut devices = vec![
             ("tracker", &self.tracker.device),
             ("field", &self.field.device),
         ];
         if let Some(c) = &self.cameras {
-            if c.address.parse::<std::net::SocketAddr>().is_err() {
+            if self.ros2.is_some() {
+                if !c.address.is_empty() || !c.left.device.is_empty() || !c.right.device.is_empty()
+                {
+                    return Err("cameras.address and cameras.*.device name an OpenIGTLink camera node: on a ROS 2 rig the cameras are [ros2.topics] left_camera and right_camera".into());
+                }
+            } else if c.address.parse::<std::net::SocketAddr>().is_err() {
                 return Err(format!("cameras.address \"{}\" is not IP:port", c.address));
             }
             if !positive(c.pixel_std_px) {
@@ -592,8 +599,10 @@ impl RigFile {
                     ));
                 }
             }
-            devices.push(("cameras.left", &c.left.device));
-            devices.push(("cameras.right", &c.right.device));
+            if self.ros2.is_none() {
+                devices.push(("cameras.left", &c.left.device));
+                devices.push(("cameras.right", &c.right.device));
+            }
         }
         for (k, (what, device)) in devices.iter().enumerate() {
             let reserved = [TRUE_TIP_DEVICE, steer_igtl::CLOCK_DEVICE];

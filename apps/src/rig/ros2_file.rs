@@ -30,6 +30,12 @@ pub struct RigRos2Topics {
     pub path: String,
     /// The transforms, `tf2_msgs/msg/TFMessage`.
     pub tf: String,
+    /// The left camera of `[cameras]`: its frames on `<left_camera>/image_raw`
+    /// (`sensor_msgs/msg/Image`, mono8) and its calibration on `<left_camera>/camera_info`
+    /// (`sensor_msgs/msg/CameraInfo`), as ROS camera drivers name them.
+    pub left_camera: String,
+    /// The right camera, as the left.
+    pub right_camera: String,
 }
 
 impl Default for RigRos2Topics {
@@ -44,6 +50,8 @@ impl Default for RigRos2Topics {
             target: "/steer/target".into(),
             path: "/steer/reference_path".into(),
             tf: "/tf".into(),
+            left_camera: "/camera/left".into(),
+            right_camera: "/camera/right".into(),
         }
     }
 }
@@ -229,9 +237,17 @@ impl RigRos2 {
             ("target", &t.target),
             ("path", &t.path),
             ("tf", &t.tf),
+            ("left_camera", &t.left_camera),
+            ("right_camera", &t.right_camera),
         ] {
             steer_ros2::resolve_topic(&self.namespace, name)
                 .map_err(|e| format!("ros2.topics.{key}: {e}"))?;
+        }
+        if t.left_camera.trim_end_matches('/') == t.right_camera.trim_end_matches('/') {
+            return Err(format!(
+                "ros2.topics.left_camera and right_camera are both \"{}\": two cameras need two topics",
+                t.left_camera
+            ));
         }
         Ok(())
     }

@@ -10,10 +10,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::Sender;
 use std::time::{Duration, Instant};
 
-use nalgebra::SVector;
+use nalgebra::{SVector, Vector3};
+use steer_cameras::{PinholeCamera, Ros2Camera};
 use steer_framework::Sensor;
 use steer_ros2::messages::builtin_interfaces::Time;
 use steer_ros2::messages::geometry_msgs::{Point, Pose, PoseStamped, Vector3Stamped};
+use steer_ros2::messages::sensor_msgs::{CameraInfo, Image};
 use steer_ros2::messages::std_msgs::{Float64, Float64MultiArray, Header};
 use steer_ros2::{
     RELEASE_TOPIC, RELEASED_TOPIC, Ros2Node, TopicQos, TopicReader, TopicWriter,
@@ -22,11 +24,27 @@ use steer_ros2::{
 use steer_runner::FaultySensor;
 
 use super::sim::{
-    AT_THE_INSTANT_S, CommandLimits, RigDevice, RigFrame, TrackerFeed, seen_pose, stop_when_silent,
-    with_tracker_faults,
+    AT_THE_INSTANT_S, CommandLimits, RigDevice, RigFrame, TrackerFeed, render_views, seen_pose,
+    stop_when_silent, with_tracker_faults,
 };
 use super::{RigAddresses, RigFaults, RigFile, RigPlant, RigRos2, RigSimReport};
 use crate::StudyError;
+
+/// A sensor topic whose readings steer acknowledges before a lock-step release is answered.
+trait Acknowledged {
+    fn readers(&self) -> usize;
+    fn acknowledged(&self, within: Duration) -> Result<(), StudyError>;
+}
+
+impl<M: steer_ros2::RosMessage> Acknowledged for TopicWriter<M> {
+    fn readers(&self) -> usize {
+        self.subscribers()
+    }
+
+    fn acknowledged(&self, within: Duration) -> Result<(), StudyError> {
+        self.wait_acknowledged("reading", within).map_err(failed)
+    }
+}
 
 /// How long the simulator waits for steer to acknowledge a release's readings, wall time.
 const RELEASE_ACK_TIMEOUT: Duration = Duration::from_secs(30);
@@ -59,6 +77,96 @@ fn pose(t: f64, frame: &str, v: &[f64]) -> PoseStamped {
     }
 }
 
+/// The rig's two cameras on ROS 2: each one's frames (mono8) and its calibration with every
+/// frame, as a camera driver publishes them, and once more whenever a new reader of the
+/// calibration appears (its first frame may be far off in lock step).
+struct Ros2Cameras {
+    cameras: [PinholeCamera; 2],
+    images: [TopicWriter<Image>; 2],
+    infos: [TopicWriter<CameraInfo>; 2],
+    /// Each calibration topic's readers when last published to.
+    info_readers: [usize; 2],
+    /// The camera's optical frames.
+    frames: [String; 2],
+}
+
+impl Ros2Cameras {
+    fn open(
+        node: &Ros2Node,
+        rig: &RigFile,
+        ros2: &RigRos2,
+        qos: TopicQos,
+    ) -> Result<Option<Self>, StudyError> {
+        let Some((left, right)) = rig.camera_models()? else {
+            return Ok(None);
+        };
+        let prefixes = [&ros2.topics.left_camera, &ros2.topics.right_camera];
+        let topics = prefixes.map(|p| Ros2Camera::new(p, left.rotation, left.translation));
+        let writer = |name: &str| node.writer::<Image>(name, qos).map_err(failed);
+        let info = |name: &str| node.writer::<CameraInfo>(name, qos).map_err(failed);
+        Ok(Some(Self {
+            images: [writer(&topics[0].image)?, writer(&topics[1].image)?],
+            infos: [info(&topics[0].camera_info)?, info(&topics[1].camera_info)?],
+            cameras: [left, right],
+            info_readers: [0, 0],
+            frames: ["left_camera_optical".into(), "right_camera_optical".into()],
+        }))
+    }
+
+    fn header(&self, side: usize, t: f64) -> Header {
+        Header {
+            stamp: Time::from_seconds(t).unwrap_or_default(),
+            frame_id: self.frames[side].clone(),
+        }
+    }
+
+    /// The calibrations to readers that have come since the last time.
+    fn greet(&mut self, t: f64) -> Result<(), StudyError> {
+        for side in 0..2 {
+            let readers = self.infos[side].subscribers();
+            if readers > self.info_readers[side] {
+                let info = self.cameras[side].camera_info(self.header(side, t));
+                self.infos[side].publish(info).map_err(failed)?;
+            }
+            self.info_readers[side] = readers;
+        }
+        Ok(())
+    }
+
+    /// Both views of `shaft` at `t` with their calibrations; `false` (nothing rendered) when
+    /// no one reads the frames.
+    fn publish(
+        &mut self,
+        t: f64,
+        shaft: &[Vector3<f64>; 2],
+        frame: usize,
+        seed: u64,
+    ) -> Result<bool, StudyError> {
+        if self.images.iter().all(|w| w.subscribers() == 0) {
+            return Ok(false);
+        }
+        let views = render_views([&self.cameras[0], &self.cameras[1]], shaft, frame, seed);
+        for (side, view) in views.iter().enumerate() {
+            let info = self.cameras[side].camera_info(self.header(side, t));
+            self.infos[side].publish(info).map_err(failed)?;
+            self.images[side]
+                .publish(view.to_ros(self.header(side, t)))
+                .map_err(failed)?;
+        }
+        Ok(true)
+    }
+
+    /// The writers steer reads in lock step.
+    fn writers(&self) -> [&dyn Acknowledged; 4] {
+        [
+            &self.images[0],
+            &self.images[1],
+            &self.infos[0],
+            &self.infos[1],
+        ]
+    }
+}
+
 struct Ros2Served<'r> {
     rig: &'r RigFile,
     ros2: &'r RigRos2,
@@ -68,6 +176,7 @@ struct Ros2Served<'r> {
     pending: Rc<RefCell<VecDeque<steer_framework::Stamped<SVector<f64, 6>>>>>,
     tip: TopicWriter<PoseStamped>,
     true_tip: TopicWriter<PoseStamped>,
+    cameras: Option<Ros2Cameras>,
     insertion: TopicReader<Float64>,
     field: TopicReader<Vector3Stamped>,
     /// The command held, `[insertion, Bx, By, Bz]`.
@@ -81,6 +190,16 @@ struct Ros2Served<'r> {
 }
 
 impl Ros2Served<'_> {
+    /// Whether steer's tip sensor is seen: the tracker's reader, or both cameras' frames and
+    /// calibrations.
+    fn steer_reads(&self) -> bool {
+        self.tip.subscribers() > 0
+            || self
+                .cameras
+                .as_ref()
+                .is_some_and(|c| c.writers().iter().all(|w| w.readers() > 0))
+    }
+
     /// Publishes every frame up to `t` (before `t` unless `inclusive`): the true tip and the
     /// tracker's frames that have come through its faults by then.
     fn publish_until(
@@ -108,6 +227,16 @@ impl Ros2Served<'_> {
                     t: f.t,
                     value: seen_pose(&f),
                 });
+            if let Some(c) = self.cameras.as_mut()
+                && c.publish(
+                    f.t,
+                    &f.shaft,
+                    self.report.camera_frames,
+                    self.rig.simulation.seed,
+                )?
+            {
+                self.report.camera_frames += 1;
+            }
         }
         while let Ok(Some(r)) = self.tracker.poll(until) {
             let seen = with_tracker_faults(&self.faults, &r);
@@ -215,6 +344,7 @@ pub(super) fn serve(
         true_tip: node
             .writer(&ros2.topics.true_tip, sensor_qos)
             .map_err(failed)?,
+        cameras: Ros2Cameras::open(&node, rig, ros2, sensor_qos)?,
         insertion: node.reader(insertion_topic, command_qos).map_err(failed)?,
         field: node
             .reader(&ros2.topics.field_command, command_qos)
@@ -270,6 +400,9 @@ pub(super) fn serve(
         } else {
             gone_since = None;
         }
+        if let Some(c) = served.cameras.as_mut() {
+            c.greet(served.published_to.max(0.0))?;
+        }
         if served.take_commands()? {
             commanded = true;
             start.get_or_insert_with(Instant::now);
@@ -281,9 +414,7 @@ pub(super) fn serve(
             }
             // a request is answered only once steer's readers are seen (else its readings and
             // the answer would go nowhere); steer asks again until answered
-            Some((requests, answers))
-                if served.tip.subscribers() > 0 && answers.subscribers() > 0 =>
-            {
+            Some((requests, answers)) if served.steer_reads() && answers.subscribers() > 0 => {
                 while let Some(got) = requests.take().map_err(failed)? {
                     let Some((until, inclusive)) = parse_release(&got.message) else {
                         continue;
@@ -292,10 +423,13 @@ pub(super) fn serve(
                     served.take_commands()?;
                     served.apply(device, t)?;
                     served.publish_until(device, until, inclusive)?;
-                    for w in [&served.tip, &served.true_tip] {
-                        if w.subscribers() > 0 {
-                            w.wait_acknowledged("reading", RELEASE_ACK_TIMEOUT)
-                                .map_err(failed)?;
+                    let mut sensors: Vec<&dyn Acknowledged> = vec![&served.tip, &served.true_tip];
+                    if let Some(c) = &served.cameras {
+                        sensors.extend(c.writers());
+                    }
+                    for w in sensors {
+                        if w.readers() > 0 {
+                            w.acknowledged(RELEASE_ACK_TIMEOUT)?;
                         }
                     }
                     answers

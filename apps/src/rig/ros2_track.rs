@@ -6,6 +6,7 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use nalgebra::SVector;
+use steer_cameras::{PinholeCamera, Ros2Camera, Ros2Stereo, Ros2StereoSettings};
 use steer_needle_steering::paths::Path;
 use steer_ros2::{
     CommandCounts, CommandSettings, CommandTopic, DisplayTopics, PoseReading, Ros2Actuator,
@@ -199,27 +200,74 @@ pub(super) fn run_needle(
     ))
 }
 
-/// [`super::run_catheter_track_rig`] on a ROS 2 rig (the tip from the tracker's topic).
+/// The rig's two cameras on ROS 2, calibrated from their `CameraInfo` topics, which must
+/// agree with the rig file's calibration files.
+pub(super) fn cameras(
+    node: &Ros2Node,
+    rig: &RigFile,
+    ros2: &RigRos2,
+) -> Result<Option<Ros2Stereo>, StudyError> {
+    let (Some(c), Some((left, right))) = (&rig.cameras, rig.camera_models()?) else {
+        return Ok(None);
+    };
+    let mount = |prefix: &str, cam: PinholeCamera| Ros2Camera {
+        expected: Some(cam.clone()),
+        ..Ros2Camera::new(prefix, cam.rotation, cam.translation)
+    };
+    let settings = Ros2StereoSettings {
+        qos: ros2.sensor_qos(rig.simulation.lock_step),
+        time_origin_s: rig.tracker.time_origin_s,
+        timeout: Duration::from_millis(rig.field.reply_timeout_ms),
+        pixel_std: c.pixel_std_px,
+        ..Ros2StereoSettings::default()
+    };
+    Ros2Stereo::open(
+        node,
+        [
+            mount(&ros2.topics.left_camera, left),
+            mount(&ros2.topics.right_camera, right),
+        ],
+        settings,
+    )
+    .map(Some)
+    .map_err(failed)
+}
+
+/// [`super::run_catheter_track_rig`] on a ROS 2 rig: the tip from the rig's cameras when it has
+/// a `[cameras]` section, from the tracker's topic otherwise.
 pub(super) fn run_catheter(
     config: &CatheterTrackSettings,
     rig: &RigFile,
     ros2: &RigRos2,
 ) -> Result<CatheterRigReport, StudyError> {
     let node = node(ros2)?;
-    let tip = tracker::<3>(&node, rig, ros2, &ros2.topics.tracker)?;
     let truth = tracker::<3>(&node, rig, ros2, &ros2.topics.true_tip)?;
     // the catheter keeps its length on stop; only the field goes to zero
     let field = commanded(&node, rig, ros2, &ros2.topics.length_command, true)?;
     let counts = field.counts_handle();
-    let tip_counts = tip.counts_handle();
-    let clock = lock_step(&node, rig)?;
     let wall = Instant::now();
-    let (result, track) = drive_catheter(config, rig, tip, truth, field, clock)?;
+    // the tip sensor's readers before the clock: a simulator answers the lock-step handshake
+    // once it sees them
+    let (result, track, tip_counts, tip_source) = match cameras(&node, rig, ros2)? {
+        Some(stereo) => {
+            let tip_counts = stereo.counts_handle();
+            let clock = lock_step(&node, rig)?;
+            let (result, track) = drive_catheter(config, rig, stereo, truth, field, clock)?;
+            (result, track, tip_counts, "cameras")
+        }
+        None => {
+            let tip = tracker::<3>(&node, rig, ros2, &ros2.topics.tracker)?;
+            let tip_counts = tip.counts_handle();
+            let clock = lock_step(&node, rig)?;
+            let (result, track) = drive_catheter(config, rig, tip, truth, field, clock)?;
+            (result, track, tip_counts, "tracker")
+        }
+    };
     let (summary, link) = outcome(result, &counts)?;
-    // samples refused on the topic, and poses in another frame
+    // samples refused on the topics, and poses in another frame or pairs without the tip
     let missed =
         tip_counts.refused.load(Ordering::Relaxed) + tip_counts.ignored.load(Ordering::Relaxed);
     Ok(catheter_report(
-        &summary, track, "tracker", missed, wall, link,
+        &summary, track, tip_source, missed, wall, link,
     ))
 }

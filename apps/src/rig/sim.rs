@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::{SVector, Vector3};
 use serde::Serialize;
-use steer_cameras::{PinholeCamera, RenderSettings, render_needle};
+use steer_cameras::{GreyImage, PinholeCamera, RenderSettings, render_needle};
 use steer_framework::{Actuator, IoError, Plant, Sensor, Stamped};
 use steer_igtl::{
     CLOCK_DEVICE, IgtlServer, Image, MM_PER_M, Message, Status, Timestamp, Transform,
@@ -110,7 +110,22 @@ pub(super) struct RigFrame {
     /// The truth, as `seen`.
     pub(super) truth: Vec<f64>,
     /// The visible end of the device (world points, the tip last), m.
-    shaft: [Vector3<f64>; 2],
+    pub(super) shaft: [Vector3<f64>; 2],
+}
+
+/// The two cameras' views of `shaft` in the rig's `frame`-th pair (its noise seeded by the rig's
+/// seed and the pair), whatever link serves them.
+pub(super) fn render_views(
+    cameras: [&PinholeCamera; 2],
+    shaft: &[Vector3<f64>; 2],
+    frame: usize,
+    seed: u64,
+) -> [GreyImage; 2] {
+    let look = RenderSettings {
+        seed: seed.wrapping_add(frame as u64),
+        ..RenderSettings::default()
+    };
+    cameras.map(|cam| render_needle(cam, shaft, &look).0)
 }
 
 /// A simulated device behind the rig's ports.
@@ -346,13 +361,9 @@ impl CameraNode {
         if !clients.has_viewers() {
             return Ok(false);
         }
-        let look = RenderSettings {
-            seed: seed.wrapping_add(frame as u64),
-            ..RenderSettings::default()
-        };
         let stamp = Timestamp::from_seconds(t);
-        for (cam, device) in [&self.left, &self.right].into_iter().zip(&self.devices) {
-            let (img, _) = render_needle(cam, shaft, &look);
+        let views = render_views([&self.left, &self.right], shaft, frame, seed);
+        for (img, device) in views.into_iter().zip(&self.devices) {
             // the rig file's cameras are at most MAX_CAMERA_PX wide and tall (checked on load)
             let (w, h) = (
                 u16::try_from(img.width).map_err(|e| e.to_string())?,
