@@ -36,18 +36,21 @@ mod commands;
 mod display;
 mod endpoint;
 mod error;
+mod field_sensor;
 mod lock_step;
 pub mod messages;
 mod names;
 mod node;
 mod qos;
 mod topic;
+mod topic_sensor;
 mod tracker;
 
 pub use cdr::{CdrError, MAX_SAMPLE_BYTES, decode, encode};
 pub use commands::{CommandCounts, CommandSettings, CommandTopic, Ros2Actuator};
 pub use display::{DisplayTopics, Ros2Display};
 pub use error::Ros2Error;
+pub use field_sensor::{FieldSensorTopic, Ros2FieldSensor};
 pub use lock_step::{
     HANDSHAKE_S, RELEASE_TOPIC, RELEASED_TOPIC, Ros2LockStep, parse_release, release_message,
 };

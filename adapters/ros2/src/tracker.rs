@@ -1,10 +1,8 @@
 //! A tracker on ROS 2 as the runner's [`Sensor`]: `geometry_msgs/msg/PoseStamped` samples,
 //! their stamps mapped to the run's clock, positions in metres (REP 103).
 
-use std::cell::RefCell;
 use std::sync::Arc;
-use std::sync::atomic::Ordering;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use nalgebra::SVector;
 use steer_framework::{IoError, Sensor, Stamped};
@@ -13,7 +11,8 @@ use crate::error::Ros2Error;
 use crate::messages::geometry_msgs::{PoseStamped, Quaternion};
 use crate::node::Ros2Node;
 use crate::qos::TopicQos;
-use crate::topic::{ReaderCounts, TopicReader};
+use crate::topic::ReaderCounts;
+use crate::topic_sensor::TopicSensor;
 
 /// What a [`Ros2Tracker`] reads from each pose.
 ///
@@ -155,13 +154,7 @@ impl TrackerTopic {
 /// ```
 #[derive(Debug)]
 pub struct Ros2Tracker<const NY: usize> {
-    name: String,
-    reader: RefCell<TopicReader<PoseStamped>>,
-    settings: TrackerTopic,
-    peeked: RefCell<Option<Stamped<SVector<f64, NY>>>>,
-    /// An error met while peeking, returned by the next poll.
-    pending: RefCell<Option<IoError>>,
-    counts: Arc<ReaderCounts>,
+    topic: TopicSensor<PoseStamped, NY>,
 }
 
 impl<const NY: usize> Ros2Tracker<NY> {
@@ -184,104 +177,56 @@ impl<const NY: usize> Ros2Tracker<NY> {
         }
         let reader = node.reader::<PoseStamped>(&settings.topic, settings.qos)?;
         reader.wait_for_publisher(node.settings().discovery_timeout)?;
+        let with_heading = settings.reading == PoseReading::Pose;
+        let values = move |pose: &PoseStamped| {
+            let p = &pose.pose.position;
+            let mut values = [f64::NAN; 6];
+            values[..3].copy_from_slice(&[p.x, p.y, p.z]);
+            if with_heading {
+                values[3..].copy_from_slice(&pose_z_axis(&pose.pose.orientation));
+            }
+            SVector::from_fn(|i, _| values[i])
+        };
         Ok(Self {
-            name: reader.topic().to_string(),
-            counts: reader.counts_handle(),
-            reader: RefCell::new(reader),
-            settings,
-            peeked: RefCell::new(None),
-            pending: RefCell::new(None),
+            topic: TopicSensor::new(
+                reader,
+                |pose| &pose.header,
+                Box::new(values),
+                settings.time_origin_s,
+                settings.timeout,
+                settings.frame_id,
+            ),
         })
     }
 
     /// Samples taken, and refused as malformed, so far.
     pub fn counts(&self) -> (usize, usize) {
-        (
-            self.counts.taken.load(Ordering::Relaxed),
-            self.counts.refused.load(Ordering::Relaxed),
-        )
+        self.topic.taken_and_refused()
     }
 
     /// A handle on the topic's counts (taken, refused, and in [`ReaderCounts::ignored`] the
     /// poses refused for their frame id), to read after the runner has taken the tracker.
     pub fn counts_handle(&self) -> Arc<ReaderCounts> {
-        Arc::clone(&self.counts)
-    }
-
-    fn reading(&self, pose: &PoseStamped) -> Stamped<SVector<f64, NY>> {
-        let p = &pose.pose.position;
-        let mut values = [f64::NAN; 6];
-        values[..3].copy_from_slice(&[p.x, p.y, p.z]);
-        if self.settings.reading == PoseReading::Pose {
-            values[3..].copy_from_slice(&pose_z_axis(&pose.pose.orientation));
-        }
-        Stamped {
-            t: pose.header.stamp.seconds() - self.settings.time_origin_s,
-            value: SVector::from_fn(|i, _| values[i]),
-        }
-    }
-
-    /// The next pose that has arrived, in the wanted frame.
-    fn take(&self) -> Result<Option<Stamped<SVector<f64, NY>>>, IoError> {
-        let mut reader = self.reader.borrow_mut();
-        loop {
-            let got = reader.take().map_err(|e| IoError::Device {
-                device: self.name.clone(),
-                message: e.to_string(),
-            })?;
-            let Some(got) = got else { return Ok(None) };
-            if let Some(frame) = &self.settings.frame_id
-                && got.message.header.frame_id != *frame
-            {
-                self.counts.ignored.fetch_add(1, Ordering::Relaxed);
-                continue;
-            }
-            return Ok(Some(self.reading(&got.message)));
-        }
+        Arc::clone(&self.topic.counts)
     }
 }
 
 impl<const NY: usize> Sensor<NY> for Ros2Tracker<NY> {
     fn read(&mut self) -> Result<Stamped<SVector<f64, NY>>, IoError> {
-        let deadline = Instant::now() + self.settings.timeout;
-        loop {
-            if let Some(r) = self.poll(f64::INFINITY)? {
-                return Ok(r);
-            }
-            if Instant::now() >= deadline {
-                return Err(IoError::Timeout {
-                    device: self.name.clone(),
-                    waited_s: self.settings.timeout.as_secs_f64(),
-                });
-            }
-            std::thread::sleep(Duration::from_micros(200));
-        }
+        self.topic.read()
     }
 
     fn name(&self) -> &str {
-        &self.name
+        &self.topic.name
     }
 
     /// The stamp of the first pose that has arrived, if any.
     fn next_stamp(&self) -> Option<f64> {
-        let mut peeked = self.peeked.borrow_mut();
-        if peeked.is_none() {
-            match self.take() {
-                Ok(r) => *peeked = r,
-                Err(e) => *self.pending.borrow_mut() = Some(e),
-            }
-        }
-        peeked.as_ref().map(|r| r.t)
+        self.topic.next_stamp()
     }
 
     fn poll(&mut self, _now: f64) -> Result<Option<Stamped<SVector<f64, NY>>>, IoError> {
-        if let Some(e) = self.pending.get_mut().take() {
-            return Err(e);
-        }
-        if let Some(r) = self.peeked.get_mut().take() {
-            return Ok(Some(r));
-        }
-        self.take()
+        self.topic.poll()
     }
 }
 

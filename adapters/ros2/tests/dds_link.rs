@@ -9,7 +9,8 @@
 //! - a STOP that no subscriber acknowledges is an error, never a success;
 //! - coil currents go out as one `Float64MultiArray`, bit for bit;
 //! - a malformed sample (the right type name, the wrong bytes) is refused and counted, and the
-//!   next sample is read.
+//!   next sample is read;
+//! - a Cyclone field probe's `MagneticField` samples are read bit for bit, in their frame.
 #![expect(
     clippy::expect_used,
     reason = "test helpers outside #[test] functions stop loudly"
@@ -24,8 +25,8 @@ use nalgebra::SVector;
 use steer_framework::{Actuator, Stamped};
 use steer_ros2::messages::std_msgs::{Float64, Float64MultiArray};
 use steer_ros2::{
-    CommandSettings, CommandTopic, PoseReading, Ros2Actuator, Ros2Error, Ros2LockStep, Ros2Node,
-    Ros2Settings, Ros2Tracker, TopicQos, TrackerTopic,
+    CommandSettings, CommandTopic, FieldSensorTopic, PoseReading, Ros2Actuator, Ros2Error,
+    Ros2FieldSensor, Ros2LockStep, Ros2Node, Ros2Settings, Ros2Tracker, TopicQos, TrackerTopic,
 };
 use steer_runner::{BoxError, ClosedLoop, LogEntry, RunSettings, Runner};
 
@@ -383,6 +384,64 @@ fn a_malformed_sample_is_refused_and_counted_and_the_next_is_read() {
                 (1, 1),
                 "the short sample was refused and counted"
             );
+        },
+    );
+}
+
+#[test]
+fn a_field_probes_samples_are_read_bit_for_bit_in_their_frame() {
+    steer_test_support::in_private_network(
+        "a_field_probes_samples_are_read_bit_for_bit_in_their_frame",
+        || {
+            const COUNT: usize = 30;
+            let mut settings = Ros2Settings::new(0, "/");
+            settings.discovery_timeout = Duration::from_secs(30);
+            let node = Ros2Node::new(&settings).unwrap();
+            let (mut peer, lines) = start_peer("cyclonedds_probe.py", &[COUNT.to_string()]);
+            let topic = FieldSensorTopic {
+                qos: TopicQos::commands(),
+                time_origin_s: 100.0,
+                timeout: Duration::from_secs(5),
+                frame_id: Some("emns".into()),
+                ..FieldSensorTopic::new("/emns/field")
+            };
+            let mut probe = Ros2FieldSensor::open(&node, topic).unwrap();
+            let counts = probe.counts_handle();
+            assert_eq!(
+                lines.recv_timeout(Duration::from_secs(60)).unwrap(),
+                "ready"
+            );
+            for i in 0..COUNT {
+                let r = steer_framework::Sensor::read(&mut probe).unwrap();
+                // the peer's values, computed the same IEEE way
+                let ns = i as u64 * 33_333_333;
+                let t =
+                    (100 + ns / 1_000_000_000) as f64 + (ns % 1_000_000_000) as f64 * 1e-9 - 100.0;
+                let b = [1e-3 * i as f64, -2e-3, 0.035 + 1e-6 * i as f64];
+                assert_eq!(r.t, t, "sample {i}");
+                for k in 0..3 {
+                    assert_eq!(
+                        r.value[k].to_bits(),
+                        b[k].to_bits(),
+                        "sample {i}, component {k}"
+                    );
+                }
+            }
+            assert_eq!(lines.recv_timeout(Duration::from_secs(60)).unwrap(), "done");
+            assert!(peer.wait().unwrap().success());
+            use std::sync::atomic::Ordering::Relaxed;
+            // nothing after the last: the sample in frame `elsewhere` that followed it (reliable,
+            // so it comes) is taken and passed over
+            let deadline = std::time::Instant::now() + Duration::from_secs(20);
+            while counts.ignored.load(Relaxed) < COUNT / 5 && std::time::Instant::now() < deadline {
+                let rest = steer_framework::Sensor::poll(&mut probe, f64::INFINITY).unwrap();
+                assert!(rest.is_none(), "{rest:?}");
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            // the samples in frame `elsewhere` were passed over and counted
+            assert_eq!(counts.ignored.load(Relaxed), COUNT / 5);
+            assert_eq!(counts.refused.load(Relaxed), 0);
+            assert_eq!(counts.taken.load(Relaxed), COUNT + COUNT / 5);
         },
     );
 }

@@ -1,0 +1,143 @@
+//! What every sensor on a ROS 2 topic shares: samples taken without waiting, their header
+//! stamps mapped to the run's clock, samples in another frame passed over and counted, a
+//! peeked reading kept for the next poll.
+
+use std::cell::RefCell;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use nalgebra::SVector;
+use steer_framework::{IoError, Stamped};
+
+use crate::messages::std_msgs::Header;
+use crate::names::RosMessage;
+use crate::topic::{ReaderCounts, TopicReader};
+
+/// The values a sensor reads from a sample.
+pub(crate) type Values<M, const NY: usize> = Box<dyn Fn(&M) -> SVector<f64, NY> + Send>;
+
+/// A topic read as a sensor of `NY` values.
+pub(crate) struct TopicSensor<M: RosMessage, const NY: usize> {
+    pub(crate) name: String,
+    reader: RefCell<TopicReader<M>>,
+    header: fn(&M) -> &Header,
+    values: Values<M, NY>,
+    /// The device's clock at the run's start, s.
+    time_origin_s: f64,
+    /// How long `read` waits.
+    pub(crate) timeout: Duration,
+    /// The frame samples must be in (`None`: any).
+    frame_id: Option<String>,
+    peeked: RefCell<Option<Stamped<SVector<f64, NY>>>>,
+    /// An error met while peeking, returned by the next poll.
+    pending: RefCell<Option<IoError>>,
+    pub(crate) counts: Arc<ReaderCounts>,
+}
+
+impl<M: RosMessage, const NY: usize> std::fmt::Debug for TopicSensor<M, NY> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TopicSensor")
+            .field("topic", &self.name)
+            .field("type", &M::ros_type_name())
+            .field("frame_id", &self.frame_id)
+            .field("counts", &self.counts)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<M: RosMessage, const NY: usize> TopicSensor<M, NY> {
+    pub(crate) fn new(
+        reader: TopicReader<M>,
+        header: fn(&M) -> &Header,
+        values: Values<M, NY>,
+        time_origin_s: f64,
+        timeout: Duration,
+        frame_id: Option<String>,
+    ) -> Self {
+        Self {
+            name: reader.topic().to_string(),
+            counts: reader.counts_handle(),
+            reader: RefCell::new(reader),
+            header,
+            values,
+            time_origin_s,
+            timeout,
+            frame_id,
+            peeked: RefCell::new(None),
+            pending: RefCell::new(None),
+        }
+    }
+
+    /// Samples taken, and refused as malformed, so far.
+    pub(crate) fn taken_and_refused(&self) -> (usize, usize) {
+        (
+            self.counts.taken.load(Ordering::Relaxed),
+            self.counts.refused.load(Ordering::Relaxed),
+        )
+    }
+
+    /// The next sample that has arrived, in the wanted frame.
+    fn take(&self) -> Result<Option<Stamped<SVector<f64, NY>>>, IoError> {
+        let mut reader = self.reader.borrow_mut();
+        loop {
+            let got = reader.take().map_err(|e| IoError::Device {
+                device: self.name.clone(),
+                message: e.to_string(),
+            })?;
+            let Some(got) = got else { return Ok(None) };
+            let header = (self.header)(&got.message);
+            if let Some(frame) = &self.frame_id
+                && header.frame_id != *frame
+            {
+                self.counts.ignored.fetch_add(1, Ordering::Relaxed);
+                continue;
+            }
+            return Ok(Some(Stamped {
+                t: header.stamp.seconds() - self.time_origin_s,
+                value: (self.values)(&got.message),
+            }));
+        }
+    }
+
+    /// [`steer_framework::Sensor::read`]: waits up to the timeout for a sample.
+    pub(crate) fn read(&mut self) -> Result<Stamped<SVector<f64, NY>>, IoError> {
+        let deadline = Instant::now() + self.timeout;
+        loop {
+            if let Some(r) = self.poll()? {
+                return Ok(r);
+            }
+            if Instant::now() >= deadline {
+                return Err(IoError::Timeout {
+                    device: self.name.clone(),
+                    waited_s: self.timeout.as_secs_f64(),
+                });
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+
+    /// [`steer_framework::Sensor::next_stamp`]: the stamp of the first sample that has
+    /// arrived, kept for the next poll.
+    pub(crate) fn next_stamp(&self) -> Option<f64> {
+        let mut peeked = self.peeked.borrow_mut();
+        if peeked.is_none() {
+            match self.take() {
+                Ok(r) => *peeked = r,
+                Err(e) => *self.pending.borrow_mut() = Some(e),
+            }
+        }
+        peeked.as_ref().map(|r| r.t)
+    }
+
+    /// [`steer_framework::Sensor::poll`]: what has arrived, without waiting.
+    pub(crate) fn poll(&mut self) -> Result<Option<Stamped<SVector<f64, NY>>>, IoError> {
+        if let Some(e) = self.pending.get_mut().take() {
+            return Err(e);
+        }
+        if let Some(r) = self.peeked.get_mut().take() {
+            return Ok(Some(r));
+        }
+        self.take()
+    }
+}
