@@ -111,11 +111,16 @@ pub struct CommandSettings {
     /// Components `safe_stop` holds at their last value instead of zeroing (a catheter keeps
     /// its length).
     pub hold_on_stop: Vec<usize>,
+    /// How long a dropped actuator keeps its writers after its last sample. An acknowledged
+    /// sample is in the driver's DDS reader, but a RustDDS reader (0.15) never hands out the
+    /// samples of a reliable writer that left before they were taken: a driver built on it
+    /// would lose the stop of a steer that exits at once (docs/decisions/0023-ros2.md).
+    pub linger: Duration,
 }
 
 impl CommandSettings {
     /// Reliable commands, time origin 0, acknowledged within 100 ms, STOP within 5 s, every
-    /// component zeroed on stop.
+    /// component zeroed on stop, the writers kept 500 ms after the last sample.
     pub fn new(device: &str, topics: Vec<CommandTopic>) -> Self {
         Self {
             device: device.into(),
@@ -125,6 +130,7 @@ impl CommandSettings {
             ack_timeout: Duration::from_millis(100),
             stop_within: Duration::from_secs(5),
             hold_on_stop: Vec::new(),
+            linger: Duration::from_millis(500),
         }
     }
 }
@@ -220,7 +226,22 @@ pub struct Ros2Actuator<const NU: usize> {
     settings: CommandSettings,
     last: Option<SVector<f64, NU>>,
     last_t: f64,
+    /// When the last sample went out (the linger runs from it).
+    last_sent: std::cell::Cell<Option<Instant>>,
     counts: Arc<CommandCounts>,
+}
+
+impl<const NU: usize> Drop for Ros2Actuator<NU> {
+    /// Keeps the writers until [`CommandSettings::linger`] has passed since the last sample,
+    /// so that a driver whose DDS forgets a departed writer's untaken samples still takes it.
+    fn drop(&mut self) {
+        if let Some(at) = self.last_sent.get() {
+            let left = self.settings.linger.saturating_sub(at.elapsed());
+            if !left.is_zero() {
+                std::thread::sleep(left);
+            }
+        }
+    }
 }
 
 impl<const NU: usize> std::fmt::Debug for Ros2Actuator<NU> {
@@ -308,6 +329,7 @@ impl<const NU: usize> Ros2Actuator<NU> {
             settings,
             last: None,
             last_t: 0.0,
+            last_sent: std::cell::Cell::new(None),
             counts: Arc::new(CommandCounts::default()),
         })
     }
@@ -354,6 +376,7 @@ impl<const NU: usize> Ros2Actuator<NU> {
         deadline: Instant,
     ) -> Result<(), IoError> {
         let mut first_error = None;
+        self.last_sent.set(Some(Instant::now()));
         for w in &self.writers {
             if let Err(e) = w.publish(stamp, u.as_slice()) {
                 first_error.get_or_insert(self.io_error(e));

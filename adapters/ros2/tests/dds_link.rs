@@ -445,3 +445,57 @@ fn a_field_probes_samples_are_read_bit_for_bit_in_their_frame() {
         },
     );
 }
+
+#[test]
+fn a_driver_on_rustdds_takes_the_stop_of_an_actuator_dropped_at_once() {
+    steer_test_support::in_private_network(
+        "a_driver_on_rustdds_takes_the_stop_of_an_actuator_dropped_at_once",
+        || {
+            let mut settings = Ros2Settings::new(0, "/");
+            settings.discovery_timeout = Duration::from_secs(10);
+            // the driver: a node of its own that takes its topic every 50 ms, as a driver's loop
+            let driver_node = Ros2Node::new(&settings).unwrap();
+            let mut driver = driver_node
+                .reader::<Float64>("/insertion/speed_command", TopicQos::commands())
+                .unwrap();
+            let node = Ros2Node::new(&settings).unwrap();
+            let mut stage = Ros2Actuator::<1>::open(
+                &node,
+                CommandSettings::new(
+                    "stage",
+                    vec![CommandTopic::Scalar {
+                        topic: "/insertion/speed_command".into(),
+                        component: 0,
+                    }],
+                ),
+            )
+            .unwrap();
+            let taken = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+            let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let (t2, d2) = (taken.clone(), done.clone());
+            let poller = std::thread::spawn(move || {
+                let until = std::time::Instant::now() + Duration::from_secs(20);
+                while std::time::Instant::now() < until {
+                    while let Some(got) = driver.take().unwrap() {
+                        t2.lock().unwrap().push(got.message.data);
+                    }
+                    if d2.load(std::sync::atomic::Ordering::Relaxed) {
+                        break;
+                    }
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+            });
+            stage.command_at(0.0, &SVector::from([2e-3])).unwrap();
+            stage.safe_stop().unwrap();
+            // the commander leaves as soon as the stop is acknowledged
+            drop(stage);
+            drop(node);
+            std::thread::sleep(Duration::from_millis(500));
+            done.store(true, std::sync::atomic::Ordering::Relaxed);
+            poller.join().unwrap();
+            // RustDDS forgets a departed reliable writer's untaken samples: without the linger
+            // the stop would be acknowledged and never taken
+            assert_eq!(*taken.lock().unwrap(), vec![2e-3, 0.0]);
+        },
+    );
+}

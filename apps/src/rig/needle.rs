@@ -1,6 +1,7 @@
 //! `needle track --rig`: the tracking loop driving a needle rig over OpenIGTLink with the code
 //! that would drive hardware.
 
+use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 use nalgebra::SVector;
@@ -116,6 +117,7 @@ pub fn run_track_rig(
     let field = IgtlActuator::<4>::connect(rig.link_to(address, &rig.field.device, false))
         .map_err(|e| StudyError::failed("rig", e))?;
     let field_counts = field.counts_handle();
+    let tracker_counts = camera.counts_handle();
     let mut view = slicer_view(slicer, &path_points(path))?;
     let mut slicer_failures = 0usize;
     let wall = Instant::now();
@@ -140,7 +142,16 @@ pub fn run_track_rig(
         },
     )?;
     let (summary, link) = rig_outcome(result, &field_counts)?;
-    Ok(needle_report(&summary, &steps, wall, slicer_failures, link))
+    let refused = tracker_counts.refused.load(Ordering::Relaxed)
+        + tracker_counts.ignored.load(Ordering::Relaxed);
+    Ok(needle_report(
+        &summary,
+        &steps,
+        wall,
+        slicer_failures,
+        refused,
+        link,
+    ))
 }
 
 /// 3D Slicer's view at `slicer`, if any, shown the planned path once.
@@ -263,6 +274,7 @@ pub(super) fn needle_report(
     steps: &[RigStep],
     wall: Instant,
     slicer_failures: usize,
+    refused_samples: usize,
     link: RigLinkReport,
 ) -> RigTrackReport {
     let errors: Vec<f64> = steps
@@ -284,6 +296,7 @@ pub(super) fn needle_report(
         late_steps: summary.late_steps,
         camera_readings: summary.sensors[0].accepted,
         rejected_readings: summary.sensors[0].rejected(),
+        refused_samples,
         // no true tip (a real rig): no error to report, said so
         avg_error_mm: (!errors.is_empty()).then_some(stats.avg),
         final_error_mm: (!errors.is_empty()).then_some(stats.final_error),
@@ -307,6 +320,9 @@ pub struct RigTrackReport {
     pub camera_readings: usize,
     /// Camera readings rejected.
     pub rejected_readings: usize,
+    /// Tracker samples refused on the link before the runner saw them: malformed frames or
+    /// samples, and messages with nothing to read (on ROS 2, poses in another frame).
+    pub refused_samples: usize,
     /// Mean error of the true tip against the target, mm (`None` without a true tip).
     pub avg_error_mm: Option<f64>,
     /// Error at the end, mm (`None` without a true tip).

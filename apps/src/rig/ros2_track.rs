@@ -154,6 +154,7 @@ pub(super) fn run_needle(
     let truth = tracker::<6>(&node, rig, ros2, &ros2.topics.true_tip)?;
     let field = commanded(&node, rig, ros2, &ros2.topics.insertion_command, false)?;
     let counts = field.counts_handle();
+    let tracker_counts = camera.counts_handle();
     let view = display(&node, ros2)?;
     let points = path_points(path);
     let mut display_failures = usize::from(view.path(0.0, &points).is_err());
@@ -191,11 +192,15 @@ pub(super) fn run_needle(
         },
     )?;
     let (summary, link) = outcome(result, &counts)?;
+    // samples refused on the topic, and poses in another frame
+    let refused = tracker_counts.refused.load(Ordering::Relaxed)
+        + tracker_counts.ignored.load(Ordering::Relaxed);
     Ok(needle_report(
         &summary,
         &steps,
         wall,
         display_failures,
+        refused,
         link,
     ))
 }

@@ -173,10 +173,19 @@ fn track_rig(args: &TrackArgs, base: &CatheterTrackSettings, file: &Path) -> any
         error(r.track.mean_error_mm),
         error(r.track.max_error_mm),
         error(r.track.final_error_mm),
-        if r.true_tip {
-            format!("true tip from {}", steer::apps::rig::TRUE_TIP_DEVICE)
-        } else {
-            format!("the rig publishes no {}", steer::apps::rig::TRUE_TIP_DEVICE)
+        {
+            // the true tip is a device on OpenIGTLink, a topic on ROS 2
+            let source = rig
+                .ros2
+                .as_ref()
+                .map_or(steer::apps::rig::TRUE_TIP_DEVICE, |r| {
+                    r.topics.true_tip.as_str()
+                });
+            if r.true_tip {
+                format!("true tip from {source}")
+            } else {
+                format!("the rig publishes no {source}")
+            }
         },
         r.control_steps,
         r.late_steps,

@@ -170,7 +170,7 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
         )?;
         note!(
             "needle track {} over the rig at {}: average error {:.3} mm, final {:.3} mm (true tip from {})\n  \
-             {} control steps ({} late), {} camera readings ({} rejected), {:.2} s wall",
+             {} control steps ({} late), {} camera readings ({} rejected, {} refused on the link), {:.2} s wall",
             cfg.trajectory.name(),
             rig.link_description(),
             r.avg_error_mm.unwrap_or(f64::NAN),
@@ -184,6 +184,7 @@ pub(crate) fn run(args: &TrackArgs) -> anyhow::Result<()> {
             r.late_steps,
             r.camera_readings,
             r.rejected_readings,
+            r.refused_samples,
             r.wall_seconds
         );
         if let Some(target) = &args.json {

@@ -104,9 +104,14 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         } else {
             ""
         },
-        rig.cameras
-            .as_ref()
-            .map_or(String::new(), |c| format!(" (cameras on {})", c.address)),
+        match (&rig.cameras, &rig.ros2) {
+            (None, _) => String::new(),
+            (Some(_), Some(r)) => format!(
+                " (cameras on {} and {})",
+                r.topics.left_camera, r.topics.right_camera
+            ),
+            (Some(c), None) => format!(" (cameras on {})", c.address),
+        },
         rig.link_description(),
         rig.devices_description(),
         rig.simulation.speed_up
