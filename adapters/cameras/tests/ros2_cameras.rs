@@ -6,8 +6,8 @@
 //! triangulated in process (bit for bit: the link must not change a pixel or a coefficient).
 #![expect(
     clippy::unwrap_used,
-    clippy::expect_used,
-    reason = "test helpers outside #[test] functions unwrap freely"
+    clippy::float_cmp,
+    reason = "test helpers outside #[test] functions unwrap freely; the stamps must cross exactly"
 )]
 
 use std::io::{BufRead, BufReader};

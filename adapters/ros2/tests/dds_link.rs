@@ -418,11 +418,11 @@ fn a_field_probes_samples_are_read_bit_for_bit_in_their_frame() {
                 let t =
                     (100 + ns / 1_000_000_000) as f64 + (ns % 1_000_000_000) as f64 * 1e-9 - 100.0;
                 let b = [1e-3 * i as f64, -2e-3, 0.035 + 1e-6 * i as f64];
-                assert_eq!(r.t, t, "sample {i}");
-                for k in 0..3 {
+                assert_eq!(r.t.to_bits(), t.to_bits(), "sample {i}");
+                for (k, expected) in b.iter().enumerate() {
                     assert_eq!(
                         r.value[k].to_bits(),
-                        b[k].to_bits(),
+                        expected.to_bits(),
                         "sample {i}, component {k}"
                     );
                 }
