@@ -260,3 +260,98 @@ fn the_catheter_seen_by_two_ros2_cameras_matches_the_same_cameras_over_openigtli
         },
     );
 }
+
+#[test]
+fn needle_track_drives_rig_sim_over_ros2_from_the_command_line() {
+    steer_test_support::in_private_network(
+        "rig_ros2::needle_track_drives_rig_sim_over_ros2_from_the_command_line",
+        || {
+            // the shipped rig file, both programs on one simulated clock (the figure does not
+            // depend on the machine's load)
+            let dir = std::env::temp_dir().join(format!("steer-ros2-cli-{}", std::process::id()));
+            std::fs::create_dir_all(&dir).unwrap();
+            let text = std::fs::read_to_string(
+                std::path::Path::new(crate::WORKSPACE).join("data/rigs/ros2_needle.toml"),
+            )
+            .unwrap()
+            .replace("[simulation]", "[simulation]\nlock_step = true");
+            let file = dir.join("ros2_needle.toml");
+            std::fs::write(&file, text).unwrap();
+            let (sim_json, track_json) = (dir.join("sim.json"), dir.join("track.json"));
+            let listener = concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../../adapters/ros2/tests/peers/cyclonedds_listen.py"
+            );
+            let mut viewer = Command::new(steer_test_support::peer_python())
+                .args([listener, "rt/tracker/tip", "3"])
+                .stdout(Stdio::piped())
+                .stderr(Stdio::inherit())
+                .spawn()
+                .expect("starting the Cyclone DDS viewer");
+            let mut lines = BufReader::new(viewer.stdout.take().expect("its stdout")).lines();
+            let mut sim = Command::new(env!("CARGO_BIN_EXE_rig-sim"))
+                .args([
+                    "--rig",
+                    file.to_str().unwrap(),
+                    "--trajectory",
+                    "straight-offset",
+                    "--json",
+                ])
+                .arg(&sim_json)
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap();
+            assert_eq!(lines.next().and_then(Result::ok).as_deref(), Some("ready"));
+            let track = Command::new(env!("CARGO_BIN_EXE_needle"))
+                .args([
+                    "track",
+                    "--trajectory",
+                    "straight-offset",
+                    "--saturate",
+                    "--rig",
+                    file.to_str().unwrap(),
+                    "--json",
+                ])
+                .arg(&track_json)
+                .output()
+                .unwrap();
+            let served = sim.wait().unwrap();
+            assert!(
+                track.status.success() && served.success(),
+                "{}",
+                String::from_utf8_lossy(&track.stderr)
+            );
+            let seen = lines
+                .next()
+                .and_then(Result::ok)
+                .expect("the viewer's count");
+            assert!(viewer.wait().unwrap().success());
+            let read = |p: &std::path::Path| -> serde_json::Value {
+                serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+            };
+            let (report, sim_report) = (read(&track_json), read(&sim_json));
+            let seen: serde_json::Value = serde_json::from_str(&seen).unwrap();
+            let in_process = run_track(&TrackSettings {
+                saturate: true,
+                ..TrackSettings::new(TrackTrajectory::StraightOffset)
+            })
+            .unwrap();
+            let mean = report["avg_error_mm"].as_f64().unwrap();
+            eprintln!(
+                "needle track over ROS 2 from the command line: {mean:.6} mm (in process {:.6} mm), \
+                 {} tracker frames, {} seen by Cyclone DDS",
+                in_process.avg_error_mm, sim_report["frames"], seen["samples"]
+            );
+            assert!((mean - in_process.avg_error_mm).abs() < 0.1, "{mean}");
+            assert_eq!(report["stop_acknowledged"], true);
+            assert_eq!(report["completed"], true);
+            assert_eq!(report["late_steps"], 0);
+            assert_eq!(report["refused_samples"], 0);
+            assert_eq!(sim_report["stopped"], true);
+            assert_eq!(sim_report["refused"], 0);
+            // the viewer saw the whole stream the rig published
+            assert_eq!(seen["samples"], sim_report["frames"]);
+            let _ = std::fs::remove_dir_all(&dir);
+        },
+    );
+}
