@@ -210,6 +210,22 @@ pub fn cube_target(config: &CatheterTrackSettings, t: f64) -> Vector3<f64> {
     vertex(CUBE_PATH.len() - 1)
 }
 
+/// The cube's path: its vertices in the order the target visits them, m.
+///
+/// # Example
+/// ```
+/// let c = steer_apps::catheter::CatheterTrackSettings::default();
+/// let v = steer_apps::catheter::cube_vertices(&c);
+/// assert_eq!(v[0], steer_apps::catheter::cube_target(&c, 0.0).into());
+/// ```
+pub fn cube_vertices(config: &CatheterTrackSettings) -> Vec<[f64; 3]> {
+    let c = Vector3::from(config.cube_center);
+    CUBE_PATH
+        .iter()
+        .map(|v| (c + Vector3::from(*v) * (config.cube_side / 2.0)).into())
+        .collect()
+}
+
 fn path_duration(config: &CatheterTrackSettings) -> f64 {
     config.duration_s()
 }
@@ -465,6 +481,8 @@ pub(crate) struct CatheterApp<'r, 't> {
     u: SVector<f64, 4>,
     /// The last camera reading's time (the observer predicts from it).
     last_camera: Option<f64>,
+    /// The last tip reading taken, m.
+    last_tip: Option<[f64; 3]>,
     samples: Vec<CatheterTrackSample>,
     update_time: f64,
     updates: usize,
@@ -475,10 +493,20 @@ pub(crate) struct CatheterApp<'r, 't> {
 type CatheterController =
     ObservedController<RandomWalk<3, 4>, OutputTracking<CatheterTip, 3>, 3, 4, 0>;
 
-impl ClosedLoop<4> for CatheterApp<'_, '_> {
-    type Record = ();
+/// What a catheter control step shows (on a rig's displays): the cube's target and the tip as
+/// the observer last took it (m).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub(crate) struct CatheterStep {
+    /// The target at the step, m.
+    pub(crate) target: [f64; 3],
+    /// The last tip reading the observer accepted, m.
+    pub(crate) tip: Option<[f64; 3]>,
+}
 
-    fn control(&mut self, t: f64) -> Result<(SVector<f64, 4>, ()), BoxError> {
+impl ClosedLoop<4> for CatheterApp<'_, '_> {
+    type Record = CatheterStep;
+
+    fn control(&mut self, t: f64) -> Result<(SVector<f64, 4>, CatheterStep), BoxError> {
         let d_hat = if self.config.closed_loop {
             self.observer.belief().mean
         } else {
@@ -494,7 +522,11 @@ impl ClosedLoop<4> for CatheterApp<'_, '_> {
         self.horizon_sum += up.solution.steps;
         self.limited += usize::from(up.limited);
         self.u = up.u;
-        Ok((up.u, ()))
+        let step = CatheterStep {
+            target: cube_target(self.config, t).into(),
+            tip: self.last_tip,
+        };
+        Ok((up.u, step))
     }
 
     fn measure(&mut self, sensor: usize, reading: &Stamped<&[f64]>) -> Result<(), BoxError> {
@@ -536,6 +568,7 @@ impl ClosedLoop<4> for CatheterApp<'_, '_> {
             }
         }
         self.last_camera = Some(reading.t);
+        self.last_tip = Some([reading.value[0], reading.value[1], reading.value[2]]);
         if let TrueTip::Rig(rig) = &self.truth {
             let tip = rig
                 .with(|r| r.true_tip())
@@ -585,6 +618,7 @@ impl<'r, 't> CatheterApp<'r, 't> {
             truth,
             u: u0,
             last_camera: None,
+            last_tip: None,
             samples: Vec::with_capacity(frames + 1),
             update_time: 0.0,
             updates: 0,
@@ -746,7 +780,7 @@ pub(crate) fn run_catheter_loop(
             r.with_sensor::<_, 3>(rig.clone())
                 .with_actuator::<_, 4>(rig.clone())
         })
-        .and_then(|mut r| r.run(&mut app, &mut |_: &LogEntry<'_, ()>| Ok(())));
+        .and_then(|mut r| r.run(&mut app, &mut |_: &LogEntry<'_, CatheterStep>| Ok(())));
     if let Err(e) = result {
         // a failed truth solve surfaces with its own message
         let failure = rig.with(|r| r.failure.clone()).flatten();

@@ -81,7 +81,7 @@ pub mod catheter {
     pub use crate::catheter_shape::{CatheterShape, CatheterShapeError, CatheterShapeSettings};
     pub use crate::catheter_track::{
         CatheterTrackReport, CatheterTrackSample, CatheterTrackSettings, catheter_disturbance_walk,
-        cube_target, run_catheter_track,
+        cube_target, cube_vertices, run_catheter_track,
     };
 }
 

@@ -148,9 +148,59 @@ fn the_catheter_over_ros2_matches_the_in_process_loop() {
                 RigFaults::default(),
             )
             .unwrap();
+            // RViz's view of the run: the target and the tip, as Cyclone DDS sees them
+            let listener = concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../../adapters/ros2/tests/peers/cyclonedds_listen.py"
+            );
+            let viewer = |topic: &str, kind: &str| {
+                let mut child = Command::new(steer_test_support::peer_python())
+                    .args([listener, topic, "3", kind])
+                    .stdout(Stdio::piped())
+                    .stderr(Stdio::inherit())
+                    .spawn()
+                    .expect("starting a Cyclone DDS viewer");
+                let lines = BufReader::new(child.stdout.take().expect("its stdout")).lines();
+                (child, lines)
+            };
+            let mut targets = viewer("rt/steer/target", "PointStamped");
+            let mut tips = viewer("rt/steer/tip_estimate", "PoseWithCovarianceStamped");
             let over = steer::apps::rig::run_catheter_track_rig(&config, &rig).unwrap();
             stop.store(true, std::sync::atomic::Ordering::Relaxed);
             let served = sim.join().unwrap().unwrap();
+            let seen = |v: &mut (
+                std::process::Child,
+                std::io::Lines<BufReader<std::process::ChildStdout>>,
+            )| {
+                assert_eq!(v.1.next().and_then(Result::ok).as_deref(), Some("ready"));
+                let counts = v.1.next().and_then(Result::ok).expect("the viewer's count");
+                assert!(v.0.wait().unwrap().success());
+                serde_json::from_str::<serde_json::Value>(&counts).unwrap()
+            };
+            let (targets, tips) = (seen(&mut targets), seen(&mut tips));
+            assert_eq!(over.display_failures, 0);
+            // a target and a tip at each step from the viewers' discovery on (steer's display
+            // does not wait for RViz: the first few tenths of a second may go unseen)
+            for (what, seen) in [("targets", &targets), ("tips", &tips)] {
+                let n = seen["samples"].as_u64().unwrap() as usize;
+                assert!(
+                    n <= over.control_steps && n * 10 >= over.control_steps * 8,
+                    "{n} {what} in {} steps",
+                    over.control_steps
+                );
+            }
+            let last_target = steer::apps::catheter::cube_vertices(&config).pop().unwrap();
+            for (k, v) in last_target.iter().enumerate() {
+                assert!(
+                    (targets["last"][k].as_f64().unwrap() - v).abs() < 1e-12,
+                    "{targets}"
+                );
+                // the loop ended on its target: the last tip shown is within a millimetre
+                assert!(
+                    (tips["last"][k].as_f64().unwrap() - v).abs() < 1e-3,
+                    "{tips}"
+                );
+            }
             assert_eq!(over.tip_source, "tracker");
             assert!(served.stopped, "the stop reached the rig");
             assert_eq!(

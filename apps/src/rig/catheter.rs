@@ -12,7 +12,9 @@ use steer_runner::{LogEntry, RunError, RunSummary, Runner, SharedClock, SlotOrde
 
 use super::outcome::{RigLinkReport, rig_outcome};
 use super::{RigFile, RigPlant, TRUE_TIP_DEVICE};
-use crate::catheter_track::{CatheterApp, TrueTip, catheter_observer_model, catheter_run_duration};
+use crate::catheter_track::{
+    CatheterApp, CatheterStep, TrueTip, catheter_observer_model, catheter_run_duration,
+};
 use crate::{CatheterTrackReport, CatheterTrackSettings, StudyError};
 
 /// The catheter run's settings on `rig`: the defaults with the rig's camera rate, field and
@@ -56,6 +58,8 @@ pub struct CatheterRigReport {
     pub rejected_readings: usize,
     /// Camera frame pairs where the tip was not found (with cameras).
     pub missed_frames: usize,
+    /// Steps whose display frames (RViz on ROS 2) could not be sent (the run went on).
+    pub display_failures: usize,
     /// Wall time, s.
     pub wall_seconds: f64,
     /// The field device acknowledged STOP at the end (a run that did not is a
@@ -117,6 +121,7 @@ impl CatheterRigReport {
             "tip_readings": self.tip_readings,
             "rejected_readings": self.rejected_readings,
             "missed_frames": self.missed_frames,
+            "display_failures": self.display_failures,
             "wall_seconds": self.wall_seconds,
             "link": self.link,
         });
@@ -193,7 +198,7 @@ pub fn run_catheter_track_rig(
         .lock_step
         .then(|| field.lock_step_clock(sync.clone()));
     let wall = Instant::now();
-    let (result, track) = drive_catheter(config, rig, tip, truth, field, clock)?;
+    let (result, track) = drive_catheter(config, rig, (tip, truth, field), clock, |_, _| {})?;
     let (summary, link) = rig_outcome(result, &field_counts)?;
     let missed = missed.ignored.load(std::sync::atomic::Ordering::Relaxed);
     Ok(catheter_report(
@@ -203,15 +208,15 @@ pub fn run_catheter_track_rig(
 
 /// Observed control of the catheter (held to the rig's limits, the tip gated) on a rig's
 /// devices, whatever their link: `tip` the tracker or the cameras, `truth` the simulator's
-/// true tip (a monitor), `field` the commanded device, `clock` the lock-step clock if any. The
-/// run's outcome and the loop's report.
+/// true tip (a monitor), `field` the commanded device, `clock` the lock-step clock if any;
+/// `on_step` sees each control step's time (s) and what it shows. The run's outcome and the
+/// loop's report.
 pub(super) fn drive_catheter<S, M, A, C>(
     config: &CatheterTrackSettings,
     rig: &RigFile,
-    tip: S,
-    truth: M,
-    field: A,
+    devices: (S, M, A),
     clock: Option<C>,
+    mut on_step: impl FnMut(f64, &CatheterStep),
 ) -> Result<(Result<RunSummary, RunError>, CatheterTrackReport), StudyError>
 where
     S: Sensor<3>,
@@ -219,6 +224,7 @@ where
     A: Actuator<4>,
     C: SharedClock,
 {
+    let (tip, truth, field) = devices;
     let observer_model = catheter_observer_model(config)?;
     let mut app = CatheterApp::gated(
         config,
@@ -238,7 +244,12 @@ where
     if let Some(clock) = clock {
         runner = runner.with_shared_clock(clock);
     }
-    let result = runner.run(&mut app, &mut |_: &LogEntry<'_, ()>| Ok(()));
+    let result = runner.run(&mut app, &mut |e: &LogEntry<'_, CatheterStep>| {
+        if let LogEntry::Step { t, record, .. } = e {
+            on_step(*t, record);
+        }
+        Ok(())
+    });
     drop(runner);
     Ok((result, app.report()))
 }
@@ -261,6 +272,7 @@ pub(super) fn catheter_report(
         tip_readings: summary.sensors[0].accepted,
         rejected_readings: summary.sensors[0].rejected(),
         missed_frames,
+        display_failures: 0,
         wall_seconds: wall.elapsed().as_secs_f64(),
         stop_acknowledged: true,
         link,

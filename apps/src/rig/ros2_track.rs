@@ -20,6 +20,8 @@ use super::needle::{
 };
 use super::outcome::{RigLinkReport, outcome_of};
 use super::{RigFile, RigRos2};
+use crate::catheter::cube_vertices;
+use crate::catheter_track::CatheterStep;
 use crate::{CatheterTrackSettings, StudyError, TrackSettings};
 
 /// How long a lock-step release may take, wall time (the busiest machine included).
@@ -250,6 +252,20 @@ pub(super) fn run_catheter(
     // the catheter keeps its length on stop; only the field goes to zero
     let field = commanded(&node, rig, ros2, &ros2.topics.length_command, true)?;
     let counts = field.counts_handle();
+    let view = display(&node, ros2)?;
+    let mut display_failures = usize::from(view.path(0.0, &cube_vertices(config)).is_err());
+    let origin = rig.tracker.time_origin_s;
+    // the tip as measured (the observer estimates the disturbance, not the tip), with the
+    // reading's noise as its covariance
+    let noise = config.camera_sigma * config.camera_sigma;
+    let covariance = [[noise, 0.0, 0.0], [0.0, noise, 0.0], [0.0, 0.0, noise]];
+    let show = |t: f64, step: &CatheterStep| {
+        let tip_failed = step.tip.is_some_and(|p| {
+            view.tip(t + origin, p, [0.0, 0.0, 1.0], covariance)
+                .is_err()
+        });
+        tip_failed || view.target(t + origin, step.target).is_err()
+    };
     let wall = Instant::now();
     // the tip sensor's readers before the clock: a simulator answers the lock-step handshake
     // once it sees them
@@ -257,14 +273,20 @@ pub(super) fn run_catheter(
         Some(stereo) => {
             let tip_counts = stereo.counts_handle();
             let clock = lock_step(&node, rig)?;
-            let (result, track) = drive_catheter(config, rig, stereo, truth, field, clock)?;
+            let (result, track) =
+                drive_catheter(config, rig, (stereo, truth, field), clock, |t, step| {
+                    display_failures += usize::from(show(t, step));
+                })?;
             (result, track, tip_counts, "cameras")
         }
         None => {
             let tip = tracker::<3>(&node, rig, ros2, &ros2.topics.tracker)?;
             let tip_counts = tip.counts_handle();
             let clock = lock_step(&node, rig)?;
-            let (result, track) = drive_catheter(config, rig, tip, truth, field, clock)?;
+            let (result, track) =
+                drive_catheter(config, rig, (tip, truth, field), clock, |t, step| {
+                    display_failures += usize::from(show(t, step));
+                })?;
             (result, track, tip_counts, "tracker")
         }
     };
@@ -272,7 +294,7 @@ pub(super) fn run_catheter(
     // samples refused on the topics, and poses in another frame or pairs without the tip
     let missed =
         tip_counts.refused.load(Ordering::Relaxed) + tip_counts.ignored.load(Ordering::Relaxed);
-    Ok(catheter_report(
-        &summary, track, tip_source, missed, wall, link,
-    ))
+    let mut report = catheter_report(&summary, track, tip_source, missed, wall, link);
+    report.display_failures = display_failures;
+    Ok(report)
 }
