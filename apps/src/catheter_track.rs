@@ -216,7 +216,8 @@ pub fn cube_target(config: &CatheterTrackSettings, t: f64) -> Vector3<f64> {
 /// ```
 /// let c = steer_apps::catheter::CatheterTrackSettings::default();
 /// let v = steer_apps::catheter::cube_vertices(&c);
-/// assert_eq!(v[0], steer_apps::catheter::cube_target(&c, 0.0).into());
+/// let start: [f64; 3] = steer_apps::catheter::cube_target(&c, 0.0).into();
+/// assert_eq!(v[0], start);
 /// ```
 pub fn cube_vertices(config: &CatheterTrackSettings) -> Vec<[f64; 3]> {
     let c = Vector3::from(config.cube_center);
