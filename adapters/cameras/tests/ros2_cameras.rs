@@ -146,7 +146,7 @@ fn two_cyclone_cameras_give_the_tip_of_their_frames() {
             let settings = Ros2StereoSettings {
                 qos: qos(),
                 time_origin_s: 1000.0,
-                timeout: Duration::from_secs(3),
+                timeout: Duration::from_secs(10),
                 ..Ros2StereoSettings::default()
             };
             // a rig file whose left calibration is 1 % off the camera's is refused at start
@@ -182,15 +182,26 @@ fn two_cyclone_cameras_give_the_tip_of_their_frames() {
             assert_eq!(stereo.cameras(), (&left, &right));
             let counts = stereo.counts_handle();
             let mut readings = Vec::new();
+            let (sec, ns) = stamp(PAIRS - 1);
+            let last_t = f64::from(sec) + f64::from(ns) * 1e-9 - 1000.0;
             loop {
                 match stereo.read() {
-                    Ok(r) => readings.push(r),
+                    Ok(r) => {
+                        let last = r.t == last_t;
+                        readings.push(r);
+                        if last {
+                            break;
+                        }
+                    }
                     Err(IoError::Timeout { .. }) => break,
                     Err(e) => panic!("{e}"),
                 }
             }
             let done = lines.next().and_then(Result::ok).expect("the peer's count");
-            assert!(peer.wait().unwrap().success());
+            // the cameras stay until stopped: RustDDS forgets the untaken samples of a writer
+            // that has left
+            let _ = peer.kill();
+            let _ = peer.wait();
             let done: serde_json::Value = serde_json::from_str(&done).unwrap();
             assert_eq!(done["pairs"], PAIRS);
             // the pairs published before this sensor's readers matched are not its; from its

@@ -428,16 +428,19 @@ fn a_field_probes_samples_are_read_bit_for_bit_in_their_frame() {
                 }
             }
             assert_eq!(lines.recv_timeout(Duration::from_secs(60)).unwrap(), "done");
-            assert!(peer.wait().unwrap().success());
             use std::sync::atomic::Ordering::Relaxed;
             // nothing after the last: the sample in frame `elsewhere` that followed it (reliable,
-            // so it comes) is taken and passed over
+            // so it comes) is taken and passed over, while the probe is still there (RustDDS
+            // forgets the untaken samples of a writer that has left, docs/decisions/0023-ros2.md)
             let deadline = std::time::Instant::now() + Duration::from_secs(20);
             while counts.ignored.load(Relaxed) < COUNT / 5 && std::time::Instant::now() < deadline {
                 let rest = steer_framework::Sensor::poll(&mut probe, f64::INFINITY).unwrap();
                 assert!(rest.is_none(), "{rest:?}");
                 std::thread::sleep(Duration::from_millis(10));
             }
+            // the probe waits to be stopped once it has published everything
+            let _ = peer.kill();
+            let _ = peer.wait();
             // the samples in frame `elsewhere` were passed over and counted
             assert_eq!(counts.ignored.load(Relaxed), COUNT / 5);
             assert_eq!(counts.refused.load(Relaxed), 0);

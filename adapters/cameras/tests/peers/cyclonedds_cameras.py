@@ -5,7 +5,8 @@ with every frame, the two views of one instant under the same stamp, as camera d
 The frames and calibrations come from steer's test (FRAMES.json, FRAMES.bin); the message
 types are declared independently of steer in ../../../ros2/tests/peers/cyclonedds_samples.py.
 It prints `ready` once steer's readers of all four topics have matched, publishes every pair
-at RATE Hz, then prints a JSON line {"pairs": n} and waits 2 s for reliable delivery.
+at RATE Hz, then prints a JSON line {"pairs": n} and stays (for reliable delivery) until
+stopped, or 120 s.
 
     python cyclonedds_cameras.py FRAMES.json
 """
@@ -64,7 +65,7 @@ def main():
                               list(pixels[at:at + size])))
         time.sleep(max(0.0, start + (i + 1) * period - time.monotonic()))
     print(json.dumps({"pairs": len(spec["stamps"])}), flush=True)
-    time.sleep(2)
+    time.sleep(120)
 
 
 if __name__ == "__main__":

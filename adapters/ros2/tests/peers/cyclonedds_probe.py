@@ -2,7 +2,8 @@
 `sensor_msgs/msg/MagneticField` on `rt/emns/field` at 30 Hz, reliably, once steer's reader has
 matched. Sample i (0 <= i < COUNT) carries the field (1e-3 i, -2e-3, 0.035 + 1e-6 i) T at the
 stamp 100 s + i/30 s in frame `emns`; after every fifth sample one more in frame `elsewhere`,
-which steer must pass over. Then it prints `done` and waits 2 s for reliable delivery.
+which steer must pass over. Then it prints `done` and stays (for reliable delivery) until
+stopped, or 120 s.
 
     python cyclonedds_probe.py COUNT
 """
@@ -44,7 +45,7 @@ def main():
             writer.write(MagneticField(Header(stamp, "elsewhere"), Vector3(1.0, 1.0, 1.0), covariance))
         time.sleep(1 / 30)
     print("done", flush=True)
-    time.sleep(2)
+    time.sleep(120)
 
 
 if __name__ == "__main__":
