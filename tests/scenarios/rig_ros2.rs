@@ -23,6 +23,30 @@ max_speed_m_per_s = 0.0056
 lock_step = true
 "#;
 
+/// A Cyclone DDS viewer of one topic (`kind` its ROS type: PoseStamped,
+/// PoseWithCovarianceStamped, PointStamped), as `ros2 topic echo` would be: its process and
+/// its lines, `ready` once it has matched a writer, then its JSON count.
+fn cyclone_viewer(
+    dds_topic: &str,
+    kind: &str,
+) -> (
+    std::process::Child,
+    std::io::Lines<BufReader<std::process::ChildStdout>>,
+) {
+    let listener = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../adapters/ros2/tests/peers/cyclonedds_listen.py"
+    );
+    let mut child = Command::new(steer_test_support::peer_python())
+        .args([listener, dds_topic, "3", kind])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("starting a Cyclone DDS viewer");
+    let lines = BufReader::new(child.stdout.take().expect("its stdout")).lines();
+    (child, lines)
+}
+
 #[test]
 fn tracking_over_ros2_matches_the_in_process_loop() {
     steer_test_support::in_private_network(
@@ -44,17 +68,7 @@ fn tracking_over_ros2_matches_the_in_process_loop() {
             )
             .unwrap();
             // a viewer of the tracker's stream, as `ros2 topic echo /tracker/tip` would be
-            let listener = concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/../../adapters/ros2/tests/peers/cyclonedds_listen.py"
-            );
-            let mut viewer = Command::new(steer_test_support::peer_python())
-                .args([listener, "rt/tracker/tip", "3"])
-                .stdout(Stdio::piped())
-                .stderr(Stdio::piped())
-                .spawn()
-                .expect("starting the Cyclone DDS viewer");
-            let mut lines = BufReader::new(viewer.stdout.take().expect("its stdout")).lines();
+            let (mut viewer, mut lines) = cyclone_viewer("rt/tracker/tip", "PoseStamped");
             assert_eq!(lines.next().and_then(Result::ok).as_deref(), Some("ready"));
             let over = run_track_rig(&cfg, path.as_ref(), x0, &rig, None).unwrap();
             let seen = lines
@@ -149,22 +163,8 @@ fn the_catheter_over_ros2_matches_the_in_process_loop() {
             )
             .unwrap();
             // RViz's view of the run: the target and the tip, as Cyclone DDS sees them
-            let listener = concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/../../adapters/ros2/tests/peers/cyclonedds_listen.py"
-            );
-            let viewer = |topic: &str, kind: &str| {
-                let mut child = Command::new(steer_test_support::peer_python())
-                    .args([listener, topic, "3", kind])
-                    .stdout(Stdio::piped())
-                    .stderr(Stdio::inherit())
-                    .spawn()
-                    .expect("starting a Cyclone DDS viewer");
-                let lines = BufReader::new(child.stdout.take().expect("its stdout")).lines();
-                (child, lines)
-            };
-            let mut targets = viewer("rt/steer/target", "PointStamped");
-            let mut tips = viewer("rt/steer/tip_estimate", "PoseWithCovarianceStamped");
+            let mut targets = cyclone_viewer("rt/steer/target", "PointStamped");
+            let mut tips = cyclone_viewer("rt/steer/tip_estimate", "PoseWithCovarianceStamped");
             let over = steer::apps::rig::run_catheter_track_rig(&config, &rig).unwrap();
             stop.store(true, std::sync::atomic::Ordering::Relaxed);
             let served = sim.join().unwrap().unwrap();
@@ -328,17 +328,7 @@ fn needle_track_drives_rig_sim_over_ros2_from_the_command_line() {
             let file = dir.join("ros2_needle.toml");
             std::fs::write(&file, text).unwrap();
             let (sim_json, track_json) = (dir.join("sim.json"), dir.join("track.json"));
-            let listener = concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/../../adapters/ros2/tests/peers/cyclonedds_listen.py"
-            );
-            let mut viewer = Command::new(steer_test_support::peer_python())
-                .args([listener, "rt/tracker/tip", "3"])
-                .stdout(Stdio::piped())
-                .stderr(Stdio::inherit())
-                .spawn()
-                .expect("starting the Cyclone DDS viewer");
-            let mut lines = BufReader::new(viewer.stdout.take().expect("its stdout")).lines();
+            let (mut viewer, mut lines) = cyclone_viewer("rt/tracker/tip", "PoseStamped");
             let mut sim = Command::new(env!("CARGO_BIN_EXE_rig-sim"))
                 .args([
                     "--rig",

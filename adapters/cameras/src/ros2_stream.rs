@@ -416,19 +416,8 @@ impl Ros2Stereo {
 
 impl Sensor<3> for Ros2Stereo {
     fn read(&mut self) -> Result<Stamped<SVector<f64, 3>>, IoError> {
-        let deadline = Instant::now() + self.settings.timeout;
-        loop {
-            if let Some(r) = self.poll(f64::INFINITY)? {
-                return Ok(r);
-            }
-            if Instant::now() >= deadline {
-                return Err(IoError::Timeout {
-                    device: self.name.clone(),
-                    waited_s: self.settings.timeout.as_secs_f64(),
-                });
-            }
-            std::thread::sleep(Duration::from_micros(200));
-        }
+        let (name, timeout) = (self.name.clone(), self.settings.timeout);
+        steer_ros2::read_within(&name, timeout, || self.poll(f64::INFINITY))
     }
 
     fn name(&self) -> &str {

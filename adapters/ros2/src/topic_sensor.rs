@@ -102,19 +102,8 @@ impl<M: RosMessage, const NY: usize> TopicSensor<M, NY> {
 
     /// [`steer_framework::Sensor::read`]: waits up to the timeout for a sample.
     pub(crate) fn read(&mut self) -> Result<Stamped<SVector<f64, NY>>, IoError> {
-        let deadline = Instant::now() + self.timeout;
-        loop {
-            if let Some(r) = self.poll()? {
-                return Ok(r);
-            }
-            if Instant::now() >= deadline {
-                return Err(IoError::Timeout {
-                    device: self.name.clone(),
-                    waited_s: self.timeout.as_secs_f64(),
-                });
-            }
-            std::thread::sleep(Duration::from_micros(200));
-        }
+        let (name, timeout) = (self.name.clone(), self.timeout);
+        read_within(&name, timeout, || self.poll())
     }
 
     /// [`steer_framework::Sensor::next_stamp`]: the stamp of the first sample that has
@@ -139,5 +128,44 @@ impl<M: RosMessage, const NY: usize> TopicSensor<M, NY> {
             return Ok(Some(r));
         }
         self.take()
+    }
+}
+
+/// [`steer_framework::Sensor::read`] for a sensor that can only be polled: `poll` every 200 µs
+/// until it gives a reading, [`IoError::Timeout`] naming `device` after `timeout`.
+///
+/// # Errors
+/// The poll's error, or the timeout.
+///
+/// # Example
+/// ```
+/// use std::time::Duration;
+/// let mut polls = 0;
+/// let r = steer_ros2::read_within("probe", Duration::from_secs(1), || {
+///     polls += 1;
+///     Ok((polls == 3).then_some(0.5))
+/// });
+/// assert_eq!(r?, 0.5);
+/// let silent = steer_ros2::read_within::<f64>("probe", Duration::from_millis(1), || Ok(None));
+/// assert!(silent.unwrap_err().to_string().contains("probe"));
+/// # Ok::<(), steer_framework::IoError>(())
+/// ```
+pub fn read_within<R>(
+    device: &str,
+    timeout: Duration,
+    mut poll: impl FnMut() -> Result<Option<R>, IoError>,
+) -> Result<R, IoError> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(r) = poll()? {
+            return Ok(r);
+        }
+        if Instant::now() >= deadline {
+            return Err(IoError::Timeout {
+                device: device.into(),
+                waited_s: timeout.as_secs_f64(),
+            });
+        }
+        std::thread::sleep(Duration::from_micros(200));
     }
 }

@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::SVector;
 use steer_cameras::{PinholeCamera, Ros2Camera, Ros2Stereo, Ros2StereoSettings};
+use steer_framework::Sensor;
 use steer_needle_steering::paths::Path;
 use steer_ros2::{
     CommandCounts, CommandSettings, CommandTopic, DisplayTopics, PoseReading, Ros2Actuator,
@@ -22,7 +23,7 @@ use super::outcome::{RigLinkReport, outcome_of};
 use super::{RigFile, RigRos2};
 use crate::catheter::cube_vertices;
 use crate::catheter_track::CatheterStep;
-use crate::{CatheterTrackSettings, StudyError, TrackSettings};
+use crate::{CatheterTrackReport, CatheterTrackSettings, StudyError, TrackSettings};
 
 /// How long a lock-step release may take, wall time (the busiest machine included).
 const LOCK_STEP_TIMEOUT: Duration = Duration::from_secs(30);
@@ -266,27 +267,21 @@ pub(super) fn run_catheter(
         });
         tip_failed || view.target(t + origin, step.target).is_err()
     };
+    let mut on_step = |t: f64, step: &CatheterStep| display_failures += usize::from(show(t, step));
     let wall = Instant::now();
     // the tip sensor's readers before the clock: a simulator answers the lock-step handshake
     // once it sees them
+    let devices = (truth, field);
     let (result, track, tip_counts, tip_source) = match cameras(&node, rig, ros2)? {
         Some(stereo) => {
             let tip_counts = stereo.counts_handle();
-            let clock = lock_step(&node, rig)?;
-            let (result, track) =
-                drive_catheter(config, rig, (stereo, truth, field), clock, |t, step| {
-                    display_failures += usize::from(show(t, step));
-                })?;
+            let (result, track) = clocked(&node, config, rig, stereo, devices, &mut on_step)?;
             (result, track, tip_counts, "cameras")
         }
         None => {
             let tip = tracker::<3>(&node, rig, ros2, &ros2.topics.tracker)?;
             let tip_counts = tip.counts_handle();
-            let clock = lock_step(&node, rig)?;
-            let (result, track) =
-                drive_catheter(config, rig, (tip, truth, field), clock, |t, step| {
-                    display_failures += usize::from(show(t, step));
-                })?;
+            let (result, track) = clocked(&node, config, rig, tip, devices, &mut on_step)?;
             (result, track, tip_counts, "tracker")
         }
     };
@@ -297,4 +292,18 @@ pub(super) fn run_catheter(
     let mut report = catheter_report(&summary, track, tip_source, missed, wall, link);
     report.display_failures = display_failures;
     Ok(report)
+}
+
+/// The catheter's loop from `tip` on, with the lock-step clock opened once the tip's readers
+/// exist.
+fn clocked<S: Sensor<3>>(
+    node: &Ros2Node,
+    config: &CatheterTrackSettings,
+    rig: &RigFile,
+    tip: S,
+    (truth, field): (Ros2Tracker<3>, Ros2Actuator<4>),
+    on_step: &mut impl FnMut(f64, &CatheterStep),
+) -> Result<(Result<RunSummary, RunError>, CatheterTrackReport), StudyError> {
+    let clock = lock_step(node, rig)?;
+    drive_catheter(config, rig, (tip, truth, field), clock, on_step)
 }
