@@ -11,7 +11,7 @@ use nalgebra::{Matrix3, SVector, Vector2, Vector3};
 use steer_framework::{IoError, Sensor, Stamped};
 use steer_ros2::messages::builtin_interfaces::Time;
 use steer_ros2::messages::sensor_msgs::{CameraInfo, Image};
-use steer_ros2::{ReaderCounts, Ros2Node, TopicQos, TopicReader};
+use steer_ros2::{Lookahead, ReaderCounts, Ros2Node, TopicQos, TopicReader};
 
 use super::{CameraError, DetectSettings, GreyImage, PinholeCamera, detect_tip, triangulate};
 
@@ -247,9 +247,7 @@ pub struct Ros2Stereo {
     views: RefCell<[View; 2]>,
     cameras: [PinholeCamera; 2],
     settings: Ros2StereoSettings,
-    peeked: RefCell<Option<Stamped<SVector<f64, 3>>>>,
-    /// An error met while peeking, returned by the next poll.
-    pending: RefCell<Option<IoError>>,
+    ahead: Lookahead<Stamped<SVector<f64, 3>>>,
     unpaired: RefCell<usize>,
     counts: Arc<ReaderCounts>,
 }
@@ -323,8 +321,7 @@ impl Ros2Stereo {
             cameras: [views[0].camera.clone(), views[1].camera.clone()],
             views: RefCell::new(views),
             settings,
-            peeked: RefCell::new(None),
-            pending: RefCell::new(None),
+            ahead: Lookahead::default(),
             unpaired: RefCell::new(0),
             counts: Arc::new(ReaderCounts::default()),
         })
@@ -427,23 +424,10 @@ impl Sensor<3> for Ros2Stereo {
     /// The stamp of the first pair that has arrived and shows the tip, if any (found by
     /// detecting it: the reading is kept for the next poll).
     fn next_stamp(&self) -> Option<f64> {
-        let mut peeked = self.peeked.borrow_mut();
-        if peeked.is_none() {
-            match self.take() {
-                Ok(r) => *peeked = r,
-                Err(e) => *self.pending.borrow_mut() = Some(e),
-            }
-        }
-        peeked.as_ref().map(|r| r.t)
+        self.ahead.peek(|| self.take(), |r| r.t)
     }
 
     fn poll(&mut self, _now: f64) -> Result<Option<Stamped<SVector<f64, 3>>>, IoError> {
-        if let Some(e) = self.pending.get_mut().take() {
-            return Err(e);
-        }
-        if let Some(r) = self.peeked.get_mut().take() {
-            return Ok(Some(r));
-        }
-        self.take()
+        self.ahead.poll(|| self.take())
     }
 }

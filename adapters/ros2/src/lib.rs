@@ -58,5 +58,5 @@ pub use names::{NameError, RosMessage, dds_topic_name};
 pub use node::{MAX_DOMAIN_ID, Ros2Node, Ros2Settings, resolve_topic};
 pub use qos::{Reliability, TopicQos};
 pub use topic::{ReaderCounts, Received, TopicReader, TopicWriter};
-pub use topic_sensor::read_within;
+pub use topic_sensor::{Lookahead, read_within};
 pub use tracker::{PoseReading, Ros2Tracker, TrackerTopic, heading_quaternion, pose_z_axis};

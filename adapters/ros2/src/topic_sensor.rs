@@ -29,9 +29,7 @@ pub(crate) struct TopicSensor<M: RosMessage, const NY: usize> {
     pub(crate) timeout: Duration,
     /// The frame samples must be in (`None`: any).
     frame_id: Option<String>,
-    peeked: RefCell<Option<Stamped<SVector<f64, NY>>>>,
-    /// An error met while peeking, returned by the next poll.
-    pending: RefCell<Option<IoError>>,
+    ahead: Lookahead<Stamped<SVector<f64, NY>>>,
     pub(crate) counts: Arc<ReaderCounts>,
 }
 
@@ -64,8 +62,7 @@ impl<M: RosMessage, const NY: usize> TopicSensor<M, NY> {
             time_origin_s,
             timeout,
             frame_id,
-            peeked: RefCell::new(None),
-            pending: RefCell::new(None),
+            ahead: Lookahead::default(),
         }
     }
 
@@ -109,25 +106,78 @@ impl<M: RosMessage, const NY: usize> TopicSensor<M, NY> {
     /// [`steer_framework::Sensor::next_stamp`]: the stamp of the first sample that has
     /// arrived, kept for the next poll.
     pub(crate) fn next_stamp(&self) -> Option<f64> {
-        let mut peeked = self.peeked.borrow_mut();
-        if peeked.is_none() {
-            match self.take() {
-                Ok(r) => *peeked = r,
-                Err(e) => *self.pending.borrow_mut() = Some(e),
-            }
-        }
-        peeked.as_ref().map(|r| r.t)
+        self.ahead.peek(|| self.take(), |r| r.t)
     }
 
     /// [`steer_framework::Sensor::poll`]: what has arrived, without waiting.
     pub(crate) fn poll(&mut self) -> Result<Option<Stamped<SVector<f64, NY>>>, IoError> {
-        if let Some(e) = self.pending.get_mut().take() {
+        self.ahead.poll(|| self.take())
+    }
+}
+
+/// A reading taken ahead of its poll, for a polled sensor's `next_stamp`: [`Lookahead::peek`]
+/// takes one when none is held and keeps it (or the error met) for the next
+/// [`Lookahead::poll`], which hands out the error first, then the held reading, then a fresh
+/// one.
+///
+/// # Example
+/// ```
+/// let ahead = steer_ros2::Lookahead::default();
+/// let mut queue = vec![2.0, 1.0];
+/// let mut take = || Ok(queue.pop());
+/// assert_eq!(ahead.peek(&mut take, |t| *t), Some(1.0));
+/// assert_eq!(ahead.poll(&mut take)?, Some(1.0)); // the one peeked
+/// assert_eq!(ahead.poll(&mut take)?, Some(2.0));
+/// # Ok::<(), steer_framework::IoError>(())
+/// ```
+#[derive(Debug)]
+pub struct Lookahead<R> {
+    held: RefCell<Option<R>>,
+    /// An error met while peeking, returned by the next poll.
+    error: RefCell<Option<IoError>>,
+}
+
+impl<R> Default for Lookahead<R> {
+    fn default() -> Self {
+        Self {
+            held: RefCell::new(None),
+            error: RefCell::new(None),
+        }
+    }
+}
+
+impl<R> Lookahead<R> {
+    /// `look` at the held reading, taking one with `take` when none is held.
+    pub fn peek<T>(
+        &self,
+        take: impl FnOnce() -> Result<Option<R>, IoError>,
+        look: impl FnOnce(&R) -> T,
+    ) -> Option<T> {
+        let mut held = self.held.borrow_mut();
+        if held.is_none() {
+            match take() {
+                Ok(r) => *held = r,
+                Err(e) => *self.error.borrow_mut() = Some(e),
+            }
+        }
+        held.as_ref().map(look)
+    }
+
+    /// The error a peek met, else the held reading, else what `take` gives.
+    ///
+    /// # Errors
+    /// The peek's error, or `take`'s.
+    pub fn poll(
+        &self,
+        take: impl FnOnce() -> Result<Option<R>, IoError>,
+    ) -> Result<Option<R>, IoError> {
+        if let Some(e) = self.error.borrow_mut().take() {
             return Err(e);
         }
-        if let Some(r) = self.peeked.get_mut().take() {
+        if let Some(r) = self.held.borrow_mut().take() {
             return Ok(Some(r));
         }
-        self.take()
+        take()
     }
 }
 
