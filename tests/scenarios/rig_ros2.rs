@@ -26,6 +26,10 @@ lock_step = true
 /// A Cyclone DDS viewer of one topic (`kind` its ROS type: PoseStamped,
 /// PoseWithCovarianceStamped, PointStamped), as `ros2 topic echo` would be: its process and
 /// its lines, `ready` once it has matched a writer, then its JSON count.
+#[expect(
+    clippy::expect_used,
+    reason = "a test helper: a viewer that cannot start stops the test loudly"
+)]
 fn cyclone_viewer(
     dds_topic: &str,
     kind: &str,
