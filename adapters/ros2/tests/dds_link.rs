@@ -502,3 +502,67 @@ fn a_driver_on_rustdds_takes_the_stop_of_an_actuator_dropped_at_once() {
         },
     );
 }
+
+#[test]
+fn steer_and_a_cyclone_node_find_each_other_by_unicast_alone() {
+    steer_test_support::in_unicast_network(
+        "steer_and_a_cyclone_node_find_each_other_by_unicast_alone",
+        || {
+            // a network that carries no multicast: steer on the interface of one address,
+            // Cyclone DDS on the other with a unicast peer list naming steer's, as the guide
+            // tells a lab to configure its nodes (docs/guides/ros2.md)
+            let [steer_ip, cyclone_ip] = steer_test_support::UNICAST_HOSTS;
+            let mut settings = Ros2Settings::new(0, "/");
+            settings.interface = Some(steer_ip.parse().expect("an IP address"));
+            settings.discovery_timeout = Duration::from_secs(30);
+            let node = Ros2Node::new(&settings).expect("a node on the unicast interface");
+            let writer = node
+                .writer::<steer_ros2::messages::geometry_msgs::PoseStamped>(
+                    "/tracker/tip",
+                    TopicQos::commands(),
+                )
+                .expect("a writer");
+            let config = format!(
+                "<CycloneDDS><Domain><General><Interfaces><NetworkInterface address=\"{cyclone_ip}\"/>\
+                 </Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery><Peers>\
+                 <Peer address=\"{steer_ip}\"/></Peers><ParticipantIndex>auto</ParticipantIndex>\
+                 </Discovery></Domain></CycloneDDS>"
+            );
+            let mut child = Command::new(steer_test_support::peer_python())
+                .arg(peer_path("cyclonedds_listen.py"))
+                .args(["rt/tracker/tip", "3"])
+                .env("CYCLONEDDS_URI", config)
+                .stdout(Stdio::piped())
+                .stderr(Stdio::inherit())
+                .spawn()
+                .expect("starting the Cyclone DDS viewer");
+            let mut lines = BufReader::new(child.stdout.take().expect("its stdout")).lines();
+            writer
+                .wait_for_subscriber(Duration::from_secs(30))
+                .expect("Cyclone DDS found by unicast");
+            assert_eq!(
+                lines.next().and_then(Result::ok).as_deref(),
+                Some("ready"),
+                "Cyclone DDS found steer by unicast"
+            );
+            for i in 0..30 {
+                let mut pose = steer_ros2::messages::geometry_msgs::PoseStamped::default();
+                pose.header.stamp.sec = i;
+                pose.pose.position.x = f64::from(i) * 1e-3;
+                writer.publish(pose).expect("published");
+                std::thread::sleep(Duration::from_millis(33));
+            }
+            writer
+                .wait_acknowledged("pose", Duration::from_secs(10))
+                .expect("every pose acknowledged");
+            let seen = lines
+                .next()
+                .and_then(Result::ok)
+                .expect("the viewer's count");
+            assert!(child.wait().expect("the viewer").success());
+            let seen: serde_json::Value = serde_json::from_str(&seen).expect("JSON");
+            assert_eq!(seen["samples"], 30);
+            assert_eq!(seen["last"][0], 29.0 * 1e-3);
+        },
+    );
+}

@@ -12,7 +12,10 @@ use std::path::PathBuf;
 use std::process::Command;
 
 mod private_network;
-pub use private_network::{PRIVATE_NETWORK_ENV, in_private_network, rerun_in_private_network};
+pub use private_network::{
+    PRIVATE_NETWORK_ENV, UNICAST_HOSTS, in_private_network, in_unicast_network,
+    rerun_in_private_network,
+};
 
 /// The peers' interpreter.
 ///

@@ -14,6 +14,14 @@ pub const PRIVATE_NETWORK_ENV: &str = "STEER_PRIVATE_NETWORK";
 const SETUP: &str =
     "ip link set lo up multicast on && ip route add 224.0.0.0/4 dev lo && exec \"$0\" \"$@\"";
 
+/// A namespace with no multicast at all: loopback up without it, no route to any group, and
+/// the two unicast addresses of [`UNICAST_HOSTS`] on it.
+const UNICAST_SETUP: &str = "ip link set lo up && ip addr add 10.77.0.1/32 dev lo && \
+     ip addr add 10.77.0.2/32 dev lo && exec \"$0\" \"$@\"";
+
+/// The two addresses of [`in_unicast_network`]'s namespace, one for each side of a test.
+pub const UNICAST_HOSTS: [&str; 2] = ["10.77.0.1", "10.77.0.2"];
+
 /// How long the test may run inside its namespace before it is stopped and failed.
 const DEADLINE: Duration = Duration::from_secs(600);
 
@@ -41,12 +49,56 @@ const DEADLINE: Duration = Duration::from_secs(600);
 ///     });
 /// }
 /// ```
+pub fn in_private_network(test_path: &str, body: impl FnOnce()) {
+    isolated(test_path, SETUP, body);
+}
+
+/// [`in_private_network`] in a namespace that carries no multicast: loopback is up without
+/// it and no multicast group is routed, so peers find each other only by unicast, and each
+/// side has an address of its own on loopback ([`UNICAST_HOSTS`]). For DDS peers configured
+/// with a unicast peer list, as on a network that does not carry multicast.
+///
+/// # Panics
+/// As [`in_private_network`], and when loopback has multicast on inside.
+///
+/// # Example
+/// ```no_run
+/// #[test]
+/// fn found_by_unicast() {
+///     steer_test_support::in_unicast_network("found_by_unicast", || {
+///         // 10.77.0.1 and 10.77.0.2 on loopback, no multicast anywhere
+///     });
+/// }
+/// ```
+pub fn in_unicast_network(test_path: &str, body: impl FnOnce()) {
+    isolated(test_path, UNICAST_SETUP, || {
+        assert!(
+            !loopback_multicasts(),
+            "loopback has multicast on in the unicast namespace"
+        );
+        body();
+    });
+}
+
+/// Whether loopback has the multicast flag (IFF_MULTICAST in `ip -o link`).
+#[expect(
+    clippy::expect_used,
+    reason = "a test helper: without `ip` the namespace cannot be checked"
+)]
+fn loopback_multicasts() -> bool {
+    let out = Command::new("ip")
+        .args(["-o", "link", "show", "lo"])
+        .output()
+        .expect("running `ip -o link show lo`");
+    String::from_utf8_lossy(&out.stdout).contains("MULTICAST")
+}
+
 #[expect(
     clippy::expect_used,
     clippy::panic,
     reason = "a test helper: a test that cannot run isolated must stop loudly"
 )]
-pub fn in_private_network(test_path: &str, body: impl FnOnce()) {
+fn isolated(test_path: &str, setup: &str, body: impl FnOnce()) {
     if std::env::var(PRIVATE_NETWORK_ENV).as_deref() == Ok("1") {
         // libtest names each test's thread after the test: a path that names another test
         // would run that one instead
@@ -70,7 +122,7 @@ pub fn in_private_network(test_path: &str, body: impl FnOnce()) {
     let mut failures = Vec::new();
     // plain, as root; else in a user namespace of its own
     for unshare in [&["-n"][..], &["-r", "-n"][..]] {
-        match run_isolated(unshare, &binary, test_path) {
+        match run_isolated(unshare, setup, &binary, test_path) {
             Ok((stdout, stderr)) => {
                 print!("{stdout}");
                 eprint!("{stderr}");
@@ -136,12 +188,13 @@ pub fn rerun_in_private_network() -> Result<Option<std::process::ExitStatus>, St
 /// when the test passed.
 fn run_isolated(
     unshare: &[&str],
+    setup: &str,
     binary: &std::path::Path,
     test_path: &str,
 ) -> Result<(String, String), String> {
     let mut child = Command::new("unshare")
         .args(unshare)
-        .args(["--", "sh", "-c", SETUP])
+        .args(["--", "sh", "-c", setup])
         .arg(binary)
         .args([
             test_path,
