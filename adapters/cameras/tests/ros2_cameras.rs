@@ -149,35 +149,16 @@ fn two_cyclone_cameras_give_the_tip_of_their_frames() {
                 timeout: Duration::from_secs(10),
                 ..Ros2StereoSettings::default()
             };
-            // a rig file whose left calibration is 1 % off the camera's is refused at start
-            let off = PinholeCamera {
-                fx: left.fx * 1.01,
-                ..left.clone()
-            };
-            let refused = Ros2Stereo::open(
-                &node,
-                [
-                    mount("/camera/left", &left, Some(off)),
-                    mount("/camera/right", &right, None),
-                ],
-                settings.clone(),
-            )
-            .unwrap_err()
-            .to_string();
-            assert!(
-                refused.contains("/camera/left/camera_info") && refused.contains("rig file"),
-                "{refused}"
-            );
-            assert_eq!(lines.next().and_then(Result::ok).as_deref(), Some("ready"));
             let mut stereo = Ros2Stereo::open(
                 &node,
                 [
                     mount("/camera/left", &left, Some(left.clone())),
                     mount("/camera/right", &right, Some(right.clone())),
                 ],
-                settings,
+                settings.clone(),
             )
             .unwrap();
+            assert_eq!(lines.next().and_then(Result::ok).as_deref(), Some("ready"));
             // the calibration crossed bit for bit
             assert_eq!(stereo.cameras(), (&left, &right));
             let counts = stereo.counts_handle();
@@ -198,22 +179,38 @@ fn two_cyclone_cameras_give_the_tip_of_their_frames() {
                 }
             }
             let done = lines.next().and_then(Result::ok).expect("the peer's count");
+            // a rig file whose left calibration is 1 % off the camera's is refused at start
+            let off = PinholeCamera {
+                fx: left.fx * 1.01,
+                ..left.clone()
+            };
+            let refused = Ros2Stereo::open(
+                &node,
+                [
+                    mount("/camera/left", &left, Some(off)),
+                    mount("/camera/right", &right, None),
+                ],
+                settings,
+            )
+            .unwrap_err()
+            .to_string();
+            assert!(
+                refused.contains("/camera/left/camera_info") && refused.contains("rig file"),
+                "{refused}"
+            );
             // the cameras stay until stopped: RustDDS forgets the untaken samples of a writer
             // that has left
             let _ = peer.kill();
             let _ = peer.wait();
             let done: serde_json::Value = serde_json::from_str(&done).unwrap();
             assert_eq!(done["pairs"], PAIRS);
-            // the pairs published before this sensor's readers matched are not its; from its
-            // first on, every pair, in order
-            assert!(readings.len() >= PAIRS - 10, "{} readings", readings.len());
-            let first = PAIRS - readings.len();
+            // the peer publishes once all four readers have matched: every pair, in order
+            assert_eq!(readings.len(), PAIRS);
             let mut worst = 0.0_f64;
-            for (k, r) in readings.iter().enumerate() {
-                let i = first + k;
+            for (i, r) in readings.iter().enumerate() {
                 let (sec, ns) = stamp(i);
                 let t = f64::from(sec) + f64::from(ns) * 1e-9 - 1000.0;
-                assert_eq!(r.t, t, "reading {k}");
+                assert_eq!(r.t, t, "reading {i}");
                 assert_eq!(
                     r.value, expected[i],
                     "pair {i}: not the in-process triangulation"
@@ -229,7 +226,7 @@ fn two_cyclone_cameras_give_the_tip_of_their_frames() {
             assert_eq!(counts.taken.load(Ordering::Relaxed), readings.len());
             assert_eq!(counts.ignored.load(Ordering::Relaxed), 0);
             assert_eq!(counts.refused.load(Ordering::Relaxed), 0);
-            assert!(stereo.unpaired() <= 2, "{} unpaired", stereo.unpaired());
+            assert_eq!(stereo.unpaired(), 0);
             let _ = std::fs::remove_dir_all(&dir);
         },
     );

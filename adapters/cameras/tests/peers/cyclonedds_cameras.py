@@ -5,8 +5,8 @@ with every frame, the two views of one instant under the same stamp, as camera d
 The frames and calibrations come from steer's test (FRAMES.json, FRAMES.bin); the message
 types are declared independently of steer in ../../../ros2/tests/peers/cyclonedds_samples.py.
 It prints `ready` once steer's readers of all four topics have matched, publishes every pair
-at RATE Hz, then prints a JSON line {"pairs": n} and stays (for reliable delivery) until
-stopped, or 120 s.
+at RATE Hz, then prints a JSON line {"pairs": n} and goes on publishing each camera's
+calibration five times a second, as camera drivers do, until stopped (or 120 s).
 
     python cyclonedds_cameras.py FRAMES.json
 """
@@ -25,6 +25,15 @@ from cyclonedds.topic import Topic  # noqa: E402
 from cyclonedds.util import duration  # noqa: E402
 
 from cyclonedds_samples import CameraInfo, Header, Image, RegionOfInterest, Time  # noqa: E402
+
+
+def calibration(spec, cam, header):
+    """The camera's CameraInfo: plumb_bob, R the identity, P = [K | 0]."""
+    return CameraInfo(
+        header, spec["height"], spec["width"], "plumb_bob", cam["d"], cam["k"],
+        [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        cam["k"][:3] + [0.0] + cam["k"][3:6] + [0.0] + cam["k"][6:] + [0.0],
+        0, 0, RegionOfInterest(0, 0, 0, 0, False))
 
 
 def main():
@@ -56,16 +65,16 @@ def main():
         for side, (cam, image, info) in enumerate(cameras):
             header = Header(Time(sec, nanosec), cam["frame_id"])
             at = (2 * i + side) * size
-            info.write(CameraInfo(
-                header, spec["height"], spec["width"], "plumb_bob", cam["d"], cam["k"],
-                [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                cam["k"][:3] + [0.0] + cam["k"][3:6] + [0.0] + cam["k"][6:] + [0.0],
-                0, 0, RegionOfInterest(0, 0, 0, 0, False)))
+            info.write(calibration(spec, cam, header))
             image.write(Image(header, spec["height"], spec["width"], "mono8", 0, spec["width"],
                               list(pixels[at:at + size])))
         time.sleep(max(0.0, start + (i + 1) * period - time.monotonic()))
     print(json.dumps({"pairs": len(spec["stamps"])}), flush=True)
-    time.sleep(120)
+    end = time.monotonic() + 120
+    while time.monotonic() < end:
+        for cam, _, info in cameras:
+            info.write(calibration(spec, cam, Header(Time(*spec["stamps"][-1]), cam["frame_id"])))
+        time.sleep(0.2)
 
 
 if __name__ == "__main__":
