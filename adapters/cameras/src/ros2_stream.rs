@@ -2,6 +2,7 @@
 //! as the tip-position sensor (m) of the runner.
 
 use std::cell::RefCell;
+use std::collections::VecDeque;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
@@ -87,14 +88,18 @@ impl Default for Ros2StereoSettings {
     }
 }
 
+/// Frames of one camera waiting for the other's of the same instant: about a second at 30 Hz,
+/// so that a camera whose frames come late (a resent fragment, a busy machine) is waited for.
+/// Taking one frame per camera at a time instead, and leaving the rest in DDS's cache, made
+/// the control loop late at 4× on the wall clock.
+const UNPAIRED_KEPT: usize = 32;
+
 /// One camera of a running [`Ros2Stereo`].
 struct View {
     image: TopicReader<Image>,
     info: TopicReader<CameraInfo>,
     camera: PinholeCamera,
-    /// The camera's oldest frame not yet paired (the rest wait in DDS's reader cache, within
-    /// the topic's depth).
-    waiting: Option<(Time, Image)>,
+    waiting: VecDeque<(Time, Image)>,
 }
 
 impl View {
@@ -153,9 +158,10 @@ impl View {
         }
     }
 
-    /// Checks the calibrations that have arrived against the one the run started with, and
-    /// takes the next frame into `waiting` when it is empty.
-    fn take(&mut self) -> Result<(), IoError> {
+    /// Takes what has arrived: frames into `waiting` (the oldest dropped past
+    /// [`UNPAIRED_KEPT`], counted in `unpaired`), calibrations checked against the one the run
+    /// started with.
+    fn take(&mut self, unpaired: &mut usize) -> Result<(), IoError> {
         let device = |topic: &str, why: String| IoError::Device {
             device: topic.into(),
             message: why,
@@ -181,13 +187,17 @@ impl View {
                 ));
             }
         }
-        if self.waiting.is_none()
-            && let Some(got) = self
-                .image
-                .take()
-                .map_err(|e| device(self.image.topic(), e.to_string()))?
+        while let Some(got) = self
+            .image
+            .take()
+            .map_err(|e| device(self.image.topic(), e.to_string()))?
         {
-            self.waiting = Some((got.message.header.stamp, got.message));
+            self.waiting
+                .push_back((got.message.header.stamp, got.message));
+            if self.waiting.len() > UNPAIRED_KEPT {
+                self.waiting.pop_front();
+                *unpaired += 1;
+            }
         }
         Ok(())
     }
@@ -215,10 +225,8 @@ impl View {
 /// stamp) are paired, the tip found in each and triangulated, when the runner polls (the
 /// readings in lock step are then exactly those of the released frames). A pair where either
 /// view shows no needle, or whose rays do not meet, is counted as ignored
-/// ([`ReaderCounts::ignored`]); a view whose partner never comes is dropped once the other
-/// camera's next frame is newer (counted in [`Ros2Stereo::unpaired`]). Frames are taken one
-/// camera frame at a time, so a camera whose frames come late is waited for in DDS's reader
-/// cache (within the topic's depth) rather than overtaken.
+/// ([`ReaderCounts::ignored`]); a view whose partner never comes is dropped when newer frames
+/// of the other camera are paired (counted in [`Ros2Stereo::unpaired`]).
 ///
 /// The intrinsics come from each camera's `CameraInfo` (the first one, waited for at start;
 /// a later one that differs stops the run with an error), the poses from the rig. A frame of
@@ -303,7 +311,7 @@ impl Ros2Stereo {
                 image,
                 info,
                 camera,
-                waiting: None,
+                waiting: VecDeque::new(),
             });
         }
         let [l, r]: [View; 2] = views.try_into().map_err(|_| CameraError::Calibration {
@@ -365,28 +373,28 @@ impl Ros2Stereo {
     fn take(&self) -> Result<Option<Stamped<SVector<f64, 3>>>, IoError> {
         let mut views = self.views.borrow_mut();
         let mut unpaired = self.unpaired.borrow_mut();
+        for v in views.iter_mut() {
+            v.take(&mut unpaired)?;
+        }
+        self.count_refused(&views);
         loop {
-            // one frame of each camera at a time: a camera whose frames come late is waited
-            // for, not overtaken
-            for v in views.iter_mut() {
-                v.take()?;
-            }
-            self.count_refused(&views);
             let [l, r] = &mut *views;
-            let (Some((tl, _)), Some((tr, _))) = (&l.waiting, &r.waiting) else {
+            let (Some((tl, _)), Some((tr, _))) = (l.waiting.front(), r.waiting.front()) else {
                 return Ok(None);
             };
-            // the older one has no partner any more: the other camera has moved on
+            // the older front has no partner any more: the other camera has moved on
             if tl != tr {
-                if (tl.sec, tl.nanosec) < (tr.sec, tr.nanosec) {
-                    l.waiting = None;
+                let older = if (tl.sec, tl.nanosec) < (tr.sec, tr.nanosec) {
+                    &mut l.waiting
                 } else {
-                    r.waiting = None;
-                }
+                    &mut r.waiting
+                };
+                older.pop_front();
                 *unpaired += 1;
                 continue;
             }
-            let (Some((stamp, li)), Some((_, ri))) = (l.waiting.take(), r.waiting.take()) else {
+            let (Some((stamp, li)), Some((_, ri))) = (l.waiting.pop_front(), r.waiting.pop_front())
+            else {
                 return Ok(None);
             };
             let (lf, rf) = (l.frame(&li)?, r.frame(&ri)?);
