@@ -280,16 +280,7 @@ fn the_catheter_seen_by_two_ros2_cameras_matches_the_same_cameras_over_openigtli
                 ..steer::apps::rig::catheter_rig_config(&rig)
             };
             let in_process = steer::apps::catheter::run_catheter_track(&config).unwrap();
-            let (_, stop, sim) = spawn_rig(
-                &rig,
-                RigStart::Catheter,
-                config.duration_s() + 30.0,
-                RigFaults::default(),
-            )
-            .unwrap();
-            let over = steer::apps::rig::run_catheter_track_rig(&config, &rig).unwrap();
-            stop.store(true, std::sync::atomic::Ordering::Relaxed);
-            let served = sim.join().unwrap().unwrap();
+            let (over, served) = super::rig::catheter_over(rig, &config);
             assert_eq!(over.tip_source, "cameras");
             assert!(
                 served.stopped && over.stop_acknowledged,

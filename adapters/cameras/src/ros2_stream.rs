@@ -42,14 +42,30 @@ impl Ros2Camera {
     /// The camera under `prefix` as ROS camera drivers name it (`prefix/image_raw`,
     /// `prefix/camera_info`), its intrinsics taken from the topic.
     pub fn new(prefix: &str, rotation: Matrix3<f64>, translation: Vector3<f64>) -> Self {
-        let prefix = prefix.trim_end_matches('/');
+        let (image, camera_info) = Self::topics(prefix);
         Self {
-            image: format!("{prefix}/image_raw"),
-            camera_info: format!("{prefix}/camera_info"),
+            image,
+            camera_info,
             rotation,
             translation,
             expected: None,
         }
+    }
+
+    /// The frames' and the calibration's topics of the camera under `prefix`, as ROS camera
+    /// drivers name them (for a node that publishes them).
+    ///
+    /// # Example
+    /// ```
+    /// let (image, info) = steer_cameras::Ros2Camera::topics("/camera/left/");
+    /// assert_eq!((image.as_str(), info.as_str()), ("/camera/left/image_raw", "/camera/left/camera_info"));
+    /// ```
+    pub fn topics(prefix: &str) -> (String, String) {
+        let prefix = prefix.trim_end_matches('/');
+        (
+            format!("{prefix}/image_raw"),
+            format!("{prefix}/camera_info"),
+        )
     }
 }
 

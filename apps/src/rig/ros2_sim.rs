@@ -101,12 +101,12 @@ impl Ros2Cameras {
             return Ok(None);
         };
         let prefixes = [&ros2.topics.left_camera, &ros2.topics.right_camera];
-        let topics = prefixes.map(|p| Ros2Camera::new(p, left.rotation, left.translation));
+        let topics = prefixes.map(|p| Ros2Camera::topics(p));
         let writer = |name: &str| node.writer::<Image>(name, qos).map_err(failed);
         let info = |name: &str| node.writer::<CameraInfo>(name, qos).map_err(failed);
         Ok(Some(Self {
-            images: [writer(&topics[0].image)?, writer(&topics[1].image)?],
-            infos: [info(&topics[0].camera_info)?, info(&topics[1].camera_info)?],
+            images: [writer(&topics[0].0)?, writer(&topics[1].0)?],
+            infos: [info(&topics[0].1)?, info(&topics[1].1)?],
             cameras: [left, right],
             info_readers: [0, 0],
             frames: ["left_camera_optical".into(), "right_camera_optical".into()],
