@@ -82,8 +82,7 @@ pub struct MeasurementLinearization<
     pub hp: SMatrix<f64, NY, NP>,
 }
 
-/// Dual widths available for a pass: the narrowest that holds the requested columns is used,
-/// and models with more than 16 columns take several 16-wide passes.
+/// The widest dual of one pass: models with more than 16 columns take several passes.
 const WIDE: usize = 16;
 
 type Wide<const W: usize> = DualSVec64<W>;
@@ -234,30 +233,57 @@ where
     Ok(())
 }
 
-/// The AD Jacobian over the columns `0 .. end` of `[x; u; p]` (`end = NX` for the state block
-/// only), each pass using the narrowest dual width (4, 8, 12 or 16) that holds its columns.
-fn ad_blocks<E, const NX: usize, const NU: usize, const NP: usize, const R: usize>(
+/// Which columns of `[x; u; p]` an AD evaluation seeds, as a constant the compiler sees: the
+/// dual width is chosen from it, so only the width a model uses is compiled.
+trait Span<const NX: usize, const NU: usize, const NP: usize> {
+    /// The columns `0 .. END` are seeded.
+    const END: usize;
+}
+
+/// Every column: `∂/∂x`, `∂/∂u` and `∂/∂p`.
+struct AllColumns;
+
+impl<const NX: usize, const NU: usize, const NP: usize> Span<NX, NU, NP> for AllColumns {
+    const END: usize = NX + NU + NP;
+}
+
+/// The state's columns only.
+struct StateColumns;
+
+impl<const NX: usize, const NU: usize, const NP: usize> Span<NX, NU, NP> for StateColumns {
+    const END: usize = NX;
+}
+
+/// The AD Jacobian over the columns `0 .. S::END` of `[x; u; p]`: one pass with duals exactly as
+/// wide as the columns when there are at most 16 (a wider dual would carry unused derivative
+/// components through every operation of the model), else 16-wide passes.
+fn ad_blocks<E, S, const NX: usize, const NU: usize, const NP: usize, const R: usize>(
     e: &E,
     args: (&SVector<f64, NX>, &SVector<f64, NU>, &SVector<f64, NP>),
-    end: usize,
 ) -> Result<Blocks<R, NX, NU, NP>, ModelError>
 where
     E: Evaluate<NX, NU, NP, R>,
+    S: Span<NX, NU, NP>,
 {
+    let end = S::END;
     let mut blocks = Blocks::zeros(SVector::zeros());
-    let mut first = 0;
-    loop {
-        match end - first {
-            0..=4 => ad_pass::<E, 4, NX, NU, NP, R>(e, args, first, end, &mut blocks)?,
-            5..=8 => ad_pass::<E, 8, NX, NU, NP, R>(e, args, first, end, &mut blocks)?,
-            9..=12 => ad_pass::<E, 12, NX, NU, NP, R>(e, args, first, end, &mut blocks)?,
-            _ => ad_pass::<E, WIDE, NX, NU, NP, R>(e, args, first, end, &mut blocks)?,
-        }
-        first += WIDE;
-        if first >= end {
-            return Ok(blocks);
-        }
+    macro_rules! exact {
+        ($($w:literal)*) => {
+            match S::END {
+                0 => blocks.value = e.eval(args.0, args.1, args.2)?,
+                $($w => ad_pass::<E, $w, NX, NU, NP, R>(e, args, 0, end, &mut blocks)?,)*
+                _ => {
+                    let mut first = 0;
+                    while first < end {
+                        ad_pass::<E, WIDE, NX, NU, NP, R>(e, args, first, end, &mut blocks)?;
+                        first += WIDE;
+                    }
+                }
+            }
+        };
     }
+    exact!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16);
+    Ok(blocks)
 }
 
 /// Which finite-difference rule builds a column.
@@ -349,7 +375,7 @@ where
     F: DiscretePlant<NX, NU, NP>,
 {
     let step = StepOf { model, t, dt };
-    Ok(ad_blocks(&step, (x, u, p), NX + NU + NP)?.into())
+    Ok(ad_blocks::<_, AllColumns, NX, NU, NP, NX>(&step, (x, u, p))?.into())
 }
 
 /// The transition and its state Jacobian `∂F/∂x` only (what a filter's prediction needs): fewer
@@ -389,7 +415,7 @@ where
     F: DiscretePlant<NX, NU, NP>,
 {
     let step = StepOf { model, t, dt };
-    Ok(ad_blocks(&step, (x, u, p), NX)?.into())
+    Ok(ad_blocks::<_, StateColumns, NX, NU, NP, NX>(&step, (x, u, p))?.into())
 }
 
 /// Linearizes a measurement model by forward-mode AD.
@@ -429,7 +455,7 @@ pub fn linearize_measurement<
 where
     M: Measurement<NX, NU, NP, NY>,
 {
-    measurement_blocks(sensor, (x, u, p), t, NX + NU + NP)
+    measurement_blocks::<_, AllColumns, NX, NU, NP, NY>(sensor, (x, u, p), t)
 }
 
 /// A measurement and its state Jacobian `∂h/∂x` only (what a filter's correction needs): fewer
@@ -471,20 +497,20 @@ pub fn linearize_measurement_state<
 where
     M: Measurement<NX, NU, NP, NY>,
 {
-    measurement_blocks(sensor, (x, u, p), t, NX)
+    measurement_blocks::<_, StateColumns, NX, NU, NP, NY>(sensor, (x, u, p), t)
 }
 
-/// The measurement's AD blocks, seeding the first `columns` of `(x, u, p)`.
-fn measurement_blocks<M, const NX: usize, const NU: usize, const NP: usize, const NY: usize>(
+/// The measurement's AD blocks, seeding the columns of `S`.
+fn measurement_blocks<M, S, const NX: usize, const NU: usize, const NP: usize, const NY: usize>(
     sensor: &M,
     args: (&SVector<f64, NX>, &SVector<f64, NU>, &SVector<f64, NP>),
     t: f64,
-    columns: usize,
 ) -> Result<MeasurementLinearization<NX, NU, NP, NY>, ModelError>
 where
     M: Measurement<NX, NU, NP, NY>,
+    S: Span<NX, NU, NP>,
 {
-    Ok(ad_blocks(&ObserveOf { sensor, t }, args, columns)?.into())
+    Ok(ad_blocks::<_, S, NX, NU, NP, NY>(&ObserveOf { sensor, t }, args)?.into())
 }
 
 /// Relative central-difference step for a component of size `v`: `ε^(1/3) · max(1, |v|)`.
@@ -759,7 +785,7 @@ where
     F: DiscretePlant<NX, NU, NP>,
 {
     let step = StepOf { model, t, dt };
-    let ad = ad_blocks(&step, (x, u, p), NX + NU + NP)?;
+    let ad = ad_blocks::<_, AllColumns, NX, NU, NP, NX>(&step, (x, u, p))?;
     let fd = difference_blocks(&step, (x, u, p), Rule::Ridders)?;
     let (xs, us, ps) = (model.states(), model.inputs(), model.parameters());
     Ok(JacobianCheck::between(&ad, &fd, &xs, (&xs, &us, &ps)))
@@ -809,7 +835,7 @@ where
     M: Measurement<NX, NU, NP, NY>,
 {
     let observe = ObserveOf { sensor, t };
-    let ad = ad_blocks(&observe, (x, u, p), NX + NU + NP)?;
+    let ad = ad_blocks::<_, AllColumns, NX, NU, NP, NY>(&observe, (x, u, p))?;
     let fd = difference_blocks(&observe, (x, u, p), Rule::Ridders)?;
     Ok(JacobianCheck::between(
         &ad,

@@ -1,6 +1,7 @@
 //! Algorithms 1–3 of observed control, with EKF and UKF backends and ρ/τ early termination.
 
-use nalgebra::{DMatrix, DVector, Dyn, SVector};
+use nalgebra::allocator::Allocator;
+use nalgebra::{Const, DMatrix, DefaultAllocator, Dim, Dyn, OMatrix, OVector, SMatrix, SVector};
 use serde::Serialize;
 use steer_framework::{DiscretePlant, Outcome};
 
@@ -273,15 +274,118 @@ where
             what: "current state or last control",
         });
     }
-    let eta = NX + NU;
-    let q = problem.process();
-    let pass = Pass::new(problem, backend, drift, t0, horizon.max_steps);
+    let run = Run {
+        x0,
+        u_last,
+        t0,
+        drift,
+        horizon,
+        algorithm,
+        backend,
+    };
+    // The augmented state `[x; u]` at a compile-time size where one is compiled (up to 16),
+    // so that the horizon's products and factorizations allocate nothing (docs/performance.md);
+    // only the arm of this problem's size is instantiated.
+    macro_rules! sized {
+        ($($n:literal)*) => {
+            match Augmented::<NX, NU>::SIZE {
+                $($n => solve_at::<P, O, NX, NU, NP, Const<$n>>(problem, &run),)*
+                _ => solve_at::<P, O, NX, NU, NP, Dyn>(problem, &run),
+            }
+        };
+    }
+    sized!(2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
+}
+
+/// The size of the augmented state `[x; u]`, as an associated constant: matching on it lets the
+/// compiler keep only the arm of one problem's size.
+struct Augmented<const NX: usize, const NU: usize>;
+
+impl<const NX: usize, const NU: usize> Augmented<NX, NU> {
+    const SIZE: usize = NX + NU;
+}
+
+/// The inputs of one horizon solve.
+struct Run<'a, const NX: usize, const NU: usize> {
+    x0: &'a SVector<f64, NX>,
+    u_last: &'a SVector<f64, NU>,
+    t0: f64,
+    drift: &'a [SVector<f64, NU>],
+    horizon: &'a HorizonSettings,
+    algorithm: Algorithm,
+    backend: Backend,
+}
+
+/// Why a horizon solve at fixed sizes stopped.
+enum Failure {
+    /// The solve failed.
+    Failed(ObservedControlError),
+    /// A pseudo-measurement's size µ differs from the size the solve was compiled for.
+    Resized,
+}
+
+impl From<ObservedControlError> for Failure {
+    fn from(e: ObservedControlError) -> Self {
+        Self::Failed(e)
+    }
+}
+
+/// [`solve_with`] with the augmented state at dimension `A` (`Const<{NX + NU}>` or `Dyn`): with
+/// pseudo-measurements of the same size η where they are (the quadratic mode with `H = I`, the
+/// gradient and SQP modes), else of run-time size µ.
+fn solve_at<P, O, const NX: usize, const NU: usize, const NP: usize, A>(
+    problem: &ControlProblem<P, O, NX, NU, NP>,
+    run: &Run<'_, NX, NU>,
+) -> Result<Solution<NU>, ObservedControlError>
+where
+    P: DiscretePlant<NX, NU, NP>,
+    O: Objective<NX, NU>,
+    A: Dim,
+    DefaultAllocator: AugmentedStorage<A, A, NU> + AugmentedStorage<A, Dyn, NU>,
+{
+    let sized = match solve_sized::<P, O, NX, NU, NP, A, A>(problem, run) {
+        Err(Failure::Resized) => solve_sized::<P, O, NX, NU, NP, A, Dyn>(problem, run),
+        other => other,
+    };
+    sized.map_err(|failure| match failure {
+        Failure::Failed(e) => e,
+        Failure::Resized => ObservedControlError::Settings {
+            name: "objective",
+            why: "a pseudo-measurement of run-time size was refused".into(),
+        },
+    })
+}
+
+/// The horizon solve with the augmented state at dimension `A` and pseudo-measurements at `M`.
+fn solve_sized<P, O, const NX: usize, const NU: usize, const NP: usize, A, M>(
+    problem: &ControlProblem<P, O, NX, NU, NP>,
+    run: &Run<'_, NX, NU>,
+) -> Result<Solution<NU>, Failure>
+where
+    P: DiscretePlant<NX, NU, NP>,
+    O: Objective<NX, NU>,
+    A: Dim,
+    M: Dim,
+    DefaultAllocator: AugmentedStorage<A, M, NU>,
+{
+    let Run {
+        x0,
+        u_last,
+        t0,
+        drift,
+        horizon,
+        algorithm,
+        backend,
+    } = *run;
+    let eta = A::from_usize(NX + NU);
+    let pass = Pass::<P, O, NX, NU, NP, A, M>::new(problem, backend, drift, t0, horizon.max_steps);
+    let q = &pass.process;
     // k = 0: the current state, known exactly, and the last control with covariance R̃⁻¹
-    let chi0 = stack(x0, u_last);
+    let chi0 = stack::<NX, NU, A>(x0, u_last);
     let mut step = pass.update(chi0, q.clone(), None, 0)?;
     let select_u = {
-        let mut s = DMatrix::zeros(NU, eta);
-        s.view_mut((0, NX), (NU, NU)).fill_with_identity();
+        let mut s = OMatrix::<f64, Const<NU>, A>::zeros_generic(Const::<NU>, eta);
+        s.fixed_view_mut::<NU, NU>(0, NX).fill_with_identity();
         s
     };
     let mut acc = match algorithm {
@@ -291,14 +395,14 @@ where
     };
     let mut u0 = *u_last;
     acc.absorb(&mut u0, &step, true, 0)?;
-    let mut plan = vec![split_u::<NX, NU>(&step.post.mean)];
+    let mut plan = vec![split_u::<NX, NU, A>(&step.post.mean)];
     let mut terminated = false;
     let mut k = 0;
     while k < horizon.max_steps {
         k += 1;
         let next = pass.advance(&step, k)?;
         acc.absorb(&mut u0, &next, false, k)?;
-        plan.push(split_u::<NX, NU>(&next.post.mean));
+        plan.push(split_u::<NX, NU, A>(&next.post.mean));
         let done = std::mem::replace(&mut step, next);
         if let Accumulator::Naive(steps) = &mut acc {
             // the backward pass needs every filtered step: keep it (moved, not copied)
@@ -316,14 +420,15 @@ where
     if let Accumulator::Naive(steps) = &mut acc {
         steps.push(step);
         let smoothed = rts(steps)?;
-        u0 = split_u::<NX, NU>(&smoothed[0]);
-        plan = smoothed.iter().map(split_u::<NX, NU>).collect();
+        u0 = split_u::<NX, NU, A>(&smoothed[0]);
+        plan = smoothed.iter().map(split_u::<NX, NU, A>).collect();
     }
     if u0.iter().any(|v| !v.is_finite()) {
         return Err(ObservedControlError::NonFinite {
             step: k,
             what: "first control",
-        });
+        }
+        .into());
     }
     let metrics = acc.metrics();
     Ok(Solution {
@@ -371,41 +476,89 @@ pub fn check_pair(algorithm: Algorithm, backend: Backend) -> Result<(), Observed
     Ok(())
 }
 
-fn split_u<const NX: usize, const NU: usize>(chi: &DVector<f64>) -> SVector<f64, NU> {
-    SVector::from_fn(|i, _| chi[NX + i])
+/// The allocations the horizon's matrices need at augmented dimension `A` (`Const<η>` or `Dyn`)
+/// with pseudo-measurements at `M` and `NU` controls, in one bound.
+pub(crate) trait AugmentedStorage<A: Dim, M: Dim, const NU: usize>:
+    Allocator<A>
+    + Allocator<A, A>
+    + Allocator<M>
+    + Allocator<M, M>
+    + Allocator<M, A>
+    + Allocator<A, M>
+    + Allocator<Const<NU>, A>
+    + Allocator<A, Const<NU>>
+    + Allocator<Const<NU>, M>
+    + Allocator<M, Const<NU>>
+{
+}
+
+impl<T, A: Dim, M: Dim, const NU: usize> AugmentedStorage<A, M, NU> for T where
+    T: Allocator<A>
+        + Allocator<A, A>
+        + Allocator<M>
+        + Allocator<M, M>
+        + Allocator<M, A>
+        + Allocator<A, M>
+        + Allocator<Const<NU>, A>
+        + Allocator<A, Const<NU>>
+        + Allocator<Const<NU>, M>
+        + Allocator<M, Const<NU>>
+{
+}
+
+fn split_u<const NX: usize, const NU: usize, A: Dim>(chi: &OVector<f64, A>) -> SVector<f64, NU>
+where
+    DefaultAllocator: Allocator<A>,
+{
+    chi.fixed_rows::<NU>(NX).into_owned()
 }
 
 /// One filtered horizon step.
 #[derive(Debug, Clone)]
-struct Step {
+struct Step<A: Dim, M: Dim>
+where
+    DefaultAllocator:
+        Allocator<A> + Allocator<A, A> + Allocator<M> + Allocator<M, A> + Allocator<A, M>,
+{
     /// The predicted belief `(χ⁻, P⁻)`.
-    prior: Belief<Dyn>,
+    prior: Belief<A>,
     /// The corrected belief.
-    post: Belief<Dyn>,
+    post: Belief<A>,
     /// `K` (η × µ), `H` (µ × η), `S = Hᵀ(HPHᵀ + R̀)⁻¹` (η × µ), the residual.
-    gain: DMatrix<f64>,
-    h: DMatrix<f64>,
-    s: DMatrix<f64>,
-    residual: DVector<f64>,
+    gain: OMatrix<f64, A, M>,
+    h: OMatrix<f64, M, A>,
+    s: OMatrix<f64, A, M>,
+    residual: OVector<f64, M>,
     /// `Φ_{k−1}` (EKF) of the prediction into this step.
-    phi: Option<DMatrix<f64>>,
+    phi: Option<OMatrix<f64, A, A>>,
     /// `Cov(χ_{k−1}, χ_k⁻)` of the prediction into this step (the smoother gain's numerator).
-    cross: Option<DMatrix<f64>>,
+    cross: Option<OMatrix<f64, A, A>>,
 }
 
-struct Pass<'a, P, O, const NX: usize, const NU: usize, const NP: usize> {
+struct Pass<'a, P, O, const NX: usize, const NU: usize, const NP: usize, A: Dim, M: Dim>
+where
+    DefaultAllocator: Allocator<A, A>,
+{
     problem: &'a ControlProblem<P, O, NX, NU, NP>,
     backend: Backend,
     drift: &'a [SVector<f64, NU>],
     t0: f64,
     /// The horizon's last step (where a terminal objective applies).
     last: usize,
+    /// `Q̀` at the augmented dimension.
+    process: OMatrix<f64, A, A>,
+    /// The pseudo-measurements' dimension.
+    measured: std::marker::PhantomData<M>,
 }
 
-impl<'a, P, O, const NX: usize, const NU: usize, const NP: usize> Pass<'a, P, O, NX, NU, NP>
+impl<'a, P, O, const NX: usize, const NU: usize, const NP: usize, A, M>
+    Pass<'a, P, O, NX, NU, NP, A, M>
 where
     P: DiscretePlant<NX, NU, NP>,
     O: Objective<NX, NU>,
+    A: Dim,
+    M: Dim,
+    DefaultAllocator: AugmentedStorage<A, M, NU>,
 {
     fn new(
         problem: &'a ControlProblem<P, O, NX, NU, NP>,
@@ -420,6 +573,8 @@ where
             drift,
             t0,
             last,
+            process: problem.process_sized::<A>(),
+            measured: std::marker::PhantomData,
         }
     }
 
@@ -428,14 +583,14 @@ where
     }
 
     /// Predicts from `prev` into step `k`, then updates with the objective.
-    fn advance(&self, prev: &Step, k: usize) -> Result<Step, ObservedControlError> {
+    fn advance(&self, prev: &Step<A, M>, k: usize) -> Result<Step<A, M>, Failure> {
         let drift = self
             .drift
             .get(k - 1)
             .copied()
             .unwrap_or_else(SVector::zeros);
         let t = self.time(k - 1);
-        let q = self.problem.process();
+        let q = &self.process;
         let (prior, prior_cov, phi, cross) = match self.backend.sigma_rule() {
             None => {
                 let (prior, phi) = self.problem.predict(&prev.post.mean, &drift, t, k)?;
@@ -456,11 +611,12 @@ where
                 (moments.mean, moments.cov + q, None, moments.cross)
             }
         };
-        if !finite(&prior_cov) || prior.iter().any(|v| !v.is_finite()) {
+        if !finite(prior_cov.as_slice()) || prior.iter().any(|v| !v.is_finite()) {
             return Err(ObservedControlError::NonFinite {
                 step: k,
                 what: "prediction",
-            });
+            }
+            .into());
         }
         check_definiteness(&prior_cov, "predicted covariance")
             .map_err(|source| ObservedControlError::Inference { step: k, source })?;
@@ -472,18 +628,23 @@ where
     /// The measurement update of step `k` at the prior `(χ⁻, P⁻)`.
     fn update(
         &self,
-        prior: DVector<f64>,
-        prior_cov: DMatrix<f64>,
-        phi: Option<DMatrix<f64>>,
+        prior: OVector<f64, A>,
+        prior_cov: OMatrix<f64, A, A>,
+        phi: Option<OMatrix<f64, A, A>>,
         k: usize,
-    ) -> Result<Step, ObservedControlError> {
+    ) -> Result<Step<A, M>, Failure> {
         let m = self
             .problem
             .measure_step(&prior, k, self.time(k), k == self.last)?;
-        let factor = Factor {
-            residual: m.residual,
-            jacobian: m.sensitivity,
-            noise: m.covariance,
+        let mu = m.residual.len();
+        if M::try_to_usize().is_some_and(|compiled| compiled != mu) {
+            return Err(Failure::Resized);
+        }
+        let (mu, eta) = (M::from_usize(mu), A::from_usize(NX + NU));
+        let factor = Factor::<A, M> {
+            residual: OVector::from_fn_generic(mu, Const::<1>, |i, _| m.residual[i]),
+            jacobian: OMatrix::from_fn_generic(mu, eta, |i, j| m.sensitivity[(i, j)]),
+            noise: OMatrix::from_fn_generic(mu, mu, |i, j| m.covariance[(i, j)]),
         };
         let prior = Belief {
             mean: prior,
@@ -491,10 +652,10 @@ where
         };
         let mut post = prior.clone();
         let c = post
-            .correct(&factor, None)
+            .correct::<M>(&factor, None)
             .map_err(|source| ObservedControlError::Inference { step: k, source })?;
         // S = Hᵀ (H P Hᵀ + R̀)⁻¹
-        let s = c.innovation.solve(&factor.jacobian).transpose();
+        let s: OMatrix<f64, A, M> = c.innovation.solve(&factor.jacobian).transpose();
         Ok(Step {
             prior,
             post,
@@ -511,81 +672,113 @@ where
 /// Algorithm 3's inverse-free gain accumulator `G` (NU × η), eqs 54b–54d: `G₋₁ = [0 I] Q̀`,
 /// `G_k = G_{k−1} Φ_{k−1}ᵀ (I − K_k H_k)ᵀ` with `Φ₋₁ = I`.
 #[derive(Debug, Clone)]
-pub(crate) struct InverseFreeGain {
-    g: DMatrix<f64>,
+pub(crate) struct InverseFreeGain<A: Dim, const NU: usize>
+where
+    DefaultAllocator: Allocator<Const<NU>, A>,
+{
+    g: OMatrix<f64, Const<NU>, A>,
 }
 
 /// One step folded into [`InverseFreeGain`]: `term = G_{k−1} Φ_{k−1}ᵀ S_k` (u₀ gains `term r_k`,
 /// eq 53) and `psi = term H_k Φ_{k−1} G_{k−1}ᵀ` (the decrease of `P₀[s]`, eq 58).
-pub(crate) struct GainStep {
-    pub(crate) term: DMatrix<f64>,
-    pub(crate) psi: DMatrix<f64>,
+pub(crate) struct GainStep<M: Dim, const NU: usize>
+where
+    DefaultAllocator: Allocator<Const<NU>, M>,
+{
+    pub(crate) term: OMatrix<f64, Const<NU>, M>,
+    pub(crate) psi: SMatrix<f64, NU, NU>,
 }
 
-impl InverseFreeGain {
+impl<A: Dim, const NU: usize> InverseFreeGain<A, NU>
+where
+    DefaultAllocator: Allocator<Const<NU>, A> + Allocator<A, A> + Allocator<A, Const<NU>>,
+{
     /// `G₋₁ = [0 I] Q̀`: the control rows of the augmented process noise (NX states first).
-    pub(crate) fn new(q: &DMatrix<f64>, nx: usize) -> Self {
+    pub(crate) fn new(q: &OMatrix<f64, A, A>, nx: usize) -> Self {
         Self {
-            g: q.rows(nx, q.nrows() - nx).into_owned(),
+            g: q.fixed_rows::<NU>(nx).into_owned(),
         }
     }
 
     /// Folds step k with its `Φ_{k−1}` (`None` at k = 0: the identity), `S_k`, `K_k` and `H_k`,
     /// and advances `G` to `G_k`.
-    pub(crate) fn advance(
+    pub(crate) fn advance<M: Dim>(
         &mut self,
-        phi: Option<&DMatrix<f64>>,
-        s: &DMatrix<f64>,
-        gain: &DMatrix<f64>,
-        h: &DMatrix<f64>,
-    ) -> GainStep {
+        phi: Option<&OMatrix<f64, A, A>>,
+        s: &OMatrix<f64, A, M>,
+        gain: &OMatrix<f64, A, M>,
+        h: &OMatrix<f64, M, A>,
+    ) -> GainStep<M, NU>
+    where
+        DefaultAllocator: Allocator<A, M> + Allocator<M, A> + Allocator<Const<NU>, M>,
+    {
         let g_phi = match phi {
             Some(phi) => &self.g * phi.transpose(),
             None => self.g.clone(),
         };
         let term = &g_phi * s;
         let psi = &term * h * g_phi.transpose();
-        let eta = gain.nrows();
-        let ikh_t = (DMatrix::<f64>::identity(eta, eta) - gain * h).transpose();
+        let (eta, _) = gain.shape_generic();
+        let ikh_t = (OMatrix::<f64, A, A>::identity_generic(eta, eta) - gain * h).transpose();
         self.g = g_phi * ikh_t;
         GainStep { term, psi }
     }
 }
 
-enum Accumulator {
+enum Accumulator<A: Dim, M: Dim, const NU: usize>
+where
+    DefaultAllocator: AugmentedStorage<A, M, NU>,
+{
     /// Algorithm 3: `G`, `tr P₀[s]`, and the last metrics.
     Efficient {
-        g: InverseFreeGain,
+        g: InverseFreeGain<A, NU>,
         trace: f64,
         rho: f64,
         tau: f64,
     },
     /// Algorithm 2: `Γ`, `P_uu,0[s]`, and the last metrics.
     ForwardOnly {
-        gamma: DMatrix<f64>,
-        puu: DMatrix<f64>,
+        gamma: OMatrix<f64, Const<NU>, A>,
+        puu: SMatrix<f64, NU, NU>,
         rho: f64,
         tau: f64,
     },
     /// Algorithm 1: every step, for the backward pass.
-    Naive(Vec<Step>),
+    Naive(Vec<Step<A, M>>),
 }
 
-fn spectral_norm(m: &DMatrix<f64>) -> f64 {
-    m.singular_values().iter().fold(0.0_f64, |a, b| a.max(*b))
+/// The largest singular value of an `NU`-row matrix: the square root of the largest eigenvalue
+/// of its `NU × NU` Gram matrix `M Mᵀ` (no decomposition of `M` itself).
+fn spectral_norm<C: Dim, const NU: usize>(m: &OMatrix<f64, Const<NU>, C>) -> f64
+where
+    DefaultAllocator: Allocator<Const<NU>, C> + Allocator<C, Const<NU>>,
+{
+    let gram: SMatrix<f64, NU, NU> = m * m.transpose();
+    let largest = if NU == 1 {
+        gram[(0, 0)]
+    } else {
+        DMatrix::from_column_slice(NU, NU, gram.as_slice())
+            .symmetric_eigenvalues()
+            .iter()
+            .fold(0.0_f64, |a, b| a.max(*b))
+    };
+    largest.max(0.0).sqrt()
 }
 
-impl Accumulator {
-    fn efficient(select_u: &DMatrix<f64>, q: &DMatrix<f64>) -> Self {
+impl<A: Dim, M: Dim, const NU: usize> Accumulator<A, M, NU>
+where
+    DefaultAllocator: AugmentedStorage<A, M, NU>,
+{
+    fn efficient(select_u: &OMatrix<f64, Const<NU>, A>, q: &OMatrix<f64, A, A>) -> Self {
         Self::Efficient {
             trace: (select_u * q * select_u.transpose()).trace(),
-            g: InverseFreeGain::new(q, select_u.ncols() - select_u.nrows()),
+            g: InverseFreeGain::new(q, select_u.ncols() - NU),
             rho: f64::NAN,
             tau: f64::NAN,
         }
     }
 
-    fn forward_only(select_u: &DMatrix<f64>, q: &DMatrix<f64>) -> Self {
+    fn forward_only(select_u: &OMatrix<f64, Const<NU>, A>, q: &OMatrix<f64, A, A>) -> Self {
         Self::ForwardOnly {
             gamma: select_u.clone(),
             puu: select_u * q * select_u.transpose(),
@@ -595,10 +788,10 @@ impl Accumulator {
     }
 
     /// Folds step `k` (`first`: k = 0) into `u₀[s]` (Algorithm 1 keeps its steps in `solve`).
-    fn absorb<const NU: usize>(
+    fn absorb(
         &mut self,
         u0: &mut SVector<f64, NU>,
-        step: &Step,
+        step: &Step<A, M>,
         first: bool,
         k: usize,
     ) -> Result<(), ObservedControlError> {
@@ -611,13 +804,11 @@ impl Accumulator {
                     });
                 }
                 let GainStep { term, psi } =
-                    g.advance(step.phi.as_ref(), &step.s, &step.gain, &step.h);
-                let du = &term * &step.residual;
-                for i in 0..NU {
-                    u0[i] += du[i];
-                }
+                    g.advance::<M>(step.phi.as_ref(), &step.s, &step.gain, &step.h);
+                let du: SVector<f64, NU> = &term * &step.residual;
+                *u0 += du;
                 *trace -= psi.trace();
-                *rho = spectral_norm(&term);
+                *rho = spectral_norm::<M, NU>(&term);
                 *tau = psi.trace() / *trace;
             }
             Self::ForwardOnly {
@@ -631,13 +822,11 @@ impl Accumulator {
                         .map_err(|source| ObservedControlError::Inference { step: k, source })?;
                     *gamma = &*gamma * l;
                 }
-                let du = &*gamma * (&step.post.mean - &step.prior.mean);
-                for i in 0..NU {
-                    u0[i] += du[i];
-                }
-                let dp = &*gamma * (&step.prior.cov - &step.post.cov) * gamma.transpose();
+                *u0 += &*gamma * (&step.post.mean - &step.prior.mean);
+                let dp: SMatrix<f64, NU, NU> =
+                    &*gamma * (&step.prior.cov - &step.post.cov) * gamma.transpose();
                 *puu -= &dp;
-                *rho = spectral_norm(&(&*gamma * &step.gain));
+                *rho = spectral_norm::<M, NU>(&(&*gamma * &step.gain));
                 *tau = dp.trace() / puu.trace();
             }
             Self::Naive(_) => {}
@@ -665,14 +854,17 @@ impl Accumulator {
 
 /// The RTS backward pass over the filtered steps (Algorithm 1): the smoothed means, by the
 /// core's RTS step.
-fn rts(steps: &[Step]) -> Result<Vec<DVector<f64>>, ObservedControlError> {
+fn rts<A: Dim, M: Dim>(steps: &[Step<A, M>]) -> Result<Vec<OVector<f64, A>>, ObservedControlError>
+where
+    DefaultAllocator:
+        Allocator<A> + Allocator<A, A> + Allocator<M> + Allocator<M, A> + Allocator<A, M>,
+{
     let n = steps.len();
     let Some(last) = steps.last() else {
         return Ok(Vec::new());
     };
-    let mut means = vec![DVector::zeros(0); n];
+    let mut means = vec![last.post.mean.clone(); n];
     let mut cov = last.post.cov.clone();
-    means[n - 1] = last.post.mean.clone();
     for k in (0..n - 1).rev() {
         let next = &steps[k + 1];
         let cross = next.cross.as_ref().ok_or(ObservedControlError::Singular {

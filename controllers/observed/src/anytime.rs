@@ -3,7 +3,7 @@
 //! term from a forward pass over the reference alone (Theorems 3 and 4), so the pass may stop at
 //! any step, even N = 0, and the result is never worse than the reactive LQR.
 
-use nalgebra::{DMatrix, DVector, SVector};
+use nalgebra::{DMatrix, DVector, Dyn, SVector};
 use steer_framework::DiscretePlant;
 
 use steer_observers::inference::{Factor, correct};
@@ -63,8 +63,8 @@ impl<const NX: usize, const NU: usize> AnyTimeController<NX, NU> {
         let eta = NX + NU;
         let zero = DVector::zeros(eta);
         let (_, phi) = problem.predict(&zero, &SVector::zeros(), 0.0, 0)?;
-        let q = problem.process();
-        let mut g = InverseFreeGain::new(q, NX);
+        let q = &problem.process_sized::<Dyn>();
+        let mut g = InverseFreeGain::<Dyn, NU>::new(q, NX);
         let mut p = q.clone();
         let mut sens = DMatrix::<f64>::identity(eta, eta);
         let mut reactive = DMatrix::zeros(NU, eta);
@@ -180,7 +180,7 @@ impl<const NX: usize, const NU: usize> AnyTimeController<NX, NU> {
         O: Objective<NX, NU>,
     {
         let eta = NX + NU;
-        let chi0 = stack(x0, u_last);
+        let chi0 = stack::<NX, NU, Dyn>(x0, u_last);
         // z₀ as an augmented state: the residual at χ = 0 is z₀ (H₀ = I)
         let zero = DVector::zeros(eta);
         let z0 = problem.measure(&zero, 0, t0)?.residual;

@@ -17,6 +17,7 @@ pub(crate) fn spd_inverse(
         .ok_or(ObservedControlError::Singular { step, what })
 }
 
-pub(crate) fn finite(m: &DMatrix<f64>) -> bool {
-    m.iter().all(|v| v.is_finite())
+/// Whether every entry is finite.
+pub(crate) fn finite(values: &[f64]) -> bool {
+    values.iter().all(|v| v.is_finite())
 }

@@ -4,7 +4,8 @@
 
 use std::sync::Arc;
 
-use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use nalgebra::allocator::Allocator;
+use nalgebra::{Const, DMatrix, DVector, DefaultAllocator, Dim, Dyn, OVector, SMatrix, SVector};
 use steer_framework::num_dual::HyperDual64;
 use steer_framework::{Measurement, ModelError, Scalar, linearize_measurement};
 
@@ -150,11 +151,18 @@ fn wrap(a: f64) -> f64 {
 }
 
 /// The augmented state `χ = [x; u]` (the inverse of `ControlProblem::split`).
-pub(crate) fn stack<const NX: usize, const NU: usize>(
+pub(crate) fn stack<const NX: usize, const NU: usize, A: Dim>(
     x: &SVector<f64, NX>,
     u: &SVector<f64, NU>,
-) -> DVector<f64> {
-    DVector::from_iterator(NX + NU, x.iter().chain(u.iter()).copied())
+) -> OVector<f64, A>
+where
+    DefaultAllocator: Allocator<A>,
+{
+    OVector::from_iterator_generic(
+        A::from_usize(NX + NU),
+        Const::<1>,
+        x.iter().chain(u.iter()).copied(),
+    )
 }
 
 impl<const NX: usize, const NU: usize> Objective<NX, NU> for QuadraticTracking {
@@ -180,7 +188,7 @@ impl<const NX: usize, const NU: usize> Objective<NX, NU> for QuadraticTracking {
                 got: z.len(),
             });
         }
-        let mut residual = z - &self.selection * stack(x, u);
+        let mut residual = z - &self.selection * stack::<NX, NU, Dyn>(x, u);
         for &row in &self.angle_rows {
             if let Some(r) = residual.get_mut(row) {
                 *r = wrap(*r);
@@ -331,7 +339,7 @@ where
     C: StageCost<NX, NU>,
 {
     let n = NX + NU;
-    let chi = stack(x, u);
+    let chi = stack::<NX, NU, Dyn>(x, u);
     let mut g = DVector::zeros(n);
     let mut h = DMatrix::zeros(n, n);
     for i in 0..n {

@@ -1,6 +1,7 @@
 //! The augmented model of observed control: plant, objective, control-rate weight.
 
-use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use nalgebra::allocator::Allocator;
+use nalgebra::{DMatrix, DefaultAllocator, Dim, OMatrix, OVector, SMatrix, SVector};
 use steer_framework::{DiscretePlant, linearize};
 
 use std::sync::Arc;
@@ -302,11 +303,6 @@ where
         Ok(self)
     }
 
-    /// `Q̀` (η × η).
-    pub(crate) fn process(&self) -> &DMatrix<f64> {
-        &self.process
-    }
-
     /// The step Δt, s.
     pub fn dt(&self) -> f64 {
         self.dt
@@ -365,39 +361,58 @@ where
     }
 
     /// Splits `χ` into `(x, u)`.
-    pub(crate) fn split(chi: &DVector<f64>) -> (SVector<f64, NX>, SVector<f64, NU>) {
+    pub(crate) fn split<A: Dim>(chi: &OVector<f64, A>) -> (SVector<f64, NX>, SVector<f64, NU>)
+    where
+        DefaultAllocator: Allocator<A>,
+    {
         (
-            SVector::from_fn(|i, _| chi[i]),
-            SVector::from_fn(|i, _| chi[NX + i]),
+            chi.fixed_rows::<NX>(0).into_owned(),
+            chi.fixed_rows::<NU>(NX).into_owned(),
         )
+    }
+
+    /// `Q̀` at the augmented dimension `A` (η × η).
+    pub(crate) fn process_sized<A: Dim>(&self) -> OMatrix<f64, A, A>
+    where
+        DefaultAllocator: Allocator<A, A>,
+    {
+        let a = A::from_usize(NX + NU);
+        OMatrix::from_fn_generic(a, a, |i, j| self.process[(i, j)])
     }
 
     /// The augmented prediction from step `k − 1` (time `t`): `χ⁻ = [F(x, u); u + drift]` and
     /// `Φ = [[A, B], [0, I]]`.
-    pub(crate) fn predict(
+    pub(crate) fn predict<A: Dim>(
         &self,
-        chi: &DVector<f64>,
+        chi: &OVector<f64, A>,
         drift: &SVector<f64, NU>,
         t: f64,
         step: usize,
-    ) -> Result<(DVector<f64>, DMatrix<f64>), ObservedControlError> {
+    ) -> Result<(OVector<f64, A>, OMatrix<f64, A, A>), ObservedControlError>
+    where
+        DefaultAllocator: Allocator<A> + Allocator<A, A>,
+    {
         let (x, u) = Self::split(chi);
         let lin = linearize(&self.plant, &x, &u, &self.params, t, self.dt)
             .map_err(|source| ObservedControlError::Model { step, source })?;
-        let mut phi = DMatrix::identity(NX + NU, NX + NU);
-        phi.view_mut((0, 0), (NX, NX)).copy_from(&lin.a);
-        phi.view_mut((0, NX), (NX, NU)).copy_from(&lin.b);
+        let a = A::from_usize(NX + NU);
+        let mut phi = OMatrix::<f64, A, A>::identity_generic(a, a);
+        phi.fixed_view_mut::<NX, NX>(0, 0).copy_from(&lin.a);
+        phi.fixed_view_mut::<NX, NU>(0, NX).copy_from(&lin.b);
         Ok((stack(&lin.next, &(u + drift)), phi))
     }
 
     /// The augmented transition without Jacobians (sigma points).
-    pub(crate) fn transition(
+    pub(crate) fn transition<A: Dim>(
         &self,
-        chi: &DVector<f64>,
+        chi: &OVector<f64, A>,
         drift: &SVector<f64, NU>,
         t: f64,
         step: usize,
-    ) -> Result<DVector<f64>, ObservedControlError> {
+    ) -> Result<OVector<f64, A>, ObservedControlError>
+    where
+        DefaultAllocator: Allocator<A>,
+    {
         let (x, u) = Self::split(chi);
         let next = self
             .plant
@@ -407,36 +422,45 @@ where
     }
 
     /// The objective's pseudo-measurement at step `k`.
-    pub(crate) fn measure(
+    pub(crate) fn measure<A: Dim>(
         &self,
-        chi: &DVector<f64>,
+        chi: &OVector<f64, A>,
         k: usize,
         t: f64,
-    ) -> Result<super::PseudoMeasurement, ObservedControlError> {
+    ) -> Result<super::PseudoMeasurement, ObservedControlError>
+    where
+        DefaultAllocator: Allocator<A>,
+    {
         self.measure_with(&self.objective, chi, k, t)
     }
 
     /// The pseudo-measurement at step `k`, the terminal objective's when `last` and one is set.
-    pub(crate) fn measure_step(
+    pub(crate) fn measure_step<A: Dim>(
         &self,
-        chi: &DVector<f64>,
+        chi: &OVector<f64, A>,
         k: usize,
         t: f64,
         last: bool,
-    ) -> Result<super::PseudoMeasurement, ObservedControlError> {
+    ) -> Result<super::PseudoMeasurement, ObservedControlError>
+    where
+        DefaultAllocator: Allocator<A>,
+    {
         match (&self.terminal, last) {
             (Some(Terminal(end)), true) => self.measure_with(end.as_ref(), chi, k, t),
             _ => self.measure(chi, k, t),
         }
     }
 
-    fn measure_with(
+    fn measure_with<A: Dim>(
         &self,
         objective: &(impl Objective<NX, NU> + ?Sized),
-        chi: &DVector<f64>,
+        chi: &OVector<f64, A>,
         k: usize,
         t: f64,
-    ) -> Result<super::PseudoMeasurement, ObservedControlError> {
+    ) -> Result<super::PseudoMeasurement, ObservedControlError>
+    where
+        DefaultAllocator: Allocator<A>,
+    {
         let (x, u) = Self::split(chi);
         let m = objective
             .measure(k, t, &x, &u)
