@@ -213,6 +213,39 @@ where
     })
 }
 
+/// The linearized prediction of a covariance with its cross-covariance: `C = P Aᵀ` (the
+/// smoothers' `Cov(x_k, x_{k+1})`) and `A C + Q`, symmetrized and checked. One product fewer
+/// than [`predict_covariance`] followed by `P Aᵀ`: the cross-covariance is the prediction's
+/// first factor.
+///
+/// # Errors
+/// Non-finite values or a result that lost its definiteness.
+///
+/// # Example
+/// ```
+/// use nalgebra::Matrix2;
+/// use steer_observers::inference::predict_covariance_and_cross;
+/// let a = Matrix2::new(1.0, 0.1, 0.0, 1.0);
+/// let (p, cross) = predict_covariance_and_cross(&Matrix2::identity(), &a, &(Matrix2::identity() * 0.01))?;
+/// assert!((p[(0, 0)] - 1.02).abs() < 1e-15 && (p[(0, 1)] - 0.1).abs() < 1e-15);
+/// assert_eq!(cross, a.transpose()); // P = I
+/// # Ok::<(), steer_observers::inference::InferenceError>(())
+/// ```
+pub fn predict_covariance_and_cross<D: Dim>(
+    cov: &OMatrix<f64, D, D>,
+    jacobian: &OMatrix<f64, D, D>,
+    process_noise: &OMatrix<f64, D, D>,
+) -> Result<(OMatrix<f64, D, D>, OMatrix<f64, D, D>), InferenceError>
+where
+    DefaultAllocator: Allocator<D, D>,
+{
+    let cross = cov * jacobian.transpose();
+    let mut p = jacobian * &cross + process_noise;
+    symmetrize(&mut p);
+    check_definiteness(&p, "predicted covariance")?;
+    Ok((p, cross))
+}
+
 /// The linearized prediction of a covariance, `A P Aᵀ + Q`, symmetrized and checked.
 ///
 /// # Errors

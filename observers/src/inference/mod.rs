@@ -7,7 +7,7 @@
 //! - [`Factor`]: residual, Jacobian and noise: what a sensor's linearization and an
 //!   observed-control objective both produce;
 //! - [`correct`] (Joseph form) and [`correct_square_root`] (Potter, on `P = S Sᵀ`);
-//! - [`predict_covariance`] (`A P Aᵀ + Q`) and [`predict_square_root`] (LQ of `[A S | L_Q]`);
+//! - [`predict_covariance`] (`A P Aᵀ + Q`), [`predict_covariance_and_cross`] (with `P Aᵀ`) and [`predict_square_root`] (LQ of `[A S | L_Q]`);
 //! - [`SigmaPoints`] and [`UnscentedTransform`] ([`SigmaRule`]: scaled unscented or cubature);
 //! - [`smoother_gain`] and [`rts_step`], with the lag-one cross-covariance;
 //! - [`check_definiteness`], which every covariance-producing operation ends with, so a
@@ -42,7 +42,7 @@ mod unscented;
 
 pub use belief::Belief;
 pub use error::InferenceError;
-pub use factor::{Correction, Factor, correct, predict_covariance};
+pub use factor::{Correction, Factor, correct, predict_covariance, predict_covariance_and_cross};
 pub(crate) use psd::right_solve_psd;
 pub use psd::{DEFINITENESS_TOLERANCE, check_definiteness, principal_square_root, psd_square_root};
 pub use smoother::{GainInverse, Moments, RtsStep, rts_step, smoother_gain};
