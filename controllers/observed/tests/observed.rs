@@ -493,3 +493,171 @@ fn receding_horizon_with_and_without_warm_start_reaches_the_reference() {
         assert!(x[0] > 0.5 && x[0] < 1.0, "warm start {warm}: x = {}", x[0]);
     }
 }
+
+/// The stage cost with `x` weighted by two rows of half its weight each: `H` is 4 × 3, so the
+/// pseudo-measurements have µ = 4 ≠ η = 3 (the run-time-sized measurement path), and the cost,
+/// hence the control, is the LQR cost's.
+fn split_rows(scale: f64) -> QuadraticTracking {
+    let selection = DMatrix::from_row_slice(
+        4,
+        3,
+        &[1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+    );
+    let w = weight(1.0) * scale;
+    let split = DMatrix::from_diagonal(&DVector::from_vec(vec![
+        0.5 * w[(0, 0)],
+        0.5 * w[(0, 0)],
+        w[(1, 1)],
+        w[(2, 2)],
+    ]));
+    QuadraticTracking::new(selection, split, |k, _| {
+        let r = step_reference(k);
+        DVector::from_vec(vec![r[0], r[0], r[1], 0.0])
+    })
+    .unwrap()
+}
+
+/// Pseudo-measurements of another size than the augmented state (µ = 4, η = 3) give the dense
+/// MPC's first control, to 1e-8, with every algorithm.
+#[test]
+fn pseudo_measurements_of_another_size_equal_the_dense_mpc() {
+    let x0 = SVector::from([0.3, -0.2]);
+    let p = ControlProblem::new(
+        msd(),
+        SVector::zeros(),
+        DT,
+        split_rows(1.0),
+        SMatrix::from([[0.1]]),
+    )
+    .unwrap();
+    for n in [1, 5, 20] {
+        let reference = dense_mpc(&msd(), &x0, 0.25, n, step_reference);
+        for (alg, backend) in [
+            (Algorithm::Efficient, Backend::Ekf),
+            (Algorithm::Naive, Backend::Ekf),
+            (Algorithm::ForwardOnly, Backend::unscented()),
+        ] {
+            let u = first_control(&p, &x0, 0.25, n, alg, backend);
+            assert!(
+                (u - reference).abs() < 1e-8 * reference.abs().max(1.0),
+                "N = {n}, {alg:?}: observed {u} vs dense {reference}"
+            );
+        }
+    }
+}
+
+/// A terminal objective of another size than the stage's (µ = 4 at the last step, 3 before):
+/// the horizon is solved at run-time measurement size and still equals the dense MPC with the
+/// terminal weight W_f = 50 W, to 1e-8.
+#[test]
+fn a_terminal_objective_of_another_size_equals_the_dense_mpc() {
+    let x0 = SVector::from([0.3, -0.2]);
+    for n in [3, 10] {
+        let reference = dense_mpc_with_terminal(
+            &msd(),
+            &x0,
+            0.25,
+            n,
+            step_reference,
+            Some(weight(1.0) * 50.0),
+        );
+        let p = problem(1.0, step_reference).with_terminal(split_rows(50.0));
+        for (alg, backend) in [
+            (Algorithm::Efficient, Backend::Ekf),
+            (Algorithm::Naive, Backend::Ekf),
+            (Algorithm::ForwardOnly, Backend::unscented()),
+        ] {
+            let u = first_control(&p, &x0, 0.25, n, alg, backend);
+            assert!(
+                (u - reference).abs() < 1e-8 * reference.abs().max(1.0),
+                "N = {n}, {alg:?}: observed {u} vs dense {reference}"
+            );
+        }
+    }
+}
+
+/// The MSD with 14 more states that decay on their own, are neither driven nor weighted: η = 17,
+/// beyond the compile-time sizes, so the horizon runs at run-time size.
+#[derive(Clone)]
+struct Padded(Linear);
+
+const PADDED_STATES: [&str; 16] = [
+    "x", "v", "p2", "p3", "p4", "p5", "p6", "p7", "p8", "p9", "p10", "p11", "p12", "p13", "p14",
+    "p15",
+];
+
+impl DiscretePlant<16, 1> for Padded {
+    fn states(&self) -> [Signal; 16] {
+        PADDED_STATES.map(|name| Signal::new(name, "m"))
+    }
+    fn inputs(&self) -> [Signal; 1] {
+        [Signal::new("F", "N")]
+    }
+    fn transition<D: Scalar>(
+        &self,
+        x: &SVector<D, 16>,
+        u: &SVector<D, 1>,
+        _p: &SVector<D, 0>,
+        _t: f64,
+        _dt: f64,
+    ) -> Result<SVector<D, 16>, ModelError> {
+        let a = self.0.a.map(D::from);
+        let b = self.0.b.map(D::from);
+        let msd = a * x.fixed_rows::<2>(0) + b * u;
+        Ok(SVector::from_fn(|i, _| {
+            if i < 2 { msd[i] } else { x[i] * D::from(0.5) }
+        }))
+    }
+}
+
+/// An augmented state beyond the compile-time sizes (η = 17) gives the dense MPC's first control
+/// of the MSD alone, to 1e-8: the padding states change nothing.
+#[test]
+fn an_augmented_state_beyond_the_compiled_sizes_equals_the_dense_mpc() {
+    let mut selection = DMatrix::zeros(3, 17);
+    selection[(0, 0)] = 1.0;
+    selection[(1, 1)] = 1.0;
+    selection[(2, 16)] = 1.0;
+    let cost = QuadraticTracking::new(selection, weight(1.0), |k, _| {
+        let r = step_reference(k);
+        DVector::from_vec(vec![r[0], r[1], 0.0])
+    })
+    .unwrap();
+    let p = ControlProblem::new(
+        Padded(msd()),
+        SVector::zeros(),
+        DT,
+        cost,
+        SMatrix::from([[0.1]]),
+    )
+    .unwrap();
+    let x0 = SVector::<f64, 16>::from_fn(|i, _| match i {
+        0 => 0.3,
+        1 => -0.2,
+        _ => 0.01 * i as f64,
+    });
+    for n in [1, 5, 20] {
+        let reference = dense_mpc(&msd(), &SVector::from([0.3, -0.2]), 0.25, n, step_reference);
+        for (alg, backend) in [
+            (Algorithm::Efficient, Backend::Ekf),
+            (Algorithm::Naive, Backend::Ekf),
+            (Algorithm::ForwardOnly, Backend::unscented()),
+        ] {
+            let p = p.clone().with_solver(alg, backend).unwrap();
+            let u = solve(
+                &p,
+                &x0,
+                &SVector::from([0.25]),
+                0.0,
+                &[],
+                &HorizonSettings::fixed(n),
+            )
+            .unwrap()
+            .u[0];
+            assert!(
+                (u - reference).abs() < 1e-8 * reference.abs().max(1.0),
+                "N = {n}, {alg:?}: observed {u} vs dense {reference}"
+            );
+        }
+    }
+}
