@@ -238,6 +238,8 @@ where
 trait Span<const NX: usize, const NU: usize, const NP: usize> {
     /// The columns `0 .. END` are seeded.
     const END: usize;
+    /// The columns left after the 16-wide passes of a model with more than 16.
+    const REST: usize = Self::END % WIDE;
 }
 
 /// Every column: `∂/∂x`, `∂/∂u` and `∂/∂p`.
@@ -256,7 +258,8 @@ impl<const NX: usize, const NU: usize, const NP: usize> Span<NX, NU, NP> for Sta
 
 /// The AD Jacobian over the columns `0 .. S::END` of `[x; u; p]`: one pass with duals exactly as
 /// wide as the columns when there are at most 16 (a wider dual would carry unused derivative
-/// components through every operation of the model), else 16-wide passes.
+/// components through every operation of the model), else 16-wide passes and one as wide as
+/// the columns left.
 fn ad_blocks<E, S, const NX: usize, const NU: usize, const NP: usize, const R: usize>(
     e: &E,
     args: (&SVector<f64, NX>, &SVector<f64, NU>, &SVector<f64, NP>),
@@ -267,22 +270,29 @@ where
 {
     let end = S::END;
     let mut blocks = Blocks::zeros(SVector::zeros());
+    // `$first`: the first column of a pass as wide as the constant `$width` says
     macro_rules! exact {
-        ($($w:literal)*) => {
-            match S::END {
-                0 => blocks.value = e.eval(args.0, args.1, args.2)?,
-                $($w => ad_pass::<E, $w, NX, NU, NP, R>(e, args, 0, end, &mut blocks)?,)*
-                _ => {
-                    let mut first = 0;
-                    while first < end {
-                        ad_pass::<E, WIDE, NX, NU, NP, R>(e, args, first, end, &mut blocks)?;
-                        first += WIDE;
-                    }
-                }
+        ($width:expr, $first:expr, $($w:literal)*) => {
+            match $width {
+                $($w => ad_pass::<E, $w, NX, NU, NP, R>(e, args, $first, end, &mut blocks)?,)*
+                _ => {}
             }
         };
     }
-    exact!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16);
+    match S::END {
+        0 => blocks.value = e.eval(args.0, args.1, args.2)?,
+        1..=WIDE => exact!(S::END, 0, 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16),
+        _ => {
+            // 16-wide passes, then one as wide as the columns left
+            let full = end - S::REST;
+            let mut first = 0;
+            while first < full {
+                ad_pass::<E, WIDE, NX, NU, NP, R>(e, args, first, end, &mut blocks)?;
+                first += WIDE;
+            }
+            exact!(S::REST, full, 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15);
+        }
+    }
     Ok(blocks)
 }
 

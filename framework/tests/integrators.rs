@@ -572,35 +572,36 @@ fn adaptive_reports_blow_up_and_budget() {
     assert!(AdaptiveSettings::new(1e-9, -1.0).is_err());
 }
 
-/// y_i' = −λ_i y_i + u_(i mod 2), 20 states and 2 inputs: 22 Jacobian columns, so `linearize`
-/// needs two 16-wide passes.
-struct Decay20;
-impl steer_framework::Plant<20, 2> for Decay20 {
-    fn states(&self) -> [steer_framework::Signal; 20] {
-        [steer_framework::Signal::new("y", ""); 20]
+/// y_i' = −λ_i y_i + u_(i mod 2), N states and 2 inputs: N + 2 Jacobian columns. At N = 14 one
+/// 16-wide pass; at N = 20 (22 columns) a 16-wide pass and a 6-wide one; at N = 30 (32 columns)
+/// two 16-wide passes.
+struct Decay<const N: usize>;
+impl<const N: usize> steer_framework::Plant<N, 2> for Decay<N> {
+    fn states(&self) -> [steer_framework::Signal; N] {
+        [steer_framework::Signal::new("y", ""); N]
     }
     fn inputs(&self) -> [steer_framework::Signal; 2] {
         [steer_framework::Signal::new("u", ""); 2]
     }
     fn derivative<D: steer_framework::Scalar>(
         &self,
-        x: &SVector<D, 20>,
+        x: &SVector<D, N>,
         u: &SVector<D, 2>,
         _p: &SVector<D, 0>,
         _t: f64,
-    ) -> Result<SVector<D, 20>, ModelError> {
+    ) -> Result<SVector<D, N>, ModelError> {
         Ok(SVector::from_fn(|i, _| {
             x[i] * (-0.1 * (i as f64 + 1.0)) + u[i % 2]
         }))
     }
 }
 
-#[test]
-fn multi_pass_linearization_matches_the_exact_polynomial() {
-    // Euler: A = diag(1 − λ_i dt), B[i][i mod 2] = dt: independent closed form.
+/// `linearize` of [`Decay`] under Euler against its closed form: `A = diag(1 − λ_i dt)`,
+/// `B[i][i mod 2] = dt`.
+fn check_decay<const N: usize>() {
     let dt = 0.05;
     let lin = steer_framework::linearize(
-        &Discretized::new(Decay20, Euler),
+        &Discretized::new(Decay::<N>, Euler),
         &SVector::repeat(1.0),
         &SVector::from([0.5, -0.5]),
         &SVector::zeros(),
@@ -608,11 +609,11 @@ fn multi_pass_linearization_matches_the_exact_polynomial() {
         dt,
     )
     .unwrap();
-    for i in 0..20 {
+    for i in 0..N {
         let lambda = 0.1 * (i as f64 + 1.0);
         assert!(
             (lin.a[(i, i)] - (1.0 - lambda * dt)).abs() < 1e-15,
-            "A[{i}][{i}]"
+            "N = {N}: A[{i}][{i}]"
         );
         assert!(
             (lin.next[i] - (1.0 + dt * (-lambda + if i % 2 == 0 { 0.5 } else { -0.5 }))).abs()
@@ -620,11 +621,21 @@ fn multi_pass_linearization_matches_the_exact_polynomial() {
         );
         for j in 0..2 {
             let expected = if i % 2 == j { dt } else { 0.0 };
-            assert!((lin.b[(i, j)] - expected).abs() < 1e-15, "B[{i}][{j}]");
+            assert!(
+                (lin.b[(i, j)] - expected).abs() < 1e-15,
+                "N = {N}: B[{i}][{j}]"
+            );
         }
     }
     assert!(
-        (lin.a - nalgebra::SMatrix::<f64, 20, 20>::from_diagonal(&lin.a.diagonal())).amax()
-            < 1e-300
+        (lin.a - nalgebra::SMatrix::<f64, N, N>::from_diagonal(&lin.a.diagonal())).amax() < 1e-300,
+        "N = {N}: A is not diagonal"
     );
+}
+
+#[test]
+fn multi_pass_linearization_matches_the_exact_polynomial() {
+    check_decay::<14>();
+    check_decay::<20>();
+    check_decay::<30>();
 }
