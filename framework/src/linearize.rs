@@ -85,6 +85,9 @@ pub struct MeasurementLinearization<
 /// The widest dual of one pass: models with more than 16 columns take several passes.
 const WIDE: usize = 16;
 
+// `ad_blocks` lists the widths 1 … 16 by hand.
+const _: () = assert!(WIDE == 16);
+
 type Wide<const W: usize> = DualSVec64<W>;
 
 /// Seeds `v`, whose columns start at `offset` in the stacked `[x; u; p]` ordering, for the pass
@@ -368,8 +371,8 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NY: usize>
 /// Linearizes a discrete transition by forward-mode AD (exact to round-off).
 ///
 /// All `NX + NU + NP` Jacobian columns are propagated together through the step with wide dual
-/// numbers (`DualSVec64`, 4 to 16 columns per pass), so the step is evaluated once for models up
-/// to 16 columns (e.g. the magnetic needle's 9 + 4 + 1).
+/// numbers (`DualSVec64`, exactly as wide as the columns, up to 16 per pass), so the step is
+/// evaluated once for models up to 16 columns (e.g. the magnetic needle's 9 + 4 + 1).
 ///
 /// # Errors
 /// Whatever the model or integrator returns ([`ModelError`]).

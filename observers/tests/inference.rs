@@ -13,7 +13,8 @@ use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use steer_observers::inference::{
     DEFINITENESS_TOLERANCE, Factor, InferenceError, SigmaPoints, SigmaRule, check_definiteness,
-    correct, correct_square_root, predict_covariance, predict_square_root, psd_square_root,
+    correct, correct_square_root, predict_covariance, predict_covariance_and_cross,
+    predict_square_root, psd_square_root,
 };
 
 fn normal_matrix(rng: &mut StdRng, r: usize, c: usize) -> DMatrix<f64> {
@@ -80,7 +81,8 @@ fn corrections_equal_the_information_form_posterior() {
     }
 }
 
-/// The square-root prediction's factor reproduces `A P Aᵀ + Q`, and is lower triangular.
+/// The square-root prediction's factor reproduces `A P Aᵀ + Q`, and is lower triangular; both
+/// covariance predictions give `A P Aᵀ + Q`, and the one with the cross-covariance `P Aᵀ`.
 #[test]
 fn square_root_prediction_reproduces_the_covariance() {
     let mut rng = StdRng::seed_from_u64(2);
@@ -107,7 +109,15 @@ fn square_root_prediction_reproduces_the_covariance() {
             }
         }
         let joseph = predict_covariance(&p, &a, &q).unwrap();
-        assert!((joseph - want).amax() < 1e-12 * p.amax());
+        assert!((joseph - &want).amax() < 1e-12 * p.amax());
+        // with the cross-covariance: the same prediction, and C = P Aᵀ
+        let (with_cross, cross) = predict_covariance_and_cross(&p, &a, &q).unwrap();
+        assert!((with_cross - &want).amax() < 1e-12 * want.amax(), "n = {n}");
+        let pat = &p * a.transpose();
+        assert!(
+            (cross - &pat).amax() < 1e-14 * pat.amax().max(1.0),
+            "n = {n}"
+        );
     }
 }
 

@@ -284,13 +284,14 @@ where
         backend,
     };
     // The augmented state `[x; u]` at a compile-time size where one is compiled (up to 16),
-    // so that the horizon's products and factorizations allocate nothing (docs/performance.md);
+    // so that the horizon's products and factorizations run unrolled, with little allocation
+    // (docs/performance.md);
     // only the arm of this problem's size is instantiated.
     macro_rules! sized {
         ($($n:literal)*) => {
             match Augmented::<NX, NU>::SIZE {
-                $($n => solve_at::<P, O, NX, NU, NP, Const<$n>>(problem, &run),)*
-                _ => solve_at::<P, O, NX, NU, NP, Dyn>(problem, &run),
+                $($n => solve_sized::<P, O, NX, NU, NP, Const<$n>>(problem, &run),)*
+                _ => solve_sized::<P, O, NX, NU, NP, Dyn>(problem, &run),
             }
         };
     }
@@ -316,24 +317,8 @@ struct Run<'a, const NX: usize, const NU: usize> {
     backend: Backend,
 }
 
-/// Why a horizon solve at fixed sizes stopped.
-enum Failure {
-    /// The solve failed.
-    Failed(ObservedControlError),
-    /// A pseudo-measurement's size µ differs from the size the solve was compiled for.
-    Resized,
-}
-
-impl From<ObservedControlError> for Failure {
-    fn from(e: ObservedControlError) -> Self {
-        Self::Failed(e)
-    }
-}
-
-/// [`solve_with`] with the augmented state at dimension `A` (`Const<{NX + NU}>` or `Dyn`): with
-/// pseudo-measurements of the same size η where they are (the quadratic mode with `H = I`, the
-/// gradient and SQP modes), else of run-time size µ.
-fn solve_at<P, O, const NX: usize, const NU: usize, const NP: usize, A>(
+/// [`solve_with`] with the augmented state at dimension `A` (`Const<{NX + NU}>` or `Dyn`).
+fn solve_sized<P, O, const NX: usize, const NU: usize, const NP: usize, A>(
     problem: &ControlProblem<P, O, NX, NU, NP>,
     run: &Run<'_, NX, NU>,
 ) -> Result<Solution<NU>, ObservedControlError>
@@ -342,31 +327,6 @@ where
     O: Objective<NX, NU>,
     A: Dim,
     DefaultAllocator: AugmentedStorage<A, A, NU> + AugmentedStorage<A, Dyn, NU>,
-{
-    let sized = match solve_sized::<P, O, NX, NU, NP, A, A>(problem, run) {
-        Err(Failure::Resized) => solve_sized::<P, O, NX, NU, NP, A, Dyn>(problem, run),
-        other => other,
-    };
-    sized.map_err(|failure| match failure {
-        Failure::Failed(e) => e,
-        Failure::Resized => ObservedControlError::Settings {
-            name: "objective",
-            why: "a pseudo-measurement of run-time size was refused".into(),
-        },
-    })
-}
-
-/// The horizon solve with the augmented state at dimension `A` and pseudo-measurements at `M`.
-fn solve_sized<P, O, const NX: usize, const NU: usize, const NP: usize, A, M>(
-    problem: &ControlProblem<P, O, NX, NU, NP>,
-    run: &Run<'_, NX, NU>,
-) -> Result<Solution<NU>, Failure>
-where
-    P: DiscretePlant<NX, NU, NP>,
-    O: Objective<NX, NU>,
-    A: Dim,
-    M: Dim,
-    DefaultAllocator: AugmentedStorage<A, M, NU>,
 {
     let Run {
         x0,
@@ -378,7 +338,7 @@ where
         backend,
     } = *run;
     let eta = A::from_usize(NX + NU);
-    let pass = Pass::<P, O, NX, NU, NP, A, M>::new(problem, backend, drift, t0, horizon.max_steps);
+    let pass = Pass::<P, O, NX, NU, NP, A>::new(problem, backend, drift, t0, horizon.max_steps);
     let q = &pass.process;
     // k = 0: the current state, known exactly, and the last control with covariance R̃⁻¹
     let chi0 = stack::<NX, NU, A>(x0, u_last);
@@ -427,8 +387,7 @@ where
         return Err(ObservedControlError::NonFinite {
             step: k,
             what: "first control",
-        }
-        .into());
+        });
     }
     let metrics = acc.metrics();
     Ok(Solution {
@@ -515,27 +474,55 @@ where
 
 /// One filtered horizon step.
 #[derive(Debug, Clone)]
-struct Step<A: Dim, M: Dim>
+struct Step<A: Dim>
 where
-    DefaultAllocator:
-        Allocator<A> + Allocator<A, A> + Allocator<M> + Allocator<M, A> + Allocator<A, M>,
+    DefaultAllocator: Allocator<A>
+        + Allocator<A, A>
+        + Allocator<A, Dyn>
+        + Allocator<Dyn, A>
+        + Allocator<Dyn>
+        + Allocator<Dyn, Dyn>,
 {
     /// The predicted belief `(χ⁻, P⁻)`.
     prior: Belief<A>,
     /// The corrected belief.
     post: Belief<A>,
-    /// `K` (η × µ), `H` (µ × η), `S = Hᵀ(HPHᵀ + R̀)⁻¹` (η × µ), the residual.
-    gain: OMatrix<f64, A, M>,
-    h: OMatrix<f64, M, A>,
-    s: OMatrix<f64, A, M>,
-    residual: OVector<f64, M>,
+    /// The pseudo-measurement's terms, at the size they came in.
+    terms: Terms<A>,
     /// `Φ_{k−1}` (EKF) of the prediction into this step.
     phi: Option<OMatrix<f64, A, A>>,
     /// `Cov(χ_{k−1}, χ_k⁻)` of the prediction into this step (the smoother gain's numerator).
     cross: Option<OMatrix<f64, A, A>>,
 }
 
-struct Pass<'a, P, O, const NX: usize, const NU: usize, const NP: usize, A: Dim, M: Dim>
+/// A step's pseudo-measurement terms: at the augmented state's size when µ = η (the quadratic
+/// mode with `H = I`, the gradient mode, a full-rank SQP Hessian), else at run-time size µ.
+/// Each step picks its own, so objectives whose µ changes (a terminal objective, the SQP mode's
+/// rank) cost no second pass.
+#[derive(Debug, Clone)]
+enum Terms<A: Dim>
+where
+    DefaultAllocator: Allocator<A, A> + Allocator<A, Dyn> + Allocator<Dyn, A> + Allocator<A>,
+{
+    /// µ = η at a compile-time η.
+    Augmented(MeasuredTerms<A, A>),
+    /// Any other µ, or a run-time η.
+    RunTime(MeasuredTerms<A, Dyn>),
+}
+
+/// `K` (η × µ), `H` (µ × η), `S = Hᵀ(HPHᵀ + R̀)⁻¹` (η × µ) and the residual of one step.
+#[derive(Debug, Clone)]
+struct MeasuredTerms<A: Dim, M: Dim>
+where
+    DefaultAllocator: Allocator<A, M> + Allocator<M, A> + Allocator<M>,
+{
+    gain: OMatrix<f64, A, M>,
+    h: OMatrix<f64, M, A>,
+    s: OMatrix<f64, A, M>,
+    residual: OVector<f64, M>,
+}
+
+struct Pass<'a, P, O, const NX: usize, const NU: usize, const NP: usize, A: Dim>
 where
     DefaultAllocator: Allocator<A, A>,
 {
@@ -547,18 +534,14 @@ where
     last: usize,
     /// `Q̀` at the augmented dimension.
     process: OMatrix<f64, A, A>,
-    /// The pseudo-measurements' dimension.
-    measured: std::marker::PhantomData<M>,
 }
 
-impl<'a, P, O, const NX: usize, const NU: usize, const NP: usize, A, M>
-    Pass<'a, P, O, NX, NU, NP, A, M>
+impl<'a, P, O, const NX: usize, const NU: usize, const NP: usize, A> Pass<'a, P, O, NX, NU, NP, A>
 where
     P: DiscretePlant<NX, NU, NP>,
     O: Objective<NX, NU>,
     A: Dim,
-    M: Dim,
-    DefaultAllocator: AugmentedStorage<A, M, NU>,
+    DefaultAllocator: AugmentedStorage<A, A, NU> + AugmentedStorage<A, Dyn, NU>,
 {
     fn new(
         problem: &'a ControlProblem<P, O, NX, NU, NP>,
@@ -574,7 +557,6 @@ where
             t0,
             last,
             process: problem.process_sized::<A>(),
-            measured: std::marker::PhantomData,
         }
     }
 
@@ -583,7 +565,7 @@ where
     }
 
     /// Predicts from `prev` into step `k`, then updates with the objective.
-    fn advance(&self, prev: &Step<A, M>, k: usize) -> Result<Step<A, M>, Failure> {
+    fn advance(&self, prev: &Step<A>, k: usize) -> Result<Step<A>, ObservedControlError> {
         let drift = self
             .drift
             .get(k - 1)
@@ -615,8 +597,7 @@ where
             return Err(ObservedControlError::NonFinite {
                 step: k,
                 what: "prediction",
-            }
-            .into());
+            });
         }
         check_definiteness(&prior_cov, "predicted covariance")
             .map_err(|source| ObservedControlError::Inference { step: k, source })?;
@@ -632,41 +613,64 @@ where
         prior_cov: OMatrix<f64, A, A>,
         phi: Option<OMatrix<f64, A, A>>,
         k: usize,
-    ) -> Result<Step<A, M>, Failure> {
+    ) -> Result<Step<A>, ObservedControlError> {
         let m = self
             .problem
             .measure_step(&prior, k, self.time(k), k == self.last)?;
-        let mu = m.residual.len();
-        if M::try_to_usize().is_some_and(|compiled| compiled != mu) {
-            return Err(Failure::Resized);
-        }
-        let (mu, eta) = (M::from_usize(mu), A::from_usize(NX + NU));
-        let factor = Factor::<A, M> {
-            residual: OVector::from_fn_generic(mu, Const::<1>, |i, _| m.residual[i]),
-            jacobian: OMatrix::from_fn_generic(mu, eta, |i, j| m.sensitivity[(i, j)]),
-            noise: OMatrix::from_fn_generic(mu, mu, |i, j| m.covariance[(i, j)]),
+        let mut post = Belief {
+            mean: prior.clone(),
+            cov: prior_cov.clone(),
         };
-        let prior = Belief {
-            mean: prior,
-            cov: prior_cov,
+        let terms = if A::try_to_usize() == Some(m.residual.len()) {
+            Terms::Augmented(correct_with::<A, A>(&mut post, &m, k)?)
+        } else {
+            Terms::RunTime(correct_with::<A, Dyn>(&mut post, &m, k)?)
         };
-        let mut post = prior.clone();
-        let c = post
-            .correct::<M>(&factor, None)
-            .map_err(|source| ObservedControlError::Inference { step: k, source })?;
-        // S = Hᵀ (H P Hᵀ + R̀)⁻¹
-        let s: OMatrix<f64, A, M> = c.innovation.solve(&factor.jacobian).transpose();
         Ok(Step {
-            prior,
+            prior: Belief {
+                mean: prior,
+                cov: prior_cov,
+            },
             post,
-            gain: c.gain,
-            h: factor.jacobian,
-            s,
-            residual: factor.residual,
+            terms,
             phi,
             cross: None,
         })
     }
+}
+
+/// Corrects `post` with the pseudo-measurement `m` of step `k` at measurement dimension `M`
+/// (`A` only when µ = η), and returns the terms the accumulators fold.
+fn correct_with<A: Dim, M: Dim>(
+    post: &mut Belief<A>,
+    m: &super::PseudoMeasurement,
+    k: usize,
+) -> Result<MeasuredTerms<A, M>, ObservedControlError>
+where
+    DefaultAllocator: Allocator<A>
+        + Allocator<A, A>
+        + Allocator<M>
+        + Allocator<M, M>
+        + Allocator<M, A>
+        + Allocator<A, M>,
+{
+    let (mu, eta) = (M::from_usize(m.residual.len()), post.mean.shape_generic().0);
+    let factor = Factor::<A, M> {
+        residual: OVector::from_fn_generic(mu, Const::<1>, |i, _| m.residual[i]),
+        jacobian: OMatrix::from_fn_generic(mu, eta, |i, j| m.sensitivity[(i, j)]),
+        noise: OMatrix::from_fn_generic(mu, mu, |i, j| m.covariance[(i, j)]),
+    };
+    let c = post
+        .correct::<M>(&factor, None)
+        .map_err(|source| ObservedControlError::Inference { step: k, source })?;
+    // S = Hᵀ (H P Hᵀ + R̀)⁻¹
+    let s: OMatrix<f64, A, M> = c.innovation.solve(&factor.jacobian).transpose();
+    Ok(MeasuredTerms {
+        gain: c.gain,
+        h: factor.jacobian,
+        s,
+        residual: factor.residual,
+    })
 }
 
 /// Algorithm 3's inverse-free gain accumulator `G` (NU × η), eqs 54b–54d: `G₋₁ = [0 I] Q̀`,
@@ -723,11 +727,30 @@ where
         self.g = g_phi * ikh_t;
         GainStep { term, psi }
     }
+
+    /// [`Self::advance`] with one step's terms: `u₀`'s increment `term r_k`, `psi` and ρ, the
+    /// spectral norm of `term`.
+    fn fold<M: Dim>(
+        &mut self,
+        phi: Option<&OMatrix<f64, A, A>>,
+        t: &MeasuredTerms<A, M>,
+    ) -> (SVector<f64, NU>, SMatrix<f64, NU, NU>, f64)
+    where
+        DefaultAllocator: Allocator<A, M>
+            + Allocator<M, A>
+            + Allocator<M>
+            + Allocator<Const<NU>, M>
+            + Allocator<M, Const<NU>>,
+    {
+        let GainStep { term, psi } = self.advance::<M>(phi, &t.s, &t.gain, &t.h);
+        let du: SVector<f64, NU> = &term * &t.residual;
+        (du, psi, spectral_norm::<M, NU>(&term))
+    }
 }
 
-enum Accumulator<A: Dim, M: Dim, const NU: usize>
+enum Accumulator<A: Dim, const NU: usize>
 where
-    DefaultAllocator: AugmentedStorage<A, M, NU>,
+    DefaultAllocator: AugmentedStorage<A, A, NU> + AugmentedStorage<A, Dyn, NU>,
 {
     /// Algorithm 3: `G`, `tr P₀[s]`, and the last metrics.
     Efficient {
@@ -744,7 +767,7 @@ where
         tau: f64,
     },
     /// Algorithm 1: every step, for the backward pass.
-    Naive(Vec<Step<A, M>>),
+    Naive(Vec<Step<A>>),
 }
 
 /// The largest singular value of an `NU`-row matrix: the square root of the largest eigenvalue
@@ -753,7 +776,13 @@ fn spectral_norm<C: Dim, const NU: usize>(m: &OMatrix<f64, Const<NU>, C>) -> f64
 where
     DefaultAllocator: Allocator<Const<NU>, C> + Allocator<C, Const<NU>>,
 {
-    let gram: SMatrix<f64, NU, NU> = m * m.transpose();
+    // scaled by the largest entry, so that the squares neither overflow nor underflow
+    let scale = m.amax();
+    if scale == 0.0 || !scale.is_finite() {
+        return scale;
+    }
+    let m = m / scale;
+    let gram: SMatrix<f64, NU, NU> = &m * m.transpose();
     let largest = if NU == 1 {
         gram[(0, 0)]
     } else {
@@ -762,12 +791,12 @@ where
             .iter()
             .fold(0.0_f64, |a, b| a.max(*b))
     };
-    largest.max(0.0).sqrt()
+    scale * largest.max(0.0).sqrt()
 }
 
-impl<A: Dim, M: Dim, const NU: usize> Accumulator<A, M, NU>
+impl<A: Dim, const NU: usize> Accumulator<A, NU>
 where
-    DefaultAllocator: AugmentedStorage<A, M, NU>,
+    DefaultAllocator: AugmentedStorage<A, A, NU> + AugmentedStorage<A, Dyn, NU>,
 {
     fn efficient(select_u: &OMatrix<f64, Const<NU>, A>, q: &OMatrix<f64, A, A>) -> Self {
         Self::Efficient {
@@ -791,7 +820,7 @@ where
     fn absorb(
         &mut self,
         u0: &mut SVector<f64, NU>,
-        step: &Step<A, M>,
+        step: &Step<A>,
         first: bool,
         k: usize,
     ) -> Result<(), ObservedControlError> {
@@ -803,12 +832,13 @@ where
                         why: "Algorithm 3 needs Φ".into(),
                     });
                 }
-                let GainStep { term, psi } =
-                    g.advance::<M>(step.phi.as_ref(), &step.s, &step.gain, &step.h);
-                let du: SVector<f64, NU> = &term * &step.residual;
+                let (du, psi, norm) = match &step.terms {
+                    Terms::Augmented(t) => g.fold::<A>(step.phi.as_ref(), t),
+                    Terms::RunTime(t) => g.fold::<Dyn>(step.phi.as_ref(), t),
+                };
                 *u0 += du;
                 *trace -= psi.trace();
-                *rho = spectral_norm::<M, NU>(&term);
+                *rho = norm;
                 *tau = psi.trace() / *trace;
             }
             Self::ForwardOnly {
@@ -826,7 +856,10 @@ where
                 let dp: SMatrix<f64, NU, NU> =
                     &*gamma * (&step.prior.cov - &step.post.cov) * gamma.transpose();
                 *puu -= &dp;
-                *rho = spectral_norm::<M, NU>(&(&*gamma * &step.gain));
+                *rho = match &step.terms {
+                    Terms::Augmented(t) => spectral_norm::<A, NU>(&(&*gamma * &t.gain)),
+                    Terms::RunTime(t) => spectral_norm::<Dyn, NU>(&(&*gamma * &t.gain)),
+                };
                 *tau = dp.trace() / puu.trace();
             }
             Self::Naive(_) => {}
@@ -854,10 +887,14 @@ where
 
 /// The RTS backward pass over the filtered steps (Algorithm 1): the smoothed means, by the
 /// core's RTS step.
-fn rts<A: Dim, M: Dim>(steps: &[Step<A, M>]) -> Result<Vec<OVector<f64, A>>, ObservedControlError>
+fn rts<A: Dim>(steps: &[Step<A>]) -> Result<Vec<OVector<f64, A>>, ObservedControlError>
 where
-    DefaultAllocator:
-        Allocator<A> + Allocator<A, A> + Allocator<M> + Allocator<M, A> + Allocator<A, M>,
+    DefaultAllocator: Allocator<A>
+        + Allocator<A, A>
+        + Allocator<A, Dyn>
+        + Allocator<Dyn, A>
+        + Allocator<Dyn>
+        + Allocator<Dyn, Dyn>,
 {
     let n = steps.len();
     let Some(last) = steps.last() else {

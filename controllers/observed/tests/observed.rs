@@ -10,8 +10,8 @@
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 use steer_observed_control::{
-    Algorithm, AnyTimeController, Backend, ControlProblem, HorizonSettings, QuadraticTracking,
-    solve,
+    Algorithm, AnyTimeController, Backend, ControlProblem, HorizonSettings, Objective,
+    QuadraticTracking, solve,
 };
 
 /// x⁺ = A x + B u.
@@ -547,8 +547,8 @@ fn pseudo_measurements_of_another_size_equal_the_dense_mpc() {
 }
 
 /// A terminal objective of another size than the stage's (µ = 4 at the last step, 3 before):
-/// the horizon is solved at run-time measurement size and still equals the dense MPC with the
-/// terminal weight W_f = 50 W, to 1e-8.
+/// the last step's terms are at run-time size, the others at the augmented state's, and the
+/// first control still equals the dense MPC with the terminal weight W_f = 50 W, to 1e-8.
 #[test]
 fn a_terminal_objective_of_another_size_equals_the_dense_mpc() {
     let x0 = SVector::from([0.3, -0.2]);
@@ -576,31 +576,27 @@ fn a_terminal_objective_of_another_size_equals_the_dense_mpc() {
     }
 }
 
-/// The MSD with 14 more states that decay on their own, are neither driven nor weighted: η = 17,
-/// beyond the compile-time sizes, so the horizon runs at run-time size.
+/// The MSD with `N − 2` more states that decay on their own, are neither driven nor weighted:
+/// at N = 15 the augmented state has η = 16, the largest compiled size; at N = 16, η = 17, beyond
+/// it, so the horizon runs at run-time size.
 #[derive(Clone)]
-struct Padded(Linear);
+struct Padded<const N: usize>(Linear);
 
-const PADDED_STATES: [&str; 16] = [
-    "x", "v", "p2", "p3", "p4", "p5", "p6", "p7", "p8", "p9", "p10", "p11", "p12", "p13", "p14",
-    "p15",
-];
-
-impl DiscretePlant<16, 1> for Padded {
-    fn states(&self) -> [Signal; 16] {
-        PADDED_STATES.map(|name| Signal::new(name, "m"))
+impl<const N: usize> DiscretePlant<N, 1> for Padded<N> {
+    fn states(&self) -> [Signal; N] {
+        [Signal::new("p", "m"); N]
     }
     fn inputs(&self) -> [Signal; 1] {
         [Signal::new("F", "N")]
     }
     fn transition<D: Scalar>(
         &self,
-        x: &SVector<D, 16>,
+        x: &SVector<D, N>,
         u: &SVector<D, 1>,
         _p: &SVector<D, 0>,
         _t: f64,
         _dt: f64,
-    ) -> Result<SVector<D, 16>, ModelError> {
+    ) -> Result<SVector<D, N>, ModelError> {
         let a = self.0.a.map(D::from);
         let b = self.0.b.map(D::from);
         let msd = a * x.fixed_rows::<2>(0) + b * u;
@@ -610,32 +606,50 @@ impl DiscretePlant<16, 1> for Padded {
     }
 }
 
-/// An augmented state beyond the compile-time sizes (η = 17) gives the dense MPC's first control
-/// of the MSD alone, to 1e-8: the padding states change nothing.
-#[test]
-fn an_augmented_state_beyond_the_compiled_sizes_equals_the_dense_mpc() {
-    let mut selection = DMatrix::zeros(3, 17);
+/// The first control of the padded MSD's LQR problem over `n` steps, from `(0.3, −0.2)` and
+/// nonzero padding states.
+fn padded_first_control<const N: usize>(n: usize, algorithm: Algorithm, backend: Backend) -> f64 {
+    let eta = N + 1;
+    let mut selection = DMatrix::zeros(3, eta);
     selection[(0, 0)] = 1.0;
     selection[(1, 1)] = 1.0;
-    selection[(2, 16)] = 1.0;
+    selection[(2, N)] = 1.0;
     let cost = QuadraticTracking::new(selection, weight(1.0), |k, _| {
         let r = step_reference(k);
         DVector::from_vec(vec![r[0], r[1], 0.0])
     })
     .unwrap();
     let p = ControlProblem::new(
-        Padded(msd()),
+        Padded::<N>(msd()),
         SVector::zeros(),
         DT,
         cost,
         SMatrix::from([[0.1]]),
     )
+    .unwrap()
+    .with_solver(algorithm, backend)
     .unwrap();
-    let x0 = SVector::<f64, 16>::from_fn(|i, _| match i {
+    let x0 = SVector::<f64, N>::from_fn(|i, _| match i {
         0 => 0.3,
         1 => -0.2,
         _ => 0.01 * i as f64,
     });
+    solve(
+        &p,
+        &x0,
+        &SVector::from([0.25]),
+        0.0,
+        &[],
+        &HorizonSettings::fixed(n),
+    )
+    .unwrap()
+    .u[0]
+}
+
+/// The largest compiled augmented size (η = 16) and one beyond it (η = 17) give the dense MPC's
+/// first control of the MSD alone, to 1e-8: the padding states change nothing.
+#[test]
+fn augmented_states_at_and_beyond_the_compiled_sizes_equal_the_dense_mpc() {
     for n in [1, 5, 20] {
         let reference = dense_mpc(&msd(), &SVector::from([0.3, -0.2]), 0.25, n, step_reference);
         for (alg, backend) in [
@@ -643,21 +657,81 @@ fn an_augmented_state_beyond_the_compiled_sizes_equals_the_dense_mpc() {
             (Algorithm::Naive, Backend::Ekf),
             (Algorithm::ForwardOnly, Backend::unscented()),
         ] {
-            let p = p.clone().with_solver(alg, backend).unwrap();
-            let u = solve(
-                &p,
-                &x0,
-                &SVector::from([0.25]),
-                0.0,
-                &[],
-                &HorizonSettings::fixed(n),
-            )
-            .unwrap()
-            .u[0];
-            assert!(
-                (u - reference).abs() < 1e-8 * reference.abs().max(1.0),
-                "N = {n}, {alg:?}: observed {u} vs dense {reference}"
-            );
+            for (eta, u) in [
+                (16, padded_first_control::<15>(n, alg, backend)),
+                (17, padded_first_control::<16>(n, alg, backend)),
+            ] {
+                assert!(
+                    (u - reference).abs() < 1e-8 * reference.abs().max(1.0),
+                    "η = {eta}, N = {n}, {alg:?}: observed {u} vs dense {reference}"
+                );
+            }
         }
+    }
+}
+
+/// An objective that counts its pseudo-measurements.
+#[derive(Clone)]
+struct Counting<O> {
+    inner: O,
+    calls: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+}
+
+impl<O: Objective<2, 1>> Objective<2, 1> for Counting<O> {
+    fn measure(
+        &self,
+        k: usize,
+        t: f64,
+        x: &SVector<f64, 2>,
+        u: &SVector<f64, 1>,
+    ) -> Result<steer_observed_control::PseudoMeasurement, ModelError> {
+        self.calls
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.inner.measure(k, t, x, u)
+    }
+}
+
+/// Each horizon step asks its objective once, whatever the sizes of its pseudo-measurements: a
+/// horizon of N steps whose last step measures another µ than the others makes N + 1 calls.
+#[test]
+fn each_step_measures_once_when_the_sizes_change() {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let calls = Arc::new(AtomicUsize::new(0));
+    let stage = QuadraticTracking::new(DMatrix::identity(3, 3), weight(1.0), |k, _| {
+        let r = step_reference(k);
+        DVector::from_vec(vec![r[0], r[1], 0.0])
+    })
+    .unwrap();
+    let counted = |inner| Counting {
+        inner,
+        calls: Arc::clone(&calls),
+    };
+    let p = ControlProblem::new(
+        msd(),
+        SVector::zeros(),
+        DT,
+        counted(stage),
+        SMatrix::from([[0.1]]),
+    )
+    .unwrap()
+    .with_terminal(counted(split_rows(50.0)));
+    for (alg, backend) in [
+        (Algorithm::Efficient, Backend::Ekf),
+        (Algorithm::Naive, Backend::Ekf),
+        (Algorithm::ForwardOnly, Backend::unscented()),
+    ] {
+        calls.store(0, Ordering::Relaxed);
+        let p = p.clone().with_solver(alg, backend).unwrap();
+        solve(
+            &p,
+            &SVector::from([0.3, -0.2]),
+            &SVector::from([0.25]),
+            0.0,
+            &[],
+            &HorizonSettings::fixed(10),
+        )
+        .unwrap();
+        assert_eq!(calls.load(Ordering::Relaxed), 11, "{alg:?}");
     }
 }
