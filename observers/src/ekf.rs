@@ -7,7 +7,7 @@ use serde::Serialize;
 use steer_framework::{DiscretePlant, Gaussian, linearize_state};
 
 use crate::filter::{FilterState, core_error, correct_sensor, model_error, predict_in_pieces};
-use crate::inference::{Factor, correct, predict_covariance_and_cross};
+use crate::inference::{Factor, PredictedCovariance, correct, predict_covariance_and_cross};
 use crate::{
     BeliefMut, EstimationError, Filter, Prediction, SensorLinearization, StateSpaceModel,
     UpdateRecord,
@@ -202,7 +202,7 @@ where
             Some(xbar) => lin.next + lin.a * (self.state.mean - xbar),
             None => lin.next,
         };
-        let (cov, cross) = predict_covariance_and_cross(
+        let PredictedCovariance { cov, cross } = predict_covariance_and_cross(
             &self.cov,
             &lin.a,
             &self.state.model.process_noise.discrete(h),

@@ -111,11 +111,14 @@ fn square_root_prediction_reproduces_the_covariance() {
         let joseph = predict_covariance(&p, &a, &q).unwrap();
         assert!((joseph - &want).amax() < 1e-12 * p.amax());
         // with the cross-covariance: the same prediction, and C = P Aᵀ
-        let (with_cross, cross) = predict_covariance_and_cross(&p, &a, &q).unwrap();
-        assert!((with_cross - &want).amax() < 1e-12 * want.amax(), "n = {n}");
+        let with_cross = predict_covariance_and_cross(&p, &a, &q).unwrap();
+        assert!(
+            (with_cross.cov - &want).amax() < 1e-12 * want.amax(),
+            "n = {n}"
+        );
         let pat = &p * a.transpose();
         assert!(
-            (cross - &pat).amax() < 1e-14 * pat.amax().max(1.0),
+            (with_cross.cross - &pat).amax() < 1e-14 * pat.amax().max(1.0),
             "n = {n}"
         );
     }

@@ -50,6 +50,9 @@ pub struct ControlProblem<P, O, const NX: usize, const NU: usize, const NP: usiz
 }
 
 /// A terminal objective, shared by clones of the problem.
+/// The augmented prediction `(χ⁻, Φ)` at dimension `A`.
+pub(crate) type AugmentedPrediction<A> = (OVector<f64, A>, OMatrix<f64, A, A>);
+
 #[derive(Clone)]
 struct Terminal<const NX: usize, const NU: usize>(Arc<dyn Objective<NX, NU>>);
 
@@ -388,7 +391,7 @@ where
         drift: &SVector<f64, NU>,
         t: f64,
         step: usize,
-    ) -> Result<(OVector<f64, A>, OMatrix<f64, A, A>), ObservedControlError>
+    ) -> Result<AugmentedPrediction<A>, ObservedControlError>
     where
         DefaultAllocator: Allocator<A> + Allocator<A, A>,
     {

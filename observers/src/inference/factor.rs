@@ -226,16 +226,16 @@ where
 /// use nalgebra::Matrix2;
 /// use steer_observers::inference::predict_covariance_and_cross;
 /// let a = Matrix2::new(1.0, 0.1, 0.0, 1.0);
-/// let (p, cross) = predict_covariance_and_cross(&Matrix2::identity(), &a, &(Matrix2::identity() * 0.01))?;
-/// assert!((p[(0, 0)] - 1.02).abs() < 1e-15 && (p[(0, 1)] - 0.1).abs() < 1e-15);
-/// assert_eq!(cross, a.transpose()); // P = I
+/// let p = predict_covariance_and_cross(&Matrix2::identity(), &a, &(Matrix2::identity() * 0.01))?;
+/// assert!((p.cov[(0, 0)] - 1.02).abs() < 1e-15 && (p.cov[(0, 1)] - 0.1).abs() < 1e-15);
+/// assert_eq!(p.cross, a.transpose()); // P = I
 /// # Ok::<(), steer_observers::inference::InferenceError>(())
 /// ```
 pub fn predict_covariance_and_cross<D: Dim>(
     cov: &OMatrix<f64, D, D>,
     jacobian: &OMatrix<f64, D, D>,
     process_noise: &OMatrix<f64, D, D>,
-) -> Result<(OMatrix<f64, D, D>, OMatrix<f64, D, D>), InferenceError>
+) -> Result<PredictedCovariance<D>, InferenceError>
 where
     DefaultAllocator: Allocator<D, D>,
 {
@@ -243,7 +243,28 @@ where
     let mut p = jacobian * &cross + process_noise;
     symmetrize(&mut p);
     check_definiteness(&p, "predicted covariance")?;
-    Ok((p, cross))
+    Ok(PredictedCovariance { cov: p, cross })
+}
+
+/// A predicted covariance with its cross-covariance ([`predict_covariance_and_cross`]).
+///
+/// # Example
+/// ```
+/// use nalgebra::Matrix1;
+/// use steer_observers::inference::predict_covariance_and_cross;
+/// let p = predict_covariance_and_cross(&Matrix1::new(2.0), &Matrix1::new(0.5), &Matrix1::new(1.0))?;
+/// assert_eq!((p.cov[(0, 0)], p.cross[(0, 0)]), (1.5, 1.0)); // 0.5 · 2 · 0.5 + 1, 2 · 0.5
+/// # Ok::<(), steer_observers::inference::InferenceError>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct PredictedCovariance<D: Dim>
+where
+    DefaultAllocator: Allocator<D, D>,
+{
+    /// `A P Aᵀ + Q`, symmetrized and checked.
+    pub cov: OMatrix<f64, D, D>,
+    /// `P Aᵀ`, the covariance of the state before and after the step.
+    pub cross: OMatrix<f64, D, D>,
 }
 
 /// The linearized prediction of a covariance, `A P Aᵀ + Q`, symmetrized and checked.

@@ -42,7 +42,10 @@ mod unscented;
 
 pub use belief::Belief;
 pub use error::InferenceError;
-pub use factor::{Correction, Factor, correct, predict_covariance, predict_covariance_and_cross};
+pub use factor::{
+    Correction, Factor, PredictedCovariance, correct, predict_covariance,
+    predict_covariance_and_cross,
+};
 pub(crate) use psd::right_solve_psd;
 pub use psd::{DEFINITENESS_TOLERANCE, check_definiteness, principal_square_root, psd_square_root};
 pub use smoother::{GainInverse, Moments, RtsStep, rts_step, smoother_gain};
