@@ -217,6 +217,15 @@ fn first_control(
     .u[0]
 }
 
+/// The solvers the size tests run: Algorithms 3 and 1 on the EKF, Algorithm 2 on the UKF.
+fn each_solver() -> [(Algorithm, Backend); 3] {
+    [
+        (Algorithm::Efficient, Backend::Ekf),
+        (Algorithm::Naive, Backend::Ekf),
+        (Algorithm::ForwardOnly, Backend::unscented()),
+    ]
+}
+
 #[test]
 fn first_control_equals_dense_least_squares_mpc() {
     let x0 = SVector::from([0.3, -0.2]);
@@ -248,11 +257,7 @@ fn terminal_objective_equals_dense_mpc_with_a_terminal_weight() {
         })
         .unwrap();
         let p = problem(1.0, step_reference).with_terminal(end);
-        for (alg, backend) in [
-            (Algorithm::Efficient, Backend::Ekf),
-            (Algorithm::Naive, Backend::Ekf),
-            (Algorithm::ForwardOnly, Backend::unscented()),
-        ] {
+        for (alg, backend) in each_solver() {
             let u = first_control(&p, &x0, 0.25, n, alg, backend);
             assert!(
                 (u - reference).abs() < 1e-8 * reference.abs().max(1.0),
@@ -532,11 +537,7 @@ fn pseudo_measurements_of_another_size_equal_the_dense_mpc() {
     .unwrap();
     for n in [1, 5, 20] {
         let reference = dense_mpc(&msd(), &x0, 0.25, n, step_reference);
-        for (alg, backend) in [
-            (Algorithm::Efficient, Backend::Ekf),
-            (Algorithm::Naive, Backend::Ekf),
-            (Algorithm::ForwardOnly, Backend::unscented()),
-        ] {
+        for (alg, backend) in each_solver() {
             let u = first_control(&p, &x0, 0.25, n, alg, backend);
             assert!(
                 (u - reference).abs() < 1e-8 * reference.abs().max(1.0),
@@ -562,11 +563,7 @@ fn a_terminal_objective_of_another_size_equals_the_dense_mpc() {
             Some(weight(1.0) * 50.0),
         );
         let p = problem(1.0, step_reference).with_terminal(split_rows(50.0));
-        for (alg, backend) in [
-            (Algorithm::Efficient, Backend::Ekf),
-            (Algorithm::Naive, Backend::Ekf),
-            (Algorithm::ForwardOnly, Backend::unscented()),
-        ] {
+        for (alg, backend) in each_solver() {
             let u = first_control(&p, &x0, 0.25, n, alg, backend);
             assert!(
                 (u - reference).abs() < 1e-8 * reference.abs().max(1.0),
@@ -652,11 +649,7 @@ fn padded_first_control<const N: usize>(n: usize, algorithm: Algorithm, backend:
 fn augmented_states_at_and_beyond_the_compiled_sizes_equal_the_dense_mpc() {
     for n in [1, 5, 20] {
         let reference = dense_mpc(&msd(), &SVector::from([0.3, -0.2]), 0.25, n, step_reference);
-        for (alg, backend) in [
-            (Algorithm::Efficient, Backend::Ekf),
-            (Algorithm::Naive, Backend::Ekf),
-            (Algorithm::ForwardOnly, Backend::unscented()),
-        ] {
+        for (alg, backend) in each_solver() {
             for (eta, u) in [
                 (16, padded_first_control::<15>(n, alg, backend)),
                 (17, padded_first_control::<16>(n, alg, backend)),
@@ -716,11 +709,7 @@ fn each_step_measures_once_when_the_sizes_change() {
     )
     .unwrap()
     .with_terminal(counted(split_rows(50.0)));
-    for (alg, backend) in [
-        (Algorithm::Efficient, Backend::Ekf),
-        (Algorithm::Naive, Backend::Ekf),
-        (Algorithm::ForwardOnly, Backend::unscented()),
-    ] {
+    for (alg, backend) in each_solver() {
         calls.store(0, Ordering::Relaxed);
         let p = p.clone().with_solver(alg, backend).unwrap();
         solve(
