@@ -7,12 +7,10 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use steer_framework::{
-    DiscretePlant, Integrator, ModelError, Plant, Rk4, Scalar, Signal, Stamped, Substeps,
-};
+use steer_framework::Stamped;
 use steer_needle_steering::paths::{Path, Spline};
 use steer_needle_steering::{LyapunovController, LyapunovLaw, LyapunovSettings, Reference};
-use steer_plants::{TipNeedle, tip_needle::DEFAULT_KAPPA_PER_TESLA};
+use steer_plants::tip_needle::{DEFAULT_KAPPA_PER_TESLA, ExactTipNeedle};
 use steer_runner::{
     BoxError, ClosedLoop, LogEntry, RunSettings, Runner, Safety, SampledPlant, Shared,
 };
@@ -358,7 +356,7 @@ fn trajectory(seed: u64, index: u64) -> Outcome {
     };
     let x0 = SVector::<f64, 6>::from([p0[0], p0[1], p0[2], h0[0], h0[1], h0[2]]);
     let truth = match SampledPlant::new(
-        TurnLimitedRk4(TipNeedle::default()),
+        ExactTipNeedle,
         x0,
         SVector::from([DEFAULT_KAPPA_PER_TESLA]),
         dt,
@@ -395,37 +393,6 @@ fn trajectory(seed: u64, index: u64) -> Outcome {
     }
     out.final_ok = !out.failed && app.last_error <= 1e-3;
     out
-}
-
-/// The truth of one trajectory: RK4 over each sample period under the held command, with
-/// sub-steps that turn the heading by at most 0.05 rad each (a fixed count diverges when the
-/// law commands a fast turn); behind a [`SampledPlant`], which reads the exact state every
-/// period.
-struct TurnLimitedRk4(TipNeedle);
-
-impl DiscretePlant<6, 4, 1> for TurnLimitedRk4 {
-    fn states(&self) -> [Signal; 6] {
-        self.0.states()
-    }
-    fn inputs(&self) -> [Signal; 4] {
-        self.0.inputs()
-    }
-    fn parameters(&self) -> [Signal; 1] {
-        self.0.parameters()
-    }
-    fn transition<D: Scalar>(
-        &self,
-        x: &SVector<D, 6>,
-        u: &SVector<D, 4>,
-        p: &SVector<D, 1>,
-        t: f64,
-        dt: f64,
-    ) -> Result<SVector<D, 6>, ModelError> {
-        let field = Vector3::new(u[1].re(), u[2].re(), u[3].re());
-        let turn_rate = DEFAULT_KAPPA_PER_TESLA * u[0].re().abs() * field.norm();
-        let substeps = ((turn_rate * dt / 0.05).ceil() as usize).clamp(4, 100_000);
-        Substeps::new(Rk4, substeps)?.step(&self.0, x, u, p, t, dt)
-    }
 }
 
 /// The Lyapunov law along the path from the exact state; every slot counts one point, and the

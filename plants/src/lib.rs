@@ -7,6 +7,7 @@
 //! - [`BicycleNeedle`]: the bicycle needle model in the same states and inputs (1/ℓ), with a typed
 //!   error at its `Bᵀh` singularity;
 //! - [`TipNeedle`]: the Chapter 3 tip-heading model (6 states, field vector in tesla);
+//!   [`tip_needle::ExactTipNeedle`] steps it in closed form under a held input;
 //! - [`ConstantVelocityPlane`] and [`PlanePosition`]: the constant-velocity target in the plane,
 //!   the textbook filtering benchmark;
 //! - [`sensors`]: position cameras, the field sensor, the Chapter 3 camera and the opacity depth

@@ -2,7 +2,7 @@
 
 use nalgebra::{SVector, Vector3};
 use serde::{Deserialize, Serialize};
-use steer_framework::{ModelError, Plant, Scalar, Signal};
+use steer_framework::{DiscretePlant, ModelError, Plant, Scalar, Signal};
 
 use crate::vectors::{get3, normalization, perpendicular_part, set3};
 
@@ -87,5 +87,161 @@ impl Plant<6, 4, 1> for TipNeedle {
                 + normalization(&h, self.normalization_gain)),
         );
         Ok(dx)
+    }
+}
+
+/// The tip-heading model ([`TipNeedle`]) stepped exactly over `dt` under a held input: a
+/// [`DiscretePlant`] with no integration error and no step-size limit.
+///
+/// With `|h| = 1` the normalization term vanishes and `ḣ = λ (b̂ − (b̂·h) h)`, `λ = κ v |B|`:
+/// the heading turns in the plane of `h` and `b̂` towards `b̂` (away from it for `λ < 0`, which
+/// is the same motion towards `−b̂` at rate `|λ|`). Its angle `θ` to `b̂` obeys `θ̇ = −λ sin θ`,
+/// so `tan(θ/2)` decays as `e^{−λt}`, and the position integrates in closed form:
+/// `∫ sin θ = Δθ / λ` and `∫ cos θ = t + ln(1 + sin²(θ₀/2)(e^{−2λt} − 1)) / λ`
+/// (docs/design/exact-tip-needle.md derives both and the forms that keep them accurate as
+/// `λ t → 0`).
+///
+/// The heading must be a unit vector to within 1e-6 (the model's normalization term keeps it
+/// there); the step returns it unit to rounding.
+///
+/// # Example
+/// A quarter of a circle, against RK4 with fine steps:
+/// ```
+/// use nalgebra::SVector;
+/// use steer_framework::{DiscretePlant, Discretized, Rk4, Substeps};
+/// use steer_plants::tip_needle::{ExactTipNeedle, TipNeedle, DEFAULT_KAPPA_PER_TESLA};
+/// let x = SVector::from([0.0, 0.0, 0.0, 1.0, 0.0, 0.0]);
+/// let u = SVector::from([0.001, 0.0, 0.02, 0.0]); // 1 mm/s, 20 mT across the heading
+/// let kappa = SVector::from([DEFAULT_KAPPA_PER_TESLA]);
+/// let exact = ExactTipNeedle::default().transition(&x, &u, &kappa, 0.0, 10.0)?;
+/// let fine = Discretized::new(TipNeedle::default(), Substeps::new(steer_framework::Rk4, 2000)?)
+///     .transition(&x, &u, &kappa, 0.0, 10.0)?;
+/// assert!((exact - fine).amax() < 1e-12);
+/// # Ok::<(), steer_framework::ModelError>(())
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct ExactTipNeedle;
+
+/// How far `|h|` may be from 1 for [`ExactTipNeedle`].
+const UNIT_HEADING_TOLERANCE: f64 = 1e-6;
+
+impl DiscretePlant<6, 4, 1> for ExactTipNeedle {
+    fn states(&self) -> [Signal; 6] {
+        TipNeedle::default().states()
+    }
+    fn inputs(&self) -> [Signal; 4] {
+        TipNeedle::default().inputs()
+    }
+    fn parameters(&self) -> [Signal; 1] {
+        TipNeedle::default().parameters()
+    }
+    fn transition<D: Scalar>(
+        &self,
+        x: &SVector<D, 6>,
+        u: &SVector<D, 4>,
+        p: &SVector<D, 1>,
+        t: f64,
+        dt: f64,
+    ) -> Result<SVector<D, 6>, ModelError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(ModelError::InvalidStep { dt });
+        }
+        check_finite("state", &self.states(), x.iter(), t)?;
+        check_finite("input", &self.inputs(), u.iter(), t)?;
+        check_finite("parameter", &self.parameters(), p.iter(), t)?;
+        let position = get3(x, 0);
+        let h = get3(x, 3);
+        if (h.norm().re() - 1.0).abs() > UNIT_HEADING_TOLERANCE {
+            return Err(ModelError::Domain {
+                what: "heading |h| differs from 1 by more than 1e-6 (the exact step needs a unit heading)",
+                t,
+            });
+        }
+        let v = u[0];
+        let field = Vector3::new(u[1], u[2], u[3]);
+        let strength = field.norm();
+        let rate = p[0] * v * strength;
+        let straight = |h: Vector3<D>| -> SVector<D, 6> {
+            let mut out = SVector::<D, 6>::zeros();
+            set3(&mut out, 0, &(position + h * (v * D::from(dt))));
+            set3(&mut out, 3, &h);
+            out
+        };
+        if rate.re() == 0.0 {
+            return Ok(straight(h));
+        }
+        // turning away from b̂ at rate λ < 0 is turning towards −b̂ at |λ|
+        let (axis, rate) = if rate.re() > 0.0 {
+            (field / strength, rate)
+        } else {
+            (-field / strength, -rate)
+        };
+        let c0 = h.dot(&axis);
+        let across = h - axis * c0;
+        let s0 = across.norm();
+        if s0.re() == 0.0 {
+            // along ±b̂: an equilibrium
+            return Ok(straight(h));
+        }
+        let e = across / s0;
+        let lt = rate * D::from(dt);
+        // E = e^{−λt}, g = 1 − E; tan(Δθ/2) = T g / (1 + T² E) with T = tan(θ₀/2) = s₀ / (1 + c₀)
+        let g = -(-lt).exp_m1();
+        let decay = D::one() - g;
+        let tan_half = s0 / (D::one() + c0);
+        let tan_half_turn = if tan_half.re() > 1.0 {
+            g / (tan_half.recip() + tan_half * decay)
+        } else {
+            tan_half * g / (D::one() + tan_half * tan_half * decay)
+        };
+        let turn = tan_half_turn.atan() * D::from(2.0);
+        // sin²(θ₀/2), without cancellation on either side of θ₀ = π/2
+        let sin2_half = if c0.re() > 0.0 {
+            s0 * s0 / ((D::one() + c0) * D::from(2.0))
+        } else {
+            (D::one() - c0) * D::from(0.5)
+        };
+        // e^{−2λt} − 1 = (E − 1)(E + 1) = −g (2 − g)
+        let along = D::from(dt) + (-(sin2_half * g * (D::from(2.0) - g))).ln_1p() / rate;
+        let sideways = turn / rate;
+        // the turn's sine and cosine from τ = tan(Δθ/2)
+        let tau2 = tan_half_turn * tan_half_turn;
+        let (sin_turn, cos_turn) = (
+            tan_half_turn * D::from(2.0) / (D::one() + tau2),
+            (D::one() - tau2) / (D::one() + tau2),
+        );
+        let cos_end = c0 * cos_turn + s0 * sin_turn;
+        let sin_end = s0 * cos_turn - c0 * sin_turn;
+        let mut out = SVector::<D, 6>::zeros();
+        set3(&mut out, 0, &(position + (axis * along + e * sideways) * v));
+        set3(&mut out, 3, &(axis * cos_end + e * sin_end));
+        if out.iter().any(|value| !value.re().is_finite()) {
+            return Err(ModelError::NonFinite {
+                what: "state",
+                name: "exact step",
+                t,
+            });
+        }
+        Ok(out)
+    }
+}
+
+/// A typed error for the first non-finite value of `values` (`what`: state, input, parameter).
+fn check_finite<'a, D: Scalar + 'a, const N: usize>(
+    what: &'static str,
+    names: &[Signal; N],
+    values: impl Iterator<Item = &'a D>,
+    t: f64,
+) -> Result<(), ModelError> {
+    match values
+        .zip(names.iter())
+        .find(|(value, _)| !value.re().is_finite())
+    {
+        Some((_, signal)) => Err(ModelError::NonFinite {
+            what,
+            name: signal.name,
+            t,
+        }),
+        None => Ok(()),
     }
 }

@@ -224,6 +224,8 @@ pub struct Spline {
     second: Vec<Vector3<f64>>,
     table_u: Vec<f64>,
     table_s: Vec<f64>,
+    /// Per segment, `|c′|²` as a quartic in `b = (u − u0)/h` (coefficients of `b⁰ … b⁴`).
+    speed_squared: Vec<[f64; 5]>,
 }
 
 /// One spline segment at a parameter: width `h`, local coordinates `a = (u1 − u)/h` and
@@ -245,6 +247,25 @@ impl Local {
         (self.p1 - self.p0) / self.h
             + (self.m1 * (3.0 * self.b * self.b - 1.0) - self.m0 * (3.0 * self.a * self.a - 1.0))
                 * (self.h / 6.0)
+    }
+}
+
+/// One segment's speed `|c′(u)| = √q(b)`, `q` the quartic `|c′|²` in `b = (u − start)/width`.
+struct SegmentSpeed {
+    start: f64,
+    inverse_width: f64,
+    squared: [f64; 5],
+}
+
+impl SegmentSpeed {
+    /// `|c′(u)|`: five multiply-adds and a square root.
+    #[inline]
+    fn at(&self, u: f64) -> f64 {
+        let [q0, q1, q2, q3, q4] = self.squared;
+        let b = (u - self.start) * self.inverse_width;
+        ((((q4 * b + q3) * b + q2) * b + q1) * b + q0)
+            .max(0.0)
+            .sqrt()
     }
 }
 
@@ -318,7 +339,11 @@ impl Spline {
             second,
             table_u: Vec::new(),
             table_s: Vec::new(),
+            speed_squared: Vec::new(),
         };
+        spline.speed_squared = (0..spline.knots.len() - 1)
+            .map(|i| spline.speed_squared_of(i))
+            .collect();
         spline.build_table();
         if spline
             .table_s
@@ -367,29 +392,48 @@ impl Spline {
         }
     }
 
-    fn speed(&self, u: f64) -> f64 {
-        self.speed_in(self.segment(u), u)
+    /// `|c′|²` on segment `i` as a quartic in `b`: with `d = (p1 − p0)/h`,
+    /// `c′ = α + β b + γ b²`, `α = d − h (m1 + 2 m0)/6`, `β = h m0`, `γ = h (m1 − m0)/2`.
+    fn speed_squared_of(&self, i: usize) -> [f64; 5] {
+        let h = self.knots[i + 1] - self.knots[i];
+        let (m0, m1) = (self.second[i], self.second[i + 1]);
+        let alpha = (self.points[i + 1] - self.points[i]) / h - (m1 + m0 * 2.0) * (h / 6.0);
+        let beta = m0 * h;
+        let gamma = (m1 - m0) * (0.5 * h);
+        [
+            alpha.dot(&alpha),
+            2.0 * alpha.dot(&beta),
+            beta.dot(&beta) + 2.0 * alpha.dot(&gamma),
+            2.0 * beta.dot(&gamma),
+            gamma.dot(&gamma),
+        ]
     }
 
-    /// `|c′(u)|` on segment `i` (the arc-length quadrature knows its segment: no search, and
-    /// only the first derivative).
-    fn speed_in(&self, i: usize, u: f64) -> f64 {
-        self.local(i, u).tangent().norm()
+    /// Segment `i`'s speed `|c′|` as a function of `u` (the arc-length quadrature knows its
+    /// segment: no search).
+    fn segment_speed(&self, i: usize) -> SegmentSpeed {
+        let (u0, u1) = (self.knots[i], self.knots[i + 1]);
+        SegmentSpeed {
+            start: u0,
+            inverse_width: 1.0 / (u1 - u0),
+            squared: self.speed_squared[i],
+        }
     }
 
     fn build_table(&mut self) {
         let per_segment = TABLE_PER_SEGMENT;
         let mut us = vec![0.0];
         let mut ss = vec![0.0];
-        for w in self.knots.windows(2) {
+        for (segment, w) in self.knots.windows(2).enumerate() {
             let step = (w[1] - w[0]) / per_segment as f64;
+            let speed = self.segment_speed(segment);
             for k in 0..per_segment {
                 let (a, b) = (w[0] + k as f64 * step, w[0] + (k + 1) as f64 * step);
                 let mid = 0.5 * (a + b);
                 let half = 0.5 * (b - a);
                 let len: f64 = GAUSS5
                     .iter()
-                    .map(|(x, wt)| wt * self.speed(mid + half * x))
+                    .map(|(x, wt)| wt * speed.at(mid + half * x))
                     .sum::<f64>()
                     * half;
                 us.push(b);
@@ -417,18 +461,18 @@ impl Spline {
         );
         let mut u = u0 + (u1 - u0) * (s - s0) / (s1 - s0).max(f64::MIN_POSITIVE);
         // the table's interval k lies in the spline's segment k / TABLE_PER_SEGMENT
-        let segment = (k / TABLE_PER_SEGMENT).min(self.knots.len() - 2);
+        let speed = self.segment_speed((k / TABLE_PER_SEGMENT).min(self.knots.len() - 2));
         // Newton on σ(u) − s with σ(u) = s0 + ∫_{u0}^{u} |c′|
         for _ in 0..3 {
             let mid = 0.5 * (u0 + u);
             let half = 0.5 * (u - u0);
             let len: f64 = GAUSS5
                 .iter()
-                .map(|(x, wt)| wt * self.speed_in(segment, mid + half * x))
+                .map(|(x, wt)| wt * speed.at(mid + half * x))
                 .sum::<f64>()
                 * half;
             let f = s0 + len - s;
-            u -= f / self.speed_in(segment, u).max(1e-12);
+            u -= f / speed.at(u).max(1e-12);
             u = u.clamp(u0, u1);
         }
         u
@@ -618,4 +662,64 @@ pub fn cube(origin: Vector3<f64>, edge: f64) -> Result<Spline, ControlError> {
     }
     pts.push(origin);
     Spline::through(&pts)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    /// `σ(u)` by composite 5-point Gauss over 400 pieces per segment, with the speed from the
+    /// segment's tangent (`Local::tangent`, not the quartic the inversion uses).
+    fn arc_length_to(spline: &Spline, u: f64) -> f64 {
+        let mut total = 0.0;
+        for i in 0..spline.knots.len() - 1 {
+            let (a, b) = (spline.knots[i], spline.knots[i + 1].min(u));
+            if b <= a {
+                break;
+            }
+            let pieces = 400;
+            let width = (b - a) / pieces as f64;
+            for k in 0..pieces {
+                let mid = a + (k as f64 + 0.5) * width;
+                total += GAUSS5
+                    .iter()
+                    .map(|(x, w)| w * spline.local(i, mid + 0.5 * width * x).tangent().norm())
+                    .sum::<f64>()
+                    * 0.5
+                    * width;
+            }
+        }
+        total
+    }
+
+    /// On 300 random splines of the Monte Carlo study's kind (4 … 10 points in a 200 mm box),
+    /// the parameter found for σ has the arc length σ to 1e-5 m by an independent quadrature
+    /// (measured: 6.9e-6 m at worst, where the speed changes fast within a table interval and
+    /// its 5-point rule is least accurate; Newton to convergence gives the same).
+    #[test]
+    fn the_arc_length_inversion_converges_on_random_splines() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+        let mut worst = 0.0f64;
+        for _ in 0..300 {
+            let n = rng.random_range(4..=10);
+            let points: Vec<Vector3<f64>> = (0..n)
+                .map(|_| {
+                    Vector3::new(
+                        rng.random_range(0.0..0.2),
+                        rng.random_range(0.0..0.2),
+                        rng.random_range(0.0..0.2),
+                    )
+                })
+                .collect();
+            let spline = Spline::through(&points).expect("distinct random points");
+            for k in 0..40 {
+                let sigma = spline.length() * k as f64 / 39.0;
+                let u = spline.parameter(sigma);
+                worst = worst.max((arc_length_to(&spline, u) - sigma).abs());
+            }
+        }
+        eprintln!("worst arc-length error {worst:e} m");
+        assert!(worst < 1e-5, "{worst:e}");
+    }
 }

@@ -3,6 +3,52 @@
 use nalgebra::Vector3;
 use steer_needle_steering::paths::{Circle, Path, Spline, rounded_cube};
 
+/// The arc-length parametrization, checked without the spline's own quadrature: on splines
+/// through 60 points of a helix (radius 40 mm, rise 20 mm per turn, two turns) and of a half
+/// circle, each chord between the points at σ and σ + Δσ, Δσ = L/20000, is the chord of an arc
+/// of length Δσ and the path's curvature κ there, `Δσ (1 − κ²Δσ²/24)`, to 1e-10 relative (measured 8.5e-12), and
+/// their sum is the sum of those arcs' chords to 1e-9 L.
+#[test]
+fn spline_points_are_spaced_by_their_arc_length() {
+    let helix: Vec<Vector3<f64>> = (0..60)
+        .map(|k| {
+            let th = 4.0 * std::f64::consts::PI * k as f64 / 59.0;
+            Vector3::new(
+                0.04 * th.cos(),
+                0.04 * th.sin(),
+                0.02 * th / (2.0 * std::f64::consts::PI),
+            )
+        })
+        .collect();
+    let circle: Vec<Vector3<f64>> = (0..60)
+        .map(|k| {
+            let th = std::f64::consts::PI * k as f64 / 59.0;
+            Vector3::new(0.05 * th.cos(), 0.05 * th.sin(), 0.0)
+        })
+        .collect();
+    let mut worst = 0.0f64;
+    for points in [helix, circle] {
+        let spline = Spline::through(&points).unwrap();
+        let steps = 20_000;
+        let ds = spline.length() / steps as f64;
+        let (mut total, mut expected) = (0.0, 0.0);
+        let mut previous = spline.at(0.0).p;
+        for k in 1..=steps {
+            let p = spline.at(ds * k as f64).p;
+            let chord = (p - previous).norm();
+            let kappa = spline.at(ds * (k as f64 - 0.5)).curvature.norm();
+            let arc = 1.0 - (kappa * ds).powi(2) / 24.0;
+            worst = worst.max((chord / ds - arc).abs());
+            total += chord;
+            expected += ds * arc;
+            previous = p;
+        }
+        assert!((total - expected).abs() < 1e-9 * spline.length());
+    }
+    eprintln!("worst relative chord deviation {worst:e}");
+    assert!(worst < 1e-10, "{worst:e}");
+}
+
 #[test]
 fn spline_through_points_on_a_circle_recovers_its_radius_and_length() {
     // 49 points on a half circle of radius 50 mm: the spline's length is π R to 1e-5 relative and
