@@ -101,11 +101,14 @@ impl Plant<6, 4, 1> for TipNeedle {
 /// (docs/design/exact-tip-needle.md derives both and the forms that keep them accurate as
 /// `λ t → 0`).
 ///
-/// The heading must be a unit vector to within 1e-6 (the model's normalization term keeps it
-/// there); the step returns it unit to rounding.
+/// The heading must be a unit vector to within 1e-6: the model's normalization term keeps it
+/// there. The step uses its direction `h / |h|` and returns a unit heading. A turn `κ |v| |B| dt`
+/// below 1e-10 rad is stepped to first order (exact to rounding there, and defined when `λ t`
+/// underflows). At the equilibria, a heading exactly along `±B`, the step is the straight line,
+/// and so are its Jacobians.
 ///
 /// # Example
-/// A quarter of a circle, against RK4 with fine steps:
+/// A gentle turn (0.091 rad), against RK4 with fine steps:
 /// ```
 /// use nalgebra::SVector;
 /// use steer_framework::{DiscretePlant, Discretized, Rk4, Substeps};
@@ -114,7 +117,7 @@ impl Plant<6, 4, 1> for TipNeedle {
 /// let u = SVector::from([0.001, 0.0, 0.02, 0.0]); // 1 mm/s, 20 mT across the heading
 /// let kappa = SVector::from([DEFAULT_KAPPA_PER_TESLA]);
 /// let exact = ExactTipNeedle::default().transition(&x, &u, &kappa, 0.0, 10.0)?;
-/// let fine = Discretized::new(TipNeedle::default(), Substeps::new(steer_framework::Rk4, 2000)?)
+/// let fine = Discretized::new(TipNeedle::default(), Substeps::new(Rk4, 2000)?)
 ///     .transition(&x, &u, &kappa, 0.0, 10.0)?;
 /// assert!((exact - fine).amax() < 1e-12);
 /// # Ok::<(), steer_framework::ModelError>(())
@@ -150,80 +153,135 @@ impl DiscretePlant<6, 4, 1> for ExactTipNeedle {
         check_finite("input", &self.inputs(), u.iter(), t)?;
         check_finite("parameter", &self.parameters(), p.iter(), t)?;
         let position = get3(x, 0);
-        let h = get3(x, 3);
-        if (h.norm().re() - 1.0).abs() > UNIT_HEADING_TOLERANCE {
+        let raw = get3(x, 3);
+        let length = raw.norm();
+        if (length.re() - 1.0).abs() > UNIT_HEADING_TOLERANCE {
             return Err(ModelError::Domain {
                 what: "heading |h| differs from 1 by more than 1e-6 (the exact step needs a unit heading)",
                 t,
             });
         }
+        let h = raw / length;
         let v = u[0];
         let field = Vector3::new(u[1], u[2], u[3]);
-        let strength = field.norm();
-        let rate = p[0] * v * strength;
-        let straight = |h: Vector3<D>| -> SVector<D, 6> {
-            let mut out = SVector::<D, 6>::zeros();
-            set3(&mut out, 0, &(position + h * (v * D::from(dt))));
-            set3(&mut out, 3, &h);
-            out
+        let next = match held_turn(&h, v, &field, p[0], dt) {
+            Some((along, across)) => {
+                let mut out = SVector::<D, 6>::zeros();
+                set3(&mut out, 0, &(position + along * v));
+                set3(&mut out, 3, &across);
+                out
+            }
+            None => {
+                return Err(ModelError::Domain {
+                    what: "field strength |B| overflows",
+                    t,
+                });
+            }
         };
-        if rate.re() == 0.0 {
-            return Ok(straight(h));
-        }
-        // turning away from b̂ at rate λ < 0 is turning towards −b̂ at |λ|
-        let (axis, rate) = if rate.re() > 0.0 {
-            (field / strength, rate)
-        } else {
-            (-field / strength, -rate)
-        };
-        let c0 = h.dot(&axis);
-        let across = h - axis * c0;
-        let s0 = across.norm();
-        if s0.re() == 0.0 {
-            // along ±b̂: an equilibrium
-            return Ok(straight(h));
-        }
-        let e = across / s0;
-        let lt = rate * D::from(dt);
-        // E = e^{−λt}, g = 1 − E; tan(Δθ/2) = T g / (1 + T² E) with T = tan(θ₀/2) = s₀ / (1 + c₀)
-        let g = -(-lt).exp_m1();
-        let decay = D::one() - g;
-        let tan_half = s0 / (D::one() + c0);
-        let tan_half_turn = if tan_half.re() > 1.0 {
-            g / (tan_half.recip() + tan_half * decay)
-        } else {
-            tan_half * g / (D::one() + tan_half * tan_half * decay)
-        };
-        let turn = tan_half_turn.atan() * D::from(2.0);
-        // sin²(θ₀/2), without cancellation on either side of θ₀ = π/2
-        let sin2_half = if c0.re() > 0.0 {
-            s0 * s0 / ((D::one() + c0) * D::from(2.0))
-        } else {
-            (D::one() - c0) * D::from(0.5)
-        };
-        // e^{−2λt} − 1 = (E − 1)(E + 1) = −g (2 − g)
-        let along = D::from(dt) + (-(sin2_half * g * (D::from(2.0) - g))).ln_1p() / rate;
-        let sideways = turn / rate;
-        // the turn's sine and cosine from τ = tan(Δθ/2)
-        let tau2 = tan_half_turn * tan_half_turn;
-        let (sin_turn, cos_turn) = (
-            tan_half_turn * D::from(2.0) / (D::one() + tau2),
-            (D::one() - tau2) / (D::one() + tau2),
-        );
-        let cos_end = c0 * cos_turn + s0 * sin_turn;
-        let sin_end = s0 * cos_turn - c0 * sin_turn;
-        let mut out = SVector::<D, 6>::zeros();
-        set3(&mut out, 0, &(position + (axis * along + e * sideways) * v));
-        set3(&mut out, 3, &(axis * cos_end + e * sin_end));
-        if out.iter().any(|value| !value.re().is_finite()) {
+        if next.iter().any(|value| !value.re().is_finite()) {
             return Err(ModelError::NonFinite {
                 what: "state",
                 name: "exact step",
                 t,
             });
         }
-        Ok(out)
+        Ok(next)
     }
+}
+
+/// Turns below this many radians are stepped to first order.
+const SMALL_TURN: f64 = 1e-10;
+
+/// The unit heading `h` held under `v`, `field` and `kappa` for `dt`: `(∫₀^dt h, h(dt))`, or
+/// `None` when `|field|` overflows.
+fn held_turn<D: Scalar>(
+    h: &Vector3<D>,
+    v: D,
+    field: &Vector3<D>,
+    kappa: D,
+    dt: f64,
+) -> Option<(Vector3<D>, Vector3<D>)> {
+    // |B| scaled by its largest component, so that it neither overflows nor loses digits when
+    // subnormal
+    let scale = field.iter().fold(0.0f64, |m, b| m.max(b.re().abs()));
+    if !scale.is_finite() {
+        return None;
+    }
+    let turn_estimate = (kappa.re() * v.re()).abs() * scale * 3f64.sqrt() * dt;
+    if scale == 0.0 || turn_estimate < SMALL_TURN {
+        // ḣ = κ v (B − (B·h) h) to first order: exact to O(turn²) in h and O(dt·turn²) in p
+        let w = (field - h * h.dot(field)) * (kappa * v * D::from(dt));
+        return Some(((h + w * D::from(0.5)) * D::from(dt), h + w));
+    }
+    let scaled = field / D::from(scale);
+    let strength = scaled.norm() * D::from(scale);
+    if !strength.re().is_finite() {
+        return None;
+    }
+    let rate = kappa * v * strength;
+    // turning away from b̂ at rate λ < 0 is turning towards −b̂ at |λ|
+    let direction = scaled / scaled.norm();
+    let (axis, rate) = if rate.re() > 0.0 {
+        (direction, rate)
+    } else {
+        (-direction, -rate)
+    };
+    let c0 = h.dot(&axis);
+    let across = h - axis * c0;
+    let s0 = across.norm();
+    if s0.re() == 0.0 {
+        // along ±b̂: an equilibrium
+        return Some((h * D::from(dt), *h));
+    }
+    let e = across / s0;
+    let lt = rate * D::from(dt);
+    let two = D::from(2.0);
+    // E = e^{−λt}, g = 1 − E; T = tan(θ₀/2) = s₀/(1 + c₀) = (1 − c₀)/s₀, each form where it
+    // does not cancel; tan(Δθ/2) = T g / (1 + T² E)
+    let g = -(-lt).exp_m1();
+    // 1 − g is E to rounding while E > ½; below, E from its own exponential keeps its digits
+    let decay = if g.re() < 0.5 {
+        D::one() - g
+    } else {
+        (-lt).exp()
+    };
+    let tan_half = if c0.re() >= 0.0 {
+        s0 / (D::one() + c0)
+    } else {
+        (D::one() - c0) / s0
+    };
+    let tan_half_turn = if tan_half.re() > 1.0 {
+        g / (tan_half.recip() + tan_half * decay)
+    } else {
+        tan_half * g / (D::one() + tan_half * tan_half * decay)
+    };
+    let turn = tan_half_turn.atan() * two;
+    // ∫ cos θ = t + ln(1 − sin²(θ₀/2) g (2 − g)) / λ = t + ln(cos²(θ₀/2) + sin²(θ₀/2) E²) / λ;
+    // sin²(θ₀/2) and cos²(θ₀/2), each without cancellation on either side of θ₀ = π/2
+    let (sin2_half, cos2_half) = if c0.re() >= 0.0 {
+        let sin2 = s0 * s0 / ((D::one() + c0) * two);
+        (sin2, (D::one() + c0) * D::from(0.5))
+    } else {
+        let cos2 = s0 * s0 / ((D::one() - c0) * two);
+        ((D::one() - c0) * D::from(0.5), cos2)
+    };
+    let shrink = sin2_half * g * (two - g);
+    let log_ratio = if shrink.re() <= 0.5 {
+        (-shrink).ln_1p()
+    } else {
+        (cos2_half + sin2_half * decay * decay).ln()
+    };
+    let along = D::from(dt) + log_ratio / rate;
+    let sideways = turn / rate;
+    // the turn's sine and cosine from τ = tan(Δθ/2)
+    let tau2 = tan_half_turn * tan_half_turn;
+    let (sin_turn, cos_turn) = (
+        tan_half_turn * two / (D::one() + tau2),
+        (D::one() - tau2) / (D::one() + tau2),
+    );
+    let cos_end = c0 * cos_turn + s0 * sin_turn;
+    let sin_end = s0 * cos_turn - c0 * sin_turn;
+    Some((axis * along + e * sideways, axis * cos_end + e * sin_end))
 }
 
 /// A typed error for the first non-finite value of `values` (`what`: state, input, parameter).

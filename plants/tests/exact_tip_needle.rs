@@ -7,7 +7,7 @@
     reason = "test helpers outside #[test] functions unwrap freely"
 )]
 
-use nalgebra::{SVector, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use steer_framework::{DiscretePlant, Discretized, ModelError, Rk4, Substeps, linearize};
@@ -85,8 +85,9 @@ fn exact_step_matches_fine_rk4_over_random_turns() {
 }
 
 /// As `κ v |B| dt → 0` the step tends to the straight line `p + v h dt` with the first-order
-/// turn: checked against RK4 (exact to rounding at such a small turn) at turns of 1e-6 … 1e-14
-/// rad, where a difference of the closed form's terms would lose every digit.
+/// turn: checked against RK4 (exact to rounding at such a small turn) at turns of 4.6e-7,
+/// 4.6e-10 (the closed form), 4.6e-13 and 4.6e-15 rad (the first-order step below 1e-10), where
+/// a direct transcription of the closed form would keep few digits.
 #[test]
 fn exact_step_keeps_its_accuracy_for_vanishing_turns() {
     let x = state(Vector3::new(0.01, -0.02, 0.03), Vector3::new(0.6, 0.0, 0.8));
@@ -146,7 +147,10 @@ fn a_fast_turn_ends_along_the_field() {
 }
 
 /// Its Jacobians (dual numbers through the closed form) agree with those of RK4 at fine
-/// sub-steps to 1e-8 (RK4's truncation error bounds the difference).
+/// sub-steps to 1e-8 (RK4's truncation error bounds the difference): the position columns, the
+/// heading columns along the unit sphere's tangent plane (where the normalization term RK4
+/// carries has no first-order effect), and the input and parameter columns; at random points
+/// and at `B = 0`, where the first-order step gives the field's columns.
 #[test]
 fn jacobians_match_fine_rk4() {
     let mut rng = StdRng::seed_from_u64(7);
@@ -158,9 +162,16 @@ fn jacobians_match_fine_rk4() {
         let fine = Discretized::new(TipNeedle::default(), Substeps::new(Rk4, 4000).unwrap());
         let reference = linearize(&fine, &x, &u, &kappa(), 0.0, 0.5).unwrap();
         assert!((exact.next - reference.next).amax() < 1e-12);
-        // ∂/∂h differs by the normalization term RK4 carries off the unit sphere; compare the
-        // position and the input and parameter columns, which do not see it
         assert!((exact.a.fixed_columns::<3>(0) - reference.a.fixed_columns::<3>(0)).amax() < 1e-8);
+        let h = x.fixed_rows::<3>(3).into_owned();
+        let tangent = Matrix3::identity() - h * h.transpose();
+        let heading = |a: &SMatrix<f64, 6, 6>| a.fixed_view::<6, 3>(0, 3) * tangent;
+        assert!(
+            (heading(&exact.a) - heading(&reference.a)).amax() < 1e-8,
+            "{} against {}",
+            heading(&exact.a),
+            heading(&reference.a)
+        );
         assert!(
             (exact.b - reference.b).amax() < 1e-8 * (1.0 + reference.b.amax()),
             "{} against {}",
@@ -169,6 +180,92 @@ fn jacobians_match_fine_rk4() {
         );
         assert!((exact.dp - reference.dp).amax() < 1e-8 * (1.0 + reference.dp.amax()));
     }
+    // no field: the first-order step's field columns, κ v dt (I − h hᵀ) in h and half that
+    // times v dt in p
+    let x = state(Vector3::new(0.01, 0.0, -0.01), Vector3::new(0.6, 0.0, 0.8));
+    let u = SVector::from([3e-3, 0.0, 0.0, 0.0]);
+    let exact = linearize(&ExactTipNeedle, &x, &u, &kappa(), 0.0, 0.5).unwrap();
+    let fine = Discretized::new(TipNeedle::default(), Substeps::new(Rk4, 400).unwrap());
+    let reference = linearize(&fine, &x, &u, &kappa(), 0.0, 0.5).unwrap();
+    assert!(
+        (exact.b - reference.b).amax() < 1e-12,
+        "{} against {}",
+        exact.b,
+        reference.b
+    );
+    assert!(exact.b.fixed_view::<3, 3>(3, 1).amax() > 0.5);
+}
+
+/// Near the anti-aligned heading (`h` 1e-3 and 1e-9 rad from `−b̂`, where `tan(θ₀/2)` is 2·10³
+/// and 2·10⁹), after `λt = 8` and `20`: the heading's angle to `b̂` is
+/// `θ = 2 atan(tan(θ₀/2) e^{−λt})` and the displacement `v (b̂ ln(sin θ₀ / sin θ) + e (θ₀ − θ)) / λ`,
+/// both evaluated in those direct forms (no cancellation here), to 1e-12 of `v dt` in position
+/// and 1e-14 in heading. At 1e-3
+/// rad the step also agrees with RK4 at 2 × 10⁴ sub-steps.
+#[test]
+fn near_the_anti_aligned_heading_the_turn_is_exact() {
+    for offset in [1e-3f64, 1e-9] {
+        let h = Vector3::new(offset.sin(), -offset.cos(), 0.0);
+        let x = state(Vector3::zeros(), h);
+        for lt in [8.0, 20.0] {
+            let (v, dt) = (2e-3, 1.0);
+            let strength = lt / (DEFAULT_KAPPA_PER_TESLA * v * dt);
+            let u = SVector::from([v, 0.0, strength, 0.0]);
+            let next = ExactTipNeedle
+                .transition(&x, &u, &kappa(), 0.0, dt)
+                .unwrap();
+            // θ₀ = π − offset: tan(θ₀/2) = 1/tan(offset/2) and sin θ₀ = sin(offset), which
+            // keep the reference well conditioned
+            let theta0 = std::f64::consts::PI - offset;
+            let tau = (-lt).exp() / (0.5 * offset).tan();
+            let theta = 2.0 * tau.atan();
+            // sin θ and cos θ from τ = tan(θ/2): θ may be close to π
+            let (sin, cos) = (
+                2.0 * tau / (1.0 + tau * tau),
+                (1.0 - tau * tau) / (1.0 + tau * tau),
+            );
+            let rate = lt / dt;
+            let expected = state(
+                Vector3::new(
+                    v * (theta0 - theta) / rate,
+                    v * (offset.sin() / sin).ln() / rate,
+                    0.0,
+                ),
+                Vector3::new(sin, cos, 0.0),
+            );
+            let error = next - expected;
+            assert!(
+                error.fixed_rows::<3>(0).amax() < 1e-12 * v * dt
+                    && error.fixed_rows::<3>(3).amax() < 1e-14,
+                "offset {offset}, λt {lt}: {} off",
+                (next - expected).transpose()
+            );
+            if offset > 1e-6 {
+                let fine = rk4(&x, &u, dt, 20_000);
+                assert!((next - fine).amax() < 1e-10, "{next} against {fine}");
+            }
+        }
+    }
+}
+
+/// A heading 5e-7 longer than unit (within the tolerance) is used as its direction: the step
+/// is that of the unit heading, and returns a unit heading.
+#[test]
+fn a_nearly_unit_heading_is_used_as_its_direction() {
+    let h = Vector3::new(1e-3, -1.0, 0.0f64);
+    assert!((h.norm() - 1.0 - 5e-7).abs() < 1e-12);
+    let u = SVector::from([2e-3, 0.0, 8.0 / (DEFAULT_KAPPA_PER_TESLA * 2e-3), 0.0]);
+    let long = ExactTipNeedle.transition(&state(Vector3::zeros(), h), &u, &kappa(), 0.0, 1.0);
+    let unit = ExactTipNeedle.transition(
+        &state(Vector3::zeros(), h.normalize()),
+        &u,
+        &kappa(),
+        0.0,
+        1.0,
+    );
+    let (long, unit) = (long.unwrap(), unit.unwrap());
+    assert!((long - unit).amax() < 1e-15, "{long} against {unit}");
+    assert!((long.fixed_rows::<3>(3).norm() - 1.0).abs() < 1e-15);
 }
 
 /// Bad input is a typed error with its context.
@@ -184,6 +281,11 @@ fn bad_input_is_a_typed_error() {
     assert!(matches!(
         ExactTipNeedle.transition(&long, &u, &kappa(), 2.0, 0.1),
         Err(ModelError::Domain { t, .. }) if t.to_bits() == 2f64.to_bits()
+    ));
+    let huge = SVector::from([1e-3, f64::MAX, f64::MAX, 0.0]);
+    assert!(matches!(
+        ExactTipNeedle.transition(&x, &huge, &kappa(), 0.0, 0.1),
+        Err(ModelError::NonFinite { .. } | ModelError::Domain { .. })
     ));
     let nan = SVector::from([1e-3, f64::NAN, 0.01, 0.0]);
     assert!(matches!(

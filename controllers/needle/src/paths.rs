@@ -224,7 +224,9 @@ pub struct Spline {
     second: Vec<Vector3<f64>>,
     table_u: Vec<f64>,
     table_s: Vec<f64>,
-    /// Per segment, `|c′|²` as a quartic in `b = (u − u0)/h` (coefficients of `b⁰ … b⁴`).
+    /// Per segment, `|c′|²` as a quartic in `b = (u − u0)/h` (coefficients of `b⁰ … b⁴`): a
+    /// cache of the points and second derivatives, not part of the spline's JSON.
+    #[serde(skip)]
     speed_squared: Vec<[f64; 5]>,
 }
 
@@ -263,6 +265,8 @@ impl SegmentSpeed {
     fn at(&self, u: f64) -> f64 {
         let [q0, q1, q2, q3, q4] = self.squared;
         let b = (u - self.start) * self.inverse_width;
+        // rounding can take the expanded square just below zero where the speed vanishes (the
+        // coefficients are finite: `through` checks them)
         ((((q4 * b + q3) * b + q2) * b + q1) * b + q0)
             .max(0.0)
             .sqrt()
@@ -349,6 +353,7 @@ impl Spline {
             .table_s
             .iter()
             .chain(spline.second.iter().flat_map(|v| v.iter()))
+            .chain(spline.speed_squared.iter().flatten())
             .any(|v| !v.is_finite())
         {
             return Err(invalid(

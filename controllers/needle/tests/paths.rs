@@ -6,8 +6,7 @@ use steer_needle_steering::paths::{Circle, Path, Spline, rounded_cube};
 /// The arc-length parametrization, checked without the spline's own quadrature: on splines
 /// through 60 points of a helix (radius 40 mm, rise 20 mm per turn, two turns) and of a half
 /// circle, each chord between the points at σ and σ + Δσ, Δσ = L/20000, is the chord of an arc
-/// of length Δσ and the path's curvature κ there, `Δσ (1 − κ²Δσ²/24)`, to 1e-10 relative (measured 8.5e-12), and
-/// their sum is the sum of those arcs' chords to 1e-9 L.
+/// of length Δσ and the path's curvature κ there, `Δσ (1 − κ²Δσ²/24)`, to 1e-10 relative (measured 8.5e-12).
 #[test]
 fn spline_points_are_spaced_by_their_arc_length() {
     let helix: Vec<Vector3<f64>> = (0..60)
@@ -31,7 +30,6 @@ fn spline_points_are_spaced_by_their_arc_length() {
         let spline = Spline::through(&points).unwrap();
         let steps = 20_000;
         let ds = spline.length() / steps as f64;
-        let (mut total, mut expected) = (0.0, 0.0);
         let mut previous = spline.at(0.0).p;
         for k in 1..=steps {
             let p = spline.at(ds * k as f64).p;
@@ -39,11 +37,8 @@ fn spline_points_are_spaced_by_their_arc_length() {
             let kappa = spline.at(ds * (k as f64 - 0.5)).curvature.norm();
             let arc = 1.0 - (kappa * ds).powi(2) / 24.0;
             worst = worst.max((chord / ds - arc).abs());
-            total += chord;
-            expected += ds * arc;
             previous = p;
         }
-        assert!((total - expected).abs() < 1e-9 * spline.length());
     }
     eprintln!("worst relative chord deviation {worst:e}");
     assert!(worst < 1e-10, "{worst:e}");
