@@ -7,25 +7,13 @@
     reason = "test helpers outside #[test] functions unwrap freely"
 )]
 
+mod common;
+use common::unit;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use steer_framework::{DiscretePlant, Discretized, ModelError, Rk4, Substeps, linearize};
 use steer_plants::tip_needle::{DEFAULT_KAPPA_PER_TESLA, ExactTipNeedle, TipNeedle};
-
-fn unit(rng: &mut StdRng) -> Vector3<f64> {
-    loop {
-        let v = Vector3::new(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-        );
-        let n = v.norm();
-        if n > 0.1 && n < 1.0 {
-            return v / n;
-        }
-    }
-}
 
 fn state(p: Vector3<f64>, h: Vector3<f64>) -> SVector<f64, 6> {
     SVector::from([p[0], p[1], p[2], h[0], h[1], h[2]])

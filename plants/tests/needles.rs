@@ -1,6 +1,8 @@
 //! Needle plants: AD Jacobians against finite differences at random states, physics checks
 //! against closed forms, the singularity of the bicycle model, and the sensors' Jacobians.
 
+mod common;
+use common::unit;
 use nalgebra::{SVector, Vector3};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -12,20 +14,6 @@ use steer_plants::{
     BicycleNeedle, FieldSensor, MagneticNeedle, OpacityDepth, PositionCamera, PositionCameraXY,
     TipCamera, TipNeedle,
 };
-
-fn unit(rng: &mut StdRng) -> Vector3<f64> {
-    loop {
-        let v = Vector3::new(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-        );
-        let n = v.norm();
-        if n > 0.1 && n < 1.0 {
-            return v / n;
-        }
-    }
-}
 
 /// A random needle state: position within ±50 mm, headings near unit length (±5 %).
 fn random_state9(rng: &mut StdRng) -> SVector<f64, 9> {
