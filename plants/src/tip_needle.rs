@@ -2,6 +2,7 @@
 
 use nalgebra::{SVector, Vector3};
 use serde::{Deserialize, Serialize};
+use steer_framework::plant::ensure_finite;
 use steer_framework::{DiscretePlant, ModelError, Plant, Scalar, Signal};
 
 use crate::vectors::{get3, normalization, perpendicular_part, set3};
@@ -149,9 +150,9 @@ impl DiscretePlant<6, 4, 1> for ExactTipNeedle {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(ModelError::InvalidStep { dt });
         }
-        check_finite("state", &self.states(), x.iter(), t)?;
-        check_finite("input", &self.inputs(), u.iter(), t)?;
-        check_finite("parameter", &self.parameters(), p.iter(), t)?;
+        ensure_finite(x, &self.states(), "state", t)?;
+        ensure_finite(u, &self.inputs(), "input", t)?;
+        ensure_finite(p, &self.parameters(), "parameter", t)?;
         let position = get3(x, 0);
         let raw = get3(x, 3);
         let length = raw.norm();
@@ -214,13 +215,14 @@ fn held_turn<D: Scalar>(
         return Some(((h + w * D::from(0.5)) * D::from(dt), h + w));
     }
     let scaled = field / D::from(scale);
-    let strength = scaled.norm() * D::from(scale);
+    let scaled_norm = scaled.norm();
+    let strength = scaled_norm * D::from(scale);
     if !strength.re().is_finite() {
         return None;
     }
     let rate = kappa * v * strength;
     // turning away from b̂ at rate λ < 0 is turning towards −b̂ at |λ|
-    let direction = scaled / scaled.norm();
+    let direction = scaled / scaled_norm;
     let (axis, rate) = if rate.re() > 0.0 {
         (direction, rate)
     } else {
@@ -282,24 +284,4 @@ fn held_turn<D: Scalar>(
     let cos_end = c0 * cos_turn + s0 * sin_turn;
     let sin_end = s0 * cos_turn - c0 * sin_turn;
     Some((axis * along + e * sideways, axis * cos_end + e * sin_end))
-}
-
-/// A typed error for the first non-finite value of `values` (`what`: state, input, parameter).
-fn check_finite<'a, D: Scalar + 'a, const N: usize>(
-    what: &'static str,
-    names: &[Signal; N],
-    values: impl Iterator<Item = &'a D>,
-    t: f64,
-) -> Result<(), ModelError> {
-    match values
-        .zip(names.iter())
-        .find(|(value, _)| !value.re().is_finite())
-    {
-        Some((_, signal)) => Err(ModelError::NonFinite {
-            what,
-            name: signal.name,
-            t,
-        }),
-        None => Ok(()),
-    }
 }
