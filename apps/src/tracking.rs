@@ -427,7 +427,9 @@ pub struct TrackStep {
 }
 
 impl Tracker<'_> {
-    /// The estimate's position covariance now, m² (what a display shows as its ellipsoid).
+    /// The estimate's position covariance now, m² (what a display shows as its ellipsoid; the
+    /// rig's viewers are its only users).
+    #[cfg(feature = "rig")]
     pub(crate) fn position_covariance(&self) -> [[f64; 3]; 3] {
         let cov = self.ekf.belief().cov;
         std::array::from_fn(|i| std::array::from_fn(|j| cov[(i, j)]))
