@@ -2,7 +2,7 @@
 //! corrections are the core's Joseph update on the statistically linearized factor
 //! (`H = Cᵀ P⁻¹`, `R + P_yy − H P Hᵀ`), so the UKF shares every line of the update with the EKF.
 
-use nalgebra::{SMatrix, SVector};
+use nalgebra::{Const, SMatrix, SVector};
 use steer_framework::{DiscretePlant, Gaussian};
 
 use crate::filter::{FilterState, core_error, correct_sensor, model_error, predict_in_pieces};
@@ -19,6 +19,30 @@ pub struct Ukf<'m, F, const NX: usize, const NU: usize, const NP: usize> {
     state: FilterState<'m, F, NX, NU, NP>,
     cov: SMatrix<f64, NX, NX>,
     rule: SigmaRule,
+    /// The prediction's sigma points and their images, kept from step to step: a prediction
+    /// allocates nothing for them after the first (docs/performance.md).
+    scratch: PredictionScratch<NX>,
+}
+
+/// Storage for one prediction's sigma points and images (its contents are redrawn every step).
+#[derive(Debug)]
+struct PredictionScratch<const NX: usize> {
+    points: SigmaPoints<Const<NX>>,
+    images: Vec<SVector<f64, NX>>,
+}
+
+impl<const NX: usize> PredictionScratch<NX> {
+    fn new() -> Self {
+        Self {
+            points: SigmaPoints {
+                points: Vec::new(),
+                mean_weights: Vec::new(),
+                cov_weights: Vec::new(),
+                mean: SVector::zeros(),
+            },
+            images: Vec::new(),
+        }
+    }
 }
 
 impl<'m, F, const NX: usize, const NU: usize, const NP: usize> Ukf<'m, F, NX, NU, NP>
@@ -40,6 +64,7 @@ where
             state: FilterState::start(model, &prior, t0, settings)?,
             cov: prior.cov,
             rule: SigmaRule::default(),
+            scratch: PredictionScratch::new(),
         })
     }
 
@@ -77,9 +102,11 @@ where
     ) -> Result<Prediction<NX>, EstimationError> {
         self.state.step += 1;
         let (step, t) = (self.state.step, self.state.t);
-        let points = SigmaPoints::new(&self.state.mean, &self.cov, self.rule)
+        let PredictionScratch { points, images } = &mut self.scratch;
+        points
+            .redraw_from_covariance(&self.state.mean, &self.cov, self.rule)
             .map_err(core_error(None, step, t))?;
-        let images = points.images(|x| {
+        points.images_into(images, |x| {
             self.state
                 .model
                 .transition
@@ -87,7 +114,7 @@ where
                 .map_err(model_error(step, t))
         })?;
         let moments = points
-            .transform(&images)
+            .transform(images)
             .map_err(core_error(None, step, t + h))?;
         let cov = moments.cov + self.state.model.process_noise.discrete(h);
         check_definiteness(&cov, "predicted covariance").map_err(core_error(None, step, t + h))?;

@@ -172,6 +172,53 @@ fn unscented_transform_of_a_square_has_the_analytic_moments() {
     }
 }
 
+/// Sigma points drawn again into used storage (what the UKF does at every prediction) are the
+/// fresh ones to the bit, across rules with different point counts and states of other sizes.
+#[test]
+fn redrawn_sigma_points_are_the_fresh_ones_to_the_bit() {
+    let mut rng = StdRng::seed_from_u64(11);
+    let rules = [
+        SigmaRule::default(),
+        SigmaRule::Cubature,
+        SigmaRule::unscented(0.1, 2.0, 1.0).unwrap(),
+    ];
+    let (mut kept, mut images) = (None::<SigmaPoints<nalgebra::Dyn>>, Vec::new());
+    for case in 0..60 {
+        let n = 1 + case % 7;
+        let rule = rules[case % rules.len()];
+        let mean = DVector::from_fn(n, |_, _| rng.sample::<f64, _>(StandardNormal));
+        let cov = spd(&mut rng, n, 1e-6, 1e2);
+        let fresh = SigmaPoints::new(&mean, &cov, rule).unwrap();
+        let points = kept.get_or_insert_with(|| fresh.clone());
+        points.redraw_from_covariance(&mean, &cov, rule).unwrap();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(points.points.len(), fresh.points.len(), "case {case}");
+        for (a, b) in points.points.iter().zip(&fresh.points) {
+            assert_eq!(bits(a.as_slice()), bits(b.as_slice()), "case {case}");
+        }
+        assert_eq!(bits(&points.mean_weights), bits(&fresh.mean_weights));
+        assert_eq!(bits(&points.cov_weights), bits(&fresh.cov_weights));
+        assert_eq!(bits(points.mean.as_slice()), bits(fresh.mean.as_slice()));
+        // the images into a used list are the fresh list
+        let f = |x: &DVector<f64>| Ok::<_, ()>(x.map(f64::sin));
+        points.images_into(&mut images, f).unwrap();
+        assert_eq!(images, fresh.images(f).unwrap(), "case {case}");
+    }
+    // a rule that fails (n + λ = α²(n + κ) ≤ 0) leaves the points as they were
+    let points = kept.unwrap();
+    let mut after = points.clone();
+    let bad = SigmaRule::unscented(1.0, 2.0, -10.0).unwrap();
+    let (mean, cov) = (
+        points.mean.clone(),
+        DMatrix::identity(points.mean.len(), points.mean.len()),
+    );
+    assert!(after.redraw_from_covariance(&mean, &cov, bad).is_err());
+    assert_eq!(
+        (after.points, after.mean_weights),
+        (points.points, points.mean_weights)
+    );
+}
+
 #[test]
 fn definiteness_check_accepts_singular_and_rejects_indefinite_covariances() {
     let singular = DMatrix::from_row_slice(2, 2, &[4.0, 2.0, 2.0, 1.0]);

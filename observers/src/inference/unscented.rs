@@ -100,6 +100,9 @@ impl SigmaRule {
     }
 }
 
+/// What a failed square root of the sigma points' covariance names.
+const POINTS_COVARIANCE: &str = "covariance of the sigma points";
+
 /// Sigma points of a Gaussian and their weights.
 ///
 /// # Example
@@ -171,8 +174,34 @@ where
         cov: &OMatrix<f64, D, D>,
         rule: SigmaRule,
     ) -> Result<Self, InferenceError> {
-        let root = psd_square_root(cov, "covariance of the sigma points")?;
+        let root = psd_square_root(cov, POINTS_COVARIANCE)?;
         Self::from_square_root(mean, &root, rule)
+    }
+
+    /// [`SigmaPoints::new`] in place: the points of `N(mean, cov)` drawn into these, reusing
+    /// their storage ([`SigmaPoints::redraw`]).
+    ///
+    /// # Errors
+    /// As [`SigmaPoints::new`]; on an error the points are unchanged.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::{Matrix2, Vector2};
+    /// use steer_observers::inference::{SigmaPoints, SigmaRule};
+    /// let (rule, cov) = (SigmaRule::Cubature, Matrix2::new(2.0, 0.3, 0.3, 1.0));
+    /// let mut sp = SigmaPoints::new(&Vector2::zeros(), &Matrix2::identity(), rule)?;
+    /// sp.redraw_from_covariance(&Vector2::new(0.5, 0.0), &cov, rule)?;
+    /// assert_eq!(sp.points, SigmaPoints::new(&Vector2::new(0.5, 0.0), &cov, rule)?.points);
+    /// # Ok::<(), steer_observers::inference::InferenceError>(())
+    /// ```
+    pub fn redraw_from_covariance(
+        &mut self,
+        mean: &OVector<f64, D>,
+        cov: &OMatrix<f64, D, D>,
+        rule: SigmaRule,
+    ) -> Result<(), InferenceError> {
+        let root = psd_square_root(cov, POINTS_COVARIANCE)?;
+        self.redraw(mean, &root, rule)
     }
 
     /// The sigma points from a square root `L` (`L Lᵀ = P`) the caller already has (the
@@ -199,32 +228,71 @@ where
         root: &OMatrix<f64, D, D>,
         rule: SigmaRule,
     ) -> Result<Self, InferenceError> {
+        // room for the unscented rule's 2n + 1 points (the cubature rule's 2n fit)
+        let room = 2 * mean.len() + 1;
+        let mut drawn = Self {
+            points: Vec::with_capacity(room),
+            mean_weights: Vec::with_capacity(room),
+            cov_weights: Vec::with_capacity(room),
+            mean: mean.clone(),
+        };
+        drawn.redraw(mean, root, rule)?;
+        Ok(drawn)
+    }
+
+    /// Draws the sigma points of `N(mean, root rootᵀ)` into these, in place: the points and
+    /// weights [`SigmaPoints::from_square_root`] returns, in storage that is reused, so a filter
+    /// that keeps one set from step to step allocates nothing for it after the first step.
+    ///
+    /// # Errors
+    /// As [`SigmaPoints::from_square_root`]; on an error the points are unchanged.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::{Matrix2, Vector2};
+    /// use steer_observers::inference::{SigmaPoints, SigmaRule};
+    /// let rule = SigmaRule::default();
+    /// let mut sp = SigmaPoints::from_square_root(&Vector2::zeros(), &Matrix2::identity(), rule)?;
+    /// let root = Matrix2::new(2.0, 0.0, 0.5, 1.0);
+    /// sp.redraw(&Vector2::new(1.0, -1.0), &root, rule)?;
+    /// let fresh = SigmaPoints::from_square_root(&Vector2::new(1.0, -1.0), &root, rule)?;
+    /// assert_eq!((&sp.points, &sp.mean_weights, &sp.mean), (&fresh.points, &fresh.mean_weights, &fresh.mean));
+    /// # Ok::<(), steer_observers::inference::InferenceError>(())
+    /// ```
+    pub fn redraw(
+        &mut self,
+        mean: &OVector<f64, D>,
+        root: &OMatrix<f64, D, D>,
+        rule: SigmaRule,
+    ) -> Result<(), InferenceError> {
         let n = mean.len();
         let (spread, wm0, wc0, wi, centre) = rule.weights(n)?;
         let count = 2 * n + usize::from(centre);
-        let (mut points, mut mean_weights, mut cov_weights) = (
-            Vec::with_capacity(count),
-            Vec::with_capacity(count),
-            Vec::with_capacity(count),
+        let (points, mean_weights, cov_weights) = (
+            &mut self.points,
+            &mut self.mean_weights,
+            &mut self.cov_weights,
         );
+        // the weights: `wi` for every point, the centre's first
+        for (weights, w0) in [(&mut *mean_weights, wm0), (&mut *cov_weights, wc0)] {
+            weights.clear();
+            weights.resize(count, wi);
+            if let (true, Some(first)) = (centre, weights.first_mut()) {
+                *first = w0;
+            }
+        }
+        points.clear();
+        points.reserve(count);
         if centre {
             points.push(mean.clone());
-            mean_weights.push(wm0);
-            cov_weights.push(wc0);
         }
         for j in 0..n {
             let c = root.column(j) * spread;
             points.push(mean + &c);
             points.push(mean - &c);
-            mean_weights.extend([wi, wi]);
-            cov_weights.extend([wi, wi]);
         }
-        Ok(Self {
-            points,
-            mean_weights,
-            cov_weights,
-            mean: mean.clone(),
-        })
+        self.mean.clone_from(mean);
+        Ok(())
     }
 
     /// The images `f(points[i])` in the points' order, into a vector of exactly their number
@@ -244,13 +312,40 @@ where
     /// ```
     pub fn images<T, E>(
         &self,
-        mut f: impl FnMut(&OVector<f64, D>) -> Result<T, E>,
+        f: impl FnMut(&OVector<f64, D>) -> Result<T, E>,
     ) -> Result<Vec<T>, E> {
         let mut images = Vec::with_capacity(self.points.len());
+        self.images_into(&mut images, f)?;
+        Ok(images)
+    }
+
+    /// [`SigmaPoints::images`] into `images`, which is cleared first and whose storage is
+    /// reused (a filter keeps one list from step to step).
+    ///
+    /// # Errors
+    /// The first error `f` returns; `images` then holds the images before it.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::{Matrix2, Vector2};
+    /// use steer_observers::inference::{SigmaPoints, SigmaRule};
+    /// let sp = SigmaPoints::new(&Vector2::new(1.0, 0.0), &Matrix2::identity(), SigmaRule::Cubature)?;
+    /// let mut images = vec![Vector2::zeros(); 7];
+    /// sp.images_into(&mut images, |x| Ok::<_, String>(x * 2.0))?;
+    /// assert_eq!(images, sp.images(|x| Ok::<_, String>(x * 2.0))?);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn images_into<T, E>(
+        &self,
+        images: &mut Vec<T>,
+        mut f: impl FnMut(&OVector<f64, D>) -> Result<T, E>,
+    ) -> Result<(), E> {
+        images.clear();
+        images.reserve(self.points.len());
         for x in &self.points {
             images.push(f(x)?);
         }
-        Ok(images)
+        Ok(())
     }
 
     /// Combines the images `f(points[i])` into the transformed moments.
