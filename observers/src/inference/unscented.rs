@@ -268,19 +268,15 @@ where
         let n = mean.len();
         let (spread, wm0, wc0, wi, centre) = rule.weights(n)?;
         let count = 2 * n + usize::from(centre);
-        let (points, mean_weights, cov_weights) = (
-            &mut self.points,
-            &mut self.mean_weights,
-            &mut self.cov_weights,
-        );
         // the weights: `wi` for every point, the centre's first
-        for (weights, w0) in [(&mut *mean_weights, wm0), (&mut *cov_weights, wc0)] {
+        for (weights, w0) in [(&mut self.mean_weights, wm0), (&mut self.cov_weights, wc0)] {
             weights.clear();
             weights.resize(count, wi);
-            if let (true, Some(first)) = (centre, weights.first_mut()) {
+            if centre && let Some(first) = weights.first_mut() {
                 *first = w0;
             }
         }
+        let points = &mut self.points;
         points.clear();
         points.reserve(count);
         if centre {
