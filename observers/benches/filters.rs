@@ -1,6 +1,6 @@
 //! The inference core's hot paths against the targets of docs/decisions/0010: one predict +
 //! correct of the EKF and of the UKF on a 4-state constant-velocity model in the plane with a
-//! position sensor, the square-root EKF on the same, and 10 EM iterations (Q and R) on a 2-state
+//! position sensor (the EKF also with a step that never repeats, so that no update is reused), the square-root EKF on the same, and 10 EM iterations (Q and R) on a 2-state
 //! constant-velocity model over T = 10⁴ steps.
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -45,6 +45,19 @@ fn bench_step(c: &mut Criterion) {
         };
         b.iter(|| {
             let _ = f.predict(&u, black_box(0.1));
+            f.correct(0, black_box(&y), &u)
+        })
+    });
+    // the same with a step that never repeats (timestamps with jitter): the covariance never
+    // settles, so every update is computed (docs/design/inference-core.md, "Repeated updates")
+    group.bench_function("ekf_varying_interval", |b| {
+        let Ok(mut f) = Ekf::new(&model, prior, 0.0, EkfSettings::default()) else {
+            return;
+        };
+        let mut k = 0_u32;
+        b.iter(|| {
+            k = k.wrapping_add(1);
+            let _ = f.predict(&u, black_box(0.1 + 1e-3 * f64::from(k).sin()));
             f.correct(0, black_box(&y), &u)
         })
     });

@@ -8,9 +8,10 @@ use std::sync::Arc;
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use steer_framework::{DiscretePlant, ModelError, Scalar, Signal};
 
+use crate::inference::CorrectionMemo;
 use crate::sensor::{
-    JACOBIAN_P, JACOBIAN_X, apply, check_dimensions, check_shape, correct_dynamic, expanded_factor,
-    fixed_reading,
+    JACOBIAN_P, JACOBIAN_X, apply_reusing, check_dimensions, check_shape, correct_dynamic,
+    expanded_factor, fixed_reading,
 };
 use crate::{
     BeliefMut, CorrectionError, ObservationLinearization, ObservationModel, Reading,
@@ -126,11 +127,13 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize>
     /// The extended correction with `H_a = [∂h/∂x, ∂h/∂p]` at its compile-time size: in
     /// column-major order `H_a`'s entries are those of `∂h/∂x` followed by those of `∂h/∂p`,
     /// so the inner sensor writes both straight into it.
+    #[inline(always)]
     fn correct_fixed<const NY: usize>(
         &self,
         belief: BeliefMut<'_, NA>,
         reading: &Reading<'_, NU, 0>,
         how: SensorLinearization<'_, NA>,
+        memo: Option<&mut CorrectionMemo>,
     ) -> Result<SensorCorrection, CorrectionError> {
         let (y, noise) = fixed_reading::<NY, NU, 0>(reading)?;
         let (at, shift) = belief.expansion(how);
@@ -148,7 +151,67 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize>
             hp,
         )?;
         let factor = expanded_factor((y, noise), predicted, jacobian, shift);
-        apply(belief, &factor, reading.gate)
+        apply_reusing(belief, &factor, reading.gate, memo)
+    }
+
+    /// The correction of [`ObservationModel::correct`] and [`ObservationModel::correct_reusing`]
+    /// (inlined into each, so that the one without a memo is the plain update's code).
+    #[inline(always)]
+    fn correct_with(
+        &self,
+        belief: BeliefMut<'_, NA>,
+        reading: &Reading<'_, NU, 0>,
+        how: SensorLinearization<'_, NA>,
+        memo: Option<&mut CorrectionMemo>,
+    ) -> Result<SensorCorrection, CorrectionError> {
+        if NP != 0 {
+            if matches!(how, SensorLinearization::Unscented(_)) {
+                return correct_dynamic(self, belief, reading, how);
+            }
+            return match self.inner.dimension() {
+                1 => self.correct_fixed::<1>(belief, reading, how, memo),
+                2 => self.correct_fixed::<2>(belief, reading, how, memo),
+                3 => self.correct_fixed::<3>(belief, reading, how, memo),
+                4 => self.correct_fixed::<4>(belief, reading, how, memo),
+                5 => self.correct_fixed::<5>(belief, reading, how, memo),
+                6 => self.correct_fixed::<6>(belief, reading, how, memo),
+                7 => self.correct_fixed::<7>(belief, reading, how, memo),
+                8 => self.correct_fixed::<8>(belief, reading, how, memo),
+                9 => self.correct_fixed::<9>(belief, reading, how, memo),
+                _ => correct_dynamic(self, belief, reading, how),
+            };
+        }
+        let x_of = |v: &SVector<f64, NA>| v.fixed_rows::<NX>(0).into_owned();
+        let p = SVector::<f64, NP>::zeros();
+        let inner = Reading {
+            y: reading.y,
+            noise: reading.noise,
+            u: reading.u,
+            p: &p,
+            t: reading.t,
+            gate: reading.gate,
+        };
+        let nominal;
+        let how = match how {
+            SensorLinearization::AtMean => SensorLinearization::AtMean,
+            SensorLinearization::About(xbar) => {
+                nominal = x_of(xbar);
+                SensorLinearization::About(&nominal)
+            }
+            SensorLinearization::Unscented(rule) => SensorLinearization::Unscented(rule),
+        };
+        // NP = 0: the augmented state is the plant's, copied in and out as fixed views
+        let (mean, matrix, form) = belief.into_parts();
+        let mut m = x_of(mean);
+        let mut c = matrix.fixed_view::<NX, NX>(0, 0).into_owned();
+        let belief = BeliefMut::from_parts(&mut m, &mut c, form);
+        let out = match memo {
+            Some(memo) => self.inner.correct_reusing(belief, &inner, how, memo)?,
+            None => self.inner.correct(belief, &inner, how)?,
+        };
+        mean.fixed_rows_mut::<NX>(0).copy_from(&m);
+        matrix.fixed_view_mut::<NX, NX>(0, 0).copy_from(&c);
+        Ok(out)
     }
 }
 
@@ -234,52 +297,16 @@ impl<const NX: usize, const NU: usize, const NP: usize, const NA: usize> Observa
         reading: &Reading<'_, NU, 0>,
         how: SensorLinearization<'_, NA>,
     ) -> Result<SensorCorrection, CorrectionError> {
-        if NP != 0 {
-            if matches!(how, SensorLinearization::Unscented(_)) {
-                return correct_dynamic(self, belief, reading, how);
-            }
-            return match self.inner.dimension() {
-                1 => self.correct_fixed::<1>(belief, reading, how),
-                2 => self.correct_fixed::<2>(belief, reading, how),
-                3 => self.correct_fixed::<3>(belief, reading, how),
-                4 => self.correct_fixed::<4>(belief, reading, how),
-                5 => self.correct_fixed::<5>(belief, reading, how),
-                6 => self.correct_fixed::<6>(belief, reading, how),
-                7 => self.correct_fixed::<7>(belief, reading, how),
-                8 => self.correct_fixed::<8>(belief, reading, how),
-                9 => self.correct_fixed::<9>(belief, reading, how),
-                _ => correct_dynamic(self, belief, reading, how),
-            };
-        }
-        let x_of = |v: &SVector<f64, NA>| v.fixed_rows::<NX>(0).into_owned();
-        let p = SVector::<f64, NP>::zeros();
-        let inner = Reading {
-            y: reading.y,
-            noise: reading.noise,
-            u: reading.u,
-            p: &p,
-            t: reading.t,
-            gate: reading.gate,
-        };
-        let nominal;
-        let how = match how {
-            SensorLinearization::AtMean => SensorLinearization::AtMean,
-            SensorLinearization::About(xbar) => {
-                nominal = x_of(xbar);
-                SensorLinearization::About(&nominal)
-            }
-            SensorLinearization::Unscented(rule) => SensorLinearization::Unscented(rule),
-        };
-        // NP = 0: the augmented state is the plant's, copied in and out as fixed views
-        let (mean, matrix, form) = belief.into_parts();
-        let mut m = x_of(mean);
-        let mut c = matrix.fixed_view::<NX, NX>(0, 0).into_owned();
-        let out = self
-            .inner
-            .correct(BeliefMut::from_parts(&mut m, &mut c, form), &inner, how)?;
-        mean.fixed_rows_mut::<NX>(0).copy_from(&m);
-        matrix.fixed_view_mut::<NX, NX>(0, 0).copy_from(&c);
-        Ok(out)
+        self.correct_with(belief, reading, how, None)
+    }
+    fn correct_reusing(
+        &self,
+        belief: BeliefMut<'_, NA>,
+        reading: &Reading<'_, NU, 0>,
+        how: SensorLinearization<'_, NA>,
+        memo: &mut CorrectionMemo,
+    ) -> Result<SensorCorrection, CorrectionError> {
+        self.correct_with(belief, reading, how, Some(memo))
     }
 }
 

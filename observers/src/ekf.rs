@@ -7,7 +7,10 @@ use serde::Serialize;
 use steer_framework::{DiscretePlant, Gaussian, linearize_state};
 
 use crate::filter::{FilterState, core_error, correct_sensor, model_error, predict_in_pieces};
-use crate::inference::{Factor, PredictedCovariance, correct, predict_covariance_and_cross};
+use crate::inference::{
+    CorrectionMemo, Factor, MEMO_MIN_STATES, PredictedCovariance, PredictionMemo, correct,
+    predict_covariance_and_cross, predict_covariance_and_cross_reusing,
+};
 use crate::{
     BeliefMut, EstimationError, Filter, Prediction, SensorLinearization, StateSpaceModel,
     UpdateRecord,
@@ -144,15 +147,74 @@ impl EkfSettings {
 pub struct Ekf<'m, F, const NX: usize, const NU: usize, const NP: usize> {
     state: FilterState<'m, F, NX, NU, NP>,
     cov: SMatrix<f64, NX, NX>,
+    memos: Memos,
+}
+
+/// The filter's last predictions and each sensor's last corrections, reused when their inputs
+/// repeat to the bit (docs/design/inference-core.md, "Repeated updates").
+#[derive(Debug, Default)]
+pub(crate) struct Memos {
+    pub(crate) prediction: PredictionMemo,
+    /// One per sensor of the model.
+    pub(crate) corrections: Vec<CorrectionMemo>,
+}
+
+impl Memos {
+    /// Empty memos for a filter of `states` states and `sensors` sensors (none below
+    /// [`MEMO_MIN_STATES`]).
+    pub(crate) fn new(states: usize, sensors: usize) -> Self {
+        let sensors = if states >= MEMO_MIN_STATES {
+            sensors
+        } else {
+            0
+        };
+        Self {
+            prediction: PredictionMemo::default(),
+            corrections: vec![CorrectionMemo::default(); sensors],
+        }
+    }
+
+    /// The reuses so far.
+    pub(crate) fn reused(&self) -> ReusedUpdates {
+        ReusedUpdates {
+            predictions: self.prediction.reuses(),
+            corrections: self.corrections.iter().map(CorrectionMemo::reuses).sum(),
+        }
+    }
+
+    /// Sensor `sensor`'s memo (none below [`MEMO_MIN_STATES`] states).
+    pub(crate) fn correction(&mut self, sensor: usize) -> Option<&mut CorrectionMemo> {
+        self.corrections.get_mut(sensor)
+    }
+}
+
+/// How many of an EKF's covariance updates were reused from the step before because their
+/// inputs repeated to the bit ([`Ekf::reused_updates`]).
+///
+/// # Example
+/// ```
+/// use steer_observers::ReusedUpdates;
+/// let r = ReusedUpdates { predictions: 3, corrections: 2 };
+/// assert_eq!(r.predictions + r.corrections, 5);
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct ReusedUpdates {
+    /// Predictions whose `P`, `A` and `Q` were those of the stored one.
+    pub predictions: u64,
+    /// Corrections (all sensors) whose `P`, `H` and `R` were those of the sensor's stored one.
+    pub corrections: u64,
 }
 
 /// A copy of the filter at this point (a checkpoint: the same readings give the same numbers
-/// from here on). By hand: a derived Clone would ask for `F: Clone`.
+/// from here on). The copy starts with empty memos: they only save work, never change a number,
+/// and a streamed EM keeps a copy at every segment start. By hand: a derived Clone would ask
+/// for `F: Clone`.
 impl<F, const NX: usize, const NU: usize, const NP: usize> Clone for Ekf<'_, F, NX, NU, NP> {
     fn clone(&self) -> Self {
         Self {
             state: self.state.clone(),
             cov: self.cov,
+            memos: Memos::new(NX, self.memos.corrections.len()),
         }
     }
 }
@@ -175,7 +237,38 @@ where
         Ok(Self {
             state: FilterState::start(model, &prior, t0, settings)?,
             cov: prior.cov,
+            memos: Memos::new(NX, model.sensors.len()),
         })
+    }
+
+    /// How many covariance updates were reused so far: a linear time-invariant model at a fixed
+    /// interval settles to a covariance that repeats to the bit, and from then on each
+    /// prediction and correction hands back the stored one instead of computing it again. The
+    /// numbers are those computed afresh, to the bit (docs/design/inference-core.md, "Repeated
+    /// updates"). Filters of fewer than [`MEMO_MIN_STATES`] states keep no memos: their updates
+    /// cost less than the comparison.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::{DMatrix, SMatrix, SVector, Vector4};
+    /// use steer_framework::Gaussian;
+    /// use steer_observers::{Ekf, EkfSettings, Filter, ProcessNoise, SensorModel, StateSpaceModel};
+    /// use steer_plants::{ConstantVelocityPlane, PlanePosition};
+    /// let model = StateSpaceModel::new(ConstantVelocityPlane, SVector::zeros(),
+    ///     ProcessNoise::PerSecond(SMatrix::<f64, 4, 4>::identity() * 0.1))?
+    ///     .with_sensor(SensorModel::<_, 2>::new("position", PlanePosition), DMatrix::identity(2, 2) * 0.01)?;
+    /// let prior = Gaussian::new(Vector4::new(0.0, 0.0, 1.0, 0.5), SMatrix::identity())?;
+    /// let mut ekf = Ekf::new(&model, prior, 0.0, EkfSettings::default())?;
+    /// for k in 1..=400 {
+    ///     ekf.predict(&SVector::zeros(), 0.1)?;
+    ///     ekf.correct(0, &[0.1 * k as f64, 0.05 * k as f64], &SVector::zeros())?;
+    /// }
+    /// let reused = ekf.reused_updates();
+    /// assert!(reused.predictions > 150 && reused.corrections > 150);
+    /// # Ok::<(), steer_observers::EstimationError>(())
+    /// ```
+    pub fn reused_updates(&self) -> ReusedUpdates {
+        self.memos.reused()
     }
 
     /// Predicts one model step of `h` seconds, linearized at `nominal` (Gauss–Newton iterated
@@ -202,11 +295,17 @@ where
             Some(xbar) => lin.next + lin.a * (self.state.mean - xbar),
             None => lin.next,
         };
-        let PredictedCovariance { cov, cross } = predict_covariance_and_cross(
-            &self.cov,
-            &lin.a,
-            &self.state.model.process_noise.discrete(h),
-        )
+        let process_noise = self.state.model.process_noise.discrete(h);
+        let PredictedCovariance { cov, cross } = if NX >= MEMO_MIN_STATES {
+            predict_covariance_and_cross_reusing(
+                &self.cov,
+                &lin.a,
+                &process_noise,
+                &mut self.memos.prediction,
+            )
+        } else {
+            predict_covariance_and_cross(&self.cov, &lin.a, &process_noise)
+        }
         .map_err(core_error(None, step, t + h))?;
         if mean.iter().any(|v| !v.is_finite()) {
             return Err(EstimationError::NonFinite {
@@ -245,7 +344,7 @@ where
             (self.state.step, self.state.t),
             self.state.settings.nis_gate,
             belief,
-            how,
+            (how, self.memos.correction(sensor)),
         )
     }
 

@@ -285,7 +285,10 @@ pub(crate) fn correct_sensor<F, const NX: usize, const NU: usize, const NP: usiz
     (step, t): (usize, f64),
     gate: Option<f64>,
     belief: crate::BeliefMut<'_, NX>,
-    how: crate::SensorLinearization<'_, NX>,
+    (how, memo): (
+        crate::SensorLinearization<'_, NX>,
+        Option<&mut crate::inference::CorrectionMemo>,
+    ),
 ) -> Result<UpdateRecord, EstimationError> {
     let spec = sensor_for(model, sensor, y)?;
     let reading = crate::Reading {
@@ -296,10 +299,11 @@ pub(crate) fn correct_sensor<F, const NX: usize, const NU: usize, const NP: usiz
         t,
         gate,
     };
-    let c = spec
-        .model
-        .correct(belief, &reading, how)
-        .map_err(correction_error(spec.model.name(), step, t))?;
+    let c = match memo {
+        Some(memo) => spec.model.correct_reusing(belief, &reading, how, memo),
+        None => spec.model.correct(belief, &reading, how),
+    }
+    .map_err(correction_error(spec.model.name(), step, t))?;
     Ok(record_of(sensor, c))
 }
 

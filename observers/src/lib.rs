@@ -63,7 +63,7 @@ mod square_root_ekf;
 mod ukf;
 
 pub use augment::Augmented;
-pub use ekf::{Ekf, EkfSettings};
+pub use ekf::{Ekf, EkfSettings, ReusedUpdates};
 pub use em::{
     EmIteration, EmResult, EmSettings, EmVariables, Structure, identify_augmented,
     identify_augmented_pipelined,

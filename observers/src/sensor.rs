@@ -8,7 +8,8 @@ use steer_framework::{
 };
 
 use crate::inference::{
-    Factor, InferenceError, SigmaPoints, SigmaRule, correct, correct_square_root,
+    CorrectionMemo, Factor, InferenceError, SigmaPoints, SigmaRule, correct, correct_reusing,
+    correct_square_root,
 };
 
 /// The belief a correction updates in place.
@@ -321,6 +322,45 @@ pub trait ObservationModel<const NX: usize, const NU: usize, const NP: usize>: S
     ) -> Result<SensorCorrection, CorrectionError> {
         correct_dynamic(self, belief, reading, how)
     }
+
+    /// [`ObservationModel::correct`], reusing the covariance part of the sensor's last
+    /// correction kept in `memo` when `P`, `H` and `R` repeat to the bit
+    /// ([`crate::inference::correct_reusing`]); the EKF keeps one memo per sensor. The numbers
+    /// are `correct`'s to the bit. [`SensorModel`] reuses for the covariance form linearized at
+    /// the mean or about a nominal state; the default ignores `memo` and calls `correct`.
+    ///
+    /// # Errors
+    /// As [`ObservationModel::correct`].
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::{DMatrix, SMatrix, SVector};
+    /// use steer_observers::inference::CorrectionMemo;
+    /// use steer_observers::{BeliefMut, ObservationModel, Reading, SensorLinearization, SensorModel};
+    /// use steer_plants::PositionCameraXY;
+    /// let cam = SensorModel::<_, 2>::new("camera", PositionCameraXY);
+    /// let reading = Reading { y: &[1.0, 0.0], noise: &DMatrix::identity(2, 2), u: &SVector::<f64, 4>::zeros(),
+    ///     p: &SVector::<f64, 1>::zeros(), t: 0.0, gate: None };
+    /// let mut memo = CorrectionMemo::default();
+    /// for _ in 0..2 {
+    ///     let (mut mean, mut cov) = (SVector::<f64, 9>::zeros(), SMatrix::<f64, 9, 9>::identity());
+    ///     let c = ObservationModel::<9, 4, 1>::correct_reusing(&cam,
+    ///         BeliefMut::Covariance { mean: &mut mean, cov: &mut cov }, &reading, SensorLinearization::AtMean, &mut memo)?;
+    ///     assert!((mean[0] - 0.5).abs() < 1e-15 && (c.nis - 0.5).abs() < 1e-15);
+    /// }
+    /// assert_eq!(memo.reuses(), 1); // the second correction had the first one's P, H and R
+    /// # Ok::<(), steer_observers::CorrectionError>(())
+    /// ```
+    fn correct_reusing(
+        &self,
+        belief: BeliefMut<'_, NX>,
+        reading: &Reading<'_, NU, NP>,
+        how: SensorLinearization<'_, NX>,
+        memo: &mut CorrectionMemo,
+    ) -> Result<SensorCorrection, CorrectionError> {
+        let _ = memo;
+        self.correct(belief, reading, how)
+    }
 }
 
 /// The factor of reading `(y, noise)` for a sensor predicting `predicted` with Jacobian
@@ -518,6 +558,41 @@ where
     })
 }
 
+/// [`apply`], with the covariance form's update reusing `memo` ([`correct_reusing`]) when there
+/// is one.
+#[inline(always)]
+pub(crate) fn apply_reusing<const NX: usize, M: Dim>(
+    belief: BeliefMut<'_, NX>,
+    factor: &Factor<Const<NX>, M>,
+    gate: Option<f64>,
+    memo: Option<&mut CorrectionMemo>,
+) -> Result<SensorCorrection, CorrectionError>
+where
+    DefaultAllocator:
+        Allocator<M> + Allocator<M, M> + Allocator<M, Const<NX>> + Allocator<Const<NX>, M>,
+{
+    let Some(memo) = memo else {
+        return apply(belief, factor, gate);
+    };
+    let (mean, matrix, form) = belief.into_parts();
+    let (nis, log_likelihood, accepted) = match form {
+        CovarianceForm::Covariance => {
+            let c = correct_reusing::<Const<NX>, M>(mean, matrix, factor, gate, memo)?;
+            (c.nis, c.log_likelihood, c.accepted)
+        }
+        CovarianceForm::SquareRoot => {
+            let c = correct_square_root::<Const<NX>, M>(mean, matrix, factor, gate)?;
+            (c.nis, c.log_likelihood, c.accepted)
+        }
+    };
+    Ok(SensorCorrection {
+        innovation: crate::Innovation::from(factor.residual.as_slice()),
+        nis,
+        log_likelihood,
+        accepted,
+    })
+}
+
 /// A named [`Measurement`] with `NY` outputs.
 #[derive(Debug, Clone)]
 pub struct SensorModel<M, const NY: usize> {
@@ -617,5 +692,24 @@ where
             }
         };
         apply(belief, &factor, reading.gate)
+    }
+    fn correct_reusing(
+        &self,
+        belief: BeliefMut<'_, NX>,
+        reading: &Reading<'_, NU, NP>,
+        how: SensorLinearization<'_, NX>,
+        memo: &mut CorrectionMemo,
+    ) -> Result<SensorCorrection, CorrectionError> {
+        // an unscented factor moves with the mean, and the square-root form keeps no memo
+        if matches!(how, SensorLinearization::Unscented(_))
+            || matches!(belief, BeliefMut::SquareRoot { .. })
+        {
+            return self.correct(belief, reading, how);
+        }
+        let (y, noise) = fixed_reading::<NY, NU, NP>(reading)?;
+        let (at, shift) = belief.expansion(how);
+        let lin = linearize_measurement_state(&self.model, &at, reading.u, reading.p, reading.t)?;
+        let factor = expanded_factor((y, noise), lin.y, lin.h, shift);
+        apply_reusing(belief, &factor, reading.gate, Some(memo))
     }
 }

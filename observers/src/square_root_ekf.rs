@@ -175,7 +175,7 @@ where
             (self.state.step, self.state.t),
             self.state.settings.nis_gate,
             belief,
-            SensorLinearization::AtMean,
+            (SensorLinearization::AtMean, None),
         )
     }
 }

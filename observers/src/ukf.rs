@@ -170,7 +170,7 @@ where
             (self.state.step, self.state.t),
             self.state.settings.nis_gate,
             belief,
-            SensorLinearization::Unscented(self.rule),
+            (SensorLinearization::Unscented(self.rule), None),
         )
     }
 }

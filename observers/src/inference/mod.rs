@@ -7,6 +7,9 @@
 //! - [`Factor`]: residual, Jacobian and noise: what a sensor's linearization and an
 //!   observed-control objective both produce;
 //! - [`correct`] (Joseph form) and [`correct_square_root`] (Potter, on `P = S Sᵀ`);
+//! - [`correct_reusing`] and [`predict_covariance_and_cross_reusing`], which hand back the last
+//!   update when its inputs repeat to the bit ([`CorrectionMemo`], [`PredictionMemo`]: a linear
+//!   time-invariant model at its steady state);
 //! - [`predict_covariance`] (`A P Aᵀ + Q`), [`predict_covariance_and_cross`] (with `P Aᵀ`) and [`predict_square_root`] (LQ of `[A S | L_Q]`);
 //! - [`SigmaPoints`] and [`UnscentedTransform`] ([`SigmaRule`]: scaled unscented or cubature);
 //! - [`smoother_gain`] and [`rts_step`], with the lag-one cross-covariance;
@@ -35,6 +38,7 @@
 mod belief;
 mod error;
 mod factor;
+mod memo;
 mod psd;
 mod smoother;
 mod square_root;
@@ -43,8 +47,11 @@ mod unscented;
 pub use belief::Belief;
 pub use error::InferenceError;
 pub use factor::{
-    Correction, Factor, PredictedCovariance, correct, predict_covariance,
-    predict_covariance_and_cross,
+    Correction, Factor, PredictedCovariance, correct, correct_reusing, predict_covariance,
+    predict_covariance_and_cross, predict_covariance_and_cross_reusing,
+};
+pub use memo::{
+    CorrectionMemo, EAGER_MISSES, MEMO_MIN_STATES, MEMO_UPDATES, PROBE_PERIOD, PredictionMemo,
 };
 pub(crate) use psd::right_solve_psd;
 pub use psd::{DEFINITENESS_TOLERANCE, check_definiteness, principal_square_root, psd_square_root};
