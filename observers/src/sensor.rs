@@ -550,12 +550,24 @@ where
             (c.nis, c.log_likelihood, c.accepted)
         }
     };
-    Ok(SensorCorrection {
+    Ok(sensor_correction(factor, (nis, log_likelihood, accepted)))
+}
+
+/// What a sensor's correction reports: the factor's residual with the update's NIS,
+/// log-likelihood and verdict.
+fn sensor_correction<const NX: usize, M: Dim>(
+    factor: &Factor<Const<NX>, M>,
+    (nis, log_likelihood, accepted): (f64, f64, bool),
+) -> SensorCorrection
+where
+    DefaultAllocator: Allocator<M> + Allocator<M, M> + Allocator<M, Const<NX>>,
+{
+    SensorCorrection {
         innovation: crate::Innovation::from(factor.residual.as_slice()),
         nis,
         log_likelihood,
         accepted,
-    })
+    }
 }
 
 /// [`apply`], with the covariance form's update reusing `memo` ([`correct_reusing`]) when there
@@ -585,12 +597,7 @@ where
             (c.nis, c.log_likelihood, c.accepted)
         }
     };
-    Ok(SensorCorrection {
-        innovation: crate::Innovation::from(factor.residual.as_slice()),
-        nis,
-        log_likelihood,
-        accepted,
-    })
+    Ok(sensor_correction(factor, (nis, log_likelihood, accepted)))
 }
 
 /// A named [`Measurement`] with `NY` outputs.
