@@ -188,8 +188,8 @@ impl Memos {
     }
 }
 
-/// How many of an EKF's covariance updates were reused from the step before because their
-/// inputs repeated to the bit ([`Ekf::reused_updates`]).
+/// How many of an EKF's covariance updates were handed back from its memos because their inputs
+/// repeated those of a stored update to the bit ([`Ekf::reused_updates`]).
 ///
 /// # Example
 /// ```
@@ -199,9 +199,9 @@ impl Memos {
 /// ```
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 pub struct ReusedUpdates {
-    /// Predictions whose `P`, `A` and `Q` were those of the stored one.
+    /// Predictions whose `P`, `A` and `Q` were those of a stored one.
     pub predictions: u64,
-    /// Corrections (all sensors) whose `P`, `H` and `R` were those of the sensor's stored one.
+    /// Corrections (all sensors) whose `P`, `H` and `R` were those of one the sensor stored.
     pub corrections: u64,
 }
 
@@ -214,7 +214,7 @@ impl<F, const NX: usize, const NU: usize, const NP: usize> Clone for Ekf<'_, F, 
         Self {
             state: self.state.clone(),
             cov: self.cov,
-            memos: Memos::new(NX, self.memos.corrections.len()),
+            memos: Memos::new(NX, self.state.model.sensors.len()),
         }
     }
 }
@@ -296,6 +296,7 @@ where
             None => lin.next,
         };
         let process_noise = self.state.model.process_noise.discrete(h);
+        // the same threshold as the corrections' memos (`Memos::new`), decided at compile time
         let PredictedCovariance { cov, cross } = if NX >= MEMO_MIN_STATES {
             predict_covariance_and_cross_reusing(
                 &self.cov,

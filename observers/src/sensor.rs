@@ -583,21 +583,17 @@ where
     DefaultAllocator:
         Allocator<M> + Allocator<M, M> + Allocator<M, Const<NX>> + Allocator<Const<NX>, M>,
 {
-    let Some(memo) = memo else {
-        return apply(belief, factor, gate);
-    };
-    let (mean, matrix, form) = belief.into_parts();
-    let (nis, log_likelihood, accepted) = match form {
-        CovarianceForm::Covariance => {
-            let c = correct_reusing::<Const<NX>, M>(mean, matrix, factor, gate, memo)?;
-            (c.nis, c.log_likelihood, c.accepted)
+    match (belief, memo) {
+        (BeliefMut::Covariance { mean, cov }, Some(memo)) => {
+            let c = correct_reusing::<Const<NX>, M>(mean, cov, factor, gate, memo)?;
+            Ok(sensor_correction(
+                factor,
+                (c.nis, c.log_likelihood, c.accepted),
+            ))
         }
-        CovarianceForm::SquareRoot => {
-            let c = correct_square_root::<Const<NX>, M>(mean, matrix, factor, gate)?;
-            (c.nis, c.log_likelihood, c.accepted)
-        }
-    };
-    Ok(sensor_correction(factor, (nis, log_likelihood, accepted)))
+        // the square-root form keeps no memo
+        (belief, _) => apply(belief, factor, gate),
+    }
 }
 
 /// A named [`Measurement`] with `NY` outputs.
@@ -707,10 +703,8 @@ where
         how: SensorLinearization<'_, NX>,
         memo: &mut CorrectionMemo,
     ) -> Result<SensorCorrection, CorrectionError> {
-        // an unscented factor moves with the mean, and the square-root form keeps no memo
-        if matches!(how, SensorLinearization::Unscented(_))
-            || matches!(belief, BeliefMut::SquareRoot { .. })
-        {
+        // an unscented factor moves with the mean: it never repeats
+        if matches!(how, SensorLinearization::Unscented(_)) {
             return self.correct(belief, reading, how);
         }
         let (y, noise) = fixed_reading::<NY, NU, NP>(reading)?;
